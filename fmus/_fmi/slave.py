@@ -1,0 +1,287 @@
+"""The FMI 2.0 co-simulation adapter shared by the project's FMUs.
+
+Every FMU class of the project derives from :class:`CoSimulationSlave`, a thin layer over
+pythonfmu's ``Fmi2Slave`` that adds what pythonfmu 0.7 leaves out and what the project's
+standards ask for:
+
+* variables carry ``unit``, ``min``, ``max`` and a description; ``<UnitDefinitions>`` are written;
+* ``<ModelStructure>`` declares ``<Outputs>`` with their direct input dependencies and the
+  ``<InitialUnknowns>``, so ``fmpy validate`` passes and a master can order the blocks;
+* the model description is reproducible: no generation date, and a GUID derived from the
+  model description's content (building twice from the same sources gives the same file);
+* errors never escape into the pythonfmu C wrapper (where any Python exception becomes
+  ``fmi2Fatal``): bad parameters, NaN inputs and failures inside a step are logged with status
+  ``fmi2Error`` (category ``logStatusError``), and the next ``fmi2DoStep`` returns
+  ``fmi2Discard`` with ``fmi2Terminated`` set - pythonfmu's only non-fatal failure status;
+* the FMU state (get/set/serialize) covers the physics core's full internal state, pickled.
+
+Subclasses declare their variables with :meth:`add_parameter`, :meth:`add_input` and
+:meth:`add_output` and implement :meth:`build_core`, :meth:`compute_outputs`,
+:meth:`advance` and :meth:`core_state` / :meth:`restore_core_state`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import pickle
+import uuid
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from .units import UNITS
+
+_NAN = float("nan")
+
+
+class CoSimulationSlave(Fmi2Slave):
+    """Base class of the project's co-simulation FMUs (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._meta: dict[str, dict] = {}
+        self._parameter_names: list[str] = []
+        self._input_names: list[str] = []
+        self._output_names: list[str] = []
+        self._values: dict[str, float] = {}     # parameter and input values by name
+        self._outputs: dict[str, float] = {}    # output values by name
+        self._input_vrs: set[int] = set()
+        self._parameter_vrs: set[int] = set()
+        self._core_stale = True      # parameters changed since the core was built
+        self._outputs_stale = True   # inputs or state changed since the outputs were computed
+        self._failure: str | None = None
+        self._time = 0.0
+
+    # ------------------------------------------------------------------ declarations
+    def _declare(self, name, causality, variability, unit, description, start=None,
+                 minimum=None, maximum=None, initial=None, depends_on=None, kind=Real):
+        if kind is Real and unit not in UNITS:
+            raise KeyError(f"unit {unit!r} of variable {name!r} is not in fmus._fmi.units.UNITS")
+        self._meta[name] = dict(unit=unit if kind is Real else None, min=minimum, max=maximum,
+                                depends_on=depends_on)
+        if causality == Fmi2Causality.output:
+            self._outputs[name] = _NAN
+            getter = lambda: self._output_value(name)  # noqa: E731
+            setter = None
+        else:
+            convert = {Real: float, Integer: int, Boolean: bool}[kind]
+            self._values[name] = convert(start)
+            getter = lambda: self._values[name]  # noqa: E731
+            setter = lambda value: self._set_value(name, value, convert)  # noqa: E731
+        variable = kind(name, start=start, causality=causality, variability=variability,
+                        description=description, initial=initial, getter=getter, setter=setter)
+        self.register_variable(variable, nested=False)
+        return variable
+
+    def add_parameter(self, name: str, start, unit: str | None, description: str,
+                      minimum: float | None = None, maximum: float | None = None,
+                      kind=Real) -> None:
+        """Declare a fixed parameter (set before initialization; validated by the core).
+
+        kind  pythonfmu's ``Real``, ``Integer`` or ``Boolean`` (units only on Real, as in FMI 2.0)
+        """
+        variable = self._declare(name, Fmi2Causality.parameter, Fmi2Variability.fixed, unit,
+                                 description, start, minimum, maximum, Fmi2Initial.exact,
+                                 kind=kind)
+        self._parameter_names.append(name)
+        self._parameter_vrs.add(variable.value_reference)
+
+    def add_input(self, name: str, start: float, unit: str, description: str,
+                  minimum: float | None = None, maximum: float | None = None) -> None:
+        """Declare a continuous real input."""
+        variable = self._declare(name, Fmi2Causality.input, Fmi2Variability.continuous, unit,
+                                 description, start, minimum, maximum)
+        self._input_names.append(name)
+        self._input_vrs.add(variable.value_reference)
+
+    def add_output(self, name: str, unit: str, description: str, depends_on=(),
+                   minimum: float | None = None, maximum: float | None = None) -> None:
+        """Declare a continuous real output; ``depends_on`` lists the inputs it depends on
+        directly (at the same communication point)."""
+        self._declare(name, Fmi2Causality.output, Fmi2Variability.continuous, unit, description,
+                      None, minimum, maximum, Fmi2Initial.calculated, tuple(depends_on))
+        self._output_names.append(name)
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def build_core(self, values: dict[str, float]) -> None:
+        """Validate the parameters and (re)build the physics core. Raise ValueError on bad input."""
+        raise NotImplementedError
+
+    def compute_outputs(self, time: float, values: dict[str, float], outputs: dict[str, float]) -> None:
+        """Fill ``outputs`` from the core's state and the current inputs (no state change)."""
+        raise NotImplementedError
+
+    def advance(self, time: float, step_size: float, values: dict[str, float]) -> None:
+        """Advance the core from ``time`` by ``step_size`` with the current inputs."""
+        raise NotImplementedError
+
+    def core_state(self):
+        """A picklable copy of everything in the core that evolves."""
+        raise NotImplementedError
+
+    def restore_core_state(self, state) -> None:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ error handling
+    def _fail(self, message: str) -> None:
+        """Record a failure: logged now with status error; the next doStep returns discard."""
+        if self._failure is None:
+            self._failure = message
+        self.log(message, Fmi2Status.error)
+
+    def _set_value(self, name: str, value, convert=float) -> None:
+        try:
+            value = convert(value)
+        except (TypeError, ValueError, OverflowError):
+            self._fail(f"{self.instance_name}: {name} = {value!r} is not a valid {convert.__name__}")
+            return
+        if convert is float and not math.isfinite(value):
+            self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
+                       f"(t = {self._time:.9g} s); allowed: any finite real")
+        self._values[name] = value
+
+    def _ensure_core(self) -> bool:
+        if self._core_stale:
+            try:
+                self.build_core(self._values)
+            except ValueError as error:
+                self._fail(f"{self.instance_name}: invalid parameter: {error}")
+                return False
+            except Exception as error:  # never let an exception reach the C wrapper
+                self._fail(f"{self.instance_name}: building the model failed: "
+                           f"{type(error).__name__}: {error}")
+                return False
+            self._core_stale = False
+            self._outputs_stale = True
+        return True
+
+    def _output_value(self, name: str) -> float:
+        if self._outputs_stale and self._failure is None and self._ensure_core():
+            try:
+                self.compute_outputs(self._time, self._values, self._outputs)
+                self._outputs_stale = False
+            except ValueError as error:
+                self._fail(f"{self.instance_name}: t = {self._time:.9g} s: {error}")
+            except Exception as error:
+                self._fail(f"{self.instance_name}: computing the outputs failed at "
+                           f"t = {self._time:.9g} s: {type(error).__name__}: {error}")
+        return self._outputs[name]
+
+    # ------------------------------------------------------------------ FMI entry points
+    def set_real(self, vrs, values):
+        self._set_values(vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set_values(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set_values(vrs, values)
+
+    def _set_values(self, vrs, values):
+        """Set parameters or inputs of any type; a parameter change rebuilds the core lazily."""
+        for vr, value in zip(vrs, values):
+            variable = self.vars[vr]
+            if variable.setter is None:
+                self._fail(f"{self.instance_name}: {variable.name} is an output and cannot be set")
+                continue
+            variable.setter(value)
+            if vr in self._parameter_vrs:
+                self._core_stale = True
+        self._outputs_stale = True
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self):
+        self._ensure_core()
+
+    def do_step(self, current_time, step_size):
+        if self._failure is None and self._ensure_core():
+            try:
+                self.advance(current_time, step_size, self._values)
+                self._time = current_time + step_size
+                self._outputs_stale = True
+                return True
+            except Exception as error:
+                self._fail(f"{self.instance_name}: doStep from t = {current_time:.9g} s "
+                           f"(step {step_size:.9g} s) failed: {error}")
+        self.log(f"{self.instance_name}: cannot continue: {self._failure}", Fmi2Status.error)
+        return False
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self):
+        return {
+            "values": dict(self._values),
+            "time": self._time,
+            "failure": self._failure,
+            "core": None if self._core_stale else self.core_state(),
+        }
+
+    def _set_fmu_state(self, state):
+        self._values = dict(state["values"])
+        self._time = state["time"]
+        self._failure = state["failure"]
+        self._core_stale = True
+        if state["core"] is not None and self._ensure_core():
+            self.restore_core_state(state["core"])
+        self._outputs_stale = True
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=4)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return pickle.loads(data)
+
+    # ------------------------------------------------------------------ model description
+    def to_xml(self, model_options=dict()) -> Element:
+        root = super().to_xml(model_options)
+        root.attrib.pop("generationDateAndTime", None)
+
+        variables = list(self.vars.values())
+        index_of = {v.name: i + 1 for i, v in enumerate(variables)}
+        for element in root.find("ModelVariables"):
+            meta = self._meta.get(element.get("name"))
+            if meta is None:
+                continue
+            typed = element[0]  # the <Real>, <Integer> or <Boolean> child
+            if meta["unit"] is not None:
+                typed.set("unit", meta["unit"])
+            for key in ("min", "max"):
+                if meta[key] is not None:
+                    typed.set(key, f"{meta[key]:.16g}" if typed.tag == "Real" else str(int(meta[key])))
+
+        # UnitDefinitions follow CoSimulation in the schema's element order.
+        used_units = sorted({m["unit"] for m in self._meta.values() if m["unit"] is not None})
+        unit_definitions = Element("UnitDefinitions")
+        for name in used_units:
+            unit = SubElement(unit_definitions, "Unit", name=name)
+            SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNITS[name].items()})
+        position = list(root).index(root.find("CoSimulation")) + 1
+        root.insert(position, unit_definitions)
+
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        outputs = [n for n in self._output_names]
+        if outputs:
+            outputs_node = SubElement(structure, "Outputs")
+            for name in outputs:
+                depends_on = self._meta[name]["depends_on"]
+                attrib = {"index": str(index_of[name]),
+                          "dependencies": " ".join(str(index_of[d]) for d in depends_on)}
+                if depends_on:
+                    attrib["dependenciesKind"] = " ".join("dependent" for _ in depends_on)
+                SubElement(outputs_node, "Unknown", attrib)
+            initial_node = SubElement(structure, "InitialUnknowns")
+            for name in outputs:
+                SubElement(initial_node, "Unknown", {"index": str(index_of[name])})
+
+        # Reproducible GUID: a hash of the description itself (with the GUID blanked).
+        root.set("guid", "")
+        digest = hashlib.sha256(tostring(root, "UTF-8")).hexdigest()
+        root.set("guid", "{%s}" % uuid.UUID(digest[:32]))
+        return root

@@ -1,0 +1,163 @@
+"""FMI 2.0 co-simulation adapter of the Timoshenko arm (model identifier ``TimoshenkoArm``).
+
+A thin layer over :class:`.arm.ArmModel`: variables and names exactly as MODEL.md §6. The
+paper's disturbances d1-d3 are built in (parameter ``paper_disturbances``, on by default); the
+external disturbance inputs add to them; the actuator outputs tau are held constant over each
+communication step (zero-order hold), the disturbances are evaluated inside the step.
+
+The profile outputs ``gamma[j]``, ``alpha[j]`` sit at p_j = j*s/P for the P + 1 = DEFAULT_CELLS + 1
+points fixed when the FMU is built: an FMI 2.0 model description has a fixed variable list. With
+``n_cells`` = DEFAULT_CELLS they are the nodal values; for another N they are the piecewise-linear
+interpolant of the nodal values at those points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu import Boolean, DefaultExperiment, Integer
+
+from .._fmi.slave import CoSimulationSlave
+from .arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
+
+PROFILE_CELLS = DEFAULT_CELLS
+
+#: (name, unit, description) of the boundary measurements, in ArmModel.measurement_vector order
+MEASUREMENTS = (
+    ("theta", "rad", "hub angle theta(t)"),
+    ("theta_dot", "rad/s", "hub angular velocity theta_t(t)"),
+    ("gamma_tip", "m", "tip deflection gamma(s,t)"),
+    ("gamma_tip_dot", "m/s", "tip deflection rate gamma_t(s,t)"),
+    ("gamma_slope_tip", "1", "tip deflection slope gamma'(s,t)"),
+    ("gamma_slope_tip_dot", "1/s", "rate of the tip deflection slope gamma_t'(s,t)"),
+    ("alpha_tip", "rad", "tip cross-section rotation alpha(s,t)"),
+    ("alpha_tip_dot", "rad/s", "tip rotation rate alpha_t(s,t)"),
+    ("alpha_slope_tip", "rad/m", "tip rotation slope alpha'(s,t)"),
+    ("alpha_slope_tip_dot", "rad/(m.s)", "rate of the tip rotation slope alpha_t'(s,t)"),
+    ("x_tip_dot", "m/s", "tip velocity x_t(s,t) = s*theta_t + gamma_t(s,t)"),
+)
+
+#: (name, unit, description) of the control inputs tau and the external disturbances d
+INPUTS = (
+    ("tip_force", "N", "tip control force tau1 (actuator output)"),
+    ("tip_moment", "N.m", "tip control moment tau2 (actuator output)"),
+    ("hub_torque", "N.m", "hub control torque tau3 (actuator output)"),
+    ("tip_force_disturbance", "N", "external tip force disturbance, added to the built-in d1"),
+    ("tip_moment_disturbance", "N.m", "external tip moment disturbance, added to the built-in d2"),
+    ("hub_torque_disturbance", "N.m", "external hub torque disturbance, added to the built-in d3"),
+)
+
+#: (name, default, unit, description) of the physical parameters (MODEL.md §5)
+PHYSICAL = (
+    ("EI", 10.0, "N.m2", "bending stiffness EI"),
+    ("arm_length", 1.0, "m", "arm length s"),
+    ("I_rho", 1.0, "kg.m", "rotary inertia per unit length I_rho"),
+    ("J", 0.1, "kg.m2", "tip payload rotary inertia J"),
+    ("M", 2.0, "kg", "tip payload mass M"),
+    ("rho", 1.0, "kg/m", "mass per unit length rho"),
+    ("K", 2.0, "N", "shear stiffness K = c*B*R"),
+    ("I_h", 1.0, "kg.m2", "hub inertia I_h"),
+)
+
+INITIAL = (
+    ("theta_initial", math.pi / 3 + 0.1, "rad", "initial hub angle theta(0)"),
+    ("theta_dot_initial", 0.0, "rad/s", "initial hub angular velocity theta_t(0)"),
+    ("gamma_tip_initial", 0.5, "m", "initial deflection shape gamma(p,0) = gamma_tip_initial*p/s"),
+    ("alpha_tip_initial", 0.5, "rad", "initial rotation shape alpha(p,0) = alpha_tip_initial*p/s"),
+)
+
+
+class TimoshenkoArmSlave(CoSimulationSlave):
+    """Flexible Timoshenko arm with hub and tip payload, the paper's eqs 1-6."""
+
+    description = ("Flexible Timoshenko arm (hub angle, deflection, shear rotation, tip payload), "
+                   "eqs 1-6 of Zhao et al., Automatica 2021; energy-consistent finite differences "
+                   "with Stormer-Verlet sub-stepping")
+    author = "timoshenko-cosim"
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, default, unit, text in PHYSICAL:
+            self.add_parameter(name, default, unit, f"{text} [{unit}]", minimum=0.0)
+        self.add_parameter("n_cells", DEFAULT_CELLS, None,
+                           "number N of finite-difference cells (structural: changes accuracy "
+                           "and cost, not the interface)", minimum=2, maximum=4000, kind=Integer)
+        self.add_parameter("paper_disturbances", True, None,
+                           "apply the paper's disturbances d1 = d2 = (sin(10 pi t)+cos(3 pi t))/4 "
+                           "[N, N.m], d3 = cos(3 pi t) [N.m]", kind=Boolean)
+        for name, default, unit, text in INITIAL:
+            self.add_parameter(name, default, unit, f"{text} [{unit}]")
+        for name, unit, text in INPUTS:
+            self.add_input(name, 0.0, unit, f"{text} [{unit}]")
+        input_names = [name for name, _, _ in INPUTS]
+        for name, unit, text in MEASUREMENTS:
+            self.add_output(name, unit, f"{text} [{unit}]")
+        self.add_output("energy", "J", "discrete total energy E (MODEL.md §1) [J]", minimum=0.0)
+        self.add_output("boundary_power", "W",
+                        "power of the boundary forces x_t(s)*(d1+tau1) + alpha_t(s)*(d2+tau2) + "
+                        "theta_t*(d3+tau3) = dE/dt [W]", depends_on=input_names)
+        for j in range(PROFILE_CELLS + 1):
+            self.add_output(f"gamma[{j}]", "m", f"deflection gamma(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [m]")
+        for j in range(PROFILE_CELLS + 1):
+            self.add_output(f"alpha[{j}]", "rad", f"rotation alpha(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [rad]")
+        self._measurement_names = [name for name, _, _ in MEASUREMENTS]
+        self._profile_names = ([f"gamma[{j}]" for j in range(PROFILE_CELLS + 1)]
+                               + [f"alpha[{j}]" for j in range(PROFILE_CELLS + 1)])
+        self._model: ArmModel | None = None
+        self._measurement_buffer = np.zeros(len(MEASUREMENTS))
+
+    # ------------------------------------------------------------------ core hooks
+    def build_core(self, values):
+        params = ArmParameters(
+            EI=values["EI"], length=values["arm_length"], I_rho=values["I_rho"], J=values["J"],
+            M=values["M"], rho=values["rho"], K=values["K"], I_h=values["I_h"])
+        params.validate()
+        for name, _, _, _ in INITIAL:
+            if not math.isfinite(values[name]):
+                raise ValueError(f"{name} = {values[name]} is out of range: must be finite")
+        model = ArmModel(params, int(values["n_cells"]))
+        model.set_paper_initial_state(theta0=values["theta_initial"],
+                                      theta_dot0=values["theta_dot_initial"],
+                                      gamma_tip0=values["gamma_tip_initial"],
+                                      alpha_tip0=values["alpha_tip_initial"])
+        self._model = model
+        self._profile_points = np.linspace(0.0, params.length, PROFILE_CELLS + 1)
+
+    @staticmethod
+    def _force_function(values):
+        """Generalised boundary forces f(t) = tau + external d (held over the step) + paper d(t)."""
+        held = (values["tip_force"] + values["tip_force_disturbance"],
+                values["tip_moment"] + values["tip_moment_disturbance"],
+                values["hub_torque"] + values["hub_torque_disturbance"])
+        if not values["paper_disturbances"]:
+            return lambda t: held
+        f1, f2, f3 = held
+
+        def forces(t):
+            d1, d2, d3 = paper_disturbances(t)
+            return (f1 + d1, f2 + d2, f3 + d3)
+        return forces
+
+    def compute_outputs(self, time, values, outputs):
+        model = self._model
+        model.measurement_vector(self._measurement_buffer)
+        outputs.update(zip(self._measurement_names, self._measurement_buffer.tolist()))
+        outputs["energy"] = model.energy()
+        outputs["boundary_power"] = model.boundary_power(self._force_function(values)(time))
+        gamma, alpha = model.profiles()
+        if len(gamma) != PROFILE_CELLS + 1:
+            gamma = np.interp(self._profile_points, model.nodes, gamma)
+            alpha = np.interp(self._profile_points, model.nodes, alpha)
+        outputs.update(zip(self._profile_names, gamma.tolist() + alpha.tolist()))
+
+    def advance(self, time, step_size, values):
+        self._model.advance(time, step_size, self._force_function(values))
+
+    def core_state(self):
+        return self._model.get_state_vector().copy()
+
+    def restore_core_state(self, state):
+        self._model.set_state_vector(np.array(state, dtype=float))
