@@ -315,23 +315,25 @@ NAN = float("nan")
 @pytest.mark.parametrize("overrides, pattern", [
     (dict(slope=0.0), r"slope = 0\.0 is out of range: must be > 0"),
     (dict(slope=-1.5), r"slope = -1\.5 is out of range: must be > 0"),
-    (dict(slope=NAN), r"slope = nan is not a number"),
+    (dict(slope=NAN), r"slope = nan is not a number: must be finite and > 0"),
     (dict(slope=math.inf), r"slope = inf is out of range: must be finite and > 0"),
     (dict(right_crossing=0.1, left_crossing=0.2),
      r"right_crossing = 0\.1 must be greater than {p}left_crossing = 0\.2 \(backlash crossings A_r > A_l\)"),
     (dict(right_crossing=0.2, left_crossing=0.2), r"right_crossing = 0\.2 must be greater than {p}left_crossing = 0\.2"),
-    (dict(right_crossing=NAN), r"right_crossing = nan is not a number"),
-    (dict(left_crossing=NAN), r"left_crossing = nan is not a number"),
+    (dict(right_crossing=NAN), r"right_crossing = nan is not a number: must be a finite number greater than left_crossing"),
+    (dict(left_crossing=NAN), r"left_crossing = nan is not a number: must be a finite number less than right_crossing"),
     (dict(effectiveness=1.5), r"effectiveness = 1\.5 is out of range: must be in \(0, 1\]"),
     (dict(effectiveness=0.0), r"effectiveness = 0\.0 is out of range: must be in \(0, 1\]"),
     (dict(effectiveness=-0.2), r"effectiveness = -0\.2 is out of range: must be in \(0, 1\]"),
-    (dict(effectiveness=NAN), r"effectiveness = nan is not a number"),
+    (dict(effectiveness=NAN), r"effectiveness = nan is not a number: must be in \(0, 1\]"),
     (dict(failure_time=-0.1), r"failure_time = -0\.1 is out of range: must be >= 0 s"),
-    (dict(failure_time=NAN), r"failure_time = nan is not a number"),
+    (dict(failure_time=NAN), r"failure_time = nan is not a number: must be finite and >= 0 s"),
     (dict(ramp_duration=-1.0), r"ramp_duration = -1\.0 is out of range: must be >= 0 s"),
-    (dict(ramp_duration=NAN), r"ramp_duration = nan is not a number"),
+    (dict(ramp_duration=NAN), r"ramp_duration = nan is not a number: must be finite and >= 0 s"),
     (dict(slope="steep"), r"slope = 'steep' is not a real number"),
     (dict(healthy="yes"), r"healthy = 'yes' is not a bool"),
+    (dict(effectiveness=True), r"effectiveness = True is a bool: must be a real number"),
+    (dict(failure_time=math.inf), r"failure_time = inf is out of range: must be finite and >= 0 s"),
 ])
 def test_bad_parameters_raise_naming_parameter_and_range(overrides, pattern):
     bad = channel(**overrides)
@@ -351,7 +353,7 @@ def test_edge_values_are_accepted():
 
 
 @pytest.mark.parametrize("t, commands, pattern", [
-    (0.0, [0.0, NAN, 0.0], r"^tip_moment_command = nan is not a number"),
+    (0.0, [0.0, NAN, 0.0], r"^tip_moment_command = nan is not a number: must be a finite number"),
     (0.0, [math.inf, 0.0, 0.0], r"^tip_force_command = inf is out of range: must be a finite number"),
     (0.0, [0.0, 0.0, -math.inf], r"^hub_torque_command = -inf is out of range"),
     (0.0, [0.0, "x", 0.0], r"^tip_moment_command = 'x' is not a real number"),

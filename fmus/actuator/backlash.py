@@ -24,7 +24,7 @@ current command against the committed memory ``v_{k-1}`` and changes nothing);
 :meth:`FaultyActuatorModel.commit` advances the memory exactly once per communication step.
 
 Plain Python floats are used in the hot path: for three channels they are several times faster
-than numpy (see ``README.md`` in this folder for the measurements).
+than numpy (``python -m fmus.actuator.benchmark``; figures in ``README.md``).
 """
 
 from __future__ import annotations
@@ -119,7 +119,8 @@ class ChannelParameters:
         as in ``"tip_force.effectiveness = 1.5 is out of range: must be in (0, 1]"``.
         """
         prefix = f"{channel_name}." if channel_name else ""
-        for field in ("slope", "right_crossing", "left_crossing", "failure_time", "effectiveness", "ramp_duration"):
+        numeric = ("slope", "right_crossing", "left_crossing", "failure_time", "effectiveness", "ramp_duration")
+        for field in numeric:
             value = getattr(self, field)
             if isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{prefix}{field} = {value!r} is a bool: must be a real number")
@@ -130,8 +131,14 @@ class ChannelParameters:
             raise ValueError(f"{name} = {slope!r} is out of range: must be > 0 (backlash slope omega)")
 
         right_name, left_name = prefix + "right_crossing", prefix + "left_crossing"
-        right = _finite(self.right_crossing, right_name, "a finite number (backlash crossing A_r)")
-        left = _finite(self.left_crossing, left_name, "a finite number (backlash crossing A_l)")
+        right = _finite(
+            self.right_crossing, right_name,
+            "a finite number greater than left_crossing (backlash crossings A_r > A_l)",
+        )
+        left = _finite(
+            self.left_crossing, left_name,
+            "a finite number less than right_crossing (backlash crossings A_r > A_l)",
+        )
         if not right > left:
             raise ValueError(
                 f"{right_name} = {right!r} must be greater than {left_name} = {left!r} "
@@ -146,7 +153,9 @@ class ChannelParameters:
             )
 
         name = prefix + "effectiveness"
-        effectiveness = _real(self.effectiveness, name, "in (0, 1] (effectiveness varsigma after the failure)")
+        effectiveness = _real(
+            self.effectiveness, name, "in (0, 1] (effectiveness varsigma after the failure)"
+        )
         if not 0.0 < effectiveness <= 1.0:
             raise ValueError(
                 f"{name} = {effectiveness!r} is out of range: must be in (0, 1] "

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from pythonfmu import Boolean, DefaultExperiment
 
+from .._fmi.interface import CHANNELS
 from .._fmi.slave import CoSimulationSlave
 from .backlash import CHANNEL_NAMES, PAPER_CHANNELS, ChannelParameters, FaultyActuatorModel
 
 #: channel -> unit of its command, its output tau and its ideal input v
-_UNITS = {"tip_force": "N", "tip_moment": "N.m", "hub_torque": "N.m"}
+_UNITS = {name: unit for name, unit, _ in CHANNELS}
 
 
 class FaultyActuatorSlave(CoSimulationSlave):

@@ -18,35 +18,17 @@ import math
 import numpy as np
 from pythonfmu import Boolean, DefaultExperiment, Integer
 
+from .._fmi.interface import CHANNELS, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
 
 PROFILE_CELLS = DEFAULT_CELLS
 
-#: (name, unit, description) of the boundary measurements, in ArmModel.measurement_vector order
-MEASUREMENTS = (
-    ("theta", "rad", "hub angle theta(t)"),
-    ("theta_dot", "rad/s", "hub angular velocity theta_t(t)"),
-    ("gamma_tip", "m", "tip deflection gamma(s,t)"),
-    ("gamma_tip_dot", "m/s", "tip deflection rate gamma_t(s,t)"),
-    ("gamma_slope_tip", "1", "tip deflection slope gamma'(s,t)"),
-    ("gamma_slope_tip_dot", "1/s", "rate of the tip deflection slope gamma_t'(s,t)"),
-    ("alpha_tip", "rad", "tip cross-section rotation alpha(s,t)"),
-    ("alpha_tip_dot", "rad/s", "tip rotation rate alpha_t(s,t)"),
-    ("alpha_slope_tip", "rad/m", "tip rotation slope alpha'(s,t)"),
-    ("alpha_slope_tip_dot", "rad/(m.s)", "rate of the tip rotation slope alpha_t'(s,t)"),
-    ("x_tip_dot", "m/s", "tip velocity x_t(s,t) = s*theta_t + gamma_t(s,t)"),
-)
-
 #: (name, unit, description) of the control inputs tau and the external disturbances d
-INPUTS = (
-    ("tip_force", "N", "tip control force tau1 (actuator output)"),
-    ("tip_moment", "N.m", "tip control moment tau2 (actuator output)"),
-    ("hub_torque", "N.m", "hub control torque tau3 (actuator output)"),
-    ("tip_force_disturbance", "N", "external tip force disturbance, added to the built-in d1"),
-    ("tip_moment_disturbance", "N.m", "external tip moment disturbance, added to the built-in d2"),
-    ("hub_torque_disturbance", "N.m", "external hub torque disturbance, added to the built-in d3"),
-)
+INPUTS = tuple(
+    [(name, unit, f"boundary control {symbol} (actuator output)") for name, unit, symbol in CHANNELS]
+    + [(f"{name}_disturbance", unit, f"external disturbance, added to the built-in d{i}")
+       for i, (name, unit, _) in enumerate(CHANNELS, start=1)])
 
 #: (name, default, unit, description) of the physical parameters (MODEL.md §5)
 PHYSICAL = (

@@ -1,0 +1,30 @@
+"""The published block interface of MODEL.md §6: variable names, SI units, descriptions.
+
+A third-party FMU that offers these names and units drops in for a block; connections are
+name to name. Every adapter of the project declares its interface variables from these tables.
+"""
+
+#: (name, unit, description) of the plant's boundary measurements, in ArmModel order
+MEASUREMENTS = (
+    ("theta", "rad", "hub angle theta(t)"),
+    ("theta_dot", "rad/s", "hub angular velocity theta_t(t)"),
+    ("gamma_tip", "m", "tip deflection gamma(s,t)"),
+    ("gamma_tip_dot", "m/s", "tip deflection rate gamma_t(s,t)"),
+    ("gamma_slope_tip", "1", "tip deflection slope gamma'(s,t)"),
+    ("gamma_slope_tip_dot", "1/s", "rate of the tip deflection slope gamma_t'(s,t)"),
+    ("alpha_tip", "rad", "tip cross-section rotation alpha(s,t)"),
+    ("alpha_tip_dot", "rad/s", "tip rotation rate alpha_t(s,t)"),
+    ("alpha_slope_tip", "rad/m", "tip rotation slope alpha'(s,t)"),
+    ("alpha_slope_tip_dot", "rad/(m.s)", "rate of the tip rotation slope alpha_t'(s,t)"),
+    ("x_tip_dot", "m/s", "tip velocity x_t(s,t) = s*theta_t + gamma_t(s,t)"),
+)
+
+#: (name, unit, paper symbol) of the three boundary actuation channels, i = 1, 2, 3
+CHANNELS = (
+    ("tip_force", "N", "tau1"),
+    ("tip_moment", "N.m", "tau2"),
+    ("hub_torque", "N.m", "tau3"),
+)
+
+#: names of the controller's commands u_i = the actuator's inputs
+COMMANDS = tuple(f"{name}_command" for name, _, _ in CHANNELS)
