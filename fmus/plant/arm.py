@@ -248,6 +248,7 @@ class ArmModel:
         self._v = self._y[nd:]
         self._acc = np.zeros(nd)      # cached internal-force acceleration at the current q
         self._tmp = np.zeros(nd)
+        self._ones = np.ones(2 * nd)  # y.dot(ones) = sum(y) via BLAS: cheap finiteness check
         self._gam = np.zeros(n + 1)   # nodal gamma, index 0 = clamp
         self._alp = np.zeros(n + 1)   # nodal alpha, index 0 = clamp
         self._sig = np.zeros(n + 1)   # shear strain of cell c at [c-1]; [N] = 0 (padding)
@@ -349,7 +350,8 @@ class ArmModel:
 
     # ------------------------------------------------------------------ forces
     def _accel_dense(self, q: np.ndarray, out: np.ndarray) -> None:
-        np.matmul(self._acc_matrix, q, out=out)
+        """out = M^-1 * (-K_stiff q) with the precomputed dense matrix (small N)."""
+        self._acc_matrix.dot(q, out=out)
 
     def _strains(self, q: np.ndarray) -> None:
         """Fill self._gam, self._alp (nodal) and self._sig, self._kap (per cell) from q."""
@@ -550,7 +552,7 @@ class ArmModel:
             v[0] += c * inv_Ih * f3
             v[iN] += c * inv_mx * f1
             v[iaN] += c * inv_ma * f2
-        if not math.isfinite(self._y.sum()):
+        if not math.isfinite(self._y.dot(self._ones)):
             raise ArmDivergedError(
                 f"arm state became non-finite (numerical blow-up or non-finite forces) "
                 f"during the step from t = {t0!r} s to t = {t0 + H!r} s "
@@ -563,7 +565,7 @@ class ArmModel:
         gamma(s) [m], gamma_t(s) [m/s], gamma'(s) [1], gamma_t'(s) [1/s], alpha(s) [rad],
         alpha_t(s) [rad/s], alpha'(s) [rad/m], alpha_t'(s) [rad/(m.s)], x_t(s) [m/s].
         Tip slopes use the second-order one-sided difference (3w_N - 4w_{N-1} + w_{N-2})/(2h)."""
-        np.matmul(self._meas_matrix, self._y, out=out)
+        self._meas_matrix.dot(self._y, out=out)
 
     def measurements(self) -> dict[str, float]:
         """The boundary measurements as a dict (keys MEASUREMENT_NAMES, units as in

@@ -12,7 +12,7 @@ import timeit
 
 import numpy as np
 
-from .backlash import PAPER_CHANNELS, FaultyActuatorModel
+from fmus.actuator.backlash import PAPER_CHANNELS, FaultyActuatorModel
 
 
 class _NumpyEvaluate:
