@@ -55,7 +55,7 @@ def triple(name: str, values, check) -> tuple[float, float, float]:
         raise ValueError(f"{name} = {values!r} must be a sequence of 3 real numbers") from None
     if len(items) != 3:
         raise ValueError(f"{name} = {values!r} must have exactly 3 entries, has {len(items)}")
-    return tuple(check(f"{name}[{i + 1}]", v) for i, v in enumerate(items))  # type: ignore[return-value]
+    return tuple(check(f"{name}[{i + 1}]", v) for i, v in enumerate(items))  # type: ignore
 
 
 def finite_vector(names: Sequence[str], values, what: str) -> list[float]:

@@ -125,7 +125,9 @@ class BackwardDifferenceEstimator:
             )
         stride = 1 + self.width
         times = [float(t) for t in s[1::stride]]
-        values = [list(map(float, s[2 + j * stride: 1 + (j + 1) * stride])) for j in range(self.order)]
+        values = [
+            list(map(float, s[2 + j * stride: 1 + (j + 1) * stride])) for j in range(self.order)
+        ]
         self._count = int(count)
         self._times = times
         self._values = values
