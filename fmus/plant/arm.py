@@ -63,13 +63,16 @@ __all__ = [
 
 #: Default number of cells N of the spatial grid (h = s/N).
 #:
-#: Chosen from the convergence study in README.md / notes: at N = 40 the first six natural
-#: frequencies are within 0.03 % of the continuum values (worst mode up to 13.7 rad/s), theta(1 s)
-#: and gamma(s, 1 s) of the paper's free-vibration run are within ~1e-4 rad / ~1e-3 m of the
-#: grid-converged values, and one 1 ms communication step (a single Verlet substep, the stable
-#: step being ~8 ms) costs ~10 us.  N = 20 is 4x less accurate at about the same cost per step;
-#: N = 80 gains a further 4x but quadruples the sampled-data gain of the controller's tip-slope
-#: rate terms (they scale like 1/h) and doubles the cost.
+#: Chosen from the convergence study (README.md, "Measured accuracy"): at N = 40 the first six
+#: natural frequencies are within 0.23 % of the continuum values (first twelve within 1.3 %),
+#: and in the paper's 10 s free-vibration run with disturbances theta(t) and gamma(s, t) stay
+#: within 2.1e-4 rad and 4.9e-4 m of the grid-converged solution (0.1 % of gamma's amplitude);
+#: one 1 ms communication step is a single Verlet substep (stable step 7.1 ms) costing ~10 us.
+#: N = 20 is 4x less accurate for about the same cost; N = 80 is 4x more accurate, ~20 % more
+#: expensive per step, doubles the number of profile outputs and the 1/h gains of the
+#: controller's tip-slope-rate terms.  The one quantity that is still visibly off at N = 40 is
+#: the 31.12 rad/s mode (30.73 rad/s), relevant to the near-resonance with the 10 pi disturbance;
+#: use N >= 160 if that beat must be reproduced within ~10 %.
 DEFAULT_CELLS: int = 40
 
 #: Largest accepted number of cells (memory / time guard; stable step ~ 1/N).
@@ -123,7 +126,7 @@ def _check_positive(name: str, value, description: str) -> float:
         ) from None
     if not (number > 0.0) or not math.isfinite(number):
         raise ValueError(
-            f"{name} = {value!r} is out of range: must be finite and > 0 ({description})"
+            f"{name} = {number!r} is out of range: must be finite and > 0 ({description})"
         )
     return number
 
@@ -435,7 +438,7 @@ class ArmModel:
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"{name} contains non-finite values: must be finite")
             if a[0] != 0.0:
-                raise ValueError(f"{name}[0] = {a[0]!r} is out of range: must be 0 "
+                raise ValueError(f"{name}[0] = {float(a[0])!r} is out of range: must be 0 "
                                  f"(clamped end p = 0)")
             arrays[name] = a
         p = self._p_inner
@@ -455,7 +458,7 @@ class ArmModel:
         except (TypeError, ValueError):
             raise ValueError(f"{name} = {value!r} is out of range: must be a finite number") from None
         if not math.isfinite(x):
-            raise ValueError(f"{name} = {value!r} is out of range: must be finite")
+            raise ValueError(f"{name} = {x!r} is out of range: must be finite")
         return x
 
     def set_paper_initial_state(self, theta0: float = math.pi / 3 + 0.1, theta_dot0: float = 0.0,
@@ -485,7 +488,6 @@ class ArmModel:
         if not np.all(np.isfinite(a)):
             raise ValueError("state vector contains non-finite values: must be finite")
         self._y[:] = a
-        self._refresh_cache()
 
     # ------------------------------------------------------------------ dynamics
     def stable_step(self) -> float:
@@ -513,6 +515,8 @@ class ArmModel:
         Verlet substeps.  forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised
         boundary forces tau + d, is evaluated at every kick time (t0, the substep ends).
         Raises ArmDivergedError if the state becomes non-finite."""
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 = {t0!r} is out of range: must be finite (start time, s)")
         if not (H >= 0.0) or H == math.inf:
             raise ValueError(f"H = {H!r} is out of range: must be finite and >= 0 "
                              f"(communication step, s)")

@@ -1,0 +1,135 @@
+"""Check a system description against its FMUs' model descriptions before anything runs.
+
+Every problem is collected (unknown component or variable, wrong causality or type, unit
+mismatch, an input fed twice, an unconnected input the system gives no value, a missing or
+unreadable FMU, a parameter value of the wrong type) and reported together in one
+:class:`~orchestration.ssp.SystemDescriptionError`.
+"""
+
+from __future__ import annotations
+
+from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
+
+from .ssp import SystemDescription, SystemDescriptionError
+
+_SETTABLE_CAUSALITIES = ("parameter", "input")
+
+
+def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelDescription], list[str]]:
+    """Read every component's model description; returns (by component name, problems)."""
+    descriptions, problems = {}, []
+    seen = set()
+    for component in system.components:
+        if component.name in seen:
+            problems.append(f"component name {component.name!r} is used twice")
+        seen.add(component.name)
+        path = system.fmu_path(component)
+        if not path.is_file():
+            problems.append(f"component {component.name!r}: FMU file {path} does not exist")
+            continue
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as error:  # a corrupt archive, bad XML, ...
+            problems.append(f"component {component.name!r}: cannot read FMU {path}: {error}")
+            continue
+        if md.fmiVersion != "2.0":
+            problems.append(f"component {component.name!r}: {path.name} is FMI {md.fmiVersion}; "
+                            "this master runs FMI 2.0 co-simulation FMUs")
+            continue
+        if md.coSimulation is None:
+            problems.append(f"component {component.name!r}: {path.name} is not a co-simulation FMU")
+            continue
+        descriptions[component.name] = md
+    return descriptions, problems
+
+
+def _value_fits(variable, value) -> bool:
+    if variable.type == "Real":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if variable.type in ("Integer", "Enumeration"):
+        return isinstance(value, int) and not isinstance(value, bool) or (
+            isinstance(value, float) and value.is_integer())
+    if variable.type == "Boolean":
+        return isinstance(value, (bool, int))
+    return isinstance(value, str)
+
+
+def check_system(system: SystemDescription, descriptions: dict[str, ModelDescription]) -> list[str]:
+    """All problems of ``system`` given its components' model descriptions (empty: runnable)."""
+    problems: list[str] = []
+    variables = {name: {v.name: v for v in md.modelVariables} for name, md in descriptions.items()}
+    identifiers = {name: md.coSimulation.modelIdentifier for name, md in descriptions.items()}
+    known = {c.name for c in system.components}
+
+    def lookup(element, connector, role):
+        if element not in known:
+            problems.append(f"connection {role} {element}.{connector}: no component {element!r} "
+                            f"in the system (components: {', '.join(sorted(known))})")
+            return None
+        if element not in variables:  # its FMU could not be read: already reported
+            return None
+        variable = variables[element].get(connector)
+        if variable is None:
+            problems.append(f"connection {role} {element}.{connector}: {identifiers[element]} "
+                            f"has no variable {connector!r}")
+        return variable
+
+    fed: dict[tuple[str, str], str] = {}
+    for connection in system.connections:
+        start = lookup(connection.start_element, connection.start_connector, "from")
+        end = lookup(connection.end_element, connection.end_connector, "to")
+        target = (connection.end_element, connection.end_connector)
+        if target in fed:
+            problems.append(f"input {connection.end_element}.{connection.end_connector} is fed "
+                            f"twice: by {fed[target]} and by "
+                            f"{connection.start_element}.{connection.start_connector}")
+        fed[target] = f"{connection.start_element}.{connection.start_connector}"
+        if start is not None and start.causality != "output":
+            problems.append(f"connection {connection}: {connection.start_element}."
+                            f"{connection.start_connector} has causality {start.causality!r}, "
+                            "must be 'output'")
+        if end is not None and end.causality != "input":
+            problems.append(f"connection {connection}: {connection.end_element}."
+                            f"{connection.end_connector} has causality {end.causality!r}, "
+                            "must be 'input'")
+        if start is not None and end is not None:
+            if start.type != end.type:
+                problems.append(f"connection {connection}: type {start.type} does not match "
+                                f"type {end.type}")
+            elif start.type == "Real" and start.unit and end.unit and start.unit != end.unit:
+                problems.append(f"connection {connection}: unit {start.unit!r} does not match "
+                                f"unit {end.unit!r}")
+
+    for component in system.components:
+        if component.name not in variables:
+            continue
+        table = variables[component.name]
+        for name, value in component.parameters.items():
+            variable = table.get(name)
+            if variable is None:
+                problems.append(f"parameter {component.name}.{name}: "
+                                f"{identifiers[component.name]} has no variable {name!r}")
+            elif variable.causality not in _SETTABLE_CAUSALITIES or variable.variability == "constant":
+                problems.append(f"parameter {component.name}.{name}: variable has causality "
+                                f"{variable.causality!r} and variability {variable.variability!r}; "
+                                "only parameters and inputs can be given values")
+            elif not _value_fits(variable, value):
+                problems.append(f"parameter {component.name}.{name} = {value!r}: "
+                                f"not a valid {variable.type} value")
+        for variable in table.values():
+            if (variable.causality == "input" and (component.name, variable.name) not in fed
+                    and variable.name not in component.parameters):
+                problems.append(f"input {component.name}.{variable.name} is not connected and "
+                                "the system gives it no value")
+    return problems
+
+
+def checked_model_descriptions(system: SystemDescription) -> dict[str, ModelDescription]:
+    """The model descriptions of a system that passes every check; otherwise raise
+    SystemDescriptionError listing every problem."""
+    descriptions, problems = load_model_descriptions(system)
+    problems += check_system(system, descriptions)
+    if problems:
+        raise SystemDescriptionError(problems, what=f"system {system.name!r} cannot run")
+    return descriptions

@@ -1,0 +1,149 @@
+"""Recording of a run's outputs, in memory and (optionally) streamed to CSV as the run goes.
+
+Signals go to ``signals.csv`` (columns ``"time","component.variable",...``), the spatial
+profiles (output arrays ``name[j]`` with many elements, e.g. the arm's ``gamma[0..N]``) to
+``profiles.csv`` at their own interval, one column per profile holding its N+1 values separated
+by spaces. Both are read by ``fmpy.util.read_csv``. Rows are flushed about every half second, so
+whatever was recorded before a failure or an interruption is on disk.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import time as wallclock
+from fnmatch import fnmatch
+from pathlib import Path
+
+import numpy as np
+
+_ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+_FLUSH_SECONDS = 0.5
+
+
+def _selected(column: str, patterns) -> bool:
+    return patterns is None or any(fnmatch(column, p) for p in patterns)
+
+
+class _Reader:
+    """Reads a fixed list of Real outputs of one block with one fmi2GetReal call."""
+
+    def __init__(self, block, names):
+        self.block, self.n = block, len(names)
+        self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
+        self.values = (ctypes.c_double * self.n)()
+
+    def read(self) -> list[float]:
+        fmu = self.block.fmu
+        fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)
+        return list(self.values)
+
+
+class _CsvStream:
+    def __init__(self, path: Path, header: list[str]):
+        self.file = open(path, "w")
+        self.file.write(",".join(f'"{h}"' for h in header) + "\n")
+        self.last_flush = wallclock.perf_counter()
+
+    def write(self, literals: list[str]) -> None:
+        self.file.write(",".join(literals) + "\n")
+        now = wallclock.perf_counter()
+        if now - self.last_flush > _FLUSH_SECONDS:
+            self.file.flush()
+            self.last_flush = now
+
+    def close(self) -> None:
+        self.file.close()
+
+
+class Recorder:
+    """Collects the recorded outputs of the blocks.
+
+    blocks        component name -> master Block (with ``variables`` and ``fmu``)
+    patterns      fnmatch patterns of ``component.variable`` to record (None: all outputs)
+    min_profile   output arrays with more elements than this are profiles
+    out_dir       folder for signals.csv / profiles.csv (None: memory only)
+    """
+
+    def __init__(self, blocks: dict, patterns, min_profile: int, out_dir=None):
+        self.signal_columns: list[str] = []
+        self.profile_columns: list[tuple[str, int]] = []   # (component.base, number of elements)
+        self.positions: dict[str, np.ndarray] = {}
+        self._signal_readers, self._profile_readers = [], []
+        for name, block in blocks.items():
+            outputs = [v for v in block.md.modelVariables
+                       if v.causality == "output" and v.type == "Real"]
+            groups: dict[str, list[tuple[int, str]]] = {}
+            for v in outputs:
+                match = _ARRAY_ELEMENT.match(v.name)
+                if match:
+                    groups.setdefault(match["base"], []).append((int(match["index"]), v.name))
+            large = {base: sorted(items) for base, items in groups.items() if len(items) > min_profile}
+            in_profile = {n for items in large.values() for _, n in items}
+            profiles = {base: items for base, items in large.items()
+                        if _selected(f"{name}.{base}", patterns)}
+            signals = [v.name for v in outputs
+                       if v.name not in in_profile and _selected(f"{name}.{v.name}", patterns)]
+            if signals:
+                self._signal_readers.append(_Reader(block, signals))
+                self.signal_columns += [f"{name}.{s}" for s in signals]
+            if profiles:
+                names = [n for items in profiles.values() for _, n in items]
+                self._profile_readers.append(_Reader(block, names))
+                for base, items in profiles.items():
+                    column = f"{name}.{base}"
+                    self.profile_columns.append((column, len(items)))
+                    self.positions[column] = np.array([i for i, _ in items])
+        self._signal_rows: list[list[float]] = []
+        self._profile_rows: list[tuple[float, list[float]]] = []
+        self._signal_csv = self._profile_csv = None
+        if out_dir is not None:
+            out_dir = Path(out_dir)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            self._signal_csv = _CsvStream(out_dir / "signals.csv", ["time"] + self.signal_columns)
+            if self.profile_columns:
+                self._profile_csv = _CsvStream(out_dir / "profiles.csv",
+                                               ["time"] + [c for c, _ in self.profile_columns])
+
+    def record_signals(self, time: float) -> None:
+        row = [time]
+        for reader in self._signal_readers:
+            row += reader.read()
+        self._signal_rows.append(row)
+        if self._signal_csv is not None:
+            self._signal_csv.write([repr(v) for v in row])
+
+    def record_profiles(self, time: float) -> None:
+        if not self._profile_readers:
+            return
+        values = []
+        for reader in self._profile_readers:
+            values += reader.read()
+        self._profile_rows.append((time, values))
+        if self._profile_csv is not None:
+            literals, start = [repr(time)], 0
+            for _, n in self.profile_columns:
+                literals.append(" ".join(repr(v) for v in values[start:start + n]))
+                start += n
+            self._profile_csv.write(literals)
+
+    def close(self) -> None:
+        for stream in (self._signal_csv, self._profile_csv):
+            if stream is not None:
+                stream.close()
+
+    def arrays(self):
+        """(signals, profiles, positions) as structured arrays (profiles None if none)."""
+        dtype = [("time", np.float64)] + [(c, np.float64) for c in self.signal_columns]
+        signals = np.array([tuple(r) for r in self._signal_rows], dtype=dtype)
+        profiles = None
+        if self.profile_columns:
+            pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]
+            profiles = np.zeros(len(self._profile_rows), dtype=pdtype)
+            for i, (t, values) in enumerate(self._profile_rows):
+                profiles["time"][i] = t
+                start = 0
+                for column, n in self.profile_columns:
+                    profiles[column][i] = values[start:start + n]
+                    start += n
+        return signals, profiles, self.positions
