@@ -1,4 +1,4 @@
-"""The ``timoshenko-cosim`` command line."""
+"""The ``timoshenko-cosim`` command line: build, ssp, run, compare."""
 
 from __future__ import annotations
 
@@ -6,34 +6,142 @@ import argparse
 import sys
 from pathlib import Path
 
+DEFAULT_FMU_DIR = Path("build/fmus")
+
 
 def _cmd_build(args) -> int:
     from fmus.build import RECIPES, build_fmu
 
-    names = args.fmu or list(RECIPES)
-    for name in names:
-        path = build_fmu(name, args.out)
-        print(f"built {path}")
+    for name in args.fmu or list(RECIPES):
+        print(f"built {build_fmu(name, args.out)}")
     return 0
+
+
+def _cmd_ssp(args) -> int:
+    from .api import ensure_fmus
+    from .ssp import write_ssd, write_ssp
+    from .systems import BUILTIN, builtin_system
+
+    fmu_dir = ensure_fmus(args.fmu_dir)
+    for name in args.system or BUILTIN:
+        system = builtin_system(name, fmu_dir, args.stop_time)
+        print(f"wrote {write_ssp(system, args.out / f'{name}.ssp')}")
+        print(f"wrote {write_ssd(system, args.out / f'{name}.ssd')}")
+    return 0
+
+
+def _report_failure(error) -> int:
+    from .master import SimulationInterrupted
+
+    print(f"\n{'interrupted' if isinstance(error, SimulationInterrupted) else 'FAILED'}: {error}",
+          file=sys.stderr)
+    if error.result is not None:
+        print(f"recorded up to t = {error.result.signals['time'][-1]:.6g} s "
+              f"({len(error.result.signals)} rows)", file=sys.stderr)
+    return 130 if isinstance(error, SimulationInterrupted) else 1
+
+
+def _cmd_run(args) -> int:
+    from .api import simulate_system
+    from .master import SimulationError
+    from .metrics import format_metrics
+    from .ssp import SystemDescriptionError
+
+    out = args.out or Path("results") / Path(str(args.system)).stem
+    try:
+        report = simulate_system(
+            args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
+            output_interval=args.output_interval, profile_interval=args.profile_interval,
+            ordering=args.ordering, set=args.set, replace=args.replace, out_dir=out,
+            figures=not args.no_figures, progress=not args.quiet)
+    except SystemDescriptionError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except SimulationError as error:
+        print(f"partial results in {out}", file=sys.stderr)
+        return _report_failure(error)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(format_metrics(report.metrics, f"{report.result.system}: metrics"))
+    print(f"results, figures and metrics in {out}/")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .api import compare_systems
+    from .master import SimulationError
+    from .metrics import format_comparison
+
+    out = args.out or Path("results") / "compare"
+    try:
+        reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
+                                  step=args.step, set=args.set, progress=not args.quiet)
+    except SimulationError as error:
+        return _report_failure(error)
+    print(format_comparison({label: r.metrics for label, r in reports.items()}))
+    print(f"figures and metrics in {out}/ (comparison.png, comparison.json)")
+    return 0
+
+
+def _add_run_options(parser, with_system=True):
+    if with_system:
+        parser.add_argument("system", nargs="?", default="paper",
+                            help="built-in system (paper, baseline, free) or an .ssd/.ssp file "
+                                 "(default: paper)")
+    parser.add_argument("--stop-time", type=float, default=None, help="end time [s] (default 10)")
+    parser.add_argument("--step", type=float, default=1e-3,
+                        help="communication step [s] (default 1e-3, see the README's step study)")
+    parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
+                        help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
+    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                        help="folder of the project's FMUs for the built-in systems (built if missing)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="timoshenko-cosim",
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
-                    "arm: build the FMUs, run the paper's scenarios, compare controllers.")
+                    "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     build = sub.add_parser("build", help="build the project's FMUs with pythonfmu")
-    build.add_argument("--out", type=Path, default=Path("build/fmus"),
+    build.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR,
                        help="folder for the .fmu files (default: build/fmus)")
     build.add_argument("fmu", nargs="*", help="model identifiers to build (default: all)")
     build.set_defaults(func=_cmd_build)
+
+    ssp = sub.add_parser("ssp", help="write the built-in systems as SSP 1.0 .ssp archives and .ssd files")
+    ssp.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")
+    ssp.add_argument("--out", type=Path, default=Path("build/ssp"), help="folder (default build/ssp)")
+    ssp.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
+    ssp.add_argument("--stop-time", type=float, default=10.0)
+    ssp.set_defaults(func=_cmd_ssp)
+
+    run = sub.add_parser("run", help="run a system through the FMUs; write results, figures, metrics")
+    _add_run_options(run)
+    run.add_argument("--output-interval", type=float, default=0.01,
+                     help="signal recording interval [s] (default 0.01)")
+    run.add_argument("--profile-interval", type=float, default=0.05,
+                     help="interval of the gamma/alpha profile recording [s] (default 0.05)")
+    run.add_argument("--ordering", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    run.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
+                     help="swap a block for another FMU offering the same interface (repeatable)")
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.set_defaults(func=_cmd_run)
+
+    compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")
+    _add_run_options(compare, with_system=False)
+    compare.set_defaults(func=_cmd_compare)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
+    if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
+        args.stop_time = None if args.command == "run" else 10.0
     return args.func(args)
 
 

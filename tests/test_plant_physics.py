@@ -146,6 +146,8 @@ def test_internal_forces_are_minus_gradient_of_discrete_energy():
     dense = np.empty(model.n_dof)
     model._accel_dense(q, dense)
     np.testing.assert_allclose(stencil, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    model.set_state_vector(y)
+    assert model.potential_energy() == pytest.approx(model._potential_energy_stencil(), rel=1e-13)
 
 
 def test_stencil_path_matches_stiffness_matrix_for_large_n():
@@ -199,6 +201,9 @@ def test_measurements_tip_slopes_exact_on_quadratics():
     gamma, alpha = model.profiles()
     np.testing.assert_allclose(gamma, cg * p ** 2, atol=1e-14)
     np.testing.assert_allclose(alpha, ca * p ** 2 + 0.1 * p, atol=1e-14)
+    both = np.empty(2 * len(p))
+    model.profile_vector(both)
+    np.testing.assert_array_equal(both, np.concatenate([gamma, alpha]))
 
 
 def test_paper_initial_state():

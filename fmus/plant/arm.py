@@ -264,9 +264,12 @@ class ArmModel:
             dense[rows, cols] = -vals * self._inv_mass[rows]
             self._acc_matrix = dense
             self._accel = self._accel_dense
+            self._strain_matrix = self._build_strain_matrix()
+            self._strain = np.zeros(2 * n)
         else:
             self._acc_matrix = None
             self._accel = self._accel_stencil
+            self._strain_matrix = None
 
         # linear measurement map: measurement_vector = C @ y
         self._meas_matrix = self._build_measurement_matrix()
@@ -310,6 +313,21 @@ class ArmModel:
         uniq, inverse = np.unique(key, return_inverse=True)
         summed = np.bincount(inverse, weights=vals)
         return uniq // nd, uniq % nd, summed
+
+    def _build_strain_matrix(self) -> np.ndarray:
+        """Dense B (2N x n_dof) with V = |B q|^2 / 2: rows sqrt(h*EI)*kappa_c, sqrt(h*K)*sigma_c."""
+        n, h = self.n_cells, self._h
+        cells = np.arange(1, n + 1)
+        kappa = np.zeros((n, self.n_dof))
+        kappa[cells - 1, n + cells] = 1.0 / h
+        kappa[cells[1:] - 1, n + cells[1:] - 1] = -1.0 / h
+        sigma = np.zeros((n, self.n_dof))
+        sigma[:, 0] = -1.0                      # -(p_c - p_{c-1})/h * theta
+        sigma[cells - 1, cells] = 1.0 / h
+        sigma[cells[1:] - 1, cells[1:] - 1] = -1.0 / h
+        sigma[cells - 1, n + cells] = -0.5
+        sigma[cells[1:] - 1, n + cells[1:] - 1] = -0.5
+        return np.vstack([math.sqrt(h * self._EI) * kappa, math.sqrt(h * self._K) * sigma])
 
     def stiffness_matrix(self):
         """K_stiff, the Hessian of V in the coordinates q, as a scipy.sparse CSR matrix
@@ -394,16 +412,25 @@ class ArmModel:
         out *= self._inv_mass
 
     def potential_energy(self) -> float:
-        """Discrete strain energy V [J] (from the cell strains, independent of K_stiff)."""
+        """Discrete strain energy V [J] = sum_c h*(EI/2 kappa_c^2 + K/2 sigma_c^2) (computed from
+        the cell strains, not from the force operator)."""
+        if self._strain_matrix is None:
+            return self._potential_energy_stencil()
+        strain = self._strain
+        self._strain_matrix.dot(self._q, out=strain)
+        return 0.5 * float(strain.dot(strain))
+
+    def _potential_energy_stencil(self) -> float:
         self._strains(self._q)
         n, h = self.n_cells, self._h
         sig, kap = self._sig[:n], self._kap[:n]
         return 0.5 * h * (self._EI * float(kap @ kap) + self._K * float(sig @ sig))
 
     def kinetic_energy(self) -> float:
-        """Discrete kinetic energy T [J]."""
-        v = self._v
-        return 0.5 * float(np.dot(self._mass * v, v))
+        """Discrete kinetic energy T [J] = 1/2 sum_i m_i qdot_i^2."""
+        tmp = self._tmp
+        np.multiply(self._v, self._v, out=tmp)
+        return 0.5 * float(tmp.dot(self._mass))
 
     def energy(self) -> float:
         """Discrete total energy E = T + V [J] (MODEL.md's E with nodal trapezoid quadrature for
@@ -488,6 +515,7 @@ class ArmModel:
         if not np.all(np.isfinite(a)):
             raise ValueError("state vector contains non-finite values: must be finite")
         self._y[:] = a
+        self._refresh_cache()
 
     # ------------------------------------------------------------------ dynamics
     def stable_step(self) -> float:
@@ -577,6 +605,17 @@ class ArmModel:
         out = np.empty(len(MEASUREMENT_NAMES))
         self.measurement_vector(out)
         return dict(zip(MEASUREMENT_NAMES, out.tolist()))
+
+    def profile_vector(self, out: np.ndarray) -> None:
+        """Write [gamma_0..gamma_N (m), alpha_0..alpha_N (rad)] into the preallocated array
+        ``out`` of shape (2N+2,) (fast path of profiles())."""
+        n = self.n_cells
+        q = self._q
+        out[0] = 0.0
+        np.multiply(self._p_inner, -q[0], out=out[1:n + 1])
+        out[1:n + 1] += q[1:n + 1]
+        out[n + 1] = 0.0
+        out[n + 2:] = q[n + 1:]
 
     def profiles(self) -> tuple[np.ndarray, np.ndarray]:
         """New arrays (gamma [m], alpha [rad]) at the N+1 nodes (index 0 = clamp = 0)."""

@@ -1,0 +1,199 @@
+"""The Python API: run a system from a script, as the command line does.
+
+    from orchestration import simulate_system
+    run = simulate_system("paper", stop_time=10.0, out_dir="results/paper",
+                          set={"actuator.tip_force_effectiveness": 0.1})
+    print(run.metrics["max_abs_error_last_half_rad"])
+    theta = run.result.signals["plant.theta"]
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .master import SimulationError, SimulationResult, simulate
+from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
+from .ssp import SystemDescription, read_system, write_ssd
+from .systems import BUILTIN, FMU_FILES, builtin_system
+
+DEFAULT_FMU_DIR = Path("build/fmus")
+DEFAULT_STEP = 1e-3
+
+
+@dataclass
+class RunReport:
+    """A finished (or failed) run: the result, its metrics and the files written."""
+
+    result: SimulationResult
+    metrics: dict
+    files: list[Path] = field(default_factory=list)
+
+
+def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
+    """Build the project's FMUs into ``fmu_dir`` if any is missing (in a subprocess, so this
+    process never imports the bundles it will load as FMUs)."""
+    fmu_dir = Path(fmu_dir)
+    if not all((fmu_dir / name).is_file() for name in FMU_FILES.values()):
+        print(f"building the FMUs into {fmu_dir} ...", file=sys.stderr)
+        subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(fmu_dir)],
+                       check=True)
+    return fmu_dir
+
+
+def parse_value(literal: str):
+    """A --set value: true/false, an integer, a real, else the string itself."""
+    text = literal.strip()
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    return text
+
+
+def split_assignments(assignments: dict | list | None) -> dict[str, dict]:
+    """{"comp.param": value} or ["comp.param=value", ...] -> {comp: {param: value}}."""
+    result: dict[str, dict] = {}
+    if assignments is None:
+        return result
+    if isinstance(assignments, dict):
+        items = list(assignments.items())
+    else:
+        items = []
+        for text in assignments:
+            if "=" not in text:
+                raise ValueError(f"--set {text!r}: expected COMPONENT.PARAMETER=VALUE")
+            key, value = text.split("=", 1)
+            items.append((key, parse_value(value)))
+    for key, value in items:
+        if "." not in key:
+            raise ValueError(f"--set {key!r}: expected COMPONENT.PARAMETER (e.g. plant.EI)")
+        component, parameter = key.split(".", 1)
+        result.setdefault(component, {})[parameter] = value
+    return result
+
+
+def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
+                stop_time: float = 10.0) -> SystemDescription:
+    """A built-in system by name (building missing FMUs), an .ssd/.ssp path, or as given."""
+    if isinstance(system, SystemDescription):
+        return system
+    if str(system) in BUILTIN:
+        return builtin_system(str(system), ensure_fmus(fmu_dir), stop_time)
+    return read_system(system)
+
+
+def replace_components(system: SystemDescription, replace: dict | list | None) -> SystemDescription:
+    """Swap component FMUs: {"actuator": "path/Other.fmu"} or ["actuator=path/Other.fmu"]."""
+    if not replace:
+        return system
+    items = replace.items() if isinstance(replace, dict) else [r.split("=", 1) for r in replace]
+    for name, path in items:
+        component = system.component(name)
+        component.source = str(Path(path).resolve())
+    return system
+
+
+def simulate_system(system: str | Path | SystemDescription = "paper", *,
+                    fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
+                    step: float = DEFAULT_STEP, output_interval: float | None = 0.01,
+                    profile_interval: float | None = 0.05, ordering: str = "gauss-seidel",
+                    set: dict | list | None = None, replace: dict | list | None = None,
+                    record: list[str] | None = None, out_dir: Path | str | None = None,
+                    figures: bool = True, progress: bool = False) -> RunReport:
+    """Run a system and summarise it.
+
+    system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
+    fmu_dir           where the built-in systems find the project's FMUs (built if missing)
+    stop_time         end time [s] (default: the system's, 10 s for the built-in ones)
+    step              communication step [s]
+    output_interval   signal recording interval [s] (a multiple of step)
+    profile_interval  profile recording interval [s]
+    ordering          "gauss-seidel" or "jacobi"
+    set               parameter overrides {"component.parameter": value}
+    replace           component FMU replacements {"component": "path.fmu"}
+    record            fnmatch patterns of outputs to record (default all)
+    out_dir           folder for signals.csv, profiles.csv, metrics.json, system.ssd and figures
+    figures           write the PNG figures into out_dir
+    On a block failure, raises SimulationError (its ``result`` and the files keep what was
+    recorded; metrics.json then describes the partial run).
+    """
+    description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace)
+    out = Path(out_dir) if out_dir is not None else None
+    files: list[Path] = []
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = simulate(description, stop_time=stop_time, step=step,
+                          output_interval=output_interval, profile_interval=profile_interval,
+                          ordering=ordering, record=record, parameters=split_assignments(set),
+                          out_dir=out, progress=progress)
+    except SimulationError as error:
+        if out is not None and error.result is not None and len(error.result.signals):
+            _write_outputs(error.result, out, figures=False)
+        raise
+    metrics = compute_metrics(result.signals, theta_desired(result.parameters), result.wall_time)
+    if out is not None:
+        files = _write_outputs(result, out, figures, metrics, description)
+    return RunReport(result, metrics, files)
+
+
+def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
+                   description: SystemDescription | None = None) -> list[Path]:
+    files = [out / "signals.csv"]
+    if result.profiles is not None:
+        files.append(out / "profiles.csv")
+    if metrics is None:
+        metrics = compute_metrics(result.signals, theta_desired(result.parameters), result.wall_time)
+        metrics["failed"] = result.error
+    files.append(write_metrics(metrics, out / "metrics.json"))
+    if description is not None:
+        effective = SystemDescription(
+            name=description.name, description=description.description,
+            components=[type(c)(c.name, str(description.fmu_path(c)), result.parameters[c.name])
+                        for c in description.components],
+            connections=description.connections, start_time=description.start_time,
+            stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir)
+        files.append(write_ssd(effective, out / "system.ssd"))
+    if figures:
+        from .figures import write_run_figures
+
+        files += write_run_figures(result.signals, result.profiles, out,
+                                   theta_d=theta_desired(result.parameters),
+                                   title_prefix=f"{result.system}: ")
+    return files
+
+
+def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
+                    stop_time: float = 10.0, step: float = DEFAULT_STEP,
+                    set: dict | list | None = None, progress: bool = False) -> dict[str, RunReport]:
+    """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
+    each run's files in a subfolder plus comparison.png and comparison.json."""
+    import json
+
+    overrides = split_assignments(set)
+    reports = {}
+    for label, name in (("proposed", "paper"), ("baseline", "baseline")):
+        sub = Path(out_dir) / label if out_dir is not None else None
+        reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time, step=step,
+                                         set={f"{c}.{p}": v for c, ps in overrides.items()
+                                              for p, v in ps.items()},
+                                         out_dir=sub, progress=progress)
+    if out_dir is not None:
+        from .figures import comparison_figure
+
+        out = Path(out_dir)
+        comparison_figure({label: r.result.signals for label, r in reports.items()},
+                          out / "comparison.png",
+                          theta_d=theta_desired(reports["proposed"].result.parameters))
+        (out / "comparison.json").write_text(
+            json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")
+    return reports
+
+
+__all__ = ["RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]

@@ -1,0 +1,98 @@
+"""The metrics summary of a run: how well the arm is held at theta_d.
+
+Columns are found by variable name (the part after ``component.``), so any component naming
+works; a free run (no controller, no actuator) simply has no command/actuator metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+CHANNELS = ("tip_force", "tip_moment", "hub_torque")
+
+
+def find_column(signals: np.ndarray, variable: str) -> str | None:
+    """The first ``component.variable`` column of ``signals`` for ``variable``, or None."""
+    for name in signals.dtype.names:
+        if name.split(".", 1)[-1] == variable and name != "time":
+            return name
+    return None
+
+
+def _rms(x: np.ndarray, t: np.ndarray) -> float:
+    """Root mean square over time (trapezoid rule, so the sampling interval does not bias it)."""
+    if len(t) < 2:
+        return float(abs(x[0])) if len(x) else math.nan
+    return float(math.sqrt(np.trapezoid(x * x, t) / (t[-1] - t[0])))
+
+
+def theta_desired(parameters: dict | None, default: float = math.pi / 3) -> float:
+    """theta_d from the run's parameter bindings (any component's ``theta_d``), else ``default``."""
+    for values in (parameters or {}).values():
+        if "theta_d" in values:
+            return float(values["theta_d"])
+    return default
+
+
+def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,
+                    wall_time: float | None = None) -> dict[str, float]:
+    """The summary: final |e|, max |e| (whole run and last half), max |gamma(s)| and |alpha(s)|
+    over the last half, RMS of e, gamma(s), alpha(s) over the run, peak |u| and |tau| per
+    channel, wall time and real-time factor. e = theta - theta_d [rad]."""
+    t = signals["time"]
+    half = t >= t[0] + 0.5 * (t[-1] - t[0])
+    metrics: dict[str, float] = {"simulated_time_s": float(t[-1] - t[0])}
+    theta = find_column(signals, "theta")
+    if theta is not None:
+        e = signals[theta] - theta_d
+        metrics.update({
+            "final_abs_error_rad": float(abs(e[-1])),
+            "max_abs_error_rad": float(np.max(np.abs(e))),
+            "max_abs_error_last_half_rad": float(np.max(np.abs(e[half]))),
+            "rms_error_rad": _rms(e, t),
+        })
+    for variable, unit in (("gamma_tip", "m"), ("alpha_tip", "rad")):
+        column = find_column(signals, variable)
+        if column is not None:
+            x = signals[column]
+            metrics[f"max_abs_{variable}_last_half_{unit}"] = float(np.max(np.abs(x[half])))
+            metrics[f"rms_{variable}_{unit}"] = _rms(x, t)
+    for channel in CHANNELS:
+        for variable, label in ((f"{channel}_command", "command"), (channel, "actuator_output")):
+            column = find_column(signals, variable)
+            # the plant also has inputs named like the channels, but only outputs are recorded
+            if column is not None:
+                metrics[f"peak_abs_{channel}_{label}"] = float(np.max(np.abs(signals[column])))
+    if wall_time is not None:
+        metrics["wall_time_s"] = float(wall_time)
+        metrics["real_time_factor"] = float((t[-1] - t[0]) / wall_time) if wall_time > 0 else math.inf
+    return metrics
+
+
+def write_metrics(metrics: dict, path: Path | str) -> Path:
+    path = Path(path)
+    path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def format_metrics(metrics: dict, title: str = "") -> str:
+    """A printable two-column table."""
+    width = max(len(k) for k in metrics) if metrics else 0
+    lines = [title] if title else []
+    lines += [f"  {k:<{width}}  {v:.6g}" for k, v in metrics.items()]
+    return "\n".join(lines)
+
+
+def format_comparison(table: dict[str, dict], metric_names=None) -> str:
+    """Metrics of several runs side by side (rows: metrics, columns: runs)."""
+    labels = list(table)
+    names = metric_names or [k for k in table[labels[0]] if all(k in table[l] for l in labels)]
+    width = max(len(n) for n in names)
+    lines = [f"  {'metric':<{width}}  " + "  ".join(f"{l:>12}" for l in labels)]
+    for n in names:
+        lines.append(f"  {n:<{width}}  " + "  ".join(f"{table[l][n]:>12.5g}" for l in labels))
+    return "\n".join(lines)
