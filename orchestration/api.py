@@ -33,11 +33,15 @@ class RunReport:
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
-    """Build the project's FMUs into ``fmu_dir`` if any is missing (in a subprocess, so this
-    process never imports the bundles it will load as FMUs)."""
+    """Build the project's FMUs into ``fmu_dir`` if any is missing or older than the sources in
+    ``fmus/`` (in a subprocess, so this process never imports the bundles it loads as FMUs)."""
     fmu_dir = Path(fmu_dir)
-    if not all((fmu_dir / name).is_file() for name in FMU_FILES.values()):
-        print(f"building the FMUs into {fmu_dir} ...", file=sys.stderr)
+    fmus = [fmu_dir / name for name in FMU_FILES.values()]
+    sources = [p for p in (Path(__file__).resolve().parents[1] / "fmus").rglob("*.py")]
+    newest_source = max((p.stat().st_mtime for p in sources), default=0.0)
+    if not all(f.is_file() and f.stat().st_mtime >= newest_source for f in fmus):
+        print(f"building the FMUs into {fmu_dir} (missing or older than the sources) ...",
+              file=sys.stderr)
         subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(fmu_dir)],
                        check=True)
     return fmu_dir

@@ -366,9 +366,12 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                 recorder.record_profiles(time)
             if k == n_steps:
                 break
+            # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
+            # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
+            step_size = (t0 + (k + 1) * step) - time
             for block in block_list:
                 current = block
-                block.fmu.doStep(currentCommunicationPoint=time, communicationStepSize=step)
+                block.fmu.doStep(currentCommunicationPoint=time, communicationStepSize=step_size)
             if bar is not None and k % 100 == 99:
                 bar.update(100)
         if bar is not None:

@@ -477,6 +477,8 @@ def test_invalid_state_rejected():
         model.advance(0.0, float("nan"), no_forces)
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
+                            "ignore:invalid value encountered:RuntimeWarning")
 def test_unstable_substep_raises_diverged_error_naming_time():
     model = paper_model(20)
     dt = 3.0 * model.stable_step()                # bypass the substep rule
@@ -487,7 +489,8 @@ def test_unstable_substep_raises_diverged_error_naming_time():
     assert f"t = {k * dt!r} s to t = {k * dt + dt!r} s" in str(info.value)
 
 
-def test_huge_or_non_finite_force_raises_diverged_error():
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+def test_non_finite_force_raises_diverged_error():
     model = paper_model(20)
     with pytest.raises(ArmDivergedError, match=r"from t = 0.25 s to t = 0.251 s"):
         model.advance(0.25, 1e-3, lambda t: (math.inf, 0.0, 0.0))

@@ -64,15 +64,15 @@ __all__ = [
 #: Default number of cells N of the spatial grid (h = s/N).
 #:
 #: Chosen from the convergence study (README.md, "Measured accuracy"): at N = 40 the first six
-#: natural frequencies are within 0.23 % of the continuum values (first twelve within 1.3 %),
-#: and in the paper's 10 s free-vibration run with disturbances theta(t) and gamma(s, t) stay
-#: within 2.1e-4 rad and 4.9e-4 m of the grid-converged solution (0.1 % of gamma's amplitude);
-#: one 1 ms communication step is a single Verlet substep (stable step 7.1 ms) costing ~10 us.
-#: N = 20 is 4x less accurate for about the same cost; N = 80 is 4x more accurate, ~20 % more
-#: expensive per step, doubles the number of profile outputs and the 1/h gains of the
-#: controller's tip-slope-rate terms.  The one quantity that is still visibly off at N = 40 is
-#: the 31.12 rad/s mode (30.73 rad/s), relevant to the near-resonance with the 10 pi disturbance;
-#: use N >= 160 if that beat must be reproduced within ~10 %.
+#: natural frequencies are within 0.23 % of the continuum values (first twelve within 1.3 %);
+#: in the paper's free-vibration run (1 s, exact in time) theta and gamma(s) are within 4e-6 rad
+#: and 4e-5 m of the grid limit, over the 10 s run with the paper's disturbances within 2.1e-4 rad
+#: and 4.9e-4 m (0.1 % of gamma's amplitude).  One 1 ms communication step is a single Verlet
+#: substep (stable step 7.1 ms) and costs ~9-10 us.  N = 20 is 4x less accurate for about the
+#: same cost; N = 80 is 4x more accurate but ~40 % more expensive per step and doubles the
+#: number of profile outputs.  The quantity still visibly off at N = 40 is the 31.12 rad/s mode
+#: (30.73 rad/s), which matters for the near-resonance with the 10*pi rad/s disturbance; use
+#: N >= 160 if that beat must be reproduced within ~10 %.
 DEFAULT_CELLS: int = 40
 
 #: Largest accepted number of cells (memory / time guard; stable step ~ 1/N).
