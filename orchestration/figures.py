@@ -39,7 +39,7 @@ from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" proje
 __all__ = [
     "CHANNELS", "DPI", "find_column", "has_channels", "surface_figure", "angle_figure",
     "channels_figure", "write_run_figures", "comparison_figure", "build_comparison_figure",
-    "result_figures", "load_run", "main",
+    "result_figures", "load_run", "moving_rms", "main",
 ]
 
 DPI = 110
@@ -199,9 +199,6 @@ def surface_figure(profiles, column_base: str = "gamma", *, length: float = 1.0,
     ax.plot_surface(t_grid, p_grid, z, rcount=len(rows), ccount=len(p), cmap=cmap,
                     linewidth=0, antialiased=False, shade=True,
                     vmin=np.nanmin(z) if z.size else None, vmax=np.nanmax(z) if z.size else None)
-    # a sparse mesh over the surface, as the paper's (MATLAB) surfaces show their grid
-    ax.plot_wireframe(t_grid, p_grid, z, rcount=min(len(rows), 40), ccount=min(len(p), 11),
-                      color="black", linewidth=0.25, alpha=0.6)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("p [m]")
     ax.set_zlabel(f"${symbol}(p,t)$ [{unit}]")
@@ -230,7 +227,9 @@ def angle_figure(signals, theta_d: float = math.pi / 3, *, title: str | None = N
     top.axhline(theta_d, color="tab:red", ls="--", lw=1.2,
                 label=rf"$\theta_d$ = {theta_d:.4g} rad")
     top.set_ylabel(r"$\theta(t)$ [rad]")
-    top.legend(loc="best")
+    low, high = top.get_ylim()
+    top.set_ylim(low, high + 0.22 * (high - low))  # room for the legend above the curves
+    top.legend(loc="upper right", ncol=2)
     top.grid(alpha=0.3)
     error = np.abs(theta - theta_d)
     bottom.semilogy(time, np.where(error > 0, error, np.nan), color="tab:blue", lw=1.0)
@@ -247,16 +246,20 @@ def angle_figure(signals, theta_d: float = math.pi / 3, *, title: str | None = N
 # ----------------------------------------------------------------------------------- channels
 
 def channels_figure(signals, *, title: str | None = None, title_prefix: str = "",
-                    mark_failure: bool = True) -> Figure:
+                    mark_failure: bool = True, full_range: bool = False) -> Figure:
     """Per channel (rows 1-3) the command u (blue), the ideal input v (red) and the actuator
     output tau (black), as the paper's Figs. 6 and 8; a dotted line marks the failure time
-    (first drop of the effectiveness). Channels without any column are left out."""
+    (first drop of the effectiveness). Channels without any column are left out.
+
+    The commands jump at t = 0 (one-sample peaks of -30 ... -45 N m in the paper's run), which
+    would squash the rest of the curves: unless ``full_range``, the y range is that of
+    t >= t_0 + 1 % of the run and a note gives the off-scale start peak."""
     time = _time(signals)
     present = [(spec, cols) for spec in CHANNELS
                if any((cols := _channel_columns(signals, spec[0]))[k] for k in ("u", "v", "tau"))]
     if not present:
         raise KeyError("the signals have no command, ideal-input or actuator-output column")
-    figure = _new_figure(figsize=(7.0, 2.2 * len(present) + 0.6))
+    figure = _new_figure(figsize=(7.6, 2.2 * len(present) + 0.6))
     axes = np.atleast_1d(figure.subplots(len(present), 1, sharex=True))
     for ax, ((name, unit, i, text), cols) in zip(axes, present):
         for key, color, lw, label in (("u", _U_COLOR, 1.0, f"$u_{i}$"),
@@ -271,9 +274,12 @@ def channels_figure(signals, *, title: str | None = None, title_prefix: str = ""
             ax.annotate(f"failure {failure:g} s", (failure, 1.0), xycoords=("data", "axes fraction"),
                         xytext=(3, -3), textcoords="offset points", va="top", fontsize=8,
                         color="0.35")
+        if not full_range:
+            _clip_start_peaks(ax, time, [np.asarray(signals[cols[k]], dtype=float)
+                                         for k in ("u", "v", "tau") if cols[k] is not None], unit)
         ax.set_ylabel(rf"$\tau_{i}$ ({text}) [{unit}]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", ncol=3, fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=9, frameon=False)
     axes[-1].set_xlabel("t [s]")
     if len(time):
         axes[-1].set_xlim(time[0], time[-1])
@@ -281,6 +287,29 @@ def channels_figure(signals, *, title: str | None = None, title_prefix: str = ""
                                                     r"actuator output $\tau$"))
     figure.tight_layout()
     return figure
+
+
+def _clip_start_peaks(ax, time: np.ndarray, arrays: list[np.ndarray], unit: str,
+                      fraction: float = 0.01) -> None:
+    """Limit the y range to the data after the first ``fraction`` of the run when the start
+    holds peaks far outside it (more than 30 % of that range beyond it); note the peak."""
+    if not arrays or len(time) < 10:
+        return
+    later = time >= time[0] + fraction * (time[-1] - time[0])
+    if later.sum() < 2 or later.all():
+        return
+    data = np.vstack(arrays)
+    lo, hi = np.nanmin(data[:, later]), np.nanmax(data[:, later])
+    full_lo, full_hi = np.nanmin(data), np.nanmax(data)
+    span = max(hi - lo, 1e-12)
+    if full_lo >= lo - 0.3 * span and full_hi <= hi + 0.3 * span:
+        return
+    pad = 0.08 * span
+    ax.set_ylim(lo - pad, hi + pad)
+    peaks = [v for v in (full_lo, full_hi) if v < lo - pad or v > hi + pad]
+    text = ", ".join(f"{v:.3g}" for v in peaks)
+    ax.annotate(f"start peak {text} {unit} (off scale)", (0.01, 0.03), xycoords="axes fraction",
+                fontsize=8, color="0.35", ha="left", va="bottom")
 
 
 # ----------------------------------------------------------------------------------- one run
@@ -339,15 +368,42 @@ def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.nanmean(values ** 2))) if values.size else float("nan")
 
 
+def moving_rms(time: np.ndarray, values: np.ndarray, window: float) -> np.ndarray:
+    """Centred moving RMS of ``values`` over ``window`` seconds (samples taken as evenly
+    spaced at the median interval; the window shrinks at both ends)."""
+    values = np.asarray(values, dtype=float)
+    if values.size < 2:
+        return np.abs(values)
+    dt = float(np.median(np.diff(time)))
+    width = max(1, int(round(window / dt))) if dt > 0 else 1
+    kernel = np.ones(width)
+    squares = np.convolve(np.nan_to_num(values) ** 2, kernel, mode="same")
+    counts = np.convolve(np.ones_like(values), kernel, mode="same")
+    return np.sqrt(squares / counts)
+
+
+def _zoom_inset(ax, lows, highs, zoom: float, t1: float):
+    inset = ax.inset_axes([0.42, 0.5, 0.55, 0.45])
+    pad = 0.08 * (max(highs) - min(lows)) or 1e-12
+    inset.set_xlim(zoom, t1)
+    inset.set_ylim(min(lows) - pad, max(highs) + pad)
+    inset.tick_params(labelsize=7)
+    inset.grid(alpha=0.3)
+    inset.set_title(f"t ≥ {zoom:g} s", fontsize=8, pad=2)
+    return inset
+
+
 def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: str | None = None,
-                            zoom_from: float | None = None) -> Figure:
+                            zoom_from: float | None = None, rms_window: float = 0.5) -> Figure:
     """Runs side by side on shared axes (first run blue solid, second red dashed, ...):
 
-    top row     |theta - theta_d| (log scale), gamma(s,t) [m], alpha(s,t) [rad]
-    bottom row  actuator outputs tau_1, tau_2, tau_3 (when a run has them)
+    top row     |theta - theta_d| (log scale); tip deflection gamma(s,t) [m] and tip rotation
+                alpha(s,t) [rad], each with an inset zoomed on t >= ``zoom_from``
+    bottom row  (when a run has actuator outputs) |tau_i| per channel as a moving RMS over
+                ``rms_window`` seconds, log scale
 
-    The gamma, alpha and tau panels carry an inset zoomed on t >= ``zoom_from`` (default: half
-    the run) where the runs differ little. Legends give the RMS over t >= ``zoom_from``.
+    ``zoom_from`` defaults to half the run; the legends give each run's RMS over t >= zoom_from
+    (MODEL.md §5: compare closed-loop runs by theta, RMS and peak values).
     """
     if not runs:
         raise ValueError("no run to compare")
@@ -361,57 +417,55 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
     nrows = 2 if any_channels else 1
     figure = _new_figure(figsize=(15.0, 4.3 * nrows + 0.4))
     axes = np.atleast_2d(figure.subplots(nrows, 3, sharex=True))
-    panels = [("theta", axes[0, 0], r"$|\theta(t)-\theta_d|$ [rad]", True),
-              ("gamma_tip", axes[0, 1], r"tip deflection $\gamma(s,t)$ [m]", False),
-              ("alpha_tip", axes[0, 2], r"tip rotation $\alpha(s,t)$ [rad]", False)]
+    # (kind, variable, axes, y label)
+    panels = [("error", "theta", axes[0, 0], r"$|\theta(t)-\theta_d|$ [rad]"),
+              ("zoom", "gamma_tip", axes[0, 1], r"tip deflection $\gamma(s,t)$ [m]"),
+              ("zoom", "alpha_tip", axes[0, 2], r"tip rotation $\alpha(s,t)$ [rad]")]
     if any_channels:
-        panels += [(name, axes[1, i - 1], rf"$\tau_{i}$ ({text}) [{unit}]", False)
+        panels += [("rms", name, axes[1, i - 1],
+                    rf"$|\tau_{i}|$ ({text}), {rms_window:g} s moving RMS [{unit}]")
                    for name, unit, i, text in CHANNELS]
 
-    for variable, ax, ylabel, log in panels:
-        inset = None if log else ax.inset_axes([0.42, 0.5, 0.55, 0.45])
-        lows, highs = [], []
+    for kind, variable, ax, ylabel in panels:
+        late_curves = []
         for k, (label, signals) in enumerate(runs.items()):
             color, ls = _RUN_STYLES[k % len(_RUN_STYLES)]
-            if variable in ("theta", "gamma_tip", "alpha_tip"):
-                y = _signal(signals, variable, required=False)
-            else:
+            if kind == "rms":
                 column = _channel_columns(signals, variable)["tau"]
                 y = None if column is None else np.asarray(signals[column], dtype=float)
+            else:
+                y = _signal(signals, variable, required=False)
             if y is None:
                 continue
             t = _time(signals)
             late = t >= zoom
-            if log:
-                e = np.abs(y - theta_d)
-                ax.semilogy(t, np.where(e > 0, e, np.nan), color=color, ls=ls, lw=1.0,
-                            label=f"{label} (RMS t≥{zoom:g} s: {_rms(e[late]):.2e})")
-                continue
-            ax.plot(t, y, color=color, ls=ls, lw=1.0,
-                    label=f"{label} (RMS t≥{zoom:g} s: {_rms(y[late]):.2e})")
-            inset.plot(t[late], y[late], color=color, ls=ls, lw=0.9)
-            if late.any():
-                lows.append(np.nanmin(y[late]))
-                highs.append(np.nanmax(y[late]))
+            if kind == "error":
+                y = np.abs(y - theta_d)
+                ax.semilogy(t, np.where(y > 0, y, np.nan), color=color, ls=ls, lw=1.0,
+                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} rad")
+            elif kind == "rms":
+                level = moving_rms(t, y, rms_window)
+                peak = float(np.nanmax(np.abs(y))) if y.size else float("nan")
+                ax.semilogy(t, np.where(level > 0, level, np.nan), color=color, ls=ls, lw=1.2,
+                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g}, peak {peak:.3g}")
+            else:
+                ax.plot(t, y, color=color, ls=ls, lw=1.0,
+                        label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e}")
+                if late.any():
+                    late_curves.append((t[late], y[late], color, ls))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, which="both")
-        if ax.lines:
-            ax.legend(loc="lower left" if not log else "upper right", fontsize=8)
-        else:
+        if not ax.lines:
             ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes,
                     color="0.5")
-        if inset is not None:
-            if lows:
-                pad = 0.08 * (max(highs) - min(lows)) or 1e-12
-                inset.set_xlim(zoom, t1)
-                inset.set_ylim(min(lows) - pad, max(highs) + pad)
-                inset.tick_params(labelsize=7)
-                inset.grid(alpha=0.3)
-                inset.set_title(f"t ≥ {zoom:g} s", fontsize=8, pad=2)
-                ax.indicate_inset_zoom(inset, edgecolor="0.5")
-            else:
-                inset.remove()
-            # keep the main panel's y range on the full signals, inset box included
+            continue
+        ax.legend(loc="upper right" if kind != "zoom" else "lower left", fontsize=8)
+        if late_curves:
+            inset = _zoom_inset(ax, [np.nanmin(c[1]) for c in late_curves],
+                                [np.nanmax(c[1]) for c in late_curves], zoom, t1)
+            for t, y, color, ls in late_curves:
+                inset.plot(t, y, color=color, ls=ls, lw=0.9)
+            ax.indicate_inset_zoom(inset, edgecolor="0.5")
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     axes[0, 0].set_xlim(t0, t1)
@@ -421,10 +475,12 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
 
 
 def comparison_figure(runs: dict, out_path, theta_d: float = math.pi / 3, *,
-                      title: str | None = None, zoom_from: float | None = None) -> Path:
+                      title: str | None = None, zoom_from: float | None = None,
+                      rms_window: float = 0.5) -> Path:
     """Write :func:`build_comparison_figure` of ``runs`` (label -> signals) to ``out_path``
     (PNG) and return the path."""
-    figure = build_comparison_figure(runs, theta_d, title=title, zoom_from=zoom_from)
+    figure = build_comparison_figure(runs, theta_d, title=title, zoom_from=zoom_from,
+                                     rms_window=rms_window)
     return _save(figure, Path(out_path))
 
 

@@ -252,14 +252,16 @@ def exchange_schedule(system: SystemDescription, descriptions: dict, ordering: s
 
 
 def _describe_loop(successors, remaining) -> str:
-    """A readable cycle through the unscheduled nodes."""
-    start = sorted(remaining)[0]
-    path, seen, node = [], set(), start
+    """A readable cycle through the nodes Kahn's algorithm could not schedule: each of them has
+    a predecessor among them, so walking predecessors must close a cycle."""
+    predecessors = {node: [p for p in remaining if node in successors[p]] for node in remaining}
+    path, seen, node = [], set(), sorted(remaining)[0]
     while node not in seen:
         seen.add(node)
         path.append(node)
-        node = next(s for s in successors[node] if s in remaining)
-    cycle = path[path.index(node):] + [node]
+        node = predecessors[node][0]
+    cycle = path[path.index(node):][::-1]
+    cycle.append(cycle[0])
     return "direct-feedthrough cycle: " + " -> ".join(f"{c}.{v}" for _, (c, v) in cycle)
 
 
