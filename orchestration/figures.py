@@ -138,10 +138,12 @@ def _new_figure(**kwargs) -> Figure:
     return figure
 
 
-def _save(figure: Figure, path: Path) -> Path:
+def _save(figure: Figure, path: Path, tight: bool = False) -> Path:
+    """Write a PNG and free the figure. 2-D figures are laid out by ``tight_layout`` already;
+    ``tight`` (a second draw) crops the 3-D ones, whose labels stick out of the axes box."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=DPI, bbox_inches="tight")
+    figure.savefig(path, dpi=DPI, bbox_inches="tight" if tight else None)
     figure.clear()
     return path
 
@@ -202,9 +204,9 @@ def surface_figure(profiles, column_base: str = "gamma", *, length: float = 1.0,
     ax.set_xlabel("t [s]")
     ax.set_ylabel("p [m]")
     ax.set_zlabel(f"${symbol}(p,t)$ [{unit}]")
-    if len(time):
+    if len(time) > 1 and time[-1] > time[0]:
         ax.set_xlim(time[0], time[-1])
-    if len(p):
+    if len(p) > 1 and p[-1] > p[0]:
         ax.set_ylim(p[0], p[-1])
     ax.view_init(elev=view[0], azim=view[1])
     ax.set_box_aspect(None, zoom=0.88)
@@ -236,7 +238,7 @@ def angle_figure(signals, theta_d: float = math.pi / 3, *, title: str | None = N
     bottom.set_ylabel(r"$|\theta-\theta_d|$ [rad]")
     bottom.set_xlabel("t [s]")
     bottom.grid(alpha=0.3, which="both")
-    if len(time):
+    if len(time) > 1 and time[-1] > time[0]:
         bottom.set_xlim(time[0], time[-1])
     top.set_title(title or _title(title_prefix, r"hub angle $\theta(t)$"))
     figure.tight_layout()
@@ -281,7 +283,7 @@ def channels_figure(signals, *, title: str | None = None, title_prefix: str = ""
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=9, frameon=False)
     axes[-1].set_xlabel("t [s]")
-    if len(time):
+    if len(time) > 1 and time[-1] > time[0]:
         axes[-1].set_xlim(time[0], time[-1])
     axes[0].set_title(title or _title(title_prefix, r"control inputs: law $u$, ideal input $v$, "
                                                     r"actuator output $\tau$"))
@@ -333,11 +335,11 @@ def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
         indices = (profile_indices or {}).get(column)
         figure = surface_figure(profiles, column, length=length, indices=indices,
                                 max_rows=max_rows, title_prefix=title_prefix)
-        written.append(_save(figure, out_dir / filename))
-    if signals is not None and find_column(signals, "theta") is not None:
+        written.append(_save(figure, out_dir / filename, tight=True))
+    if signals is not None and len(signals) and find_column(signals, "theta") is not None:
         written.append(_save(angle_figure(signals, theta_d, title_prefix=title_prefix),
                              out_dir / "theta.png"))
-    if signals is not None and has_channels(signals):
+    if signals is not None and len(signals) and has_channels(signals):
         written.append(_save(channels_figure(signals, title_prefix=title_prefix),
                              out_dir / "channels.png"))
     return written
@@ -365,7 +367,8 @@ def result_figures(result, out_dir, title_prefix: str | None = None) -> list[Pat
 # ----------------------------------------------------------------------------------- comparison
 
 def _rms(values: np.ndarray) -> float:
-    return float(np.sqrt(np.nanmean(values ** 2))) if values.size else float("nan")
+    finite = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(finite ** 2))) if finite.size else float("nan")
 
 
 def moving_rms(time: np.ndarray, values: np.ndarray, window: float) -> np.ndarray:
@@ -468,7 +471,8 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
             ax.indicate_inset_zoom(inset, edgecolor="0.5")
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    axes[0, 0].set_xlim(t0, t1)
+    if t1 > t0:
+        axes[0, 0].set_xlim(t0, t1)
     figure.suptitle(title or "comparison: " + " vs ".join(runs), fontsize=13)
     figure.tight_layout()
     return figure

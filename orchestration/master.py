@@ -143,6 +143,15 @@ class Block:
         shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
+def _raw_function(fmu: FMU2Slave, name: str):
+    """The FMU's C function ``name`` called directly (fmpy's own wrapper adds call logging we do
+    not use to every call of the hot loop); the status is checked by the caller."""
+    functions = getattr(fmu, "_functions", None)
+    if functions and name in functions:
+        return functions[name]
+    return getattr(fmu, name)  # fallback: fmpy's wrapper raises on error itself
+
+
 class _RealBatch:
     """One getReal or setReal call of a schedule, with preallocated ctypes arrays."""
 
@@ -152,19 +161,29 @@ class _RealBatch:
         self.n = n
         self.vrs = (ctypes.c_uint * n)(*[block.variables[x].valueReference for x in names])
         self.values = (ctypes.c_double * n)()
+        self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
+        self.function = _raw_function(block.fmu, self.function_name)
 
     def get(self, store: list):
-        fmu = self.block.fmu
-        fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)
-        for slot, value in zip(self.slots, self.values):
+        values = self.values
+        status = self.function(self.block.fmu.component, self.vrs, self.n, values)
+        if status > 1:
+            raise FMICallException(function=self.function_name, status=status)
+        received = values[:]
+        if not math.isfinite(sum(received)):  # NaN and inf propagate through the sum
+            for name, value in zip(self.names, received):
+                if not math.isfinite(value):
+                    raise _NonFinite(self.block, name, value)
+        for slot, value in zip(self.slots, received):
             store[slot] = value
 
     def set(self, store: list):
         values = self.values
         for i, slot in enumerate(self.slots):
             values[i] = store[slot]
-        fmu = self.block.fmu
-        fmu.fmi2SetReal(fmu.component, self.vrs, self.n, values)
+        status = self.function(self.block.fmu.component, self.vrs, self.n, values)
+        if status > 1:
+            raise FMICallException(function=self.function_name, status=status)
 
 
 def _dependencies(md) -> dict[str, set[str]]:
@@ -347,7 +366,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         schedule = [_RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
                     for comp, kind, items in schedule_spec]
         store = [0.0] * len(slot_of)
-        block_list = list(blocks.values())
+        steppers = [(block, _raw_function(block.fmu, "fmi2DoStep")) for block in blocks.values()]
         bar = _progress_bar(n_steps, progress)
         for k in range(n_steps + 1):
             time = t0 + k * step
@@ -357,11 +376,6 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                     batch.get(store)
                 else:
                     batch.set(store)
-            for batch in schedule:
-                if batch.kind == "get":
-                    for value, name in zip(batch.values, batch.names):
-                        if not math.isfinite(value):
-                            raise _NonFinite(batch.block, name, value)
             if k % output_every == 0 or k == n_steps:
                 recorder.record_signals(time)
             if k % profile_every == 0 or k == n_steps:
@@ -371,9 +385,11 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
-            for block in block_list:
+            for block, do_step in steppers:
                 current = block
-                block.fmu.doStep(currentCommunicationPoint=time, communicationStepSize=step_size)
+                status = do_step(block.fmu.component, time, step_size, 1)
+                if status > 1:
+                    raise FMICallException(function="fmi2DoStep", status=status)
             if bar is not None and k % 100 == 99:
                 bar.update(100)
         if bar is not None:

@@ -35,7 +35,7 @@ class _Reader:
 
     def read(self) -> list[float]:
         fmu = self.block.fmu
-        fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)
+        fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
         return list(self.values)
 
 

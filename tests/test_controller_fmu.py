@@ -303,7 +303,9 @@ def true_measurements(t):
 
 
 def estimation_error(fmu, identifier, mode, h, t_end=1.0):
-    """max_i |u_i(FMU, estimated rates) - u_i(true rates)| at t_end."""
+    """max_i |u_i(FMU, estimated rates) - u_i(true rates)| at t_end; for AdaptiveFTC both with
+    the FMU's current estimates and divided by |qhat_i| (qhat_i itself depends on the step size
+    through the zero-order hold of (34), at first order, which is not what is measured here)."""
     parameters = fmu_parameters(PAPER, identifier, extra={"derivative_mode": mode, "arm_length": S})
     n = round(t_end / h)
     with started(fmu, parameters) as instance:
@@ -316,9 +318,11 @@ def estimation_error(fmu, identifier, mode, h, t_end=1.0):
         if identifier == "AdaptiveFTC":
             estimates = instance.get([*QHAT, *BIG_QHAT])
             expected, _ = adaptive_law(true_measurements(t_end), PAPER, estimates[:3], estimates[3:])
+            scale = [abs(q) for q in estimates[:3]]
         else:
             expected, _ = baseline_law(true_measurements(t_end), PAPER)
-    return max(abs(a - b) for a, b in zip(commands, expected))
+            scale = [1.0, 1.0, 1.0]
+    return max(abs(a - b) / s for a, b, s in zip(commands, expected, scale))
 
 
 @pytest.mark.parametrize("mode, order", [(1, 1), (2, 2)])
@@ -326,7 +330,7 @@ def test_derivative_modes_converge_at_their_order(controller, mode, order):
     identifier, fmu = controller
     errors = [estimation_error(fmu, identifier, mode, h) for h in (1 / 32, 1 / 64, 1 / 128)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
-    assert errors[2] < (0.5 if order == 1 else 0.01), errors
+    assert errors[2] < (1.0 if order == 1 else 5e-3), errors   # mode 0 with these inputs: > 50
     for ratio in ratios:
         assert 0.8 * 2**order < ratio < 1.25 * 2**order, (errors, ratios)
 

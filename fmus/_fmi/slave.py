@@ -50,13 +50,17 @@ class CoSimulationSlave(Fmi2Slave):
         self._input_vrs: set[int] = set()
         self._parameter_vrs: set[int] = set()
         self._core_stale = True      # parameters changed since the core was built
-        self._outputs_stale = True   # inputs or state changed since the outputs were computed
+        self._fresh: set[str] = set()    # output groups computed for the current inputs/state
+        self._group_of: dict[str, str] = {}          # output name -> its group
+        self._input_dependent_groups: set[str] = set()
+        self._real_table: dict[int, tuple[str, int]] = {}  # vr -> (name, 0 value / 1 output)
         self._failure: str | None = None
         self._time = 0.0
 
     # ------------------------------------------------------------------ declarations
     def _declare(self, name, causality, variability, unit, description, start=None,
-                 minimum=None, maximum=None, initial=None, depends_on=None, kind=Real):
+                 minimum=None, maximum=None, initial=None, depends_on=None, kind=Real,
+                 group=None):
         if kind is Real and unit not in UNITS:
             raise KeyError(f"unit {unit!r} of variable {name!r} is not in fmus._fmi.units.UNITS")
         self._meta[name] = dict(unit=unit if kind is Real else None, min=minimum, max=maximum,
@@ -73,6 +77,13 @@ class CoSimulationSlave(Fmi2Slave):
         variable = kind(name, start=start, causality=causality, variability=variability,
                         description=description, initial=initial, getter=getter, setter=setter)
         self.register_variable(variable, nested=False)
+        if kind is Real:
+            self._real_table[variable.value_reference] = (
+                name, 1 if causality == Fmi2Causality.output else 0)
+        if group is not None:
+            self._group_of[name] = group
+            if depends_on:
+                self._input_dependent_groups.add(group)
         return variable
 
     def add_parameter(self, name: str, start, unit: str | None, description: str,
@@ -97,11 +108,17 @@ class CoSimulationSlave(Fmi2Slave):
         self._input_vrs.add(variable.value_reference)
 
     def add_output(self, name: str, unit: str, description: str, depends_on=(),
-                   minimum: float | None = None, maximum: float | None = None) -> None:
-        """Declare a continuous real output; ``depends_on`` lists the inputs it depends on
-        directly (at the same communication point)."""
+                   minimum: float | None = None, maximum: float | None = None,
+                   group: str = "outputs") -> None:
+        """Declare a continuous real output.
+
+        depends_on  the inputs it depends on directly (at the same communication point)
+        group       outputs computed together by one :meth:`compute_outputs` call, only when
+                    one of them is read (so costly diagnostics cost nothing unless recorded)
+        """
         self._declare(name, Fmi2Causality.output, Fmi2Variability.continuous, unit, description,
-                      None, minimum, maximum, Fmi2Initial.calculated, tuple(depends_on))
+                      None, minimum, maximum, Fmi2Initial.calculated, tuple(depends_on),
+                      group=group)
         self._output_names.append(name)
 
     # ------------------------------------------------------------------ hooks for subclasses
@@ -109,8 +126,10 @@ class CoSimulationSlave(Fmi2Slave):
         """Validate the parameters and (re)build the physics core. Raise ValueError on bad input."""
         raise NotImplementedError
 
-    def compute_outputs(self, time: float, values: dict[str, float], outputs: dict[str, float]) -> None:
-        """Fill ``outputs`` from the core's state and the current inputs (no state change)."""
+    def compute_outputs(self, time: float, values: dict[str, float], outputs: dict[str, float],
+                        group: str) -> None:
+        """Fill the outputs of ``group`` into ``outputs`` from the core's state and the current
+        inputs (no state change)."""
         raise NotImplementedError
 
     def advance(self, time: float, step_size: float, values: dict[str, float]) -> None:
@@ -154,14 +173,15 @@ class CoSimulationSlave(Fmi2Slave):
                            f"{type(error).__name__}: {error}")
                 return False
             self._core_stale = False
-            self._outputs_stale = True
+            self._fresh.clear()
         return True
 
     def _output_value(self, name: str) -> float:
-        if self._outputs_stale and self._failure is None and self._ensure_core():
+        group = self._group_of[name]
+        if group not in self._fresh and self._failure is None and self._ensure_core():
             try:
-                self.compute_outputs(self._time, self._values, self._outputs)
-                self._outputs_stale = False
+                self.compute_outputs(self._time, self._values, self._outputs, group)
+                self._fresh.add(group)
             except ValueError as error:
                 self._fail(f"{self.instance_name}: t = {self._time:.9g} s: {error}")
             except Exception as error:
@@ -170,8 +190,33 @@ class CoSimulationSlave(Fmi2Slave):
         return self._outputs[name]
 
     # ------------------------------------------------------------------ FMI entry points
+    def get_real(self, vrs):
+        # the hot path of every communication step: no per-variable closures or type checks
+        table, values = self._real_table, self._values
+        result = []
+        for vr in vrs:
+            name, is_output = table[vr]
+            result.append(self._output_value(name) if is_output else values[name])
+        return result
+
     def set_real(self, vrs, values):
-        self._set_values(vrs, values)
+        table, store = self._real_table, self._values
+        parameters = self._parameter_vrs
+        for vr, value in zip(vrs, values):
+            name, is_output = table[vr]
+            if is_output:
+                self._fail(f"{self.instance_name}: {name} is an output and cannot be set")
+                continue
+            if value - value != 0.0:  # NaN or infinite
+                self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
+                           f"(t = {self._time:.9g} s); allowed: any finite real")
+            store[name] = value
+            if vr in parameters:
+                self._core_stale = True
+        if self._core_stale:
+            self._fresh.clear()
+        else:  # outputs that do not depend on inputs stay valid until the next step
+            self._fresh -= self._input_dependent_groups
 
     def set_integer(self, vrs, values):
         self._set_values(vrs, values)
@@ -189,7 +234,7 @@ class CoSimulationSlave(Fmi2Slave):
             variable.setter(value)
             if vr in self._parameter_vrs:
                 self._core_stale = True
-        self._outputs_stale = True
+        self._fresh.clear()
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._time = float(start_time)
@@ -202,7 +247,7 @@ class CoSimulationSlave(Fmi2Slave):
             try:
                 self.advance(current_time, step_size, self._values)
                 self._time = current_time + step_size
-                self._outputs_stale = True
+                self._fresh.clear()
                 return True
             except Exception as error:
                 self._fail(f"{self.instance_name}: doStep from t = {current_time:.9g} s "
@@ -226,7 +271,7 @@ class CoSimulationSlave(Fmi2Slave):
         self._core_stale = True
         if state["core"] is not None and self._ensure_core():
             self.restore_core_state(state["core"])
-        self._outputs_stale = True
+        self._fresh.clear()
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -66,7 +66,7 @@ class FaultyActuatorSlave(CoSimulationSlave):
                             f"failure [{unit}]", depends_on=[f"{channel}_command"])
         for i in range(1, 4):
             self.add_output(f"effectiveness[{i}]", "1", f"effectiveness varsigma_{i}(t) [1]",
-                            minimum=0.0, maximum=1.0)
+                            minimum=0.0, maximum=1.0, group="effectiveness")
         self._tau_names = list(CHANNEL_NAMES)
         self._ideal_names = [f"{c}_ideal" for c in CHANNEL_NAMES]
         self._effectiveness_names = [f"effectiveness[{i}]" for i in range(1, 4)]
@@ -95,11 +95,13 @@ class FaultyActuatorSlave(CoSimulationSlave):
     def _command_values(self, values):
         return [values[name] for name in self._commands]
 
-    def compute_outputs(self, time, values, outputs):
+    def compute_outputs(self, time, values, outputs, group):
         tau, ideal, effectiveness = self._model.evaluate(time, self._command_values(values))
-        outputs.update(zip(self._tau_names, tau))
-        outputs.update(zip(self._ideal_names, ideal))
-        outputs.update(zip(self._effectiveness_names, effectiveness))
+        if group == "effectiveness":
+            outputs.update(zip(self._effectiveness_names, effectiveness))
+        else:
+            outputs.update(zip(self._tau_names, tau))
+            outputs.update(zip(self._ideal_names, ideal))
 
     def advance(self, time, step_size, values):
         self._model.commit(time, self._command_values(values))

@@ -85,7 +85,7 @@ class _BoundaryControllerSlave(CoSimulationSlave):
     def _measurements(self, values):
         return [values[name] for name in self._measurement_names]
 
-    def compute_outputs(self, time, values, outputs):
+    def compute_outputs(self, time, values, outputs, group):
         commands, varpi = self._law.evaluate(time, self._measurements(values))
         outputs.update(zip(COMMANDS, commands))
         outputs.update(zip(("varpi[1]", "varpi[2]", "varpi[3]"), varpi))
@@ -124,10 +124,12 @@ class AdaptiveFTCSlave(_BoundaryControllerSlave):
                                f"initial estimate Qhat_{i}m(0) of the composite-disturbance bound [{unit}]")
         self._declare_design_and_signals()
         for i in range(1, 4):
-            self.add_output(f"qhat[{i}]", "1", f"adaptive estimate qhat_{i} of 1/varsigma_{i} [1]")
+            self.add_output(f"qhat[{i}]", "1", f"adaptive estimate qhat_{i} of 1/varsigma_{i} [1]",
+                            group="estimates")
         for i, unit in enumerate(_QHAT_UNITS, start=1):
             self.add_output(f"Qhat[{i}]", unit,
-                            f"adaptive estimate Qhat_{i}m of the composite-disturbance bound [{unit}]")
+                            f"adaptive estimate Qhat_{i}m of the composite-disturbance bound [{unit}]",
+                            group="estimates")
 
     def build_core(self, values):
         triple = lambda name: tuple(values[f"{name}[{i}]"] for i in range(1, 4))  # noqa: E731
@@ -136,10 +138,12 @@ class AdaptiveFTCSlave(_BoundaryControllerSlave):
             theta_desired=values["theta_d"], qhat0=triple("qhat_initial"),
             Qhat0=triple("Qhat_initial"), derivative_mode=int(values["derivative_mode"]))
 
-    def compute_outputs(self, time, values, outputs):
-        super().compute_outputs(time, values, outputs)
-        outputs.update(zip(("qhat[1]", "qhat[2]", "qhat[3]"), self._law.qhat))
-        outputs.update(zip(("Qhat[1]", "Qhat[2]", "Qhat[3]"), self._law.Qhat))
+    def compute_outputs(self, time, values, outputs, group):
+        if group == "estimates":
+            outputs.update(zip(("qhat[1]", "qhat[2]", "qhat[3]"), self._law.qhat))
+            outputs.update(zip(("Qhat[1]", "Qhat[2]", "Qhat[3]"), self._law.Qhat))
+        else:
+            super().compute_outputs(time, values, outputs, group)
 
 
 class BaselineControllerSlave(_BoundaryControllerSlave):

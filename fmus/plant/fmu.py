@@ -76,15 +76,18 @@ class TimoshenkoArmSlave(CoSimulationSlave):
             self.add_input(name, 0.0, unit, f"{text} [{unit}]")
         input_names = [name for name, _, _ in INPUTS]
         for name, unit, text in MEASUREMENTS:
-            self.add_output(name, unit, f"{text} [{unit}]")
-        self.add_output("energy", "J", "discrete total energy E (MODEL.md §1) [J]", minimum=0.0)
+            self.add_output(name, unit, f"{text} [{unit}]", group="measurements")
+        self.add_output("energy", "J", "discrete total energy E (MODEL.md §1) [J]", minimum=0.0,
+                        group="energy")
         self.add_output("boundary_power", "W",
                         "power of the boundary forces x_t(s)*(d1+tau1) + alpha_t(s)*(d2+tau2) + "
-                        "theta_t*(d3+tau3) = dE/dt [W]", depends_on=input_names)
+                        "theta_t*(d3+tau3) = dE/dt [W]", depends_on=input_names, group="power")
         for j in range(PROFILE_CELLS + 1):
-            self.add_output(f"gamma[{j}]", "m", f"deflection gamma(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [m]")
+            self.add_output(f"gamma[{j}]", "m", f"deflection gamma(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [m]",
+                            group="profiles")
         for j in range(PROFILE_CELLS + 1):
-            self.add_output(f"alpha[{j}]", "rad", f"rotation alpha(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [rad]")
+            self.add_output(f"alpha[{j}]", "rad", f"rotation alpha(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [rad]",
+                            group="profiles")
         self._measurement_names = [name for name, _, _ in MEASUREMENTS]
         self._profile_names = ([f"gamma[{j}]" for j in range(PROFILE_CELLS + 1)]
                                + [f"alpha[{j}]" for j in range(PROFILE_CELLS + 1)])
@@ -123,12 +126,18 @@ class TimoshenkoArmSlave(CoSimulationSlave):
             return (f1 + d1, f2 + d2, f3 + d3)
         return forces
 
-    def compute_outputs(self, time, values, outputs):
+    def compute_outputs(self, time, values, outputs, group):
         model = self._model
-        model.measurement_vector(self._measurement_buffer)
-        outputs.update(zip(self._measurement_names, self._measurement_buffer.tolist()))
-        outputs["energy"] = model.energy()
-        outputs["boundary_power"] = model.boundary_power(self._force_function(values)(time))
+        if group == "measurements":
+            model.measurement_vector(self._measurement_buffer)
+            outputs.update(zip(self._measurement_names, self._measurement_buffer.tolist()))
+            return
+        if group == "energy":
+            outputs["energy"] = model.energy()
+            return
+        if group == "power":
+            outputs["boundary_power"] = model.boundary_power(self._force_function(values)(time))
+            return
         gamma, alpha = model.profiles()
         if len(gamma) != PROFILE_CELLS + 1:
             gamma = np.interp(self._profile_points, model.nodes, gamma)

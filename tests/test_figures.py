@@ -1,0 +1,346 @@
+"""Tests of orchestration.figures on synthetic runs (no FMU, no file from a real run)."""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+from types import SimpleNamespace
+
+import matplotlib
+import matplotlib.image
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from orchestration import figures
+
+THETA_D = math.pi / 3
+CHANNEL_NAMES = ("tip_force", "tip_moment", "hub_torque")
+SLOPES = (1.0, 1.5, 2.0)        # v_i = slope_i * u_i (a stand-in for the backlash)
+REMAINING = (0.2, 0.5, 0.3)     # effectiveness after the failure at 1 s
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+# ----------------------------------------------------------------------------------- data
+
+def make_signals(n=401, t_end=4.0, actuator=True, components=("arm", "ftc", "act"),
+                 start_peak=None):
+    """A synthetic run; component names deliberately not plant/controller/actuator."""
+    plant, controller, act = components
+    t = np.linspace(0.0, t_end, n)
+    theta = THETA_D + 0.1 * np.exp(-t) * np.cos(3 * t)
+    columns = {"time": t, f"{plant}.theta": theta,
+               f"{plant}.gamma_tip": 0.5 * np.exp(-t), f"{plant}.alpha_tip": -0.25 * np.exp(-2 * t),
+               f"{plant}.energy": np.exp(-t)}
+    if actuator:
+        for i, name in enumerate(CHANNEL_NAMES):
+            u = (i + 1) * np.sin((i + 2) * t)
+            if start_peak is not None:
+                u[0] = start_peak
+            v = SLOPES[i] * u
+            eff = np.where(t >= 1.0, REMAINING[i], 1.0)
+            columns[f"{controller}.{name}_command"] = u
+            columns[f"{act}.{name}_ideal"] = v
+            columns[f"{act}.{name}"] = eff * v
+            columns[f"{act}.effectiveness[{i + 1}]"] = eff
+    array = np.zeros(n, dtype=[(k, "f8") for k in columns])
+    for k, v in columns.items():
+        array[k] = v
+    return array
+
+
+def gamma_exact(t, p):
+    return np.outer(np.exp(-t) * np.cos(2 * np.pi * t), p / 2.0)
+
+
+def alpha_exact(t, p):
+    return np.outer(1.0 + t, np.sin(np.pi * p))
+
+
+def make_profiles(rows=501, points=41, t_end=5.0, length=1.0, component="beam"):
+    t = np.linspace(0.0, t_end, rows)
+    p = np.linspace(0.0, length, points)
+    array = np.zeros(rows, dtype=[("time", "f8"), (f"{component}.gamma", "f8", (points,)),
+                                  (f"{component}.alpha", "f8", (points,))])
+    array["time"] = t
+    array[f"{component}.gamma"] = gamma_exact(t, p)
+    array[f"{component}.alpha"] = alpha_exact(t, p)
+    return array
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE, f"{path} is not a PNG"
+    assert data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def assert_good_png(path: Path):
+    width, height = png_size(path)
+    assert width > 300 and height > 250
+    assert path.stat().st_size > 15_000          # a real plot, not a blank canvas
+    pixels = matplotlib.image.imread(path)
+    assert pixels.std() > 0.05                   # not uniform
+
+
+@pytest.fixture(autouse=True)
+def no_open_figures():
+    plt.close("all")
+    yield
+    assert plt.get_fignums() == [], "a figure stayed open in pyplot"
+
+
+def line_by_label(ax, label):
+    matches = [line for line in ax.get_lines() if line.get_label() == label]
+    assert len(matches) == 1, f"{label!r} not found among {[l.get_label() for l in ax.get_lines()]}"
+    return matches[0]
+
+
+# ----------------------------------------------------------------------------------- columns
+
+def test_find_column_by_variable_name_not_component():
+    signals = make_signals(components=("arm", "ftc", "act"))
+    assert figures.find_column(signals, "theta") == "arm.theta"
+    assert figures.find_column(signals, "tip_force_command") == "ftc.tip_force_command"
+    assert figures.find_column(signals, "tip_force") == "act.tip_force"
+    assert figures.find_column(signals, "arm.theta") == "arm.theta"
+    assert figures.find_column(signals, "nothing") is None
+    assert figures.find_column(signals, "time") is None
+    assert figures.has_channels(signals)
+    assert not figures.has_channels(make_signals(actuator=False))
+
+
+def test_tau_taken_from_the_block_with_the_ideal_input():
+    """Two blocks output ``tip_force``: tau is the one of the block that also outputs v."""
+    base = make_signals(n=50)
+    names = ["time", "probe.tip_force"] + [n for n in base.dtype.names if n != "time"]
+    array = np.zeros(len(base), dtype=[(n, "f8") for n in names])
+    for n in base.dtype.names:
+        array[n] = base[n]
+    array["probe.tip_force"] = 99.0
+    columns = figures._channel_columns(array, "tip_force")
+    assert columns == {"u": "ftc.tip_force_command", "v": "act.tip_force_ideal",
+                       "tau": "act.tip_force", "effectiveness": "act.effectiveness[1]"}
+
+
+# ----------------------------------------------------------------------------------- surfaces
+
+@pytest.mark.parametrize("base, exact, unit", [("gamma", gamma_exact, "[m]"),
+                                               ("alpha", alpha_exact, "[rad]")])
+def test_surface_draws_the_given_profile_subsampled(base, exact, unit):
+    profiles = make_profiles(rows=501, points=41, t_end=5.0)
+    figure = figures.surface_figure(profiles, base, max_rows=200)
+    ax = figure.axes[0]
+    surface = ax.collections[0]
+    faces = np.asarray(surface.get_array())
+    # the rows drawn: at most ~200, first and last kept
+    rows = figures._subsample(501, 200)
+    assert len(rows) <= 201 and rows[0] == 0 and rows[-1] == 500
+    assert faces.size == (len(rows) - 1) * 40
+    # each face is coloured by the mean of its corners: compare with the analytic profile
+    t = profiles["time"][rows]
+    z = exact(t, np.linspace(0.0, 1.0, 41))
+    corners = (z[:-1, :-1] + z[1:, :-1] + z[:-1, 1:] + z[1:, 1:]) / 4
+    np.testing.assert_allclose(faces, corners.ravel(), rtol=0, atol=1e-12)
+    assert ax.get_xlim() == pytest.approx((0.0, 5.0))
+    assert ax.get_ylim() == pytest.approx((0.0, 1.0))
+    low, high = ax.get_zlim()
+    assert low <= z.min() and high >= z.max() and high - low < 1.5 * (z.max() - z.min())
+    assert ax.get_xlabel() == "t [s]" and ax.get_ylabel() == "p [m]"
+    assert unit in ax.get_zlabel()
+
+
+def test_surface_positions_follow_length_and_indices():
+    profiles = make_profiles(rows=20, points=11, length=2.0)
+    figure = figures.surface_figure(profiles, "beam.gamma", length=2.0,
+                                    indices=np.arange(0, 110, 10))
+    assert figure.axes[0].get_ylim() == pytest.approx((0.0, 2.0))
+    with pytest.raises(ValueError):
+        figures.surface_figure(profiles, "gamma", indices=np.arange(5))
+    with pytest.raises(KeyError):
+        figures.surface_figure(profiles, "shear")
+
+
+# ----------------------------------------------------------------------------------- angle
+
+def test_angle_figure_plots_theta_against_theta_d_and_the_error():
+    signals = make_signals()
+    theta_d = 1.0
+    figure = figures.angle_figure(signals, theta_d)
+    top, bottom = figure.axes
+    theta = line_by_label(top, r"$\theta(t)$")
+    np.testing.assert_array_equal(theta.get_xdata(), signals["time"])
+    np.testing.assert_array_equal(theta.get_ydata(), signals["arm.theta"])
+    reference = [l for l in top.get_lines() if l is not theta][0]
+    assert reference.get_linestyle() == "--"
+    assert np.allclose(reference.get_ydata(), theta_d)
+    error = bottom.get_lines()[0].get_ydata()
+    expected = np.abs(signals["arm.theta"] - theta_d)
+    np.testing.assert_allclose(error, expected)
+    assert bottom.get_yscale() == "log"
+    assert "[rad]" in top.get_ylabel() and bottom.get_xlabel() == "t [s]"
+
+
+def test_angle_figure_without_theta_raises_keyerror():
+    signals = np.zeros(3, dtype=[("time", "f8"), ("x.energy", "f8")])
+    with pytest.raises(KeyError, match="theta"):
+        figures.angle_figure(signals)
+
+
+# ----------------------------------------------------------------------------------- channels
+
+def test_channels_figure_draws_u_v_tau_per_channel():
+    signals = make_signals()
+    figure = figures.channels_figure(signals, full_range=True)
+    assert len(figure.axes) == 3
+    colours = {"u": "tab:blue", "v": "tab:red", "tau": "black"}
+    for i, (ax, name) in enumerate(zip(figure.axes, CHANNEL_NAMES), start=1):
+        for key, label, column in (("u", f"$u_{i}$", f"ftc.{name}_command"),
+                                   ("v", f"$v_{i}$", f"act.{name}_ideal"),
+                                   ("tau", rf"$\tau_{i}$", f"act.{name}")):
+            line = line_by_label(ax, label)
+            np.testing.assert_array_equal(line.get_ydata(), signals[column])
+            assert matplotlib.colors.same_color(line.get_color(), colours[key])
+        # the failure is marked where the effectiveness first drops
+        marks = [l for l in ax.get_lines() if l.get_linestyle() == ":"]
+        assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(1.0)
+        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert legend == [f"$u_{i}$", f"$v_{i}$", rf"$\tau_{i}$"]
+
+
+def test_channels_figure_keeps_the_start_peak_off_scale_unless_full_range():
+    signals = make_signals(start_peak=-40.0)
+    clipped = figures.channels_figure(signals)
+    for ax in clipped.axes:
+        low, high = ax.get_ylim()
+        assert low > -20.0                       # the -40 (x slope) peak at t = 0 is off scale
+        assert any("off scale" in t.get_text() for t in ax.texts)
+    full = figures.channels_figure(signals, full_range=True)
+    for ax, slope in zip(full.axes, SLOPES):
+        assert ax.get_ylim()[0] <= -40.0 * slope
+    # without a start peak nothing is clipped
+    plain = figures.channels_figure(make_signals())
+    assert not any("off scale" in t.get_text() for ax in plain.axes for t in ax.texts)
+
+
+def test_channels_figure_with_one_channel_only():
+    full = make_signals(n=50)
+    keep = ["time"] + [n for n in full.dtype.names if "hub_torque" in n or n.endswith("[3]")]
+    signals = np.zeros(len(full), dtype=[(n, "f8") for n in keep])
+    for n in keep:
+        signals[n] = full[n]
+    figure = figures.channels_figure(signals)
+    assert len(figure.axes) == 1
+    assert "tau_3" in figure.axes[0].get_ylabel()
+    with pytest.raises(KeyError):
+        figures.channels_figure(make_signals(actuator=False))
+
+
+# ----------------------------------------------------------------------------------- one run
+
+def test_write_run_figures_writes_valid_pngs(tmp_path):
+    paths = figures.write_run_figures(make_signals(), make_profiles(), tmp_path / "run",
+                                      title_prefix="synthetic")
+    assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png",
+                                       "channels.png"]
+    for path in paths:
+        assert path.parent == tmp_path / "run" and path.exists()
+        assert_good_png(path)
+
+
+def test_free_run_without_actuator_columns_has_no_channels_png(tmp_path):
+    paths = figures.write_run_figures(make_signals(actuator=False), make_profiles(), tmp_path)
+    assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png"]
+    assert not (tmp_path / "channels.png").exists()
+    # no profiles at all: the angle figure only
+    paths = figures.write_run_figures(make_signals(actuator=False), None, tmp_path / "b")
+    assert [p.name for p in paths] == ["theta.png"]
+
+
+def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
+    seen = {}
+    original_surface, original_angle = figures.surface_figure, figures.angle_figure
+
+    def surface(profiles, column, **kwargs):
+        seen.setdefault("surface", []).append((column, kwargs))
+        return original_surface(profiles, column, **kwargs)
+
+    def angle(signals, theta_d, **kwargs):
+        seen["theta_d"] = theta_d
+        return original_angle(signals, theta_d, **kwargs)
+
+    monkeypatch.setattr(figures, "surface_figure", surface)
+    monkeypatch.setattr(figures, "angle_figure", angle)
+    profiles = make_profiles(rows=30, points=11, length=2.0)
+    result = SimpleNamespace(
+        system="synthetic", signals=make_signals(), profiles=profiles,
+        profile_positions={"beam.gamma": np.arange(11), "beam.alpha": np.arange(11)},
+        parameters={"arm": {"arm_length": 2.0}, "ftc": {"theta_d": 0.75}})
+    paths = figures.result_figures(result, tmp_path)
+    assert len(paths) == 4
+    assert seen["theta_d"] == 0.75
+    assert [kw["length"] for _, kw in seen["surface"]] == [2.0, 2.0]
+
+
+# ----------------------------------------------------------------------------------- comparison
+
+def test_comparison_figure_puts_the_runs_on_shared_axes(tmp_path):
+    proposed = make_signals()
+    baseline = make_signals()
+    baseline["arm.theta"] = THETA_D + 0.2 * np.exp(-0.5 * baseline["time"])
+    figure = figures.build_comparison_figure({"proposed": proposed, "baseline": baseline},
+                                             THETA_D)
+    main_axes = [ax for ax in figure.axes if ax.get_label() != "inset_axes"
+                 and ax.get_subplotspec() is not None]
+    assert len(main_axes) == 6
+    error_ax = main_axes[0]
+    assert error_ax.get_yscale() == "log"
+    labels = [l.get_label() for l in error_ax.get_lines()]
+    assert labels[0].startswith("proposed") and labels[1].startswith("baseline")
+    for line, run in zip(error_ax.get_lines(), (proposed, baseline)):
+        np.testing.assert_allclose(line.get_ydata(), np.abs(run["arm.theta"] - THETA_D))
+    # the tau panels show the moving RMS of the actuator output
+    tau1 = main_axes[3].get_lines()[0].get_ydata()
+    np.testing.assert_allclose(tau1, figures.moving_rms(proposed["time"], proposed["act.tip_force"], 0.5))
+    path = figures.comparison_figure({"proposed": proposed, "baseline": baseline},
+                                     tmp_path / "cmp" / "comparison.png", THETA_D)
+    assert path == tmp_path / "cmp" / "comparison.png"
+    assert_good_png(path)
+
+
+def test_comparison_with_runs_without_actuator_columns(tmp_path):
+    free = make_signals(actuator=False)
+    figure = figures.build_comparison_figure({"free": free, "free again": free})
+    assert len([ax for ax in figure.axes if ax.get_subplotspec() is not None]) == 3
+    path = figures.comparison_figure({"proposed": make_signals(), "free": free},
+                                     tmp_path / "mixed.png")
+    assert_good_png(path)
+    with pytest.raises(ValueError):
+        figures.build_comparison_figure({})
+
+
+def test_moving_rms_of_a_sine_is_amplitude_over_sqrt2():
+    t = np.linspace(0.0, 10.0, 10001)
+    level = figures.moving_rms(t, 3.0 * np.sin(2 * np.pi * 2.0 * t), 0.5)   # whole periods
+    middle = level[(t > 1.0) & (t < 9.0)]
+    np.testing.assert_allclose(middle, 3.0 / math.sqrt(2.0), rtol=2e-3)
+    # the window shrinks at the ends: a constant keeps its level everywhere
+    np.testing.assert_allclose(figures.moving_rms(t, np.full_like(t, -2.0), 0.5), 2.0)
+
+
+# ----------------------------------------------------------------------------------- files
+
+def test_load_run_and_command_line(tmp_path):
+    from fmpy.util import write_csv
+
+    run = tmp_path / "run"
+    run.mkdir()
+    write_csv(str(run / "signals.csv"), make_signals(n=60, actuator=False))
+    signals, profiles = figures.load_run(run)
+    assert profiles is None and "arm.theta" in signals.dtype.names
+    assert figures.main([str(run)]) == 0
+    assert sorted(p.name for p in run.glob("*.png")) == ["theta.png"]
+    assert figures.main(["--compare", f"a={run}", f"b={run}", "--out",
+                         str(tmp_path / "c.png")]) == 0
+    assert_good_png(tmp_path / "c.png")
