@@ -165,11 +165,9 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
             stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir)
         files.append(write_ssd(effective, out / "system.ssd"))
     if figures:
-        from .figures import write_run_figures
+        from .figures import result_figures
 
-        files += write_run_figures(result.signals, result.profiles, out,
-                                   theta_d=theta_desired(result.parameters),
-                                   title_prefix=f"{result.system}: ")
+        files += result_figures(result, out)
     return files
 
 
