@@ -1,0 +1,99 @@
+"""One memory measurement in a fresh interpreter (run by benchmarks.run, one case per process):
+
+    python -m benchmarks.memory_case CASE --fmu-dir DIR --n-cells N --stop-time T [--tracemalloc]
+
+CASE  imports   only the imports of the other cases (the interpreter's floor)
+      oracle    fmus.oracle.run_closed_loop (record_every=10)
+      minimal   the co-simulation recording plant.theta only
+      signals   the co-simulation recording every signal, no profile   ("profiles off")
+      all       the co-simulation recording everything (the default)    ("profiles on")
+
+Prints one JSON line: ru_maxrss (peak resident set of the process, KiB -> bytes) after the
+imports and at the end, and with --tracemalloc the peak of the Python allocations traced from
+just before the run to its end (numpy buffers included; tracing slows the run, so its wall time
+is not a timing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+
+
+def _maxrss_bytes() -> int:
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(kib * (1 if sys.platform == "darwin" else 1024))
+
+
+def signal_patterns(fmu_dir) -> list[str]:
+    """fnmatch patterns naming every non-profile output of the paper system (profiles off)."""
+    import re
+
+    from fmpy import read_model_description
+
+    from orchestration.systems import builtin_system
+
+    array = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+    patterns = []
+    system = builtin_system("paper", fmu_dir)
+    for component in system.components:
+        md = read_model_description(str(system.fmu_path(component)))
+        for v in md.modelVariables:
+            if v.causality == "output" and v.type == "Real" and not array.match(v.name):
+                patterns.append(f"{component.name}.{v.name}")
+    return patterns
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("case", choices=("imports", "oracle", "minimal", "signals", "all"))
+    parser.add_argument("--fmu-dir", required=True)
+    parser.add_argument("--n-cells", type=int, default=160)
+    parser.add_argument("--stop-time", type=float, default=10.0)
+    parser.add_argument("--tracemalloc", action="store_true")
+    args = parser.parse_args(argv)
+
+    import numpy  # noqa: F401
+    import fmpy  # noqa: F401
+
+    from fmus.oracle import run_closed_loop
+    from orchestration import simulate_system
+
+    record = {"minimal": ["plant.theta"], "all": None}.get(args.case)
+    if args.case == "signals":
+        record = signal_patterns(args.fmu_dir)
+    rss_imports = _maxrss_bytes()
+    out = {"case": args.case, "n_cells": args.n_cells, "stop_time": args.stop_time,
+           "rss_after_imports_bytes": rss_imports}
+    if args.tracemalloc:
+        import tracemalloc
+        tracemalloc.start()
+    started = time.perf_counter()
+    if args.case == "oracle":
+        rows = run_closed_loop(stop_time=args.stop_time, n_cells=args.n_cells, record_every=10)
+        out["signals_bytes"] = int(rows.nbytes)
+    elif args.case != "imports":
+        report = simulate_system("paper", fmu_dir=args.fmu_dir, stop_time=args.stop_time,
+                                 step=1e-3, output_interval=0.01, profile_interval=0.05,
+                                 set={"plant.n_cells": args.n_cells}, record=record,
+                                 figures=False)
+        result = report.result
+        out["signals_bytes"] = int(result.signals.nbytes)
+        out["signal_columns"] = len(result.signals.dtype.names) - 1
+        out["profiles_bytes"] = int(result.profiles.nbytes) if result.profiles is not None else 0
+        out["profile_rows"] = int(len(result.profiles)) if result.profiles is not None else 0
+        out["master_wall_s"] = result.wall_time
+    out["wall_s"] = time.perf_counter() - started
+    if args.tracemalloc:
+        out["tracemalloc_peak_bytes"] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    out["rss_peak_bytes"] = _maxrss_bytes()
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
