@@ -36,14 +36,25 @@ def signal_patterns(fmu_dir) -> list[str]:
 
     from orchestration.systems import builtin_system
 
+    from benchmarks.steploop import PROFILE_MIN_ELEMENTS
+
     array = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
     patterns = []
     system = builtin_system("paper", fmu_dir)
     for component in system.components:
         md = read_model_description(str(system.fmu_path(component)))
-        for v in md.modelVariables:
-            if v.causality == "output" and v.type == "Real" and not array.match(v.name):
-                patterns.append(f"{component.name}.{v.name}")
+        outputs = [v.name for v in md.modelVariables
+                   if v.causality == "output" and v.type == "Real"]
+        sizes: dict[str, int] = {}
+        for name in outputs:
+            match = array.match(name)
+            if match:
+                sizes[match["base"]] = sizes.get(match["base"], 0) + 1
+        for name in outputs:
+            match = array.match(name)
+            if match is None or sizes[match["base"]] <= PROFILE_MIN_ELEMENTS:
+                # fnmatch reads [..] as a character class: escape the brackets
+                patterns.append(f"{component.name}." + name.replace("[", "[[]"))
     return patterns
 
 

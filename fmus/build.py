@@ -3,7 +3,8 @@
 Each FMU bundles, in its ``resources/`` folder, a private copy of the code it needs under a
 package name unique to its model identifier (``_<identifier>_bundle``): all pythonfmu FMUs in
 one process share one module cache, so two FMUs must never import each other's code by name.
-The bundle holds the shared adapter (``_fmi``) and the block's physics package; the FMU runs
+The bundle holds the published interface tables (``interface.py``), the shared adapter
+(``_fmi``) and the block's physics package; the FMU runs
 where only numpy and scipy are installed (pythonfmu embeds itself).
 """
 
@@ -86,6 +87,7 @@ def build_fmu(recipe_name: str, out_dir: Path | str = "build/fmus",
         package = staging / bundle
         package.mkdir()
         (package / "__init__.py").write_text('"""Private code bundle of one FMU."""\n')
+        shutil.copy2(PACKAGE_DIR / "interface.py", package / "interface.py")
         _copy_package(PACKAGE_DIR / "_fmi", package / "_fmi")
         _copy_package(PACKAGE_DIR / recipe.block, package / recipe.block)
         script = staging / f"{identifier}.py"

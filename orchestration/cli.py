@@ -135,6 +135,13 @@ def make_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")
     _add_run_options(compare, with_system=False)
     compare.set_defaults(func=_cmd_compare)
+
+    from . import sweep as _sweep
+
+    sweep = sub.add_parser("sweep", help="parameter sweep / Monte Carlo from a TOML SPEC, locally "
+                                         "or on a Dask cluster; resumable results table")
+    _sweep.add_arguments(sweep)
+    sweep.set_defaults(func=_sweep.command)
     return parser
 
 

@@ -406,13 +406,18 @@ def run_point(task: dict) -> dict:
 
     from .api import simulate_system
     from .master import SimulationError, SimulationInterrupted
+    from .systems import builtin_system
 
     with _RUN_LOCK, warnings.catch_warnings(), np.errstate(all="ignore"):
         # a diverging loop overflows inside the FMUs (same interpreter); the row records it
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
+            # the parent made sure the FMUs are built: a worker never rebuilds them (that would
+            # race with the other workers loading them)
+            system = (builtin_system(task["reference"], task["fmu_dir"], task["stop_time"])
+                      if task["reference"] in BUILTIN else task["reference"])
             report = simulate_system(
-                task["reference"], fmu_dir=task["fmu_dir"], stop_time=task["stop_time"],
+                system, fmu_dir=task["fmu_dir"], stop_time=task["stop_time"],
                 step=task["step"], output_interval=task["output_interval"],
                 ordering=task["ordering"], set={**task["fixed"], **task["values"]},
                 figures=False, out_dir=None, progress=False)
@@ -450,6 +455,7 @@ class ResultsTable:
         self.path = Path(path)
         self.columns: list[str] = list(leading)
         self.rows: dict[str, dict[str, str]] = {}  # point_id -> row (strings, as on disk)
+        self._dirty = False
         if self.path.is_file():
             self._load()
 
@@ -465,7 +471,7 @@ class ResultsTable:
                 continue  # a malformed line
             self.rows[row["point_id"]] = row
         self.columns = list(dict.fromkeys([*self.columns, *header]))
-        if getattr(self, "_dirty", False):
+        if self._dirty:
             self.rewrite(list(self.rows.values()))
 
     def done(self, retry_failed: bool = False) -> set[str]:
@@ -790,7 +796,7 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
         return cells
 
     if y is None:
-        figure = Figure(figsize=(6.4, 4.2), dpi=110)
+        figure = Figure(figsize=(6.4, 4.2), dpi=110, layout="constrained")
         FigureCanvasAgg(figure)
         ax = figure.add_subplot()
         for s in systems:
@@ -813,7 +819,6 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
         ax.grid(True, alpha=0.3)
         ax.legend()
         ax.set_title(title or f"{metric} over {x}")
-        figure.tight_layout()
         return figure
 
     grids = {s: reduced(by_system[s], [x, y]) for s in systems}
@@ -825,7 +830,7 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
             norm = colors.LogNorm(low, high)
         else:
             norm = colors.Normalize(low, high if high > low else low + 1e-12)
-    figure = Figure(figsize=(4.6 * len(systems) + 1.2, 4.4), dpi=110)
+    figure = Figure(figsize=(4.6 * len(systems) + 1.2, 4.4), dpi=110, layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(1, len(systems), squeeze=False)[0]
     image = None
@@ -859,15 +864,14 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
                 ax.scatter([k[0] for k in bad], [k[1] for k in bad], marker="x", color="red",
                            s=50, label="failed")
                 ax.legend(loc="best", fontsize=8)
+        ax.set_facecolor("0.85")  # cells without a value (failed runs)
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         ax.set_title(label[s])
     if image is not None:
         figure.colorbar(image, ax=list(axes), label=metric, shrink=0.9)
-    others = sorted({k for r in rows for k in r} - {x, y})
-    figure.suptitle(title or f"{metric}" + ("  (× = failed run)" if any(
+    figure.suptitle((title or metric) + ("  (× = failed run)" if any(
         r["status"] != "ok" for r in rows) else ""))
-    del others
     return figure
 
 
@@ -875,7 +879,6 @@ def write_sweep_figures(spec: SweepSpec, table: Path | str, out_dir: Path | str,
                         metrics: list[str] | None = None) -> list[Path]:
     """One PNG per metric of the SPEC (or ``metrics``): ``<metric>.png`` in ``out_dir``."""
     rows = read_table(table)
-    order = {(t["system"], tuple(sorted(t["values"].items()))) for t in []}  # noqa: F841
     names = spec.parameter_names
     x = spec.figure_x or names[0]
     y = spec.figure_y or next((n for n in names if n != x), None)

@@ -318,28 +318,10 @@ class FaultyActuatorModel:
     def commit(self, t: float, commands: Sequence[float]) -> None:
         """Advance the memory once: ``v_k = B(u_k; v_{k-1})`` for every channel.
 
-        ``t`` [s] is checked but does not enter (the play operator is rate independent).
-        All commands are checked before the memory changes.
+        The same evaluation as :meth:`evaluate` (so outputs and memory can never disagree);
+        all commands are checked before the memory changes.
         """
-        memory = []
-        try:
-            t = float(t)
-            if not t - t == 0.0 or len(commands) != len(self._constants):
-                raise ValueError
-            for (slope, right, left), v, u in zip(self._band_constants, self._memory, commands):
-                u = float(u)
-                if not u - u == 0.0:
-                    raise ValueError
-                lower = slope * (u - right)
-                upper = slope * (u - left)
-                if v < lower:
-                    v = lower
-                if v > upper:
-                    v = upper
-                memory.append(v)
-        except (TypeError, ValueError):
-            raise self._input_error(t, commands) from None
-        self._memory = memory
+        _, self._memory, _ = self.evaluate(t, commands)
 
     def get_state(self) -> list[float]:
         """A copy of the memory ``[v_{k-1}, ...]`` (one float per channel) for exact rollback."""

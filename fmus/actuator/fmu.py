@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pythonfmu import Boolean, DefaultExperiment
 
-from .._fmi.interface import CHANNELS
+from ..interface import CHANNELS
 from .._fmi.slave import CoSimulationSlave
 from .backlash import CHANNEL_NAMES, PAPER_CHANNELS, ChannelParameters, FaultyActuatorModel
 

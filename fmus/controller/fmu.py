@@ -16,7 +16,7 @@ import math
 
 from pythonfmu import DefaultExperiment, Integer
 
-from .._fmi.interface import CHANNELS, COMMANDS, MEASUREMENTS
+from ..interface import CHANNELS, COMMANDS, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
 

@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+from .. import interface as _interface
 from . import _checks
 from .derivatives import BackwardDifferenceEstimator
 
@@ -60,19 +61,8 @@ __all__ = [
 #: theta_dot [rad/s], gamma_tip [m], gamma_tip_dot [m/s], gamma_slope_tip [1],
 #: gamma_slope_tip_dot [1/s], alpha_tip [rad], alpha_tip_dot [rad/s], alpha_slope_tip [rad/m],
 #: alpha_slope_tip_dot [rad/(m.s)], x_tip_dot [m/s].
-MEASUREMENT_NAMES: tuple[str, ...] = (
-    "theta",
-    "theta_dot",
-    "gamma_tip",
-    "gamma_tip_dot",
-    "gamma_slope_tip",
-    "gamma_slope_tip_dot",
-    "alpha_tip",
-    "alpha_tip_dot",
-    "alpha_slope_tip",
-    "alpha_slope_tip_dot",
-    "x_tip_dot",
-)
+#: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
+MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
 #: The position signals whose rates the controller estimates itself in derivative modes 1, 2.
 POSITION_NAMES: tuple[str, ...] = (
@@ -314,6 +304,16 @@ class _BoundaryLaw:
     def _estimator_state_size(self) -> int:
         return self._estimator.state_size() if self._estimator is not None else 0
 
+    def _sized_state(self, s: Sequence[float]) -> list[float]:
+        """``s`` as a list, checked to have the length get_state() gives in this mode."""
+        s = list(s)
+        if len(s) != self.state_size():
+            raise ValueError(
+                f"state: expected {self.state_size()} floats for derivative_mode "
+                f"{self.derivative_mode}; got {len(s)}"
+            )
+        return s
+
     def estimated_measurements(self, t: float, measurements: Sequence[float]) -> list[float]:
         """The measurement vector the law uses at ``t`` (rates replaced by their estimates in
         modes 1/2); pure.  For diagnostics and tests."""
@@ -418,12 +418,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
 
     def set_state(self, s: Sequence[float]) -> None:
         """Restore a list from get_state() exactly (same derivative mode)."""
-        s = list(s)
-        if len(s) != self.state_size():
-            raise ValueError(
-                f"state: expected {self.state_size()} floats for derivative_mode "
-                f"{self.derivative_mode}; got {len(s)}"
-            )
+        s = self._sized_state(s)
         adaptive = _checks.finite_vector(_ADAPTIVE_STATE_NAMES, s[:6], "state")
         qhat, Qhat = adaptive[:3], adaptive[3:]
         if self._estimator is not None:
@@ -478,11 +473,6 @@ class BaselineLaw(_BoundaryLaw):
 
     def set_state(self, s: Sequence[float]) -> None:
         """Restore a list from get_state() exactly."""
-        s = list(s)
-        if len(s) != self.state_size():
-            raise ValueError(
-                f"state: expected {self.state_size()} floats for derivative_mode "
-                f"{self.derivative_mode}; got {len(s)}"
-            )
+        s = self._sized_state(s)
         if self._estimator is not None:
             self._estimator.set_state(s)

@@ -50,6 +50,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .. import interface as _interface
+
 __all__ = [
     "ArmParameters",
     "ArmModel",
@@ -81,20 +83,8 @@ MAX_CELLS: int = 4000
 #: Safety factor applied to the Verlet stability limit 2/omega_max.
 STABILITY_SAFETY: float = 0.9
 
-#: Names (and order) of the boundary measurements, see :meth:`ArmModel.measurement_vector`.
-MEASUREMENT_NAMES: tuple[str, ...] = (
-    "theta",
-    "theta_dot",
-    "gamma_tip",
-    "gamma_tip_dot",
-    "gamma_slope_tip",
-    "gamma_slope_tip_dot",
-    "alpha_tip",
-    "alpha_tip_dot",
-    "alpha_slope_tip",
-    "alpha_slope_tip_dot",
-    "x_tip_dot",
-)
+#: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
+MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
 # Dense internal-force matrix up to this many degrees of freedom (one BLAS matvec is much
 # cheaper than the ~15 numpy calls of the stencil for small N); the stencil beyond.

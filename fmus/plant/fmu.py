@@ -18,7 +18,7 @@ import math
 import numpy as np
 from pythonfmu import Boolean, DefaultExperiment, Integer
 
-from .._fmi.interface import CHANNELS, MEASUREMENTS
+from ..interface import CHANNELS, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
 

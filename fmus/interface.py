@@ -1,7 +1,8 @@
 """The published block interface of MODEL.md §6: variable names, SI units, descriptions.
 
 A third-party FMU that offers these names and units drops in for a block; connections are
-name to name. Every adapter of the project declares its interface variables from these tables.
+name to name. Every adapter of the project declares its interface variables from these tables,
+and the physics cores order their measurement vectors by them. Plain data: no FMI in here.
 """
 
 #: (name, unit, description) of the plant's boundary measurements, in ArmModel order
@@ -18,6 +19,9 @@ MEASUREMENTS = (
     ("alpha_slope_tip_dot", "rad/(m.s)", "rate of the tip rotation slope alpha_t'(s,t)"),
     ("x_tip_dot", "m/s", "tip velocity x_t(s,t) = s*theta_t + gamma_t(s,t)"),
 )
+
+#: the measurement names alone, in that order
+MEASUREMENT_NAMES = tuple(name for name, _, _ in MEASUREMENTS)
 
 #: (name, unit, paper symbol) of the three boundary actuation channels, i = 1, 2, 3
 CHANNELS = (

@@ -1,0 +1,545 @@
+"""The benchmark suite (issue 7): ``python -m benchmarks.run [--repeat 3] [--quick]
+[--json benchmarks/results/latest.json] [--compare OLD.json] [--tracemalloc]``.
+
+Measured in one run, medians of ``--repeat`` runs (see benchmarks/README.md):
+
+1. the paper's 10 s closed loop through the FMUs with the project's master (default N and step):
+   wall time and real-time factor;
+2. the same loop with the in-process oracle (no FMI): co-simulation / oracle and the FMI
+   boundary cost per communication step;
+3. the per-step cost split (a timer around every FMI call of a minimal fmpy loop, the physics
+   cores alone, and the project's master with less recording);
+4. scaling with the grid N = 10 ... 320: wall time per simulated second and its exponent in N;
+5. peak memory (ru_maxrss of a fresh process per case), profiles recorded vs not.
+
+Results are saved as JSON; ``--compare OLD.json`` prints new/old per entry.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from .common import (DEFAULT_FMU_DIR, RESULTS_DIR, ROOT, build_fmus, environment,
+                     loglog_exponent, median, run_subprocess_json, stats)
+
+FULL = {
+    "repeat": 3,
+    "paper_stop": 10.0,           # the paper's run
+    "recording_stop": 10.0,       # master with less recording
+    "split_stop": 10.0,           # instrumented loops
+    "scaling_n": (10, 20, 40, 80, 160, 320),
+    "scaling_stop": {10: 4.0, 20: 4.0, 40: 4.0, 80: 4.0, 160: 2.0, 320: 2.0},
+    "fit_min_n": 80,              # exponent fitted over N >= this
+    "memory_n": 160,
+    "memory_stop": 10.0,
+    "memory_cases": ("imports", "oracle", "minimal", "signals", "all"),
+}
+QUICK = {
+    "repeat": 1,
+    "paper_stop": 1.0,
+    "recording_stop": 0.5,
+    "split_stop": 0.5,
+    "scaling_n": (20, 80, 320),
+    "scaling_stop": {20: 0.2, 80: 0.2, 320: 0.2},
+    "fit_min_n": 80,
+    "memory_n": 160,
+    "memory_stop": 0.5,
+    "memory_cases": ("signals", "all"),
+}
+STEP = 1e-3
+OUTPUT_INTERVAL = 0.01
+PROFILE_INTERVAL = 0.05
+TARGET_BOUNDARY_US = 40.0
+AIM_BOUNDARY_US = 20.0
+
+
+# ---------------------------------------------------------------------------- measurements
+def _master(fmu_dir, stop_time, n_cells=None, record=None):
+    """One run of the project's master; returns (result, seconds of the whole API call)."""
+    from orchestration import simulate_system
+
+    started = time.perf_counter()
+    report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
+                             output_interval=OUTPUT_INTERVAL, profile_interval=PROFILE_INTERVAL,
+                             set={"plant.n_cells": n_cells} if n_cells is not None else None,
+                             record=record, figures=False)
+    return report.result, time.perf_counter() - started
+
+
+def _oracle(stop_time, n_cells):
+    from fmus.oracle import run_closed_loop
+
+    started = time.perf_counter()
+    rows = run_closed_loop(stop_time=stop_time, step=STEP, controller="adaptive",
+                           n_cells=n_cells, record_every=round(OUTPUT_INTERVAL / STEP))
+    return rows, time.perf_counter() - started
+
+
+def default_cells() -> int:
+    from fmus.plant.arm import DEFAULT_CELLS
+
+    return int(DEFAULT_CELLS)
+
+
+def warm_up(fmu_dir):
+    """Load everything once (the first FMU load of a process is slower)."""
+    from .steploop import core_loop, fmi_loop
+
+    _master(fmu_dir, 0.1)
+    _oracle(0.1, default_cells())
+    fmi_loop(fmu_dir, stop_time=0.1, timed=False)
+    core_loop(stop_time=0.1)
+
+
+def measure_paper(cfg, fmu_dir) -> dict:
+    import numpy as np
+
+    n = default_cells()
+    stop = cfg["paper_stop"]
+    cosim, calls, oracle, steps = [], [], [], None
+    max_diff = 0.0
+    for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit both
+        result, call = _master(fmu_dir, stop)
+        rows, wall = _oracle(stop, n)
+        cosim.append(result.wall_time)
+        calls.append(call)
+        oracle.append(wall)
+        steps = result.steps
+        if len(rows) == len(result.signals):
+            max_diff = max(max_diff, float(np.max(np.abs(rows["plant.theta"]
+                                                         - result.signals["plant.theta"]))))
+        else:
+            max_diff = float("nan")
+    c, o = median(cosim), median(oracle)
+    return {
+        "n_cells": n, "stop_time": stop, "step": STEP, "steps": steps,
+        "cosim_wall_s": stats(cosim), "cosim_call_s": stats(calls), "oracle_wall_s": stats(oracle),
+        "cosim_rtf": stop / c, "oracle_rtf": stop / o, "ratio_cosim_oracle": c / o,
+        "boundary_us_per_step": (c - o) / steps * 1e6,
+        "cosim_us_per_step": c / steps * 1e6, "oracle_us_per_step": o / steps * 1e6,
+        "max_abs_theta_difference_rad": max_diff,
+    }
+
+
+def measure_recording(cfg, fmu_dir) -> dict:
+    """The master with everything recorded (default), every signal but no profile, and
+    plant.theta only."""
+    from .memory_case import signal_patterns
+
+    stop = cfg["recording_stop"]
+    variants = {"all": None, "signals": signal_patterns(fmu_dir), "theta_only": ["plant.theta"]}
+    walls = {name: [] for name in variants}
+    steps = None
+    for _ in range(cfg["repeat"]):
+        for name, record in variants.items():
+            result, _ = _master(fmu_dir, stop, record=record)
+            walls[name].append(result.wall_time)
+            steps = result.steps
+    out = {"stop_time": stop, "steps": steps}
+    for name, values in walls.items():
+        out[f"{name}_wall_s"] = stats(values)
+    m = {name: median(values) for name, values in walls.items()}
+    out["recording_us_per_step"] = (m["all"] - m["theta_only"]) / steps * 1e6
+    out["profile_recording_us_per_step"] = (m["all"] - m["signals"]) / steps * 1e6
+    return out
+
+
+def measure_split(cfg, fmu_dir) -> dict:
+    from .steploop import CORE_CALLS, FMI_CALLS, core_loop, fmi_loop
+
+    stop = cfg["split_stop"]
+    timed, untimed, cores, master, master_setup = [], [], [], [], []
+    for _ in range(cfg["repeat"]):
+        timed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=True))
+        untimed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=False))
+        cores.append(core_loop(stop_time=stop, step=STEP))
+        result, _ = _master(fmu_dir, stop)
+        master.append(result.wall_time)
+    steps = timed[0]["steps"]
+    us = lambda seconds: seconds / steps * 1e6  # noqa: E731
+    fmi_calls = {name: us(median([r["calls_s"][name] for r in timed])) for name in FMI_CALLS}
+    core_calls = {name: us(median([r["calls_s"][name] for r in cores])) for name in CORE_CALLS}
+    setup = median([r["setup_s"] for r in untimed])
+    minimal_loop = us(median([r["loop_s"] for r in untimed]))
+    master_loop = us(median(master) - setup)
+    timed_sum = sum(fmi_calls.values())
+    by_block = {
+        "plant": fmi_calls["plant.getReal"] + fmi_calls["plant.setReal"] + fmi_calls["plant.doStep"],
+        "controller": (fmi_calls["controller.setReal"] + fmi_calls["controller.getReal"]
+                       + fmi_calls["controller.doStep"]),
+        "actuator": (fmi_calls["actuator.setReal"] + fmi_calls["actuator.getReal"]
+                     + fmi_calls["actuator.doStep"]),
+    }
+    by_block_core = {
+        "plant": core_calls["plant.measurements"] + core_calls["plant.advance"],
+        "controller": core_calls["controller.evaluate"] + core_calls["controller.do_step"],
+        "actuator": core_calls["actuator.evaluate"] + core_calls["actuator.commit"],
+    }
+    get_set = sum(v for k, v in fmi_calls.items() if k.endswith(("getReal", "setReal")))
+    do_steps = sum(v for k, v in fmi_calls.items() if k.endswith("doStep"))
+    same = all(r["final_theta"] == timed[0]["final_theta"] for r in timed + untimed)
+    return {
+        "stop_time": stop, "steps": steps, "n_cells": default_cells(),
+        "fmi_call_us": fmi_calls, "core_call_us": core_calls,
+        "by_block_fmi_us": by_block, "by_block_core_us": by_block_core,
+        "get_set_us": get_set, "do_step_us": do_steps, "recording_us": fmi_calls["recording"],
+        "timed_calls_sum_us": timed_sum,
+        "minimal_loop_us": minimal_loop,
+        "core_loop_us": us(median([r["wall_s"] for r in cores])),
+        "core_calls_sum_us": sum(core_calls.values()),
+        "setup_s": setup,
+        "master_loop_us": master_loop,
+        "master_overhead_us": master_loop - minimal_loop,
+        "master_wall_s": stats(master),
+        "timer_bias_ns": median([r["timer_bias_ns"] for r in timed]),
+        "loops_agree": bool(same),
+    }
+
+
+def measure_scaling(cfg, fmu_dir) -> dict:
+    per_n = {}
+    for n in cfg["scaling_n"]:
+        stop = cfg["scaling_stop"][n]
+        cosim, oracle, steps = [], [], None
+        for _ in range(cfg["repeat"]):
+            result, _ = _master(fmu_dir, stop, n_cells=n)
+            _, wall = _oracle(stop, n)
+            cosim.append(result.wall_time)
+            oracle.append(wall)
+            steps = result.steps
+        c, o = median(cosim), median(oracle)
+        per_n[n] = {"stop_time": stop, "steps": steps,
+                    "cosim_s_per_sim_s": c / stop, "oracle_s_per_sim_s": o / stop,
+                    "ratio_cosim_oracle": c / o, "boundary_us_per_step": (c - o) / steps * 1e6,
+                    "cosim_wall_s": stats(cosim), "oracle_wall_s": stats(oracle)}
+    big = [n for n in cfg["scaling_n"] if n >= cfg["fit_min_n"]]
+    ns = list(cfg["scaling_n"])
+    fit = {}
+    for what in ("cosim", "oracle"):
+        key = f"{what}_s_per_sim_s"
+        fit[f"{what}_exponent"] = loglog_exponent(big, [per_n[n][key] for n in big])
+        fit[f"{what}_exponent_all_n"] = loglog_exponent(ns, [per_n[n][key] for n in ns])
+    boundary = [per_n[n]["boundary_us_per_step"] for n in big]
+    if all(b > 0 for b in boundary):
+        fit["boundary_exponent"] = loglog_exponent(big, boundary)
+    return {"per_n": {str(n): v for n, v in per_n.items()}, "fit_n": big, **fit}
+
+
+def measure_memory(cfg, fmu_dir, tracemalloc: bool) -> dict:
+    cases = {}
+    base = ["-m", "benchmarks.memory_case"]
+    common = ["--fmu-dir", str(fmu_dir), "--n-cells", str(cfg["memory_n"]),
+              "--stop-time", str(cfg["memory_stop"])]
+    for case in cfg["memory_cases"]:
+        cases[case] = run_subprocess_json(base + [case] + common)
+    if tracemalloc:
+        for case in ("signals", "all"):
+            traced = run_subprocess_json(base + [case] + common + ["--tracemalloc"])
+            cases[case]["tracemalloc_peak_bytes"] = traced["tracemalloc_peak_bytes"]
+    out = {"n_cells": cfg["memory_n"], "stop_time": cfg["memory_stop"], "cases": cases,
+           "measure": "ru_maxrss of a fresh process per case (peak resident set, whole "
+                      "process incl. interpreter, numpy, FMU binaries)"}
+    if "signals" in cases and "all" in cases:
+        on, off = cases["all"], cases["signals"]
+        out["profiles_on_minus_off_rss_bytes"] = on["rss_peak_bytes"] - on["rss_after_imports_bytes"] - (
+            off["rss_peak_bytes"] - off["rss_after_imports_bytes"])
+        if "tracemalloc_peak_bytes" in on:
+            out["profiles_on_minus_off_traced_bytes"] = (on["tracemalloc_peak_bytes"]
+                                                         - off["tracemalloc_peak_bytes"])
+    return out
+
+
+# ---------------------------------------------------------------------------- entries
+def entries(results: dict) -> dict:
+    """The flat list of numbers a later run is compared with: name -> value, unit, better."""
+    e = {}
+
+    def put(name, value, unit, better="lower"):
+        if value is not None:
+            e[name] = {"value": float(value), "unit": unit, "better": better}
+
+    p = results.get("paper")
+    if p:
+        put("paper.cosim_wall_s", p["cosim_wall_s"]["median"], "s")
+        put("paper.cosim_rtf", p["cosim_rtf"], "sim s / wall s", "higher")
+        put("paper.oracle_wall_s", p["oracle_wall_s"]["median"], "s")
+        put("paper.ratio_cosim_oracle", p["ratio_cosim_oracle"], "1")
+        put("paper.boundary_us_per_step", p["boundary_us_per_step"], "us")
+    r = results.get("recording")
+    if r:
+        put("recording.all_wall_s", r["all_wall_s"]["median"], "s")
+        put("recording.signals_wall_s", r["signals_wall_s"]["median"], "s")
+        put("recording.theta_only_wall_s", r["theta_only_wall_s"]["median"], "s")
+    s = results.get("split")
+    if s:
+        for name, value in s["fmi_call_us"].items():
+            put(f"split.fmi.{name}_us", value, "us")
+        for name, value in s["core_call_us"].items():
+            put(f"split.core.{name}_us", value, "us")
+        put("split.minimal_loop_us", s["minimal_loop_us"], "us")
+        put("split.master_loop_us", s["master_loop_us"], "us")
+        put("split.master_overhead_us", s["master_overhead_us"], "us")
+        put("split.core_loop_us", s["core_loop_us"], "us")
+    sc = results.get("scaling")
+    if sc:
+        for n, v in sc["per_n"].items():
+            put(f"scaling.N{n}.cosim_s_per_sim_s", v["cosim_s_per_sim_s"], "s/s")
+            put(f"scaling.N{n}.oracle_s_per_sim_s", v["oracle_s_per_sim_s"], "s/s")
+        put("scaling.cosim_exponent", sc["cosim_exponent"], "1")
+        put("scaling.oracle_exponent", sc["oracle_exponent"], "1")
+    m = results.get("memory")
+    if m:
+        for case, v in m["cases"].items():
+            put(f"memory.{case}.rss_peak_MiB", v["rss_peak_bytes"] / 2**20, "MiB")
+            if "tracemalloc_peak_bytes" in v:
+                put(f"memory.{case}.traced_peak_MiB", v["tracemalloc_peak_bytes"] / 2**20, "MiB")
+    return e
+
+
+# ---------------------------------------------------------------------------- printing
+def _table(rows, header=None) -> str:
+    rows = [header] + rows if header else rows
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
+    lines = []
+    for j, r in enumerate(rows):
+        cells = [str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in
+                 enumerate(zip(r, widths))]
+        lines.append("  ".join(cells).rstrip())
+        if header and j == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _f(x, digits=3):
+    return "-" if x is None else f"{x:.{digits}g}" if abs(x) < 1000 else f"{x:.0f}"
+
+
+def _spread(s):
+    return f"{s['median']:.3f} ({s['min']:.3f}-{s['max']:.3f})"
+
+
+def report(results: dict, cfg: dict) -> str:
+    out = []
+    env = results["environment"]
+    out.append(f"benchmarks.run ({results['mode']}, medians of {cfg['repeat']} run(s); "
+               f"source {env['source_hash']}; {env['cpus']} CPU {env['processor']}; "
+               f"load {env['load_average_start'][0]:.2f} -> {env['load_average_end'][0]:.2f})")
+    p = results.get("paper")
+    if p:
+        verdict = ("meets the target" if p["boundary_us_per_step"] <= AIM_BOUNDARY_US else
+                   "within the target" if p["boundary_us_per_step"] <= TARGET_BOUNDARY_US
+                   else "ABOVE the target")
+        out += ["", f"1-2. The paper's closed loop: {p['stop_time']:g} s, step {p['step']:g} s, "
+                f"N = {p['n_cells']}, {p['steps']} steps",
+                _table([
+                    ["co-simulation (master, FMUs)", _spread(p["cosim_wall_s"]),
+                     f"{p['cosim_rtf']:.2f}", f"{p['cosim_us_per_step']:.1f}"],
+                    ["oracle (same cores, no FMI)", _spread(p["oracle_wall_s"]),
+                     f"{p['oracle_rtf']:.2f}", f"{p['oracle_us_per_step']:.1f}"],
+                ], ["", "wall s (min-max)", "real-time factor", "us/step"]),
+                f"co-simulation / oracle = {p['ratio_cosim_oracle']:.2f}; FMI boundary cost "
+                f"(cosim - oracle)/steps = {p['boundary_us_per_step']:.1f} us/step "
+                f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})",
+                f"whole simulate_system call (incl. reading/checking the model descriptions): "
+                f"{p['cosim_call_s']['median']:.3f} s; |theta_cosim - theta_oracle| max = "
+                f"{p['max_abs_theta_difference_rad']:.2g} rad",
+                "real-time factor = simulated s / wall s (> 1: faster than real time)"]
+    s = results.get("split")
+    if s:
+        f, c = s["fmi_call_us"], s["core_call_us"]
+        rows = [
+            ["plant doStep", f["plant.doStep"], c["plant.advance"], "advance"],
+            ["plant getReal 11 measurements", f["plant.getReal"], c["plant.measurements"],
+             "measurement_vector"],
+            ["plant setReal tau", f["plant.setReal"], None, ""],
+            ["controller setReal 11", f["controller.setReal"], None, ""],
+            ["controller getReal 3 commands", f["controller.getReal"], c["controller.evaluate"],
+             "evaluate"],
+            ["controller doStep", f["controller.doStep"], c["controller.do_step"], "do_step"],
+            ["actuator setReal 3", f["actuator.setReal"], None, ""],
+            ["actuator getReal 3", f["actuator.getReal"], c["actuator.evaluate"], "evaluate"],
+            ["actuator doStep", f["actuator.doStep"], c["actuator.commit"], "commit"],
+            ["recording (amortised)", f["recording"], None, ""],
+        ]
+        table = [[name, _f(a), _f(b), _f(a - b) if b is not None else _f(a), core]
+                 for name, a, b, core in rows]
+        table.append(["sum", _f(s["timed_calls_sum_us"]), _f(s["core_calls_sum_us"]),
+                      _f(s["timed_calls_sum_us"] - s["core_calls_sum_us"]), ""])
+        out += ["", f"3. Per-step cost split, us per communication step (N = {s['n_cells']}, "
+                f"{s['stop_time']:g} s, timer bias {s['timer_bias_ns']:.0f} ns/call removed)",
+                _table(table, ["call (minimal fmpy loop)", "via FMI", "core alone",
+                               "FMI layer", "core call"])]
+        blocks = [[name, _f(s["by_block_fmi_us"][name]), _f(s["by_block_core_us"][name]),
+                   _f(s["by_block_fmi_us"][name] - s["by_block_core_us"][name])]
+                  for name in ("plant", "controller", "actuator")]
+        out += ["", _table(blocks + [
+            ["all getReal/setReal of the exchange", _f(s["get_set_us"]), "", ""],
+            ["all doStep", _f(s["do_step_us"]), "", ""],
+            ["recording", _f(s["recording_us"]), "", ""],
+        ], ["by block / by kind", "via FMI", "core alone", "FMI layer"])]
+        out += ["", _table([
+            ["physics cores alone (oracle loop, timed)", _f(s["core_loop_us"])],
+            ["minimal fmpy loop (untimed, loop only)", _f(s["minimal_loop_us"])],
+            ["project master (wall - setup)", _f(s["master_loop_us"])],
+            ["  master overhead over the minimal loop", _f(s["master_overhead_us"])],
+            ["setup: extract + instantiate + initialise 3 FMUs [ms]", _f(s["setup_s"] * 1e3)],
+        ], ["loop", "us/step"])]
+        if not s["loops_agree"]:
+            out.append("WARNING: the instrumented loops did not reproduce the same final theta")
+    r = results.get("recording")
+    if r:
+        out += ["", f"   master with less recording ({r['stop_time']:g} s, N default):",
+                _table([
+                    ["everything (default: signals every 0.01 s, profiles every 0.05 s)",
+                     _spread(r["all_wall_s"])],
+                    ["every signal, no profile", _spread(r["signals_wall_s"])],
+                    ["plant.theta only", _spread(r["theta_only_wall_s"])],
+                ], ["record", "wall s"]),
+                f"   recording costs {r['recording_us_per_step']:.1f} us/step "
+                f"(of which profiles {r['profile_recording_us_per_step']:.1f})"]
+    sc = results.get("scaling")
+    if sc:
+        rows = []
+        for n, v in sc["per_n"].items():
+            rows.append([n, f"{v['stop_time']:g}", f"{v['cosim_s_per_sim_s']:.3f}",
+                         f"{v['oracle_s_per_sim_s']:.3f}", f"{v['ratio_cosim_oracle']:.2f}",
+                         f"{v['boundary_us_per_step']:.1f}"])
+        out += ["", f"4. Scaling with the grid (step {STEP:g} s)",
+                _table(rows, ["N", "sim s", "cosim wall s/sim s", "oracle wall s/sim s",
+                              "cosim/oracle", "boundary us/step"]),
+                f"growth exponent (log-log fit over N = {', '.join(map(str, sc['fit_n']))}): "
+                f"cosim N^{sc['cosim_exponent']:.2f}, oracle N^{sc['oracle_exponent']:.2f}"
+                + (f", boundary N^{sc['boundary_exponent']:.2f}" if "boundary_exponent" in sc
+                   else "")
+                + f"; over all N: cosim N^{sc['cosim_exponent_all_n']:.2f}, "
+                  f"oracle N^{sc['oracle_exponent_all_n']:.2f}"]
+    m = results.get("memory")
+    if m:
+        labels = {"imports": "imports only", "oracle": "oracle",
+                  "minimal": "cosim, plant.theta only", "signals": "cosim, profiles off",
+                  "all": "cosim, profiles on (default)"}
+        rows = []
+        for case, v in m["cases"].items():
+            rows.append([labels[case], f"{v['rss_peak_bytes'] / 2**20:.1f}",
+                         f"{(v['rss_peak_bytes'] - v['rss_after_imports_bytes']) / 2**20:.1f}",
+                         f"{v['tracemalloc_peak_bytes'] / 2**20:.2f}"
+                         if "tracemalloc_peak_bytes" in v else "-",
+                         f"{(v.get('signals_bytes', 0) + v.get('profiles_bytes', 0)) / 1024:.0f}"])
+        out += ["", f"5. Peak memory, fresh process per case (N = {m['n_cells']}, "
+                f"{m['stop_time']:g} s; ru_maxrss = peak resident set of the whole process)",
+                _table(rows, ["case", "peak RSS MiB", "run adds MiB", "traced peak MiB",
+                              "result KiB"])]
+        if "profiles_on_minus_off_rss_bytes" in m:
+            line = (f"profiles on - off: {m['profiles_on_minus_off_rss_bytes'] / 2**20:+.2f} MiB "
+                    f"peak RSS increment")
+            if "profiles_on_minus_off_traced_bytes" in m:
+                line += (f", {m['profiles_on_minus_off_traced_bytes'] / 2**20:+.2f} MiB traced "
+                         f"Python allocations")
+            out.append(line + " (profiles are 2 x 41 points, every 0.05 s)")
+    for section, error in results.get("errors", {}).items():
+        out += ["", f"FAILED section {section}: {error.splitlines()[-1] if error else ''}"]
+    return "\n".join(out)
+
+
+def compare(new: dict, old: dict) -> str:
+    rows = []
+    a, b = new.get("entries", {}), old.get("entries", {})
+    for name in list(a) + [n for n in b if n not in a]:
+        if name not in a or name not in b:
+            rows.append([name, _f(b[name]["value"]) if name in b else "-",
+                         _f(a[name]["value"]) if name in a else "-", "-", ""])
+            continue
+        nv, ov = a[name]["value"], b[name]["value"]
+        ratio = nv / ov if ov else float("nan")
+        better = a[name].get("better")
+        verdict = ""
+        if better in ("lower", "higher") and ov and abs(ratio - 1) > 0.05:
+            improved = ratio < 1 if better == "lower" else ratio > 1
+            verdict = "better" if improved else "worse"
+        rows.append([name, _f(ov, 4), _f(nv, 4), f"{ratio:.3f}", verdict])
+    head = (f"compare: new {new['environment']['source_hash']} ({new['mode']}, "
+            f"{new['environment']['date']}) / old {old['environment']['source_hash']} "
+            f"({old['mode']}, {old['environment']['date']})")
+    if new["mode"] != old["mode"]:
+        head += "\nWARNING: different modes: the ratios compare different run lengths"
+    return head + "\n" + _table(rows, ["entry", "old", "new", "new/old", "(>5 %)"])
+
+
+# ---------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeat", type=int, default=None,
+                        help="runs per measurement, medians reported (default 3; 1 with --quick)")
+    parser.add_argument("--quick", action="store_true", help="smoke run of a few seconds")
+    parser.add_argument("--json", type=Path, default=RESULTS_DIR / "latest.json",
+                        help="where to save the results (default benchmarks/results/latest.json)")
+    parser.add_argument("--compare", type=Path, default=None, metavar="OLD.json",
+                        help="print new/old of every entry against an earlier results file")
+    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                        help=f"FMU folder, built when missing or stale (default "
+                             f"{DEFAULT_FMU_DIR.relative_to(ROOT)})")
+    parser.add_argument("--tracemalloc", action="store_true",
+                        help="also trace the Python allocations of the profiles on/off memory "
+                             "cases (slow: ~10x the run time)")
+    parser.add_argument("--only", nargs="+", default=None,
+                        choices=("paper", "split", "recording", "scaling", "memory"),
+                        help="run only these sections")
+    args = parser.parse_args(argv)
+    cfg = dict(QUICK if args.quick else FULL)
+    if args.repeat is not None:
+        if args.repeat < 1:
+            parser.error("--repeat must be >= 1")
+        cfg["repeat"] = args.repeat
+    old = json.loads(args.compare.read_text()) if args.compare is not None else None
+
+    os.chdir(ROOT)
+    started = time.perf_counter()
+    env = environment()
+    fmu_dir = build_fmus(args.fmu_dir.resolve())
+    results = {"suite": "benchmarks.run", "format": 1, "mode": "quick" if args.quick else "full",
+               "environment": env,
+               "config": {k: (v if not isinstance(v, dict) else {str(a): b for a, b in v.items()})
+                          for k, v in cfg.items()}, "errors": {}}
+    warm_up(fmu_dir)
+    sections = [("paper", lambda: measure_paper(cfg, fmu_dir)),
+                ("split", lambda: measure_split(cfg, fmu_dir)),
+                ("recording", lambda: measure_recording(cfg, fmu_dir)),
+                ("scaling", lambda: measure_scaling(cfg, fmu_dir)),
+                ("memory", lambda: measure_memory(cfg, fmu_dir, args.tracemalloc))]
+    for name, run in sections:
+        if args.only and name not in args.only:
+            continue
+        t = time.perf_counter()
+        print(f"[{name}] ...", file=sys.stderr, flush=True)
+        try:
+            results[name] = run()
+        except Exception:
+            results["errors"][name] = traceback.format_exc()
+            print(results["errors"][name], file=sys.stderr)
+        print(f"[{name}] {time.perf_counter() - t:.1f} s", file=sys.stderr, flush=True)
+    env["load_average_end"] = list(os.getloadavg())
+    results["suite_seconds"] = time.perf_counter() - started
+    results["entries"] = entries(results)
+
+    print(report(results, cfg))
+    print(f"\n(suite took {results['suite_seconds']:.0f} s)")
+    if args.json:
+        path = args.json if args.json.is_absolute() else ROOT / args.json
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(results, indent=1) + "\n")
+        print(f"saved {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    if old is not None:
+        print()
+        print(compare(results, old))
+    return 1 if results["errors"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

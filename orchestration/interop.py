@@ -1,0 +1,390 @@
+"""The project's FMUs and SSP systems in FMI masters this project did not write.
+
+Three third-party masters, all installable from PyPI (``pip install -e '.[interop]'``):
+
+* **libcosim** (``libcosimpy``): the Open Simulation Platform's C++ co-simulation library;
+* **ecos** (``ecospy``): a C++ co-simulation engine, through its Python API and through its
+  native command-line binary ``ecos`` shipped inside the wheel (not a Python process; it needs
+  Debian's ``libtbb12``);
+* **fmpy.ssp**: fmpy's own SSP 1.0 runner.
+
+Each ``run_*`` function runs an ``.ssp`` archive written by ``timoshenko-cosim ssp`` (unchanged)
+and returns a structured array shaped like the project's master's ``signals``: a ``time``
+column and one ``component.variable`` column per requested variable, one row per communication
+point t_k = k*step for k = 1..N (the values each master reports after its k-th step).
+
+How they exchange values (all three are Jacobi-style masters: every block steps on the values
+read at the previous communication point, so each direct feedthrough adds one step of delay):
+
+=============  ========================================================  ===================
+master         initial values at t_0                                     clock
+=============  ========================================================  ===================
+libcosim       propagated through the connections (as Gauss-Seidel)      integer nanoseconds
+ecos           propagated through the connections (as Gauss-Seidel)      t += h (accumulates)
+fmpy.ssp       none: every input starts at 0.0 in the first step         t += h (accumulates)
+=============  ========================================================  ===================
+
+:func:`project_reference` runs the project's own master with the matching convention
+(``ordering="jacobi"`` and its ``initial_exchange``) so that a comparison isolates the master.
+
+pythonfmu FMUs run an embedded CPython. In a Python host (libcosimpy, ecospy, fmpy) they share
+the host's interpreter; in a native host (the ``ecos`` binary) they need libpython preloaded and
+the interpreter pointed at the environment that has numpy and scipy: :func:`host_env` (the
+``timoshenko-cosim host-env`` command) gives those variables. The C actuator FMU
+(``timoshenko-cosim build --native``) needs none of this.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import shlex
+import shutil
+import site
+import stat
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "MASTERS", "host_env", "format_host_env", "ecos_binary", "ssp_parameters",
+    "run_libcosim", "run_ecospy", "run_ecos_cli", "run_fmpy_ssp", "run_master",
+    "project_reference", "INITIAL_EXCHANGE",
+]
+
+#: the third-party masters, by the name the tests and the notes use
+MASTERS = ("libcosim", "ecospy", "ecos-cli", "fmpy.ssp")
+
+#: master -> the project master's ``initial_exchange`` that reproduces its start
+INITIAL_EXCHANGE = {"libcosim": "gauss-seidel", "ecospy": "gauss-seidel",
+                    "ecos-cli": "gauss-seidel", "fmpy.ssp": "none"}
+
+
+# ---------------------------------------------------------------------------- host environment
+def _libpython() -> Path | None:
+    """The shared libpython of this interpreter (None for a statically linked one)."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and name.endswith((".so", ".dylib")) or (name and ".so." in name):
+            path = Path(libdir) / name
+            if path.is_file():
+                return path.resolve()
+    return None
+
+
+def host_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment variables a non-Python host (e.g. the ``ecos`` binary) needs to run the
+    project's pythonfmu FMUs with this interpreter and its packages (numpy, scipy).
+
+    * ``LD_PRELOAD``: this interpreter's libpython (pythonfmu's binary does not link it);
+    * ``PATH``: this environment's ``bin`` first, so the embedded interpreter finds its home;
+    * ``PYTHONHOME``: the base installation's prefix (its standard library);
+    * ``PYTHONPATH``: this environment's site-packages (numpy, scipy; pythonfmu itself is
+      bundled inside each FMU).
+
+    ``base`` (default ``os.environ``) supplies the PATH and LD_PRELOAD to extend. Raises
+    RuntimeError if this interpreter has no shared libpython.
+    """
+    base = dict(os.environ if base is None else base)
+    library = _libpython()
+    if library is None:
+        raise RuntimeError(
+            f"{sys.executable} has no shared libpython (built without --enable-shared): a "
+            "native host cannot embed it; use a Python built with a shared library")
+    preload = [str(library)] + [p for p in base.get("LD_PRELOAD", "").split(":")
+                                if p and Path(p).name != library.name]
+    bin_dir = str(Path(sys.executable).parent)
+    path = [bin_dir] + [p for p in base.get("PATH", "").split(os.pathsep) if p and p != bin_dir]
+    packages = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    return {
+        "LD_PRELOAD": ":".join(preload),
+        "PATH": os.pathsep.join(path),
+        "PYTHONHOME": sys.base_prefix,
+        "PYTHONPATH": os.pathsep.join(packages),
+    }
+
+
+def format_host_env(env: dict[str, str] | None = None) -> str:
+    """``export NAME=value`` lines for a POSIX shell: ``eval "$(timoshenko-cosim host-env)"``."""
+    env = host_env() if env is None else env
+    return "".join(f"export {name}={shlex.quote(value)}\n" for name, value in env.items())
+
+
+def ecos_binary() -> Path:
+    """The native ``ecos`` command-line binary inside the ecospy wheel, made executable (pip
+    installs it without the execute bit). Raises ImportError without ecospy."""
+    spec = __import__("importlib.util").util.find_spec("ecospy")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("ecospy is not installed: pip install -e '.[interop]'")
+    binary = Path(list(spec.submodule_search_locations)[0]) / "binaries" / "ecos"
+    if not binary.is_file():
+        raise FileNotFoundError(f"{binary} is missing from the ecospy installation")
+    if not os.access(binary, os.X_OK):
+        try:
+            binary.chmod(binary.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
+        except OSError:  # read-only installation: use an executable copy
+            copy = Path(tempfile.gettempdir()) / f"timoshenko-ecos-{os.getuid()}" / "ecos"
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(binary, copy)
+            copy.chmod(0o755)
+            binary = copy
+    return binary
+
+
+# ---------------------------------------------------------------------------- SSP helpers
+def ssp_parameters(ssp: Path | str) -> dict[str, dict[str, object]]:
+    """component -> {parameter: typed value} from the .ssp's inline ParameterBindings."""
+    from .ssp import read_system
+
+    system = read_system(ssp)
+    return {c.name: dict(c.parameters) for c in system.components}
+
+
+def _parameter_set_names(ssp: Path | str) -> list[str]:
+    """The names of the ssv:ParameterSets bound in the .ssp (in document order, unique)."""
+    import zipfile
+
+    from lxml import etree
+
+    from .ssp import NS
+
+    with zipfile.ZipFile(ssp) as archive:
+        root = etree.fromstring(archive.read("SystemStructure.ssd"))
+    names = []
+    for element in root.iterfind(".//ssv:ParameterSet", NS):
+        name = element.get("name")
+        if name and name not in names:
+            names.append(name)
+    return names
+
+
+def _steps(stop_time: float, step: float, start_time: float = 0.0) -> int:
+    ratio = (stop_time - start_time) / step
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"stop_time - start_time = {stop_time - start_time!r} s must be a positive "
+                         f"integer multiple of step = {step!r} s")
+    return n
+
+
+def _table(times, columns: dict[str, list]) -> np.ndarray:
+    dtype = [("time", float)] + [(name, float) for name in columns]
+    table = np.zeros(len(times), dtype=dtype)
+    table["time"] = times
+    for name, values in columns.items():
+        table[name] = values
+    return table
+
+
+def _split(name: str) -> tuple[str, str]:
+    if "." not in name:
+        raise ValueError(f"variable {name!r}: expected component.variable (e.g. plant.theta)")
+    return tuple(name.split(".", 1))  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------- libcosim
+def run_libcosim(ssp: Path | str, step: float, stop_time: float,
+                 variables: list[str]) -> np.ndarray:
+    """Run ``ssp`` with libcosim's fixed-step algorithm (libcosimpy); the ``variables``
+    ("component.variable", Real) after each of its steps."""
+    from libcosimpy.CosimEnums import CosimVariableType  # noqa: F401  (fails early if missing)
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    step_ns = round(step * 1e9)
+    if abs(step_ns - step * 1e9) > 1e-6:
+        raise ValueError(f"step = {step!r} s is not a whole number of nanoseconds (libcosim's clock)")
+    n = _steps(stop_time, step)
+    execution = CosimExecution.from_ssp_file(str(Path(ssp).resolve()), step_size=step_ns)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    wanted: dict[int, tuple[list[str], list[int]]] = {}
+    for name in variables:
+        component, variable = _split(name)
+        if component not in index:
+            raise KeyError(f"libcosim: no component {component!r} in {ssp}")
+        slot = index[component]
+        if slot not in wanted:
+            wanted[slot] = ([], [])
+        references = {v.name.decode(): v.reference for v in execution.slave_variables(slot)}
+        if variable not in references:
+            raise KeyError(f"libcosim: {component} has no variable {variable!r}")
+        wanted[slot][0].append(name)
+        wanted[slot][1].append(references[variable])
+    columns: dict[str, list] = {name: [] for name in variables}
+    for k in range(n):
+        if not execution.step():
+            raise RuntimeError(f"libcosim: step {k + 1} failed: {execution.status()}")
+        for slot, (names, references) in wanted.items():
+            for name, value in zip(names, observer.last_real_values(slot, references)):
+                columns[name].append(value)
+    return _table([(k + 1) * step for k in range(n)], columns)
+
+
+# ---------------------------------------------------------------------------- ecos
+def run_ecospy(ssp: Path | str, step: float, stop_time: float, variables: list[str],
+               parameter_set: str | None = None) -> np.ndarray:
+    """Run ``ssp`` with ecos through its Python API (ecospy); the ``variables`` after each
+    step. ``parameter_set``: the ssv:ParameterSet to apply (default: the .ssp's only one;
+    ecos applies a parameter set only by name)."""
+    from ecospy import EcosLib, EcosSimulation
+
+    EcosLib.set_log_level("err")
+    if parameter_set is None:
+        names = _parameter_set_names(ssp)
+        parameter_set = names[0] if len(names) == 1 else None
+    n = _steps(stop_time, step)
+    columns: dict[str, list] = {name: [] for name in variables}
+    identifiers = [(name, "::".join(_split(name))) for name in variables]
+    with EcosSimulation(ssp_path=str(Path(ssp).resolve()), step_size=step) as simulation:
+        simulation.init(0.0, parameter_set)
+        for _ in range(n):
+            simulation.step(1)
+            for name, identifier in identifiers:
+                columns[name].append(simulation.get_real(identifier))
+        simulation.terminate()
+    return _table([(k + 1) * step for k in range(n)], columns)
+
+
+def run_ecos_cli(ssp: Path | str, step: float, stop_time: float, variables: list[str],
+                 parameter_set: str | None = None, workdir: Path | str | None = None,
+                 env: dict[str, str] | None = None, timeout: float = 600.0) -> np.ndarray:
+    """Run ``ssp`` with the native ``ecos`` binary (``ecos simulate``) in the environment of
+    :func:`host_env` (or ``env``); the ``variables`` from its CSV file after each step.
+
+    The CSV has 6 decimals (ecos prints with ``std::to_string``), so the values are rounded to
+    5e-7 absolute. Raises RuntimeError with ecos's output if it fails.
+    """
+    ssp = Path(ssp).resolve()
+    if parameter_set is None:
+        names = _parameter_set_names(ssp)
+        parameter_set = names[0] if len(names) == 1 else None
+    n = _steps(stop_time, step)
+    own = workdir is None
+    workdir = Path(tempfile.mkdtemp(prefix="timoshenko_ecos_")) if own else Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    try:
+        by_component: dict[str, list[str]] = {}
+        for name in variables:
+            component, variable = _split(name)
+            by_component.setdefault(component, []).append(variable)
+        xml = ['<?xml version="1.0" encoding="UTF-8"?>',
+               '<ecos:CsvConfig xmlns:ecos="http://github.com/Ecos-platform/libecos/resources/schema/CsvConfig">',
+               "  <ecos:components>"]
+        for component, names_ in by_component.items():
+            xml.append(f'    <ecos:component name="{component}">')
+            xml += [f'      <ecos:variable name="{v}"/>' for v in names_]
+            xml.append("    </ecos:component>")
+        xml += ["  </ecos:components>", "</ecos:CsvConfig>", ""]
+        config = workdir / "CsvConfig.xml"
+        config.write_text("\n".join(xml))
+        command = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stepSize", repr(step),
+                   "--stopTime", repr(stop_time), "--csvConfig", str(config), "--logLevel", "warn"]
+        if parameter_set:
+            command += ["--parameterSet", parameter_set]
+        completed = subprocess.run(command, cwd=workdir, env=host_env() if env is None else env,
+                                   capture_output=True, text=True, timeout=timeout)
+        csv = workdir / f"{ssp.stem}.csv"
+        if completed.returncode != 0 or not csv.is_file():
+            raise RuntimeError(f"ecos failed (exit {completed.returncode}):\n$ {shlex.join(command)}\n"
+                               f"{completed.stdout[-3000:]}\n{completed.stderr[-3000:]}")
+        table = _read_ecos_csv(csv)
+    finally:
+        if own:
+            shutil.rmtree(workdir, ignore_errors=True)
+    rows = table[table["iterations"] >= 1][:n]
+    if len(rows) != n:
+        raise RuntimeError(f"ecos wrote {len(rows)} steps, expected {n}")
+    columns = {}
+    for name in variables:
+        component, variable = _split(name)
+        columns[name] = rows[f"{component}::{variable}"]
+    return _table(rows["iterations"] * step, columns)
+
+
+def _read_ecos_csv(path: Path) -> np.ndarray:
+    """ecos's CSV: header ``iterations, time, comp::var[REAL], ...``."""
+    with open(path) as handle:
+        header = [h.strip() for h in handle.readline().split(",")]
+    names = [h.split("[")[0] if h.endswith("]") else h for h in header]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    table = np.zeros(len(data), dtype=[(name, float) for name in names])
+    for i, name in enumerate(names):
+        table[name] = data[:, i]
+    return table
+
+
+# ---------------------------------------------------------------------------- fmpy.ssp
+def run_fmpy_ssp(ssp: Path | str, step: float, stop_time: float,
+                 variables: list[str]) -> np.ndarray:
+    """Run ``ssp`` with fmpy's SSP runner (``fmpy.ssp.simulate.simulate_ssp``).
+
+    simulate_ssp applies only an explicit ``parameter_set`` (not the components'
+    ParameterBindings), and reads a Boolean from its string as true unless it is 0: the
+    bindings are therefore passed as one typed parameter set read from the .ssp's ssd.
+    It labels each row with the time before the step; here rows carry the time after it.
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    n = _steps(stop_time, step)
+    parameters = [Parameter(name=f"{component}.{name}", value=value)
+                  for component, values in ssp_parameters(ssp).items()
+                  for name, value in values.items()]
+    result = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step,
+                          parameter_set=ParameterSet(name="bindings", parameters=parameters))
+    if len(result) < n:
+        raise RuntimeError(f"fmpy.ssp ran {len(result)} steps, expected {n}")
+    # t += h accumulates: it may take one step more than n (stop_time - 1 ulp < stop_time)
+    result = result[:n]
+    missing = [name for name in variables if name not in result.dtype.names]
+    if missing:
+        raise KeyError(f"fmpy.ssp: no connector {', '.join(missing)} (only connectors are recorded)")
+    return _table([(k + 1) * step for k in range(n)], {name: result[name] for name in variables})
+
+
+# ---------------------------------------------------------------------------- dispatch
+def run_master(master: str, ssp: Path | str, step: float, stop_time: float,
+               variables: list[str], **options) -> np.ndarray:
+    """One of :data:`MASTERS` by name."""
+    runners = {"libcosim": run_libcosim, "ecospy": run_ecospy, "ecos-cli": run_ecos_cli,
+               "fmpy.ssp": run_fmpy_ssp}
+    if master not in runners:
+        raise ValueError(f"master = {master!r}; known: {', '.join(MASTERS)}")
+    return runners[master](ssp, step, stop_time, variables, **options)
+
+
+def project_reference(ssp: Path | str, step: float, stop_time: float, variables: list[str],
+                      ordering: str = "jacobi", initial_exchange: str | None = None,
+                      replace: dict | None = None) -> np.ndarray:
+    """The project's own master on the same .ssp: ``variables`` at t_1..t_N, like the
+    ``run_*`` functions (``initial_exchange``: see :data:`INITIAL_EXCHANGE`)."""
+    from .api import replace_components
+    from .master import simulate
+    from .ssp import read_system
+
+    system = replace_components(read_system(ssp), replace)
+    options = {} if initial_exchange is None else {"initial_exchange": initial_exchange}
+    result = simulate(system, stop_time=stop_time, step=step, ordering=ordering,
+                      output_interval=step,
+                      record=[glob.escape(v) for v in variables], **options)
+    signals = result.signals[1:]
+    return _table(signals["time"], {name: signals[name] for name in variables})
+
+
+def max_abs_difference(a: np.ndarray, b: np.ndarray, names: list[str] | None = None) -> dict[str, float]:
+    """name -> max |a - b| over the rows of equal time (both from the ``run_*`` functions)."""
+    names = names or [n for n in a.dtype.names if n != "time" and n in b.dtype.names]
+    if len(a) != len(b) or not np.allclose(a["time"], b["time"], rtol=0, atol=1e-9):
+        raise ValueError("the two tables do not have the same time grid")
+    return {name: float(np.max(np.abs(a[name] - b[name]))) for name in names}
+
+
+__all__.append("max_abs_difference")

@@ -1,0 +1,299 @@
+"""Sweeps (orchestration/sweep.py): SPEC parsing, points, ids, and sweeps through the FMUs.
+
+The sweep tests run short closed loops (0.6 s) on tiny grids; the failure time is moved to
+0.1 s so that the effectiveness values matter within the run.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestration.sweep import (TIMING_COLUMNS, SweepSpecError, generate_points, make_tasks,
+                                 parse_spec, read_table, run_sweep, sweep_figure)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+GRID_SPEC = """
+system = "paper"
+stop_time = 0.6
+[set]
+"actuator.tip_force_failure_time" = 0.1
+"actuator.hub_torque_failure_time" = 0.1
+[parameters]
+"actuator.tip_force_effectiveness" = [0.2, 1.0]
+"actuator.hub_torque_effectiveness" = [0.3, 1.0]
+"""
+
+
+def _table(path: Path) -> list[dict]:
+    """The table as strings, without the machine-dependent timing columns."""
+    with open(path, newline="") as handle:
+        return [{k: v for k, v in row.items() if k not in TIMING_COLUMNS}
+                for row in csv.DictReader(handle)]
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# ------------------------------------------------------------------------- SPEC and points
+
+def test_grid_points_and_order(tmp_path):
+    spec = parse_spec(_write(tmp_path, GRID_SPEC))
+    points = generate_points(spec)
+    assert points == [
+        {"actuator.tip_force_effectiveness": 0.2, "actuator.hub_torque_effectiveness": 0.3},
+        {"actuator.tip_force_effectiveness": 0.2, "actuator.hub_torque_effectiveness": 1.0},
+        {"actuator.tip_force_effectiveness": 1.0, "actuator.hub_torque_effectiveness": 0.3},
+        {"actuator.tip_force_effectiveness": 1.0, "actuator.hub_torque_effectiveness": 1.0}]
+    assert spec.fixed == {"actuator.tip_force_failure_time": 0.1,
+                          "actuator.hub_torque_failure_time": 0.1}
+
+
+def test_ranges_dotted_keys_and_subtables(tmp_path):
+    spec = parse_spec(_write(tmp_path, """
+systems = ["paper", "baseline"]
+[parameters]
+controller.k1 = { low = 10, high = 1000, num = 3, scale = "log" }
+[parameters.plant]
+EI = { low = 5, high = 15, num = 3 }
+"""))
+    assert spec.parameter_names == ["controller.k1", "plant.EI"]
+    points = generate_points(spec)
+    assert len(points) == 9
+    assert [p["controller.k1"] for p in points[::3]] == pytest.approx([10, 100, 1000])
+    assert [p["plant.EI"] for p in points[:3]] == [5.0, 10.0, 15.0]
+    assert len(make_tasks(spec, tmp_path)) == 18  # every point for both systems
+
+
+def test_latin_hypercube_is_seeded_and_stratified(tmp_path):
+    text = """
+method = "latin-hypercube"
+size = 20
+seed = 7
+[parameters]
+"actuator.tip_force_effectiveness" = { low = 0.0, high = 1.0 }
+"controller.k1" = { low = 10, high = 100, scale = "log" }
+"controller.k" = [10, 20, 30, 40]
+"""
+    spec = parse_spec(_write(tmp_path, text))
+    points = generate_points(spec)
+    assert points == generate_points(parse_spec(_write(tmp_path, text, "again.toml")))
+    eff = np.array([p["actuator.tip_force_effectiveness"] for p in points])
+    # one sample in each of the 20 strata of [0, 1)
+    assert sorted(np.floor(eff * 20).astype(int)) == list(range(20))
+    k1 = np.array([p["controller.k1"] for p in points])
+    assert np.all((k1 >= 10) & (k1 <= 100))
+    assert {p["controller.k"] for p in points} == {10, 20, 30, 40}
+    other = parse_spec(_write(tmp_path, text.replace("seed = 7", "seed = 8"), "other.toml"))
+    assert generate_points(other) != points
+    random = parse_spec(_write(tmp_path, text.replace("latin-hypercube", "random"), "r.toml"))
+    assert len(generate_points(random)) == 20
+
+
+def test_point_ids_are_stable_and_depend_on_the_settings(tmp_path):
+    ids = [t["point_id"] for t in make_tasks(parse_spec(_write(tmp_path, GRID_SPEC)), tmp_path)]
+    assert len(set(ids)) == 4
+    assert ids == [t["point_id"] for t in
+                   make_tasks(parse_spec(_write(tmp_path, GRID_SPEC, "b.toml")), tmp_path / "x")]
+    longer = GRID_SPEC.replace("stop_time = 0.6", "stop_time = 0.7")
+    assert not set(ids) & {t["point_id"] for t in
+                           make_tasks(parse_spec(_write(tmp_path, longer, "c.toml")), tmp_path)}
+    # extending an axis keeps the ids of the existing points (so they are not run again)
+    wider = GRID_SPEC.replace("[0.3, 1.0]", "[0.3, 0.6, 1.0]")
+    assert set(ids) < {t["point_id"] for t in
+                       make_tasks(parse_spec(_write(tmp_path, wider, "d.toml")), tmp_path)}
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[parameters]\n", "nothing to vary"),
+    ('[parameters]\nk1 = [1, 2]\n', "COMPONENT.PARAMETER"),
+    ('[parameters]\n"controller.k1" = { low = 1, high = 2 }\n', "num"),
+    ('method = "random"\nsize = 4\n[parameters]\n"controller.k1" = { low = 1, high = 2 }\n',
+     "seed"),
+    ('method = "sobol"\n[parameters]\n"controller.k1" = [1]\n', "method"),
+    ('stop_tme = 1\n[parameters]\n"controller.k1" = [1]\n', "unknown"),
+    ('[parameters]\n"controller.k1" = { low = 2, high = 1, num = 2 }\n', "exceed"),
+    ('[set]\n"controller.k1" = 3\n[parameters]\n"controller.k1" = [1]\n', "both"),
+    ('system = "nowhere.ssd"\n[parameters]\n"controller.k1" = [1]\n', "neither"),
+])
+def test_bad_specs_are_reported(tmp_path, text, message):
+    with pytest.raises(SweepSpecError, match=message):
+        make_tasks(parse_spec(_write(tmp_path, text)), tmp_path)
+
+
+def test_cli_has_the_sweep_subcommand(tmp_path, capsys):
+    from orchestration.cli import main, make_parser
+
+    args = make_parser().parse_args(["sweep", "s.toml", "--workers", "3",
+                                     "--scheduler", "tcp://h:8786"])
+    assert (args.workers, args.scheduler, args.spec) == (3, "tcp://h:8786", Path("s.toml"))
+    spec = _write(tmp_path, GRID_SPEC)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    assert "4 run(s), 0 done" in capsys.readouterr().out
+    assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_sweep_figures_from_rows(tmp_path):
+    rows = []
+    for system, scale in (("paper", 1.0), ("baseline", 3.0)):
+        for i, a in enumerate((0.1, 0.5, 1.0)):
+            for j, b in enumerate((0.2, 1.0)):
+                failed = system == "baseline" and i == 0 and j == 0
+                rows.append({"system": system, "status": "failed" if failed else "ok",
+                             "a.x": a, "a.y": b, "m": None if failed else scale * (1 + a * b)})
+    heat = sweep_figure(rows, "m", "a.x", "a.y", ["paper", "baseline"])
+    assert len(heat.axes) == 3  # two panels and the colour bar
+    heat.savefig(tmp_path / "heat.png")
+    line = sweep_figure([r for r in rows if r["a.y"] == 0.2], "m", "a.x")
+    line.savefig(tmp_path / "line.png")
+    scattered = [dict(r, **{"a.x": r["a.x"] + 0.01 * k}) for k, r in enumerate(rows)]
+    sweep_figure(scattered, "m", "a.x", "a.y").savefig(tmp_path / "scatter.png")
+    assert all((tmp_path / f).stat().st_size > 0 for f in ("heat.png", "line.png", "scatter.png"))
+
+
+# ---------------------------------------------------------------- sweeps through the FMUs
+
+@pytest.fixture(scope="module")
+def grid_sweep(fmu_dir, tmp_path_factory):
+    """The 2x2 grid, run once with the local default (two worker processes)."""
+    folder = tmp_path_factory.mktemp("grid")
+    spec = _write(folder, GRID_SPEC)
+    report = run_sweep(spec, folder / "out", fmu_dir=fmu_dir, workers=2, progress=False)
+    return spec, report
+
+
+def test_grid_matches_single_runs(grid_sweep, fmu_dir):
+    from orchestration.api import simulate_system
+
+    spec, report = grid_sweep
+    assert report.complete and (report.ok, report.failed, report.total) == (4, 0, 4)
+    rows = read_table(report.table)
+    assert [r["index"] for r in rows] == [0, 1, 2, 3]
+    assert report.figures and report.figures[0].is_file()
+    for row in rows:
+        values = {"actuator.tip_force_effectiveness": row["actuator.tip_force_effectiveness"],
+                  "actuator.hub_torque_effectiveness": row["actuator.hub_torque_effectiveness"]}
+        single = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.6, step=1e-3,
+                                 output_interval=0.01, figures=False,
+                                 set={"actuator.tip_force_failure_time": 0.1,
+                                      "actuator.hub_torque_failure_time": 0.1, **values})
+        for key, value in single.metrics.items():
+            if key not in TIMING_COLUMNS:
+                assert row[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+    # the effectiveness values do matter within the run
+    errors = [r["max_abs_error_last_half_rad"] for r in rows]
+    assert len(set(errors)) > 1
+
+
+def test_interrupted_sweep_resumes_with_only_the_missing_points(grid_sweep, fmu_dir, tmp_path):
+    spec, full = grid_sweep
+    out = tmp_path / "out"
+    first = run_sweep(spec, out, fmu_dir=fmu_dir, workers=2, max_runs=2, progress=False)
+    assert first.interrupted and first.ok == 2 and not first.figures
+    assert len(_table(out / "results.csv")) == 2
+    second = run_sweep(spec, out, fmu_dir=fmu_dir, workers=2, progress=False)
+    assert (second.skipped, second.ok, second.failed) == (2, 2, 0) and second.complete
+    assert _table(out / "results.csv") == _table(full.table)
+    # nothing left to do: a third run skips everything
+    third = run_sweep(spec, out, fmu_dir=fmu_dir, progress=False, figures=False)
+    assert (third.skipped, third.ok, third.failed) == (4, 0, 0)
+    assert _table(out / "results.csv") == _table(full.table)
+
+
+def test_a_row_cut_short_by_a_kill_is_run_again(grid_sweep, fmu_dir, tmp_path):
+    spec, full = grid_sweep
+    out = tmp_path / "out"
+    out.mkdir()
+    text = Path(full.table).read_text()
+    lines = text.splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:3]) + lines[3][:40])  # header, 2 rows, part
+    report = run_sweep(spec, out, fmu_dir=fmu_dir, workers=2, progress=False, figures=False)
+    assert (report.skipped, report.ok) == (2, 2)
+    assert _table(out / "results.csv") == _table(full.table)
+
+
+def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
+    """A real interruption: SIGINT to the command line while it runs, then the same command."""
+    spec, full = grid_sweep
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "orchestration.cli", "sweep", str(spec), "--out", str(out),
+               "--fmu-dir", str(fmu_dir), "--workers", "1", "--quiet", "--no-figures"]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if table.is_file() and len(table.read_text().splitlines()) >= 2:  # header + one row
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    if process.returncode == 0:
+        pytest.skip("the sweep finished before the interruption")
+    assert process.returncode == 130, stderr.decode()
+    done = len(_table(table))
+    assert 1 <= done < 4
+    rerun = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"{4 - done} ok, 0 failed, {done} already done" in rerun.stdout
+    assert _table(table) == _table(full.table)
+
+
+def test_diverging_and_invalid_points_are_failed_rows(fmu_dir, tmp_path):
+    spec = _write(tmp_path, """
+systems = ["paper", "baseline"]
+stop_time = 0.5
+[parameters]
+"controller.k1" = [55, 400]
+""")
+    report = run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir, workers=2, progress=False)
+    assert report.complete and (report.ok, report.failed) == (2, 2)
+    rows = {(r["system"], r["controller.k1"]): r for r in read_table(report.table)}
+    for system in ("paper", "baseline"):
+        good, bad = rows[(system, 55)], rows[(system, 400)]
+        assert good["status"] == "ok" and good["error"] is None
+        assert math.isfinite(good["max_abs_error_last_half_rad"])
+        assert bad["status"] == "failed"
+        assert "SimulationError" in bad["error"] and bad["error_block"]
+        assert 0 < bad["error_time_s"] <= 0.5
+        assert bad["max_abs_error_last_half_rad"] is None
+    # a parameter only one of the systems has: that system's rows fail, naming it
+    spec = _write(tmp_path, """
+systems = ["paper", "baseline"]
+stop_time = 0.2
+[parameters]
+"controller.varrho[1]" = [0.5]
+""", "varrho.toml")
+    report = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, workers=2, progress=False)
+    rows = {r["system"]: r for r in read_table(report.table)}
+    assert rows["baseline"]["status"] == "ok"
+    assert rows["paper"]["status"] == "failed" and "varrho[1]" in rows["paper"]["error"]
+    # failed points count as done; --retry-failed runs them again
+    again = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, progress=False, figures=False)
+    assert (again.ok, again.failed, again.skipped) == (0, 0, 2)
+    retry = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, workers=1, progress=False,
+                      retry_failed=True, figures=False)
+    assert (retry.ok, retry.failed, retry.skipped) == (0, 1, 1)
+    assert len(read_table(report.table)) == 2
+
+
+def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, full = grid_sweep
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        report = run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir,
+                           scheduler=cluster.scheduler_address, progress=False)
+    assert report.complete and (report.ok, report.failed) == (4, 0)
+    assert _table(report.table) == _table(full.table)
