@@ -8,10 +8,15 @@ CASE  imports   only the imports of the other cases (the interpreter's floor)
       signals   the co-simulation recording every signal, no profile   ("profiles off")
       all       the co-simulation recording everything (the default)    ("profiles on")
 
-Prints one JSON line: ru_maxrss (peak resident set of the process, KiB -> bytes) after the
-imports and at the end, and with --tracemalloc the peak of the Python allocations traced from
-just before the run to its end (numpy buffers included; tracing slows the run, so its wall time
-is not a timing).
+Prints one JSON line with the peak resident set size (Linux /proc/self/status VmHWM):
+``rss_after_imports_bytes`` (VmRSS once everything is imported), then the high-water mark is
+reset (``echo 5 > /proc/self/clear_refs``) and ``rss_peak_bytes`` is the peak during the run
+(imports included, as they stay resident).  ``ru_maxrss_bytes`` (getrusage RUSAGE_SELF) is kept
+for reference only: a child started by Python's subprocess inherits the *parent's* peak in
+ru_maxrss (the kernel carries the high-water mark of the pre-exec image over), so it is not a
+measure of the case when the parent is bigger.  With --tracemalloc: the peak of the Python
+allocations traced from just before the run to its end (numpy buffers included; tracing slows
+the run ~10x, so its wall time is not a timing).
 """
 
 from __future__ import annotations
@@ -26,6 +31,27 @@ import time
 def _maxrss_bytes() -> int:
     kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return int(kib * (1 if sys.platform == "darwin" else 1024))
+
+
+def _status_bytes(field: str) -> int | None:
+    """VmRSS / VmHWM of this process [bytes] (Linux), None elsewhere."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
 
 
 def signal_patterns(fmu_dir) -> list[str]:
@@ -72,13 +98,14 @@ def main(argv=None) -> int:
 
     from fmus.oracle import run_closed_loop
     from orchestration import simulate_system
+    from orchestration.systems import builtin_system
 
     record = {"minimal": ["plant.theta"], "all": None}.get(args.case)
     if args.case == "signals":
         record = signal_patterns(args.fmu_dir)
-    rss_imports = _maxrss_bytes()
     out = {"case": args.case, "n_cells": args.n_cells, "stop_time": args.stop_time,
-           "rss_after_imports_bytes": rss_imports}
+           "rss_after_imports_bytes": _status_bytes("VmRSS"),
+           "peak_reset": _reset_peak()}
     if args.tracemalloc:
         import tracemalloc
         tracemalloc.start()
@@ -87,7 +114,8 @@ def main(argv=None) -> int:
         rows = run_closed_loop(stop_time=args.stop_time, n_cells=args.n_cells, record_every=10)
         out["signals_bytes"] = int(rows.nbytes)
     elif args.case != "imports":
-        report = simulate_system("paper", fmu_dir=args.fmu_dir, stop_time=args.stop_time,
+        system = builtin_system("paper", args.fmu_dir, args.stop_time)  # no rebuild check
+        report = simulate_system(system, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
                                  step=1e-3, output_interval=0.01, profile_interval=0.05,
                                  set={"plant.n_cells": args.n_cells}, record=record,
                                  figures=False)
@@ -101,7 +129,11 @@ def main(argv=None) -> int:
     if args.tracemalloc:
         out["tracemalloc_peak_bytes"] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    out["rss_peak_bytes"] = _maxrss_bytes()
+    out["rss_peak_bytes"] = _status_bytes("VmHWM")
+    out["ru_maxrss_bytes"] = _maxrss_bytes()
+    if out["rss_peak_bytes"] is None:  # not Linux: fall back on ru_maxrss
+        out["rss_peak_bytes"] = out["ru_maxrss_bytes"]
+        out["rss_after_imports_bytes"] = out["rss_after_imports_bytes"] or 0
     print(json.dumps(out))
     return 0
 

@@ -26,7 +26,7 @@ import traceback
 from pathlib import Path
 
 from .common import (DEFAULT_FMU_DIR, RESULTS_DIR, ROOT, build_fmus, environment,
-                     loglog_exponent, median, run_subprocess_json, stats)
+                     loglog_exponent, median, run_subprocess_json, source_hash, stats)
 
 FULL = {
     "repeat": 3,
@@ -61,24 +61,31 @@ AIM_BOUNDARY_US = 20.0
 
 # ---------------------------------------------------------------------------- measurements
 def _master(fmu_dir, stop_time, n_cells=None, record=None):
-    """One run of the project's master; returns (result, seconds of the whole API call)."""
+    """One run of the project's master; returns (result, wall seconds of the whole API call,
+    CPU seconds of this process during the call)."""
     from orchestration import simulate_system
+    from orchestration.systems import builtin_system
 
+    # the built-in "paper" system as a SystemDescription: simulate_system("paper") would rebuild
+    # the FMUs whenever fmus/ changes, i.e. change the code under test in the middle of a suite
+    system = builtin_system("paper", fmu_dir, stop_time)
+    cpu = time.process_time()
     started = time.perf_counter()
-    report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
+    report = simulate_system(system, fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
                              output_interval=OUTPUT_INTERVAL, profile_interval=PROFILE_INTERVAL,
                              set={"plant.n_cells": n_cells} if n_cells is not None else None,
                              record=record, figures=False)
-    return report.result, time.perf_counter() - started
+    return report.result, time.perf_counter() - started, time.process_time() - cpu
 
 
 def _oracle(stop_time, n_cells):
     from fmus.oracle import run_closed_loop
 
+    cpu = time.process_time()
     started = time.perf_counter()
     rows = run_closed_loop(stop_time=stop_time, step=STEP, controller="adaptive",
                            n_cells=n_cells, record_every=round(OUTPUT_INTERVAL / STEP))
-    return rows, time.perf_counter() - started
+    return rows, time.perf_counter() - started, time.process_time() - cpu
 
 
 def default_cells() -> int:
@@ -103,13 +110,16 @@ def measure_paper(cfg, fmu_dir) -> dict:
     n = default_cells()
     stop = cfg["paper_stop"]
     cosim, calls, oracle, steps = [], [], [], None
+    cosim_cpu, oracle_cpu = [], []
     max_diff = 0.0
     for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit both
-        result, call = _master(fmu_dir, stop)
-        rows, wall = _oracle(stop, n)
+        result, call, cpu = _master(fmu_dir, stop)
+        rows, wall, ocpu = _oracle(stop, n)
         cosim.append(result.wall_time)
         calls.append(call)
         oracle.append(wall)
+        cosim_cpu.append(cpu)
+        oracle_cpu.append(ocpu)
         steps = result.steps
         if len(rows) == len(result.signals):
             max_diff = max(max_diff, float(np.max(np.abs(rows["plant.theta"]
@@ -117,8 +127,14 @@ def measure_paper(cfg, fmu_dir) -> dict:
         else:
             max_diff = float("nan")
     c, o = median(cosim), median(oracle)
+    cc, oc = median(cosim_cpu), median(oracle_cpu)
+    setup = median([_master(fmu_dir, STEP)[0].wall_time for _ in range(cfg["repeat"])])
     return {
+        "cosim_call_cpu_s": stats(cosim_cpu), "oracle_cpu_s": stats(oracle_cpu),
+        "ratio_cosim_oracle_cpu": cc / oc, "boundary_cpu_us_per_step": (cc - oc) / steps * 1e6,
         "n_cells": n, "stop_time": stop, "step": STEP, "steps": steps,
+        "cosim_setup_s": setup,
+        "boundary_us_per_step_without_setup": (c - setup - o) / steps * 1e6,
         "cosim_wall_s": stats(cosim), "cosim_call_s": stats(calls), "oracle_wall_s": stats(oracle),
         "cosim_rtf": stop / c, "oracle_rtf": stop / o, "ratio_cosim_oracle": c / o,
         "boundary_us_per_step": (c - o) / steps * 1e6,
@@ -135,11 +151,13 @@ def measure_recording(cfg, fmu_dir) -> dict:
     stop = cfg["recording_stop"]
     variants = {"all": None, "signals": signal_patterns(fmu_dir), "theta_only": ["plant.theta"]}
     walls = {name: [] for name in variants}
+    cpus = {name: [] for name in variants}
     steps = None
     for _ in range(cfg["repeat"]):
         for name, record in variants.items():
-            result, _ = _master(fmu_dir, stop, record=record)
+            result, _, cpu = _master(fmu_dir, stop, record=record)
             walls[name].append(result.wall_time)
+            cpus[name].append(cpu)
             steps = result.steps
     out = {"stop_time": stop, "steps": steps}
     for name, values in walls.items():
@@ -147,6 +165,11 @@ def measure_recording(cfg, fmu_dir) -> dict:
     m = {name: median(values) for name, values in walls.items()}
     out["recording_us_per_step"] = (m["all"] - m["theta_only"]) / steps * 1e6
     out["profile_recording_us_per_step"] = (m["all"] - m["signals"]) / steps * 1e6
+    m = {name: median(values) for name, values in cpus.items()}
+    for name, values in cpus.items():
+        out[f"{name}_cpu_s"] = stats(values)
+    out["recording_cpu_us_per_step"] = (m["all"] - m["theta_only"]) / steps * 1e6
+    out["profile_recording_cpu_us_per_step"] = (m["all"] - m["signals"]) / steps * 1e6
     return out
 
 
@@ -159,15 +182,16 @@ def measure_split(cfg, fmu_dir) -> dict:
         timed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=True))
         untimed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=False))
         cores.append(core_loop(stop_time=stop, step=STEP))
-        result, _ = _master(fmu_dir, stop)
+        result, _, _ = _master(fmu_dir, stop)
         master.append(result.wall_time)
+        master_setup.append(_master(fmu_dir, STEP)[0].wall_time)  # setup + 1 step
     steps = timed[0]["steps"]
     us = lambda seconds: seconds / steps * 1e6  # noqa: E731
     fmi_calls = {name: us(median([r["calls_s"][name] for r in timed])) for name in FMI_CALLS}
     core_calls = {name: us(median([r["calls_s"][name] for r in cores])) for name in CORE_CALLS}
     setup = median([r["setup_s"] for r in untimed])
     minimal_loop = us(median([r["loop_s"] for r in untimed]))
-    master_loop = us(median(master) - setup)
+    master_loop = us(median(master) - median(master_setup))
     timed_sum = sum(fmi_calls.values())
     by_block = {
         "plant": fmi_calls["plant.getReal"] + fmi_calls["plant.setReal"] + fmi_calls["plant.doStep"],
@@ -193,7 +217,7 @@ def measure_split(cfg, fmu_dir) -> dict:
         "minimal_loop_us": minimal_loop,
         "core_loop_us": us(median([r["wall_s"] for r in cores])),
         "core_calls_sum_us": sum(core_calls.values()),
-        "setup_s": setup,
+        "setup_s": setup, "master_setup_s": median(master_setup),
         "master_loop_us": master_loop,
         "master_overhead_us": master_loop - minimal_loop,
         "master_wall_s": stats(master),
@@ -206,28 +230,56 @@ def measure_scaling(cfg, fmu_dir) -> dict:
     per_n = {}
     for n in cfg["scaling_n"]:
         stop = cfg["scaling_stop"][n]
-        cosim, oracle, steps = [], [], None
+        cosim, oracle, cosim_1, oracle_1, steps = [], [], [], [], None
+        ccpu, ocpu, ccpu_1, ocpu_1 = [], [], [], []
         for _ in range(cfg["repeat"]):
-            result, _ = _master(fmu_dir, stop, n_cells=n)
-            _, wall = _oracle(stop, n)
+            result, _, cpu = _master(fmu_dir, stop, n_cells=n)
+            _, wall, o_cpu = _oracle(stop, n)
             cosim.append(result.wall_time)
             oracle.append(wall)
+            ccpu.append(cpu)
+            ocpu.append(o_cpu)
             steps = result.steps
+            short, _, cpu = _master(fmu_dir, STEP, n_cells=n)  # setup + 1 step
+            cosim_1.append(short.wall_time)
+            ccpu_1.append(cpu)
+            _, wall, o_cpu = _oracle(STEP, n)
+            oracle_1.append(wall)
+            ocpu_1.append(o_cpu)
         c, o = median(cosim), median(oracle)
+        c1, o1 = median(cosim_1), median(oracle_1)
+        cpu_c = (median(ccpu) - median(ccpu_1)) / (stop - STEP)
+        cpu_o = (median(ocpu) - median(ocpu_1)) / (stop - STEP)
         per_n[n] = {"stop_time": stop, "steps": steps,
                     "cosim_s_per_sim_s": c / stop, "oracle_s_per_sim_s": o / stop,
+                    # marginal cost: the run minus a 1-step run (setup), per simulated second
+                    "cosim_marginal_s_per_sim_s": (c - c1) / (stop - STEP),
+                    "oracle_marginal_s_per_sim_s": (o - o1) / (stop - STEP),
+                    "cosim_setup_s": c1, "oracle_setup_s": o1,
                     "ratio_cosim_oracle": c / o, "boundary_us_per_step": (c - o) / steps * 1e6,
+                    "boundary_marginal_us_per_step": ((c - c1) - (o - o1)) / (steps - 1) * 1e6,
+                    "cosim_cpu_marginal_s_per_sim_s": cpu_c, "oracle_cpu_marginal_s_per_sim_s": cpu_o,
+                    "boundary_cpu_us_per_step": (cpu_c - cpu_o) * STEP * 1e6,
                     "cosim_wall_s": stats(cosim), "oracle_wall_s": stats(oracle)}
     big = [n for n in cfg["scaling_n"] if n >= cfg["fit_min_n"]]
     ns = list(cfg["scaling_n"])
     fit = {}
     for what in ("cosim", "oracle"):
-        key = f"{what}_s_per_sim_s"
-        fit[f"{what}_exponent"] = loglog_exponent(big, [per_n[n][key] for n in big])
-        fit[f"{what}_exponent_all_n"] = loglog_exponent(ns, [per_n[n][key] for n in ns])
-    boundary = [per_n[n]["boundary_us_per_step"] for n in big]
+        for label, key in (("", f"{what}_s_per_sim_s"),
+                           ("marginal_", f"{what}_marginal_s_per_sim_s"),
+                           ("cpu_", f"{what}_cpu_marginal_s_per_sim_s")):
+            values = [per_n[n][key] for n in big]
+            if all(v > 0 for v in values):
+                fit[f"{what}_{label}exponent"] = loglog_exponent(big, values)
+            values = [per_n[n][key] for n in ns]
+            if all(v > 0 for v in values):
+                fit[f"{what}_{label}exponent_all_n"] = loglog_exponent(ns, values)
+    boundary = [per_n[n]["boundary_marginal_us_per_step"] for n in big]
     if all(b > 0 for b in boundary):
-        fit["boundary_exponent"] = loglog_exponent(big, boundary)
+        fit["boundary_marginal_exponent"] = loglog_exponent(big, boundary)
+    boundary = [per_n[n]["boundary_cpu_us_per_step"] for n in big]
+    if all(b > 0 for b in boundary):
+        fit["boundary_cpu_exponent"] = loglog_exponent(big, boundary)
     return {"per_n": {str(n): v for n, v in per_n.items()}, "fit_n": big, **fit}
 
 
@@ -243,8 +295,9 @@ def measure_memory(cfg, fmu_dir, tracemalloc: bool) -> dict:
             traced = run_subprocess_json(base + [case] + common + ["--tracemalloc"])
             cases[case]["tracemalloc_peak_bytes"] = traced["tracemalloc_peak_bytes"]
     out = {"n_cells": cfg["memory_n"], "stop_time": cfg["memory_stop"], "cases": cases,
-           "measure": "ru_maxrss of a fresh process per case (peak resident set, whole "
-                      "process incl. interpreter, numpy, FMU binaries)"}
+           "measure": "VmHWM (peak resident set) of a fresh process per case, reset after the "
+                      "imports; whole process incl. interpreter, numpy, FMU binaries; "
+                      "ru_maxrss is not used: a subprocess inherits its parent's peak in it"}
     if "signals" in cases and "all" in cases:
         on, off = cases["all"], cases["signals"]
         out["profiles_on_minus_off_rss_bytes"] = on["rss_peak_bytes"] - on["rss_after_imports_bytes"] - (
@@ -271,11 +324,14 @@ def entries(results: dict) -> dict:
         put("paper.oracle_wall_s", p["oracle_wall_s"]["median"], "s")
         put("paper.ratio_cosim_oracle", p["ratio_cosim_oracle"], "1")
         put("paper.boundary_us_per_step", p["boundary_us_per_step"], "us")
+        put("paper.boundary_us_per_step_without_setup", p["boundary_us_per_step_without_setup"],
+            "us")
+        put("paper.cosim_setup_s", p["cosim_setup_s"], "s")
     r = results.get("recording")
     if r:
-        put("recording.all_wall_s", r["all_wall_s"]["median"], "s")
-        put("recording.signals_wall_s", r["signals_wall_s"]["median"], "s")
-        put("recording.theta_only_wall_s", r["theta_only_wall_s"]["median"], "s")
+        for name in ("all", "signals", "theta_only"):
+            put(f"recording.{name}_us_per_step", r[f"{name}_wall_s"]["median"] / r["steps"] * 1e6,
+                "us")
     s = results.get("split")
     if s:
         for name, value in s["fmi_call_us"].items():
@@ -291,8 +347,14 @@ def entries(results: dict) -> dict:
         for n, v in sc["per_n"].items():
             put(f"scaling.N{n}.cosim_s_per_sim_s", v["cosim_s_per_sim_s"], "s/s")
             put(f"scaling.N{n}.oracle_s_per_sim_s", v["oracle_s_per_sim_s"], "s/s")
-        put("scaling.cosim_exponent", sc["cosim_exponent"], "1")
-        put("scaling.oracle_exponent", sc["oracle_exponent"], "1")
+            put(f"scaling.N{n}.cosim_marginal_s_per_sim_s", v["cosim_marginal_s_per_sim_s"], "s/s")
+            put(f"scaling.N{n}.oracle_marginal_s_per_sim_s", v["oracle_marginal_s_per_sim_s"],
+                "s/s")
+            put(f"scaling.N{n}.boundary_marginal_us_per_step", v["boundary_marginal_us_per_step"],
+                "us")
+        for key in ("cosim_exponent", "oracle_exponent", "cosim_marginal_exponent",
+                    "oracle_marginal_exponent"):
+            put(f"scaling.{key}", sc.get(key), "1", None)
     m = results.get("memory")
     if m:
         for case, v in m["cases"].items():
@@ -346,6 +408,8 @@ def report(results: dict, cfg: dict) -> str:
                 f"co-simulation / oracle = {p['ratio_cosim_oracle']:.2f}; FMI boundary cost "
                 f"(cosim - oracle)/steps = {p['boundary_us_per_step']:.1f} us/step "
                 f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})",
+                f"setup (a 1-step run: extract, instantiate, initialise) {p['cosim_setup_s'] * 1e3:.0f} ms; "
+                f"without it the boundary costs {p['boundary_us_per_step_without_setup']:.1f} us/step",
                 f"whole simulate_system call (incl. reading/checking the model descriptions): "
                 f"{p['cosim_call_s']['median']:.3f} s; |theta_cosim - theta_oracle| max = "
                 f"{p['max_abs_theta_difference_rad']:.2g} rad",
@@ -386,9 +450,11 @@ def report(results: dict, cfg: dict) -> str:
         out += ["", _table([
             ["physics cores alone (oracle loop, timed)", _f(s["core_loop_us"])],
             ["minimal fmpy loop (untimed, loop only)", _f(s["minimal_loop_us"])],
-            ["project master (wall - setup)", _f(s["master_loop_us"])],
+            ["project master (wall - a 1-step run)", _f(s["master_loop_us"])],
             ["  master overhead over the minimal loop", _f(s["master_overhead_us"])],
-            ["setup: extract + instantiate + initialise 3 FMUs [ms]", _f(s["setup_s"] * 1e3)],
+            ["setup of the minimal loop (read, extract, instantiate, init) [ms]",
+             _f(s["setup_s"] * 1e3)],
+            ["setup of the master (a 1-step run) [ms]", _f(s["master_setup_s"] * 1e3)],
         ], ["loop", "us/step"])]
         if not s["loops_agree"]:
             out.append("WARNING: the instrumented loops did not reproduce the same final theta")
@@ -408,17 +474,24 @@ def report(results: dict, cfg: dict) -> str:
         rows = []
         for n, v in sc["per_n"].items():
             rows.append([n, f"{v['stop_time']:g}", f"{v['cosim_s_per_sim_s']:.3f}",
+                         f"{v['cosim_marginal_s_per_sim_s']:.3f}",
                          f"{v['oracle_s_per_sim_s']:.3f}", f"{v['ratio_cosim_oracle']:.2f}",
-                         f"{v['boundary_us_per_step']:.1f}"])
-        out += ["", f"4. Scaling with the grid (step {STEP:g} s)",
-                _table(rows, ["N", "sim s", "cosim wall s/sim s", "oracle wall s/sim s",
-                              "cosim/oracle", "boundary us/step"]),
-                f"growth exponent (log-log fit over N = {', '.join(map(str, sc['fit_n']))}): "
-                f"cosim N^{sc['cosim_exponent']:.2f}, oracle N^{sc['oracle_exponent']:.2f}"
-                + (f", boundary N^{sc['boundary_exponent']:.2f}" if "boundary_exponent" in sc
-                   else "")
-                + f"; over all N: cosim N^{sc['cosim_exponent_all_n']:.2f}, "
-                  f"oracle N^{sc['oracle_exponent_all_n']:.2f}"]
+                         f"{v['boundary_marginal_us_per_step']:.1f}",
+                         f"{v['cosim_setup_s'] * 1e3:.0f}"])
+
+        def exponent(key):
+            return f"N^{sc[key]:.2f}" if key in sc else "n/a"
+        out += ["", f"4. Scaling with the grid (step {STEP:g} s; wall s per simulated s)",
+                _table(rows, ["N", "sim s", "cosim", "cosim marginal", "oracle",
+                              "cosim/oracle", "boundary us/step", "cosim setup ms"]),
+                f"growth exponent, log-log fit over N = {', '.join(map(str, sc['fit_n']))}: "
+                f"cosim {exponent('cosim_exponent')} (marginal {exponent('cosim_marginal_exponent')}), "
+                f"oracle {exponent('oracle_exponent')}, "
+                f"FMI boundary {exponent('boundary_marginal_exponent')}",
+                f"over all N: cosim {exponent('cosim_exponent_all_n')}, "
+                f"oracle {exponent('oracle_exponent_all_n')}",
+                "marginal = (run - a 1-step run) / (sim s - 1 step): the cost without the setup; "
+                "boundary = marginal cosim - marginal oracle, per step"]
     m = results.get("memory")
     if m:
         labels = {"imports": "imports only", "oracle": "oracle",
@@ -432,7 +505,8 @@ def report(results: dict, cfg: dict) -> str:
                          if "tracemalloc_peak_bytes" in v else "-",
                          f"{(v.get('signals_bytes', 0) + v.get('profiles_bytes', 0)) / 1024:.0f}"])
         out += ["", f"5. Peak memory, fresh process per case (N = {m['n_cells']}, "
-                f"{m['stop_time']:g} s; ru_maxrss = peak resident set of the whole process)",
+                f"{m['stop_time']:g} s; peak resident set VmHWM of the whole process, reset after the "
+                f"imports)",
                 _table(rows, ["case", "peak RSS MiB", "run adds MiB", "traced peak MiB",
                               "result KiB"])]
         if "profiles_on_minus_off_rss_bytes" in m:
@@ -442,6 +516,10 @@ def report(results: dict, cfg: dict) -> str:
                 line += (f", {m['profiles_on_minus_off_traced_bytes'] / 2**20:+.2f} MiB traced "
                          f"Python allocations")
             out.append(line + " (profiles are 2 x 41 points, every 0.05 s)")
+    if env.get("source_hash_end", env["source_hash"]) != env["source_hash"]:
+        out += ["", f"WARNING: fmus/ or orchestration/ changed during the run "
+                f"({env['source_hash']} -> {env['source_hash_end']}): the FMUs were built from "
+                f"the first, the oracle, the master and the memory cases may mix both"]
     for section, error in results.get("errors", {}).items():
         out += ["", f"FAILED section {section}: {error.splitlines()[-1] if error else ''}"]
     return "\n".join(out)
@@ -525,10 +603,13 @@ def main(argv=None) -> int:
             print(results["errors"][name], file=sys.stderr)
         print(f"[{name}] {time.perf_counter() - t:.1f} s", file=sys.stderr, flush=True)
     env["load_average_end"] = list(os.getloadavg())
+    env["source_hash_end"] = source_hash()
     results["suite_seconds"] = time.perf_counter() - started
     results["entries"] = entries(results)
 
     print(report(results, cfg))
+    if args.quick:
+        print("\n(quick mode: single short runs, the timings are a smoke test, not measurements)")
     print(f"\n(suite took {results['suite_seconds']:.0f} s)")
     if args.json:
         path = args.json if args.json.is_absolute() else ROOT / args.json

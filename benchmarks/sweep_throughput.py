@@ -48,7 +48,9 @@ def measure(points: int, stop_time: float, fmu_dir: Path, workers: int | None = 
     return {"workers": workers, "dask": scheduler is not None, "points": points,
             "stop_time_s": stop_time, "ok": report.ok, "failed": report.failed,
             "wall_time_s": wall, "points_per_minute": points / wall * 60.0,
-            "median_run_wall_time_s": statistics.median(run_times) if run_times else None}
+            "median_run_wall_time_s": statistics.median(run_times) if run_times else None,
+            # other work on the machine slows the workers down: the 1-minute load after the run
+            "load_average_1min_after": os.getloadavg()[0]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     fmu_dir = build_fmus(args.fmu_dir)
+    env = environment()  # before the runs: its load average is the machine's, not ours
     results = []
     for workers in args.workers:
         result = measure(args.points, args.stop_time, fmu_dir, workers=workers)
@@ -86,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     base = results[0]["points_per_minute"]
     for result in results:
         result["speedup_vs_first"] = result["points_per_minute"] / base
-    record = {"benchmark": "sweep_throughput", "environment": environment(),
+    record = {"benchmark": "sweep_throughput", "environment": env,
               "settings": {"points": args.points, "stop_time_s": args.stop_time,
                            "cpus": os.cpu_count()},
               "results": results}

@@ -11,10 +11,53 @@ DEFAULT_FMU_DIR = Path("build/fmus")
 
 def _cmd_build(args) -> int:
     from fmus.build import RECIPES, build_fmu
+    from fmus.native import MODEL_IDENTIFIER as NATIVE, NativeBuildError, build_native
 
-    for name in args.fmu or list(RECIPES):
-        print(f"built {build_fmu(name, args.out)}")
+    names = list(args.fmu or RECIPES)
+    if args.native and NATIVE not in names:
+        names.append(NATIVE)
+    built = {}
+    for name in names:
+        if name == NATIVE:
+            try:
+                built[name] = build_native(args.out, python_fmu=built.get("FaultyActuator"))
+            except NativeBuildError as error:
+                print(f"error: {error}", file=sys.stderr)
+                return 1
+        else:
+            built[name] = build_fmu(name, args.out)
+        print(f"built {built[name]}")
     return 0
+
+
+def _cmd_host_env(args) -> int:
+    import os
+    import subprocess
+
+    from .interop import ecos_binary, format_host_env, host_env
+
+    try:
+        env = host_env()
+    except RuntimeError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    command = list(args.command)
+    if command and command[0] == "--":
+        command = command[1:]
+    if not command:
+        sys.stdout.write(format_host_env())
+        return 0
+    if command[0] == "ecos":  # the ecos binary inside the ecospy wheel
+        try:
+            command[0] = str(ecos_binary())
+        except (ImportError, FileNotFoundError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+    try:
+        return subprocess.call(command, env={**os.environ, **env})
+    except OSError as error:
+        print(f"error: {command[0]}: {error}", file=sys.stderr)
+        return 127
 
 
 def _cmd_ssp(args) -> int:
@@ -110,8 +153,22 @@ def make_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="build the project's FMUs with pythonfmu")
     build.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR,
                        help="folder for the .fmu files (default: build/fmus)")
-    build.add_argument("fmu", nargs="*", help="model identifiers to build (default: all)")
+    build.add_argument("fmu", nargs="*", help="model identifiers to build (default: all "
+                       "pythonfmu FMUs; FaultyActuatorC is the native one)")
+    build.add_argument("--native", action="store_true",
+                       help="also build FaultyActuatorC.fmu, the actuator in C (gcc, no Python)")
     build.set_defaults(func=_cmd_build)
+
+    host = sub.add_parser(
+        "host-env", help="print the environment a non-Python FMI host needs for the pythonfmu "
+                         "FMUs (eval \"$(timoshenko-cosim host-env)\"), or run a command in it",
+        description="Without a command: print export lines for LD_PRELOAD (libpython), PATH, "
+                    "PYTHONHOME and PYTHONPATH. With one: run it in that environment; the command "
+                    "'ecos' is the native ecos binary shipped in the ecospy wheel, e.g. "
+                    "timoshenko-cosim host-env ecos simulate --path build/ssp/paper.ssp "
+                    "--stepSize 0.0005 --stopTime 10")
+    host.add_argument("command", nargs=argparse.REMAINDER, help="command and its arguments")
+    host.set_defaults(func=_cmd_host_env)
 
     ssp = sub.add_parser("ssp", help="write the built-in systems as SSP 1.0 .ssp archives and .ssd files")
     ssp.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")

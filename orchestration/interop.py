@@ -109,9 +109,18 @@ def host_env(base: dict[str, str] | None = None) -> dict[str, str]:
 
 
 def format_host_env(env: dict[str, str] | None = None) -> str:
-    """``export NAME=value`` lines for a POSIX shell: ``eval "$(timoshenko-cosim host-env)"``."""
-    env = host_env() if env is None else env
-    return "".join(f"export {name}={shlex.quote(value)}\n" for name, value in env.items())
+    """``export NAME=value`` lines for a POSIX shell: ``eval "$(timoshenko-cosim host-env)"``.
+
+    PATH and LD_PRELOAD are prepended to the shell's own values at evaluation time."""
+    env = host_env(base={}) if env is None else env
+    lines = []
+    for name, value in env.items():
+        if name in ("PATH", "LD_PRELOAD"):
+            separator = os.pathsep if name == "PATH" else ":"
+            lines.append(f"export {name}={shlex.quote(value)}${{{name}:+{separator}${name}}}\n")
+        else:
+            lines.append(f"export {name}={shlex.quote(value)}\n")
+    return "".join(lines)
 
 
 def ecos_binary() -> Path:
@@ -286,7 +295,9 @@ def run_ecos_cli(ssp: Path | str, step: float, stop_time: float, variables: list
         config = workdir / "CsvConfig.xml"
         config.write_text("\n".join(xml))
         command = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stepSize", repr(step),
-                   "--stopTime", repr(stop_time), "--csvConfig", str(config), "--logLevel", "warn"]
+                   # its clock accumulates t += h: ask for half a step more so that it does not
+                   # stop one step early when the sum falls an ulp short of stop_time
+                   "--stopTime", repr(stop_time + 0.5 * step), "--csvConfig", str(config), "--logLevel", "warn"]
         if parameter_set:
             command += ["--parameterSet", parameter_set]
         completed = subprocess.run(command, cwd=workdir, env=host_env() if env is None else env,
@@ -313,7 +324,8 @@ def _read_ecos_csv(path: Path) -> np.ndarray:
     """ecos's CSV: header ``iterations, time, comp::var[REAL], ...``."""
     with open(path) as handle:
         header = [h.strip() for h in handle.readline().split(",")]
-    names = [h.split("[")[0] if h.endswith("]") else h for h in header]
+    names = [h.rsplit("[", 1)[0] if h.endswith(("[REAL]", "[INT]", "[BOOL]", "[STR]")) else h
+             for h in header]
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     table = np.zeros(len(data), dtype=[(name, float) for name in names])
     for i, name in enumerate(names):
@@ -322,6 +334,36 @@ def _read_ecos_csv(path: Path) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- fmpy.ssp
+def _connected_only(get_connections):
+    """fmpy.ssp's ``get_connections`` without its bug for unconnected inputs.
+
+    fmpy 0.3.x pairs *every* input connector of a component with a source: for an input that no
+    connection ends at, it reuses the source found for the previous input (its ``start_p`` is
+    not reset), so the plant's unconnected ``*_disturbance`` inputs receive the hub torque and
+    the closed loop blows up. This wrapper drops the pairs whose input is not connected.
+    """
+    from fmpy.ssp.ssd import System
+
+    def connected_inputs(system, found):
+        for c in system.connections:
+            found.add((c.endElement, c.endConnector))
+            found.add((c.startElement, c.startConnector))
+        for element in system.elements:
+            if isinstance(element, System):
+                connected_inputs(element, found)
+        return found
+
+    def fixed(system, connectors=None):
+        pairs = get_connections(system, connectors)
+        if connectors is not None:  # a recursive call for a subsystem: filtered by the caller
+            return pairs
+        found = connected_inputs(system, set())
+        return [(a, b) for a, b in pairs
+                if isinstance(b.parent, System) or (b.parent.name, b.name) in found]
+
+    return fixed
+
+
 def run_fmpy_ssp(ssp: Path | str, step: float, stop_time: float,
                  variables: list[str]) -> np.ndarray:
     """Run ``ssp`` with fmpy's SSP runner (``fmpy.ssp.simulate.simulate_ssp``).
@@ -334,12 +376,19 @@ def run_fmpy_ssp(ssp: Path | str, step: float, stop_time: float,
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
+    import fmpy.ssp.simulation as fmpy_ssp_simulation
+
     n = _steps(stop_time, step)
     parameters = [Parameter(name=f"{component}.{name}", value=value)
                   for component, values in ssp_parameters(ssp).items()
                   for name, value in values.items()]
-    result = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step,
-                          parameter_set=ParameterSet(name="bindings", parameters=parameters))
+    original = fmpy_ssp_simulation.get_connections
+    fmpy_ssp_simulation.get_connections = _connected_only(original)
+    try:
+        result = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step,
+                              parameter_set=ParameterSet(name="bindings", parameters=parameters))
+    finally:
+        fmpy_ssp_simulation.get_connections = original
     if len(result) < n:
         raise RuntimeError(f"fmpy.ssp ran {len(result)} steps, expected {n}")
     # t += h accumulates: it may take one step more than n (stop_time - 1 ulp < stop_time)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import math
 import shutil
+import signal
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -299,7 +300,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              output_interval: float | None = None, profile_interval: float | None = None,
              ordering: str = "gauss-seidel", record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
-             progress: bool = False) -> SimulationResult:
+             progress: bool = False, initial_exchange: str | None = None) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -311,7 +312,15 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     parameters        component -> {variable: value}, applied after the system's own bindings
     out_dir           folder where signals.csv / profiles.csv are written as the run goes
     progress          show a progress bar (it appears only for runs longer than a second)
+    initial_exchange  the exchange at the start time only: None (default) as ``ordering``;
+                      "gauss-seidel": in dependency order, so every input starts consistent
+                      (what libcosim and ecos reach by iterating their exchange while
+                      initializing); "none": no exchange, every input keeps its start value for
+                      the first step (fmpy.ssp). Used to compare with those masters.
     """
+    if initial_exchange not in (None, "none", *ORDERINGS):
+        raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
+                         f"{', '.join(repr(o) for o in ORDERINGS)}")
     if ordering not in ORDERINGS:
         raise ValueError(f"ordering = {ordering!r}; allowed: {', '.join(ORDERINGS)}")
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
@@ -340,6 +349,11 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
     descriptions = checked_model_descriptions(effective)
     schedule_spec, slot_of = exchange_schedule(effective, descriptions, ordering)
+    initial_spec = schedule_spec  # the exchange at t0 (same slots: they follow the connections)
+    if initial_exchange == "none":
+        initial_spec = []
+    elif initial_exchange is not None and initial_exchange != ordering:
+        initial_spec, _ = exchange_schedule(effective, descriptions, initial_exchange)
 
     blocks: dict[str, Block] = {}
     recorder = None
@@ -348,6 +362,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     failure = None
     started = wallclock.perf_counter()
     current = None  # the block being called, for error messages
+    interrupt = _InterruptFlag()
     try:
         for component in effective.components:
             blocks[component.name] = Block(component.name, effective.fmu_path(component),
@@ -365,12 +380,16 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
 
         schedule = [_RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
                     for comp, kind, items in schedule_spec]
+        initial_schedule = schedule if initial_spec is schedule_spec else [
+            _RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
+            for comp, kind, items in initial_spec]
         store = [0.0] * len(slot_of)
         steppers = [(block, _raw_function(block.fmu, "fmi2DoStep")) for block in blocks.values()]
         bar = _progress_bar(n_steps, progress)
+        interrupt.install()
         for k in range(n_steps + 1):
             time = t0 + k * step
-            for batch in schedule:
+            for batch in (initial_schedule if k == 0 else schedule):
                 current = batch.block
                 if batch.kind == "get":
                     batch.get(store)
@@ -390,6 +409,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                 status = do_step(block.fmu.component, time, step_size, 1)
                 if status > 1:
                     raise FMICallException(function="fmi2DoStep", status=status)
+            if interrupt.requested:
+                raise KeyboardInterrupt
             if bar is not None and k % 100 == 99:
                 bar.update(100)
         if bar is not None:
@@ -411,6 +432,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\nFMU log:\n{log}",
             block=name, time=time, messages=current.messages if current is not None else ())
     finally:
+        interrupt.restore()
         if recorder is not None:
             recorder.close()
         for block in blocks.values():
@@ -426,6 +448,30 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         failure.result = result
         raise failure
     return result
+
+
+class _InterruptFlag:
+    """Ctrl-C sets a flag that the loop checks after each step. The default handler would
+    raise KeyboardInterrupt wherever the interpreter is, often inside a pythonfmu FMU's own
+    Python code, which turns it into fmi2Fatal and leaves the FMU unusable."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.requested = True
+
+    def install(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread: Ctrl-C cannot reach this loop anyway
+            self._previous = None
+
+    def restore(self):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 class _NonFinite(Exception):

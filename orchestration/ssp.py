@@ -23,6 +23,8 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
 }
 _TYPES = ("Real", "Integer", "Boolean", "String")
+#: name of the ssv:ParameterSet holding each component's bindings in the files written here
+PARAMETER_SET_NAME = "parameters"
 
 
 class SystemDescriptionError(Exception):
@@ -227,8 +229,10 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
             bindings = etree.SubElement(xcomponent, _q("ssd", "ParameterBindings"))
             binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
             values = etree.SubElement(binding, _q("ssd", "ParameterValues"))
+            # one set name for every component: masters that apply parameter sets by name
+            # (ecos: --parameterSet) then apply all the bindings at once
             parameter_set = etree.SubElement(values, _q("ssv", "ParameterSet"), version="1.0",
-                                             name=f"{component.name}_parameters")
+                                             name=PARAMETER_SET_NAME)
             parameters = etree.SubElement(parameter_set, _q("ssv", "Parameters"))
             for name, value in component.parameters.items():
                 xparameter = etree.SubElement(parameters, _q("ssv", "Parameter"), name=name)

@@ -460,7 +460,8 @@ class ResultsTable:
             self._load()
 
     def _load(self) -> None:
-        text = self.path.read_text(newline="")
+        with open(self.path, newline="") as handle:
+            text = handle.read()
         if text and not text.endswith("\n"):  # a row cut short by a kill: drop it
             text = text[: text.rfind("\n") + 1]
             self._dirty = True

@@ -16,6 +16,8 @@ def fmu_dir(tmp_path_factory) -> Path:
     """A folder with every FMU of the project, built by `timoshenko-cosim build` in a
     subprocess (the build imports the bundles; the tests must load the FMUs fresh)."""
     out = tmp_path_factory.mktemp("fmus")
-    subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(out)],
-                   check=True, cwd=ROOT, capture_output=True)
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True)
+    if done.returncode:
+        pytest.fail(f"building the FMUs failed:\n{done.stdout}\n{done.stderr}", pytrace=False)
     return out

@@ -240,6 +240,8 @@ def test_reading_twice_and_setting_twice_do_not_advance_the_memory(fmu):
         instance.set({c: 2.0 for c in COMMANDS})
         first = instance.get([*CHANNELS, *IDEALS])
         assert instance.get([*CHANNELS, *IDEALS]) == first
+        instance.set({c: 2.0 for c in COMMANDS})          # the same command set again
+        assert instance.get([*CHANNELS, *IDEALS]) == first
         assert first[3:] == [play(0.0, 2.0, OMEGA, a_r, a_l) for a_r, a_l in zip(A_R, A_L)]
         # set again at the same point: only the last command counts, the memory is still 0
         instance.set({c: 0.0 for c in COMMANDS})

@@ -56,6 +56,7 @@ class CoSimulationSlave(Fmi2Slave):
         self._real_table: dict[int, tuple[str, int]] = {}  # vr -> (name, 0 value / 1 output)
         self._failure: str | None = None
         self._time = 0.0
+        self._initialized = False    # after exitInitializationMode fixed parameters are frozen
 
     # ------------------------------------------------------------------ declarations
     def _declare(self, name, causality, variability, unit, description, start=None,
@@ -210,9 +211,13 @@ class CoSimulationSlave(Fmi2Slave):
             if value - value != 0.0:  # NaN or infinite
                 self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
                            f"(t = {self._time:.9g} s); allowed: any finite real")
-            store[name] = value
             if vr in parameters:
+                if self._initialized:
+                    self._fail(f"{self.instance_name}: {name} is a fixed parameter: it can only "
+                               "be set before initialization")
+                    continue
                 self._core_stale = True
+            store[name] = value
         if self._core_stale:
             self._fresh.clear()
         else:  # outputs that do not depend on inputs stay valid until the next step
@@ -231,9 +236,13 @@ class CoSimulationSlave(Fmi2Slave):
             if variable.setter is None:
                 self._fail(f"{self.instance_name}: {variable.name} is an output and cannot be set")
                 continue
-            variable.setter(value)
             if vr in self._parameter_vrs:
+                if self._initialized:
+                    self._fail(f"{self.instance_name}: {variable.name} is a fixed parameter: it "
+                               "can only be set before initialization")
+                    continue
                 self._core_stale = True
+            variable.setter(value)
         self._fresh.clear()
 
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -241,8 +250,12 @@ class CoSimulationSlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self._ensure_core()
+        self._initialized = True
 
     def do_step(self, current_time, step_size):
+        if not step_size > 0.0:
+            self._fail(f"{self.instance_name}: communication step size = {step_size!r} s at "
+                       f"t = {current_time:.9g} s is out of range: must be > 0")
         if self._failure is None and self._ensure_core():
             try:
                 self.advance(current_time, step_size, self._values)
