@@ -1,0 +1,54 @@
+"""Every FMU of the project validates and simulates on its own, in a process where neither this
+project nor pythonfmu can be imported from the host installation: only fmpy, numpy and scipy.
+(The Reference-FMUs' rule: each model validated and simulated by itself.)"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from fmpy.validation import validate_fmu
+import pytest
+
+FMUS = ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController")
+
+# Runs in a fresh interpreter: refuses any import of the project's packages or pythonfmu that
+# would come from the host's site-packages (or the source tree) instead of the FMU itself.
+_ISOLATED_RUN = r'''
+import importlib.abc, importlib.machinery, sys
+BLOCKED = ("fmus", "orchestration", "pythonfmu")
+
+class HostImportBlocker(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] not in BLOCKED:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        origin = (spec.origin or "") if spec else ""
+        if spec is not None and "/resources/" not in origin:
+            raise ImportError(f"{name} imported from the host ({origin}), not from the FMU")
+        return spec
+
+sys.meta_path.insert(0, HostImportBlocker())
+sys.path = [p for p in sys.path if p not in ("", ".")]
+from fmpy.validation import validate_fmu
+result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, output_interval=0.01)
+loaded = sorted({m.split(".")[0] for m in sys.modules if m.split(".")[0] in BLOCKED or "_bundle" in m})
+print("rows", len(result), "modules", " ".join(loaded))
+'''
+
+
+@pytest.mark.parametrize("identifier", FMUS)
+def test_fmu_validates(fmu_dir, identifier):
+    assert validate_fmu(str(fmu_dir / f"{identifier}.fmu")) == []
+
+
+@pytest.mark.parametrize("identifier", FMUS)
+def test_fmu_runs_without_the_project_or_pythonfmu_installed(fmu_dir, tmp_path, identifier):
+    done = subprocess.run([sys.executable, "-c", _ISOLATED_RUN, str(fmu_dir / f"{identifier}.fmu")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows, modules = done.stdout.split("modules")
+    assert rows.split()[1] == "6"
+    # the FMU's own bundle and its embedded copy of pythonfmu were used, nothing else
+    assert f"_{identifier.lower()}_bundle" in modules.split()
+    assert "fmus" not in modules.split() and "orchestration" not in modules.split()
