@@ -327,6 +327,8 @@ def entries(results: dict) -> dict:
         put("paper.boundary_us_per_step_without_setup", p["boundary_us_per_step_without_setup"],
             "us")
         put("paper.cosim_setup_s", p["cosim_setup_s"], "s")
+        put("paper.ratio_cosim_oracle_cpu", p["ratio_cosim_oracle_cpu"], "1")
+        put("paper.boundary_cpu_us_per_step", p["boundary_cpu_us_per_step"], "us")
     r = results.get("recording")
     if r:
         for name in ("all", "signals", "theta_only"):
@@ -352,8 +354,10 @@ def entries(results: dict) -> dict:
                 "s/s")
             put(f"scaling.N{n}.boundary_marginal_us_per_step", v["boundary_marginal_us_per_step"],
                 "us")
+            put(f"scaling.N{n}.cosim_cpu_s_per_sim_s", v["cosim_cpu_marginal_s_per_sim_s"], "s/s")
+            put(f"scaling.N{n}.oracle_cpu_s_per_sim_s", v["oracle_cpu_marginal_s_per_sim_s"], "s/s")
         for key in ("cosim_exponent", "oracle_exponent", "cosim_marginal_exponent",
-                    "oracle_marginal_exponent"):
+                    "oracle_marginal_exponent", "cosim_cpu_exponent", "oracle_cpu_exponent"):
             put(f"scaling.{key}", sc.get(key), "1", None)
     m = results.get("memory")
     if m:
@@ -410,6 +414,9 @@ def report(results: dict, cfg: dict) -> str:
                 f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})",
                 f"setup (a 1-step run: extract, instantiate, initialise) {p['cosim_setup_s'] * 1e3:.0f} ms; "
                 f"without it the boundary costs {p['boundary_us_per_step_without_setup']:.1f} us/step",
+                f"CPU time of this process (robust to other load): cosim call "
+                f"{p['cosim_call_cpu_s']['median']:.3f} s, oracle {p['oracle_cpu_s']['median']:.3f} s, "
+                f"ratio {p['ratio_cosim_oracle_cpu']:.2f}, boundary {p['boundary_cpu_us_per_step']:.1f} us/step",
                 f"whole simulate_system call (incl. reading/checking the model descriptions): "
                 f"{p['cosim_call_s']['median']:.3f} s; |theta_cosim - theta_oracle| max = "
                 f"{p['max_abs_theta_difference_rad']:.2g} rad",
@@ -468,7 +475,8 @@ def report(results: dict, cfg: dict) -> str:
                     ["plant.theta only", _spread(r["theta_only_wall_s"])],
                 ], ["record", "wall s"]),
                 f"   recording costs {r['recording_us_per_step']:.1f} us/step "
-                f"(of which profiles {r['profile_recording_us_per_step']:.1f})"]
+                f"(of which profiles {r['profile_recording_us_per_step']:.1f}); in CPU time "
+                f"{r['recording_cpu_us_per_step']:.1f} (profiles {r['profile_recording_cpu_us_per_step']:.1f})"]
     sc = results.get("scaling")
     if sc:
         rows = []
@@ -477,21 +485,30 @@ def report(results: dict, cfg: dict) -> str:
                          f"{v['cosim_marginal_s_per_sim_s']:.3f}",
                          f"{v['oracle_s_per_sim_s']:.3f}", f"{v['ratio_cosim_oracle']:.2f}",
                          f"{v['boundary_marginal_us_per_step']:.1f}",
+                         f"{v['cosim_cpu_marginal_s_per_sim_s']:.3f}",
+                         f"{v['oracle_cpu_marginal_s_per_sim_s']:.3f}",
+                         f"{v['boundary_cpu_us_per_step']:.1f}",
                          f"{v['cosim_setup_s'] * 1e3:.0f}"])
 
         def exponent(key):
             return f"N^{sc[key]:.2f}" if key in sc else "n/a"
         out += ["", f"4. Scaling with the grid (step {STEP:g} s; wall s per simulated s)",
                 _table(rows, ["N", "sim s", "cosim", "cosim marginal", "oracle",
-                              "cosim/oracle", "boundary us/step", "cosim setup ms"]),
+                              "cosim/oracle", "boundary us/step", "CPU cosim", "CPU oracle",
+                              "CPU boundary us/step", "cosim setup ms"]),
                 f"growth exponent, log-log fit over N = {', '.join(map(str, sc['fit_n']))}: "
                 f"cosim {exponent('cosim_exponent')} (marginal {exponent('cosim_marginal_exponent')}), "
                 f"oracle {exponent('oracle_exponent')}, "
                 f"FMI boundary {exponent('boundary_marginal_exponent')}",
+                f"same fit on CPU time (marginal): cosim {exponent('cosim_cpu_exponent')}, "
+                f"oracle {exponent('oracle_cpu_exponent')}, FMI boundary "
+                f"{exponent('boundary_cpu_exponent')}",
                 f"over all N: cosim {exponent('cosim_exponent_all_n')}, "
-                f"oracle {exponent('oracle_exponent_all_n')}",
+                f"oracle {exponent('oracle_exponent_all_n')}; CPU: cosim "
+                f"{exponent('cosim_cpu_exponent_all_n')}, oracle {exponent('oracle_cpu_exponent_all_n')}",
                 "marginal = (run - a 1-step run) / (sim s - 1 step): the cost without the setup; "
-                "boundary = marginal cosim - marginal oracle, per step"]
+                "boundary = marginal cosim - marginal oracle, per step; CPU = the same with the "
+                "process's CPU time"]
     m = results.get("memory")
     if m:
         labels = {"imports": "imports only", "oracle": "oracle",

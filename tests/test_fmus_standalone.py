@@ -30,7 +30,7 @@ class HostImportBlocker(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, HostImportBlocker())
 sys.path = [p for p in sys.path if p not in ("", ".")]
-from fmpy.validation import validate_fmu
+import fmpy
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, output_interval=0.01)
 loaded = sorted({m.split(".")[0] for m in sys.modules if m.split(".")[0] in BLOCKED or "_bundle" in m})
 print("rows", len(result), "modules", " ".join(loaded))
