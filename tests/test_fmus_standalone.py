@@ -23,8 +23,8 @@ class HostImportBlocker(importlib.abc.MetaPathFinder):
         if name.split(".")[0] not in BLOCKED:
             return None
         spec = importlib.machinery.PathFinder.find_spec(name, path)
-        origin = (spec.origin or "") if spec else ""
-        if spec is not None and "/resources/" not in origin:
+        origin = (spec.origin or "") if spec else "another finder"
+        if spec is None or "/resources/" not in origin:
             raise ImportError(f"{name} imported from the host ({origin}), not from the FMU")
         return spec
 
