@@ -310,13 +310,8 @@ BAD_PARAMETERS = [
     pytest.param({"M": 0.0}, "M", POSITIVE, id="M=0"),
     pytest.param({"J": -0.1}, "J", POSITIVE, id="J=-0.1"),
     pytest.param({"I_h": 0.0}, "I_h", POSITIVE, id="I_h=0"),
-    pytest.param({"arm_length": 0.0}, "arm_length", POSITIVE, id="arm_length=0", marks=pytest.mark.xfail(
-        strict=True, reason="fmus/plant/fmu.py build_core passes arm_length as "
-        "ArmParameters(length=...); the log names the core field 'length = 0.0', not the FMU "
-        "variable arm_length")),
-    pytest.param({"arm_length": -1.0}, "arm_length", POSITIVE, id="arm_length=-1", marks=pytest.mark.xfail(
-        strict=True, reason="log names 'length', not the FMU variable arm_length (fmus/plant/fmu.py "
-        "build_core)")),
+    pytest.param({"arm_length": 0.0}, "arm_length", POSITIVE, id="arm_length=0"),
+    pytest.param({"arm_length": -1.0}, "arm_length", POSITIVE, id="arm_length=-1"),
     pytest.param({"EI": math.nan}, "EI", POSITIVE, id="EI=nan"),
     pytest.param({"n_cells": 1}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=1"),
     pytest.param({"n_cells": -5}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=-5"),

@@ -63,7 +63,7 @@ class TimoshenkoArmSlave(CoSimulationSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         for name, default, unit, text in PHYSICAL:
-            self.add_parameter(name, default, unit, f"{text} [{unit}]", minimum=0.0)
+            self.add_parameter(name, default, unit, f"{text} (> 0) [{unit}]", minimum=0.0)
         self.add_parameter("n_cells", DEFAULT_CELLS, None,
                            "number N of finite-difference cells (structural: changes accuracy "
                            "and cost, not the interface)", minimum=2, maximum=4000, kind=Integer)
@@ -99,7 +99,11 @@ class TimoshenkoArmSlave(CoSimulationSlave):
         params = ArmParameters(
             EI=values["EI"], length=values["arm_length"], I_rho=values["I_rho"], J=values["J"],
             M=values["M"], rho=values["rho"], K=values["K"], I_h=values["I_h"])
-        params.validate()
+        try:
+            params.validate()
+        except ValueError as error:  # the core says "length"; the FMU variable is arm_length
+            message = str(error)
+            raise ValueError("arm_" + message if message.startswith("length ") else message) from None
         for name, _, _, _ in INITIAL:
             if not math.isfinite(values[name]):
                 raise ValueError(f"{name} = {values[name]} is out of range: must be finite")
