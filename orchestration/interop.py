@@ -410,11 +410,38 @@ def run_master(master: str, ssp: Path | str, step: float, stop_time: float,
     return runners[master](ssp, step, stop_time, variables, **options)
 
 
+def run_isolated(master: str, ssp: Path | str, step: float, stop_time: float,
+                 variables: list[str], timeout: float = 900.0, **options) -> np.ndarray:
+    """:func:`run_master` in a fresh Python process (``python -m orchestration.interop``).
+
+    libcosim, ecos and pythonfmu each bring native code and threads into the process; two of
+    them (or two masters) in one process have been seen to corrupt the heap at interpreter
+    exit. One master per process keeps a test run, or a script, safe from that.
+    """
+    with tempfile.TemporaryDirectory(prefix="timoshenko_interop_") as folder:
+        out = Path(folder) / "result.npy"
+        command = [sys.executable, "-m", "orchestration.interop", master, str(Path(ssp).resolve()),
+                   "--step", repr(step), "--stop-time", repr(stop_time), "--out", str(out)]
+        for name in variables:
+            command += ["--variable", name]
+        for key, value in options.items():
+            command += ["--option", f"{key}={value}"]
+        completed = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
+                                   cwd=Path(__file__).resolve().parents[1])
+        if completed.returncode != 0 or not out.is_file():
+            raise RuntimeError(f"{master} failed (exit {completed.returncode}):\n"
+                               f"$ {shlex.join(command)}\n{completed.stdout[-3000:]}\n"
+                               f"{completed.stderr[-5000:]}")
+        return np.load(out)
+
+
 def project_reference(ssp: Path | str, step: float, stop_time: float, variables: list[str],
                       ordering: str = "jacobi", initial_exchange: str | None = None,
-                      replace: dict | None = None) -> np.ndarray:
+                      replace: dict | None = None,
+                      parameters: dict[str, dict] | None = None) -> np.ndarray:
     """The project's own master on the same .ssp: ``variables`` at t_1..t_N, like the
-    ``run_*`` functions (``initial_exchange``: see :data:`INITIAL_EXCHANGE`)."""
+    ``run_*`` functions (``initial_exchange``: see :data:`INITIAL_EXCHANGE`; ``replace``:
+    component -> FMU path; ``parameters``: component -> {name: value} overrides)."""
     from .api import replace_components
     from .master import simulate
     from .ssp import read_system
@@ -422,7 +449,7 @@ def project_reference(ssp: Path | str, step: float, stop_time: float, variables:
     system = replace_components(read_system(ssp), replace)
     options = {} if initial_exchange is None else {"initial_exchange": initial_exchange}
     result = simulate(system, stop_time=stop_time, step=step, ordering=ordering,
-                      output_interval=step,
+                      output_interval=step, parameters=parameters,
                       record=[glob.escape(v) for v in variables], **options)
     signals = result.signals[1:]
     return _table(signals["time"], {name: signals[name] for name in variables})
@@ -437,3 +464,30 @@ def max_abs_difference(a: np.ndarray, b: np.ndarray, names: list[str] | None = N
 
 
 __all__.append("max_abs_difference")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m orchestration.interop MASTER SSP --step H --stop-time T --variable ... --out
+    FILE.npy``: one run of a third-party master (see :func:`run_isolated`)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m orchestration.interop",
+                                     description="Run an .ssp in a third-party FMI master.")
+    parser.add_argument("master", choices=MASTERS)
+    parser.add_argument("ssp", type=Path)
+    parser.add_argument("--step", type=float, required=True)
+    parser.add_argument("--stop-time", type=float, required=True)
+    parser.add_argument("--variable", action="append", required=True, metavar="COMPONENT.VARIABLE")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--out", type=Path, required=True, help="result file (.npy)")
+    args = parser.parse_args(argv)
+    options = dict(item.split("=", 1) for item in args.option)
+    table = run_master(args.master, args.ssp, args.step, args.stop_time, args.variable, **options)
+    np.save(args.out, table)
+    return 0
+
+
+__all__ += ["run_isolated", "main"]
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -177,9 +177,9 @@ class CoSimulationSlave(Fmi2Slave):
             self._fresh.clear()
         return True
 
-    def _output_value(self, name: str) -> float:
-        group = self._group_of[name]
-        if group not in self._fresh and self._failure is None and self._ensure_core():
+    def _refresh(self, group: str) -> None:
+        """Compute the outputs of ``group`` for the current inputs and state, if possible."""
+        if self._failure is None and self._ensure_core():
             try:
                 self.compute_outputs(self._time, self._values, self._outputs, group)
                 self._fresh.add(group)
@@ -188,16 +188,28 @@ class CoSimulationSlave(Fmi2Slave):
             except Exception as error:
                 self._fail(f"{self.instance_name}: computing the outputs failed at "
                            f"t = {self._time:.9g} s: {type(error).__name__}: {error}")
+
+    def _output_value(self, name: str) -> float:
+        group = self._group_of[name]
+        if group not in self._fresh:
+            self._refresh(group)
         return self._outputs[name]
 
     # ------------------------------------------------------------------ FMI entry points
     def get_real(self, vrs):
-        # the hot path of every communication step: no per-variable closures or type checks
-        table, values = self._real_table, self._values
+        # the hot path of every communication step: no per-variable calls or type checks
+        table, values, outputs = self._real_table, self._values, self._outputs
+        fresh, group_of = self._fresh, self._group_of
         result = []
         for vr in vrs:
             name, is_output = table[vr]
-            result.append(self._output_value(name) if is_output else values[name])
+            if is_output:
+                group = group_of[name]
+                if group not in fresh:
+                    self._refresh(group)
+                result.append(outputs[name])
+            else:
+                result.append(values[name])
         return result
 
     def set_real(self, vrs, values):

@@ -260,6 +260,8 @@ class _BoundaryLaw:
         self.design = design
         self.theta_desired = _checks.finite("theta_desired", theta_desired)
         self.derivative_mode = int(derivative_mode)
+        self._cache_key = None
+        self._cache = None
         self._estimator = (
             BackwardDifferenceEstimator(self.derivative_mode, len(POSITION_NAMES))
             if self.derivative_mode
@@ -286,6 +288,18 @@ class _BoundaryLaw:
         m[_ALPHA_SLOPE_DOT] = alpha_slope_dot
         m[_X_TIP_DOT] = self.design.arm_length * theta_dot + gamma_dot
         return t, m, positions
+
+    def _evaluated(self, t, measurements):
+        """(t, m, positions, varpi, bracket) at ``t`` for ``measurements``, cached: within one
+        communication step the commands are read and the state advanced at the same inputs."""
+        key = (t, *measurements)
+        if key == self._cache_key:
+            return self._cache
+        t, m, positions = self._effective_measurements(t, measurements)
+        varpi, bracket = self._terms(m)
+        self._cache = (t, m, positions, varpi, bracket)
+        self._cache_key = key
+        return self._cache
 
     def _terms(self, m):
         varpi = sliding_variables(m, self.theta_desired)
@@ -358,8 +372,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         """(commands u_1..3, varpi_1..3) at time t [s] from the measurements (in
         MEASUREMENT_NAMES order; rate entries ignored in modes 1/2) and the current state;
         pure."""
-        _, m, _ = self._effective_measurements(t, measurements)
-        varpi, bracket = self._terms(m)
+        _, _, _, varpi, bracket = self._evaluated(t, measurements)
         omega = self.design.omega
         qhat, Qhat = self._qhat, self._Qhat
         commands = [
@@ -384,8 +397,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         at t (zero-order hold) by classical RK4 (order 4) in ``substep_count(H)`` equal
         sub-steps; in modes 1/2 then hold the position sample of t."""
         H = self._check_step(H)
-        t, m, positions = self._effective_measurements(t, measurements)
-        varpi, bracket = self._terms(m)
+        t, _, positions, varpi, bracket = self._evaluated(t, measurements)
         n = self.substep_count(H)
         h = H / n
         half = 0.5 * h
@@ -407,6 +419,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
             self._qhat[i], self._Qhat[i] = q, Q
         if positions is not None:
             self._estimator.commit(t, positions)
+            self._cache_key = None  # the held samples changed
 
     def state_size(self) -> int:
         """Length of get_state(): 6 (+ 1 + order*6 held-sample floats in modes 1/2)."""
@@ -419,6 +432,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
     def set_state(self, s: Sequence[float]) -> None:
         """Restore a list from get_state() exactly (same derivative mode)."""
         s = self._sized_state(s)
+        self._cache_key = None
         adaptive = _checks.finite_vector(_ADAPTIVE_STATE_NAMES, s[:6], "state")
         qhat, Qhat = adaptive[:3], adaptive[3:]
         if self._estimator is not None:
@@ -450,8 +464,7 @@ class BaselineLaw(_BoundaryLaw):
 
     def evaluate(self, t: float, measurements: Sequence[float]) -> tuple[list[float], list[float]]:
         """(commands u_1..3, varpi_1..3) at time t [s]; pure."""
-        _, m, _ = self._effective_measurements(t, measurements)
-        varpi, bracket = self._terms(m)
+        _, _, _, varpi, bracket = self._evaluated(t, measurements)
         varrho = self.gains.varrho
         commands = [bracket[i] - _sgn(varpi[i]) * varrho[i] for i in range(3)]
         return commands, list(varpi)
@@ -459,9 +472,10 @@ class BaselineLaw(_BoundaryLaw):
     def do_step(self, t: float, H: float, measurements: Sequence[float]) -> None:
         """Nothing to integrate; in modes 1/2 hold the position sample of t."""
         self._check_step(H)
-        t, _, positions = self._effective_measurements(t, measurements)
+        t, _, positions, _, _ = self._evaluated(t, measurements)
         if positions is not None:
             self._estimator.commit(t, positions)
+            self._cache_key = None  # the held samples changed
 
     def state_size(self) -> int:
         """Length of get_state(): 0 in mode 0, 1 + order*6 in modes 1/2."""
@@ -474,5 +488,6 @@ class BaselineLaw(_BoundaryLaw):
     def set_state(self, s: Sequence[float]) -> None:
         """Restore a list from get_state() exactly."""
         s = self._sized_state(s)
+        self._cache_key = None
         if self._estimator is not None:
             self._estimator.set_state(s)
