@@ -146,11 +146,21 @@ class Block:
 
 def _raw_function(fmu: FMU2Slave, name: str):
     """The FMU's C function ``name`` called directly (fmpy's own wrapper adds call logging we do
-    not use to every call of the hot loop); the status is checked by the caller."""
+    not use to every call of the hot loop); the status is checked by the caller.
+
+    It is bound through ``ctypes.PyDLL``, which keeps the GIL during the call: a pythonfmu FMU
+    re-acquires the GIL at once to run its Python code, and a released-then-reacquired GIL
+    costs about 1 us per call (measured), 9 calls per step. A native FMU does not care.
+    """
     functions = getattr(fmu, "_functions", None)
-    if functions and name in functions:
+    if not functions or name not in functions:
+        return getattr(fmu, name)  # fallback: fmpy's wrapper raises on error itself
+    try:
+        function = getattr(ctypes.PyDLL(None, handle=fmu.dll._handle), name)
+    except (AttributeError, OSError):
         return functions[name]
-    return getattr(fmu, name)  # fallback: fmpy's wrapper raises on error itself
+    function.argtypes, function.restype = functions[name].argtypes, functions[name].restype
+    return function
 
 
 class _RealBatch:
