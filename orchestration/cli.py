@@ -32,7 +32,6 @@ def _cmd_build(args) -> int:
 
 def _cmd_host_env(args) -> int:
     import os
-    import subprocess
 
     from .interop import ecos_binary, format_host_env, host_env
 
@@ -53,8 +52,10 @@ def _cmd_host_env(args) -> int:
         except (ImportError, FileNotFoundError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 1
-    try:
-        return subprocess.call(command, env={**os.environ, **env})
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:  # replace this process: the command's pid, signals and exit status are its own
+        os.execvpe(command[0], command, {**os.environ, **env})
     except OSError as error:
         print(f"error: {command[0]}: {error}", file=sys.stderr)
         return 127

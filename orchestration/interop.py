@@ -24,8 +24,12 @@ ecos           propagated through the connections (as Gauss-Seidel)      t += h 
 fmpy.ssp       none: every input starts at 0.0 in the first step         t += h (accumulates)
 =============  ========================================================  ===================
 
-:func:`project_reference` runs the project's own master with the matching convention
-(``ordering="jacobi"`` and its ``initial_exchange``) so that a comparison isolates the master.
+A clock that adds h at every step drifts by ulps: 2000 additions of 0.5 ms give 1 - 5e-14 s,
+so an event at t_f = 1 s (the actuator failure: effectiveness 1 for t < t_f) is seen one step
+late, at t_f + h. :func:`project_reference` runs the project's own master with the matching
+convention (``ordering="jacobi"`` and its ``initial_exchange``, optionally t_f moved half a
+step to fail at the same step) so that a comparison isolates the master. :func:`run_isolated`
+runs each third-party master in its own Python process.
 
 pythonfmu FMUs run an embedded CPython. In a Python host (libcosimpy, ecospy, fmpy) they share
 the host's interpreter; in a native host (the ``ecos`` binary) they need libpython preloaded and
@@ -53,8 +57,12 @@ import numpy as np
 __all__ = [
     "MASTERS", "host_env", "format_host_env", "ecos_binary", "ssp_parameters",
     "run_libcosim", "run_ecospy", "run_ecos_cli", "run_fmpy_ssp", "run_master",
+    "ecos_simulate_command", "read_ecos_result",
     "project_reference", "INITIAL_EXCHANGE",
 ]
+
+#: True in ``python -m orchestration.interop`` (one run per process, see :func:`main`)
+_CHILD = False
 
 #: the third-party masters, by the name the tests and the notes use
 MASTERS = ("libcosim", "ecospy", "ecos-cli", "fmpy.ssp")
@@ -126,7 +134,9 @@ def format_host_env(env: dict[str, str] | None = None) -> str:
 def ecos_binary() -> Path:
     """The native ``ecos`` command-line binary inside the ecospy wheel, made executable (pip
     installs it without the execute bit). Raises ImportError without ecospy."""
-    spec = __import__("importlib.util").util.find_spec("ecospy")
+    import importlib.util
+
+    spec = importlib.util.find_spec("ecospy")
     if spec is None or not spec.submodule_search_locations:
         raise ImportError("ecospy is not installed: pip install -e '.[interop]'")
     binary = Path(list(spec.submodule_search_locations)[0]) / "binaries" / "ecos"
@@ -252,34 +262,57 @@ def run_ecospy(ssp: Path | str, step: float, stop_time: float, variables: list[s
     n = _steps(stop_time, step)
     columns: dict[str, list] = {name: [] for name in variables}
     identifiers = [(name, "::".join(_split(name))) for name in variables]
-    with EcosSimulation(ssp_path=str(Path(ssp).resolve()), step_size=step) as simulation:
+    simulation = EcosSimulation(ssp_path=str(Path(ssp).resolve()), step_size=step)
+    try:
         simulation.init(0.0, parameter_set)
         for _ in range(n):
             simulation.step(1)
             for name, identifier in identifiers:
                 columns[name].append(simulation.get_real(identifier))
         simulation.terminate()
+    finally:
+        if not _CHILD:  # a child process leaves the teardown to the OS (see main)
+            simulation.free()
     return _table([(k + 1) * step for k in range(n)], columns)
 
 
-def run_ecos_cli(ssp: Path | str, step: float, stop_time: float, variables: list[str],
-                 parameter_set: str | None = None, workdir: Path | str | None = None,
-                 env: dict[str, str] | None = None, timeout: float = 600.0) -> np.ndarray:
-    """Run ``ssp`` with the native ``ecos`` binary (``ecos simulate``) in the environment of
-    :func:`host_env` (or ``env``); the ``variables`` from its CSV file after each step.
+def _ecos_xml_name(text: str) -> str:
+    from xml.sax.saxutils import quoteattr
 
-    The CSV has 6 decimals (ecos prints with ``std::to_string``), so the values are rounded to
-    5e-7 absolute. Raises RuntimeError with ecos's output if it fails.
+    return quoteattr(text)
+
+
+def ecos_simulate_command(path: Path | str, step: float, stop_time: float, workdir: Path | str,
+                          variables: list[str] | None = None,
+                          scenario: list[tuple[float, str, float]] | None = None,
+                          parameter_set: str | None = None, rtf: float | None = None,
+                          launcher: list[str] | None = None) -> list[str]:
+    """The ``ecos simulate`` command line for ``path`` (an .ssp, or one .fmu whose instance ecos
+    names ``instance``), writing its CsvConfig.xml / Scenario.xml into ``workdir``.
+
+    variables   "component.variable" to log (default: all)
+    scenario    (t [s], "component.variable", value) actions: ecos sets the value before the
+                step that starts at t
+    parameter_set  the ssv:ParameterSet to apply (default: the .ssp's only one; ecos applies
+                parameter sets only by name)
+    rtf         target real-time factor (default: as fast as possible)
+    launcher    the command that starts ecos (default: the binary inside the ecospy wheel); e.g.
+                ``["timoshenko-cosim", "host-env", "ecos"]``, the documented command
+    The CSV goes to ``workdir/<stem of path>.csv``.
     """
-    ssp = Path(ssp).resolve()
-    if parameter_set is None:
-        names = _parameter_set_names(ssp)
-        parameter_set = names[0] if len(names) == 1 else None
-    n = _steps(stop_time, step)
-    own = workdir is None
-    workdir = Path(tempfile.mkdtemp(prefix="timoshenko_ecos_")) if own else Path(workdir)
+    path = Path(path).resolve()
+    workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    try:
+    is_ssp = path.suffix.lower() == ".ssp"
+    if parameter_set is None and is_ssp:
+        names = _parameter_set_names(path)
+        parameter_set = names[0] if len(names) == 1 else None
+    command = list(launcher) if launcher else [str(ecos_binary())]
+    command += ["simulate", "--path", str(path), "--stepSize", repr(step),
+                # its clock accumulates t += h: ask for half a step more, so that it does not stop
+                # one step early when the sum falls an ulp short of stop_time
+                "--stopTime", repr(stop_time + 0.5 * step), "--logLevel", "warn"]
+    if variables:
         by_component: dict[str, list[str]] = {}
         for name in variables:
             component, variable = _split(name)
@@ -288,36 +321,86 @@ def run_ecos_cli(ssp: Path | str, step: float, stop_time: float, variables: list
                '<ecos:CsvConfig xmlns:ecos="http://github.com/Ecos-platform/libecos/resources/schema/CsvConfig">',
                "  <ecos:components>"]
         for component, names_ in by_component.items():
-            xml.append(f'    <ecos:component name="{component}">')
-            xml += [f'      <ecos:variable name="{v}"/>' for v in names_]
+            xml.append(f"    <ecos:component name={_ecos_xml_name(component)}>")
+            xml += [f"      <ecos:variable name={_ecos_xml_name(v)}/>" for v in names_]
             xml.append("    </ecos:component>")
         xml += ["  </ecos:components>", "</ecos:CsvConfig>", ""]
         config = workdir / "CsvConfig.xml"
         config.write_text("\n".join(xml))
-        command = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stepSize", repr(step),
-                   # its clock accumulates t += h: ask for half a step more so that it does not
-                   # stop one step early when the sum falls an ulp short of stop_time
-                   "--stopTime", repr(stop_time + 0.5 * step), "--csvConfig", str(config), "--logLevel", "warn"]
-        if parameter_set:
-            command += ["--parameterSet", parameter_set]
-        completed = subprocess.run(command, cwd=workdir, env=host_env() if env is None else env,
-                                   capture_output=True, text=True, timeout=timeout)
-        csv = workdir / f"{ssp.stem}.csv"
-        if completed.returncode != 0 or not csv.is_file():
-            raise RuntimeError(f"ecos failed (exit {completed.returncode}):\n$ {shlex.join(command)}\n"
-                               f"{completed.stdout[-3000:]}\n{completed.stderr[-3000:]}")
-        table = _read_ecos_csv(csv)
-    finally:
-        if own:
-            shutil.rmtree(workdir, ignore_errors=True)
+        command += ["--csvConfig", str(config)]
+    if scenario:
+        by_time: dict[float, list[tuple[str, float]]] = {}
+        for t, name, value in scenario:
+            by_time.setdefault(float(t), []).append(("::".join(_split(name)), float(value)))
+        eps = 0.25 * step
+        xml = ['<?xml version="1.0" encoding="UTF-8"?>',
+               '<ecos:Scenario xmlns:ecos="http://github.com/Ecos-platform/libecos/resources/schema/ScenarioConfig"'
+               f' eps="{eps!r}">']
+        for t in sorted(by_time):
+            xml.append(f'  <ecos:action t="{t!r}">')
+            for identifier, value in by_time[t]:
+                xml += [f"    <ecos:variable id={_ecos_xml_name(identifier)}>",
+                        f'      <ecos:real value="{value!r}"/>', "    </ecos:variable>"]
+            xml.append("  </ecos:action>")
+        xml += ["</ecos:Scenario>", ""]
+        config = workdir / "Scenario.xml"
+        config.write_text("\n".join(xml))
+        command += ["--scenarioConfig", str(config)]
+    if parameter_set:
+        command += ["--parameterSet", parameter_set]
+    if rtf is not None:
+        command += ["--rtf", repr(float(rtf))]
+    return command
+
+
+def read_ecos_result(workdir: Path | str, path: Path | str, step: float, stop_time: float,
+                     variables: list[str]) -> np.ndarray:
+    """The ``variables`` of an ``ecos simulate`` run of ``path`` from its CSV in ``workdir``,
+    one row per step t_1..t_N (for a single .fmu, the component is ``instance``)."""
+    csv = Path(workdir) / f"{Path(path).stem}.csv"
+    n = _steps(stop_time, step)
+    table = _read_ecos_csv(csv)
     rows = table[table["iterations"] >= 1][:n]
     if len(rows) != n:
-        raise RuntimeError(f"ecos wrote {len(rows)} steps, expected {n}")
+        raise RuntimeError(f"ecos wrote {len(rows)} steps to {csv}, expected {n}")
     columns = {}
     for name in variables:
         component, variable = _split(name)
-        columns[name] = rows[f"{component}::{variable}"]
+        column = f"{component}::{variable}"
+        if column not in rows.dtype.names:
+            raise KeyError(f"ecos did not log {column} (see {csv})")
+        columns[name] = rows[column]
     return _table(rows["iterations"] * step, columns)
+
+
+def run_ecos_cli(path: Path | str, step: float, stop_time: float, variables: list[str],
+                 parameter_set: str | None = None, workdir: Path | str | None = None,
+                 env: dict[str, str] | None = None, timeout: float = 600.0,
+                 scenario: list[tuple[float, str, float]] | None = None,
+                 launcher: list[str] | None = None) -> np.ndarray:
+    """Run ``path`` (.ssp or .fmu) with the native ``ecos`` binary (``ecos simulate``) in the
+    environment of :func:`host_env` (or ``env``; with a ``launcher``, the current one); the
+    ``variables`` from its CSV after each step (see :func:`ecos_simulate_command`).
+
+    The CSV has 6 decimals (ecos prints with ``std::to_string``), so the values are rounded to
+    5e-7 absolute. Raises RuntimeError with ecos's output if it fails.
+    """
+    own = workdir is None
+    workdir = Path(tempfile.mkdtemp(prefix="timoshenko_ecos_")) if own else Path(workdir)
+    try:
+        command = ecos_simulate_command(path, step, stop_time, workdir, variables, scenario,
+                                        parameter_set, launcher=launcher)
+        if env is None:
+            env = dict(os.environ) if launcher else {**os.environ, **host_env()}
+        completed = subprocess.run(command, cwd=workdir, env=env, capture_output=True, text=True,
+                                   timeout=timeout)
+        if completed.returncode != 0:
+            raise RuntimeError(f"ecos failed (exit {completed.returncode}):\n$ {shlex.join(command)}\n"
+                               f"{completed.stdout[-3000:]}\n{completed.stderr[-3000:]}")
+        return read_ecos_result(workdir, path, step, stop_time, variables)
+    finally:
+        if own:
+            shutil.rmtree(workdir, ignore_errors=True)
 
 
 def _read_ecos_csv(path: Path) -> np.ndarray:
@@ -368,10 +451,14 @@ def run_fmpy_ssp(ssp: Path | str, step: float, stop_time: float,
                  variables: list[str]) -> np.ndarray:
     """Run ``ssp`` with fmpy's SSP runner (``fmpy.ssp.simulate.simulate_ssp``).
 
-    simulate_ssp applies only an explicit ``parameter_set`` (not the components'
-    ParameterBindings), and reads a Boolean from its string as true unless it is 0: the
-    bindings are therefore passed as one typed parameter set read from the .ssp's ssd.
-    It labels each row with the time before the step; here rows carry the time after it.
+    Three things of fmpy 0.3.x are worked around here, none in the .ssp:
+
+    * simulate_ssp applies only an explicit ``parameter_set`` (not the components'
+      ParameterBindings), and would read a Boolean from its string as true unless it is 0:
+      the bindings are passed as one typed parameter set read from the .ssp's ssd;
+    * it feeds an unconnected input from the previous input's source (:func:`_connected_only`);
+    * it labels each row with the time before the step; here rows carry the time after it,
+      and the extra step its accumulating clock may take is dropped.
     """
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
@@ -482,9 +569,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="result file (.npy)")
     args = parser.parse_args(argv)
     options = dict(item.split("=", 1) for item in args.option)
+    global _CHILD
+    _CHILD = True
     table = run_master(args.master, args.ssp, args.step, args.stop_time, args.variable, **options)
-    np.save(args.out, table)
-    return 0
+    partial = args.out.with_name(args.out.name + ".partial.npy")
+    np.save(partial, table)
+    partial.replace(args.out)
+    # The run is complete and saved. The teardown of libcosim/ecos (their worker threads, the
+    # FMU libraries they unload) together with pythonfmu's embedded use of this interpreter has
+    # been seen to corrupt the heap at exit ("corrupted double-linked list", SIGABRT); it cannot
+    # change the result, so the process ends here without it.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 __all__ += ["run_isolated", "main"]
