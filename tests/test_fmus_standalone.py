@@ -52,3 +52,25 @@ def test_fmu_runs_without_the_project_or_pythonfmu_installed(fmu_dir, tmp_path, 
     # the FMU's own bundle and its embedded copy of pythonfmu were used, nothing else
     assert f"_{identifier.lower()}_bundle" in modules.split()
     assert "fmus" not in modules.split() and "orchestration" not in modules.split()
+
+
+@pytest.mark.parametrize("identifier", FMUS)
+def test_calls_with_wrong_value_references_are_refused_not_fatal(fmu_dir, identifier):
+    """pythonfmu turns a Python exception into fmi2Fatal, and freeing an instance after that
+    releases its Python objects twice (a crash of the host). The adapters refuse instead: the
+    call returns, the error is logged, the next doStep discards."""
+    from fmpy.fmi1 import FMICallException
+
+    from fmi_harness import FMUInstance
+
+    with FMUInstance(fmu_dir / f"{identifier}.fmu") as fmu:
+        fmu.initialize()
+        integer_vr = next(v.valueReference for v in fmu.md.modelVariables if v.type == "Integer"
+                          ) if any(v.type == "Integer" for v in fmu.md.modelVariables) else 10**6
+        values = fmu.fmu.getReal([integer_vr, 10**6])   # no such Real variables
+        assert all(v != v for v in values)              # NaN, not a crash
+        fmu.fmu.setReal([10**6], [1.0])
+        with pytest.raises(FMICallException) as info:
+            fmu.do_step(0.0, 1e-3)
+        assert info.value.status == 2
+        assert any("valueReference" in e for e in fmu.errors())

@@ -28,7 +28,7 @@ import pickle
 import uuid
 from xml.etree.ElementTree import Element, SubElement, tostring
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .units import UNITS
@@ -201,22 +201,30 @@ class CoSimulationSlave(Fmi2Slave):
         table, values, outputs = self._real_table, self._values, self._outputs
         fresh, group_of = self._fresh, self._group_of
         result = []
-        for vr in vrs:
-            name, is_output = table[vr]
-            if is_output:
-                group = group_of[name]
-                if group not in fresh:
-                    self._refresh(group)
-                result.append(outputs[name])
-            else:
-                result.append(values[name])
+        try:
+            for vr in vrs:
+                name, is_output = table[vr]
+                if is_output:
+                    group = group_of[name]
+                    if group not in fresh:
+                        self._refresh(group)
+                    result.append(outputs[name])
+                else:
+                    result.append(values[name])
+        except KeyError as error:
+            return self._refuse("fmi2GetReal", f"no Real variable with valueReference {error}",
+                                [_NAN] * len(vrs))
         return result
 
     def set_real(self, vrs, values):
         table, store = self._real_table, self._values
         parameters = self._parameter_vrs
         for vr, value in zip(vrs, values):
-            name, is_output = table[vr]
+            entry = table.get(vr)
+            if entry is None:
+                self._refuse("fmi2SetReal", f"no Real variable with valueReference {vr}")
+                continue
+            name, is_output = entry
             if is_output:
                 self._fail(f"{self.instance_name}: {name} is an output and cannot be set")
                 continue
@@ -241,10 +249,44 @@ class CoSimulationSlave(Fmi2Slave):
     def set_boolean(self, vrs, values):
         self._set_values(vrs, values)
 
+    def set_string(self, vrs, values):
+        self._set_values(vrs, values)
+
+    def get_integer(self, vrs):
+        return self._get_typed(vrs, Integer, int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get_typed(vrs, Boolean, bool, False)
+
+    def get_string(self, vrs):
+        return self._get_typed(vrs, String, str, "")
+
+    def _get_typed(self, vrs, kind, convert, default):
+        """Values of non-Real variables; a wrong valueReference is refused, never raised."""
+        result = []
+        for vr in vrs:
+            variable = self.vars.get(vr)
+            if variable is None or kind is None or not isinstance(variable, kind):
+                return self._refuse(f"get of a {convert.__name__}",
+                                    f"no such variable with valueReference {vr}",
+                                    [default] * len(vrs))
+            result.append(convert(variable.getter()))
+        return result
+
+    def _refuse(self, call: str, reason: str, result=None):
+        """A call the FMU cannot serve: logged as an error (the next doStep discards), and a
+        harmless result returned, since pythonfmu turns any exception into fmi2Fatal and, when
+        the instance is freed after that, a crash of the host process."""
+        self._fail(f"{self.instance_name}: {call}: {reason}")
+        return result
+
     def _set_values(self, vrs, values):
         """Set parameters or inputs of any type; a parameter change rebuilds the core lazily."""
         for vr, value in zip(vrs, values):
-            variable = self.vars[vr]
+            variable = self.vars.get(vr)
+            if variable is None:
+                self._refuse("set", f"no variable with valueReference {vr}")
+                continue
             if variable.setter is None:
                 self._fail(f"{self.instance_name}: {variable.name} is an output and cannot be set")
                 continue
@@ -290,6 +332,9 @@ class CoSimulationSlave(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state):
+        if not isinstance(state, dict) or not {"values", "time", "failure", "core"} <= set(state):
+            self._refuse("fmi2SetFMUstate", "not a state of this FMU")
+            return
         self._values = dict(state["values"])
         self._time = state["time"]
         self._failure = state["failure"]
