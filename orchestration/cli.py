@@ -210,5 +210,21 @@ def main(argv: list[str] | None = None) -> int:
     return args.func(args)
 
 
+def entry_point() -> None:
+    """The console script: :func:`main`, then exit without interpreter teardown.
+
+    pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
+    while tearing down ("corrupted double-linked list"), after every result is written. All
+    files are closed by then; ending here keeps such an abort from turning a finished run into
+    a failed command.
+    """
+    import os
+
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry_point()

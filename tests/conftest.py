@@ -21,3 +21,24 @@ def fmu_dir(tmp_path_factory) -> Path:
     if done.returncode:
         pytest.fail(f"building the FMUs failed:\n{done.stdout}\n{done.stderr}", pytrace=False)
     return out
+
+
+# pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
+# while tearing down, after the session has finished and reported (see
+# fmi_harness.module_command). The test session therefore ends without interpreter teardown,
+# with pytest's own exit status.
+_session_status: list[int] = []
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _session_status.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    if _session_status:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_session_status[-1])

@@ -176,3 +176,28 @@ class FMUInstance:
         finally:
             self.free()
         return False
+
+
+# pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
+# while it tears down, after the work is done and the output written ("corrupted double-linked
+# list", exit status -6; a few processes in a hundred here, never reproducible on demand). The
+# processes that tests start therefore end without interpreter teardown: what they are tested
+# for has already happened, and an abort in teardown must not masquerade as a failed test.
+_WITHOUT_TEARDOWN = (
+    "import os, runpy, sys\n"
+    "sys.argv = sys.argv[1:]\n"
+    "code = 0\n"
+    "try:\n"
+    "    runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)\n"
+    "except SystemExit as exit:\n"
+    "    code = exit.code if isinstance(exit.code, int) else (0 if exit.code is None else 1)\n"
+    "sys.stdout.flush(); sys.stderr.flush()\n"
+    "os._exit(code)\n"
+)
+
+
+def module_command(module: str, *arguments) -> list[str]:
+    """``python -m module arguments...``, ending without interpreter teardown (see above)."""
+    import sys
+
+    return [sys.executable, "-c", _WITHOUT_TEARDOWN, module, *map(str, arguments)]

@@ -19,7 +19,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance, model_description
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance,
+                         model_description, module_command)
 
 ROOT = Path(__file__).resolve().parents[1]
 HYSTERESIS_CSV = ROOT / "examples" / "actuator_hysteresis.csv"
@@ -126,10 +127,10 @@ def check_loop(time, u, v, tau, eff, amplitude, omega, a_r, a_l, varsigma, t_f):
 def test_fmpy_cli_traces_the_backlash_loop(fmu, tmp_path):
     out = tmp_path / "hysteresis.csv"
     variables = [*COMMANDS, *IDEALS, *CHANNELS, *EFFECTIVENESS]
-    subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu),
+    subprocess.run(module_command("fmpy", "simulate", fmu,
                     "--input-file", str(HYSTERESIS_CSV), "--stop-time", "6",
                     "--output-interval", "0.01", "--output-variables", *variables,
-                    "--output-file", str(out)], check=True, cwd=tmp_path, capture_output=True)
+                    "--output-file", out), check=True, cwd=tmp_path, capture_output=True)
     result = read_csv(str(out))
     assert len(result) == 601
     for i in range(3):

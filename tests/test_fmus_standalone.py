@@ -33,7 +33,9 @@ sys.path = [p for p in sys.path if p not in ("", ".")]
 import fmpy
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, output_interval=0.01)
 loaded = sorted({m.split(".")[0] for m in sys.modules if m.split(".")[0] in BLOCKED or "_bundle" in m})
-print("rows", len(result), "modules", " ".join(loaded))
+print("rows", len(result), "modules", " ".join(loaded), flush=True)
+import os
+os._exit(0)  # no interpreter teardown: see fmi_harness.module_command
 '''
 
 

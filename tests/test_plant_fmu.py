@@ -23,7 +23,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance, model_description
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance,
+                         model_description, module_command)
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -203,8 +204,8 @@ def check_free_vibration_run(result, disturbances):
 def test_fmpy_cli_free_vibration(fmu, tmp_path):
     """The README's free-vibration example: `fmpy simulate` of the plant alone."""
     out = tmp_path / "free_vibration.csv"
-    subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu), "--stop-time", "1",
-                    "--output-interval", "0.001", "--output-file", str(out)],
+    subprocess.run(module_command("fmpy", "simulate", fmu, "--stop-time", "1",
+                                  "--output-interval", "0.001", "--output-file", out),
                    check=True, cwd=tmp_path, capture_output=True)
     cli = read_csv(str(out))
     assert set(cli.dtype.names) == {"time", *OUTPUTS}
@@ -456,8 +457,9 @@ def solo(fmu, kind, n, h):
 
 def solo_in_subprocess(fmu, kind, n, h, out):
     """Start ``solo`` in a fresh Python process (the block alone in its process)."""
-    code = ("import sys, numpy as np; sys.path.insert(0, sys.argv[1]); import test_plant_fmu as t; "
-            "np.save(sys.argv[6], t.solo(sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5])))")
+    code = ("import os, sys, numpy as np; sys.path.insert(0, sys.argv[1]); import test_plant_fmu as t; "
+            "np.save(sys.argv[6], t.solo(sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5]))); "
+            "os._exit(0)")  # no interpreter teardown: see fmi_harness.module_command
     return subprocess.Popen([sys.executable, "-c", code, str(TESTS), str(fmu), kind, str(n), repr(h),
                              str(out)], cwd=TESTS, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
