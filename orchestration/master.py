@@ -388,11 +388,12 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             block.fmu.exitInitializationMode()
             _check_log(block, t0)
 
-        schedule = [_RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
-                    for comp, kind, items in schedule_spec]
-        initial_schedule = schedule if initial_spec is schedule_spec else [
-            _RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
-            for comp, kind, items in initial_spec]
+        def batches(spec):
+            return [_RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
+                    for comp, kind, items in spec]
+
+        schedule = batches(schedule_spec)
+        initial_schedule = schedule if initial_spec is schedule_spec else batches(initial_spec)
         store = [0.0] * len(slot_of)
         steppers = [(block, _raw_function(block.fmu, "fmi2DoStep")) for block in blocks.values()]
         bar = _progress_bar(n_steps, progress)
@@ -432,7 +433,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             f"block {error.block.name!r} ({error.block.md.coSimulation.modelIdentifier}) returned "
             f"{error.name} = {error.value} at t = {time:.6g} s\nFMU log:\n{error.block.log_text()}",
             block=error.block.name, time=time, messages=error.block.messages)
-    except (FMICallException, Exception) as error:
+    except Exception as error:  # an FMICallException or anything else: the block failed
         if isinstance(error, SystemDescriptionError):
             raise
         name = current.name if current is not None else None
