@@ -144,6 +144,21 @@ def fmi_loop(fmu_dir, n_cells: int | None = None, stop_time: float = 10.0, step:
         c_get, c_set, c_step = cf.fmi2GetReal, cf.fmi2SetReal, cf.fmi2DoStep
         a_get, a_set, a_step = af.fmi2GetReal, af.fmi2SetReal, af.fmi2DoStep
         rows, profile_rows = [], []
+
+        def record_signals(t):
+            row = [t]
+            for fmu, vrs, n, buf in readers:
+                fmu.fmi2GetReal(fmu.component, vrs, n, buf)
+                row += buf
+            rows.append(row)
+
+        def record_profiles(t):
+            values = []
+            for fmu, vrs, n, buf in profile_readers:
+                fmu.fmi2GetReal(fmu.component, vrs, n, buf)
+                values += buf
+            profile_rows.append((t, values))
+
         loop_started = time.perf_counter()
         totals = [0] * len(FMI_CALLS)
         if timed:
@@ -164,17 +179,9 @@ def fmi_loop(fmu_dir, n_cells: int | None = None, stop_time: float = 10.0, step:
                 p_set(pc, p_tau, n_tau, tau)
                 t6 = ns()
                 if k % output_every == 0 or k == n_steps:
-                    row = [t]
-                    for fmu, vrs, n, buf in readers:
-                        fmu.fmi2GetReal(fmu.component, vrs, n, buf)
-                        row += buf
-                    rows.append(row)
+                    record_signals(t)
                 if profile_readers and (k % profile_every == 0 or k == n_steps):
-                    values = []
-                    for fmu, vrs, n, buf in profile_readers:
-                        fmu.fmi2GetReal(fmu.component, vrs, n, buf)
-                        values += buf
-                    profile_rows.append((t, values))
+                    record_profiles(t)
                 t7 = ns()
                 if k == n_steps:
                     totals[9] += t7 - t6
@@ -206,17 +213,9 @@ def fmi_loop(fmu_dir, n_cells: int | None = None, stop_time: float = 10.0, step:
                 a_get(ac, a_tau, n_tau, tau)
                 p_set(pc, p_tau, n_tau, tau)
                 if k % output_every == 0 or k == n_steps:
-                    row = [t]
-                    for fmu, vrs, n, buf in readers:
-                        fmu.fmi2GetReal(fmu.component, vrs, n, buf)
-                        row += buf
-                    rows.append(row)
+                    record_signals(t)
                 if profile_readers and (k % profile_every == 0 or k == n_steps):
-                    values = []
-                    for fmu, vrs, n, buf in profile_readers:
-                        fmu.fmi2GetReal(fmu.component, vrs, n, buf)
-                        values += buf
-                    profile_rows.append((t, values))
+                    record_profiles(t)
                 if k == n_steps:
                     break
                 h = (k + 1) * step - t

@@ -178,14 +178,11 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
     each run's files in a subfolder plus comparison.png and comparison.json."""
     import json
 
-    overrides = split_assignments(set)
     reports = {}
     for label, name in (("proposed", "paper"), ("baseline", "baseline")):
         sub = Path(out_dir) / label if out_dir is not None else None
         reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time, step=step,
-                                         set={f"{c}.{p}": v for c, ps in overrides.items()
-                                              for p, v in ps.items()},
-                                         out_dir=sub, progress=progress)
+                                         set=set, out_dir=sub, progress=progress)
     if out_dir is not None:
         from .figures import comparison_figure
 

@@ -36,6 +36,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
+from .metrics import find_column, parameter_value
+
 __all__ = [
     "CHANNELS", "DPI", "find_column", "has_channels", "surface_figure", "angle_figure",
     "channels_figure", "write_run_figures", "comparison_figure", "build_comparison_figure",
@@ -64,28 +66,6 @@ def _names(array) -> tuple[str, ...]:
     if array is None or array.dtype.names is None:
         return ()
     return array.dtype.names
-
-
-def _variable(column: str) -> str:
-    return column.split(".", 1)[1] if "." in column else column
-
-
-def find_column(array, variable: str, component: str | None = None) -> str | None:
-    """The column of ``array`` whose variable name (after the first dot) is ``variable``.
-
-    A full column name (``plant.gamma``) is accepted as is when present. With ``component``,
-    that component's column is preferred. None when there is no such column; the first one
-    in column order when several components have it.
-    """
-    names = _names(array)
-    if variable in names and variable != "time":
-        return variable
-    if component is not None and f"{component}.{variable}" in names:
-        return f"{component}.{variable}"
-    for name in names:
-        if name != "time" and _variable(name) == variable:
-            return name
-    return None
 
 
 def _channel_columns(signals, name: str) -> dict[str, str | None]:
@@ -191,7 +171,7 @@ def surface_figure(profiles, column_base: str = "gamma", *, length: float = 1.0,
     time = _time(profiles)
     rows = _subsample(len(time), max_rows)
     p = _positions(values.shape[1], indices, length)
-    base = _variable(column)
+    base = column.split(".", 1)[-1]
     symbol, unit = _PROFILE_LABELS.get(base, (base, "-"))
 
     figure = _new_figure(figsize=(6.4, 4.8))
@@ -345,22 +325,15 @@ def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
     return written
 
 
-def _parameter(parameters: dict, name: str, default):
-    for values in (parameters or {}).values():
-        if name in values:
-            return values[name]
-    return default
-
-
 def result_figures(result, out_dir, title_prefix: str | None = None) -> list[Path]:
     """:func:`write_run_figures` for a :class:`SimulationResult`: theta_d and the arm length s
     are taken from ``result.parameters`` (``theta_d``, ``arm_length``; defaults pi/3 and 1 m),
     the profile positions from ``result.profile_positions``."""
     return write_run_figures(
         result.signals, result.profiles, out_dir,
-        theta_d=float(_parameter(result.parameters, "theta_d", math.pi / 3)),
+        theta_d=float(parameter_value(result.parameters, "theta_d", math.pi / 3)),
         title_prefix=result.system if title_prefix is None else title_prefix,
-        length=float(_parameter(result.parameters, "arm_length", 1.0)),
+        length=float(parameter_value(result.parameters, "arm_length", 1.0)),
         profile_indices=result.profile_positions)
 
 

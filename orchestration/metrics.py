@@ -12,13 +12,23 @@ from pathlib import Path
 
 import numpy as np
 
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
+from .systems import CHANNELS
 
 
-def find_column(signals: np.ndarray, variable: str) -> str | None:
-    """The first ``component.variable`` column of ``signals`` for ``variable``, or None."""
-    for name in signals.dtype.names:
-        if name.split(".", 1)[-1] == variable and name != "time":
+def find_column(array: np.ndarray | None, variable: str, component: str | None = None) -> str | None:
+    """The column of ``array`` whose variable name (after the first dot) is ``variable``.
+
+    A full column name (``plant.gamma``) is accepted as is when present. With ``component``,
+    that component's column is preferred. None when there is no such column; the first one
+    in column order when several components have it.
+    """
+    names = () if array is None or array.dtype.names is None else array.dtype.names
+    if variable in names and variable != "time":
+        return variable
+    if component is not None and f"{component}.{variable}" in names:
+        return f"{component}.{variable}"
+    for name in names:
+        if name != "time" and name.split(".", 1)[-1] == variable:
             return name
     return None
 
@@ -30,12 +40,18 @@ def _rms(x: np.ndarray, t: np.ndarray) -> float:
     return float(math.sqrt(np.trapezoid(x * x, t) / (t[-1] - t[0])))
 
 
+def parameter_value(parameters: dict | None, name: str, default):
+    """Parameter ``name`` of the run's bindings (the first component that has it), else
+    ``default``; ``parameters`` is component -> {parameter: value}."""
+    for values in (parameters or {}).values():
+        if name in values:
+            return values[name]
+    return default
+
+
 def theta_desired(parameters: dict | None, default: float = math.pi / 3) -> float:
     """theta_d from the run's parameter bindings (any component's ``theta_d``), else ``default``."""
-    for values in (parameters or {}).values():
-        if "theta_d" in values:
-            return float(values["theta_d"])
-    return default
+    return float(parameter_value(parameters, "theta_d", default))
 
 
 def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,

@@ -158,9 +158,25 @@ class CoSimulationSlave(Fmi2Slave):
             self._fail(f"{self.instance_name}: {name} = {value!r} is not a valid {convert.__name__}")
             return
         if convert is float and not math.isfinite(value):
-            self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
-                       f"(t = {self._time:.9g} s); allowed: any finite real")
+            self._reject_non_finite(name, value)
         self._values[name] = value
+
+    def _reject_non_finite(self, name: str, value: float) -> None:
+        self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
+                   f"(t = {self._time:.9g} s); allowed: any finite real")
+
+    def _reject_output(self, name: str) -> None:
+        self._fail(f"{self.instance_name}: {name} is an output and cannot be set")
+
+    def _accept_parameter(self, name: str) -> bool:
+        """A parameter may be set before initialization (the core is rebuilt lazily); after
+        it, fixed parameters are frozen: the set is refused and logged."""
+        if self._initialized:
+            self._fail(f"{self.instance_name}: {name} is a fixed parameter: it can only be set "
+                       "before initialization")
+            return False
+        self._core_stale = True
+        return True
 
     def _ensure_core(self) -> bool:
         if self._core_stale:
@@ -226,17 +242,12 @@ class CoSimulationSlave(Fmi2Slave):
                 continue
             name, is_output = entry
             if is_output:
-                self._fail(f"{self.instance_name}: {name} is an output and cannot be set")
+                self._reject_output(name)
                 continue
             if value - value != 0.0:  # NaN or infinite
-                self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
-                           f"(t = {self._time:.9g} s); allowed: any finite real")
-            if vr in parameters:
-                if self._initialized:
-                    self._fail(f"{self.instance_name}: {name} is a fixed parameter: it can only "
-                               "be set before initialization")
-                    continue
-                self._core_stale = True
+                self._reject_non_finite(name, value)
+            if vr in parameters and not self._accept_parameter(name):
+                continue
             store[name] = value
         if self._core_stale:
             self._fresh.clear()
@@ -288,14 +299,10 @@ class CoSimulationSlave(Fmi2Slave):
                 self._refuse("set", f"no variable with valueReference {vr}")
                 continue
             if variable.setter is None:
-                self._fail(f"{self.instance_name}: {variable.name} is an output and cannot be set")
+                self._reject_output(variable.name)
                 continue
-            if vr in self._parameter_vrs:
-                if self._initialized:
-                    self._fail(f"{self.instance_name}: {variable.name} is a fixed parameter: it "
-                               "can only be set before initialization")
-                    continue
-                self._core_stale = True
+            if vr in self._parameter_vrs and not self._accept_parameter(variable.name):
+                continue
             variable.setter(value)
         self._fresh.clear()
 
