@@ -109,7 +109,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     profile_interval: float | None = 0.05, ordering: str = "gauss-seidel",
                     set: dict | list | None = None, replace: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
-                    figures: bool = True, progress: bool = False) -> RunReport:
+                    figures: bool = True, progress: bool = False,
+                    stepping: str = "auto") -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -124,6 +125,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     record            fnmatch patterns of outputs to record (default all)
     out_dir           folder for signals.csv, profiles.csv, metrics.json, system.ssd and figures
     figures           write the PNG figures into out_dir
+    stepping          "auto" (default), "compiled" or "python": the master's step executor
+                      (``orchestration.master.simulate``; same results, the compiled one faster)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run).
     """
@@ -136,7 +139,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
         result = simulate(description, stop_time=stop_time, step=step,
                           output_interval=output_interval, profile_interval=profile_interval,
                           ordering=ordering, record=record, parameters=split_assignments(set),
-                          out_dir=out, progress=progress)
+                          out_dir=out, progress=progress, stepping=stepping)
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
             _write_outputs(error.result, out, figures=False)

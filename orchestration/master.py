@@ -19,7 +19,6 @@ then is kept (and, with an output folder, already on disk). Ctrl-C does the same
 
 from __future__ import annotations
 
-import ctypes
 import math
 import shutil
 import signal
@@ -35,13 +34,17 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy import calloc, free
 
 from .checks import checked_model_descriptions
-from .recording import Recorder
+from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
+from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
+                       SteppingUnavailable, executor)
 
 ORDERINGS = ("gauss-seidel", "jacobi")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
+#: most steps run between two looks at Ctrl-C and the progress bar
+_MAX_STRETCH = 100
 
 
 class SimulationError(RuntimeError):
@@ -71,6 +74,7 @@ class SimulationResult:
                (e.g. ``plant.gamma`` of shape (N+1,)), or None
     profile_positions  base -> index array of the profile elements (e.g. j of gamma[j])
     parameters component -> parameter values applied (the system's bindings and overrides)
+    stepping   the executor that ran the steps: "compiled" or "python"
     """
 
     system: str
@@ -83,6 +87,7 @@ class SimulationResult:
     wall_time: float = 0.0
     steps: int = 0
     error: str | None = None
+    stepping: str | None = None
 
     @property
     def completed(self) -> bool:
@@ -142,59 +147,6 @@ class Block:
                 pass
             self.instantiated = False
         shutil.rmtree(self.unzip_dir, ignore_errors=True)
-
-
-def _raw_function(fmu: FMU2Slave, name: str):
-    """The FMU's C function ``name`` called directly (fmpy's own wrapper adds call logging we do
-    not use to every call of the hot loop); the status is checked by the caller.
-
-    It is bound through ``ctypes.PyDLL``, which keeps the GIL during the call: a pythonfmu FMU
-    re-acquires the GIL at once to run its Python code, and a released-then-reacquired GIL
-    costs about 1 us per call (measured), 9 calls per step. A native FMU does not care.
-    """
-    functions = getattr(fmu, "_functions", None)
-    if not functions or name not in functions:
-        return getattr(fmu, name)  # fallback: fmpy's wrapper raises on error itself
-    try:
-        function = getattr(ctypes.PyDLL(None, handle=fmu.dll._handle), name)
-    except (AttributeError, OSError):
-        return functions[name]
-    function.argtypes, function.restype = functions[name].argtypes, functions[name].restype
-    return function
-
-
-class _RealBatch:
-    """One getReal or setReal call of a schedule, with preallocated ctypes arrays."""
-
-    def __init__(self, block: Block, kind: str, names: list[str], slots: list[int]):
-        self.block, self.kind, self.names, self.slots = block, kind, names, slots
-        n = len(names)
-        self.n = n
-        self.vrs = (ctypes.c_uint * n)(*[block.variables[x].valueReference for x in names])
-        self.values = (ctypes.c_double * n)()
-        self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
-        self.function = _raw_function(block.fmu, self.function_name)
-
-    def get(self, store: list):
-        values = self.values
-        status = self.function(self.block.fmu.component, self.vrs, self.n, values)
-        if status > 1:
-            raise FMICallException(function=self.function_name, status=status)
-        received = values[:]
-        if not math.isfinite(sum(received)):  # NaN and inf propagate through the sum
-            for name, value in zip(self.names, received):
-                if not math.isfinite(value):
-                    raise _NonFinite(self.block, name, value)
-        for slot, value in zip(self.slots, received):
-            store[slot] = value
-
-    def set(self, store: list):
-        values = self.values
-        for i, slot in enumerate(self.slots):
-            values[i] = store[slot]
-        status = self.function(self.block.fmu.component, self.vrs, self.n, values)
-        if status > 1:
-            raise FMICallException(function=self.function_name, status=status)
 
 
 def _dependencies(md) -> dict[str, set[str]]:
@@ -310,7 +262,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              output_interval: float | None = None, profile_interval: float | None = None,
              ordering: str = "gauss-seidel", record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
-             progress: bool = False, initial_exchange: str | None = None) -> SimulationResult:
+             progress: bool = False, initial_exchange: str | None = None,
+             stepping: str = "auto") -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -327,10 +280,16 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       (what libcosim and ecos reach by iterating their exchange while
                       initializing); "none": no exchange, every input keeps its start value for
                       the first step (fmpy.ssp). Used to compare with those masters.
+    stepping          the executor of the steps between recording points (orchestration.stepping):
+                      "compiled" (a C loop, built with gcc on first use), "python", or "auto"
+                      (default: compiled where it builds, else Python); the results are
+                      bit-identical, the compiled loop is faster (``result.stepping`` says which ran)
     """
     if initial_exchange not in (None, "none", *ORDERINGS):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
                          f"{', '.join(repr(o) for o in ORDERINGS)}")
+    if stepping not in EXECUTORS:
+        raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(EXECUTORS)}")
     if ordering not in ORDERINGS:
         raise ValueError(f"ordering = {ordering!r}; allowed: {', '.join(ORDERINGS)}")
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
@@ -372,6 +331,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     failure = None
     started = wallclock.perf_counter()
     current = None  # the block being called, for error messages
+    stepping_used = None
     interrupt = _InterruptFlag()
     try:
         for component in effective.components:
@@ -389,52 +349,58 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             _check_log(block, t0)
 
         def batches(spec):
-            return [_RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
+            return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
                     for comp, kind, items in spec]
 
         schedule = batches(schedule_spec)
         initial_schedule = schedule if initial_spec is schedule_spec else batches(initial_spec)
-        store = [0.0] * len(slot_of)
-        steppers = [(block, _raw_function(block.fmu, "fmi2DoStep")) for block in blocks.values()]
+        loop = executor(Plan(schedule, initial_schedule, blocks.values(), len(slot_of), t0, step),
+                        stepping)
+        stepping_used = loop.name
+        current = None  # from here on, failures name their block themselves
         bar = _progress_bar(n_steps, progress)
         interrupt.install()
-        for k in range(n_steps + 1):
+        k = 0
+        loop.exchange(0)
+        while True:
             time = t0 + k * step
-            for batch in (initial_schedule if k == 0 else schedule):
-                current = batch.block
-                if batch.kind == "get":
-                    batch.get(store)
-                else:
-                    batch.set(store)
             if k % output_every == 0 or k == n_steps:
                 recorder.record_signals(time)
             if k % profile_every == 0 or k == n_steps:
                 recorder.record_profiles(time)
             if k == n_steps:
                 break
-            # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
-            # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
-            step_size = (t0 + (k + 1) * step) - time
-            for block, do_step in steppers:
-                current = block
-                status = do_step(block.fmu.component, time, step_size, 1)
-                if status > 1:
-                    raise FMICallException(function="fmi2DoStep", status=status)
             if interrupt.requested:
                 raise KeyboardInterrupt
-            if bar is not None and k % 100 == 99:
-                bar.update(100)
+            # run to the next recording point (at most _MAX_STRETCH steps, so Ctrl-C and the
+            # progress bar are seen in time)
+            k_next = min(n_steps, k + _MAX_STRETCH, k + output_every - k % output_every,
+                         k + profile_every - k % profile_every)
+            loop.advance(k, k_next)
+            if bar is not None:
+                bar.update(k_next - k)
+            k = k_next
         if bar is not None:
             bar.close()
     except KeyboardInterrupt:
         failure = SimulationInterrupted(f"interrupted at t = {time:.6g} s", time=time)
-    except _NonFinite as error:
+    except (StepFailure, NonFiniteOutput, RecordingFailure) as error:
+        block = error.block
+        identifier = block.md.coSimulation.modelIdentifier
+        if isinstance(error, NonFiniteOutput):
+            time = t0 + error.k * step
+            what = f"returned {error.name} = {error.value} at t = {time:.6g} s"
+        elif isinstance(error, StepFailure):
+            time = t0 + error.k * step
+            what = (f"failed at t = {time:.6g} s: "
+                    f"{FMICallException(function=error.function, status=error.status)}")
+        else:  # reading the recorded outputs at the current time
+            what = f"failed at t = {time:.6g} s while recording: {error.cause}"
         failure = SimulationError(
-            f"block {error.block.name!r} ({error.block.md.coSimulation.modelIdentifier}) returned "
-            f"{error.name} = {error.value} at t = {time:.6g} s\nFMU log:\n{error.block.log_text()}",
-            block=error.block.name, time=time, messages=error.block.messages)
+            f"block {block.name!r} ({identifier}) {what}\nFMU log:\n{block.log_text()}",
+            block=block.name, time=time, messages=block.messages)
     except Exception as error:  # an FMICallException or anything else: the block failed
-        if isinstance(error, SystemDescriptionError):
+        if isinstance(error, (SystemDescriptionError, SteppingUnavailable)):
             raise
         name = current.name if current is not None else None
         log = current.log_text() if current is not None else ""
@@ -454,7 +420,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         system=system.name, step=step, ordering=ordering, signals=signals, profiles=profiles,
         profile_positions=positions, parameters=applied,
         wall_time=wallclock.perf_counter() - started, steps=round((time - t0) / step),
-        error=str(failure) if failure is not None else None)
+        error=str(failure) if failure is not None else None, stepping=stepping_used)
     if failure is not None:
         failure.result = result
         raise failure
@@ -483,11 +449,6 @@ class _InterruptFlag:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
-
-
-class _NonFinite(Exception):
-    def __init__(self, block, name, value):
-        self.block, self.name, self.value = block, name, value
 
 
 def _check_log(block: Block, t: float) -> None:

@@ -25,6 +25,14 @@ def _selected(column: str, patterns) -> bool:
     return patterns is None or any(fnmatch(column, p) for p in patterns)
 
 
+class RecordingFailure(Exception):
+    """Reading the recorded outputs of ``block`` failed (``cause``: the FMI call's error)."""
+
+    def __init__(self, block, cause: Exception):
+        super().__init__(f"{block.name}: {cause}")
+        self.block, self.cause = block, cause
+
+
 class _Reader:
     """Reads a fixed list of Real outputs of one block with one fmi2GetReal call."""
 
@@ -35,7 +43,10 @@ class _Reader:
 
     def read(self) -> list[float]:
         fmu = self.block.fmu
-        fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
+        try:
+            fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
+        except Exception as error:
+            raise RecordingFailure(self.block, error) from error
         return list(self.values)
 
 

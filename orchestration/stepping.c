@@ -1,0 +1,139 @@
+/*
+ * The master's compiled stepping kernel: the fixed-step loop of orchestration/master.py with
+ * no Python between the FMI calls.
+ *
+ * The master (Python) builds a plan once - the exchange schedule as batches of fmi2GetReal /
+ * fmi2SetReal calls on value slots, and the fmi2DoStep of every block - and calls
+ * cosim_advance() for the stretch of steps up to its next recording point. Per step the kernel
+ * does exactly what orchestration/stepping.py's Python executor does, in the same order and
+ * with the same floating-point operations, so both give bit-identical runs:
+ *
+ *   for k in [k_begin, k_end):
+ *       t_k = t0 + k*H;  h_k = (t0 + (k+1)*H) - t_k       (no drift of the time grid)
+ *       fmi2DoStep(block, t_k, h_k, fmi2True) for every block
+ *       the exchange at t_{k+1}: each batch in schedule order
+ *           get: fmi2GetReal into the batch's values, each checked finite, copied to slots
+ *           set: the slots copied into the batch's values, fmi2SetReal
+ *
+ * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
+ * the outcome (which step, which call, which status / element); the master turns it into its
+ * error report. Compile with -ffp-contract=off so t0 + k*H is not fused into an FMA.
+ */
+
+#include <math.h>
+#include <stddef.h>
+
+#include "fmi2FunctionTypes.h"
+
+#define COSIM_GET_REAL 0
+#define COSIM_SET_REAL 1
+
+#define COSIM_PHASE_EXCHANGE 1
+#define COSIM_PHASE_DO_STEP 2
+
+/* One fmi2GetReal or fmi2SetReal call of the exchange schedule. */
+typedef struct {
+    int kind;                          /* COSIM_GET_REAL or COSIM_SET_REAL */
+    fmi2Component component;
+    void *function;                    /* the block's fmi2GetReal or fmi2SetReal */
+    size_t n;                          /* number of values */
+    const fmi2ValueReference *vrs;     /* n valueReferences */
+    const int *slots;                  /* n indices into the value store */
+    fmi2Real *values;                  /* n values: scratch buffer of the call */
+} cosim_batch;
+
+/* The fmi2DoStep of one block. */
+typedef struct {
+    fmi2Component component;
+    fmi2DoStepTYPE *do_step;
+} cosim_stepper;
+
+/* What stopped the loop (filled only when cosim_advance / cosim_exchange return non-zero). */
+typedef struct {
+    long long step;      /* k of the communication point t_k at which the failing call was made */
+    int phase;           /* COSIM_PHASE_EXCHANGE or COSIM_PHASE_DO_STEP */
+    int index;           /* index of the batch (exchange) or of the stepper (doStep) */
+    int status;          /* the fmi2Status returned; fmi2OK for a non-finite value */
+    int element;         /* a non-finite value: its index in the batch, else -1 */
+    double value;        /* the non-finite value */
+} cosim_outcome;
+
+/* sizeof of the three structs, so the Python side can check its ctypes layout: 0, 1, 2. */
+size_t cosim_struct_size(int which)
+{
+    switch (which) {
+    case 0: return sizeof(cosim_batch);
+    case 1: return sizeof(cosim_stepper);
+    case 2: return sizeof(cosim_outcome);
+    default: return 0;
+    }
+}
+
+int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
+                   cosim_outcome *outcome)
+{
+    for (int b = 0; b < n_batches; b++) {
+        const cosim_batch *batch = &batches[b];
+        fmi2Status status;
+        if (batch->kind == COSIM_GET_REAL) {
+            status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
+                                                          batch->values);
+            if (status <= fmi2Warning) {
+                for (size_t i = 0; i < batch->n; i++) {
+                    if (!isfinite(batch->values[i])) {
+                        outcome->step = k;
+                        outcome->phase = COSIM_PHASE_EXCHANGE;
+                        outcome->index = b;
+                        outcome->status = fmi2OK;
+                        outcome->element = (int)i;
+                        outcome->value = batch->values[i];
+                        return 1;
+                    }
+                }
+                for (size_t i = 0; i < batch->n; i++)
+                    store[batch->slots[i]] = batch->values[i];
+            }
+        } else {
+            for (size_t i = 0; i < batch->n; i++)
+                batch->values[i] = store[batch->slots[i]];
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
+                                                          batch->values);
+        }
+        if (status > fmi2Warning) {
+            outcome->step = k;
+            outcome->phase = COSIM_PHASE_EXCHANGE;
+            outcome->index = b;
+            outcome->status = (int)status;
+            outcome->element = -1;
+            outcome->value = 0.0;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
+                  int n_steppers, double *store, double t0, double step, long long k_begin,
+                  long long k_end, cosim_outcome *outcome)
+{
+    for (long long k = k_begin; k < k_end; k++) {
+        const double time = t0 + (double)k * step;
+        const double step_size = (t0 + (double)(k + 1) * step) - time;
+        for (int s = 0; s < n_steppers; s++) {
+            const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
+                                                          fmi2True);
+            if (status > fmi2Warning) {
+                outcome->step = k;
+                outcome->phase = COSIM_PHASE_DO_STEP;
+                outcome->index = s;
+                outcome->status = (int)status;
+                outcome->element = -1;
+                outcome->value = 0.0;
+                return 1;
+            }
+        }
+        if (cosim_exchange(batches, n_batches, store, k + 1, outcome))
+            return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,350 @@
+"""The master's fixed-step loop between two recording points, in two interchangeable executors.
+
+The master builds one *plan* - the exchange schedule as batches of ``fmi2GetReal`` /
+``fmi2SetReal`` calls on value slots, and the ``fmi2DoStep`` of every block - and asks an
+executor to
+
+* ``exchange(k)``: make the exchange of the communication point t_k (the start's own schedule
+  at k = 0), and
+* ``advance(k_begin, k_end)``: for k in [k_begin, k_end): ``fmi2DoStep`` every block from t_k by
+  h_k = (t_0 + (k+1) H) - t_k, then the exchange at t_{k+1}.
+
+Two executors do exactly the same calls with the same arithmetic, so they give bit-identical runs:
+
+* :class:`CompiledExecutor` runs the loop in C (``stepping.c``, compiled with gcc on first use
+  and cached): no Python and no ctypes between the FMI calls. Per step that saves the ctypes
+  cost of every call (~1.5 us each, 9 calls per step in the paper's loop) and the Python loop.
+* :class:`PythonExecutor` runs it with ctypes calls from Python, where no compiler is at hand.
+
+A call that returns a status worse than ``fmi2Warning`` raises :class:`StepFailure`, a non-finite
+output :class:`NonFiniteOutput`; both say which block, which call and which step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("stepping.c")
+CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
+EXECUTORS = ("auto", "compiled", "python")
+
+_GET_REAL, _SET_REAL = 0, 1
+_PHASE_EXCHANGE, _PHASE_DO_STEP = 1, 2
+
+
+class SteppingUnavailable(RuntimeError):
+    """The compiled executor cannot be used here (no compiler, no FMI headers, no raw C
+    functions on a block); the message says why."""
+
+
+class StepFailure(Exception):
+    """An FMI call of the loop returned ``status`` (2 discard, 3 error, 4 fatal) at step k."""
+
+    def __init__(self, block, function: str, status: int, k: int):
+        super().__init__(f"{function} returned status {status}")
+        self.block, self.function, self.status, self.k = block, function, status, k
+
+
+class NonFiniteOutput(Exception):
+    """``block`` returned the non-finite ``value`` for output ``name`` at step k."""
+
+    def __init__(self, block, name: str, value: float, k: int):
+        super().__init__(f"{name} = {value}")
+        self.block, self.name, self.value, self.k = block, name, value, k
+
+
+# ---------------------------------------------------------------------------------- the plan
+def raw_function(fmu, name: str):
+    """The FMU's C function ``name``, called directly (fmpy's own wrapper adds call logging we do
+    not use to every call of the hot loop); the status is checked by the caller.
+
+    It is bound through ``ctypes.PyDLL``, which keeps the GIL during the call: a pythonfmu FMU
+    re-acquires the GIL at once to run its Python code, and a released-then-reacquired GIL
+    costs about 1 us per call (measured), 9 calls per step. A native FMU does not care.
+    Returns None when the FMU object exposes no C functions (then use its own methods).
+    """
+    functions = getattr(fmu, "_functions", None)
+    if not functions or name not in functions:
+        return None
+    try:
+        function = getattr(ctypes.PyDLL(None, handle=fmu.dll._handle), name)
+    except (AttributeError, OSError):
+        return functions[name]
+    function.argtypes, function.restype = functions[name].argtypes, functions[name].restype
+    return function
+
+
+class RealBatch:
+    """One fmi2GetReal or fmi2SetReal call of the exchange schedule on a block.
+
+    block  the master's block (``name``, ``variables`` by name, ``fmu`` an fmpy FMU2Slave)
+    kind   "get" (outputs into the value slots) or "set" (slots into inputs)
+    names  the block's variables, in call order
+    slots  the value slot of each variable
+    """
+
+    def __init__(self, block, kind: str, names: list[str], slots: list[int]):
+        self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
+        n = len(names)
+        self.n = n
+        self.vrs = (ctypes.c_uint * n)(*[block.variables[x].valueReference for x in names])
+        self.values = (ctypes.c_double * n)()
+        self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
+        self.function = raw_function(block.fmu, self.function_name)
+
+    def call(self, store, k: int) -> None:
+        """The call at step k on ``store`` (indexable by slot)."""
+        values, component = self.values, self.block.fmu.component
+        if self.kind == "get":
+            status = self.function(component, self.vrs, self.n, values)
+            if status > 1:
+                raise StepFailure(self.block, self.function_name, status, k)
+            received = values[:]
+            if not math.isfinite(sum(received)):  # NaN and inf propagate through the sum
+                for name, value in zip(self.names, received):
+                    if not math.isfinite(value):
+                        raise NonFiniteOutput(self.block, name, value, k)
+            for slot, value in zip(self.slots, received):
+                store[slot] = value
+        else:
+            for i, slot in enumerate(self.slots):
+                values[i] = store[slot]
+            status = self.function(component, self.vrs, self.n, values)
+            if status > 1:
+                raise StepFailure(self.block, self.function_name, status, k)
+
+
+class Plan:
+    """What one communication step does: the exchange schedules and the blocks to step.
+
+    schedule          RealBatch list of the exchange at every t_k, k >= 1
+    initial_schedule  RealBatch list of the exchange at t_0
+    blocks            the blocks, in the order their fmi2DoStep is called
+    n_slots           number of value slots (one per connected output)
+    t0, step          start time and communication step H [s]
+    """
+
+    def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float):
+        self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
+        self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
+
+    def time(self, k: int) -> float:
+        return self.t0 + k * self.step
+
+
+# ---------------------------------------------------------------------------------- executors
+class PythonExecutor:
+    """The loop in Python, one ctypes call per FMI call."""
+
+    name = "python"
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+        self.store = [0.0] * plan.n_slots
+        missing = [b for b in plan.schedule + plan.initial_schedule if b.function is None]
+        if missing:
+            raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
+        self._steppers = [(block, raw_function(block.fmu, "fmi2DoStep")) for block in plan.blocks]
+
+    def exchange(self, k: int) -> None:
+        for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
+            batch.call(self.store, k)
+
+    def advance(self, k_begin: int, k_end: int) -> None:
+        t0, step, store, schedule = self.plan.t0, self.plan.step, self.store, self.plan.schedule
+        for k in range(k_begin, k_end):
+            time = t0 + k * step
+            # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
+            # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
+            step_size = (t0 + (k + 1) * step) - time
+            for block, do_step in self._steppers:
+                status = do_step(block.fmu.component, time, step_size, 1)
+                if status > 1:
+                    raise StepFailure(block, "fmi2DoStep", status, k)
+            for batch in schedule:
+                batch.call(store, k + 1)
+
+
+class _Batch(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("component", ctypes.c_void_p),
+                ("function", ctypes.c_void_p), ("n", ctypes.c_size_t),
+                ("vrs", ctypes.POINTER(ctypes.c_uint)), ("slots", ctypes.POINTER(ctypes.c_int)),
+                ("values", ctypes.POINTER(ctypes.c_double))]
+
+
+class _Stepper(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p)]
+
+
+class _Outcome(ctypes.Structure):
+    _fields_ = [("step", ctypes.c_longlong), ("phase", ctypes.c_int), ("index", ctypes.c_int),
+                ("status", ctypes.c_int), ("element", ctypes.c_int), ("value", ctypes.c_double)]
+
+
+class CompiledExecutor:
+    """The loop in C: one ctypes call per stretch of steps between two recording points."""
+
+    name = "compiled"
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+        library = load_kernel()
+        self._exchange_c, self._advance_c = library.cosim_exchange, library.cosim_advance
+        self.store = (ctypes.c_double * max(1, plan.n_slots))()
+        self._schedule, self._schedule_n = self._batches(plan.schedule)
+        self._initial, self._initial_n = self._batches(plan.initial_schedule)
+        self._steppers = (_Stepper * len(plan.blocks))(
+            *[_Stepper(block.fmu.component, _address(block, "fmi2DoStep"))
+              for block in plan.blocks])
+        self._outcome = _Outcome()
+
+    def _batches(self, schedule):
+        keep = []  # the slot arrays must live as long as the structs that point to them
+        structs = (_Batch * max(1, len(schedule)))()
+        for i, batch in enumerate(schedule):
+            slots = (ctypes.c_int * batch.n)(*batch.slots)
+            keep.append(slots)
+            structs[i] = _Batch(_GET_REAL if batch.kind == "get" else _SET_REAL,
+                                batch.block.fmu.component,
+                                _address(batch.block, batch.function_name), batch.n,
+                                ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
+                                ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
+                                ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)))
+        structs._keep = keep
+        return structs, len(schedule)
+
+    def exchange(self, k: int) -> None:
+        structs, n = (self._initial, self._initial_n) if k == 0 else (self._schedule, self._schedule_n)
+        if self._exchange_c(structs, n, self.store, k, ctypes.byref(self._outcome)):
+            self._raise(self.plan.initial_schedule if k == 0 else self.plan.schedule)
+
+    def advance(self, k_begin: int, k_end: int) -> None:
+        plan = self.plan
+        if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
+                           self.store, plan.t0, plan.step, k_begin, k_end,
+                           ctypes.byref(self._outcome)):
+            k = self._outcome.step
+            self._raise(plan.initial_schedule if k == 0 else plan.schedule)
+
+    def _raise(self, schedule):
+        outcome = self._outcome
+        k = int(outcome.step)
+        if outcome.phase == _PHASE_DO_STEP:
+            raise StepFailure(self.plan.blocks[outcome.index], "fmi2DoStep", outcome.status, k)
+        batch = schedule[outcome.index]
+        if outcome.element >= 0:
+            raise NonFiniteOutput(batch.block, batch.names[outcome.element], outcome.value, k)
+        raise StepFailure(batch.block, batch.function_name, outcome.status, k)
+
+
+def _address(block, name: str) -> int:
+    """The address of the block's C function ``name``."""
+    dll = getattr(block.fmu, "dll", None)
+    if dll is None:
+        raise SteppingUnavailable(f"block {block.name!r} exposes no C functions")
+    return ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+
+
+def executor(plan: Plan, choice: str = "auto"):
+    """The executor for ``plan``: "compiled", "python", or "auto" (compiled where it can be
+    built and loaded, else Python). "compiled" raises SteppingUnavailable when it cannot."""
+    if choice not in EXECUTORS:
+        raise ValueError(f"stepping = {choice!r}; allowed: {', '.join(EXECUTORS)}")
+    if choice == "python":
+        return PythonExecutor(plan)
+    try:
+        return CompiledExecutor(plan)
+    except SteppingUnavailable:
+        if choice == "compiled":
+            raise
+        return PythonExecutor(plan)
+
+
+# ---------------------------------------------------------------------------------- the kernel
+_loaded: dict[str, ctypes.CDLL] = {}
+
+
+def cache_dir() -> Path:
+    """Where the compiled kernel is kept: $TIMOSHENKO_COSIM_CACHE, else
+    $XDG_CACHE_HOME/timoshenko-cosim, else ~/.cache/timoshenko-cosim."""
+    explicit = os.environ.get("TIMOSHENKO_COSIM_CACHE")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "timoshenko-cosim"
+
+
+def _fmi_headers() -> Path:
+    import fmpy
+
+    for candidate in sorted(Path(fmpy.__file__).parent.rglob("fmi2FunctionTypes.h")):
+        if (candidate.parent / "fmi2TypesPlatform.h").is_file():
+            return candidate.parent
+    raise SteppingUnavailable(f"no fmi2FunctionTypes.h under {Path(fmpy.__file__).parent}")
+
+
+def kernel_path(cc: str | None = None) -> Path:
+    """The compiled kernel, built on first use (gcc, or $CC) and cached under :func:`cache_dir`
+    by a hash of the source, the flags and the compiler name."""
+    cc = cc or os.environ.get("CC") or "gcc"
+    source = SOURCE.read_bytes() if SOURCE.is_file() else None
+    if source is None:
+        raise SteppingUnavailable(f"kernel source {SOURCE} is missing")
+    digest = hashlib.sha256(source + " ".join(CFLAGS + [cc, sys.platform]).encode()).hexdigest()
+    library = cache_dir() / f"stepping-{digest[:16]}.so"
+    if library.is_file():
+        return library
+    if shutil.which(cc) is None:
+        raise SteppingUnavailable(f"C compiler {cc!r} not found (install gcc, or set CC)")
+    headers = _fmi_headers()
+    library.parent.mkdir(parents=True, exist_ok=True)
+    # compile next to the target and rename: concurrent processes (a sweep's workers) each
+    # build their own copy and the last rename wins with an identical file
+    fd, partial = tempfile.mkstemp(prefix=library.stem, suffix=".so.partial", dir=library.parent)
+    os.close(fd)
+    command = [cc, *CFLAGS, f"-I{headers}", "-o", partial, str(SOURCE), "-lm"]
+    completed = subprocess.run(command, capture_output=True, text=True)
+    if completed.returncode != 0:
+        Path(partial).unlink(missing_ok=True)
+        raise SteppingUnavailable(f"compiling {SOURCE.name} failed:\n$ {' '.join(command)}\n"
+                                  f"{completed.stdout}{completed.stderr}")
+    os.replace(partial, library)
+    return library
+
+
+def load_kernel() -> ctypes.CDLL:
+    """The kernel library, bound through ``ctypes.PyDLL`` (the GIL stays held: a pythonfmu FMU
+    called from the kernel takes it again at once, cheaply), its struct layout checked."""
+    path = str(kernel_path())
+    if path in _loaded:
+        return _loaded[path]
+    try:
+        library = ctypes.PyDLL(path)
+    except OSError as error:
+        raise SteppingUnavailable(f"cannot load {path}: {error}") from None
+    library.cosim_struct_size.argtypes, library.cosim_struct_size.restype = [ctypes.c_int], ctypes.c_size_t
+    for which, struct in enumerate((_Batch, _Stepper, _Outcome)):
+        if library.cosim_struct_size(which) != ctypes.sizeof(struct):
+            raise SteppingUnavailable(f"{path}: struct {struct.__name__} has "
+                                      f"{library.cosim_struct_size(which)} bytes in C, "
+                                      f"{ctypes.sizeof(struct)} in ctypes")
+    library.cosim_exchange.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
+                                       ctypes.POINTER(ctypes.c_double), ctypes.c_longlong,
+                                       ctypes.POINTER(_Outcome)]
+    library.cosim_exchange.restype = ctypes.c_int
+    library.cosim_advance.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
+                                      ctypes.POINTER(_Stepper), ctypes.c_int,
+                                      ctypes.POINTER(ctypes.c_double), ctypes.c_double,
+                                      ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
+                                      ctypes.POINTER(_Outcome)]
+    library.cosim_advance.restype = ctypes.c_int
+    _loaded[path] = library
+    return library

@@ -1,0 +1,195 @@
+"""The master's two step executors (orchestration/stepping.py): the compiled C loop and the
+Python loop make the same FMI calls in the same order with the same arguments, stop at the
+same failing call, and give bit-identical runs of the paper's system."""
+
+from __future__ import annotations
+
+import ctypes
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from orchestration.api import simulate_system
+from orchestration.master import SimulationError
+from orchestration.stepping import (CompiledExecutor, NonFiniteOutput, Plan, PythonExecutor,
+                                    RealBatch, StepFailure, SteppingUnavailable, executor,
+                                    load_kernel)
+
+try:
+    load_kernel()
+    HAVE_KERNEL = True
+except SteppingUnavailable:
+    HAVE_KERNEL = False
+needs_kernel = pytest.mark.skipif(not HAVE_KERNEL, reason="the C kernel cannot be built here")
+
+_GET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint),
+                        ctypes.c_size_t, ctypes.POINTER(ctypes.c_double))
+_SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint),
+                        ctypes.c_size_t, ctypes.POINTER(ctypes.c_double))
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                         ctypes.c_int)
+
+
+class ScriptedBlock:
+    """A stand-in FMU with C-callable fmi2GetReal/SetReal/DoStep that logs every call.
+
+    Its outputs (valueReferences 0..n_out-1) are ``gain * (steps taken) + input sum``; it
+    returns ``status`` from the doStep numbered ``fail_step`` and NaN from the get after
+    ``nan_after`` steps.
+    """
+
+    def __init__(self, name, handle, log, n_out=1, n_in=1, gain=1.0, fail_step=None,
+                 status=3, nan_after=None):
+        self.name, self.log, self.gain = name, log, gain
+        self.steps, self.inputs = 0, [0.0] * n_in
+        self.fail_step, self.status, self.nan_after = fail_step, status, nan_after
+        self.variables = {**{f"y{i}": SimpleNamespace(valueReference=i) for i in range(n_out)},
+                          **{f"u{i}": SimpleNamespace(valueReference=100 + i) for i in range(n_in)}}
+        callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
+                         fmi2DoStep=_STEP(self._step))
+        # no _handle on the "dll": raw_function falls back to the callbacks themselves
+        self.fmu = SimpleNamespace(component=handle, _functions=callbacks,
+                                   dll=SimpleNamespace(**callbacks))
+        self.md = SimpleNamespace(coSimulation=SimpleNamespace(modelIdentifier=name))
+
+    def _get(self, component, vrs, n, values):
+        nan = self.nan_after is not None and self.steps >= self.nan_after
+        for i in range(n):
+            values[i] = float("nan") if nan else self.gain * self.steps + sum(self.inputs) + vrs[i]
+        self.log.append((self.name, "get", tuple(vrs[i] for i in range(n))))
+        return 0
+
+    def _set(self, component, vrs, n, values):
+        for i in range(n):
+            self.inputs[vrs[i] - 100] = values[i]
+        self.log.append((self.name, "set", tuple(values[i] for i in range(n))))
+        return 0
+
+    def _step(self, component, time, step_size, no_prior):
+        self.log.append((self.name, "doStep", time, step_size))
+        self.steps += 1
+        if self.fail_step is not None and self.steps == self.fail_step:
+            return self.status
+        return 1 if self.steps % 3 == 0 else 0  # a warning now and then: not a failure
+
+
+def _scripted_plan(log, t0=0.25, step=0.1, **b_options):
+    """a.y0 -> b.u0 ; b.y0, b.y1 -> a.u0, a.u1 (a Gauss-Seidel chain, 3 slots)."""
+    a = ScriptedBlock("a", 1, log, n_out=1, n_in=2, gain=1.0)
+    b = ScriptedBlock("b", 2, log, n_out=2, n_in=1, gain=10.0, **b_options)
+    schedule = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0]),
+                RealBatch(b, "get", ["y0", "y1"], [1, 2]), RealBatch(a, "set", ["u0", "u1"], [1, 2])]
+    initial = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0])]
+    return Plan(schedule, initial, [a, b], 3, t0, step)
+
+
+def _run(executor_class, stop_k=7, **options):
+    log = []
+    loop = executor_class(_scripted_plan(log, **options))
+    failure = None
+    try:
+        loop.exchange(0)
+        loop.advance(0, 3)
+        loop.advance(3, stop_k)
+    except (StepFailure, NonFiniteOutput) as error:
+        failure = (type(error).__name__, error.block.name, error.k,
+                   getattr(error, "status", None), getattr(error, "name", None))
+    return log, list(loop.store), failure
+
+
+def _expected_log(t0=0.25, step=0.1, stop_k=7):
+    """The calls the documented loop makes, written out independently of both executors."""
+    log, a_steps, b_steps = [], 0, 0
+    a_inputs, b_input = [0.0, 0.0], 0.0
+    # exchange at t_0 (initial schedule)
+    y_a = 1.0 * a_steps + sum(a_inputs) + 0
+    log += [("a", "get", (0,)), ("b", "set", (y_a,))]
+    b_input = y_a
+    for k in range(stop_k):
+        time = t0 + k * step
+        h = (t0 + (k + 1) * step) - time
+        log += [("a", "doStep", time, h), ("b", "doStep", time, h)]
+        a_steps, b_steps = a_steps + 1, b_steps + 1
+        y_a = 1.0 * a_steps + sum(a_inputs) + 0
+        b_input = y_a
+        y_b = [10.0 * b_steps + b_input + vr for vr in (0, 1)]
+        a_inputs = y_b
+        log += [("a", "get", (0,)), ("b", "set", (y_a,)), ("b", "get", (0, 1)),
+                ("a", "set", tuple(y_b))]
+    return log
+
+
+@needs_kernel
+def test_both_executors_make_the_documented_calls_in_order():
+    expected = _expected_log()
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        log, store, failure = _run(executor_class)
+        assert failure is None
+        assert log == expected, executor_class.__name__
+        assert store == [expected[-3][2][0], *expected[-1][2]]
+
+
+@needs_kernel
+@pytest.mark.parametrize("options, expected", [
+    (dict(fail_step=5, status=2), ("StepFailure", "b", 4, 2, None)),    # discard from doStep
+    (dict(fail_step=2, status=4), ("StepFailure", "b", 1, 4, None)),    # fatal, inside the first stretch
+    (dict(nan_after=4), ("NonFiniteOutput", "b", 4, None, "y0")),      # NaN read at t_4
+])
+def test_both_executors_stop_at_the_same_failing_call(options, expected):
+    runs = [_run(executor_class, **options) for executor_class in (PythonExecutor, CompiledExecutor)]
+    assert runs[0] == runs[1]
+    log, _, failure = runs[0]
+    assert failure == expected
+    last = log[-1]
+    assert last[0] == "b" and last[1] == ("doStep" if expected[0] == "StepFailure" else "get")
+
+
+def test_python_executor_runs_without_a_compiler(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-anywhere")
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", "/nonexistent/cache-for-this-test")
+    plan = _scripted_plan([])
+    assert executor(plan, "auto").name == "python"
+    with pytest.raises(SteppingUnavailable, match="no-such-compiler-anywhere"):
+        executor(plan, "compiled")
+    with pytest.raises(ValueError, match="stepping = 'fast'"):
+        executor(plan, "fast")
+
+
+@needs_kernel
+@pytest.mark.parametrize("options", [
+    dict(output_interval=0.01, profile_interval=0.05),
+    dict(output_interval=0.007, profile_interval=0.003, ordering="jacobi", step=5e-4),
+    dict(output_interval=None, profile_interval=None, stop_time=0.05),
+])
+def test_paper_runs_are_bit_identical_with_either_executor(fmu_dir, options):
+    options = {"stop_time": 0.5, **options}
+    runs = {mode: simulate_system("paper", fmu_dir=fmu_dir, figures=False, stepping=mode, **options)
+            for mode in ("python", "compiled")}
+    assert {mode: run.result.stepping for mode, run in runs.items()} == {
+        "python": "python", "compiled": "compiled"}
+    a, b = (runs[m].result for m in ("python", "compiled"))
+    assert a.signals.dtype == b.signals.dtype and len(a.signals) == len(b.signals)
+    for name in a.signals.dtype.names:
+        assert np.array_equal(a.signals[name], b.signals[name]), name
+    for name in a.profiles.dtype.names:
+        assert np.array_equal(a.profiles[name], b.profiles[name]), name
+    # the recording grid: every multiple of the interval, and the end
+    step = options.get("step", 1e-3)
+    every = round((options["output_interval"] or step) / step)
+    n_steps = round(options["stop_time"] / step)
+    ks = sorted(set(range(0, n_steps + 1, every)) | {n_steps})
+    assert np.array_equal(a.signals["time"], [0.0 + k * step for k in ks])
+
+
+@needs_kernel
+def test_a_failing_block_is_reported_the_same_by_both_executors(fmu_dir):
+    errors = {}
+    for mode in ("python", "compiled"):
+        with pytest.raises(SimulationError) as info:
+            simulate_system("paper", fmu_dir=fmu_dir, stop_time=5.0, figures=False,
+                            stepping=mode, set={"controller.k1": 300.0})
+        errors[mode] = info.value
+    a, b = errors["python"], errors["compiled"]
+    assert (a.block, a.time, len(a.result.signals)) == (b.block, b.time, len(b.result.signals))
+    assert str(a) == str(b) and f"at t = {a.time:.6g} s" in str(a)
