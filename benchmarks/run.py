@@ -60,9 +60,9 @@ AIM_BOUNDARY_US = 20.0
 
 
 # ---------------------------------------------------------------------------- measurements
-def _master(fmu_dir, stop_time, n_cells=None, record=None):
+def _master(fmu_dir, stop_time, n_cells=None, record=None, stepping="auto"):
     """One run of the project's master; returns (result, wall seconds of the whole API call,
-    CPU seconds of this process during the call)."""
+    CPU seconds of this process during the call). ``stepping`` as in simulate_system."""
     from orchestration import simulate_system
     from orchestration.systems import builtin_system
 
@@ -74,7 +74,7 @@ def _master(fmu_dir, stop_time, n_cells=None, record=None):
     report = simulate_system(system, fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
                              output_interval=OUTPUT_INTERVAL, profile_interval=PROFILE_INTERVAL,
                              set={"plant.n_cells": n_cells} if n_cells is not None else None,
-                             record=record, figures=False)
+                             record=record, figures=False, stepping=stepping)
     return report.result, time.perf_counter() - started, time.process_time() - cpu
 
 
@@ -110,11 +110,14 @@ def measure_paper(cfg, fmu_dir) -> dict:
     n = default_cells()
     stop = cfg["paper_stop"]
     cosim, calls, oracle, steps = [], [], [], None
-    cosim_cpu, oracle_cpu = [], []
+    cosim_cpu, oracle_cpu, python_stepping = [], [], []
     max_diff = 0.0
-    for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit both
+    stepping = None
+    for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit all
         result, call, cpu = _master(fmu_dir, stop)
+        stepping = result.stepping
         rows, wall, ocpu = _oracle(stop, n)
+        python_stepping.append(_master(fmu_dir, stop, stepping="python")[0].wall_time)
         cosim.append(result.wall_time)
         calls.append(call)
         oracle.append(wall)
@@ -126,7 +129,7 @@ def measure_paper(cfg, fmu_dir) -> dict:
                                                          - result.signals["plant.theta"]))))
         else:
             max_diff = float("nan")
-    c, o = median(cosim), median(oracle)
+    c, o, cp = median(cosim), median(oracle), median(python_stepping)
     cc, oc = median(cosim_cpu), median(oracle_cpu)
     setup = median([_master(fmu_dir, STEP)[0].wall_time for _ in range(cfg["repeat"])])
     return {
@@ -140,6 +143,8 @@ def measure_paper(cfg, fmu_dir) -> dict:
         "boundary_us_per_step": (c - o) / steps * 1e6,
         "cosim_us_per_step": c / steps * 1e6, "oracle_us_per_step": o / steps * 1e6,
         "max_abs_theta_difference_rad": max_diff,
+        "stepping": stepping, "python_stepping_wall_s": stats(python_stepping),
+        "python_stepping_boundary_us_per_step": (cp - o) / steps * 1e6,
     }
 
 
@@ -329,6 +334,10 @@ def entries(results: dict) -> dict:
         put("paper.cosim_setup_s", p["cosim_setup_s"], "s")
         put("paper.ratio_cosim_oracle_cpu", p["ratio_cosim_oracle_cpu"], "1")
         put("paper.boundary_cpu_us_per_step", p["boundary_cpu_us_per_step"], "us")
+        if "python_stepping_wall_s" in p:
+            put("paper.python_stepping_wall_s", p["python_stepping_wall_s"]["median"], "s")
+            put("paper.python_stepping_boundary_us_per_step",
+                p["python_stepping_boundary_us_per_step"], "us")
     r = results.get("recording")
     if r:
         for name in ("all", "signals", "theta_only"):
@@ -404,14 +413,21 @@ def report(results: dict, cfg: dict) -> str:
         out += ["", f"1-2. The paper's closed loop: {p['stop_time']:g} s, step {p['step']:g} s, "
                 f"N = {p['n_cells']}, {p['steps']} steps",
                 _table([
-                    ["co-simulation (master, FMUs)", _spread(p["cosim_wall_s"]),
+                    [f"co-simulation (master, FMUs; {p.get('stepping') or '?'} stepping)",
+                     _spread(p["cosim_wall_s"]),
                      f"{p['cosim_rtf']:.2f}", f"{p['cosim_us_per_step']:.1f}"],
+                    *([["same, Python stepping", _spread(p["python_stepping_wall_s"]),
+                        f"{p['stop_time'] / p['python_stepping_wall_s']['median']:.2f}",
+                        f"{p['python_stepping_wall_s']['median'] / p['steps'] * 1e6:.1f}"]]
+                      if "python_stepping_wall_s" in p else []),
                     ["oracle (same cores, no FMI)", _spread(p["oracle_wall_s"]),
                      f"{p['oracle_rtf']:.2f}", f"{p['oracle_us_per_step']:.1f}"],
                 ], ["", "wall s (min-max)", "real-time factor", "us/step"]),
                 f"co-simulation / oracle = {p['ratio_cosim_oracle']:.2f}; FMI boundary cost "
                 f"(cosim - oracle)/steps = {p['boundary_us_per_step']:.1f} us/step "
-                f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})",
+                f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})"
+                + (f"; with Python stepping {p['python_stepping_boundary_us_per_step']:.1f} us/step"
+                   if "python_stepping_boundary_us_per_step" in p else ""),
                 f"setup (a 1-step run: extract, instantiate, initialise) {p['cosim_setup_s'] * 1e3:.0f} ms; "
                 f"without it the boundary costs {p['boundary_us_per_step_without_setup']:.1f} us/step",
                 f"CPU time of this process (robust to other load): cosim call "
@@ -458,7 +474,8 @@ def report(results: dict, cfg: dict) -> str:
             ["physics cores alone (oracle loop, timed)", _f(s["core_loop_us"])],
             ["minimal fmpy loop (untimed, loop only)", _f(s["minimal_loop_us"])],
             ["project master (wall - a 1-step run)", _f(s["master_loop_us"])],
-            ["  master overhead over the minimal loop", _f(s["master_overhead_us"])],
+            ["  master - minimal loop (< 0: the master's compiled stepping is faster)",
+             _f(s["master_overhead_us"])],
             ["setup of the minimal loop (read, extract, instantiate, init) [ms]",
              _f(s["setup_s"] * 1e3)],
             ["setup of the master (a 1-step run) [ms]", _f(s["master_setup_s"] * 1e3)],

@@ -16,6 +16,9 @@ from fnmatch import fnmatch
 from pathlib import Path
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
+
+from .stepping import raw_function
 
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 _FLUSH_SECONDS = 0.5
@@ -40,14 +43,20 @@ class _Reader:
         self.block, self.n = block, len(names)
         self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
         self.values = (ctypes.c_double * self.n)()
+        self._get_real = raw_function(block.fmu, "fmi2GetReal")
 
     def read(self) -> list[float]:
         fmu = self.block.fmu
         try:
-            fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
+            if self._get_real is None:
+                fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
+            else:
+                status = self._get_real(fmu.component, self.vrs, self.n, self.values)
+                if status > 1:
+                    raise FMICallException(function="fmi2GetReal", status=status)
         except Exception as error:
             raise RecordingFailure(self.block, error) from error
-        return list(self.values)
+        return self.values[:]
 
 
 class _CsvStream:
