@@ -90,6 +90,7 @@ def _cmd_run(args) -> int:
     from .master import SimulationError
     from .metrics import format_metrics
     from .ssp import SystemDescriptionError
+    from .stepping import SteppingUnavailable
 
     out = args.out or Path("results") / Path(str(args.system)).stem
     try:
@@ -97,8 +98,8 @@ def _cmd_run(args) -> int:
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=args.output_interval, profile_interval=args.profile_interval,
             ordering=args.ordering, set=args.set, replace=args.replace, out_dir=out,
-            figures=not args.no_figures, progress=not args.quiet)
-    except SystemDescriptionError as error:
+            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping)
+    except (SystemDescriptionError, SteppingUnavailable) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except SimulationError as error:
@@ -188,6 +189,9 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
                      help="swap a block for another FMU offering the same interface (repeatable)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
+                     help="the master's step loop: compiled C (built with gcc on first use), "
+                          "Python, or auto (compiled where it builds); same results")
     run.set_defaults(func=_cmd_run)
 
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")

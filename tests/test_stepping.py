@@ -193,3 +193,18 @@ def test_a_failing_block_is_reported_the_same_by_both_executors(fmu_dir):
     a, b = errors["python"], errors["compiled"]
     assert (a.block, a.time, len(a.result.signals)) == (b.block, b.time, len(b.result.signals))
     assert str(a) == str(b) and f"at t = {a.time:.6g} s" in str(a)
+
+
+def test_cli_refuses_compiled_stepping_without_a_compiler(fmu_dir, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, CC="no-such-compiler-anywhere",
+               TIMOSHENKO_COSIM_CACHE=str(tmp_path / "empty-cache"))
+    done = subprocess.run(
+        [sys.executable, "-m", "orchestration.cli", "run", "paper", "--fmu-dir", str(fmu_dir),
+         "--stop-time", "0.01", "--out", str(tmp_path / "run"), "--no-figures", "--quiet",
+         "--stepping", "compiled"], capture_output=True, text=True, env=env)
+    assert done.returncode == 2
+    assert "C compiler 'no-such-compiler-anywhere' not found" in done.stderr
