@@ -30,6 +30,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 SOURCE = Path(__file__).with_name("stepping.c")
@@ -262,10 +263,18 @@ def executor(plan: Plan, choice: str = "auto"):
         return PythonExecutor(plan)
     try:
         return CompiledExecutor(plan)
-    except SteppingUnavailable:
+    except SteppingUnavailable as error:
         if choice == "compiled":
             raise
+        global _fallback_warned
+        if not _fallback_warned:
+            _fallback_warned = True
+            warnings.warn(f"compiled stepping unavailable, the master steps in Python (same "
+                          f"results, slower): {error}", RuntimeWarning, stacklevel=2)
         return PythonExecutor(plan)
+
+
+_fallback_warned = False
 
 
 # ---------------------------------------------------------------------------------- the kernel
@@ -305,10 +314,15 @@ def kernel_path(cc: str | None = None) -> Path:
     if shutil.which(cc) is None:
         raise SteppingUnavailable(f"C compiler {cc!r} not found (install gcc, or set CC)")
     headers = _fmi_headers()
-    library.parent.mkdir(parents=True, exist_ok=True)
-    # compile next to the target and rename: concurrent processes (a sweep's workers) each
-    # build their own copy and the last rename wins with an identical file
-    fd, partial = tempfile.mkstemp(prefix=library.stem, suffix=".so.partial", dir=library.parent)
+    try:
+        library.parent.mkdir(parents=True, exist_ok=True)
+        # compile next to the target and rename: concurrent processes (a sweep's workers) each
+        # build their own copy and the last rename wins with an identical file
+        fd, partial = tempfile.mkstemp(prefix=library.stem, suffix=".so.partial",
+                                       dir=library.parent)
+    except OSError as error:
+        raise SteppingUnavailable(f"cannot write the kernel into {library.parent}: {error} "
+                                  "(set TIMOSHENKO_COSIM_CACHE to a writable folder)") from None
     os.close(fd)
     command = [cc, *CFLAGS, f"-I{headers}", "-o", partial, str(SOURCE), "-lm"]
     completed = subprocess.run(command, capture_output=True, text=True)

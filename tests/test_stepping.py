@@ -148,8 +148,10 @@ def test_both_executors_stop_at_the_same_failing_call(options, expected):
 def test_python_executor_runs_without_a_compiler(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-anywhere")
     monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", "/nonexistent/cache-for-this-test")
+    monkeypatch.setattr("orchestration.stepping._fallback_warned", False)
     plan = _scripted_plan([])
-    assert executor(plan, "auto").name == "python"
+    with pytest.warns(RuntimeWarning, match="no-such-compiler-anywhere"):
+        assert executor(plan, "auto").name == "python"
     with pytest.raises(SteppingUnavailable, match="no-such-compiler-anywhere"):
         executor(plan, "compiled")
     with pytest.raises(ValueError, match="stepping = 'fast'"):
