@@ -13,7 +13,11 @@ standards ask for:
   ``fmi2Fatal``): bad parameters, NaN inputs and failures inside a step are logged with status
   ``fmi2Error`` (category ``logStatusError``), and the next ``fmi2DoStep`` returns
   ``fmi2Discard`` with ``fmi2Terminated`` set - pythonfmu's only non-fatal failure status;
-* the FMU state (get/set/serialize) covers the physics core's full internal state, pickled.
+* the FMU state (get/set/serialize) covers the physics core's full internal state, pickled;
+* the per-step calls cost little: parameters are kept by name, inputs and outputs in lists in
+  declaration order, and each valueReference list a master reads or sets gets a plan, made
+  once (a read of consecutive outputs is one slice, a set of consecutive inputs one slice
+  assignment).
 
 Subclasses declare their variables with :meth:`add_parameter`, :meth:`add_input` and
 :meth:`add_output` and implement :meth:`build_core`, :meth:`compute_outputs`,
@@ -26,6 +30,7 @@ import hashlib
 import math
 import pickle
 import uuid
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement, tostring
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -34,6 +39,14 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from .units import UNITS
 
 _NAN = float("nan")
+
+#: how many valueReference lists a slave keeps a read or write plan for (a master uses a few;
+#: the cap only bounds the memory if one asks for ever new lists)
+_MAX_PLANS = 256
+
+#: the read plan of a list that is not all outputs (an input, a parameter, an unknown
+#: valueReference): no groups to bring up to date first, the values are read one by one
+_READ_ONE_BY_ONE = ((), None)
 
 
 class CoSimulationSlave(Fmi2Slave):
@@ -45,15 +58,19 @@ class CoSimulationSlave(Fmi2Slave):
         self._parameter_names: list[str] = []
         self._input_names: list[str] = []
         self._output_names: list[str] = []
-        self._values: dict[str, float] = {}     # parameter and input values by name
-        self._outputs: dict[str, float] = {}    # output values by name
-        self._input_vrs: set[int] = set()
+        self._parameters: dict[str, object] = {}   # parameter values by name
+        self._inputs: list[float] = []     # input values, in declaration order
+        self._outputs: list[float] = []    # output values, in declaration order
+        self._output_groups: list[str] = []    # the group of each output, same order
+        self._group_span: dict[str, slice] = {}    # group -> its outputs' slice of _outputs
         self._parameter_vrs: set[int] = set()
         self._core_stale = True      # parameters changed since the core was built
         self._fresh: set[str] = set()    # output groups computed for the current inputs/state
-        self._group_of: dict[str, str] = {}          # output name -> its group
         self._input_dependent_groups: set[str] = set()
-        self._real_table: dict[int, tuple[str, int]] = {}  # vr -> (name, 0 value / 1 output)
+        # vr -> (name, "parameter" / "input" / "output", position in _inputs or _outputs)
+        self._real_table: dict[int, tuple[str, str, int | None]] = {}
+        self._read_plans: dict[tuple, tuple] = {}    # vrs -> (groups, reader): see get_real
+        self._write_plans: dict[tuple, slice | None] = {}    # vrs -> slice: see set_real
         self._failure: str | None = None
         self._time = 0.0
         self._initialized = False    # after exitInitializationMode fixed parameters are frozen
@@ -67,24 +84,35 @@ class CoSimulationSlave(Fmi2Slave):
         self._meta[name] = dict(unit=unit if kind is Real else None, min=minimum, max=maximum,
                                 depends_on=depends_on)
         if causality == Fmi2Causality.output:
-            self._outputs[name] = _NAN
-            getter = lambda: self._output_value(name)  # noqa: E731
+            role, position = "output", len(self._outputs)
+            span = self._group_span.get(group)
+            if span is not None and span.stop != position:
+                raise ValueError(f"output {name!r}: the outputs of group {group!r} must be "
+                                 "declared one after the other")
+            self._group_span[group] = slice(position if span is None else span.start,
+                                            position + 1)
+            self._outputs.append(_NAN)
+            self._output_groups.append(group)
+            if depends_on:
+                self._input_dependent_groups.add(group)
+            getter = lambda: self._output_value(position)  # noqa: E731
             setter = None
+        elif causality == Fmi2Causality.input:
+            role, position = "input", len(self._inputs)
+            self._inputs.append(float(start))
+            getter = lambda: self._inputs[position]  # noqa: E731
+            setter = lambda value: self._set_value(name, value, float, position)  # noqa: E731
         else:
+            role, position = "parameter", None
             convert = {Real: float, Integer: int, Boolean: bool}[kind]
-            self._values[name] = convert(start)
-            getter = lambda: self._values[name]  # noqa: E731
+            self._parameters[name] = convert(start)
+            getter = lambda: self._parameters[name]  # noqa: E731
             setter = lambda value: self._set_value(name, value, convert)  # noqa: E731
         variable = kind(name, start=start, causality=causality, variability=variability,
                         description=description, initial=initial, getter=getter, setter=setter)
         self.register_variable(variable, nested=False)
         if kind is Real:
-            self._real_table[variable.value_reference] = (
-                name, 1 if causality == Fmi2Causality.output else 0)
-        if group is not None:
-            self._group_of[name] = group
-            if depends_on:
-                self._input_dependent_groups.add(group)
+            self._real_table[variable.value_reference] = (name, role, position)
         return variable
 
     def add_parameter(self, name: str, start, unit: str | None, description: str,
@@ -102,11 +130,11 @@ class CoSimulationSlave(Fmi2Slave):
 
     def add_input(self, name: str, start: float, unit: str, description: str,
                   minimum: float | None = None, maximum: float | None = None) -> None:
-        """Declare a continuous real input."""
-        variable = self._declare(name, Fmi2Causality.input, Fmi2Variability.continuous, unit,
-                                 description, start, minimum, maximum)
+        """Declare a continuous real input (the hooks get the inputs as a list in declaration
+        order)."""
+        self._declare(name, Fmi2Causality.input, Fmi2Variability.continuous, unit,
+                      description, start, minimum, maximum)
         self._input_names.append(name)
-        self._input_vrs.add(variable.value_reference)
 
     def add_output(self, name: str, unit: str, description: str, depends_on=(),
                    minimum: float | None = None, maximum: float | None = None,
@@ -115,7 +143,8 @@ class CoSimulationSlave(Fmi2Slave):
 
         depends_on  the inputs it depends on directly (at the same communication point)
         group       outputs computed together by one :meth:`compute_outputs` call, only when
-                    one of them is read (so costly diagnostics cost nothing unless recorded)
+                    one of them is read (so costly diagnostics cost nothing unless recorded);
+                    the outputs of a group are declared one after the other
         """
         self._declare(name, Fmi2Causality.output, Fmi2Variability.continuous, unit, description,
                       None, minimum, maximum, Fmi2Initial.calculated, tuple(depends_on),
@@ -123,18 +152,19 @@ class CoSimulationSlave(Fmi2Slave):
         self._output_names.append(name)
 
     # ------------------------------------------------------------------ hooks for subclasses
-    def build_core(self, values: dict[str, float]) -> None:
-        """Validate the parameters and (re)build the physics core. Raise ValueError on bad input."""
+    def build_core(self, parameters: dict[str, object]) -> None:
+        """Validate the parameters (values by name) and (re)build the physics core. Raise
+        ValueError on bad input."""
         raise NotImplementedError
 
-    def compute_outputs(self, time: float, values: dict[str, float], outputs: dict[str, float],
-                        group: str) -> None:
-        """Fill the outputs of ``group`` into ``outputs`` from the core's state and the current
-        inputs (no state change)."""
+    def compute_outputs(self, time: float, inputs: list[float], group: str):
+        """The values of the outputs of ``group``, in their declaration order, from the core's
+        state and the current ``inputs`` (in declaration order; no state change)."""
         raise NotImplementedError
 
-    def advance(self, time: float, step_size: float, values: dict[str, float]) -> None:
-        """Advance the core from ``time`` by ``step_size`` with the current inputs."""
+    def advance(self, time: float, step_size: float, inputs: list[float]) -> None:
+        """Advance the core from ``time`` by ``step_size`` with the current ``inputs`` (in
+        declaration order)."""
         raise NotImplementedError
 
     def core_state(self):
@@ -151,7 +181,8 @@ class CoSimulationSlave(Fmi2Slave):
             self._failure = message
         self.log(message, Fmi2Status.error)
 
-    def _set_value(self, name: str, value, convert=float) -> None:
+    def _set_value(self, name: str, value, convert=float, input_position=None) -> None:
+        """The typed setter of a parameter, or of the input at ``input_position``."""
         try:
             value = convert(value)
         except (TypeError, ValueError, OverflowError):
@@ -159,7 +190,10 @@ class CoSimulationSlave(Fmi2Slave):
             return
         if convert is float and not math.isfinite(value):
             self._reject_non_finite(name, value)
-        self._values[name] = value
+        if input_position is None:
+            self._parameters[name] = value
+        else:
+            self._inputs[input_position] = value
 
     def _reject_non_finite(self, name: str, value: float) -> None:
         self._fail(f"{self.instance_name}: {name} = {value} is not a finite number "
@@ -181,7 +215,7 @@ class CoSimulationSlave(Fmi2Slave):
     def _ensure_core(self) -> bool:
         if self._core_stale:
             try:
-                self.build_core(self._values)
+                self.build_core(self._parameters)
             except ValueError as error:
                 self._fail(f"{self.instance_name}: invalid parameter: {error}")
                 return False
@@ -197,7 +231,12 @@ class CoSimulationSlave(Fmi2Slave):
         """Compute the outputs of ``group`` for the current inputs and state, if possible."""
         if self._failure is None and self._ensure_core():
             try:
-                self.compute_outputs(self._time, self._values, self._outputs, group)
+                values = self.compute_outputs(self._time, self._inputs, group)
+                span = self._group_span[group]
+                if len(values) != span.stop - span.start:  # would shift the outputs after it
+                    raise RuntimeError(f"{len(values)} values for the "
+                                       f"{span.stop - span.start} outputs of group {group!r}")
+                self._outputs[span] = values
                 self._fresh.add(group)
             except ValueError as error:
                 self._fail(f"{self.instance_name}: t = {self._time:.9g} s: {error}")
@@ -205,54 +244,132 @@ class CoSimulationSlave(Fmi2Slave):
                 self._fail(f"{self.instance_name}: computing the outputs failed at "
                            f"t = {self._time:.9g} s: {type(error).__name__}: {error}")
 
-    def _output_value(self, name: str) -> float:
-        group = self._group_of[name]
+    def _output_value(self, position: int) -> float:
+        group = self._output_groups[position]
         if group not in self._fresh:
             self._refresh(group)
-        return self._outputs[name]
+        return self._outputs[position]
+
+    def _inputs_changed(self) -> None:
+        if self._core_stale:
+            self._fresh.clear()
+        else:  # outputs that do not depend on inputs stay valid until the next step
+            self._fresh -= self._input_dependent_groups
 
     # ------------------------------------------------------------------ FMI entry points
     def get_real(self, vrs):
-        # the hot path of every communication step: no per-variable calls or type checks
-        table, values, outputs = self._real_table, self._values, self._outputs
-        fresh, group_of = self._fresh, self._group_of
+        # The hot path of every communication step. A master reads the same few lists every
+        # step: each list's plan, made once, names the output groups to bring up to date and
+        # picks the values out of _outputs (one slice for consecutive outputs).
+        key = tuple(vrs)
+        try:
+            groups, read = self._read_plans[key]
+        except KeyError:
+            groups, read = self._plan_read(key)
+        if read is None:
+            return self._get_real_one_by_one(vrs)
+        fresh = self._fresh
+        for group in groups:
+            if group not in fresh:
+                self._refresh(group)
+        return read(self._outputs)
+
+    def _plan_read(self, vrs: tuple) -> tuple:
+        """(the groups of the outputs ``vrs``, in the order they are first read; a function of
+        _outputs that returns their values), or _READ_ONE_BY_ONE when ``vrs`` is not all outputs."""
+        positions = self._positions(vrs, "output")
+        if not positions:
+            plan = _READ_ONE_BY_ONE
+        else:
+            groups = tuple(dict.fromkeys(self._output_groups[p] for p in positions))
+            span = _as_slice(positions)
+            if span is not None:
+                plan = (groups, itemgetter(span))
+            else:
+                pick = itemgetter(*positions)  # at least two positions: returns a tuple
+                plan = (groups, lambda outputs: list(pick(outputs)))
+        if len(self._read_plans) < _MAX_PLANS:
+            self._read_plans[vrs] = plan
+        return plan
+
+    def _get_real_one_by_one(self, vrs):
+        """get_real of any list: outputs, inputs and parameters, each output group brought up
+        to date when first read; an unknown valueReference is refused."""
+        table, parameters, inputs = self._real_table, self._parameters, self._inputs
+        outputs, output_groups, fresh = self._outputs, self._output_groups, self._fresh
         result = []
         try:
             for vr in vrs:
-                name, is_output = table[vr]
-                if is_output:
-                    group = group_of[name]
+                name, role, position = table[vr]
+                if role == "output":
+                    group = output_groups[position]
                     if group not in fresh:
                         self._refresh(group)
-                    result.append(outputs[name])
+                    result.append(outputs[position])
+                elif role == "input":
+                    result.append(inputs[position])
                 else:
-                    result.append(values[name])
+                    result.append(parameters[name])
         except KeyError as error:
             return self._refuse("fmi2GetReal", f"no Real variable with valueReference {error}",
                                 [_NAN] * len(vrs))
         return result
 
     def set_real(self, vrs, values):
-        table, store = self._real_table, self._values
-        parameters = self._parameter_vrs
+        # The hot path of every communication step: a list of consecutive inputs with finite
+        # values is one slice assignment; anything else is checked value by value.
+        key = tuple(vrs)
+        try:
+            span = self._write_plans[key]
+        except KeyError:
+            span = self._plan_write(key)
+        if span is not None and len(values) == len(key):
+            total = sum(values, 0.0)
+            if total - total == 0.0:  # all finite: NaN and inf propagate into the sum
+                self._inputs[span] = values
+                self._inputs_changed()
+                return
+        self._set_real_one_by_one(vrs, values)
+
+    def _plan_write(self, vrs: tuple) -> slice | None:
+        """The slice of _inputs that ``vrs`` are, if they are consecutive inputs; else None."""
+        positions = self._positions(vrs, "input")
+        span = _as_slice(positions) if positions else None
+        if len(self._write_plans) < _MAX_PLANS:
+            self._write_plans[vrs] = span
+        return span
+
+    def _set_real_one_by_one(self, vrs, values):
+        """set_real of any list: a NaN or infinite value is logged (and stored), outputs,
+        unknown valueReferences and frozen parameters are refused, the others set."""
+        table, inputs = self._real_table, self._inputs
         for vr, value in zip(vrs, values):
             entry = table.get(vr)
             if entry is None:
                 self._refuse("fmi2SetReal", f"no Real variable with valueReference {vr}")
                 continue
-            name, is_output = entry
-            if is_output:
+            name, role, position = entry
+            if role == "output":
                 self._reject_output(name)
                 continue
             if value - value != 0.0:  # NaN or infinite
                 self._reject_non_finite(name, value)
-            if vr in parameters and not self._accept_parameter(name):
-                continue
-            store[name] = value
-        if self._core_stale:
-            self._fresh.clear()
-        else:  # outputs that do not depend on inputs stay valid until the next step
-            self._fresh -= self._input_dependent_groups
+            if role == "input":
+                inputs[position] = value
+            elif self._accept_parameter(name):
+                self._parameters[name] = value
+        self._inputs_changed()
+
+    def _positions(self, vrs, role: str) -> list[int] | None:
+        """The positions in _inputs or _outputs of ``vrs`` if all are Real variables of
+        ``role`` ("input" or "output"), else None."""
+        positions = []
+        for vr in vrs:
+            entry = self._real_table.get(vr)
+            if entry is None or entry[1] != role:
+                return None
+            positions.append(entry[2])
+        return positions
 
     def set_integer(self, vrs, values):
         self._set_values(vrs, values)
@@ -319,7 +436,7 @@ class CoSimulationSlave(Fmi2Slave):
                        f"t = {current_time:.9g} s is out of range: must be > 0")
         if self._failure is None and self._ensure_core():
             try:
-                self.advance(current_time, step_size, self._values)
+                self.advance(current_time, step_size, self._inputs)
                 self._time = current_time + step_size
                 self._fresh.clear()
                 return True
@@ -332,17 +449,20 @@ class CoSimulationSlave(Fmi2Slave):
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):
         return {
-            "values": dict(self._values),
+            "parameters": dict(self._parameters),
+            "inputs": list(self._inputs),
             "time": self._time,
             "failure": self._failure,
             "core": None if self._core_stale else self.core_state(),
         }
 
     def _set_fmu_state(self, state):
-        if not isinstance(state, dict) or not {"values", "time", "failure", "core"} <= set(state):
+        if (not isinstance(state, dict)
+                or not {"parameters", "inputs", "time", "failure", "core"} <= set(state)):
             self._refuse("fmi2SetFMUstate", "not a state of this FMU")
             return
-        self._values = dict(state["values"])
+        self._parameters = dict(state["parameters"])
+        self._inputs = list(state["inputs"])
         self._time = state["time"]
         self._failure = state["failure"]
         self._core_stale = True
@@ -407,3 +527,11 @@ class CoSimulationSlave(Fmi2Slave):
         digest = hashlib.sha256(tostring(root, "UTF-8")).hexdigest()
         root.set("guid", "{%s}" % uuid.UUID(digest[:32]))
         return root
+
+
+def _as_slice(positions: list[int]) -> slice | None:
+    """The slice that ``positions`` (not empty) cover if they are consecutive and ascending."""
+    first = positions[0]
+    if positions == list(range(first, first + len(positions))):
+        return slice(first, first + len(positions))
+    return None

@@ -30,7 +30,6 @@ class FaultyActuatorSlave(CoSimulationSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._commands = [f"{c}_command" for c in CHANNEL_NAMES]
         for i, (channel, paper) in enumerate(zip(CHANNEL_NAMES, PAPER_CHANNELS), start=1):
             unit = _UNITS[channel]
             self.add_parameter(f"{channel}_slope", paper.slope, "1",
@@ -51,6 +50,7 @@ class FaultyActuatorSlave(CoSimulationSlave):
                                f"channel {i} never fails (effectiveness 1)", kind=Boolean)
             self.add_parameter(f"{channel}_no_backlash", False, None,
                                f"channel {i} has no backlash (ideal): v = omega*u", kind=Boolean)
+        # the only inputs: the core's command vector is the inputs list as it is
         for i, channel in enumerate(CHANNEL_NAMES, start=1):
             unit = _UNITS[channel]
             self.add_input(f"{channel}_command", 0.0, unit,
@@ -67,9 +67,6 @@ class FaultyActuatorSlave(CoSimulationSlave):
         for i in range(1, 4):
             self.add_output(f"effectiveness[{i}]", "1", f"effectiveness varsigma_{i}(t) [1]",
                             minimum=0.0, maximum=1.0, group="effectiveness")
-        self._tau_names = list(CHANNEL_NAMES)
-        self._ideal_names = [f"{c}_ideal" for c in CHANNEL_NAMES]
-        self._effectiveness_names = [f"effectiveness[{i}]" for i in range(1, 4)]
         self._model: FaultyActuatorModel | None = None
 
     def build_core(self, values):
@@ -92,19 +89,14 @@ class FaultyActuatorSlave(CoSimulationSlave):
                 message = message.replace(f"{channel}.", f"{channel}_")
             raise ValueError(message) from None
 
-    def _command_values(self, values):
-        return [values[name] for name in self._commands]
-
-    def compute_outputs(self, time, values, outputs, group):
-        tau, ideal, effectiveness = self._model.evaluate(time, self._command_values(values))
+    def compute_outputs(self, time, inputs, group):
+        tau, ideal, effectiveness = self._model.evaluate(time, inputs)
         if group == "effectiveness":
-            outputs.update(zip(self._effectiveness_names, effectiveness))
-        else:
-            outputs.update(zip(self._tau_names, tau))
-            outputs.update(zip(self._ideal_names, ideal))
+            return effectiveness
+        return tau + ideal
 
-    def advance(self, time, step_size, values):
-        self._model.commit(time, self._command_values(values))
+    def advance(self, time, step_size, inputs):
+        self._model.commit(time, inputs)
 
     def core_state(self):
         return self._model.get_state()

@@ -16,7 +16,7 @@ import math
 
 from pythonfmu import DefaultExperiment, Integer
 
-from ..interface import CHANNELS, COMMANDS, MEASUREMENTS
+from ..interface import CHANNELS, COMMANDS, MEASUREMENT_NAMES, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
 
@@ -65,15 +65,15 @@ class _BoundaryControllerSlave(CoSimulationSlave):
                            "source of the time derivatives (Remark 3): 0 = the measured rate "
                            "inputs, 1 = first-order, 2 = second-order backward differences of the "
                            "position inputs", minimum=0, maximum=2, kind=Integer)
-        self._measurement_names = [name for name, _, _ in MEASUREMENTS]
+        # the only inputs: the law's measurement vector is the inputs list as it is
         for name, unit, text in MEASUREMENTS:
             self.add_input(name, 0.0, unit, f"measured {text} [{unit}]")
         for (channel, unit, symbol), command in zip(CHANNELS, COMMANDS):
             self.add_output(command, unit, f"command u{symbol[-1]} to the {channel} actuator [{unit}]",
-                            depends_on=self._measurement_names)
+                            depends_on=MEASUREMENT_NAMES)
         for i in range(1, 4):
             self.add_output(f"varpi[{i}]", "1", f"auxiliary signal varpi{i} of eqs 28-29 (mixed "
-                            "units: m/s, rad/s, rad + rad/s) [1]", depends_on=self._measurement_names)
+                            "units: m/s, rad/s, rad + rad/s) [1]", depends_on=MEASUREMENT_NAMES)
         self._law = None
 
     def _gains(self, values, **extra):
@@ -82,16 +82,12 @@ class _BoundaryControllerSlave(CoSimulationSlave):
     def _design(self, values):
         return DesignModel(**{name: values[name] for name in self._design_names})
 
-    def _measurements(self, values):
-        return [values[name] for name in self._measurement_names]
+    def compute_outputs(self, time, inputs, group):
+        commands, varpi = self._law.evaluate(time, inputs)
+        return commands + varpi
 
-    def compute_outputs(self, time, values, outputs, group):
-        commands, varpi = self._law.evaluate(time, self._measurements(values))
-        outputs.update(zip(COMMANDS, commands))
-        outputs.update(zip(("varpi[1]", "varpi[2]", "varpi[3]"), varpi))
-
-    def advance(self, time, step_size, values):
-        self._law.do_step(time, step_size, self._measurements(values))
+    def advance(self, time, step_size, inputs):
+        self._law.do_step(time, step_size, inputs)
 
     def core_state(self):
         return self._law.get_state()
@@ -138,12 +134,10 @@ class AdaptiveFTCSlave(_BoundaryControllerSlave):
             theta_desired=values["theta_d"], qhat0=triple("qhat_initial"),
             Qhat0=triple("Qhat_initial"), derivative_mode=int(values["derivative_mode"]))
 
-    def compute_outputs(self, time, values, outputs, group):
+    def compute_outputs(self, time, inputs, group):
         if group == "estimates":
-            outputs.update(zip(("qhat[1]", "qhat[2]", "qhat[3]"), self._law.qhat))
-            outputs.update(zip(("Qhat[1]", "Qhat[2]", "Qhat[3]"), self._law.Qhat))
-        else:
-            super().compute_outputs(time, values, outputs, group)
+            return self._law.qhat + self._law.Qhat
+        return super().compute_outputs(time, inputs, group)
 
 
 class BaselineControllerSlave(_BoundaryControllerSlave):

@@ -88,9 +88,6 @@ class TimoshenkoArmSlave(CoSimulationSlave):
         for j in range(PROFILE_CELLS + 1):
             self.add_output(f"alpha[{j}]", "rad", f"rotation alpha(p_{j}, t), p_{j} = {j}*s/{PROFILE_CELLS} [rad]",
                             group="profiles")
-        self._measurement_names = [name for name, _, _ in MEASUREMENTS]
-        self._profile_names = ([f"gamma[{j}]" for j in range(PROFILE_CELLS + 1)]
-                               + [f"alpha[{j}]" for j in range(PROFILE_CELLS + 1)])
         self._model: ArmModel | None = None
         self._measurement_buffer = np.zeros(len(MEASUREMENTS))
 
@@ -114,14 +111,13 @@ class TimoshenkoArmSlave(CoSimulationSlave):
                                       alpha_tip0=values["alpha_tip_initial"])
         self._model = model
         self._profile_points = np.linspace(0.0, params.length, PROFILE_CELLS + 1)
+        self._paper_disturbances = bool(values["paper_disturbances"])
 
-    @staticmethod
-    def _force_function(values):
+    def _force_function(self, inputs):
         """Generalised boundary forces f(t) = tau + external d (held over the step) + paper d(t)."""
-        held = (values["tip_force"] + values["tip_force_disturbance"],
-                values["tip_moment"] + values["tip_moment_disturbance"],
-                values["hub_torque"] + values["hub_torque_disturbance"])
-        if not values["paper_disturbances"]:
+        tau1, tau2, tau3, external1, external2, external3 = inputs  # the order of INPUTS
+        held = (tau1 + external1, tau2 + external2, tau3 + external3)
+        if not self._paper_disturbances:
             return lambda t: held
         f1, f2, f3 = held
 
@@ -130,26 +126,23 @@ class TimoshenkoArmSlave(CoSimulationSlave):
             return (f1 + d1, f2 + d2, f3 + d3)
         return forces
 
-    def compute_outputs(self, time, values, outputs, group):
+    def compute_outputs(self, time, inputs, group):
         model = self._model
         if group == "measurements":
             model.measurement_vector(self._measurement_buffer)
-            outputs.update(zip(self._measurement_names, self._measurement_buffer.tolist()))
-            return
+            return self._measurement_buffer.tolist()
         if group == "energy":
-            outputs["energy"] = model.energy()
-            return
+            return [model.energy()]
         if group == "power":
-            outputs["boundary_power"] = model.boundary_power(self._force_function(values)(time))
-            return
+            return [model.boundary_power(self._force_function(inputs)(time))]
         gamma, alpha = model.profiles()
         if len(gamma) != PROFILE_CELLS + 1:
             gamma = np.interp(self._profile_points, model.nodes, gamma)
             alpha = np.interp(self._profile_points, model.nodes, alpha)
-        outputs.update(zip(self._profile_names, gamma.tolist() + alpha.tolist()))
+        return gamma.tolist() + alpha.tolist()
 
-    def advance(self, time, step_size, values):
-        self._model.advance(time, step_size, self._force_function(values))
+    def advance(self, time, step_size, inputs):
+        self._model.advance(time, step_size, self._force_function(inputs))
 
     def core_state(self):
         return self._model.get_state_vector().copy()
