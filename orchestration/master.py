@@ -27,12 +27,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
+from .cache import extracted_fmu
 from .checks import checked_model_descriptions
 from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
@@ -101,7 +101,8 @@ class Block:
         self.name, self.path, self.md = name, path, md
         self.variables = {v.name: v for v in md.modelVariables}
         self.messages: list[tuple[str, str, str]] = []
-        self.unzip_dir = extract(str(path))
+        unzip_dir, self._cached = extracted_fmu(path)
+        self.unzip_dir = str(unzip_dir)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self._callbacks = fmi2CallbackFunctions()
@@ -146,7 +147,8 @@ class Block:
             except Exception:
                 pass
             self.instantiated = False
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+        if not self._cached:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 def _dependencies(md) -> dict[str, set[str]]:

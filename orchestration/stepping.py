@@ -33,6 +33,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from .cache import cache_dir
+
 SOURCE = Path(__file__).with_name("stepping.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
 EXECUTORS = ("auto", "compiled", "python")
@@ -279,16 +281,6 @@ _fallback_warned = False
 
 # ---------------------------------------------------------------------------------- the kernel
 _loaded: dict[str, ctypes.CDLL] = {}
-
-
-def cache_dir() -> Path:
-    """Where the compiled kernel is kept: $TIMOSHENKO_COSIM_CACHE, else
-    $XDG_CACHE_HOME/timoshenko-cosim, else ~/.cache/timoshenko-cosim."""
-    explicit = os.environ.get("TIMOSHENKO_COSIM_CACHE")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "timoshenko-cosim"
 
 
 def _fmi_headers() -> Path:

@@ -65,8 +65,10 @@ class FaultyActuatorSlave(CoSimulationSlave):
                             f"backlash output v{i} = B(u{i}), the ideal control input before the "
                             f"failure [{unit}]", depends_on=[f"{channel}_command"])
         for i in range(1, 4):
+            # in the group of tau and v: one evaluate gives all three, so a recorder reading
+            # everything after the exchange costs no second evaluation
             self.add_output(f"effectiveness[{i}]", "1", f"effectiveness varsigma_{i}(t) [1]",
-                            minimum=0.0, maximum=1.0, group="effectiveness")
+                            minimum=0.0, maximum=1.0)
         self._model: FaultyActuatorModel | None = None
 
     def build_core(self, values):
@@ -91,9 +93,7 @@ class FaultyActuatorSlave(CoSimulationSlave):
 
     def compute_outputs(self, time, inputs, group):
         tau, ideal, effectiveness = self._model.evaluate(time, inputs)
-        if group == "effectiveness":
-            return effectiveness
-        return tau + ideal
+        return tau + ideal + effectiveness
 
     def advance(self, time, step_size, inputs):
         self._model.commit(time, inputs)

@@ -1,0 +1,80 @@
+"""The master's on-disk cache: the compiled step loop and extracted FMUs.
+
+Extracting an FMU costs 4-7 ms here (and removing it again 1-2 ms); a sweep or a test session
+runs the same three FMUs hundreds of times. Each FMU is therefore extracted once per version of
+the file (its resolved path, size and modification time) into the cache and reused; FMI 2.0
+treats the unzipped folder, and its ``resources`` in particular, as read-only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+
+def cache_dir() -> Path:
+    """$TIMOSHENKO_COSIM_CACHE, else $XDG_CACHE_HOME/timoshenko-cosim, else
+    ~/.cache/timoshenko-cosim."""
+    explicit = os.environ.get("TIMOSHENKO_COSIM_CACHE")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "timoshenko-cosim"
+
+
+def extracted_fmu(path: Path | str) -> tuple[Path, bool]:
+    """The folder holding the unzipped FMU ``path``, and whether it is a cached one (never to be
+    removed by the caller) or a private temporary one (the caller removes it): the latter only
+    where the cache cannot be written."""
+    path = Path(path).resolve()
+    stat = path.stat()
+    key = hashlib.sha256(f"{path}\0{stat.st_size}\0{stat.st_mtime_ns}".encode()).hexdigest()[:20]
+    target = cache_dir() / "fmus" / f"{path.stem}-{key}"
+    if (target / "modelDescription.xml").is_file():
+        return target, True
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        # unzip beside the target and rename: a concurrent process unzipping the same FMU
+        # loses the rename race harmlessly and uses the winner's identical folder
+        staging = Path(tempfile.mkdtemp(prefix=target.name, suffix=".partial", dir=target.parent))
+    except OSError:  # no writable cache: a private folder, as fmpy's extract would make
+        return _private_copy(path), False
+    _unzip(path, staging)
+    try:
+        os.rename(staging, target)
+    except OSError:  # another process was first
+        shutil.rmtree(staging, ignore_errors=True)
+        if not (target / "modelDescription.xml").is_file():
+            return _private_copy(path), False
+        return target, True
+    target.with_suffix(".source").write_text(str(path))
+    _prune(target)
+    return target, True
+
+
+def _prune(current: Path) -> None:
+    """Remove the extractions of FMU files that were rebuilt (same path, older version) or no
+    longer exist (e.g. a finished test session's temporary folder)."""
+    for marker in current.parent.glob("*.source"):
+        folder = marker.with_suffix("")
+        if folder == current:
+            continue
+        source = Path(marker.read_text())
+        if source == Path(current.with_suffix(".source").read_text()) or not source.is_file():
+            shutil.rmtree(folder, ignore_errors=True)
+            marker.unlink(missing_ok=True)
+
+
+def _unzip(path: Path, folder: Path) -> None:
+    with zipfile.ZipFile(path) as archive:
+        archive.extractall(folder)
+
+
+def _private_copy(path: Path) -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="timoshenko_fmu_"))
+    _unzip(path, folder)
+    return folder

@@ -1,0 +1,56 @@
+"""The master's cache of extracted FMUs (orchestration/cache.py)."""
+
+from __future__ import annotations
+
+import os
+import zipfile
+
+from orchestration.cache import extracted_fmu
+
+
+def _fake_fmu(path, text):
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("modelDescription.xml", text)
+        archive.writestr("resources/data.txt", text)
+    return path
+
+
+def test_an_fmu_is_extracted_once_and_reused(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    fmu = _fake_fmu(tmp_path / "A.fmu", "one")
+    first, cached = extracted_fmu(fmu)
+    assert cached and (first / "resources" / "data.txt").read_text() == "one"
+    again, _ = extracted_fmu(fmu)
+    assert again == first
+
+
+def test_a_rebuilt_fmu_replaces_its_old_extraction(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    fmu = _fake_fmu(tmp_path / "A.fmu", "one")
+    old, _ = extracted_fmu(fmu)
+    other = _fake_fmu(tmp_path / "B.fmu", "other")
+    kept, _ = extracted_fmu(other)
+    _fake_fmu(fmu, "two")
+    stat = fmu.stat()
+    os.utime(fmu, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # a later build
+    new, _ = extracted_fmu(fmu)
+    assert new != old and not old.exists()
+    assert (new / "resources" / "data.txt").read_text() == "two"
+    assert kept.is_dir()  # another FMU's extraction stays
+
+
+def test_extractions_of_deleted_fmus_are_pruned(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    gone = _fake_fmu(tmp_path / "Gone.fmu", "x")
+    stale, _ = extracted_fmu(gone)
+    gone.unlink()
+    extracted_fmu(_fake_fmu(tmp_path / "New.fmu", "y"))
+    assert not stale.exists()
+
+
+def test_without_a_writable_cache_the_copy_is_private(tmp_path, monkeypatch):
+    blocker = tmp_path / "file-not-folder"
+    blocker.write_text("")
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(blocker / "cache"))
+    folder, cached = extracted_fmu(_fake_fmu(tmp_path / "A.fmu", "one"))
+    assert not cached and (folder / "modelDescription.xml").read_text() == "one"
