@@ -110,7 +110,8 @@ def measure_paper(cfg, fmu_dir) -> dict:
     n = default_cells()
     stop = cfg["paper_stop"]
     cosim, calls, oracle, steps = [], [], [], None
-    cosim_cpu, oracle_cpu, python_stepping = [], [], []
+    cosim_cpu, oracle_cpu, python_stepping, same_recording = [], [], [], []
+    from fmus.oracle import COLUMNS as oracle_columns
     max_diff = 0.0
     stepping = None
     for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit all
@@ -118,6 +119,8 @@ def measure_paper(cfg, fmu_dir) -> dict:
         stepping = result.stepping
         rows, wall, ocpu = _oracle(stop, n)
         python_stepping.append(_master(fmu_dir, stop, stepping="python")[0].wall_time)
+        # what the oracle records (its 12 signals every 0.01 s, no profiles, no diagnostics)
+        same_recording.append(_master(fmu_dir, stop, record=list(oracle_columns))[0].wall_time)
         cosim.append(result.wall_time)
         calls.append(call)
         oracle.append(wall)
@@ -129,7 +132,7 @@ def measure_paper(cfg, fmu_dir) -> dict:
                                                          - result.signals["plant.theta"]))))
         else:
             max_diff = float("nan")
-    c, o, cp = median(cosim), median(oracle), median(python_stepping)
+    c, o, cp, cs = median(cosim), median(oracle), median(python_stepping), median(same_recording)
     cc, oc = median(cosim_cpu), median(oracle_cpu)
     setup = median([_master(fmu_dir, STEP)[0].wall_time for _ in range(cfg["repeat"])])
     return {
@@ -145,6 +148,8 @@ def measure_paper(cfg, fmu_dir) -> dict:
         "max_abs_theta_difference_rad": max_diff,
         "stepping": stepping, "python_stepping_wall_s": stats(python_stepping),
         "python_stepping_boundary_us_per_step": (cp - o) / steps * 1e6,
+        "same_recording_wall_s": stats(same_recording),
+        "same_recording_boundary_us_per_step": (cs - o) / steps * 1e6,
     }
 
 
@@ -338,6 +343,10 @@ def entries(results: dict) -> dict:
             put("paper.python_stepping_wall_s", p["python_stepping_wall_s"]["median"], "s")
             put("paper.python_stepping_boundary_us_per_step",
                 p["python_stepping_boundary_us_per_step"], "us")
+        if "same_recording_wall_s" in p:
+            put("paper.same_recording_wall_s", p["same_recording_wall_s"]["median"], "s")
+            put("paper.same_recording_boundary_us_per_step",
+                p["same_recording_boundary_us_per_step"], "us")
     r = results.get("recording")
     if r:
         for name in ("all", "signals", "theta_only"):
@@ -420,6 +429,11 @@ def report(results: dict, cfg: dict) -> str:
                         f"{p['stop_time'] / p['python_stepping_wall_s']['median']:.2f}",
                         f"{p['python_stepping_wall_s']['median'] / p['steps'] * 1e6:.1f}"]]
                       if "python_stepping_wall_s" in p else []),
+                    *([["same, recording only the oracle's 12 signals",
+                        _spread(p["same_recording_wall_s"]),
+                        f"{p['stop_time'] / p['same_recording_wall_s']['median']:.2f}",
+                        f"{p['same_recording_wall_s']['median'] / p['steps'] * 1e6:.1f}"]]
+                      if "same_recording_wall_s" in p else []),
                     ["oracle (same cores, no FMI)", _spread(p["oracle_wall_s"]),
                      f"{p['oracle_rtf']:.2f}", f"{p['oracle_us_per_step']:.1f}"],
                 ], ["", "wall s (min-max)", "real-time factor", "us/step"]),
@@ -427,7 +441,10 @@ def report(results: dict, cfg: dict) -> str:
                 f"(cosim - oracle)/steps = {p['boundary_us_per_step']:.1f} us/step "
                 f"(target <= {TARGET_BOUNDARY_US:g}, aim {AIM_BOUNDARY_US:g}: {verdict})"
                 + (f"; with Python stepping {p['python_stepping_boundary_us_per_step']:.1f} us/step"
-                   if "python_stepping_boundary_us_per_step" in p else ""),
+                   if "python_stepping_boundary_us_per_step" in p else "")
+                + (f"; recording what the oracle records "
+                   f"{p['same_recording_boundary_us_per_step']:.1f} us/step"
+                   if "same_recording_boundary_us_per_step" in p else ""),
                 f"setup (a 1-step run: extract, instantiate, initialise) {p['cosim_setup_s'] * 1e3:.0f} ms; "
                 f"without it the boundary costs {p['boundary_us_per_step_without_setup']:.1f} us/step",
                 f"CPU time of this process (robust to other load): cosim call "

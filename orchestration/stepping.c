@@ -69,6 +69,18 @@ size_t cosim_struct_size(int which)
     }
 }
 
+static int stop(cosim_outcome *outcome, long long k, int phase, int index, int status,
+                int element, double value)
+{
+    outcome->step = k;
+    outcome->phase = phase;
+    outcome->index = index;
+    outcome->status = status;
+    outcome->element = element;
+    outcome->value = value;
+    return 1;
+}
+
 int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
                    cosim_outcome *outcome)
 {
@@ -80,15 +92,9 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
                                                           batch->values);
             if (status <= fmi2Warning) {
                 for (size_t i = 0; i < batch->n; i++) {
-                    if (!isfinite(batch->values[i])) {
-                        outcome->step = k;
-                        outcome->phase = COSIM_PHASE_EXCHANGE;
-                        outcome->index = b;
-                        outcome->status = fmi2OK;
-                        outcome->element = (int)i;
-                        outcome->value = batch->values[i];
-                        return 1;
-                    }
+                    if (!isfinite(batch->values[i]))
+                        return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, (int)i,
+                                    batch->values[i]);
                 }
                 for (size_t i = 0; i < batch->n; i++)
                     store[batch->slots[i]] = batch->values[i];
@@ -99,15 +105,8 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
                                                           batch->values);
         }
-        if (status > fmi2Warning) {
-            outcome->step = k;
-            outcome->phase = COSIM_PHASE_EXCHANGE;
-            outcome->index = b;
-            outcome->status = (int)status;
-            outcome->element = -1;
-            outcome->value = 0.0;
-            return 1;
-        }
+        if (status > fmi2Warning)
+            return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, (int)status, -1, 0.0);
     }
     return 0;
 }
@@ -122,15 +121,8 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
         for (int s = 0; s < n_steppers; s++) {
             const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
                                                           fmi2True);
-            if (status > fmi2Warning) {
-                outcome->step = k;
-                outcome->phase = COSIM_PHASE_DO_STEP;
-                outcome->index = s;
-                outcome->status = (int)status;
-                outcome->element = -1;
-                outcome->value = 0.0;
-                return 1;
-            }
+            if (status > fmi2Warning)
+                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
         if (cosim_exchange(batches, n_batches, store, k + 1, outcome))
             return 1;
