@@ -588,8 +588,9 @@ def compare(new: dict, old: dict) -> str:
         ratio = nv / ov if ov else float("nan")
         better = a[name].get("better")
         verdict = ""
-        if better in ("lower", "higher") and ov and abs(ratio - 1) > 0.05:
-            improved = ratio < 1 if better == "lower" else ratio > 1
+        if better in ("lower", "higher") and ov and abs(nv - ov) > 0.05 * abs(ov):
+            # by the difference, not the ratio: some entries (master - minimal loop) are < 0
+            improved = nv < ov if better == "lower" else nv > ov
             verdict = "better" if improved else "worse"
         rows.append([name, _f(ov, 4), _f(nv, 4), f"{ratio:.3f}", verdict])
     head = (f"compare: new {new['environment']['source_hash']} ({new['mode']}, "
