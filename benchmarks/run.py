@@ -60,7 +60,7 @@ AIM_BOUNDARY_US = 20.0
 
 
 # ---------------------------------------------------------------------------- measurements
-def _master(fmu_dir, stop_time, n_cells=None, record=None, stepping="auto"):
+def _master(fmu_dir, stop_time, n_cells=None, record=None, stepping="auto", time_calls=False):
     """One run of the project's master; returns (result, wall seconds of the whole API call,
     CPU seconds of this process during the call). ``stepping`` as in simulate_system."""
     from orchestration import simulate_system
@@ -74,7 +74,8 @@ def _master(fmu_dir, stop_time, n_cells=None, record=None, stepping="auto"):
     report = simulate_system(system, fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
                              output_interval=OUTPUT_INTERVAL, profile_interval=PROFILE_INTERVAL,
                              set={"plant.n_cells": n_cells} if n_cells is not None else None,
-                             record=record, figures=False, stepping=stepping)
+                             record=record, figures=False, stepping=stepping,
+                             time_calls=time_calls)
     return report.result, time.perf_counter() - started, time.process_time() - cpu
 
 
@@ -187,8 +188,10 @@ def measure_split(cfg, fmu_dir) -> dict:
     from .steploop import CORE_CALLS, FMI_CALLS, core_loop, fmi_loop
 
     stop = cfg["split_stop"]
-    timed, untimed, cores, master, master_setup = [], [], [], [], []
+    timed, untimed, cores, master, master_setup, master_calls = [], [], [], [], [], []
     for _ in range(cfg["repeat"]):
+        # the project's master with a clock around each call inside its own (compiled) loop
+        master_calls.append(_master(fmu_dir, stop, time_calls=True)[0])
         timed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=True))
         untimed.append(fmi_loop(fmu_dir, stop_time=stop, step=STEP, timed=False))
         cores.append(core_loop(stop_time=stop, step=STEP))
@@ -198,6 +201,8 @@ def measure_split(cfg, fmu_dir) -> dict:
     steps = timed[0]["steps"]
     us = lambda seconds: seconds / steps * 1e6  # noqa: E731
     fmi_calls = {name: us(median([r["calls_s"][name] for r in timed])) for name in FMI_CALLS}
+    in_master = {name: us(median([_master_call_seconds(r)[name] for r in master_calls]))
+                 for name in FMI_CALLS}
     core_calls = {name: us(median([r["calls_s"][name] for r in cores])) for name in CORE_CALLS}
     setup = median([r["setup_s"] for r in untimed])
     minimal_loop = us(median([r["loop_s"] for r in untimed]))
@@ -220,7 +225,8 @@ def measure_split(cfg, fmu_dir) -> dict:
     same = all(r["final_theta"] == timed[0]["final_theta"] for r in timed + untimed)
     return {
         "stop_time": stop, "steps": steps, "n_cells": default_cells(),
-        "fmi_call_us": fmi_calls, "core_call_us": core_calls,
+        "fmi_call_us": fmi_calls, "core_call_us": core_calls, "master_call_us": in_master,
+        "master_stepping": master_calls[0].stepping,
         "by_block_fmi_us": by_block, "by_block_core_us": by_block_core,
         "get_set_us": get_set, "do_step_us": do_steps, "recording_us": fmi_calls["recording"],
         "timed_calls_sum_us": timed_sum,
@@ -234,6 +240,20 @@ def measure_split(cfg, fmu_dir) -> dict:
         "timer_bias_ns": median([r["timer_bias_ns"] for r in timed]),
         "loops_agree": bool(same),
     }
+
+
+def _master_call_seconds(result) -> dict:
+    """FMI_CALLS name -> seconds from a master result's call_times ("plant", "fmi2GetReal[11]"
+    -> "plant.getReal"; the recording -> "recording")."""
+    out = {}
+    for component, call, seconds in result.call_times:
+        if component == "master":
+            name = call
+        else:
+            kind = call.split("[")[0].removeprefix("fmi2")
+            name = f"{component}.{kind[0].lower()}{kind[1:]}"
+        out[name] = out.get(name, 0.0) + seconds
+    return out
 
 
 def measure_scaling(cfg, fmu_dir) -> dict:
@@ -457,6 +477,7 @@ def report(results: dict, cfg: dict) -> str:
     s = results.get("split")
     if s:
         f, c = s["fmi_call_us"], s["core_call_us"]
+        in_master = s.get("master_call_us", {})
         rows = [
             ["plant doStep", f["plant.doStep"], c["plant.advance"], "advance"],
             ["plant getReal 11 measurements", f["plant.getReal"], c["plant.measurements"],
@@ -471,14 +492,28 @@ def report(results: dict, cfg: dict) -> str:
             ["actuator doStep", f["actuator.doStep"], c["actuator.commit"], "commit"],
             ["recording (amortised)", f["recording"], None, ""],
         ]
-        table = [[name, _f(a), _f(b), _f(a - b) if b is not None else _f(a), core]
-                 for name, a, b, core in rows]
+        keys = ["plant.doStep", "plant.getReal", "plant.setReal", "controller.setReal",
+                "controller.getReal", "controller.doStep", "actuator.setReal", "actuator.getReal",
+                "actuator.doStep", "recording"]
+        table = []
+        for key, (name, a, b, core) in zip(keys, rows):
+            m = in_master.get(key)
+            table.append([name, _f(a), _f(b), _f(a - b) if b is not None else _f(a), core,
+                          _f(m) if m is not None else "-",
+                          (_f(m - b) if b is not None else _f(m)) if m is not None else "-"])
+        master_sum = sum(in_master.values()) if in_master else None
         table.append(["sum", _f(s["timed_calls_sum_us"]), _f(s["core_calls_sum_us"]),
-                      _f(s["timed_calls_sum_us"] - s["core_calls_sum_us"]), ""])
+                      _f(s["timed_calls_sum_us"] - s["core_calls_sum_us"]), "",
+                      _f(master_sum) if master_sum is not None else "-",
+                      _f(master_sum - s["core_calls_sum_us"]) if master_sum is not None else "-"])
         out += ["", f"3. Per-step cost split, us per communication step (N = {s['n_cells']}, "
                 f"{s['stop_time']:g} s, timer bias {s['timer_bias_ns']:.0f} ns/call removed)",
-                _table(table, ["call (minimal fmpy loop)", "via FMI", "core alone",
-                               "FMI layer", "core call"])]
+                _table(table, ["call", "minimal loop", "core alone", "FMI layer", "core call",
+                               f"in the master ({s.get('master_stepping') or '?'})",
+                               "FMI layer there"]),
+                "minimal loop: fmpy's FMU2Slave driven from Python, a timer around each call; "
+                "in the master: the project's master (time_calls=True), timed inside its own "
+                "loop; FMI layer = call - core alone"]
         blocks = [[name, _f(s["by_block_fmi_us"][name]), _f(s["by_block_core_us"][name]),
                    _f(s["by_block_fmi_us"][name] - s["by_block_core_us"][name])]
                   for name in ("plant", "controller", "actuator")]

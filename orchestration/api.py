@@ -110,7 +110,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     set: dict | list | None = None, replace: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
-                    stepping: str = "auto") -> RunReport:
+                    stepping: str = "auto", time_calls: bool = False) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -127,6 +127,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     figures           write the PNG figures into out_dir
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
+    time_calls        time every FMI call: ``report.result.call_times``
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run).
     """
@@ -139,7 +140,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
         result = simulate(description, stop_time=stop_time, step=step,
                           output_interval=output_interval, profile_interval=profile_interval,
                           ordering=ordering, record=record, parameters=split_assignments(set),
-                          out_dir=out, progress=progress, stepping=stepping)
+                          out_dir=out, progress=progress, stepping=stepping,
+                          time_calls=time_calls)
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
             _write_outputs(error.result, out, figures=False)

@@ -75,6 +75,8 @@ class SimulationResult:
     profile_positions  base -> index array of the profile elements (e.g. j of gamma[j])
     parameters component -> parameter values applied (the system's bindings and overrides)
     stepping   the executor that ran the steps: "compiled" or "python"
+    call_times with ``time_calls``: (component, call, seconds) of each FMI call of the steps
+               (e.g. ("plant", "fmi2GetReal[11]", 0.08)), and ("master", "recording", s)
     """
 
     system: str
@@ -88,6 +90,7 @@ class SimulationResult:
     steps: int = 0
     error: str | None = None
     stepping: str | None = None
+    call_times: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
@@ -265,7 +268,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              ordering: str = "gauss-seidel", record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
              progress: bool = False, initial_exchange: str | None = None,
-             stepping: str = "auto") -> SimulationResult:
+             stepping: str = "auto", time_calls: bool = False) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -286,6 +289,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       "compiled" (a C loop, built with gcc on first use), "python", or "auto"
                       (default: compiled where it builds, else Python); the results are
                       bit-identical, the compiled loop is faster (``result.stepping`` says which ran)
+    time_calls        time every FMI call of the steps and the recording: ``result.call_times``
+                      (a clock read around each call, ~50 ns each in the compiled loop)
     """
     if initial_exchange not in (None, "none", *ORDERINGS):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
@@ -334,6 +339,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     started = wallclock.perf_counter()
     current = None  # the block being called, for error messages
     stepping_used = None
+    call_times = []
     interrupt = _InterruptFlag()
     try:
         for component in effective.components:
@@ -357,7 +363,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         schedule = batches(schedule_spec)
         initial_schedule = schedule if initial_spec is schedule_spec else batches(initial_spec)
         loop = executor(Plan(schedule, initial_schedule, blocks.values(), len(slot_of), t0, step),
-                        stepping)
+                        stepping, timed=time_calls)
+        recording_ns = 0
         stepping_used = loop.name
         current = None  # from here on, failures name their block themselves
         bar = _progress_bar(n_steps, progress)
@@ -366,10 +373,13 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         loop.exchange(0)
         while True:
             time = t0 + k * step
+            started_recording = wallclock.perf_counter_ns() if time_calls else 0
             if k % output_every == 0 or k == n_steps:
                 recorder.record_signals(time)
             if k % profile_every == 0 or k == n_steps:
                 recorder.record_profiles(time)
+            if time_calls:
+                recording_ns += wallclock.perf_counter_ns() - started_recording
             if k == n_steps:
                 break
             if interrupt.requested:
@@ -384,6 +394,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             k = k_next
         if bar is not None:
             bar.close()
+        if time_calls:
+            call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
     except KeyboardInterrupt:
         failure = SimulationInterrupted(f"interrupted at t = {time:.6g} s", time=time)
     except (StepFailure, NonFiniteOutput, RecordingFailure) as error:
@@ -422,7 +434,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         system=system.name, step=step, ordering=ordering, signals=signals, profiles=profiles,
         profile_positions=positions, parameters=applied,
         wall_time=wallclock.perf_counter() - started, steps=round((time - t0) / step),
-        error=str(failure) if failure is not None else None, stepping=stepping_used)
+        error=str(failure) if failure is not None else None, stepping=stepping_used,
+        call_times=call_times)
     if failure is not None:
         failure.result = result
         raise failure

@@ -18,10 +18,16 @@
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
  * error report. Compile with -ffp-contract=off so t0 + k*H is not fused into an FMA.
+ *
+ * With a non-NULL ``call_ns`` every call is timed (CLOCK_MONOTONIC): call_ns[b] accumulates the
+ * nanoseconds spent in batch b, call_ns[n_batches + s] those in the doStep of stepper s.
  */
+
+#define _POSIX_C_SOURCE 199309L /* clock_gettime */
 
 #include <math.h>
 #include <stddef.h>
+#include <time.h>
 
 #include "fmi2FunctionTypes.h"
 
@@ -69,6 +75,13 @@ size_t cosim_struct_size(int which)
     }
 }
 
+static long long now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
 static int stop(cosim_outcome *outcome, long long k, int phase, int index, int status,
                 int element, double value)
 {
@@ -82,10 +95,11 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
 }
 
 int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
-                   cosim_outcome *outcome)
+                   cosim_outcome *outcome, long long *call_ns)
 {
     for (int b = 0; b < n_batches; b++) {
         const cosim_batch *batch = &batches[b];
+        const long long started = call_ns ? now_ns() : 0;
         fmi2Status status;
         if (batch->kind == COSIM_GET_REAL) {
             status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
@@ -105,6 +119,8 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
                                                           batch->values);
         }
+        if (call_ns)
+            call_ns[b] += now_ns() - started;
         if (status > fmi2Warning)
             return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, (int)status, -1, 0.0);
     }
@@ -113,18 +129,21 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
 
 int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
                   int n_steppers, double *store, double t0, double step, long long k_begin,
-                  long long k_end, cosim_outcome *outcome)
+                  long long k_end, cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
         for (int s = 0; s < n_steppers; s++) {
+            const long long started = call_ns ? now_ns() : 0;
             const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
                                                           fmi2True);
+            if (call_ns)
+                call_ns[n_batches + s] += now_ns() - started;
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
-        if (cosim_exchange(batches, n_batches, store, k + 1, outcome))
+        if (cosim_exchange(batches, n_batches, store, k + 1, outcome, call_ns))
             return 1;
     }
     return 0;

@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import warnings
+from time import perf_counter_ns as wallclock_ns
 from pathlib import Path
 
 from .cache import cache_dir
@@ -149,13 +150,14 @@ class PythonExecutor:
 
     name = "python"
 
-    def __init__(self, plan: Plan):
+    def __init__(self, plan: Plan, timed: bool = False):
         self.plan = plan
         self.store = [0.0] * plan.n_slots
         missing = [b for b in plan.schedule + plan.initial_schedule if b.function is None]
         if missing:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
         self._steppers = [(block, raw_function(block.fmu, "fmi2DoStep")) for block in plan.blocks]
+        self._call_ns = [0] * (len(plan.schedule) + len(plan.blocks)) if timed else None
 
     def exchange(self, k: int) -> None:
         for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
@@ -163,17 +165,38 @@ class PythonExecutor:
 
     def advance(self, k_begin: int, k_end: int) -> None:
         t0, step, store, schedule = self.plan.t0, self.plan.step, self.store, self.plan.schedule
+        call_ns, n_batches = self._call_ns, len(schedule)
+        timed = call_ns is not None
         for k in range(k_begin, k_end):
             time = t0 + k * step
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
-            for block, do_step in self._steppers:
+            for s, (block, do_step) in enumerate(self._steppers):
+                started = wallclock_ns() if timed else 0
                 status = do_step(block.fmu.component, time, step_size, 1)
+                if timed:
+                    call_ns[n_batches + s] += wallclock_ns() - started
                 if status > 1:
                     raise StepFailure(block, "fmi2DoStep", status, k)
-            for batch in schedule:
+            for b, batch in enumerate(schedule):
+                started = wallclock_ns() if timed else 0
                 batch.call(store, k + 1)
+                if timed:
+                    call_ns[b] += wallclock_ns() - started
+
+    def call_times(self) -> list[tuple[str, str, float]]:
+        return _call_times(self.plan, self._call_ns)
+
+
+def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
+    """(component, call, seconds) of every call of the steps so far, in loop order (empty when
+    the executor was not timed); the exchange at t_0 is not included."""
+    if call_ns is None:
+        return []
+    calls = [(b.block.name, f"{b.function_name}[{b.n}]") for b in plan.schedule]
+    calls += [(block.name, "fmi2DoStep") for block in plan.blocks]
+    return [(name, call, call_ns[i] * 1e-9) for i, (name, call) in enumerate(calls)]
 
 
 class _Batch(ctypes.Structure):
@@ -197,7 +220,7 @@ class CompiledExecutor:
 
     name = "compiled"
 
-    def __init__(self, plan: Plan):
+    def __init__(self, plan: Plan, timed: bool = False):
         self.plan = plan
         library = load_kernel()
         self._exchange_c, self._advance_c = library.cosim_exchange, library.cosim_advance
@@ -208,6 +231,11 @@ class CompiledExecutor:
             *[_Stepper(block.fmu.component, _address(block, "fmi2DoStep"))
               for block in plan.blocks])
         self._outcome = _Outcome()
+        n_calls = len(plan.schedule) + len(plan.blocks)
+        self._call_ns = (ctypes.c_longlong * n_calls)() if timed else None
+
+    def call_times(self) -> list[tuple[str, str, float]]:
+        return _call_times(self.plan, self._call_ns)
 
     def _batches(self, schedule):
         keep = []  # the slot arrays must live as long as the structs that point to them
@@ -226,14 +254,14 @@ class CompiledExecutor:
 
     def exchange(self, k: int) -> None:
         structs, n = (self._initial, self._initial_n) if k == 0 else (self._schedule, self._schedule_n)
-        if self._exchange_c(structs, n, self.store, k, ctypes.byref(self._outcome)):
+        if self._exchange_c(structs, n, self.store, k, ctypes.byref(self._outcome), None):
             self._raise(self.plan.initial_schedule if k == 0 else self.plan.schedule)
 
     def advance(self, k_begin: int, k_end: int) -> None:
         plan = self.plan
         if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
                            self.store, plan.t0, plan.step, k_begin, k_end,
-                           ctypes.byref(self._outcome)):
+                           ctypes.byref(self._outcome), self._call_ns):
             k = self._outcome.step
             self._raise(plan.initial_schedule if k == 0 else plan.schedule)
 
@@ -256,15 +284,16 @@ def _address(block, name: str) -> int:
     return ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
 
 
-def executor(plan: Plan, choice: str = "auto"):
+def executor(plan: Plan, choice: str = "auto", timed: bool = False):
     """The executor for ``plan``: "compiled", "python", or "auto" (compiled where it can be
-    built and loaded, else Python). "compiled" raises SteppingUnavailable when it cannot."""
+    built and loaded, else Python). "compiled" raises SteppingUnavailable when it cannot.
+    ``timed``: time every call of advance() (``call_times()``), at ~50 ns a call."""
     if choice not in EXECUTORS:
         raise ValueError(f"stepping = {choice!r}; allowed: {', '.join(EXECUTORS)}")
     if choice == "python":
-        return PythonExecutor(plan)
+        return PythonExecutor(plan, timed)
     try:
-        return CompiledExecutor(plan)
+        return CompiledExecutor(plan, timed)
     except SteppingUnavailable as error:
         if choice == "compiled":
             raise
@@ -273,7 +302,7 @@ def executor(plan: Plan, choice: str = "auto"):
             _fallback_warned = True
             warnings.warn(f"compiled stepping unavailable, the master steps in Python (same "
                           f"results, slower): {error}", RuntimeWarning, stacklevel=2)
-        return PythonExecutor(plan)
+        return PythonExecutor(plan, timed)
 
 
 _fallback_warned = False
@@ -344,13 +373,13 @@ def load_kernel() -> ctypes.CDLL:
                                       f"{ctypes.sizeof(struct)} in ctypes")
     library.cosim_exchange.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
                                        ctypes.POINTER(ctypes.c_double), ctypes.c_longlong,
-                                       ctypes.POINTER(_Outcome)]
+                                       ctypes.POINTER(_Outcome), ctypes.POINTER(ctypes.c_longlong)]
     library.cosim_exchange.restype = ctypes.c_int
     library.cosim_advance.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
                                       ctypes.POINTER(_Stepper), ctypes.c_int,
                                       ctypes.POINTER(ctypes.c_double), ctypes.c_double,
                                       ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
-                                      ctypes.POINTER(_Outcome)]
+                                      ctypes.POINTER(_Outcome), ctypes.POINTER(ctypes.c_longlong)]
     library.cosim_advance.restype = ctypes.c_int
     _loaded[path] = library
     return library

@@ -210,3 +210,21 @@ def test_cli_refuses_compiled_stepping_without_a_compiler(fmu_dir, tmp_path):
          "--stepping", "compiled"], capture_output=True, text=True, env=env)
     assert done.returncode == 2
     assert "C compiler 'no-such-compiler-anywhere' not found" in done.stderr
+
+
+@needs_kernel
+@pytest.mark.parametrize("stepping", ["compiled", "python"])
+def test_timed_calls_cover_every_call_and_fit_in_the_wall_time(fmu_dir, stepping):
+    run = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.2, figures=False,
+                          stepping=stepping, time_calls=True).result
+    calls = {(component, call): seconds for component, call, seconds in run.call_times}
+    assert set(calls) == {
+        ("plant", "fmi2GetReal[11]"), ("controller", "fmi2SetReal[11]"),
+        ("controller", "fmi2GetReal[3]"), ("actuator", "fmi2SetReal[3]"),
+        ("actuator", "fmi2GetReal[3]"), ("plant", "fmi2SetReal[3]"),
+        ("plant", "fmi2DoStep"), ("controller", "fmi2DoStep"), ("actuator", "fmi2DoStep"),
+        ("master", "recording")}
+    assert all(seconds > 0 for seconds in calls.values())
+    assert sum(calls.values()) < run.wall_time
+    # the plant's doStep integrates the PDE; a setReal of 3 values only stores them
+    assert calls[("plant", "fmi2DoStep")] > calls[("plant", "fmi2SetReal[3]")]
