@@ -12,6 +12,10 @@ calls ``fmi2DoStep`` on every block:
 * ``jacobi``: every connected output is read first, then every input set: each direct
   feedthrough adds one step of delay, as in masters that step all blocks in parallel.
 
+Between two recording points the steps are run by an executor of ``orchestration.stepping``:
+a compiled C loop where gcc is at hand (no Python or ctypes between the FMI calls), else the
+same plan in Python; both make the same calls with the same arguments (bit-identical runs).
+
 A block that returns an error (or a non-finite value) stops the run with a
 :class:`SimulationError` naming the block, the time and the FMU's log; everything recorded up to
 then is kept (and, with an output folder, already on disk). Ctrl-C does the same.
