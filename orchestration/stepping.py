@@ -37,7 +37,8 @@ from pathlib import Path
 from .cache import cache_dir
 
 SOURCE = Path(__file__).with_name("stepping.c")
-CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
+# no -Werror: a newer gcc's new warning must not turn the fallback on for everyone
+CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 EXECUTORS = ("auto", "compiled", "python")
 
 _GET_REAL, _SET_REAL = 0, 1

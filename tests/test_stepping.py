@@ -228,3 +228,15 @@ def test_timed_calls_cover_every_call_and_fit_in_the_wall_time(fmu_dir, stepping
     assert sum(calls.values()) < run.wall_time
     # the plant's doStep integrates the PDE; a setReal of 3 values only stores them
     assert calls[("plant", "fmi2DoStep")] > calls[("plant", "fmi2SetReal[3]")]
+
+
+@pytest.mark.skipif(not HAVE_KERNEL, reason="no C compiler here")
+def test_the_kernel_compiles_without_warnings(tmp_path):
+    import subprocess
+
+    from orchestration.stepping import CFLAGS, SOURCE, _fmi_headers
+
+    done = subprocess.run(["gcc", *CFLAGS, "-Werror", f"-I{_fmi_headers()}", "-o",
+                           str(tmp_path / "k.so"), str(SOURCE), "-lm"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
