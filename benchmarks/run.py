@@ -105,13 +105,26 @@ def warm_up(fmu_dir):
     core_loop(stop_time=0.1)
 
 
+def _cold_run(fmu_dir, stop_time) -> float:
+    """wall_time_s of the paper's run as ``timoshenko-cosim run`` does it, in a fresh process
+    (first load of the FMUs' code included; no figures)."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="bench_cold_") as out:
+        subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--fmu-dir",
+                        str(fmu_dir), "--stop-time", str(stop_time), "--out", out,
+                        "--no-figures", "--quiet"], check=True, capture_output=True)
+        return json.loads((Path(out) / "metrics.json").read_text())["wall_time_s"]
+
+
 def measure_paper(cfg, fmu_dir) -> dict:
     import numpy as np
 
     n = default_cells()
     stop = cfg["paper_stop"]
     cosim, calls, oracle, steps = [], [], [], None
-    cosim_cpu, oracle_cpu, python_stepping, same_recording = [], [], [], []
+    cosim_cpu, oracle_cpu, python_stepping, same_recording, cold = [], [], [], [], []
     from fmus.oracle import COLUMNS as oracle_columns
     max_diff = 0.0
     stepping = None
@@ -122,6 +135,7 @@ def measure_paper(cfg, fmu_dir) -> dict:
         python_stepping.append(_master(fmu_dir, stop, stepping="python")[0].wall_time)
         # what the oracle records (its 12 signals every 0.01 s, no profiles, no diagnostics)
         same_recording.append(_master(fmu_dir, stop, record=list(oracle_columns))[0].wall_time)
+        cold.append(_cold_run(fmu_dir, stop))
         cosim.append(result.wall_time)
         calls.append(call)
         oracle.append(wall)
@@ -151,6 +165,7 @@ def measure_paper(cfg, fmu_dir) -> dict:
         "python_stepping_boundary_us_per_step": (cp - o) / steps * 1e6,
         "same_recording_wall_s": stats(same_recording),
         "same_recording_boundary_us_per_step": (cs - o) / steps * 1e6,
+        "cold_process_wall_s": stats(cold),
     }
 
 
@@ -363,6 +378,8 @@ def entries(results: dict) -> dict:
             put("paper.python_stepping_wall_s", p["python_stepping_wall_s"]["median"], "s")
             put("paper.python_stepping_boundary_us_per_step",
                 p["python_stepping_boundary_us_per_step"], "us")
+        if "cold_process_wall_s" in p:
+            put("paper.cold_process_wall_s", p["cold_process_wall_s"]["median"], "s")
         if "same_recording_wall_s" in p:
             put("paper.same_recording_wall_s", p["same_recording_wall_s"]["median"], "s")
             put("paper.same_recording_boundary_us_per_step",
@@ -454,6 +471,11 @@ def report(results: dict, cfg: dict) -> str:
                         f"{p['stop_time'] / p['same_recording_wall_s']['median']:.2f}",
                         f"{p['same_recording_wall_s']['median'] / p['steps'] * 1e6:.1f}"]]
                       if "same_recording_wall_s" in p else []),
+                    *([["same, first run of a fresh process (timoshenko-cosim run)",
+                        _spread(p["cold_process_wall_s"]),
+                        f"{p['stop_time'] / p['cold_process_wall_s']['median']:.2f}",
+                        f"{p['cold_process_wall_s']['median'] / p['steps'] * 1e6:.1f}"]]
+                      if "cold_process_wall_s" in p else []),
                     ["oracle (same cores, no FMI)", _spread(p["oracle_wall_s"]),
                      f"{p['oracle_rtf']:.2f}", f"{p['oracle_us_per_step']:.1f}"],
                 ], ["", "wall s (min-max)", "real-time factor", "us/step"]),
