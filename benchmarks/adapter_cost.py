@@ -81,6 +81,8 @@ def adapter_loop(steps: int, timed: bool) -> tuple[list[int], float, float]:
     p_get, p_set, p_step = plant.get_real, plant.set_real, plant.do_step
     c_get, c_set, c_step = ctrl.get_real, ctrl.set_real, ctrl.do_step
     a_get, a_set, a_step = act.get_real, act.set_real, act.do_step
+    exchange = [(p_get, p_meas), (c_set, c_meas), (c_get, c_cmd), (a_set, a_cmd),
+                (a_get, a_tau), (p_set, p_tau)]  # the first six CALLS, in their order
     totals = [0] * len(CALLS)
     ns = time.perf_counter_ns
     started = time.perf_counter()
@@ -88,36 +90,18 @@ def adapter_loop(steps: int, timed: bool) -> tuple[list[int], float, float]:
         t = k * STEP
         h = (k + 1) * STEP - t
         if timed:
-            vrs = p_meas[:]
-            t0 = ns()
-            meas = p_get(vrs)
-            t1 = ns()
-            totals[0] += t1 - t0
-            vrs = c_meas[:]
-            t0 = ns()
-            c_set(vrs, meas)
-            t1 = ns()
-            totals[1] += t1 - t0
-            vrs = c_cmd[:]
-            t0 = ns()
-            cmd = c_get(vrs)
-            t1 = ns()
-            totals[2] += t1 - t0
-            vrs = a_cmd[:]
-            t0 = ns()
-            a_set(vrs, cmd)
-            t1 = ns()
-            totals[3] += t1 - t0
-            vrs = a_tau[:]
-            t0 = ns()
-            tau = a_get(vrs)
-            t1 = ns()
-            totals[4] += t1 - t0
-            vrs = p_tau[:]
-            t0 = ns()
-            p_set(vrs, tau)
-            t1 = ns()
-            totals[5] += t1 - t0
+            # gets and sets alternate: each get's values feed the set after it
+            for i, (call, vrs) in enumerate(exchange):
+                vrs = vrs[:]
+                if i % 2 == 0:
+                    t0 = ns()
+                    values = call(vrs)
+                    t1 = ns()
+                else:
+                    t0 = ns()
+                    call(vrs, values)
+                    t1 = ns()
+                totals[i] += t1 - t0
             t0 = ns()
             p_step(t, h)
             t1 = ns()
