@@ -141,9 +141,6 @@ class Plan:
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
 
-    def time(self, k: int) -> float:
-        return self.t0 + k * self.step
-
 
 # ---------------------------------------------------------------------------------- executors
 class PythonExecutor:
@@ -263,8 +260,7 @@ class CompiledExecutor:
         if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
                            self.store, plan.t0, plan.step, k_begin, k_end,
                            ctypes.byref(self._outcome), self._call_ns):
-            k = self._outcome.step
-            self._raise(plan.initial_schedule if k == 0 else plan.schedule)
+            self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
     def _raise(self, schedule):
         outcome = self._outcome
