@@ -51,20 +51,29 @@ def extracted_fmu(path: Path | str) -> tuple[Path, bool]:
         if not (target / "modelDescription.xml").is_file():
             return _private_copy(path), False
         return target, True
-    target.with_suffix(".source").write_text(str(path))
-    _prune(target)
+    _marker(target).write_text(str(path))
+    _prune(target, path)
     return target, True
 
 
-def _prune(current: Path) -> None:
+def _marker(folder: Path) -> Path:
+    """The file beside an extraction naming the FMU it came from (by name, not with_suffix:
+    an FMU called my.model.fmu must not collide with my.fmu)."""
+    return folder.parent / (folder.name + _MARKER)
+
+
+_MARKER = ".source"
+
+
+def _prune(current: Path, source_of_current: Path) -> None:
     """Remove the extractions of FMU files that were rebuilt (same path, older version) or no
     longer exist (e.g. a finished test session's temporary folder)."""
-    for marker in current.parent.glob("*.source"):
-        folder = marker.with_suffix("")
+    for marker in current.parent.glob("*" + _MARKER):
+        folder = marker.parent / marker.name[:-len(_MARKER)]
         if folder == current:
             continue
         source = Path(marker.read_text())
-        if source == Path(current.with_suffix(".source").read_text()) or not source.is_file():
+        if source == source_of_current or not source.is_file():
             shutil.rmtree(folder, ignore_errors=True)
             marker.unlink(missing_ok=True)
 

@@ -54,3 +54,23 @@ def test_without_a_writable_cache_the_copy_is_private(tmp_path, monkeypatch):
     monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(blocker / "cache"))
     folder, cached = extracted_fmu(_fake_fmu(tmp_path / "A.fmu", "one"))
     assert not cached and (folder / "modelDescription.xml").read_text() == "one"
+
+
+def test_fmu_names_with_dots_keep_their_own_extractions(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    plain, _ = extracted_fmu(_fake_fmu(tmp_path / "my.fmu", "plain"))
+    dotted, _ = extracted_fmu(_fake_fmu(tmp_path / "my.model.fmu", "dotted"))
+    assert plain != dotted and plain.is_dir() and dotted.is_dir()
+    assert (plain / "resources" / "data.txt").read_text() == "plain"
+    assert (dotted / "resources" / "data.txt").read_text() == "dotted"
+
+
+def test_a_rebuilt_fmu_with_dots_in_its_name_replaces_its_old_extraction(tmp_path, monkeypatch):
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    fmu = _fake_fmu(tmp_path / "my.model.fmu", "one")
+    old, _ = extracted_fmu(fmu)
+    _fake_fmu(fmu, "two")
+    stat = fmu.stat()
+    os.utime(fmu, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    new, _ = extracted_fmu(fmu)
+    assert new != old and not old.exists() and new.is_dir()
