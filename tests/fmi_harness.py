@@ -28,7 +28,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-__all__ = ["FMUInstance", "FMICallException", "model_description", "STATUS_DISCARD",
+__all__ = ["FMUInstance", "FMICallException", "model_description", "started", "STATUS_DISCARD",
            "STATUS_ERROR"]
 
 STATUS_DISCARD = 2
@@ -177,6 +177,13 @@ class FMUInstance:
             self.free()
         return False
 
+
+
+def started(fmu, parameters: dict | None = None, start_time: float = 0.0) -> FMUInstance:
+    """A new instance of ``fmu``, initialised at ``start_time`` with ``parameters`` set."""
+    instance = FMUInstance(fmu)
+    instance.initialize(start_time, parameters)
+    return instance
 
 # pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
 # while it tears down, after the work is done and the output written ("corrupted double-linked

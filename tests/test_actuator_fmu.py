@@ -19,8 +19,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance,
-                         model_description, module_command)
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+                         model_description, module_command, started)
 
 ROOT = Path(__file__).resolve().parents[1]
 HYSTERESIS_CSV = ROOT / "examples" / "actuator_hysteresis.csv"
@@ -42,11 +42,6 @@ VARSIGMA = (0.2, 0.5, 0.3)
 def fmu(fmu_dir) -> Path:
     return fmu_dir / "FaultyActuator.fmu"
 
-
-def started(fmu, parameters=None, start_time=0.0) -> FMUInstance:
-    instance = FMUInstance(fmu)
-    instance.initialize(start_time, parameters)
-    return instance
 
 
 def play(v, u, omega, a_r, a_l):

@@ -16,7 +16,8 @@ from fmpy import simulate_fmu
 from fmpy.fmi2 import fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance, model_description
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+                         model_description, started)
 
 # MODEL.md §6: the plant outputs the controllers read, with their SI units
 MEASUREMENTS = {
@@ -59,11 +60,6 @@ def adaptive(fmu_dir) -> Path:
 def baseline(fmu_dir) -> Path:
     return fmu_dir / "BaselineController.fmu"
 
-
-def started(fmu, parameters=None) -> FMUInstance:
-    instance = FMUInstance(fmu)
-    instance.initialize(0.0, parameters)
-    return instance
 
 
 # ------------------------------------------------------------------ the laws, written out

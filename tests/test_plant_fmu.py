@@ -23,8 +23,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance,
-                         model_description, module_command)
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+                         model_description, module_command, started)
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -71,11 +71,6 @@ CONSTANT_INPUTS = {"tip_force": 0.7, "tip_moment": -0.4, "hub_torque": 0.5}
 def fmu(fmu_dir) -> Path:
     return fmu_dir / "TimoshenkoArm.fmu"
 
-
-def started(fmu, parameters=None, start_time=0.0) -> FMUInstance:
-    instance = FMUInstance(fmu)
-    instance.initialize(start_time, parameters)
-    return instance
 
 
 def run_steps(instance, n, h, names, inputs=None, k0=0):
