@@ -3,20 +3,5 @@
 The physics core lives in :mod:`.backlash`; ``fmu.py`` (the FMI adapter) is built on it.
 """
 
-from .backlash import (
-    CHANNEL_NAMES,
-    PAPER_CHANNELS,
-    ChannelParameters,
-    FaultyActuatorModel,
-    effectiveness_at,
-    play_operator,
-)
-
-__all__ = [
-    "CHANNEL_NAMES",
-    "PAPER_CHANNELS",
-    "ChannelParameters",
-    "FaultyActuatorModel",
-    "effectiveness_at",
-    "play_operator",
-]
+from .backlash import *  # noqa: F401,F403 - the core's public names, listed once there
+from .backlash import __all__
