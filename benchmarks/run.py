@@ -121,11 +121,12 @@ def _cold_run(fmu_dir, stop_time) -> float:
 def measure_paper(cfg, fmu_dir) -> dict:
     import numpy as np
 
+    from fmus.oracle import COLUMNS as oracle_columns
+
     n = default_cells()
     stop = cfg["paper_stop"]
     cosim, calls, oracle, steps = [], [], [], None
     cosim_cpu, oracle_cpu, python_stepping, same_recording, cold = [], [], [], [], []
-    from fmus.oracle import COLUMNS as oracle_columns
     max_diff = 0.0
     stepping = None
     for _ in range(cfg["repeat"]):   # interleaved, so slow phases of the machine hit all
