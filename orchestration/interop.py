@@ -4,8 +4,10 @@ Three third-party masters, all installable from PyPI (``pip install -e '.[intero
 
 * **libcosim** (``libcosimpy``): the Open Simulation Platform's C++ co-simulation library;
 * **ecos** (``ecospy``): a C++ co-simulation engine, through its Python API and through its
-  native command-line binary ``ecos`` shipped inside the wheel (not a Python process; it needs
-  Debian's ``libtbb12``);
+  native command-line binary ``ecos`` shipped inside the wheel (not a Python process). Both link
+  ``libtbb.so.12``, which PyPI's ``tbb`` wheel (in the extra) installs into the environment's
+  ``lib`` folder: :func:`tbb_library` finds it, and it is preloaded for ecospy and put on the
+  binary's ``LD_LIBRARY_PATH``, so no system package is needed;
 * **fmpy.ssp**: fmpy's own SSP 1.0 runner.
 
 Each ``run_*`` function runs an ``.ssp`` archive written by ``timoshenko-cosim ssp`` (unchanged)
@@ -55,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
-    "MASTERS", "host_env", "format_host_env", "ecos_binary", "ssp_parameters",
+    "MASTERS", "host_env", "tbb_library", "tbb_environment", "format_host_env", "ecos_binary", "ssp_parameters",
     "run_libcosim", "run_ecospy", "run_ecos_cli", "run_fmpy_ssp", "run_master",
     "ecos_simulate_command", "read_ecos_result",
     "project_reference", "INITIAL_EXCHANGE",
@@ -73,6 +75,42 @@ INITIAL_EXCHANGE = {"libcosim": "gauss-seidel", "ecospy": "gauss-seidel",
 
 
 # ---------------------------------------------------------------------------- host environment
+TBB_SONAME = "libtbb.so.12"
+
+
+def tbb_library() -> Path | None:
+    """``libtbb.so.12`` from PyPI's ``tbb`` wheel (``<prefix>/lib``), or None where it is not
+    installed (then the system's, e.g. Debian's libtbb12, must serve)."""
+    for prefix in dict.fromkeys((sys.prefix, sys.base_prefix)):
+        candidate = Path(prefix) / "lib" / TBB_SONAME
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _load_tbb() -> None:
+    """Load the wheel's libtbb into this process before ecospy's extension needs it: the dynamic
+    linker then resolves ecospy's ``libtbb.so.12`` to the loaded library by its soname."""
+    import ctypes
+
+    library = tbb_library()
+    if library is not None:
+        ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
+
+
+def tbb_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The LD_LIBRARY_PATH (extending ``base``'s, default ``os.environ``) that lets the native
+    ``ecos`` binary find the tbb wheel's ``libtbb.so.12``; empty where the wheel is missing.
+    All the binary needs for a native FMU (the C actuator); pythonfmu FMUs need :func:`host_env`."""
+    library = tbb_library()
+    if library is None:
+        return {}
+    base = os.environ if base is None else base
+    folder = str(library.parent)
+    rest = [p for p in base.get("LD_LIBRARY_PATH", "").split(":") if p and p != folder]
+    return {"LD_LIBRARY_PATH": ":".join([folder] + rest)}
+
+
 def _libpython() -> Path | None:
     """The shared libpython of this interpreter (None for a statically linked one)."""
     libdir = sysconfig.get_config_var("LIBDIR") or ""
@@ -92,9 +130,11 @@ def host_env(base: dict[str, str] | None = None) -> dict[str, str]:
     * ``PATH``: this environment's ``bin`` first, so the embedded interpreter finds its home;
     * ``PYTHONHOME``: the base installation's prefix (its standard library);
     * ``PYTHONPATH``: this environment's site-packages (numpy, scipy; pythonfmu itself is
-      bundled inside each FMU).
+      bundled inside each FMU);
+    * ``LD_LIBRARY_PATH``: the tbb wheel's folder first, where it is installed (the ``ecos``
+      binary links ``libtbb.so.12``).
 
-    ``base`` (default ``os.environ``) supplies the PATH and LD_PRELOAD to extend. Raises
+    ``base`` (default ``os.environ``) supplies the PATH, LD_PRELOAD and LD_LIBRARY_PATH to extend. Raises
     RuntimeError if this interpreter has no shared libpython.
     """
     base = dict(os.environ if base is None else base)
@@ -113,6 +153,7 @@ def host_env(base: dict[str, str] | None = None) -> dict[str, str]:
         "PATH": os.pathsep.join(path),
         "PYTHONHOME": sys.base_prefix,
         "PYTHONPATH": os.pathsep.join(packages),
+        **tbb_environment(base),
     }
 
 
@@ -123,7 +164,7 @@ def format_host_env(env: dict[str, str] | None = None) -> str:
     env = host_env(base={}) if env is None else env
     lines = []
     for name, value in env.items():
-        if name in ("PATH", "LD_PRELOAD"):
+        if name in ("PATH", "LD_PRELOAD", "LD_LIBRARY_PATH"):
             separator = os.pathsep if name == "PATH" else ":"
             lines.append(f"export {name}={shlex.quote(value)}${{{name}:+{separator}${name}}}\n")
         else:
@@ -253,6 +294,7 @@ def run_ecospy(ssp: Path | str, step: float, stop_time: float, variables: list[s
     """Run ``ssp`` with ecos through its Python API (ecospy); the ``variables`` after each
     step. ``parameter_set``: the ssv:ParameterSet to apply (default: the .ssp's only one;
     ecos applies a parameter set only by name)."""
+    _load_tbb()
     from ecospy import EcosLib, EcosSimulation
 
     EcosLib.set_log_level("err")

@@ -1,6 +1,6 @@
 """The shipped SSP systems and FMUs in FMI masters this project did not write (issue 6).
 
-Masters (``pip install -e '.[interop]'``; the ecos binary needs Debian's libtbb12):
+Masters (``pip install -e '.[interop]'``; its tbb wheel has the libtbb.so.12 that ecos links):
 libcosim (libcosimpy), ecos through its Python API (ecospy) and its native ``ecos`` binary,
 and fmpy's SSP runner (fmpy.ssp). Each third-party run happens in its own Python process
 (``orchestration.interop.run_isolated``). The reference is the project's master on the same
@@ -57,8 +57,7 @@ CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 def _missing(reason: str):
     """Skip without the extra; in CI (CI=true) the interop tests must run: fail instead."""
     if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
-        pytest.fail(f"{reason} - CI must install: pip install -e '.[interop]' and apt-get install "
-                    "libtbb12", pytrace=False)
+        pytest.fail(f"{reason} - CI must install: pip install -e '.[interop]'", pytrace=False)
     pytest.skip(reason)
 
 
@@ -75,9 +74,11 @@ def _require(master: str) -> None:
         _missing(f"{module} is not installed (pip install -e '.[interop]')")
     if master == "ecos-cli":
         binary = interop.ecos_binary()
-        linked = subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
+        linked = subprocess.run(["ldd", str(binary)], capture_output=True, text=True,
+                                env={**os.environ, **interop.host_env()}).stdout
         if "not found" in linked:
-            _missing(f"the ecos binary misses shared libraries (apt-get install libtbb12):\n{linked}")
+            _missing(f"the ecos binary misses shared libraries (the interop extra installs "
+                     f"libtbb.so.12 with PyPI's tbb):\n{linked}")
 
 
 MASTERS = ["libcosim", "ecospy", "ecos-cli", "fmpy.ssp"]
@@ -263,7 +264,8 @@ def test_actuator_fmu_inside_the_native_ecos_binary(which, fmu_dir, tmp_path, na
         env = dict(os.environ)
     else:
         launcher = None
-        env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp")}
+        env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"),
+               **interop.tbb_environment({})}
     command = interop.ecos_simulate_command(fmu, step, n * step, tmp_path, outputs, actions,
                                             rtf=4.0, launcher=launcher)
     process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
@@ -330,7 +332,12 @@ def test_host_env_command_prints_the_variables():
     completed = subprocess.run([sys.executable, "-m", "orchestration.cli", "host-env"],
                                capture_output=True, text=True, check=True, cwd=ROOT)
     lines = dict(line.removeprefix("export ").split("=", 1) for line in completed.stdout.splitlines())
-    assert set(lines) == {"LD_PRELOAD", "PATH", "PYTHONHOME", "PYTHONPATH"}
+    expected = {"LD_PRELOAD", "PATH", "PYTHONHOME", "PYTHONPATH"}
+    if interop.tbb_library() is not None:  # the ecos binary finds the tbb wheel's libtbb there
+        expected.add("LD_LIBRARY_PATH")
+        folder = lines["LD_LIBRARY_PATH"].split("$")[0]
+        assert (Path(folder) / "libtbb.so.12").is_file()
+    assert set(lines) == expected
     library = lines["LD_PRELOAD"].split("$")[0]
     assert Path(library).is_file() and "libpython" in Path(library).name
     assert lines["PATH"].startswith(str(Path(sys.executable).parent))
