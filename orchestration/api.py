@@ -16,6 +16,8 @@ from pathlib import Path
 
 from .master import SimulationError, SimulationResult, simulate
 from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
+from .outlock import hold_folder
+from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
 from .ssp import SystemDescription, read_system, write_ssd
 from .systems import BUILTIN, FMU_FILES, builtin_system
 
@@ -110,7 +112,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     set: dict | list | None = None, replace: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
-                    stepping: str = "auto", time_calls: bool = False) -> RunReport:
+                    stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
+                    wait_for_lock: bool = False) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -128,39 +131,44 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
     time_calls        time every FMI call: ``report.result.call_times``
+    overwrite         replace files of a run's names in out_dir that this project did not write
+                      (else OutputFolderError; see ``orchestration.runfiles``)
+    wait_for_lock     wait while another process writes into out_dir (else OutputFolderBusy)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
-    recorded; metrics.json then describes the partial run).
+    recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
+    result files only (a previous run's are removed first) and the user's other files.
     """
     description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace)
     out = Path(out_dir) if out_dir is not None else None
     files: list[Path] = []
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    try:
-        result = simulate(description, stop_time=stop_time, step=step,
-                          output_interval=output_interval, profile_interval=profile_interval,
-                          ordering=ordering, record=record, parameters=split_assignments(set),
-                          out_dir=out, progress=progress, stepping=stepping,
-                          time_calls=time_calls)
-    except SimulationError as error:
-        if out is not None and error.result is not None and len(error.result.signals):
-            _write_outputs(error.result, out, figures=False)
-        raise
-    metrics = compute_metrics(result.signals, theta_desired(result.parameters), result.wall_time)
-    if out is not None:
-        files = _write_outputs(result, out, figures, metrics, description)
+    with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
+                    task=f"run of {description.name}"):
+        try:
+            result = simulate(description, stop_time=stop_time, step=step,
+                              output_interval=output_interval, profile_interval=profile_interval,
+                              ordering=ordering, record=record, parameters=split_assignments(set),
+                              out_dir=out, progress=progress, stepping=stepping,
+                              time_calls=time_calls)
+        except SimulationError as error:
+            if out is not None and error.result is not None and len(error.result.signals):
+                _write_outputs(error.result, out, figures=False)
+            raise
+        metrics = compute_metrics(result.signals, theta_desired(result.parameters),
+                                  result.wall_time)
+        if out is not None:
+            files = _write_outputs(result, out, figures, metrics, description)
     return RunReport(result, metrics, files)
 
 
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
                    description: SystemDescription | None = None) -> list[Path]:
-    files = [out / "signals.csv"]
+    files = [out / SIGNALS_FILE]
     if result.profiles is not None:
-        files.append(out / "profiles.csv")
+        files.append(out / PROFILES_FILE)
     if metrics is None:
         metrics = compute_metrics(result.signals, theta_desired(result.parameters), result.wall_time)
         metrics["failed"] = result.error
-    files.append(write_metrics(metrics, out / "metrics.json"))
+    files.append(write_metrics(metrics, out / METRICS_FILE))
     if description is not None:
         effective = SystemDescription(
             name=description.name, description=description.description,
@@ -168,7 +176,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
                         for c in description.components],
             connections=description.connections, start_time=description.start_time,
             stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir)
-        files.append(write_ssd(effective, out / "system.ssd"))
+        files.append(write_ssd(effective, out / SYSTEM_FILE))
     if figures:
         from .figures import result_figures
 
@@ -178,25 +186,31 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                     stop_time: float = 10.0, step: float = DEFAULT_STEP,
-                    set: dict | list | None = None, progress: bool = False) -> dict[str, RunReport]:
+                    set: dict | list | None = None, progress: bool = False,
+                    overwrite: bool = False, wait_for_lock: bool = False) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
-    each run's files in a subfolder plus comparison.png and comparison.json."""
+    each run's files in a subfolder plus comparison.png and comparison.json. ``out_dir`` and
+    the subfolders are held as in :func:`simulate_system` (``overwrite``, ``wait_for_lock``)."""
+    import contextlib
     import json
 
     reports = {}
-    for label, name in (("proposed", "paper"), ("baseline", "baseline")):
-        sub = Path(out_dir) / label if out_dir is not None else None
-        reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time, step=step,
-                                         set=set, out_dir=sub, progress=progress)
-    if out_dir is not None:
-        from .figures import comparison_figure
+    with (hold_folder(out_dir, "comparison", wait_for_lock) if out_dir is not None
+          else contextlib.nullcontext()):
+        for label, name in (("proposed", "paper"), ("baseline", "baseline")):
+            sub = Path(out_dir) / label if out_dir is not None else None
+            reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
+                                             step=step, set=set, out_dir=sub, progress=progress,
+                                             overwrite=overwrite, wait_for_lock=wait_for_lock)
+        if out_dir is not None:
+            from .figures import comparison_figure
 
-        out = Path(out_dir)
-        comparison_figure({label: r.result.signals for label, r in reports.items()},
-                          out / "comparison.png",
-                          theta_d=theta_desired(reports["proposed"].result.parameters))
-        (out / "comparison.json").write_text(
-            json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")
+            out = Path(out_dir)
+            comparison_figure({label: r.result.signals for label, r in reports.items()},
+                              out / "comparison.png",
+                              theta_d=theta_desired(reports["proposed"].result.parameters))
+            (out / "comparison.json").write_text(
+                json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")
     return reports
 
 

@@ -89,6 +89,7 @@ def _cmd_run(args) -> int:
     from .api import simulate_system
     from .master import SimulationError
     from .metrics import format_metrics
+    from .outlock import OutputFolderError
     from .ssp import SystemDescriptionError
     from .stepping import SteppingUnavailable
 
@@ -98,8 +99,9 @@ def _cmd_run(args) -> int:
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=args.output_interval, profile_interval=args.profile_interval,
             ordering=args.ordering, set=args.set, replace=args.replace, out_dir=out,
-            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping)
-    except (SystemDescriptionError, SteppingUnavailable) as error:
+            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
+            overwrite=args.overwrite, wait_for_lock=args.wait_for_lock)
+    except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except SimulationError as error:
@@ -117,13 +119,18 @@ def _cmd_compare(args) -> int:
     from .api import compare_systems
     from .master import SimulationError
     from .metrics import format_comparison
+    from .outlock import OutputFolderError
 
     out = args.out or Path("results") / "compare"
     try:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step, set=args.set, progress=not args.quiet)
+                                  step=args.step, set=args.set, progress=not args.quiet,
+                                  overwrite=args.overwrite, wait_for_lock=args.wait_for_lock)
     except SimulationError as error:
         return _report_failure(error)
+    except OutputFolderError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     print(format_comparison({label: r.metrics for label, r in reports.items()}))
     print(f"figures and metrics in {out}/ (comparison.png, comparison.json)")
     return 0
@@ -143,6 +150,12 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                         help="folder of the project's FMUs for the built-in systems (built if missing)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace files of a run's names in the output folder that no run of "
+                             "this project wrote (by default the run refuses them)")
+    from .outlock import add_wait_option
+
+    add_wait_option(parser)
 
 
 def make_parser() -> argparse.ArgumentParser:

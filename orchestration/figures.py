@@ -37,6 +37,8 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
 from .metrics import find_column, parameter_value
+from .outlock import OutputFolderError, hold_folder
+from .runfiles import FIGURE_FILES, PROFILES_FILE, SIGNALS_FILE, record_files
 
 __all__ = [
     "CHANNELS", "DPI", "find_column", "has_channels", "surface_figure", "angle_figure",
@@ -308,20 +310,20 @@ def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
     """
     out_dir = Path(out_dir)
     written: list[Path] = []
-    for base, filename in (("gamma", "gamma_surface.png"), ("alpha", "alpha_surface.png")):
+    for base in ("gamma", "alpha"):
         column = find_column(profiles, base) if profiles is not None else None
         if column is None or len(profiles) == 0:
             continue
         indices = (profile_indices or {}).get(column)
         figure = surface_figure(profiles, column, length=length, indices=indices,
                                 max_rows=max_rows, title_prefix=title_prefix)
-        written.append(_save(figure, out_dir / filename, tight=True))
+        written.append(_save(figure, out_dir / FIGURE_FILES[base], tight=True))
     if signals is not None and len(signals) and find_column(signals, "theta") is not None:
         written.append(_save(angle_figure(signals, theta_d, title_prefix=title_prefix),
-                             out_dir / "theta.png"))
+                             out_dir / FIGURE_FILES["theta"]))
     if signals is not None and len(signals) and has_channels(signals):
         written.append(_save(channels_figure(signals, title_prefix=title_prefix),
-                             out_dir / "channels.png"))
+                             out_dir / FIGURE_FILES["channels"]))
     return written
 
 
@@ -468,8 +470,8 @@ def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
     from fmpy.util import read_csv
 
     run_dir = Path(run_dir)
-    signals = read_csv(str(run_dir / "signals.csv"))
-    profiles_path = run_dir / "profiles.csv"
+    signals = read_csv(str(run_dir / SIGNALS_FILE))
+    profiles_path = run_dir / PROFILES_FILE
     profiles = read_csv(str(profiles_path)) if profiles_path.exists() else None
     return signals, profiles
 
@@ -487,8 +489,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     for run_dir in args.runs:
         signals, profiles = load_run(run_dir)
-        for path in write_run_figures(signals, profiles, run_dir, args.theta_d,
-                                      title_prefix=run_dir.name, length=args.length):
+        try:
+            with hold_folder(run_dir, task="figures"):
+                written = write_run_figures(signals, profiles, run_dir, args.theta_d,
+                                            title_prefix=run_dir.name, length=args.length)
+                record_files(run_dir, [path.name for path in written])  # a run's own files
+        except OutputFolderError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        for path in written:
             print(path)
     if args.compare:
         runs = {}

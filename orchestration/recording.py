@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from .runfiles import PROFILES_FILE, SIGNALS_FILE
 from .stepping import raw_function
 
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
@@ -120,9 +121,9 @@ class Recorder:
         if out_dir is not None:
             out_dir = Path(out_dir)
             out_dir.mkdir(parents=True, exist_ok=True)
-            self._signal_csv = _CsvStream(out_dir / "signals.csv", ["time"] + self.signal_columns)
+            self._signal_csv = _CsvStream(out_dir / SIGNALS_FILE, ["time"] + self.signal_columns)
             if self.profile_columns:
-                self._profile_csv = _CsvStream(out_dir / "profiles.csv",
+                self._profile_csv = _CsvStream(out_dir / PROFILES_FILE,
                                                ["time"] + [c for c, _ in self.profile_columns])
 
     def record_signals(self, time: float) -> None:

@@ -66,6 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .outlock import OutputFolderError, add_wait_option, hold_folder
 from .systems import BUILTIN
 
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -75,6 +76,10 @@ RESULTS_FILE = "results.csv"
 #: columns of every row before the parameter values and after them (then the metrics)
 ID_COLUMNS = ("point_id", "index", "system")
 STATUS_COLUMNS = ("status", "error", "error_block", "error_time_s")
+#: the statuses of a finished run's row (a run that did not finish gets no row)
+STATUSES = ("ok", "failed")
+#: the statuses whose rows carry the run's metrics
+STATUSES_WITH_METRICS = ("ok",)
 #: metrics that depend on the machine, not on the point (left out when tables are compared)
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
 #: a local worker process is replaced after this many points (bounds any slow leak)
@@ -447,6 +452,35 @@ def _cell(value) -> str:
     return str(value)
 
 
+def _metric_columns(header: list[str]) -> list[str]:
+    """The metric columns of a table's header: those after the status columns."""
+    if STATUS_COLUMNS[-1] not in header:
+        return []
+    return header[header.index(STATUS_COLUMNS[-1]) + 1:]
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_complete(row: dict, metrics: list[str]) -> bool:
+    """Whether a row read back is a whole finished run's: every column present (a torn line
+    has fewer), a point id, a known status and, for a status with metrics, at least one
+    metric and every metric given a number (the metrics of another system may be empty)."""
+    if None in row or None in row.values() or not row.get("point_id"):
+        return False
+    if row.get("status") not in STATUSES:
+        return False
+    if row["status"] not in STATUSES_WITH_METRICS:
+        return True
+    values = [row[m] for m in metrics if row[m] != ""]
+    return bool(values) and all(_is_number(v) for v in values)
+
+
 class ResultsTable:
     """The results CSV: read at start (for resuming), appended row by row (flushed and synced),
     rewritten when a row brings new columns and, at the end, in point order."""
@@ -467,9 +501,11 @@ class ResultsTable:
             self._dirty = True
         reader = csv.DictReader(io.StringIO(text, newline=""))
         header = reader.fieldnames or []
+        metrics = _metric_columns(header)
         for row in reader:
-            if None in row or not row.get("point_id") or row.get("status") not in ("ok", "failed"):
-                continue  # a malformed line
+            if not _is_complete(row, metrics):
+                self._dirty = True  # a torn or malformed line: run again, not kept
+                continue
             self.rows[row["point_id"]] = row
         self.columns = list(dict.fromkeys([*self.columns, *header]))
         if self._dirty:
@@ -488,10 +524,18 @@ class ResultsTable:
             self.columns += new
             self.rewrite(list(self.rows.values()))
             return
-        with open(self.path, "a", newline="") as handle:
-            csv.DictWriter(handle, self.columns, lineterminator="\n").writerow(row)
-            handle.flush()
-            os.fsync(handle.fileno())
+        line = io.StringIO(newline="")
+        csv.DictWriter(line, self.columns, lineterminator="\n").writerow(row)
+        data = line.getvalue().encode()
+        # one write of the whole line: a kill leaves at most a torn last line (no newline)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        try:
+            written = os.write(fd, data)
+            if written < len(data):  # only on a full disk or a signal; the rest follows
+                os.write(fd, data[written:])
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
     def rewrite(self, rows: list[dict]) -> None:
         """Replace the file atomically with ``rows`` (every column of the table)."""
@@ -673,7 +717,8 @@ class SweepReport:
 def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *,
               fmu_dir: Path | str = DEFAULT_FMU_DIR, workers: int | None = None,
               scheduler=None, retry_failed: bool = False, max_runs: int | None = None,
-              figures: bool = True, progress: bool = True) -> SweepReport:
+              figures: bool = True, progress: bool = True,
+              wait_for_lock: bool = False) -> SweepReport:
     """Run (or resume) a sweep; rows go to ``out_dir/results.csv`` as runs finish.
 
     spec          a :class:`SweepSpec` or a SPEC path
@@ -685,12 +730,20 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     retry_failed  run the points recorded as failed again
     max_runs      run at most this many of the missing runs, then stop (as an interruption)
     figures       write the figure(s) of the SPEC's metric(s) when the sweep is complete
+    wait_for_lock wait while another process writes into out_dir (else OutputFolderBusy)
     Ctrl-C stops the sweep (KeyboardInterrupt propagates); rerun to resume.
     """
     if not isinstance(spec, SweepSpec):
         spec = parse_spec(spec)
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / spec.name
-    out.mkdir(parents=True, exist_ok=True)
+    with hold_folder(out, task=f"sweep {spec.name}", wait=wait_for_lock):
+        return _run_sweep(spec, out, fmu_dir, workers, scheduler, retry_failed, max_runs,
+                          figures, progress)
+
+
+def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_failed: bool,
+               max_runs: int | None, figures: bool, progress: bool) -> SweepReport:
+    """:func:`run_sweep` in its held output folder."""
     fmu_dir = Path(fmu_dir).resolve()
     if any(s in BUILTIN for s in spec.systems):
         from .api import ensure_fmus
@@ -710,7 +763,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     lock = threading.Lock()
 
     def on_row(row: dict) -> None:
-        if row.get("status") not in ("ok", "failed"):
+        if row.get("status") not in STATUSES:
             return  # an interrupted run: not recorded, resumed later
         with lock:
             table.append(row)
@@ -927,6 +980,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="list the points and how many are already done; run nothing")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_wait_option(parser)
 
 
 def command(args) -> int:
@@ -941,7 +995,9 @@ def command(args) -> int:
             if not table.is_file():
                 print(f"error: no results table {table}", file=sys.stderr)
                 return 2
-            for path in write_sweep_figures(spec, table, out):
+            with hold_folder(out, task=f"figures of sweep {spec.name}", wait=args.wait_for_lock):
+                written = write_sweep_figures(spec, table, out)
+            for path in written:
                 print(f"wrote {path}")
             return 0
         if args.dry_run:
@@ -956,8 +1012,9 @@ def command(args) -> int:
             return 0
         report = run_sweep(spec, out, fmu_dir=args.fmu_dir, workers=args.workers,
                            scheduler=args.scheduler, retry_failed=args.retry_failed,
-                           figures=not args.no_figures, progress=not args.quiet)
-    except SweepSpecError as error:
+                           figures=not args.no_figures, progress=not args.quiet,
+                           wait_for_lock=args.wait_for_lock)
+    except (SweepSpecError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

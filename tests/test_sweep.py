@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.sweep import (TIMING_COLUMNS, SweepSpecError, generate_points, make_tasks,
-                                 parse_spec, read_table, run_sweep, sweep_figure)
+from orchestration.sweep import (TIMING_COLUMNS, ResultsTable, SweepSpecError, generate_points,
+                                 make_tasks, parse_spec, read_table, run_sweep, sweep_figure)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -163,6 +163,29 @@ def test_sweep_figures_from_rows(tmp_path):
     assert all((tmp_path / f).stat().st_size > 0 for f in ("heat.png", "line.png", "scatter.png"))
 
 
+def test_only_complete_rows_count_as_done(tmp_path):
+    path = tmp_path / "results.csv"
+    path.write_text(
+        "point_id,index,system,a.x,status,error,error_block,error_time_s,m1,m2\n"
+        "p1,0,paper,1.0,ok,,,,0.5,0.25\n"
+        "p2,1,paper,2.0,ok\n"                                # torn after its status
+        "p3,2,paper,3.0,failed,SimulationError: x,plant,0.1,,\n"
+        "p4,3,paper,4.0,ok,,,,,\n"                           # ok, but no metric at all
+        "p5,4,paper,5.0,ok,,,,0.5,0.2x\n"                    # a metric that is no number
+        "p6,5,free,6.0,ok,,,,0.5,\n"                         # a metric its system lacks
+        "p7,6,paper,7.0,ok,,,,0.5,0.2")                       # no newline: cut short
+    table = ResultsTable(path, ["point_id", "index", "system", "a.x", "status", "error",
+                                "error_block", "error_time_s"])
+    assert table.done() == {"p1", "p3", "p6"}
+    assert [r["point_id"] for r in read_table(path)] == ["p1", "p3", "p6"]  # the rest dropped
+    table.append({"point_id": "p2", "index": 1, "system": "paper", "a.x": 2.0, "status": "ok",
+                  "error": None, "error_block": None, "error_time_s": None, "m1": 0.125,
+                  "m2": 0.5})
+    again = ResultsTable(path, [])
+    assert again.done() == {"p1", "p2", "p3", "p6"}
+    assert read_table(path)[-1]["m1"] == 0.125 and path.read_text().endswith("0.125,0.5\n")
+
+
 # ---------------------------------------------------------------- sweeps through the FMUs
 
 @pytest.fixture(scope="module")
@@ -221,6 +244,18 @@ def test_a_row_cut_short_by_a_kill_is_run_again(grid_sweep, fmu_dir, tmp_path):
     (out / "results.csv").write_text("".join(lines[:3]) + lines[3][:40])  # header, 2 rows, part
     report = run_sweep(spec, out, fmu_dir=fmu_dir, workers=2, progress=False, figures=False)
     assert (report.skipped, report.ok) == (2, 2)
+    assert _table(out / "results.csv") == _table(full.table)
+
+
+def test_a_row_torn_after_its_status_is_run_again(grid_sweep, fmu_dir, tmp_path):
+    spec, full = grid_sweep
+    out = tmp_path / "out"
+    out.mkdir()
+    lines = Path(full.table).read_text().splitlines(keepends=True)
+    torn = lines[2][: lines[2].index(",ok,") + len(",ok")] + "\n"  # the second row, no metrics
+    (out / "results.csv").write_text("".join([*lines[:2], torn, *lines[3:]]))
+    report = run_sweep(spec, out, fmu_dir=fmu_dir, workers=1, progress=False, figures=False)
+    assert (report.skipped, report.ok) == (3, 1)
     assert _table(out / "results.csv") == _table(full.table)
 
 
