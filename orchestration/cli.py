@@ -224,7 +224,11 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else 10.0
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)
+        print("\ninterrupted", file=sys.stderr)
+        return 130
 
 
 def entry_point() -> None:

@@ -125,9 +125,13 @@ def hold_folder(folder: Path | str, task: str = "", wait: bool = False):
     wait    wait until the folder is free instead of raising :class:`OutputFolderBusy`
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / LOCK_FILE
-    fd = _acquire(path, wait)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = _acquire(path, wait)
+    except OSError as error:
+        raise OutputFolderError(f"output folder {folder}: cannot write there "
+                                f"({error.strerror or error})") from None
     try:
         record = {"pid": os.getpid(), "task": task, "command": _command_line(),
                   "since": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}

@@ -485,15 +485,17 @@ class ResultsTable:
     """The results CSV: read at start (for resuming), appended row by row (flushed and synced),
     rewritten when a row brings new columns and, at the end, in point order."""
 
-    def __init__(self, path: Path | str, leading: list[str]):
+    def __init__(self, path: Path | str, leading: list[str], repair: bool = True):
+        """``repair``: rewrite the file without its torn or malformed lines (only by the
+        holder of the output folder: a reader must not rewrite a table being appended to)."""
         self.path = Path(path)
         self.columns: list[str] = list(leading)
         self.rows: dict[str, dict[str, str]] = {}  # point_id -> row (strings, as on disk)
         self._dirty = False
         if self.path.is_file():
-            self._load()
+            self._load(repair)
 
-    def _load(self) -> None:
+    def _load(self, repair: bool) -> None:
         with open(self.path, newline="") as handle:
             text = handle.read()
         if text and not text.endswith("\n"):  # a row cut short by a kill: drop it
@@ -508,7 +510,7 @@ class ResultsTable:
                 continue
             self.rows[row["point_id"]] = row
         self.columns = list(dict.fromkeys([*self.columns, *header]))
-        if self._dirty:
+        if self._dirty and repair:
             self.rewrite(list(self.rows.values()))
 
     def done(self, retry_failed: bool = False) -> set[str]:
@@ -1002,7 +1004,7 @@ def command(args) -> int:
             return 0
         if args.dry_run:
             tasks = make_tasks(spec, args.fmu_dir)
-            table = ResultsTable(out / RESULTS_FILE, list(ID_COLUMNS))
+            table = ResultsTable(out / RESULTS_FILE, list(ID_COLUMNS), repair=False)
             done = table.done(args.retry_failed)
             for t in tasks:
                 mark = "done" if t["point_id"] in done else "todo"

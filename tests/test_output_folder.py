@@ -108,6 +108,14 @@ def test_waiting_for_the_lock(tmp_path, capfd):
     assert f"waiting for process {os.getpid()} (first" in capfd.readouterr().err
 
 
+def test_a_folder_that_cannot_be_made_is_a_clear_error(fmu_dir, tmp_path):
+    (tmp_path / "file").write_text("")
+    done = subprocess.run(_run_command(fmu_dir, tmp_path / "file" / "out", "--stop-time", "0.1"),
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert f"output folder {tmp_path / 'file' / 'out'}: cannot write there" in done.stderr
+
+
 # ------------------------------------------------------------------------ runs and sweeps
 
 def test_a_second_run_into_a_busy_folder_exits_2_naming_the_first(fmu_dir, tmp_path):

@@ -174,6 +174,9 @@ def test_only_complete_rows_count_as_done(tmp_path):
         "p5,4,paper,5.0,ok,,,,0.5,0.2x\n"                    # a metric that is no number
         "p6,5,free,6.0,ok,,,,0.5,\n"                         # a metric its system lacks
         "p7,6,paper,7.0,ok,,,,0.5,0.2")                       # no newline: cut short
+    text = path.read_text()
+    assert ResultsTable(path, [], repair=False).done() == {"p1", "p3", "p6"}
+    assert path.read_text() == text  # a reader (--dry-run) leaves the file alone
     table = ResultsTable(path, ["point_id", "index", "system", "a.x", "status", "error",
                                 "error_block", "error_time_s"])
     assert table.done() == {"p1", "p3", "p6"}
