@@ -38,6 +38,7 @@ from fmpy import calloc, free
 
 from .cache import extracted_fmu
 from .checks import checked_model_descriptions
+from .python_modules import claim_python_modules
 from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
@@ -110,6 +111,12 @@ class Block:
         self.messages: list[tuple[str, str, str]] = []
         unzip_dir, self._cached = extracted_fmu(path)
         self.unzip_dir = str(unzip_dir)
+        try:  # before anything loads: pythonfmu's FMUs share one module cache per process
+            claim_python_modules(path, unzip_dir)
+        except SystemDescriptionError:
+            if not self._cached:
+                shutil.rmtree(unzip_dir, ignore_errors=True)
+            raise
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self._callbacks = fmi2CallbackFunctions()

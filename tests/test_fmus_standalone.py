@@ -4,6 +4,7 @@ project nor pythonfmu can be imported from the host installation: only fmpy, num
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -52,7 +53,9 @@ def test_fmu_runs_without_the_project_or_pythonfmu_installed(fmu_dir, tmp_path, 
     rows, modules = done.stdout.split("modules")
     assert rows.split()[1] == "6"
     # the FMU's own bundle and its embedded copy of pythonfmu were used, nothing else
-    assert f"_{identifier.lower()}_bundle" in modules.split()
+    bundles = [m for m in modules.split() if m.endswith("_bundle")]
+    assert len(bundles) == 1 and re.fullmatch(f"_{identifier.lower()}_[0-9a-f]{{12}}_bundle",
+                                              bundles[0]), bundles
     assert "fmus" not in modules.split() and "orchestration" not in modules.split()
 
 
