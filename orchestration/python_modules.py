@@ -12,12 +12,17 @@ hash of their code (``fmus/build.py``), so its FMU versions never collide; a for
 :func:`claim_python_modules` keeps a registry of this process, {top-level module name: (digest
 of its code, FMU file)}, and refuses, before the FMU is instantiated, an FMU that brings a module
 whose name is taken by different code: registered by another FMU, or already imported by the
-host from elsewhere. Identical code under one name (the same FMU at two paths) is accepted.
+host from elsewhere. Identical code under one name (the same FMU at two paths) is accepted, and
+so is a module of this project's builder (named by a hash of its code) that was imported from an
+extraction since deleted (``fmpy.simulate_fmu`` of the same FMU in this process); a module of
+another name whose file is gone cannot be compared and is refused.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import re
 import sys
 import threading
 from importlib.machinery import all_suffixes
@@ -31,6 +36,11 @@ __all__ = ["claim_python_modules", "python_modules", "SHARED_RUNTIME"]
 #: all of them (as does the host's own pythonfmu, a different file of the same package)
 SHARED_RUNTIME = frozenset({"pythonfmu"})
 
+#: the names this project's builder gives an FMU's modules (fmus/build.py): the entry module
+#: ``<identifier>_<digest>`` and the bundle ``_<identifier>_<digest>_bundle``, the digest a hash of
+#: the code; such a name stands for its code where the code itself is gone from disk
+CODE_NAMED = re.compile(r"\w+_[0-9a-f]{12}(_bundle)?")
+
 #: the file that makes an extracted FMU a pythonfmu one: it names the entry module
 SLAVE_MODULE_FILE = "slavemodule.txt"
 
@@ -39,25 +49,25 @@ _MODULE_SUFFIXES = sorted(all_suffixes(), key=len, reverse=True)
 
 _lock = threading.Lock()
 _claimed: dict[str, tuple[str, Path]] = {}   # module name -> (code digest, FMU file)
-_modules_of: dict[Path, dict[str, str]] = {}  # resources folder -> {module name: code digest}
+_modules_of: dict[str, dict[str, str]] = {}  # resources folder -> {module name: code digest}
 
 
 def python_modules(resources: Path | str) -> dict[str, str]:
     """{top-level module name: digest of its code} of the extracted FMU folder ``resources``
     (``<unzip dir>/resources``); empty if it is not a pythonfmu FMU. Hashed once per folder in
     this process: an extraction folder is one version of one FMU file (``cache.py``), read-only."""
-    resources = Path(resources)
-    if resources not in _modules_of:
-        _modules_of[resources] = _scan(resources)
-    return _modules_of[resources]
+    key = str(resources)
+    if key not in _modules_of:
+        _modules_of[key] = _scan(Path(resources))
+    return _modules_of[key]
 
 
 def claim_python_modules(fmu: Path | str, unzip_dir: Path | str) -> None:
     """Register the top-level Python modules of the pythonfmu FMU ``fmu`` (extracted into
     ``unzip_dir``) for this process, or raise :class:`SystemDescriptionError` naming both files
     if one of them is taken by different code. Call it before the FMU is instantiated."""
-    modules = python_modules(Path(unzip_dir) / "resources")
-    fmu = Path(fmu).resolve()
+    modules = python_modules(os.path.join(unzip_dir, "resources"))
+    fmu = Path(os.path.abspath(fmu))  # normalised for the messages, without the cost of resolve()
     with _lock:
         problems = [problem for name, digest in modules.items()
                     if (problem := _conflict(name, digest, fmu)) is not None]
@@ -82,12 +92,15 @@ def _conflict(name: str, digest: str, fmu: Path) -> str | None:
     if loaded is None:
         return None
     origin = _origin(loaded)
-    if origin is not None and origin.exists() and _digest([origin]) == digest:
-        return None
-    if origin is None:
-        where = "(not from a file that could be compared)"
+    if origin is not None and origin.exists():
+        if _digest([origin]) == digest:
+            return None
+        where = f"from {origin}"
+    elif origin is not None and CODE_NAMED.fullmatch(name):
+        return None  # a deleted extraction (fmpy.simulate_fmu's): its name is its code's hash
     else:
-        where = f"from {origin}" + ("" if origin.exists() else " (no longer there to compare)")
+        where = (f"from {origin}, which is no longer there to compare" if origin is not None
+                 else "(not from a file that could be compared)")
     return (f"{fmu}: its Python module {name!r} is already imported in this process {where}, "
             f"other code that pythonfmu would use instead of the FMU's. Run the FMU in a "
             f"separate process, or rename the module that the host imports")

@@ -49,6 +49,9 @@ request = json.loads(sys.argv[1])
 sys.path[:0] = request["path"]
 for name in request["imports"]:
     __import__(name)
+for fmu in request["fmpy_first"]:  # extracted to a temporary folder, removed again
+    import fmpy
+    fmpy.simulate_fmu(fmu, stop_time=request["stop_time"], step_size=request["step"])
 from orchestration import SystemDescriptionError, simulate_system
 results = []
 for run in request["runs"]:
@@ -66,12 +69,14 @@ os._exit(0)  # no interpreter teardown: see fmi_harness.module_command
 '''
 
 
-def in_one_process(fmu_dir: Path, runs: list[dict], path=(), imports=()) -> list[dict]:
+def in_one_process(fmu_dir: Path, runs: list[dict], path=(), imports=(), fmpy_first=()) -> list[dict]:
     """The results of ``runs`` ({"system", "replace", "set"}) run one after the other in one fresh
-    process (after putting ``path`` first on sys.path and importing ``imports``)."""
+    process, after putting ``path`` first on sys.path, importing ``imports`` and running the FMUs
+    ``fmpy_first`` with ``fmpy.simulate_fmu``."""
     runs = [{"system": "paper", "replace": None, "set": None, **run} for run in runs]
     request = {"fmu_dir": str(fmu_dir), "stop_time": STOP_TIME, "step": STEP, "runs": runs,
-               "path": [str(p) for p in path], "imports": list(imports)}
+               "path": [str(p) for p in path], "imports": list(imports),
+               "fmpy_first": [str(f) for f in fmpy_first]}
     done = subprocess.run([sys.executable, "-c", _RUN_IN_ORDER, json.dumps(request)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -215,6 +220,21 @@ def test_identical_copies_of_a_foreign_fmu_both_run(fmu_dir, foreign, alone, tmp
         np.testing.assert_array_equal(np.array(run["theta"]), alone["variant"]["theta"])
 
 
+def test_an_fmu_that_fmpy_ran_before_runs_again(fmu_dir, versions, alone):
+    """fmpy.simulate_fmu loads the plant from a temporary extraction and removes it: the module
+    names (hashes of the code) still stand for the code, and the master runs the same FMU."""
+    run, = in_one_process(fmu_dir, [{"replace": {"plant": str(versions["variant"])}}],
+                          fmpy_first=[versions["variant"]])
+    np.testing.assert_array_equal(np.array(run["theta"]), alone["variant"]["theta"])
+
+
+def test_a_foreign_module_that_fmpy_loaded_and_removed_is_not_replaced(fmu_dir, foreign):
+    run, = in_one_process(fmu_dir, [{"replace": {"plant": str(foreign["variant"])}}],
+                          fmpy_first=[foreign["original"]])
+    assert "'_timoshenkoarm_bundle'" in run.get("refused", ""), run.get("refused", "it ran")
+    assert "no longer there" in run["refused"]
+
+
 def test_a_module_the_host_imported_is_not_replaced(fmu_dir, foreign, tmp_path):
     host = tmp_path / "host"
     host.mkdir()
@@ -237,3 +257,29 @@ def test_cli_refuses_colliding_components_with_one_message(fmu_dir, foreign, tmp
     assert done.returncode == 2, done.stdout + done.stderr
     assert "Traceback" not in done.stderr
     assert str(foreign["original"]) in done.stderr and str(foreign["variant"]) in done.stderr
+
+
+def test_python_modules_of_a_resources_folder(tmp_path):
+    from orchestration.python_modules import python_modules
+
+    resources = tmp_path / "unzipped" / "resources"
+    files = {"slavemodule.txt": "Entry\n", "Entry.py": "import helper\n", "helper.py": "x = 1\n",
+             "pkg/__init__.py": "", "pkg/core.py": "y = 2\n", "namespace/part.py": "z = 3\n",
+             "fast.cpython-311-x86_64-linux-gnu.so": "binary", "pythonfmu/__init__.py": "",
+             "data/table.csv": "1,2\n", "notes.txt": "not code\n", "not-a-name.py": ""}
+    for name, text in files.items():
+        (resources / name).parent.mkdir(parents=True, exist_ok=True)
+        (resources / name).write_text(text)
+    modules = python_modules(resources)
+    # what `import NAME` finds with resources/ on sys.path; pythonfmu itself is shared by design
+    assert set(modules) == {"Entry", "helper", "pkg", "namespace", "fast"}
+    assert len(set(modules.values())) == len(modules)
+    # the same code elsewhere (plus byte-compiled caches) has the same digests; other code not
+    copy = tmp_path / "copy" / "resources"
+    shutil.copytree(resources, copy)
+    (copy / "pkg" / "__pycache__").mkdir()
+    (copy / "pkg" / "__pycache__" / "core.cpython-311.pyc").write_bytes(b"cache")
+    (copy / "pkg" / "core.py").write_text("y = 3\n")
+    changed = python_modules(copy)
+    assert {n for n in modules if changed[n] != modules[n]} == {"pkg"}
+    assert python_modules(tmp_path / "copy") == {}   # no slavemodule.txt: not a pythonfmu FMU
