@@ -16,6 +16,8 @@ from pathlib import Path
 
 from .master import SimulationError, SimulationResult, simulate
 from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
+# replace_components: swap component FMUs, adapting the system to them (also for interop)
+from .replacement import parse_map, rename_parameters, replace_components
 from .ssp import SystemDescription, read_system, write_ssd
 from .systems import BUILTIN, FMU_FILES, builtin_system
 
@@ -92,22 +94,12 @@ def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DE
     return read_system(system)
 
 
-def replace_components(system: SystemDescription, replace: dict | list | None) -> SystemDescription:
-    """Swap component FMUs: {"actuator": "path/Other.fmu"} or ["actuator=path/Other.fmu"]."""
-    if not replace:
-        return system
-    items = replace.items() if isinstance(replace, dict) else [r.split("=", 1) for r in replace]
-    for name, path in items:
-        component = system.component(name)
-        component.source = str(Path(path).resolve())
-    return system
-
-
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
                     step: float = DEFAULT_STEP, output_interval: float | None = 0.01,
                     profile_interval: float | None = 0.05, ordering: str = "gauss-seidel",
                     set: dict | list | None = None, replace: dict | list | None = None,
+                    map: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
                     stepping: str = "auto", time_calls: bool = False) -> RunReport:
@@ -121,7 +113,12 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     profile_interval  profile recording interval [s]
     ordering          "gauss-seidel" or "jacobi"
     set               parameter overrides {"component.parameter": value}
-    replace           component FMU replacements {"component": "path.fmu"}
+    replace           component FMU replacements {"component": "path.fmu"}; connections into
+                      inputs and bindings of parameters a replacement lacks are dropped (one
+                      ReplacementWarning lists them), orchestration.replacement
+    map               names of replaced components: {"controller.theta": "y_meas"} (the
+                      system's connector or parameter theta is the replacement's y_meas; also
+                      applies to ``set``)
     record            fnmatch patterns of outputs to record (default all)
     out_dir           folder for signals.csv, profiles.csv, metrics.json, system.ssd and figures
     figures           write the PNG figures into out_dir
@@ -131,7 +128,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run).
     """
-    description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace)
+    overrides = rename_parameters(split_assignments(set), parse_map(map))
+    description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace, map,
+                                     overrides)
     out = Path(out_dir) if out_dir is not None else None
     files: list[Path] = []
     if out is not None:
@@ -139,7 +138,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     try:
         result = simulate(description, stop_time=stop_time, step=step,
                           output_interval=output_interval, profile_interval=profile_interval,
-                          ordering=ordering, record=record, parameters=split_assignments(set),
+                          ordering=ordering, record=record, parameters=overrides,
                           out_dir=out, progress=progress, stepping=stepping,
                           time_calls=time_calls)
     except SimulationError as error:

@@ -97,7 +97,7 @@ def _cmd_run(args) -> int:
         report = simulate_system(
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=args.output_interval, profile_interval=args.profile_interval,
-            ordering=args.ordering, set=args.set, replace=args.replace, out_dir=out,
+            ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping)
     except (SystemDescriptionError, SteppingUnavailable) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -187,7 +187,12 @@ def make_parser() -> argparse.ArgumentParser:
                      help="interval of the gamma/alpha profile recording [s] (default 0.05)")
     run.add_argument("--ordering", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     run.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
-                     help="swap a block for another FMU offering the same interface (repeatable)")
+                     help="swap a block for another FMU (repeatable); connections into inputs "
+                          "and bindings of parameters it does not have are dropped (a warning "
+                          "lists them)")
+    run.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
+                     help="the system's connector or parameter NAME of a replaced COMPONENT is "
+                          "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
                      help="the master's step loop: compiled C (built with gcc on first use), "
@@ -207,8 +212,27 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_replacement_warnings() -> None:
+    """A ReplacementWarning (what --replace dropped) as one 'warning: ...' line on stderr."""
+    import warnings
+
+    from .replacement import ReplacementWarning
+
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ReplacementWarning):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
+    if args.command in ("run", "sweep"):
+        _one_line_replacement_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else 10.0
     return args.func(args)

@@ -12,6 +12,11 @@ A sweep is described by a TOML file (the SPEC)::
     [set]                              # fixed overrides for every point, COMPONENT.PARAMETER = value
     "actuator.tip_moment_effectiveness" = 0.5
 
+    [replace]                          # optional: swap a block's FMU (path relative to the SPEC)
+    controller = "MyController.fmu"
+    [map]                              # optional: the system's names on a replaced block
+    "controller.theta" = "y_meas"      #   (as --replace / --map of timoshenko-cosim run)
+
     [parameters]                       # what varies, COMPONENT.PARAMETER = ...
     "actuator.tip_force_effectiveness" = [0.1, 0.3, 1.0]            # values (grid axis / choices)
     "actuator.hub_torque_effectiveness" = { low = 0.1, high = 1.0, num = 4 }  # grid: num values
@@ -50,6 +55,7 @@ process (start them with ``--nthreads 1``).
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import io
 import itertools
@@ -83,7 +89,8 @@ MAX_TASKS_PER_CHILD = 100
 MAX_CRASHES = 2
 
 _TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
-             "method", "size", "seed", "set", "parameters", "figure", "sweep", "description"}
+             "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
+             "replace", "map"}
 _RANGE_KEYS = {"values", "low", "high", "num", "scale", "integer"}
 
 
@@ -149,6 +156,8 @@ class SweepSpec:
     output_interval: float | None = 0.01
     ordering: str = "gauss-seidel"
     fixed: dict = field(default_factory=dict)
+    replace: dict = field(default_factory=dict)   # component -> absolute FMU path
+    map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
     figure_x: str | None = None
     figure_y: str | None = None
@@ -272,6 +281,8 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
     if both:
         raise SweepSpecError(f"SPEC: {sorted(both)} both fixed in [set] and varied in [parameters]")
 
+    replace, renames = _replacements(data, base)
+
     size, seed = data.get("size"), data.get("seed")
     if method == "grid":
         if size is not None:
@@ -314,8 +325,26 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
         size=size, seed=seed, stop_time=number("stop_time", 10.0), step=number("step", 1e-3),
         output_interval=number("output_interval", 0.01, allow_none=True), ordering=ordering,
-        fixed=fixed, metrics=metrics, figure_x=figure.get("x"), figure_y=figure.get("y"),
-        description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+        fixed=fixed, replace=replace, map=renames, metrics=metrics, figure_x=figure.get("x"),
+        figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+
+
+def _replacements(data: dict, base: Path) -> tuple[dict, dict]:
+    """The SPEC's [replace] (component = FMU path, relative to the SPEC) and [map] tables."""
+    replace, renames = data.get("replace", {}), _flatten(data.get("map", {}))
+    if not isinstance(replace, dict) or not all(isinstance(v, str) for v in replace.values()):
+        raise SweepSpecError("SPEC: [replace] takes COMPONENT = \"path/to/Block.fmu\"")
+    paths = {name: (base / path).resolve() for name, path in replace.items()}
+    for name, path in paths.items():
+        if not path.is_file():
+            raise SweepSpecError(f"SPEC: [replace] {name} = {replace[name]!r}: no such file "
+                                 f"({path})")
+    for key, value in renames.items():
+        _check_name(key, "map")
+        if not isinstance(value, str):
+            raise SweepSpecError(f"SPEC: [map] {key} = {value!r}: expected the replacement's "
+                                 "variable name (a string)")
+    return {name: str(path) for name, path in paths.items()}, renames
 
 
 # ------------------------------------------------------------------------------------- points
@@ -361,8 +390,22 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
     identity = {"system": system_key, "stop_time": spec.stop_time, "step": spec.step,
                 "output_interval": spec.output_interval, "ordering": spec.ordering,
                 "set": spec.fixed, "point": values}
+    if spec.replace or spec.map:  # only then: the ids of sweeps without them stay as they were
+        identity["replace"] = {name: _file_digest(path) for name, path in spec.replace.items()}
+        identity["map"] = spec.map
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _file_digest(path: str) -> str:
+    """The content hash of a replacement FMU, read once per version of the file."""
+    status = os.stat(path)
+    return _content_digest(path, status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=None)
+def _content_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[dict]:
@@ -379,6 +422,7 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[d
             seen.add(pid)
             tasks.append({"point_id": pid, "index": index, "system": label, "reference": reference,
                           "values": values, "fixed": dict(spec.fixed), "fmu_dir": fmu_dir,
+                          "replace": dict(spec.replace), "map": dict(spec.map),
                           "stop_time": spec.stop_time, "step": spec.step,
                           "output_interval": spec.output_interval, "ordering": spec.ordering})
     return tasks
@@ -406,11 +450,13 @@ def run_point(task: dict) -> dict:
 
     from .api import simulate_system
     from .master import SimulationError, SimulationInterrupted
+    from .replacement import ReplacementWarning
     from .systems import builtin_system
 
     with _RUN_LOCK, warnings.catch_warnings(), np.errstate(all="ignore"):
         # a diverging loop overflows inside the FMUs (same interpreter); the row records it
         warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", ReplacementWarning)  # shown once, by run_sweep
         try:
             # the parent made sure the FMUs are built: a worker never rebuilds them (that would
             # race with the other workers loading them)
@@ -420,6 +466,7 @@ def run_point(task: dict) -> dict:
                 system, fmu_dir=task["fmu_dir"], stop_time=task["stop_time"],
                 step=task["step"], output_interval=task["output_interval"],
                 ordering=task["ordering"], set={**task["fixed"], **task["values"]},
+                replace=task.get("replace"), map=task.get("map"),
                 figures=False, out_dir=None, progress=False)
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
@@ -696,6 +743,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
         from .api import ensure_fmus
 
         ensure_fmus(fmu_dir)
+    _check_replacements(spec, fmu_dir)
     tasks = make_tasks(spec, fmu_dir)
     if spec.text:
         (out / "spec.toml").write_text(spec.text)
@@ -742,6 +790,23 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     if figures and report.complete:
         report.figures = write_sweep_figures(spec, table.path, out)
     return report
+
+
+def _check_replacements(spec: SweepSpec, fmu_dir: Path) -> None:
+    """Adapt each system to the SPEC's replacements once, here: a problem stops the sweep
+    before it starts, and the ReplacementWarning is shown once, not by every run."""
+    if not (spec.replace or spec.map):
+        return
+    from .api import load_system, replace_components
+    from .ssp import SystemDescriptionError
+
+    for system in spec.systems:
+        reference = system if system in BUILTIN else _system_key(system, spec.base_dir)[1]
+        try:
+            replace_components(load_system(reference, fmu_dir, spec.stop_time), spec.replace,
+                               spec.map)
+        except (SystemDescriptionError, ValueError) as error:
+            raise SweepSpecError(f"system {system}: {error}") from None
 
 
 def _write_manifest(report: SweepReport, workers, scheduler, remaining: int) -> None:

@@ -180,8 +180,11 @@ def test_incompatible_replacement_is_rejected_with_every_mismatch(fmu_dir):
         assert f"actuator.{name}" in text
     for name in ("tip_force", "tip_moment", "hub_torque"):
         assert f"actuator.{name} -> plant.{name}" in text or f"from actuator.{name}" in text
-    assert any("tip_force_slope" in p for p in problems)  # parameters it does not have
-    assert len(problems) >= 9
+    # a replacement is adapted: the bindings of parameters it does not have are dropped, not
+    # problems (tests/test_replace_foreign.py); the commands hit its outputs (causality), the
+    # plant's tau find no output: six problems
+    assert not any("tip_force_slope" in p for p in problems)
+    assert sum("must be 'input'" in p for p in problems) == 3 and len(problems) == 6
 
 
 def test_missing_fmu_and_bad_connections_are_all_listed(fmu_dir, tmp_path):
