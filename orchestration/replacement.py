@@ -117,7 +117,7 @@ class _Adapter:
         self.problems: list[str] = []
         self.dropped: dict[str, list[Connection]] = {}   # component -> connections dropped
         self.unbound: dict[str, list[str]] = {}          # component -> bindings dropped
-        self.started: dict[str, list[str]] = {}      # component -> inputs left at their start
+        self.started: dict[str, list[str]] = {}          # component -> inputs at their start
         self.connections = list(system.connections)
         self.parameters = {c.name: dict(c.parameters) for c in system.components}
         # reported here already, so left out of check_system: these connections, and these
@@ -176,7 +176,8 @@ class _Adapter:
         return self._system(swapped, [c for c in self.connections if c not in self.unchecked],
                             parameters)
 
-    def _identifier(self, md) -> str:
+    @staticmethod
+    def _identifier(md) -> str:
         return md.coSimulation.modelIdentifier
 
     def _rename(self, name: str, md) -> None:
@@ -273,15 +274,13 @@ class _Adapter:
                        + [f"{name}.{p}" for p in self.unbound.get(name, [])])
             if dropped:
                 parts.append(f"--replace {name}: dropped (no such variable in "
-                             f"{Path(self.replaced[name]).name}; its own defaults apply): "
-                             + ", ".join(dropped))
+                             f"{Path(self.replaced[name]).name}; its own defaults apply; "
+                             f"--map {name}.NAME=VARIABLE renames): " + ", ".join(dropped))
             if self.started.get(name):
                 parts.append(f"--replace {name}: inputs fed by no connection keep their start "
                              "values: " + ", ".join(self.started[name]))
         if parts:
-            warnings.warn("; ".join(parts) + f" (--map {next(iter(self.replaced))}.NAME=VARIABLE "
-                          "connects a name to the replacement's own)", ReplacementWarning,
-                          stacklevel=4)
+            warnings.warn("; ".join(parts), ReplacementWarning, stacklevel=4)
 
 
 def replace_components(system: SystemDescription, replace: dict | list | None,

@@ -29,7 +29,7 @@ from fmus.native import fmi_headers
 from orchestration.api import simulate_system
 from orchestration.replacement import ReplacementWarning
 from orchestration.ssp import SystemDescriptionError
-from orchestration.sweep import SweepSpecError, make_tasks, parse_spec, run_point
+from orchestration.sweep import SweepSpecError, make_tasks, parse_spec, run_point, run_sweep
 from orchestration.systems import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,8 +165,9 @@ def test_the_foreign_controller_is_a_valid_fmu(foreign):
 
 
 # ------------------------------------------------------------------ adapting to it
-def test_with_the_map_it_runs_the_baseline_trajectory_to_round_off(fmu_dir, foreign, reference):
-    signals, caught = run(fmu_dir, foreign, map=FULL_MAP)
+def test_with_the_map_it_runs_the_baseline_trajectory_to_round_off(fmu_dir, foreign, reference,
+                                                                    tmp_path):
+    signals, caught = run(fmu_dir, foreign, map=FULL_MAP, out_dir=tmp_path)
     assert len(signals) == len(reference) == round(STOP / 1e-3) + 1
     theta_difference = np.max(np.abs(signals["plant.theta"] - reference["plant.theta"]))
     assert theta_difference < 1e-12
@@ -179,6 +180,12 @@ def test_with_the_map_it_runs_the_baseline_trajectory_to_round_off(fmu_dir, fore
     for name in UNUSED:
         assert f"plant.{name} -> controller.{name}" in message
     assert "controller.k" not in message and "varrho" not in message
+    # system.ssd states the adapted system: run as it is, it gives the same run, no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ReplacementWarning)
+        again = simulate_system(tmp_path / "system.ssd", stop_time=STOP, output_interval=1e-3,
+                                figures=False).result.signals
+    np.testing.assert_array_equal(again["plant.theta"], signals["plant.theta"])
 
 
 def test_dropped_items_are_listed_in_one_warning_and_its_own_defaults_apply(fmu_dir, foreign):
@@ -247,6 +254,12 @@ def test_a_sweep_spec_takes_replace_and_map(fmu_dir, foreign, reference, tmp_pat
     assert plain["point_id"] != task["point_id"]
     with pytest.raises(SweepSpecError, match="no such file"):
         parse_spec({**base, "replace": {"controller": "nowhere.fmu"}}, base_dir=tmp_path)
+    # a replacement that cannot run stops the sweep before any run, with the checks' message
+    bad = parse_spec({**base, "replace": {"controller": foreign.name},
+                      "map": {"controller.theta": "y_mea"}}, base_dir=tmp_path)
+    with pytest.raises(SweepSpecError, match="did you mean 'y_meas'"):
+        run_sweep(bad, tmp_path / "bad", fmu_dir=fmu_dir, workers=1, progress=False)
+    assert not (tmp_path / "bad" / "results.csv").exists()
 
 
 # ------------------------------------------------------------------ the command line
@@ -281,6 +294,12 @@ def test_cli_missing_needed_output_fails_naming_it(fmu_dir, package, tmp_path):
     assert "controller.hub_torque_command -> actuator.hub_torque_command" in done.stderr
     assert "its outputs: tip_force_command, tip_moment_command, u3" in done.stderr
     assert "did you mean" not in done.stderr  # not the outputs already connected
+    # mapped, the output is found
+    with pytest.warns(ReplacementWarning):
+        report = simulate_system("baseline", fmu_dir=fmu_dir, stop_time=0.01, figures=False,
+                                 replace={"controller": fmu},
+                                 map={**FULL_MAP, "controller.hub_torque_command": "u3"})
+    assert report.result.completed and "controller.u3" in report.result.signals.dtype.names
     assert "1 problem(s)" in done.stderr
 
 
