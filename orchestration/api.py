@@ -167,7 +167,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
             components=[type(c)(c.name, str(description.fmu_path(c)), result.parameters[c.name])
                         for c in description.components],
             connections=description.connections, start_time=description.start_time,
-            stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir)
+            stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
+            units=description.units)
         files.append(write_ssd(effective, out / "system.ssd"))
     if figures:
         from .figures import result_figures

@@ -12,6 +12,7 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from .ssp import SystemDescription, SystemDescriptionError
+from .units import connection_maps
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")
 
@@ -97,9 +98,7 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
             if start.type != end.type:
                 problems.append(f"connection {connection}: type {start.type} does not match "
                                 f"type {end.type}")
-            elif start.type == "Real" and start.unit and end.unit and start.unit != end.unit:
-                problems.append(f"connection {connection}: unit {start.unit!r} does not match "
-                                f"unit {end.unit!r}")
+    problems += connection_maps(system, descriptions)[1]  # units converted, or why they cannot be
 
     for component in system.components:
         if component.name not in variables:

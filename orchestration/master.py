@@ -42,6 +42,7 @@ from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
                        SteppingUnavailable, executor)
+from .units import connection_maps
 
 ORDERINGS = ("gauss-seidel", "jacobi")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -326,8 +327,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     effective = SystemDescription(
         name=system.name, description=system.description, start_time=system.start_time,
         stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
+        units=system.units,
         components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
     descriptions = checked_model_descriptions(effective)
+    maps, _ = connection_maps(effective, descriptions)  # (input) -> (factor, offset); checked
     schedule_spec, slot_of = exchange_schedule(effective, descriptions, ordering)
     initial_spec = schedule_spec  # the exchange at t0 (same slots: they follow the connections)
     if initial_exchange == "none":
@@ -361,7 +364,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             _check_log(block, t0)
 
         def batches(spec):
-            return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items])
+            return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
+                              [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
                     for comp, kind, items in spec]
 
         schedule = batches(schedule_spec)

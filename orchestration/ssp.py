@@ -1,21 +1,57 @@
 """System descriptions in the SSP 1.0 format (``.ssd`` files and ``.ssp`` archives).
 
 A :class:`SystemDescription` holds what the master needs and nothing of the blocks' internals:
-components (name, FMU file, parameter values), connections (name to name) and the default
-experiment. :func:`read_system` parses an ``.ssd`` (FMU sources relative to the file) or an
-``.ssp`` archive (FMUs inside it), validating it against the SSP 1.0 schema that ships with
-fmpy; :func:`write_ssd` / :func:`write_ssp` write one that third-party SSP tools can open.
+components (name, FMU file, parameter values), connections (name to name, with their linear
+transformation) and the default experiment. :func:`read_system` parses an ``.ssd`` (FMU
+sources relative to the file) or an ``.ssp`` archive (FMUs inside it), validating it against
+the SSP 1.0 schemas that ship with fmpy; :func:`write_ssd` / :func:`write_ssp` write one that
+third-party SSP tools can open.
+
+What the reader applies, what it ignores and what it refuses: every element of SSP 1.0 is one
+of the three, so no content with a meaning is silently dropped.
+
+applied
+    ``ssd:Component`` (FMU co-simulation components), ``ssd:Connection`` between component
+    connectors with ``suppressUnitConversion`` and ``ssc:LinearTransformation`` (factor,
+    offset), ``ssd:ParameterBinding`` on a component or on the system (names
+    ``component.parameter``; system bindings take precedence) with ``prefix``, inline
+    (``ssd:ParameterValues``) or from an ``.ssv`` file (``source``, below the ``.ssd``'s folder
+    or inside the ``.ssp``, validated against the SSV schema), ``ssv:Real`` (with ``unit``:
+    converted to the FMU's unit), ``ssv:Integer``, ``ssv:Boolean``, ``ssv:String``,
+    ``ssd:Units`` / ``ssv:Units`` (unit conversion, see ``orchestration.units``), the
+    connectors' declared units (must equal the FMU's), ``ssd:DefaultExperiment``.
+ignored (no effect on a run)
+    ``Annotations``, ``ElementGeometry``, ``ConnectorGeometry``, ``ConnectionGeometry``,
+    ``SystemGeometry``, ``GraphicalElements``, ``Enumerations``, the top system's own
+    ``Connectors`` (nothing can connect to them, see below), metadata attributes (``id``,
+    ``description``, ``author``, ...).
+refused (SystemDescriptionError naming the element and the file)
+    nested ``ssd:System``, ``ssd:SignalDictionaries`` and ``ssd:SignalDictionaryReference``,
+    components that are not FMUs (``type``) or ask for ``implementation="ModelExchange"``,
+    connections to the system's own connectors (no ``startElement``/``endElement``),
+    ``ssd:ParameterMapping``, parameter bindings of another ``type`` or with
+    ``sourceBase="component"``, binding sources outside the ``.ssd``'s folder / the archive
+    (absolute paths, ``..``, URLs), ``ssv:Enumeration`` and ``ssv:Binary`` values,
+    ``ssc:BooleanMappingTransformation``, ``ssc:IntegerMappingTransformation`` and
+    ``ssc:EnumerationMappingTransformation`` (the master exchanges Real values only), and any
+    element the SSP 1.0 schemas allow as free content (``xs:any``) other than an
+    ``ssv:ParameterSet`` in ``ssd:ParameterValues``.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+from urllib.parse import unquote, urlsplit
 
 from lxml import etree
+
+from .units import BASE_UNITS, Unit, conversion, fmu_units
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -25,6 +61,8 @@ NS = {
 _TYPES = ("Real", "Integer", "Boolean", "String")
 #: name of the ssv:ParameterSet holding each component's bindings in the files written here
 PARAMETER_SET_NAME = "parameters"
+_PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
+_FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 
 class SystemDescriptionError(Exception):
@@ -51,13 +89,27 @@ class Component:
 
 
 @dataclass(frozen=True)
+class LinearTransformation:
+    """``ssc:LinearTransformation`` of a connection: end = factor * start + offset."""
+
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
 class Connection:
-    """``start_element.start_connector`` (an output) feeds ``end_element.end_connector`` (an input)."""
+    """``start_element.start_connector`` (an output) feeds ``end_element.end_connector`` (an input).
+
+    transformation            applied to the value on its way (after any unit conversion)
+    suppress_unit_conversion  pass the value on in the start connector's unit
+    """
 
     start_element: str
     start_connector: str
     end_element: str
     end_connector: str
+    transformation: LinearTransformation | None = None
+    suppress_unit_conversion: bool = False
 
     def __str__(self) -> str:
         return f"{self.start_element}.{self.start_connector} -> {self.end_element}.{self.end_connector}"
@@ -68,6 +120,8 @@ class SystemDescription:
     """A co-simulation system: components, connections, default experiment.
 
     base_dir    folder that relative component sources are resolved against
+    units       the system's own unit definitions (``<ssd:Units>``), by name; an FMU's
+                UnitDefinitions take precedence for its own connectors
     """
 
     name: str
@@ -77,6 +131,7 @@ class SystemDescription:
     start_time: float = 0.0
     stop_time: float | None = None
     base_dir: Path = field(default_factory=Path.cwd)
+    units: dict[str, Unit] = field(default_factory=dict)
 
     def component(self, name: str) -> Component:
         for component in self.components:
@@ -91,11 +146,142 @@ class SystemDescription:
 
 
 # ---------------------------------------------------------------------------- reading
-def _schema() -> etree.XMLSchema:
-    import fmpy.ssp
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
 
-    return etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" /
-                                    "SystemStructureDescription.xsd"))
+
+_PREFIX_OF = {uri: prefix for prefix, uri in NS.items()}
+
+
+def _tag_name(element) -> str:
+    """``ssd:ParameterMapping`` for an element in a known namespace, else its Clark name."""
+    qname = etree.QName(element)
+    prefix = _PREFIX_OF.get(qname.namespace)
+    return f"{prefix}:{qname.localname}" if prefix else element.tag
+
+
+_APPLIED = {_q("ssd", t) for t in (
+    "SystemStructureDescription", "System", "Elements", "Component", "Connectors", "Connector",
+    "ParameterBindings", "ParameterBinding", "ParameterValues", "Connections", "Connection",
+    "Units", "DefaultExperiment")} | {_q("ssc", t) for t in (
+    "Real", "Integer", "Boolean", "String", "Enumeration", "Binary", "LinearTransformation",
+    "Unit", "BaseUnit")} | {_q("ssv", t) for t in (
+    "ParameterSet", "Parameters", "Parameter", "Real", "Integer", "Boolean", "String", "Units")}
+#: subtrees without effect on a run
+_IGNORED = {_q("ssd", t) for t in (
+    "Annotations", "ElementGeometry", "ConnectorGeometry", "ConnectionGeometry", "SystemGeometry",
+    "GraphicalElements", "Enumerations")} | {_q("ssv", "Annotations"), _q("ssv", "Enumerations")}
+_REAL_ONLY = "the master exchanges Real values only"
+_REFUSED = {
+    _q("ssd", "SignalDictionaries"): "signal dictionaries are not supported",
+    _q("ssd", "SignalDictionaryReference"): "signal dictionaries are not supported",
+    _q("ssd", "ParameterMapping"): "parameter mappings are not supported (bind the parameters "
+                                   "by their FMU variable names)",
+    _q("ssc", "BooleanMappingTransformation"): _REAL_ONLY,
+    _q("ssc", "IntegerMappingTransformation"): _REAL_ONLY,
+    _q("ssc", "EnumerationMappingTransformation"): _REAL_ONLY,
+    _q("ssv", "Enumeration"): "enumeration parameter values are not supported (give the "
+                              "Integer value)",
+    _q("ssv", "Binary"): "binary parameter values are not supported",
+}
+
+
+def _unsupported(root, origin: str) -> list[str]:
+    """Every element of ``root``'s tree that this reader would otherwise ignore although it
+    means something (see the module docstring), with its line."""
+    problems: list[str] = []
+
+    def refuse(element, why):
+        problems.append(f"{origin} line {element.sourceline}: <{_tag_name(element)}"
+                        f"{_label(element)}> is not supported: {why}")
+
+    def walk(element):
+        tag, parent = element.tag, element.getparent()
+        if not isinstance(tag, str) or tag in _IGNORED:  # comments, processing instructions
+            return
+        if tag in _REFUSED:
+            return refuse(element, _REFUSED[tag])
+        if tag not in _APPLIED:
+            return refuse(element, "this reader does not implement it")
+        if tag == _q("ssd", "System") and parent is not None and parent.tag == _q("ssd", "Elements"):
+            return refuse(element, "nested systems are not supported")
+        if tag == _q("ssd", "Connectors") and parent is not None and parent.tag == _q("ssd", "System"):
+            return  # the system's own interface: connections to it are refused below
+        problem = _attribute_problem(element)
+        if problem:
+            return refuse(element, problem)
+        for child in element:
+            walk(child)
+
+    walk(root)
+    return problems
+
+
+def _label(element) -> str:
+    name = element.get("name")
+    return f' name="{name}"' if name is not None else ""
+
+
+def _attribute_problem(element) -> str | None:
+    """Why an applied element's attributes ask for something this reader does not do."""
+    tag = element.tag
+    if tag == _q("ssd", "Component"):
+        if element.get("type", _FMU_TYPE) != _FMU_TYPE:
+            return f"type {element.get('type')!r}: only FMU components ({_FMU_TYPE})"
+        if element.get("implementation", "any") == "ModelExchange":
+            return "implementation 'ModelExchange': this master runs co-simulation FMUs"
+    elif tag == _q("ssd", "Connection"):
+        if not element.get("startElement") or not element.get("endElement"):
+            return ("a connection to the system's own connectors (no startElement or "
+                    "endElement): only connections between components")
+    elif tag == _q("ssd", "ParameterBinding"):
+        if element.get("type", _PARAMETER_SET_TYPE) != _PARAMETER_SET_TYPE:
+            return f"type {element.get('type')!r}: only {_PARAMETER_SET_TYPE}"
+        if element.get("sourceBase", "SSD") != "SSD":
+            return "sourceBase 'component': only sources relative to the SSD"
+        if element.get("source") and element.find("ssd:ParameterValues", NS) is not None:
+            return "both a source and inline ParameterValues"
+    elif tag == _q("ssd", "ParameterValues"):
+        if len([c for c in element if isinstance(c.tag, str)]) > 1:
+            return "more than one ssv:ParameterSet"
+    elif tag == _q("ssc", "LinearTransformation"):
+        for name in ("factor", "offset"):
+            if not math.isfinite(float(element.get(name, 0.0))):
+                return f"{name} = {element.get(name)}: must be finite"
+    return None
+
+
+_SCHEMAS: dict[str, etree.XMLSchema] = {}
+
+
+def _schema(file_name: str = "SystemStructureDescription.xsd") -> etree.XMLSchema:
+    """An SSP 1.0 schema of the folder that ships with fmpy (SSD, or SSV for parameter sets)."""
+    if file_name not in _SCHEMAS:
+        import fmpy.ssp
+
+        _SCHEMAS[file_name] = etree.XMLSchema(
+            file=str(Path(fmpy.ssp.__file__).parent / "schema" / file_name))
+    return _SCHEMAS[file_name]
+
+
+_SSV_SCHEMA = "SystemStructureParameterValues.xsd"
+
+
+def _valid_tree(xml: bytes, origin: str, schema_file: str, standard: str):
+    """The parsed and schema-valid root of ``xml``, with everything it may not contain refused."""
+    try:
+        root = etree.fromstring(xml)
+    except etree.XMLSyntaxError as error:
+        raise SystemDescriptionError([f"{origin} is not well-formed XML: {error}"]) from None
+    schema = _schema(schema_file)
+    if not schema.validate(root):
+        raise SystemDescriptionError([f"{origin} line {e.line}: {e.message}" for e in schema.error_log],
+                                     what=f"{origin} does not conform to the {standard} schema")
+    problems = _unsupported(root, origin)
+    if problems:
+        raise SystemDescriptionError(problems, what=f"{origin} has content this reader does not "
+                                                    "implement")
+    return root
 
 
 def _parameter_value(type_name: str, literal: str):
@@ -108,41 +294,178 @@ def _parameter_value(type_name: str, literal: str):
     return literal
 
 
-def parse_ssd(xml: bytes, base_dir: Path, origin: str) -> SystemDescription:
-    """Parse the bytes of an ``.ssd``; raise SystemDescriptionError listing what is wrong."""
-    try:
-        root = etree.fromstring(xml)
-    except etree.XMLSyntaxError as error:
-        raise SystemDescriptionError([f"{origin} is not well-formed XML: {error}"]) from None
-    schema = _schema()
-    if not schema.validate(root):
-        raise SystemDescriptionError(
-            [f"{origin} line {e.line}: {e.message}" for e in schema.error_log],
-            what=f"{origin} does not conform to the SSP 1.0 schema")
-    system = root.find("ssd:System", NS)
-    components = []
-    for element in system.findall("ssd:Elements/ssd:Component", NS):
-        parameters = {}
-        for parameter in element.findall(
-                "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
-                "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
+def _units(element) -> dict[str, Unit]:
+    """The ``ssc:Unit`` definitions of an ``ssd:Units`` / ``ssv:Units`` element (or None)."""
+    units = {}
+    for unit in element.findall("ssc:Unit", NS) if element is not None else ():
+        base = unit.find("ssc:BaseUnit", NS)
+        units[unit.get("name")] = Unit(
+            unit.get("name"), tuple(int(base.get(b, 0)) for b in BASE_UNITS),
+            float(base.get("factor", 1.0)), float(base.get("offset", 0.0)))
+    return units
+
+
+def bound_source(source: str, base_dir: Path, origin: str) -> Path:
+    """The file a ParameterBinding's ``source`` names: a relative path that stays below
+    ``base_dir`` (the .ssd's folder, or the root of the extracted .ssp)."""
+    parts = urlsplit(source)
+    relative = PurePosixPath(unquote(parts.path))
+    why = None
+    if parts.scheme or parts.netloc or parts.query or parts.fragment:
+        why = "only a relative path inside the SSP / below the .ssd's folder"
+    elif relative.is_absolute() or ".." in relative.parts:
+        why = "absolute paths and '..' may not leave the SSP / the .ssd's folder"
+    else:
+        root = Path(base_dir).resolve()
+        path = (root / relative).resolve()
+        if not path.is_relative_to(root):
+            why = f"it resolves to {path}, outside {root}"
+        elif not path.is_file():
+            why = f"{path} does not exist"
+        else:
+            return path
+    raise SystemDescriptionError([f"{origin}: ParameterBinding source {source!r} is refused: {why}"])
+
+
+def _binding_entries(owner, base_dir: Path, origin: str) -> list[tuple]:
+    """(name with the binding's prefix, value, unit or None, the set's units) of every
+    parameter bound on ``owner`` (a Component or the System), later bindings last."""
+    entries = []
+    for binding in owner.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        source = binding.get("source")
+        if source:
+            where = f"{origin}: {source}"
+            parameter_set = _valid_tree(bound_source(source, base_dir, origin).read_bytes(),
+                                        where, _SSV_SCHEMA, "SSP 1.0 parameter values (SSV)")
+        else:
+            parameter_set = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+            if parameter_set is None:
+                continue
+            # free content to the SSD schema: validate it as the SSV it is
+            where = f"{origin} line {parameter_set.sourceline} (inline ParameterSet)"
+            _valid_tree(etree.tostring(parameter_set), where, _SSV_SCHEMA,
+                        "SSP 1.0 parameter values (SSV)")
+        units = _units(parameter_set.find("ssv:Units", NS))
+        prefix = binding.get("prefix", "")
+        for parameter in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
             for type_name in _TYPES:
                 typed = parameter.find(f"ssv:{type_name}", NS)
                 if typed is not None:
-                    parameters[parameter.get("name")] = _parameter_value(type_name, typed.get("value"))
-        components.append(Component(element.get("name"), element.get("source"), parameters))
-    connections = [
-        Connection(c.get("startElement", ""), c.get("startConnector"),
-                   c.get("endElement", ""), c.get("endConnector"))
-        for c in system.findall("ssd:Connections/ssd:Connection", NS)
-    ]
+                    entries.append((prefix + parameter.get("name"),
+                                    _parameter_value(type_name, typed.get("value")),
+                                    typed.get("unit"), units))
+    return entries
+
+
+def _model_description(path: Path):
+    from fmpy import read_model_description
+
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception:  # missing or unreadable: the checks report it with the rest
+        return None
+
+
+def _resolve_units(components, connector_units, pending, base_dir: Path, system_units,
+                   origin: str) -> list[str]:
+    """Convert the parameter values given in a unit other than their FMU variable's (``pending``:
+    (component name, parameter) -> (unit, the set's units)), and check that the declared
+    connector units (``connector_units``: (component name, connector) -> unit) are the FMU's;
+    returns the problems."""
+    problems, descriptions = [], {}
+
+    def variable_of(component, name):
+        if component.name not in descriptions:
+            path = Path(component.source)
+            descriptions[component.name] = _model_description(
+                path if path.is_absolute() else base_dir / path)
+        md = descriptions[component.name]
+        variable = next((v for v in md.modelVariables if v.name == name), None) if md else None
+        return md, variable
+
+    by_name = {c.name: c for c in components}
+    for (component_name, name), (unit, set_units) in pending.items():
+        component = by_name[component_name]
+        value = component.parameters[name]
+        md, variable = variable_of(component, name)
+        if variable is None or variable.type != "Real" or not variable.unit or variable.unit == unit:
+            continue  # unknown variables and wrong types are the checks' business
+        defined = {**fmu_units(md), **system_units, **set_units}
+        try:
+            factor, offset = conversion(defined.get(unit), defined.get(variable.unit), unit,
+                                        variable.unit)
+        except ValueError as error:
+            problems.append(f"{origin}: parameter {component.name}.{name} = {value!r} {unit}: "
+                            f"{error}")
+            continue
+        component.parameters[name] = factor * float(value) + offset
+    for (component_name, name), unit in connector_units.items():
+        md, variable = variable_of(by_name[component_name], name)
+        if variable is not None and variable.unit and variable.unit != unit:
+            problems.append(f"{origin}: connector {component_name}.{name} declares unit {unit!r}, "
+                            f"its FMU {variable.unit!r}")
+    return problems
+
+
+def _component_of(name: str, components) -> tuple:
+    """(component, variable) of a system-level parameter name ``component.variable``."""
+    for component in sorted(components, key=lambda c: -len(c.name)):
+        if name.startswith(component.name + "."):
+            return component, name[len(component.name) + 1:]
+    return None, name
+
+
+def parse_ssd(xml: bytes, base_dir: Path, origin: str) -> SystemDescription:
+    """Parse the bytes of an ``.ssd``; raise SystemDescriptionError listing what is wrong or
+    not supported (see the module docstring)."""
+    root = _valid_tree(xml, origin, "SystemStructureDescription.xsd", "SSP 1.0")
+    system = root.find("ssd:System", NS)
+    units = _units(root.find("ssd:Units", NS))
+    components, pending, connector_units, problems = [], {}, {}, []
+
+    def bind(component, name, value, unit, set_units):
+        component.parameters[name] = value
+        if unit:  # a later binding of the same parameter replaces the value and its unit
+            pending[(component.name, name)] = (unit, set_units)
+        else:
+            pending.pop((component.name, name), None)
+
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        component = Component(element.get("name"), element.get("source"), {})
+        components.append(component)
+        for name, value, unit, set_units in _binding_entries(element, base_dir, origin):
+            bind(component, name, value, unit, set_units)
+        for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
+            real = connector.find("ssc:Real", NS)
+            if real is not None and real.get("unit"):
+                connector_units[(component.name, connector.get("name"))] = real.get("unit")
+    # system-level bindings name component.parameter and take precedence (SSP 1.0)
+    for name, value, unit, set_units in _binding_entries(system, base_dir, origin):
+        component, parameter = _component_of(name, components)
+        if component is None:
+            problems.append(f"{origin}: system parameter binding {name!r} names no component "
+                            f"(components: {', '.join(c.name for c in components)})")
+            continue
+        bind(component, parameter, value, unit, set_units)
+    problems += _resolve_units(components, connector_units, pending, base_dir, units, origin)
+    if problems:
+        raise SystemDescriptionError(problems)
+    connections = []
+    for c in system.findall("ssd:Connections/ssd:Connection", NS):
+        linear = c.find("ssc:LinearTransformation", NS)
+        transformation = None if linear is None else LinearTransformation(
+            float(linear.get("factor", 1.0)), float(linear.get("offset", 0.0)))
+        connections.append(Connection(
+            c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+            c.get("endConnector"), transformation,
+            c.get("suppressUnitConversion", "false").strip() in ("true", "1")))
     experiment = root.find("ssd:DefaultExperiment", NS)
     start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
     stop = experiment.get("stopTime") if experiment is not None else None
     return SystemDescription(
         name=root.get("name"), components=components, connections=connections,
         description=system.get("description", ""), start_time=start,
-        stop_time=float(stop) if stop is not None else None, base_dir=base_dir)
+        stop_time=float(stop) if stop is not None else None, base_dir=base_dir, units=units)
 
 
 def read_system(path: Path | str) -> SystemDescription:
@@ -179,25 +502,75 @@ atexit.register(_cleanup_extracted)
 
 
 # ---------------------------------------------------------------------------- writing
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
+_XS_DOUBLE = {"inf": "INF", "-inf": "-INF", "nan": "NaN"}
 
 
-def _literal(value) -> tuple[str, str]:
-    if isinstance(value, bool):
-        return "Boolean", "true" if value else "false"
-    if isinstance(value, int):
+def typed_literal(component: str, name: str, value, variable) -> tuple[str, str]:
+    """(ssv element, value attribute) of ``value`` for the FMU ``variable`` it is bound to:
+    the type the variable declares, Real written round-trip exact; raises
+    SystemDescriptionError when the value does not convert to that type."""
+    declared = "Integer" if variable.type == "Enumeration" else variable.type
+
+    def refuse(allowed=""):
+        raise SystemDescriptionError(
+            [f"parameter {component}.{name} = {value!r}: not a valid {variable.type} value"
+             f"{allowed}"], what="cannot write the system description")
+
+    if declared == "Real":
+        if isinstance(value, bool) or not isinstance(value, (numbers.Real, str)):
+            refuse()
+        try:
+            real = float(value)
+        except ValueError:
+            refuse()
+        return "Real", repr(real) if math.isfinite(real) else _XS_DOUBLE[repr(real)]
+    if declared == "Integer":
+        if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral) \
+                and float(value).is_integer():
+            value = int(value)
+        elif isinstance(value, str):
+            try:
+                value = int(value.strip())
+            except ValueError:
+                refuse(" (a whole number)")
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            refuse(" (a whole number)")
+        value = int(value)
+        if not -2**31 <= value < 2**31:
+            refuse(" (a 32-bit integer)")
         return "Integer", str(value)
-    if isinstance(value, float):
-        return "Real", repr(value)
-    return "String", str(value)
+    if declared == "Boolean":
+        if isinstance(value, str) and value.strip().lower() in ("true", "false"):
+            value = value.strip().lower() == "true"
+        elif isinstance(value, numbers.Integral) and not isinstance(value, bool) and value in (0, 1):
+            value = bool(value)
+        if not isinstance(value, bool):
+            refuse(" (true or false)")
+        return "Boolean", "true" if value else "false"
+    if declared == "String":
+        return "String", str(value)
+    refuse(f" (variables of type {variable.type} cannot be bound)")
+
+
+def _write_unit(parent, unit: Unit) -> None:
+    xunit = etree.SubElement(parent, _q("ssc", "Unit"), name=unit.name)
+    attributes = {}
+    for key, exponent in zip(BASE_UNITS, unit.exponents or ()):
+        if exponent:
+            attributes[key] = str(int(exponent))
+    if unit.factor != 1.0:
+        attributes["factor"] = repr(float(unit.factor))
+    if unit.offset != 0.0:
+        attributes["offset"] = repr(float(unit.offset))
+    etree.SubElement(xunit, _q("ssc", "BaseUnit"), attributes)
 
 
 def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> bytes:
     """The ``.ssd`` XML of ``system``; ``sources`` overrides component sources by name.
 
-    Connectors (kind, type, unit) and the unit definitions are read from the FMUs' model
-    descriptions, so the file states the interface exactly as the FMUs declare it.
+    Connectors (kind, type, unit), the unit definitions and the type of every parameter value
+    are read from the FMUs' model descriptions, so the file states the interface exactly as
+    the FMUs declare it (a Real parameter given as 4 is written as the Real 4.0).
     """
     from fmpy import read_model_description
 
@@ -208,11 +581,12 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
     if system.description:
         xsystem.set("description", system.description)
     elements = etree.SubElement(xsystem, _q("ssd", "Elements"))
-    units: dict[str, object] = {}
+    units: dict[str, Unit] = {}
     for component in system.components:
         md = read_model_description(str(system.fmu_path(component)), validate=False)
-        for unit in md.unitDefinitions:
-            units.setdefault(unit.name, unit.baseUnit)
+        for name, unit in fmu_units(md).items():
+            units.setdefault(name, unit)
+        variables = {v.name: v for v in md.modelVariables}
         xcomponent = etree.SubElement(elements, _q("ssd", "Component"), name=component.name,
                                       type="application/x-fmu-sharedlibrary",
                                       source=sources.get(component.name, component.source))
@@ -235,27 +609,33 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
                                              name=PARAMETER_SET_NAME)
             parameters = etree.SubElement(parameter_set, _q("ssv", "Parameters"))
             for name, value in component.parameters.items():
+                if name not in variables:
+                    raise SystemDescriptionError(
+                        [f"parameter {component.name}.{name}: "
+                         f"{md.coSimulation.modelIdentifier} has no variable {name!r}"],
+                        what="cannot write the system description")
                 xparameter = etree.SubElement(parameters, _q("ssv", "Parameter"), name=name)
-                type_name, literal = _literal(value)
+                type_name, literal = typed_literal(component.name, name, value, variables[name])
                 etree.SubElement(xparameter, _q("ssv", type_name), value=literal)
     if system.connections:
         xconnections = etree.SubElement(xsystem, _q("ssd", "Connections"))
         for c in system.connections:
-            etree.SubElement(xconnections, _q("ssd", "Connection"),
-                             startElement=c.start_element, startConnector=c.start_connector,
-                             endElement=c.end_element, endConnector=c.end_connector)
+            xconnection = etree.SubElement(
+                xconnections, _q("ssd", "Connection"), startElement=c.start_element,
+                startConnector=c.start_connector, endElement=c.end_element,
+                endConnector=c.end_connector)
+            if c.suppress_unit_conversion:
+                xconnection.set("suppressUnitConversion", "true")
+            if c.transformation is not None:
+                etree.SubElement(xconnection, _q("ssc", "LinearTransformation"),
+                                 factor=repr(float(c.transformation.factor)),
+                                 offset=repr(float(c.transformation.offset)))
+    for name, unit in system.units.items():  # the system's own, for connectors the FMUs leave undefined
+        units.setdefault(name, unit)
     if units:
         xunits = etree.SubElement(root, _q("ssd", "Units"))
         for name in sorted(units):
-            xunit = etree.SubElement(xunits, _q("ssc", "Unit"), name=name)
-            base = units[name]
-            attributes = {}
-            if base is not None:
-                for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
-                    exponent = getattr(base, key, 0)
-                    if exponent:
-                        attributes[key] = str(int(exponent))
-            etree.SubElement(xunit, _q("ssc", "BaseUnit"), attributes)
+            _write_unit(xunits, units[name])
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
                                   startTime=repr(float(system.start_time)))
     if system.stop_time is not None:

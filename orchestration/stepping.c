@@ -13,7 +13,9 @@
  *       fmi2DoStep(block, t_k, h_k, fmi2True) for every block
  *       the exchange at t_{k+1}: each batch in schedule order
  *           get: fmi2GetReal into the batch's values, each checked finite, copied to slots
- *           set: the slots copied into the batch's values, fmi2SetReal
+ *           set: the slots copied into the batch's values, each transformed one mapped
+ *                to factor*value + offset (a connection's transformation / unit conversion;
+ *                none: no arithmetic at all), fmi2SetReal
  *
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
@@ -46,6 +48,10 @@ typedef struct {
     const fmi2ValueReference *vrs;     /* n valueReferences */
     const int *slots;                  /* n indices into the value store */
     fmi2Real *values;                  /* n values: scratch buffer of the call */
+    size_t n_transformed;              /* set: number of mapped values (0: none, NULLs below) */
+    const int *transformed;            /* n_transformed indices into values */
+    const double *factors;             /* their factors */
+    const double *offsets;             /* their offsets */
 } cosim_batch;
 
 /* The fmi2DoStep of one block. */
@@ -116,6 +122,10 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
         } else {
             for (size_t i = 0; i < batch->n; i++)
                 batch->values[i] = store[batch->slots[i]];
+            for (size_t j = 0; j < batch->n_transformed; j++) {
+                const int i = batch->transformed[j];
+                batch->values[i] = batch->factors[j] * batch->values[i] + batch->offsets[j];
+            }
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
                                                           batch->values);
         }

@@ -94,9 +94,15 @@ class RealBatch:
     kind   "get" (outputs into the value slots) or "set" (slots into inputs)
     names  the block's variables, in call order
     slots  the value slot of each variable
+    maps   "set" only: per variable None, or the (factor, offset) of its connection: the input
+           gets factor * slot + offset (a transformation or unit conversion, see ``units.py``)
+
+    ``transformed`` lists (index, factor, offset) of the mapped variables, None when there is
+    none: an unmapped value is copied without arithmetic, so a batch without maps does exactly
+    what it did before maps existed.
     """
 
-    def __init__(self, block, kind: str, names: list[str], slots: list[int]):
+    def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None):
         self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
         n = len(names)
         self.n = n
@@ -104,6 +110,10 @@ class RealBatch:
         self.values = (ctypes.c_double * n)()
         self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
         self.function = raw_function(block.fmu, self.function_name)
+        if maps is not None and kind != "set":
+            raise ValueError("only a set batch maps its values")
+        self.transformed = [(i, float(m[0]), float(m[1])) for i, m in enumerate(maps or ())
+                            if m is not None] or None
 
     def call(self, store, k: int) -> None:
         """The call at step k on ``store`` (indexable by slot)."""
@@ -122,6 +132,9 @@ class RealBatch:
         else:
             for i, slot in enumerate(self.slots):
                 values[i] = store[slot]
+            if self.transformed is not None:  # the same operations as stepping.c: no FMA
+                for i, factor, offset in self.transformed:
+                    values[i] = factor * values[i] + offset
             status = self.function(component, self.vrs, self.n, values)
             if status > 1:
                 raise StepFailure(self.block, self.function_name, status, k)
@@ -201,7 +214,10 @@ class _Batch(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int), ("component", ctypes.c_void_p),
                 ("function", ctypes.c_void_p), ("n", ctypes.c_size_t),
                 ("vrs", ctypes.POINTER(ctypes.c_uint)), ("slots", ctypes.POINTER(ctypes.c_int)),
-                ("values", ctypes.POINTER(ctypes.c_double))]
+                ("values", ctypes.POINTER(ctypes.c_double)), ("n_transformed", ctypes.c_size_t),
+                ("transformed", ctypes.POINTER(ctypes.c_int)),
+                ("factors", ctypes.POINTER(ctypes.c_double)),
+                ("offsets", ctypes.POINTER(ctypes.c_double))]
 
 
 class _Stepper(ctypes.Structure):
@@ -240,13 +256,20 @@ class CompiledExecutor:
         structs = (_Batch * max(1, len(schedule)))()
         for i, batch in enumerate(schedule):
             slots = (ctypes.c_int * batch.n)(*batch.slots)
-            keep.append(slots)
+            transformed = batch.transformed or []
+            m = len(transformed)
+            indices = (ctypes.c_int * m)(*[t[0] for t in transformed]) if m else None
+            factors = (ctypes.c_double * m)(*[t[1] for t in transformed]) if m else None
+            offsets = (ctypes.c_double * m)(*[t[2] for t in transformed]) if m else None
+            keep += [slots, indices, factors, offsets]
             structs[i] = _Batch(_GET_REAL if batch.kind == "get" else _SET_REAL,
                                 batch.block.fmu.component,
                                 _address(batch.block, batch.function_name), batch.n,
                                 ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
                                 ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
-                                ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)))
+                                ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)), m,
+                                _pointer(indices, ctypes.c_int), _pointer(factors, ctypes.c_double),
+                                _pointer(offsets, ctypes.c_double))
         structs._keep = keep
         return structs, len(schedule)
 
@@ -271,6 +294,11 @@ class CompiledExecutor:
         if outcome.element >= 0:
             raise NonFiniteOutput(batch.block, batch.names[outcome.element], outcome.value, k)
         raise StepFailure(batch.block, batch.function_name, outcome.status, k)
+
+
+def _pointer(array, c_type):
+    """``array`` as a C pointer, NULL for None."""
+    return ctypes.cast(array, ctypes.POINTER(c_type)) if array is not None else ctypes.POINTER(c_type)()
 
 
 def _address(block, name: str) -> int:

@@ -206,7 +206,7 @@ def test_unit_and_causality_mismatches_are_reported(fmu_dir):
     with pytest.raises(SystemDescriptionError) as info:
         simulate(system, stop_time=0.1)
     text = str(info.value)
-    assert "unit 'rad' does not match unit 'm'" in text
+    assert "unit 'rad' (rad) cannot be converted to 'm' (m): different dimensions" in text
     assert "controller.theta has causality 'input', must be 'output'" in text
     assert "plant.tip_force_disturbance is fed twice" not in text
 

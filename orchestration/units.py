@@ -1,0 +1,115 @@
+"""Units and the linear maps that connected values go through.
+
+A connection carries its start connector's value to its end connector unchanged, unless
+
+* the two connectors have different units that are both defined (an FMU's ``UnitDefinitions``,
+  else the system's ``<ssd:Units>``) with the same SI dimensions: the value is converted,
+  value_SI = factor * value + offset of each unit (e.g. an output in mm into an input in m),
+  unless the connection says ``suppressUnitConversion``;
+* the connection has an ``ssc:LinearTransformation``: end = factor * start + offset, applied
+  after the unit conversion (SSP 1.0).
+
+Both are folded into one map ``end = factor * start + offset`` per connection, computed once
+before the run; the master applies it on the set side of the connection (``stepping.py``).
+A connection whose map is the identity has none: its value is copied without arithmetic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: the SI base units of an SSP / FMI 2.0 BaseUnit, in the order of :attr:`Unit.exponents`
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit: value_SI = factor * value + offset, SI dimensions ``exponents`` (of
+    :data:`BASE_UNITS`; None when the definition has no BaseUnit, i.e. unknown dimensions)."""
+
+    name: str
+    exponents: tuple[int, ...] | None = None
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def describe(self) -> str:
+        if self.exponents is None:
+            return f"{self.name!r} (no base unit)"
+        dims = ".".join(f"{b}^{e}" if e != 1 else b for b, e in zip(BASE_UNITS, self.exponents) if e)
+        return f"{self.name!r} ({dims or '1'})"
+
+
+def unit_from_fmi(unit) -> Unit:
+    """An fmpy ``Unit`` of a model description's UnitDefinitions as a :class:`Unit`."""
+    base = unit.baseUnit
+    if base is None:
+        return Unit(unit.name)
+    return Unit(unit.name, tuple(int(getattr(base, b, 0) or 0) for b in BASE_UNITS),
+                float(base.factor), float(base.offset))
+
+
+def fmu_units(md) -> dict[str, Unit]:
+    """The units a model description defines, by name."""
+    return {u.name: unit_from_fmi(u) for u in md.unitDefinitions}
+
+
+def conversion(source: Unit | None, target: Unit | None, source_name: str,
+               target_name: str) -> tuple[float, float]:
+    """(factor, offset) with value_target = factor * value_source + offset; raises ValueError
+    when a unit is undefined, has no base unit, or the dimensions differ."""
+    for name, unit in ((source_name, source), (target_name, target)):
+        if unit is None:
+            raise ValueError(f"unit {name!r} is not defined (neither by the FMU's UnitDefinitions "
+                             "nor by the system's Units), so it cannot be converted")
+        if unit.exponents is None:
+            raise ValueError(f"unit {name!r} has no BaseUnit, so it cannot be converted")
+    if source.exponents != target.exponents:
+        raise ValueError(f"unit {source.describe()} cannot be converted to {target.describe()}: "
+                         "different dimensions")
+    return source.factor / target.factor, (source.offset - target.offset) / target.factor
+
+
+def connection_map(connection, start_variable, end_variable, start_units: dict[str, Unit],
+                   end_units: dict[str, Unit],
+                   system_units: dict[str, Unit]) -> tuple[float, float] | None:
+    """The (factor, offset) that ``connection`` applies to its value, None for the identity.
+    Raises ValueError when the units differ and cannot be converted."""
+    factor, offset = 1.0, 0.0
+    start_unit, end_unit = start_variable.unit, end_variable.unit
+    if start_unit and end_unit and start_unit != end_unit and not connection.suppress_unit_conversion:
+        factor, offset = conversion(start_units.get(start_unit, system_units.get(start_unit)),
+                                    end_units.get(end_unit, system_units.get(end_unit)),
+                                    start_unit, end_unit)
+    transformation = connection.transformation
+    if transformation is not None:  # applied after the unit conversion (SSP 1.0)
+        factor, offset = (transformation.factor * factor,
+                          transformation.factor * offset + transformation.offset)
+    return None if (factor, offset) == (1.0, 0.0) else (factor, offset)
+
+
+def connection_maps(system, descriptions) -> tuple[dict[tuple[str, str], tuple[float, float]], list[str]]:
+    """(end component, end connector) -> (factor, offset) of every connection that changes its
+    value, and the problems (units that cannot be converted, transformations of non-Real
+    values). Connections to unknown components or variables are left to the checks."""
+    units = {name: fmu_units(md) for name, md in descriptions.items()}
+    variables = {name: {v.name: v for v in md.modelVariables} for name, md in descriptions.items()}
+    maps, problems = {}, []
+    for c in system.connections:
+        start = variables.get(c.start_element, {}).get(c.start_connector)
+        end = variables.get(c.end_element, {}).get(c.end_connector)
+        if start is None or end is None:
+            continue
+        if start.type != "Real" or end.type != "Real":
+            if c.transformation is not None:
+                problems.append(f"connection {c}: a LinearTransformation needs Real connectors, "
+                                f"not {start.type} -> {end.type}")
+            continue
+        try:
+            linear = connection_map(c, start, end, units[c.start_element], units[c.end_element],
+                                    system.units)
+        except ValueError as error:
+            problems.append(f"connection {c}: {error}")
+            continue
+        if linear is not None:
+            maps[(c.end_element, c.end_connector)] = linear
+    return maps, problems
