@@ -51,8 +51,8 @@ def _value_fits(variable, value) -> bool:
     if variable.type in ("Integer", "Enumeration"):
         return isinstance(value, int) and not isinstance(value, bool) or (
             isinstance(value, float) and value.is_integer())
-    if variable.type == "Boolean":
-        return isinstance(value, (bool, int))
+    if variable.type == "Boolean":  # as the SSD writer accepts it
+        return isinstance(value, bool) or (isinstance(value, int) and value in (0, 1))
     return isinstance(value, str)
 
 

@@ -242,8 +242,9 @@ def _attribute_problem(element) -> str | None:
         if element.get("source") and element.find("ssd:ParameterValues", NS) is not None:
             return "both a source and inline ParameterValues"
     elif tag == _q("ssd", "ParameterValues"):
-        if len([c for c in element if isinstance(c.tag, str)]) > 1:
-            return "more than one ssv:ParameterSet"
+        content = [c for c in element if isinstance(c.tag, str)]
+        if len(content) > 1 or any(c.tag != _q("ssv", "ParameterSet") for c in content):
+            return "only one ssv:ParameterSet"
     elif tag == _q("ssc", "LinearTransformation"):
         for name in ("factor", "offset"):
             if not math.isfinite(float(element.get(name, 0.0))):

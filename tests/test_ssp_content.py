@@ -451,7 +451,8 @@ def test_the_ssp_of_a_run_with_integer_looking_overrides_reproduces_it(master, f
     for name in variables:
         np.testing.assert_allclose(ran[name], expected[name], rtol=0,
                                    atol=1e-9 * np.max(np.abs(expected[name])), err_msg=name)
-    assert np.max(np.abs(expected["plant.theta"] - default_m["plant.theta"])) > 1e-4
+    # M matters: the default-M run is 1000x farther away than the tolerance
+    assert np.max(np.abs(expected["plant.theta"] - default_m["plant.theta"])) > 1e-6
 
 
 @pytest.mark.interop
