@@ -173,8 +173,9 @@ def _closed_loop_variant(fmu_dir, stop_time):
 
 
 def test_external_ssv_and_transformation_run_as_the_inline_system(fmu_dir, tmp_path):
-    """An .ssd whose plant and actuator values come from .ssv files runs
-    exactly as the in-memory system; the transformations change the run."""
+    """An .ssd whose plant and actuator values come from .ssv files runs exactly as the
+    in-memory system (the same files inside an .ssp read the same); the transformations change
+    the run."""
     system = _closed_loop_variant(fmu_dir, 0.2)
     sources = {c.name: str(system.fmu_path(c)) for c in system.components}
     root = _tree(system, sources)
@@ -185,6 +186,13 @@ def test_external_ssv_and_transformation_run_as_the_inline_system(fmu_dir, tmp_p
     assert read.component("plant").parameters == system.component("plant").parameters
     assert read.component("actuator").parameters == system.component("actuator").parameters
     assert read.connections == system.connections
+    fmus = {f"resources/{system.fmu_path(c).name}": system.fmu_path(c) for c in system.components}
+    for c in root.iter(f"{SSD}Component"):
+        c.set("source", f"resources/{Path(c.get('source')).name}")
+    packed = read_system(_package(root, fmus, {"params/plant.ssv": tmp_path / "params/plant.ssv",
+                                               "actuator.ssv": tmp_path / "actuator.ssv"},
+                                  tmp_path / "external.ssp"))
+    assert [c.parameters for c in packed.components] == [c.parameters for c in system.components]
     expected = simulate(system, step=5e-4).signals
     for stepping in ("compiled", "python"):
         ran = simulate(read, step=5e-4, stepping=stepping).signals
@@ -405,6 +413,21 @@ def test_binding_sources_outside_the_ssd_folder_are_refused(fmu_dir, tmp_path, s
     with pytest.raises(SystemDescriptionError,
                        match=rf"ParameterBinding source '{source}' is refused"):
         read_system(path)
+
+
+def test_the_cli_refuses_unsupported_content_with_exit_2(fmu_dir, tmp_path):
+    import subprocess
+    import sys
+
+    root = _paper_root(fmu_dir)
+    _add_parameter_mapping(root)
+    path = _write(root, tmp_path / "mapped.ssd")
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", str(path),
+                           "--stop-time", "0.01", "--out", str(tmp_path / "out"), "--quiet"],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 2, done.stderr
+    assert "<ssd:ParameterMapping> is not supported" in done.stderr
+    assert "Traceback" not in done.stderr
 
 
 def test_an_invalid_ssv_is_reported_against_its_schema(fmu_dir, tmp_path):
