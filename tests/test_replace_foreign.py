@@ -308,7 +308,9 @@ def test_cli_unit_mismatch_fails_naming_it(fmu_dir, package, tmp_path):
     done = cli("--fmu-dir", str(fmu_dir), "--replace", f"controller={fmu}",
                "--map", "controller.theta=y_meas", cwd=tmp_path)
     assert done.returncode == 2, done.stderr
-    assert "plant.theta -> controller.y_meas: unit 'rad' does not match unit 'deg'" in done.stderr
+    # the unit 'deg' declares no BaseUnit here, so no conversion from 'rad' is known
+    assert "plant.theta -> controller.y_meas: unit 'deg' has no BaseUnit" in done.stderr
+    assert "1 problem(s)" in done.stderr
 
 
 def test_cli_causality_mismatch_fails_naming_it(fmu_dir, foreign, tmp_path):
