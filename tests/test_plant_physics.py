@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 
 from fmus.plant import (
     DEFAULT_CELLS,
+    ENERGY_BALANCE_LIMIT,
     MAX_CELLS,
     MEASUREMENT_NAMES,
     ArmDivergedError,
@@ -497,6 +498,130 @@ def test_non_finite_force_raises_diverged_error():
     model = paper_model(20)
     with pytest.raises(ArmDivergedError, match=r"from t = 2.0 s to t = 2.5 s"):
         model.advance(2.0, 0.5, lambda t: (0.0, math.nan if t > 2.2 else 0.0, 0.0))
+
+
+# ------------------------------------------------------------ 4b. the blow-up detector
+def _top_mode(model: ArmModel):
+    """(omega_max [rad/s], mode shape in q) of the discretisation, from scipy's eigh."""
+    stiff = model.stiffness_matrix().toarray()
+    w2, vectors = sl.eigh(stiff, np.diag(model.mass_diagonal()))
+    return math.sqrt(w2[-1]), vectors[:, -1]
+
+
+def _modified_energy(model: ArmModel, dt: float) -> float:
+    """Verlet's conserved energy E - (dt^2/8) a.M a, a = -M^-1 K q, from the stiffness matrix."""
+    mass = model.mass_diagonal()
+    a = -(model.stiffness_matrix() @ model.get_state_vector()[:model.n_dof]) / mass
+    return model.energy() - dt * dt / 8.0 * float(a @ (mass * a))
+
+
+@pytest.mark.parametrize("n_substeps", [1, 7, 50])
+def test_energy_balance_work_is_verlets_exact_work(n_substeps):
+    """Velocity Verlet with forces F(t) satisfies exactly (derived by hand from the kicks and
+    the drift): E~(t1) - E~(t0) = W + dt^2/8 (|F(t0)|^2_{M^-1} - |F(t1)|^2_{M^-1}), W the
+    trapezoid rule of F.v on the full-step velocities, E~ Verlet's modified energy. The work
+    the detector accumulates must satisfy it to round-off."""
+    model = paper_model(20)
+    mass = model.mass_diagonal()
+    n = model.n_cells
+
+    def forces(t):
+        return (3 * math.sin(7 * t) + 1, 2 * math.cos(5 * t), 4 * math.sin(3 * t + 1))
+
+    def force_norm(t):
+        f1, f2, f3 = forces(t)
+        return f1 * f1 / mass[n] + f2 * f2 / mass[2 * n] + f3 * f3 / mass[0]
+
+    t0, H = 0.3, 0.02
+    dt = H / n_substeps
+    e0, energy0 = _modified_energy(model, dt), model.energy()
+    model.advance_substeps(t0, H, n_substeps, forces)
+    mismatch, scale = model.energy_balance()
+    work = model.energy() - energy0 - mismatch
+    expected = dt * dt / 8.0 * (force_norm(t0) - force_norm(t0 + H))
+    # round-off: energy() sums strains, the balance uses q.K q; both ~1e-14 J apart here
+    assert _modified_energy(model, dt) - e0 - work == pytest.approx(expected, abs=1e-13)
+    assert scale == pytest.approx(energy0 + abs(work), rel=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning",
+                            "ignore:invalid value encountered:RuntimeWarning")
+@pytest.mark.parametrize("factor", [1.01, 3.0])
+def test_blow_up_detector_fires_on_an_unstable_substep_long_before_overflow(factor):
+    """Substeps just above Verlet's limit 2/omega_max grow the highest mode geometrically;
+    the energy balance flags it while the state is still finite (the state itself overflows
+    only after ~2500 substeps at 1.01x, ~200 at 3x)."""
+    model = paper_model(40)
+    omega_max, _ = _top_mode(model)
+    dt = factor * 2.0 / omega_max
+    with pytest.raises(ArmDivergedError, match="energy left the balance") as info:
+        for k in range(3000):
+            model.advance_substeps(k * dt, dt, 1, paper_disturbances)
+    assert k < 150, k
+    assert np.all(np.isfinite(model.get_state_vector()))
+    message = str(info.value)
+    assert f"from t = {k * dt!r} s to t = {k * dt + dt!r} s" in message
+    assert f"the stable step is {model.stable_step()!r} s" in message
+
+
+def test_blow_up_detector_silent_at_the_stable_step_with_all_energy_in_the_top_mode():
+    """The worst case of a stable run: at dt = stable_step() Verlet's energy of the highest
+    mode oscillates by r/(1 - r), r = (omega_max dt/2)^2 (0 <= E - E~ <= r V); the ratio
+    |E - E0 - W| / scale must reach that and stay below the limit."""
+    model = ArmModel(PARAMS, 40)
+    omega_max, shape = _top_mode(model)
+    dt = model.stable_step()
+    r = (omega_max * dt / 2.0) ** 2
+    y = np.zeros(2 * model.n_dof)
+    y[model.n_dof:] = shape                    # all kinetic: E0 = E~, later E up to E~/(1-r)
+    model.set_state_vector(y)
+    worst = 0.0
+    for k in range(3000):
+        model.advance_substeps(k * dt, dt, 1, no_forces)
+        mismatch, scale = model.energy_balance()
+        worst = max(worst, abs(mismatch) / scale)
+    assert 0.9 * r / (1 - r) < worst <= r / (1 - r) * (1 + 1e-9)
+    assert worst < ENERGY_BALANCE_LIMIT
+
+
+def test_blow_up_detector_silent_on_the_closed_loops_and_random_forces():
+    """On the paper's, the baseline and the free run (the cores coupled as the FMUs are) and on
+    random forces, the balance stays within Verlet's bound r/(1-r) + r of the step used
+    (r = (omega_bound dt/2)^2, omega_bound >= omega_max): the detector never fires."""
+    from fmus import oracle
+
+    worst = {}
+    advance = ArmModel.advance
+
+    def tracked(label):
+        def advance_and_track(self, t0, H, forces):
+            advance(self, t0, H, forces)
+            mismatch, scale = self.energy_balance()
+            worst[label] = max(worst.get(label, 0.0), abs(mismatch) / scale)
+        return advance_and_track
+
+    for label, controller in (("paper", "adaptive"), ("baseline", "baseline"), ("free", "none")):
+        ArmModel.advance = tracked(label)
+        try:
+            oracle.run_closed_loop(10.0, 1e-3, controller, record_every=1000)
+        finally:
+            ArmModel.advance = advance
+    rng = np.random.default_rng(7)
+    ArmModel.advance = tracked("random")
+    try:
+        model = paper_model(40)
+        H = 0.05                                 # 8 substeps of 0.94 x the stable step
+        for k in range(200):
+            held = tuple(10.0 * rng.standard_normal(3))
+            model.advance(k * H, H, lambda t, held=held: held)
+    finally:
+        ArmModel.advance = advance
+    model = ArmModel(PARAMS, 40)
+    for label, dt in (("paper", 1e-3), ("baseline", 1e-3), ("free", 1e-3),
+                      ("random", H / math.ceil(H / model.stable_step()))):
+        r = (model.omega_max_bound() * dt / 2.0) ** 2
+        assert worst[label] < r / (1 - r) + r, (label, worst[label], r)
+        assert worst[label] < 1e-3 * ENERGY_BALANCE_LIMIT, (label, worst[label])
 
 
 # --------------------------------------------------------------------------- 5. rollback

@@ -61,6 +61,7 @@ __all__ = [
     "MAX_CELLS",
     "MEASUREMENT_NAMES",
     "STABILITY_SAFETY",
+    "ENERGY_BALANCE_LIMIT",
 ]
 
 #: Default number of cells N of the spatial grid (h = s/N).
@@ -83,6 +84,27 @@ MAX_CELLS: int = 4000
 #: Safety factor applied to the Verlet stability limit 2/omega_max.
 STABILITY_SAFETY: float = 0.9
 
+#: The blow-up detector of advance: ArmDivergedError when the discrete energy balance
+#: |E - E0 - W| exceeds this many times the energy scale E0 + sum |dW| (W the work of the
+#: boundary forces since the last set_state, sum |dW| the energy they moved in or out).
+#:
+#: Why 10 (README.md, "Blow-up detector"): velocity Verlet conserves the modified energy
+#: E~ = E - (dt^2/8) |M^-1 K q|_M^2 exactly, up to the boundary work (the trapezoid rule of
+#: F.v over the kicks) and a term in F^2 dt^2, and 0 <= E - E~ <= r E with
+#: r = (omega_max dt / 2)^2 <= 0.81 at the 0.9 safety factor. So at any stable substep the
+#: ratio stays below r/(1 - r) + r <= 5.1, even with all the energy in the highest grid mode
+#: (measured 4.2 there, at dt = stable_step()); the limit is twice that. On the paper's, the
+#: baseline and the free 10 s runs the ratio is at most 1.9e-5, on random forces (N = 40..1280,
+#: substeps up to 0.94 of the stable step) at most 2.6e-3: 4000 times below the limit. Beyond
+#: the stability limit E grows geometrically while the scale grows like sqrt(E): at
+#: 1.01 x 2/omega_max the detector fires after 64 substeps (the state overflows after 2500),
+#: at 3 x after 32 (the first check; overflow after 200).
+ENERGY_BALANCE_LIMIT: float = 10.0
+
+#: the energy balance is checked every this many substeps (computing E costs ~2 us at N = 40;
+#: the work W is accumulated at every kick)
+_BALANCE_CHECK_SUBSTEPS = 32
+
 #: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
 MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
@@ -103,7 +125,9 @@ _PARAMETER_DESCRIPTIONS = {
 
 
 class ArmDivergedError(RuntimeError):
-    """The arm state became non-finite (numerical blow-up or non-finite input forces)."""
+    """The arm's time integration blew up: the state became non-finite (numerical blow-up or
+    non-finite input forces), or its energy left the balance with the boundary work
+    (:data:`ENERGY_BALANCE_LIMIT`)."""
 
 
 def _check_positive(name: str, value, description: str) -> float:
@@ -222,9 +246,10 @@ class ArmModel:
         mass[2 * n] = 0.5 * params.I_rho * h + params.J
         self._mass = mass
         self._inv_mass = 1.0 / mass
-        self._inv_I_h = 1.0 / mass[0]
-        self._inv_m_xN = 1.0 / mass[n]
-        self._inv_m_aN = 1.0 / mass[2 * n]
+        # Python floats: the kicks multiply them with floats (numpy scalars are slower)
+        self._inv_I_h = 1.0 / float(mass[0])
+        self._inv_m_xN = 1.0 / float(mass[n])
+        self._inv_m_aN = 1.0 / float(mass[2 * n])
 
         # stiffness (unique COO triplets) and the stability bound
         rows, cols, vals = self._assemble_stiffness()
@@ -242,6 +267,12 @@ class ArmModel:
         self._acc = np.zeros(nd)      # cached internal-force acceleration at the current q
         self._tmp = np.zeros(nd)
         self._ones = np.ones(2 * nd)  # y.dot(ones) = sum(y) via BLAS: cheap finiteness check
+        # energy balance of the blow-up detector (reset by every set_state*)
+        self._energy_reference = 0.0   # E0 [J]
+        self._work = 0.0               # W, work of the boundary forces since then [J]
+        self._work_moved = 0.0         # sum |dW| over the steps [J]
+        self._unchecked_substeps = 0
+        self._boundary_velocity = (0.0, 0.0, 0.0)   # (v[0], v[N], v[2N]) as floats, see advance
         self._gam = np.zeros(n + 1)   # nodal gamma, index 0 = clamp
         self._alp = np.zeros(n + 1)   # nodal alpha, index 0 = clamp
         self._sig = np.zeros(n + 1)   # shear strain of cell c at [c-1]; [N] = 0 (padding)
@@ -434,9 +465,31 @@ class ArmModel:
         v = self._v
         return float(v[self._i_xN]) * f1 + float(v[self._i_aN]) * f2 + float(v[0]) * f3
 
+    def _energy_from_cache(self) -> float:
+        """E = T + V [J] from the cached internal acceleration (V = -q.M acc / 2, as
+        acc = -M^-1 K q): two products and two dots, cheaper than energy()."""
+        tmp, mass = self._tmp, self._mass
+        np.multiply(self._v, mass, out=tmp)
+        twice_kinetic = tmp.dot(self._v)
+        np.multiply(self._q, mass, out=tmp)
+        return 0.5 * float(twice_kinetic - tmp.dot(self._acc))
+
+    def energy_balance(self) -> tuple[float, float]:
+        """(E - E0 - W, E0 + sum |dW|) [J] since the last set_state / set_state_vector: the
+        mismatch of the discrete energy balance dE/dt = boundary power (W its work, accumulated
+        at the Verlet kicks by the trapezoid rule) and the energy scale it is judged against
+        (:data:`ENERGY_BALANCE_LIMIT`)."""
+        mismatch = self._energy_from_cache() - self._energy_reference - self._work
+        return mismatch, self._energy_reference + self._work_moved
+
     # ------------------------------------------------------------------ state
     def _refresh_cache(self) -> None:
         self._accel(self._q, self._acc)
+        v = self._v
+        self._boundary_velocity = (v.item(0), v.item(self._i_xN), v.item(self._i_aN))
+        self._energy_reference = self._energy_from_cache()
+        self._work = self._work_moved = 0.0
+        self._unchecked_substeps = 0
 
     def set_state(self, theta, theta_dot, gamma, alpha, gamma_dot, alpha_dot) -> None:
         """Set the state from the hub angle theta [rad], rate theta_dot [rad/s] and nodal arrays
@@ -491,9 +544,10 @@ class ArmModel:
 
     def get_state_vector(self) -> np.ndarray:
         """Copy of the full internal state y = [q, qdot] (layout in the module docstring).
-        The only cached quantity (the internal-force acceleration) is a deterministic function
-        of q and is recomputed by set_state_vector into the same buffers, so a restore followed
-        by advance continues bit-identically."""
+        The cached quantities (the internal-force acceleration, the boundary velocities) are
+        deterministic functions of y and are recomputed by set_state_vector into the same
+        buffers, so a restore followed by advance continues bit-identically; the energy
+        balance of the blow-up detector restarts from the restored state (E0 = its energy)."""
         return self._y.copy()
 
     def set_state_vector(self, y) -> None:
@@ -532,7 +586,8 @@ class ArmModel:
         """Advance the state from t0 to t0 + H [s] with ceil(H / stable_step()) equal velocity-
         Verlet substeps.  forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised
         boundary forces tau + d, is evaluated at every kick time (t0, the substep ends).
-        Raises ArmDivergedError if the state becomes non-finite."""
+        Raises ArmDivergedError if the state becomes non-finite or the energy leaves its
+        balance with the boundary work (:data:`ENERGY_BALANCE_LIMIT`)."""
         if not math.isfinite(t0):
             raise ValueError(f"t0 = {t0!r} is out of range: must be finite (start time, s)")
         if not (H >= 0.0) or H == math.inf:
@@ -544,7 +599,9 @@ class ArmModel:
 
     def advance_substeps(self, t0: float, H: float, n_substeps: int, forces) -> None:
         """Advance from t0 to t0 + H with exactly n_substeps equal Verlet substeps, without the
-        stability rule (for convergence studies; advance() is the safe entry point)."""
+        stability rule (for convergence studies; advance() is the safe entry point). The
+        blow-up detector of advance runs here too: a substep above the stability limit raises
+        ArmDivergedError within a few dozen substeps, long before the state overflows."""
         n = n_substeps
         dt = H / n
         hdt = 0.5 * dt
@@ -552,13 +609,23 @@ class ArmModel:
         accel = self._accel
         iN, iaN = self._i_xN, self._i_aN
         inv_Ih, inv_mx, inv_ma = self._inv_I_h, self._inv_m_xN, self._inv_m_aN
+        velocity = v.item
         f1, f2, f3 = forces(t0)
+        # boundary velocities (hub, tip x, tip alpha) as floats: the kicks update them one by
+        # one, and the energy balance sums the power F.v over the kicks. power * hdt is the
+        # work: the trapezoid rule on the full-step velocities (an inner merged kick counts
+        # F_k.(v before + v after), twice the full-step velocity's power)
+        th, xN, aN = self._boundary_velocity
+        power = f1 * xN + f2 * aN + f3 * th
         # first half kick (internal acceleration cached from the previous step)
         np.multiply(acc, hdt, out=tmp)
         v += tmp
-        v[0] += hdt * inv_Ih * f3
-        v[iN] += hdt * inv_mx * f1
-        v[iaN] += hdt * inv_ma * f2
+        th = velocity(0) + hdt * inv_Ih * f3
+        v[0] = th
+        xN = velocity(iN) + hdt * inv_mx * f1
+        v[iN] = xN
+        aN = velocity(iaN) + hdt * inv_ma * f2
+        v[iaN] = aN
         for k in range(1, n + 1):
             np.multiply(v, dt, out=tmp)                     # drift
             q += tmp
@@ -566,19 +633,43 @@ class ArmModel:
             if k < n:
                 f1, f2, f3 = forces(t0 + k * dt)
                 c = dt                                      # merged half kicks
+                power += f1 * xN + f2 * aN + f3 * th
             else:
                 f1, f2, f3 = forces(t0 + H)
                 c = hdt
             np.multiply(acc, c, out=tmp)
             v += tmp
-            v[0] += c * inv_Ih * f3
-            v[iN] += c * inv_mx * f1
-            v[iaN] += c * inv_ma * f2
+            th = velocity(0) + c * inv_Ih * f3
+            v[0] = th
+            xN = velocity(iN) + c * inv_mx * f1
+            v[iN] = xN
+            aN = velocity(iaN) + c * inv_ma * f2
+            v[iaN] = aN
+            power += f1 * xN + f2 * aN + f3 * th
+        self._boundary_velocity = (th, xN, aN)
         if not math.isfinite(self._y.dot(self._ones)):
             raise ArmDivergedError(
                 f"arm state became non-finite (numerical blow-up or non-finite forces) "
                 f"during the step from t = {t0!r} s to t = {t0 + H!r} s "
                 f"({n} substeps of {dt!r} s; stable step {self._stable_step!r} s)")
+        work = hdt * power
+        self._work += work
+        self._work_moved += abs(work)
+        self._unchecked_substeps += n
+        if self._unchecked_substeps >= _BALANCE_CHECK_SUBSTEPS:
+            self._check_energy_balance(t0, H, dt)
+
+    def _check_energy_balance(self, t0: float, H: float, dt: float) -> None:
+        """Raise ArmDivergedError if the energy balance exceeds ENERGY_BALANCE_LIMIT."""
+        self._unchecked_substeps = 0
+        mismatch, scale = self.energy_balance()
+        if abs(mismatch) > ENERGY_BALANCE_LIMIT * scale:
+            raise ArmDivergedError(
+                f"numerical blow-up of the arm's time integration during the step from "
+                f"t = {t0!r} s to t = {t0 + H!r} s: its energy left the balance with the work "
+                f"of the boundary forces, |E - E0 - W| = {abs(mismatch):.3g} J > "
+                f"{ENERGY_BALANCE_LIMIT:g} x the energy scale E0 + sum|dW| = {scale:.3g} J "
+                f"(substeps of {dt!r} s; the stable step is {self._stable_step!r} s)")
 
     # ------------------------------------------------------------------ outputs
     def measurement_vector(self, out: np.ndarray) -> None:
