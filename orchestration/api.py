@@ -110,7 +110,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     set: dict | list | None = None, replace: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
-                    stepping: str = "auto", time_calls: bool = False) -> RunReport:
+                    stepping: str = "auto", time_calls: bool = False,
+                    envelope=None) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -128,8 +129,11 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
     time_calls        time every FMI call: ``report.result.call_times``
+    envelope          when the run counts as diverged: None (the default bounds), "off",
+                      {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.envelope``)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
-    recorded; metrics.json then describes the partial run).
+    recorded; metrics.json then describes the partial run); a run that leaves the envelope
+    raises its subclass SimulationDiverged.
     """
     description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace)
     out = Path(out_dir) if out_dir is not None else None
@@ -141,7 +145,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                           output_interval=output_interval, profile_interval=profile_interval,
                           ordering=ordering, record=record, parameters=split_assignments(set),
                           out_dir=out, progress=progress, stepping=stepping,
-                          time_calls=time_calls)
+                          time_calls=time_calls, envelope=envelope)
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
             _write_outputs(error.result, out, figures=False)

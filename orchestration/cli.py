@@ -98,7 +98,8 @@ def _cmd_run(args) -> int:
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=args.output_interval, profile_interval=args.profile_interval,
             ordering=args.ordering, set=args.set, replace=args.replace, out_dir=out,
-            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping)
+            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
+            envelope=args.envelope or None)
     except (SystemDescriptionError, SteppingUnavailable) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -192,6 +193,11 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
                      help="the master's step loop: compiled C (built with gcc on first use), "
                           "Python, or auto (compiled where it builds); same results")
+    run.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
+                     help="when the run counts as diverged: COMPONENT.VARIABLE (fnmatch pattern) "
+                          "within |value - centre| <= LIMIT instead of its default bound (inf or "
+                          "off: none), repeatable; --envelope off: no check (README 'When a run "
+                          "diverges')")
     run.set_defaults(func=_cmd_run)
 
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")

@@ -38,6 +38,7 @@ from fmpy import calloc, free
 
 from .cache import extracted_fmu
 from .checks import checked_model_descriptions
+from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
@@ -67,6 +68,28 @@ class SimulationError(RuntimeError):
 
 class SimulationInterrupted(SimulationError):
     """The run was interrupted (Ctrl-C); ``result`` holds what was recorded."""
+
+
+class SimulationDiverged(SimulationError):
+    """The run left the envelope of meaningful values (``orchestration.envelope``).
+
+    signal  "component.variable" that left it, ``value`` its value at ``time`` [s]
+    bound   the envelope.Bound it left (``bound.rule`` says why it is a bound)
+    cause   the likely cause (the step against the ordering's measured stability limit)
+    """
+
+    def __init__(self, message, signal, value, bound, cause, **kwargs):
+        super().__init__(message, **kwargs)
+        self.signal, self.value, self.bound, self.cause = signal, value, bound, cause
+
+
+def _diverged(violation: OutsideEnvelope, ordering: str, step: float,
+              failure: str = "") -> SimulationDiverged:
+    cause = likely_cause(ordering, step)
+    block = violation.signal.split(".", 1)[0]
+    return SimulationDiverged(f"diverged: {violation}\nlikely cause: {cause}{failure}",
+                              violation.signal, violation.value, violation.bound, cause,
+                              block=block, time=violation.time)
 
 
 @dataclass
@@ -272,7 +295,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              ordering: str = "gauss-seidel", record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
              progress: bool = False, initial_exchange: str | None = None,
-             stepping: str = "auto", time_calls: bool = False) -> SimulationResult:
+             stepping: str = "auto", time_calls: bool = False,
+             envelope=None) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -295,6 +319,9 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       bit-identical, the compiled loop is faster (``result.stepping`` says which ran)
     time_calls        time every FMI call of the steps and the recording: ``result.call_times``
                       (a clock read around each call, ~50 ns each in the compiled loop)
+    envelope          when the run counts as diverged (``orchestration.envelope.Envelope``):
+                      None (default bounds), "off", {"plant.theta": 0.5, ...} or
+                      ["plant.theta=0.5", ...]; a diverged run raises SimulationDiverged
     """
     if initial_exchange not in (None, "none", *ORDERINGS):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
@@ -328,6 +355,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
         components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
     descriptions = checked_model_descriptions(effective)
+    bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule_spec, slot_of = exchange_schedule(effective, descriptions, ordering)
     initial_spec = schedule_spec  # the exchange at t0 (same slots: they follow the connections)
     if initial_exchange == "none":
@@ -343,6 +371,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     started = wallclock.perf_counter()
     current = None  # the block being called, for error messages
     stepping_used = None
+    monitor = None
     call_times = []
     interrupt = _InterruptFlag()
     try:
@@ -370,6 +399,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                         stepping, timed=time_calls)
         recording_ns = 0
         stepping_used = loop.name
+        slot_names = [None] * len(slot_of)
+        for (comp, var), slot in slot_of.items():
+            slot_names[slot] = f"{comp}.{var}"
+        monitor = Monitor(bounds, loop.store, slot_names, recorder.signal_columns)
         current = None  # from here on, failures name their block themselves
         bar = _progress_bar(n_steps, progress)
         interrupt.install()
@@ -378,8 +411,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         while True:
             time = t0 + k * step
             started_recording = wallclock.perf_counter_ns() if time_calls else 0
+            row = None
             if k % output_every == 0 or k == n_steps:
-                recorder.record_signals(time)
+                row = recorder.record_signals(time)
+            monitor.check(time, row)
             if k % profile_every == 0 or k == n_steps:
                 recorder.record_profiles(time)
             if time_calls:
@@ -402,6 +437,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
     except KeyboardInterrupt:
         failure = SimulationInterrupted(f"interrupted at t = {time:.6g} s", time=time)
+    except OutsideEnvelope as violation:
+        failure = _diverged(violation, ordering, step)
     except (StepFailure, NonFiniteOutput, RecordingFailure) as error:
         block = error.block
         identifier = block.md.coSimulation.modelIdentifier
@@ -417,6 +454,12 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         failure = SimulationError(
             f"block {block.name!r} ({identifier}) {what}\nFMU log:\n{block.log_text()}",
             block=block.name, time=time, messages=block.messages)
+        # a block that fails on the values of a run already out of its envelope: diverged
+        violation = monitor.explain(
+            f"{block.name}.{error.name}" if isinstance(error, NonFiniteOutput) else None,
+            getattr(error, "value", None), time) if monitor is not None else None
+        if violation is not None:
+            failure = _diverged(violation, ordering, step, f"\nthen {failure}")
     except Exception as error:  # an FMICallException or anything else: the block failed
         if isinstance(error, (SystemDescriptionError, SteppingUnavailable)):
             raise

@@ -125,13 +125,15 @@ class Recorder:
                 self._profile_csv = _CsvStream(out_dir / "profiles.csv",
                                                ["time"] + [c for c, _ in self.profile_columns])
 
-    def record_signals(self, time: float) -> None:
+    def record_signals(self, time: float) -> list[float]:
+        """Record the signals at ``time``; returns the row [time, *signal_columns' values]."""
         row = [time]
         for reader in self._signal_readers:
             row += reader.read()
         self._signal_rows.append(row)
         if self._signal_csv is not None:
             self._signal_csv.write([repr(v) for v in row])
+        return row
 
     def record_profiles(self, time: float) -> None:
         if not self._profile_readers:

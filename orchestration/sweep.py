@@ -34,7 +34,7 @@ and a list is sampled as equally likely choices.
 Every point is run for every system, each a full co-simulation through the FMUs
 (:func:`orchestration.api.simulate_system`); a row of the results table (``results.csv`` in the
 output folder) holds the point's id, its index, the system, the parameter values, the status
-(``ok`` / ``failed``), the error of a failed run and the orchestration's metrics summary
+(``ok`` / ``failed`` / ``diverged``), the error of a failed or diverged run and the orchestration's metrics summary
 (:func:`orchestration.metrics.compute_metrics`). Rows are appended (and flushed) as runs finish;
 a point's id hashes the system, the base settings, the fixed overrides and the point's values, so
 rerunning the same SPEC into the same folder skips every point already in the table: an
@@ -75,6 +75,9 @@ RESULTS_FILE = "results.csv"
 #: columns of every row before the parameter values and after them (then the metrics)
 ID_COLUMNS = ("point_id", "index", "system")
 STATUS_COLUMNS = ("status", "error", "error_block", "error_time_s")
+#: the status of a finished run; a failed or diverged point counts as done (--retry-failed
+#: reruns both), a diverged one left the envelope (orchestration.envelope)
+STATUSES = ("ok", "failed", "diverged")
 #: metrics that depend on the machine, not on the point (left out when tables are compared)
 TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
 #: a local worker process is replaced after this many points (bounds any slow leak)
@@ -405,7 +408,7 @@ def run_point(task: dict) -> dict:
     import warnings
 
     from .api import simulate_system
-    from .master import SimulationError, SimulationInterrupted
+    from .master import SimulationDiverged, SimulationError, SimulationInterrupted
     from .systems import builtin_system
 
     with _RUN_LOCK, warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -423,6 +426,8 @@ def run_point(task: dict) -> dict:
                 figures=False, out_dir=None, progress=False)
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
+        except SimulationDiverged as error:
+            return {**_failed_row(task, error, error.block, error.time), "status": "diverged"}
         except SimulationError as error:
             return _failed_row(task, error, error.block, error.time)
         except Exception as error:  # bad parameter/system: SystemDescriptionError, ValueError
@@ -468,7 +473,7 @@ class ResultsTable:
         reader = csv.DictReader(io.StringIO(text, newline=""))
         header = reader.fieldnames or []
         for row in reader:
-            if None in row or not row.get("point_id") or row.get("status") not in ("ok", "failed"):
+            if None in row or not row.get("point_id") or row.get("status") not in STATUSES:
                 continue  # a malformed line
             self.rows[row["point_id"]] = row
         self.columns = list(dict.fromkeys([*self.columns, *header]))
@@ -477,7 +482,7 @@ class ResultsTable:
 
     def done(self, retry_failed: bool = False) -> set[str]:
         return {pid for pid, row in self.rows.items()
-                if row["status"] == "ok" or (row["status"] == "failed" and not retry_failed)}
+                if row["status"] == "ok" or (row["status"] in STATUSES and not retry_failed)}
 
     def append(self, row: dict) -> None:
         row = {k: _cell(v) for k, v in row.items()}
@@ -543,7 +548,7 @@ def read_table(path: Path | str) -> list[dict]:
 
 class _Progress:
     def __init__(self, total: int, skipped: int, name: str, enabled: bool):
-        self.ok = self.failed = 0
+        self.ok = self.failed = self.diverged = 0
         self.start = time.perf_counter()
         self.bar = None
         if enabled:
@@ -559,13 +564,16 @@ class _Progress:
 
     def _postfix(self):
         elapsed = time.perf_counter() - self.start
-        rate = (self.ok + self.failed) / elapsed * 60 if elapsed > 0 else 0.0
-        self.bar.set_postfix_str(f"ok={self.ok} failed={self.failed} {rate:.1f} pt/min",
+        rate = (self.ok + self.failed + self.diverged) / elapsed * 60 if elapsed > 0 else 0.0
+        self.bar.set_postfix_str(f"ok={self.ok} failed={self.failed} diverged={self.diverged} "
+                                 f"{rate:.1f} pt/min",
                                  refresh=False)
 
     def update(self, row: dict):
         if row["status"] == "ok":
             self.ok += 1
+        elif row["status"] == "diverged":
+            self.diverged += 1
         else:
             self.failed += 1
         if self.bar is not None:
@@ -664,6 +672,7 @@ class SweepReport:
     interrupted: bool = False
     figures: list[Path] = field(default_factory=list)
     wall_time_s: float = 0.0
+    diverged: int = 0
 
     @property
     def complete(self) -> bool:
@@ -682,7 +691,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     workers       local worker processes (default: one per core)
     scheduler     address of a Dask distributed scheduler (or a ``dask.distributed.Client``)
                   to run the points on instead of local processes
-    retry_failed  run the points recorded as failed again
+    retry_failed  run the points recorded as failed or diverged again
     max_runs      run at most this many of the missing runs, then stop (as an interruption)
     figures       write the figure(s) of the SPEC's metric(s) when the sweep is complete
     Ctrl-C stops the sweep (KeyboardInterrupt propagates); rerun to resume.
@@ -710,7 +719,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     lock = threading.Lock()
 
     def on_row(row: dict) -> None:
-        if row.get("status") not in ("ok", "failed"):
+        if row.get("status") not in STATUSES:
             return  # an interrupted run: not recorded, resumed later
         with lock:
             table.append(row)
@@ -732,7 +741,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
         elapsed = time.perf_counter() - start
         remaining = sum(1 for t in tasks if t["point_id"] not in table.done(retry_failed=False))
         report = SweepReport(spec, out, table.path, len(tasks), skipped, bar.ok, bar.failed,
-                             interrupted or remaining > 0, wall_time_s=elapsed)
+                             interrupted or remaining > 0, wall_time_s=elapsed,
+                             diverged=bar.diverged)
         if not report.interrupted:
             kept = table.finalize(tasks)
             if kept and progress:
@@ -751,6 +761,7 @@ def _write_manifest(report: SweepReport, workers, scheduler, remaining: int) -> 
                 "parameters": report.spec.parameter_names, "method": report.spec.method,
                 "runs": report.total, "remaining": remaining, "skipped_at_start": report.skipped,
                 "ok_this_session": report.ok, "failed_this_session": report.failed,
+                "diverged_this_session": report.diverged,
                 "wall_time_s": report.wall_time_s, "runner": runner,
                 "table": report.table.name}
     (report.out_dir / "sweep.json").write_text(json.dumps(manifest, indent=2) + "\n")
@@ -772,8 +783,8 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
                  systems: list[str] | None = None, *, title: str | None = None):
     """A heat map of ``metric`` over parameters ``x``, ``y`` (a line plot over ``x`` when ``y``
     is None), one panel per system side by side on a common colour scale. Rows of other
-    parameters at the same (x, y) are reduced to their worst (largest) value. Failed runs are
-    marked with a cross. Rows as from :func:`read_table`. Returns a matplotlib Figure."""
+    parameters at the same (x, y) are reduced to their worst (largest) value. Failed and
+    diverged runs are marked with a cross and left out of the colour scale. Rows as from :func:`read_table`. Returns a matplotlib Figure."""
     from matplotlib import colors
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -871,7 +882,7 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
         ax.set_title(label[s])
     if image is not None:
         figure.colorbar(image, ax=list(axes), label=metric, shrink=0.9)
-    figure.suptitle((title or metric) + ("  (× = failed run)" if any(
+    figure.suptitle((title or metric) + ("  (× = failed or diverged run)" if any(
         r["status"] != "ok" for r in rows) else ""))
     return figure
 
@@ -901,6 +912,7 @@ def format_summary(report: SweepReport) -> str:
     state = "interrupted" if report.interrupted else "complete"
     return (f"{report.spec.name}: {state}: {report.total} run(s) ({len(report.spec.systems)} "
             f"system(s)); this session {report.ok} ok, {report.failed} failed, "
+            f"{report.diverged} diverged, "
             f"{report.skipped} already done; {report.wall_time_s:.1f} s\n"
             f"table: {report.table}")
 
@@ -918,7 +930,8 @@ def add_arguments(parser) -> None:
                         help="run on an existing Dask distributed cluster (e.g. tcp://host:8786)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                         help="folder of the project's FMUs (built if missing)")
-    parser.add_argument("--retry-failed", action="store_true", help="run failed points again")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="run failed and diverged points again")
     parser.add_argument("--metric", action="append", default=None,
                         help="metric of the figure (repeatable; default: the SPEC's)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figure(s)")

@@ -246,7 +246,7 @@ def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
     assert 1 <= done < 4
     rerun = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"{4 - done} ok, 0 failed, {done} already done" in rerun.stdout
+    assert f"{4 - done} ok, 0 failed, 0 diverged, {done} already done" in rerun.stdout
     assert _table(table) == _table(full.table)
 
 
@@ -258,14 +258,14 @@ stop_time = 0.5
 "controller.k1" = [55, 400]
 """)
     report = run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir, workers=2, progress=False)
-    assert report.complete and (report.ok, report.failed) == (2, 2)
+    assert report.complete and (report.ok, report.failed, report.diverged) == (2, 0, 2)
     rows = {(r["system"], r["controller.k1"]): r for r in read_table(report.table)}
     for system in ("paper", "baseline"):
         good, bad = rows[(system, 55)], rows[(system, 400)]
         assert good["status"] == "ok" and good["error"] is None
         assert math.isfinite(good["max_abs_error_last_half_rad"])
-        assert bad["status"] == "failed"
-        assert "SimulationError" in bad["error"] and bad["error_block"]
+        assert bad["status"] == "diverged"
+        assert "SimulationDiverged" in bad["error"] and bad["error_block"]
         assert 0 < bad["error_time_s"] <= 0.5
         assert bad["max_abs_error_last_half_rad"] is None
     # a parameter only one of the systems has: that system's rows fail, naming it
