@@ -250,30 +250,40 @@ def default_bounds(descriptions: dict, parameters: dict[str, dict]) -> dict[str,
     return bounds
 
 
+_UNBOUNDED = Bound(-math.inf, math.inf, "no bound")
+
+
 class _Check:
-    """low <= values <= high for a fixed list of signals, in four numpy calls (NaN fails)."""
+    """low <= values <= high for a fixed list of signals (one value per name, in order)."""
 
     def __init__(self, names: list[str], bounds: dict[str, Bound]):
-        self.positions = [i for i, name in enumerate(names) if name in bounds]
-        self.names = [names[i] for i in self.positions]
-        self.bounds = [bounds[name] for name in self.names]
+        self.names = list(names)
+        self.bounds = [bounds.get(name, _UNBOUNDED) for name in names]
+        self.bounded = [name for name in names if name in bounds]
         self.low = np.array([b.low for b in self.bounds])
         self.high = np.array([b.high for b in self.bounds])
-        self._above = np.zeros(len(self.names), dtype=bool)
-        self._below = np.zeros(len(self.names), dtype=bool)
+        self._clipped = np.zeros(len(names))
 
     def __bool__(self) -> bool:
-        return bool(self.names)
+        return bool(self.bounded)
+
+    def inside(self, values: np.ndarray) -> bool:
+        """All values inside their bounds (False for NaN), in four numpy calls: the values
+        clipped to their bounds equal the values. (A value outside its bound differs from the
+        bound by at least one ulp of it, whose square does not underflow for bounds > 1e-140.)"""
+        clipped = self._clipped
+        np.maximum(values, self.low, out=clipped)
+        np.minimum(clipped, self.high, out=clipped)
+        np.subtract(clipped, values, out=clipped)
+        return clipped.dot(clipped) == 0.0
 
     def violations(self, values: np.ndarray, time: float) -> list[OutsideEnvelope]:
-        """The ``values`` (one per name, in order) outside their bounds (empty: none)."""
-        np.greater_equal(values, self.low, out=self._above)
-        np.less_equal(values, self.high, out=self._below)
-        self._above &= self._below
-        if self._above.all():
+        """The values outside their bounds (empty: none)."""
+        if self.inside(values):
             return []
+        outside = ~((values >= self.low) & (values <= self.high))
         return [OutsideEnvelope(self.names[i], float(values[i]), time, self.bounds[i])
-                for i in np.flatnonzero(~self._above)]
+                for i in np.flatnonzero(outside)]
 
 
 class Monitor:
@@ -287,46 +297,37 @@ class Monitor:
 
     def __init__(self, bounds: dict[str, Bound], store, store_names: list[str],
                  recorded_columns: list[str]):
+        self.bounds = bounds
         self._store = store
         self._store_check = _Check(store_names, bounds)
         self._store_array = (np.zeros(len(store_names)) if isinstance(store, list)
                              else np.ctypeslib.as_array(store)[:len(store_names)])
-        self._store_picked = self._store_check.positions != list(range(len(store_names)))
         self._recorded_check = _Check(recorded_columns, bounds)
         self._row = np.zeros(len(recorded_columns) + 1)
-        self._row_picked = self._recorded_check.positions != list(range(len(recorded_columns)))
-        recorded = set(self._recorded_check.names)
+        self._row_values = self._row[1:]
         # the store needs no look of its own where every bounded slot is recorded anyway
-        self._store_recorded = all(name in recorded for name in self._store_check.names)
-        self.bounds = bounds
-
-    @property
-    def active(self) -> bool:
-        return bool(self._store_check or self._recorded_check)
+        recorded = set(self._recorded_check.bounded)
+        self._store_recorded = all(name in recorded for name in self._store_check.bounded)
 
     def check(self, time: float, recorded_row: list[float] | None) -> None:
         """Raise OutsideEnvelope if a signal is outside the envelope at ``time`` [s]:
         ``recorded_row`` is what was recorded at ``time`` (None if nothing was)."""
         found = []
         if recorded_row is not None and self._recorded_check:
-            row = self._row
-            row[:] = recorded_row
-            found = self._recorded_check.violations(
-                row[1:][self._recorded_check.positions] if self._row_picked else row[1:], time)
-        if found or recorded_row is None or not self._store_recorded:
-            found += self._store_violations(time)
+            self._row[:] = recorded_row
+            found = self._recorded_check.violations(self._row_values, time)
+            if not found and self._store_recorded:
+                return
+        found += self._store_violations(time)
         if found:
             raise self._most_telling(found)
 
     def _store_violations(self, time: float) -> list[OutsideEnvelope]:
         if not self._store_check:
             return []
-        values = self._store_array
         if isinstance(self._store, list):
-            values[:] = self._store
-        if self._store_picked:
-            values = values[self._store_check.positions]
-        return self._store_check.violations(values, time)
+            self._store_array[:] = self._store
+        return self._store_check.violations(self._store_array, time)
 
     def _most_telling(self, found: list[OutsideEnvelope]) -> OutsideEnvelope:
         """The violation to report: a physical bound first, then an exchanged signal, then the
