@@ -263,19 +263,19 @@ class _Check:
         self.low = np.array([b.low for b in self.bounds])
         self.high = np.array([b.high for b in self.bounds])
         self._clipped = np.zeros(len(names))
+        self._differs = np.zeros(len(names), dtype=bool)
 
     def __bool__(self) -> bool:
         return bool(self.bounded)
 
     def inside(self, values: np.ndarray) -> bool:
         """All values inside their bounds (False for NaN), in four numpy calls: the values
-        clipped to their bounds equal the values. (A value outside its bound differs from the
-        bound by at least one ulp of it, whose square does not underflow for bounds > 1e-140.)"""
+        clipped to their bounds equal the values."""
         clipped = self._clipped
         np.maximum(values, self.low, out=clipped)
         np.minimum(clipped, self.high, out=clipped)
-        np.subtract(clipped, values, out=clipped)
-        return clipped.dot(clipped) == 0.0
+        np.not_equal(clipped, values, out=self._differs)   # NaN != NaN, inf == inf
+        return np.count_nonzero(self._differs) == 0
 
     def violations(self, values: np.ndarray, time: float) -> list[OutsideEnvelope]:
         """The values outside their bounds (empty: none)."""

@@ -18,7 +18,11 @@ same plan in Python; both make the same calls with the same arguments (bit-ident
 
 A block that returns an error (or a non-finite value) stops the run with a
 :class:`SimulationError` naming the block, the time and the FMU's log; everything recorded up to
-then is kept (and, with an output folder, already on disk). Ctrl-C does the same.
+then is kept (and, with an output folder, already on disk). Ctrl-C does the same. A run whose
+signals leave the envelope of meaningful values (``orchestration.envelope``: checked at the
+recording points and after each stretch of steps) stops the same way with
+:class:`SimulationDiverged`, naming the signal, its value, the time, the bound and the likely
+cause.
 """
 
 from __future__ import annotations
