@@ -105,7 +105,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
                     stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
-                    wait_for_lock: bool = False) -> RunReport:
+                    wait_for_lock: bool = False, envelope=None) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -131,9 +131,12 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     overwrite         replace files of a run's names in out_dir that this project did not write
                       (else OutputFolderError; see ``orchestration.runfiles``)
     wait_for_lock     wait while another process writes into out_dir (else OutputFolderBusy)
+    envelope          when the run counts as diverged: None (the default bounds), "off",
+                      {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.envelope``)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
-    result files only (a previous run's are removed first) and the user's other files.
+    result files only (a previous run's are removed first) and the user's other files. A run
+    that leaves the envelope raises the subclass SimulationDiverged.
     """
     overrides = rename_parameters(split_assignments(set), parse_map(map))
     description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace, map,
@@ -147,7 +150,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                               output_interval=output_interval, profile_interval=profile_interval,
                               ordering=ordering, record=record, parameters=overrides,
                               out_dir=out, progress=progress, stepping=stepping,
-                              time_calls=time_calls)
+                              time_calls=time_calls, envelope=envelope)
         except SimulationError as error:
             if out is not None and error.result is not None and len(error.result.signals):
                 _write_outputs(error.result, out, figures=False)
