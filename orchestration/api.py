@@ -138,9 +138,10 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     result files only (a previous run's are removed first) and the user's other files. A run
     that leaves the envelope raises the subclass SimulationDiverged.
     """
-    overrides = rename_parameters(split_assignments(set), parse_map(map))
-    description = replace_components(load_system(system, fmu_dir, stop_time or 10.0), replace, map,
-                                     overrides)
+    renames = parse_map(map)
+    overrides = rename_parameters(split_assignments(set), renames)
+    loaded = load_system(system, fmu_dir, stop_time or 10.0)
+    description = replace_components(loaded, replace, map, overrides)
     out = Path(out_dir) if out_dir is not None else None
     files: list[Path] = []
     with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
@@ -153,22 +154,41 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                               time_calls=time_calls, envelope=envelope)
         except SimulationError as error:
             if out is not None and error.result is not None and len(error.result.signals):
-                _write_outputs(error.result, out, figures=False)
+                _write_outputs(error.result, out, figures=False,
+                               named=_in_system_names(error.result.parameters, renames, loaded))
             raise
-        metrics = compute_metrics(result.signals, theta_desired(result.parameters),
-                                  result.wall_time)
+        named = _in_system_names(result.parameters, renames, loaded)
+        metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
         if out is not None:
-            files = _write_outputs(result, out, figures, metrics, description)
+            files = _write_outputs(result, out, figures, metrics, description, named)
     return RunReport(result, metrics, files)
 
 
+def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]],
+                     system: SystemDescription) -> dict[str, dict]:
+    """The run's parameter values under the system's names, for the metrics and figures (which
+    look up ``theta_d`` and ``arm_length``): a replacement's renamed parameters (``--map``)
+    mapped back, over the system's own bindings, which stand for what a replacement dropped."""
+    named = {}
+    for component in system.components:
+        back = {own: name for name, own in renames.get(component.name, {}).items()}
+        values = applied.get(component.name, {})
+        named[component.name] = {**component.parameters,
+                                 **{back.get(name, name): v for name, v in values.items()}}
+    return named
+
+
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
-                   description: SystemDescription | None = None) -> list[Path]:
+                   description: SystemDescription | None = None,
+                   named: dict[str, dict] | None = None) -> list[Path]:
+    """Write the run's files; ``named``: its parameters under the system's names (default
+    ``result.parameters``)."""
+    named = result.parameters if named is None else named
     files = [out / SIGNALS_FILE]
     if result.profiles is not None:
         files.append(out / PROFILES_FILE)
     if metrics is None:
-        metrics = compute_metrics(result.signals, theta_desired(result.parameters), result.wall_time)
+        metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
         metrics["failed"] = result.error
     files.append(write_metrics(metrics, out / METRICS_FILE))
     if description is not None:
@@ -183,7 +203,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if figures:
         from .figures import result_figures
 
-        files += result_figures(result, out)
+        files += result_figures(result, out, parameters=named)
     return files
 
 

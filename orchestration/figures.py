@@ -327,15 +327,17 @@ def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
     return written
 
 
-def result_figures(result, out_dir, title_prefix: str | None = None) -> list[Path]:
+def result_figures(result, out_dir, title_prefix: str | None = None,
+                   parameters: dict | None = None) -> list[Path]:
     """:func:`write_run_figures` for a :class:`SimulationResult`: theta_d and the arm length s
-    are taken from ``result.parameters`` (``theta_d``, ``arm_length``; defaults pi/3 and 1 m),
-    the profile positions from ``result.profile_positions``."""
+    are taken from ``parameters`` (default ``result.parameters``; ``theta_d``, ``arm_length``;
+    defaults pi/3 and 1 m), the profile positions from ``result.profile_positions``."""
+    parameters = result.parameters if parameters is None else parameters
     return write_run_figures(
         result.signals, result.profiles, out_dir,
-        theta_d=float(parameter_value(result.parameters, "theta_d", math.pi / 3)),
+        theta_d=float(parameter_value(parameters, "theta_d", math.pi / 3)),
         title_prefix=result.system if title_prefix is None else title_prefix,
-        length=float(parameter_value(result.parameters, "arm_length", 1.0)),
+        length=float(parameter_value(parameters, "arm_length", 1.0)),
         profile_indices=result.profile_positions)
 
 

@@ -336,3 +336,21 @@ def test_cli_bad_map_entries_get_suggestions(fmu_dir, foreign, tmp_path):
     malformed = cli("--fmu-dir", str(fmu_dir), "--replace", f"controller={foreign}",
                     "--map", "controller.theta", cwd=tmp_path)
     assert malformed.returncode == 2 and "expected COMPONENT.NAME=VARIABLE" in malformed.stderr
+
+
+def test_metrics_judge_theta_against_the_set_point_the_replacement_runs(fmu_dir, foreign):
+    """theta_d reaches the foreign block as theta_ref through the map: the metrics must measure
+    the error against that set point (the controller's), not against a default."""
+    set_point = 1.2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ReplacementWarning)
+        report = simulate_system("baseline", fmu_dir=fmu_dir, stop_time=STOP,
+                                 output_interval=1e-3, figures=False,
+                                 replace={"controller": foreign}, map=FULL_MAP,
+                                 set={"controller.theta_d": set_point})
+    assert report.result.parameters["controller"]["theta_ref"] == set_point
+    theta = report.result.signals["plant.theta"]
+    assert math.isclose(report.metrics["final_abs_error_rad"], abs(theta[-1] - set_point),
+                        rel_tol=1e-12)
+    assert math.isclose(report.metrics["max_abs_error_rad"],
+                        float(np.max(np.abs(theta - set_point))), rel_tol=1e-12)
