@@ -210,10 +210,12 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                     stop_time: float = 10.0, step: float = DEFAULT_STEP,
                     set: dict | list | None = None, progress: bool = False,
-                    overwrite: bool = False, wait_for_lock: bool = False) -> dict[str, RunReport]:
+                    overwrite: bool = False, wait_for_lock: bool = False,
+                    envelope=None) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
     each run's files in a subfolder plus comparison.png and comparison.json. ``out_dir`` and
-    the subfolders are held as in :func:`simulate_system` (``overwrite``, ``wait_for_lock``)."""
+    the subfolders are held as in :func:`simulate_system` (``overwrite``, ``wait_for_lock``),
+    and both runs judged by the same ``envelope`` (as there)."""
     import contextlib
     import json
 
@@ -224,7 +226,8 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
             sub = Path(out_dir) / label if out_dir is not None else None
             reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
                                              step=step, set=set, out_dir=sub, progress=progress,
-                                             overwrite=overwrite, wait_for_lock=wait_for_lock)
+                                             overwrite=overwrite, wait_for_lock=wait_for_lock,
+                                             envelope=envelope)
         if out_dir is not None:
             from .figures import comparison_figure
 

@@ -119,6 +119,7 @@ def _cmd_run(args) -> int:
 def _cmd_compare(args) -> int:
     from .api import compare_systems
     from .master import SimulationError
+    from .ssp import SystemDescriptionError
     from .metrics import format_comparison
     from .outlock import OutputFolderError
 
@@ -126,10 +127,11 @@ def _cmd_compare(args) -> int:
     try:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
                                   step=args.step, set=args.set, progress=not args.quiet,
-                                  overwrite=args.overwrite, wait_for_lock=args.wait_for_lock)
+                                  overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
+                                  envelope=args.envelope or None)
     except SimulationError as error:
         return _report_failure(error)
-    except OutputFolderError as error:
+    except (OutputFolderError, SystemDescriptionError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     print(format_comparison({label: r.metrics for label, r in reports.items()}))
@@ -151,6 +153,11 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                         help="folder of the project's FMUs for the built-in systems (built if missing)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
+                        help="when a run counts as diverged: COMPONENT.VARIABLE (fnmatch "
+                             "pattern) within |value - centre| <= LIMIT instead of its default "
+                             "bound (inf or off: none), repeatable; --envelope off: no check "
+                             "(README 'When a run diverges')")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files of a run's names in the output folder that no run of "
                              "this project wrote (by default the run refuses them)")
@@ -211,11 +218,6 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
                      help="the master's step loop: compiled C (built with gcc on first use), "
                           "Python, or auto (compiled where it builds); same results")
-    run.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
-                     help="when the run counts as diverged: COMPONENT.VARIABLE (fnmatch pattern) "
-                          "within |value - centre| <= LIMIT instead of its default bound (inf or "
-                          "off: none), repeatable; --envelope off: no check (README 'When a run "
-                          "diverges')")
     run.set_defaults(func=_cmd_run)
 
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")

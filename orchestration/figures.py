@@ -356,7 +356,8 @@ def moving_rms(time: np.ndarray, values: np.ndarray, window: float) -> np.ndarra
         return np.abs(values)
     dt = float(np.median(np.diff(time)))
     width = max(1, int(round(window / dt))) if dt > 0 else 1
-    kernel = np.ones(width)
+    # no wider than the record: np.convolve(mode="same") returns the longer operand's length
+    kernel = np.ones(min(width, values.size))
     squares = np.convolve(np.nan_to_num(values) ** 2, kernel, mode="same")
     counts = np.convolve(np.ones_like(values), kernel, mode="same")
     return np.sqrt(squares / counts)

@@ -16,6 +16,8 @@ A sweep is described by a TOML file (the SPEC)::
     controller = "MyController.fmu"
     [map]                              # optional: the system's names on a replaced block
     "controller.theta" = "y_meas"      #   (as --replace / --map of timoshenko-cosim run)
+    [envelope]                         # optional: when a run counts as diverged (as --envelope)
+    "plant.theta" = 0.5                #   a bound [SI]; envelope = "off" switches it off
 
     [parameters]                       # what varies, COMPONENT.PARAMETER = ...
     "actuator.tip_force_effectiveness" = [0.1, 0.3, 1.0]            # values (grid axis / choices)
@@ -97,7 +99,7 @@ MAX_CRASHES = 2
 
 _TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
              "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
-             "replace", "map"}
+             "replace", "map", "envelope"}
 _RANGE_KEYS = {"values", "low", "high", "num", "scale", "integer"}
 
 
@@ -165,6 +167,7 @@ class SweepSpec:
     fixed: dict = field(default_factory=dict)
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
+    envelope: dict | str | None = None            # orchestration.envelope setting (None: defaults)
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
     figure_x: str | None = None
     figure_y: str | None = None
@@ -332,8 +335,28 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
         size=size, seed=seed, stop_time=number("stop_time", 10.0), step=number("step", 1e-3),
         output_interval=number("output_interval", 0.01, allow_none=True), ordering=ordering,
-        fixed=fixed, replace=replace, map=renames, metrics=metrics, figure_x=figure.get("x"),
+        fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
+        metrics=metrics, figure_x=figure.get("x"),
         figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+
+
+def _envelope(data: dict) -> dict | str | None:
+    """The SPEC's envelope: absent (the default bounds), "off", or a [envelope] table of
+    "component.variable" = bound, checked as the master will read it."""
+    from .envelope import Envelope
+
+    setting = data.get("envelope")
+    if setting is None:
+        return None
+    setting = _flatten(setting) if isinstance(setting, dict) else setting
+    if not (isinstance(setting, dict) or (isinstance(setting, str) and setting == "off")):
+        raise SweepSpecError(f"SPEC: envelope = {setting!r}: expected \"off\" or a table "
+                             "[envelope] of \"component.variable\" = bound")
+    try:
+        Envelope.from_setting(setting)
+    except ValueError as error:
+        raise SweepSpecError(f"SPEC: [envelope]: {error}") from None
+    return setting
 
 
 def _replacements(data: dict, base: Path) -> tuple[dict, dict]:
@@ -400,6 +423,8 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
     if spec.replace or spec.map:  # only then: the ids of sweeps without them stay as they were
         identity["replace"] = {name: _file_digest(path) for name, path in spec.replace.items()}
         identity["map"] = spec.map
+    if spec.envelope is not None:  # likewise: a row's status depends on the envelope
+        identity["envelope"] = spec.envelope
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -430,6 +455,7 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[d
             tasks.append({"point_id": pid, "index": index, "system": label, "reference": reference,
                           "values": values, "fixed": dict(spec.fixed), "fmu_dir": fmu_dir,
                           "replace": dict(spec.replace), "map": dict(spec.map),
+                          "envelope": spec.envelope,
                           "stop_time": spec.stop_time, "step": spec.step,
                           "output_interval": spec.output_interval, "ordering": spec.ordering})
     return tasks
@@ -474,7 +500,7 @@ def run_point(task: dict) -> dict:
                 step=task["step"], output_interval=task["output_interval"],
                 ordering=task["ordering"], set={**task["fixed"], **task["values"]},
                 replace=task.get("replace"), map=task.get("map"),
-                figures=False, out_dir=None, progress=False)
+                envelope=task.get("envelope"), figures=False, out_dir=None, progress=False)
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
         except SimulationDiverged as error:

@@ -233,3 +233,51 @@ def test_the_plant_fmu_discards_a_step_on_its_own_numerical_blow_up():
     assert f"to t = {(failed + 1) * h!r} s" in message or f"t = {failed * h:.9g} s" in message
     assert "the stable step is" in message
     assert slave.do_step(failed * h, h) is False      # discards from then on
+
+
+def test_a_sweep_spec_sets_the_envelope(fmu_dir, tmp_path):
+    """[envelope] in a SPEC reaches every point (a bound below the paper's initial deflection of
+    0.5 m makes every run diverge at t = 0), "off" switches it off, and a bad one is refused
+    before any point runs."""
+    from orchestration.sweep import SweepSpecError, parse_spec
+
+    base = """
+system = "free"
+stop_time = 0.01
+[parameters]
+"plant.M" = [1.0, 2.0]
+"""
+    tight = tmp_path / "tight.toml"
+    tight.write_text(base + '[envelope]\n"plant.gamma_tip" = 0.4\n')
+    report = run_sweep(tight, tmp_path / "tight", fmu_dir=fmu_dir, workers=1, progress=False,
+                       figures=False)
+    assert (report.ok, report.diverged) == (0, 2)
+    for row in read_table(report.table):
+        assert row["status"] == "diverged" and "plant.gamma_tip" in row["error"]
+        assert row["error_time_s"] == 0.0
+    plain = tmp_path / "plain.toml"
+    plain.write_text(base)
+    assert run_sweep(plain, tmp_path / "plain", fmu_dir=fmu_dir, workers=1, progress=False,
+                     figures=False).ok == 2
+    off = tmp_path / "off.toml"
+    off.write_text('envelope = "off"\n' + base)
+    assert parse_spec(off).envelope == "off"
+    for bad in ('[envelope]\n"plant.theta" = -1\n', 'envelope = 3\n'):
+        broken = tmp_path / "broken.toml"
+        broken.write_text(bad + base if bad.startswith("envelope") else base + bad)
+        with pytest.raises(SweepSpecError, match="envelope"):
+            parse_spec(broken)
+
+
+def test_compare_takes_the_envelope_too(fmu_dir, tmp_path):
+    command = module_command("orchestration.cli", "compare", "--stop-time", "0.05", "--fmu-dir",
+                             fmu_dir, "--out", tmp_path / "out", "--quiet",
+                             "--envelope", "plant.gamma_tip=0.4")
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr
+    assert "diverged: plant.gamma_tip = 0.5 at t = 0 s" in done.stderr
+    assert "Traceback" not in done.stderr
+    bad = subprocess.run([*command[:-1], "plant.gamma_tip=-3"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert bad.returncode == 2 and "plant.gamma_tip" in bad.stderr
+    assert "Traceback" not in bad.stderr

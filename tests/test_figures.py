@@ -329,6 +329,14 @@ def test_moving_rms_of_a_sine_is_amplitude_over_sqrt2():
     np.testing.assert_allclose(figures.moving_rms(t, np.full_like(t, -2.0), 0.5), 2.0)
 
 
+def test_moving_rms_of_a_record_shorter_than_the_window_keeps_its_length():
+    """A 0.05 s run recorded every 0.01 s against the comparison's 0.5 s window."""
+    t = np.linspace(0.0, 0.05, 6)
+    level = figures.moving_rms(t, np.full_like(t, -2.0), 0.5)
+    assert level.shape == t.shape
+    np.testing.assert_allclose(level, 2.0)
+
+
 # ----------------------------------------------------------------------------------- files
 
 def test_load_run_and_command_line(tmp_path):
