@@ -72,7 +72,10 @@ def _prune(current: Path, source_of_current: Path) -> None:
         folder = marker.parent / marker.name[:-len(_MARKER)]
         if folder == current:
             continue
-        source = Path(marker.read_text())
+        try:
+            source = Path(marker.read_text())
+        except OSError:  # another process pruned it first
+            continue
         if source == source_of_current or not source.is_file():
             shutil.rmtree(folder, ignore_errors=True)
             marker.unlink(missing_ok=True)

@@ -384,14 +384,17 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     failure = None
     started = wallclock.perf_counter()
     current = None  # the block being called, for error messages
+    loading = None  # the component whose FMU is being loaded, for error messages
     stepping_used = None
     monitor = None
     call_times = []
     interrupt = _InterruptFlag()
     try:
         for component in effective.components:
+            loading = component.name  # extracting and loading its FMU, for error messages
             blocks[component.name] = Block(component.name, effective.fmu_path(component),
                                            descriptions[component.name])
+        loading = None
         recorder = Recorder(blocks, record, PROFILE_MIN_ELEMENTS, out_dir)
         for name, block in blocks.items():
             current = block
@@ -478,12 +481,20 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     except Exception as error:  # an FMICallException or anything else: the block failed
         if isinstance(error, (SystemDescriptionError, SteppingUnavailable)):
             raise
-        name = current.name if current is not None else None
-        log = current.log_text() if current is not None else ""
-        identifier = current.md.coSimulation.modelIdentifier if current is not None else "?"
-        failure = SimulationError(
-            f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\nFMU log:\n{log}",
-            block=name, time=time, messages=current.messages if current is not None else ())
+        if current is None and loading is not None:  # before its FMU was loaded: no log yet
+            identifier = descriptions[loading].coSimulation.modelIdentifier
+            failure = SimulationError(
+                f"block {loading!r} ({identifier}): loading its FMU "
+                f"{effective.fmu_path(effective.component(loading))} failed: {error}",
+                block=loading, time=time)
+        else:
+            name = current.name if current is not None else None
+            log = current.log_text() if current is not None else ""
+            identifier = current.md.coSimulation.modelIdentifier if current is not None else "?"
+            failure = SimulationError(
+                f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\n"
+                f"FMU log:\n{log}",
+                block=name, time=time, messages=current.messages if current is not None else ())
     finally:
         interrupt.restore()
         if recorder is not None:

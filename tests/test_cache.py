@@ -74,3 +74,23 @@ def test_a_rebuilt_fmu_with_dots_in_its_name_replaces_its_old_extraction(tmp_pat
     os.utime(fmu, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
     new, _ = extracted_fmu(fmu)
     assert new != old and not old.exists() and new.is_dir()
+
+
+def test_a_marker_pruned_by_another_process_meanwhile_is_passed_over(tmp_path, monkeypatch):
+    """Concurrent sweep workers prune the same cache: a marker listed by one and removed by
+    another before it is read must not fail the first one's run."""
+    from pathlib import Path
+
+    monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
+    extracted_fmu(_fake_fmu(tmp_path / "A.fmu", "one"))
+    real_read_text = Path.read_text
+
+    def gone(path, *args, **kwargs):
+        if path.name.endswith(".source"):
+            raise FileNotFoundError(2, "No such file or directory", str(path))
+        return real_read_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", gone)
+    folder, cached = extracted_fmu(_fake_fmu(tmp_path / "B.fmu", "two"))
+    monkeypatch.undo()
+    assert cached and (folder / "resources" / "data.txt").read_text() == "two"

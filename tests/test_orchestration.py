@@ -295,3 +295,24 @@ def test_ctrl_c_stops_the_run_and_keeps_what_was_recorded(fmu_dir, tmp_path):
     assert "interrupted" in stderr
     on_disk = read_csv(out / "signals.csv")
     assert len(on_disk) > 10 and on_disk["time"][-1] < 600
+
+
+def test_a_block_whose_fmu_cannot_be_loaded_is_named(fmu_dir, monkeypatch):
+    """Extracting the controller's FMU fails (e.g. a full disk): the error names the component,
+    its model identifier and its file, not 'block None (?)'."""
+    import orchestration.master as master
+
+    real = master.extracted_fmu
+
+    def failing(path):
+        if "BaselineController" in str(path):
+            raise OSError(28, "No space left on device")
+        return real(path)
+
+    monkeypatch.setattr(master, "extracted_fmu", failing)
+    with pytest.raises(SimulationError) as info:
+        simulate(builtin_system("baseline", fmu_dir), stop_time=0.01, step=1e-3)
+    assert info.value.block == "controller"
+    message = str(info.value)
+    assert message.startswith("block 'controller' (BaselineController): loading its FMU ")
+    assert "BaselineController.fmu" in message and "No space left on device" in message
