@@ -13,7 +13,9 @@ standards ask for:
   ``fmi2Fatal``): bad parameters, NaN inputs and failures inside a step are logged with status
   ``fmi2Error`` (category ``logStatusError``), and the next ``fmi2DoStep`` returns
   ``fmi2Discard`` with ``fmi2Terminated`` set - pythonfmu's only non-fatal failure status;
-* the FMU state (get/set/serialize) covers the physics core's full internal state, pickled;
+* the FMU state (get/set/serialize) covers the physics core's full internal state; serialized
+  it is data only (``state_format``: magic, version, model identifier, GUID, CRC-32), and bytes
+  that are not a state of this FMU are refused, never run;
 * the per-step calls cost little: parameters are kept by name, inputs and outputs in lists in
   declaration order, and each valueReference list a master reads or sets gets a plan, made
   once (a read of consecutive outputs is one slice, a set of consecutive inputs one slice
@@ -28,14 +30,15 @@ from __future__ import annotations
 
 import hashlib
 import math
-import pickle
 import uuid
 from operator import itemgetter
-from xml.etree.ElementTree import Element, SubElement, tostring
+from pathlib import Path
+from xml.etree.ElementTree import Element, ParseError, SubElement, iterparse, tostring
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from . import state_format
 from .units import UNITS
 
 _NAN = float("nan")
@@ -74,6 +77,7 @@ class CoSimulationSlave(Fmi2Slave):
         self._failure: str | None = None
         self._time = 0.0
         self._initialized = False    # after exitInitializationMode fixed parameters are frozen
+        self._identity: tuple[str, str] | None = None    # see _state_identity
 
     # ------------------------------------------------------------------ declarations
     def _declare(self, name, causality, variability, unit, description, start=None,
@@ -168,7 +172,7 @@ class CoSimulationSlave(Fmi2Slave):
         raise NotImplementedError
 
     def core_state(self):
-        """A picklable copy of everything in the core that evolves."""
+        """A copy of everything in the core that evolves, as a flat sequence of floats."""
         raise NotImplementedError
 
     def restore_core_state(self, state) -> None:
@@ -447,8 +451,16 @@ class CoSimulationSlave(Fmi2Slave):
         return False
 
     # ------------------------------------------------------------------ FMU state
+    # In memory a state is a dict (_STATE_KEYS); serialized, the bytes of fmus/_fmi/state_format
+    # (never a pickle: a crafted state must not run code). pythonfmu 0.7 calls the (de)serializer
+    # on the class, not the instance, and turns an exception into fmi2Fatal: bytes that do not
+    # decode become a _RefusedState, which fmi2SetFMUstate refuses (logged at error level, the
+    # FMU's state unchanged, the next doStep discards).
     def _get_fmu_state(self):
+        model_identifier, guid = self._state_identity()
         return {
+            "model_identifier": model_identifier,
+            "guid": guid,
             "parameters": dict(self._parameters),
             "inputs": list(self._inputs),
             "time": self._time,
@@ -457,26 +469,97 @@ class CoSimulationSlave(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state):
-        if (not isinstance(state, dict)
-                or not {"parameters", "inputs", "time", "failure", "core"} <= set(state)):
-            self._refuse("fmi2SetFMUstate", "not a state of this FMU")
+        problem = self._state_problem(state)
+        if problem is not None:
+            self._refuse("fmi2SetFMUstate", f"state refused, the FMU's state is unchanged: {problem}")
             return
+        previous = self._get_fmu_state()
+        try:
+            self._apply_fmu_state(state)
+        except Exception as error:  # a core that rejects the values: back to where it was
+            self._apply_fmu_state(previous)
+            self._refuse("fmi2SetFMUstate", "state refused, the FMU's state is unchanged: "
+                         f"{type(error).__name__}: {error}")
+
+    def _apply_fmu_state(self, state) -> None:
         self._parameters = dict(state["parameters"])
         self._inputs = list(state["inputs"])
         self._time = state["time"]
         self._failure = state["failure"]
         self._core_stale = True
-        if state["core"] is not None and self._ensure_core():
-            self.restore_core_state(state["core"])
         self._fresh.clear()
+        if state["core"] is not None:
+            self.build_core(self._parameters)    # raises on bad parameters: the caller restores
+            self._core_stale = False
+            self.restore_core_state(state["core"])
+
+    def _state_problem(self, state) -> str | None:
+        """Why ``state`` cannot be applied to this instance, or None if it can."""
+        if isinstance(state, _RefusedState):
+            return f"fmi2DeSerializeFMUstate could not read it: {state.reason}"
+        if not isinstance(state, dict) or set(state) != _STATE_KEYS:
+            return "not a state of this FMU"
+        own = self._state_identity()
+        theirs = (state["model_identifier"], state["guid"])
+        if theirs != own:
+            return (f"it is a state of {theirs[0]} with GUID {theirs[1]!r}; this FMU is "
+                    f"{own[0]} with GUID {own[1]!r}")
+        parameters = state["parameters"]
+        if not isinstance(parameters, dict) or set(parameters) != set(self._parameters):
+            return "its parameters are not this FMU's parameters"
+        for name, value in parameters.items():
+            if _kind(value) is not _kind(self._parameters[name]):
+                return (f"parameter {name} = {value!r} is not a "
+                        f"{_kind(self._parameters[name]).__name__}")
+        inputs = state["inputs"]
+        if (not isinstance(inputs, list) or len(inputs) != len(self._inputs)
+                or not all(_kind(value) is float for value in inputs)):
+            return f"inputs must be {len(self._inputs)} floats"
+        if _kind(state["time"]) is not float or not math.isfinite(state["time"]):
+            return f"time = {state['time']!r} is not a finite float"
+        if state["failure"] is not None and not isinstance(state["failure"], str):
+            return "failure must be text or none"
+        return None    # the core checks its own state (restore_core_state)
+
+    def _state_identity(self) -> tuple[str, str]:
+        """(model identifier, GUID) of this FMU, from its modelDescription.xml (beside the
+        resources folder pythonfmu was given); outside an extracted FMU, (class name, "")."""
+        if self._identity is None:
+            self._identity = _identity_from_description(self.resources, type(self).__name__)
+        return self._identity
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=4)
+        # called by pythonfmu on the class: nothing to log to. A refused state (or one that
+        # cannot be encoded, which _get_fmu_state never makes) serializes to no bytes, which
+        # fmi2DeSerializeFMUstate refuses in turn.
+        if isinstance(state, dict) and set(state) == _STATE_KEYS:
+            fields = {"time": state["time"], "failure": state["failure"],
+                      "inputs": state["inputs"], "core": state["core"]}
+            fields.update((_PARAMETER + name, value) for name, value in state["parameters"].items())
+            try:
+                return state_format.encode(state["model_identifier"], state["guid"], fields)
+            except (state_format.StateFormatError, TypeError, ValueError):
+                pass
+        return b""
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)
+        # called by pythonfmu on the class; must never raise (that would be fmi2Fatal)
+        try:
+            decoded = state_format.decode(data)
+            fields = dict(decoded.fields)
+            parameters = {name[len(_PARAMETER):]: fields.pop(name) for name in list(fields)
+                          if name.startswith(_PARAMETER)}
+            if set(fields) != {"time", "failure", "inputs", "core"}:
+                return _RefusedState(f"fields {sorted(fields)}: must be core, failure, inputs, "
+                                     f"time and {_PARAMETER}<name> for each parameter")
+            return dict(fields, parameters=parameters, model_identifier=decoded.model_identifier,
+                        guid=decoded.guid)
+        except state_format.StateFormatError as error:
+            return _RefusedState(str(error))
+        except Exception as error:
+            return _RefusedState(f"{type(error).__name__}: {error}")
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options=dict()) -> Element:
@@ -527,6 +610,43 @@ class CoSimulationSlave(Fmi2Slave):
         digest = hashlib.sha256(tostring(root, "UTF-8")).hexdigest()
         root.set("guid", "{%s}" % uuid.UUID(digest[:32]))
         return root
+
+
+_STATE_KEYS = frozenset({"model_identifier", "guid", "parameters", "inputs", "time", "failure",
+                         "core"})
+_PARAMETER = "parameters/"    # the serialized field name of a parameter: this prefix and its name
+
+
+def _kind(value):
+    """bool, int or float: the kind of a parameter, input or time value; None for anything else."""
+    for kind in (bool, int, float):
+        if isinstance(value, kind):
+            return kind
+    return None
+
+
+class _RefusedState:
+    """What fmi2DeSerializeFMUstate gives for bytes it cannot read: fmi2SetFMUstate refuses it."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+
+def _identity_from_description(resources: str | None, fallback_identifier: str) -> tuple[str, str]:
+    """(CoSimulation modelIdentifier, guid) of ``<resources>/../modelDescription.xml``, or
+    (``fallback_identifier``, "") if there is none or it cannot be read."""
+    if resources:
+        try:
+            guid = None
+            path = Path(resources).parent / "modelDescription.xml"
+            for _, element in iterparse(path, events=("start",)):
+                if guid is None:
+                    guid = element.get("guid", "")
+                if element.tag == "CoSimulation":
+                    return element.get("modelIdentifier", fallback_identifier), guid
+        except (OSError, ParseError):
+            pass
+    return fallback_identifier, ""
 
 
 def _as_slice(positions: list[int]) -> slice | None:
