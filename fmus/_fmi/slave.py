@@ -478,8 +478,8 @@ class CoSimulationSlave(Fmi2Slave):
             self._apply_fmu_state(state)
         except Exception as error:  # a core that rejects the values: back to where it was
             self._apply_fmu_state(previous)
-            self._refuse("fmi2SetFMUstate", "state refused, the FMU's state is unchanged: "
-                         f"{type(error).__name__}: {error}")
+            self._refuse("fmi2SetFMUstate", "state refused, the FMU's state is unchanged: its "
+                         f"parameters or core state do not fit: {type(error).__name__}: {error}")
 
     def _apply_fmu_state(self, state) -> None:
         self._parameters = dict(state["parameters"])

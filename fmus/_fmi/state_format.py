@@ -79,8 +79,9 @@ def decode(data: bytes) -> SerializedState:
     size = len(data)
     if size < _PREAMBLE.size + _CRC.size or data[:len(MAGIC)] != MAGIC:
         raise StateFormatError(f"{size} bytes that do not start with the serialized-state magic "
-                               f"{MAGIC!r}: not an FMU state of timoshenko-cosim (older states "
-                               "were pickles, which are refused: they could run code)")
+                               f"({MAGIC.hex(' ')}): not an FMU state of timoshenko-cosim "
+                               "(states written before format version 1 were pickles: refused, "
+                               "they could run code)")
     _, version, total = _PREAMBLE.unpack_from(data)
     if version != FORMAT_VERSION:
         raise StateFormatError(f"format version {version}: this FMU reads version "

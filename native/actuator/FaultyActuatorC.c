@@ -23,6 +23,7 @@
 
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -518,51 +519,277 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     return fmi2OK;
 }
 
-/* serialized: a version tag, then the State bytes */
-#define STATE_TAG 0x46414331u /* "FAC1" */
+/* ------------------------------------------------------------------ FMI: serialized state
+ * The layout of fmus/_fmi/state_format.py (its docstring is the specification), format version
+ * 1: magic, version, total length, model identifier, GUID, named typed fields, CRC-32 of all
+ * bytes before it; little-endian. Only numbers are read, every length is checked against the
+ * bytes that are left, and a state that is not well formed, damaged, of another FMU or GUID,
+ * or of another format version is refused with fmi2Error and changes nothing. */
+static const unsigned char STATE_MAGIC[8] = {0x89, 'T', 'C', 'S', '\r', '\n', 0x1a, '\n'};
+#define STATE_FORMAT_VERSION 1u
+#define STATE_PREAMBLE 16 /* magic, version, total length */
+enum { KIND_NONE, KIND_FLOAT, KIND_FLOATS, KIND_INTEGER, KIND_BOOLEAN, KIND_TEXT };
+#define N_STATE_FIELDS (N_CHANNELS * FIELDS_PER_CHANNEL + 5)
+
+/* the fields of a serialized State: name, kind, count, where the value lives */
+typedef struct {
+    char name[48];
+    int kind;
+    unsigned count;
+    double *reals; /* FLOAT, FLOATS */
+    int *integer;  /* INTEGER, BOOLEAN */
+} StateField;
+
+static void state_fields(State *s, StateField field[N_STATE_FIELDS])
+{
+    int i, f, n = 0;
+    memset(field, 0, N_STATE_FIELDS * sizeof *field);
+    for (i = 0; i < N_CHANNELS; ++i) {
+        for (f = 0; f < FIELDS_PER_CHANNEL; ++f, ++n) {
+            snprintf(field[n].name, sizeof field[n].name, "parameters/%s_%s", CHANNEL[i], FIELD[f]);
+            field[n].count = 1;
+            if (f == F_HEALTHY || f == F_NO_BACKLASH) {
+                field[n].kind = KIND_BOOLEAN;
+                field[n].integer = f == F_HEALTHY ? &s->channel[i].healthy : &s->channel[i].no_backlash;
+            } else {
+                field[n].kind = KIND_FLOAT;
+                field[n].reals = real_parameter(s, (fmi2ValueReference)(i * FIELDS_PER_CHANNEL + f));
+            }
+        }
+    }
+    field[n++] = (StateField){"inputs", KIND_FLOATS, N_CHANNELS, s->command, NULL};
+    field[n++] = (StateField){"core", KIND_FLOATS, N_CHANNELS, s->memory, NULL};
+    field[n++] = (StateField){"time", KIND_FLOAT, 1, &s->time, NULL};
+    field[n++] = (StateField){"phase", KIND_INTEGER, 1, NULL, (int *)&s->phase};
+    field[n++] = (StateField){"failed", KIND_BOOLEAN, 1, NULL, &s->failed};
+}
+
+static uint32_t crc32_of(const unsigned char *data, size_t size)
+{
+    uint32_t crc = 0xFFFFFFFFu;
+    size_t k;
+    int bit;
+    for (k = 0; k < size; ++k) {
+        crc ^= data[k];
+        for (bit = 0; bit < 8; ++bit) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
+
+/* writes little-endian values into buffer (or only counts them when buffer is NULL) */
+typedef struct { unsigned char *buffer; size_t position; } Writer;
+
+static void put_uint(Writer *w, uint64_t value, int bytes)
+{
+    int k;
+    for (k = 0; k < bytes; ++k, ++w->position)
+        if (w->buffer) w->buffer[w->position] = (unsigned char)(value >> (8 * k));
+}
+
+static void put_bytes(Writer *w, const void *data, size_t size)
+{
+    if (w->buffer) memcpy(w->buffer + w->position, data, size);
+    w->position += size;
+}
+
+static void put_text16(Writer *w, const char *text)
+{
+    put_uint(w, strlen(text), 2);
+    put_bytes(w, text, strlen(text));
+}
+
+static void put_real(Writer *w, double value)
+{
+    uint64_t bits;
+    memcpy(&bits, &value, sizeof bits);
+    put_uint(w, bits, 8);
+}
+
+/* the serialized state (buffer NULL: nothing written); returns its size */
+static size_t write_state(const State *state, unsigned char *buffer)
+{
+    Writer w = {buffer, 0};
+    StateField field[N_STATE_FIELDS];
+    State copy = *state;
+    unsigned k;
+    int n;
+    state_fields(&copy, field);
+    put_bytes(&w, STATE_MAGIC, sizeof STATE_MAGIC);
+    put_uint(&w, STATE_FORMAT_VERSION, 4);
+    put_uint(&w, 0, 4); /* the total length, filled in below */
+    put_text16(&w, MODEL_IDENTIFIER_STRING);
+    put_text16(&w, FMU_GUID);
+    put_uint(&w, N_STATE_FIELDS, 4);
+    for (n = 0; n < N_STATE_FIELDS; ++n) {
+        put_text16(&w, field[n].name);
+        put_uint(&w, (uint64_t)field[n].kind, 1);
+        put_uint(&w, field[n].count, 4);
+        for (k = 0; k < field[n].count; ++k) {
+            if (field[n].kind == KIND_BOOLEAN) put_uint(&w, *field[n].integer ? 1 : 0, 1);
+            else if (field[n].kind == KIND_INTEGER) put_uint(&w, (uint64_t)(int64_t)*field[n].integer, 8);
+            else put_real(&w, field[n].reals[k]);
+        }
+    }
+    if (buffer) {
+        Writer total = {buffer, 12};
+        put_uint(&total, w.position + 4, 4);
+        put_uint(&w, crc32_of(buffer, w.position), 4);
+    } else {
+        w.position += 4;
+    }
+    return w.position;
+}
+
+/* reads little-endian values; take() refuses any length beyond the bytes that are left */
+typedef struct { const unsigned char *data; size_t position, end; } Reader;
+
+static const unsigned char *take(Reader *r, size_t size)
+{
+    const unsigned char *p;
+    if (size > r->end - r->position) return NULL;
+    p = r->data + r->position;
+    r->position += size;
+    return p;
+}
+
+static int get_uint(Reader *r, int bytes, uint64_t *value)
+{
+    const unsigned char *p = take(r, (size_t)bytes);
+    int k;
+    if (p == NULL) return 0;
+    *value = 0;
+    for (k = 0; k < bytes; ++k) *value |= (uint64_t)p[k] << (8 * k);
+    return 1;
+}
+
+/* reads a u16-length text (not NUL-terminated); 0 when truncated */
+static int get_text16(Reader *r, const char **text, size_t *length)
+{
+    uint64_t n;
+    if (!get_uint(r, 2, &n) || (*text = (const char *)take(r, (size_t)n)) == NULL) return 0;
+    *length = (size_t)n;
+    return 1;
+}
+
+static int text_is(const char *text, size_t length, const char *expected)
+{
+    return length == strlen(expected) && memcmp(text, expected, length) == 0;
+}
+
+#define REFUSE(...) do { LOG_ERROR(inst, __VA_ARGS__); return fmi2Error; } while (0)
+
+/* decodes serialized into *state (a copy of the instance's state overwritten field by field) */
+static fmi2Status read_state(Instance *inst, const unsigned char *data, size_t size, State *state)
+{
+    Reader r = {data, 0, size >= 4 ? size - 4 : 0};
+    StateField field[N_STATE_FIELDS];
+    int seen[N_STATE_FIELDS] = {0};
+    uint64_t version = 0, total = 0, stored_crc = 0, count = 0, kind = 0, n_values = 0, value = 0, f;
+    const char *text = NULL;
+    size_t length = 0;
+    unsigned k;
+    int n;
+    const char *name = inst->instance_name;
+    if (size < STATE_PREAMBLE + 4 || memcmp(data, STATE_MAGIC, sizeof STATE_MAGIC) != 0)
+        REFUSE("%s: fmi2DeSerializeFMUstate: %zu bytes that do not start with the serialized-state "
+               "magic: not an FMU state of timoshenko-cosim", name, size);
+    r.position = sizeof STATE_MAGIC;
+    get_uint(&r, 4, &version);
+    get_uint(&r, 4, &total);
+    if (version != STATE_FORMAT_VERSION)
+        REFUSE("%s: fmi2DeSerializeFMUstate: format version %llu: this FMU reads version %u only",
+               name, (unsigned long long)version, STATE_FORMAT_VERSION);
+    if (total != size)
+        REFUSE("%s: fmi2DeSerializeFMUstate: %zu bytes where the header declares %llu: truncated or "
+               "padded", name, size, (unsigned long long)total);
+    r.position = size - 4;
+    r.end = size;
+    get_uint(&r, 4, &stored_crc);
+    if (crc32_of(data, size - 4) != (uint32_t)stored_crc)
+        REFUSE("%s: fmi2DeSerializeFMUstate: the CRC-32 checksum does not match: the state is damaged",
+               name);
+    r.position = STATE_PREAMBLE;
+    r.end = size - 4;
+    if (!get_text16(&r, &text, &length) || !text_is(text, length, MODEL_IDENTIFIER_STRING))
+        REFUSE("%s: fmi2DeSerializeFMUstate: the state is of model %.*s, not " MODEL_IDENTIFIER_STRING,
+               name, text ? (int)(length > 200 ? 200 : length) : 0, text ? text : "");
+    if (!get_text16(&r, &text, &length) || !text_is(text, length, FMU_GUID))
+        REFUSE("%s: fmi2DeSerializeFMUstate: the state has GUID %.*s, this FMU is %s", name,
+               text ? (int)(length > 200 ? 200 : length) : 0, text ? text : "", FMU_GUID);
+    state_fields(state, field);
+    if (!get_uint(&r, 4, &count) || count != N_STATE_FIELDS)
+        REFUSE("%s: fmi2DeSerializeFMUstate: the state has %llu fields, expected %d", name,
+               (unsigned long long)count, N_STATE_FIELDS);
+    for (f = 0; f < count; ++f) {
+        if (!get_text16(&r, &text, &length) || !get_uint(&r, 1, &kind) || !get_uint(&r, 4, &n_values))
+            REFUSE("%s: fmi2DeSerializeFMUstate: field %llu is truncated", name, (unsigned long long)f);
+        for (n = 0; n < N_STATE_FIELDS && !text_is(text, length, field[n].name); ++n) {}
+        if (n == N_STATE_FIELDS || seen[n] || kind != (uint64_t)field[n].kind || n_values != field[n].count)
+            REFUSE("%s: fmi2DeSerializeFMUstate: field %.*s (kind %llu, count %llu) is unknown, "
+                   "repeated or of the wrong kind or count", name, (int)(length > 60 ? 60 : length),
+                   text, (unsigned long long)kind, (unsigned long long)n_values);
+        seen[n] = 1;
+        for (k = 0; k < field[n].count; ++k) {
+            if (!get_uint(&r, kind == KIND_BOOLEAN ? 1 : 8, &value))
+                REFUSE("%s: fmi2DeSerializeFMUstate: field %s is truncated", name, field[n].name);
+            if (kind == KIND_BOOLEAN && value > 1)
+                REFUSE("%s: fmi2DeSerializeFMUstate: field %s = %llu: a boolean must be 0 or 1", name,
+                       field[n].name, (unsigned long long)value);
+            if (kind == KIND_INTEGER && value > PHASE_TERMINATED) /* the phase */
+                REFUSE("%s: fmi2DeSerializeFMUstate: field %s = %lld is not a phase of the FMU", name,
+                       field[n].name, (long long)(int64_t)value);
+            if (kind == KIND_BOOLEAN || kind == KIND_INTEGER) *field[n].integer = (int)value;
+            else memcpy(&field[n].reals[k], &value, sizeof(double));
+        }
+    }
+    if (r.position != r.end)
+        REFUSE("%s: fmi2DeSerializeFMUstate: %zu bytes after the last field", name, r.end - r.position);
+    if (!isfinite(state->time)) REFUSE("%s: fmi2DeSerializeFMUstate: time is not finite", name);
+    for (k = 0; k < N_CHANNELS; ++k)
+        if (!isfinite(state->command[k]) || !isfinite(state->memory[k]))
+            REFUSE("%s: fmi2DeSerializeFMUstate: %s command or memory is not finite", name, CHANNEL[k]);
+    if (state->phase >= PHASE_STEPPING) { /* parameters in use: the checks of initialization */
+        Instance probe = *inst;
+        probe.s = *state;
+        if (validate(&probe) != fmi2OK) return fmi2Error;
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    (void)c; (void)FMUstate;
-    if (size == NULL) return fmi2Error;
-    *size = sizeof(unsigned) + sizeof(State);
+    if (c == NULL || FMUstate == NULL || size == NULL) return fmi2Error;
+    *size = write_state((const State *)FMUstate, NULL);
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
-    const unsigned tag = STATE_TAG;
     Instance *inst = (Instance *)c;
+    size_t needed;
     if (inst == NULL || FMUstate == NULL || serializedState == NULL) return fmi2Error;
-    if (size < sizeof tag + sizeof(State)) {
-        LOG_ERROR(inst, "%s: serialization buffer of %zu bytes is too small", inst->instance_name, size);
+    needed = write_state((const State *)FMUstate, NULL);
+    if (size < needed) {
+        LOG_ERROR(inst, "%s: serialization buffer of %zu bytes is too small: %zu needed",
+                  inst->instance_name, size, needed);
         return fmi2Error;
     }
-    memcpy(serializedState, &tag, sizeof tag);
-    memcpy(serializedState + sizeof tag, FMUstate, sizeof(State));
+    write_state((const State *)FMUstate, (unsigned char *)serializedState);
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate)
 {
-    unsigned tag = 0;
     Instance *inst = (Instance *)c;
-    State *copy;
+    State decoded, *copy;
     if (inst == NULL || serializedState == NULL || FMUstate == NULL) return fmi2Error;
-    if (size != sizeof tag + sizeof(State)) {
-        LOG_ERROR(inst, "%s: serialized state has %zu bytes, expected %zu", inst->instance_name, size,
-                  sizeof tag + sizeof(State));
+    decoded = inst->s;
+    if (read_state(inst, (const unsigned char *)serializedState, size, &decoded) != fmi2OK)
         return fmi2Error;
-    }
-    memcpy(&tag, serializedState, sizeof tag);
-    if (tag != STATE_TAG) {
-        LOG_ERROR(inst, "%s: not a serialized " MODEL_IDENTIFIER_STRING " state", inst->instance_name);
-        return fmi2Error;
-    }
     copy = (State *)(*FMUstate != NULL ? *FMUstate : malloc(sizeof(State)));
     if (copy == NULL) return fmi2Error;
-    memcpy(copy, serializedState + sizeof tag, sizeof(State));
+    *copy = decoded;
     *FMUstate = copy;
     return fmi2OK;
 }
