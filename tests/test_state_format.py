@@ -226,21 +226,32 @@ def _serialized(fmu: Path) -> bytes:
     return data
 
 
-def _hostile_cases(fmus, identifier, marker: Path) -> dict[str, tuple[bytes, str]]:
-    """case -> (bytes, words the error message must contain)."""
+def _other_fmu(identifier: str) -> str:
+    return "FaultyActuator" if identifier != "FaultyActuator" else "TimoshenkoArm"
+
+
+def _hostile_bytes(fmus, identifier, marker: Path) -> dict[str, tuple[bytes, str]]:
+    """case -> (bytes that are no state of this FMU, words the error message must contain)."""
     own = _serialized(fmus[identifier])
-    other = _serialized(fmus["FaultyActuator" if identifier != "FaultyActuator" else "TimoshenkoArm"])
+    other = _other_fmu(identifier)
+    return {
+        "random bytes": (os.urandom(len(own)), "magic"),
+        "truncated": (own[:len(own) // 2], "truncated"),
+        "crafted pickle": (pickle.dumps(_MarkerPayload(marker)), "magic"),
+        "another FMU": (_serialized(fmus[other]), "not " + identifier
+                        if identifier == "FaultyActuatorC" else f"state of {other}"),
+    }
+
+
+def _forged_states(fmus, identifier) -> dict[str, tuple[bytes, str]]:
+    """case -> (well-formed bytes of the format, with something wrong; the words expected)."""
+    own = _serialized(fmus[identifier])
     head, tail = own[:16], own[16:]
     older = bytearray(head[:8] + struct.pack("<I", 0) + head[12:] + tail[:-4])
     older += struct.pack("<I", zlib.crc32(bytes(older)))
     size = len(decode(own).fields["core"] or [0.0, 0.0])
     return {
-        "random bytes": (os.urandom(len(own)), "magic"),
-        "truncated": (own[:len(own) // 2], "truncated"),
         "flipped byte": (own[:-20] + bytes([own[-20] ^ 0x10]) + own[-19:], "checksum"),
-        "crafted pickle": (pickle.dumps(_MarkerPayload(marker)), "magic"),
-        "another FMU": (other, "not " + identifier if identifier == "FaultyActuatorC"
-                        else f"state of {decode(other).model_identifier}"),
         "another GUID": (_reencoded(own, guid="{00000000-0000-0000-0000-000000000000}"),
                          "GUID"),
         "format version 0": (bytes(older), "format version 0"),
@@ -248,27 +259,18 @@ def _hostile_cases(fmus, identifier, marker: Path) -> dict[str, tuple[bytes, str
     }
 
 
-def test_the_crafted_pickle_would_run_code(tmp_path):
-    """The payload is a real attack: unpickled, it creates the marker (so the FMU tests below
-    can fail)."""
-    marker = tmp_path / "ran"
-    pickle.loads(pickle.dumps(_MarkerPayload(marker)))
-    assert marker.exists()
-
-
-@pytest.mark.parametrize("identifier", ALL_FMUS)
-def test_hostile_states_are_refused_and_the_host_survives(fmus, identifier, tmp_path):
-    marker = tmp_path / "code-from-a-state-ran"
-    cases = _hostile_cases(fmus, identifier, marker)
+def _run_hostile(fmu: Path, cases: dict, tmp_path: Path) -> dict:
+    """What the FMU did with each case, run in a subprocess (its status shows a crash)."""
     case_file = tmp_path / "cases.json"
     case_file.write_text(json.dumps({case: data.hex() for case, (data, _) in cases.items()}))
-    done = subprocess.run([sys.executable, "-c", _HOSTILE_SCRIPT, str(TESTS), str(ROOT),
-                           str(fmus[identifier]), str(case_file),
-                           json.dumps(_inputs(fmus[identifier]))],
+    done = subprocess.run([sys.executable, "-c", _HOSTILE_SCRIPT, str(TESTS), str(ROOT), str(fmu),
+                           str(case_file), json.dumps(_inputs(fmu))],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, f"the host process died ({done.returncode}):\n{done.stderr[-3000:]}"
-    report = json.loads(done.stdout.strip().splitlines()[-1])
-    assert not marker.exists(), "a serialized state ran code"
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _assert_refused(identifier: str, cases: dict, report: dict) -> None:
     for case, (_, words) in cases.items():
         result = report[case]
         assert result["unchanged"], (case, result)
@@ -280,19 +282,33 @@ def test_hostile_states_are_refused_and_the_host_survives(fmus, identifier, tmp_
             assert result["next_step"] == STATUS_DISCARD, (case, result)
 
 
+def test_the_crafted_pickle_would_run_code(tmp_path):
+    """The payload is a real attack: unpickled, it creates the marker (so the FMU tests below
+    can fail)."""
+    marker = tmp_path / "ran"
+    pickle.loads(pickle.dumps(_MarkerPayload(marker)))
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("identifier", ALL_FMUS)
+def test_bytes_that_are_no_state_of_the_fmu_are_refused_and_run_nothing(fmus, identifier, tmp_path):
+    marker = tmp_path / "code-from-a-state-ran"
+    cases = _hostile_bytes(fmus, identifier, marker)
+    report = _run_hostile(fmus[identifier], cases, tmp_path)
+    assert not marker.exists(), "a serialized state ran code"
+    _assert_refused(identifier, cases, report)
+
+
+@pytest.mark.parametrize("identifier", ALL_FMUS)
+def test_forged_and_damaged_states_are_refused(fmus, identifier, tmp_path):
+    cases = _forged_states(fmus, identifier)
+    _assert_refused(identifier, cases, _run_hostile(fmus[identifier], cases, tmp_path))
+
+
 @pytest.mark.skipif(not _has_gcc, reason="the native FMU needs gcc")
 def test_the_c_actuator_refuses_its_old_raw_struct_state(fmus, tmp_path):
     """Before format version 1 the C FMU took a 4-byte tag and its State struct's raw bytes;
     such bytes (here with an out-of-range phase) are refused, not copied in."""
     old = struct.pack("<I", 0x46414331) + b"\x7f" * 232
-    case_file = tmp_path / "cases.json"
-    case_file.write_text(json.dumps({"old layout": old.hex()}))
-    done = subprocess.run([sys.executable, "-c", _HOSTILE_SCRIPT, str(TESTS), str(ROOT),
-                           str(fmus["FaultyActuatorC"]), str(case_file),
-                           json.dumps(_inputs(fmus["FaultyActuatorC"]))],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr[-3000:]
-    result = json.loads(done.stdout.strip().splitlines()[-1])["old layout"]
-    assert result["deserialize"] == STATUS_ERROR and result["next_step"] == "ok", result
-    assert any("magic" in text for text in result["errors"]), result
-
+    cases = {"old layout": (old, "magic")}
+    _assert_refused("FaultyActuatorC", cases, _run_hostile(fmus["FaultyActuatorC"], cases, tmp_path))
