@@ -7,7 +7,8 @@ state, a crafted pickle (which would create a marker file), a state of another F
 GUID, a state of another format version and a well-formed state with impossible values are
 refused with an error-level message, leave the FMU's state as it was (pythonfmu FMUs: the next
 doStep discards; the C FMU: fmi2DeSerializeFMUstate returns fmi2Error and it keeps working),
-and never crash the host. The hostile cases run in a subprocess, where a crash would show.
+and never crash the host; nor do 120 random mutations of a state behind a valid checksum per
+FMU. The hostile cases run in a subprocess, where a crash would show.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import json
 import math
 import os
 import pickle
+import random
 import shutil
 import struct
 import subprocess
@@ -312,3 +314,46 @@ def test_the_c_actuator_refuses_its_old_raw_struct_state(fmus, tmp_path):
     old = struct.pack("<I", 0x46414331) + b"\x7f" * 232
     cases = {"old layout": (old, "magic")}
     _assert_refused("FaultyActuatorC", cases, _run_hostile(fmus["FaultyActuatorC"], cases, tmp_path))
+
+
+def _mutations(data: bytes, count: int, seed: int) -> dict[str, tuple[bytes, str]]:
+    """``count`` forgeries of ``data``: bytes changed, cut or inserted behind a valid header
+    and checksum, so that the parser itself (every length, kind and count) is exercised."""
+    rng = random.Random(seed)
+    cases = {}
+    for index in range(count):
+        body = bytearray(data[16:-4])
+        for _ in range(rng.randint(1, 4)):
+            position = rng.randrange(len(body))
+            action = rng.choice(("set", "cut", "insert"))
+            if action == "set":
+                body[position] = rng.choice((0, 1, 2, 0x7F, 0xFF, rng.randrange(256)))
+            elif action == "cut":
+                del body[position:position + rng.randint(1, 16)]
+            else:
+                body[position:position] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 9)))
+        head = data[:12] + struct.pack("<I", 16 + len(body) + 4)
+        forged = head + bytes(body)
+        cases[f"mutation {index}"] = (forged + struct.pack("<I", zlib.crc32(forged)), "")
+    return cases
+
+
+@pytest.mark.parametrize("identifier", ALL_FMUS)
+def test_mutated_states_with_valid_checksums_never_crash_the_host(fmus, identifier, tmp_path):
+    cases = _mutations(_serialized(fmus[identifier]), 120, seed=13)
+    report = _run_hostile(fmus[identifier], cases, tmp_path)
+    refusals = 0
+    for case, result in report.items():   # a forgery may be applied (a changed value), or refused
+        if identifier == "FaultyActuatorC":
+            assert result["deserialize"] in ("ok", STATUS_ERROR), (case, result)
+            refused = result["deserialize"] == STATUS_ERROR
+            assert result["next_step"] in ("ok", STATUS_ERROR), (case, result)
+        else:
+            assert result["deserialize"] == "ok" and result["set"] == "ok", (case, result)
+            refused = any("fmi2SetFMUstate" in text for text in result["errors"])
+            assert result["next_step"] in ("ok", STATUS_DISCARD), (case, result)
+        if refused:
+            assert result["unchanged"], (case, result)
+        refusals += refused
+    print(f"{identifier}: {refusals} of {len(cases)} mutations refused")
+    assert 0 < refusals

@@ -477,7 +477,10 @@ class CoSimulationSlave(Fmi2Slave):
         try:
             self._apply_fmu_state(state)
         except Exception as error:  # a core that rejects the values: back to where it was
-            self._apply_fmu_state(previous)
+            try:
+                self._apply_fmu_state(previous)
+            except Exception:  # never let an exception reach the C wrapper
+                self._core_stale = True
             self._refuse("fmi2SetFMUstate", "state refused, the FMU's state is unchanged: its "
                          f"parameters or core state do not fit: {type(error).__name__}: {error}")
 
