@@ -21,6 +21,7 @@ from .outlock import hold_folder
 from .replacement import parse_map, rename_parameters, replace_components
 from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
 from .ssp import SystemDescription, read_system, write_ssd
+from .stopping import DeferredInterrupt
 from .systems import BUILTIN, FMU_FILES, builtin_system
 
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -203,7 +204,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if figures:
         from .figures import result_figures
 
-        files += result_figures(result, out, parameters=named)
+        with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
+            files += result_figures(result, out, parameters=named)
     return files
 
 
@@ -232,9 +234,10 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
             from .figures import comparison_figure
 
             out = Path(out_dir)
-            comparison_figure({label: r.result.signals for label, r in reports.items()},
-                              out / "comparison.png",
-                              theta_d=theta_desired(reports["proposed"].result.parameters))
+            with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
+                comparison_figure({label: r.result.signals for label, r in reports.items()},
+                                  out / "comparison.png",
+                                  theta_d=theta_desired(reports["proposed"].result.parameters))
             (out / "comparison.json").write_text(
                 json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")
     return reports

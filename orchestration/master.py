@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import signal
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +45,7 @@ from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .recording import Recorder, RecordingFailure
 from .ssp import SystemDescription, SystemDescriptionError
+from .stopping import DeferredInterrupt, check_step_count
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
                        SteppingUnavailable, executor)
 from .units import connection_maps
@@ -348,6 +348,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     if stop_time is None or not (stop_time > system.start_time):
         raise ValueError(f"stop_time = {stop_time!r} s must be greater than the start time "
                          f"{system.start_time} s")
+    check_step_count(step, stop_time - system.start_time)
     ratio = (stop_time - system.start_time) / step
     n_steps = round(ratio)
     if abs(ratio - n_steps) > 1e-6 * max(1.0, ratio):
@@ -388,7 +389,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     stepping_used = None
     monitor = None
     call_times = []
-    interrupt = _InterruptFlag()
+    interrupt = DeferredInterrupt()
     try:
         for component in effective.components:
             loading = component.name  # extracting and loading its FMU, for error messages
@@ -423,7 +424,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         monitor = Monitor(bounds, loop.store, slot_names, recorder.signal_columns)
         current = None  # from here on, failures name their block themselves
         bar = _progress_bar(n_steps, progress)
-        interrupt.install()
+        interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
         k = 0
         loop.exchange(0)
         while True:
@@ -513,30 +514,6 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         failure.result = result
         raise failure
     return result
-
-
-class _InterruptFlag:
-    """Ctrl-C sets a flag that the loop checks after each step. The default handler would
-    raise KeyboardInterrupt wherever the interpreter is, often inside a pythonfmu FMU's own
-    Python code, which turns it into fmi2Fatal and leaves the FMU unusable."""
-
-    def __init__(self):
-        self.requested = False
-        self._previous = None
-
-    def _handler(self, signum, frame):
-        self.requested = True
-
-    def install(self):
-        try:
-            self._previous = signal.signal(signal.SIGINT, self._handler)
-        except ValueError:  # not the main thread: Ctrl-C cannot reach this loop anyway
-            self._previous = None
-
-    def restore(self):
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
 
 
 def _check_log(block: Block, t: float) -> None:

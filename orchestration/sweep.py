@@ -75,6 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from .outlock import OutputFolderError, add_wait_option, hold_folder
+from .stopping import DeferredInterrupt, exit_with_parent
 from .systems import BUILTIN
 
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -513,10 +514,11 @@ def run_point(task: dict) -> dict:
             "error_time_s": None, **report.metrics}
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    exit_with_parent(parent_pid)  # a parent killed by SIGKILL must not leave workers running
 
 
 # ------------------------------------------------------------------------------ results table
@@ -713,7 +715,7 @@ def _run_local(tasks: list[dict], on_row, workers: int) -> None:
     context = multiprocessing.get_context("spawn")
     while queue:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                   initializer=_worker_init,
+                                   initializer=_worker_init, initargs=(os.getpid(),),
                                    max_tasks_per_child=MAX_TASKS_PER_CHILD)
         running: dict = {}
         broken = False
@@ -1042,14 +1044,16 @@ def write_sweep_figures(spec: SweepSpec, table: Path | str, out_dir: Path | str,
     if not rows:
         return []
     files = []
-    for metric in metrics or spec.metrics:
-        figure = sweep_figure(rows, metric, x, y, spec.systems,
-                              title=f"{spec.name}: {metric}" + (
-                                  f" (worst over {', '.join(n for n in names if n not in (x, y))})"
-                                  if len(names) > 2 else ""))
-        path = Path(out_dir) / f"{metric}.png"
-        figure.savefig(path)
-        files.append(path)
+    with DeferredInterrupt() as interrupt:  # Ctrl-C: KeyboardInterrupt between the figures
+        for metric in metrics or spec.metrics:
+            interrupt.checkpoint()
+            figure = sweep_figure(rows, metric, x, y, spec.systems,
+                                  title=f"{spec.name}: {metric}" + (
+                                      f" (worst over {', '.join(n for n in names if n not in (x, y))})"
+                                      if len(names) > 2 else ""))
+            path = Path(out_dir) / f"{metric}.png"
+            figure.savefig(path)
+            files.append(path)
     return files
 
 

@@ -62,6 +62,7 @@ __all__ = [
     "MEASUREMENT_NAMES",
     "STABILITY_SAFETY",
     "ENERGY_BALANCE_LIMIT",
+    "MAX_SUBSTEPS",
 ]
 
 #: Default number of cells N of the spatial grid (h = s/N).
@@ -100,6 +101,12 @@ STABILITY_SAFETY: float = 0.9
 #: 1.01 x 2/omega_max the detector fires after 64 substeps (the state overflows after 2500),
 #: at 3 x after 32 (the first check; overflow after 200).
 ENERGY_BALANCE_LIMIT: float = 10.0
+
+#: Most Verlet substeps one advance() may take: a communication step needing more is refused
+#: (ValueError naming the count and the stable step) instead of running uninterruptibly, since
+#: a host sees Ctrl-C only between doSteps. 10^5 substeps cost ~0.4 s at N = 40 and ~6 s at
+#: MAX_CELLS; the paper's 1 ms step needs one substep at N = 40, 15 at MAX_CELLS.
+MAX_SUBSTEPS: int = 100_000
 
 #: the energy balance is checked every this many substeps (computing E costs ~2 us at N = 40;
 #: the work W is accumulated at every kick)
@@ -586,7 +593,8 @@ class ArmModel:
         """Advance the state from t0 to t0 + H [s] with ceil(H / stable_step()) equal velocity-
         Verlet substeps.  forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised
         boundary forces tau + d, is evaluated at every kick time (t0, the substep ends).
-        Raises ArmDivergedError if the state becomes non-finite or the energy leaves its
+        Raises ValueError (nothing advanced) if that needs more than :data:`MAX_SUBSTEPS`
+        substeps, ArmDivergedError if the state becomes non-finite or the energy leaves its
         balance with the boundary work (:data:`ENERGY_BALANCE_LIMIT`)."""
         if not math.isfinite(t0):
             raise ValueError(f"t0 = {t0!r} is out of range: must be finite (start time, s)")
@@ -595,7 +603,14 @@ class ArmModel:
                              f"(communication step, s)")
         if H == 0.0:
             return
-        self.advance_substeps(t0, H, math.ceil(H / self._stable_step), forces)
+        ratio = H / self._stable_step  # may overflow to inf for H near the float maximum
+        if ratio > MAX_SUBSTEPS:
+            needed = math.ceil(ratio) if math.isfinite(ratio) else ratio
+            raise ValueError(f"H = {H!r} s is out of range: it needs {needed} substeps of "
+                             f"the stable step {self._stable_step!r} s, more than the "
+                             f"{MAX_SUBSTEPS} allowed per step (MAX_SUBSTEPS); use a "
+                             f"communication step <= {MAX_SUBSTEPS * self._stable_step:.6g} s")
+        self.advance_substeps(t0, H, math.ceil(ratio), forces)
 
     def advance_substeps(self, t0: float, H: float, n_substeps: int, forces) -> None:
         """Advance from t0 to t0 + H with exactly n_substeps equal Verlet substeps, without the
