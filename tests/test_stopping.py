@@ -19,7 +19,7 @@ from fmpy.util import read_csv
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, module_command, started
 from fmus.plant.arm import MAX_SUBSTEPS, ArmModel, ArmParameters
-from orchestration.stopping import MAX_STEPS, check_step_count
+from orchestration.stopping import MAX_STEPS, DeferredInterrupt, check_step_count
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,9 +107,10 @@ def test_second_ctrl_c_ends_a_long_step_at_once_keeping_the_rows(fmu_dir, tmp_pa
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     signals_csv = out / "signals.csv"
     deadline = time.monotonic() + 15
-    while not signals_csv.exists() and process.poll() is None and time.monotonic() < deadline:
+    while not (signals_csv.exists() and _simulating(process.pid)) and process.poll() is None \
+            and time.monotonic() < deadline:
         time.sleep(0.02)
-    time.sleep(1.0)  # inside the first doStep
+    time.sleep(1.0)  # initialised (well under a second), inside the first doStep
     assert process.poll() is None, process.communicate()
     process.send_signal(signal.SIGINT)
     time.sleep(0.2)
@@ -168,6 +169,25 @@ def test_ctrl_c_while_figures_are_drawn_exits_130_without_traceback(fmu_dir, tmp
     rows = read_csv(out / "signals.csv")  # the data is kept
     assert rows["time"][-1] == pytest.approx(0.2)
     assert (out / "metrics.json").is_file() and (out / "theta.png").is_file()
+
+
+def test_deferred_interrupt_acts_after_its_block_and_restores_the_handler():
+    events = []
+
+    class Finalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(100000))
+            events.append("finaliser ran to its end")
+
+    previous = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        with DeferredInterrupt() as interrupt:
+            Finalised()
+            events.append("block ran to its end")
+            assert interrupt.requested
+    assert events == ["finaliser ran to its end", "block ran to its end"]
+    assert signal.getsignal(signal.SIGINT) is previous
 
 
 # ------------------------------------------------------------------------- sweep workers
