@@ -214,6 +214,14 @@ def _alive(pid: int) -> bool:
     return stat[stat.rindex(")") + 2] != "Z"
 
 
+def _is_worker(pid: int) -> bool:
+    """A process pool worker (not multiprocessing's resource tracker)."""
+    try:
+        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
 def _simulating(pid: int) -> bool:
     """The worker has loaded the plant FMU's library: it is inside a point."""
     try:
@@ -234,11 +242,11 @@ def test_sweep_workers_exit_when_their_parent_is_killed(fmu_dir, tmp_path):
         deadline = time.monotonic() + 15
         workers = []
         while time.monotonic() < deadline and parent.poll() is None:
-            workers = [p for p in _children(parent.pid) if _simulating(p)]
-            if workers:
+            workers = [p for p in _children(parent.pid) if _is_worker(p)]
+            if any(_simulating(p) for p in workers):
                 break
             time.sleep(0.05)
-        assert workers, "no worker started a point"
+        assert any(_simulating(p) for p in workers), "no worker started a point"
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait(timeout=5)
         deadline = time.monotonic() + 4
