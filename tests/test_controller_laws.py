@@ -242,6 +242,23 @@ def test_substeps_keep_large_steps_accurate():
     assert close(law.qhat, q_ex, rtol=1e-6 * scale) and close(law.Qhat, Q_ex, rtol=1e-6 * scale)
 
 
+def test_a_step_needing_too_many_substeps_is_refused_and_changes_nothing():
+    """At the paper's rates (0.001 1/s) one sub-step covers 100 s: a step of 1e9 s would need
+    1e7 RK4 sub-steps (minutes of work where Ctrl-C cannot reach); it is refused at once."""
+    from fmus.controller.laws import MAX_SUBSTEPS, RK4_MAX_LEAKAGE_STEP
+
+    x, gains, q0, Q0, w, b = held_input_setup((0.001,) * 3, (0.001,) * 3, seed=3)
+    law = AdaptiveFTCLaw(gains, qhat0=q0, Qhat0=Q0)
+    largest = MAX_SUBSTEPS * RK4_MAX_LEAKAGE_STEP / 0.001
+    assert law.substep_count(largest) == MAX_SUBSTEPS
+    before = law.get_state()
+    needed = math.ceil(1e9 * 0.001 / RK4_MAX_LEAKAGE_STEP)
+    expected = rf"needs {needed} RK4 sub-steps.*<= {re.escape(f'{largest:g}')} s"
+    with pytest.raises(ValueError, match=expected):
+        law.do_step(0.0, 1e9, as_vector(x))
+    assert law.get_state() == before
+
+
 def test_paper_gains_follow_closed_form():
     x, gains, q0, Q0, w, b = held_input_setup((0.001,) * 3, (0.001,) * 3, seed=11)
     gains = ControllerGains(phi=(0.001, 0.002, 0.003), varphi=(0.0015, 0.001, 0.004))

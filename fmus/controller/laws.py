@@ -46,6 +46,7 @@ __all__ = [
     "POSITION_NAMES",
     "THETA_DESIRED_DEFAULT",
     "RK4_MAX_LEAKAGE_STEP",
+    "MAX_SUBSTEPS",
     "ControllerGains",
     "DesignModel",
     "BackwardDifferenceEstimator",
@@ -83,6 +84,10 @@ THETA_DESIRED_DEFAULT = math.pi / 3
 #: Accuracy bound of the RK4 update of the adaptive states: a sub-step h satisfies
 #: h * max_i(phi_i, varphi_i) <= this (see ``AdaptiveFTCLaw.substep_count``).
 RK4_MAX_LEAKAGE_STEP = 0.1
+
+#: Most RK4 sub-steps one do_step may take (about 0.3 s of work here): a larger step is
+#: refused, so that one call cannot run for minutes where Ctrl-C cannot reach it.
+MAX_SUBSTEPS = 100_000
 
 DERIVATIVE_MODES = (0, 1, 2)
 
@@ -388,8 +393,16 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         With the measurements held, (34)-(35) are linear with eigenvalues -phi_i, -varphi_i;
         RK4 is stable for h*lambda < 2.78, and h*lambda <= 0.1 keeps its relative error per
         unit time below ~1e-6.  With the paper's 0.001 this allows H up to 100 s.
+        Raises ValueError if that needs more than :data:`MAX_SUBSTEPS`.
         """
         x = self._check_step(H) * self._max_leakage / RK4_MAX_LEAKAGE_STEP
+        if x > MAX_SUBSTEPS:
+            needed = math.ceil(x) if math.isfinite(x) else x
+            largest = MAX_SUBSTEPS * RK4_MAX_LEAKAGE_STEP / self._max_leakage
+            raise ValueError(f"H = {H!r} s is out of range: the adaptive law (largest rate "
+                             f"max(phi, varphi) = {self._max_leakage!r} 1/s) needs {needed} RK4 "
+                             f"sub-steps, more than the {MAX_SUBSTEPS} allowed per step "
+                             f"(MAX_SUBSTEPS); use a communication step <= {largest:.6g} s")
         return max(1, math.ceil(x))
 
     def do_step(self, t: float, H: float, measurements: Sequence[float]) -> None:
@@ -397,8 +410,8 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         at t (zero-order hold) by classical RK4 (order 4) in ``substep_count(H)`` equal
         sub-steps; in modes 1/2 then hold the position sample of t."""
         H = self._check_step(H)
+        n = self.substep_count(H)  # before anything changes: a refused step leaves no trace
         t, _, positions, varpi, bracket = self._evaluated(t, measurements)
-        n = self.substep_count(H)
         h = H / n
         half = 0.5 * h
         sixth = h / 6.0
