@@ -4,6 +4,10 @@ Extracting an FMU costs 4-7 ms here (and removing it again 1-2 ms); a sweep or a
 runs the same three FMUs hundreds of times. Each FMU is therefore extracted once per version of
 the file (its resolved path, size and modification time) into the cache and reused; FMI 2.0
 treats the unzipped folder, and its ``resources`` in particular, as read-only.
+
+Every extraction carries a manifest of its files (``manifest.py``) and is checked against it on
+every use: a damaged one (a truncated library, a deleted module) or a foreign one (no manifest)
+is extracted again, with one warning, instead of crashing the process that maps it.
 """
 
 from __future__ import annotations
@@ -12,8 +16,11 @@ import hashlib
 import os
 import shutil
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
+
+from . import manifest
 
 
 def cache_dir() -> Path:
@@ -34,26 +41,46 @@ def extracted_fmu(path: Path | str) -> tuple[Path, bool]:
     stat = path.stat()
     key = hashlib.sha256(f"{path}\0{stat.st_size}\0{stat.st_mtime_ns}".encode()).hexdigest()[:20]
     target = cache_dir() / "fmus" / f"{path.stem}-{key}"
-    if (target / "modelDescription.xml").is_file():
+    if target.is_dir() and _damage(target) is None:
         return target, True
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        # unzip beside the target and rename: a concurrent process unzipping the same FMU
-        # loses the rename race harmlessly and uses the winner's identical folder
-        staging = Path(tempfile.mkdtemp(prefix=target.name, suffix=".partial", dir=target.parent))
+        with manifest.locked(target.parent / _LOCK_FILE):
+            _extract(path, target)
     except OSError:  # no writable cache: a private folder, as fmpy's extract would make
         return _private_copy(path), False
-    _unzip(path, staging)
+    return target, True
+
+
+def _damage(folder: Path) -> str | None:
+    """What is wrong with the extraction ``folder`` (None: intact)."""
+    return manifest.damage(manifest.read(folder / manifest.MANIFEST_FILE), folder)
+
+
+def _extract(path: Path, target: Path) -> None:
+    """Extract ``path`` into ``target``, replacing a damaged extraction there (with a warning);
+    called under the cache's lock, so a concurrent process waits and then finds it intact."""
+    problem = _damage(target) if target.exists() else None
+    if target.exists() and problem is None:
+        return  # another process extracted it while this one waited
+    # unzip beside the target with the manifest and rename: the folder appears complete
+    staging = Path(tempfile.mkdtemp(prefix=target.name, suffix=".partial", dir=target.parent))
     try:
+        _unzip(path, staging)
+        manifest.write_folder_manifest(staging)
+        if problem is not None:
+            warnings.warn(f"the cached extraction {target} of {path} is damaged ({problem}): "
+                          f"extracting it again", RuntimeWarning, stacklevel=3)
+            manifest.remove(target)
         os.rename(staging, target)
-    except OSError:  # another process was first
+    except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
-        if not (target / "modelDescription.xml").is_file():
-            return _private_copy(path), False
-        return target, True
+        raise
     _marker(target).write_text(str(path))
     _prune(target, path)
-    return target, True
+
+
+_LOCK_FILE = ".lock"
 
 
 def _marker(folder: Path) -> Path:

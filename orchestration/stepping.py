@@ -34,6 +34,7 @@ import warnings
 from time import perf_counter_ns as wallclock_ns
 from pathlib import Path
 
+from . import manifest
 from .cache import cache_dir
 
 SOURCE = Path(__file__).with_name("stepping.c")
@@ -348,27 +349,49 @@ def _fmi_headers() -> Path:
 
 def kernel_path(cc: str | None = None) -> Path:
     """The compiled kernel, built on first use (gcc, or $CC) and cached under :func:`cache_dir`
-    by a hash of the source, the flags and the compiler name."""
+    by a hash of the source, the flags and the compiler name, with a manifest beside it; a
+    kernel that does not match its manifest (truncated, replaced, not a file) is rebuilt with a
+    warning instead of being loaded."""
     cc = cc or os.environ.get("CC") or "gcc"
     source = SOURCE.read_bytes() if SOURCE.is_file() else None
     if source is None:
         raise SteppingUnavailable(f"kernel source {SOURCE} is missing")
     digest = hashlib.sha256(source + " ".join(CFLAGS + [cc, sys.platform]).encode()).hexdigest()
     library = cache_dir() / f"stepping-{digest[:16]}.so"
-    if library.is_file():
+    if _kernel_damage(library) is None:
         return library
     if shutil.which(cc) is None:
         raise SteppingUnavailable(f"C compiler {cc!r} not found (install gcc, or set CC)")
     headers = _fmi_headers()
     try:
         library.parent.mkdir(parents=True, exist_ok=True)
-        # compile next to the target and rename: concurrent processes (a sweep's workers) each
-        # build their own copy and the last rename wins with an identical file
-        fd, partial = tempfile.mkstemp(prefix=library.stem, suffix=".so.partial",
-                                       dir=library.parent)
+        with manifest.locked(library.parent / ".stepping.lock"):
+            _build_kernel(cc, headers, library)
     except OSError as error:
         raise SteppingUnavailable(f"cannot write the kernel into {library.parent}: {error} "
                                   "(set TIMOSHENKO_COSIM_CACHE to a writable folder)") from None
+    return library
+
+
+def _kernel_manifest(library: Path) -> Path:
+    return library.with_name(library.name + ".manifest.json")
+
+
+def _kernel_damage(library: Path) -> str | None:
+    """What is wrong with the cached kernel ``library`` (None: intact); the kernel is small,
+    so it is hashed on every use."""
+    return manifest.damage(manifest.read(_kernel_manifest(library)), library.parent)
+
+
+def _build_kernel(cc: str, headers: Path, library: Path) -> None:
+    """Compile the kernel into ``library`` and write its manifest, replacing a damaged one
+    (with a warning); called under the cache's lock, so a concurrent process (a sweep's
+    workers) waits and then finds it intact."""
+    exists = os.path.lexists(library)
+    problem = _kernel_damage(library) if exists else None
+    if exists and problem is None:
+        return
+    fd, partial = tempfile.mkstemp(prefix=library.stem, suffix=".so.partial", dir=library.parent)
     os.close(fd)
     command = [cc, *CFLAGS, f"-I{headers}", "-o", partial, str(SOURCE), "-lm"]
     completed = subprocess.run(command, capture_output=True, text=True)
@@ -376,8 +399,13 @@ def kernel_path(cc: str | None = None) -> Path:
         Path(partial).unlink(missing_ok=True)
         raise SteppingUnavailable(f"compiling {SOURCE.name} failed:\n$ {' '.join(command)}\n"
                                   f"{completed.stdout}{completed.stderr}")
+    if problem is not None:
+        warnings.warn(f"the cached stepping kernel {library} is damaged ({problem}): "
+                      f"rebuilt it", RuntimeWarning, stacklevel=4)
+    if exists:
+        manifest.remove(library)
     os.replace(partial, library)
-    return library
+    manifest.write_json(_kernel_manifest(library), manifest.describe({library.name: library}))
 
 
 def load_kernel() -> ctypes.CDLL:
