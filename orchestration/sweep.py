@@ -731,7 +731,7 @@ def _run_local(tasks: list[dict], on_row, workers: int) -> None:
                         broken = True
                         crashes[task["point_id"]] = crashes.get(task["point_id"], 0) + 1
                         if crashes[task["point_id"]] >= MAX_CRASHES:
-                            on_row(_failed_row(task, f"the worker process died "
+                            on_row(_failed_row(task, f"the worker process died{_death(pool)} "
                                                      f"{MAX_CRASHES} times running this point"))
                         else:
                             queue.appendleft(task)
@@ -743,6 +743,33 @@ def _run_local(tasks: list[dict], on_row, workers: int) -> None:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
+
+
+def _death(pool) -> str:
+    """How a worker of the broken ``pool`` died, e.g. " (killed by SIGBUS)", or "" if unknown;
+    the workers the pool stopped itself (SIGTERM) after the death are passed over."""
+    import signal
+    from multiprocessing.connection import wait
+    from time import monotonic, sleep
+
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    # the pool may see the dead worker's pipe close before the worker has ended (a core dump)
+    ended = set(wait([p.sentinel for p in processes], timeout=5)) if processes else set()
+    for process in processes:
+        code = process.exitcode
+        deadline = monotonic() + 5
+        while code is None and process.sentinel in ended and monotonic() < deadline:
+            sleep(0.01)  # the pool's thread may be reaping it
+            code = process.exitcode
+        if code is None or code == 0 or code == -signal.SIGTERM:
+            continue
+        if code > 0:
+            return f" (exit status {code})"
+        try:
+            return f" (killed by {signal.Signals(-code).name})"
+        except ValueError:
+            return f" (killed by signal {-code})"
+    return ""
 
 
 def _run_dask(tasks: list[dict], on_row, scheduler) -> None:
