@@ -154,8 +154,11 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                               time_calls=time_calls, envelope=envelope)
         except SimulationError as error:
             if out is not None and error.result is not None and len(error.result.signals):
-                _write_outputs(error.result, out, figures=False,
-                               named=_in_system_names(error.result.parameters, renames, loaded))
+                try:
+                    _write_outputs(error.result, out, figures=False,
+                                   named=_in_system_names(error.result.parameters, renames, loaded))
+                except OSError:  # e.g. the disk is full: the run's own error says what failed
+                    pass
             raise
         named = _in_system_names(result.parameters, renames, loaded)
         metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)

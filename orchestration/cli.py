@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
@@ -111,6 +112,10 @@ def _cmd_run(args) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # writing the results after the run, e.g. on a full disk
+        full = "the disk is full: " if error.errno == errno.ENOSPC else ""
+        print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
+        return 1
     print(format_metrics(report.metrics, f"{report.result.system}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0

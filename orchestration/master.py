@@ -44,7 +44,7 @@ from .cache import extracted_fmu
 from .checks import checked_model_descriptions
 from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from .recording import Recorder, RecordingFailure
+from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
                        SteppingUnavailable, executor)
@@ -478,6 +478,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             getattr(error, "value", None), time) if monitor is not None else None
         if violation is not None:
             failure = _diverged(violation, ordering, step, f"\nthen {failure}")
+    except RecordingWriteError as error:  # a full disk: the CSV files end with whole rows
+        failure = SimulationError(str(error), time=time)
     except Exception as error:  # an FMICallException or anything else: the block failed
         if isinstance(error, (SystemDescriptionError, SteppingUnavailable)):
             raise
@@ -498,7 +500,9 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     finally:
         interrupt.restore()
         if recorder is not None:
-            recorder.close()
+            unwritten = recorder.close()  # the last rows' write error, never over another one
+            if unwritten is not None and failure is None:
+                failure = SimulationError(str(unwritten), time=time)
         for block in blocks.values():
             block.close()
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +92,13 @@ def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,
 
 def write_metrics(metrics: dict, path: Path | str) -> Path:
     path = Path(path)
-    path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    temporary = path.with_name(path.name + ".tmp")
+    try:  # whole or not at all (a full disk)
+        temporary.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    except OSError:
+        temporary.unlink(missing_ok=True)
+        raise
+    os.replace(temporary, path)
     return path
 
 

@@ -4,12 +4,16 @@ Signals go to ``signals.csv`` (columns ``"time","component.variable",...``), the
 profiles (output arrays ``name[j]`` with many elements, e.g. the arm's ``gamma[0..N]``) to
 ``profiles.csv`` at their own interval, one column per profile holding its N+1 values separated
 by spaces. Both are read by ``fmpy.util.read_csv``. Rows are flushed about every half second, so
-whatever was recorded before a failure or an interruption is on disk.
+whatever was recorded before a failure or an interruption is on disk, in whole rows: a write
+that fails (a full disk) is cut back to the last complete row and ends the run with
+:class:`RecordingWriteError`.
 """
 
 from __future__ import annotations
 
 import ctypes
+import errno
+import os
 import re
 import time as wallclock
 from fnmatch import fnmatch
@@ -60,21 +64,83 @@ class _Reader:
         return self.values[:]
 
 
+class RecordingWriteError(Exception):
+    """Writing the recorded CSV file ``path`` failed with ``cause`` (an OSError, e.g. ENOSPC:
+    the disk is full); the file was cut back to its last complete row, ``rows`` rows."""
+
+    def __init__(self, path: Path, cause: OSError, rows: int):
+        what = ("the disk is full" if cause.errno == errno.ENOSPC
+                else f"writing failed ({cause.strerror or cause})")
+        super().__init__(f"{what}: cannot write {path}; it ends with its last complete row "
+                         f"({rows} rows recorded there)")
+        self.path, self.cause, self.rows = path, cause, rows
+
+
 class _CsvStream:
+    """A CSV file written in whole rows: the rows are collected and written together about
+    every half second; a write that fails (a full disk) is cut back to the last whole row, so
+    the file never ends with a torn one."""
+
     def __init__(self, path: Path, header: list[str]):
-        self.file = open(path, "w")
-        self.file.write(",".join(f'"{h}"' for h in header) + "\n")
+        self.path = path
+        self.rows = 0           # data rows whole on disk
+        self.size = 0           # bytes whole on disk
+        self._pending = [",".join(f'"{h}"' for h in header) + "\n"]
+        self._header_pending = True
+        try:
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        except OSError as error:
+            raise RecordingWriteError(path, error, 0) from error
+        self.flush()
         self.last_flush = wallclock.perf_counter()
 
     def write(self, literals: list[str]) -> None:
-        self.file.write(",".join(literals) + "\n")
+        self._pending.append(",".join(literals) + "\n")
         now = wallclock.perf_counter()
         if now - self.last_flush > _FLUSH_SECONDS:
-            self.file.flush()
+            self.flush()
             self.last_flush = now
 
+    def flush(self) -> None:
+        """Write the collected rows; on an error cut the file back to its last whole row, close
+        it and raise :class:`RecordingWriteError`."""
+        if self._fd is None or not self._pending:
+            return
+        data = "".join(self._pending).encode()
+        lines = len(self._pending)
+        self._pending.clear()
+        written = 0
+        try:
+            while written < len(data):
+                written += os.write(self._fd, memoryview(data)[written:])
+        except OSError as error:
+            whole = data.rfind(b"\n", 0, written) + 1
+            self._count(data[:whole].count(b"\n"), whole)
+            self._cut()
+            raise RecordingWriteError(self.path, error, self.rows) from None
+        self._count(lines, len(data))
+
+    def _count(self, lines: int, size: int) -> None:
+        if self._header_pending and lines:
+            self._header_pending, lines = False, lines - 1
+        self.rows += lines
+        self.size += size
+
+    def _cut(self) -> None:
+        fd, self._fd = self._fd, None
+        try:
+            os.ftruncate(fd, self.size)
+        finally:
+            os.close(fd)
+
     def close(self) -> None:
-        self.file.close()
+        """Write what is left and close the file (raises as :meth:`flush`)."""
+        try:
+            self.flush()
+        finally:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
 
 
 class Recorder:
@@ -150,10 +216,17 @@ class Recorder:
                 start += n
             self._profile_csv.write(literals)
 
-    def close(self) -> None:
+    def close(self) -> RecordingWriteError | None:
+        """Close the CSV files; returns, rather than raises, the error of a last write that
+        failed (a full disk), so that it never masks the error that ended the run."""
+        first = None
         for stream in (self._signal_csv, self._profile_csv):
             if stream is not None:
-                stream.close()
+                try:
+                    stream.close()
+                except RecordingWriteError as error:
+                    first = first or error
+        return first
 
     def arrays(self):
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""

@@ -63,8 +63,12 @@ def read_manifest(folder: Path) -> dict:
 
 def _write_manifest(folder: Path, files: dict) -> None:
     temporary = folder / (MANIFEST_FILE + ".tmp")
-    temporary.write_text(json.dumps({"written_by": "timoshenko-cosim", "files": files},
-                                    indent=1, sort_keys=True) + "\n")
+    try:
+        temporary.write_text(json.dumps({"written_by": "timoshenko-cosim", "files": files},
+                                        indent=1, sort_keys=True) + "\n")
+    except OSError:  # e.g. a full disk: the previous manifest stays as it was
+        temporary.unlink(missing_ok=True)
+        raise
     os.replace(temporary, folder / MANIFEST_FILE)
 
 
@@ -113,8 +117,11 @@ def run_folder(folder: Path | str | None, *, overwrite: bool = False, wait: bool
                 (folder / name).unlink()
         try:
             yield folder
-        finally:  # the folder holds no run file but this run's
-            _write_manifest(folder, _digests(folder, RUN_FILES))
+        except BaseException:  # the folder holds no run file but this run's
+            with contextlib.suppress(OSError):  # a full disk: never over the run's own error
+                _write_manifest(folder, _digests(folder, RUN_FILES))
+            raise
+        _write_manifest(folder, _digests(folder, RUN_FILES))
 
 
 __all__ = ["FIGURE_FILES", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
