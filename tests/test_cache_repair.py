@@ -88,8 +88,9 @@ def test_deleted_entry_module_is_extracted_again(fmu_dir, warm_cache, tmp_path):
 def test_truncated_kernel_is_rebuilt(fmu_dir, warm_cache, tmp_path):
     library = _kernel(warm_cache)
     size = library.stat().st_size
-    _truncate(library, 100)
-    _assert_repaired(fmu_dir, warm_cache, tmp_path / "out", "stepping kernel")
+    _truncate(library, size // 2)  # its headers intact: the old code mapped it (SIGBUS)
+    _assert_repaired(fmu_dir, warm_cache, tmp_path / "out",
+                     f"stepping kernel {library} is damaged ({library.name} has {size // 2} bytes")
     assert library.stat().st_size == size
 
 
