@@ -189,8 +189,12 @@ class Recorder:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._signal_csv = _CsvStream(out_dir / SIGNALS_FILE, ["time"] + self.signal_columns)
             if self.profile_columns:
-                self._profile_csv = _CsvStream(out_dir / PROFILES_FILE,
-                                               ["time"] + [c for c, _ in self.profile_columns])
+                try:
+                    self._profile_csv = _CsvStream(out_dir / PROFILES_FILE,
+                                                   ["time"] + [c for c, _ in self.profile_columns])
+                except RecordingWriteError:
+                    self.close()  # the signals' file: no open file left behind
+                    raise
 
     def record_signals(self, time: float) -> list[float]:
         """Record the signals at ``time``; returns the row [time, *signal_columns' values]."""
