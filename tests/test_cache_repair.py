@@ -151,3 +151,19 @@ def test_a_dead_worker_is_named_by_its_signal():
         assert sweep._death(pool) == f" (killed by {signal.SIGABRT.name})", pool._processes
     finally:
         pool.shutdown(wait=True)
+
+
+def test_concurrent_runs_repair_once(fmu_dir, warm_cache, tmp_path):
+    """Two runs that find the same damaged entry: one repairs it (one warning), the other
+    waits for the cache's lock and then uses the repaired entry."""
+    library = _extraction(warm_cache, "AdaptiveFTC") / "binaries/linux64/AdaptiveFTC.so"
+    _truncate(library, library.stat().st_size // 2)
+    env = {**os.environ, "TIMOSHENKO_COSIM_CACHE": str(warm_cache)}
+    runs = [subprocess.Popen(
+        [sys.executable, "-m", "orchestration.cli", "run", "paper", "--stop-time", "0.02",
+         "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / f"out{i}"), "--quiet",
+         "--no-figures"], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True) for i in range(2)]
+    errors = [run.communicate(timeout=300)[1] for run in runs]
+    assert [run.returncode for run in runs] == [0, 0], errors
+    assert sum(e.count("is damaged") for e in errors) == 1, errors
