@@ -170,8 +170,8 @@ class FMUInstance:
         return self
 
     def __exit__(self, *exc):
-        try:
-            if exc[0] is None:
+        try:  # FMI 2.0 allows no fmi2Terminate after an error (only reset or free)
+            if exc[0] is None and self._alive and not self.errors():
                 self.terminate()
         finally:
             self.free()
