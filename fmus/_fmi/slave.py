@@ -14,6 +14,9 @@ standards ask for:
   ``fmi2Error`` (category ``logStatusError``), and the next ``fmi2DoStep`` returns
   ``fmi2Discard`` with ``fmi2Terminated`` set - pythonfmu's only non-fatal failure status;
 * the FMU state (get/set/serialize) covers the physics core's full internal state, pickled;
+* the FMI 2.0 co-simulation state machine is followed (``states.py``): a call not allowed in
+  the current state is refused, logged at error level naming the call and the state, and has
+  no effect: nothing changes (a getter returns NaN / 0 / False / "", doStep ``fmi2Discard``);
 * the per-step calls cost little: parameters are kept by name, inputs and outputs in lists in
   declaration order, and each valueReference list a master reads or sets gets a plan, made
   once (a read of consecutive outputs is one slice, a set of consecutive inputs one slice
@@ -36,6 +39,8 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from .states import (ERROR, INITIALIZATION_MODE, INSTANTIATED, STEP_MODE, TERMINATED,
+                     refusal)
 from .units import UNITS
 
 _NAN = float("nan")
@@ -73,7 +78,9 @@ class CoSimulationSlave(Fmi2Slave):
         self._write_plans: dict[tuple, slice | None] = {}    # vrs -> slice: see set_real
         self._failure: str | None = None
         self._time = 0.0
-        self._initialized = False    # after exitInitializationMode fixed parameters are frozen
+        # the FMI state (states.py), checked by every call; _phase is the state before ERROR,
+        # to which fmi2SetFMUstate returns
+        self._state = self._phase = INSTANTIATED
 
     # ------------------------------------------------------------------ declarations
     def _declare(self, name, causality, variability, unit, description, start=None,
@@ -205,7 +212,7 @@ class CoSimulationSlave(Fmi2Slave):
     def _accept_parameter(self, name: str) -> bool:
         """A parameter may be set before initialization (the core is rebuilt lazily); after
         it, fixed parameters are frozen: the set is refused and logged."""
-        if self._initialized:
+        if self._phase >= STEP_MODE:
             self._fail(f"{self.instance_name}: {name} is a fixed parameter: it can only be set "
                        "before initialization")
             return False
@@ -261,6 +268,8 @@ class CoSimulationSlave(Fmi2Slave):
         # The hot path of every communication step. A master reads the same few lists every
         # step: each list's plan, made once, names the output groups to bring up to date and
         # picks the values out of _outputs (one slice for consecutive outputs).
+        if self._state == INSTANTIATED:
+            return self._refuse_in_state("fmi2GetReal", [_NAN] * len(vrs))
         key = tuple(vrs)
         try:
             groups, read = self._read_plans[key]
@@ -318,6 +327,8 @@ class CoSimulationSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         # The hot path of every communication step: a list of consecutive inputs with finite
         # values is one slice assignment; anything else is checked value by value.
+        if self._state > STEP_MODE:  # terminated or error
+            return self._refuse_in_state("fmi2SetReal")
         key = tuple(vrs)
         try:
             span = self._write_plans[key]
@@ -372,25 +383,27 @@ class CoSimulationSlave(Fmi2Slave):
         return positions
 
     def set_integer(self, vrs, values):
-        self._set_values(vrs, values)
+        self._set_values(vrs, values, "fmi2SetInteger")
 
     def set_boolean(self, vrs, values):
-        self._set_values(vrs, values)
+        self._set_values(vrs, values, "fmi2SetBoolean")
 
     def set_string(self, vrs, values):
-        self._set_values(vrs, values)
+        self._set_values(vrs, values, "fmi2SetString")
 
     def get_integer(self, vrs):
-        return self._get_typed(vrs, Integer, int, 0)
+        return self._get_typed(vrs, Integer, int, 0, "fmi2GetInteger")
 
     def get_boolean(self, vrs):
-        return self._get_typed(vrs, Boolean, bool, False)
+        return self._get_typed(vrs, Boolean, bool, False, "fmi2GetBoolean")
 
     def get_string(self, vrs):
-        return self._get_typed(vrs, String, str, "")
+        return self._get_typed(vrs, String, str, "", "fmi2GetString")
 
-    def _get_typed(self, vrs, kind, convert, default):
+    def _get_typed(self, vrs, kind, convert, default, call):
         """Values of non-Real variables; a wrong valueReference is refused, never raised."""
+        if self._state == INSTANTIATED:
+            return self._refuse_in_state(call, [default] * len(vrs))
         result = []
         for vr in vrs:
             variable = self.vars.get(vr)
@@ -408,8 +421,24 @@ class CoSimulationSlave(Fmi2Slave):
         self._fail(f"{self.instance_name}: {call}: {reason}")
         return result
 
-    def _set_values(self, vrs, values):
+    def _refuse_in_state(self, call: str, result=None):
+        """``call`` is not allowed in the current state: logged at error level and refused with
+        no effect (the state, every value and the failure record stay as they were: the
+        instance goes on as if the call had not been made); ``result`` is returned."""
+        self.log(f"{self.instance_name}: {refusal(call, self._state)}", Fmi2Status.error)
+        return result
+
+    def _allowed(self, call: str, states) -> bool:
+        """Whether ``call`` may run in the current state (one of ``states``); refused if not."""
+        if self._state in states:
+            return True
+        self._refuse_in_state(call)
+        return False
+
+    def _set_values(self, vrs, values, call):
         """Set parameters or inputs of any type; a parameter change rebuilds the core lazily."""
+        if self._state > STEP_MODE:  # terminated or error
+            return self._refuse_in_state(call)
         for vr, value in zip(vrs, values):
             variable = self.vars.get(vr)
             if variable is None:
@@ -424,13 +453,27 @@ class CoSimulationSlave(Fmi2Slave):
         self._fresh.clear()
 
     def setup_experiment(self, start_time, stop_time, tolerance):
-        self._time = float(start_time)
+        if self._allowed("fmi2SetupExperiment", (INSTANTIATED,)):
+            self._time = float(start_time)
+
+    def enter_initialization_mode(self):
+        if self._allowed("fmi2EnterInitializationMode", (INSTANTIATED,)):
+            self._state = self._phase = INITIALIZATION_MODE
 
     def exit_initialization_mode(self):
-        self._ensure_core()
-        self._initialized = True
+        if self._allowed("fmi2ExitInitializationMode", (INITIALIZATION_MODE,)):
+            self._ensure_core()
+            self._state = self._phase = STEP_MODE
+
+    def terminate(self):
+        # ERROR: a failure was reported by fmi2Discard, after which the standard allows it
+        if self._allowed("fmi2Terminate", (STEP_MODE, ERROR)):
+            self._state = self._phase = TERMINATED
 
     def do_step(self, current_time, step_size):
+        if self._state != STEP_MODE:
+            self._refuse_in_state("fmi2DoStep")
+            return False
         if not step_size > 0.0:
             self._fail(f"{self.instance_name}: communication step size = {step_size!r} s at "
                        f"t = {current_time:.9g} s is out of range: must be > 0")
@@ -444,6 +487,7 @@ class CoSimulationSlave(Fmi2Slave):
                 self._fail(f"{self.instance_name}: doStep from t = {current_time:.9g} s "
                            f"(step {step_size:.9g} s) failed: {error}")
         self.log(f"{self.instance_name}: cannot continue: {self._failure}", Fmi2Status.error)
+        self._state = ERROR  # reported: from now on the standard's state after a failed step
         return False
 
     # ------------------------------------------------------------------ FMU state
@@ -469,6 +513,7 @@ class CoSimulationSlave(Fmi2Slave):
         if state["core"] is not None and self._ensure_core():
             self.restore_core_state(state["core"])
         self._fresh.clear()
+        self._state = self._phase  # out of error; a failure restored discards the next doStep
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
@@ -480,7 +525,13 @@ class CoSimulationSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options=dict()) -> Element:
-        root = super().to_xml(model_options)
+        # pythonfmu reads the start values through get_real, which FMI 2.0 refuses before
+        # initialization: the build reads them as in initialization mode
+        state, self._state = self._state, INITIALIZATION_MODE
+        try:
+            root = super().to_xml(model_options)
+        finally:
+            self._state = state
         root.attrib.pop("generationDateAndTime", None)
 
         variables = list(self.vars.values())

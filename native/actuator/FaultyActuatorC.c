@@ -16,6 +16,11 @@
  * Outputs at a communication point: the play operator applied to the current command against
  * the committed memory (pure, any number of reads). fmi2DoStep commits the memory once.
  * Memory initially 0. "healthy": effectiveness 1 always; "no_backlash": A_r = A_l = 0.
+ *
+ * It follows the FMI 2.0 co-simulation state machine (standard section 4.2.4): the state is the
+ * phase (instantiated, initialization mode, step mode, terminated), or error once a call failed
+ * (invalid parameters, a non-finite input). A call not allowed in the current state returns
+ * fmi2Error with a log message naming the call and the state, and has no effect.
  * The arithmetic is the same sequence of IEEE operations as fmus/actuator/backlash.py (compile
  * with -ffp-contract=off so no fused multiply-add changes a rounding), so both FMUs give
  * bit-identical outputs.
@@ -59,6 +64,25 @@ static const double DEFAULT_LEFT[N_CHANNELS] = {-0.3, -0.1, -0.3};
 static const double DEFAULT_EFFECTIVENESS[N_CHANNELS] = {0.2, 0.5, 0.3};
 
 typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEPPING, PHASE_TERMINATED } Phase;
+
+/* the states of the FMI 2.0 co-simulation state machine, as bits (a call's allowed states are a
+ * mask); ST_ERROR stands for the flag `failed`, whatever the phase */
+enum {
+    ST_INSTANTIATED = 1u << PHASE_INSTANTIATED,
+    ST_INITIALIZATION = 1u << PHASE_INITIALIZATION,
+    ST_STEP = 1u << PHASE_STEPPING,
+    ST_TERMINATED = 1u << PHASE_TERMINATED,
+    ST_ERROR = 1u << 4
+};
+#define N_STATES 5
+static const char *STATE_NAME[N_STATES] = {"instantiated", "initialization mode", "step mode",
+                                           "terminated", "error"};
+/* the allowed states of the calls that depend on the state (section 4.2.4, co-simulation; this
+ * FMU never is in stepInProgress, stepFailed or stepCanceled: doStep never returns pending or
+ * discard) */
+#define ALLOWED_GET (ST_INITIALIZATION | ST_STEP | ST_TERMINATED | ST_ERROR)
+#define ALLOWED_SET (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP)
+#define ALLOWED_STATUS (ST_STEP | ST_TERMINATED)
 
 typedef struct {
     double slope, right, left, failure_time, effectiveness, ramp;
@@ -109,6 +133,39 @@ static fmi2Status fail(Instance *inst, const char *format, const char *a, const 
     inst->s.failed = 1;
     LOG_ERROR(inst, "%s: %s", inst->instance_name, text);
     return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ the state machine */
+static unsigned current_state(const Instance *inst)
+{
+    return inst->s.failed ? ST_ERROR : 1u << inst->s.phase;
+}
+
+static const char *state_name(unsigned state)
+{
+    int i;
+    for (i = 0; i < N_STATES; ++i)
+        if (state == 1u << i) return STATE_NAME[i];
+    return "?";
+}
+
+/* whether `function` may be called now (the current state is in `states`); if not, logged with
+ * the call, the state and the allowed states, and the caller returns fmi2Error unchanged */
+static int allowed(Instance *inst, const char *function, unsigned states)
+{
+    char names[128] = "";
+    const unsigned state = current_state(inst);
+    int i;
+    if (state & states) return 1;
+    for (i = 0; i < N_STATES; ++i) {
+        if (!(states & (1u << i))) continue;
+        if (names[0] != '\0') strncat(names, ", ", sizeof names - strlen(names) - 1);
+        strncat(names, STATE_NAME[i], sizeof names - strlen(names) - 1);
+    }
+    LOG_ERROR(inst, "%s: %s is not allowed in state %s (FMI 2.0 co-simulation state machine; "
+              "allowed in: %s); the call had no effect", inst->instance_name, function,
+              state_name(state), names);
+    return 0;
 }
 
 /* ------------------------------------------------------------------ the physics */
@@ -286,10 +343,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     Instance *inst = (Instance *)c;
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
     if (inst == NULL) return fmi2Error;
-    if (inst->s.phase != PHASE_INSTANTIATED) {
-        LOG_ERROR(inst, "%s: fmi2SetupExperiment is allowed only after fmi2Instantiate", inst->instance_name);
-        return fmi2Error;
-    }
+    if (!allowed(inst, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
     if (!isfinite(startTime)) {
         LOG_ERROR(inst, "%s: start time %g is not finite", inst->instance_name, startTime);
         return fmi2Error;
@@ -302,11 +356,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return fmi2Error;
-    if (inst->s.phase != PHASE_INSTANTIATED) {
-        LOG_ERROR(inst, "%s: fmi2EnterInitializationMode is allowed only once, after fmi2Instantiate",
-                  inst->instance_name);
-        return fmi2Error;
-    }
+    if (!allowed(inst, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
     inst->s.phase = PHASE_INITIALIZATION;
     return fmi2OK;
 }
@@ -315,11 +365,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return fmi2Error;
-    if (inst->s.phase != PHASE_INITIALIZATION) {
-        LOG_ERROR(inst, "%s: fmi2ExitInitializationMode without fmi2EnterInitializationMode",
-                  inst->instance_name);
-        return fmi2Error;
-    }
+    if (!allowed(inst, "fmi2ExitInitializationMode", ST_INITIALIZATION)) return fmi2Error;
     if (validate(inst) != fmi2OK) return fmi2Error;
     inst->s.phase = PHASE_STEPPING;
     return fmi2OK;
@@ -329,6 +375,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2Terminate", ST_STEP)) return fmi2Error;
     inst->s.phase = PHASE_TERMINATED;
     return fmi2OK;
 }
@@ -357,6 +404,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_vrs(inst, vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (!allowed(inst, "fmi2GetReal", ALLOWED_GET)) return fmi2Error;
     for (k = 0; k < nvr; ++k) {
         const fmi2ValueReference r = vr[k];
         if (r < VR_COMMAND0) {
@@ -393,6 +441,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_vrs(inst, vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (!allowed(inst, "fmi2SetReal", ALLOWED_SET)) return fmi2Error;
     for (k = 0; k < nvr; ++k) {
         const fmi2ValueReference r = vr[k];
         if (r < VR_COMMAND0) {
@@ -435,6 +484,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_vrs(inst, vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (!allowed(inst, "fmi2GetBoolean", ALLOWED_GET)) return fmi2Error;
     for (k = 0; k < nvr; ++k) {
         int *p = boolean_parameter(&inst->s, vr[k]);
         if (p == NULL) {
@@ -452,6 +502,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_vrs(inst, vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (!allowed(inst, "fmi2SetBoolean", ALLOWED_SET)) return fmi2Error;
     for (k = 0; k < nvr; ++k) {
         int *p = boolean_parameter(&inst->s, vr[k]);
         if (p == NULL) {
@@ -470,23 +521,25 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-static fmi2Status no_such_variables(fmi2Component c, size_t nvr, const char *function)
+static fmi2Status no_such_variables(fmi2Component c, size_t nvr, const char *function,
+                                    unsigned states)
 {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, function, states)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     LOG_ERROR(inst, "%s: %s: the FMU has no variables of this type", inst->instance_name, function);
     return fmi2Error;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2GetInteger"); }
+{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2GetInteger", ALLOWED_GET); }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2SetInteger"); }
+{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2SetInteger", ALLOWED_SET); }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2GetString"); }
+{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2GetString", ALLOWED_GET); }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2SetString"); }
+{ (void)vr; (void)value; return no_such_variables(c, nvr, "fmi2SetString", ALLOWED_SET); }
 
 /* ------------------------------------------------------------------ FMI: FMU state */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
@@ -582,14 +635,16 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr; (void)order; (void)value;
-    return no_such_variables(c, nvr, "fmi2SetRealInputDerivatives (canInterpolateInputs is false)");
+    return no_such_variables(c, nvr, "fmi2SetRealInputDerivatives (canInterpolateInputs is false)",
+                             ALLOWED_SET);
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr; (void)order; (void)value;
-    return no_such_variables(c, nvr, "fmi2GetRealOutputDerivatives (maxOutputDerivativeOrder is 0)");
+    return no_such_variables(c, nvr, "fmi2GetRealOutputDerivatives (maxOutputDerivativeOrder is 0)",
+                             ST_STEP | ST_TERMINATED | ST_ERROR);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -599,14 +654,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     int i;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL) return fmi2Error;
-    if (inst->s.phase != PHASE_STEPPING) {
-        LOG_ERROR(inst, "%s: fmi2DoStep outside the stepping phase", inst->instance_name);
-        return fmi2Error;
-    }
-    if (inst->s.failed) {
-        LOG_ERROR(inst, "%s: cannot continue after an error", inst->instance_name);
-        return fmi2Error;
-    }
+    if (!allowed(inst, "fmi2DoStep", ST_STEP)) return fmi2Error;  /* error: after a failure */
     if (!isfinite(currentCommunicationPoint) || !isfinite(communicationStepSize) ||
         communicationStepSize < 0.0) {
         LOG_ERROR(inst, "%s: doStep from t = %.9g s with step %.9g s: invalid time or step",
@@ -630,15 +678,19 @@ fmi2Status fmi2CancelStep(fmi2Component c)
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || value == NULL || s != fmi2DoStepStatus) return fmi2Discard;
-    *value = inst->s.failed ? fmi2Error : fmi2OK;
+    if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2GetStatus", ALLOWED_STATUS)) return fmi2Error;
+    if (value == NULL || s != fmi2DoStepStatus) return fmi2Discard;
+    *value = fmi2OK; /* allowed only before an error */
     return fmi2OK;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || value == NULL || s != fmi2LastSuccessfulTime) return fmi2Discard;
+    if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2GetRealStatus", ALLOWED_STATUS)) return fmi2Error;
+    if (value == NULL || s != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = inst->s.time;
     return fmi2OK;
 }
@@ -652,8 +704,10 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || value == NULL || s != fmi2Terminated) return fmi2Discard;
-    *value = inst->s.failed ? fmi2True : fmi2False;
+    if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2GetBooleanStatus", ALLOWED_STATUS)) return fmi2Error;
+    if (value == NULL || s != fmi2Terminated) return fmi2Discard;
+    *value = fmi2False; /* allowed only before an error */
     return fmi2OK;
 }
 
