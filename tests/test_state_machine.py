@@ -173,11 +173,8 @@ def check(path: Path, native: bool, state: str, call: str) -> None:
 CASES = [(state, call) for state in STATES for call in STANDARD]
 
 
-def _python_state(state: str) -> bool:
-    return state != "error"      # a pythonfmu FMU reports a failure by fmi2Discard
-
-
-@pytest.mark.parametrize("state, call", [c for c in CASES if _python_state(c[0])])
+# a pythonfmu FMU reports a failure by fmi2Discard (stepFailed), the C FMU by fmi2Error (error)
+@pytest.mark.parametrize("state, call", [c for c in CASES if c[0] != "error"])
 @pytest.mark.parametrize("identifier", PYTHON_FMUS)
 def test_pythonfmu_fmus_follow_the_table(fmu_dir, identifier, state, call):
     check(fmu_dir / f"{identifier}.fmu", False, state, call)
