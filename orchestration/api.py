@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -20,7 +21,8 @@ from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, rename_parameters, replace_components
 from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
-from .ssp import SystemDescription, read_system, write_ssd
+from .sandbox import DEFAULT_SIZE_LIMIT
+from .ssp import SystemDescription, opened_system, read_system, write_ssp
 from .systems import BUILTIN, FMU_FILES, builtin_system
 
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -87,13 +89,25 @@ def split_assignments(assignments: dict | list | None) -> dict[str, dict]:
 
 
 def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                stop_time: float = 10.0) -> SystemDescription:
-    """A built-in system by name (building missing FMUs), an .ssd/.ssp path, or as given."""
+                stop_time: float = 10.0, **reading) -> SystemDescription:
+    """A built-in system by name (building missing FMUs), an .ssd/.ssp path (``reading``:
+    ``allow_external_fmus``, ``ssp_size_limit`` of :func:`read_system`), or as given."""
     if isinstance(system, SystemDescription):
         return system
     if str(system) in BUILTIN:
         return builtin_system(str(system), ensure_fmus(fmu_dir), stop_time)
-    return read_system(system)
+    return read_system(system, **reading)
+
+
+@contextlib.contextmanager
+def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
+                  stop_time: float = 10.0, **reading):
+    """:func:`load_system` for a ``with`` block: an .ssp's extraction is removed at its end."""
+    if isinstance(system, SystemDescription) or str(system) in BUILTIN:
+        yield load_system(system, fmu_dir, stop_time)
+    else:
+        with opened_system(system, **reading) as read:
+            yield read
 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
@@ -105,7 +119,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
                     stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
-                    wait_for_lock: bool = False, envelope=None) -> RunReport:
+                    wait_for_lock: bool = False, envelope=None,
+                    allow_external_fmus: bool = False,
+                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -123,7 +139,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                       system's connector or parameter theta is the replacement's y_meas; also
                       applies to ``set``)
     record            fnmatch patterns of outputs to record (default all)
-    out_dir           folder for signals.csv, profiles.csv, metrics.json, system.ssd and figures
+    out_dir           folder for signals.csv, profiles.csv, metrics.json, figures and
+                      system.ssp (the system that ran, its FMUs inside: runnable wherever
+                      the folder is copied)
     figures           write the PNG figures into out_dir
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
@@ -133,6 +151,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     wait_for_lock     wait while another process writes into out_dir (else OutputFolderBusy)
     envelope          when the run counts as diverged: None (the default bounds), "off",
                       {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.envelope``)
+    allow_external_fmus  run FMUs a system file names outside its folder / archive (absolute
+                      or '..' sources; else SystemDescriptionError, ``orchestration.sandbox``)
+    ssp_size_limit    at most this many bytes extracted from an .ssp (declared and actual)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
     result files only (a previous run's are removed first) and the user's other files. A run
@@ -140,27 +161,28 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     """
     renames = parse_map(map)
     overrides = rename_parameters(split_assignments(set), renames)
-    loaded = load_system(system, fmu_dir, stop_time or 10.0)
-    description = replace_components(loaded, replace, map, overrides)
-    out = Path(out_dir) if out_dir is not None else None
-    files: list[Path] = []
-    with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
-                    task=f"run of {description.name}"):
-        try:
-            result = simulate(description, stop_time=stop_time, step=step,
-                              output_interval=output_interval, profile_interval=profile_interval,
-                              ordering=ordering, record=record, parameters=overrides,
-                              out_dir=out, progress=progress, stepping=stepping,
-                              time_calls=time_calls, envelope=envelope)
-        except SimulationError as error:
-            if out is not None and error.result is not None and len(error.result.signals):
-                _write_outputs(error.result, out, figures=False,
-                               named=_in_system_names(error.result.parameters, renames, loaded))
-            raise
-        named = _in_system_names(result.parameters, renames, loaded)
-        metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
-        if out is not None:
-            files = _write_outputs(result, out, figures, metrics, description, named)
+    with loaded_system(system, fmu_dir, stop_time or 10.0, allow_external_fmus=allow_external_fmus,
+                       ssp_size_limit=ssp_size_limit) as loaded:  # an .ssp's extraction: removed after
+        description = replace_components(loaded, replace, map, overrides)
+        out = Path(out_dir) if out_dir is not None else None
+        files: list[Path] = []
+        with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
+                        task=f"run of {description.name}"):
+            try:
+                result = simulate(description, stop_time=stop_time, step=step,
+                                  output_interval=output_interval, profile_interval=profile_interval,
+                                  ordering=ordering, record=record, parameters=overrides,
+                                  out_dir=out, progress=progress, stepping=stepping,
+                                  time_calls=time_calls, envelope=envelope)
+            except SimulationError as error:
+                if out is not None and error.result is not None and len(error.result.signals):
+                    _write_outputs(error.result, out, figures=False,
+                                   named=_in_system_names(error.result.parameters, renames, loaded))
+                raise
+            named = _in_system_names(result.parameters, renames, loaded)
+            metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
+            if out is not None:
+                files = _write_outputs(result, out, figures, metrics, description, named)
     return RunReport(result, metrics, files)
 
 
@@ -199,7 +221,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
             connections=description.connections, start_time=description.start_time,
             stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
             units=description.units)
-        files.append(write_ssd(effective, out / SYSTEM_FILE))
+        files.append(write_ssp(effective, out / SYSTEM_FILE, compress_fmus=False))
     if figures:
         from .figures import result_figures
 

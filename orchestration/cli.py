@@ -90,6 +90,7 @@ def _cmd_run(args) -> int:
     from .master import SimulationError
     from .metrics import format_metrics
     from .outlock import OutputFolderError
+    from .sandbox import size_limit_bytes
     from .ssp import SystemDescriptionError
     from .stepping import SteppingUnavailable
 
@@ -101,7 +102,8 @@ def _cmd_run(args) -> int:
             ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-            envelope=args.envelope or None)
+            envelope=args.envelope or None, allow_external_fmus=args.allow_external_fmus,
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit))
     except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -166,6 +168,15 @@ def _add_run_options(parser, with_system=True):
     add_wait_option(parser)
 
 
+def add_sandbox_options(parser) -> None:
+    """--allow-external-fmus and --ssp-size-limit (README 'Security')."""
+    parser.add_argument("--allow-external-fmus", action="store_true",
+                        help="run FMUs that a system file names outside its folder or archive "
+                             "(absolute or '..' sources; refused by default: an FMU is code)")
+    parser.add_argument("--ssp-size-limit", type=float, default=None, metavar="MB",
+                        help="at most this many MB extracted from an .ssp (default 300)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="timoshenko-cosim",
@@ -215,6 +226,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="the system's connector or parameter NAME of a replaced COMPONENT is "
                           "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_sandbox_options(run)
     run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
                      help="the master's step loop: compiled C (built with gcc on first use), "
                           "Python, or auto (compiled where it builds); same results")
@@ -273,7 +285,10 @@ def entry_point() -> None:
     """
     import os
 
+    from .ssp import remove_extractions
+
     code = main()
+    remove_extractions()  # os._exit skips atexit
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -23,12 +23,16 @@ from .outlock import OutputFolderError, hold_folder
 SIGNALS_FILE = "signals.csv"
 PROFILES_FILE = "profiles.csv"
 METRICS_FILE = "metrics.json"
-SYSTEM_FILE = "system.ssd"
+#: the system that ran, self-contained (its FMUs inside): it reruns wherever the folder goes
+SYSTEM_FILE = "system.ssp"
+#: what runs before the SSP sandbox wrote instead (an .ssd pointing at the FMUs' folder)
+_OLD_SYSTEM_FILE = "system.ssd"
 #: figure -> file name of the run figures written by orchestration/figures.py
 FIGURE_FILES = {"gamma": "gamma_surface.png", "alpha": "alpha_surface.png",
                 "theta": "theta.png", "channels": "channels.png"}
 #: every file a run may write into its output folder
-RUN_FILES = (SIGNALS_FILE, PROFILES_FILE, METRICS_FILE, SYSTEM_FILE, *FIGURE_FILES.values())
+RUN_FILES = (SIGNALS_FILE, PROFILES_FILE, METRICS_FILE, SYSTEM_FILE, _OLD_SYSTEM_FILE,
+             *FIGURE_FILES.values())
 MANIFEST_FILE = ".timoshenko-cosim-run.json"
 _PENDING = None  # a manifest entry of a file that a run is writing (no hash yet)
 

@@ -40,17 +40,21 @@ refused (SystemDescriptionError naming the element and the file)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import numbers
 import shutil
-import tempfile
 import zipfile
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from urllib.parse import unquote, urlsplit
 
 from lxml import etree
 
+from .sandbox import (ALLOW_EXTERNAL_FLAG, DEFAULT_SIZE_LIMIT, ArchiveTooLarge, Budget,
+                      SourceRefused, archive_members, check_declared, contained_member,
+                      contained_path, extract_members, extraction_folder, read_member)
 from .units import BASE_UNITS, Unit, conversion, fmu_units
 
 NS = {
@@ -309,23 +313,38 @@ def _units(element) -> dict[str, Unit]:
 def bound_source(source: str, base_dir: Path, origin: str) -> Path:
     """The file a ParameterBinding's ``source`` names: a relative path that stays below
     ``base_dir`` (the .ssd's folder, or the root of the extracted .ssp)."""
-    parts = urlsplit(source)
-    relative = PurePosixPath(unquote(parts.path))
-    why = None
-    if parts.scheme or parts.netloc or parts.query or parts.fragment:
-        why = "only a relative path inside the SSP / below the .ssd's folder"
-    elif relative.is_absolute() or ".." in relative.parts:
-        why = "absolute paths and '..' may not leave the SSP / the .ssd's folder"
-    else:
-        root = Path(base_dir).resolve()
-        path = (root / relative).resolve()
-        if not path.is_relative_to(root):
-            why = f"it resolves to {path}, outside {root}"
-        elif not path.is_file():
-            why = f"{path} does not exist"
-        else:
+    try:
+        path = contained_path(source, base_dir)
+        if path.is_file():
             return path
+        why = f"{path} does not exist"
+    except SourceRefused as refused:
+        why = str(refused)
     raise SystemDescriptionError([f"{origin}: ParameterBinding source {source!r} is refused: {why}"])
+
+
+def _component_sources(root) -> dict[str, str]:
+    """component name -> its ``source`` attribute."""
+    return {c.get("name"): c.get("source")
+            for c in root.findall("ssd:System/ssd:Elements/ssd:Component", NS)}
+
+
+def _external_fmu(name: str, source: str, why: str, origin: str) -> str:
+    return (f"{origin}: component {name!r}: source {source!r} is refused: {why}; an FMU is "
+            f"native code this run would execute: pass {ALLOW_EXTERNAL_FLAG} (API: "
+            "allow_external_fmus=True) to run FMUs from outside")
+
+
+def _check_fmu_sources(root, base_dir: Path, origin: str) -> None:
+    """Refuse component sources outside ``base_dir`` (an .ssd's folder)."""
+    problems = []
+    for name, source in _component_sources(root).items():
+        try:
+            contained_path(source, base_dir)
+        except SourceRefused as refused:
+            problems.append(_external_fmu(name, source, str(refused), origin))
+    if problems:
+        raise SystemDescriptionError(problems)
 
 
 def _binding_entries(owner, base_dir: Path, origin: str) -> list[tuple]:
@@ -416,10 +435,22 @@ def _component_of(name: str, components) -> tuple:
     return None, name
 
 
-def parse_ssd(xml: bytes, base_dir: Path, origin: str) -> SystemDescription:
+def parse_ssd(xml: bytes, base_dir: Path, origin: str, *,
+              allow_external_fmus: bool = False) -> SystemDescription:
     """Parse the bytes of an ``.ssd``; raise SystemDescriptionError listing what is wrong or
-    not supported (see the module docstring)."""
-    root = _valid_tree(xml, origin, "SystemStructureDescription.xsd", "SSP 1.0")
+    not supported (see the module docstring), or naming a component source outside
+    ``base_dir`` (unless ``allow_external_fmus``)."""
+    root = _valid_ssd(xml, origin)
+    if not allow_external_fmus:
+        _check_fmu_sources(root, base_dir, origin)
+    return _parse_root(root, base_dir, origin)
+
+
+def _valid_ssd(xml: bytes, origin: str):
+    return _valid_tree(xml, origin, "SystemStructureDescription.xsd", "SSP 1.0")
+
+
+def _parse_root(root, base_dir: Path, origin: str) -> SystemDescription:
     system = root.find("ssd:System", NS)
     units = _units(root.find("ssd:Units", NS))
     components, pending, connector_units, problems = [], {}, {}, []
@@ -469,37 +500,113 @@ def parse_ssd(xml: bytes, base_dir: Path, origin: str) -> SystemDescription:
         stop_time=float(stop) if stop is not None else None, base_dir=base_dir, units=units)
 
 
-def read_system(path: Path | str) -> SystemDescription:
-    """Read an ``.ssd`` file or an ``.ssp`` archive (extracted to a temporary folder that
-    lives as long as the process)."""
-    path = Path(path)
+def read_system(path: Path | str, *, allow_external_fmus: bool = False,
+                ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> SystemDescription:
+    """Read an ``.ssd`` file or an ``.ssp`` archive; an archive's referenced entries are
+    extracted into a temporary folder removed when the interpreter exits (or by
+    :func:`remove_extractions`); :func:`opened_system` removes it when done.
+
+    allow_external_fmus  accept component sources that are absolute or leave the archive /
+                         the .ssd's folder (else SystemDescriptionError naming them)
+    ssp_size_limit       at most this many bytes extracted from an .ssp (declared and actual)
+    """
+    system, folder = _read(Path(path), allow_external_fmus, ssp_size_limit)
+    if folder is not None:
+        _EXTRACTED.append(folder)
+    return system
+
+
+@contextlib.contextmanager
+def opened_system(path: Path | str, *, allow_external_fmus: bool = False,
+                  ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> Iterator[SystemDescription]:
+    """:func:`read_system` whose extraction (of an ``.ssp``) is removed at the end of the block
+    (also on an error or KeyboardInterrupt)."""
+    system, folder = _read(Path(path), allow_external_fmus, ssp_size_limit)
+    try:
+        yield system
+    finally:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _read(path: Path, allow_external_fmus: bool, limit: int) -> tuple[SystemDescription, Path | None]:
+    """The system in ``path`` and the folder its archive was extracted to (None: an .ssd)."""
     if not path.is_file():
         raise SystemDescriptionError([f"system file {path} does not exist"])
     if path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):
-        try:
-            with zipfile.ZipFile(path) as archive:
-                xml = archive.read("SystemStructure.ssd")
-                extract_dir = Path(tempfile.mkdtemp(prefix="timoshenko_ssp_"))
-                archive.extractall(extract_dir)
-        except (zipfile.BadZipFile, KeyError) as error:
+        return _read_archive(path, allow_external_fmus, limit)
+    return parse_ssd(path.read_bytes(), path.resolve().parent, str(path),
+                     allow_external_fmus=allow_external_fmus), None
+
+
+def _read_archive(path: Path, allow_external_fmus: bool, limit: int):
+    origin, folder = str(path), None
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive_members(archive)
+            ssd = members.get(PurePosixPath("SystemStructure.ssd"))
+            if ssd is None:
+                raise KeyError("no entry SystemStructure.ssd")
+            budget = Budget(origin, limit)
+            check_declared(origin, [ssd], limit)
+            root = _valid_ssd(read_member(archive, ssd, budget), origin)
+            wanted, outside = _archive_references(root, members, origin, allow_external_fmus)
+            folder = extraction_folder()
+            extract_members(archive, wanted, folder, budget)
+        system = _parse_root(root, folder, origin)
+    except BaseException as error:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+        if isinstance(error, (zipfile.BadZipFile, KeyError, EOFError, zlib.error)):
             raise SystemDescriptionError(
                 [f"{path} is not an SSP archive with a SystemStructure.ssd: {error}"]) from None
-        _EXTRACTED.append(extract_dir)
-        return parse_ssd(xml, extract_dir, str(path))
-    return parse_ssd(path.read_bytes(), path.resolve().parent, str(path))
+        if isinstance(error, ArchiveTooLarge):
+            raise SystemDescriptionError([str(error)]) from None
+        raise
+    for component in system.components:  # allowed external sources: as if the archive were a folder
+        if component.name in outside and not Path(component.source).is_absolute():
+            component.source = str((path.resolve().parent / component.source).resolve())
+    return system, folder
+
+
+def _archive_references(root, members: dict, origin: str, allow_external_fmus: bool):
+    """(the archive's entries the system references, the components whose sources are
+    outside it, allowed); SystemDescriptionError for sources outside it, not allowed."""
+    wanted, outside, problems = {}, set(), []
+    for name, source in _component_sources(root).items():
+        try:
+            member = contained_member(source)
+        except SourceRefused as refused:
+            if not allow_external_fmus:
+                problems.append(_external_fmu(name, source, str(refused), origin))
+            outside.add(name)
+            continue
+        if member in members:
+            wanted[member] = members[member]
+    if problems:
+        raise SystemDescriptionError(problems)
+    for binding in root.iter(_q("ssd", "ParameterBinding")):
+        source = binding.get("source")
+        with contextlib.suppress(SourceRefused):  # refused by bound_source with its reason
+            member = contained_member(source) if source else None
+            if member in members:
+                wanted[member] = members[member]
+    return wanted, outside
 
 
 _EXTRACTED: list[Path] = []
 
 
-def _cleanup_extracted() -> None:
-    for folder in _EXTRACTED:
-        shutil.rmtree(folder, ignore_errors=True)
+def remove_extractions() -> None:
+    """Remove the folders :func:`read_system` extracted archives to (for a process that ends
+    with os._exit, where atexit does not run)."""
+    while _EXTRACTED:
+        shutil.rmtree(_EXTRACTED.pop(), ignore_errors=True)
 
 
 import atexit  # noqa: E402  (registered right after the list it cleans)
 
-atexit.register(_cleanup_extracted)
+atexit.register(remove_extractions)
 
 
 # ---------------------------------------------------------------------------- writing
@@ -670,20 +777,25 @@ def _relpath(target: Path, start: Path) -> str:
     return os.path.relpath(target, start)
 
 
-def write_ssp(system: SystemDescription, path: Path | str) -> Path:
+def write_ssp(system: SystemDescription, path: Path | str, *,
+              compress_fmus: bool = True) -> Path:
     """Write ``system`` as a self-contained ``.ssp`` archive: ``SystemStructure.ssd`` plus the
-    FMUs under ``resources/``."""
+    FMUs under ``resources/`` (two different files of one name get distinct entries);
+    ``compress_fmus`` False stores them as they are (an FMU is a zip already: a run's
+    ``system.ssp`` is written in milliseconds instead of ~80 ms)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    sources = {}
-    files = {}
+    sources, entries = {}, {}  # component -> entry; entry -> FMU file
     for component in system.components:
-        fmu = system.fmu_path(component)
-        sources[component.name] = f"resources/{fmu.name}"
-        files[fmu.name] = fmu
+        fmu = system.fmu_path(component).resolve()
+        entry, number = f"resources/{fmu.name}", 1
+        while entries.get(entry, fmu) != fmu:
+            number += 1
+            entry = f"resources/{fmu.stem}_{number}{fmu.suffix}"
+        sources[component.name], entries[entry] = entry, fmu
     xml = to_xml(system, sources)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("SystemStructure.ssd", xml)
-        for name, fmu in files.items():
-            archive.write(fmu, f"resources/{name}")
+        for entry, fmu in entries.items():
+            archive.write(fmu, entry, None if compress_fmus else zipfile.ZIP_STORED)
     return path

@@ -99,7 +99,7 @@ MAX_CRASHES = 2
 
 _TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
              "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
-             "replace", "map", "envelope"}
+             "replace", "map", "envelope", "allow_external_fmus", "ssp_size_limit"}
 _RANGE_KEYS = {"values", "low", "high", "num", "scale", "integer"}
 
 
@@ -168,6 +168,7 @@ class SweepSpec:
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
     envelope: dict | str | None = None            # orchestration.envelope setting (None: defaults)
+    reading: dict = field(default_factory=dict)   # allow_external_fmus, ssp_size_limit [bytes]
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
     figure_x: str | None = None
     figure_y: str | None = None
@@ -336,8 +337,24 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         size=size, seed=seed, stop_time=number("stop_time", 10.0), step=number("step", 1e-3),
         output_interval=number("output_interval", 0.01, allow_none=True), ordering=ordering,
         fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
+        reading=_reading(data),
         metrics=metrics, figure_x=figure.get("x"),
         figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+
+
+def _reading(data: dict) -> dict:
+    """How the SPEC's system files are read: allow_external_fmus = true, ssp_size_limit [MB]
+    (README 'Security'); not part of the point id (they only refuse or allow a run)."""
+    from .sandbox import size_limit_bytes
+
+    allow = data.get("allow_external_fmus", False)
+    limit = data.get("ssp_size_limit")
+    if not isinstance(allow, bool):
+        raise SweepSpecError(f"SPEC: allow_external_fmus must be true or false, got {allow!r}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float))
+                              or not limit > 0):
+        raise SweepSpecError(f"SPEC: ssp_size_limit must be a positive number of MB, got {limit!r}")
+    return {"allow_external_fmus": allow, "ssp_size_limit": size_limit_bytes(limit)}
 
 
 def _envelope(data: dict) -> dict | str | None:
@@ -455,7 +472,7 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[d
             tasks.append({"point_id": pid, "index": index, "system": label, "reference": reference,
                           "values": values, "fixed": dict(spec.fixed), "fmu_dir": fmu_dir,
                           "replace": dict(spec.replace), "map": dict(spec.map),
-                          "envelope": spec.envelope,
+                          "envelope": spec.envelope, "reading": dict(spec.reading),
                           "stop_time": spec.stop_time, "step": spec.step,
                           "output_interval": spec.output_interval, "ordering": spec.ordering})
     return tasks
@@ -500,7 +517,8 @@ def run_point(task: dict) -> dict:
                 step=task["step"], output_interval=task["output_interval"],
                 ordering=task["ordering"], set={**task["fixed"], **task["values"]},
                 replace=task.get("replace"), map=task.get("map"),
-                envelope=task.get("envelope"), figures=False, out_dir=None, progress=False)
+                envelope=task.get("envelope"), figures=False, out_dir=None, progress=False,
+                **task.get("reading", {}))
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
         except SimulationDiverged as error:
@@ -887,14 +905,14 @@ def _check_replacements(spec: SweepSpec, fmu_dir: Path) -> None:
     before it starts, and the ReplacementWarning is shown once, not by every run."""
     if not (spec.replace or spec.map):
         return
-    from .api import load_system, replace_components
+    from .api import loaded_system, replace_components
     from .ssp import SystemDescriptionError
 
     for system in spec.systems:
         reference = system if system in BUILTIN else _system_key(system, spec.base_dir)[1]
         try:
-            replace_components(load_system(reference, fmu_dir, spec.stop_time), spec.replace,
-                               spec.map)
+            with loaded_system(reference, fmu_dir, spec.stop_time, **spec.reading) as loaded:
+                replace_components(loaded, spec.replace, spec.map)
         except (SystemDescriptionError, ValueError) as error:
             raise SweepSpecError(f"system {system}: {error}") from None
 
