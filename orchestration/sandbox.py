@@ -99,8 +99,8 @@ def read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, budget: Budget)
 
 def extract_members(archive: zipfile.ZipFile, members: dict[PurePosixPath, zipfile.ZipInfo],
                     folder: Path, budget: Budget) -> None:
-    """Write each member (a contained relative path) below ``folder``, counting the bytes."""
-    check_declared(budget.origin, list(members.values()), budget.limit - budget.used)
+    """Write each member (a contained relative path) below ``folder``, counting the bytes
+    (:func:`check_declared` first: nothing is written when the directory declares too much)."""
     for member, info in members.items():
         target = folder / member
         target.parent.mkdir(parents=True, exist_ok=True)

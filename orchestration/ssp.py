@@ -43,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import math
 import numbers
+import os
 import shutil
 import zipfile
 import zlib
@@ -551,6 +552,7 @@ def _read_archive(path: Path, allow_external_fmus: bool, limit: int):
             check_declared(origin, [ssd], limit)
             root = _valid_ssd(read_member(archive, ssd, budget), origin)
             wanted, outside = _archive_references(root, members, origin, allow_external_fmus)
+            check_declared(origin, [ssd, *wanted.values()], limit)
             folder = extraction_folder()
             extract_members(archive, wanted, folder, budget)
         system = _parse_root(root, folder, origin)
@@ -563,9 +565,9 @@ def _read_archive(path: Path, allow_external_fmus: bool, limit: int):
         if isinstance(error, ArchiveTooLarge):
             raise SystemDescriptionError([str(error)]) from None
         raise
-    for component in system.components:  # allowed external sources: as if the archive were a folder
+    for component in system.components:  # allowed '..' sources: as if the archive were a folder
         if component.name in outside and not Path(component.source).is_absolute():
-            component.source = str((path.resolve().parent / component.source).resolve())
+            component.source = os.path.normpath(path.resolve() / component.source)
     return system, folder
 
 

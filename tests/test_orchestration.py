@@ -83,7 +83,7 @@ def test_results_on_disk_are_readable_by_fmpy(paper_run):
     idx = np.searchsorted(signals["time"], profiles["time"])
     np.testing.assert_allclose(profiles["plant.gamma"][:, -1], signals["plant.gamma_tip"][idx],
                                rtol=0, atol=1e-15)
-    assert (out / "metrics.json").is_file() and (out / "system.ssd").is_file()
+    assert (out / "metrics.json").is_file() and (out / "system.ssp").is_file()
 
 
 def test_cosimulation_equals_the_oracle_at_the_same_step(fmu_dir):
@@ -150,7 +150,8 @@ def test_ssp_round_trip_runs_the_same(fmu_dir, tmp_path):
     system = builtin_system("baseline", fmu_dir, stop_time=0.5)
     direct = simulate(system, stop_time=0.5).signals
     for path in (write_ssp(system, tmp_path / "baseline.ssp"), write_ssd(system, tmp_path / "baseline.ssd")):
-        again = simulate(read_system(path), stop_time=0.5).signals
+        # the .ssd names the FMUs in their folder, outside its own
+        again = simulate(read_system(path, allow_external_fmus=True), stop_time=0.5).signals
         np.testing.assert_array_equal(again["plant.theta"], direct["plant.theta"])
     with zipfile.ZipFile(tmp_path / "baseline.ssp") as archive:
         assert {"SystemStructure.ssd", "resources/TimoshenkoArm.fmu"} <= set(archive.namelist())
@@ -266,7 +267,7 @@ def test_cli_run_and_errors(fmu_dir, tmp_path):
     done = subprocess.run(command, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "max_abs_error_rad" in done.stdout
-    ssd = read_system(tmp_path / "run" / "system.ssd")
+    ssd = read_system(tmp_path / "run" / "system.ssp")
     assert ssd.component("controller").parameters["k"] == 25
     assert ssd.component("plant").parameters["paper_disturbances"] is False
     bad = subprocess.run(command[:-4] + ["--set", "plant.no_such_parameter=1"],

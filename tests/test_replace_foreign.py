@@ -180,10 +180,10 @@ def test_with_the_map_it_runs_the_baseline_trajectory_to_round_off(fmu_dir, fore
     for name in UNUSED:
         assert f"plant.{name} -> controller.{name}" in message
     assert "controller.k" not in message and "varrho" not in message
-    # system.ssd states the adapted system: run as it is, it gives the same run, no warning
+    # system.ssp states the adapted system: run as it is, it gives the same run, no warning
     with warnings.catch_warnings():
         warnings.simplefilter("error", ReplacementWarning)
-        again = simulate_system(tmp_path / "system.ssd", stop_time=STOP, output_interval=1e-3,
+        again = simulate_system(tmp_path / "system.ssp", stop_time=STOP, output_interval=1e-3,
                                 figures=False).result.signals
     np.testing.assert_array_equal(again["plant.theta"], signals["plant.theta"])
 

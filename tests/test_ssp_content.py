@@ -136,7 +136,8 @@ def test_a_runs_system_ssd_states_the_declared_types(fmu_dir, tmp_path):
     """`run paper --set plant.M=4` writes M as the Real it is (the file that ran)."""
     report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.01, output_interval=0.01,
                              set=OVERRIDES, out_dir=tmp_path, figures=False)
-    root = etree.parse(str(tmp_path / "system.ssd")).getroot()
+    with zipfile.ZipFile(tmp_path / "system.ssp") as archive:
+        root = etree.fromstring(archive.read("SystemStructure.ssd"))
     for component, expected in (("plant", "4.0"), ("controller", "3.0")):
         value = root.find(f".//{SSD}Component[@name='{component}']//{SSV}Parameter[@name='M']")
         assert [etree.QName(e).localname for e in value] == ["Real"]
@@ -182,7 +183,7 @@ def test_external_ssv_and_transformation_run_as_the_inline_system(fmu_dir, tmp_p
     assert len(root.findall(f".//{SSD}Connection/{SSC}LinearTransformation")) == 2
     _externalize(root, "plant", tmp_path, "params/plant.ssv")
     _externalize(root, "actuator", tmp_path, "actuator.ssv")
-    read = read_system(_write(root, tmp_path / "external.ssd"))
+    read = read_system(_write(root, tmp_path / "external.ssd"), allow_external_fmus=True)
     assert read.component("plant").parameters == system.component("plant").parameters
     assert read.component("actuator").parameters == system.component("actuator").parameters
     assert read.connections == system.connections
@@ -268,7 +269,7 @@ def test_unit_conversion_equals_the_factor(fmu_dir, tmp_path):
     np.testing.assert_array_equal(s["plant.theta"], plain["plant.theta"])
     assert np.max(np.abs(a["plant.theta"] - plain["plant.theta"])) > 1e-6
     # written out and read back: the unit definition (factor) and the flags survive
-    read = read_system(write_ssd(suppressed, tmp_path / "suppressed.ssd"))
+    read = read_system(write_ssd(suppressed, tmp_path / "suppressed.ssd"), allow_external_fmus=True)
     assert all(c.suppress_unit_conversion for c in read.connections)
     xml = etree.fromstring(to_xml(converted))
     assert xml.find(f"{SSD}Units/{SSC}Unit[@name='mrad/s']/{SSC}BaseUnit").get("factor") == "0.001"
@@ -314,7 +315,7 @@ def test_parameter_values_in_another_unit_are_converted(fmu_dir, tmp_path):
     bindings = etree.Element(f"{SSD}ParameterBindings")
     etree.SubElement(bindings, f"{SSD}ParameterBinding", source="mass.ssv", prefix="plant.")
     xsystem.insert(list(xsystem).index(xsystem.find(f"{SSD}Elements")), bindings)
-    read = read_system(_write(root, tmp_path / "mass.ssd"))
+    read = read_system(_write(root, tmp_path / "mass.ssd"), allow_external_fmus=True)
     assert read.component("plant").parameters["M"] == pytest.approx(3.5, rel=1e-15)
     # kg into a length: refused
     ssv.find(f".//{SSC}BaseUnit").attrib.pop("kg")
@@ -322,7 +323,7 @@ def test_parameter_values_in_another_unit_are_converted(fmu_dir, tmp_path):
     _write(ssv, tmp_path / "mass.ssv")
     with pytest.raises(SystemDescriptionError, match=r"parameter plant.M = 3500.0 g: unit 'g' "
                                                      r"\(m\) cannot be converted to 'kg'"):
-        read_system(tmp_path / "mass.ssd")
+        read_system(tmp_path / "mass.ssd", allow_external_fmus=True)
 
 
 # ------------------------------------------------------------------ part 4: refusals
@@ -396,7 +397,7 @@ def test_unsupported_content_is_refused_with_the_element_and_the_file(fmu_dir, t
     edit(root)
     path = _write(root, tmp_path / "unsupported.ssd")
     with pytest.raises(SystemDescriptionError) as info:
-        read_system(path)
+        read_system(path, allow_external_fmus=True)
     assert element in str(info.value)
     assert str(path) in str(info.value)
 
@@ -412,7 +413,7 @@ def test_binding_sources_outside_the_ssd_folder_are_refused(fmu_dir, tmp_path, s
     path = _write(root, tmp_path / "system" / "escape.ssd")
     with pytest.raises(SystemDescriptionError,
                        match=rf"ParameterBinding source '{source}' is refused"):
-        read_system(path)
+        read_system(path, allow_external_fmus=True)
 
 
 def test_the_cli_refuses_unsupported_content_with_exit_2(fmu_dir, tmp_path):
@@ -436,12 +437,12 @@ def test_an_invalid_ssv_is_reported_against_its_schema(fmu_dir, tmp_path):
     (tmp_path / "plant.ssv").write_text((tmp_path / "plant.ssv").read_text()
                                         .replace('value="10.0"', 'value="ten"', 1))
     with pytest.raises(SystemDescriptionError, match="plant.ssv.*SSV"):
-        read_system(_write(root, tmp_path / "invalid_ssv.ssd"))
+        read_system(_write(root, tmp_path / "invalid_ssv.ssd"), allow_external_fmus=True)
 
 
 def test_the_writer_writes_transformations_back(fmu_dir):
     system = _closed_loop_variant(fmu_dir, 0.1)
-    read = parse_ssd(to_xml(system), system.base_dir, "round trip")
+    read = parse_ssd(to_xml(system), system.base_dir, "round trip", allow_external_fmus=True)
     assert read.connections == system.connections
     assert sum(c.transformation is not None for c in read.connections) == 2
 
