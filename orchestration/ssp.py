@@ -3,8 +3,9 @@
 A :class:`SystemDescription` holds what the master needs and nothing of the blocks' internals:
 components (name, FMU file, parameter values), connections (name to name, with their linear
 transformation) and the default experiment. :func:`read_system` parses an ``.ssd`` (FMU
-sources relative to the file) or an ``.ssp`` archive (FMUs inside it), validating it against
-the SSP 1.0 schemas that ship with fmpy; :func:`write_ssd` / :func:`write_ssp` write one that
+sources below the file's folder) or an ``.ssp`` archive (FMUs inside it, only the referenced
+entries extracted, size-limited: ``orchestration.sandbox``), validating it against the SSP 1.0
+schemas that ship with fmpy; :func:`opened_system` removes an archive's extraction after use; :func:`write_ssd` / :func:`write_ssp` write one that
 third-party SSP tools can open.
 
 What the reader applies, what it ignores and what it refuses: every element of SSP 1.0 is one
@@ -31,7 +32,8 @@ refused (SystemDescriptionError naming the element and the file)
     connections to the system's own connectors (no ``startElement``/``endElement``),
     ``ssd:ParameterMapping``, parameter bindings of another ``type`` or with
     ``sourceBase="component"``, binding sources outside the ``.ssd``'s folder / the archive
-    (absolute paths, ``..``, URLs), ``ssv:Enumeration`` and ``ssv:Binary`` values,
+    (absolute paths, ``..``, URLs), component sources likewise (unless
+    ``allow_external_fmus``), ``ssv:Enumeration`` and ``ssv:Binary`` values,
     ``ssc:BooleanMappingTransformation``, ``ssc:IntegerMappingTransformation`` and
     ``ssc:EnumerationMappingTransformation`` (the master exchanges Real values only), and any
     element the SSP 1.0 schemas allow as free content (``xs:any``) other than an
