@@ -161,8 +161,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     """
     renames = parse_map(map)
     overrides = rename_parameters(split_assignments(set), renames)
+    # an .ssp's extraction lives as long as the run (removed however it ends)
     with loaded_system(system, fmu_dir, stop_time or 10.0, allow_external_fmus=allow_external_fmus,
-                       ssp_size_limit=ssp_size_limit) as loaded:  # an .ssp's extraction: removed after
+                       ssp_size_limit=ssp_size_limit) as loaded:
         description = replace_components(loaded, replace, map, overrides)
         out = Path(out_dir) if out_dir is not None else None
         files: list[Path] = []
@@ -170,14 +171,15 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                         task=f"run of {description.name}"):
             try:
                 result = simulate(description, stop_time=stop_time, step=step,
-                                  output_interval=output_interval, profile_interval=profile_interval,
+                                  output_interval=output_interval,
+                                  profile_interval=profile_interval,
                                   ordering=ordering, record=record, parameters=overrides,
                                   out_dir=out, progress=progress, stepping=stepping,
                                   time_calls=time_calls, envelope=envelope)
             except SimulationError as error:
                 if out is not None and error.result is not None and len(error.result.signals):
-                    _write_outputs(error.result, out, figures=False,
-                                   named=_in_system_names(error.result.parameters, renames, loaded))
+                    named = _in_system_names(error.result.parameters, renames, loaded)
+                    _write_outputs(error.result, out, figures=False, named=named)
                 raise
             named = _in_system_names(result.parameters, renames, loaded)
             metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)

@@ -198,10 +198,10 @@ def ecos_binary() -> Path:
 # ---------------------------------------------------------------------------- SSP helpers
 def ssp_parameters(ssp: Path | str) -> dict[str, dict[str, object]]:
     """component -> {parameter: typed value} from the .ssp's inline ParameterBindings."""
-    from .ssp import read_system
+    from .ssp import opened_system
 
-    system = read_system(ssp)
-    return {c.name: dict(c.parameters) for c in system.components}
+    with opened_system(ssp) as system:
+        return {c.name: dict(c.parameters) for c in system.components}
 
 
 def _parameter_set_names(ssp: Path | str) -> list[str]:
@@ -573,13 +573,13 @@ def project_reference(ssp: Path | str, step: float, stop_time: float, variables:
     component -> FMU path; ``parameters``: component -> {name: value} overrides)."""
     from .api import replace_components
     from .master import simulate
-    from .ssp import read_system
+    from .ssp import opened_system
 
-    system = replace_components(read_system(ssp), replace)
     options = {} if initial_exchange is None else {"initial_exchange": initial_exchange}
-    result = simulate(system, stop_time=stop_time, step=step, ordering=ordering,
-                      output_interval=step, parameters=parameters,
-                      record=[glob.escape(v) for v in variables], **options)
+    with opened_system(ssp) as read:  # its extraction removed after the run
+        result = simulate(replace_components(read, replace), stop_time=stop_time, step=step,
+                          ordering=ordering, output_interval=step, parameters=parameters,
+                          record=[glob.escape(v) for v in variables], **options)
     signals = result.signals[1:]
     return _table(signals["time"], {name: signals[name] for name in variables})
 

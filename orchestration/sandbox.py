@@ -154,6 +154,7 @@ def size_limit_bytes(megabytes: float | None) -> int:
     """The CLI's --ssp-size-limit [MB] in bytes (None: the default)."""
     if megabytes is None:
         return DEFAULT_SIZE_LIMIT
-    if not megabytes > 0:
-        raise ValueError(f"{SIZE_LIMIT_FLAG} {megabytes}: must be a positive number of MB")
+    if not 0 < megabytes < 1e12:  # also refuses nan and inf
+        raise ValueError(f"{SIZE_LIMIT_FLAG} {megabytes}: must be a positive number of MB "
+                         "(below 1e12)")
     return int(megabytes * 10**6)

@@ -5,8 +5,8 @@ components (name, FMU file, parameter values), connections (name to name, with t
 transformation) and the default experiment. :func:`read_system` parses an ``.ssd`` (FMU
 sources below the file's folder) or an ``.ssp`` archive (FMUs inside it, only the referenced
 entries extracted, size-limited: ``orchestration.sandbox``), validating it against the SSP 1.0
-schemas that ship with fmpy; :func:`opened_system` removes an archive's extraction after use; :func:`write_ssd` / :func:`write_ssp` write one that
-third-party SSP tools can open.
+schemas that ship with fmpy (:func:`opened_system` removes an archive's extraction after
+use); :func:`write_ssd` / :func:`write_ssp` write one that third-party SSP tools can open.
 
 What the reader applies, what it ignores and what it refuses: every element of SSP 1.0 is one
 of the three, so no content with a meaning is silently dropped.
@@ -532,7 +532,8 @@ def opened_system(path: Path | str, *, allow_external_fmus: bool = False,
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _read(path: Path, allow_external_fmus: bool, limit: int) -> tuple[SystemDescription, Path | None]:
+def _read(path: Path, allow_external_fmus: bool,
+          limit: int) -> tuple[SystemDescription, Path | None]:
     """The system in ``path`` and the folder its archive was extracted to (None: an .ssd)."""
     if not path.is_file():
         raise SystemDescriptionError([f"system file {path} does not exist"])
