@@ -157,8 +157,9 @@ def test_two_versions_in_one_sweep(fmu_dir, versions, alone, tmp_path, first, wo
     systems = {"original": "free", "variant": "variant.ssd"}
     order = [systems[first], *(s for s in systems.values() if s != systems[first])]
     spec = tmp_path / "spec.toml"
+    # variant.ssd names its FMUs where they are, outside its folder
     spec.write_text(f"systems = {json.dumps(order)}\nstop_time = {STOP_TIME}\nstep = {STEP}\n"
-                    f"output_interval = {STEP}\n[parameters]\n"
+                    f"output_interval = {STEP}\nallow_external_fmus = true\n[parameters]\n"
                     f'"plant.M" = {json.dumps(list(SWEEP_MASSES))}\n')
     report = run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir, workers=workers, figures=False,
                        progress=False)
@@ -253,7 +254,8 @@ def test_cli_refuses_colliding_components_with_one_message(fmu_dir, foreign, tmp
     write_ssd(system, tmp_path / "two.ssd")
     done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", str(tmp_path / "two.ssd"),
                            "--stop-time", str(STOP_TIME), "--out", str(tmp_path / "out"), "--quiet",
-                           "--no-figures"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           "--no-figures", "--allow-external-fmus"],  # two.ssd: FMUs elsewhere
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stdout + done.stderr
     assert "Traceback" not in done.stderr
     assert str(foreign["original"]) in done.stderr and str(foreign["variant"]) in done.stderr
