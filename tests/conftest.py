@@ -39,6 +39,8 @@ def pytest_unconfigure(config):
     if _session_status:
         import os
 
+        if "orchestration.ssp" in sys.modules:  # what read_system extracted: atexit won't run
+            sys.modules["orchestration.ssp"].remove_extractions()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_session_status[-1])
