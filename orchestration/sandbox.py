@@ -24,7 +24,8 @@ from urllib.parse import unquote, urlsplit
 DEFAULT_SIZE_LIMIT = 300 * 10**6
 ALLOW_EXTERNAL_FLAG = "--allow-external-fmus"
 SIZE_LIMIT_FLAG = "--ssp-size-limit"
-_PREFIX = "timoshenko_ssp_"
+#: + "<pid>-": a name no other temporary folder of the project has (mkdtemp suffixes have no "-")
+_PREFIX = "timoshenko-ssp-"
 
 
 class SourceRefused(ValueError):
@@ -126,13 +127,13 @@ def extraction_folder() -> Path:
     """A new private folder for one .ssp's extraction; folders left by processes that died
     (killed, crashed) are removed first."""
     _remove_orphans()
-    return Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}_"))
+    return Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-"))
 
 
 def _remove_orphans() -> None:
     for folder in Path(tempfile.gettempdir()).glob(_PREFIX + "*"):
         try:
-            pid = int(folder.name[len(_PREFIX):].split("_", 1)[0])
+            pid = int(folder.name[len(_PREFIX):].split("-", 1)[0])
             if folder.stat().st_uid != os.getuid() or pid == os.getpid() or _alive(pid):
                 continue
         except (ValueError, OSError):

@@ -209,7 +209,7 @@ def test_a_cli_run_of_an_ssp_leaves_nothing_in_the_temporary_folder(fmu_dir, tmp
     left is removed by the next."""
     temporary = tmp_path / "tmp"
     temporary.mkdir()
-    orphan = temporary / f"timoshenko_ssp_{_dead_pid()}_x"
+    orphan = temporary / f"timoshenko-ssp-{_dead_pid()}-x"
     (orphan / "resources").mkdir(parents=True)
     path = write_ssp(builtin_system("paper", fmu_dir), tmp_path / "paper.ssp")
     done = _cli(*_run_args(path, tmp_path / "ok"), tmpdir=temporary)
