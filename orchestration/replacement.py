@@ -10,7 +10,7 @@ component (and only those; the others keep the strict checks of :mod:`.checks`):
 2. connections into inputs the replacement does not have, and bindings of parameters it does
    not have, are dropped: its own defaults apply (one :class:`ReplacementWarning` lists them);
 3. an input of the replacement that no connection feeds keeps its start value, written into
-   the system as a binding so that ``system.ssd`` states it (listed in the same warning).
+   the system as a binding so that the recorded ``system.ssp`` states it (listed in the same warning).
 
 The loop cannot run, and a :class:`~orchestration.ssp.SystemDescriptionError` lists every
 problem at once (with those of :func:`~orchestration.checks.check_system`: unit, causality and
