@@ -250,16 +250,18 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line_replacement_warnings() -> None:
-    """A ReplacementWarning (what --replace dropped) as one 'warning: ...' line on stderr."""
+def _one_line_warnings() -> None:
+    """The project's own warnings (what --replace dropped, a repaired cache entry, the Python
+    stepping fallback) as one 'warning: ...' line each on stderr, without a source line."""
     import warnings
 
     from .replacement import ReplacementWarning
 
     default = warnings.showwarning
+    package = Path(__file__).resolve().parent
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, ReplacementWarning):
+        if issubclass(category, ReplacementWarning) or Path(filename).resolve().parent == package:
             print(f"warning: {message}", file=sys.stderr)
         else:
             default(message, category, filename, lineno, file, line)
@@ -269,8 +271,7 @@ def _one_line_replacement_warnings() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
-    if args.command in ("run", "sweep"):
-        _one_line_replacement_warnings()
+    _one_line_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else 10.0
     try:

@@ -65,6 +65,9 @@ def _assert_repaired(fmu_dir: Path, cache: Path, out: Path, what: str) -> None:
     assert done.stderr.count("is damaged") == 1, done.stderr
     assert what in done.stderr
     assert "Traceback" not in done.stderr
+    # the CLI says it in one line of its own, not as a Python warning with its source line
+    (line,) = [line for line in done.stderr.splitlines() if "is damaged" in line]
+    assert line.startswith("warning: ") and "RuntimeWarning" not in done.stderr, done.stderr
     again = _run(fmu_dir, cache, out)
     assert again.returncode == 0 and "damaged" not in again.stderr, again.stderr
 
