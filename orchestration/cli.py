@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import sys
 from pathlib import Path
 
@@ -17,6 +18,13 @@ def _cmd_build(args) -> int:
     names = list(args.fmu or RECIPES)
     if args.native and NATIVE not in names:
         names.append(NATIVE)
+    unknown = [name for name in names if name not in RECIPES and name != NATIVE]
+    if unknown:
+        print(f"error: build: unknown FMU {', '.join(map(repr, unknown))}; known: "
+              f"{', '.join([*RECIPES, NATIVE])}", file=sys.stderr)
+        return 2
+    if not _is_folder_or_new(args.out, "build"):
+        return 2
     built = {}
     for name in names:
         if name == NATIVE:
@@ -67,12 +75,39 @@ def _cmd_ssp(args) -> int:
     from .ssp import write_ssd, write_ssp
     from .systems import BUILTIN, builtin_system
 
+    unknown = [name for name in args.system if name not in BUILTIN]
+    if unknown:
+        print(f"error: ssp: unknown system {', '.join(map(repr, unknown))}; known: "
+              f"{', '.join(BUILTIN)}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        print(f"error: ssp: --stop-time {args.stop_time!r}: must be a finite time > 0 s",
+              file=sys.stderr)
+        return 2
+    if not _is_folder_or_new(args.out, "ssp"):
+        return 2
     fmu_dir = ensure_fmus(args.fmu_dir)
-    for name in args.system or BUILTIN:
-        system = builtin_system(name, fmu_dir, args.stop_time)
-        print(f"wrote {write_ssp(system, args.out / f'{name}.ssp')}")
-        print(f"wrote {write_ssd(system, args.out / f'{name}.ssd')}")
+    try:
+        for name in args.system or BUILTIN:
+            system = builtin_system(name, fmu_dir, args.stop_time)
+            print(f"wrote {write_ssp(system, args.out / f'{name}.ssp')}")
+            print(f"wrote {write_ssd(system, args.out / f'{name}.ssd')}")
+    except OSError as error:
+        print(f"error: ssp: writing into {args.out} failed: {error}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _is_folder_or_new(out: Path, command: str) -> bool:
+    """Whether --out can be a folder: one, or nothing yet below existing folders (else says so)."""
+    for path in (out, *out.parents):
+        if path.exists():
+            if path.is_dir():
+                return True
+            print(f"error: {command}: --out {out}: {path} is a file, not a folder",
+                  file=sys.stderr)
+            return False
+    return True
 
 
 def _report_failure(error) -> int:
