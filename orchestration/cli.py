@@ -115,7 +115,7 @@ def _report_failure(error) -> int:
 
     print(f"\n{'interrupted' if isinstance(error, SimulationInterrupted) else 'FAILED'}: {error}",
           file=sys.stderr)
-    if error.result is not None:
+    if error.result is not None and len(error.result.signals):  # none if it failed at setup
         print(f"recorded up to t = {error.result.signals['time'][-1]:.6g} s "
               f"({len(error.result.signals)} rows)", file=sys.stderr)
     return 130 if isinstance(error, SimulationInterrupted) else 1

@@ -555,3 +555,17 @@ def test_ssp_refuses_unknown_systems_and_stop_times(tmp_path, argv, words):
                            str(tmp_path / "out")], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 2 and words in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_a_block_failing_before_the_first_row_is_a_clean_failure(fmu_dir, tmp_path, command):
+    """Found by the fuzzer: a run that failed at initialization (nothing recorded) ended with
+    an IndexError traceback while saying how far it had recorded."""
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", command, "--stop-time",
+                           "0.01", "--set", "actuator.tip_force_effectiveness=0", "--quiet",
+                           "--out", str(tmp_path / "out"), "--fmu-dir", str(fmu_dir)],
+                          cwd=tmp_path, capture_output=True, text=True,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
+    assert done.returncode == 1 and TRACEBACK not in done.stderr, done.stderr
+    assert "tip_force_effectiveness = 0.0 is out of range: must be in (0, 1]" in done.stderr
+    assert "recorded up to" not in done.stderr
