@@ -189,7 +189,7 @@ def _value(numbers=ODD_NUMBERS):
     return st.one_of(st.sampled_from(numbers), st.sampled_from(["0.1", "3", "2", "1", "40"]),
                      st.floats(allow_nan=True, allow_infinity=True).map(repr),
                      st.integers(-2 ** 70, 2 ** 70).map(str),
-                     st.text(st.characters(codec="utf-8"), max_size=6))
+                     st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=6))  # argv has no NUL
 
 
 def _assignment(names):
