@@ -1,4 +1,4 @@
-"""The published block interface of MODEL.md §6: variable names, SI units, descriptions.
+"""The published block interface: variable names, SI units, descriptions.
 
 A third-party FMU that offers these names and units drops in for a block; connections are
 name to name. Every adapter of the project declares its interface variables from these tables,

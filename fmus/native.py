@@ -1,6 +1,6 @@
 """Build the native (C) actuator FMU ``FaultyActuatorC``: no Python inside.
 
-``native/actuator/FaultyActuatorC.c`` implements MODEL.md §2 against the FMI 2.0 headers that
+``native/actuator/FaultyActuatorC.c`` implements fmus/actuator/README.md against the FMI 2.0 headers that
 ship with fmpy; it stands for a block exported by a third-party tool. Its model description is
 the Python ``FaultyActuator`` FMU's, with only the model identifier, name, GUID, generation tool
 and ``needsExecutionTool`` changed, so the interface (names, value references, units,

@@ -384,7 +384,7 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
                 ``rms_window`` seconds, log scale
 
     ``zoom_from`` defaults to half the run; the legends give each run's RMS over t >= zoom_from
-    (MODEL.md §5: compare closed-loop runs by theta, RMS and peak values).
+    (the paper's Section 4: compare closed-loop runs by theta, RMS and peak values).
     """
     if not runs:
         raise ValueError("no run to compare")

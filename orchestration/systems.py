@@ -2,7 +2,7 @@
 
 Each is a :class:`~orchestration.ssp.SystemDescription` over the FMUs in a folder (by model
 identifier), with the paper's Section 4 values written out as parameter bindings so that the
-``.ssd`` states the whole scenario (MODEL.md §5), and connections name to name (MODEL.md §6).
+``.ssd`` states the whole scenario (the paper's Section 4), and connections name to name (fmus/interface.py).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .ssp import Component, Connection, SystemDescription
 
-#: the plant's boundary measurements the controllers read (MODEL.md §6)
+#: the plant's boundary measurements the controllers read (fmus/interface.py)
 MEASUREMENTS = ("theta", "theta_dot", "gamma_tip", "gamma_tip_dot", "gamma_slope_tip",
                 "gamma_slope_tip_dot", "alpha_tip", "alpha_tip_dot", "alpha_slope_tip",
                 "alpha_slope_tip_dot", "x_tip_dot")

@@ -1,7 +1,7 @@
-"""FMU-level tests of the FaultyActuator co-simulation FMU (MODEL.md §2 and §6).
+"""FMU-level tests of the FaultyActuator co-simulation FMU (fmus/actuator/README.md and fmus/interface.py).
 
 The FMU is loaded as a black box through fmpy. Every expected value comes from the paper's
-parameters (MODEL.md §5) and the formulas of MODEL.md §2, written out here; none is read
+parameters (the paper's Section 4) and the formulas of fmus/actuator/README.md, written out here; none is read
 back from the project's code.
 """
 
@@ -25,7 +25,7 @@ from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
 ROOT = Path(__file__).resolve().parents[1]
 HYSTERESIS_CSV = ROOT / "examples" / "actuator_hysteresis.csv"
 
-# The paper's actuators (Section 4 / MODEL.md §5), channel i = 1, 2, 3
+# The paper's actuators (Section 4), channel i = 1, 2, 3
 CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 UNITS = ("N", "N.m", "N.m")
 COMMANDS = tuple(f"{c}_command" for c in CHANNELS)
@@ -45,7 +45,7 @@ def fmu(fmu_dir) -> Path:
 
 
 def play(v, u, omega, a_r, a_l):
-    """MODEL.md §2: v_k = min(max(v_{k-1}, omega*(u_k - A_r)), omega*(u_k - A_l))."""
+    """fmus/actuator/README.md: v_k = min(max(v_{k-1}, omega*(u_k - A_r)), omega*(u_k - A_l))."""
     return min(max(v, omega * (u - a_r)), omega * (u - a_l))
 
 

@@ -2,7 +2,7 @@
 
 The FMUs are loaded as black boxes through fmpy. The control laws, the closed-form solution of
 the adaptive laws (34)-(35) and the true derivatives of the test signals are written out here
-from MODEL.md §3-§4 and §6; nothing is taken from the project's code.
+from the controller README (fmus/controller/README.md) and fmus/interface.py; nothing is taken from the project's code.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
                          model_description, started)
 
-# MODEL.md §6: the plant outputs the controllers read, with their SI units
+# fmus/interface.py: the plant outputs the controllers read, with their SI units
 MEASUREMENTS = {
     "theta": "rad", "theta_dot": "rad/s", "gamma_tip": "m", "gamma_tip_dot": "m/s",
     "gamma_slope_tip": "1", "gamma_slope_tip_dot": "1/s", "alpha_tip": "rad",
@@ -39,7 +39,7 @@ USED_BY = {
     COMMANDS[2]: {"theta", "theta_dot"},
 }
 
-# the paper's Section 4 design (MODEL.md §5)
+# the paper's Section 4 design
 PAPER = dict(k=30.0, k1=55.0, k2=150.0, k3=300.0, k4=1.0, omega=1.5, K=2.0, M=2.0, EI=10.0,
              J=0.1, I_h=1.0, theta_d=math.pi / 3, varrho=(0.5, 0.5, 1.0))
 CONTROLLERS = ("AdaptiveFTC", "BaselineController")
@@ -201,7 +201,7 @@ def test_baseline_commands_are_eqs_67_to_69(baseline, seed):
 
 
 def test_baseline_sgn_of_zero_is_zero(baseline):
-    """sgn(0) = 0 (the project's documented convention; MODEL.md leaves sgn(0) open):
+    """sgn(0) = 0 (the project's documented convention; the paper leaves sgn(0) open):
     at rest on target every varpi is 0 and the sgn terms vanish."""
     m = dict.fromkeys(NAMES, 0.0)
     m["theta"] = PAPER["theta_d"]

@@ -1,10 +1,10 @@
 """The native (C) actuator FMU FaultyActuatorC against the Python FaultyActuator (issue 6).
 
-The C FMU stands for a block exported by a third-party tool: same interface (MODEL.md §6),
+The C FMU stands for a block exported by a third-party tool: same interface (fmus/interface.py),
 no Python inside. Built by ``timoshenko-cosim build --native`` (gcc and fmpy's FMI 2.0 headers).
 Swapped in for the Python actuator it must give the same outputs to 1e-12 on the actuator
 issue's hysteresis-loop and failure cases, and the same paper closed loop to round-off.
-Expected values are also checked against the formulas of MODEL.md §2, written out here.
+Expected values are also checked against the formulas of fmus/actuator/README.md, written out here.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def fmus(fmu_dir, tmp_path_factory) -> dict[str, Path]:
 
 
 def play(v, u, omega, a_r, a_l):
-    """MODEL.md §2: v_k = min(max(v_{k-1}, omega*(u_k - A_r)), omega*(u_k - A_l))."""
+    """fmus/actuator/README.md: v_k = min(max(v_{k-1}, omega*(u_k - A_r)), omega*(u_k - A_l))."""
     return min(max(v, omega * (u - a_r)), omega * (u - a_l))
 
 

@@ -1,8 +1,9 @@
-"""FMU-level tests of the TimoshenkoArm co-simulation FMU (MODEL.md §1, §5, §6).
+"""FMU-level tests of the TimoshenkoArm co-simulation FMU (model: fmus/plant/README.md).
 
 The FMU is a black box loaded through fmpy (its CLI, ``simulate_fmu`` and the FMU2Slave
-harness of ``fmi_harness``). The interface (names, SI units) is written out here from MODEL.md
-§6, the expectations from MODEL.md §1 and §5: conservation of the energy output for a free arm,
+harness of ``fmi_harness``). The interface (names, SI units) is written out here from the
+published interface, the expectations from the plant's model and the paper's Section 4:
+conservation of the energy output for a free arm,
 the energy identity dE/dt = boundary power, the clamp, the initial state and its energy,
 second-order convergence in space. Nothing is read back from the project's code.
 """
@@ -29,7 +30,7 @@ from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 
-# ------------------------------------------------------------------ MODEL.md §6 interface
+# ------------------------------------------------------------------ the published interface
 INPUTS = {
     "tip_force": "N", "tip_moment": "N.m", "hub_torque": "N.m",
     "tip_force_disturbance": "N", "tip_moment_disturbance": "N.m", "hub_torque_disturbance": "N.m",
@@ -46,7 +47,7 @@ ALPHA = tuple(f"alpha[{j}]" for j in range(PROFILE_POINTS))
 OUTPUTS = {**MEASUREMENTS, "energy": "J", "boundary_power": "W",
            **{name: "m" for name in GAMMA}, **{name: "rad" for name in ALPHA}}
 ALL_OUTPUTS = tuple(OUTPUTS)
-# physical parameters (MODEL.md §5) as the FMU names them, with their units and paper values
+# physical parameters (the paper's Section 4) as the FMU names them, with their units and paper values
 PHYSICAL = {"EI": ("N.m2", 10.0), "arm_length": ("m", 1.0), "I_rho": ("kg.m", 1.0),
             "J": ("kg.m2", 0.1), "M": ("kg", 2.0), "rho": ("kg/m", 1.0), "K": ("N", 2.0),
             "I_h": ("kg.m2", 1.0)}
@@ -58,7 +59,7 @@ SI = {"N": dict(kg=1, m=1, s=-2), "N.m": dict(kg=1, m=2, s=-2), "rad": dict(rad=
       "kg.m": dict(kg=1, m=1), "kg.m2": dict(kg=1, m=2), "kg": dict(kg=1),
       "kg/m": dict(kg=1, m=-1)}
 
-# the paper's initial state (MODEL.md §5): gamma = alpha = p/(2s), at rest, theta = pi/3 + 0.1
+# the paper's initial state (the paper's Section 4): gamma = alpha = p/(2s), at rest, theta = pi/3 + 0.1
 THETA0 = math.pi / 3 + 0.1
 # its energy, continuum value: 1/2 EI int alpha'^2 + 1/2 K int (gamma' - alpha)^2
 #   = 1/2*10*(1/2)^2 + 1/2*2*int_0^1 (1/2 - p/2)^2 dp = 5/4 + 1/12 = 4/3 J
@@ -165,7 +166,7 @@ def check_free_vibration_run(result, disturbances):
     h = 1e-3
     assert len(result) == 1001
     np.testing.assert_allclose(result["time"], np.arange(1001) * h, rtol=0, atol=1e-12)
-    # clamp, tip, initial state (MODEL.md §1 eq. 3, §5)
+    # clamp, tip, initial state (paper eq. 3, Section 4)
     assert np.all(result["gamma[0]"] == 0.0) and np.all(result["alpha[0]"] == 0.0)
     np.testing.assert_array_equal(result["gamma[40]"], result["gamma_tip"])
     np.testing.assert_array_equal(result["alpha[40]"], result["alpha_tip"])

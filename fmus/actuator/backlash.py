@@ -1,6 +1,6 @@
 """Physics core of the faulty actuator: partial loss of effectiveness plus backlash.
 
-Paper (Zhao et al., Automatica 2021), eqs 7-9, as fixed by MODEL.md section 2. Per channel i
+Paper (Zhao et al., Automatica 2021), eqs 7-9, as documented in fmus/actuator/README.md. Per channel i
 (tip force, tip moment, hub torque)::
 
     tau_i = varsigma_i(t) * v_i,        v_i = B_i(u_i)

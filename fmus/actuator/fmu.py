@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation adapter of the faulty actuator (model identifier ``FaultyActuator``).
 
-A thin layer over :class:`.backlash.FaultyActuatorModel`, interface exactly as MODEL.md §6.
+A thin layer over :class:`.backlash.FaultyActuatorModel`, interface exactly as fmus/interface.py.
 The outputs at a communication point are the play operator applied to the command set at that
 point against the committed memory (direct feedthrough, declared); ``fmi2DoStep`` commits the
 memory exactly once per communication step, whatever its size.

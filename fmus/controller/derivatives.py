@@ -19,7 +19,7 @@ Formulas (``v`` the current values at ``t``, held samples ``(t_b, v_b)`` newest 
 
   (exact for quadratics; for ``h1 = h2 = h`` it is ``(v_a - 4 v_b + 3 v) / (2h)``).
 
-Start-up: with no held sample the estimate is 0 (the arm starts at rest, MODEL.md §5:
+Start-up: with no held sample the estimate is 0 (the arm starts at rest, the paper's Section 4:
 gamma_t = alpha_t = theta_t = 0); with one held sample the order-2 estimator uses order 1.
 """
 

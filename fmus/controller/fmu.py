@@ -4,7 +4,7 @@
   (:class:`.laws.AdaptiveFTCLaw`);
 * ``BaselineController``: the comparison law of eqs 67-69 (:class:`.laws.BaselineLaw`).
 
-Thin layers over the laws, interface exactly as MODEL.md §6. The commands (and varpi) at a
+Thin layers over the laws, interface exactly as fmus/interface.py. The commands (and varpi) at a
 communication point are the law evaluated at the measurements set at that point (direct
 feedthrough, declared); ``fmi2DoStep`` advances the adaptive states and commits the held samples
 of the derivative estimator (parameter ``derivative_mode``, the paper's Remark 3).

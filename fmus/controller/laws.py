@@ -1,7 +1,7 @@
 """Control-law core of the two boundary controllers of the flexible Timoshenko arm.
 
 Paper: Zhao, Liu, He, Hong, Li, "Boundary adaptive fault-tolerant control for a flexible
-Timoshenko arm with backlash-like hysteresis", Automatica 2021.  Binding spec: MODEL.md §3-§6.
+Timoshenko arm with backlash-like hysteresis", Automatica 2021.  Binding spec: fmus/controller/README.md.
 
 * ``AdaptiveFTCLaw``: the proposed boundary adaptive fault-tolerant control, eqs (28)-(35).
 * ``BaselineLaw``: the comparison law of He et al. 2018, eqs (67)-(69), no adaptive state.
@@ -58,7 +58,7 @@ __all__ = [
     "BaselineLaw",
 ]
 
-#: Plant outputs the controllers read (MODEL.md §6), in this order.  Units: theta [rad],
+#: Plant outputs the controllers read (fmus/interface.py), in this order.  Units: theta [rad],
 #: theta_dot [rad/s], gamma_tip [m], gamma_tip_dot [m/s], gamma_slope_tip [1],
 #: gamma_slope_tip_dot [1/s], alpha_tip [rad], alpha_tip_dot [rad/s], alpha_slope_tip [rad/m],
 #: alpha_slope_tip_dot [rad/(m.s)], x_tip_dot [m/s].
@@ -224,7 +224,7 @@ def adaptive_law_rates(
     (``tanh_varpi_i`` = tanh(varpi_i), ``bracket_i`` = b_i of ``model_based_terms``).
 
     (34) d qhat_i/dt  = -varpi_i omega f_i - phi_i qhat_i
-    (35) d Qhat_im/dt = varpi_i tanh(varpi_i) - varphi_i Qhat_im   (MODEL.md: varphi_i; the
+    (35) d Qhat_im/dt = varpi_i tanh(varpi_i) - varphi_i Qhat_im   (varphi_i; the
          paper prints phi_i in (35), a typo: varphi_i is listed among its parameters)
     """
     f_i = auxiliary_function(bracket_i, tanh_varpi_i, Qhat_im, omega)
@@ -344,7 +344,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
 
     Commands u_i = qhat_i f_i [N, N.m, N.m] (30); state (qhat_i, Qhat_im), i = 1..3, updated
     by (34)-(35) with classical RK4 at the measurements held over the step (see do_step).
-    Initial estimates (MODEL.md §3): qhat_i(0) = 1 (no fault assumed), Qhat_im(0) = 0.
+    Initial estimates (fmus/controller/README.md): qhat_i(0) = 1 (no fault assumed), Qhat_im(0) = 0.
     derivative_mode: 0 uses the measured rates, 1/2 estimates them by backward differences
     of the positions (Remark 3; ``BackwardDifferenceEstimator``).
     """

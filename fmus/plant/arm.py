@@ -1,4 +1,4 @@
-"""Physics core of the flexible Timoshenko arm (paper eqs 1-6, MODEL.md section 1).
+"""Physics core of the flexible Timoshenko arm (paper eqs 1-6; model in fmus/plant/README.md).
 
 Plain numpy; no FMI code here (the FMU adapter wraps :class:`ArmModel`).
 
@@ -28,7 +28,7 @@ these coordinates (nodal trapezoid masses, half a cell lumped into the tip paylo
 motion are m_i qddot_i = -dV/dq_i + generalised boundary forces (F1 on x_N, F2 on alpha_N, F3
 on theta); dV/dtheta = -K*(gamma_N - trapezoid(alpha)) reproduces eq. (6) with the trapezoid
 rule.  The semi-discrete system conserves the discrete energy E = T + V exactly, and
-dE/dt = xdot_N*F1 + alphadot_N*F2 + thetadot*F3, the discrete analogue of MODEL.md's identity.
+dE/dt = xdot_N*F1 + alphadot_N*F2 + thetadot*F3, the discrete analogue of the continuum energy identity.
 
 Time integration: velocity (Stormer-) Verlet, explicit because the mass is diagonal,
 symplectic, second order.  :meth:`ArmModel.advance` subdivides a communication step into
@@ -154,7 +154,7 @@ def _check_positive(name: str, value, description: str) -> float:
 
 @dataclass(frozen=True)
 class ArmParameters:
-    """Physical parameters of the arm; defaults are the paper's Section 4 (MODEL.md section 5).
+    """Physical parameters of the arm; defaults are the paper's Section 4.
 
     Field names that match the paper's symbols are kept as the paper writes them:
     EI [N.m2] bending stiffness, I_rho [kg.m] rotary inertia per unit length, J [kg.m2] tip
@@ -461,7 +461,7 @@ class ArmModel:
         return 0.5 * float(tmp.dot(self._mass))
 
     def energy(self) -> float:
-        """Discrete total energy E = T + V [J] (MODEL.md's E with nodal trapezoid quadrature for
+        """Discrete total energy E = T + V [J] (the continuum energy E with nodal trapezoid quadrature for
         the inertia terms and midpoint quadrature for the strain terms)."""
         return self.kinetic_energy() + self.potential_energy()
 

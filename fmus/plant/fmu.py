@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation adapter of the Timoshenko arm (model identifier ``TimoshenkoArm``).
 
-A thin layer over :class:`.arm.ArmModel`: variables and names exactly as MODEL.md §6. The
+A thin layer over :class:`.arm.ArmModel`: variables and names exactly as fmus/interface.py. The
 paper's disturbances d1-d3 are built in (parameter ``paper_disturbances``, on by default); the
 external disturbance inputs add to them; the actuator outputs tau are held constant over each
 communication step (zero-order hold), the disturbances are evaluated inside the step.
@@ -30,7 +30,7 @@ INPUTS = tuple(
     + [(f"{name}_disturbance", unit, f"external disturbance, added to the built-in d{i}")
        for i, (name, unit, _) in enumerate(CHANNELS, start=1)])
 
-#: (name, default, unit, description) of the physical parameters (MODEL.md §5)
+#: (name, default, unit, description) of the physical parameters (the paper's Section 4)
 PHYSICAL = (
     ("EI", 10.0, "N.m2", "bending stiffness EI"),
     ("arm_length", 1.0, "m", "arm length s"),
@@ -77,7 +77,7 @@ class TimoshenkoArmSlave(CoSimulationSlave):
         input_names = [name for name, _, _ in INPUTS]
         for name, unit, text in MEASUREMENTS:
             self.add_output(name, unit, f"{text} [{unit}]", group="measurements")
-        self.add_output("energy", "J", "discrete total energy E (MODEL.md §1) [J]", minimum=0.0,
+        self.add_output("energy", "J", "discrete total energy E of the arm [J]", minimum=0.0,
                         group="energy")
         self.add_output("boundary_power", "W",
                         "power of the boundary forces x_t(s)*(d1+tau1) + alpha_t(s)*(d2+tau2) + "

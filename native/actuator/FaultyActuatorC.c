@@ -1,5 +1,5 @@
 /*
- * FaultyActuatorC: the faulty actuator of MODEL.md section 2 as a native FMI 2.0 co-simulation
+ * FaultyActuatorC: the faulty actuator of fmus/actuator/README.md as a native FMI 2.0 co-simulation
  * FMU, written in C against the FMI 2.0 headers that ship with fmpy (no Python inside).
  *
  * It stands for a block exported by a third-party tool: same variables (names, value
@@ -59,7 +59,7 @@ static const char *FIELD[FIELDS_PER_CHANNEL] = {"slope", "right_crossing", "left
                                                 "failure_time", "effectiveness", "ramp_duration",
                                                 "healthy", "no_backlash"};
 
-/* paper defaults (MODEL.md section 5), the start values of the model description */
+/* paper defaults (the paper's Section 4), the start values of the model description */
 static const double DEFAULT_RIGHT[N_CHANNELS] = {0.5, 0.1, 0.3};
 static const double DEFAULT_LEFT[N_CHANNELS] = {-0.3, -0.1, -0.3};
 static const double DEFAULT_EFFECTIVENESS[N_CHANNELS] = {0.2, 0.5, 0.3};
