@@ -21,6 +21,7 @@ from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, rename_parameters, replace_components
 from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
+from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
@@ -32,11 +33,13 @@ DEFAULT_STEP = 1e-3
 
 @dataclass
 class RunReport:
-    """A finished (or failed) run: the result, its metrics and the files written."""
+    """A finished (or failed) run: the result, its metrics, the files written and what ran
+    (``label``: the system and its overrides, ``orchestration.runlabel``)."""
 
     result: SimulationResult
     metrics: dict
     files: list[Path] = field(default_factory=list)
+    label: RunLabel | None = None
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
@@ -166,6 +169,10 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     with loaded_system(system, fmu_dir, stop_time or 10.0, allow_external_fmus=allow_external_fmus,
                        ssp_size_limit=ssp_size_limit) as loaded:
         description = replace_components(loaded, replace, map, overrides)
+        label = run_label(_system_name(system), set=set, replace=replace, map=map,
+                          stop_time=stop_time, step=step, default_step=DEFAULT_STEP,
+                          system_stop_time=10.0 if str(system) in BUILTIN else loaded.stop_time,
+                          ordering=ordering)
         out = Path(out_dir) if out_dir is not None else None
         files: list[Path] = []
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
@@ -181,15 +188,22 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                 if out is not None and error.result is not None and len(error.result.signals):
                     named = _in_system_names(error.result.parameters, renames, loaded)
                     try:
-                        _write_outputs(error.result, out, figures=False, named=named)
+                        _write_outputs(error.result, out, figures=False, named=named,
+                                       label=label)
                     except OSError:  # e.g. the disk is full: the run's own error says what failed
                         pass
                 raise
             named = _in_system_names(result.parameters, renames, loaded)
             metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
             if out is not None:
-                files = _write_outputs(result, out, figures, metrics, description, named)
-    return RunReport(result, metrics, files)
+                files = _write_outputs(result, out, figures, metrics, description, named,
+                                       label)
+    return RunReport(result, metrics, files, label)
+
+
+def _system_name(system: str | Path | SystemDescription) -> str:
+    """The system part of a run's label: a built-in name or a file as given, else its name."""
+    return system.name if isinstance(system, SystemDescription) else str(system)
 
 
 def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]],
@@ -208,9 +222,12 @@ def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]
 
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
                    description: SystemDescription | None = None,
-                   named: dict[str, dict] | None = None) -> list[Path]:
+                   named: dict[str, dict] | None = None,
+                   label: RunLabel | None = None) -> list[Path]:
     """Write the run's files; ``named``: its parameters under the system's names (default
-    ``result.parameters``)."""
+    ``result.parameters``); ``label``: what ran (in metrics.json, the recorded system's
+    description and the figure titles; default: the system's name)."""
+    label = label or RunLabel(result.system)
     named = result.parameters if named is None else named
     files = [out / SIGNALS_FILE]
     if result.profiles is not None:
@@ -218,10 +235,10 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if metrics is None:
         metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
         metrics["failed"] = result.error
-    files.append(write_metrics(metrics, out / METRICS_FILE))
+    files.append(write_metrics({**metrics, "run": label.record()}, out / METRICS_FILE))
     if description is not None:
         effective = SystemDescription(
-            name=description.name, description=description.description,
+            name=description.name, description=label.describe(description.description),
             components=[type(c)(c.name, str(description.fmu_path(c)), result.parameters[c.name])
                         for c in description.components],
             connections=description.connections, start_time=description.start_time,
@@ -232,29 +249,41 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         from .figures import result_figures
 
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
-            files += result_figures(result, out, parameters=named)
+            files += result_figures(result, out, title_prefix=label.text, parameters=named)
     return files
+
+
+#: the sides of a comparison: label -> built-in system
+COMPARED = {"proposed": "paper", "baseline": "baseline"}
 
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                     stop_time: float = 10.0, step: float = DEFAULT_STEP,
-                    set: dict | list | None = None, progress: bool = False,
+                    set: dict | list | None = None, set_proposed: dict | list | None = None,
+                    set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
                     envelope=None) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
-    each run's files in a subfolder plus comparison.png and comparison.json. ``out_dir`` and
-    the subfolders are held as in :func:`simulate_system` (``overwrite``, ``wait_for_lock``),
-    and both runs judged by the same ``envelope`` (as there)."""
+    each run's files in a subfolder plus comparison.png and comparison.json. ``set`` applies
+    to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
+    ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
+    :func:`simulate_system` (``overwrite``, ``wait_for_lock``), and both runs judged by the
+    same ``envelope`` (as there)."""
     import contextlib
     import json
 
+    common = assignment_texts(set)
+    _refuse_one_sided(common, fmu_dir, stop_time)
+    per_side = {"proposed": assignment_texts(set_proposed),
+                "baseline": assignment_texts(set_baseline)}
     reports = {}
     with (hold_folder(out_dir, "comparison", wait_for_lock) if out_dir is not None
           else contextlib.nullcontext()):
-        for label, name in (("proposed", "paper"), ("baseline", "baseline")):
+        for label, name in COMPARED.items():
             sub = Path(out_dir) / label if out_dir is not None else None
             reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
-                                             step=step, set=set, out_dir=sub, progress=progress,
+                                             step=step, set=common + per_side[label],
+                                             out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
                                              envelope=envelope)
         if out_dir is not None:
@@ -264,10 +293,39 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
             with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
                 comparison_figure({label: r.result.signals for label, r in reports.items()},
                                   out / "comparison.png",
-                                  theta_d=theta_desired(reports["proposed"].result.parameters))
-            (out / "comparison.json").write_text(
-                json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")
+                                  theta_d=theta_desired(reports["proposed"].result.parameters),
+                                  title=comparison_title({k: r.label for k, r in reports.items()}))
+            # each side as in its metrics.json: the metrics and what ran
+            (out / "comparison.json").write_text(json.dumps(
+                {label: {**r.metrics, "run": r.label.record()} for label, r in reports.items()},
+                indent=2) + "\n")
     return reports
+
+
+def _refuse_one_sided(common: list[str], fmu_dir, stop_time: float) -> None:
+    """ValueError for a common ``--set`` entry that names a variable only one side of the
+    comparison has (the per-side option sets it); other entries are the run's checks' business."""
+    from .checks import load_model_descriptions
+
+    entries = [(text, *text.partition("=")[0].split(".", 1)) for text in common
+               if "." in text.partition("=")[0]]
+    if not entries:
+        return
+    variables = {}
+    for side, name in COMPARED.items():
+        descriptions, _ = load_model_descriptions(builtin_system(name, ensure_fmus(fmu_dir),
+                                                                 stop_time))
+        variables[side] = {(component, v.name) for component, md in descriptions.items()
+                           for v in md.modelVariables}
+    for text, component, parameter in entries:
+        having = [side for side in COMPARED if (component, parameter) in variables[side]]
+        if len(having) == 1:
+            lacking = next(side for side in COMPARED if side not in having)
+            raise ValueError(
+                f"--set {text}: only the {having[0]} side ({COMPARED[having[0]]}) has "
+                f"{component}.{parameter}, the {lacking} side ({COMPARED[lacking]}) does not; "
+                f"to set it on the {having[0]} side alone, use --set-{having[0]} {text} "
+                f"(API: set_{having[0]}=)")
 
 
 __all__ = ["RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]

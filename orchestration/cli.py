@@ -153,7 +153,7 @@ def _cmd_run(args) -> int:
         full = "the disk is full: " if error.errno == errno.ENOSPC else ""
         print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
         return 1
-    print(format_metrics(report.metrics, f"{report.result.system}: metrics"))
+    print(format_metrics(report.metrics, f"{report.label}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0
 
@@ -168,7 +168,8 @@ def _cmd_compare(args) -> int:
     out = args.out or Path("results") / "compare"
     try:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step, set=args.set, progress=not args.quiet,
+                                  step=args.step, set=args.set, set_proposed=args.set_proposed,
+                                  set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None)
     except SimulationError as error:
@@ -176,6 +177,8 @@ def _cmd_compare(args) -> int:
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    for side, report in reports.items():
+        print(f"{side}: {report.label}")
     print(format_comparison({label: r.metrics for label, r in reports.items()}))
     print(f"figures and metrics in {out}/ (comparison.png, comparison.json)")
     return 0
@@ -274,6 +277,11 @@ def make_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")
     _add_run_options(compare, with_system=False)
+    for side, system in (("proposed", "paper"), ("baseline", "baseline")):
+        compare.add_argument(f"--set-{side}", action="append", default=[],
+                             metavar="COMPONENT.PARAMETER=VALUE",
+                             help=f"override a parameter of the {side} side ({system}) only, "
+                                  "after --set (repeatable)")
     compare.set_defaults(func=_cmd_compare)
 
     from . import sweep as _sweep

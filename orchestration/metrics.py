@@ -15,6 +15,11 @@ import numpy as np
 
 from .systems import CHANNELS
 
+#: the start transient [s]: the loop's response to the initial error and deflection (in the
+#: paper's run a jump at t = 0 to u_3 = k_3 |e(0)| = 30 N m that falls below the later peaks
+#: within 0.03 s); the peak metrics leave it out, the start_peak metrics cover only it
+START_TRANSIENT_S = 0.1
+
 
 def find_column(array: np.ndarray | None, variable: str, component: str | None = None) -> str | None:
     """The column of ``array`` whose variable name (after the first dot) is ``variable``.
@@ -55,13 +60,21 @@ def theta_desired(parameters: dict | None, default: float = math.pi / 3) -> floa
     return float(parameter_value(parameters, "theta_d", default))
 
 
+def _peak(x: np.ndarray, window: np.ndarray) -> float:
+    """max |x| over ``window`` (a mask), NaN when the window holds no sample."""
+    return float(np.max(np.abs(x[window]))) if window.any() else math.nan
+
+
 def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,
                     wall_time: float | None = None) -> dict[str, float]:
     """The summary: final |e|, max |e| (whole run and last half), max |gamma(s)| and |alpha(s)|
     over the last half, RMS of e, gamma(s), alpha(s) over the run, peak |u| and |tau| per
-    channel, wall time and real-time factor. e = theta - theta_d [rad]."""
+    channel after the start transient (t >= t_0 + START_TRANSIENT_S) and within it, wall time
+    and real-time factor. e = theta - theta_d [rad]. README "Metrics" says what each is."""
     t = signals["time"]
     half = t >= t[0] + 0.5 * (t[-1] - t[0])
+    # a recording time a hair below t_0 + START_TRANSIENT_S (round-off) is that time
+    after_start = t >= t[0] + START_TRANSIENT_S - 1e-9
     metrics: dict[str, float] = {"simulated_time_s": float(t[-1] - t[0])}
     theta = find_column(signals, "theta")
     if theta is not None:
@@ -78,12 +91,14 @@ def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,
             x = signals[column]
             metrics[f"max_abs_{variable}_last_half_{unit}"] = float(np.max(np.abs(x[half])))
             metrics[f"rms_{variable}_{unit}"] = _rms(x, t)
-    for channel in CHANNELS:
-        for variable, label in ((f"{channel}_command", "command"), (channel, "actuator_output")):
-            column = find_column(signals, variable)
-            # the plant also has inputs named like the channels, but only outputs are recorded
-            if column is not None:
-                metrics[f"peak_abs_{channel}_{label}"] = float(np.max(np.abs(signals[column])))
+    channels = [(f"{channel}_{label}", column) for channel in CHANNELS
+                for variable, label in ((f"{channel}_command", "command"),
+                                        (channel, "actuator_output"))
+                # the plant also has inputs named like the channels, but only outputs are recorded
+                if (column := find_column(signals, variable)) is not None]
+    for prefix, window in (("peak_abs", after_start), ("start_peak_abs", ~after_start)):
+        metrics.update({f"{prefix}_{name}": _peak(signals[column], window)
+                        for name, column in channels})
     if wall_time is not None:
         metrics["wall_time_s"] = float(wall_time)
         metrics["real_time_factor"] = float((t[-1] - t[0]) / wall_time) if wall_time > 0 else math.inf

@@ -1,0 +1,106 @@
+"""What ran: one label per run, the system and the overrides as they were given.
+
+    paper (--set actuator.tip_force_effectiveness=0.1 --step 0.0005)
+
+The label names the system (a built-in name, a system file as given, or a SystemDescription's
+name) and, in parentheses, the command-line options that change what ran: every ``--set``,
+``--replace`` and ``--map`` entry in the order given, and ``--stop-time``, ``--step`` and
+``--ordering`` where they differ from the defaults (the system's own stop time, 1 ms,
+gauss-seidel). Recording intervals, the stepping executor and the envelope are left out: they
+do not change the trajectory. It is the title prefix of a run's figures, the ``run`` field of
+its ``metrics.json`` and the start of the description of its recorded system.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+DEFAULT_ORDERING = "gauss-seidel"
+
+
+def _literal(value) -> str:
+    """A value as ``--set`` would be written for it (the inverse of api.parse_value)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def assignment_texts(assignments: dict | list | None) -> list[str]:
+    """``{"comp.name": value}`` or ``["comp.name=value", ...]`` -> ``["comp.name=value", ...]``:
+    list entries as given (stripped), dict entries written as the command line would."""
+    if not assignments:
+        return []
+    if isinstance(assignments, dict):
+        return [f"{key}={_literal(value)}" for key, value in assignments.items()]
+    return [str(text).strip() for text in assignments]
+
+
+def _as_dict(texts: list[str], parse=str) -> dict:
+    return {key: parse(value) for key, _, value in (t.partition("=") for t in texts)}
+
+
+@dataclass(frozen=True)
+class RunLabel:
+    """What ran (see the module docstring). ``settings``: stop time [s] (None: the system's
+    own), step [s] and ordering of the run; ``options``: those of them that are not the default,
+    as (command-line option, value)."""
+
+    system: str
+    set: tuple[str, ...] = ()
+    replace: tuple[str, ...] = ()
+    map: tuple[str, ...] = ()
+    settings: dict = field(default_factory=dict)
+    options: tuple[tuple[str, object], ...] = ()
+
+    @property
+    def text(self) -> str:
+        given = [f"{option} {entry}" for option, entries in
+                 (("--set", self.set), ("--replace", self.replace), ("--map", self.map))
+                 for entry in entries]
+        given += [f"{option} {_literal(value)}" for option, value in self.options]
+        return f"{self.system} ({' '.join(given)})" if given else self.system
+
+    def __str__(self) -> str:
+        return self.text
+
+    def record(self) -> dict:
+        """The ``run`` field of metrics.json: the label and what it says, as data."""
+        from .api import parse_value
+
+        return {"label": self.text, "system": self.system,
+                "overrides": {"set": _as_dict(list(self.set), parse_value),
+                              "replace": _as_dict(list(self.replace)),
+                              "map": _as_dict(list(self.map))},
+                "settings": dict(self.settings)}
+
+    def describe(self, description: str) -> str:
+        """The description of the run's recorded system: the label, then the system's own."""
+        return f"{self.text}: {description}" if description else self.text
+
+
+def run_label(system: str, *, set=None, replace=None, map=None, stop_time: float | None = None,
+              system_stop_time: float | None = None, step: float, default_step: float,
+              ordering: str = DEFAULT_ORDERING) -> RunLabel:
+    """The label of a run of ``system`` (its name as given) with these arguments of
+    ``simulate_system``; ``system_stop_time``: the system's own stop time [s]."""
+    options = []
+    if stop_time is not None and stop_time != system_stop_time:
+        options.append(("--stop-time", float(stop_time)))
+    if step != default_step:
+        options.append(("--step", float(step)))
+    if ordering != DEFAULT_ORDERING:
+        options.append(("--ordering", ordering))
+    settings = {"stop_time_s": system_stop_time if stop_time is None else float(stop_time),
+                "step_s": float(step), "ordering": ordering}
+    return RunLabel(str(system), tuple(assignment_texts(set)), tuple(assignment_texts(replace)),
+                    tuple(assignment_texts(map)), settings, tuple(options))
+
+
+def comparison_title(labels: dict[str, RunLabel]) -> str:
+    """The comparison figure's title: each side and what ran on it."""
+    sides = [f"{side} = {label}" for side, label in labels.items()]
+    joined = " vs ".join(sides)
+    return "comparison: " + (joined if len(joined) <= 90 else "\nvs ".join(sides))
+
+
+__all__ = ["RunLabel", "assignment_texts", "comparison_title", "run_label"]
