@@ -16,8 +16,9 @@ import numpy as np
 from .systems import CHANNELS
 
 #: the start transient [s]: the loop's response to the initial error and deflection (in the
-#: paper's run a jump at t = 0 to u_3 = k_3 |e(0)| = 30 N m that falls below the later peaks
-#: within 0.03 s); the peak metrics leave it out, the start_peak metrics cover only it
+#: paper's run a jump at t = 0 to |u_3| = (k_2 + k_3) |e(0)| / omega = 30 N m that falls below
+#: the later peaks within 0.03 s); the peak metrics leave it out, the start_peak metrics cover
+#: only it (README "Metrics")
 START_TRANSIENT_S = 0.1
 
 
