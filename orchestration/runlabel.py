@@ -22,7 +22,7 @@ def _literal(value) -> str:
     """A value as ``--set`` would be written for it (the inverse of api.parse_value)."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    return repr(value) if isinstance(value, float) else str(value)
+    return repr(float(value)) if isinstance(value, float) else str(value)  # numpy's too
 
 
 def assignment_texts(assignments: dict | list | None) -> list[str]:

@@ -227,6 +227,10 @@ def run_options(draw, command: str):
         options += ["--set", draw(_assignment(PARAMETERS))]
     for _ in range(draw(st.integers(0, 1))):
         options += ["--envelope", draw(st.one_of(st.just("off"), _assignment(VARIABLES)))]
+    if command == "compare":
+        for option in ("--set-proposed", "--set-baseline"):
+            if draw(st.integers(0, 2)) == 0:
+                options += [option, draw(_assignment(PARAMETERS))]
     if command == "run":
         for option in ("--output-interval", "--profile-interval"):
             if draw(st.integers(0, 3)) == 0:

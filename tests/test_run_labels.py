@@ -50,7 +50,8 @@ def run_label(*args, **kwargs):
 
 
 def test_label_lists_the_overrides_as_given_and_the_non_default_settings():
-    label = run_label("paper", set={"actuator.tip_force_effectiveness": 0.1, "controller.k": 30,
+    label = run_label("paper", set={"actuator.tip_force_effectiveness": np.float64(0.1),
+                                    "controller.k": 30,
                                     "plant.energy_check": False},
                       replace=["actuator=My Act.fmu"], map={"controller.theta": "y_meas"},
                       stop_time=2.0, system_stop_time=10.0, step=5e-4, default_step=1e-3,
