@@ -1,4 +1,4 @@
-"""The ``timoshenko-cosim`` command line: build, ssp, run, compare."""
+"""The ``timoshenko-cosim`` command line: build, ssp, run, compare, params, sweep."""
 
 from __future__ import annotations
 
@@ -275,6 +275,13 @@ def make_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")
     _add_run_options(compare, with_system=False)
     compare.set_defaults(func=_cmd_compare)
+
+    from . import params as _params
+
+    params = sub.add_parser("params", help="list the parameters of a system, a component or an "
+                                           "FMU: value, unit, range, description")
+    _params.add_arguments(params)
+    params.set_defaults(func=_params.command)
 
     from . import sweep as _sweep
 

@@ -45,11 +45,14 @@ class FaultyActuatorSlave(CoSimulationSlave):
                                minimum=0.0, maximum=1.0)
             self.add_parameter(f"{channel}_ramp_duration", paper.ramp_duration, "s",
                                f"duration of a linear ramp of the effectiveness from 1 to varsigma_{i} "
-                               "starting at t_f; 0 = the paper's jump (>= 0) [s]", minimum=0.0)
+                               "starting at t_f, not in the paper (0 = the paper's jump) (>= 0) [s]",
+                               minimum=0.0)
             self.add_parameter(f"{channel}_healthy", False, None,
-                               f"channel {i} never fails (effectiveness 1)", kind=Boolean)
+                               f"channel {i} never fails: varsigma_{i}(t) = 1 for all t (not in the "
+                               "paper)", kind=Boolean)
             self.add_parameter(f"{channel}_no_backlash", False, None,
-                               f"channel {i} has no backlash (ideal): v = omega*u", kind=Boolean)
+                               f"channel {i} has no backlash (an ideal actuator): v{i} = omega*u{i} "
+                               "(not in the paper)", kind=Boolean)
         # the only inputs: the core's command vector is the inputs list as it is
         for i, channel in enumerate(CHANNEL_NAMES, start=1):
             unit = _UNITS[channel]
