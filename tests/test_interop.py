@@ -6,7 +6,7 @@ and fmpy's SSP runner (fmpy.ssp). Each third-party run happens in its own Python
 (``orchestration.interop.run_isolated``). The reference is the project's master on the same
 .ssp file, in Jacobi mode with the master's own start convention (``INITIAL_EXCHANGE``).
 
-Stated tolerances (docs in /work/notes/interop.md; measured values in brackets, 2 s, h = 0.5 ms):
+Stated tolerances (README, "What to expect"; measured values in brackets, 2 s, h = 0.5 ms):
 
 * same step, Jacobi, same start, same failure instant: theta to 1e-12 rad [7e-15], every
   compared signal to 1e-9 of its range [8e-11]; the ecos binary's CSV has 6 decimals: 2e-6
