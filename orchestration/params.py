@@ -202,10 +202,10 @@ def target_rows(target: str, fmu_dir: Path | str) -> list[ParameterRow]:
     if path.is_file():
         raise ParamsError(f"params: {target} is neither an FMU nor a system file (.fmu, .ssd, "
                           f".ssp); valid: {_choices()}")
-    system_name, _, component = target.partition(".")
-    if not component and system_name not in BUILTIN:
+    system_name, dot, component = target.partition(".")
+    if not dot and system_name not in BUILTIN:
         system_name, component = DEFAULT_TARGET, target
-    if system_name not in BUILTIN:
+    if system_name not in BUILTIN or not target.strip() or (dot and not component):
         raise _unknown(target)
     from .api import ensure_fmus
     from .systems import builtin_system
@@ -320,11 +320,23 @@ def command(args) -> int:
               file=sys.stderr)
         return 1
     if args.json:
-        print(rows_json(rows))
+        text = rows_json(rows) + "\n"
     elif args.markdown:
-        print(format_markdown(rows), end="")
+        text = format_markdown(rows)
     else:
-        print(format_table(rows), end="")
+        text = format_table(rows)
         if any(row.system for row in rows):
-            print("\nchange a value: timoshenko-cosim run SYSTEM --set COMPONENT.NAME=VALUE")
+            text += "\nchange a value: timoshenko-cosim run SYSTEM --set COMPONENT.NAME=VALUE\n"
+    return _write(text)
+
+
+def _write(text: str) -> int:
+    """Print ``text``; a reader that stops early (``params | head``) is no error."""
+    import os
+
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:  # later flushes must not fail either: stdout goes nowhere now
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0

@@ -137,6 +137,8 @@ def test_values_print_as_set_takes_them():
                    "paper, baseline, free", "plant, controller, actuator", ".fmu, .ssd or .ssp"]),
     ("baseline.nope", ["no component 'nope' in the system 'baseline'",
                        "plant, controller, actuator"]),
+    ("paper.", ["unknown target 'paper.'", "did you mean 'paper'"]),
+    ("", ["unknown target ''", "SYSTEM.COMPONENT"]),
     ("nope.fmu", ["FMU file nope.fmu does not exist"]),
     ("README.md", ["README.md is neither an FMU nor a system file"]),
 ])
@@ -167,3 +169,13 @@ def test_a_system_file_lists_what_its_built_in_system_lists(suffix, fmu_dir, pap
     from_file = _json_rows(capsys, fmu_dir, str(paper_ssd / f"baseline{suffix}"))
     builtin = _json_rows(capsys, fmu_dir, "baseline")
     assert from_file == builtin
+
+
+def test_a_reader_that_stops_early_is_no_error(fmu_dir):
+    """`params | head`: the pipe closes before the table is written."""
+    process = subprocess.Popen([sys.executable, "-m", "orchestration.cli", "params", "paper",
+                                "baseline", "--fmu-dir", str(fmu_dir)], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process.stdout.close()  # no reader left: every write gets EPIPE
+    err = process.stderr.read()
+    assert process.wait() == 0 and err == ""
