@@ -179,3 +179,14 @@ def test_a_reader_that_stops_early_is_no_error(fmu_dir):
     process.stdout.close()  # no reader left: every write gets EPIPE
     err = process.stderr.read()
     assert process.wait() == 0 and err == ""
+
+
+def test_params_reads_the_blocks_without_importing_them(fmu_dir):
+    """The orchestration knows the blocks only by their model descriptions."""
+    code = ("import sys; from orchestration.params import target_rows; "
+            f"rows = target_rows('paper', {str(fmu_dir)!r}) + target_rows('baseline', {str(fmu_dir)!r}); "
+            "print(len(rows), sorted(m for m in sys.modules if m.split('.')[0] == 'fmus'))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    count, imported = done.stdout.split(" ", 1)
+    assert int(count) > 100 and imported.strip() == "[]"
