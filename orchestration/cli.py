@@ -1,4 +1,4 @@
-"""The ``timoshenko-cosim`` command line: build, ssp, run, compare, params, sweep."""
+"""The ``timoshenko-cosim`` command line: build, ssp, run, compare."""
 
 from __future__ import annotations
 
