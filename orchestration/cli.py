@@ -284,6 +284,13 @@ def make_parser() -> argparse.ArgumentParser:
                                   "after --set (repeatable)")
     compare.set_defaults(func=_cmd_compare)
 
+    from . import params as _params
+
+    params = sub.add_parser("params", help="list the parameters of a system, a component or an "
+                                           "FMU: value, unit, range, description")
+    _params.add_arguments(params)
+    params.set_defaults(func=_params.command)
+
     from . import sweep as _sweep
 
     sweep = sub.add_parser("sweep", help="parameter sweep / Monte Carlo from a TOML SPEC, locally "
