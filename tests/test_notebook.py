@@ -116,7 +116,9 @@ def test_comparison_proposed_is_the_paper_run(executed):
     compared = json.loads((out / "compare" / "comparison.json").read_text())
     paper = json.loads((out / "paper" / "metrics.json").read_text())
     for name, value in paper.items():
-        if name not in TIMING_METRICS:
+        if name == "run":  # what ran: the same system and settings on both
+            assert compared["proposed"][name] == value
+        elif name not in TIMING_METRICS:
             assert compared["proposed"][name] == pytest.approx(value, rel=1e-12), name
     assert compared["baseline"]["max_abs_error_last_half_rad"] != pytest.approx(
         paper["max_abs_error_last_half_rad"], rel=1e-3)
