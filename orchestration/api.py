@@ -122,7 +122,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
-                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> RunReport:
+                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
+                    figure_format: str = "png") -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -143,7 +144,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     out_dir           folder for signals.csv, profiles.csv, metrics.json, figures and
                       system.ssp (the system that ran, its FMUs inside: runnable wherever
                       the folder is copied)
-    figures           write the PNG figures into out_dir
+    figures           write the figures into out_dir
+    figure_format     their file format: "png" (200 dpi), "pdf" or "svg"
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
     time_calls        time every FMI call: ``report.result.call_times``
@@ -188,7 +190,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
             named = _in_system_names(result.parameters, renames, loaded)
             metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
             if out is not None:
-                files = _write_outputs(result, out, figures, metrics, description, named)
+                files = _write_outputs(result, out, figures, metrics, description, named,
+                                       figure_format)
     return RunReport(result, metrics, files)
 
 
@@ -208,7 +211,8 @@ def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]
 
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
                    description: SystemDescription | None = None,
-                   named: dict[str, dict] | None = None) -> list[Path]:
+                   named: dict[str, dict] | None = None,
+                   figure_format: str = "png") -> list[Path]:
     """Write the run's files; ``named``: its parameters under the system's names (default
     ``result.parameters``)."""
     named = result.parameters if named is None else named
@@ -232,7 +236,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         from .figures import result_figures
 
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
-            files += result_figures(result, out, parameters=named)
+            files += result_figures(result, out, parameters=named, figure_format=figure_format)
     return files
 
 
@@ -240,9 +244,10 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                     stop_time: float = 10.0, step: float = DEFAULT_STEP,
                     set: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
-                    envelope=None) -> dict[str, RunReport]:
+                    envelope=None, figure_format: str = "png") -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
-    each run's files in a subfolder plus comparison.png and comparison.json. ``out_dir`` and
+    each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
+    comparison.json. ``out_dir`` and
     the subfolders are held as in :func:`simulate_system` (``overwrite``, ``wait_for_lock``),
     and both runs judged by the same ``envelope`` (as there)."""
     import contextlib
@@ -256,14 +261,14 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
             reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
                                              step=step, set=set, out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
-                                             envelope=envelope)
+                                             envelope=envelope, figure_format=figure_format)
         if out_dir is not None:
             from .figures import comparison_figure
 
             out = Path(out_dir)
             with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
                 comparison_figure({label: r.result.signals for label, r in reports.items()},
-                                  out / "comparison.png",
+                                  out / f"comparison.{figure_format}",
                                   theta_d=theta_desired(reports["proposed"].result.parameters))
             (out / "comparison.json").write_text(
                 json.dumps({label: r.metrics for label, r in reports.items()}, indent=2) + "\n")

@@ -139,7 +139,7 @@ def _cmd_run(args) -> int:
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
             envelope=args.envelope or None, allow_external_fmus=args.allow_external_fmus,
-            ssp_size_limit=size_limit_bytes(args.ssp_size_limit))
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit), figure_format=args.figure_format)
     except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -170,14 +170,15 @@ def _cmd_compare(args) -> int:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
                                   step=args.step, set=args.set, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-                                  envelope=args.envelope or None)
+                                  envelope=args.envelope or None,
+                                  figure_format=args.figure_format)
     except SimulationError as error:
         return _report_failure(error)
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     print(format_comparison({label: r.metrics for label, r in reports.items()}))
-    print(f"figures and metrics in {out}/ (comparison.png, comparison.json)")
+    print(f"figures and metrics in {out}/ (comparison.{args.figure_format}, comparison.json)")
     return 0
 
 
@@ -204,8 +205,10 @@ def _add_run_options(parser, with_system=True):
                         help="replace files of a run's names in the output folder that no run of "
                              "this project wrote (by default the run refuses them)")
     from .outlock import add_wait_option
+    from .runfiles import add_figure_format_option
 
     add_wait_option(parser)
+    add_figure_format_option(parser)
 
 
 def add_sandbox_options(parser) -> None:
@@ -265,7 +268,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                      help="the system's connector or parameter NAME of a replaced COMPONENT is "
                           "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
-    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
     add_sandbox_options(run)
     run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
                      help="the master's step loop: compiled C (built with gcc on first use), "
@@ -282,6 +285,11 @@ def make_parser() -> argparse.ArgumentParser:
                                          "or on a Dask cluster; resumable results table")
     _sweep.add_arguments(sweep)
     sweep.set_defaults(func=_sweep.command)
+
+    from . import reproduce as _reproduce  # the paper's Figs 4-8, the comparison, report.md
+
+    _reproduce.add_arguments(sub.add_parser("reproduce", help=_reproduce.HELP,
+                                            description=_reproduce.DESCRIPTION))
     return parser
 
 

@@ -27,12 +27,16 @@ METRICS_FILE = "metrics.json"
 SYSTEM_FILE = "system.ssp"
 #: what runs before the SSP sandbox wrote instead (an .ssd pointing at the FMUs' folder)
 _OLD_SYSTEM_FILE = "system.ssd"
-#: figure -> file name of the run figures written by orchestration/figures.py
-FIGURE_FILES = {"gamma": "gamma_surface.png", "alpha": "alpha_surface.png",
-                "theta": "theta.png", "channels": "channels.png"}
-#: every file a run may write into its output folder
+#: file formats of the figures (``--figure-format``), the default first
+FIGURE_FORMATS = ("png", "pdf", "svg")
+#: figure -> file name without suffix of the run figures written by orchestration/figures.py
+FIGURE_NAMES = {"gamma": "gamma_surface", "alpha": "alpha_surface", "theta": "theta",
+                "channels": "channels", "estimates": "estimates", "energy": "energy"}
+#: figure -> file name of the run figures in the default format (PNG)
+FIGURE_FILES = {key: f"{name}.{FIGURE_FORMATS[0]}" for key, name in FIGURE_NAMES.items()}
+#: every file a run may write into its output folder (its figures in any format)
 RUN_FILES = (SIGNALS_FILE, PROFILES_FILE, METRICS_FILE, SYSTEM_FILE, _OLD_SYSTEM_FILE,
-             *FIGURE_FILES.values())
+             *(f"{name}.{suffix}" for name in FIGURE_NAMES.values() for suffix in FIGURE_FORMATS))
 MANIFEST_FILE = ".timoshenko-cosim-run.json"
 _PENDING = None  # a manifest entry of a file that a run is writing (no hash yet)
 
@@ -128,6 +132,13 @@ def run_folder(folder: Path | str | None, *, overwrite: bool = False, wait: bool
         _write_manifest(folder, _digests(folder, RUN_FILES))
 
 
-__all__ = ["FIGURE_FILES", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
+def add_figure_format_option(parser) -> None:
+    """--figure-format, the one definition for run, compare, sweep and reproduce."""
+    parser.add_argument("--figure-format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0],
+                        help=f"file format of the figures (default {FIGURE_FORMATS[0]}; "
+                             "PNG at 200 dpi, PDF and SVG as vector graphics)")
+
+
+__all__ = ["FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "add_figure_format_option", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
            "SIGNALS_FILE", "SYSTEM_FILE", "UserFilesInTheWay", "read_manifest", "record_files",
            "run_folder", "user_files"]

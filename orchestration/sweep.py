@@ -75,6 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from .outlock import OutputFolderError, add_wait_option, hold_folder
+from .runfiles import add_figure_format_option
 from .stopping import DeferredInterrupt, exit_with_parent
 from .systems import BUILTIN
 
@@ -848,7 +849,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
               fmu_dir: Path | str = DEFAULT_FMU_DIR, workers: int | None = None,
               scheduler=None, retry_failed: bool = False, max_runs: int | None = None,
               figures: bool = True, progress: bool = True,
-              wait_for_lock: bool = False) -> SweepReport:
+              wait_for_lock: bool = False, figure_format: str = "png") -> SweepReport:
     """Run (or resume) a sweep; rows go to ``out_dir/results.csv`` as runs finish.
 
     spec          a :class:`SweepSpec` or a SPEC path
@@ -860,6 +861,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     retry_failed  run the points recorded as failed or diverged again
     max_runs      run at most this many of the missing runs, then stop (as an interruption)
     figures       write the figure(s) of the SPEC's metric(s) when the sweep is complete
+    figure_format their file format: png, pdf or svg (orchestration.runfiles.FIGURE_FORMATS)
     wait_for_lock wait while another process writes into out_dir (else OutputFolderBusy)
     Ctrl-C stops the sweep (KeyboardInterrupt propagates); rerun to resume.
     """
@@ -868,11 +870,12 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / spec.name
     with hold_folder(out, task=f"sweep {spec.name}", wait=wait_for_lock):
         return _run_sweep(spec, out, fmu_dir, workers, scheduler, retry_failed, max_runs,
-                          figures, progress)
+                          figures, progress, figure_format)
 
 
 def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_failed: bool,
-               max_runs: int | None, figures: bool, progress: bool) -> SweepReport:
+               max_runs: int | None, figures: bool, progress: bool,
+               figure_format: str = "png") -> SweepReport:
     """:func:`run_sweep` in its held output folder."""
     fmu_dir = Path(fmu_dir).resolve()
     if any(s in BUILTIN for s in spec.systems):
@@ -925,7 +928,10 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_fa
                       f"{table.path}", file=sys.stderr)
         _write_manifest(report, workers, scheduler, remaining)
     if figures and report.complete:
-        report.figures = write_sweep_figures(spec, table.path, out)
+        from .figures import write_sweep_figures
+
+        report.figures = write_sweep_figures(spec, table.path, out, fmu_dir=fmu_dir,
+                                             figure_format=figure_format)
     return report
 
 
@@ -957,149 +963,6 @@ def _write_manifest(report: SweepReport, workers, scheduler, remaining: int) -> 
                 "wall_time_s": report.wall_time_s, "runner": runner,
                 "table": report.table.name}
     (report.out_dir / "sweep.json").write_text(json.dumps(manifest, indent=2) + "\n")
-
-
-# ------------------------------------------------------------------------------------ figures
-
-_SYSTEM_LABELS = {"paper": "proposed (paper)", "baseline": "baseline"}
-
-
-def _as_float(value) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
-                 systems: list[str] | None = None, *, title: str | None = None):
-    """A heat map of ``metric`` over parameters ``x``, ``y`` (a line plot over ``x`` when ``y``
-    is None), one panel per system side by side on a common colour scale. Rows of other
-    parameters at the same (x, y) are reduced to their worst (largest) value. Failed and
-    diverged runs are marked with a cross and left out of the colour scale. Rows as from :func:`read_table`. Returns a matplotlib Figure."""
-    from matplotlib import colors
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    systems = systems or list(dict.fromkeys(r["system"] for r in rows))
-    by_system = {s: [r for r in rows if r["system"] == s] for s in systems}
-    label = {s: _SYSTEM_LABELS.get(s, Path(s).stem) for s in systems}
-
-    def reduced(subset, keys):
-        """(key values) -> (worst metric over the ok rows or nan, any failed)."""
-        cells: dict = {}
-        for r in subset:
-            key = tuple(_as_float(r.get(k)) for k in keys)
-            value, failed = cells.get(key, (math.nan, False))
-            if r["status"] == "ok":
-                v = _as_float(r.get(metric))
-                value = v if math.isnan(value) else max(value, v)
-            else:
-                failed = True
-            cells[key] = (value, failed)
-        return cells
-
-    if y is None:
-        figure = Figure(figsize=(6.4, 4.2), dpi=110, layout="constrained")
-        FigureCanvasAgg(figure)
-        ax = figure.add_subplot()
-        for s in systems:
-            cells = reduced(by_system[s], [x])
-            xs = sorted(cells)
-            values = np.array([cells[k][0] for k in xs])
-            line, = ax.plot([k[0] for k in xs], values, "o-", label=label[s])
-            bad = [k[0] for k in xs if cells[k][1]]
-            if bad:
-                finite = values[np.isfinite(values)]
-                level = finite.max() if finite.size else 1.0
-                ax.plot(bad, [level] * len(bad), "x", color=line.get_color(), markersize=9,
-                        label=f"{label[s]}: failed")
-        ax.set_xlabel(x)
-        ax.set_ylabel(metric)
-        values = [_as_float(r.get(metric)) for r in rows if r["status"] == "ok"]
-        positive = [v for v in values if v > 0 and math.isfinite(v)]
-        if positive and len(positive) == len(values) and max(positive) / min(positive) > 20:
-            ax.set_yscale("log")
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        ax.set_title(title or f"{metric} over {x}")
-        return figure
-
-    grids = {s: reduced(by_system[s], [x, y]) for s in systems}
-    values = [v for g in grids.values() for v, _ in g.values() if math.isfinite(v)]
-    norm = None
-    if values:
-        low, high = min(values), max(values)
-        if low > 0 and high / low > 20:
-            norm = colors.LogNorm(low, high)
-        else:
-            norm = colors.Normalize(low, high if high > low else low + 1e-12)
-    figure = Figure(figsize=(4.6 * len(systems) + 1.2, 4.4), dpi=110, layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(1, len(systems), squeeze=False)[0]
-    image = None
-    for ax, s in zip(axes, systems):
-        cells = grids[s]
-        xs = sorted({k[0] for k in cells})
-        ys = sorted({k[1] for k in cells})
-        regular = len(cells) == len(xs) * len(ys)
-        if regular:  # a grid: one cell per (x, y), the axes by index (values may be uneven)
-            data = np.full((len(ys), len(xs)), np.nan)
-            for (kx, ky), (value, failed) in cells.items():
-                data[ys.index(ky), xs.index(kx)] = value
-            image = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto",
-                              norm=norm, cmap="viridis")
-            for (kx, ky), (value, failed) in cells.items():
-                i, j = ys.index(ky), xs.index(kx)
-                if failed:
-                    ax.text(j, i, "×", ha="center", va="center", color="red", fontsize=14)
-                elif len(xs) * len(ys) <= 64 and math.isfinite(value):
-                    ax.text(j, i, f"{value:.2g}", ha="center", va="center", fontsize=7,
-                            color="white" if norm(value) < 0.5 else "black")
-            ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs], rotation=45 if len(xs) > 6 else 0)
-            ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
-        else:  # scattered samples
-            ok = [(k, v) for k, (v, f) in cells.items() if math.isfinite(v)]
-            bad = [k for k, (v, f) in cells.items() if f and not math.isfinite(v)]
-            if ok:
-                image = ax.scatter([k[0] for k, _ in ok], [k[1] for k, _ in ok],
-                                   c=[v for _, v in ok], norm=norm, cmap="viridis", s=40)
-            if bad:
-                ax.scatter([k[0] for k in bad], [k[1] for k in bad], marker="x", color="red",
-                           s=50, label="failed")
-                ax.legend(loc="best", fontsize=8)
-        ax.set_facecolor("0.85")  # cells without a value (failed runs)
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.set_title(label[s])
-    if image is not None:
-        figure.colorbar(image, ax=list(axes), label=metric, shrink=0.9)
-    figure.suptitle((title or metric) + ("  (× = failed or diverged run)" if any(
-        r["status"] != "ok" for r in rows) else ""))
-    return figure
-
-
-def write_sweep_figures(spec: SweepSpec, table: Path | str, out_dir: Path | str,
-                        metrics: list[str] | None = None) -> list[Path]:
-    """One PNG per metric of the SPEC (or ``metrics``): ``<metric>.png`` in ``out_dir``."""
-    rows = read_table(table)
-    names = spec.parameter_names
-    x = spec.figure_x or names[0]
-    y = spec.figure_y or next((n for n in names if n != x), None)
-    if not rows:
-        return []
-    files = []
-    with DeferredInterrupt() as interrupt:  # Ctrl-C: KeyboardInterrupt between the figures
-        for metric in metrics or spec.metrics:
-            interrupt.checkpoint()
-            figure = sweep_figure(rows, metric, x, y, spec.systems,
-                                  title=f"{spec.name}: {metric}" + (
-                                      f" (worst over {', '.join(n for n in names if n not in (x, y))})"
-                                      if len(names) > 2 else ""))
-            path = Path(out_dir) / f"{metric}.png"
-            figure.savefig(path)
-            files.append(path)
-    return files
 
 
 def format_summary(report: SweepReport) -> str:
@@ -1135,6 +998,7 @@ def add_arguments(parser) -> None:
                         help="list the points and how many are already done; run nothing")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_wait_option(parser)
+    add_figure_format_option(parser)
 
 
 def command(args) -> int:
@@ -1149,8 +1013,11 @@ def command(args) -> int:
             if not table.is_file():
                 print(f"error: no results table {table}", file=sys.stderr)
                 return 2
+            from .figures import write_sweep_figures
+
             with hold_folder(out, task=f"figures of sweep {spec.name}", wait=args.wait_for_lock):
-                written = write_sweep_figures(spec, table, out)
+                written = write_sweep_figures(spec, table, out, fmu_dir=args.fmu_dir,
+                                              figure_format=args.figure_format)
             for path in written:
                 print(f"wrote {path}")
             return 0
@@ -1167,7 +1034,7 @@ def command(args) -> int:
         report = run_sweep(spec, out, fmu_dir=args.fmu_dir, workers=args.workers,
                            scheduler=args.scheduler, retry_failed=args.retry_failed,
                            figures=not args.no_figures, progress=not args.quiet,
-                           wait_for_lock=args.wait_for_lock)
+                           wait_for_lock=args.wait_for_lock, figure_format=args.figure_format)
     except (SweepSpecError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -1183,4 +1050,4 @@ def command(args) -> int:
 
 __all__ = ["Parameter", "SweepSpec", "SweepSpecError", "SweepReport", "parse_spec",
            "generate_points", "make_tasks", "point_id", "run_point", "run_sweep", "read_table",
-           "sweep_figure", "write_sweep_figures", "ResultsTable"]
+           "ResultsTable"]
