@@ -237,12 +237,11 @@ def surface_figure(profiles, column_base: str = "gamma", *, length: float = 1.0,
     if late_view and late.sum() >= 2 and not late.all():
         panels.append(("late", late))
 
-    figure = _new_figure(figsize=(6.6 * len(panels), 5.0))
+    figure = _new_figure(figsize=(6.2 * len(panels), 4.9))
     what = {"gamma": "deflection", "alpha": "cross-section rotation"}.get(base, base)
     for k, (label, keep) in enumerate(panels, start=1):
         ax = figure.add_subplot(1, len(panels), k, projection="3d", label=label)
-        _surface_panel(ax, time[keep], p, values[keep], max_rows, cmap, view,
-                       f"${symbol}(p,t)$ [{unit}]")
+        _surface_panel(ax, time[keep], p, values[keep], max_rows, cmap, view, symbol, unit)
         if label == "late":
             ax.set_title(rf"late part, $t \geq$ {cutoff:g} s (own scale)", fontsize=11)
         elif len(panels) > 1:
@@ -252,8 +251,9 @@ def surface_figure(profiles, column_base: str = "gamma", *, length: float = 1.0,
 
 
 def _surface_panel(ax, time: np.ndarray, p: np.ndarray, values: np.ndarray, max_rows: int,
-                   cmap: str, view: tuple[float, float], zlabel: str) -> None:
-    """One 3-D surface over (t, p) with its colour bar; colour and z scale: min/max of ``values``."""
+                   cmap: str, view: tuple[float, float], symbol: str, unit: str) -> None:
+    """One 3-D surface over (t, p) with its colour bar; colour and z scale: min/max of
+    ``values``; small values are labelled in milli-units (the data stay in SI units)."""
     rows = _subsample(len(time), max_rows)
     t_grid, p_grid = np.meshgrid(time[rows], p, indexing="ij")
     low, high = (float(np.nanmin(values)), float(np.nanmax(values))) if values.size else (0, 1)
@@ -262,22 +262,30 @@ def _surface_panel(ax, time: np.ndarray, p: np.ndarray, values: np.ndarray, max_
     surface = ax.plot_surface(t_grid, p_grid, values[rows], rcount=len(rows), ccount=len(p),
                               cmap=cmap, linewidth=0, antialiased=False, shade=False,
                               norm=colors.Normalize(low, high), rasterized=True)
+    formatter, shown_unit = _milli_formatter(max(abs(low), abs(high)), unit)
+    zlabel = f"${symbol}(p,t)$ [{shown_unit}]"
     ax.set_zlim(low, high)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("p [m]")
-    ax.set_zlabel(zlabel, labelpad=8)
-    ax.zaxis.set_major_formatter(ticker.ScalarFormatter(useMathText=True))
-    ax.ticklabel_format(axis="z", style="sci", scilimits=(-2, 3), useMathText=True)
+    ax.set_zlabel(zlabel, labelpad=6)
+    ax.zaxis.set_major_formatter(formatter)
+    ax.zaxis.set_major_locator(ticker.MaxNLocator(5))
     if len(time) > 1 and time[-1] > time[0]:
         ax.set_xlim(time[0], time[-1])
     if len(p) > 1 and p[-1] > p[0]:
         ax.set_ylim(p[0], p[-1])
     ax.view_init(elev=view[0], azim=view[1])
-    ax.set_box_aspect(None, zoom=0.85)
-    colorbar = ax.get_figure().colorbar(surface, ax=ax, shrink=0.62, pad=0.12, label=zlabel)
-    colorbar.formatter = ticker.ScalarFormatter(useMathText=True)
-    colorbar.formatter.set_powerlimits((-2, 3))
+    ax.set_box_aspect(None, zoom=0.88)
+    colorbar = ax.get_figure().colorbar(surface, ax=ax, shrink=0.6, pad=0.13, label=zlabel)
+    colorbar.formatter = formatter
     colorbar.update_ticks()
+
+
+def _milli_formatter(largest: float, unit: str):
+    """(tick formatter, unit shown): values below 0.1 in milli-units (mm, mrad), else as is."""
+    if 0 < largest < 0.1 and unit in ("m", "rad"):
+        return ticker.FuncFormatter(lambda value, _: f"{1e3 * value:.3g}"), f"m{unit}"
+    return ticker.ScalarFormatter(), unit
 
 
 # ----------------------------------------------------------------------------------- angle
@@ -417,14 +425,14 @@ def estimates_figure(signals, *, title: str | None = None, title_prefix: str = "
         if Qhat is not None:
             right.plot(time, Qhat, color="tab:red", lw=1.4, label=rf"$\hat Q_{{{i}m}}$")
         right.set_ylabel(rf"$\hat Q_{{{i}m}}$ ({text}) [{unit}]")
-        right.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
+        right.ticklabel_format(axis="y", style="plain", useOffset=False)
         failure = _failure_time(signals, effectiveness_column)
         for ax in (left, right):
             ax.grid(alpha=0.3)
             if failure is not None:
                 ax.axvline(failure, color="0.45", ls=":", lw=1.0)
-            if ax.lines:
-                ax.legend(loc="best", fontsize=9, framealpha=0.85)
+        if len(left.lines) > 1:  # the estimate and its true value
+            left.legend(loc="best", fontsize=9, framealpha=0.85)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     if len(time) > 1 and time[-1] > time[0]:
@@ -440,18 +448,23 @@ def estimates_figure(signals, *, title: str | None = None, title_prefix: str = "
 # ----------------------------------------------------------------------------------- energy
 
 def energy_figure(signals, *, title: str | None = None, title_prefix: str = "") -> Figure:
-    """The arm's discrete total energy E(t) [J] (the plant's ``energy`` output, log scale) and,
+    """The arm's discrete total energy E(t) [J] (the plant's ``energy`` output; log scale when it
+    spans more than a decade) and,
     when recorded, the power of the boundary forces P(t) = dE/dt [W] (``boundary_power``)."""
     energy = _signal(signals, "energy")
     power = _signal(signals, "boundary_power", required=False)
     time = _time(signals)
     figure = _new_figure(figsize=(7.6, 5.6 if power is not None else 3.8))
     axes = np.atleast_1d(figure.subplots(2 if power is not None else 1, 1, sharex=True))
-    axes[0].semilogy(time, np.where(energy > 0, energy, np.nan), color="tab:blue", lw=1.3)
+    positive = energy[np.isfinite(energy) & (energy > 0)]
+    if positive.size and positive.max() > 10.0 * positive.min():  # decays: log scale
+        axes[0].semilogy(time, np.where(energy > 0, energy, np.nan), color="tab:blue", lw=1.3)
+        decade_log_axis(axes[0])
+        axes[0].grid(alpha=0.12, which="minor")
+    else:  # within a decade (the free arm): linear
+        axes[0].plot(time, energy, color="tab:blue", lw=1.3)
     axes[0].set_ylabel(r"energy $E(t)$ [J]")
-    decade_log_axis(axes[0])
     axes[0].grid(alpha=0.3, which="major")
-    axes[0].grid(alpha=0.12, which="minor")
     if power is not None:
         axes[1].plot(time, power, color="tab:red", lw=0.9)
         axes[1].axhline(0.0, color="0.4", lw=0.7)
@@ -613,6 +626,7 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
                    for name, unit, i, text in CHANNELS]
 
     for kind, variable, ax, ylabel in panels:
+        unit = ylabel.rsplit("[", 1)[-1].rstrip("]")  # the panel's unit, for the legend
         late_curves = []
         for k, (label, signals) in enumerate(runs.items()):
             color, ls = _RUN_STYLES[k % len(_RUN_STYLES)]
@@ -633,10 +647,11 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
                 level = moving_rms(t, y, rms_window)
                 peak = float(np.nanmax(np.abs(y))) if y.size else float("nan")
                 ax.semilogy(t, np.where(level > 0, level, np.nan), color=color, ls=ls, lw=1.2,
-                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g}, peak {peak:.3g}")
+                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g} {unit}, "
+                                  f"peak {peak:.3g} {unit}")
             else:
                 ax.plot(t, y, color=color, ls=ls, lw=1.0,
-                        label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e}")
+                        label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} {unit}")
                 if late.any():
                     late_curves.append((t[late], y[late], color, ls))
         ax.set_ylabel(ylabel)
