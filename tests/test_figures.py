@@ -44,6 +44,9 @@ def make_signals(n=401, t_end=4.0, actuator=True, components=("arm", "ftc", "act
             columns[f"{act}.{name}_ideal"] = v
             columns[f"{act}.{name}"] = eff * v
             columns[f"{act}.effectiveness[{i + 1}]"] = eff
+            columns[f"{controller}.qhat[{i + 1}]"] = 1.0 + (i + 1) * 0.1 * t
+            columns[f"{controller}.Qhat[{i + 1}]"] = (i + 1) * 1e-3 * np.sqrt(t)
+        columns[f"{plant}.boundary_power"] = -np.exp(-t)
     array = np.zeros(n, dtype=[(k, "f8") for k in columns])
     for k, v in columns.items():
         array[k] = v
@@ -243,7 +246,7 @@ def test_write_run_figures_writes_valid_pngs(tmp_path):
     paths = figures.write_run_figures(make_signals(), make_profiles(), tmp_path / "run",
                                       title_prefix="synthetic")
     assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png",
-                                       "channels.png"]
+                                       "channels.png", "estimates.png", "energy.png"]
     for path in paths:
         assert path.parent == tmp_path / "run" and path.exists()
         assert_good_png(path)
@@ -251,11 +254,13 @@ def test_write_run_figures_writes_valid_pngs(tmp_path):
 
 def test_free_run_without_actuator_columns_has_no_channels_png(tmp_path):
     paths = figures.write_run_figures(make_signals(actuator=False), make_profiles(), tmp_path)
-    assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png"]
+    assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png",
+                                       "energy.png"]
     assert not (tmp_path / "channels.png").exists()
+    assert not (tmp_path / "estimates.png").exists()
     # no profiles at all: the angle figure only
     paths = figures.write_run_figures(make_signals(actuator=False), None, tmp_path / "b")
-    assert [p.name for p in paths] == ["theta.png"]
+    assert [p.name for p in paths] == ["theta.png", "energy.png"]
 
 
 def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
@@ -278,7 +283,7 @@ def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
         profile_positions={"beam.gamma": np.arange(11), "beam.alpha": np.arange(11)},
         parameters={"arm": {"arm_length": 2.0}, "ftc": {"theta_d": 0.75}})
     paths = figures.result_figures(result, tmp_path)
-    assert len(paths) == 4
+    assert len(paths) == 6
     assert seen["theta_d"] == 0.75
     assert [kw["length"] for _, kw in seen["surface"]] == [2.0, 2.0]
 
@@ -348,7 +353,227 @@ def test_load_run_and_command_line(tmp_path):
     signals, profiles = figures.load_run(run)
     assert profiles is None and "arm.theta" in signals.dtype.names
     assert figures.main([str(run)]) == 0
-    assert sorted(p.name for p in run.glob("*.png")) == ["theta.png"]
+    assert sorted(p.name for p in run.glob("*.png")) == ["energy.png", "theta.png"]
     assert figures.main(["--compare", f"a={run}", f"b={run}", "--out",
                          str(tmp_path / "c.png")]) == 0
     assert_good_png(tmp_path / "c.png")
+
+
+# ----------------------------------------------------------------------------------- formats
+
+def test_png_is_written_at_200_dpi_or_more(tmp_path):
+    """Pixel size = figure size x dpi, read back from the file (PIL), dpi >= 200."""
+    from PIL import Image
+
+    width_in, height_in = figures.angle_figure(make_signals()).get_size_inches()
+    paths = figures.write_run_figures(make_signals(), make_profiles(), tmp_path)
+    theta = next(p for p in paths if p.name == "theta.png")
+    with Image.open(theta) as image:
+        width, height = image.size
+        dpi = image.info["dpi"]
+    assert min(dpi) >= 199.5
+    assert width >= width_in * 200 - 1 and height >= height_in * 200 - 1
+    assert width == pytest.approx(width_in * dpi[0], abs=1)
+    assert matplotlib.image.imread(theta).shape[:2] == (height, width)
+    for path in paths:  # the cropped 3-D surfaces too
+        with Image.open(path) as image:
+            assert min(image.info["dpi"]) >= 199.5, path.name
+
+
+@pytest.mark.parametrize("figure_format, magic", [("pdf", b"%PDF"), ("svg", b"<?xml")])
+def test_pdf_and_svg_are_written_when_asked(tmp_path, figure_format, magic):
+    paths = figures.write_run_figures(make_signals(), make_profiles(rows=60), tmp_path,
+                                      figure_format=figure_format)
+    assert [p.suffix for p in paths] == [f".{figure_format}"] * 6
+    for path in paths:
+        assert path.read_bytes()[:len(magic)] == magic and path.stat().st_size > 5_000
+    assert not list(tmp_path.glob("*.png"))
+    if figure_format == "svg":
+        from xml.etree import ElementTree
+
+        assert ElementTree.parse(paths[2]).getroot().tag.endswith("svg")
+    with pytest.raises(ValueError, match="jpeg"):
+        figures.write_run_figures(make_signals(), None, tmp_path, figure_format="jpeg")
+
+
+def test_figure_format_option_on_every_figure_command():
+    from orchestration.cli import make_parser
+    from orchestration.runfiles import FIGURE_FORMATS
+
+    parser = make_parser()
+    for command in (["run"], ["compare"], ["sweep", "s.toml"], ["reproduce"]):
+        assert parser.parse_args(command).figure_format == "png"
+        for choice in FIGURE_FORMATS:
+            assert parser.parse_args([*command, "--figure-format", choice]).figure_format == choice
+        with pytest.raises(SystemExit) as exit_info:
+            parser.parse_args([*command, "--figure-format", "jpeg"])
+        assert exit_info.value.code == 2
+
+
+# ----------------------------------------------------------------------------------- surfaces
+
+def _surface_axes(figure, label):
+    return next(ax for ax in figure.axes if ax.get_label() == label)
+
+
+def test_surface_panels_have_colour_bars():
+    figure = figures.surface_figure(make_profiles(), "gamma")
+    surfaces = [ax for ax in figure.axes if ax.name == "3d"]
+    assert [ax.get_label() for ax in surfaces] == ["full", "late"]
+    assert len(figure.axes) == 4                      # two surfaces, two colour bars
+    for ax in surfaces:
+        bar = ax.collections[0].colorbar
+        assert bar is not None and bar.ax in figure.axes
+        # the late residual (|gamma| < 0.1 m) is labelled in mm, the data stay in m
+        unit = bar.ax.get_ylabel().rsplit("[", 1)[-1]
+        assert unit == ("mm]" if ax.get_label() == "late" else "m]")
+        if unit == "mm]":
+            assert float(bar.formatter(0.004, 0)) == pytest.approx(4.0)
+    # without the late view: one surface and its colour bar
+    single = figures.surface_figure(make_profiles(), "gamma", late_view=False)
+    assert len(single.axes) == 2 and single.axes[0].collections[0].colorbar is not None
+
+
+@pytest.mark.parametrize("late_from", [None, 3.0])
+def test_late_panel_scale_is_set_by_the_data_after_the_cutoff(late_from):
+    profiles = make_profiles(rows=501, points=41, t_end=5.0)
+    figure = figures.surface_figure(profiles, "alpha", late_from=late_from, max_rows=50)
+    cutoff = 2.5 if late_from is None else late_from   # default: the last half of 0..5 s
+    t = np.linspace(0.0, 5.0, 501)
+    p = np.linspace(0.0, 1.0, 41)
+    late_values = alpha_exact(t[t >= cutoff], p)       # analytic, every row (none skipped)
+    late = _surface_axes(figure, "late")
+    assert late.collections[0].get_clim() == pytest.approx((late_values.min(), late_values.max()),
+                                                           rel=1e-12)
+    assert late.get_xlim() == pytest.approx((t[t >= cutoff][0], 5.0))
+    assert late.get_zlim() == pytest.approx((late_values.min(), late_values.max()), rel=1e-12)
+    everything = alpha_exact(t, p)
+    full = _surface_axes(figure, "full")
+    assert full.collections[0].get_clim() == pytest.approx((everything.min(), everything.max()))
+    assert str(cutoff).rstrip("0").rstrip(".") in late.get_title()
+
+
+# ----------------------------------------------------------------------------------- log axes, legends
+
+def test_log_axes_span_whole_decades_with_one_label_per_decade():
+    figure = figures.angle_figure(make_signals())
+    bottom = figure.axes[1]
+    figure.canvas.draw()
+    error = np.abs(make_signals()["arm.theta"] - THETA_D)
+    error = error[error > 0]
+    low, high = bottom.get_ylim()
+    assert math.log10(low) == pytest.approx(math.floor(math.log10(error.min())))
+    assert math.log10(high) == pytest.approx(math.ceil(math.log10(error.max())))
+    labelled = [(t.get_loc(), t.label1) for t in bottom.yaxis.get_major_ticks()
+                if t.label1.get_visible() and t.label1.get_text() and low <= t.get_loc() <= high]
+    assert len(labelled) >= 2
+    for value, _ in labelled:                          # powers of ten only
+        assert math.log10(value) == pytest.approx(round(math.log10(value)))
+    assert not any(t.label1.get_text() for t in bottom.yaxis.get_minor_ticks())
+    boxes = [label.get_window_extent() for _, label in labelled]
+    for a, b in zip(boxes, boxes[1:]):                  # no two labels overlap
+        assert not a.overlaps(b)
+
+
+def test_comparison_legends_sit_above_the_axes_off_the_curves():
+    runs = {"proposed": make_signals(), "baseline": make_signals()}
+    figure = figures.build_comparison_figure(runs, THETA_D)
+    figure.canvas.draw()
+    main_axes = [ax for ax in figure.axes if ax.get_subplotspec() is not None]
+    for ax in main_axes:
+        legend = ax.get_legend()
+        assert legend is not None
+        assert legend.get_window_extent().y0 >= ax.get_window_extent().y1 - 1
+        if ax.get_yscale() == "log":
+            low, high = ax.get_ylim()
+            assert math.log10(low) == pytest.approx(round(math.log10(low)))
+            assert math.log10(high) == pytest.approx(round(math.log10(high)))
+
+
+# ----------------------------------------------------------------------------------- estimates, energy
+
+def test_estimates_figure_plots_qhat_qhat_m_and_the_true_inverse_effectiveness():
+    signals = make_signals()
+    figure = figures.estimates_figure(signals)
+    axes = np.array(figure.axes).reshape(3, 2)
+    for i in range(1, 4):
+        left, right = axes[i - 1]
+        np.testing.assert_array_equal(line_by_label(left, rf"$\hat q_{i}$").get_ydata(),
+                                      signals[f"ftc.qhat[{i}]"])
+        truth = line_by_label(left, rf"$1/\varsigma_{i}(t)$ (actuator)").get_ydata()
+        np.testing.assert_allclose(truth, np.where(signals["time"] >= 1.0, 1 / REMAINING[i - 1], 1))
+        np.testing.assert_array_equal(line_by_label(right, rf"$\hat Q_{{{i}m}}$").get_ydata(),
+                                      signals[f"ftc.Qhat[{i}]"])
+        assert "[1]" in left.get_ylabel()
+        assert ("[N]" if i == 1 else "[N m]") in right.get_ylabel()
+        assert axes[i - 1, 0].get_xlim() == pytest.approx((0.0, 4.0))
+    with pytest.raises(KeyError, match="qhat"):
+        figures.estimates_figure(make_signals(actuator=False))
+
+
+def test_energy_figure_plots_energy_and_boundary_power():
+    signals = make_signals(t_end=8.0)                  # E = exp(-t): 1 .. 3e-4, log scale
+    figure = figures.energy_figure(signals)
+    top, bottom = figure.axes
+    np.testing.assert_array_equal(top.get_lines()[0].get_ydata(), signals["arm.energy"])
+    assert top.get_yscale() == "log" and "[J]" in top.get_ylabel()
+    np.testing.assert_array_equal(bottom.get_lines()[0].get_ydata(),
+                                  signals["arm.boundary_power"])
+    assert "[W]" in bottom.get_ylabel() and bottom.get_xlabel() == "t [s]"
+    flat = make_signals(actuator=False)
+    flat["arm.energy"] = 1.3 + 0.1 * np.sin(flat["time"])   # within a decade: linear
+    one = figures.energy_figure(flat)
+    assert len(one.axes) == 1 and one.axes[0].get_yscale() == "linear"
+
+
+# ----------------------------------------------------------------------------------- sweeps
+
+def _sweep_rows():
+    rows = []
+    for system in ("paper", "baseline"):
+        for a in (0.1, 0.5, 1.0):
+            for b in (0.2, 1.0):
+                failed = system == "baseline" and (a, b) == (0.1, 0.2)
+                rows.append({"system": system, "status": "diverged" if failed else "ok",
+                             "a.x": a, "a.y": b, "m_rad": None if failed else 1 + a * b})
+    return rows
+
+
+def test_failed_sweep_points_are_drawn_outside_the_colour_scale():
+    rows = _sweep_rows()
+    figure = figures.sweep_figure(rows, "m_rad", "a.x", "a.y", ["paper", "baseline"],
+                                  labels={"a.x": "x thing [m]", "a.y": "y thing [s]"})
+    paper, baseline = figure.axes[:2]
+    image = baseline.get_images()[0]
+    data = image.get_array()
+    assert data.mask[0, 0] and not data.mask.sum() - 1          # only the failed cell, masked
+    marks = [l for l in baseline.get_lines() if l.get_label() == "failed or diverged"]
+    assert len(marks) == 1
+    assert list(marks[0].get_xdata()) == [0] and list(marks[0].get_ydata()) == [0]
+    assert not isinstance(marks[0], matplotlib.cm.ScalarMappable)
+    assert not [l for l in paper.get_lines() if l.get_label() == "failed or diverged"]
+    legend_texts = [t.get_text() for legend in figure.legends for t in legend.get_texts()]
+    assert legend_texts == ["failed or diverged"]
+    assert baseline.get_xlabel() == "x thing [m]" and baseline.get_ylabel() == "y thing [s]"
+    assert "[rad]" in figure.axes[2].get_ylabel()                # the colour bar: metric unit
+    # scattered samples: the failed one is a separate cross, not a point of the coloured scatter
+    scattered = [dict(r, **{"a.x": r["a.x"] + 0.01 * k}) for k, r in enumerate(rows)]
+    sc = figures.sweep_figure(scattered, "m_rad", "a.x", "a.y", ["baseline"])
+    ax = sc.axes[0]
+    coloured = ax.collections[0]
+    assert len(coloured.get_offsets()) == 5 and np.all(np.isfinite(coloured.get_array()))
+    cross = [l for l in ax.get_lines() if l.get_label() == "failed or diverged"]
+    assert len(cross) == 1 and cross[0].get_xdata()[0] == pytest.approx(0.1 + 0.01 * 6)
+
+
+def test_failed_point_of_a_line_sweep_sits_on_the_axis_not_at_a_value():
+    rows = [r for r in _sweep_rows() if r["a.y"] == 0.2]
+    figure = figures.sweep_figure(rows, "m_rad", "a.x", labels={"a.x": "x thing [m]"})
+    ax = figure.axes[0]
+    figure.canvas.draw()
+    marks = [l for l in ax.get_lines() if l.get_label().endswith("failed or diverged")]
+    assert len(marks) == 1 and marks[0].get_label() == "baseline: failed or diverged"
+    x, y = marks[0].get_transform().transform((0.1, marks[0].get_ydata()[0]))
+    assert y == pytest.approx(ax.transAxes.transform((0.0, 0.0))[1])   # on the x axis
+    assert x == pytest.approx(ax.transData.transform((0.1, 1.0))[0])
+    assert ax.get_xlabel() == "x thing [m]" and ax.get_ylabel() == "m [rad]"

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from orchestration.sweep import (TIMING_COLUMNS, ResultsTable, SweepSpecError, generate_points,
-                                 make_tasks, parse_spec, read_table, run_sweep, sweep_figure)
+                                 make_tasks, parse_spec, read_table, run_sweep)
+from orchestration.figures import sweep_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 
