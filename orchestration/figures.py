@@ -873,6 +873,8 @@ def _sweep_lines(systems, cells_of, rows, metric, x, label, labels, title) -> Fi
     if positive and len(positive) == len(values) and max(positive) / min(positive) > 20:
         ax.set_yscale("log")
         decade_log_axis(ax)
+    else:
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", framealpha=0.85, fontsize=9)
     ax.set_title(title or metric_label(metric))
@@ -930,14 +932,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compare", nargs="+", metavar="LABEL=DIR",
                         help="runs to compare, e.g. proposed=out/paper baseline=out/baseline")
     parser.add_argument("--out", type=Path, default=Path("comparison.png"),
-                        help="comparison figure file (default: comparison.png)")
+                        help="comparison figure file, .png, .pdf or .svg (default: comparison.png)")
+    add_figure_format_option(parser)
     args = parser.parse_args(argv)
     for run_dir in args.runs:
         signals, profiles = load_run(run_dir)
         try:
             with hold_folder(run_dir, task="figures"):
                 written = write_run_figures(signals, profiles, run_dir, args.theta_d,
-                                            title_prefix=run_dir.name, length=args.length)
+                                            title_prefix=run_dir.name, length=args.length,
+                                            figure_format=args.figure_format)
                 record_files(run_dir, [path.name for path in written])  # a run's own files
         except OutputFolderError as error:
             print(f"error: {error}", file=sys.stderr)
@@ -951,7 +955,11 @@ def main(argv: list[str] | None = None) -> int:
             if not folder:
                 label, folder = Path(item).name, item
             runs[label] = load_run(folder)[0]
-        print(comparison_figure(runs, args.out, args.theta_d))
+        try:
+            print(comparison_figure(runs, args.out, args.theta_d))
+        except ValueError as error:  # --out of another format
+            print(f"error: --out: {error}", file=sys.stderr)
+            return 2
     if not args.runs and not args.compare:
         parser.print_usage()
         return 2
