@@ -22,7 +22,8 @@ from fmi_harness import model_description, module_command
 from orchestration import SimulationDiverged, SimulationError, simulate_system
 from orchestration.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
                                     default_bounds, likely_cause)
-from orchestration.sweep import read_table, run_sweep, sweep_figure
+from orchestration.figures import sweep_figure
+from orchestration.sweep import read_table, run_sweep
 from orchestration.systems import PAPER_ADAPTIVE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -192,7 +193,8 @@ stop_time = 0.2
                           "actuator.tip_force_effectiveness")
     image = figure.axes[0].images[0]
     assert image.norm.vmax == pytest.approx(max(good)) and image.norm.vmin == pytest.approx(min(good))
-    assert sum(text.get_text() == "×" for text in figure.axes[0].texts) == 2
+    failed, = [line for line in figure.axes[0].get_lines() if line.get_label() == "failed or diverged"]
+    assert len(failed.get_xdata()) == 2  # both diverged points, marked apart from the colours
     assert (out / "max_abs_error_last_half_rad.png").is_file()
     # diverged points count as done, --retry-failed runs them again
     again = run_sweep(spec, out, fmu_dir=fmu_dir, progress=False, figures=False)
