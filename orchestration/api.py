@@ -20,7 +20,8 @@ from .metrics import compute_metrics, format_metrics, theta_desired, write_metri
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, rename_parameters, replace_components
-from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
+from .runfiles import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
+                       run_folder)
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
@@ -162,6 +163,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     result files only (a previous run's are removed first) and the user's other files. A run
     that leaves the envelope raises the subclass SimulationDiverged.
     """
+    if figure_format not in FIGURE_FORMATS:  # before the run, not after it
+        raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
     renames = parse_map(map)
     overrides = rename_parameters(split_assignments(set), renames)
     # an .ssp's extraction lives as long as the run (removed however it ends)

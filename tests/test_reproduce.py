@@ -149,3 +149,10 @@ def test_sweep_axes_are_labelled_from_the_model_descriptions(fmu_dir, tmp_path):
     assert [p.name for p in paths] == ["max_abs_error_last_half_rad.svg"]
     text = paths[0].read_text()
     assert text.startswith("<?xml") and "remaining effectiveness" in text
+
+
+def test_an_unknown_figure_format_is_refused_before_the_run(fmu_dir, tmp_path):
+    with pytest.raises(ValueError, match=r"'jpeg'.*png, pdf, svg"):
+        simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=tmp_path,
+                        figure_format="jpeg")
+    assert not (tmp_path / "signals.csv").exists()
