@@ -20,7 +20,8 @@ from .metrics import compute_metrics, format_metrics, theta_desired, write_metri
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, rename_parameters, replace_components
-from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
+from .runfiles import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
+                       run_folder)
 from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, opened_system, read_system, write_ssp
@@ -125,7 +126,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
-                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> RunReport:
+                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
+                    figure_format: str = "png") -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -146,7 +148,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     out_dir           folder for signals.csv, profiles.csv, metrics.json, figures and
                       system.ssp (the system that ran, its FMUs inside: runnable wherever
                       the folder is copied)
-    figures           write the PNG figures into out_dir
+    figures           write the figures into out_dir
+    figure_format     their file format: "png" (200 dpi), "pdf" or "svg"
     stepping          "auto" (default), "compiled" or "python": the master's step executor
                       (``orchestration.master.simulate``; same results, the compiled one faster)
     time_calls        time every FMI call: ``report.result.call_times``
@@ -163,6 +166,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     result files only (a previous run's are removed first) and the user's other files. A run
     that leaves the envelope raises the subclass SimulationDiverged.
     """
+    if figure_format not in FIGURE_FORMATS:  # before the run, not after it
+        raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
     renames = parse_map(map)
     overrides = rename_parameters(split_assignments(set), renames)
     # an .ssp's extraction lives as long as the run (removed however it ends)
@@ -197,7 +202,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
             metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
             if out is not None:
                 files = _write_outputs(result, out, figures, metrics, description, named,
-                                       label)
+                                       label, figure_format)
     return RunReport(result, metrics, files, label)
 
 
@@ -223,7 +228,7 @@ def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
                    description: SystemDescription | None = None,
                    named: dict[str, dict] | None = None,
-                   label: RunLabel | None = None) -> list[Path]:
+                   label: RunLabel | None = None, figure_format: str = "png") -> list[Path]:
     """Write the run's files; ``named``: its parameters under the system's names (default
     ``result.parameters``); ``label``: what ran (in metrics.json, the recorded system's
     description and the figure titles; default: the system's name)."""
@@ -249,7 +254,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         from .figures import result_figures
 
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
-            files += result_figures(result, out, title_prefix=label.text, parameters=named)
+            files += result_figures(result, out, title_prefix=label.text, parameters=named,
+                                    figure_format=figure_format)
     return files
 
 
@@ -262,9 +268,10 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
-                    envelope=None) -> dict[str, RunReport]:
+                    envelope=None, figure_format: str = "png") -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
-    each run's files in a subfolder plus comparison.png and comparison.json. ``set`` applies
+    each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
+    comparison.json. ``set`` applies
     to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
     ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
     :func:`simulate_system` (``overwrite``, ``wait_for_lock``), and both runs judged by the
@@ -285,14 +292,14 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                                              step=step, set=common + per_side[label],
                                              out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
-                                             envelope=envelope)
+                                             envelope=envelope, figure_format=figure_format)
         if out_dir is not None:
             from .figures import comparison_figure
 
             out = Path(out_dir)
             with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
                 comparison_figure({label: r.result.signals for label, r in reports.items()},
-                                  out / "comparison.png",
+                                  out / f"comparison.{figure_format}",
                                   theta_d=theta_desired(reports["proposed"].result.parameters),
                                   title=comparison_title({k: r.label for k, r in reports.items()}))
             # each side as in its metrics.json: the metrics and what ran
