@@ -41,7 +41,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from .metrics import find_column, parameter_value
+from .metrics import START_TRANSIENT_S, find_column, parameter_value
 from .outlock import OutputFolderError, hold_folder
 from .runfiles import (FIGURE_FORMATS, FIGURE_NAMES, PROFILES_FILE, SIGNALS_FILE,
                        add_figure_format_option, record_files)
@@ -645,10 +645,12 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
                             label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} rad")
             elif kind == "rms":
                 level = moving_rms(t, y, rms_window)
-                peak = float(np.nanmax(np.abs(y))) if y.size else float("nan")
+                # the peak as the metrics define it: after the start transient's jump
+                after_start = y[t >= t[0] + START_TRANSIENT_S - 1e-9]
+                peak = float(np.nanmax(np.abs(after_start))) if after_start.size else math.nan
                 ax.semilogy(t, np.where(level > 0, level, np.nan), color=color, ls=ls, lw=1.2,
                             label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g} {unit}, "
-                                  f"peak {peak:.3g} {unit}")
+                                  f"peak t≥{START_TRANSIENT_S:g} s {peak:.3g} {unit}")
             else:
                 ax.plot(t, y, color=color, ls=ls, lw=1.0,
                         label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} {unit}")

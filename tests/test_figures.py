@@ -577,3 +577,18 @@ def test_failed_point_of_a_line_sweep_sits_on_the_axis_not_at_a_value():
     assert y == pytest.approx(ax.transAxes.transform((0.0, 0.0))[1])   # on the x axis
     assert x == pytest.approx(ax.transData.transform((0.1, 1.0))[0])
     assert ax.get_xlabel() == "x thing [m]" and ax.get_ylabel() == "m [rad]"
+
+
+def test_comparison_legend_peak_is_after_the_start_transient_as_in_the_metrics():
+    """A one-sample jump at t = 0 (the commands' start peak) is not the legend's peak: the
+    legend gives max |tau_i| over t >= 0.1 s, from the synthetic signal's own formula."""
+    signals = make_signals(start_peak=-400.0)
+    figure = figures.build_comparison_figure({"proposed": signals}, THETA_D)
+    t = signals["time"]
+    labels = [line.get_label() for ax in figure.axes for line in ax.get_lines()
+              if "peak" in line.get_label()]
+    assert len(labels) == 3
+    for i, label in enumerate(labels):
+        late = t >= 0.1 - 1e-9
+        tau = np.where(t >= 1.0, REMAINING[i], 1.0) * SLOPES[i] * (i + 1) * np.sin((i + 2) * t)
+        assert f"peak t≥0.1 s {np.max(np.abs(tau[late])):.3g}" in label, label
