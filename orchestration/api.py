@@ -22,9 +22,9 @@ from .outlock import hold_folder
 from .replacement import parse_map, rename_parameters, replace_components
 from .runfiles import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
 from .sandbox import DEFAULT_SIZE_LIMIT
-from .ssp import SystemDescription, opened_system, read_system, write_ssp
+from .ssp import SystemDescription, SystemDescriptionError, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
-from .systems import BUILTIN, FMU_FILES, builtin_system
+from .systems import BUILTIN, FMU_FILES, builtin_system, unknown_system
 
 DEFAULT_FMU_DIR = Path("build/fmus")
 DEFAULT_STEP = 1e-3
@@ -97,7 +97,13 @@ def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DE
         return system
     if str(system) in BUILTIN:
         return builtin_system(str(system), ensure_fmus(fmu_dir), stop_time)
+    _require_file(system)
     return read_system(system, **reading)
+
+
+def _require_file(system: str | Path) -> None:
+    if not Path(system).is_file():
+        raise SystemDescriptionError([unknown_system(system)])
 
 
 @contextlib.contextmanager
@@ -107,6 +113,7 @@ def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = 
     if isinstance(system, SystemDescription) or str(system) in BUILTIN:
         yield load_system(system, fmu_dir, stop_time)
     else:
+        _require_file(system)
         with opened_system(system, **reading) as read:
             yield read
 

@@ -2,16 +2,21 @@
 
 Every problem is collected (unknown component or variable, wrong causality or type, unit
 mismatch, an input fed twice, an unconnected input the system gives no value, a missing or
-unreadable FMU, a parameter value of the wrong type) and reported together in one
+unreadable FMU or one without a binary for this platform, a parameter value of the wrong type
+or outside the range its model description declares) and reported together in one
 :class:`~orchestration.ssp.SystemDescriptionError`.
 """
 
 from __future__ import annotations
 
-from fmpy import read_model_description
+import zipfile
+
+from fmpy import platform, read_model_description, sharedLibraryExtension
 from fmpy.model_description import ModelDescription
 
+from .model_parameters import declared_range, model_parameters, range_text
 from .ssp import SystemDescription, SystemDescriptionError
+from .suggest import listing, suggestion
 from .units import connection_maps
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")
@@ -41,8 +46,25 @@ def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelD
         if md.coSimulation is None:
             problems.append(f"component {component.name!r}: {path.name} is not a co-simulation FMU")
             continue
+        problems += _binary_problems(component.name, path, md.coSimulation.modelIdentifier)
         descriptions[component.name] = md
     return descriptions, problems
+
+
+def _binary_problems(name: str, path, identifier: str) -> list[str]:
+    """Why the FMU at ``path`` has no shared library this master can load here (else [])."""
+    binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+    try:
+        with zipfile.ZipFile(path) as archive:
+            files = archive.namelist()
+    except (OSError, zipfile.BadZipFile) as error:
+        return [f"component {name!r}: cannot read FMU {path}: {error}"]
+    if binary in files:
+        return []
+    platforms = sorted({f.split("/")[1] for f in files
+                        if f.startswith("binaries/") and f.count("/") >= 2 and f.split("/")[2]})
+    return [f"component {name!r}: {path} has no binary for this platform ({binary} is missing; "
+            f"binaries for: {listing(platforms)}): export or build the FMU for {platform}"]
 
 
 def _value_fits(variable, value) -> bool:
@@ -54,6 +76,32 @@ def _value_fits(variable, value) -> bool:
     if variable.type == "Boolean":  # as the SSD writer accepts it
         return isinstance(value, bool) or (isinstance(value, int) and value in (0, 1))
     return isinstance(value, str)
+
+
+def binding_problem(component: str, md: ModelDescription, name: str, value,
+                    variables: dict | None = None) -> str | None:
+    """Why ``component.name = value`` cannot be set on the FMU of model description ``md``
+    (no such variable, not settable, wrong type, outside its declared min/max), else None.
+    ``variables``: md's variables by name, when the caller has them."""
+    if variables is None:
+        variables = {v.name: v for v in md.modelVariables}
+    variable = variables.get(name)
+    identifier = md.coSimulation.modelIdentifier
+    if variable is None:
+        parameters = model_parameters(md)
+        return (f"parameter {component}.{name}: {identifier} has no variable {name!r}; "
+                f"{suggestion(name, parameters)}its parameters: {listing(parameters)}")
+    if variable.causality not in _SETTABLE_CAUSALITIES or variable.variability == "constant":
+        return (f"parameter {component}.{name}: variable has causality "
+                f"{variable.causality!r} and variability {variable.variability!r}; "
+                "only parameters and inputs can be given values")
+    if not _value_fits(variable, value):
+        return f"parameter {component}.{name} = {value!r}: not a valid {variable.type} value"
+    low, high = declared_range(variable)
+    if (low is not None and not value >= low) or (high is not None and not value <= high):
+        return (f"parameter {component}.{name} = {value!r} is out of range: {identifier} "
+                f"declares {range_text(variable)}")
+    return None
 
 
 def check_system(system: SystemDescription, descriptions: dict[str, ModelDescription]) -> list[str]:
@@ -105,17 +153,10 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
             continue
         table = variables[component.name]
         for name, value in component.parameters.items():
-            variable = table.get(name)
-            if variable is None:
-                problems.append(f"parameter {component.name}.{name}: "
-                                f"{identifiers[component.name]} has no variable {name!r}")
-            elif variable.causality not in _SETTABLE_CAUSALITIES or variable.variability == "constant":
-                problems.append(f"parameter {component.name}.{name}: variable has causality "
-                                f"{variable.causality!r} and variability {variable.variability!r}; "
-                                "only parameters and inputs can be given values")
-            elif not _value_fits(variable, value):
-                problems.append(f"parameter {component.name}.{name} = {value!r}: "
-                                f"not a valid {variable.type} value")
+            problem = binding_problem(component.name, descriptions[component.name], name, value,
+                                      table)
+            if problem is not None:
+                problems.append(problem)
         for variable in table.values():
             if (variable.causality == "input" and (component.name, variable.name) not in fed
                     and variable.name not in component.parameters):

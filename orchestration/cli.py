@@ -20,8 +20,11 @@ def _cmd_build(args) -> int:
         names.append(NATIVE)
     unknown = [name for name in names if name not in RECIPES and name != NATIVE]
     if unknown:
-        print(f"error: build: unknown FMU {', '.join(map(repr, unknown))}; known: "
-              f"{', '.join([*RECIPES, NATIVE])}", file=sys.stderr)
+        from .suggest import unknown as unknown_name
+
+        for name in unknown:
+            print(f"error: build: {unknown_name(name, [*RECIPES, NATIVE], 'FMU')}",
+                  file=sys.stderr)
         return 2
     if not _is_folder_or_new(args.out, "build"):
         return 2
@@ -77,12 +80,10 @@ def _cmd_ssp(args) -> int:
 
     unknown = [name for name in args.system if name not in BUILTIN]
     if unknown:
-        print(f"error: ssp: unknown system {', '.join(map(repr, unknown))}; known: "
-              f"{', '.join(BUILTIN)}", file=sys.stderr)
-        return 2
-    if not (math.isfinite(args.stop_time) and args.stop_time > 0):
-        print(f"error: ssp: --stop-time {args.stop_time!r}: must be a finite time > 0 s",
-              file=sys.stderr)
+        from .suggest import unknown as unknown_name
+
+        for name in unknown:
+            print(f"error: ssp: {unknown_name(name, BUILTIN, 'system')}", file=sys.stderr)
         return 2
     if not _is_folder_or_new(args.out, "ssp"):
         return 2
@@ -304,11 +305,24 @@ def _one_line_warnings() -> None:
     warnings.showwarning = show
 
 
+def _bad_time(args) -> str | None:
+    """The first time option given (--stop-time, --step, --output-interval,
+    --profile-interval) that is not a finite time > 0 s, as a message; else None."""
+    for option in ("stop_time", "step", "output_interval", "profile_interval"):
+        value = getattr(args, option, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            return f"--{option.replace('_', '-')} {value!r}: must be a finite time > 0 s"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     _one_line_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else 10.0
+    if args.command in ("run", "compare", "ssp") and _bad_time(args):
+        print(f"error: {args.command}: {_bad_time(args)}", file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)

@@ -46,6 +46,7 @@ from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
+from .suggest import listing, suggestion
 from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
                        SteppingUnavailable, executor)
 from .units import connection_maps
@@ -294,12 +295,39 @@ def _describe_loop(successors, remaining) -> str:
 def _interval_steps(name: str, interval: float | None, step: float, default: int) -> int:
     if interval is None:
         return default
+    if not (isinstance(interval, (int, float)) and math.isfinite(interval) and interval > 0):
+        raise ValueError(f"{name} = {interval!r} s must be a positive integer multiple of the "
+                         f"communication step {step!r} s")
     ratio = interval / step
     k = round(ratio)
     if not (interval > 0 and k >= 1 and abs(ratio - k) <= 1e-9 * max(1.0, ratio)):
         raise ValueError(f"{name} = {interval!r} s must be a positive integer multiple of the "
                          f"communication step {step!r} s")
     return k
+
+
+def step_counts(start_time: float, stop_time: float | None, step: float,
+                output_interval: float | None, profile_interval: float | None
+                ) -> tuple[int, int, int]:
+    """The master's step rules: (communication steps of the run, steps between two signal
+    recordings, between two profile recordings) for a run from ``start_time`` to ``stop_time``
+    with communication step ``step`` and the recording intervals [s] (None: every step, about
+    every 0.05 s); raises ValueError naming the rule a setting breaks."""
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
+    if stop_time is None or not (stop_time > start_time):
+        raise ValueError(f"stop_time = {stop_time!r} s must be greater than the start time "
+                         f"{start_time} s")
+    check_step_count(step, stop_time - start_time)
+    ratio = (stop_time - start_time) / step
+    n_steps = round(ratio)
+    if abs(ratio - n_steps) > 1e-6 * max(1.0, ratio):
+        raise ValueError(f"stop_time - start_time = {stop_time - start_time!r} s must be an "
+                         f"integer multiple of step = {step!r} s")
+    output_every = _interval_steps("output_interval", output_interval, step, 1)
+    profile_every = _interval_steps("profile_interval", profile_interval, step,
+                                    max(1, round(0.05 / step)))
+    return n_steps, output_every, profile_every
 
 
 def simulate(system: SystemDescription, stop_time: float | None = None, step: float = 1e-3,
@@ -342,26 +370,16 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(EXECUTORS)}")
     if ordering not in ORDERINGS:
         raise ValueError(f"ordering = {ordering!r}; allowed: {', '.join(ORDERINGS)}")
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
     stop_time = system.stop_time if stop_time is None else stop_time
-    if stop_time is None or not (stop_time > system.start_time):
-        raise ValueError(f"stop_time = {stop_time!r} s must be greater than the start time "
-                         f"{system.start_time} s")
-    check_step_count(step, stop_time - system.start_time)
-    ratio = (stop_time - system.start_time) / step
-    n_steps = round(ratio)
-    if abs(ratio - n_steps) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"stop_time - start_time = {stop_time - system.start_time!r} s must be an "
-                         f"integer multiple of step = {step!r} s")
-    output_every = _interval_steps("output_interval", output_interval, step, 1)
-    profile_every = _interval_steps("profile_interval", profile_interval, step,
-                                    max(1, round(0.05 / step)))
+    n_steps, output_every, profile_every = step_counts(system.start_time, stop_time, step,
+                                                       output_interval, profile_interval)
 
     applied = {c.name: dict(c.parameters) for c in system.components}
     for comp, values in (parameters or {}).items():
         if comp not in applied:
-            raise SystemDescriptionError([f"--set {comp}.*: no component {comp!r} in the system"])
+            raise SystemDescriptionError([f"--set {comp}.*: no component {comp!r} in the system; "
+                                          f"{suggestion(comp, applied)}components: "
+                                          f"{listing(applied)}"])
         applied[comp].update(values)
     effective = SystemDescription(
         name=system.name, description=system.description, start_time=system.start_time,
@@ -490,14 +508,15 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                 f"block {loading!r} ({identifier}): loading its FMU "
                 f"{effective.fmu_path(effective.component(loading))} failed: {error}",
                 block=loading, time=time)
-        else:
-            name = current.name if current is not None else None
-            log = current.log_text() if current is not None else ""
-            identifier = current.md.coSimulation.modelIdentifier if current is not None else "?"
+        elif current is not None:  # instantiating or initializing it: name its file too
             failure = SimulationError(
-                f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\n"
-                f"FMU log:\n{log}",
-                block=name, time=time, messages=current.messages if current is not None else ())
+                f"block {current.name!r} ({current.md.coSimulation.modelIdentifier}, FMU "
+                f"{current.path}) failed at t = {time:.6g} s: {error}\n"
+                f"FMU log:\n{current.log_text()}",
+                block=current.name, time=time, messages=current.messages)
+        else:  # no block was being called: the master's own code
+            failure = SimulationError(f"the master failed at t = {time:.6g} s: "
+                                      f"{type(error).__name__}: {error}", time=time)
     finally:
         interrupt.restore()
         if recorder is not None:
@@ -507,7 +526,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         for block in blocks.values():
             block.close()
 
-    signals, profiles, positions = recorder.arrays() if recorder is not None else (None, None, {})
+    # a block that failed before the recorder existed (loading its FMU): no rows, as any
+    # failure before the first recording point
+    signals, profiles, positions = (recorder.arrays() if recorder is not None else
+                                    (np.zeros(0, dtype=[("time", float)]), None, {}))
     result = SimulationResult(
         system=system.name, step=step, ordering=ordering, signals=signals, profiles=profiles,
         profile_positions=positions, parameters=applied,

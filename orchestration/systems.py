@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from .ssp import Component, Connection, SystemDescription
+from .suggest import listing, suggestion
 
 #: the plant's boundary measurements the controllers read (fmus/interface.py)
 MEASUREMENTS = ("theta", "theta_dot", "gamma_tip", "gamma_tip_dot", "gamma_slope_tip",
@@ -102,3 +103,9 @@ def builtin_system(name: str, fmu_dir: Path | str, stop_time: float = 10.0) -> S
 
 
 BUILTIN = ("paper", "baseline", "free")
+
+
+def unknown_system(reference) -> str:
+    """The message for a system argument that is neither a built-in system nor a file."""
+    return (f"system {str(reference)!r} is neither a built-in system nor an existing file; "
+            f"{suggestion(reference, BUILTIN)}built-in systems: {listing(BUILTIN, sort=False)}")

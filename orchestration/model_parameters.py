@@ -1,0 +1,39 @@
+"""The parameters a block declares in its model description (what ``--set`` and a sweep can
+vary), and the range it declares for each."""
+
+from __future__ import annotations
+
+from fmpy.model_description import ModelDescription, ScalarVariable
+
+#: variabilities of a parameter that can be given a value before initialization
+SETTABLE_VARIABILITIES = ("fixed", "tunable")
+
+
+def model_parameters(md: ModelDescription) -> dict[str, ScalarVariable]:
+    """name -> variable of every parameter (causality "parameter", variability fixed or
+    tunable) of a model description, in its order."""
+    return {v.name: v for v in md.modelVariables
+            if v.causality == "parameter" and v.variability in SETTABLE_VARIABILITIES}
+
+
+def declared_range(variable: ScalarVariable) -> tuple[float | None, float | None]:
+    """(min, max) the model description declares for a Real, Integer or Enumeration variable
+    (None where it declares none; always (None, None) for Boolean and String)."""
+    if variable.type not in ("Real", "Integer", "Enumeration"):
+        return None, None
+    convert = float if variable.type == "Real" else int
+    return tuple(None if bound is None else convert(bound)
+                 for bound in (variable.min, variable.max))
+
+
+def range_text(variable: ScalarVariable) -> str:
+    """The declared range as text, e.g. "M >= 0 kg", "0 <= n_cells <= 4000"; "" when none."""
+    low, high = declared_range(variable)
+    unit = f" {variable.unit}" if variable.unit and variable.unit != "1" else ""
+    if low is not None and high is not None:
+        return f"{low:g} <= {variable.name} <= {high:g}{unit}"
+    if low is not None:
+        return f"{variable.name} >= {low:g}{unit}"
+    if high is not None:
+        return f"{variable.name} <= {high:g}{unit}"
+    return ""
