@@ -22,12 +22,12 @@ or a variable the replacement does not have (with "did you mean" suggestions).
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import warnings
 from pathlib import Path
 
 from .checks import check_system, load_model_descriptions
 from .ssp import Connection, SystemDescription, SystemDescriptionError
+from .suggest import listing as _names, suggestion as _suggest
 
 
 class ReplacementWarning(UserWarning):
@@ -80,15 +80,6 @@ def rename_parameters(values: dict[str, dict],
     return {component: {renames.get(component, {}).get(name, name): value
                         for name, value in assignments.items()}
             for component, assignments in values.items()}
-
-
-def _suggest(name: str, candidates) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=3)
-    return f"did you mean {' or '.join(repr(c) for c in close)}? " if close else ""
-
-
-def _names(candidates) -> str:
-    return ", ".join(sorted(candidates)) or "none"
 
 
 def _start_value(variable):

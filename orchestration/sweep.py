@@ -97,6 +97,11 @@ TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
 MAX_TASKS_PER_CHILD = 100
 #: a point whose worker process died this many times is recorded as failed
 MAX_CRASHES = 2
+#: the profile recording interval of a point's run: the master's default, a whole number of
+#: steps near 0.05 s (the profiles are not in a row; a fixed 0.05 s would refuse most steps)
+PROFILE_INTERVAL = None
+#: how long a sweep waits for a Dask scheduler to answer [s] (--scheduler-timeout)
+SCHEDULER_TIMEOUT = 10.0
 
 _TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
              "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
@@ -106,6 +111,10 @@ _RANGE_KEYS = {"values", "low", "high", "num", "scale", "integer"}
 
 class SweepSpecError(ValueError):
     """The SPEC cannot be used (with the reason)."""
+
+
+class SweepRunnerError(RuntimeError):
+    """The sweep's runner cannot start: the Dask scheduler does not answer, or dask is missing."""
 
 
 # ------------------------------------------------------------------------------------ the SPEC
@@ -182,16 +191,33 @@ class SweepSpec:
         return [p.name for p in self.parameters]
 
 
-def _flatten(table: dict, prefix: str = "") -> dict:
-    """{"actuator": {"x": 1}} -> {"actuator.x": 1}; range tables ({low, high, ...}) are leaves."""
-    flat = {}
-    for key, value in table.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict) and not (set(value) & _RANGE_KEYS):
-            flat.update(_flatten(value, name + "."))
-        else:
-            flat[name] = value
+def _flatten(table: dict, section: str) -> dict:
+    """{"actuator": {"x": 1}} -> {"actuator.x": 1}; range tables ({low, high, ...}) are leaves.
+    A name given twice (``"plant.M" = ...`` and ``plant.M = ...`` or a ``[section.plant]``
+    table: different keys to TOML) is an error naming both spellings."""
+    if not isinstance(table, dict):
+        raise SweepSpecError(f"SPEC: {section} = {table!r}: expected a table [{section}] of "
+                             "\"component.name\" = ... entries")
+    flat, spelled = {}, {}
+    for path, value in _leaves(table):
+        name = ".".join(path)
+        spelling = ".".join(f'"{key}"' if "." in key or "[" in key else key for key in path)
+        if len(path) > 1:
+            spelling += f" (a dotted key or a [{section}.{path[0]}] table)"
+        if name in flat:
+            raise SweepSpecError(f"SPEC: [{section}] {name} is given twice, as {spelled[name]} "
+                                 f"and as {spelling}: give it once")
+        flat[name], spelled[name] = value, spelling
     return flat
+
+
+def _leaves(table: dict, path: tuple = ()):
+    """(key path, value) of every entry of nested tables; range tables are entries."""
+    for key, value in table.items():
+        if isinstance(value, dict) and not (set(value) & _RANGE_KEYS):
+            yield from _leaves(value, (*path, key))
+        else:
+            yield (*path, key), value
 
 
 def _check_name(name: str, where: str) -> None:
@@ -253,7 +279,10 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         if path is not None:
             if not path.is_file():
                 raise SweepSpecError(f"no such SPEC file: {path}")
-            text, name = path.read_text(), path.stem
+            try:
+                text, name = path.read_text(), path.stem
+            except UnicodeDecodeError as error:
+                raise SweepSpecError(f"SPEC {path}: not UTF-8 text (TOML): {error}") from None
             base = Path(base_dir) if base_dir is not None else path.resolve().parent
         else:
             text = str(source)
@@ -281,12 +310,12 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
     method = data.get("method", "grid")
     if method not in METHODS:
         raise SweepSpecError(f"SPEC: method must be one of {METHODS}, got {method!r}")
-    raw_parameters = _flatten(data.get("parameters", {}))
+    raw_parameters = _flatten(data.get("parameters", {}), "parameters")
     if not raw_parameters:
         raise SweepSpecError("SPEC: [parameters] is empty: nothing to vary")
     parameters = [_parameter(n, e) for n, e in raw_parameters.items()]
     fixed = {}
-    for key, value in _flatten(data.get("set", {})).items():
+    for key, value in _flatten(data.get("set", {}), "set").items():
         _check_name(key, "set")
         fixed[key] = _scalar(value, f"set {key}")
     both = set(fixed) & set(raw_parameters)
@@ -366,7 +395,7 @@ def _envelope(data: dict) -> dict | str | None:
     setting = data.get("envelope")
     if setting is None:
         return None
-    setting = _flatten(setting) if isinstance(setting, dict) else setting
+    setting = _flatten(setting, "envelope") if isinstance(setting, dict) else setting
     if not (isinstance(setting, dict) or (isinstance(setting, str) and setting == "off")):
         raise SweepSpecError(f"SPEC: envelope = {setting!r}: expected \"off\" or a table "
                              "[envelope] of \"component.variable\" = bound")
@@ -379,7 +408,7 @@ def _envelope(data: dict) -> dict | str | None:
 
 def _replacements(data: dict, base: Path) -> tuple[dict, dict]:
     """The SPEC's [replace] (component = FMU path, relative to the SPEC) and [map] tables."""
-    replace, renames = data.get("replace", {}), _flatten(data.get("map", {}))
+    replace, renames = data.get("replace", {}), _flatten(data.get("map", {}), "map")
     if not isinstance(replace, dict) or not all(isinstance(v, str) for v in replace.values()):
         raise SweepSpecError("SPEC: [replace] takes COMPONENT = \"path/to/Block.fmu\"")
     paths = {name: (base / path).resolve() for name, path in replace.items()}
@@ -427,8 +456,9 @@ def _system_key(system: str, base_dir: Path) -> tuple[str, str]:
     if not path.is_absolute():
         path = base_dir / path
     if not path.is_file():
-        raise SweepSpecError(f"system {system!r}: neither a built-in system {tuple(BUILTIN)} "
-                             f"nor a file ({path})")
+        from .systems import unknown_system
+
+        raise SweepSpecError(f"{unknown_system(system)} (no file {path})")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     return f"file:{digest}", str(path.resolve())
 
@@ -516,6 +546,7 @@ def run_point(task: dict) -> dict:
             report = simulate_system(
                 system, fmu_dir=task["fmu_dir"], stop_time=task["stop_time"],
                 step=task["step"], output_interval=task["output_interval"],
+                profile_interval=PROFILE_INTERVAL,
                 ordering=task["ordering"], set={**task["fixed"], **task["values"]},
                 replace=task.get("replace"), map=task.get("map"),
                 envelope=task.get("envelope"), figures=False, out_dir=None, progress=False,
@@ -793,13 +824,11 @@ def _death(pool) -> str:
 
 
 def _run_dask(tasks: list[dict], on_row, scheduler) -> None:
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise RuntimeError("--scheduler needs dask.distributed: pip install 'dask[distributed]' "
-                           "(or the project's [dask] extra)") from None
-    own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
+    """Run the tasks on the Dask scheduler (an address, connected here, or a Client)."""
+    distributed = _distributed()
+    own = not isinstance(scheduler, distributed.Client)
+    client = connect_scheduler(scheduler) if own else scheduler
+    as_completed = distributed.as_completed
     futures = {}
     try:
         for task in tasks:
@@ -819,6 +848,26 @@ def _run_dask(tasks: list[dict], on_row, scheduler) -> None:
     finally:
         if own:
             client.close()
+
+
+def _distributed():
+    try:
+        import dask.distributed
+    except ImportError:
+        raise SweepRunnerError("--scheduler needs dask.distributed: pip install "
+                               "'dask[distributed]' (or the project's [dask] extra)") from None
+    return dask.distributed
+
+
+def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT):
+    """A Client of the Dask scheduler at ``address``, or SweepRunnerError after ``timeout`` s."""
+    client_class = _distributed().Client
+    try:
+        return client_class(address, timeout=timeout)
+    except (OSError, ValueError, TypeError) as error:  # no answer in time; a malformed address
+        raise SweepRunnerError(f"--scheduler {address}: no Dask scheduler answered there "
+                               f"({error}); start one (dask scheduler) or correct the address, "
+                               "or give --scheduler-timeout SECONDS for a slow one") from None
 
 
 # ------------------------------------------------------------------------------------ the sweep
@@ -848,7 +897,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
               fmu_dir: Path | str = DEFAULT_FMU_DIR, workers: int | None = None,
               scheduler=None, retry_failed: bool = False, max_runs: int | None = None,
               figures: bool = True, progress: bool = True,
-              wait_for_lock: bool = False) -> SweepReport:
+              wait_for_lock: bool = False,
+              scheduler_timeout: float = SCHEDULER_TIMEOUT) -> SweepReport:
     """Run (or resume) a sweep; rows go to ``out_dir/results.csv`` as runs finish.
 
     spec          a :class:`SweepSpec` or a SPEC path
@@ -861,25 +911,25 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     max_runs      run at most this many of the missing runs, then stop (as an interruption)
     figures       write the figure(s) of the SPEC's metric(s) when the sweep is complete
     wait_for_lock wait while another process writes into out_dir (else OutputFolderBusy)
+    scheduler_timeout  how long to wait for the scheduler to answer [s] (else SweepRunnerError)
+    Before anything runs, the SPEC is checked against its systems (SweepSpecError lists every
+    problem: orchestration.sweep_checks).
     Ctrl-C stops the sweep (KeyboardInterrupt propagates); rerun to resume.
     """
     if not isinstance(spec, SweepSpec):
         spec = parse_spec(spec)
     out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / spec.name
+    fmu_dir = Path(fmu_dir).resolve()
+    check_against_systems(spec, fmu_dir)
     with hold_folder(out, task=f"sweep {spec.name}", wait=wait_for_lock):
         return _run_sweep(spec, out, fmu_dir, workers, scheduler, retry_failed, max_runs,
-                          figures, progress)
+                          figures, progress, scheduler_timeout)
 
 
-def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_failed: bool,
-               max_runs: int | None, figures: bool, progress: bool) -> SweepReport:
-    """:func:`run_sweep` in its held output folder."""
-    fmu_dir = Path(fmu_dir).resolve()
-    if any(s in BUILTIN for s in spec.systems):
-        from .api import ensure_fmus
-
-        ensure_fmus(fmu_dir)
-    _check_replacements(spec, fmu_dir)
+def _run_sweep(spec: SweepSpec, out: Path, fmu_dir: Path, workers, scheduler,
+               retry_failed: bool, max_runs: int | None, figures: bool, progress: bool,
+               scheduler_timeout: float) -> SweepReport:
+    """:func:`run_sweep` in its held output folder, the SPEC checked."""
     tasks = make_tasks(spec, fmu_dir)
     if spec.text:
         (out / "spec.toml").write_text(spec.text)
@@ -890,6 +940,12 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_fa
     skipped = len(tasks) - len(todo)
     if max_runs is not None:
         todo = todo[:max_runs]
+    client = None  # connected before anything is shown or run: an unreachable one stops here
+    if todo and isinstance(scheduler, str):
+        if progress:
+            print(f"connecting to the Dask scheduler at {scheduler} (waiting up to "
+                  f"{scheduler_timeout:g} s) ...", file=sys.stderr)
+        client = connect_scheduler(scheduler, scheduler_timeout)
     bar = _Progress(len(todo), skipped, spec.name, progress)
     lock = threading.Lock()
 
@@ -905,7 +961,7 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_fa
     try:
         if todo:
             if scheduler is not None:
-                _run_dask(todo, on_row, scheduler)
+                _run_dask(todo, on_row, client or scheduler)
             else:
                 _run_local(todo, on_row, max(1, min(workers or os.cpu_count() or 1, len(todo))))
     except KeyboardInterrupt:
@@ -913,6 +969,8 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_fa
         raise
     finally:
         bar.close()
+        if client is not None:
+            client.close()
         elapsed = time.perf_counter() - start
         remaining = sum(1 for t in tasks if t["point_id"] not in table.done(retry_failed=False))
         report = SweepReport(spec, out, table.path, len(tasks), skipped, bar.ok, bar.failed,
@@ -929,21 +987,17 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir, workers, scheduler, retry_fa
     return report
 
 
-def _check_replacements(spec: SweepSpec, fmu_dir: Path) -> None:
-    """Adapt each system to the SPEC's replacements once, here: a problem stops the sweep
-    before it starts, and the ReplacementWarning is shown once, not by every run."""
-    if not (spec.replace or spec.map):
-        return
-    from .api import loaded_system, replace_components
-    from .ssp import SystemDescriptionError
+def check_against_systems(spec: SweepSpec, fmu_dir: Path) -> None:
+    """Build the project's FMUs if the SPEC's built-in systems need them, then check the SPEC
+    against its systems (orchestration.sweep_checks): SweepSpecError before any point runs.
+    A replacement's ReplacementWarning is shown here once, not by every run."""
+    if any(s in BUILTIN for s in spec.systems):
+        from .api import ensure_fmus
 
-    for system in spec.systems:
-        reference = system if system in BUILTIN else _system_key(system, spec.base_dir)[1]
-        try:
-            with loaded_system(reference, fmu_dir, spec.stop_time, **spec.reading) as loaded:
-                replace_components(loaded, spec.replace, spec.map)
-        except (SystemDescriptionError, ValueError) as error:
-            raise SweepSpecError(f"system {system}: {error}") from None
+        ensure_fmus(fmu_dir)
+    from .sweep_checks import check_spec
+
+    check_spec(spec, fmu_dir)
 
 
 def _write_manifest(report: SweepReport, workers, scheduler, remaining: int) -> None:
@@ -1122,6 +1176,9 @@ def add_arguments(parser) -> None:
                         help="local worker processes (default: one per core)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on an existing Dask distributed cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--scheduler-timeout", type=float, default=SCHEDULER_TIMEOUT,
+                        metavar="SECONDS", help="how long to wait for the scheduler to answer "
+                                                f"(default {SCHEDULER_TIMEOUT:g} s)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                         help="folder of the project's FMUs (built if missing)")
     parser.add_argument("--retry-failed", action="store_true",
@@ -1137,6 +1194,16 @@ def add_arguments(parser) -> None:
     add_wait_option(parser)
 
 
+def _check_table_metrics(spec: SweepSpec, table: Path) -> None:
+    """--figures-only: every metric to draw is a metric column of the table (SweepSpecError)."""
+    from .suggest import unknown
+
+    metrics = _metric_columns(ResultsTable(table, [], repair=False).columns)
+    problems = [unknown(m, metrics, "metric") for m in spec.metrics if m not in metrics]
+    if problems:
+        raise SweepSpecError(f"{table}: " + "; ".join(problems))
+
+
 def command(args) -> int:
     """The ``sweep`` subcommand."""
     try:
@@ -1149,12 +1216,14 @@ def command(args) -> int:
             if not table.is_file():
                 print(f"error: no results table {table}", file=sys.stderr)
                 return 2
+            _check_table_metrics(spec, table)
             with hold_folder(out, task=f"figures of sweep {spec.name}", wait=args.wait_for_lock):
                 written = write_sweep_figures(spec, table, out)
             for path in written:
                 print(f"wrote {path}")
             return 0
         if args.dry_run:
+            check_against_systems(spec, Path(args.fmu_dir).resolve())
             tasks = make_tasks(spec, args.fmu_dir)
             table = ResultsTable(out / RESULTS_FILE, list(ID_COLUMNS), repair=False)
             done = table.done(args.retry_failed)
@@ -1167,10 +1236,14 @@ def command(args) -> int:
         report = run_sweep(spec, out, fmu_dir=args.fmu_dir, workers=args.workers,
                            scheduler=args.scheduler, retry_failed=args.retry_failed,
                            figures=not args.no_figures, progress=not args.quiet,
-                           wait_for_lock=args.wait_for_lock)
-    except (SweepSpecError, OutputFolderError) as error:
+                           wait_for_lock=args.wait_for_lock,
+                           scheduler_timeout=args.scheduler_timeout)
+    except (SweepSpecError, SweepRunnerError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # writing the table or the figures, e.g. on a full disk
+        print(f"\nFAILED: writing the sweep's files failed: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("\ninterrupted: the finished runs are in the table; rerun the same command to "
               "resume", file=sys.stderr)
