@@ -133,14 +133,15 @@ def test_bad_specs_are_reported(tmp_path, text, message):
         make_tasks(parse_spec(_write(tmp_path, text)), tmp_path)
 
 
-def test_cli_has_the_sweep_subcommand(tmp_path, capsys):
+def test_cli_has_the_sweep_subcommand(tmp_path, capsys, fmu_dir):
     from orchestration.cli import main, make_parser
 
     args = make_parser().parse_args(["sweep", "s.toml", "--workers", "3",
                                      "--scheduler", "tcp://h:8786"])
     assert (args.workers, args.scheduler, args.spec) == (3, "tcp://h:8786", Path("s.toml"))
     spec = _write(tmp_path, GRID_SPEC)
-    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--dry-run",
+                 "--fmu-dir", str(fmu_dir)]) == 0
     assert "4 run(s), 0 done" in capsys.readouterr().out
     assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
 
@@ -306,24 +307,72 @@ stop_time = 0.5
         assert "SimulationDiverged" in bad["error"] and bad["error_block"]
         assert 0 < bad["error_time_s"] <= 0.5
         assert bad["max_abs_error_last_half_rad"] is None
-    # a parameter only one of the systems has: that system's rows fail, naming it
+    # a value the block refuses at initialization (M = 0 is inside its declared min 0, but the
+    # arm needs M > 0): that point's rows fail, naming it
     spec = _write(tmp_path, """
 systems = ["paper", "baseline"]
 stop_time = 0.2
 [parameters]
-"controller.varrho[1]" = [0.5]
-""", "varrho.toml")
-    report = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, workers=2, progress=False)
-    rows = {r["system"]: r for r in read_table(report.table)}
-    assert rows["baseline"]["status"] == "ok"
-    assert rows["paper"]["status"] == "failed" and "varrho[1]" in rows["paper"]["error"]
+"plant.M" = [2.0, 0.0]
+""", "payload.toml")
+    report = run_sweep(spec, tmp_path / "payload", fmu_dir=fmu_dir, workers=2, progress=False)
+    rows = {(r["system"], r["plant.M"]): r for r in read_table(report.table)}
+    for system in ("paper", "baseline"):
+        assert rows[(system, 2.0)]["status"] == "ok"
+        refused = rows[(system, 0.0)]
+        assert refused["status"] == "failed" and refused["error_block"] == "plant"
+        assert "M = 0.0 is out of range" in refused["error"]
     # failed points count as done; --retry-failed runs them again
-    again = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, progress=False, figures=False)
-    assert (again.ok, again.failed, again.skipped) == (0, 0, 2)
-    retry = run_sweep(spec, tmp_path / "varrho", fmu_dir=fmu_dir, workers=1, progress=False,
+    again = run_sweep(spec, tmp_path / "payload", fmu_dir=fmu_dir, progress=False, figures=False)
+    assert (again.ok, again.failed, again.skipped) == (0, 0, 4)
+    retry = run_sweep(spec, tmp_path / "payload", fmu_dir=fmu_dir, workers=1, progress=False,
                       retry_failed=True, figures=False)
-    assert (retry.ok, retry.failed, retry.skipped) == (0, 1, 1)
-    assert len(read_table(report.table)) == 2
+    assert (retry.ok, retry.failed, retry.skipped) == (0, 2, 2)
+    assert len(read_table(report.table)) == 4
+
+
+@pytest.mark.parametrize("text, message", [
+    # a parameter only one of the systems has: every point of the other would fail
+    ('systems = ["paper", "baseline"]\n[parameters]\n"controller.varrho[1]" = [0.5]\n',
+     "system 'paper': [parameters] controller.varrho[1]: AdaptiveFTC has no variable "
+     "'varrho[1]'; did you mean 'varphi[1]'"),
+    ('[parameters]\n"actuator.tip_force_efectiveness" = [0.5]\n',
+     "did you mean 'tip_force_effectiveness'"),
+    ('[parameters]\n"ghost.M" = [1.0]\n', "no component 'ghost'; components: actuator, "
+                                          "controller, plant"),
+    # the ends of a sampled range against the declared max 1
+    ('method = "random"\nsize = 2\nseed = 1\n[parameters]\n'
+     '"actuator.tip_force_effectiveness" = { low = 0.5, high = 1.5 }\n',
+     "tip_force_effectiveness = 1.5 is out of range: FaultyActuator declares "
+     "0 <= tip_force_effectiveness <= 1"),
+    ('[set]\n"plant.n_cells" = 1\n[parameters]\n"plant.M" = [1.0]\n',
+     "[set] plant.n_cells = 1 is out of range"),
+    ('[parameters]\n"plant.n_cells" = [40, 40.5]\n', "n_cells = 40.5: not a valid Integer"),
+    ('step = 0.0007\nstop_time = 0.05\n[parameters]\n"plant.M" = [1.0]\n',
+     "must be an integer multiple of step = 0.0007 s"),
+    ('stop_time = 0.05\noutput_interval = 0.015\n[parameters]\n"plant.M" = [1.0]\n',
+     "output_interval = 0.015 s must be a positive integer multiple"),
+    ('[parameters]\n"plant.M" = [1.0]\n[figure]\nmetric = "rms_eror"\n',
+     "unknown metric 'rms_eror'; did you mean 'rms_error_rad'"),
+    # the free arm has no controller: no command metrics
+    ('system = "free"\n[parameters]\n"plant.M" = [1.0]\n[figure]\n'
+     'metric = "peak_abs_hub_torque_command"\n', "unknown metric 'peak_abs_hub_torque_command'"),
+])
+def test_a_spec_is_checked_against_its_systems_before_anything_runs(fmu_dir, tmp_path, text,
+                                                                    message):
+    spec = _write(tmp_path, text)
+    with pytest.raises(SweepSpecError) as refused:
+        run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir, workers=1, progress=False)
+    assert message in str(refused.value)
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing was written
+
+
+def test_a_parameter_given_twice_is_an_error(tmp_path):
+    for twice in ('"plant.M" = [1.0]\nplant.M = [2.0]\n',
+                  '"plant.M" = [1.0]\n[parameters.plant]\nM = [2.0]\n'):
+        with pytest.raises(SweepSpecError, match=r'plant.M is given twice, as "plant.M" and as '
+                                                 r'plant.M \(a dotted key'):
+            parse_spec(_write(tmp_path, "[parameters]\n" + twice))
 
 
 def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
