@@ -238,12 +238,18 @@ def test_bad_ssp_files_are_reported(tmp_path):
 
 
 def test_parameter_out_of_range_stops_before_the_first_step(fmu_dir, tmp_path):
-    with pytest.raises(SimulationError) as info:
+    # outside the range the model description declares (max 1): refused before the run
+    with pytest.raises(SystemDescriptionError, match=r"hub_torque_effectiveness = 1.5 is out of "
+                       r"range: FaultyActuator declares 0 <= hub_torque_effectiveness <= 1"):
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, out_dir=tmp_path, figures=False,
                         set={"actuator.hub_torque_effectiveness": 1.5})
+    # inside it (min 0), refused by the block itself when it initializes
+    with pytest.raises(SimulationError) as info:
+        simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, out_dir=tmp_path, figures=False,
+                        set={"actuator.hub_torque_effectiveness": 0.0})
     error = info.value
     assert error.block == "actuator" and error.time == 0.0
-    assert "hub_torque_effectiveness = 1.5" in str(error) and "(0, 1]" in str(error)
+    assert "hub_torque_effectiveness = 0.0" in str(error) and "(0, 1]" in str(error)
 
 
 def test_block_failing_mid_run_keeps_results_on_disk(fmu_dir, tmp_path):
