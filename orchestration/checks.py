@@ -20,6 +20,8 @@ from .suggest import listing, suggestion
 from .units import connection_maps
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")
+#: the file of a pythonfmu FMU that names the Python module its library loads
+_SLAVE_MODULE = "resources/slavemodule.txt"
 
 
 def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelDescription], list[str]]:
@@ -46,25 +48,40 @@ def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelD
         if md.coSimulation is None:
             problems.append(f"component {component.name!r}: {path.name} is not a co-simulation FMU")
             continue
-        problems += _binary_problems(component.name, path, md.coSimulation.modelIdentifier)
+        problems += _binary_problems(component.name, path, md)
         descriptions[component.name] = md
     return descriptions, problems
 
 
-def _binary_problems(name: str, path, identifier: str) -> list[str]:
-    """Why the FMU at ``path`` has no shared library this master can load here (else [])."""
+def _binary_problems(name: str, path, md: ModelDescription) -> list[str]:
+    """Why the FMU at ``path`` cannot be loaded here (else []): no shared library for this
+    platform, or a pythonfmu FMU without the Python code its library loads (pythonfmu 0.7
+    crashes the process on that instead of failing fmi2Instantiate)."""
+    identifier = md.coSimulation.modelIdentifier
     binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
     try:
         with zipfile.ZipFile(path) as archive:
-            files = archive.namelist()
+            files = set(archive.namelist())
+            entry = (archive.read(_SLAVE_MODULE).decode("utf-8", "replace").strip()
+                     if _SLAVE_MODULE in files else None)
     except (OSError, zipfile.BadZipFile) as error:
         return [f"component {name!r}: cannot read FMU {path}: {error}"]
-    if binary in files:
+    if binary not in files:
+        platforms = sorted({f.split("/")[1] for f in files
+                            if f.startswith("binaries/") and f.count("/") >= 2 and f.split("/")[2]})
+        return [f"component {name!r}: {path} has no binary for this platform ({binary} is "
+                f"missing; binaries for: {listing(platforms)}): export or build the FMU for "
+                f"{platform}"]
+    if not (md.generationTool or "").startswith("PythonFMU"):
         return []
-    platforms = sorted({f.split("/")[1] for f in files
-                        if f.startswith("binaries/") and f.count("/") >= 2 and f.split("/")[2]})
-    return [f"component {name!r}: {path} has no binary for this platform ({binary} is missing; "
-            f"binaries for: {listing(platforms)}): export or build the FMU for {platform}"]
+    if entry is None:
+        missing = _SLAVE_MODULE
+    elif f"resources/{entry}.py" in files or any(f.startswith(f"resources/{entry}/") for f in files):
+        return []
+    else:
+        missing = f"its entry module resources/{entry}.py (named in {_SLAVE_MODULE})"
+    return [f"component {name!r}: {path} is a pythonfmu FMU without its Python code ({missing} "
+            "is missing), which pythonfmu cannot instantiate: rebuild the FMU"]
 
 
 def _value_fits(variable, value) -> bool:

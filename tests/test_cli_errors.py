@@ -3,7 +3,7 @@
 One table: each bad command line, the exit status it must end with (2: bad input, nothing
 ran; 1: a run that failed) and words its message must contain (the bad thing named, the valid
 names or the fix). Most run in this process through ``orchestration.cli.main``; the ones that
-connect to a Dask scheduler run the console's module in a subprocess.
+connect to a Dask scheduler or load a broken FMU run the console's module in a subprocess.
 """
 
 from __future__ import annotations
@@ -89,6 +89,14 @@ CASES = {
     "replace-fmu-without-binaries": (_run("--replace", "actuator={nobin}"), 2,
                                      "component 'actuator': {nobin} has no binary for this "
                                      "platform", True),
+    # in a fresh process: without the check, pythonfmu crashes the process (SIGSEGV)
+    "replace-fmu-without-python-code": (_run("--replace", "actuator={nocode}"), 2,
+                                        "{nocode} is a pythonfmu FMU without its Python code",
+                                        False),
+    # in a fresh process: this one may have imported the bundle from the intact FMU
+    "instantiation-fails": (_run("--replace", "actuator={nobundle}"), 1,
+                            "FAILED: block 'actuator' (FaultyActuator, FMU {nobundle}) failed at "
+                            "t = 0 s: Failed to instantiate", False),
     "compare-stop-time-0": (_compare("--stop-time", "0"), 2,
                             "compare: --stop-time 0.0: must be a finite time > 0 s", True),
     "compare-set-unknown-parameter": (_compare("--stop-time", "0.02", "--set", "plant.mass=2"),
@@ -119,24 +127,37 @@ CASES = {
 }
 
 
+#: broken copies of the project's actuator FMU: {placeholder: files left out (name prefixes)}
+BROKEN = {
+    "{nobin}": ("binaries/",),
+    "{nocode}": ("resources/",),  # pythonfmu 0.7 would crash the process instantiating it
+    # the entry module without the code bundle it imports: fmi2Instantiate fails
+    "{nobundle}": ("resources/_faultyactuator_",),
+}
+
+
 @pytest.fixture(scope="module")
-def no_binaries_fmu(fmu_dir, tmp_path_factory) -> Path:
-    """The project's actuator FMU without its binaries/ folder."""
-    path = tmp_path_factory.mktemp("nobin") / "FaultyActuator.fmu"
-    with zipfile.ZipFile(fmu_dir / "FaultyActuator.fmu") as source, \
-            zipfile.ZipFile(path, "w") as target:
-        for item in source.infolist():
-            if not item.filename.startswith("binaries/"):
+def broken_fmus(fmu_dir, tmp_path_factory) -> dict[str, Path]:
+    made = {}
+    for place, left_out in BROKEN.items():
+        path = tmp_path_factory.mktemp(place.strip("{}")) / "FaultyActuator.fmu"
+        with zipfile.ZipFile(fmu_dir / "FaultyActuator.fmu") as source, \
+                zipfile.ZipFile(path, "w") as target:
+            kept = [i for i in source.infolist() if not i.filename.startswith(left_out)]
+            assert len(kept) < len(source.infolist())
+            for item in kept:
                 target.writestr(item, source.read(item))
-    return path
+        made[place] = path
+    return made
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_a_bad_command_line_gets_one_message_and_its_exit_status(case, fmu_dir, no_binaries_fmu,
+def test_a_bad_command_line_gets_one_message_and_its_exit_status(case, fmu_dir, broken_fmus,
                                                                  tmp_path, capsys):
     argv, status, words, in_process = CASES[case]
     places = {"{fmus}": str(fmu_dir), "{out}": str(tmp_path / "out"),
-              "{file}": str(tmp_path / "afile"), "{nobin}": str(no_binaries_fmu)}
+              "{file}": str(tmp_path / "afile"),
+              **{place: str(path) for place, path in broken_fmus.items()}}
     (tmp_path / "afile").write_text("not a folder\n")
     for name in SPECS:
         (tmp_path / f"{name}.toml").write_text(spec_text(name))
