@@ -76,7 +76,7 @@ import numpy as np
 
 from .outlock import OutputFolderError, add_wait_option, hold_folder
 from .stopping import DeferredInterrupt, exit_with_parent
-from .systems import BUILTIN
+from .systems import BUILTIN, unknown_system
 
 DEFAULT_FMU_DIR = Path("build/fmus")
 DEFAULT_METRIC = "max_abs_error_last_half_rad"
@@ -456,8 +456,6 @@ def _system_key(system: str, base_dir: Path) -> tuple[str, str]:
     if not path.is_absolute():
         path = base_dir / path
     if not path.is_file():
-        from .systems import unknown_system
-
         raise SweepSpecError(f"{unknown_system(system)} (no file {path})")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     return f"file:{digest}", str(path.resolve())
@@ -859,9 +857,15 @@ def _distributed():
     return dask.distributed
 
 
-def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT):
-    """A Client of the Dask scheduler at ``address``, or SweepRunnerError after ``timeout`` s."""
+def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT, announce: bool = False):
+    """A Client of the Dask scheduler at ``address``, or SweepRunnerError after ``timeout`` s;
+    ``announce``: say on stderr that it waits."""
+    if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+        raise SweepRunnerError(f"--scheduler-timeout {timeout!r}: must be a finite time > 0 s")
     client_class = _distributed().Client
+    if announce:
+        print(f"connecting to the Dask scheduler at {address} (waiting up to {timeout:g} s) ...",
+              file=sys.stderr)
     try:
         return client_class(address, timeout=timeout)
     except (OSError, ValueError, TypeError) as error:  # no answer in time; a malformed address
@@ -942,10 +946,7 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir: Path, workers, scheduler,
         todo = todo[:max_runs]
     client = None  # connected before anything is shown or run: an unreachable one stops here
     if todo and isinstance(scheduler, str):
-        if progress:
-            print(f"connecting to the Dask scheduler at {scheduler} (waiting up to "
-                  f"{scheduler_timeout:g} s) ...", file=sys.stderr)
-        client = connect_scheduler(scheduler, scheduler_timeout)
+        client = connect_scheduler(scheduler, scheduler_timeout, announce=progress)
     bar = _Progress(len(todo), skipped, spec.name, progress)
     lock = threading.Lock()
 
