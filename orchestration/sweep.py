@@ -46,6 +46,8 @@ output folder) holds the point's id, its index, the system, the parameter values
 a point's id hashes the system, the base settings, the fixed overrides and the point's values, so
 rerunning the same SPEC into the same folder skips every point already in the table: an
 interrupted sweep resumes. When every point is done the table is rewritten in point order.
+Before any point runs, the SPEC is checked against its systems (names, values and declared
+ranges, the step rules, the metrics: :mod:`orchestration.sweep_checks`); a problem stops it.
 
 Runners: local worker processes (the default, one per core, ``workers=N``; each process its
 own FMU instances, since all pythonfmu FMUs of a process share one interpreter), or an existing
