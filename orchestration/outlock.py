@@ -130,8 +130,11 @@ def hold_folder(folder: Path | str, task: str = "", wait: bool = False):
         folder.mkdir(parents=True, exist_ok=True)
         fd = _acquire(path, wait)
     except OSError as error:
-        raise OutputFolderError(f"output folder {folder}: cannot write there "
-                                f"({error.strerror or error})") from None
+        file = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        why = (f"{file} is a file, not a folder" if file is not None else
+               f"cannot write there ({error.strerror or error})")
+        raise OutputFolderError(f"output folder {folder}: {why}; give a folder this process "
+                                "can write (--out)") from None
     try:
         record = {"pid": os.getpid(), "task": task, "command": _command_line(),
                   "since": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}

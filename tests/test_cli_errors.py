@@ -75,9 +75,11 @@ CASES = {
                        "system 'papr' is neither a built-in system nor an existing file; "
                        "did you mean 'paper'?", True),
     "out-is-a-file": (["run", "paper", "--fmu-dir", "{fmus}", "--stop-time", "0.02",
-                       "--quiet", "--out", "{file}"], 2, "{file}", True),
+                       "--quiet", "--out", "{file}"], 2,
+                      "output folder {file}: {file} is a file, not a folder", True),
     "out-below-a-file": (["run", "paper", "--fmu-dir", "{fmus}", "--stop-time", "0.02",
-                          "--quiet", "--out", "{file}/sub"], 2, "cannot write there", True),
+                          "--quiet", "--out", "{file}/sub"], 2,
+                         "output folder {file}/sub: {file} is a file, not a folder", True),
     "out-unwritable": (["run", "paper", "--fmu-dir", "{fmus}", "--stop-time", "0.02",
                         "--quiet", "--out", "/proc/timoshenko-cosim-test"], 2,
                        "output folder /proc/timoshenko-cosim-test: cannot write there", True),

@@ -113,7 +113,8 @@ def test_a_folder_that_cannot_be_made_is_a_clear_error(fmu_dir, tmp_path):
     done = subprocess.run(_run_command(fmu_dir, tmp_path / "file" / "out", "--stop-time", "0.1"),
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert f"output folder {tmp_path / 'file' / 'out'}: cannot write there" in done.stderr
+    assert (f"output folder {tmp_path / 'file' / 'out'}: {tmp_path / 'file'} is a file, not a "
+            "folder") in done.stderr
 
 
 # ------------------------------------------------------------------------ runs and sweeps
