@@ -3,6 +3,8 @@ vary), and the range it declares for each."""
 
 from __future__ import annotations
 
+import math
+
 from fmpy.model_description import ModelDescription, ScalarVariable
 
 #: variabilities of a parameter that can be given a value before initialization
@@ -17,19 +19,35 @@ def model_parameters(md: ModelDescription) -> dict[str, ScalarVariable]:
 
 
 def declared_range(variable: ScalarVariable) -> tuple[float | None, float | None]:
-    """(min, max) the model description declares for a Real, Integer or Enumeration variable
-    (None where it declares none; always (None, None) for Boolean and String)."""
+    """(min, max) the model description declares for a Real, Integer or Enumeration variable,
+    its own or else its declared type's (None where it declares none or an infinite bound;
+    always (None, None) for Boolean and String)."""
     if variable.type not in ("Real", "Integer", "Enumeration"):
         return None, None
     convert = float if variable.type == "Real" else int
-    return tuple(None if bound is None else convert(bound)
-                 for bound in (variable.min, variable.max))
+    bounds = []
+    for side in ("min", "max"):
+        bound = getattr(variable, side, None)
+        if bound is None and variable.declaredType is not None:
+            bound = getattr(variable.declaredType, side, None)
+        bound = None if bound is None else convert(bound)
+        bounds.append(None if bound is None or math.isinf(bound) else bound)
+    return tuple(bounds)
+
+
+def declared_unit(variable: ScalarVariable) -> str | None:
+    """The variable's unit, its own or else its declared type's (None if it has none)."""
+    if variable.unit:
+        return variable.unit
+    declared = variable.declaredType
+    return declared.unit if declared is not None and declared.unit else None
 
 
 def range_text(variable: ScalarVariable) -> str:
     """The declared range as text, e.g. "M >= 0 kg", "0 <= n_cells <= 4000"; "" when none."""
     low, high = declared_range(variable)
-    unit = f" {variable.unit}" if variable.unit and variable.unit != "1" else ""
+    unit = declared_unit(variable)
+    unit = f" {unit}" if unit and unit != "1" else ""
     if low is not None and high is not None:
         return f"{low:g} <= {variable.name} <= {high:g}{unit}"
     if low is not None:

@@ -17,13 +17,14 @@ Targets (``TARGET`` on the command line, :func:`target_rows` here):
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from .model_parameters import declared_range, declared_unit
+from .suggest import suggestion
 from .systems import BUILTIN
 
 #: the default target: the paper's closed loop
@@ -91,32 +92,15 @@ def _typed(type_name: str, literal):
     return literal
 
 
-def _bound(variable, side: str):
-    """The variable's ``min``/``max`` (its own, else its declared type's), None if unbounded."""
-    value = getattr(variable, side, None)
-    if value is None and variable.declaredType is not None:
-        value = getattr(variable.declaredType, side, None)
-    value = _typed(variable.type, value)
-    if isinstance(value, float) and math.isinf(value):
-        return None
-    return value
-
-
-def _unit(variable) -> str | None:
-    if variable.unit:
-        return variable.unit
-    declared = variable.declaredType
-    return declared.unit if declared is not None and declared.unit else None
-
-
 def _row(system: str, component: str, md, variable, bindings: dict) -> ParameterRow:
     start = _typed(variable.type, variable.start)
     bound = variable.name in bindings
+    low, high = declared_range(variable)
     return ParameterRow(
         system=system, component=component, fmu=md.coSimulation.modelIdentifier,
         name=variable.name, value=bindings[variable.name] if bound else start, start=start,
-        bound=bound, unit=_unit(variable), min=_bound(variable, "min"),
-        max=_bound(variable, "max"), type=variable.type, causality=variable.causality,
+        bound=bound, unit=declared_unit(variable), min=low, max=high, type=variable.type,
+        causality=variable.causality,
         variability=variable.variability, description=variable.description or "")
 
 
@@ -188,9 +172,8 @@ def _choices() -> str:
 
 def _unknown(target: str) -> ParamsError:
     names = [*BUILTIN, "plant", "controller", "actuator"]
-    close = difflib.get_close_matches(target, names, n=2)
-    hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
-    return ParamsError(f"params: unknown target {target!r}{hint}; valid: {_choices()}")
+    return ParamsError(f"params: unknown target {target!r}; {suggestion(target, names)}"
+                       f"valid: {_choices()}")
 
 
 def target_rows(target: str, fmu_dir: Path | str) -> list[ParameterRow]:
