@@ -260,7 +260,7 @@ def run_options(draw, command: str):
 def cli_example(draw):
     """A function run -> argv: one generated timoshenko-cosim command line."""
     command = draw(st.sampled_from(["run", "run", "run", "compare", "ssp", "sweep", "build",
-                                    "host-env", "nonsense", ""]))
+                                    "params", "host-env", "nonsense", ""]))
     out = draw(st.sampled_from(["out", "out", "out/sub", "file", "inputs-file"]))
     parts: list = [command]
     if command == "run":
@@ -283,13 +283,19 @@ def cli_example(draw):
     elif command == "build":
         parts += draw(st.lists(st.sampled_from(["Nonexistent", "", "../x", "FaultyActuatorC"]),
                                min_size=1, max_size=2))
+    elif command == "params":
+        parts += draw(st.lists(st.one_of(
+            st.sampled_from([*NAMES, "plant", "actuator", "paper.", ".plant", "baseline.controller",
+                             "free.ghost", "x.fmu", "x.ssp"]),
+            _path_choice("").map(lambda k: ("path", k))), max_size=2))
+        parts += draw(st.sampled_from([[], ["--json"], ["--markdown"], ["--json", "--markdown"]]))
     elif command == "host-env":
         parts += draw(st.sampled_from([[], ["--"], ["true"], ["false"]]))
     elif command == "nonsense":
         parts += draw(st.lists(_value(), max_size=2))
     if command in ("run", "compare", "ssp", "sweep", "build"):
         parts += ["--out", ("out", out)]
-    if command in ("run", "compare", "ssp", "sweep"):
+    if command in ("run", "compare", "ssp", "sweep", "params"):
         parts += ["--fmu-dir", ("fmu-dir",)]
     return parts
 
