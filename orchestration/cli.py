@@ -338,9 +338,38 @@ def _bad_time(args) -> str | None:
     return None
 
 
+class _ReaderMayLeave:
+    """stdout for a reader that may stop early (``timoshenko-cosim build | head -1``): once the
+    pipe is closed, what is printed goes nowhere and the command goes on with its work (every
+    FMU built, every file written) instead of ending in a BrokenPipeError."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _guarded(self, method, *args):
+        import os
+
+        try:
+            return method(*args)
+        except BrokenPipeError:  # later writes and the final flush must not fail either
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+            return None
+
+    def write(self, text):
+        return self._guarded(self._stream.write, text)
+
+    def flush(self):
+        return self._guarded(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     _one_line_warnings()
+    if not isinstance(sys.stdout, _ReaderMayLeave) and hasattr(sys.stdout, "fileno"):
+        sys.stdout = _ReaderMayLeave(sys.stdout)
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else 10.0
     if args.command in ("run", "compare", "ssp") and _bad_time(args):
@@ -365,6 +394,7 @@ def entry_point() -> None:
 
     from .ssp import remove_extractions
 
+    sys.stdout = _ReaderMayLeave(sys.stdout)
     code = main()
     remove_extractions()  # os._exit skips atexit
     sys.stdout.flush()

@@ -314,12 +314,7 @@ def command(args) -> int:
 
 
 def _write(text: str) -> int:
-    """Print ``text``; a reader that stops early (``params | head``) is no error."""
-    import os
-
-    try:
-        sys.stdout.write(text)
-        sys.stdout.flush()
-    except BrokenPipeError:  # later flushes must not fail either: stdout goes nowhere now
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    """Print ``text`` (a reader that stops early, ``params | head``, is no error: the console
+    script's stdout drops what a closed pipe cannot take, orchestration.cli)."""
+    sys.stdout.write(text)
     return 0

@@ -182,3 +182,19 @@ def test_a_bad_command_line_gets_one_message_and_its_exit_status(case, fmu_dir, 
     assert TRACEBACK not in stderr, stderr
     assert code == status, stderr
     assert words in stderr, stderr
+
+
+def test_a_reader_that_stops_early_changes_neither_the_work_nor_the_status(fmu_dir, tmp_path):
+    """`timoshenko-cosim ssp | head -1`: the pipe closes before the first line; every file is
+    still written, the status is 0 and nothing (no BrokenPipeError) is printed."""
+    out = tmp_path / "ssp"
+    process = subprocess.Popen([sys.executable, "-m", "orchestration.cli", "ssp", "--out",
+                                str(out), "--fmu-dir", str(fmu_dir)], cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(ROOT)})
+    process.stdout.close()  # no reader left: every write gets EPIPE
+    err = process.stderr.read()
+    assert process.wait() == 0, err
+    assert TRACEBACK not in err and "BrokenPipe" not in err, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        f"{name}.{kind}" for name in ("paper", "baseline", "free") for kind in ("ssp", "ssd"))
