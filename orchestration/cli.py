@@ -295,12 +295,17 @@ def make_parser() -> argparse.ArgumentParser:
     _params.add_arguments(params)
     params.set_defaults(func=_params.command)
 
-    from . import sweep as _sweep
+    from .sweep import command as _sweep
 
     sweep = sub.add_parser("sweep", help="parameter sweep / Monte Carlo from a TOML SPEC, locally "
                                          "or on a Dask cluster; resumable results table")
     _sweep.add_arguments(sweep)
     sweep.set_defaults(func=_sweep.command)
+
+    from .figures import command as _figures  # matplotlib is loaded only when it draws
+
+    _figures.add_arguments(sub.add_parser("figures", help=_figures.HELP,
+                                          description=_figures.__doc__.split("\n\n")[0]))
 
     from . import reproduce as _reproduce  # the paper's Figs 4-8, the comparison, report.md
 

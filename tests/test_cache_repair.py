@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import manifest, sweep
+from orchestration import manifest
+from orchestration.sweep import runners as sweep_runners
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -151,7 +152,7 @@ def test_a_dead_worker_is_named_by_its_signal():
     try:
         with pytest.raises(BrokenProcessPool):
             pool.submit(os.abort).result(timeout=120)
-        assert sweep._death(pool) == f" (killed by {signal.SIGABRT.name})", pool._processes
+        assert sweep_runners._death(pool) == f" (killed by {signal.SIGABRT.name})", pool._processes
     finally:
         pool.shutdown(wait=True)
 

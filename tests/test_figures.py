@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from orchestration import figures
+from orchestration.figures import common, runs, surfaces  # noqa: F401  (figures.<module>.name)
 
 THETA_D = math.pi / 3
 CHANNEL_NAMES = ("tip_force", "tip_moment", "hub_torque")
@@ -122,7 +123,7 @@ def test_tau_taken_from_the_block_with_the_ideal_input():
     for n in base.dtype.names:
         array[n] = base[n]
     array["probe.tip_force"] = 99.0
-    columns = figures._channel_columns(array, "tip_force")
+    columns = figures.common._channel_columns(array, "tip_force")
     assert columns == {"u": "ftc.tip_force_command", "v": "act.tip_force_ideal",
                        "tau": "act.tip_force", "effectiveness": "act.effectiveness[1]"}
 
@@ -138,7 +139,7 @@ def test_surface_draws_the_given_profile_subsampled(base, exact, unit):
     surface = ax.collections[0]
     faces = np.asarray(surface.get_array())
     # the rows drawn: at most ~200, first and last kept
-    rows = figures._subsample(501, 200)
+    rows = figures.surfaces._subsample(501, 200)
     assert len(rows) <= 201 and rows[0] == 0 and rows[-1] == 500
     assert faces.size == (len(rows) - 1) * 40
     # each face is coloured by the mean of its corners: compare with the analytic profile
@@ -275,8 +276,8 @@ def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
         seen["theta_d"] = theta_d
         return original_angle(signals, theta_d, **kwargs)
 
-    monkeypatch.setattr(figures, "surface_figure", surface)
-    monkeypatch.setattr(figures, "angle_figure", angle)
+    monkeypatch.setattr(figures.runs, "surface_figure", surface)
+    monkeypatch.setattr(figures.runs, "angle_figure", angle)
     profiles = make_profiles(rows=30, points=11, length=2.0)
     result = SimpleNamespace(
         system="synthetic", signals=make_signals(), profiles=profiles,

@@ -251,7 +251,7 @@ def test_a_sweep_spec_takes_replace_and_map(fmu_dir, foreign, reference, tmp_pat
     assert row["max_abs_error_rad"] == expected["max_abs_error_rad"]
     # the replacement and the map are part of the point's identity
     (plain,) = make_tasks(parse_spec(base, base_dir=tmp_path), fmu_dir)
-    assert plain["point_id"] != task["point_id"]
+    assert plain.point_id != task.point_id
     with pytest.raises(SweepSpecError, match="no such file"):
         parse_spec({**base, "replace": {"controller": "nowhere.fmu"}}, base_dir=tmp_path)
     # a replacement that cannot run stops the sweep before any run, with the checks' message

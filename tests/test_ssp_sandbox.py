@@ -256,7 +256,7 @@ def test_a_sweep_spec_sets_how_its_system_files_are_read(tmp_path):
     base = {"systems": ["paper"], "parameters": {"actuator.tip_force_effectiveness": [0.5]}}
     spec = parse_spec({**base, "allow_external_fmus": True, "ssp_size_limit": 5}, base_dir=tmp_path)
     assert spec.reading == {"allow_external_fmus": True, "ssp_size_limit": 5 * 10**6}
-    assert make_tasks(spec)[0]["reading"] == spec.reading
+    assert make_tasks(spec)[0].reading == spec.reading
     for key, value in (("allow_external_fmus", "yes"), ("ssp_size_limit", -1)):
         with pytest.raises(SweepSpecError, match=key):
             parse_spec({**base, key: value}, base_dir=tmp_path)

@@ -104,16 +104,16 @@ seed = 7
 
 
 def test_point_ids_are_stable_and_depend_on_the_settings(tmp_path):
-    ids = [t["point_id"] for t in make_tasks(parse_spec(_write(tmp_path, GRID_SPEC)), tmp_path)]
+    ids = [t.point_id for t in make_tasks(parse_spec(_write(tmp_path, GRID_SPEC)), tmp_path)]
     assert len(set(ids)) == 4
-    assert ids == [t["point_id"] for t in
+    assert ids == [t.point_id for t in
                    make_tasks(parse_spec(_write(tmp_path, GRID_SPEC, "b.toml")), tmp_path / "x")]
     longer = GRID_SPEC.replace("stop_time = 0.6", "stop_time = 0.7")
-    assert not set(ids) & {t["point_id"] for t in
+    assert not set(ids) & {t.point_id for t in
                            make_tasks(parse_spec(_write(tmp_path, longer, "c.toml")), tmp_path)}
     # extending an axis keeps the ids of the existing points (so they are not run again)
     wider = GRID_SPEC.replace("[0.3, 1.0]", "[0.3, 0.6, 1.0]")
-    assert set(ids) < {t["point_id"] for t in
+    assert set(ids) < {t.point_id for t in
                        make_tasks(parse_spec(_write(tmp_path, wider, "d.toml")), tmp_path)}
 
 

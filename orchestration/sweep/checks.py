@@ -23,15 +23,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .api import loaded_system, split_assignments
-from .checks import binding_problem, check_system, load_model_descriptions
-from .master import step_counts
-from .metrics import compute_metrics
-from .replacement import parse_map, rename_parameters, replace_components
-from .ssp import SystemDescription, SystemDescriptionError
-from .suggest import listing, suggestion, unknown
-from .sweep import PROFILE_INTERVAL, SweepSpec, SweepSpecError, _system_key
-from .systems import BUILTIN
+from ..api import loaded_system, split_assignments
+from ..checks import binding_problem, check_system, load_model_descriptions
+from ..master import step_counts
+from ..metrics import compute_metrics
+from ..replacement import parse_map, rename_parameters, replace_components
+from ..ssp import SystemDescription, SystemDescriptionError
+from ..suggest import listing, suggestion, unknown
+from ..systems import BUILTIN
+from .errors import SweepSpecError
+from .points import _system_key
+from .runners import PROFILE_INTERVAL
+from .spec import SweepSpec
 
 
 def check_spec(spec: SweepSpec, fmu_dir) -> None:

@@ -1,0 +1,108 @@
+"""A run read back from its folder, for redrawing its figures as the run drew them: the
+signals and profiles (``signals.csv``, ``profiles.csv``), the label (the ``run`` field of
+``metrics.json``, else the folder's name), the parameters and profile positions (from the
+recorded system, ``system.ssp``; ``system.ssd`` of older runs; else the figures' defaults)."""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..runfiles import _OLD_SYSTEM_FILE, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE
+
+#: an element of an output array, ``gamma[3]`` (as the recorder groups them into profiles)
+_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+
+
+class NotARunFolder(ValueError):
+    """A folder without a run's signals.csv (with the folder and what is missing)."""
+
+
+@dataclass
+class RecordedRun:
+    """What :func:`~orchestration.figures.result_run_figures` takes from a SimulationResult,
+    read from a run's folder by :func:`read_run`."""
+
+    system: str                     # the run's label: the figures' title prefix
+    signals: np.ndarray
+    profiles: np.ndarray | None
+    parameters: dict = field(default_factory=dict)         # component -> {name: value}
+    profile_positions: dict = field(default_factory=dict)  # profile column -> indices j
+
+
+def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
+    """(signals, profiles) read from ``run_dir``/signals.csv and profiles.csv (None if absent)."""
+    from fmpy.util import read_csv
+
+    run_dir = Path(run_dir)
+    signals = read_csv(str(run_dir / SIGNALS_FILE))
+    profiles_path = run_dir / PROFILES_FILE
+    profiles = read_csv(str(profiles_path)) if profiles_path.exists() else None
+    return signals, profiles
+
+
+def read_run(run_dir) -> RecordedRun:
+    """The run recorded in ``run_dir`` (NotARunFolder without its signals.csv). The parameters
+    are under the system's names (a ``--map``ped replacement's mapped back, as the run's own
+    figures had them); a recorded system that cannot be read is a warning, and the figures'
+    defaults apply (theta_d = pi/3, s = 1 m, profile elements 0..N)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / SIGNALS_FILE).is_file():
+        what = "no such folder" if not run_dir.is_dir() else f"not a run folder (no {SIGNALS_FILE})"
+        raise NotARunFolder(f"{run_dir}: {what}")
+    signals, profiles = load_run(run_dir)
+    record = _run_record(run_dir)
+    parameters, positions = _recorded_system(run_dir, record.get("overrides", {}).get("map", {}))
+    return RecordedRun(str(record.get("label", run_dir.name)), signals, profiles, parameters,
+                       {c: p for c, p in positions.items()
+                        if profiles is not None and c in (profiles.dtype.names or ())})
+
+
+def _run_record(run_dir: Path) -> dict:
+    """The ``run`` field of the folder's metrics.json ({} without one)."""
+    try:
+        record = json.loads((run_dir / METRICS_FILE).read_text()).get("run")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
+def _recorded_system(run_dir: Path, renames: dict) -> tuple[dict, dict]:
+    """(parameters under the system's names, profile column -> element indices) of the
+    folder's recorded system; ({}, {}) without one."""
+    from ..checks import load_model_descriptions
+    from ..replacement import parse_map
+    from ..ssp import SystemDescriptionError, opened_system
+
+    path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)
+                 if (run_dir / name).is_file()), None)
+    if path is None:
+        return {}, {}
+    try:  # nothing runs: an older run's .ssd may name the FMUs' folder
+        with opened_system(path, allow_external_fmus=True) as system:
+            back = {component: {own: name for name, own in names.items()}
+                    for component, names in parse_map(renames).items()}
+            parameters = {c.name: {back.get(c.name, {}).get(n, n): v
+                                   for n, v in c.parameters.items()} for c in system.components}
+            descriptions, _ = load_model_descriptions(system)
+    except (SystemDescriptionError, ValueError, OSError) as error:
+        warnings.warn(f"{path}: not read ({error}); the figures take theta_d = pi/3, s = 1 m")
+        return {}, {}
+    return parameters, _profile_positions(descriptions)
+
+
+def _profile_positions(descriptions: dict) -> dict:
+    """component.base -> the sorted element indices j of its Real output array base[j]."""
+    positions: dict[str, list[int]] = {}
+    for component, md in descriptions.items():
+        for variable in md.modelVariables:
+            match = _ELEMENT.match(variable.name)
+            if match and variable.causality == "output" and variable.type == "Real":
+                positions.setdefault(f"{component}.{match['base']}", []).append(
+                    int(match["index"]))
+    return {column: np.array(sorted(indices)) for column, indices in positions.items()}

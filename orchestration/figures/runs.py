@@ -1,0 +1,95 @@
+"""The figures of one run: those its data can make, written into a folder; from a
+:class:`~orchestration.master.SimulationResult` or a run read back from its folder
+(:class:`~orchestration.figures.recorded.RecordedRun`)."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from ..metrics import find_column, parameter_value
+from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES
+from .common import _check_format, _save, has_channels
+from .signals import angle_figure, channels_figure, energy_figure, estimates_figure, has_estimates
+from .surfaces import surface_figure
+
+
+def run_figures(signals, profiles, theta_d: float = math.pi / 3, title_prefix: str = "", *,
+                length: float = 1.0, profile_indices: dict | None = None,
+                max_rows: int = 200) -> dict:
+    """The figures the data of one run can make: key (of
+    :data:`~orchestration.runfiles.FIGURE_NAMES`) -> a function that builds that Figure.
+
+    gamma, alpha (when ``profiles`` has them), theta (when the signals have ``theta``),
+    channels (actuator outputs), estimates (qhat/Qhat of the adaptive law), energy (the arm's
+    ``energy``). ``profile_indices``: column -> element indices j
+    (``SimulationResult.profile_positions``); ``length``: arm length s [m].
+    """
+    makers = {}
+    for base in ("gamma", "alpha"):
+        column = find_column(profiles, base) if profiles is not None else None
+        if column is not None and len(profiles):
+            makers[base] = functools.partial(
+                surface_figure, profiles, column, length=length, max_rows=max_rows,
+                indices=(profile_indices or {}).get(column), title_prefix=title_prefix)
+    if signals is None or not len(signals):
+        return makers
+    for key, present, make in (
+            ("theta", find_column(signals, "theta") is not None,
+             functools.partial(angle_figure, signals, theta_d)),
+            ("channels", has_channels(signals), functools.partial(channels_figure, signals)),
+            ("estimates", has_estimates(signals), functools.partial(estimates_figure, signals)),
+            ("energy", find_column(signals, "energy") is not None,
+             functools.partial(energy_figure, signals))):
+        if present:
+            makers[key] = functools.partial(make, title_prefix=title_prefix)
+    return makers
+
+
+def save_figure(figure: Figure, path, key: str | None = None) -> Path:
+    """Write ``figure`` to ``path`` (format by its suffix: png, pdf, svg) and free it; ``key``
+    of a run figure (the surfaces are cropped to their content)."""
+    return _save(figure, Path(path), tight=key in ("gamma", "alpha"))
+
+
+def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
+                      title_prefix: str = "", *, length: float = 1.0,
+                      profile_indices: dict | None = None, max_rows: int = 200,
+                      figure_format: str = FIGURE_FORMATS[0]) -> list[Path]:
+    """Write the figures of one run (:func:`run_figures`) into ``out_dir`` as
+    ``<FIGURE_NAMES[key]>.<figure_format>`` (gamma_surface, alpha_surface, theta, channels,
+    estimates, energy; png, pdf or svg) and return their paths. What the data cannot make is
+    left out without error."""
+    suffix = _check_format(figure_format)
+    makers = run_figures(signals, profiles, theta_d, title_prefix, length=length,
+                         profile_indices=profile_indices, max_rows=max_rows)
+    return [save_figure(make(), Path(out_dir) / f"{FIGURE_NAMES[key]}.{suffix}", key)
+            for key, make in makers.items()]
+
+
+def result_run_figures(result, title_prefix: str | None = None,
+                       parameters: dict | None = None) -> dict:
+    """:func:`run_figures` of a :class:`SimulationResult`: theta_d and the arm length s are
+    taken from ``parameters`` (default ``result.parameters``; ``theta_d``, ``arm_length``;
+    defaults pi/3 and 1 m), the profile positions from ``result.profile_positions``, the
+    title prefix defaults to the system's name."""
+    parameters = result.parameters if parameters is None else parameters
+    return run_figures(
+        result.signals, result.profiles,
+        theta_d=float(parameter_value(parameters, "theta_d", math.pi / 3)),
+        title_prefix=result.system if title_prefix is None else title_prefix,
+        length=float(parameter_value(parameters, "arm_length", 1.0)),
+        profile_indices=result.profile_positions)
+
+
+def result_figures(result, out_dir, title_prefix: str | None = None,
+                   parameters: dict | None = None, *,
+                   figure_format: str = FIGURE_FORMATS[0]) -> list[Path]:
+    """Write the figures of a :class:`SimulationResult` (:func:`result_run_figures`) into
+    ``out_dir`` in ``figure_format``, as :func:`write_run_figures` does."""
+    suffix = _check_format(figure_format)
+    return [save_figure(make(), Path(out_dir) / f"{FIGURE_NAMES[key]}.{suffix}", key)
+            for key, make in result_run_figures(result, title_prefix, parameters).items()]

@@ -1,0 +1,235 @@
+"""The SPEC of a sweep (the TOML format: :mod:`orchestration.sweep`), parsed into a
+:class:`SweepSpec`; every key is checked as it is read (:class:`SweepSpecError`). Checks against
+the systems' model descriptions: :mod:`orchestration.sweep.checks`."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import SweepSpecError
+from .parameters import _RANGE_KEYS, Parameter, _check_name, _parameter, _scalar
+
+DEFAULT_METRIC = "max_abs_error_last_half_rad"
+METHODS = ("grid", "random", "latin-hypercube")
+_TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
+             "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
+             "replace", "map", "envelope", "allow_external_fmus", "ssp_size_limit"}
+
+
+@dataclass
+class SweepSpec:
+    """A parsed SPEC (see the module docstring)."""
+
+    name: str
+    systems: list[str]
+    parameters: list[Parameter]
+    method: str = "grid"
+    size: int | None = None
+    seed: int | None = None
+    stop_time: float = 10.0
+    step: float = 1e-3
+    output_interval: float | None = 0.01
+    ordering: str = "gauss-seidel"
+    fixed: dict = field(default_factory=dict)
+    replace: dict = field(default_factory=dict)   # component -> absolute FMU path
+    map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
+    envelope: dict | str | None = None            # orchestration.envelope setting (None: defaults)
+    reading: dict = field(default_factory=dict)   # allow_external_fmus, ssp_size_limit [bytes]
+    metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
+    figure_x: str | None = None
+    figure_y: str | None = None
+    description: str = ""
+    base_dir: Path = field(default_factory=Path.cwd)
+    text: str = ""
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return [p.name for p in self.parameters]
+
+
+def _flatten(table: dict, section: str) -> dict:
+    """{"actuator": {"x": 1}} -> {"actuator.x": 1}; range tables ({low, high, ...}) are leaves.
+    A name given twice (``"plant.M" = ...`` and ``plant.M = ...`` or a ``[section.plant]``
+    table: different keys to TOML) is an error naming both spellings."""
+    if not isinstance(table, dict):
+        raise SweepSpecError(f"SPEC: {section} = {table!r}: expected a table [{section}] of "
+                             "\"component.name\" = ... entries")
+    flat, spelled = {}, {}
+    for path, value in _leaves(table):
+        name = ".".join(path)
+        spelling = ".".join(f'"{key}"' if "." in key or "[" in key else key for key in path)
+        if len(path) > 1:
+            spelling += f" (a dotted key or a [{section}.{path[0]}] table)"
+        if name in flat:
+            raise SweepSpecError(f"SPEC: [{section}] {name} is given twice, as {spelled[name]} "
+                                 f"and as {spelling}: give it once")
+        flat[name], spelled[name] = value, spelling
+    return flat
+
+
+def _leaves(table: dict, path: tuple = ()):
+    """(key path, value) of every entry of nested tables; range tables are entries."""
+    for key, value in table.items():
+        if isinstance(value, dict) and not (set(value) & _RANGE_KEYS):
+            yield from _leaves(value, (*path, key))
+        else:
+            yield (*path, key), value
+
+
+
+def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) -> SweepSpec:
+    """A SPEC from a TOML file path, TOML text or an already-parsed dict."""
+    text, name = "", "sweep"
+    if isinstance(source, dict):
+        data = source
+        base = Path(base_dir) if base_dir is not None else Path.cwd()
+    else:
+        path = Path(source) if not (isinstance(source, str) and "\n" in source) else None
+        if path is not None:
+            if not path.is_file():
+                raise SweepSpecError(f"no such SPEC file: {path}")
+            try:
+                text, name = path.read_text(), path.stem
+            except UnicodeDecodeError as error:
+                raise SweepSpecError(f"SPEC {path}: not UTF-8 text (TOML): {error}") from None
+            base = Path(base_dir) if base_dir is not None else path.resolve().parent
+        else:
+            text = str(source)
+            base = Path(base_dir) if base_dir is not None else Path.cwd()
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise SweepSpecError(f"SPEC {path or '(text)'}: not valid TOML: {error}") from None
+    data = dict(data)
+    if isinstance(data.get("sweep"), dict):  # the settings may also sit in a [sweep] table
+        data = {**data.pop("sweep"), **data}
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise SweepSpecError(f"SPEC: unknown key(s) {sorted(unknown)} (known: {sorted(_TOP_KEYS)})")
+
+    if "system" in data and "systems" in data:
+        raise SweepSpecError("SPEC: give 'system' or 'systems', not both")
+    systems = data.get("systems", data.get("system", "paper"))
+    systems = [systems] if isinstance(systems, str) else list(systems)
+    if not systems or not all(isinstance(s, str) for s in systems):
+        raise SweepSpecError("SPEC: 'systems' must be a non-empty list of names or paths")
+    if len(set(systems)) != len(systems):
+        raise SweepSpecError(f"SPEC: a system is listed twice in {systems}")
+
+    method = data.get("method", "grid")
+    if method not in METHODS:
+        raise SweepSpecError(f"SPEC: method must be one of {METHODS}, got {method!r}")
+    raw_parameters = _flatten(data.get("parameters", {}), "parameters")
+    if not raw_parameters:
+        raise SweepSpecError("SPEC: [parameters] is empty: nothing to vary")
+    parameters = [_parameter(n, e) for n, e in raw_parameters.items()]
+    fixed = {}
+    for key, value in _flatten(data.get("set", {}), "set").items():
+        _check_name(key, "set")
+        fixed[key] = _scalar(value, f"set {key}")
+    both = set(fixed) & set(raw_parameters)
+    if both:
+        raise SweepSpecError(f"SPEC: {sorted(both)} both fixed in [set] and varied in [parameters]")
+
+    replace, renames = _replacements(data, base)
+
+    size, seed = data.get("size"), data.get("seed")
+    if method == "grid":
+        if size is not None:
+            raise SweepSpecError("SPEC: 'size' is for random/latin-hypercube; a grid's size is "
+                                 "the product of its axes")
+        for p in parameters:
+            p.grid_values()  # raises for ranges without num
+    else:
+        if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+            raise SweepSpecError(f"SPEC: method {method!r} needs 'size', a positive integer")
+        if seed is None:
+            raise SweepSpecError(f"SPEC: method {method!r} needs a 'seed' (so that the sample, "
+                                 "and resuming it, is reproducible)")
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise SweepSpecError("SPEC: 'seed' must be an integer")
+
+    figure = data.get("figure", {})
+    if not isinstance(figure, dict) or set(figure) - {"metric", "x", "y"}:
+        raise SweepSpecError("SPEC: [figure] takes metric, x and y")
+    metrics = figure.get("metric", DEFAULT_METRIC)
+    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
+    names = [p.name for p in parameters]
+    for axis in ("x", "y"):
+        if figure.get(axis) is not None and figure[axis] not in names:
+            raise SweepSpecError(f"SPEC: [figure] {axis} = {figure[axis]!r} is not a varied "
+                                 f"parameter ({names})")
+
+    def number(key, default, allow_none=False):
+        value = data.get(key, default)
+        if value is None and allow_none:
+            return None
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
+            raise SweepSpecError(f"SPEC: {key} must be a positive number, got {value!r}")
+        return float(value)
+
+    ordering = data.get("ordering", "gauss-seidel")
+    if ordering not in ("gauss-seidel", "jacobi"):
+        raise SweepSpecError(f"SPEC: ordering must be 'gauss-seidel' or 'jacobi', got {ordering!r}")
+    return SweepSpec(
+        name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
+        size=size, seed=seed, stop_time=number("stop_time", 10.0), step=number("step", 1e-3),
+        output_interval=number("output_interval", 0.01, allow_none=True), ordering=ordering,
+        fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
+        reading=_reading(data),
+        metrics=metrics, figure_x=figure.get("x"),
+        figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+
+
+def _reading(data: dict) -> dict:
+    """How the SPEC's system files are read: allow_external_fmus = true, ssp_size_limit [MB]
+    (README 'Security'); not part of the point id (they only refuse or allow a run)."""
+    from ..sandbox import size_limit_bytes
+
+    allow = data.get("allow_external_fmus", False)
+    limit = data.get("ssp_size_limit")
+    if not isinstance(allow, bool):
+        raise SweepSpecError(f"SPEC: allow_external_fmus must be true or false, got {allow!r}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float))
+                              or not limit > 0):
+        raise SweepSpecError(f"SPEC: ssp_size_limit must be a positive number of MB, got {limit!r}")
+    return {"allow_external_fmus": allow, "ssp_size_limit": size_limit_bytes(limit)}
+
+
+def _envelope(data: dict) -> dict | str | None:
+    """The SPEC's envelope: absent (the default bounds), "off", or a [envelope] table of
+    "component.variable" = bound, checked as the master will read it."""
+    from ..envelope import Envelope
+
+    setting = data.get("envelope")
+    if setting is None:
+        return None
+    setting = _flatten(setting, "envelope") if isinstance(setting, dict) else setting
+    if not (isinstance(setting, dict) or (isinstance(setting, str) and setting == "off")):
+        raise SweepSpecError(f"SPEC: envelope = {setting!r}: expected \"off\" or a table "
+                             "[envelope] of \"component.variable\" = bound")
+    try:
+        Envelope.from_setting(setting)
+    except ValueError as error:
+        raise SweepSpecError(f"SPEC: [envelope]: {error}") from None
+    return setting
+
+
+def _replacements(data: dict, base: Path) -> tuple[dict, dict]:
+    """The SPEC's [replace] (component = FMU path, relative to the SPEC) and [map] tables."""
+    replace, renames = data.get("replace", {}), _flatten(data.get("map", {}), "map")
+    if not isinstance(replace, dict) or not all(isinstance(v, str) for v in replace.values()):
+        raise SweepSpecError("SPEC: [replace] takes COMPONENT = \"path/to/Block.fmu\"")
+    paths = {name: (base / path).resolve() for name, path in replace.items()}
+    for name, path in paths.items():
+        if not path.is_file():
+            raise SweepSpecError(f"SPEC: [replace] {name} = {replace[name]!r}: no such file "
+                                 f"({path})")
+    for key, value in renames.items():
+        _check_name(key, "map")
+        if not isinstance(value, str):
+            raise SweepSpecError(f"SPEC: [map] {key} = {value!r}: expected the replacement's "
+                                 "variable name (a string)")
+    return {name: str(path) for name, path in paths.items()}, renames
