@@ -117,6 +117,53 @@ def test_point_ids_are_stable_and_depend_on_the_settings(tmp_path):
                        make_tasks(parse_spec(_write(tmp_path, wider, "d.toml")), tmp_path)}
 
 
+def _format_point_id(identity: dict) -> str:
+    """A point's id as the results table defines it: the first 16 hex digits of the SHA-256
+    of the identity as compact JSON with sorted keys."""
+    import hashlib
+    import json
+
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def test_a_table_of_the_formats_point_ids_resumes_without_running(fmu_dir, tmp_path):
+    """A table written with ids computed here from the format (as the code before the sweep
+    package wrote them) counts as done: a rerun runs nothing and keeps the rows."""
+    spec = parse_spec(_write(tmp_path, GRID_SPEC))
+    fixed = {"actuator.tip_force_failure_time": 0.1, "actuator.hub_torque_failure_time": 0.1}
+    names = ["actuator.tip_force_effectiveness", "actuator.hub_torque_effectiveness"]
+    points = [dict(zip(names, values)) for values in ([0.2, 0.3], [0.2, 1.0], [1.0, 0.3],
+                                                       [1.0, 1.0])]
+    ids = [_format_point_id({"system": "paper", "stop_time": 0.6, "step": 0.001,
+                             "output_interval": 0.01, "ordering": "gauss-seidel", "set": fixed,
+                             "point": point}) for point in points]
+    assert [t.point_id for t in make_tasks(spec, fmu_dir)] == ids
+    out = tmp_path / "out"
+    out.mkdir()
+    lines = ["point_id,index,system," + ",".join(names) + ",status,error,error_block,"
+             "error_time_s,rms_error_rad"]
+    lines += [f"{pid},{i},paper,{p[names[0]]!r},{p[names[1]]!r},ok,,,,0.5"
+              for i, (pid, p) in enumerate(zip(ids, points))]
+    (out / "results.csv").write_text("\n".join(lines) + "\n")
+    report = run_sweep(spec, out, fmu_dir=fmu_dir, workers=1, progress=False, figures=False)
+    assert (report.total, report.skipped, report.ok, report.failed) == (4, 4, 0, 0)
+    assert [row["rms_error_rad"] for row in read_table(out / "results.csv")] == [0.5] * 4
+
+
+def test_a_task_is_frozen_and_pickles(fmu_dir, tmp_path):
+    import dataclasses
+    import pickle
+
+    (task, *_) = make_tasks(parse_spec(_write(tmp_path, GRID_SPEC)), fmu_dir)
+    assert pickle.loads(pickle.dumps(task)) == task
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        task.stop_time = 1.0
+    assert {f.name for f in dataclasses.fields(task)} == {
+        "point_id", "index", "system", "reference", "values", "fixed", "fmu_dir", "replace",
+        "map", "envelope", "reading", "stop_time", "step", "output_interval", "ordering"}
+
+
 @pytest.mark.parametrize("text, message", [
     ("[parameters]\n", "nothing to vary"),
     ('[parameters]\nk1 = [1, 2]\n', "COMPONENT.PARAMETER"),

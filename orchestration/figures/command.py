@@ -102,8 +102,7 @@ def _first_repeated(names: list[str]) -> str:
 
 def _redraw_run(folder: Path, out: Path, args) -> list[Path]:
     from ..runfiles import record_files
-    from .recorded import read_run
-    from .runs import result_figures
+    from . import read_run, result_figures  # the package's (as the API draws)
 
     run = read_run(folder)
     with hold_folder(out, task="figures", wait=args.wait_for_lock):
@@ -124,8 +123,7 @@ def _redraw_sweep(folder: Path, out: Path, args) -> list[Path]:
 def _compare(args) -> list[Path]:
     from ..metrics import theta_desired
     from ..runlabel import comparison_title
-    from .comparison import comparison_figure
-    from .recorded import read_run
+    from . import comparison_figure, read_run  # the package's (as the API draws)
 
     runs = dict(_labelled(text) for text in args.folders)
     if len(runs) < 2:

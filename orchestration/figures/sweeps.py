@@ -257,15 +257,20 @@ def redraw_sweep_figures(spec, table: Path | str, out_dir: Path | str, *, fmu_di
 
 
 def read_sweep_spec(folder: Path | str):
-    """The SPEC a sweep folder was written by (its ``spec.toml``; paths in it relative to the
-    SPEC's own folder, which ``sweep.json`` names, else to this one)."""
+    """The SPEC a sweep folder was written by: its ``spec.toml``, named and with paths relative
+    to the SPEC's own folder as ``sweep.json`` says (else the folder's)."""
     import json
 
     from ..sweep import parse_spec
 
     folder = Path(folder)
     try:
-        base = json.loads((folder / "sweep.json").read_text()).get("spec_dir")
-    except (OSError, ValueError, AttributeError):
-        base = None
-    return parse_spec(folder / "spec.toml", base_dir=base if isinstance(base, str) else folder)
+        manifest = json.loads((folder / "sweep.json").read_text())
+    except (OSError, ValueError):
+        manifest = {}
+    manifest = manifest if isinstance(manifest, dict) else {}
+    base = manifest.get("spec_dir")
+    spec = parse_spec(folder / "spec.toml", base_dir=base if isinstance(base, str) else folder)
+    if isinstance(manifest.get("name"), str):
+        spec.name = manifest["name"]
+    return spec
