@@ -29,7 +29,7 @@ SYSTEM_FILE = "system.ssp"
 _OLD_SYSTEM_FILE = "system.ssd"
 #: file formats of the figures (``--figure-format``), the default first
 FIGURE_FORMATS = ("png", "pdf", "svg")
-#: figure -> file name without suffix of the run figures written by orchestration/figures.py
+#: figure -> file name without suffix of the run figures written by orchestration.figures
 FIGURE_NAMES = {"gamma": "gamma_surface", "alpha": "alpha_surface", "theta": "theta",
                 "channels": "channels", "estimates": "estimates", "energy": "energy"}
 #: figure -> file name of the run figures in the default format (PNG)

@@ -1,4 +1,4 @@
-"""Sweeps (orchestration/sweep.py): SPEC parsing, points, ids, and sweeps through the FMUs.
+"""Sweeps (orchestration/sweep/): SPEC parsing, points, ids, and sweeps through the FMUs.
 
 The sweep tests run short closed loops (0.6 s) on tiny grids; the failure time is moved to
 0.1 s so that the effectiveness values matter within the run.

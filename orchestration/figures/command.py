@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ..outlock import OutputFolderError, add_wait_option, hold_folder
 from ..runfiles import FIGURE_FORMATS, SIGNALS_FILE, add_figure_format_option
+from ..stopping import DeferredInterrupt
 
 HELP = "redraw the figures of run or sweep folders, or compare runs (--compare)"
 #: the files that make a sweep folder
@@ -106,7 +107,8 @@ def _redraw_run(folder: Path, out: Path, args) -> list[Path]:
 
     run = read_run(folder)
     with hold_folder(out, task="figures", wait=args.wait_for_lock):
-        written = result_figures(run, out, figure_format=args.figure_format)
+        with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
+            written = result_figures(run, out, figure_format=args.figure_format)
         if out.resolve() == folder.resolve():  # the run's own files (a later run replaces them)
             record_files(out, [path.name for path in written])
     return written
@@ -135,7 +137,8 @@ def _compare(args) -> list[Path]:
     recorded = {label: read_run(folder) for label, folder in runs.items()}
     path = _comparison_path(args, list(runs.values()))
     first = next(iter(recorded.values()))
-    with hold_folder(path.parent, task="comparison figure", wait=args.wait_for_lock):
+    with hold_folder(path.parent, task="comparison figure", wait=args.wait_for_lock), \
+            DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
         return [comparison_figure({label: run.signals for label, run in recorded.items()}, path,
                                   theta_d=theta_desired(first.parameters),
                                   title=comparison_title({label: run.system

@@ -84,54 +84,7 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
                    for name, unit, i, text in CHANNELS]
 
     for kind, variable, ax, ylabel in panels:
-        unit = ylabel.rsplit("[", 1)[-1].rstrip("]")  # the panel's unit, for the legend
-        late_curves = []
-        for k, (label, signals) in enumerate(runs.items()):
-            color, ls = _RUN_STYLES[k % len(_RUN_STYLES)]
-            if kind == "rms":
-                column = _channel_columns(signals, variable)["tau"]
-                y = None if column is None else np.asarray(signals[column], dtype=float)
-            else:
-                y = _signal(signals, variable, required=False)
-            if y is None:
-                continue
-            t = _time(signals)
-            late = t >= zoom
-            if kind == "error":
-                y = np.abs(y - theta_d)
-                ax.semilogy(t, np.where(y > 0, y, np.nan), color=color, ls=ls, lw=1.0,
-                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} rad")
-            elif kind == "rms":
-                level = moving_rms(t, y, rms_window)
-                # the peak as the metrics define it: after the start transient's jump
-                after_start = y[t >= t[0] + START_TRANSIENT_S - 1e-9]
-                peak = float(np.nanmax(np.abs(after_start))) if after_start.size else math.nan
-                ax.semilogy(t, np.where(level > 0, level, np.nan), color=color, ls=ls, lw=1.2,
-                            label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g} {unit}, "
-                                  f"peak t≥{START_TRANSIENT_S:g} s {peak:.3g} {unit}")
-            else:
-                ax.plot(t, y, color=color, ls=ls, lw=1.0,
-                        label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} {unit}")
-                if late.any():
-                    late_curves.append((t[late], y[late], color, ls))
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3, which="major")
-        if not ax.lines:
-            ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes,
-                    color="0.5")
-            continue
-        if kind != "zoom":
-            decade_log_axis(ax)
-            ax.grid(alpha=0.12, which="minor")
-        # above the axes, off the curves
-        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), borderaxespad=0.0, fontsize=8,
-                  frameon=False)
-        if late_curves:
-            inset = _zoom_inset(ax, [np.nanmin(c[1]) for c in late_curves],
-                                [np.nanmax(c[1]) for c in late_curves], zoom, t1)
-            for t, y, color, ls in late_curves:
-                inset.plot(t, y, color=color, ls=ls, lw=0.9)
-            ax.indicate_inset_zoom(inset, edgecolor="0.5")
+        _comparison_panel(ax, kind, variable, ylabel, runs, theta_d, zoom, t1, rms_window)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     if t1 > t0:
@@ -139,6 +92,70 @@ def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: 
     figure.suptitle(title or "comparison: " + " vs ".join(runs), fontsize=13)
     figure.tight_layout()
     return figure
+
+
+def _comparison_panel(ax, kind: str, variable: str, ylabel: str, runs: dict, theta_d: float,
+                      zoom: float, t1: float, rms_window: float) -> None:
+    """One panel of :func:`build_comparison_figure`: ``kind`` "error" (|theta - theta_d|),
+    "zoom" (a signal with its inset from ``zoom``) or "rms" (|tau_i| as a moving RMS)."""
+    unit = ylabel.rsplit("[", 1)[-1].rstrip("]")  # the panel's unit, for the legend
+    late_curves = []
+    for k, (label, signals) in enumerate(runs.items()):
+        if kind == "rms":
+            column = _channel_columns(signals, variable)["tau"]
+            y = None if column is None else np.asarray(signals[column], dtype=float)
+        else:
+            y = _signal(signals, variable, required=False)
+        if y is None:
+            continue
+        late = _run_curve(ax, kind, label, _time(signals), y, _RUN_STYLES[k % len(_RUN_STYLES)],
+                          theta_d, zoom, unit, rms_window)
+        if late is not None:
+            late_curves.append(late)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, which="major")
+    if not ax.lines:
+        ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes,
+                color="0.5")
+        return
+    if kind != "zoom":
+        decade_log_axis(ax)
+        ax.grid(alpha=0.12, which="minor")
+    # above the axes, off the curves
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), borderaxespad=0.0, fontsize=8,
+              frameon=False)
+    if late_curves:
+        inset = _zoom_inset(ax, [np.nanmin(c[1]) for c in late_curves],
+                            [np.nanmax(c[1]) for c in late_curves], zoom, t1)
+        for t, y, color, ls in late_curves:
+            inset.plot(t, y, color=color, ls=ls, lw=0.9)
+        ax.indicate_inset_zoom(inset, edgecolor="0.5")
+
+
+def _run_curve(ax, kind: str, label: str, t: np.ndarray, y: np.ndarray, style: tuple,
+               theta_d: float, zoom: float, unit: str, rms_window: float):
+    """One run's curve in a comparison panel, its RMS (and peak) from ``zoom`` in the legend;
+    returns its late part (t, y, colour, line style) for a "zoom" panel's inset, else None."""
+    color, ls = style
+    late = t >= zoom
+    if kind == "error":
+        y = np.abs(y - theta_d)
+        ax.semilogy(t, np.where(y > 0, y, np.nan), color=color, ls=ls, lw=1.0,
+                    label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} rad")
+    elif kind == "rms":
+        level = moving_rms(t, y, rms_window)
+        # the peak as the metrics define it: after the start transient's jump
+        after_start = y[t >= t[0] + START_TRANSIENT_S - 1e-9]
+        peak = float(np.nanmax(np.abs(after_start))) if after_start.size else math.nan
+        ax.semilogy(t, np.where(level > 0, level, np.nan), color=color, ls=ls, lw=1.2,
+                    label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.3g} {unit}, "
+                          f"peak t≥{START_TRANSIENT_S:g} s {peak:.3g} {unit}")
+    else:
+        ax.plot(t, y, color=color, ls=ls, lw=1.0,
+                label=f"{label}: RMS t≥{zoom:g} s {_rms(y[late]):.2e} {unit}")
+        if late.any():
+            return t[late], y[late], color, ls
+    return None
 
 
 def comparison_figure(runs: dict, out_path, theta_d: float = math.pi / 3, *,

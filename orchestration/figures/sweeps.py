@@ -96,35 +96,12 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
     systems = systems or list(dict.fromkeys(r["system"] for r in rows))
     by_system = {s: [r for r in rows if r["system"] == s] for s in systems}
     label = {s: _SYSTEM_LABELS.get(s, Path(s).stem) for s in systems}
-    any_failed = any(r["status"] != "ok" for r in rows)
-
-    def reduced(subset, keys):
-        """(key values) -> (worst metric over the ok rows or nan, any failed)."""
-        cells: dict = {}
-        for r in subset:
-            key = tuple(_as_float(r.get(k)) for k in keys)
-            value, failed = cells.get(key, (math.nan, False))
-            if r["status"] == "ok":
-                v = _as_float(r.get(metric))
-                value = v if math.isnan(value) else max(value, v)
-            else:
-                failed = True
-            cells[key] = (value, failed)
-        return cells
-
     if y is None:
-        return _sweep_lines(systems, {s: reduced(by_system[s], [x]) for s in systems}, rows,
-                            metric, x, label, labels, title)
+        return _sweep_lines(systems, {s: _reduced(by_system[s], [x], metric) for s in systems},
+                            rows, metric, x, label, labels, title)
 
-    grids = {s: reduced(by_system[s], [x, y]) for s in systems}
-    values = [v for g in grids.values() for v, _ in g.values() if math.isfinite(v)]
-    norm = None
-    if values:
-        low, high = min(values), max(values)
-        if low > 0 and high / low > 20:
-            norm = colors.LogNorm(low, high)
-        else:
-            norm = colors.Normalize(low, high if high > low else low + 1e-12)
+    grids = {s: _reduced(by_system[s], [x, y], metric) for s in systems}
+    norm = _colour_scale([v for g in grids.values() for v, _ in g.values() if math.isfinite(v)])
     figure = _new_figure(figsize=(5.2 * len(systems) + 1.6, 5.4), layout="constrained")
     axes = figure.subplots(1, len(systems), squeeze=False)[0]
     image = None
@@ -133,26 +110,10 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
         xs = sorted({k[0] for k in cells})
         ys = sorted({k[1] for k in cells})
         if len(cells) == len(xs) * len(ys):  # a grid: one cell per (x, y), axes by index
-            data = np.full((len(ys), len(xs)), np.nan)
-            for (kx, ky), (value, failed) in cells.items():
-                data[ys.index(ky), xs.index(kx)] = value
-            image = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto",
-                              norm=norm, cmap="viridis")
-            bad = [(xs.index(kx), ys.index(ky)) for (kx, ky), (_, f) in cells.items() if f]
-            for (kx, ky), (value, failed) in cells.items():
-                if not failed and len(xs) * len(ys) <= 64 and math.isfinite(value):
-                    ax.text(xs.index(kx), ys.index(ky), f"{value:.2g}", ha="center",
-                            va="center", fontsize=7,
-                            color="white" if norm(value) < 0.5 else "black")
-            ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs],
-                          rotation=45 if len(xs) > 6 else 0)
-            ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
-        else:  # scattered samples
-            ok = [(k, v) for k, (v, f) in cells.items() if math.isfinite(v)]
-            bad = [k for k, (v, f) in cells.items() if f and not math.isfinite(v)]
-            if ok:
-                image = ax.scatter([k[0] for k, _ in ok], [k[1] for k, _ in ok],
-                                   c=[v for _, v in ok], norm=norm, cmap="viridis", s=40)
+            drawn, bad = _grid_panel(ax, cells, xs, ys, norm)
+        else:
+            drawn, bad = _scatter_panel(ax, cells, norm)
+        image = drawn if drawn is not None else image
         if bad:
             _failed_marks(ax, [k[0] for k in bad], [k[1] for k in bad])
         ax.set_facecolor("0.85")  # cells without a value (failed runs)
@@ -161,12 +122,68 @@ def sweep_figure(rows: list[dict], metric: str, x: str, y: str | None = None,
         ax.set_title(label[s])
     if image is not None:
         figure.colorbar(image, ax=list(axes), label=metric_label(metric), shrink=0.9)
-    if any_failed:
+    if any(r["status"] != "ok" for r in rows):
         figure.legend(handles=[h for ax in axes for h in ax.get_lines()
                                if h.get_label() == "failed or diverged"][:1],
                       loc="outside lower right", fontsize=9, frameon=False)
     figure.suptitle(title or metric_label(metric))
     return figure
+
+
+def _reduced(rows: list[dict], keys: list[str], metric: str) -> dict:
+    """(values of ``keys``) -> (worst ``metric`` over the ok rows or nan, any failed)."""
+    cells: dict = {}
+    for r in rows:
+        key = tuple(_as_float(r.get(k)) for k in keys)
+        value, failed = cells.get(key, (math.nan, False))
+        if r["status"] == "ok":
+            v = _as_float(r.get(metric))
+            value = v if math.isnan(value) else max(value, v)
+        else:
+            failed = True
+        cells[key] = (value, failed)
+    return cells
+
+
+def _colour_scale(values: list[float]):
+    """The heat maps' common colour scale: log where the values span more than 20x."""
+    if not values:
+        return None
+    low, high = min(values), max(values)
+    if low > 0 and high / low > 20:
+        return colors.LogNorm(low, high)
+    return colors.Normalize(low, high if high > low else low + 1e-12)
+
+
+def _grid_panel(ax, cells: dict, xs: list, ys: list, norm):
+    """One heat map of grid cells (axes by index, small grids with their values): (image,
+    failed cells)."""
+    data = np.full((len(ys), len(xs)), np.nan)
+    for (kx, ky), (value, failed) in cells.items():
+        data[ys.index(ky), xs.index(kx)] = value
+    image = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto",
+                      norm=norm, cmap="viridis")
+    bad = [(xs.index(kx), ys.index(ky)) for (kx, ky), (_, f) in cells.items() if f]
+    for (kx, ky), (value, failed) in cells.items():
+        if not failed and len(xs) * len(ys) <= 64 and math.isfinite(value):
+            ax.text(xs.index(kx), ys.index(ky), f"{value:.2g}", ha="center",
+                    va="center", fontsize=7,
+                    color="white" if norm(value) < 0.5 else "black")
+    ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs],
+                  rotation=45 if len(xs) > 6 else 0)
+    ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
+    return image, bad
+
+
+def _scatter_panel(ax, cells: dict, norm):
+    """Scattered samples coloured by their value: (image or None, failed samples)."""
+    ok = [(k, v) for k, (v, f) in cells.items() if math.isfinite(v)]
+    bad = [k for k, (v, f) in cells.items() if f and not math.isfinite(v)]
+    image = None
+    if ok:
+        image = ax.scatter([k[0] for k, _ in ok], [k[1] for k, _ in ok],
+                           c=[v for _, v in ok], norm=norm, cmap="viridis", s=40)
+    return image, bad
 
 
 def _sweep_lines(systems, cells_of, rows, metric, x, label, labels, title) -> Figure:

@@ -43,6 +43,20 @@ def add_arguments(parser) -> None:
     add_figure_format_option(parser)
 
 
+def _dry_run(spec, out: Path, args) -> int:
+    """--dry-run: list the points (index, system, id, done or todo, values); run nothing."""
+    check_against_systems(spec, Path(args.fmu_dir).resolve())
+    tasks = make_tasks(spec, args.fmu_dir)
+    table = ResultsTable(out / RESULTS_FILE, list(ID_COLUMNS), repair=False)
+    done = table.done(args.retry_failed)
+    for t in tasks:
+        mark = "done" if t.point_id in done else "todo"
+        values = ", ".join(f"{k}={v}" for k, v in t.values.items())
+        print(f"{t.index:5d} {t.system:<10} {t.point_id} {mark}  {values}")
+    print(f"{len(tasks)} run(s), {sum(t.point_id in done for t in tasks)} done")
+    return 0
+
+
 def command(args) -> int:
     """The ``sweep`` subcommand."""
     try:
@@ -64,16 +78,7 @@ def command(args) -> int:
                 print(f"wrote {path}")
             return 0
         if args.dry_run:
-            check_against_systems(spec, Path(args.fmu_dir).resolve())
-            tasks = make_tasks(spec, args.fmu_dir)
-            table = ResultsTable(out / RESULTS_FILE, list(ID_COLUMNS), repair=False)
-            done = table.done(args.retry_failed)
-            for t in tasks:
-                mark = "done" if t.point_id in done else "todo"
-                values = ", ".join(f"{k}={v}" for k, v in t.values.items())
-                print(f"{t.index:5d} {t.system:<10} {t.point_id} {mark}  {values}")
-            print(f"{len(tasks)} run(s), {sum(t.point_id in done for t in tasks)} done")
-            return 0
+            return _dry_run(spec, out, args)
         report = run_sweep(spec, out, fmu_dir=args.fmu_dir, workers=args.workers,
                            scheduler=args.scheduler, retry_failed=args.retry_failed,
                            figures=not args.no_figures, progress=not args.quiet,
