@@ -8,9 +8,12 @@ package is ``_<identifier>_<digest>_bundle`` and the entry module ``<identifier>
 ``<digest>`` is a hash of everything bundled (see :func:`code_digest`). Two versions of an FMU
 (a rebuilt or modified plant) then run side by side in one process, each its own code; the model
 identifier (the class name in the entry module, which pythonfmu writes into the model
-description) stays the recipe's. The bundle holds the published interface tables
-(``interface.py``), the shared adapter (``_fmi``) and the block's physics package; the FMU runs
-where only numpy and scipy are installed (pythonfmu embeds itself).
+description) stays the recipe's. The bundle holds the block's package and :data:`SHARED`: the
+published interface tables (``interface.py``), the shared checks of the cores (``_checks.py``)
+and the shared FMI adapter (``_fmi``); the FMU runs where only numpy and scipy are installed
+(pythonfmu embeds itself). That is also the import rule of a block (:func:`allowed_imports`):
+its modules import only its own package and :data:`SHARED`, so that what it imports is in its
+FMU (tests/test_block_imports.py checks every block's imports).
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ RECIPES: dict[str, FmuRecipe] = {
     "AdaptiveFTC": FmuRecipe("controller", "AdaptiveFTCSlave"),
     "BaselineController": FmuRecipe("controller", "BaselineControllerSlave"),
 }
+
+#: what every FMU bundles beside its block's package (names in fmus/): the only project code a
+#: block may import besides its own package
+SHARED = ("interface.py", "_checks.py", "_fmi")
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -121,15 +128,19 @@ def build_fmu(recipe_name: str, out_dir: Path | str = "build/fmus",
     return Path(fmu)
 
 
+def allowed_imports(block: str) -> frozenset[str]:
+    """The ``fmus`` modules and packages the code of ``block`` may import: its own package and
+    :data:`SHARED` (what its FMU bundles), as dotted names below ``fmus``."""
+    return frozenset({f"fmus.{block}", *(f"fmus.{Path(name).stem}" for name in SHARED)})
+
+
 def _stage_bundle(recipe: FmuRecipe, package: Path) -> None:
     """Copy the code of ``recipe``'s FMU into the new folder ``package``."""
     package.mkdir()
     (package / "__init__.py").write_text('"""Private code bundle of one FMU."""\n')
-    shutil.copy2(PACKAGE_DIR / "interface.py", package / "interface.py")
-    _copy_package(PACKAGE_DIR / "_fmi", package / "_fmi")
-    _copy_package(PACKAGE_DIR / recipe.block, package / recipe.block)
-
-
-def build_all(out_dir: Path | str = "build/fmus") -> list[Path]:
-    """Build every FMU of the project into ``out_dir``; returns their paths."""
-    return [build_fmu(name, out_dir) for name in RECIPES]
+    for name in (*SHARED, recipe.block):
+        source = PACKAGE_DIR / name
+        if source.is_dir():
+            _copy_package(source, package / name)
+        else:
+            shutil.copy2(source, package / name)

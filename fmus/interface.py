@@ -32,3 +32,7 @@ CHANNELS = (
 
 #: names of the controller's commands u_i = the actuator's inputs
 COMMANDS = tuple(f"{name}_command" for name, _, _ in CHANNELS)
+
+#: the paper's run (Section 4): start and stop time [s] and communication step [s], every
+#: FMU's DefaultExperiment
+PAPER_EXPERIMENT = {"start_time": 0.0, "stop_time": 10.0, "step_size": 1e-3}

@@ -9,12 +9,12 @@ continuously coupled closed loop that the co-simulation converges to as its step
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .actuator.backlash import PAPER_CHANNELS, FaultyActuatorModel
-from .controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
+from .controller.laws import (THETA_D_DEFAULT, AdaptiveFTCLaw, BaselineLaw, ControllerGains,
+                              DesignModel)
+from .interface import PAPER_EXPERIMENT
 from .plant.arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
 
 #: recorded columns, named as the co-simulation's (component.variable)
@@ -25,10 +25,11 @@ COLUMNS = ("plant.theta", "plant.gamma_tip", "plant.alpha_tip",
            "actuator.hub_torque_ideal")
 
 
-def run_closed_loop(stop_time: float = 10.0, step: float = 1e-3, controller: str = "adaptive",
+def run_closed_loop(stop_time: float = PAPER_EXPERIMENT["stop_time"],
+                    step: float = PAPER_EXPERIMENT["step_size"], controller: str = "adaptive",
                     n_cells: int = DEFAULT_CELLS, arm: ArmParameters | None = None,
                     channels=PAPER_CHANNELS, gains: ControllerGains | None = None,
-                    design: DesignModel | None = None, theta_d: float = math.pi / 3,
+                    design: DesignModel | None = None, theta_d: float = THETA_D_DEFAULT,
                     disturbances: bool = True, record_every: int = 1) -> np.ndarray:
     """Simulate the closed loop (defaults: the paper's scenario) and return a structured array
     with ``time`` and :data:`COLUMNS`, sampled every ``record_every`` steps and at the end.

@@ -43,7 +43,7 @@ def test_paper_channels_are_section_4():
     for c, a_r, a_l, s in zip(PAPER_CHANNELS, A_R, A_L, VARSIGMA):
         assert (c.slope, c.right_crossing, c.left_crossing, c.failure_time, c.effectiveness) == (
             OMEGA, a_r, a_l, T_F, s)
-        assert (c.ramp_duration, c.healthy, c.ideal) == (0.0, False, False)
+        assert (c.ramp_duration, c.healthy, c.no_backlash) == (0.0, False, False)
         c.validate()
 
 
@@ -191,7 +191,7 @@ def test_healthy_channel_keeps_effectiveness_one():
 
 def test_ideal_channel_has_no_backlash():
     # Crossings validated but ignored: v = omega*u for any command sequence, in both directions.
-    model = FaultyActuatorModel([channel(ideal=True, slope=2.5), PAPER_CHANNELS[1], channel(ideal=True)])
+    model = FaultyActuatorModel([channel(no_backlash=True, slope=2.5), PAPER_CHANNELS[1], channel(no_backlash=True)])
     rng = np.random.default_rng(3)
     for k, u in enumerate(rng.normal(scale=0.2, size=200)):     # mostly inside the real band
         t = 0.01 * k
@@ -337,12 +337,12 @@ NAN = float("nan")
 ])
 def test_bad_parameters_raise_naming_parameter_and_range(overrides, pattern):
     bad = channel(**overrides)
-    with pytest.raises(ValueError, match="^tip_force\\." + pattern.replace("{p}", "tip_force\\.")):
+    with pytest.raises(ValueError, match="^tip_force_" + pattern.replace("{p}", "tip_force_")):
         bad.validate("tip_force")
     with pytest.raises(ValueError, match="^" + pattern.replace("{p}", "")):
         bad.validate()
     # the model validates every channel and names the one at fault
-    with pytest.raises(ValueError, match="^hub_torque\\." + pattern.replace("{p}", "hub_torque\\.")):
+    with pytest.raises(ValueError, match="^hub_torque_" + pattern.replace("{p}", "hub_torque_")):
         FaultyActuatorModel([PAPER_CHANNELS[0], PAPER_CHANNELS[1], bad])
 
 

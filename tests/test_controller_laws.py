@@ -103,7 +103,7 @@ def test_defaults_are_the_papers():
     assert (d.omega, d.K, d.M, d.EI, d.J, d.I_h, d.arm_length) == (1.5, 2, 2, 10, 0.1, 1, 1)
     law = AdaptiveFTCLaw()
     assert law.qhat == [1.0] * 3 and law.Qhat == [0.0] * 3
-    assert law.theta_desired == math.pi / 3
+    assert law.theta_d == math.pi / 3
     assert len(MEASUREMENT_NAMES) == 11 and len(POSITION_NAMES) == 5
 
 
@@ -146,7 +146,7 @@ def test_baseline_sgn_of_zero_is_zero():
     x.update(alpha_tip=0.5, gamma_slope_tip=0.25, x_tip_dot=0.25,      # varpi1 = 0
              alpha_tip_dot=-0.75, alpha_slope_tip=0.75,                  # varpi2 = 0
              theta=1.5, theta_dot=-0.5)                                  # varpi3 = 0 (theta_d=1)
-    law = BaselineLaw(theta_desired=1.0)
+    law = BaselineLaw(theta_d=1.0)
     u, varpi = law.evaluate(0.0, as_vector(x))
     assert varpi == [0.0, 0.0, 0.0]
     u_ref, _ = paper_baseline_commands(x, PAPER_GAINS, PAPER_DESIGN, 1.0, (0.5, 0.5, 1.0))
@@ -206,7 +206,7 @@ def held_input_setup(phi, varphi, seed=3):
 
 
 def run_constant(gains, x, q0, Q0, H, n_steps):
-    law = AdaptiveFTCLaw(gains, qhat0=q0, Qhat0=Q0)
+    law = AdaptiveFTCLaw(gains, qhat_initial=q0, Qhat_initial=Q0)
     m = as_vector(x)
     for n in range(n_steps):
         law.do_step(n * H, H, m)
@@ -233,7 +233,7 @@ def test_adaptive_states_converge_at_rk4_order_to_closed_form():
 def test_substeps_keep_large_steps_accurate():
     phi, varphi = (0.7, 1.3, 2.1), (1.9, 0.4, 1.1)
     x, gains, q0, Q0, w, b = held_input_setup(phi, varphi, seed=5)
-    law = AdaptiveFTCLaw(gains, qhat0=q0, Qhat0=Q0)
+    law = AdaptiveFTCLaw(gains, qhat_initial=q0, Qhat_initial=Q0)
     assert law.substep_count(1.0) == math.ceil(2.1 / 0.1)
     assert law.substep_count(1e-3) == 1
     law.do_step(0.0, 1.0, as_vector(x))   # one communication step of 1 s
@@ -248,7 +248,7 @@ def test_a_step_needing_too_many_substeps_is_refused_and_changes_nothing():
     from fmus.controller.laws import MAX_SUBSTEPS, RK4_MAX_LEAKAGE_STEP
 
     x, gains, q0, Q0, w, b = held_input_setup((0.001,) * 3, (0.001,) * 3, seed=3)
-    law = AdaptiveFTCLaw(gains, qhat0=q0, Qhat0=Q0)
+    law = AdaptiveFTCLaw(gains, qhat_initial=q0, Qhat_initial=Q0)
     largest = MAX_SUBSTEPS * RK4_MAX_LEAKAGE_STEP / 0.001
     assert law.substep_count(largest) == MAX_SUBSTEPS
     before = law.get_state()
@@ -270,7 +270,7 @@ def test_paper_gains_follow_closed_form():
 def test_evaluate_is_pure_and_do_step_uses_values_at_start_of_step():
     rng = np.random.default_rng(2)
     x = as_vector(random_measurements(rng))
-    law = AdaptiveFTCLaw(qhat0=(1.5, 2.0, 0.7), Qhat0=(0.1, 0.2, 0.3))
+    law = AdaptiveFTCLaw(qhat_initial=(1.5, 2.0, 0.7), Qhat_initial=(0.1, 0.2, 0.3))
     s0 = law.get_state()
     u_a = law.evaluate(0.0, x)
     u_b = law.evaluate(0.0, x)
@@ -481,14 +481,14 @@ def test_zero_gains_allowed():
 
 def test_bad_law_arguments():
     with pytest.raises(ValueError) as ei:
-        AdaptiveFTCLaw(theta_desired=float("nan"))
-    assert_names(ei, "theta_desired", "nan")
+        AdaptiveFTCLaw(theta_d=float("nan"))
+    assert_names(ei, "theta_d", "nan")
     with pytest.raises(ValueError) as ei:
-        AdaptiveFTCLaw(qhat0=(1.0, float("inf"), 1.0))
-    assert_names(ei, "qhat0[2]", "inf")
+        AdaptiveFTCLaw(qhat_initial=(1.0, float("inf"), 1.0))
+    assert_names(ei, "qhat_initial[2]", "inf")
     with pytest.raises(ValueError) as ei:
-        AdaptiveFTCLaw(Qhat0=(0.0, 0.0, float("nan")))
-    assert_names(ei, "Qhat0[3]", "nan")
+        AdaptiveFTCLaw(Qhat_initial=(0.0, 0.0, float("nan")))
+    assert_names(ei, "Qhat_initial[3]", "nan")
     for cls in (AdaptiveFTCLaw, BaselineLaw):
         with pytest.raises(ValueError) as ei:
             cls(derivative_mode=3)

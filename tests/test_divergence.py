@@ -219,7 +219,7 @@ def test_the_plant_fmu_discards_a_step_on_its_own_numerical_blow_up():
     slave.exit_initialization_mode()
     model = slave._model
     true_stable = model.stable_step()
-    model._stable_step = 3.0 * true_stable
+    model.stepper.stable_step = 3.0 * true_stable
     h = 0.05                                   # 3 substeps of 2.3x Verlet's limit
     results = [slave.do_step(k * h, h) for k in range(40)]
     assert False in results

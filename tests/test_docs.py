@@ -15,7 +15,7 @@ import pytest
 
 from fmus.actuator.backlash import ChannelParameters
 from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
-from fmus.plant.arm import ArmModel, ArmParameters
+from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
 from orchestration.params import format_markdown, target_rows
 
@@ -160,33 +160,43 @@ def _table_names(text: str) -> list[str]:
     return names
 
 
-def _core_only_names(component: str, variables) -> set[str]:
-    """The core's parameter names that are not FMU names of the block (what a README must not
-    write where a user types an FMU name)."""
-    def arguments(function):
-        return set(inspect.signature(function).parameters) - {"self", "gains", "design", "params"}
+def _arguments(function) -> set[str]:
+    return set(inspect.signature(function).parameters) - {"self", "gains", "design", "params"}
 
-    core = {
-        "plant": {f.name for f in dataclasses.fields(ArmParameters)}
-        | arguments(ArmModel.set_paper_initial_state),
-        "actuator": {f.name for f in dataclasses.fields(ChannelParameters)},
-        "controller": {f.name for f in dataclasses.fields(ControllerGains)}
-        | {f.name for f in dataclasses.fields(DesignModel)}
-        | arguments(AdaptiveFTCLaw.__init__) | arguments(BaselineLaw.__init__),
-    }[component]
-    return core - _names(variables, component)
+
+def _field_names(*classes) -> set[str]:
+    return {f.name for cls in classes for f in dataclasses.fields(cls)}
+
+
+#: the names of the cores' parameters (dataclass fields and the laws' arguments)
+CORE_NAMES = {
+    "plant": _field_names(ArmParameters, ArmInitialState) | {"n_cells"},
+    "actuator": _field_names(ChannelParameters),
+    "controller": _field_names(ControllerGains, DesignModel)
+    | _arguments(AdaptiveFTCLaw.__init__) | _arguments(BaselineLaw.__init__),
+}
+
+
+@pytest.mark.parametrize("component", sorted(BLOCK_READMES))
+def test_core_parameter_names_are_the_fmu_names(component, variables):
+    """A core's parameter is its FMU's parameter of the same name (an actuator channel's with
+    the channel's name before it), so no message or document has to translate."""
+    names = CORE_NAMES[component]
+    if component == "actuator":
+        names = {f"{channel}_{name}" for channel in CHANNELS for name in names}
+    assert not sorted(names - _names(variables, component)), component
 
 
 @pytest.mark.parametrize("component", sorted(BLOCK_READMES))
 def test_block_readme_names_parameters_as_the_fmus_do(component, variables):
     text = BLOCK_READMES[component].read_text()
     names = _names(variables, component)
-    core_only = _core_only_names(component, variables)
-    assert core_only, component  # the check has something to catch
+    core_only = CORE_NAMES[component] - names   # the actuator's fields without the channel
+    assert bool(core_only) == (component == "actuator"), component
     spans = _spans(text)
     assert not sorted(set(spans) & core_only), (
         f"{component} README: core names where the FMU's are meant (write the FMU name, or "
-        f"the qualified core name such as ArmParameters.length)")
+        f"the qualified core name such as ChannelParameters.slope)")
     placeholders = [s for s in spans if "<channel>" in s or s.endswith(("[i]", "[j]"))]
     unknown = [t for t in placeholders + _table_names(text) if not set(_expanded(t)) <= names]
     assert not unknown, f"{component} README names no variable of its FMUs: {unknown}"

@@ -22,6 +22,7 @@ from fmus.plant import (
     MAX_CELLS,
     MEASUREMENT_NAMES,
     ArmDivergedError,
+    ArmInitialState,
     ArmModel,
     ArmParameters,
     paper_disturbances,
@@ -76,7 +77,7 @@ def _continuum_determinant(w: float, P: ArmParameters) -> float:
     state [G, G', A, A', pT, T, int_0^p A]; the three unknowns G'(0), A'(0), T must satisfy the
     tip force, tip moment and hub equations (4)-(6)."""
     EI, K, rho, Ir = P.EI, P.K, P.rho, P.I_rho
-    M, J, Ih, s = P.M, P.J, P.I_h, P.length
+    M, J, Ih, s = P.M, P.J, P.I_h, P.arm_length
     w2 = w * w
     L = np.zeros((7, 7))
     L[0, 1] = 1.0
@@ -143,21 +144,23 @@ def test_internal_forces_are_minus_gradient_of_discrete_energy():
     force = model.rhs(0.0, y, no_forces)[model.n_dof:] * model.mass_diagonal()
     np.testing.assert_allclose(force, -grad, rtol=1e-8, atol=1e-8 * np.abs(grad).max())
     stencil = np.empty(model.n_dof)
-    model._accel_stencil(q, stencil)
+    model.discretisation.accel_stencil(q, stencil)
     dense = np.empty(model.n_dof)
-    model._accel_dense(q, dense)
+    model.discretisation.accel_dense(q, dense)
     np.testing.assert_allclose(stencil, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
     model.set_state_vector(y)
-    assert model.potential_energy() == pytest.approx(model._potential_energy_stencil(), rel=1e-13)
+    assert model.potential_energy() == pytest.approx(
+        model.discretisation.potential_energy_stencil(model.get_state_vector()[:model.n_dof]),
+        rel=1e-13)
 
 
 def test_stencil_path_matches_stiffness_matrix_for_large_n():
     model = ArmModel(PARAMS, 300)           # beyond the dense threshold
-    assert model._acc_matrix is None
+    assert model.discretisation.acc_matrix is None
     q = np.random.default_rng(2).standard_normal(model.n_dof)
     expected = -(model.stiffness_matrix() @ q) / model.mass_diagonal()
     out = np.empty(model.n_dof)
-    model._accel_stencil(q, out)
+    model.discretisation.accel_stencil(q, out)
     np.testing.assert_allclose(out, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
 
 
@@ -179,7 +182,7 @@ def test_hub_equation_is_eq6_with_trapezoid_rule():
 def test_measurements_tip_slopes_exact_on_quadratics():
     """The one-sided second-order stencil is exact for quadratic profiles."""
     model = ArmModel(PARAMS, 12)
-    s = PARAMS.length
+    s = PARAMS.arm_length
     p = model.nodes
     cg, ca, dg, da = 0.21, -0.13, 0.05, 0.4
     theta, theta_dot = 0.7, -0.3
@@ -339,7 +342,7 @@ def test_space_convergence_tip_slopes_smooth_compatible_case():
     out = np.empty(len(MEASUREMENT_NAMES))
     for n in (80, 160, 320, 640):
         model = ArmModel(PARAMS, n)
-        bump = np.sin(np.pi * model.nodes / PARAMS.length) ** 6
+        bump = np.sin(np.pi * model.nodes / PARAMS.arm_length) ** 6
         z = np.zeros_like(bump)
         model.set_state(0.1, 0.0, 0.1 * bump, 0.2 * bump, z, z)
         model.set_state_vector(exact_free_solution(model, model.get_state_vector(), 1.0))
@@ -398,7 +401,7 @@ def test_static_tip_deflection_timoshenko_cantilever():
     """Hub held (theta = 0), constant tip force F: gamma(s) -> F s^3/(3EI) + F s/K at order 2.
     For this element the error is exactly the trapezoid error of int alpha:
     -F s h^2/(12 EI); alpha(s) = F s^2/(2EI) is nodally exact."""
-    F, s, EI, K = 0.7, PARAMS.length, PARAMS.EI, PARAMS.K
+    F, s, EI, K = 0.7, PARAMS.arm_length, PARAMS.EI, PARAMS.K
     exact = F * s ** 3 / (3 * EI) + F * s / K
     errors = []
     for n in (4, 8, 16, 32):
@@ -436,14 +439,15 @@ def test_large_communication_step_stays_stable():
 
 
 # --------------------------------------------------------------------------- 4. validation
-@pytest.mark.parametrize("name", ["EI", "K", "rho", "I_rho", "M", "J", "I_h", "length"])
+@pytest.mark.parametrize("name", ["EI", "K", "rho", "I_rho", "M", "J", "I_h", "arm_length"])
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
 def test_invalid_parameters_rejected(name, bad):
     params = ArmParameters(**{name: bad})
     with pytest.raises(ValueError) as info:
         ArmModel(params, 10)
     message = str(info.value)
-    assert message.startswith(f"{name} = {bad!r} is out of range")
+    assert message.startswith(f"{name} = {bad!r} is not a number" if math.isnan(bad)
+                              else f"{name} = {bad!r} is out of range")
     assert "> 0" in message
     with pytest.raises(ValueError, match=name):
         params.validate()
@@ -451,7 +455,7 @@ def test_invalid_parameters_rejected(name, bad):
 
 def test_default_parameters_valid():
     ArmParameters().validate()
-    assert ArmParameters() == ArmParameters(EI=10.0, length=1.0, I_rho=1.0, J=0.1, M=2.0,
+    assert ArmParameters() == ArmParameters(EI=10.0, arm_length=1.0, I_rho=1.0, J=0.1, M=2.0,
                                             rho=1.0, K=2.0, I_h=1.0)
 
 
@@ -589,9 +593,10 @@ def test_blow_up_detector_silent_on_the_closed_loops_and_random_forces():
     random forces, the balance stays within Verlet's bound r/(1-r) + r of the step used
     (r = (omega_bound dt/2)^2, omega_bound >= omega_max): the detector never fires."""
     from fmus import oracle
+    from fmus.plant.stepper import VerletStepper
 
     worst = {}
-    advance = ArmModel.advance
+    advance = VerletStepper.advance
 
     def tracked(label):
         def advance_and_track(self, t0, H, forces):
@@ -601,13 +606,13 @@ def test_blow_up_detector_silent_on_the_closed_loops_and_random_forces():
         return advance_and_track
 
     for label, controller in (("paper", "adaptive"), ("baseline", "baseline"), ("free", "none")):
-        ArmModel.advance = tracked(label)
+        VerletStepper.advance = tracked(label)
         try:
             oracle.run_closed_loop(10.0, 1e-3, controller, record_every=1000)
         finally:
-            ArmModel.advance = advance
+            VerletStepper.advance = advance
     rng = np.random.default_rng(7)
-    ArmModel.advance = tracked("random")
+    VerletStepper.advance = tracked("random")
     try:
         model = paper_model(40)
         H = 0.05                                 # 8 substeps of 0.94 x the stable step
@@ -615,7 +620,7 @@ def test_blow_up_detector_silent_on_the_closed_loops_and_random_forces():
             held = tuple(10.0 * rng.standard_normal(3))
             model.advance(k * H, H, lambda t, held=held: held)
     finally:
-        ArmModel.advance = advance
+        VerletStepper.advance = advance
     model = ArmModel(PARAMS, 40)
     for label, dt in (("paper", 1e-3), ("baseline", 1e-3), ("free", 1e-3),
                       ("random", H / math.ceil(H / model.stable_step()))):
@@ -643,6 +648,6 @@ def test_rollback_is_bit_identical(n):
             trace.append(np.concatenate([model.get_state_vector(), out]))
         outputs.append(np.array(trace))
         # do something unrelated in between to disturb every work buffer
-        model.set_paper_initial_state(theta0=0.0, gamma_tip0=0.1)
+        model.set_paper_initial_state(ArmInitialState(theta_initial=0.0, gamma_tip_initial=0.1))
         model.advance(0.0, 0.037, lambda t: (1.0, -2.0, 3.0))
     assert np.array_equal(outputs[0], outputs[1])

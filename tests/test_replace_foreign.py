@@ -204,7 +204,7 @@ def test_dropped_items_are_listed_in_one_warning_and_its_own_defaults_apply(fmu_
                                                              own["varrho3"])),
                       DesignModel(K=own["K_design"], M=own["M_design"], EI=own["EI_design"],
                                   J=own["J_design"], I_h=own["Ih_design"]),
-                      theta_desired=own["theta_ref"])
+                      theta_d=own["theta_ref"])
     commands, _ = law.evaluate(0.0, [float(signals[f"plant.{m}"][0]) for m in MEASUREMENT_NAMES])
     for name, expected in zip(("tip_force_command", "tip_moment_command", "hub_torque_command"),
                               commands):

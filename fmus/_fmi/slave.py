@@ -38,9 +38,11 @@ from operator import itemgetter
 from pathlib import Path
 from xml.etree.ElementTree import Element, ParseError, SubElement, iterparse, tostring
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability,
+                       Integer, Real, String)
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from ..interface import PAPER_EXPERIMENT
 from . import state_format
 from .states import (ERROR, INITIALIZATION_MODE, INSTANTIATED, STEP_MODE, TERMINATED,
                      refusal)
@@ -59,6 +61,10 @@ _READ_ONE_BY_ONE = ((), None)
 
 class CoSimulationSlave(Fmi2Slave):
     """Base class of the project's co-simulation FMUs (see the module docstring)."""
+
+    author = "timoshenko-cosim"
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(**PAPER_EXPERIMENT)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

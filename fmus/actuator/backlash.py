@@ -33,10 +33,12 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-import numpy as np
+from .. import _checks
+from .. import interface as _interface
 
 __all__ = [
     "CHANNEL_NAMES",
+    "PARAMETER_TABLE",
     "ChannelParameters",
     "FaultyActuatorModel",
     "PAPER_CHANNELS",
@@ -44,35 +46,35 @@ __all__ = [
     "play_operator",
 ]
 
-#: Names of the three channels, in the order of the paper's i = 1, 2, 3.
-CHANNEL_NAMES = ("tip_force", "tip_moment", "hub_torque")
+#: Names of the three channels, in the order of the paper's i = 1, 2, 3 (fmus/interface.py).
+CHANNEL_NAMES: tuple[str, ...] = tuple(name for name, _, _ in _interface.CHANNELS)
+
+#: field -> (unit, description of channel {i} with the paper's symbol, minimum, maximum) of
+#: every ChannelParameters field, in the FMU's order (its parameters are <channel>_<field>);
+#: unit None: the channel's unit (fmus/interface.py); the Booleans have none
+PARAMETER_TABLE: dict[str, tuple[str | None, str, float | None, float | None]] = {
+    "slope": ("1", "backlash slope omega of channel {i} (> 0)", 0.0, None),
+    "right_crossing": (None, "backlash right crossing A_r{i} (> left crossing)", None, None),
+    "left_crossing": (None, "backlash left crossing A_l{i} (< right crossing)", None, None),
+    "failure_time": ("s", "failure time t_f of channel {i} (>= 0)", 0.0, None),
+    "effectiveness": ("1", "remaining effectiveness varsigma_{i} after the failure, in (0, 1]",
+                      0.0, 1.0),
+    "ramp_duration": ("s", "duration of a linear ramp of the effectiveness from 1 to "
+                           "varsigma_{i} starting at t_f, not in the paper (0 = the paper's "
+                           "jump) (>= 0)", 0.0, None),
+    "healthy": (None, "channel {i} never fails: varsigma_{i}(t) = 1 for all t (not in the "
+                      "paper)", None, None),
+    "no_backlash": (None, "channel {i} has no backlash (an ideal actuator): v{i} = omega*u{i} "
+                          "(not in the paper)", None, None),
+}
 
 _INF = math.inf
 
 
-def _real(value, name: str, allowed: str) -> float:
-    """``value`` as a float (inf allowed); ValueError naming ``name`` and the ``allowed`` range
-    if it is not a real number or is NaN."""
-    try:
-        result = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} is not a real number: must be {allowed}") from None
-    if math.isnan(result):
-        raise ValueError(f"{name} = nan is not a number: must be {allowed}")
-    return result
-
-
-def _finite(value, name: str, allowed: str) -> float:
-    """``value`` as a finite float; ValueError naming ``name`` and the ``allowed`` range."""
-    result = _real(value, name, allowed)
-    if not math.isfinite(result):
-        raise ValueError(f"{name} = {result!r} is out of range: must be {allowed}")
-    return result
-
-
 @dataclass(frozen=True, kw_only=True)
 class ChannelParameters:
-    """Parameters of one actuator channel (all keyword-only).
+    """Parameters of one actuator channel (all keyword-only; units and ranges:
+    :data:`PARAMETER_TABLE`).
 
     Construction does not validate; :meth:`validate` does (and
     :class:`FaultyActuatorModel` calls it for every channel).
@@ -97,7 +99,7 @@ class ChannelParameters:
     healthy:
         No failure at all: effectiveness 1 for all t (``failure_time``, ``effectiveness`` and
         ``ramp_duration`` are still validated but have no effect).
-    ideal:
+    no_backlash:
         No backlash: ``v = omega*u``, i.e. the band of zero width at ``A_r = A_l = 0``
         (``right_crossing``/``left_crossing`` are still validated but ignored). The failure
         still applies unless ``healthy``.
@@ -110,67 +112,39 @@ class ChannelParameters:
     effectiveness: float
     ramp_duration: float = 0.0
     healthy: bool = False
-    ideal: bool = False
+    no_backlash: bool = False
 
     def validate(self, channel_name: str = "") -> None:
         """Raise ValueError naming the offending parameter, its value and the allowed range.
 
-        ``channel_name`` (e.g. ``"tip_force"``) prefixes the parameter names in the messages,
-        as in ``"tip_force.effectiveness = 1.5 is out of range: must be in (0, 1]"``.
+        ``channel_name`` (e.g. ``"tip_force"``) prefixes the parameter names in the messages as
+        the FMU names them, as in ``"tip_force_effectiveness = 1.5 is out of range: must be in
+        (0, 1]"``.
         """
-        prefix = f"{channel_name}." if channel_name else ""
-        numeric = ("slope", "right_crossing", "left_crossing", "failure_time", "effectiveness", "ramp_duration")
-        for field in numeric:
-            value = getattr(self, field)
-            if isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{prefix}{field} = {value!r} is a bool: must be a real number")
-
-        name = prefix + "slope"
-        slope = _finite(self.slope, name, "finite and > 0 (backlash slope omega)")
-        if not slope > 0.0:
-            raise ValueError(f"{name} = {slope!r} is out of range: must be > 0 (backlash slope omega)")
+        prefix = f"{channel_name}_" if channel_name else ""
+        _checks.positive(prefix + "slope", self.slope, " (backlash slope omega)")
 
         right_name, left_name = prefix + "right_crossing", prefix + "left_crossing"
-        right = _finite(
-            self.right_crossing, right_name,
-            "a finite number greater than left_crossing (backlash crossings A_r > A_l)",
-        )
-        left = _finite(
-            self.left_crossing, left_name,
-            "a finite number less than right_crossing (backlash crossings A_r > A_l)",
-        )
+        right = _checks.finite(
+            right_name, self.right_crossing,
+            "a finite number greater than left_crossing (backlash crossings A_r > A_l)")
+        left = _checks.finite(
+            left_name, self.left_crossing,
+            "a finite number less than right_crossing (backlash crossings A_r > A_l)")
         if not right > left:
-            raise ValueError(
-                f"{right_name} = {right!r} must be greater than {left_name} = {left!r} "
-                "(backlash crossings A_r > A_l)"
-            )
+            raise ValueError(f"{right_name} = {right!r} must be greater than {left_name} = "
+                             f"{left!r} (backlash crossings A_r > A_l)")
 
-        name = prefix + "failure_time"
-        failure_time = _finite(self.failure_time, name, "finite and >= 0 s (failure time t_f)")
-        if not failure_time >= 0.0:
-            raise ValueError(
-                f"{name} = {failure_time!r} is out of range: must be >= 0 s (failure time t_f)"
-            )
-
+        _checks.nonnegative(prefix + "failure_time", self.failure_time, " s (failure time t_f)")
         name = prefix + "effectiveness"
-        effectiveness = _real(
-            self.effectiveness, name, "in (0, 1] (effectiveness varsigma after the failure)"
-        )
+        allowed = "in (0, 1] (effectiveness varsigma after the failure)"
+        effectiveness = _checks.real(name, self.effectiveness, allowed)
         if not 0.0 < effectiveness <= 1.0:
-            raise ValueError(
-                f"{name} = {effectiveness!r} is out of range: must be in (0, 1] "
-                "(effectiveness varsigma after the failure)"
-            )
-
-        name = prefix + "ramp_duration"
-        ramp = _finite(self.ramp_duration, name, "finite and >= 0 s (failure ramp duration)")
-        if not ramp >= 0.0:
-            raise ValueError(f"{name} = {ramp!r} is out of range: must be >= 0 s (failure ramp duration)")
-
-        for flag in ("healthy", "ideal"):
-            value = getattr(self, flag)
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{prefix}{flag} = {value!r} is not a bool: must be True or False")
+            raise _checks.out_of_range(name, effectiveness, allowed)
+        _checks.nonnegative(prefix + "ramp_duration", self.ramp_duration,
+                            " s (failure ramp duration)")
+        _checks.flag(prefix + "healthy", self.healthy)
+        _checks.flag(prefix + "no_backlash", self.no_backlash)
 
 
 #: The paper's Section 4 actuators, in the order of :data:`CHANNEL_NAMES`.
@@ -205,7 +179,7 @@ def effectiveness_at(channel: ChannelParameters, t: float) -> float:
     linearly from 1 at ``t_f`` to ``varsigma`` at ``t_f + T``; ``varsigma`` from then on
     (from ``t_f`` itself when T = 0).
     """
-    t = _finite(t, "t", "a finite time in s")
+    t = _checks.finite("t", t, "a finite time in s")
     if channel.healthy or t < channel.failure_time:
         return 1.0
     if t >= channel.failure_time + channel.ramp_duration:
@@ -238,13 +212,13 @@ class FaultyActuatorModel:
         self.channel_names: tuple[str, ...] = names
         self._command_names = tuple(name + "_command" for name in names)
         # Hot-path constants per channel: (slope, A_r, A_l, t_f, end of ramp, varsigma, ramp).
-        # ideal -> A_r = A_l = 0 (the zero-width band: v = slope*u exactly);
+        # no_backlash -> A_r = A_l = 0 (the zero-width band: v = slope*u exactly);
         # healthy -> t_f = inf (t < t_f always: effectiveness 1).
         self._constants = tuple(
             (
                 float(c.slope),
-                0.0 if c.ideal else float(c.right_crossing),
-                0.0 if c.ideal else float(c.left_crossing),
+                0.0 if c.no_backlash else float(c.right_crossing),
+                0.0 if c.no_backlash else float(c.left_crossing),
                 _INF if c.healthy else float(c.failure_time),
                 _INF if c.healthy else float(c.failure_time) + float(c.ramp_duration),
                 float(c.effectiveness),
@@ -259,7 +233,7 @@ class FaultyActuatorModel:
     def _input_error(self, t, commands) -> ValueError:
         """The ValueError that names the bad time or command (slow path only)."""
         try:
-            _finite(t, "t", "a finite time in s")
+            _checks.finite("t", t, "a finite time in s")
             try:
                 commands = list(commands)
             except TypeError:
@@ -272,7 +246,7 @@ class FaultyActuatorModel:
                     f"({', '.join(self._command_names)})"
                 )
             for name, u in zip(self._command_names, commands):
-                _finite(u, name, "a finite number")
+                _checks.finite(name, u, "a finite number")
         except ValueError as error:
             return error
         return ValueError(f"commands = {commands!r} are invalid")  # pragma: no cover
@@ -336,7 +310,7 @@ class FaultyActuatorModel:
         if len(values) != len(self._memory):
             raise ValueError(f"state has {len(values)} values: must have {len(self._memory)} (one per channel)")
         self._memory = [
-            _finite(v, f"state[{i}] ({name} memory v)", "a finite number")
+            _checks.finite(f"state[{i}] ({name} memory v)", v)
             for i, (name, v) in enumerate(zip(self.channel_names, values))
         ]
 

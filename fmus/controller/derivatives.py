@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from . import _checks
+from .. import _checks
 
 _ALLOWED_COUNTS = (0.0, 1.0, 2.0)
 
@@ -117,7 +117,7 @@ class BackwardDifferenceEstimator:
                 f"state: expected {self.state_size()} floats for order {self.order}, "
                 f"width {self.width}; got {len(s)}"
             )
-        count = _checks.as_real("state[0] (sample count)", s[0])
+        count = _checks.real("state[0] (sample count)", s[0])
         if count not in _ALLOWED_COUNTS[: self.order + 1]:
             raise ValueError(
                 f"state[0] (sample count) = {count!r} is outside the allowed range "

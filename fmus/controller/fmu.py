@@ -12,59 +12,58 @@ of the derivative estimator (parameter ``derivative_mode``, the paper's Remark 3
 
 from __future__ import annotations
 
-import math
+from dataclasses import asdict
 
-from pythonfmu import DefaultExperiment, Integer
+from pythonfmu import Integer
 
 from ..interface import CHANNELS, COMMANDS, MEASUREMENT_NAMES, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
-from .laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
+from .laws import AdaptiveFTCLaw, BaselineLaw
+from .parameters import (CHANNEL_TABLE, CHANNEL_UNITS, DERIVATIVE_MODES, DESIGN_TABLE, GAIN_TABLE,
+                         QHAT_BOUND_INITIAL_DEFAULT, QHAT_INITIAL_DEFAULT, THETA_D_DEFAULT,
+                         THETA_D_ENTRY, ControllerGains, DesignModel)
 
-_GAINS = (
-    ("k", 30.0, "N.s/m", "gain k on varpi1 (tip force channel)"),
-    ("k1", 55.0, "N.m.s", "gain k1 on varpi2 (tip moment channel)"),
-    ("k2", 150.0, "N.m.s", "gain k2 on varpi3 (hub channel)"),
-    ("k3", 300.0, "N.m", "gain k3 on the hub angle error e = theta - theta_d, per rad"),
-    ("k4", 1.0, "N.m.s", "gain k4 on the hub rate theta_t, per rad"),
-)
+#: the start values of the per-channel parameters, by CHANNEL_TABLE name
+_CHANNEL_DEFAULTS = {**{name: value for name, value in asdict(ControllerGains()).items()
+                        if name in CHANNEL_TABLE},
+                     "qhat_initial": QHAT_INITIAL_DEFAULT, "Qhat_initial": QHAT_BOUND_INITIAL_DEFAULT}
 
-_DESIGN = (
-    ("omega", 1.5, "1", "design value of the backlash slope omega"),
-    ("K", 2.0, "N", "design value of the shear stiffness K"),
-    ("M", 2.0, "kg", "design value of the tip payload mass M"),
-    ("EI", 10.0, "N.m2", "design value of the bending stiffness EI"),
-    ("J", 0.1, "kg.m2", "design value of the tip payload inertia J"),
-    ("I_h", 1.0, "kg.m2", "design value of the hub inertia I_h"),
-    ("arm_length", 1.0, "m", "design value of the arm length s (x_t(s) = s*theta_t + gamma_t(s) "
-                              "when rates are estimated)"),
-)
 
-_QHAT_UNITS = [unit for _, unit, _ in CHANNELS]
+def _triple(values, name: str) -> tuple:
+    """The FMU parameters ``name[1]``..``name[3]`` as the core's triple."""
+    return tuple(values[f"{name}[{i}]"] for i in range(1, 4))
 
 
 class _BoundaryControllerSlave(CoSimulationSlave):
     """What both controller FMUs share: measurements in, commands and varpi out, gains,
     design model, theta_d and the derivative mode."""
 
-    author = "timoshenko-cosim"
-    version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
-
-    def _declare_common(self):
-        for name, default, unit, text in _GAINS:
-            self.add_parameter(name, default, unit, f"{text} (>= 0) [{unit}]", minimum=0.0)
+    def _declare_gains(self, *channel_parameters):
+        """The scalar gains, then the per-channel ``channel_parameters`` (CHANNEL_TABLE)."""
+        gains = ControllerGains()
+        for name, (unit, text) in GAIN_TABLE.items():
+            self.add_parameter(name, getattr(gains, name), unit, f"{text} (>= 0) [{unit}]",
+                               minimum=0.0)
+        for name in channel_parameters:
+            units, text, minimum = CHANNEL_TABLE[name]
+            for i, (unit, default) in enumerate(zip(units, _CHANNEL_DEFAULTS[name]), start=1):
+                self.add_parameter(f"{name}[{i}]", default, unit,
+                                   f"{text.format(i=i)} [{unit}]", minimum=minimum)
 
     def _declare_design_and_signals(self, skip=()):
-        self._design_names = [name for name, _, _, _ in _DESIGN if name not in skip]
-        for name, default, unit, text in _DESIGN:
-            if name in skip:
-                continue
-            self.add_parameter(name, default, unit, f"{text} (> 0) [{unit}]", minimum=0.0)
-        self.add_parameter("theta_d", math.pi / 3, "rad", "desired hub angle theta_d [rad]")
-        self.add_parameter("derivative_mode", 0, None,
+        self._design_names = [name for name in DESIGN_TABLE if name not in skip]
+        design = DesignModel()
+        for name in self._design_names:
+            unit, text = DESIGN_TABLE[name]
+            self.add_parameter(name, getattr(design, name), unit, f"{text} (> 0) [{unit}]",
+                               minimum=0.0)
+        unit, text = THETA_D_ENTRY
+        self.add_parameter("theta_d", THETA_D_DEFAULT, unit, f"{text} [{unit}]")
+        self.add_parameter("derivative_mode", DERIVATIVE_MODES[0], None,
                            "source of the time derivatives (Remark 3): 0 = the measured rate "
                            "inputs, 1 = first-order, 2 = second-order backward differences of the "
-                           "position inputs", minimum=0, maximum=2, kind=Integer)
+                           "position inputs", minimum=min(DERIVATIVE_MODES),
+                           maximum=max(DERIVATIVE_MODES), kind=Integer)
         # the only inputs: the law's measurement vector is the inputs list as it is
         for name, unit, text in MEASUREMENTS:
             self.add_input(name, 0.0, unit, f"measured {text} [{unit}]")
@@ -76,8 +75,9 @@ class _BoundaryControllerSlave(CoSimulationSlave):
                             "units: m/s, rad/s, rad + rad/s) [1]", depends_on=MEASUREMENT_NAMES)
         self._law = None
 
-    def _gains(self, values, **extra):
-        return ControllerGains(**{name: values[name] for name, _, _, _ in _GAINS}, **extra)
+    def _gains(self, values, *channel_parameters):
+        return ControllerGains(**{name: values[name] for name in GAIN_TABLE},
+                               **{name: _triple(values, name) for name in channel_parameters})
 
     def _design(self, values):
         return DesignModel(**{name: values[name] for name in self._design_names})
@@ -105,34 +105,22 @@ class AdaptiveFTCSlave(_BoundaryControllerSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._declare_common()
-        for i in range(1, 4):
-            self.add_parameter(f"phi[{i}]", 0.001, "1/s",
-                               f"leakage phi_{i} of the adaptive law (34) (>= 0) [1/s]", minimum=0.0)
-        for i in range(1, 4):
-            self.add_parameter(f"varphi[{i}]", 0.001, "1/s",
-                               f"leakage varphi_{i} of the adaptive law (35) (>= 0) [1/s]", minimum=0.0)
-        for i in range(1, 4):
-            self.add_parameter(f"qhat_initial[{i}]", 1.0, "1",
-                               f"initial estimate qhat_{i}(0) of 1/varsigma_{i} [1]")
-        for i, unit in enumerate(_QHAT_UNITS, start=1):
-            self.add_parameter(f"Qhat_initial[{i}]", 0.0, unit,
-                               f"initial estimate Qhat_{i}m(0) of the composite-disturbance bound [{unit}]")
+        self._declare_gains("phi", "varphi", "qhat_initial", "Qhat_initial")
         self._declare_design_and_signals()
         for i in range(1, 4):
             self.add_output(f"qhat[{i}]", "1", f"adaptive estimate qhat_{i} of 1/varsigma_{i} [1]",
                             group="estimates")
-        for i, unit in enumerate(_QHAT_UNITS, start=1):
+        for i, unit in enumerate(CHANNEL_UNITS, start=1):
             self.add_output(f"Qhat[{i}]", unit,
                             f"adaptive estimate Qhat_{i}m of the composite-disturbance bound [{unit}]",
                             group="estimates")
 
     def build_core(self, values):
-        triple = lambda name: tuple(values[f"{name}[{i}]"] for i in range(1, 4))  # noqa: E731
         self._law = AdaptiveFTCLaw(
-            self._gains(values, phi=triple("phi"), varphi=triple("varphi")), self._design(values),
-            theta_desired=values["theta_d"], qhat0=triple("qhat_initial"),
-            Qhat0=triple("Qhat_initial"), derivative_mode=int(values["derivative_mode"]))
+            self._gains(values, "phi", "varphi"), self._design(values), theta_d=values["theta_d"],
+            qhat_initial=_triple(values, "qhat_initial"),
+            Qhat_initial=_triple(values, "Qhat_initial"),
+            derivative_mode=int(values["derivative_mode"]))
 
     def compute_outputs(self, time, inputs, group):
         if group == "estimates":
@@ -148,14 +136,10 @@ class BaselineControllerSlave(_BoundaryControllerSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._declare_common()
-        for i, (value, unit) in enumerate(zip((0.5, 0.5, 1.0), _QHAT_UNITS), start=1):
-            self.add_parameter(f"varrho[{i}]", value, unit,
-                               f"disturbance bound varrho_{i} of the sgn term (>= 0) [{unit}]", minimum=0.0)
+        self._declare_gains("varrho")
         self._declare_design_and_signals(skip=("omega",))  # eqs 67-69 do not use omega
 
     def build_core(self, values):
-        self._law = BaselineLaw(
-            self._gains(values, varrho=tuple(values[f"varrho[{i}]"] for i in range(1, 4))),
-            self._design(values), theta_desired=values["theta_d"],
-            derivative_mode=int(values["derivative_mode"]))
+        self._law = BaselineLaw(self._gains(values, "varrho"), self._design(values),
+                                theta_d=values["theta_d"],
+                                derivative_mode=int(values["derivative_mode"]))

@@ -34,17 +34,21 @@ than numpy for this size; per-call costs are in README.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Sequence
 
+from .. import _checks
 from .. import interface as _interface
-from . import _checks
 from .derivatives import BackwardDifferenceEstimator
+from .parameters import (ANY_FINITE, DERIVATIVE_MODES, QHAT_BOUND_INITIAL_DEFAULT,
+                         QHAT_INITIAL_DEFAULT, THETA_D_DEFAULT, ControllerGains, DesignModel,
+                         finite, positive)
 
 __all__ = [
     "MEASUREMENT_NAMES",
     "POSITION_NAMES",
-    "THETA_DESIRED_DEFAULT",
+    "THETA_D_DEFAULT",
+    "QHAT_INITIAL_DEFAULT",
+    "QHAT_BOUND_INITIAL_DEFAULT",
     "RK4_MAX_LEAKAGE_STEP",
     "MAX_SUBSTEPS",
     "ControllerGains",
@@ -58,11 +62,8 @@ __all__ = [
     "BaselineLaw",
 ]
 
-#: Plant outputs the controllers read (fmus/interface.py), in this order.  Units: theta [rad],
-#: theta_dot [rad/s], gamma_tip [m], gamma_tip_dot [m/s], gamma_slope_tip [1],
-#: gamma_slope_tip_dot [1/s], alpha_tip [rad], alpha_tip_dot [rad/s], alpha_slope_tip [rad/m],
-#: alpha_slope_tip_dot [rad/(m.s)], x_tip_dot [m/s].
-#: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
+#: Plant outputs the controllers read, in this order: the published interface
+#: (fmus/interface.py, with their units).
 MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
 #: The position signals whose rates the controller estimates itself in derivative modes 1, 2.
@@ -78,9 +79,6 @@ POSITION_NAMES: tuple[str, ...] = (
 _THETA, _THETA_DOT, _GAMMA, _GAMMA_DOT, _GAMMA_SLOPE, _GAMMA_SLOPE_DOT = range(6)
 _ALPHA, _ALPHA_DOT, _ALPHA_SLOPE, _ALPHA_SLOPE_DOT, _X_TIP_DOT = range(6, 11)
 
-#: Desired hub angle theta_d of the paper's scenario [rad].
-THETA_DESIRED_DEFAULT = math.pi / 3
-
 #: Accuracy bound of the RK4 update of the adaptive states: a sub-step h satisfies
 #: h * max_i(phi_i, varphi_i) <= this (see ``AdaptiveFTCLaw.substep_count``).
 RK4_MAX_LEAKAGE_STEP = 0.1
@@ -89,87 +87,19 @@ RK4_MAX_LEAKAGE_STEP = 0.1
 #: refused, so that one call cannot run for minutes where Ctrl-C cannot reach it.
 MAX_SUBSTEPS = 100_000
 
-DERIVATIVE_MODES = (0, 1, 2)
-
 _ADAPTIVE_STATE_NAMES = ("qhat[1]", "qhat[2]", "qhat[3]", "Qhat[1]", "Qhat[2]", "Qhat[3]")
-
-
-# ----------------------------------------------------------------------------------------
-# parameters
-# ----------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class ControllerGains:
-    """Gains of both laws (paper Section 4 defaults).  All must be finite and >= 0.
-
-    k, k1, k2, k3, k4: feedback gains (units make each term a force/moment: k [N.s/m],
-    k1 [N.m.s], k2 [N.m.s], k3 [N.m/rad], k4 [N.m.s/rad]).
-    phi, varphi: per-channel leakage rates of the adaptive laws (34), (35) [1/s]
-    (AdaptiveFTC only).
-    varrho: per-channel disturbance bounds of the baseline's sgn term [N, N.m, N.m]
-    (BaselineController only).
-    """
-
-    k: float = 30.0
-    k1: float = 55.0
-    k2: float = 150.0
-    k3: float = 300.0
-    k4: float = 1.0
-    phi: tuple[float, float, float] = (0.001, 0.001, 0.001)
-    varphi: tuple[float, float, float] = (0.001, 0.001, 0.001)
-    varrho: tuple[float, float, float] = (0.5, 0.5, 1.0)
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first bad parameter; normalises values to floats."""
-        for name in ("k", "k1", "k2", "k3", "k4"):
-            object.__setattr__(self, name, _checks.nonnegative(name, getattr(self, name)))
-        for name in ("phi", "varphi", "varrho"):
-            object.__setattr__(
-                self, name, _checks.triple(name, getattr(self, name), _checks.nonnegative)
-            )
-
-
-@dataclass(frozen=True, slots=True)
-class DesignModel:
-    """The controller's own copies of the plant/actuator values (defaults = paper's plant).
-
-    They may differ from the plant's to study model mismatch.  All must be finite and > 0.
-
-    omega: backlash slope [1]; K: shear stiffness [N]; M: tip payload mass [kg];
-    EI: bending stiffness [N.m^2]; J: tip payload inertia [kg.m^2]; I_h: hub inertia
-    [kg.m^2]; arm_length: s [m] (used only for x_tip_dot = s*theta_dot + gamma_tip_dot in
-    derivative modes 1, 2).
-    """
-
-    omega: float = 1.5
-    K: float = 2.0
-    M: float = 2.0
-    EI: float = 10.0
-    J: float = 0.1
-    I_h: float = 1.0
-    arm_length: float = 1.0
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first bad parameter; normalises values to floats."""
-        for name in ("omega", "K", "M", "EI", "J", "I_h", "arm_length"):
-            object.__setattr__(self, name, _checks.positive(name, getattr(self, name)))
 
 
 # ----------------------------------------------------------------------------------------
 # the formulas both laws share
 # ----------------------------------------------------------------------------------------
-def sliding_variables(m: Sequence[float], theta_desired: float) -> tuple[float, float, float]:
+def sliding_variables(m: Sequence[float], theta_d: float) -> tuple[float, float, float]:
     """varpi1..3 of eqs (28)-(29) from the measurements ``m`` (MEASUREMENT_NAMES order).
 
     varpi1 = x_t(s) - alpha(s) + gamma'(s) [m/s]; varpi2 = alpha_t(s) + alpha'(s) [1/s];
     varpi3 = e + theta_t with e = theta - theta_d [rad/s].
     """
-    e = m[_THETA] - theta_desired
+    e = m[_THETA] - theta_d
     return (
         m[_X_TIP_DOT] - m[_ALPHA] + m[_GAMMA_SLOPE],
         m[_ALPHA_DOT] + m[_ALPHA_SLOPE],
@@ -179,7 +109,7 @@ def sliding_variables(m: Sequence[float], theta_desired: float) -> tuple[float, 
 
 def model_based_terms(
     m: Sequence[float],
-    theta_desired: float,
+    theta_d: float,
     varpi: Sequence[float],
     gains: ControllerGains,
     design: DesignModel,
@@ -191,7 +121,7 @@ def model_based_terms(
     b2 = -k1 varpi2 + EI alpha'(s) - J alpha_t'(s)
     b3 = -k2 varpi3 - k3 e - I_h theta_t - k4 theta_t
     """
-    e = m[_THETA] - theta_desired
+    e = m[_THETA] - theta_d
     theta_dot = m[_THETA_DOT]
     return (
         -design.K * (m[_ALPHA] - m[_GAMMA_SLOPE])
@@ -245,7 +175,7 @@ def _sgn(x: float) -> float:
 class _BoundaryLaw:
     """What both laws share: parameters, measurement checks, derivative mode (Remark 3)."""
 
-    def __init__(self, gains, design, theta_desired, derivative_mode):
+    def __init__(self, gains, design, theta_d, derivative_mode):
         if gains is None:
             gains = ControllerGains()
         if design is None:
@@ -263,7 +193,7 @@ class _BoundaryLaw:
             )
         self.gains = gains
         self.design = design
-        self.theta_desired = _checks.finite("theta_desired", theta_desired)
+        self.theta_d = finite("theta_d", theta_d)
         self.derivative_mode = int(derivative_mode)
         self._cache_key = None
         self._cache = None
@@ -277,8 +207,8 @@ class _BoundaryLaw:
         """(checked measurements with rates estimated in modes 1/2, positions or None)."""
         t = float(t)
         if not math.isfinite(t):
-            raise ValueError(f"t = {t!r} is outside the allowed range: a finite real number")
-        m = _checks.finite_vector(MEASUREMENT_NAMES, measurements, "measurement")
+            finite("t", t)
+        m = _checks.finite_vector(MEASUREMENT_NAMES, measurements, "measurement", ANY_FINITE)
         est = self._estimator
         if est is None:
             return t, m, None
@@ -307,15 +237,12 @@ class _BoundaryLaw:
         return self._cache
 
     def _terms(self, m):
-        varpi = sliding_variables(m, self.theta_desired)
-        return varpi, model_based_terms(m, self.theta_desired, varpi, self.gains, self.design)
+        varpi = sliding_variables(m, self.theta_d)
+        return varpi, model_based_terms(m, self.theta_d, varpi, self.gains, self.design)
 
     @staticmethod
     def _check_step(H) -> float:
-        H = _checks.as_real("H", H)
-        if not (math.isfinite(H) and H > 0.0):
-            raise ValueError(f"H = {H!r} is outside the allowed range (0, inf) (finite)")
-        return H
+        return positive("H", H)
 
     def _estimator_state(self) -> list[float]:
         return self._estimator.get_state() if self._estimator is not None else []
@@ -333,11 +260,6 @@ class _BoundaryLaw:
             )
         return s
 
-    def estimated_measurements(self, t: float, measurements: Sequence[float]) -> list[float]:
-        """The measurement vector the law uses at ``t`` (rates replaced by their estimates in
-        modes 1/2); pure.  For diagnostics and tests."""
-        return self._effective_measurements(t, measurements)[1]
-
 
 class AdaptiveFTCLaw(_BoundaryLaw):
     """Proposed boundary adaptive fault-tolerant control, eqs (28)-(35).
@@ -353,14 +275,14 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         self,
         gains: ControllerGains | None = None,
         design: DesignModel | None = None,
-        theta_desired: float = THETA_DESIRED_DEFAULT,
-        qhat0: Sequence[float] = (1.0, 1.0, 1.0),
-        Qhat0: Sequence[float] = (0.0, 0.0, 0.0),
+        theta_d: float = THETA_D_DEFAULT,
+        qhat_initial: Sequence[float] = QHAT_INITIAL_DEFAULT,
+        Qhat_initial: Sequence[float] = QHAT_BOUND_INITIAL_DEFAULT,
         derivative_mode: int = 0,
     ):
-        super().__init__(gains, design, theta_desired, derivative_mode)
-        self._qhat = list(_checks.triple("qhat0", qhat0, _checks.finite))
-        self._Qhat = list(_checks.triple("Qhat0", Qhat0, _checks.finite))
+        super().__init__(gains, design, theta_d, derivative_mode)
+        self._qhat = list(_checks.triple("qhat_initial", qhat_initial, finite))
+        self._Qhat = list(_checks.triple("Qhat_initial", Qhat_initial, finite))
         self._max_leakage = max(self.gains.phi + self.gains.varphi)
 
     @property
@@ -446,7 +368,7 @@ class AdaptiveFTCLaw(_BoundaryLaw):
         """Restore a list from get_state() exactly (same derivative mode)."""
         s = self._sized_state(s)
         self._cache_key = None
-        adaptive = _checks.finite_vector(_ADAPTIVE_STATE_NAMES, s[:6], "state")
+        adaptive = _checks.finite_vector(_ADAPTIVE_STATE_NAMES, s[:6], "state", ANY_FINITE)
         qhat, Qhat = adaptive[:3], adaptive[3:]
         if self._estimator is not None:
             self._estimator.set_state(s[6:])
@@ -465,10 +387,10 @@ class BaselineLaw(_BoundaryLaw):
         self,
         gains: ControllerGains | None = None,
         design: DesignModel | None = None,
-        theta_desired: float = THETA_DESIRED_DEFAULT,
+        theta_d: float = THETA_D_DEFAULT,
         derivative_mode: int = 0,
     ):
-        super().__init__(gains, design, theta_desired, derivative_mode)
+        super().__init__(gains, design, theta_d, derivative_mode)
 
     @property
     def varrho(self) -> tuple[float, float, float]:
