@@ -41,7 +41,7 @@ MEASUREMENTS = {
     "alpha_tip_dot": "rad/s", "alpha_slope_tip": "rad/m", "alpha_slope_tip_dot": "rad/(m.s)",
     "x_tip_dot": "m/s",
 }
-PROFILE_POINTS = 41          # DEFAULT_CELLS + 1, fixed when the FMU is built
+PROFILE_POINTS = 41          # PROFILE_CELLS + 1, fixed when the FMU is built
 GAMMA = tuple(f"gamma[{j}]" for j in range(PROFILE_POINTS))
 ALPHA = tuple(f"alpha[{j}]" for j in range(PROFILE_POINTS))
 OUTPUTS = {**MEASUREMENTS, "energy": "J", "boundary_power": "W",

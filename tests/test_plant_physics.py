@@ -25,6 +25,7 @@ from fmus.plant import (
     ArmInitialState,
     ArmModel,
     ArmParameters,
+    PlantCore,
     paper_disturbances,
 )
 
@@ -651,3 +652,11 @@ def test_rollback_is_bit_identical(n):
         model.set_paper_initial_state(ArmInitialState(theta_initial=0.0, gamma_tip_initial=0.1))
         model.advance(0.0, 0.037, lambda t: (1.0, -2.0, 3.0))
     assert np.array_equal(outputs[0], outputs[1])
+
+
+def test_the_arm_model_is_what_the_adapter_types_against():
+    """ArmModel offers every member of the PlantCore protocol (the FMU adapter's view of it),
+    its per-step advance straight from the time stepper."""
+    model = ArmModel(PARAMS, 10)
+    assert isinstance(model, PlantCore)
+    assert model.advance.__self__ is model.stepper

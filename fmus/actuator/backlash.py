@@ -74,35 +74,26 @@ _INF = math.inf
 @dataclass(frozen=True, kw_only=True)
 class ChannelParameters:
     """Parameters of one actuator channel (all keyword-only; units and ranges:
-    :data:`PARAMETER_TABLE`).
-
-    Construction does not validate; :meth:`validate` does (and
+    :data:`PARAMETER_TABLE`). Construction does not validate; :meth:`validate` does (and
     :class:`FaultyActuatorModel` calls it for every channel).
 
-    Attributes
-    ----------
-    slope:
-        Backlash slope ``omega`` > 0 [unit of tau per unit of command]; paper: 1.5.
-    right_crossing:
-        ``A_r`` [command unit]: where the rising branch ``v = omega*(u - A_r)`` crosses v = 0.
-    left_crossing:
-        ``A_l`` [command unit] < ``A_r``: where the falling branch ``v = omega*(u - A_l)``
-        crosses v = 0. The band width in u is ``A_r - A_l``.
-    failure_time:
-        ``t_f`` [s] >= 0: the effectiveness leaves 1 at this instant; paper: 1 s.
-    effectiveness:
-        ``varsigma`` in (0, 1]: fraction of ``v`` delivered after the failure
-        (1 - varsigma is the loss of effectiveness).
-    ramp_duration:
-        [s] >= 0, an extension beyond the paper: the effectiveness goes linearly from 1 at
-        ``t_f`` to ``varsigma`` at ``t_f + ramp_duration``; 0 (default) is the paper's jump.
-    healthy:
-        No failure at all: effectiveness 1 for all t (``failure_time``, ``effectiveness`` and
-        ``ramp_duration`` are still validated but have no effect).
-    no_backlash:
-        No backlash: ``v = omega*u``, i.e. the band of zero width at ``A_r = A_l = 0``
-        (``right_crossing``/``left_crossing`` are still validated but ignored). The failure
-        still applies unless ``healthy``.
+    slope           backlash slope ``omega`` > 0 [unit of tau per unit of command]; paper: 1.5
+    right_crossing  ``A_r`` [command unit]: where the rising branch ``v = omega*(u - A_r)``
+                    crosses v = 0
+    left_crossing   ``A_l`` [command unit] < ``A_r``: where the falling branch
+                    ``v = omega*(u - A_l)`` crosses v = 0; the band width in u is ``A_r - A_l``
+    failure_time    ``t_f`` [s] >= 0: the effectiveness leaves 1 at this instant; paper: 1 s
+    effectiveness   ``varsigma`` in (0, 1]: fraction of ``v`` delivered after the failure
+                    (1 - varsigma is the loss of effectiveness)
+    ramp_duration   [s] >= 0, an extension beyond the paper: the effectiveness goes linearly
+                    from 1 at ``t_f`` to ``varsigma`` at ``t_f + ramp_duration``; 0 (default)
+                    is the paper's jump
+    healthy         no failure at all: effectiveness 1 for all t (``failure_time``,
+                    ``effectiveness`` and ``ramp_duration`` are still validated but have no
+                    effect)
+    no_backlash     no backlash: ``v = omega*u``, i.e. the band of zero width at
+                    ``A_r = A_l = 0`` (the crossings are still validated but ignored); the
+                    failure still applies unless ``healthy``
     """
 
     slope: float = 1.5

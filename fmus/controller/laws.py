@@ -242,6 +242,8 @@ class _BoundaryLaw:
 
     @staticmethod
     def _check_step(H) -> float:
+        if H.__class__ is float and 0.0 < H < math.inf:   # the per-step case, checked inline
+            return H
         return positive("H", H)
 
     def _estimator_state(self) -> list[float]:
@@ -391,11 +393,6 @@ class BaselineLaw(_BoundaryLaw):
         derivative_mode: int = 0,
     ):
         super().__init__(gains, design, theta_d, derivative_mode)
-
-    @property
-    def varrho(self) -> tuple[float, float, float]:
-        """Disturbance bounds varrho_1..3 of the sgn term."""
-        return self.gains.varrho
 
     def evaluate(self, t: float, measurements: Sequence[float]) -> tuple[list[float], list[float]]:
         """(commands u_1..3, varpi_1..3) at time t [s]; pure."""

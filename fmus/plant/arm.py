@@ -20,7 +20,7 @@ The parameters, the paper's initial state and disturbances are in :mod:`.paramet
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -52,6 +52,7 @@ __all__ = [
 Forces = Callable[[float], tuple[float, float, float]]
 
 
+@runtime_checkable
 class PlantCore(Protocol):
     """What the plant's FMU adapter needs of a physics core (:class:`ArmModel` is one)."""
 
