@@ -184,7 +184,10 @@ def test_core_parameter_names_are_the_fmu_names(component, variables):
     names = CORE_NAMES[component]
     if component == "actuator":
         names = {f"{channel}_{name}" for channel in CHANNELS for name in names}
-    assert not sorted(names - _names(variables, component)), component
+    parameters = {name for fmu in COMPONENT_FMUS[component]
+                  for name, v in variables[fmu].items() if v["causality"] == "parameter"}
+    parameters |= {name.split("[")[0] for name in parameters}   # phi of phi[1]
+    assert not sorted(names - parameters), component
 
 
 @pytest.mark.parametrize("component", sorted(BLOCK_READMES))
