@@ -89,7 +89,7 @@ def versions(fmu_dir, tmp_path_factory) -> dict[str, Path]:
     work = tmp_path_factory.mktemp("variant")
     source = work / "src" / "fmus"
     shutil.copytree(ROOT / "fmus", source, ignore=shutil.ignore_patterns("__pycache__"))
-    arm = source / "plant" / "arm.py"
+    arm = source / "plant" / "parameters.py"   # where paper_disturbances is
     text = arm.read_text()
     assert text.count(D3_PATCH[0]) == 1
     arm.write_text(text.replace(*D3_PATCH))
