@@ -15,6 +15,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
+                       STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 from .master import SimulationError, SimulationResult, simulate
 from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
@@ -26,9 +28,6 @@ from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
 from .systems import BUILTIN, FMU_FILES, builtin_system
-
-DEFAULT_FMU_DIR = Path("build/fmus")
-DEFAULT_STEP = 1e-3
 
 
 @dataclass
@@ -93,7 +92,7 @@ def split_assignments(assignments: dict | list | None) -> dict[str, dict]:
 
 
 def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                stop_time: float = 10.0, **reading) -> SystemDescription:
+                stop_time: float = STOP_TIME, **reading) -> SystemDescription:
     """A built-in system by name (building missing FMUs), an .ssd/.ssp path (``reading``:
     ``allow_external_fmus``, ``ssp_size_limit`` of :func:`read_system`), or as given."""
     if isinstance(system, SystemDescription):
@@ -105,7 +104,7 @@ def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DE
 
 @contextlib.contextmanager
 def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                  stop_time: float = 10.0, **reading):
+                  stop_time: float = STOP_TIME, **reading):
     """:func:`load_system` for a ``with`` block: an .ssp's extraction is removed at its end."""
     if isinstance(system, SystemDescription) or str(system) in BUILTIN:
         yield load_system(system, fmu_dir, stop_time)
@@ -116,13 +115,13 @@ def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
-                    step: float = DEFAULT_STEP, output_interval: float | None = 0.01,
-                    profile_interval: float | None = 0.05, ordering: str = "gauss-seidel",
+                    step: float = DEFAULT_STEP, output_interval: float | None = OUTPUT_INTERVAL,
+                    profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
                     set: dict | list | None = None, replace: dict | list | None = None,
                     map: dict | list | None = None,
                     record: list[str] | None = None, out_dir: Path | str | None = None,
                     figures: bool = True, progress: bool = False,
-                    stepping: str = "auto", time_calls: bool = False, overwrite: bool = False,
+                    stepping: str = STEPPING, time_calls: bool = False, overwrite: bool = False,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
                     ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> RunReport:
@@ -134,7 +133,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     step              communication step [s]
     output_interval   signal recording interval [s] (a multiple of step)
     profile_interval  profile recording interval [s]
-    ordering          "gauss-seidel" or "jacobi"
+    ordering          the master algorithm: "gauss-seidel" (default) or "jacobi"
+                      (``orchestration.algorithm``)
     set               parameter overrides {"component.parameter": value}
     replace           component FMU replacements {"component": "path.fmu"}; connections into
                       inputs and bindings of parameters a replacement lacks are dropped (one
@@ -166,12 +166,12 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     renames = parse_map(map)
     overrides = rename_parameters(split_assignments(set), renames)
     # an .ssp's extraction lives as long as the run (removed however it ends)
-    with loaded_system(system, fmu_dir, stop_time or 10.0, allow_external_fmus=allow_external_fmus,
+    with loaded_system(system, fmu_dir, stop_time or STOP_TIME, allow_external_fmus=allow_external_fmus,
                        ssp_size_limit=ssp_size_limit) as loaded:
         description = replace_components(loaded, replace, map, overrides)
         label = run_label(_system_name(system), set=set, replace=replace, map=map,
                           stop_time=stop_time, step=step, default_step=DEFAULT_STEP,
-                          system_stop_time=10.0 if str(system) in BUILTIN else loaded.stop_time,
+                          system_stop_time=STOP_TIME if str(system) in BUILTIN else loaded.stop_time,
                           ordering=ordering)
         out = Path(out_dir) if out_dir is not None else None
         files: list[Path] = []
@@ -258,7 +258,7 @@ COMPARED = {"proposed": "paper", "baseline": "baseline"}
 
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                    stop_time: float = 10.0, step: float = DEFAULT_STEP,
+                    stop_time: float = STOP_TIME, step: float = DEFAULT_STEP,
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,

@@ -8,7 +8,8 @@ import math
 import sys
 from pathlib import Path
 
-DEFAULT_FMU_DIR = Path("build/fmus")
+from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
+                       STEP, STEPPING, STEPPINGS, STOP_TIME)
 
 
 def _cmd_build(args) -> int:
@@ -189,9 +190,9 @@ def _add_run_options(parser, with_system=True):
         parser.add_argument("system", nargs="?", default="paper",
                             help="built-in system (paper, baseline, free) or an .ssd/.ssp file "
                                  "(default: paper)")
-    parser.add_argument("--stop-time", type=float, default=None, help="end time [s] (default 10)")
-    parser.add_argument("--step", type=float, default=1e-3,
-                        help="communication step [s] (default 1e-3, see the README's step study)")
+    parser.add_argument("--stop-time", type=float, default=None, help=f"end time [s] (default {STOP_TIME:g})")
+    parser.add_argument("--step", type=float, default=STEP,
+                        help=f"communication step [s] (default {STEP:g}, see the README's step study)")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
@@ -251,16 +252,22 @@ def make_parser() -> argparse.ArgumentParser:
     ssp.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")
     ssp.add_argument("--out", type=Path, default=Path("build/ssp"), help="folder (default build/ssp)")
     ssp.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
-    ssp.add_argument("--stop-time", type=float, default=10.0)
+    ssp.add_argument("--stop-time", type=float, default=STOP_TIME)
     ssp.set_defaults(func=_cmd_ssp)
 
     run = sub.add_parser("run", help="run a system through the FMUs; write results, figures, metrics")
     _add_run_options(run)
-    run.add_argument("--output-interval", type=float, default=0.01,
-                     help="signal recording interval [s] (default 0.01)")
-    run.add_argument("--profile-interval", type=float, default=0.05,
-                     help="interval of the gamma/alpha profile recording [s] (default 0.05)")
-    run.add_argument("--ordering", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    run.add_argument("--output-interval", type=float, default=OUTPUT_INTERVAL,
+                     help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g})")
+    run.add_argument("--profile-interval", type=float, default=PROFILE_INTERVAL,
+                     help=f"interval of the gamma/alpha profile recording [s] (default "
+                          f"{PROFILE_INTERVAL:g})")
+    from . import algorithm
+
+    run.add_argument("--ordering", choices=algorithm.names(), default=ORDERING,
+                     help="the master algorithm (README 'Master algorithms'): " + "; ".join(
+                         f"{name}: {cls.description}" + (" (default)" if name == ORDERING else "")
+                         for name, cls in algorithm.ALGORITHMS.items()))
     run.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
                      help="swap a block for another FMU (repeatable); connections into inputs "
                           "and bindings of parameters it does not have are dropped (a warning "
@@ -270,7 +277,7 @@ def make_parser() -> argparse.ArgumentParser:
                           "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     add_sandbox_options(run)
-    run.add_argument("--stepping", choices=("auto", "compiled", "python"), default="auto",
+    run.add_argument("--stepping", choices=STEPPINGS, default=STEPPING,
                      help="the master's step loop: compiled C (built with gcc on first use), "
                           "Python, or auto (compiled where it builds); same results")
     run.set_defaults(func=_cmd_run)
@@ -323,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     _one_line_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
-        args.stop_time = None if args.command == "run" else 10.0
+        args.stop_time = None if args.command == "run" else STOP_TIME
     try:
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)

@@ -56,6 +56,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .timegrid import step_count
+
 __all__ = [
     "MASTERS", "host_env", "tbb_library", "tbb_environment", "format_host_env", "ecos_binary", "ssp_parameters",
     "run_libcosim", "run_ecospy", "run_ecos_cli", "run_fmpy_ssp", "run_master",
@@ -223,12 +225,7 @@ def _parameter_set_names(ssp: Path | str) -> list[str]:
 
 
 def _steps(stop_time: float, step: float, start_time: float = 0.0) -> int:
-    ratio = (stop_time - start_time) / step
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
-        raise ValueError(f"stop_time - start_time = {stop_time - start_time!r} s must be a positive "
-                         f"integer multiple of step = {step!r} s")
-    return n
+    return step_count("stop_time - start_time", stop_time, step, start_time)
 
 
 def _table(times, columns: dict[str, list]) -> np.ndarray:

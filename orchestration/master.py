@@ -2,15 +2,20 @@
 
 The master knows the blocks only through their model descriptions and the system description.
 At every communication point t_k = t_0 + k*H it exchanges the connected values, records, then
-calls ``fmi2DoStep`` on every block:
+calls ``fmi2DoStep`` on every block. The order of the exchange is the master algorithm's
+(``orchestration.algorithm``, chosen by ``ordering``):
 
-* ``gauss-seidel`` (default): values are exchanged in the dependency order read from the model
-  descriptions (``<Outputs>`` dependencies): an output is read only after every input it depends
-  on directly has been set at t_k, so direct-feedthrough blocks (controller, actuator) see the
-  current values: measurements -> controller -> actuator -> plant within one step. A cycle of
-  direct dependencies is an algebraic loop and is reported before anything runs.
+* ``gauss-seidel`` (default): in the dependency order read from the model descriptions, so
+  direct-feedthrough blocks (controller, actuator) see the current values: measurements ->
+  controller -> actuator -> plant within one step; an algebraic loop is reported before
+  anything runs.
 * ``jacobi``: every connected output is read first, then every input set: each direct
   feedthrough adds one step of delay, as in masters that step all blocks in parallel.
+
+:func:`simulate` goes through named steps: the settings (:func:`run_settings`), the effective
+system (:func:`effective_system`), its checks and schedule (:func:`checked_setup`), the
+instantiation (:func:`instantiate_blocks`), the loop (:func:`executor_for`,
+:func:`step_through`) and the error report (:func:`failure_report`).
 
 Between two recording points the steps are run by an executor of ``orchestration.stepping``:
 a compiled C loop where gcc is at hand (no Python or ctypes between the FMI calls), else the
@@ -39,18 +44,20 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
+from . import algorithm
 from .cache import extracted_fmu
 from .checks import checked_model_descriptions
+from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
-from .stepping import (EXECUTORS, NonFiniteOutput, Plan, RealBatch, StepFailure,
-                       SteppingUnavailable, executor)
+from .stepping import (NonFiniteOutput, Plan, RealBatch, StepFailure, SteppingUnavailable,
+                       executor)
+from .timegrid import step_count
 from .units import connection_maps
 
-ORDERINGS = ("gauss-seidel", "jacobi")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
@@ -193,121 +200,301 @@ class Block:
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
-def _dependencies(md) -> dict[str, set[str]]:
-    """output name -> names of the inputs it depends on directly (all inputs when undeclared)."""
-    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
-    result = {}
-    for unknown in md.outputs:
-        if unknown.dependencies is None:
-            result[unknown.variable.name] = set(inputs)
-        else:
-            result[unknown.variable.name] = {d.name for d in unknown.dependencies if d.name in inputs}
-    return result
+@dataclass(frozen=True)
+class RunSettings:
+    """A run's checked settings (:func:`run_settings`).
 
-
-def exchange_schedule(system: SystemDescription, descriptions: dict, ordering: str):
-    """The order of the value exchange at a communication point.
-
-    Returns (schedule, slot_of_output) where schedule is a list of (component, "get"|"set",
-    [(variable, slot)]) and every connected output has one slot. Raises
-    SystemDescriptionError for an algebraic loop (Gauss-Seidel only).
+    start_time, stop_time, step   the time grid t_k = start_time + k * step [s]
+    n_steps                       number of communication steps to stop_time
+    output_every, profile_every   steps between two recorded signal rows / profiles
+    ordering                      the master algorithm (``orchestration.algorithm``)
+    initial_exchange, stepping    as given to :func:`simulate`
     """
-    order = [c.name for c in system.components]
-    slot_of: dict[tuple[str, str], int] = {}
-    for c in system.connections:
-        slot_of.setdefault((c.start_element, c.start_connector), len(slot_of))
-    source_of = {(c.end_element, c.end_connector): slot_of[(c.start_element, c.start_connector)]
-                 for c in system.connections}
 
-    if ordering == "jacobi":
-        schedule = []
-        for name in order:
-            outs = [(var, slot) for (comp, var), slot in slot_of.items() if comp == name]
-            if outs:
-                schedule.append((name, "get", outs))
-        for name in order:
-            ins = [(var, slot) for (comp, var), slot in source_of.items() if comp == name]
-            if ins:
-                schedule.append((name, "set", ins))
-        return schedule, slot_of
-
-    # Variable graph: output -> the inputs it feeds; input -> the connected outputs of the same
-    # block that depend on it directly.
-    dependencies = {name: _dependencies(md) for name, md in descriptions.items()}
-    nodes = [("get", k) for k in slot_of] + [("set", k) for k in source_of]
-    successors = {node: [] for node in nodes}
-    for c in system.connections:
-        successors[("get", (c.start_element, c.start_connector))].append(
-            ("set", (c.end_element, c.end_connector)))
-    for (comp, var) in source_of:
-        for (out_comp, out_var) in slot_of:
-            if out_comp == comp and var in dependencies[comp].get(out_var, ()):
-                successors[("set", (comp, var))].append(("get", (out_comp, out_var)))
-
-    # Kahn's algorithm; among ready nodes keep to the current block and kind to batch the calls.
-    indegree = {node: 0 for node in nodes}
-    for node in nodes:
-        for succ in successors[node]:
-            indegree[succ] += 1
-    ready = [node for node in nodes if indegree[node] == 0]
-    sequence = []
-    rank = {name: i for i, name in enumerate(order)}
-    while ready:
-        last = sequence[-1] if sequence else None
-        def priority(node):
-            same = last is not None and node[0] == last[0] and node[1][0] == last[1][0]
-            return (not same, node[0] != "get", rank[node[1][0]])
-        ready.sort(key=priority)
-        node = ready.pop(0)
-        sequence.append(node)
-        for succ in successors[node]:
-            indegree[succ] -= 1
-            if indegree[succ] == 0:
-                ready.append(succ)
-    if len(sequence) < len(nodes):
-        raise SystemDescriptionError([_describe_loop(successors, set(nodes) - set(sequence))],
-                                     what=f"system {system.name!r} has an algebraic loop")
-    schedule = []
-    for kind, (comp, var) in sequence:
-        slot = slot_of[(comp, var)] if kind == "get" else source_of[(comp, var)]
-        if schedule and schedule[-1][0] == comp and schedule[-1][1] == kind:
-            schedule[-1][2].append((var, slot))
-        else:
-            schedule.append((comp, kind, [(var, slot)]))
-    return schedule, slot_of
+    start_time: float
+    stop_time: float
+    step: float
+    n_steps: int
+    output_every: int
+    profile_every: int
+    ordering: str
+    initial_exchange: str | None
+    stepping: str
 
 
-def _describe_loop(successors, remaining) -> str:
-    """A readable cycle through the nodes Kahn's algorithm could not schedule: each of them has
-    a predecessor among them, so walking predecessors must close a cycle."""
-    predecessors = {node: [p for p in remaining if node in successors[p]] for node in remaining}
-    path, seen, node = [], set(), sorted(remaining)[0]
-    while node not in seen:
-        seen.add(node)
-        path.append(node)
-        node = predecessors[node][0]
-    cycle = path[path.index(node):][::-1]
-    cycle.append(cycle[0])
-    return "direct-feedthrough cycle: " + " -> ".join(f"{c}.{v}" for _, (c, v) in cycle)
+def run_settings(system: SystemDescription, stop_time: float | None, step: float,
+                 output_interval: float | None, profile_interval: float | None, ordering: str,
+                 initial_exchange: str | None, stepping: str) -> RunSettings:
+    """The settings of :func:`simulate` checked, the intervals as step counts; ValueError
+    naming the first setting that is out of range, its value and what is allowed."""
+    if initial_exchange not in (None, "none", *algorithm.names()):
+        raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
+                         f"{', '.join(repr(o) for o in algorithm.names())}")
+    if stepping not in STEPPINGS:
+        raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(STEPPINGS)}")
+    algorithm.named(ordering)  # ValueError naming the choices
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
+    start_time = system.start_time
+    stop_time = system.stop_time if stop_time is None else stop_time
+    if stop_time is None or not (stop_time > start_time):
+        raise ValueError(f"stop_time = {stop_time!r} s must be greater than the start time "
+                         f"{start_time} s")
+    check_step_count(step, stop_time - start_time)
+    n_steps = step_count("stop_time - start_time", stop_time, step, start_time)
+    output_every = 1 if output_interval is None else step_count("output_interval",
+                                                                output_interval, step)
+    profile_every = (max(1, round(PROFILE_INTERVAL / step)) if profile_interval is None
+                     else step_count("profile_interval", profile_interval, step))
+    return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
+                       ordering, initial_exchange, stepping)
 
 
-def _interval_steps(name: str, interval: float | None, step: float, default: int) -> int:
-    if interval is None:
-        return default
-    ratio = interval / step
-    k = round(ratio)
-    if not (interval > 0 and k >= 1 and abs(ratio - k) <= 1e-9 * max(1.0, ratio)):
-        raise ValueError(f"{name} = {interval!r} s must be a positive integer multiple of the "
-                         f"communication step {step!r} s")
-    return k
+def effective_system(system: SystemDescription, stop_time: float,
+                     parameters: dict[str, dict] | None):
+    """(the system that runs, component -> parameter values applied): the system's bindings
+    with ``parameters`` over them, and ``stop_time``; SystemDescriptionError for an override
+    of a component the system does not have."""
+    applied = {c.name: dict(c.parameters) for c in system.components}
+    for comp, values in (parameters or {}).items():
+        if comp not in applied:
+            raise SystemDescriptionError([f"--set {comp}.*: no component {comp!r} in the system"])
+        applied[comp].update(values)
+    effective = SystemDescription(
+        name=system.name, description=system.description, start_time=system.start_time,
+        stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
+        units=system.units,
+        components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
+    return effective, applied
 
 
-def simulate(system: SystemDescription, stop_time: float | None = None, step: float = 1e-3,
+@dataclass
+class RunSetup:
+    """What the checks of the system give the run (:func:`checked_setup`).
+
+    descriptions  component -> fmpy model description, checked against the system
+    maps          (component, input) -> (factor, offset) of its connection (``units``)
+    bounds        signal -> envelope Bound
+    schedule      the master algorithm's :class:`~orchestration.algorithm.Schedule`
+    initial       the exchange at the start time (``initial_exchange``)
+    """
+
+    descriptions: dict
+    maps: dict
+    bounds: dict
+    schedule: algorithm.Schedule
+    initial: list
+
+
+def checked_setup(effective: SystemDescription, applied: dict[str, dict],
+                  settings: RunSettings, envelope) -> RunSetup:
+    """The model descriptions checked against ``effective`` (SystemDescriptionError listing
+    every problem), its connections' maps, the envelope's bounds and the schedules."""
+    descriptions = checked_model_descriptions(effective)
+    maps, _ = connection_maps(effective, descriptions)
+    bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
+    schedule = algorithm.named(settings.ordering).schedule(effective, descriptions)
+    initial = schedule.exchange  # the same slots: they follow the connections
+    if settings.initial_exchange == "none":
+        initial = []
+    elif settings.initial_exchange not in (None, settings.ordering):
+        initial = algorithm.named(settings.initial_exchange).schedule(
+            effective, descriptions).exchange
+    return RunSetup(descriptions, maps, bounds, schedule, initial)
+
+
+class _Run:
+    """What a run has built so far, for its loop and its error report."""
+
+    def __init__(self, settings: RunSettings):
+        self.settings = settings
+        self.blocks: dict[str, Block] = {}
+        self.recorder: Recorder | None = None
+        self.monitor: Monitor | None = None
+        self.time = settings.start_time  # the last communication point reached [s]
+        self.current: Block | None = None  # the block being called, for error messages
+        self.loading: str | None = None  # the component whose FMU is being loaded
+        self.stepping: str | None = None
+        self.call_times: list = []
+        self.started = wallclock.perf_counter()
+
+
+def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: dict,
+                       applied: dict[str, dict], record, out_dir) -> None:
+    """Load every block's FMU, make the recorder, then instantiate and initialize each block
+    with its parameter values at the start time."""
+    for component in effective.components:
+        run.loading = component.name  # extracting and loading its FMU, for error messages
+        run.blocks[component.name] = Block(component.name, effective.fmu_path(component),
+                                           descriptions[component.name])
+    run.loading = None
+    run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir)
+    t0 = run.settings.start_time
+    for name, block in run.blocks.items():
+        run.current = block
+        block.instantiate()
+        block.fmu.setupExperiment(startTime=t0, stopTime=run.settings.stop_time)
+        for variable, value in applied[name].items():
+            block.set_value(variable, value)
+        block.fmu.enterInitializationMode()
+        block.fmu.exitInitializationMode()
+        _check_log(block, t0)
+
+
+def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
+    """The executor of the schedule on the instantiated blocks (``orchestration.stepping``),
+    and the run's envelope monitor over its value store."""
+    blocks, maps = run.blocks, setup.maps
+
+    def batches(spec):
+        return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
+                          [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
+                for comp, kind, items in spec]
+
+    schedule = batches(setup.schedule.exchange)
+    initial = schedule if setup.initial is setup.schedule.exchange else batches(setup.initial)
+    slot_of = setup.schedule.slots.of_output
+    settings = run.settings
+    loop = executor(Plan(schedule, initial, [blocks[name] for name in setup.schedule.step_order],
+                         len(slot_of), settings.start_time, settings.step),
+                    settings.stepping, timed=time_calls)
+    run.stepping = loop.name
+    slot_names = [None] * len(slot_of)
+    for (comp, var), slot in slot_of.items():
+        slot_names[slot] = f"{comp}.{var}"
+    run.monitor = Monitor(setup.bounds, loop.store, slot_names, run.recorder.signal_columns)
+    run.current = None  # from here on, failures name their block themselves
+    return loop
+
+
+def step_through(run: _Run, loop, progress: bool, time_calls: bool,
+                 interrupt: DeferredInterrupt) -> None:
+    """The loop: record and check at each recording point, then let the executor run the
+    steps to the next one (at most _MAX_STRETCH, so Ctrl-C and the progress bar are seen in
+    time); ``run.time`` follows the communication points."""
+    settings, recorder, monitor = run.settings, run.recorder, run.monitor
+    t0, step, n_steps = settings.start_time, settings.step, settings.n_steps
+    output_every, profile_every = settings.output_every, settings.profile_every
+    bar = _progress_bar(n_steps, progress)
+    interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
+    recording_ns = 0
+    k = 0
+    loop.exchange(0)
+    while True:
+        time = run.time = t0 + k * step
+        started_recording = wallclock.perf_counter_ns() if time_calls else 0
+        row = None
+        if k % output_every == 0 or k == n_steps:
+            row = recorder.record_signals(time)
+        monitor.check(time, row)
+        if k % profile_every == 0 or k == n_steps:
+            recorder.record_profiles(time)
+        if time_calls:
+            recording_ns += wallclock.perf_counter_ns() - started_recording
+        if k == n_steps:
+            break
+        if interrupt.requested:
+            raise KeyboardInterrupt
+        k_next = min(n_steps, k + _MAX_STRETCH, k + output_every - k % output_every,
+                     k + profile_every - k % profile_every)
+        loop.advance(k, k_next)
+        if bar is not None:
+            bar.update(k_next - k)
+        k = k_next
+    if bar is not None:
+        bar.close()
+    if time_calls:
+        run.call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
+
+
+def failure_report(error: BaseException, run: _Run, effective: SystemDescription,
+                   descriptions: dict) -> SimulationError:
+    """The SimulationError (or SimulationInterrupted, SimulationDiverged) for what stopped the
+    run: Ctrl-C, a signal outside the envelope, a block's failing call or non-finite output
+    (diverged when the run was outside its envelope already), a full disk, any other error
+    of a block (named with its model identifier and FMU log)."""
+    settings = run.settings
+    if isinstance(error, KeyboardInterrupt):
+        return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
+    if isinstance(error, OutsideEnvelope):
+        return _diverged(error, settings.ordering, settings.step)
+    if isinstance(error, (StepFailure, NonFiniteOutput, RecordingFailure)):
+        return _block_failure(error, run)
+    if isinstance(error, RecordingWriteError):  # a full disk: the CSV files end with whole rows
+        return SimulationError(str(error), time=run.time)
+    current, time = run.current, run.time
+    if current is None and run.loading is not None:  # before its FMU was loaded: no log yet
+        identifier = descriptions[run.loading].coSimulation.modelIdentifier
+        return SimulationError(
+            f"block {run.loading!r} ({identifier}): loading its FMU "
+            f"{effective.fmu_path(effective.component(run.loading))} failed: {error}",
+            block=run.loading, time=time)
+    name = current.name if current is not None else None
+    log = current.log_text() if current is not None else ""
+    identifier = current.md.coSimulation.modelIdentifier if current is not None else "?"
+    return SimulationError(
+        f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\nFMU log:\n{log}",
+        block=name, time=time, messages=current.messages if current is not None else ())
+
+
+def _block_failure(error, run: _Run) -> SimulationError:
+    """A block's failing call, non-finite output or failed read while recording; the run's
+    time moves to the failing step's."""
+    block, settings = error.block, run.settings
+    identifier = block.md.coSimulation.modelIdentifier
+    if isinstance(error, NonFiniteOutput):
+        run.time = settings.start_time + error.k * settings.step
+        what = f"returned {error.name} = {error.value} at t = {run.time:.6g} s"
+    elif isinstance(error, StepFailure):
+        run.time = settings.start_time + error.k * settings.step
+        what = (f"failed at t = {run.time:.6g} s: "
+                f"{FMICallException(function=error.function, status=error.status)}")
+    else:  # reading the recorded outputs at the current time
+        what = f"failed at t = {run.time:.6g} s while recording: {error.cause}"
+    failure = SimulationError(
+        f"block {block.name!r} ({identifier}) {what}\nFMU log:\n{block.log_text()}",
+        block=block.name, time=run.time, messages=block.messages)
+    # a block that fails on the values of a run already out of its envelope: diverged
+    violation = run.monitor.explain(
+        f"{block.name}.{error.name}" if isinstance(error, NonFiniteOutput) else None,
+        getattr(error, "value", None), run.time) if run.monitor is not None else None
+    if violation is not None:
+        return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}")
+    return failure
+
+
+def close_run(run: _Run, failure: SimulationError | None) -> SimulationError | None:
+    """Close the recorder (flushing the CSV files) and every block; the run's failure, or the
+    last rows' write error where there is none (never over another one)."""
+    if run.recorder is not None:
+        unwritten = run.recorder.close()
+        if unwritten is not None and failure is None:
+            failure = SimulationError(str(unwritten), time=run.time)
+    for block in run.blocks.values():
+        block.close()
+    return failure
+
+
+def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
+               failure: SimulationError | None) -> SimulationResult:
+    """What the run recorded, up to where it stopped."""
+    recorder, settings = run.recorder, run.settings
+    signals, profiles, positions = recorder.arrays() if recorder is not None else (None, None, {})
+    return SimulationResult(
+        system=system.name, step=settings.step, ordering=settings.ordering, signals=signals,
+        profiles=profiles, profile_positions=positions, parameters=applied,
+        wall_time=wallclock.perf_counter() - run.started,
+        steps=round((run.time - settings.start_time) / settings.step),
+        error=str(failure) if failure is not None else None, stepping=run.stepping,
+        call_times=run.call_times)
+
+
+def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
              output_interval: float | None = None, profile_interval: float | None = None,
-             ordering: str = "gauss-seidel", record: list[str] | None = None,
+             ordering: str = ORDERING, record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
              progress: bool = False, initial_exchange: str | None = None,
-             stepping: str = "auto", time_calls: bool = False,
+             stepping: str = STEPPING, time_calls: bool = False,
              envelope=None) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
@@ -315,7 +502,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     step              fixed communication step H [s]
     output_interval   recording interval of the signals [s], a multiple of H (default H)
     profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H)
-    ordering          "gauss-seidel" (default) or "jacobi"
+    ordering          the master algorithm (``orchestration.algorithm.ALGORITHMS``):
+                      "gauss-seidel" (default) or "jacobi"
     record            fnmatch patterns of "component.variable" outputs to record (default: all)
     parameters        component -> {variable: value}, applied after the system's own bindings
     out_dir           folder where signals.csv / profiles.csv are written as the run goes
@@ -335,185 +523,23 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       None (default bounds), "off", {"plant.theta": 0.5, ...} or
                       ["plant.theta=0.5", ...]; a diverged run raises SimulationDiverged
     """
-    if initial_exchange not in (None, "none", *ORDERINGS):
-        raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
-                         f"{', '.join(repr(o) for o in ORDERINGS)}")
-    if stepping not in EXECUTORS:
-        raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(EXECUTORS)}")
-    if ordering not in ORDERINGS:
-        raise ValueError(f"ordering = {ordering!r}; allowed: {', '.join(ORDERINGS)}")
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
-    stop_time = system.stop_time if stop_time is None else stop_time
-    if stop_time is None or not (stop_time > system.start_time):
-        raise ValueError(f"stop_time = {stop_time!r} s must be greater than the start time "
-                         f"{system.start_time} s")
-    check_step_count(step, stop_time - system.start_time)
-    ratio = (stop_time - system.start_time) / step
-    n_steps = round(ratio)
-    if abs(ratio - n_steps) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"stop_time - start_time = {stop_time - system.start_time!r} s must be an "
-                         f"integer multiple of step = {step!r} s")
-    output_every = _interval_steps("output_interval", output_interval, step, 1)
-    profile_every = _interval_steps("profile_interval", profile_interval, step,
-                                    max(1, round(0.05 / step)))
-
-    applied = {c.name: dict(c.parameters) for c in system.components}
-    for comp, values in (parameters or {}).items():
-        if comp not in applied:
-            raise SystemDescriptionError([f"--set {comp}.*: no component {comp!r} in the system"])
-        applied[comp].update(values)
-    effective = SystemDescription(
-        name=system.name, description=system.description, start_time=system.start_time,
-        stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
-        units=system.units,
-        components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
-    descriptions = checked_model_descriptions(effective)
-    maps, _ = connection_maps(effective, descriptions)  # (input) -> (factor, offset); checked
-    bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
-    schedule_spec, slot_of = exchange_schedule(effective, descriptions, ordering)
-    initial_spec = schedule_spec  # the exchange at t0 (same slots: they follow the connections)
-    if initial_exchange == "none":
-        initial_spec = []
-    elif initial_exchange is not None and initial_exchange != ordering:
-        initial_spec, _ = exchange_schedule(effective, descriptions, initial_exchange)
-
-    blocks: dict[str, Block] = {}
-    recorder = None
-    t0 = system.start_time
-    time = t0
-    failure = None
-    started = wallclock.perf_counter()
-    current = None  # the block being called, for error messages
-    loading = None  # the component whose FMU is being loaded, for error messages
-    stepping_used = None
-    monitor = None
-    call_times = []
-    interrupt = DeferredInterrupt()
+    settings = run_settings(system, stop_time, step, output_interval, profile_interval,
+                            ordering, initial_exchange, stepping)
+    effective, applied = effective_system(system, settings.stop_time, parameters)
+    setup = checked_setup(effective, applied, settings, envelope)
+    run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
     try:
-        for component in effective.components:
-            loading = component.name  # extracting and loading its FMU, for error messages
-            blocks[component.name] = Block(component.name, effective.fmu_path(component),
-                                           descriptions[component.name])
-        loading = None
-        recorder = Recorder(blocks, record, PROFILE_MIN_ELEMENTS, out_dir)
-        for name, block in blocks.items():
-            current = block
-            block.instantiate()
-            block.fmu.setupExperiment(startTime=t0, stopTime=stop_time)
-            for variable, value in applied[name].items():
-                block.set_value(variable, value)
-            block.fmu.enterInitializationMode()
-            block.fmu.exitInitializationMode()
-            _check_log(block, t0)
-
-        def batches(spec):
-            return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
-                              [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
-                    for comp, kind, items in spec]
-
-        schedule = batches(schedule_spec)
-        initial_schedule = schedule if initial_spec is schedule_spec else batches(initial_spec)
-        loop = executor(Plan(schedule, initial_schedule, blocks.values(), len(slot_of), t0, step),
-                        stepping, timed=time_calls)
-        recording_ns = 0
-        stepping_used = loop.name
-        slot_names = [None] * len(slot_of)
-        for (comp, var), slot in slot_of.items():
-            slot_names[slot] = f"{comp}.{var}"
-        monitor = Monitor(bounds, loop.store, slot_names, recorder.signal_columns)
-        current = None  # from here on, failures name their block themselves
-        bar = _progress_bar(n_steps, progress)
-        interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
-        k = 0
-        loop.exchange(0)
-        while True:
-            time = t0 + k * step
-            started_recording = wallclock.perf_counter_ns() if time_calls else 0
-            row = None
-            if k % output_every == 0 or k == n_steps:
-                row = recorder.record_signals(time)
-            monitor.check(time, row)
-            if k % profile_every == 0 or k == n_steps:
-                recorder.record_profiles(time)
-            if time_calls:
-                recording_ns += wallclock.perf_counter_ns() - started_recording
-            if k == n_steps:
-                break
-            if interrupt.requested:
-                raise KeyboardInterrupt
-            # run to the next recording point (at most _MAX_STRETCH steps, so Ctrl-C and the
-            # progress bar are seen in time)
-            k_next = min(n_steps, k + _MAX_STRETCH, k + output_every - k % output_every,
-                         k + profile_every - k % profile_every)
-            loop.advance(k, k_next)
-            if bar is not None:
-                bar.update(k_next - k)
-            k = k_next
-        if bar is not None:
-            bar.close()
-        if time_calls:
-            call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
-    except KeyboardInterrupt:
-        failure = SimulationInterrupted(f"interrupted at t = {time:.6g} s", time=time)
-    except OutsideEnvelope as violation:
-        failure = _diverged(violation, ordering, step)
-    except (StepFailure, NonFiniteOutput, RecordingFailure) as error:
-        block = error.block
-        identifier = block.md.coSimulation.modelIdentifier
-        if isinstance(error, NonFiniteOutput):
-            time = t0 + error.k * step
-            what = f"returned {error.name} = {error.value} at t = {time:.6g} s"
-        elif isinstance(error, StepFailure):
-            time = t0 + error.k * step
-            what = (f"failed at t = {time:.6g} s: "
-                    f"{FMICallException(function=error.function, status=error.status)}")
-        else:  # reading the recorded outputs at the current time
-            what = f"failed at t = {time:.6g} s while recording: {error.cause}"
-        failure = SimulationError(
-            f"block {block.name!r} ({identifier}) {what}\nFMU log:\n{block.log_text()}",
-            block=block.name, time=time, messages=block.messages)
-        # a block that fails on the values of a run already out of its envelope: diverged
-        violation = monitor.explain(
-            f"{block.name}.{error.name}" if isinstance(error, NonFiniteOutput) else None,
-            getattr(error, "value", None), time) if monitor is not None else None
-        if violation is not None:
-            failure = _diverged(violation, ordering, step, f"\nthen {failure}")
-    except RecordingWriteError as error:  # a full disk: the CSV files end with whole rows
-        failure = SimulationError(str(error), time=time)
-    except Exception as error:  # an FMICallException or anything else: the block failed
-        if isinstance(error, (SystemDescriptionError, SteppingUnavailable)):
-            raise
-        if current is None and loading is not None:  # before its FMU was loaded: no log yet
-            identifier = descriptions[loading].coSimulation.modelIdentifier
-            failure = SimulationError(
-                f"block {loading!r} ({identifier}): loading its FMU "
-                f"{effective.fmu_path(effective.component(loading))} failed: {error}",
-                block=loading, time=time)
-        else:
-            name = current.name if current is not None else None
-            log = current.log_text() if current is not None else ""
-            identifier = current.md.coSimulation.modelIdentifier if current is not None else "?"
-            failure = SimulationError(
-                f"block {name!r} ({identifier}) failed at t = {time:.6g} s: {error}\n"
-                f"FMU log:\n{log}",
-                block=name, time=time, messages=current.messages if current is not None else ())
+        instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir)
+        loop = executor_for(run, setup, time_calls)
+        step_through(run, loop, progress, time_calls, interrupt)
+    except (SystemDescriptionError, SteppingUnavailable):
+        raise
+    except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
+        failure = failure_report(error, run, effective, setup.descriptions)
     finally:
         interrupt.restore()
-        if recorder is not None:
-            unwritten = recorder.close()  # the last rows' write error, never over another one
-            if unwritten is not None and failure is None:
-                failure = SimulationError(str(unwritten), time=time)
-        for block in blocks.values():
-            block.close()
-
-    signals, profiles, positions = recorder.arrays() if recorder is not None else (None, None, {})
-    result = SimulationResult(
-        system=system.name, step=step, ordering=ordering, signals=signals, profiles=profiles,
-        profile_positions=positions, parameters=applied,
-        wall_time=wallclock.perf_counter() - started, steps=round((time - t0) / step),
-        error=str(failure) if failure is not None else None, stepping=stepping_used,
-        call_times=call_times)
+        failure = close_run(run, failure)
+    result = run_result(system, run, applied, failure)
     if failure is not None:
         failure.result = result
         raise failure

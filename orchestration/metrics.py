@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import THETA_D
 from .systems import CHANNELS
 
 #: the start transient [s]: the loop's response to the initial error and deflection (in the
@@ -56,7 +57,7 @@ def parameter_value(parameters: dict | None, name: str, default):
     return default
 
 
-def theta_desired(parameters: dict | None, default: float = math.pi / 3) -> float:
+def theta_desired(parameters: dict | None, default: float = THETA_D) -> float:
     """theta_d from the run's parameter bindings (any component's ``theta_d``), else ``default``."""
     return float(parameter_value(parameters, "theta_d", default))
 
@@ -66,7 +67,7 @@ def _peak(x: np.ndarray, window: np.ndarray) -> float:
     return float(np.max(np.abs(x[window]))) if window.any() else math.nan
 
 
-def compute_metrics(signals: np.ndarray, theta_d: float = math.pi / 3,
+def compute_metrics(signals: np.ndarray, theta_d: float = THETA_D,
                     wall_time: float | None = None) -> dict[str, float]:
     """The summary: final |e|, max |e| (whole run and last half), max |gamma(s)| and |alpha(s)|
     over the last half, RMS of e, gamma(s), alpha(s) over the run, peak |u| and |tau| per

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-DEFAULT_ORDERING = "gauss-seidel"
+from .defaults import ORDERING as DEFAULT_ORDERING
 
 
 def _literal(value) -> str:

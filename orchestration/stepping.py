@@ -36,11 +36,11 @@ from pathlib import Path
 
 from . import manifest
 from .cache import cache_dir
+from .defaults import STEPPINGS
 
 SOURCE = Path(__file__).with_name("stepping.c")
 # no -Werror: a newer gcc's new warning must not turn the fallback on for everyone
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
-EXECUTORS = ("auto", "compiled", "python")
 
 _GET_REAL, _SET_REAL = 0, 1
 _PHASE_EXCHANGE, _PHASE_DO_STEP = 1, 2
@@ -314,8 +314,8 @@ def executor(plan: Plan, choice: str = "auto", timed: bool = False):
     """The executor for ``plan``: "compiled", "python", or "auto" (compiled where it can be
     built and loaded, else Python). "compiled" raises SteppingUnavailable when it cannot.
     ``timed``: time every call of advance() (``call_times()``), at ~50 ns a call."""
-    if choice not in EXECUTORS:
-        raise ValueError(f"stepping = {choice!r}; allowed: {', '.join(EXECUTORS)}")
+    if choice not in STEPPINGS:
+        raise ValueError(f"stepping = {choice!r}; allowed: {', '.join(STEPPINGS)}")
     if choice == "python":
         return PythonExecutor(plan, timed)
     try:

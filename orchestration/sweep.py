@@ -74,6 +74,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import algorithm, defaults
 from .outlock import OutputFolderError, add_wait_option, hold_folder
 from .stopping import DeferredInterrupt, exit_with_parent
 from .systems import BUILTIN
@@ -161,10 +162,10 @@ class SweepSpec:
     method: str = "grid"
     size: int | None = None
     seed: int | None = None
-    stop_time: float = 10.0
-    step: float = 1e-3
-    output_interval: float | None = 0.01
-    ordering: str = "gauss-seidel"
+    stop_time: float = defaults.STOP_TIME
+    step: float = defaults.STEP
+    output_interval: float | None = defaults.OUTPUT_INTERVAL
+    ordering: str = defaults.ORDERING
     fixed: dict = field(default_factory=dict)
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
@@ -330,13 +331,16 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
             raise SweepSpecError(f"SPEC: {key} must be a positive number, got {value!r}")
         return float(value)
 
-    ordering = data.get("ordering", "gauss-seidel")
-    if ordering not in ("gauss-seidel", "jacobi"):
-        raise SweepSpecError(f"SPEC: ordering must be 'gauss-seidel' or 'jacobi', got {ordering!r}")
+    ordering = data.get("ordering", defaults.ORDERING)
+    if ordering not in algorithm.names():
+        raise SweepSpecError(f"SPEC: ordering must be {' or '.join(map(repr, algorithm.names()))}, "
+                             f"got {ordering!r}")
     return SweepSpec(
         name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
-        size=size, seed=seed, stop_time=number("stop_time", 10.0), step=number("step", 1e-3),
-        output_interval=number("output_interval", 0.01, allow_none=True), ordering=ordering,
+        size=size, seed=seed, stop_time=number("stop_time", defaults.STOP_TIME),
+        step=number("step", defaults.STEP),
+        output_interval=number("output_interval", defaults.OUTPUT_INTERVAL, allow_none=True),
+        ordering=ordering,
         fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
         reading=_reading(data),
         metrics=metrics, figure_x=figure.get("x"),

@@ -7,9 +7,9 @@ identifier), with the paper's Section 4 values written out as parameter bindings
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
+from .defaults import STOP_TIME, THETA_D
 from .ssp import Component, Connection, SystemDescription
 
 #: the plant's boundary measurements the controllers read (fmus/interface.py)
@@ -22,7 +22,7 @@ DISTURBANCE_INPUTS = tuple(f"{c}_disturbance" for c in CHANNELS)
 
 PAPER_PLANT = {
     "EI": 10.0, "arm_length": 1.0, "I_rho": 1.0, "J": 0.1, "M": 2.0, "rho": 1.0, "K": 2.0,
-    "I_h": 1.0, "theta_initial": math.pi / 3 + 0.1, "theta_dot_initial": 0.0,
+    "I_h": 1.0, "theta_initial": THETA_D + 0.1, "theta_dot_initial": 0.0,
     "gamma_tip_initial": 0.5, "alpha_tip_initial": 0.5, "paper_disturbances": True,
     # no external disturbance beyond the paper's built-in d1-d3
     **{name: 0.0 for name in DISTURBANCE_INPUTS},
@@ -37,7 +37,7 @@ for _channel, _right, _left, _eff in zip(CHANNELS, (0.5, 0.1, 0.3), (-0.3, -0.1,
         f"{_channel}_effectiveness": _eff,
     })
 
-_GAINS = {"k": 30.0, "k1": 55.0, "k2": 150.0, "k3": 300.0, "k4": 1.0, "theta_d": math.pi / 3}
+_GAINS = {"k": 30.0, "k1": 55.0, "k2": 150.0, "k3": 300.0, "k4": 1.0, "theta_d": THETA_D}
 PAPER_ADAPTIVE = {**_GAINS, **{f"phi[{i}]": 0.001 for i in (1, 2, 3)},
                   **{f"varphi[{i}]": 0.001 for i in (1, 2, 3)}, "omega": 1.5}
 PAPER_BASELINE = {**_GAINS, "varrho[1]": 0.5, "varrho[2]": 0.5, "varrho[3]": 1.0}
@@ -54,7 +54,7 @@ def _loop_connections() -> list[Connection]:
 
 
 def closed_loop(fmu_dir: Path | str, controller: str = "AdaptiveFTC",
-                name: str = "paper", stop_time: float = 10.0) -> SystemDescription:
+                name: str = "paper", stop_time: float = STOP_TIME) -> SystemDescription:
     """plant -> controller -> actuator -> plant with the paper's values.
 
     controller  "AdaptiveFTC" (the paper's proposed law) or "BaselineController" (eqs 67-69)
@@ -77,7 +77,7 @@ def closed_loop(fmu_dir: Path | str, controller: str = "AdaptiveFTC",
         stop_time=stop_time, base_dir=fmu_dir)
 
 
-def free_arm(fmu_dir: Path | str, stop_time: float = 10.0) -> SystemDescription:
+def free_arm(fmu_dir: Path | str, stop_time: float = STOP_TIME) -> SystemDescription:
     """The arm without control (tau = 0), with the paper's disturbances: Fig. 4."""
     fmu_dir = Path(fmu_dir).resolve()
     parameters = dict(PAPER_PLANT)
@@ -90,7 +90,7 @@ def free_arm(fmu_dir: Path | str, stop_time: float = 10.0) -> SystemDescription:
         connections=[], stop_time=stop_time, base_dir=fmu_dir)
 
 
-def builtin_system(name: str, fmu_dir: Path | str, stop_time: float = 10.0) -> SystemDescription:
+def builtin_system(name: str, fmu_dir: Path | str, stop_time: float = STOP_TIME) -> SystemDescription:
     """A built-in system by name: ``paper``, ``baseline`` or ``free``."""
     if name == "paper":
         return closed_loop(fmu_dir, "AdaptiveFTC", "paper", stop_time)

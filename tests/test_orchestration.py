@@ -18,7 +18,7 @@ from fmpy.util import read_csv
 
 from fmus.oracle import run_closed_loop
 from orchestration import SimulationError, SystemDescriptionError, simulate, simulate_system
-from orchestration.master import exchange_schedule
+from orchestration.algorithm import exchange_schedule
 from orchestration.checks import checked_model_descriptions
 from orchestration.ssp import Connection, read_system, write_ssd, write_ssp
 from orchestration.systems import builtin_system
