@@ -341,24 +341,31 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
         _check_log(block, t0)
 
 
-def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
-    """The executor of the schedule on the instantiated blocks (``orchestration.stepping``),
-    and the run's envelope monitor over its value store."""
-    blocks, maps = run.blocks, setup.maps
-
+def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
+            t0: float, step: float) -> Plan:
+    """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
+    Block): its exchange and ``initial`` (the exchange at t0) as fmi2GetReal/SetReal batches,
+    ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step order."""
     def batches(spec):
         return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
                           [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
                 for comp, kind, items in spec]
 
-    schedule = batches(setup.schedule.exchange)
-    initial = schedule if setup.initial is setup.schedule.exchange else batches(setup.initial)
-    slot_of = setup.schedule.slots.of_output
+    exchange = batches(schedule.exchange)
+    initial_batches = exchange if initial is schedule.exchange else batches(initial)
+    return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
+                len(schedule.slots.of_output), t0, step)
+
+
+def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
+    """The executor of the schedule on the instantiated blocks (``orchestration.stepping``),
+    and the run's envelope monitor over its value store."""
     settings = run.settings
-    loop = executor(Plan(schedule, initial, [blocks[name] for name in setup.schedule.step_order],
-                         len(slot_of), settings.start_time, settings.step),
-                    settings.stepping, timed=time_calls)
+    plan = plan_of(setup.schedule, setup.initial, run.blocks, setup.maps, settings.start_time,
+                   settings.step)
+    loop = executor(plan, settings.stepping, timed=time_calls)
     run.stepping = loop.name
+    slot_of = setup.schedule.slots.of_output
     slot_names = [None] * len(slot_of)
     for (comp, var), slot in slot_of.items():
         slot_names[slot] = f"{comp}.{var}"

@@ -1,0 +1,183 @@
+"""The master algorithms (orchestration/algorithm.py): the registry that --ordering, the sweep
+SPEC and the README take their choices from, and a third static-schedule algorithm added as
+one class in this file, run through both executors.
+
+Independent expectation: a three-block loop whose delay through each schedule is known by
+hand (a plant that outputs how many steps it has taken, a controller and an actuator that
+pass their input on): after the exchange at t_k the plant's input is k - d, d the number of
+direct feedthroughs the schedule delays (Gauss-Seidel 0, the actuator lag 1, Jacobi 2).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from orchestration import algorithm
+from orchestration.algorithm import GaussSeidel, Jacobi
+from orchestration.api import simulate_system
+from orchestration.master import plan_of
+from orchestration.ssp import Component, Connection, SystemDescription
+from orchestration.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
+                                    load_kernel)
+from orchestration.sweep import SweepSpecError, parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+try:
+    load_kernel()
+    EXECUTORS = [PythonExecutor, CompiledExecutor]
+except SteppingUnavailable:
+    EXECUTORS = [PythonExecutor]
+
+
+class ActuatorLag(GaussSeidel):
+    """Gauss-Seidel, except that the actuator's outputs are read before any input is set: one
+    step of delay through the actuator, none through the controller."""
+
+    name = "gauss-seidel-actuator-lag"
+    description = "Gauss-Seidel with the actuator's outputs read first (one step of delay)"
+
+    def exchange(self, system, descriptions, slots):
+        schedule = super().exchange(system, descriptions, slots)
+        first = [entry for entry in schedule if entry[:2] == ("actuator", "get")]
+        return first + [entry for entry in schedule if entry[:2] != ("actuator", "get")]
+
+
+@pytest.fixture
+def actuator_lag():
+    """ActuatorLag registered for one test."""
+    algorithm.register(ActuatorLag)
+    yield ActuatorLag
+    del algorithm.ALGORITHMS[ActuatorLag.name]
+
+
+#: the number of steps each schedule delays the loop plant -> controller -> actuator -> plant
+DELAYS = {"gauss-seidel": 0, ActuatorLag.name: 1, "jacobi": 2}
+
+_GET = _SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint),
+                               ctypes.c_size_t, ctypes.POINTER(ctypes.c_double))
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                         ctypes.c_int)
+
+
+class EchoBlock:
+    """A stand-in FMU with C-callable fmi2GetReal/SetReal/DoStep: one input u (vr 1) and one
+    output y (vr 0); y = the steps taken (``counter``) or y = u (direct feedthrough). Logs
+    every doStep and every value set."""
+
+    def __init__(self, name, handle, log, counter):
+        self.name, self.log, self.counter = name, log, counter
+        self.steps, self.u = 0, 0.0
+        self.variables = {"y": SimpleNamespace(valueReference=0),
+                          "u": SimpleNamespace(valueReference=1)}
+        callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
+                         fmi2DoStep=_STEP(self._step))
+        self.fmu = SimpleNamespace(component=handle, _functions=callbacks,
+                                   dll=SimpleNamespace(**callbacks))
+        self.md = SimpleNamespace(coSimulation=SimpleNamespace(modelIdentifier=name))
+
+    def _get(self, component, vrs, n, values):
+        values[0] = float(self.steps) if self.counter else self.u
+        return 0
+
+    def _set(self, component, vrs, n, values):
+        self.u = values[0]
+        self.log.append((self.name, "set", self.u))
+        return 0
+
+    def _step(self, component, time, step_size, no_prior):
+        self.steps += 1
+        self.log.append((self.name, "doStep"))
+        return 0
+
+
+def _model_description(feedthrough: bool):
+    """What the algorithms read of a model description: the variables' causalities and the
+    outputs' direct dependencies."""
+    u = SimpleNamespace(name="u", causality="input")
+    y = SimpleNamespace(name="y", causality="output")
+    return SimpleNamespace(modelVariables=[u, y], outputs=[
+        SimpleNamespace(variable=y, dependencies=[u] if feedthrough else [])])
+
+
+def _echo_loop():
+    """plant.y -> controller.u, controller.y -> actuator.u, actuator.y -> plant.u"""
+    names = ("plant", "controller", "actuator")
+    system = SystemDescription(
+        name="echo", components=[Component(name, f"{name}.fmu") for name in names],
+        connections=[Connection(a, "y", b, "u") for a, b in zip(names, names[1:] + names[:1])])
+    descriptions = {name: _model_description(feedthrough=name != "plant") for name in names}
+    return system, descriptions
+
+
+@pytest.mark.parametrize("executor_class", EXECUTORS, ids=lambda c: c.name)
+@pytest.mark.parametrize("name", list(DELAYS))
+def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, executor_class):
+    system, descriptions = _echo_loop()
+    schedule = algorithm.named(name).schedule(system, descriptions)
+    log = []
+    blocks = {c.name: EchoBlock(c.name, i + 1, log, counter=c.name == "plant")
+              for i, c in enumerate(system.components)}
+    loop = executor_class(plan_of(schedule, schedule.exchange, blocks, {}, 0.0, 0.1))
+    loop.exchange(0)
+    loop.advance(0, 4)
+    loop.advance(4, 9)
+    plant_inputs = [entry[2] for entry in log if entry[:2] == ("plant", "set")]
+    assert plant_inputs == [float(max(k - DELAYS[name], 0)) for k in range(10)]
+    steps = [entry[0] for entry in log if entry[1] == "doStep"]
+    assert steps == schedule.step_order * 9
+
+
+def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
+    from orchestration.cli import make_parser
+
+    run = make_parser()._subparsers._group_actions[0].choices["run"]
+    ordering = next(a for a in run._actions if "--ordering" in a.option_strings)
+    assert tuple(ordering.choices) == algorithm.names() == ("gauss-seidel", "jacobi", ActuatorLag.name)
+    assert ordering.default == "gauss-seidel"
+    spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
+    for name in algorithm.names():
+        assert parse_spec({**spec, "ordering": name}).ordering == name
+    with pytest.raises(SweepSpecError, match="ordering must be 'gauss-seidel' or 'jacobi' or "
+                                             f"'{ActuatorLag.name}', got 'sideways'"):
+        parse_spec({**spec, "ordering": "sideways"})
+
+
+def test_an_unregistered_name_is_refused_with_the_choices():
+    with pytest.raises(ValueError, match=r"ordering = 'sideways'; allowed: gauss-seidel, jacobi$"):
+        algorithm.named("sideways")
+    with pytest.raises(ValueError, match="registered already"):
+        algorithm.register(type("Other", (Jacobi,), {"name": "jacobi"}))
+
+
+def test_the_readme_lists_the_registered_algorithms():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### Master algorithms", 1)[1].split("\n#", 1)[0]
+    listed = re.findall(r"^\| `([a-z][a-z-]*)` \|", section, flags=re.MULTILINE)
+    assert listed == list(algorithm.names())
+    for name, cls in algorithm.ALGORITHMS.items():
+        assert f"| `{name}` | `{cls.__name__}` |" in section
+
+
+def test_a_runtime_algorithm_runs_the_paper_bit_identically_in_both_executors(fmu_dir,
+                                                                               actuator_lag):
+    """One step of delay through the actuator: the same run from either executor, apart from
+    Gauss-Seidel's (no delay) and closer to it than Jacobi's (two steps of delay)."""
+    def theta(ordering, stepping="python"):
+        report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, step=5e-4,
+                                 ordering=ordering, stepping=stepping, output_interval=1e-3,
+                                 record=["plant.theta"], figures=False)
+        assert report.result.ordering == ordering
+        return report.result.signals["plant.theta"]
+
+    lagged = theta(ActuatorLag.name)
+    if CompiledExecutor in EXECUTORS:
+        np.testing.assert_array_equal(theta(ActuatorLag.name, "compiled"), lagged)
+    from_gauss_seidel = np.max(np.abs(lagged - theta("gauss-seidel")))
+    assert 0 < from_gauss_seidel < np.max(np.abs(theta("jacobi") - theta("gauss-seidel")))

@@ -1,0 +1,61 @@
+"""The one rule that a time is a whole number of communication steps (orchestration/timegrid.py),
+on the edge cases of binary floating point and through the master, which refuses a run off the
+grid before anything loads.
+
+Independent expectation: the exact decimal quotients (10 / 0.001 = 10000, 0.3 / 0.1 = 3,
+(1/3) / (1/30) = 10, 0.05 / 0.0007 = 71.43, not whole), written down by hand.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from orchestration import simulate
+from orchestration.ssp import Component, SystemDescription
+from orchestration.timegrid import MULTIPLE_RTOL, step_count
+
+
+@pytest.mark.parametrize("end, step, start, steps", [
+    (10.0, 1e-3, 0.0, 10000),
+    (0.3, 0.1, 0.0, 3),             # 2.9999999999999996 in binary
+    (1 / 3, 1 / 30, 0.0, 10),
+    (0.25 + 7 * 0.1, 0.1, 0.25, 7),  # a computed stop time after a start time
+    (1e6 + 0.3, 0.1, 1e6, 3),       # the subtraction's rounding at a late start: 3 + 4.7e-10
+    (1.0, 1e-9, 0.0, 10**9),        # the longest run stopping.MAX_STEPS allows
+])
+def test_lengths_on_the_grid_count_their_steps(end, step, start, steps):
+    assert step_count("stop_time - start_time", end, step, start) == steps
+
+
+@pytest.mark.parametrize("end, step", [
+    (0.05, 0.0007),                 # 71.43 steps
+    (0.3 + 1e-8, 0.1),              # 3.0000001 steps: inside the old tolerance of 1e-6
+    (1.0 + 5e-10, 1e-9),            # 10^9 + 0.5 steps
+    (0.0, 0.1), (-0.3, 0.1),        # no positive number of steps
+    (5e-4, 1e-3),                   # half a step rounds to 0 or 1: refused either way
+    (float("inf"), 0.1), (float("nan"), 0.1),
+])
+def test_lengths_off_the_grid_are_refused_naming_the_length(end, step):
+    with pytest.raises(ValueError, match=r"output_interval = .* s must be a positive integer "
+                                         r"multiple of the communication step"):
+        step_count("output_interval", end, step)
+
+
+def test_the_tolerance_is_far_above_rounding_and_far_below_a_step():
+    assert 1e3 * 2.0**-53 < MULTIPLE_RTOL < 1e-9
+
+
+def _one_block(stop_time=None):
+    """A system that nothing loads: the settings are refused first."""
+    return SystemDescription(name="one", components=[Component("plant", "/nowhere/plant.fmu")],
+                             connections=[], stop_time=stop_time)
+
+
+@pytest.mark.parametrize("options, named", [
+    (dict(stop_time=0.3 + 1e-8, step=0.1), "stop_time - start_time"),
+    (dict(stop_time=0.01, step=1e-3, output_interval=1e-3 * (2e9 + 0.5)), "output_interval"),
+    (dict(stop_time=0.01, step=1e-3, profile_interval=2.5e-3), "profile_interval"),
+])
+def test_the_master_refuses_times_off_the_grid_before_loading(options, named):
+    with pytest.raises(ValueError, match=f"^{named} = .* multiple of the communication step"):
+        simulate(_one_block(), **options)
