@@ -18,14 +18,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from orchestration import algorithm
-from orchestration.algorithm import GaussSeidel, Jacobi
+from orchestration import SimulationError, algorithm
+from orchestration.algorithm import GaussSeidel, Jacobi, exchange_schedule
 from orchestration.api import simulate_system
+from orchestration.checks import checked_model_descriptions
 from orchestration.master import plan_of
 from orchestration.ssp import Component, Connection, SystemDescription
 from orchestration.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
                                     load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
+from orchestration.systems import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -181,3 +183,26 @@ def test_a_runtime_algorithm_runs_the_paper_bit_identically_in_both_executors(fm
         np.testing.assert_array_equal(theta(ActuatorLag.name, "compiled"), lagged)
     from_gauss_seidel = np.max(np.abs(lagged - theta("gauss-seidel")))
     assert 0 < from_gauss_seidel < np.max(np.abs(theta("jacobi") - theta("gauss-seidel")))
+
+
+def test_jacobi_delays_each_feedthrough_by_one_step(fmu_dir):
+    """Jacobi exchange puts two steps of delay into the loop (controller and actuator are
+    direct feedthrough). The tip-moment loop (rate k1/J = 550 1/s) then needs a smaller step:
+    at 0.5 ms Jacobi tracks Gauss-Seidel to first order; at the default 1 ms it diverges."""
+    def theta(step, ordering):
+        return simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, step=step,
+                               ordering=ordering, output_interval=1e-3, record=["plant.theta"],
+                               figures=False).result.signals["plant.theta"]
+    differences = [np.max(np.abs(theta(h, "jacobi") - theta(h, "gauss-seidel"))) for h in (5e-4, 2.5e-4)]
+    assert 1e-5 < differences[1] < differences[0] < 5e-3
+    assert 1.5 < differences[0] / differences[1] < 2.6  # first order in the step
+    with pytest.raises(SimulationError):
+        theta(1e-3, "jacobi")
+
+
+def test_gauss_seidel_order_follows_the_declared_dependencies(fmu_dir):
+    system = builtin_system("paper", fmu_dir)
+    schedule, _ = exchange_schedule(system, checked_model_descriptions(system), "gauss-seidel")
+    steps = [(component, kind) for component, kind, _ in schedule]
+    assert steps == [("plant", "get"), ("controller", "set"), ("controller", "get"),
+                     ("actuator", "set"), ("actuator", "get"), ("plant", "set")]
