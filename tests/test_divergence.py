@@ -169,6 +169,7 @@ def test_likely_cause_compares_the_step_with_the_ordering_limit():
 
 # ---------------------------------------------------------------------------------- sweeps
 
+@pytest.mark.slow
 def test_diverged_sweep_rows_are_diverged_and_left_out_of_the_colour_scale(fmu_dir, tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text("""

@@ -370,6 +370,7 @@ def _example(parts, ws):
     return lambda run: _materialize(parts, ws, run)
 
 
+@pytest.mark.slow
 @_fuzz_settings(20)
 @given(batch=st.lists(cli_example(), min_size=PARALLEL, max_size=PARALLEL))
 def test_generated_command_lines_fail_cleanly(workspace, batch):
@@ -421,6 +422,7 @@ def _mutate(ssd: bytes, operations) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
 
 
+@pytest.mark.slow
 @_fuzz_settings(12)
 @given(data=st.data())
 def test_mutated_system_descriptions_fail_cleanly(workspace, data):
@@ -502,6 +504,7 @@ def state_bytes(draw, real: bytes, marker: str):
     return bytes(data)
 
 
+@pytest.mark.slow
 @_fuzz_settings(8)
 @given(data=st.data())
 def test_state_bytes_never_crash_the_host(workspace, real_states, data):

@@ -151,6 +151,7 @@ def assert_tight(a, b, csv_decimals=False, rows=slice(None)):
 
 
 # ------------------------------------------------------------------ 1. the paper's run, same step
+@pytest.mark.slow
 @pytest.mark.parametrize("master", MASTERS)
 def test_paper_matches_project_jacobi_at_the_same_step(master, ssp_dir, reference, third_party):
     """paper.ssp as shipped, 2 s at 0.5 ms (Jacobi is unstable at 1 ms for this loop)."""
@@ -183,6 +184,7 @@ def test_paper_matches_project_jacobi_at_the_same_step(master, ssp_dir, referenc
                                atol=0.02 * STEP + (2e-6 if csv else 0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("master", ["libcosim", "ecospy", "fmpy.ssp"])
 def test_ssp_parameter_bindings_reach_the_fmus(master, fmu_dir, tmp_path_factory, third_party):
     """A system whose bindings differ from the FMUs' start values (a Boolean among them): each
@@ -211,6 +213,7 @@ def test_ssp_parameter_bindings_reach_the_fmus(master, fmu_dir, tmp_path_factory
 
 
 # ------------------------------------------------------------------ 2. against Gauss-Seidel
+@pytest.mark.slow
 @pytest.mark.parametrize("master", MASTERS)
 def test_paper_against_project_default_shrinks_with_the_step(master, ssp_dir, reference, third_party):
     """Against the project's default Gauss-Seidel run at 0.5 ms and 0.25 ms: first order in h."""
@@ -248,6 +251,7 @@ def _watch_maps(process, patterns, interval=0.02) -> set[str]:
     return seen
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["python", "c"])
 def test_actuator_fmu_inside_the_native_ecos_binary(which, fmu_dir, tmp_path, native_fmu):
     """The Python actuator through the documented command (`timoshenko-cosim host-env ecos
@@ -311,6 +315,7 @@ def native_fmu(fmu_dir, tmp_path_factory) -> Path:
     return out / "FaultyActuatorC.fmu"
 
 
+@pytest.mark.slow
 def test_paper_with_the_c_actuator_in_the_ecos_binary(ssp_dir, fmu_dir, native_fmu, tmp_path,
                                                       reference):
     """The paper's loop with the C actuator swapped in, run by the ecos binary: the same

@@ -16,6 +16,8 @@ kernelspec = pytest.importorskip("ipykernel.kernelspec")
 
 from orchestration.sweep import read_table  # noqa: E402
 
+pytestmark = pytest.mark.slow  # a kernel and a dozen runs: ~16 s
+
 NOTEBOOK = Path(__file__).resolve().parents[1] / "examples" / "paper.ipynb"
 STOP_TIME = 2.0  # [s]: past the failure at 1 s, so every fault acts for a second
 LEVELS = [1.0, 0.2, 0.05]  # the notebook's tip-force effectiveness levels

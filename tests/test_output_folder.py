@@ -197,6 +197,7 @@ def test_a_second_sweep_into_a_busy_folder_exits_2_naming_the_first(fmu_dir, tmp
 
 # ------------------------------------------------------------------- a run's files only
 
+@pytest.mark.slow
 def test_a_run_leaves_no_file_of_the_previous_run(fmu_dir, tmp_path):
     out = tmp_path / "out"
     out.mkdir()

@@ -331,6 +331,7 @@ def test_space_convergence_theta_and_tip_deflection_paper_case():
     assert errors[2, 0] < 1e-5 and errors[2, 1] < 1e-4     # N = 40
 
 
+@pytest.mark.slow
 def test_space_convergence_tip_slopes_smooth_compatible_case():
     """With a smooth initial shape that satisfies the end conditions (sin^6, at rest) the tip
     slopes gamma'(s), alpha'(s) that the controller uses converge at second order too

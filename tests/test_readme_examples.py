@@ -147,6 +147,7 @@ def _problems(argv: list[str], done: subprocess.CompletedProcess, folder: Path,
     return problems
 
 
+@pytest.mark.slow
 def test_readme_simulation_commands_run_as_written(checkout):
     commands = simulation_commands(README.read_text())
     programs = {tuple(argv[:2]) for argv in commands}
@@ -166,6 +167,7 @@ def test_readme_simulation_commands_run_as_written(checkout):
     assert not failures, "README examples that do not run as written:\n" + "\n".join(failures)
 
 
+@pytest.mark.slow
 def test_readme_python_api_example_runs(checkout):
     """The ```python block of "## Python API" (a 10 s run into results/faulty)."""
     section = README.read_text().split("\n## Python API", 1)[1]

@@ -127,6 +127,7 @@ def test_the_default_run_is_labelled_by_its_name_and_a_rerun_names_its_file(fmu_
 
 # ------------------------------------------------------------------------------ compare
 
+@pytest.mark.slow
 def test_set_proposed_changes_only_the_proposed_side(fmu_dir, tmp_path, monkeypatch):
     titles = []
     original = figures.comparison_figure
@@ -183,6 +184,7 @@ def readme_compare_commands() -> list[str]:
             if " [" not in c]
 
 
+@pytest.mark.slow
 def test_the_readmes_what_if_compare_commands_run(fmu_dir, tmp_path):
     commands = [c for c in readme_compare_commands() if "--set" in c]
     assert any("--set-proposed" in c and "qhat_initial[3]=3.333" in c for c in commands), commands

@@ -455,6 +455,7 @@ def _require(module: str):
         pytest.skip(f"{module} is not installed (pip install -e '.[interop]')")
 
 
+@pytest.mark.slow
 @pytest.mark.interop
 @pytest.mark.parametrize("master", ["libcosim", "fmpy.ssp"])
 def test_the_ssp_of_a_run_with_integer_looking_overrides_reproduces_it(master, fmu_dir, tmp_path):

@@ -204,6 +204,7 @@ def _dead_pid() -> int:
     return child.pid
 
 
+@pytest.mark.slow
 def test_a_cli_run_of_an_ssp_leaves_nothing_in_the_temporary_folder(fmu_dir, tmp_path):
     """After a run, a refused run, a failing block and Ctrl-C; and the folder a killed run
     left is removed by the next."""

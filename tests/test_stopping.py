@@ -272,6 +272,7 @@ print(child.pid, child.poll() is None, flush=True)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_parent_watch_thread_alone_ends_an_orphan(tmp_path):
     """The portable fallback without prctl: a process whose parent exits is gone within a

@@ -288,6 +288,7 @@ def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
     assert _table(table) == _table(full.table)
 
 
+@pytest.mark.slow
 def test_diverging_and_invalid_points_are_failed_rows(fmu_dir, tmp_path):
     spec = _write(tmp_path, """
 systems = ["paper", "baseline"]
@@ -326,6 +327,7 @@ stop_time = 0.2
     assert len(read_table(report.table)) == 2
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec, full = grid_sweep
