@@ -24,6 +24,7 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from .defaults import FMU_DIR
 from .systems import BUILTIN
 
 #: the default target: the paper's closed loop
@@ -300,7 +301,7 @@ def add_arguments(parser) -> None:
     output = parser.add_mutually_exclusive_group()
     output.add_argument("--json", action="store_true", help="a JSON list of objects")
     output.add_argument("--markdown", action="store_true", help="Markdown tables")
-    parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"),
+    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
                         help="folder of the project's FMUs for the built-in systems "
                              "(built if missing)")
 

@@ -10,7 +10,6 @@ direct feedthroughs the schedule delays (Gauss-Seidel 0, the actuator lag 1, Jac
 
 from __future__ import annotations
 
-import ctypes
 import re
 from pathlib import Path
 from types import SimpleNamespace
@@ -27,6 +26,7 @@ from orchestration.ssp import Component, Connection, SystemDescription
 from orchestration.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
                                     load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
+from test_stepping import ScriptedBlock
 from orchestration.systems import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,58 +62,35 @@ def actuator_lag():
 #: the number of steps each schedule delays the loop plant -> controller -> actuator -> plant
 DELAYS = {"gauss-seidel": 0, ActuatorLag.name: 1, "jacobi": 2}
 
-_GET = _SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint),
-                               ctypes.c_size_t, ctypes.POINTER(ctypes.c_double))
-_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                         ctypes.c_int)
-
-
-class EchoBlock:
-    """A stand-in FMU with C-callable fmi2GetReal/SetReal/DoStep: one input u (vr 1) and one
-    output y (vr 0); y = the steps taken (``counter``) or y = u (direct feedthrough). Logs
-    every doStep and every value set."""
+class EchoBlock(ScriptedBlock):
+    """A ScriptedBlock (tests/test_stepping.py: C-callable fmi2GetReal/SetReal/DoStep that log
+    every call) with one input u0 and one output y0 = the steps taken (``counter``) or y0 = u0
+    (a direct feedthrough)."""
 
     def __init__(self, name, handle, log, counter):
-        self.name, self.log, self.counter = name, log, counter
-        self.steps, self.u = 0, 0.0
-        self.variables = {"y": SimpleNamespace(valueReference=0),
-                          "u": SimpleNamespace(valueReference=1)}
-        callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
-                         fmi2DoStep=_STEP(self._step))
-        self.fmu = SimpleNamespace(component=handle, _functions=callbacks,
-                                   dll=SimpleNamespace(**callbacks))
-        self.md = SimpleNamespace(coSimulation=SimpleNamespace(modelIdentifier=name))
+        super().__init__(name, handle, log)
+        self.counter = counter
 
     def _get(self, component, vrs, n, values):
-        values[0] = float(self.steps) if self.counter else self.u
-        return 0
-
-    def _set(self, component, vrs, n, values):
-        self.u = values[0]
-        self.log.append((self.name, "set", self.u))
-        return 0
-
-    def _step(self, component, time, step_size, no_prior):
-        self.steps += 1
-        self.log.append((self.name, "doStep"))
+        values[0] = float(self.steps) if self.counter else self.inputs[0]
         return 0
 
 
 def _model_description(feedthrough: bool):
     """What the algorithms read of a model description: the variables' causalities and the
     outputs' direct dependencies."""
-    u = SimpleNamespace(name="u", causality="input")
-    y = SimpleNamespace(name="y", causality="output")
+    u = SimpleNamespace(name="u0", causality="input")
+    y = SimpleNamespace(name="y0", causality="output")
     return SimpleNamespace(modelVariables=[u, y], outputs=[
         SimpleNamespace(variable=y, dependencies=[u] if feedthrough else [])])
 
 
 def _echo_loop():
-    """plant.y -> controller.u, controller.y -> actuator.u, actuator.y -> plant.u"""
+    """plant.y0 -> controller.u0, controller.y0 -> actuator.u0, actuator.y0 -> plant.u0"""
     names = ("plant", "controller", "actuator")
     system = SystemDescription(
         name="echo", components=[Component(name, f"{name}.fmu") for name in names],
-        connections=[Connection(a, "y", b, "u") for a, b in zip(names, names[1:] + names[:1])])
+        connections=[Connection(a, "y0", b, "u0") for a, b in zip(names, names[1:] + names[:1])])
     descriptions = {name: _model_description(feedthrough=name != "plant") for name in names}
     return system, descriptions
 
@@ -130,7 +107,7 @@ def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, e
     loop.exchange(0)
     loop.advance(0, 4)
     loop.advance(4, 9)
-    plant_inputs = [entry[2] for entry in log if entry[:2] == ("plant", "set")]
+    plant_inputs = [entry[2][0] for entry in log if entry[:2] == ("plant", "set")]
     assert plant_inputs == [float(max(k - DELAYS[name], 0)) for k in range(10)]
     steps = [entry[0] for entry in log if entry[1] == "doStep"]
     assert steps == schedule.step_order * 9
