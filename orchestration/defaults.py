@@ -29,8 +29,8 @@ ORDERING: str = "gauss-seidel"
 STEPPINGS: tuple[str, ...] = ("auto", "compiled", "python")
 STEPPING: str = "auto"
 
-#: the desired hub angle theta_d [rad] of the paper's controllers (Section 4); the metrics and
-#: figures measure the hub error from it when a system has no controller that states its own
+#: the desired hub angle theta_d [rad] of the paper's controllers (Section 4), bound in the
+#: built-in systems; the metrics measure the hub error from it when no component states its own
 THETA_D: float = math.pi / 3
 
 #: where the built-in systems find the project's FMUs (and ``build`` writes them)
