@@ -290,6 +290,7 @@ def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
     assert _table(table) == _table(full.table)
 
 
+@pytest.mark.slow
 def test_diverging_and_invalid_points_are_failed_rows(fmu_dir, tmp_path):
     spec = _write(tmp_path, """
 systems = ["paper", "baseline"]
@@ -376,6 +377,7 @@ def test_a_parameter_given_twice_is_an_error(tmp_path):
             parse_spec(_write(tmp_path, "[parameters]\n" + twice))
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec, full = grid_sweep
