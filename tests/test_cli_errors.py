@@ -116,8 +116,9 @@ CASES = {
                                 True),
     "sweep-unknown-component": (_sweep("ghost"), 2, "[parameters] ghost.M: no component "
                                                     "'ghost'", True),
-    "sweep-step-rule": (_sweep("step"), 2, "stop_time - start_time = 0.05 s must be an integer "
-                                           "multiple of step = 0.0007 s", True),
+    "sweep-step-rule": (_sweep("step"), 2, "stop_time - start_time = 0.05 s must be a positive "
+                                           "integer multiple of the communication step "
+                                           "0.0007 s", True),
     "sweep-parameter-twice": (_sweep("twice"), 2, "plant.M is given twice", True),
     "sweep-metric-typo": (_sweep("good", "--metric", "max_abs_eror"), 2,
                           "unknown metric 'max_abs_eror'; did you mean", True),

@@ -351,7 +351,7 @@ stop_time = 0.2
      "[set] plant.n_cells = 1 is out of range"),
     ('[parameters]\n"plant.n_cells" = [40, 40.5]\n', "n_cells = 40.5: not a valid Integer"),
     ('step = 0.0007\nstop_time = 0.05\n[parameters]\n"plant.M" = [1.0]\n',
-     "must be an integer multiple of step = 0.0007 s"),
+     "must be a positive integer multiple of the communication step 0.0007 s"),
     ('stop_time = 0.05\noutput_interval = 0.0015\n[parameters]\n"plant.M" = [1.0]\n',
      "output_interval = 0.0015 s must be a positive integer multiple"),
     ('[parameters]\n"plant.M" = [1.0]\n[figure]\nmetric = "rms_eror"\n',
