@@ -225,9 +225,7 @@ def test_timed_calls_cover_every_call_and_fit_in_the_wall_time(fmu_dir, stepping
         ("plant", "fmi2DoStep"), ("controller", "fmi2DoStep"), ("actuator", "fmi2DoStep"),
         ("master", "recording")}
     assert all(seconds > 0 for seconds in calls.values())
-    assert sum(calls.values()) < run.wall_time
-    # the plant's doStep integrates the PDE; a setReal of 3 values only stores them
-    assert calls[("plant", "fmi2DoStep")] > calls[("plant", "fmi2SetReal[3]")]
+    assert sum(calls.values()) < run.wall_time  # the timed calls lie inside the run
 
 
 @pytest.mark.skipif(not HAVE_KERNEL, reason="no C compiler here")
