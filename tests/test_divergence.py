@@ -170,6 +170,7 @@ def test_likely_cause_compares_the_step_with_the_ordering_limit():
 
 # ---------------------------------------------------------------------------------- sweeps
 
+@pytest.mark.slow
 def test_diverged_sweep_rows_are_diverged_and_left_out_of_the_colour_scale(fmu_dir, tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text("""
@@ -221,7 +222,7 @@ def test_the_plant_fmu_discards_a_step_on_its_own_numerical_blow_up():
     slave.exit_initialization_mode()
     model = slave._model
     true_stable = model.stable_step()
-    model._stable_step = 3.0 * true_stable
+    model.stepper.stable_step = 3.0 * true_stable
     h = 0.05                                   # 3 substeps of 2.3x Verlet's limit
     results = [slave.do_step(k * h, h) for k in range(40)]
     assert False in results

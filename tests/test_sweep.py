@@ -337,6 +337,7 @@ def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
     assert _table(table) == _table(full.table)
 
 
+@pytest.mark.slow
 def test_diverging_and_invalid_points_are_failed_rows(fmu_dir, tmp_path):
     spec = _write(tmp_path, """
 systems = ["paper", "baseline"]
@@ -397,7 +398,7 @@ stop_time = 0.2
      "[set] plant.n_cells = 1 is out of range"),
     ('[parameters]\n"plant.n_cells" = [40, 40.5]\n', "n_cells = 40.5: not a valid Integer"),
     ('step = 0.0007\nstop_time = 0.05\n[parameters]\n"plant.M" = [1.0]\n',
-     "must be an integer multiple of step = 0.0007 s"),
+     "must be a positive integer multiple of the communication step 0.0007 s"),
     ('stop_time = 0.05\noutput_interval = 0.0015\n[parameters]\n"plant.M" = [1.0]\n',
      "output_interval = 0.0015 s must be a positive integer multiple"),
     ('[parameters]\n"plant.M" = [1.0]\n[figure]\nmetric = "rms_eror"\n',
@@ -423,6 +424,7 @@ def test_a_parameter_given_twice_is_an_error(tmp_path):
             parse_spec(_write(tmp_path, "[parameters]\n" + twice))
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec, full = grid_sweep

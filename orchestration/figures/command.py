@@ -17,6 +17,7 @@ import os
 import sys
 from pathlib import Path
 
+from .. import defaults
 from ..outlock import OutputFolderError, add_wait_option, hold_folder
 from ..runfiles import FIGURE_FORMATS, SIGNALS_FILE, add_figure_format_option
 from ..stopping import DeferredInterrupt
@@ -40,7 +41,7 @@ def add_arguments(parser) -> None:
                         help="write here instead of into each folder (several: a subfolder "
                              "each, by name); with --compare the folder of comparison.FORMAT "
                              "(default: the runs' common parent folder) or a .png/.pdf/.svg file")
-    parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"),
+    parser.add_argument("--fmu-dir", type=Path, default=defaults.FMU_DIR,
                         help="the project's FMUs, for a sweep figure's axis labels")
     add_wait_option(parser)
     add_figure_format_option(parser)

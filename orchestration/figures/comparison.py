@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..defaults import THETA_D
 from ..metrics import START_TRANSIENT_S
 from .common import CHANNELS, _channel_columns, _new_figure, _save, _signal, _time, decade_log_axis
 from .common import has_channels
@@ -50,7 +51,7 @@ def _zoom_inset(ax, lows, highs, zoom: float, t1: float):
     return inset
 
 
-def build_comparison_figure(runs: dict, theta_d: float = math.pi / 3, *, title: str | None = None,
+def build_comparison_figure(runs: dict, theta_d: float = THETA_D, *, title: str | None = None,
                             zoom_from: float | None = None, rms_window: float = 0.5) -> Figure:
     """Runs side by side on shared axes (first run blue solid, second red dashed, ...):
 
@@ -158,7 +159,7 @@ def _run_curve(ax, kind: str, label: str, t: np.ndarray, y: np.ndarray, style: t
     return None
 
 
-def comparison_figure(runs: dict, out_path, theta_d: float = math.pi / 3, *,
+def comparison_figure(runs: dict, out_path, theta_d: float = THETA_D, *,
                       title: str | None = None, zoom_from: float | None = None,
                       rms_window: float = 0.5) -> Path:
     """Write :func:`build_comparison_figure` of ``runs`` (label -> signals) to ``out_path``

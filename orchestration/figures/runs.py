@@ -5,11 +5,11 @@
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from ..defaults import THETA_D
 from ..metrics import find_column, parameter_value
 from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES
 from .common import _check_format, _save, has_channels
@@ -17,7 +17,7 @@ from .signals import angle_figure, channels_figure, energy_figure, estimates_fig
 from .surfaces import surface_figure
 
 
-def run_figures(signals, profiles, theta_d: float = math.pi / 3, title_prefix: str = "", *,
+def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str = "", *,
                 length: float = 1.0, profile_indices: dict | None = None,
                 max_rows: int = 200) -> dict:
     """The figures the data of one run can make: key (of
@@ -55,7 +55,7 @@ def save_figure(figure: Figure, path, key: str | None = None) -> Path:
     return _save(figure, Path(path), tight=key in ("gamma", "alpha"))
 
 
-def write_run_figures(signals, profiles, out_dir, theta_d: float = math.pi / 3,
+def write_run_figures(signals, profiles, out_dir, theta_d: float = THETA_D,
                       title_prefix: str = "", *, length: float = 1.0,
                       profile_indices: dict | None = None, max_rows: int = 200,
                       figure_format: str = FIGURE_FORMATS[0]) -> list[Path]:
@@ -79,7 +79,7 @@ def result_run_figures(result, title_prefix: str | None = None,
     parameters = result.parameters if parameters is None else parameters
     return run_figures(
         result.signals, result.profiles,
-        theta_d=float(parameter_value(parameters, "theta_d", math.pi / 3)),
+        theta_d=float(parameter_value(parameters, "theta_d", THETA_D)),
         title_prefix=result.system if title_prefix is None else title_prefix,
         length=float(parameter_value(parameters, "arm_length", 1.0)),
         profile_indices=result.profile_positions)

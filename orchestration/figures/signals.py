@@ -3,11 +3,11 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..defaults import THETA_D
 from ..metrics import find_column
 from .common import (CHANNELS, _channel_columns, _clip_start_peaks, _failure_time, _new_figure,
                      _signal, _time, _title, decade_log_axis)
@@ -16,7 +16,7 @@ from .common import (CHANNELS, _channel_columns, _clip_start_peaks, _failure_tim
 _U_COLOR, _V_COLOR, _TAU_COLOR = "tab:blue", "tab:red", "black"
 
 
-def angle_figure(signals, theta_d: float = math.pi / 3, *, title: str | None = None,
+def angle_figure(signals, theta_d: float = THETA_D, *, title: str | None = None,
                  title_prefix: str = "") -> Figure:
     """theta(t) against theta_d (dashed), the paper's Fig. 5(c)/7(c), with e(t) = theta - theta_d
     below on a log scale (|e|, which shows the late, small differences)."""

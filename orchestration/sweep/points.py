@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import defaults
 from ..systems import BUILTIN, unknown_system
 from .errors import SweepSpecError
 from .spec import SweepSpec
 
-DEFAULT_FMU_DIR = Path("build/fmus")
+DEFAULT_FMU_DIR = defaults.FMU_DIR
 
 
 def _unit_sample(method: str, size: int, dimension: int, seed: int) -> np.ndarray:
