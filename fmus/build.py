@@ -8,9 +8,10 @@ package is ``_<identifier>_<digest>_bundle`` and the entry module ``<identifier>
 ``<digest>`` is a hash of everything bundled (see :func:`code_digest`). Two versions of an FMU
 (a rebuilt or modified plant) then run side by side in one process, each its own code; the model
 identifier (the class name in the entry module, which pythonfmu writes into the model
-description) stays the recipe's. The bundle holds the block's package and :data:`SHARED`: the
-published interface tables (``interface.py``), the shared checks of the cores (``_checks.py``)
-and the shared FMI adapter (``_fmi``); the FMU runs where only numpy and scipy are installed
+description) stays the block's, its key in the registry :data:`fmus.blocks.BLOCKS`. The bundle
+holds the block's package and :data:`SHARED`: the published interface tables
+(``interface.py``), the shared checks of the cores (``_checks.py``) and the shared FMI adapter
+(``_fmi``); the FMU runs where only numpy and scipy are installed
 (pythonfmu embeds itself). That is also the import rule of a block (:func:`allowed_imports`):
 its modules import only its own package and :data:`SHARED`, so that what it imports is in its
 FMU (tests/test_block_imports.py checks every block's imports).
@@ -23,31 +24,11 @@ import hashlib
 import re
 import shutil
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
+from .blocks import BLOCKS, Block
+
 PACKAGE_DIR = Path(__file__).resolve().parent
-
-
-@dataclass(frozen=True)
-class FmuRecipe:
-    """How to build one FMU.
-
-    block         the subpackage of ``fmus`` holding the physics core and adapter
-    slave_class   the adapter class in ``fmus/<block>/fmu.py``
-    """
-
-    block: str
-    slave_class: str
-
-
-#: model identifier -> recipe, for every FMU of the project
-RECIPES: dict[str, FmuRecipe] = {
-    "TimoshenkoArm": FmuRecipe("plant", "TimoshenkoArmSlave"),
-    "FaultyActuator": FmuRecipe("actuator", "FaultyActuatorSlave"),
-    "AdaptiveFTC": FmuRecipe("controller", "AdaptiveFTCSlave"),
-    "BaselineController": FmuRecipe("controller", "BaselineControllerSlave"),
-}
 
 #: what every FMU bundles beside its block's package (names in fmus/): the only project code a
 #: block may import besides its own package
@@ -92,30 +73,31 @@ def code_digest(package: Path, script: str) -> str:
     return digest.hexdigest()[:DIGEST_LENGTH]
 
 
-def build_fmu(recipe_name: str, out_dir: Path | str = "build/fmus",
-              model_identifier: str | None = None) -> Path:
-    """Build the FMU of ``recipe_name`` (a key of :data:`RECIPES`) into ``out_dir``.
+def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: str | None = None,
+              blocks: dict[str, Block] = BLOCKS) -> Path:
+    """Build the FMU of block ``name`` (a key of ``blocks``, the registry by default) into
+    ``out_dir``.
 
     model_identifier  another identifier for a second, independent build of the same block
     Returns the path of the ``.fmu`` file.
     """
     from pythonfmu.builder import FmuBuilder
 
-    if recipe_name not in RECIPES:
-        raise ValueError(f"unknown FMU {recipe_name!r}; known: {', '.join(RECIPES)}")
-    recipe = RECIPES[recipe_name]
-    identifier = model_identifier or recipe_name
+    if name not in blocks:
+        raise ValueError(f"unknown FMU {name!r}; known: {', '.join(blocks)}")
+    block = blocks[name]
+    identifier = model_identifier or name
     if not _IDENTIFIER.match(identifier):
         raise ValueError(f"model_identifier = {identifier!r} is not a valid C identifier")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    script = functools.partial(_SCRIPT.format, identifier=identifier, block=recipe.block,
-                               slave_class=recipe.slave_class)
+    script = functools.partial(_SCRIPT.format, identifier=identifier,
+                               block=_source(block).name, slave_class=block.adapter)
 
     with tempfile.TemporaryDirectory(prefix="timoshenko_build_") as staging:
         staging = Path(staging)
         package = staging / "bundle"
-        _stage_bundle(recipe, package)
+        _stage_bundle(block, package)
         digest = code_digest(package, script(bundle="{bundle}"))
         bundle = f"_{identifier.lower()}_{digest}_bundle"
         package = package.rename(staging / bundle)
@@ -134,13 +116,17 @@ def allowed_imports(block: str) -> frozenset[str]:
     return frozenset({f"fmus.{block}", *(f"fmus.{Path(name).stem}" for name in SHARED)})
 
 
-def _stage_bundle(recipe: FmuRecipe, package: Path) -> None:
-    """Copy the code of ``recipe``'s FMU into the new folder ``package``."""
+def _source(block: Block) -> Path:
+    """The folder of ``block``'s package (a name below fmus/, or a path)."""
+    return PACKAGE_DIR / block.package
+
+
+def _stage_bundle(block: Block, package: Path) -> None:
+    """Copy the code of ``block``'s FMU into the new folder ``package``."""
     package.mkdir()
     (package / "__init__.py").write_text('"""Private code bundle of one FMU."""\n')
-    for name in (*SHARED, recipe.block):
-        source = PACKAGE_DIR / name
+    for source in (*(PACKAGE_DIR / name for name in SHARED), _source(block)):
         if source.is_dir():
-            _copy_package(source, package / name)
+            _copy_package(source, package / source.name)
         else:
-            shutil.copy2(source, package / name)
+            shutil.copy2(source, package / source.name)

@@ -28,7 +28,7 @@ from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
-from .systems import BUILTIN, FMU_FILES, builtin_system, unknown_system
+from .systems import BUILTIN, builtin_system, model_identifiers, unknown_system
 
 
 @dataclass
@@ -46,7 +46,7 @@ def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
     """Build the project's FMUs into ``fmu_dir`` if any is missing or older than the sources in
     ``fmus/`` (in a subprocess, so this process never imports the bundles it loads as FMUs)."""
     fmu_dir = Path(fmu_dir)
-    fmus = [fmu_dir / name for name in FMU_FILES.values()]
+    fmus = [fmu_dir / f"{identifier}.fmu" for identifier in model_identifiers()]
     sources = [p for p in (Path(__file__).resolve().parents[1] / "fmus").rglob("*.py")]
     newest_source = max((p.stat().st_mtime for p in sources), default=0.0)
     if not all(f.is_file() and f.stat().st_mtime >= newest_source for f in fmus):

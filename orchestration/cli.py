@@ -13,18 +13,20 @@ from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PR
 
 
 def _cmd_build(args) -> int:
-    from fmus.build import RECIPES, build_fmu
-    from fmus.native import MODEL_IDENTIFIER as NATIVE, NativeBuildError, build_native
+    from fmus.blocks import BLOCKS
+    from fmus.build import build_fmu
+    from fmus.native import (MODEL_IDENTIFIER as NATIVE, PYTHON_IDENTIFIER, NativeBuildError,
+                             build_native)
 
-    names = list(args.fmu or RECIPES)
+    names = list(args.fmu or BLOCKS)
     if args.native and NATIVE not in names:
         names.append(NATIVE)
-    unknown = [name for name in names if name not in RECIPES and name != NATIVE]
+    unknown = [name for name in names if name not in BLOCKS and name != NATIVE]
     if unknown:
         from .suggest import unknown as unknown_name
 
         for name in unknown:
-            print(f"error: build: {unknown_name(name, [*RECIPES, NATIVE], 'FMU')}",
+            print(f"error: build: {unknown_name(name, [*BLOCKS, NATIVE], 'FMU')}",
                   file=sys.stderr)
         return 2
     if not _is_folder_or_new(args.out, "build"):
@@ -33,7 +35,7 @@ def _cmd_build(args) -> int:
     for name in names:
         if name == NATIVE:
             try:
-                built[name] = build_native(args.out, python_fmu=built.get("FaultyActuator"))
+                built[name] = build_native(args.out, python_fmu=built.get(PYTHON_IDENTIFIER))
             except NativeBuildError as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 1

@@ -1,24 +1,25 @@
-"""The built-in systems: the paper's closed loop, the baseline loop and the free arm.
+"""The built-in systems as data: the paper's closed loop, the baseline loop and the free arm.
 
-Each is a :class:`~orchestration.ssp.SystemDescription` over the FMUs in a folder (by model
-identifier), with the paper's Section 4 values written out as parameter bindings so that the
-``.ssd`` states the whole scenario (the paper's Section 4), and connections name to name (fmus/interface.py).
+Each entry of :data:`SYSTEMS` names its components' FMUs by model identifier (``<identifier>.fmu``
+in the FMU folder, as ``timoshenko-cosim build`` writes them: README "How to add a block"), the
+chain its signals take, and the paper's Section 4 values as parameter bindings, so that the
+``.ssd`` states the whole scenario. :func:`builtin_system` makes the
+:class:`~orchestration.ssp.SystemDescription`; its connections are read off the FMUs' model
+descriptions, name to name along the chain (the published names: fmus/interface.py).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .defaults import STOP_TIME, THETA_D
-from .ssp import Component, Connection, SystemDescription
+from .ssp import Component, Connection, SystemDescription, SystemDescriptionError
 from .suggest import listing, suggestion
 
-#: the plant's boundary measurements the controllers read (fmus/interface.py)
-MEASUREMENTS = ("theta", "theta_dot", "gamma_tip", "gamma_tip_dot", "gamma_slope_tip",
-                "gamma_slope_tip_dot", "alpha_tip", "alpha_tip_dot", "alpha_slope_tip",
-                "alpha_slope_tip_dot", "x_tip_dot")
+#: the boundary actuation channels i = 1, 2, 3, the names of the actuator's outputs tau_i and of
+#: the plant's inputs (fmus/interface.py; tests/test_systems.py checks them against the FMUs)
 CHANNELS = ("tip_force", "tip_moment", "hub_torque")
-COMMANDS = tuple(f"{c}_command" for c in CHANNELS)
 DISTURBANCE_INPUTS = tuple(f"{c}_disturbance" for c in CHANNELS)
 
 PAPER_PLANT = {
@@ -43,66 +44,111 @@ PAPER_ADAPTIVE = {**_GAINS, **{f"phi[{i}]": 0.001 for i in (1, 2, 3)},
                   **{f"varphi[{i}]": 0.001 for i in (1, 2, 3)}, "omega": 1.5}
 PAPER_BASELINE = {**_GAINS, "varrho[1]": 0.5, "varrho[2]": 0.5, "varrho[3]": 1.0}
 
-#: model identifier of each block's FMU in a build folder
-FMU_FILES = {"plant": "TimoshenkoArm.fmu", "actuator": "FaultyActuator.fmu",
-             "AdaptiveFTC": "AdaptiveFTC.fmu", "BaselineController": "BaselineController.fmu"}
+_LOOP = ("Flexible Timoshenko arm under {law}, through actuators with backlash that lose "
+         "80/50/70 % of their effectiveness at 1 s (Zhao et al., Automatica 2021, Section 4)")
 
 
-def _loop_connections() -> list[Connection]:
-    return ([Connection("plant", m, "controller", m) for m in MEASUREMENTS]
-            + [Connection("controller", c, "actuator", c) for c in COMMANDS]
-            + [Connection("actuator", c, "plant", c) for c in CHANNELS])
+@dataclass(frozen=True)
+class BuiltinSystem:
+    """A built-in system as data.
 
-
-def closed_loop(fmu_dir: Path | str, controller: str = "AdaptiveFTC",
-                name: str = "paper", stop_time: float = STOP_TIME) -> SystemDescription:
-    """plant -> controller -> actuator -> plant with the paper's values.
-
-    controller  "AdaptiveFTC" (the paper's proposed law) or "BaselineController" (eqs 67-69)
+    description  the system's description (in its ``.ssd``)
+    components   component name -> model identifier of its FMU, in the order of their doSteps
+    chain        component names in the order the signals flow (a loop ends where it starts):
+                 each output of one feeds the input of the same name on the next
+    bindings     component name -> {variable: value}, the system's parameter bindings
+    renames      component name -> {variable: the name it has on the chain}, for a block whose
+                 variables go by other names (a sensor cannot name its inputs as its outputs)
     """
-    fmu_dir = Path(fmu_dir).resolve()
-    controller_parameters = PAPER_ADAPTIVE if controller == "AdaptiveFTC" else PAPER_BASELINE
-    what = ("the proposed boundary adaptive fault-tolerant control" if controller == "AdaptiveFTC"
-            else "the baseline control of eqs 67-69")
-    return SystemDescription(
-        name=name,
-        description=(f"Flexible Timoshenko arm under {what}, through actuators with backlash "
-                     "that lose 80/50/70 % of their effectiveness at 1 s (Zhao et al., "
-                     "Automatica 2021, Section 4)"),
-        components=[
-            Component("plant", str(fmu_dir / FMU_FILES["plant"]), dict(PAPER_PLANT)),
-            Component("controller", str(fmu_dir / FMU_FILES[controller]), dict(controller_parameters)),
-            Component("actuator", str(fmu_dir / FMU_FILES["actuator"]), dict(PAPER_ACTUATOR)),
-        ],
-        connections=_loop_connections(),
-        stop_time=stop_time, base_dir=fmu_dir)
+
+    description: str
+    components: dict[str, str]
+    chain: tuple[str, ...] = ()
+    bindings: dict[str, dict] = field(default_factory=dict)
+    renames: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
-def free_arm(fmu_dir: Path | str, stop_time: float = STOP_TIME) -> SystemDescription:
-    """The arm without control (tau = 0), with the paper's disturbances: Fig. 4."""
-    fmu_dir = Path(fmu_dir).resolve()
-    parameters = dict(PAPER_PLANT)
-    parameters.update({name: 0.0 for name in CHANNELS})
-    return SystemDescription(
-        name="free",
-        description="Free vibration of the flexible Timoshenko arm: no control, the paper's "
-                    "disturbances (Zhao et al., Automatica 2021, Fig. 4)",
-        components=[Component("plant", str(fmu_dir / FMU_FILES["plant"]), parameters)],
-        connections=[], stop_time=stop_time, base_dir=fmu_dir)
+_LOOP_COMPONENTS = {"plant": "TimoshenkoArm", "controller": "AdaptiveFTC",
+                    "actuator": "FaultyActuator"}
+_LOOP_CHAIN = ("plant", "controller", "actuator", "plant")
+
+#: the built-in systems by name
+SYSTEMS: dict[str, BuiltinSystem] = {
+    "paper": BuiltinSystem(
+        _LOOP.format(law="the proposed boundary adaptive fault-tolerant control"),
+        _LOOP_COMPONENTS, _LOOP_CHAIN,
+        {"plant": PAPER_PLANT, "controller": PAPER_ADAPTIVE, "actuator": PAPER_ACTUATOR}),
+    "baseline": BuiltinSystem(
+        _LOOP.format(law="the baseline control of eqs 67-69"),
+        {**_LOOP_COMPONENTS, "controller": "BaselineController"}, _LOOP_CHAIN,
+        {"plant": PAPER_PLANT, "controller": PAPER_BASELINE, "actuator": PAPER_ACTUATOR}),
+    "free": BuiltinSystem(
+        "Free vibration of the flexible Timoshenko arm: no control, the paper's disturbances "
+        "(Zhao et al., Automatica 2021, Fig. 4)",
+        {"plant": "TimoshenkoArm"},
+        bindings={"plant": {**PAPER_PLANT, **{name: 0.0 for name in CHANNELS}}}),  # tau = 0
+}
+
+BUILTIN = tuple(SYSTEMS)
+
+
+def model_identifiers() -> tuple[str, ...]:
+    """The model identifiers of the FMUs the built-in systems run, each once."""
+    return tuple(dict.fromkeys(identifier for entry in SYSTEMS.values()
+                               for identifier in entry.components.values()))
 
 
 def builtin_system(name: str, fmu_dir: Path | str, stop_time: float = STOP_TIME) -> SystemDescription:
-    """A built-in system by name: ``paper``, ``baseline`` or ``free``."""
-    if name == "paper":
-        return closed_loop(fmu_dir, "AdaptiveFTC", "paper", stop_time)
-    if name == "baseline":
-        return closed_loop(fmu_dir, "BaselineController", "baseline", stop_time)
-    if name == "free":
-        return free_arm(fmu_dir, stop_time)
-    raise ValueError(f"system = {name!r} is not a built-in system; built-in: {', '.join(BUILTIN)}")
+    """The built-in system ``name`` (a key of :data:`SYSTEMS`) over the FMUs in ``fmu_dir``;
+    SystemDescriptionError if the FMUs of a chained component cannot be read."""
+    if name not in SYSTEMS:
+        raise ValueError(f"system = {name!r} is not a built-in system; built-in: "
+                         f"{', '.join(SYSTEMS)}")
+    entry = SYSTEMS[name]
+    fmu_dir = Path(fmu_dir).resolve()
+    system = SystemDescription(
+        name=name, description=entry.description,
+        components=[Component(component, str(fmu_dir / f"{identifier}.fmu"),
+                              dict(entry.bindings.get(component, {})))
+                    for component, identifier in entry.components.items()],
+        connections=[], stop_time=stop_time, base_dir=fmu_dir)
+    if entry.chain:
+        system.connections = chain_connections(entry, _read_descriptions(system))
+    return system
 
 
-BUILTIN = ("paper", "baseline", "free")
+def _read_descriptions(system: SystemDescription) -> dict:
+    from .checks import load_model_descriptions
+
+    descriptions, problems = load_model_descriptions(system)
+    if problems:
+        raise SystemDescriptionError(problems, what=f"built-in system {system.name!r}")
+    return descriptions
+
+
+def chain_connections(entry: BuiltinSystem, descriptions: dict) -> list[Connection]:
+    """The connections along ``entry``'s chain: each output of a component to the input of the
+    same name (after ``entry.renames``) on the next, in the order of the chain and of the
+    outputs in the model description (``descriptions``: component -> fmpy model description).
+    SystemDescriptionError for a link that connects nothing."""
+    connections, problems = [], []
+    for start, end in zip(entry.chain, entry.chain[1:]):
+        inputs = {_chain_name(entry, end, v.name): v.name
+                  for v in descriptions[end].modelVariables if v.causality == "input"}
+        link = [Connection(start, v.name, end, inputs[_chain_name(entry, start, v.name)])
+                for v in descriptions[start].modelVariables
+                if v.causality == "output" and _chain_name(entry, start, v.name) in inputs]
+        if not link:
+            problems.append(f"no output of {start} ({entry.components[start]}) has the name of "
+                            f"an input of {end} ({entry.components[end]})")
+        connections += link
+    if problems:
+        raise SystemDescriptionError(problems, what=f"the chain {' -> '.join(entry.chain)}")
+    return connections
+
+
+def _chain_name(entry: BuiltinSystem, component: str, variable: str) -> str:
+    return entry.renames.get(component, {}).get(variable, variable)
 
 
 def unknown_system(reference) -> str:

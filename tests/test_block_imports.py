@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 
 from fmus import build
+from fmus.blocks import BLOCKS as REGISTRY
 
 FMUS = Path(build.__file__).resolve().parent
-BLOCKS = sorted({recipe.block for recipe in build.RECIPES.values()})
+BLOCKS = sorted({block.package for block in REGISTRY.values()})
 #: what the project's own code is (imports of anything else are third-party)
 PROJECT = ("fmus", "orchestration", "benchmarks", "tests")
 #: FMI code: the shared adapter and pythonfmu
@@ -69,13 +70,13 @@ def test_a_block_imports_only_its_package_and_the_shared_code(block):
     assert not violations(block)
 
 
-@pytest.mark.parametrize("identifier", sorted(build.RECIPES))
+@pytest.mark.parametrize("identifier", sorted(REGISTRY))
 def test_the_rule_is_what_the_build_bundles(identifier, tmp_path):
-    recipe = build.RECIPES[identifier]
-    build._stage_bundle(recipe, tmp_path / "bundle")
+    block = REGISTRY[identifier]
+    build._stage_bundle(block, tmp_path / "bundle")
     bundled = {f"fmus.{Path(p.name).stem}" for p in (tmp_path / "bundle").iterdir()} - {
         "fmus.__init__"}
-    assert bundled == build.allowed_imports(recipe.block)
+    assert bundled == build.allowed_imports(block.package)
 
 
 def test_the_rule_names_the_shared_modules():

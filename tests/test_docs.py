@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from fmus.actuator.backlash import ChannelParameters
+from fmus.blocks import identifiers
 from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
 from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
@@ -23,8 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"
 CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 #: the FMUs of each component name of the built-in systems
-COMPONENT_FMUS = {"plant": ("TimoshenkoArm",), "actuator": ("FaultyActuator",),
-                  "controller": ("AdaptiveFTC", "BaselineController")}
+COMPONENT_FMUS = {role: identifiers(role) for role in ("plant", "actuator", "controller")}
 BLOCK_READMES = {"plant": ROOT / "fmus/plant/README.md",
                  "actuator": ROOT / "fmus/actuator/README.md",
                  "controller": ROOT / "fmus/controller/README.md"}

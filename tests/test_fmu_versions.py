@@ -23,7 +23,7 @@ import pytest
 
 from orchestration.ssp import Component, write_ssd
 from orchestration.sweep import read_table, run_sweep
-from orchestration.systems import builtin_system, free_arm
+from orchestration.systems import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP_TIME, STEP = 0.05, 1e-3
@@ -247,7 +247,7 @@ def test_a_module_the_host_imported_is_not_replaced(fmu_dir, foreign, tmp_path):
 
 
 def test_cli_refuses_colliding_components_with_one_message(fmu_dir, foreign, tmp_path):
-    system = free_arm(fmu_dir, STOP_TIME)
+    system = builtin_system("free", fmu_dir, STOP_TIME)
     parameters = system.component("plant").parameters
     system.components = [Component(name, str(foreign[label]), dict(parameters))
                          for name, label in (("plant", "original"), ("other_plant", "variant"))]

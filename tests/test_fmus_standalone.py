@@ -11,7 +11,9 @@ import sys
 from fmpy.validation import validate_fmu
 import pytest
 
-FMUS = ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController")
+from fmus.blocks import BLOCKS
+
+FMUS = tuple(BLOCKS)
 
 # Runs in a fresh interpreter: refuses any import of the project's packages or pythonfmu that
 # would come from the host's site-packages (or the source tree) instead of the FMU itself.

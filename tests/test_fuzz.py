@@ -44,9 +44,11 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, Phase, given, settings, strategies as st  # noqa: E402
 
+from fmus.blocks import BLOCKS  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
-PYTHON_FMUS = ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController")
+PYTHON_FMUS = tuple(BLOCKS)
 ALLOWED_STATUS = {0, 1, 2, 130}
 TRACEBACK = "Traceback (most recent call last)"
 PARALLEL = 2          # CLI examples run at once (the machine's cores)

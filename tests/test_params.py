@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from fmus.blocks import BLOCKS
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
 from orchestration import cli
 from orchestration.params import ParameterRow, format_range, format_value, target_rows
@@ -80,12 +81,12 @@ def test_every_parameter_of_every_block_appears_exactly_once(fmu_dir, capsys):
     for row in rows:
         if row["causality"] == "parameter":
             listed.setdefault(row["fmu"], []).append(row["name"])
-    for fmu in ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController"):
+    for fmu in BLOCKS:
         _, variables = fmu_variables(fmu_dir / f"{fmu}.fmu")
         parameters = [n for n, v in variables.items() if v["causality"] == "parameter"]
         assert parameters and sorted(listed[fmu]) == sorted(parameters), fmu
         assert len(set(listed[fmu])) == len(listed[fmu]), fmu
-    assert len(listed) == 4
+    assert len(listed) == len(BLOCKS)
 
 
 def test_json_parses_and_round_trips(fmu_dir, capsys):

@@ -29,10 +29,11 @@ import pytest
 
 from fmi_harness import FMICallException, FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_description
 from fmus._fmi.state_format import StateFormatError, decode, encode
+from fmus.blocks import BLOCKS
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
-PYTHON_FMUS = ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController")
+PYTHON_FMUS = tuple(BLOCKS)
 H = 1e-3
 _has_gcc = shutil.which("gcc") is not None
 

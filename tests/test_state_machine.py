@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance
+from fmus.blocks import BLOCKS
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = 1e-3
@@ -51,7 +52,7 @@ SAID = {"instantiated": "instantiated", "initializationMode": "initialization mo
         "stepComplete": "step mode", "stepFailed": "error", "terminated": "terminated",
         "error": "error"}
 
-PYTHON_FMUS = ("FaultyActuator", "TimoshenkoArm", "AdaptiveFTC", "BaselineController")
+PYTHON_FMUS = tuple(BLOCKS)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,2 @@
+"""SensorPassThrough: a sensor that measures the plant's boundary signals exactly (the block of
+tests/test_add_block.py, which follows README "How to add a block" with it)."""
