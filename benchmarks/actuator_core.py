@@ -1,4 +1,4 @@
-"""Timing of the actuator hot path: ``python -m fmus.actuator.benchmark`` (from the repo root).
+"""Timing of the actuator hot path: ``python -m benchmarks.actuator_core`` (from the repo root).
 
 Compares :meth:`FaultyActuatorModel.evaluate`/``commit`` (Python floats) with a vectorised
 numpy version of the same evaluation for 3 channels, and times a 10,000-step loop.

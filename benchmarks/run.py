@@ -1,4 +1,4 @@
-"""The benchmark suite (issue 7): ``python -m benchmarks.run [--repeat 3] [--quick]
+"""The benchmark suite: ``python -m benchmarks.run [--repeat 3] [--quick]
 [--json benchmarks/results/latest.json] [--compare OLD.json] [--tracemalloc]``.
 
 Measured in one run, medians of ``--repeat`` runs (see benchmarks/README.md):

@@ -581,17 +581,6 @@ def project_reference(ssp: Path | str, step: float, stop_time: float, variables:
     return _table(signals["time"], {name: signals[name] for name in variables})
 
 
-def max_abs_difference(a: np.ndarray, b: np.ndarray, names: list[str] | None = None) -> dict[str, float]:
-    """name -> max |a - b| over the rows of equal time (both from the ``run_*`` functions)."""
-    names = names or [n for n in a.dtype.names if n != "time" and n in b.dtype.names]
-    if len(a) != len(b) or not np.allclose(a["time"], b["time"], rtol=0, atol=1e-9):
-        raise ValueError("the two tables do not have the same time grid")
-    return {name: float(np.max(np.abs(a[name] - b[name]))) for name in names}
-
-
-__all__.append("max_abs_difference")
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m orchestration.interop MASTER SSP --step H --stop-time T --variable ... --out
     FILE.npy``: one run of a third-party master (see :func:`run_isolated`)."""

@@ -80,7 +80,7 @@ def test_the_rule_is_what_the_build_bundles(identifier, tmp_path):
 
 
 def test_the_rule_names_the_shared_modules():
-    assert BLOCKS == ["actuator", "controller", "plant"]
+    assert {"actuator", "controller", "plant"} <= set(BLOCKS)   # the registry's packages
     assert build.allowed_imports("plant") == {"fmus.plant", "fmus.interface", "fmus._checks",
                                                "fmus._fmi"}
 

@@ -1,4 +1,4 @@
-"""Every error of the command line is a sentence, never a traceback (issue 14).
+"""Every error of the command line is a sentence, never a traceback.
 
 One table: each bad command line, the exit status it must end with (2: bad input, nothing
 ran; 1: a run that failed) and words its message must contain (the bad thing named, the valid

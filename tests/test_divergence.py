@@ -1,4 +1,4 @@
-"""A diverged run is a failed run (issue 12): the master's envelope (orchestration/envelope.py),
+"""A diverged run is a failed run: the master's envelope (orchestration/envelope.py),
 its reports through the CLI, the API and sweeps, and the plant FMU's own blow-up detector.
 
 The diverging cases are the ones of the issue, shortened: the Jacobi exchange at 1 ms (its

@@ -271,3 +271,46 @@ def test_document_links_resolve_inside_the_repository():
             if not (target.exists() and target.is_relative_to(ROOT)):
                 broken.append(f"{document.relative_to(ROOT)}: {link}")
     assert not broken, broken
+
+
+def _layout_section() -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index("\n## Layout\n")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end > 0 else None]
+
+
+def test_the_readme_layout_names_every_folder_and_module():
+    """Every top-level folder, every module of orchestration/ and every module and package of
+    fmus/ appears in README "Layout", as ``name/`` or ``name.py``."""
+    tracked = [Path(p) for p in {str(f.relative_to(ROOT)) for f in _tracked_text_files()}]
+    folders = {f"{p.parts[0]}/" for p in tracked if len(p.parts) > 1}
+    entries = {f"{p.parts[1]}/" if len(p.parts) > 2 else p.name
+               for p in tracked if p.parts[0] in ("orchestration", "fmus")
+               and p.suffix in (".py", ".c", "") and p.name != "__init__.py"
+               or len(p.parts) > 2 and p.parts[0] in ("orchestration", "fmus")}
+    layout = _layout_section()
+    missing = sorted(name for name in folders | entries
+                     if not re.search(rf"(?<![\w.]){re.escape(name)}", layout))
+    assert len(entries) > 30 and not missing, missing
+
+
+def test_every_python_m_command_in_the_docs_names_a_module_of_the_project():
+    """`python -m benchmarks.run`, ... : a command of the project's own packages that the docs
+    or docstrings show exists."""
+    command = re.compile(r"python -m ((?:fmus|orchestration|benchmarks|tests)(?:\.\w+)*)(?!\.<)")
+    missing = []
+    for path in _tracked_text_files():
+        for module in command.findall(path.read_text()):
+            target = ROOT.joinpath(*module.split("."))
+            if not (target.with_suffix(".py").is_file() or (target / "__main__.py").is_file()):
+                missing.append(f"{path.relative_to(ROOT)}: python -m {module}")
+    assert not missing, missing
+
+
+def test_no_docstring_or_comment_cites_an_issue_number():
+    """The code says why, not which issue asked for it (the history has that)."""
+    hits = [f"{path.relative_to(ROOT)}: {match}" for path in _tracked_text_files()
+            if path.suffix in (".py", ".c") for match in re.findall(r"\(issue \d+[^)]*\)",
+                                                                 path.read_text())]
+    assert not hits, hits

@@ -1,5 +1,5 @@
 """Two versions of one FMU file in one process each run their own code, and a foreign pythonfmu
-FMU whose Python module names collide with another's is refused (issue 12).
+FMU whose Python module names collide with another's is refused.
 
 pythonfmu 0.7 runs every pythonfmu FMU of a process in one interpreter with one module cache, so
 whatever loads FMUs here runs in fresh processes, and the expectation for each FMU version is the

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of what the project reads from outside (issue 13, part 7).
+"""Property-based fuzzing of what the project reads from outside.
 
 Three generators (hypothesis):
 

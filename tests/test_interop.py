@@ -1,4 +1,4 @@
-"""The shipped SSP systems and FMUs in FMI masters this project did not write (issue 6).
+"""The shipped SSP systems and FMUs in FMI masters this project did not write.
 
 Masters (``pip install -e '.[interop]'``; its tbb wheel has the libtbb.so.12 that ecos links):
 libcosim (libcosimpy), ecos through its Python API (ecospy) and its native ``ecos`` binary,

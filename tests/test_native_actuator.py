@@ -1,4 +1,4 @@
-"""The native (C) actuator FMU FaultyActuatorC against the Python FaultyActuator (issue 6).
+"""The native (C) actuator FMU FaultyActuatorC against the Python FaultyActuator.
 
 The C FMU stands for a block exported by a third-party tool: same interface (fmus/interface.py),
 no Python inside. Built by ``timoshenko-cosim build --native`` (gcc and fmpy's FMI 2.0 headers).

@@ -1,4 +1,4 @@
-"""--replace with a block that does not match the system name for name (issue 12).
+"""--replace with a block that does not match the system name for name.
 
 ``tests/data/ForeignBaseline.c`` is the baseline control of eqs 67-69 as a small C FMU, built
 here with gcc against fmpy's FMI 2.0 headers, that reads only the 9 measurements the law uses,

@@ -1,4 +1,4 @@
-"""Results say what ran (issue 14, part 4): the run's label in metrics.json, in the recorded
+"""Results say what ran: the run's label in metrics.json, in the recorded
 system's description and in the figure titles; compare's per-side settings; the metrics
 documented in the README; peak metrics after the start transient."""
 

@@ -1,4 +1,4 @@
-"""SSP content is applied or refused, never ignored (issue 12, parts 3 and 4).
+"""SSP content is applied or refused, never ignored.
 
 * parameter values are written with the type their FMU variable declares (a Real given as 4 is
   the Real 4.0), so third-party masters apply them;

@@ -1,4 +1,4 @@
-"""Serialized FMU states are data, never code (issue 13, part 1).
+"""Serialized FMU states are data, never code.
 
 The format (``fmus/_fmi/state_format.py``) is checked against its written specification, built
 here byte by byte with ``struct`` and ``zlib``. Through fmpy, for all four pythonfmu FMUs and

@@ -1,4 +1,4 @@
-"""The FMUs follow the FMI 2.0 co-simulation state machine (issue 13, part 4).
+"""The FMUs follow the FMI 2.0 co-simulation state machine.
 
 Every call that depends on the state is made in every state the FMUs can be in, through fmpy's
 ``FMU2Slave``, and checked against the table of allowed calls of the FMI 2.0 standard

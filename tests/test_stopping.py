@@ -1,4 +1,4 @@
-"""Every run can be stopped (issue 13, part 5): a plant step too long to interrupt is refused,
+"""Every run can be stopped: a plant step too long to interrupt is refused,
 absurd step counts are refused before the run, a second Ctrl-C ends a run at once with what
 was recorded, Ctrl-C while the figures are drawn exits 130 without a traceback, and sweep
 workers die with their parent."""

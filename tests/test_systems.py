@@ -51,10 +51,9 @@ def test_every_fmu_of_a_builtin_system_is_a_registry_block_in_its_role(name):
         assert BLOCKS[identifier].role == component, (name, component, identifier)
 
 
-def test_every_role_of_the_registry_is_a_component_of_the_paper_loops():
-    roles = {block.role for block in BLOCKS.values()}
-    used = {component for name in ("paper", "baseline") for component in SYSTEMS[name].components}
-    assert roles == used == {"plant", "controller", "actuator"}
+def test_every_block_of_the_registry_runs_in_a_builtin_system():
+    used = {identifier for entry in SYSTEMS.values() for identifier in entry.components.values()}
+    assert set(BLOCKS) == used
 
 
 def test_the_orchestrations_channel_names_are_the_fmus(fmu_dir):

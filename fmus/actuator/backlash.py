@@ -24,7 +24,7 @@ current command against the committed memory ``v_{k-1}`` and changes nothing);
 :meth:`FaultyActuatorModel.commit` advances the memory exactly once per communication step.
 
 Plain Python floats are used in the hot path: for three channels they are several times faster
-than numpy (``python -m fmus.actuator.benchmark``; figures in ``README.md``).
+than numpy (``python -m benchmarks.actuator_core``; figures in ``README.md``).
 """
 
 from __future__ import annotations
