@@ -30,7 +30,7 @@ from fmus.actuator.backlash import PAPER_CHANNELS, FaultyActuatorModel
 from fmus.actuator.fmu import FaultyActuatorSlave
 from fmus.controller.fmu import AdaptiveFTCSlave
 from fmus.controller.laws import AdaptiveFTCLaw
-from fmus.interface import CHANNELS, COMMANDS, MEASUREMENT_NAMES
+from fmus.interface import CHANNEL_NAMES, COMMANDS, MEASUREMENT_NAMES
 from fmus.plant.arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
 from fmus.plant.fmu import TimoshenkoArmSlave
 
@@ -45,8 +45,6 @@ CORE_OF = {"plant.getReal": "measurement_vector", "controller.getReal": "law.eva
            "actuator.getReal": "actuator.evaluate", "plant.doStep": "plant.advance",
            "controller.doStep": "law.do_step", "actuator.doStep": "actuator.commit"}
 EXTRA = ("plant.getReal (computed)", "plant.setReal alone")
-
-TAU_NAMES = tuple(name for name, _, _ in CHANNELS)
 
 
 def _slave(cls):
@@ -75,9 +73,9 @@ def adapter_loop(steps: int, timed: bool) -> tuple[list[int], float, float]:
     """(per-call totals [ns] if ``timed``, loop wall time [s], final hub angle)."""
     plant, ctrl, act = (_slave(c) for c in (TimoshenkoArmSlave, AdaptiveFTCSlave,
                                             FaultyActuatorSlave))
-    p_meas, p_tau = _vrs(plant, MEASUREMENT_NAMES), _vrs(plant, TAU_NAMES)
+    p_meas, p_tau = _vrs(plant, MEASUREMENT_NAMES), _vrs(plant, CHANNEL_NAMES)
     c_meas, c_cmd = _vrs(ctrl, MEASUREMENT_NAMES), _vrs(ctrl, COMMANDS)
-    a_cmd, a_tau = _vrs(act, COMMANDS), _vrs(act, TAU_NAMES)
+    a_cmd, a_tau = _vrs(act, COMMANDS), _vrs(act, CHANNEL_NAMES)
     p_get, p_set, p_step = plant.get_real, plant.set_real, plant.do_step
     c_get, c_set, c_step = ctrl.get_real, ctrl.set_real, ctrl.do_step
     a_get, a_set, a_step = act.get_real, act.set_real, act.do_step
@@ -188,7 +186,7 @@ def core_loop(steps: int, timed: bool) -> tuple[list[int], float, float]:
 def extra_calls(steps: int) -> list[int]:
     """Totals [ns] of a second get_real of the 11 measurements and of a set_real of 3 tau."""
     plant = _slave(TimoshenkoArmSlave)
-    p_meas, p_tau = _vrs(plant, MEASUREMENT_NAMES), _vrs(plant, TAU_NAMES)
+    p_meas, p_tau = _vrs(plant, MEASUREMENT_NAMES), _vrs(plant, CHANNEL_NAMES)
     tau = [0.1, -0.2, 0.3]
     plant.get_real(p_meas[:])
     totals = [0, 0]

@@ -20,6 +20,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from fmus.interface import CHANNEL_NAMES, COMMANDS
+
 
 def _instance(path: Path):
     md = read_model_description(str(path))
@@ -36,8 +38,8 @@ def per_step_us(path: Path, steps: int) -> tuple[float, float]:
     """(set+get+doStep, empty setReal) in microseconds per call group."""
     fmu, vr = _instance(path)
     get, set_, do_step = (fmu._functions[n] for n in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
-    outputs = (ctypes.c_uint * 3)(*(vr[n] for n in ("tip_force", "tip_moment", "hub_torque")))
-    inputs = (ctypes.c_uint * 3)(*(vr[f"{n}_command"] for n in ("tip_force", "tip_moment", "hub_torque")))
+    outputs = (ctypes.c_uint * 3)(*(vr[n] for n in CHANNEL_NAMES))
+    inputs = (ctypes.c_uint * 3)(*(vr[n] for n in COMMANDS))
     values, commands = (ctypes.c_double * 3)(), (ctypes.c_double * 3)(0.5, -0.2, 1.0)
     c = fmu.component
     start = time.perf_counter()

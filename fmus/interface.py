@@ -30,8 +30,11 @@ CHANNELS = (
     ("hub_torque", "N.m", "tau3"),
 )
 
+#: the channel names alone, in that order: the actuator's outputs tau_i = the plant's inputs
+CHANNEL_NAMES = tuple(name for name, _, _ in CHANNELS)
+
 #: names of the controller's commands u_i = the actuator's inputs
-COMMANDS = tuple(f"{name}_command" for name, _, _ in CHANNELS)
+COMMANDS = tuple(f"{name}_command" for name in CHANNEL_NAMES)
 
 #: the paper's run (Section 4): start and stop time [s] and communication step [s], every
 #: FMU's DefaultExperiment

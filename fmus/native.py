@@ -28,20 +28,22 @@ from pathlib import Path
 
 from lxml import etree
 
+from .interface import CHANNEL_NAMES
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "native" / "actuator" / "FaultyActuatorC.c"
 MODEL_IDENTIFIER = "FaultyActuatorC"
 PYTHON_IDENTIFIER = "FaultyActuator"
 
-#: value reference -> variable name, as FaultyActuatorC.c hard-wires them
-_CHANNELS = ("tip_force", "tip_moment", "hub_torque")
+#: value reference -> variable name, as FaultyActuatorC.c hard-wires them (channel i: the
+#: interface's i-th)
 _FIELDS = ("slope", "right_crossing", "left_crossing", "failure_time", "effectiveness",
            "ramp_duration", "healthy", "no_backlash")
 EXPECTED_LAYOUT: dict[int, str] = {
-    **{8 * i + j: f"{c}_{f}" for i, c in enumerate(_CHANNELS) for j, f in enumerate(_FIELDS)},
-    **{24 + i: f"{c}_command" for i, c in enumerate(_CHANNELS)},
-    **{27 + i: c for i, c in enumerate(_CHANNELS)},
-    **{30 + i: f"{c}_ideal" for i, c in enumerate(_CHANNELS)},
+    **{8 * i + j: f"{c}_{f}" for i, c in enumerate(CHANNEL_NAMES) for j, f in enumerate(_FIELDS)},
+    **{24 + i: f"{c}_command" for i, c in enumerate(CHANNEL_NAMES)},
+    **{27 + i: c for i, c in enumerate(CHANNEL_NAMES)},
+    **{30 + i: f"{c}_ideal" for i, c in enumerate(CHANNEL_NAMES)},
     **{33 + i: f"effectiveness[{i + 1}]" for i in range(3)},
 }
 #: FMI type of each variable the C code serves (Booleans: healthy, no_backlash)

@@ -28,6 +28,7 @@ import numpy as np
 
 from .metrics import find_column, parameter_value, theta_desired
 from .runfiles import FIGURE_FORMATS, add_figure_format_option
+from .systems import CHANNELS
 
 HELP = "run free, paper and baseline (10 s) and write the paper's Figs 4-8, the comparison and report.md"
 DESCRIPTION = (HELP + ". Figures are named by the paper's figure (fig4_free_gamma.png, ...); "
@@ -62,7 +63,6 @@ COMPARED = {
     "peak_abs_tip_moment_actuator_output": ("N m", "peak |tau_2| (tip moment)"),
     "peak_abs_hub_torque_actuator_output": ("N m", "peak |tau_3| (hub torque)"),
 }
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 
 
 @dataclass

@@ -12,6 +12,7 @@ import math
 import pytest
 
 from fmus._fmi.slave import CoSimulationSlave
+from fmus.interface import CHANNEL_NAMES, COMMANDS
 
 
 class _ScalingSlave(CoSimulationSlave):
@@ -202,8 +203,8 @@ def test_a_built_fmu_refuses_an_unknown_value_reference_after_planned_calls(fmu_
     with FMUInstance(fmu_dir / "FaultyActuator.fmu") as fmu:
         fmu.initialize()
         vr = {name: variable.valueReference for name, variable in fmu.variables.items()}
-        commands = [vr[f"{c}_command"] for c in ("tip_force", "tip_moment", "hub_torque")]
-        outputs = [vr[c] for c in ("tip_force", "tip_moment", "hub_torque")]
+        commands = [vr[c] for c in COMMANDS]
+        outputs = [vr[c] for c in CHANNEL_NAMES]
         fmu.fmu.setReal(commands, [0.5, -0.5, 1.0])
         planned = fmu.fmu.getReal(outputs)
         assert fmu.get(["tip_force_command", "tip_force", "hub_torque_ideal"]) == [

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
+from fmus.interface import CHANNEL_NAMES, COMMANDS
 from orchestration import SimulationError, SystemDescriptionError, simulate_system
 
 THETA_D = math.pi / 3
@@ -50,7 +51,7 @@ def test_paper_scenario_actuators_lose_effectiveness_at_1_s(paper_run):
     report, _ = paper_run
     s = report.result.signals
     t = s["time"]
-    for channel, remaining in zip(("tip_force", "tip_moment", "hub_torque"), (0.2, 0.5, 0.3)):
+    for channel, remaining in zip(CHANNEL_NAMES, (0.2, 0.5, 0.3)):
         tau, v = s[f"actuator.{channel}"], s[f"actuator.{channel}_ideal"]
         moving = np.abs(v) > 1e-9
         after = (t >= 1.0) & moving
@@ -101,9 +102,9 @@ def test_incompatible_replacement_is_rejected_with_every_mismatch(fmu_dir):
     problems = info.value.problems
     text = "\n".join(problems)
     # the controller's commands have no input to go to, the plant's tau no output to come from
-    for name in ("tip_force_command", "tip_moment_command", "hub_torque_command"):
+    for name in COMMANDS:
         assert f"actuator.{name}" in text
-    for name in ("tip_force", "tip_moment", "hub_torque"):
+    for name in CHANNEL_NAMES:
         assert f"actuator.{name} -> plant.{name}" in text or f"from actuator.{name}" in text
     # a replacement is adapted: the bindings of parameters it does not have are dropped, not
     # problems (tests/test_replace_foreign.py); the commands hit its outputs (causality), the

@@ -16,13 +16,13 @@ import pytest
 from fmus.actuator.backlash import ChannelParameters
 from fmus.blocks import identifiers
 from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
+from fmus.interface import CHANNEL_NAMES
 from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
 from orchestration.params import format_markdown, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 #: the FMUs of each component name of the built-in systems
 COMPONENT_FMUS = {role: identifiers(role) for role in ("plant", "actuator", "controller")}
 BLOCK_READMES = {"plant": ROOT / "fmus/plant/README.md",
@@ -127,7 +127,7 @@ _TOKEN = re.compile(r"(<channel>|<channel>_\w+|[A-Za-z_]\w*)(\[(?:\d+|i|j)\])?")
 
 def _expanded(token: str) -> list[str]:
     """A README name with its placeholders filled: `<channel>_slope`, `phi[i]`, `gamma[j]`."""
-    names = [token.replace("<channel>", c) for c in CHANNELS] if "<channel>" in token else [token]
+    names = [token.replace("<channel>", c) for c in CHANNEL_NAMES] if "<channel>" in token else [token]
     if token.endswith("[i]"):
         names = [n[:-3] + f"[{i}]" for n in names for i in (1, 2, 3)]
     if token.endswith("[j]"):
@@ -183,7 +183,7 @@ def test_core_parameter_names_are_the_fmu_names(component, variables):
     the channel's name before it), so no message or document has to translate."""
     names = CORE_NAMES[component]
     if component == "actuator":
-        names = {f"{channel}_{name}" for channel in CHANNELS for name in names}
+        names = {f"{channel}_{name}" for channel in CHANNEL_NAMES for name in names}
     parameters = {name for fmu in COMPONENT_FMUS[component]
                   for name, v in variables[fmu].items() if v["causality"] == "parameter"}
     parameters |= {name.split("[")[0] for name in parameters}   # phi of phi[1]

@@ -13,10 +13,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from fmus.interface import CHANNEL_NAMES
 from orchestration import figures
 
 THETA_D = math.pi / 3
-CHANNEL_NAMES = ("tip_force", "tip_moment", "hub_torque")
 SLOPES = (1.0, 1.5, 2.0)        # v_i = slope_i * u_i (a stand-in for the backlash)
 REMAINING = (0.2, 0.5, 0.3)     # effectiveness after the failure at 1 s
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

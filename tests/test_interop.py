@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fmus.interface import CHANNEL_NAMES as CHANNELS, MEASUREMENT_NAMES as MEASUREMENTS
 from orchestration import interop
 
 pytestmark = pytest.mark.interop
@@ -41,16 +42,12 @@ ROOT = Path(__file__).resolve().parents[1]
 STEP = 5e-4
 STOP = 2.0          # covers the failure at t_f = 1 s
 T_F = 1.0
-MEASUREMENTS = ("theta", "theta_dot", "gamma_tip", "gamma_tip_dot", "gamma_slope_tip",
-                "gamma_slope_tip_dot", "alpha_tip", "alpha_tip_dot", "alpha_slope_tip",
-                "alpha_slope_tip_dot", "x_tip_dot")
 #: outputs that depend on the state only (a master's direct-feedthrough outputs are sampled at
 #: its own point of the exchange, so commands and tau are compared through the plant's response)
 COMPARED = ([f"plant.{m}" for m in MEASUREMENTS] + [f"controller.qhat[{i}]" for i in (1, 2, 3)]
             + [f"controller.Qhat[{i}]" for i in (1, 2, 3)])
 EFFECTIVENESS = [f"actuator.effectiveness[{i}]" for i in (1, 2, 3)]
 VARIABLES = COMPARED + EFFECTIVENESS
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 
 
 # ------------------------------------------------------------------ availability

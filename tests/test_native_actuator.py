@@ -23,11 +23,10 @@ from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
 from fmi_harness import FMICallException, FMUInstance
+from fmus.interface import CHANNEL_NAMES as CHANNELS, COMMANDS
 
 ROOT = Path(__file__).resolve().parents[1]
 HYSTERESIS_CSV = ROOT / "examples" / "actuator_hysteresis.csv"
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
-COMMANDS = tuple(f"{c}_command" for c in CHANNELS)
 IDEALS = tuple(f"{c}_ideal" for c in CHANNELS)
 EFFECTIVENESS = ("effectiveness[1]", "effectiveness[2]", "effectiveness[3]")
 OUTPUTS = [*CHANNELS, *IDEALS, *EFFECTIVENESS]

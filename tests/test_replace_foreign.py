@@ -25,6 +25,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from fmus.controller.laws import BaselineLaw, ControllerGains, DesignModel, MEASUREMENT_NAMES
+from fmus.interface import COMMANDS
 from fmus.native import fmi_headers
 from orchestration.api import simulate_system
 from orchestration.replacement import ReplacementWarning
@@ -171,7 +172,7 @@ def test_with_the_map_it_runs_the_baseline_trajectory_to_round_off(fmu_dir, fore
     assert len(signals) == len(reference) == round(STOP / 1e-3) + 1
     theta_difference = np.max(np.abs(signals["plant.theta"] - reference["plant.theta"]))
     assert theta_difference < 1e-12
-    for name in ("tip_force_command", "tip_moment_command", "hub_torque_command"):
+    for name in COMMANDS:
         np.testing.assert_array_equal(signals[f"controller.{name}"], reference[f"controller.{name}"])
     assert np.max(np.abs(signals["plant.gamma_tip"] - reference["plant.gamma_tip"])) < 1e-12
     # the only thing dropped: the two measurements it does not read
@@ -206,7 +207,7 @@ def test_dropped_items_are_listed_in_one_warning_and_its_own_defaults_apply(fmu_
                                   J=own["J_design"], I_h=own["Ih_design"]),
                       theta_d=own["theta_ref"])
     commands, _ = law.evaluate(0.0, [float(signals[f"plant.{m}"][0]) for m in MEASUREMENT_NAMES])
-    for name, expected in zip(("tip_force_command", "tip_moment_command", "hub_torque_command"),
+    for name, expected in zip(COMMANDS,
                               commands):
         assert math.isclose(signals[f"controller.{name}"][0], expected, rel_tol=1e-14)
 

@@ -14,6 +14,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.util import read_csv
 
+from fmus.interface import CHANNEL_NAMES
 from orchestration import simulate_system
 from orchestration.cli import main
 from orchestration.metrics import compute_metrics
@@ -100,7 +101,7 @@ def test_report_effectiveness_and_estimates_come_from_the_signals(reproduced):
     signals = read_csv(str(reproduced / "paper" / "signals.csv"))
     t = signals["time"]
     ratios = []
-    for channel in ("tip_force", "tip_moment", "hub_torque"):
+    for channel in CHANNEL_NAMES:
         v, tau = signals[f"actuator.{channel}_ideal"], signals[f"actuator.{channel}"]
         moving = (t >= 1.0) & (np.abs(v) > 1e-9)
         ratios.append(float(np.mean(tau[moving] / v[moving])))

@@ -17,6 +17,7 @@ import pytest
 from lxml import etree
 
 from fmi_harness import module_command
+from fmus.interface import CHANNEL_NAMES
 from orchestration import figures
 from orchestration.api import compare_systems, simulate_system
 from orchestration.metrics import compute_metrics
@@ -203,7 +204,7 @@ def synthetic_signals(t: np.ndarray, spikes: dict[float, float] | None = None) -
     """Every column compute_metrics reads; each command and actuator output a sine of
     amplitude 3 with its crest at t = 1.35 s, plus ``spikes`` {time: value}."""
     names = ["plant.theta", "plant.gamma_tip", "plant.alpha_tip"]
-    for channel in ("tip_force", "tip_moment", "hub_torque"):
+    for channel in CHANNEL_NAMES:
         names += [f"controller.{channel}_command", f"actuator.{channel}"]
     array = np.zeros(len(t), dtype=[("time", "f8")] + [(n, "f8") for n in names])
     array["time"] = t
@@ -218,7 +219,7 @@ def synthetic_signals(t: np.ndarray, spikes: dict[float, float] | None = None) -
 def test_peaks_leave_out_the_start_transient_and_start_peaks_keep_it():
     t = np.arange(0, 1001) * 0.01                                  # 10 s, every 10 ms
     metrics = compute_metrics(synthetic_signals(t, {0.0: -50.0, 0.05: 40.0}), math.pi / 3)
-    for channel in ("tip_force", "tip_moment", "hub_torque"):
+    for channel in CHANNEL_NAMES:
         for kind in ("command", "actuator_output"):
             assert metrics[f"peak_abs_{channel}_{kind}"] == pytest.approx(3.0, rel=1e-12)
             assert metrics[f"start_peak_abs_{channel}_{kind}"] == 50.0

@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 #: Names of the three channels, in the order of the paper's i = 1, 2, 3 (fmus/interface.py).
-CHANNEL_NAMES: tuple[str, ...] = tuple(name for name, _, _ in _interface.CHANNELS)
+CHANNEL_NAMES: tuple[str, ...] = _interface.CHANNEL_NAMES
 
 #: field -> (unit, description of channel {i} with the paper's symbol, minimum, maximum) of
 #: every ChannelParameters field, in the FMU's order (its parameters are <channel>_<field>);
