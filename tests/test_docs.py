@@ -14,17 +14,17 @@ from pathlib import Path
 import pytest
 
 from fmus.actuator.backlash import ChannelParameters
+from fmus.blocks import identifiers
 from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, DesignModel
+from fmus.interface import CHANNEL_NAMES
 from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
 from orchestration.params import format_markdown, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"
-CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 #: the FMUs of each component name of the built-in systems
-COMPONENT_FMUS = {"plant": ("TimoshenkoArm",), "actuator": ("FaultyActuator",),
-                  "controller": ("AdaptiveFTC", "BaselineController")}
+COMPONENT_FMUS = {role: identifiers(role) for role in ("plant", "actuator", "controller")}
 BLOCK_READMES = {"plant": ROOT / "fmus/plant/README.md",
                  "actuator": ROOT / "fmus/actuator/README.md",
                  "controller": ROOT / "fmus/controller/README.md"}
@@ -127,7 +127,7 @@ _TOKEN = re.compile(r"(<channel>|<channel>_\w+|[A-Za-z_]\w*)(\[(?:\d+|i|j)\])?")
 
 def _expanded(token: str) -> list[str]:
     """A README name with its placeholders filled: `<channel>_slope`, `phi[i]`, `gamma[j]`."""
-    names = [token.replace("<channel>", c) for c in CHANNELS] if "<channel>" in token else [token]
+    names = [token.replace("<channel>", c) for c in CHANNEL_NAMES] if "<channel>" in token else [token]
     if token.endswith("[i]"):
         names = [n[:-3] + f"[{i}]" for n in names for i in (1, 2, 3)]
     if token.endswith("[j]"):
@@ -183,7 +183,7 @@ def test_core_parameter_names_are_the_fmu_names(component, variables):
     the channel's name before it), so no message or document has to translate."""
     names = CORE_NAMES[component]
     if component == "actuator":
-        names = {f"{channel}_{name}" for channel in CHANNELS for name in names}
+        names = {f"{channel}_{name}" for channel in CHANNEL_NAMES for name in names}
     parameters = {name for fmu in COMPONENT_FMUS[component]
                   for name, v in variables[fmu].items() if v["causality"] == "parameter"}
     parameters |= {name.split("[")[0] for name in parameters}   # phi of phi[1]
@@ -271,3 +271,46 @@ def test_document_links_resolve_inside_the_repository():
             if not (target.exists() and target.is_relative_to(ROOT)):
                 broken.append(f"{document.relative_to(ROOT)}: {link}")
     assert not broken, broken
+
+
+def _layout_section() -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index("\n## Layout\n")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end > 0 else None]
+
+
+def test_the_readme_layout_names_every_folder_and_module():
+    """Every top-level folder, every module of orchestration/ and every module and package of
+    fmus/ appears in README "Layout", as ``name/`` or ``name.py``."""
+    tracked = [Path(p) for p in {str(f.relative_to(ROOT)) for f in _tracked_text_files()}]
+    folders = {f"{p.parts[0]}/" for p in tracked if len(p.parts) > 1}
+    entries = {f"{p.parts[1]}/" if len(p.parts) > 2 else p.name
+               for p in tracked if p.parts[0] in ("orchestration", "fmus")
+               and p.suffix in (".py", ".c", "") and p.name != "__init__.py"
+               or len(p.parts) > 2 and p.parts[0] in ("orchestration", "fmus")}
+    layout = _layout_section()
+    missing = sorted(name for name in folders | entries
+                     if not re.search(rf"(?<![\w.]){re.escape(name)}", layout))
+    assert len(entries) > 30 and not missing, missing
+
+
+def test_every_python_m_command_in_the_docs_names_a_module_of_the_project():
+    """`python -m benchmarks.run`, ... : a command of the project's own packages that the docs
+    or docstrings show exists."""
+    command = re.compile(r"python -m ((?:fmus|orchestration|benchmarks|tests)(?:\.\w+)*)(?!\.<)")
+    missing = []
+    for path in _tracked_text_files():
+        for module in command.findall(path.read_text()):
+            target = ROOT.joinpath(*module.split("."))
+            if not (target.with_suffix(".py").is_file() or (target / "__main__.py").is_file()):
+                missing.append(f"{path.relative_to(ROOT)}: python -m {module}")
+    assert not missing, missing
+
+
+def test_no_docstring_or_comment_cites_an_issue_number():
+    """The code says why, not which issue asked for it (the history has that)."""
+    hits = [f"{path.relative_to(ROOT)}: {match}" for path in _tracked_text_files()
+            if path.suffix in (".py", ".c") for match in re.findall(r"\(issue \d+[^)]*\)",
+                                                                 path.read_text())]
+    assert not hits, hits

@@ -1,4 +1,4 @@
-"""Serialized FMU states are data, never code (issue 13, part 1).
+"""Serialized FMU states are data, never code.
 
 The format (``fmus/_fmi/state_format.py``) is checked against its written specification, built
 here byte by byte with ``struct`` and ``zlib``. Through fmpy, for all four pythonfmu FMUs and
@@ -29,10 +29,11 @@ import pytest
 
 from fmi_harness import FMICallException, FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_description
 from fmus._fmi.state_format import StateFormatError, decode, encode
+from fmus.blocks import BLOCKS
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
-PYTHON_FMUS = ("TimoshenkoArm", "FaultyActuator", "AdaptiveFTC", "BaselineController")
+PYTHON_FMUS = tuple(BLOCKS)
 H = 1e-3
 _has_gcc = shutil.which("gcc") is not None
 

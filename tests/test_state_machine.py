@@ -1,4 +1,4 @@
-"""The FMUs follow the FMI 2.0 co-simulation state machine (issue 13, part 4).
+"""The FMUs follow the FMI 2.0 co-simulation state machine.
 
 Every call that depends on the state is made in every state the FMUs can be in, through fmpy's
 ``FMU2Slave``, and checked against the table of allowed calls of the FMI 2.0 standard
@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance
+from fmus.blocks import BLOCKS
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = 1e-3
@@ -51,7 +52,7 @@ SAID = {"instantiated": "instantiated", "initializationMode": "initialization mo
         "stepComplete": "step mode", "stepFailed": "error", "terminated": "terminated",
         "error": "error"}
 
-PYTHON_FMUS = ("FaultyActuator", "TimoshenkoArm", "AdaptiveFTC", "BaselineController")
+PYTHON_FMUS = tuple(BLOCKS)
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ current command against the committed memory ``v_{k-1}`` and changes nothing);
 :meth:`FaultyActuatorModel.commit` advances the memory exactly once per communication step.
 
 Plain Python floats are used in the hot path: for three channels they are several times faster
-than numpy (``python -m fmus.actuator.benchmark``; figures in ``README.md``).
+than numpy (``python -m benchmarks.actuator_core``; figures in ``README.md``).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 #: Names of the three channels, in the order of the paper's i = 1, 2, 3 (fmus/interface.py).
-CHANNEL_NAMES: tuple[str, ...] = tuple(name for name, _, _ in _interface.CHANNELS)
+CHANNEL_NAMES: tuple[str, ...] = _interface.CHANNEL_NAMES
 
 #: field -> (unit, description of channel {i} with the paper's symbol, minimum, maximum) of
 #: every ChannelParameters field, in the FMU's order (its parameters are <channel>_<field>);
