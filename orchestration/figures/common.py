@@ -13,16 +13,15 @@ from matplotlib.figure import Figure
 
 from ..metrics import find_column
 from ..runfiles import FIGURE_FORMATS
+from ..systems import CHANNELS as SYSTEM_CHANNELS
 
 #: resolution of the PNG figures [dots per inch] (PDF and SVG are vector graphics; their 3-D
 #: surfaces are embedded as images at this resolution)
 DPI = 200
-#: (variable name of tau_i, unit, paper symbol index, description), i = 1, 2, 3
-CHANNELS = (
-    ("tip_force", "N", 1, "tip force"),
-    ("tip_moment", "N m", 2, "tip moment"),
-    ("hub_torque", "N m", 3, "hub torque"),
-)
+#: (variable name of tau_i, unit, paper symbol index, description), i = 1, 2, 3; the names
+#: are the systems' channels, the units those of a force and two moments as plotted
+CHANNELS = tuple((name, unit, i, name.replace("_", " ")) for i, (name, unit) in
+                 enumerate(zip(SYSTEM_CHANNELS, ("N", "N m", "N m")), start=1))
 
 
 def _names(array) -> tuple[str, ...]:
