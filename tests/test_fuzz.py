@@ -262,7 +262,7 @@ def run_options(draw, command: str):
 def cli_example(draw):
     """A function run -> argv: one generated timoshenko-cosim command line."""
     command = draw(st.sampled_from(["run", "run", "run", "compare", "ssp", "sweep", "build",
-                                    "params", "host-env", "nonsense", ""]))
+                                    "params", "figures", "host-env", "nonsense", ""]))
     out = draw(st.sampled_from(["out", "out", "out/sub", "file", "inputs-file"]))
     parts: list = [command]
     if command == "run":
@@ -291,13 +291,17 @@ def cli_example(draw):
                              "free.ghost", "x.fmu", "x.ssp"]),
             _path_choice("").map(lambda k: ("path", k))), max_size=2))
         parts += draw(st.sampled_from([[], ["--json"], ["--markdown"], ["--json", "--markdown"]]))
+    elif command == "figures":
+        parts += draw(st.lists(_path_choice("").map(lambda k: ("path", k)), max_size=2))
+        parts += draw(st.sampled_from([[], ["--compare"], ["--figure-format", "svg"],
+                                       ["--figure-format", "gif"]]))
     elif command == "host-env":
         parts += draw(st.sampled_from([[], ["--"], ["true"], ["false"]]))
     elif command == "nonsense":
         parts += draw(st.lists(_value(), max_size=2))
-    if command in ("run", "compare", "ssp", "sweep", "build"):
+    if command in ("run", "compare", "ssp", "sweep", "build", "figures"):
         parts += ["--out", ("out", out)]
-    if command in ("run", "compare", "ssp", "sweep", "params"):
+    if command in ("run", "compare", "ssp", "sweep", "params", "figures"):
         parts += ["--fmu-dir", ("fmu-dir",)]
     return parts
 
