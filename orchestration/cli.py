@@ -228,12 +228,21 @@ def add_sandbox_options(parser) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
+    """The command line: one subcommand per step of the work, in the order --help lists them."""
     parser = argparse.ArgumentParser(
         prog="timoshenko-cosim",
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
                     "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
     sub = parser.add_subparsers(dest="command", required=True)
+    for add_parser in (_add_build_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
+                       _add_compare_parser, _add_params_parser, _add_sweep_parser,
+                       _add_figures_parser, _add_reproduce_parser):
+        add_parser(sub)
+    return parser
 
+
+def _add_build_parser(sub) -> None:
+    """``build``: the project's FMUs."""
     build = sub.add_parser("build", help="build the project's FMUs with pythonfmu")
     build.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR,
                        help="folder for the .fmu files (default: build/fmus)")
@@ -243,6 +252,9 @@ def make_parser() -> argparse.ArgumentParser:
                        help="also build FaultyActuatorC.fmu, the actuator in C (gcc, no Python)")
     build.set_defaults(func=_cmd_build)
 
+
+def _add_host_env_parser(sub) -> None:
+    """``host-env``: the environment a non-Python FMI host needs for the pythonfmu FMUs."""
     host = sub.add_parser(
         "host-env", help="print the environment a non-Python FMI host needs for the pythonfmu "
                          "FMUs (eval \"$(timoshenko-cosim host-env)\"), or run a command in it",
@@ -254,6 +266,9 @@ def make_parser() -> argparse.ArgumentParser:
     host.add_argument("command", nargs=argparse.REMAINDER, help="command and its arguments")
     host.set_defaults(func=_cmd_host_env)
 
+
+def _add_ssp_parser(sub) -> None:
+    """``ssp``: the built-in systems as SSP archives and .ssd files."""
     ssp = sub.add_parser("ssp", help="write the built-in systems as SSP 1.0 .ssp archives and .ssd files")
     ssp.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")
     ssp.add_argument("--out", type=Path, default=Path("build/ssp"), help="folder (default build/ssp)")
@@ -261,6 +276,9 @@ def make_parser() -> argparse.ArgumentParser:
     ssp.add_argument("--stop-time", type=float, default=STOP_TIME)
     ssp.set_defaults(func=_cmd_ssp)
 
+
+def _add_run_parser(sub) -> None:
+    """``run``: one system through the FMUs."""
     run = sub.add_parser("run", help="run a system through the FMUs; write results, figures, metrics")
     _add_run_options(run)
     run.add_argument("--output-interval", type=float, default=OUTPUT_INTERVAL,
@@ -288,6 +306,9 @@ def make_parser() -> argparse.ArgumentParser:
                           "Python, or auto (compiled where it builds); same results")
     run.set_defaults(func=_cmd_run)
 
+
+def _add_compare_parser(sub) -> None:
+    """``compare``: proposed vs baseline control."""
     compare = sub.add_parser("compare", help="proposed vs baseline control under the same conditions")
     _add_run_options(compare, with_system=False)
     for side, system in (("proposed", "paper"), ("baseline", "baseline")):
@@ -297,6 +318,9 @@ def make_parser() -> argparse.ArgumentParser:
                                   "after --set (repeatable)")
     compare.set_defaults(func=_cmd_compare)
 
+
+def _add_params_parser(sub) -> None:
+    """``params``: the parameters of a system, a component or an FMU."""
     from . import params as _params
 
     params = sub.add_parser("params", help="list the parameters of a system, a component or an "
@@ -304,6 +328,9 @@ def make_parser() -> argparse.ArgumentParser:
     _params.add_arguments(params)
     params.set_defaults(func=_params.command)
 
+
+def _add_sweep_parser(sub) -> None:
+    """``sweep``: a parameter sweep / Monte Carlo from a TOML SPEC."""
     from .sweep import command as _sweep
 
     sweep = sub.add_parser("sweep", help="parameter sweep / Monte Carlo from a TOML SPEC, locally "
@@ -311,16 +338,21 @@ def make_parser() -> argparse.ArgumentParser:
     _sweep.add_arguments(sweep)
     sweep.set_defaults(func=_sweep.command)
 
+
+def _add_figures_parser(sub) -> None:
+    """``figures``: the figures redrawn from run or sweep folders, or runs compared."""
     from .figures import command as _figures  # matplotlib is loaded only when it draws
 
     _figures.add_arguments(sub.add_parser("figures", help=_figures.HELP,
                                           description=_figures.__doc__.split("\n\n")[0]))
 
-    from . import reproduce as _reproduce  # the paper's Figs 4-8, the comparison, report.md
+
+def _add_reproduce_parser(sub) -> None:
+    """``reproduce``: the paper's Figs 4-8, the comparison and report.md."""
+    from . import reproduce as _reproduce
 
     _reproduce.add_arguments(sub.add_parser("reproduce", help=_reproduce.HELP,
                                             description=_reproduce.DESCRIPTION))
-    return parser
 
 
 def _one_line_warnings() -> None:
