@@ -181,35 +181,56 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     with loaded_system(system, fmu_dir, stop_time or STOP_TIME, allow_external_fmus=allow_external_fmus,
                        ssp_size_limit=ssp_size_limit) as loaded:
         description = replace_components(loaded, replace, map, overrides)
-        label = run_label(_system_name(system), set=set, replace=replace, map=map,
-                          stop_time=stop_time, step=step, default_step=DEFAULT_STEP,
-                          system_stop_time=STOP_TIME if str(system) in BUILTIN else loaded.stop_time,
-                          ordering=ordering)
+        label = _label(system, loaded, set=set, replace=replace, map=map, stop_time=stop_time,
+                       step=step, ordering=ordering)
         out = Path(out_dir) if out_dir is not None else None
-        files: list[Path] = []
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
                         task=f"run of {description.name}"):
+            result = _simulate_keeping_failure(
+                description, loaded, renames, label, out, stop_time=stop_time, step=step,
+                output_interval=output_interval, profile_interval=profile_interval,
+                ordering=ordering, record=record, parameters=overrides, progress=progress,
+                stepping=stepping, time_calls=time_calls, envelope=envelope)
+            report = _summarise(result, loaded, renames, label, out, figures, description,
+                                figure_format)
+    return report
+
+
+def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
+           **options) -> RunLabel:
+    """The label of a run of ``system`` (``loaded``: as read) with these ``simulate_system``
+    options (``orchestration.runlabel``)."""
+    return run_label(_system_name(system), default_step=DEFAULT_STEP,
+                     system_stop_time=STOP_TIME if str(system) in BUILTIN else loaded.stop_time,
+                     **options)
+
+
+def _simulate_keeping_failure(description: SystemDescription, loaded: SystemDescription,
+                              renames: dict[str, dict[str, str]], label: RunLabel,
+                              out: Path | None, **options) -> SimulationResult:
+    """``simulate`` the system into ``out``; a failed run's partial result is written there
+    (without figures) before its SimulationError goes on."""
+    try:
+        return simulate(description, out_dir=out, **options)
+    except SimulationError as error:
+        if out is not None and error.result is not None and len(error.result.signals):
+            named = _in_system_names(error.result.parameters, renames, loaded)
             try:
-                result = simulate(description, stop_time=stop_time, step=step,
-                                  output_interval=output_interval,
-                                  profile_interval=profile_interval,
-                                  ordering=ordering, record=record, parameters=overrides,
-                                  out_dir=out, progress=progress, stepping=stepping,
-                                  time_calls=time_calls, envelope=envelope)
-            except SimulationError as error:
-                if out is not None and error.result is not None and len(error.result.signals):
-                    named = _in_system_names(error.result.parameters, renames, loaded)
-                    try:
-                        _write_outputs(error.result, out, figures=False, named=named,
-                                       label=label)
-                    except OSError:  # e.g. the disk is full: the run's own error says what failed
-                        pass
-                raise
-            named = _in_system_names(result.parameters, renames, loaded)
-            metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
-            if out is not None:
-                files = _write_outputs(result, out, figures, metrics, description, named,
-                                       label, figure_format)
+                _write_outputs(error.result, out, figures=False, named=named, label=label)
+            except OSError:  # e.g. the disk is full: the run's own error says what failed
+                pass
+        raise
+
+
+def _summarise(result: SimulationResult, loaded: SystemDescription,
+               renames: dict[str, dict[str, str]], label: RunLabel, out: Path | None,
+               figures: bool, description: SystemDescription, figure_format: str) -> RunReport:
+    """A finished run's metrics (from its parameters under the system's names) and its files
+    written into ``out`` (none without one)."""
+    named = _in_system_names(result.parameters, renames, loaded)
+    metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
+    files = [] if out is None else _write_outputs(result, out, figures, metrics, description,
+                                                  named, label, figure_format)
     return RunReport(result, metrics, files, label)
 
 
