@@ -82,34 +82,71 @@ def _leaves(table: dict, path: tuple = ()):
 
 def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) -> SweepSpec:
     """A SPEC from a TOML file path, TOML text or an already-parsed dict."""
+    data, text, name, base = _load(source, base_dir)
+    data = _top_level(data)
+    systems = _systems(data)
+    method = _method(data)
+    parameters, fixed = _parameters(data)
+    replace, renames = _replacements(data, base)
+    size, seed = _sample_size(data, method, parameters)
+    metrics, figure = _figure(data, parameters)
+    ordering = _ordering(data)
+    return SweepSpec(
+        name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
+        size=size, seed=seed, stop_time=_positive(data, "stop_time", defaults.STOP_TIME),
+        step=_positive(data, "step", defaults.STEP),
+        output_interval=_positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
+                                  allow_none=True),
+        ordering=ordering,
+        fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
+        reading=_reading(data),
+        metrics=metrics, figure_x=figure.get("x"),
+        figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+
+
+def _load(source: str | Path | dict, base_dir: Path | str | None) -> tuple[dict, str, str, Path]:
+    """The SPEC's table, its TOML text ("" for a dict), its default name and the folder its
+    paths are relative to (``base_dir``, else the SPEC file's folder, else the working one)."""
     text, name = "", "sweep"
     if isinstance(source, dict):
-        data = source
-        base = Path(base_dir) if base_dir is not None else Path.cwd()
+        return source, text, name, Path(base_dir) if base_dir is not None else Path.cwd()
+    path = Path(source) if not (isinstance(source, str) and "\n" in source) else None
+    if path is not None:
+        text, name = _read_text(path), path.stem
+        base = Path(base_dir) if base_dir is not None else path.resolve().parent
     else:
-        path = Path(source) if not (isinstance(source, str) and "\n" in source) else None
-        if path is not None:
-            if not path.is_file():
-                raise SweepSpecError(f"no such SPEC file: {path}")
-            try:
-                text, name = path.read_text(), path.stem
-            except UnicodeDecodeError as error:
-                raise SweepSpecError(f"SPEC {path}: not UTF-8 text (TOML): {error}") from None
-            base = Path(base_dir) if base_dir is not None else path.resolve().parent
-        else:
-            text = str(source)
-            base = Path(base_dir) if base_dir is not None else Path.cwd()
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as error:
-            raise SweepSpecError(f"SPEC {path or '(text)'}: not valid TOML: {error}") from None
+        text = str(source)
+        base = Path(base_dir) if base_dir is not None else Path.cwd()
+    try:
+        return tomllib.loads(text), text, name, base
+    except tomllib.TOMLDecodeError as error:
+        raise SweepSpecError(f"SPEC {path or '(text)'}: not valid TOML: {error}") from None
+
+
+def _read_text(path: Path) -> str:
+    """The text of the SPEC file ``path``."""
+    if not path.is_file():
+        raise SweepSpecError(f"no such SPEC file: {path}")
+    try:
+        return path.read_text()
+    except UnicodeDecodeError as error:
+        raise SweepSpecError(f"SPEC {path}: not UTF-8 text (TOML): {error}") from None
+
+
+def _top_level(data: dict) -> dict:
+    """The SPEC's settings, a [sweep] table's merged in (the top level wins); unknown keys
+    refused."""
     data = dict(data)
     if isinstance(data.get("sweep"), dict):  # the settings may also sit in a [sweep] table
         data = {**data.pop("sweep"), **data}
     unknown = set(data) - _TOP_KEYS
     if unknown:
         raise SweepSpecError(f"SPEC: unknown key(s) {sorted(unknown)} (known: {sorted(_TOP_KEYS)})")
+    return data
 
+
+def _systems(data: dict) -> list[str]:
+    """The systems swept: 'system' or 'systems' (default: the paper's)."""
     if "system" in data and "systems" in data:
         raise SweepSpecError("SPEC: give 'system' or 'systems', not both")
     systems = data.get("systems", data.get("system", "paper"))
@@ -118,10 +155,19 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         raise SweepSpecError("SPEC: 'systems' must be a non-empty list of names or paths")
     if len(set(systems)) != len(systems):
         raise SweepSpecError(f"SPEC: a system is listed twice in {systems}")
+    return systems
 
+
+def _method(data: dict) -> str:
+    """The sampling method, one of :data:`METHODS` (default: grid)."""
     method = data.get("method", "grid")
     if method not in METHODS:
         raise SweepSpecError(f"SPEC: method must be one of {METHODS}, got {method!r}")
+    return method
+
+
+def _parameters(data: dict) -> tuple[list[Parameter], dict]:
+    """The varied [parameters] and the fixed [set] values ({"component.name": value})."""
     raw_parameters = _flatten(data.get("parameters", {}), "parameters")
     if not raw_parameters:
         raise SweepSpecError("SPEC: [parameters] is empty: nothing to vary")
@@ -133,9 +179,12 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
     both = set(fixed) & set(raw_parameters)
     if both:
         raise SweepSpecError(f"SPEC: {sorted(both)} both fixed in [set] and varied in [parameters]")
+    return parameters, fixed
 
-    replace, renames = _replacements(data, base)
 
+def _sample_size(data: dict, method: str,
+                 parameters: list[Parameter]) -> tuple[int | None, int | None]:
+    """The 'size' and 'seed' of a random or Latin-hypercube sample (a grid takes neither)."""
     size, seed = data.get("size"), data.get("seed")
     if method == "grid":
         if size is not None:
@@ -151,7 +200,11 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
                                  "and resuming it, is reproducible)")
         if not isinstance(seed, int) or isinstance(seed, bool):
             raise SweepSpecError("SPEC: 'seed' must be an integer")
+    return size, seed
 
+
+def _figure(data: dict, parameters: list[Parameter]) -> tuple[list[str], dict]:
+    """The metrics and the [figure] table (metric, x and y: varied parameters)."""
     figure = data.get("figure", {})
     if not isinstance(figure, dict) or set(figure) - {"metric", "x", "y"}:
         raise SweepSpecError("SPEC: [figure] takes metric, x and y")
@@ -162,29 +215,26 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         if figure.get(axis) is not None and figure[axis] not in names:
             raise SweepSpecError(f"SPEC: [figure] {axis} = {figure[axis]!r} is not a varied "
                                  f"parameter ({names})")
+    return metrics, figure
 
-    def number(key, default, allow_none=False):
-        value = data.get(key, default)
-        if value is None and allow_none:
-            return None
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
-            raise SweepSpecError(f"SPEC: {key} must be a positive number, got {value!r}")
-        return float(value)
 
+def _ordering(data: dict) -> str:
+    """The master algorithm (``orchestration.algorithm``; default: defaults.ORDERING)."""
     ordering = data.get("ordering", defaults.ORDERING)
     if ordering not in algorithm.names():
         raise SweepSpecError(f"SPEC: ordering must be {' or '.join(map(repr, algorithm.names()))}, "
                              f"got {ordering!r}")
-    return SweepSpec(
-        name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
-        size=size, seed=seed, stop_time=number("stop_time", defaults.STOP_TIME),
-        step=number("step", defaults.STEP),
-        output_interval=number("output_interval", defaults.OUTPUT_INTERVAL, allow_none=True),
-        ordering=ordering,
-        fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
-        reading=_reading(data),
-        metrics=metrics, figure_x=figure.get("x"),
-        figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
+    return ordering
+
+
+def _positive(data: dict, key: str, default, allow_none: bool = False) -> float | None:
+    """The time ``key`` [s], a positive number (or None where ``allow_none``)."""
+    value = data.get(key, default)
+    if value is None and allow_none:
+        return None
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
+        raise SweepSpecError(f"SPEC: {key} must be a positive number, got {value!r}")
+    return float(value)
 
 
 def _reading(data: dict) -> dict:
