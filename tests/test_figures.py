@@ -243,6 +243,7 @@ def test_channels_figure_with_one_channel_only():
 
 # ----------------------------------------------------------------------------------- one run
 
+@pytest.mark.slow
 def test_write_run_figures_writes_valid_pngs(tmp_path):
     paths = figures.write_run_figures(make_signals(), make_profiles(), tmp_path / "run",
                                       title_prefix="synthetic")
@@ -253,6 +254,7 @@ def test_write_run_figures_writes_valid_pngs(tmp_path):
         assert_good_png(path)
 
 
+@pytest.mark.slow
 def test_free_run_without_actuator_columns_has_no_channels_png(tmp_path):
     paths = figures.write_run_figures(make_signals(actuator=False), make_profiles(), tmp_path)
     assert [p.name for p in paths] == ["gamma_surface.png", "alpha_surface.png", "theta.png",
@@ -264,6 +266,7 @@ def test_free_run_without_actuator_columns_has_no_channels_png(tmp_path):
     assert [p.name for p in paths] == ["theta.png", "energy.png"]
 
 
+@pytest.mark.slow
 def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
     seen = {}
     original_surface, original_angle = figures.surface_figure, figures.angle_figure
@@ -291,6 +294,7 @@ def test_result_figures_uses_the_result_parameters(tmp_path, monkeypatch):
 
 # ----------------------------------------------------------------------------------- comparison
 
+@pytest.mark.slow
 def test_comparison_figure_puts_the_runs_on_shared_axes(tmp_path):
     proposed = make_signals()
     baseline = make_signals()
@@ -362,6 +366,7 @@ def test_load_run_and_command_line(tmp_path):
 
 # ----------------------------------------------------------------------------------- formats
 
+@pytest.mark.slow
 def test_png_is_written_at_200_dpi_or_more(tmp_path):
     """Pixel size = figure size x dpi, read back from the file (PIL), dpi >= 200."""
     from PIL import Image
@@ -381,6 +386,7 @@ def test_png_is_written_at_200_dpi_or_more(tmp_path):
             assert min(image.info["dpi"]) >= 199.5, path.name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("figure_format, magic", [("pdf", b"%PDF"), ("svg", b"<?xml")])
 def test_pdf_and_svg_are_written_when_asked(tmp_path, figure_format, magic):
     paths = figures.write_run_figures(make_signals(), make_profiles(rows=60), tmp_path,

@@ -65,6 +65,7 @@ def _capture(monkeypatch, owner, name: str) -> list:
     return calls
 
 
+@pytest.mark.slow
 def test_a_runs_figures_redrawn_from_its_folder_are_the_runs_own(fmu_dir, tmp_path, monkeypatch):
     calls = _capture(monkeypatch, figures, "result_figures")  # what the run draws with
     run = tmp_path / "run"
@@ -87,6 +88,7 @@ def test_a_runs_figures_redrawn_from_its_folder_are_the_runs_own(fmu_dir, tmp_pa
     assert any(np.all(y == THETA_D) for _, y in angle["axes"][0]["lines"])  # theta_d drawn
 
 
+@pytest.mark.slow
 def test_redrawing_into_the_run_folder_keeps_the_folder_the_runs(fmu_dir, tmp_path):
     run = tmp_path / "run"
     simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=run, figures=False)
@@ -96,6 +98,7 @@ def test_redrawing_into_the_run_folder_keeps_the_folder_the_runs(fmu_dir, tmp_pa
     assert not list(run.glob("*.svg"))  # recorded as the run's files: the next run clears them
 
 
+@pytest.mark.slow
 def test_compare_redraws_the_comparison_of_two_run_folders(fmu_dir, tmp_path, monkeypatch):
     calls = _capture(monkeypatch, figures, "comparison_figure")
     out = tmp_path / "compare"
@@ -121,6 +124,7 @@ def test_compare_redraws_the_comparison_of_two_run_folders(fmu_dir, tmp_path, mo
     assert list(labelled) == ["a", "b"] and (tmp_path / "c.pdf").read_bytes()[:4] == b"%PDF"
 
 
+@pytest.mark.slow
 def test_a_sweep_folder_redraws_its_sweep_figures(fmu_dir, tmp_path, monkeypatch):
     calls = _capture(monkeypatch, sweep_figures_module, "sweep_figure")
     spec_dir = tmp_path / "spec"

@@ -265,6 +265,7 @@ def test_a_run_file_changed_by_the_user_is_theirs(fmu_dir, tmp_path):
     assert read_csv(str(tmp_path / "signals.csv"))["time"][-1] == pytest.approx(0.1)
 
 
+@pytest.mark.slow
 def test_figures_redrawn_into_a_run_folder_stay_the_projects(fmu_dir, tmp_path):
     from orchestration import figures
 

@@ -46,6 +46,7 @@ def reproduced(fmu_dir, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_reproduce_writes_every_listed_file(reproduced):
     expected = [f"fig{n}_{system}_{kind}.png" for n, system, kinds in (
         (4, "free", ("gamma", "alpha", "theta")), (5, "paper", ("gamma", "alpha", "theta")),
@@ -65,6 +66,7 @@ def test_reproduce_writes_every_listed_file(reproduced):
         assert not list((reproduced / system).glob("*.png"))   # figures once, in the top folder
 
 
+@pytest.mark.slow
 def test_report_numbers_are_the_metrics_of_the_written_signals(reproduced):
     rows = _cells((reproduced / "report.md").read_text())
     metrics = {system: compute_metrics(read_csv(str(reproduced / system / "signals.csv")))
@@ -96,6 +98,7 @@ def test_report_numbers_are_the_metrics_of_the_written_signals(reproduced):
         "max |alpha(s)|, last half: proposed vs baseline"][3]
 
 
+@pytest.mark.slow
 def test_report_effectiveness_and_estimates_come_from_the_signals(reproduced):
     rows = _cells((reproduced / "report.md").read_text())
     signals = read_csv(str(reproduced / "paper" / "signals.csv"))
@@ -113,6 +116,7 @@ def test_report_effectiveness_and_estimates_come_from_the_signals(reproduced):
     assert _numbers(row[3]) == pytest.approx(final, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_run_writes_its_figures_in_the_asked_format_and_a_png_rerun_clears_them(fmu_dir, tmp_path):
     report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.2, out_dir=tmp_path,
                              figure_format="pdf")

@@ -79,6 +79,7 @@ def test_label_of_a_default_run_is_the_system_name_and_cli_text_is_kept_as_given
 
 # ------------------------------------------------------------------------------ a run
 
+@pytest.mark.slow
 def test_a_run_records_its_overrides_in_metrics_system_and_figure_titles(fmu_dir, tmp_path,
                                                                         monkeypatch):
     prefixes = []

@@ -156,6 +156,7 @@ os._exit(code)
 """
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_figures_are_drawn_exits_130_without_traceback(fmu_dir, tmp_path):
     """SIGINT lands inside a finaliser during the figures (as it does in matplotlib's weakref
     callbacks): the default handler's KeyboardInterrupt there was printed with a traceback and

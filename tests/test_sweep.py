@@ -272,6 +272,7 @@ def test_grid_matches_single_runs(grid_sweep, fmu_dir):
     assert len(set(errors)) > 1
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_with_only_the_missing_points(grid_sweep, fmu_dir, tmp_path):
     spec, full = grid_sweep
     out = tmp_path / "out"
