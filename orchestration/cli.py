@@ -381,6 +381,31 @@ def _bad_time(args) -> str | None:
         value = getattr(args, option, None)
         if value is not None and not (math.isfinite(value) and value > 0):
             return f"--{option.replace('_', '-')} {value!r}: must be a finite time > 0 s"
+    return _not_whole_steps(args)
+
+
+def _not_whole_steps(args) -> str | None:
+    """The first of --stop-time, --output-interval, --profile-interval that is not a whole
+    number of --step steps, as a message in the options' names; else None. The stop time is
+    checked here for the built-in systems only: they start at 0 s, a system file may not (the
+    master checks it then)."""
+    from .systems import BUILTIN
+    from .timegrid import step_count
+
+    step = getattr(args, "step", None)
+    if step is None:
+        return None
+    starts_at_zero = args.command == "compare" or str(getattr(args, "system", "")) in BUILTIN
+    options = ("stop_time",) * starts_at_zero + ("output_interval", "profile_interval")
+    for option in options:
+        value = getattr(args, option, None)
+        if value is None:
+            continue
+        try:
+            step_count(option, value, step)
+        except ValueError:
+            return (f"--{option.replace('_', '-')} {value!r} s is not a whole number of "
+                    f"--step {step!r} s steps")
     return None
 
 
