@@ -18,6 +18,22 @@ def model_parameters(md: ModelDescription) -> dict[str, ScalarVariable]:
             if v.causality == "parameter" and v.variability in SETTABLE_VARIABILITIES}
 
 
+def start_value(variable: ScalarVariable):
+    """The model description's start literal as the variable's Python type (float, int, bool or
+    str; None when it has none)."""
+    start = variable.start
+    if start is None or not isinstance(start, str):
+        return start
+    text = start.strip()
+    if variable.type == "Real":
+        return float(text)
+    if variable.type in ("Integer", "Enumeration"):
+        return int(text)
+    if variable.type == "Boolean":
+        return text.lower() in ("true", "1")
+    return start
+
+
 def declared_range(variable: ScalarVariable) -> tuple[float | None, float | None]:
     """(min, max) the model description declares for a Real, Integer or Enumeration variable,
     its own or else its declared type's (None where it declares none or an infinite bound;

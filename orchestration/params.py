@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .defaults import FMU_DIR
-from .model_parameters import declared_range, declared_unit
+from .model_parameters import declared_range, declared_unit, start_value
 from .suggest import suggestion
 from .systems import BUILTIN
 
@@ -79,22 +79,8 @@ class ParameterRow:
 
 
 # ---------------------------------------------------------------------------- reading
-def _typed(type_name: str, literal):
-    """A model description's start/min/max text as the variable's Python type."""
-    if literal is None or not isinstance(literal, str):
-        return literal
-    text = literal.strip()
-    if type_name == "Real":
-        return float(text)
-    if type_name in ("Integer", "Enumeration"):
-        return int(text)
-    if type_name == "Boolean":
-        return text in ("true", "1")
-    return literal
-
-
 def _row(system: str, component: str, md, variable, bindings: dict) -> ParameterRow:
-    start = _typed(variable.type, variable.start)
+    start = start_value(variable)
     bound = variable.name in bindings
     low, high = declared_range(variable)
     return ParameterRow(

@@ -26,6 +26,7 @@ import warnings
 from pathlib import Path
 
 from .checks import check_system, load_model_descriptions
+from .model_parameters import start_value
 from .ssp import Connection, SystemDescription, SystemDescriptionError
 from .suggest import listing as _names, suggestion as _suggest
 
@@ -80,19 +81,6 @@ def rename_parameters(values: dict[str, dict],
     return {component: {renames.get(component, {}).get(name, name): value
                         for name, value in assignments.items()}
             for component, assignments in values.items()}
-
-
-def _start_value(variable):
-    """The model description's start literal as a binding value (None when it has none)."""
-    if variable.start is None:
-        return None
-    if variable.type == "Real":
-        return float(variable.start)
-    if variable.type in ("Integer", "Enumeration"):
-        return int(variable.start)
-    if variable.type == "Boolean":
-        return str(variable.start).strip().lower() in ("true", "1")
-    return str(variable.start)
 
 
 #: a type-correct value for an input already reported as unfed, so the checks do not repeat it
@@ -245,7 +233,7 @@ class _Adapter:
             if (variable.causality != "input" or variable.name in fed
                     or variable.name in self.parameters[name]):
                 continue
-            start = _start_value(variable)
+            start = start_value(variable)
             if start is None:
                 self.problems.append(
                     f"input {name}.{variable.name} of {self._identifier(md)} is fed by no "
