@@ -104,14 +104,12 @@ def _cmd_ssp(args) -> int:
 
 def _is_folder_or_new(out: Path, command: str) -> bool:
     """Whether --out can be a folder: one, or nothing yet below existing folders (else says so)."""
-    for path in (out, *out.parents):
-        if path.exists():
-            if path.is_dir():
-                return True
-            print(f"error: {command}: --out {out}: {path} is a file, not a folder",
-                  file=sys.stderr)
-            return False
-    return True
+    from .outlock import file_in_the_way
+
+    file = file_in_the_way(out)
+    if file is not None:
+        print(f"error: {command}: --out {out}: {file} is a file, not a folder", file=sys.stderr)
+    return file is None
 
 
 def _report_failure(error) -> int:

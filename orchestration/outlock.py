@@ -117,6 +117,15 @@ def _acquire(path: Path, wait: bool) -> int:
         os.close(fd)
 
 
+def file_in_the_way(folder: Path) -> Path | None:
+    """The file that keeps ``folder`` from being a folder: ``folder`` itself or the nearest of
+    its parents that exists, when that is not a folder; None when nothing is in the way."""
+    for path in (folder, *folder.parents):
+        if path.exists():
+            return None if path.is_dir() else path
+    return None
+
+
 @contextlib.contextmanager
 def hold_folder(folder: Path | str, task: str = "", wait: bool = False):
     """Hold the lock of ``folder`` (created if missing) for the ``with`` block.
@@ -130,7 +139,7 @@ def hold_folder(folder: Path | str, task: str = "", wait: bool = False):
         folder.mkdir(parents=True, exist_ok=True)
         fd = _acquire(path, wait)
     except OSError as error:
-        file = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        file = file_in_the_way(folder)
         why = (f"{file} is a file, not a folder" if file is not None else
                f"cannot write there ({error.strerror or error})")
         raise OutputFolderError(f"output folder {folder}: {why}; give a folder this process "
@@ -154,5 +163,5 @@ def add_wait_option(parser) -> None:
                              "it ends (default: exit 2, naming it)")
 
 
-__all__ = ["LOCK_FILE", "add_wait_option", "OutputFolderBusy", "OutputFolderError", "describe_holder",
+__all__ = ["LOCK_FILE", "add_wait_option", "file_in_the_way", "OutputFolderBusy", "OutputFolderError", "describe_holder",
            "hold_folder", "read_holder"]
