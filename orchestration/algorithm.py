@@ -72,11 +72,16 @@ class Schedule:
     step_order  component names, in the order of their fmi2DoStep calls
     exchange    the exchange at each communication point, :data:`Exchange` entries in order
     slots       the value slots the exchange reads and writes (:class:`Slots`)
+    shape       the executor's loop: "exchange-then-step" (the exchange, then every doStep)
+                or "sequential" (per block in step order: its sets, its doStep, its gets)
+    initial     the exchange at the start time when it is not ``exchange`` (None)
     """
 
     step_order: list[str]
     exchange: list[Exchange]
     slots: Slots
+    shape: str = "exchange-then-step"
+    initial: list[Exchange] | None = None
 
 
 class MasterAlgorithm(ABC):
@@ -174,6 +179,33 @@ class Jacobi(MasterAlgorithm):
         gets = [(name, "get", slots.outputs_of(name)) for name in order]
         sets = [(name, "set", slots.inputs_of(name)) for name in order]
         return [entry for entry in gets + sets if entry[2]]
+
+
+@register
+class Sequential(MasterAlgorithm):
+    """The blocks one after the other in the system's component order, each on the values
+    just produced by the blocks before it: set its inputs, doStep, read its outputs (the
+    sequential mode of fmu-manipulation-toolbox's FMU container, ``orchestration.container``).
+    A block stepped later integrates over [t_k, t_k+1] on outputs already at t_k+1. The
+    exchange at the start is the same sweep without the doSteps (each block's inputs set, its
+    outputs read, in component order), as the container initializes its blocks; a block
+    whose inputs come from later blocks (the plant) starts on their start values."""
+
+    name = "sequential"
+    description = ("the blocks one after the other, each stepped on the outputs just produced "
+                   "(the schedule of the one-FMU container; Python stepping only)")
+
+    def schedule(self, system, descriptions):
+        slots = Slots.of(system)
+        order = self.step_order(system)
+        return Schedule(order, self.exchange(system, descriptions, slots), slots,
+                        shape="sequential")
+
+    def exchange(self, system, descriptions, slots):
+        entries = []
+        for name in self.step_order(system):
+            entries += [(name, "set", slots.inputs_of(name)), (name, "get", slots.outputs_of(name))]
+        return [entry for entry in entries if entry[2]]
 
 
 def exchange_schedule(system: SystemDescription, descriptions: dict, ordering: str):

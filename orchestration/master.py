@@ -309,7 +309,8 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     maps, _ = connection_maps(effective, descriptions)
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = algorithm.named(settings.ordering).schedule(effective, descriptions)
-    initial = schedule.exchange  # the same slots: they follow the connections
+    # the same slots: they follow the connections
+    initial = schedule.exchange if schedule.initial is None else schedule.initial
     if settings.initial_exchange == "none":
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):
@@ -369,7 +370,7 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
     exchange = batches(schedule.exchange)
     initial_batches = exchange if initial is schedule.exchange else batches(initial)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
-                len(schedule.slots.of_output), t0, step)
+                len(schedule.slots.of_output), t0, step, schedule.shape)
 
 
 def executor_for(run: _Run, setup: RunSetup, time_calls: bool):

@@ -149,11 +149,15 @@ class Plan:
     blocks            the blocks, in the order their fmi2DoStep is called
     n_slots           number of value slots (one per connected output)
     t0, step          start time and communication step H [s]
+    shape             the loop (``algorithm.Schedule.shape``): "exchange-then-step", or
+                      "sequential" (:class:`SequentialExecutor`)
     """
 
-    def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float):
+    def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float,
+                 shape: str = "exchange-then-step"):
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
+        self.shape = shape
 
 
 # ---------------------------------------------------------------------------------- executors
@@ -199,6 +203,53 @@ class PythonExecutor:
 
     def call_times(self) -> list[tuple[str, str, float]]:
         return _call_times(self.plan, self._call_ns)
+
+
+class SequentialExecutor(PythonExecutor):
+    """The loop of the sequential schedule (``algorithm.Sequential``), in Python: per step,
+    each block in turn gets its inputs set, steps, and has its outputs read, so the next block
+    steps on them. The compiled loop has the other shape only."""
+
+    name = "python"
+
+    def __init__(self, plan: Plan, timed: bool = False):
+        super().__init__(plan, timed)
+        indexed = list(enumerate(plan.schedule))
+        # per block: (its stepper's index, its set batches, its get batches), with each
+        # batch's index in the schedule for the call times
+        self._stages = [(s, [(b, x) for b, x in indexed if x.block is block and x.kind == "set"],
+                         [(b, x) for b, x in indexed if x.block is block and x.kind == "get"])
+                        for s, block in enumerate(plan.blocks)]
+
+    def exchange(self, k: int) -> None:
+        """The start's reads (k = 0); later exchanges are part of each block's stage."""
+        if k == 0:
+            super().exchange(0)
+
+    def advance(self, k_begin: int, k_end: int) -> None:
+        t0, step, store, call_ns = self.plan.t0, self.plan.step, self.store, self._call_ns
+        n_batches = len(self.plan.schedule)
+        for k in range(k_begin, k_end):
+            time = t0 + k * step
+            step_size = (t0 + (k + 1) * step) - time  # as PythonExecutor: no drift
+            for s, sets, gets in self._stages:
+                self._calls(sets, k)
+                block, do_step = self._steppers[s]
+                started = wallclock_ns() if call_ns is not None else 0
+                status = do_step(block.fmu.component, time, step_size, 1)
+                if call_ns is not None:
+                    call_ns[n_batches + s] += wallclock_ns() - started
+                if status > 1:
+                    raise StepFailure(block, "fmi2DoStep", status, k)
+                self._calls(gets, k + 1)
+
+    def _calls(self, batches, k: int) -> None:
+        call_ns = self._call_ns
+        for b, batch in batches:
+            started = wallclock_ns() if call_ns is not None else 0
+            batch.call(self.store, k)
+            if call_ns is not None:
+                call_ns[b] += wallclock_ns() - started
 
 
 def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
@@ -316,6 +367,11 @@ def executor(plan: Plan, choice: str = "auto", timed: bool = False):
     ``timed``: time every call of advance() (``call_times()``), at ~50 ns a call."""
     if choice not in STEPPINGS:
         raise ValueError(f"stepping = {choice!r}; allowed: {', '.join(STEPPINGS)}")
+    if plan.shape == "sequential":
+        if choice == "compiled":
+            raise SteppingUnavailable("stepping = 'compiled': the sequential ordering runs in "
+                                      "the Python stepping only (use auto or python)")
+        return SequentialExecutor(plan, timed)
     if choice == "python":
         return PythonExecutor(plan, timed)
     try:

@@ -1,0 +1,262 @@
+"""A whole system as one FMI 2.0 co-simulation FMU: ``timoshenko-cosim container``.
+
+The blocks' FMUs and their connections go into an FMU container built by
+fmu-manipulation-toolbox (``FMUContainer``, its Python API of the ``fmucontainer`` command):
+a well-kept builder whose runtime (a small C library in the container) steps the embedded
+FMUs. This module only says what goes in, from the system and the blocks' model descriptions:
+
+* a link per connection (the container copies values: a connection with a transformation or
+  a unit conversion is refused);
+* the system's bindings with ``--set`` over them as start values of the embedded FMUs, every
+  value at repr precision;
+* every tunable parameter exposed as a container parameter ``component.parameter`` (its
+  start the bound value), and every input that no connection feeds as a container input
+  ``component.input``; the container passes both to the block before each of its doSteps
+  (which the FMI standard allows for tunable parameters and inputs, not for fixed ones);
+* every output of every block as a container output ``component.output``: the measurements,
+  the commands, the actuator outputs, the estimates, the profiles.
+
+The container runs its FMUs in *sequential* mode, in the system's component order: for each
+block, set its inputs from the latest values, doStep, read its outputs
+(``orchestration.algorithm.Sequential``, which the project's master runs the same way). Its
+parallel mode is a Jacobi exchange, unstable at the paper's 1 ms step.
+
+The builder drops units and takes the DefaultExperiment of the first FMU; :func:`finish`
+rewrites the container's modelDescription.xml with the blocks' units (and UnitDefinitions),
+descriptions and declared ranges and a DefaultExperiment of the system's start and stop time
+and the step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from .ssp import SystemDescription, SystemDescriptionError
+
+#: the container's schedule (``orchestration.algorithm``): what the project's master runs to
+#: reproduce it
+ORDERING = "sequential"
+#: the largest communication step [s] at which the paper's and the baseline loop stay stable
+#: under the container's schedule (10 s runs, paper's gains; README "One FMU for other tools")
+STABLE_STEP = 1.4e-3
+STABLE_STEP_MEASURED = ("the paper's loop is stable up to H = 1.9 ms and diverges at 2 ms, "
+                        "the baseline loop is stable up to 1.4 ms and diverges at 1.5 ms")
+
+
+@dataclass
+class ContainerContent:
+    """What goes into the container, in the builder's terms (component names; the builder's
+    FMU names are :attr:`fmu_names`).
+
+    links    (component, output, component, input), one per connection
+    inputs   (exposed name, component, variable): tunable parameters and unfed inputs
+    outputs  (component, variable, exposed name)
+    starts   (component, variable, literal): the system's bindings and --set
+    """
+
+    links: list[tuple[str, str, str, str]] = field(default_factory=list)
+    inputs: list[tuple[str, str, str]] = field(default_factory=list)
+    outputs: list[tuple[str, str, str]] = field(default_factory=list)
+    starts: list[tuple[str, str, str]] = field(default_factory=list)
+    fmu_names: dict[str, str] = field(default_factory=dict)
+
+
+def exposed(component: str, variable: str) -> str:
+    """The container's name of a block's variable."""
+    return f"{component}.{variable}"
+
+
+def literal(value) -> str:
+    """A start value as the builder reads it: booleans as true/false, reals at repr precision
+    (they round-trip exactly)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def content_of(system: SystemDescription, applied: dict[str, dict],
+               descriptions: dict) -> ContainerContent:
+    """The links, exposed inputs and outputs and start values of ``system`` (``applied``:
+    component -> the parameter values the run sets; ``descriptions``: component -> fmpy model
+    description, checked against the system)."""
+    content = ContainerContent()
+    fed = {(c.end_element, c.end_connector) for c in system.connections}
+    problems = []
+    for c in system.connections:
+        if c.transformation is not None and (c.transformation.factor, c.transformation.offset) != (1.0, 0.0):
+            problems.append(f"connection {c}: has a LinearTransformation; the container copies "
+                            f"values unchanged (apply the factor and offset inside a block)")
+        content.links.append((c.start_element, c.start_connector, c.end_element, c.end_connector))
+    for component in system.components:
+        name, md = component.name, descriptions[component.name]
+        content.fmu_names[name] = f"{name}_{Path(component.source).stem}.fmu"
+        for v in md.modelVariables:
+            if v.causality == "output":
+                content.outputs.append((name, v.name, exposed(name, v.name)))
+            elif v.causality == "parameter" or (v.causality == "input" and (name, v.name) not in fed):
+                content.inputs.append((exposed(name, v.name), name, v.name))
+        content.starts += [(name, var, literal(value)) for var, value in applied[name].items()]
+    if problems:
+        raise SystemDescriptionError(problems, what=f"system {system.name!r} cannot be a container")
+    return content
+
+
+def check_names(content: ContainerContent) -> None:
+    """The exposed names must not be the builder's own names of the embedded variables
+    (``<lowercased FMU stem>.<variable>``): SystemDescriptionError naming them."""
+    exposed_names = {e for e, _, _ in content.inputs} | {e for _, _, e in content.outputs}
+    internal = {exposed(Path(content.fmu_names[comp]).stem.lower(), var)
+                for comp, var, _ in content.outputs} | {
+        exposed(Path(content.fmu_names[comp]).stem.lower(), var) for _, comp, var in content.inputs}
+    clashes = sorted(exposed_names & internal)
+    if clashes:
+        raise SystemDescriptionError(
+            [f"exposed name {n!r} is also the container builder's internal name of a variable; "
+             f"rename the component" for n in clashes], what="the container's names clash")
+
+
+def build(system: SystemDescription, content: ContainerContent, out: Path, step: float,
+          stop_time: float) -> Path:
+    """Build the container FMU ``out`` (its model identifier the file's stem) from ``system``
+    and its ``content``, with the communication step ``step`` and ``stop_time`` [s] as its
+    DefaultExperiment; FMUContainerError (fmu_manipulation_toolbox) if the builder refuses."""
+    from fmu_manipulation_toolbox.container.builder import FMUContainer
+
+    out = Path(out)
+    with tempfile.TemporaryDirectory(prefix="timoshenko-container-") as folder, _quiet_builder():
+        work = Path(folder)
+        for component in system.components:
+            shutil.copyfile(system.fmu_path(component), work / content.fmu_names[component.name])
+        container = FMUContainer(out.stem, work, fmi_version=2)
+        container.start_time, container.stop_time = system.start_time, stop_time
+        fmu = content.fmu_names
+        for component in system.components:  # the doStep order: the system's component order
+            container.get_fmu(fmu[component.name])
+        for start_comp, output, end_comp, input_ in content.links:
+            container.add_link(fmu[start_comp], output, fmu[end_comp], input_)
+        for name, comp, variable in content.inputs:
+            container.add_input(name, fmu[comp], variable)
+        for comp, variable, name in content.outputs:
+            container.add_output(fmu[comp], variable, name)
+        for comp, variable, value in content.starts:
+            container.add_start_value(fmu[comp], variable, value)
+        built = work / out.name
+        container.make_fmu(built, step_size=step, sequential=True)
+        finish(built, system, content, step, stop_time)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial = out.with_name(out.name + ".partial")
+        shutil.copyfile(built, partial)
+    os.replace(partial, out)
+    return out
+
+
+@contextlib.contextmanager
+def _quiet_builder():
+    """The builder logs every port it wires at INFO level: only its warnings and errors show."""
+    logger = logging.getLogger("fmu_manipulation_toolbox")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+#: attributes of a block's variable type element that the container's keeps (the builder
+#: writes none of them)
+_TYPE_ATTRIBUTES = ("unit", "displayUnit", "min", "max", "nominal")
+
+
+def finish(fmu: Path, system: SystemDescription, content: ContainerContent, step: float,
+           stop_time: float) -> None:
+    """Rewrite the container's modelDescription.xml in ``fmu``: each variable that stands for a
+    block's variable (exposed, or the builder's own ``<fmu>.<variable>`` locals) gets that
+    variable's unit, declared range, nominal and description, the blocks' UnitDefinitions are
+    merged in, and the DefaultExperiment is the system's start and stop time and ``step``."""
+    sources = {comp: _model_description_xml(system.fmu_path(system.component(comp)))
+               for comp in content.fmu_names}
+    stands_for = {e: (comp, var) for e, comp, var in content.inputs}
+    stands_for.update({e: (comp, var) for comp, var, e in content.outputs})
+    for comp, fmu_name in content.fmu_names.items():
+        prefix = Path(fmu_name).stem.lower()
+        stands_for.update({exposed(prefix, v.get("name")): (comp, v.get("name"))
+                           for v in sources[comp].iter("ScalarVariable")})
+    root = _model_description_xml(fmu)
+    by_name = {comp: {v.get("name"): v for v in md.iter("ScalarVariable")}
+               for comp, md in sources.items()}
+    for variable in root.find("ModelVariables"):
+        origin = stands_for.get(variable.get("name"))
+        if origin is not None:
+            _copy_declaration(by_name[origin[0]][origin[1]], variable)
+    _merge_unit_definitions(root, sources.values())
+    experiment = root.find("DefaultExperiment")
+    experiment.attrib.clear()
+    experiment.attrib.update({"startTime": repr(float(system.start_time)),
+                              "stopTime": repr(float(stop_time)), "stepSize": repr(float(step))})
+    root.set("description", f"{system.name}: {system.description or 'a system'} as one FMU "
+                            f"(blocks: {', '.join(content.fmu_names)}; stepped one after the "
+                            f"other, each on the outputs just produced)")
+    _write_member(fmu, "modelDescription.xml",
+                  etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True))
+
+
+def _copy_declaration(source, target) -> None:
+    """The type attributes and the description of ``source`` onto ``target`` (both
+    ScalarVariable elements of the same type)."""
+    if source.get("description") is not None:
+        target.set("description", source.get("description"))
+    source_type, target_type = source[0], target[0]
+    if source_type.tag != target_type.tag:
+        return
+    for attribute in _TYPE_ATTRIBUTES:
+        if source_type.get(attribute) is not None:
+            target_type.set(attribute, source_type.get(attribute))
+
+
+def _merge_unit_definitions(root, sources) -> None:
+    """One UnitDefinitions element with every unit the blocks define (first definition of a
+    name), where FMI 2.0 puts it: before the LogCategories."""
+    units = {}
+    for md in sources:
+        for unit in md.findall("UnitDefinitions/Unit"):
+            units.setdefault(unit.get("name"), unit)
+    if not units:
+        return
+    definitions = etree.Element("UnitDefinitions")
+    definitions.extend(etree.fromstring(etree.tostring(u)) for u in units.values())
+    anchor = root.find("TypeDefinitions")
+    if anchor is None:
+        anchor = root.find("LogCategories")
+    if anchor is None:
+        anchor = root.find("DefaultExperiment")
+    anchor.addprevious(definitions)
+
+
+def _model_description_xml(fmu: Path):
+    return etree.fromstring(_read_member(fmu, "modelDescription.xml"), _PARSER)
+
+
+_PARSER = etree.XMLParser(remove_blank_text=True)
+
+
+def _read_member(archive: Path, name: str) -> bytes:
+    with zipfile.ZipFile(archive) as zipped:
+        return zipped.read(name)
+
+
+def _write_member(archive: Path, name: str, data: bytes) -> None:
+    """``archive`` with its member ``name`` replaced by ``data`` (written beside, then renamed)."""
+    partial = archive.with_name(archive.name + ".partial")
+    with zipfile.ZipFile(archive) as source, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in source.infolist():
+            out.writestr(item, data if item.filename == name else source.read(item.filename))
+    os.replace(partial, archive)
