@@ -234,7 +234,7 @@ def make_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for add_parser in (_add_build_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
                        _add_compare_parser, _add_params_parser, _add_sweep_parser,
-                       _add_figures_parser, _add_reproduce_parser):
+                       _add_figures_parser, _add_reproduce_parser, _add_container_parser):
         add_parser(sub)
     return parser
 
@@ -353,6 +353,16 @@ def _add_reproduce_parser(sub) -> None:
                                             description=_reproduce.DESCRIPTION))
 
 
+def _add_container_parser(sub) -> None:
+    """``container``: a system as one FMU."""
+    from . import container_command as _container
+
+    container = sub.add_parser("container", help=_container.HELP,
+                               description=_container.__doc__.split("\n\n")[0])
+    _container.add_arguments(container)
+    container.set_defaults(func=_container.command)
+
+
 def _one_line_warnings() -> None:
     """The project's own warnings (what --replace dropped, a repaired cache entry, the Python
     stepping fallback) as one 'warning: ...' line each on stderr, without a source line."""
@@ -439,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     _one_line_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
         args.stop_time = None if args.command == "run" else STOP_TIME
-    if args.command in ("run", "compare", "ssp") and _bad_time(args):
+    if args.command in ("run", "compare", "ssp", "container") and _bad_time(args):
         print(f"error: {args.command}: {_bad_time(args)}", file=sys.stderr)
         return 2
     try:

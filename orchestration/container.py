@@ -40,16 +40,14 @@ from pathlib import Path
 
 from lxml import etree
 
+from .defaults import FMU_DIR, STEP, STOP_TIME
+from .outlock import file_in_the_way
+from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError
 
 #: the container's schedule (``orchestration.algorithm``): what the project's master runs to
 #: reproduce it
 ORDERING = "sequential"
-#: the largest communication step [s] at which the paper's and the baseline loop stay stable
-#: under the container's schedule (10 s runs, paper's gains; README "One FMU for other tools")
-STABLE_STEP = 1.4e-3
-STABLE_STEP_MEASURED = ("the paper's loop is stable up to H = 1.9 ms and diverges at 2 ms, "
-                        "the baseline loop is stable up to 1.4 ms and diverges at 1.5 ms")
 
 
 @dataclass
@@ -70,6 +68,82 @@ class ContainerContent:
     fmu_names: dict[str, str] = field(default_factory=dict)
 
 
+@dataclass
+class ContainerReport:
+    """A container built by :func:`make_container`.
+
+    path       the .fmu file
+    system     the system it holds (bindings and --set applied)
+    content    what went in (:class:`ContainerContent`)
+    step       the communication step of its DefaultExperiment and its internal step [s]
+    stop_time  the DefaultExperiment's stop time [s]
+    notes      the builder's warnings, one line each
+    """
+
+    path: Path
+    system: SystemDescription
+    content: ContainerContent
+    step: float
+    stop_time: float
+    notes: list[str]
+
+
+def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU_DIR,
+                   step: float = STEP, stop_time: float | None = None, set=None, replace=None,
+                   map=None, allow_external_fmus: bool = False,
+                   ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> ContainerReport:
+    """Build ``system`` (a built-in name, an .ssd/.ssp path or a SystemDescription) as one FMU
+    at ``out`` (default ``build/container/<system>.fmu``), with ``set``, ``replace`` and
+    ``map`` as for ``simulate_system``. SystemDescriptionError or ValueError for what cannot
+    be built (every check of a run, and the container's own); the builder's warnings are in
+    the report's ``notes``."""
+    from .api import loaded_system, split_assignments
+    from .checks import checked_model_descriptions
+    from .master import effective_system, step_counts
+    from .replacement import parse_map, rename_parameters, replace_components
+    from .units import connection_maps
+
+    overrides = rename_parameters(split_assignments(set), parse_map(map))
+    with loaded_system(system, fmu_dir, stop_time or STOP_TIME,
+                       allow_external_fmus=allow_external_fmus,
+                       ssp_size_limit=ssp_size_limit) as loaded:
+        adapted = replace_components(loaded, replace, map, overrides)
+        stop = stop_time if stop_time is not None else (adapted.stop_time or STOP_TIME)
+        step_counts(adapted.start_time, stop, step, None, None)  # ValueError naming the rule
+        effective, applied = effective_system(adapted, stop, overrides)
+        descriptions = checked_model_descriptions(effective)
+        content = content_of(effective, applied, descriptions,
+                             connection_maps(effective, descriptions)[0])
+        check_names(content)
+        path = output_path(out, system, effective)
+        with _builder_notes() as notes:
+            build(effective, content, path, step, stop)
+    return ContainerReport(path, effective, content, step, stop, notes)
+
+
+def output_path(out, system, effective: SystemDescription) -> Path:
+    """The container's file: ``out``, or ``build/container/<system>.fmu``; ValueError when it
+    is not a ``.fmu`` whose stem is a C identifier (the container's model identifier and
+    library name), is a folder, or is one of the system's own FMUs."""
+    name = system.name if isinstance(system, SystemDescription) else Path(str(system)).stem
+    path = Path(out) if out is not None else Path("build/container") / f"{name}.fmu"
+    option = "--out" if out is not None else f"the default --out {path}"
+    if path.suffix != ".fmu":
+        raise ValueError(f"{option}: {str(path)!r} must be a .fmu file")
+    if not path.stem.isidentifier() or not path.stem.isascii():
+        raise ValueError(f"{option}: the file's stem {path.stem!r} is the container's model "
+                         f"identifier: letters, digits and _ only, not starting with a digit")
+    if path.is_dir():
+        raise ValueError(f"{option}: {path} is a folder")
+    blocker = file_in_the_way(path.parent)
+    if blocker is not None:
+        raise ValueError(f"{option}: {blocker} is a file, not a folder")
+    sources = {effective.fmu_path(c).resolve() for c in effective.components}
+    if path.resolve() in sources:
+        raise ValueError(f"{option}: {path} is one of the system's FMUs")
+    return path
+
+
 def exposed(component: str, variable: str) -> str:
     """The container's name of a block's variable."""
     return f"{component}.{variable}"
@@ -83,18 +157,21 @@ def literal(value) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def content_of(system: SystemDescription, applied: dict[str, dict],
-               descriptions: dict) -> ContainerContent:
+def content_of(system: SystemDescription, applied: dict[str, dict], descriptions: dict,
+               maps: dict) -> ContainerContent:
     """The links, exposed inputs and outputs and start values of ``system`` (``applied``:
     component -> the parameter values the run sets; ``descriptions``: component -> fmpy model
-    description, checked against the system)."""
+    description, checked against the system; ``maps``: (component, input) -> (factor, offset)
+    of the connections that change their value, ``units.connection_maps``)."""
     content = ContainerContent()
     fed = {(c.end_element, c.end_connector) for c in system.connections}
     problems = []
     for c in system.connections:
-        if c.transformation is not None and (c.transformation.factor, c.transformation.offset) != (1.0, 0.0):
-            problems.append(f"connection {c}: has a LinearTransformation; the container copies "
-                            f"values unchanged (apply the factor and offset inside a block)")
+        if (c.end_element, c.end_connector) in maps:
+            factor, offset = maps[(c.end_element, c.end_connector)]
+            problems.append(f"connection {c}: changes the value (end = {factor!r} * start + "
+                            f"{offset!r}: a transformation or unit conversion); the container "
+                            f"copies values unchanged: connect variables of the same unit")
         content.links.append((c.start_element, c.start_connector, c.end_element, c.end_connector))
     for component in system.components:
         name, md = component.name, descriptions[component.name]
@@ -157,6 +234,25 @@ def build(system: SystemDescription, content: ContainerContent, out: Path, step:
         shutil.copyfile(built, partial)
     os.replace(partial, out)
     return out
+
+
+@contextlib.contextmanager
+def _builder_notes():
+    """The builder's warnings and errors while the block runs, collected as lines into the
+    list it yields."""
+    notes: list[str] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record):
+            notes.append(record.getMessage())
+
+    logger = logging.getLogger("fmu_manipulation_toolbox")
+    handler = Collect(logging.WARNING)
+    logger.addHandler(handler)
+    try:
+        yield notes
+    finally:
+        logger.removeHandler(handler)
 
 
 @contextlib.contextmanager
