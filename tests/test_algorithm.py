@@ -118,18 +118,19 @@ def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
 
     run = make_parser()._subparsers._group_actions[0].choices["run"]
     ordering = next(a for a in run._actions if "--ordering" in a.option_strings)
-    assert tuple(ordering.choices) == algorithm.names() == ("gauss-seidel", "jacobi", ActuatorLag.name)
+    assert tuple(ordering.choices) == algorithm.names() == ("gauss-seidel", "jacobi", "sequential",
+                                                            ActuatorLag.name)
     assert ordering.default == "gauss-seidel"
     spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
     for name in algorithm.names():
         assert parse_spec({**spec, "ordering": name}).ordering == name
     with pytest.raises(SweepSpecError, match="ordering must be 'gauss-seidel' or 'jacobi' or "
-                                             f"'{ActuatorLag.name}', got 'sideways'"):
+                                             f"'sequential' or '{ActuatorLag.name}', got 'sideways'"):
         parse_spec({**spec, "ordering": "sideways"})
 
 
 def test_an_unregistered_name_is_refused_with_the_choices():
-    with pytest.raises(ValueError, match=r"ordering = 'sideways'; allowed: gauss-seidel, jacobi$"):
+    with pytest.raises(ValueError, match=r"ordering = 'sideways'; allowed: gauss-seidel, jacobi, sequential$"):
         algorithm.named("sideways")
     with pytest.raises(ValueError, match="registered already"):
         algorithm.register(type("Other", (Jacobi,), {"name": "jacobi"}))

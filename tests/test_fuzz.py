@@ -2,10 +2,11 @@
 
 Three generators (hypothesis):
 
-- argument lists for ``timoshenko-cosim`` (run, compare, ssp, sweep, build, host-env) with
-  valid and invalid options and values (0, -1, nan, inf, 1e-300, 1e300, huge integers, empty
-  strings, unknown names, well- and ill-formed ``--set``/``--replace``/``--map``/``--envelope``
-  entries and sweep SPECs, paths that do not exist or are files or folders);
+- argument lists for ``timoshenko-cosim`` (run, compare, ssp, sweep, build, host-env,
+  container) with valid and invalid options and values (0, -1, nan, inf, 1e-300, 1e300, huge
+  integers, empty strings, unknown names, well- and ill-formed ``--set``/``--replace``/
+  ``--map``/``--envelope`` entries and sweep SPECs, paths that do not exist or are files or
+  folders);
 - mutations of the paper's ``.ssd`` (elements and attributes removed, duplicated, retyped or
   given odd values, with lxml), run through ``timoshenko-cosim run``;
 - FMU-state byte strings (random, mutations of a real serialized state, with and without a
@@ -262,8 +263,9 @@ def run_options(draw, command: str):
 def cli_example(draw):
     """A function run -> argv: one generated timoshenko-cosim command line."""
     command = draw(st.sampled_from(["run", "run", "run", "compare", "ssp", "sweep", "build",
-                                    "params", "figures", "host-env", "nonsense", ""]))
-    out = draw(st.sampled_from(["out", "out", "out/sub", "file", "inputs-file"]))
+                                    "params", "figures", "host-env", "container", "nonsense", ""]))
+    out = draw(st.sampled_from(["out", "out", "out/sub", "file", "inputs-file"] +
+                               ["loop.fmu", "loop.fmu", "bad-name.fmu"] * (command == "container")))
     parts: list = [command]
     if command == "run":
         parts.append(draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k)))))
@@ -295,13 +297,22 @@ def cli_example(draw):
         parts += draw(st.lists(_path_choice("").map(lambda k: ("path", k)), max_size=2))
         parts += draw(st.sampled_from([[], ["--compare"], ["--figure-format", "svg"],
                                        ["--figure-format", "gif"]]))
+    elif command == "container":
+        parts.append(draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k)))))
+        if draw(st.booleans()):
+            parts += ["--step", draw(st.one_of(_value(), st.sampled_from(["1e-3", "0.002"])))]
+        for _ in range(draw(st.integers(0, 2))):
+            parts += ["--set", draw(_assignment(PARAMETERS))]
+        if draw(st.integers(0, 2)) == 0:
+            parts += ["--replace", ("assign", draw(st.sampled_from(
+                ["actuator", "controller", "nope"])), draw(_path_choice("")))]
     elif command == "host-env":
         parts += draw(st.sampled_from([[], ["--"], ["true"], ["false"]]))
     elif command == "nonsense":
         parts += draw(st.lists(_value(), max_size=2))
-    if command in ("run", "compare", "ssp", "sweep", "build", "figures"):
+    if command in ("run", "compare", "ssp", "sweep", "build", "figures", "container"):
         parts += ["--out", ("out", out)]
-    if command in ("run", "compare", "ssp", "sweep", "params", "figures"):
+    if command in ("run", "compare", "ssp", "sweep", "params", "figures", "container"):
         parts += ["--fmu-dir", ("fmu-dir",)]
     return parts
 
@@ -367,7 +378,9 @@ def _materialize(parts, ws: Workspace, run: Path) -> list[str]:
             argv.append(str(spec))
         elif part[0] == "out":
             argv.append(str({"out": run / "out", "out/sub": run / "out" / "a" / "b",
-                             "file": _a_file(run), "inputs-file": ws.inputs / "notes.txt"}[part[1]]))
+                             "file": _a_file(run), "inputs-file": ws.inputs / "notes.txt",
+                             "loop.fmu": run / "out" / "loop.fmu",
+                             "bad-name.fmu": run / "out" / "bad-name.fmu"}[part[1]]))
     return argv
 
 

@@ -1,8 +1,8 @@
 """The README's examples run as written, from a checkout, and write only below results/.
 
 The shell lines of README.md's code blocks (indented, or fenced as sh or without a language)
-that run the simulation itself, `timoshenko-cosim run ...` and `fmpy simulate ...` (and the
-`mkdir` before them), run one after the other in a scratch checkout: `examples/` of this
+that run the simulation itself, `timoshenko-cosim run ...`, `fmpy simulate ...` and the
+`timoshenko-cosim container ...` they simulate (and the `mkdir` before them), run one after the other in a scratch checkout: `examples/` of this
 repository, `build/fmus` with the session's FMUs (and the C actuator where gcc is found), the
 commands found on PATH as after `. .venv/bin/activate`. The Python API example runs too. The
 other examples (builds, sweeps, third-party masters, benchmarks) are long or need extras: they
@@ -69,7 +69,8 @@ def simulation_commands(text: str) -> list[list[str]]:
             continue
         if any(a.startswith("[") for a in argv):  # a synopsis: [OPTIONAL] arguments
             continue
-        if argv[0] == "mkdir" or argv[:2] in (["timoshenko-cosim", "run"], ["fmpy", "simulate"]):
+        if argv[0] == "mkdir" or argv[:2] in (["timoshenko-cosim", "run"], ["fmpy", "simulate"],
+                                              ["timoshenko-cosim", "container"]):
             commands.append(argv)
     return commands
 
