@@ -75,8 +75,13 @@ def command(args) -> int:
     print(f"schedule: the blocks one after the other ({', '.join(content.fmu_names)}), each "
           f"on the outputs just produced; `timoshenko-cosim run --ordering {ORDERING}` is the "
           f"same run")
+    if not content.links:  # no loop: no step limit of the coupling
+        return 0
     if report.step > limit.stable:
         print(f"warning: --step {report.step:g} s is above the step at which both built-in "
               f"loops are stable under this schedule, H <= {limit.stable:g} s ({limit.measured}); "
               f"the loop may diverge", file=sys.stderr)
+    else:
+        print(f"step {report.step:g} s: within H <= {limit.stable:g} s, where both built-in "
+              f"loops are stable under this schedule ({limit.measured})")
     return 0

@@ -289,3 +289,19 @@ def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_pat
     for name in names:
         np.testing.assert_allclose(libcosim[f"loop.{name}"], expected[name], rtol=0, atol=1e-12)
         np.testing.assert_allclose(ecos[f"instance.{name}"], expected[name], rtol=0, atol=6e-7)
+
+
+def test_a_step_above_the_measured_limit_builds_with_a_warning(fmu_dir, tmp_path, capsys):
+    """The loop's limit under this schedule (envelope.STEP_LIMITS) is named; a system without
+    connections (the free arm) has no coupling to destabilize: no warning."""
+    from orchestration.envelope import STEP_LIMITS
+
+    limit = STEP_LIMITS["sequential"].stable
+    assert main(["container", "--step", "0.0025", "--out", str(tmp_path / "coarse.fmu"),
+                 "--fmu-dir", str(fmu_dir)]) == 0
+    err = capsys.readouterr().err
+    assert "--step 0.0025 s is above" in err and f"H <= {limit:g} s" in err
+    assert main(["container", "free", "--step", "0.005", "--out", str(tmp_path / "free.fmu"),
+                 "--fmu-dir", str(fmu_dir)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert (tmp_path / "coarse.fmu").is_file() and (tmp_path / "free.fmu").is_file()
