@@ -9,10 +9,11 @@ FMUs. This module only says what goes in, from the system and the blocks' model 
   a unit conversion is refused);
 * the system's bindings with ``--set`` over them as start values of the embedded FMUs, every
   value at repr precision;
-* every tunable parameter exposed as a container parameter ``component.parameter`` (its
-  start the bound value), and every input that no connection feeds as a container input
-  ``component.input``; the container passes both to the block before each of its doSteps
-  (which the FMI standard allows for tunable parameters and inputs, not for fixed ones);
+* every parameter of every block exposed as a container parameter ``component.parameter``
+  (its start the bound value; the container passes a value the host sets on to the block at
+  once, so a fixed one set before initialization reaches the block as the standard has it),
+  and every input that no connection feeds as a container input ``component.input`` (passed
+  on before each of the block's doSteps);
 * every output of every block as a container output ``component.output``: the measurements,
   the commands, the actuator outputs, the estimates, the profiles.
 
@@ -56,7 +57,7 @@ class ContainerContent:
     FMU names are :attr:`fmu_names`).
 
     links    (component, output, component, input), one per connection
-    inputs   (exposed name, component, variable): tunable parameters and unfed inputs
+    inputs   (exposed name, component, variable): the parameters and the unfed inputs
     outputs  (component, variable, exposed name)
     starts   (component, variable, literal): the system's bindings and --set
     """
@@ -116,7 +117,7 @@ def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU
                              connection_maps(effective, descriptions)[0])
         check_names(content)
         path = output_path(out, system, effective)
-        with _builder_notes() as notes:
+        with _builder_log() as notes:
             build(effective, content, path, step, stop)
     return ContainerReport(path, effective, content, step, stop, notes)
 
@@ -205,30 +206,19 @@ def build(system: SystemDescription, content: ContainerContent, out: Path, step:
           stop_time: float) -> Path:
     """Build the container FMU ``out`` (its model identifier the file's stem) from ``system``
     and its ``content``, with the communication step ``step`` and ``stop_time`` [s] as its
-    DefaultExperiment; FMUContainerError (fmu_manipulation_toolbox) if the builder refuses."""
+    DefaultExperiment; SystemDescriptionError with the builder's reason if it refuses."""
     from fmu_manipulation_toolbox.container.builder import FMUContainer
+    from fmu_manipulation_toolbox.container.errors import FMUContainerError
 
     out = Path(out)
-    with tempfile.TemporaryDirectory(prefix="timoshenko-container-") as folder, _quiet_builder():
+    with tempfile.TemporaryDirectory(prefix="timoshenko-container-") as folder:
         work = Path(folder)
-        for component in system.components:
-            shutil.copyfile(system.fmu_path(component), work / content.fmu_names[component.name])
-        container = FMUContainer(out.stem, work, fmi_version=2)
-        container.start_time, container.stop_time = system.start_time, stop_time
-        fmu = content.fmu_names
-        for component in system.components:  # the doStep order: the system's component order
-            container.get_fmu(fmu[component.name])
-        for start_comp, output, end_comp, input_ in content.links:
-            container.add_link(fmu[start_comp], output, fmu[end_comp], input_)
-        for name, comp, variable in content.inputs:
-            container.add_input(name, fmu[comp], variable)
-        for comp, variable, name in content.outputs:
-            container.add_output(fmu[comp], variable, name)
-        for comp, variable, value in content.starts:
-            container.add_start_value(fmu[comp], variable, value)
-        built = work / out.name
-        container.make_fmu(built, step_size=step, sequential=True)
-        finish(built, system, content, step, stop_time)
+        try:
+            built = _built(FMUContainer(out.stem, work, fmi_version=2), work, system, content,
+                           out.name, step, stop_time)
+        except FMUContainerError as error:
+            raise SystemDescriptionError([str(error)], what="the container builder refused "
+                                         f"system {system.name!r}") from None
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
         shutil.copyfile(built, partial)
@@ -236,10 +226,34 @@ def build(system: SystemDescription, content: ContainerContent, out: Path, step:
     return out
 
 
+def _built(container, work: Path, system: SystemDescription, content: ContainerContent,
+           file_name: str, step: float, stop_time: float) -> Path:
+    """The container ``work/file_name`` made by the builder ``container`` (an FMUContainer on
+    ``work``) and finished (:func:`finish`)."""
+    fmu = content.fmu_names
+    for component in system.components:
+        shutil.copyfile(system.fmu_path(component), work / fmu[component.name])
+    container.start_time, container.stop_time = system.start_time, stop_time
+    for component in system.components:  # the doStep order: the system's component order
+        container.get_fmu(fmu[component.name])
+    for start_comp, output, end_comp, input_ in content.links:
+        container.add_link(fmu[start_comp], output, fmu[end_comp], input_)
+    for exposed_name, comp, variable in content.inputs:
+        container.add_input(exposed_name, fmu[comp], variable)
+    for comp, variable, exposed_name in content.outputs:
+        container.add_output(fmu[comp], variable, exposed_name)
+    for comp, variable, value in content.starts:
+        container.add_start_value(fmu[comp], variable, value)
+    built = work / file_name
+    container.make_fmu(built, step_size=step, sequential=True)
+    finish(built, system, content, step, stop_time)
+    return built
+
+
 @contextlib.contextmanager
-def _builder_notes():
+def _builder_log():
     """The builder's warnings and errors while the block runs, collected as lines into the
-    list it yields."""
+    list it yields; its INFO lines (one per port it wires) are not shown."""
     notes: list[str] = []
 
     class Collect(logging.Handler):
@@ -247,23 +261,13 @@ def _builder_notes():
             notes.append(record.getMessage())
 
     logger = logging.getLogger("fmu_manipulation_toolbox")
-    handler = Collect(logging.WARNING)
+    handler, level = Collect(logging.WARNING), logger.level
     logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
     try:
         yield notes
     finally:
         logger.removeHandler(handler)
-
-
-@contextlib.contextmanager
-def _quiet_builder():
-    """The builder logs every port it wires at INFO level: only its warnings and errors show."""
-    logger = logging.getLogger("fmu_manipulation_toolbox")
-    level = logger.level
-    logger.setLevel(logging.WARNING)
-    try:
-        yield
-    finally:
         logger.setLevel(level)
 
 

@@ -305,3 +305,20 @@ def test_a_step_above_the_measured_limit_builds_with_a_warning(fmu_dir, tmp_path
                  "--fmu-dir", str(fmu_dir)]) == 0
     assert "warning" not in capsys.readouterr().err
     assert (tmp_path / "coarse.fmu").is_file() and (tmp_path / "free.fmu").is_file()
+
+
+def test_a_refusal_of_the_builder_is_bad_input_with_its_reason(fmu_dir, tmp_path, capsys,
+                                                               monkeypatch):
+    from fmu_manipulation_toolbox.container.builder import FMUContainer
+    from fmu_manipulation_toolbox.container.errors import FMUContainerError
+
+    def refuse(self, *args):
+        raise FMUContainerError("Cannot link a -> b: types differ")
+
+    monkeypatch.setattr(FMUContainer, "add_link", refuse)
+    out = tmp_path / "refused.fmu"
+    assert main(["container", "--out", str(out), "--fmu-dir", str(fmu_dir)]) == 2
+    err = capsys.readouterr().err
+    assert "the container builder refused system 'paper'" in err
+    assert "Cannot link a -> b: types differ" in err and "Traceback" not in err
+    assert not out.exists() and not list(tmp_path.iterdir())
