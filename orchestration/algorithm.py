@@ -21,7 +21,9 @@ A new static-schedule algorithm is one :class:`MasterAlgorithm` subclass with a 
 ``--ordering``, the sweep SPEC's ``ordering`` and the README's list take their choices from
 :data:`ALGORITHMS`. A loop of another shape (blocks stepped one after the other with an
 exchange between them, iterated steps, step rejection) is a new executor in
-``orchestration.stepping`` (and ``stepping.c``), not an algorithm.
+``orchestration.stepping`` (and ``stepping.c``), not an algorithm; its schedule names it by
+its ``shape``. :class:`Sequential` is one: the blocks one after the other, the schedule of
+the one-FMU container (``orchestration.container``), run by ``stepping.SequentialExecutor``.
 """
 
 from __future__ import annotations

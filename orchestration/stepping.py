@@ -16,6 +16,10 @@ Two executors do exactly the same calls with the same arithmetic, so they give b
   cost of every call (~1.5 us each, 9 calls per step in the paper's loop) and the Python loop.
 * :class:`PythonExecutor` runs it with ctypes calls from Python, where no compiler is at hand.
 
+A plan of the other shape, "sequential" (``algorithm.Sequential``: per block its sets, its
+doStep, its gets, one block after the other), runs in :class:`SequentialExecutor`, in Python
+only.
+
 A call that returns a status worse than ``fmi2Warning`` raises :class:`StepFailure`, a non-finite
 output :class:`NonFiniteOutput`; both say which block, which call and which step.
 """
