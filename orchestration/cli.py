@@ -358,7 +358,7 @@ def _add_container_parser(sub) -> None:
     from . import container_command as _container
 
     container = sub.add_parser("container", help=_container.HELP,
-                               description=_container.__doc__.split("\n\n")[0])
+                               description=_container.DESCRIPTION)
     _container.add_arguments(container)
     container.set_defaults(func=_container.command)
 

@@ -9,6 +9,11 @@ from pathlib import Path
 from .defaults import FMU_DIR, STEP
 
 HELP = "build a system (the closed loop) as one FMI 2.0 co-simulation FMU for other tools"
+DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simulation FMU "
+               "(an fmu-manipulation-toolbox container, the blocks stepped one after the "
+               "other): every parameter exposed as COMPONENT.PARAMETER with the system's "
+               "value as its start, every block output as COMPONENT.OUTPUT. README 'One FMU "
+               "for other tools'.")
 
 
 def add_arguments(parser) -> None:
