@@ -322,3 +322,24 @@ def test_a_refusal_of_the_builder_is_bad_input_with_its_reason(fmu_dir, tmp_path
     assert "the container builder refused system 'paper'" in err
     assert "Cannot link a -> b: types differ" in err and "Traceback" not in err
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("system, stable, stable_stop, unstable, unstable_stop", [
+    ("paper", 3.2e-3, 10.0, 3.3e-3, 0.33), ("baseline", 2.4e-3, 9.6, 2.5e-3, 1.0)])
+def test_the_measured_step_limits_of_the_sequential_schedule(fmu_dir, system, stable, stable_stop,
+                                                             unstable, unstable_stop):
+    """What envelope.STEP_LIMITS["sequential"] (and the README) says, run: the last stable
+    step holds the hub near theta_d, the next one diverges."""
+    from orchestration.envelope import STEP_LIMITS
+    from orchestration.master import SimulationDiverged
+
+    assert f"{stable * 1e3:g} ms and diverges at {unstable * 1e3:g} ms" in \
+        STEP_LIMITS["sequential"].measured
+    loop = builtin_system(system, fmu_dir)
+    held = simulate(loop, stop_time=stable_stop, step=stable, output_interval=None,
+                    ordering="sequential", record=["plant.theta"]).signals
+    assert abs(held["plant.theta"][-1] - np.pi / 3) < 0.01
+    with pytest.raises(SimulationDiverged):
+        simulate(loop, stop_time=unstable_stop, step=unstable, output_interval=None,
+                 ordering="sequential", record=["plant.theta"])
