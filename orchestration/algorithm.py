@@ -76,14 +76,12 @@ class Schedule:
     slots       the value slots the exchange reads and writes (:class:`Slots`)
     shape       the executor's loop: "exchange-then-step" (the exchange, then every doStep)
                 or "sequential" (per block in step order: its sets, its doStep, its gets)
-    initial     the exchange at the start time when it is not ``exchange`` (None)
     """
 
     step_order: list[str]
     exchange: list[Exchange]
     slots: Slots
     shape: str = "exchange-then-step"
-    initial: list[Exchange] | None = None
 
 
 class MasterAlgorithm(ABC):

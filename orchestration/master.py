@@ -309,8 +309,7 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     maps, _ = connection_maps(effective, descriptions)
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = algorithm.named(settings.ordering).schedule(effective, descriptions)
-    # the same slots: they follow the connections
-    initial = schedule.exchange if schedule.initial is None else schedule.initial
+    initial = schedule.exchange  # the same slots: they follow the connections
     if settings.initial_exchange == "none":
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):

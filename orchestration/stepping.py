@@ -231,7 +231,7 @@ class SequentialExecutor(PythonExecutor):
             super().exchange(0)
 
     def advance(self, k_begin: int, k_end: int) -> None:
-        t0, step, store, call_ns = self.plan.t0, self.plan.step, self.store, self._call_ns
+        t0, step, call_ns = self.plan.t0, self.plan.step, self._call_ns
         n_batches = len(self.plan.schedule)
         for k in range(k_begin, k_end):
             time = t0 + k * step
