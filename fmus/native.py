@@ -1,17 +1,20 @@
-"""Build the native (C) actuator FMU ``FaultyActuatorC``: no Python inside.
+"""Build the native (C) FMUs: no Python inside.
 
-``native/actuator/FaultyActuatorC.c`` implements fmus/actuator/README.md against the FMI 2.0 headers that
-ship with fmpy; it stands for a block exported by a third-party tool. Its model description is
-the Python ``FaultyActuator`` FMU's, with only the model identifier, name, GUID, generation tool
+Each native block is C99 under ``native/``: a plain-C core (``<block>_core.{h,c}``, no FMI)
+and a thin adapter ``<ModelIdentifier>.c`` that declares the block (``native/common/block.h``)
+to the generic FMI 2.0 co-simulation layer ``native/common/fmi2_block.c``. Its model
+description is its Python twin's, with only the model identifier, name, GUID, generation tool
 and ``needsExecutionTool`` changed, so the interface (names, value references, units,
-descriptions, start values, dependencies) is identical by construction. The build checks the
-value-reference layout that the C code hard-wires against that description.
+descriptions, start values, ranges, dependencies) is identical by construction. The C code
+reaches the variables through ``<ModelIdentifier>_description.h``, generated here from that
+description (the GUID, one ``VR_<name>`` per variable, the variable table with start values
+and ranges): the C code uses names, never numbers.
 
-    timoshenko-cosim build --native            # the Python FMUs and FaultyActuatorC.fmu
-    python -m fmus.native --out build/fmus     # FaultyActuatorC.fmu only
+    timoshenko-cosim build --native            # the Python FMUs and every native FMU
+    python -m fmus.native --out build/fmus     # the native FMUs only
 
-The archive holds ``modelDescription.xml`` and ``binaries/linux64/FaultyActuatorC.so``, as a
-binary-only FMU from a third-party tool would (the source stays in ``native/actuator/``).
+:data:`NATIVE_BLOCKS` is the one registry of native blocks (model identifier -> Python twin,
+source files). Registering a block: one :class:`NativeBlock` entry.
 """
 
 from __future__ import annotations
@@ -24,37 +27,58 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from lxml import etree
 
-from .interface import CHANNEL_NAMES
-
 ROOT = Path(__file__).resolve().parents[1]
-SOURCE = ROOT / "native" / "actuator" / "FaultyActuatorC.c"
-MODEL_IDENTIFIER = "FaultyActuatorC"
-PYTHON_IDENTIFIER = "FaultyActuator"
+NATIVE = ROOT / "native"
+#: the generic FMI 2.0 layer every native FMU is built from (under native/)
+COMMON_SOURCES = ("common/fmi2_block.c", "common/state_format.c")
 
-#: value reference -> variable name, as FaultyActuatorC.c hard-wires them (channel i: the
-#: interface's i-th)
-_FIELDS = ("slope", "right_crossing", "left_crossing", "failure_time", "effectiveness",
-           "ramp_duration", "healthy", "no_backlash")
-EXPECTED_LAYOUT: dict[int, str] = {
-    **{8 * i + j: f"{c}_{f}" for i, c in enumerate(CHANNEL_NAMES) for j, f in enumerate(_FIELDS)},
-    **{24 + i: f"{c}_command" for i, c in enumerate(CHANNEL_NAMES)},
-    **{27 + i: c for i, c in enumerate(CHANNEL_NAMES)},
-    **{30 + i: f"{c}_ideal" for i, c in enumerate(CHANNEL_NAMES)},
-    **{33 + i: f"effectiveness[{i + 1}]" for i in range(3)},
-}
-#: FMI type of each variable the C code serves (Booleans: healthy, no_backlash)
-_BOOLEANS = {name for name in EXPECTED_LAYOUT.values() if name.endswith(("_healthy", "_no_backlash"))}
+
+@dataclass(frozen=True)
+class NativeBlock:
+    """A native block: its model identifier, its Python twin's, and its own C sources (under
+    native/; the headers beside them and native/common's are found by folder)."""
+
+    model_identifier: str
+    python_identifier: str
+    sources: tuple[str, ...]
+
+    def source_paths(self) -> list[Path]:
+        """Every hand-written .c and .h the FMU is compiled from (the common layer first)."""
+        sources = [NATIVE / name for name in (*COMMON_SOURCES, *self.sources)]
+        folders = sorted({path.parent for path in sources})
+        headers = [header for folder in folders for header in sorted(folder.glob("*.h"))]
+        return [*sources, *headers]
+
+
+#: model identifier -> native block (the plant and the controllers add theirs here)
+NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block in (
+    NativeBlock("FaultyActuatorC", "FaultyActuator",
+                ("actuator/actuator_core.c", "actuator/FaultyActuatorC.c")),
+)}
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-          "-ffp-contract=off", "-fvisibility=default"]
+          "-ffp-contract=off", "-fvisibility=hidden"]
+_TYPES = {"Real": "BLOCK_REAL", "Integer": "BLOCK_INTEGER", "Boolean": "BLOCK_BOOLEAN"}
+_CAUSALITIES = {"parameter": "BLOCK_PARAMETER", "input": "BLOCK_INPUT", "output": "BLOCK_OUTPUT"}
 
 
 class NativeBuildError(RuntimeError):
-    """The C FMU could not be built (no compiler, no headers, a layout mismatch, ...)."""
+    """A native FMU could not be built (no compiler, no headers, an interface the C code does not
+    fit, ...)."""
+
+
+def native_block(model_identifier: str) -> NativeBlock:
+    """The registered block ``model_identifier``; NativeBuildError naming the known ones."""
+    try:
+        return NATIVE_BLOCKS[model_identifier]
+    except KeyError:
+        raise NativeBuildError(f"{model_identifier!r} is not a native block; known: "
+                               f"{', '.join(NATIVE_BLOCKS)}") from None
 
 
 def fmi_headers() -> Path:
@@ -79,16 +103,15 @@ def _platform_folder() -> str:
     raise NativeBuildError(f"the native build supports Linux only (this is {system} {machine})")
 
 
-def _python_description(python_fmu: Path | None) -> bytes:
-    """modelDescription.xml of the Python FaultyActuator FMU (built in a temporary folder when
-    no FMU is given)."""
+def _python_description(python_identifier: str, python_fmu: Path | None) -> bytes:
+    """modelDescription.xml of the Python twin (built in a temporary folder when no FMU is given)."""
     if python_fmu is not None:
         with zipfile.ZipFile(python_fmu) as archive:
             return archive.read("modelDescription.xml")
     from .build import build_fmu
 
     with tempfile.TemporaryDirectory(prefix="timoshenko_native_") as staging:
-        fmu = build_fmu(PYTHON_IDENTIFIER, staging)
+        fmu = build_fmu(python_identifier, staging)
         with zipfile.ZipFile(fmu) as archive:
             return archive.read("modelDescription.xml")
 
@@ -101,26 +124,25 @@ def _compiler_version(cc: str) -> str:
     return out.splitlines()[0].strip() if out else cc
 
 
-def model_description(python_xml: bytes, source_digest: str, compiler: str) -> tuple[bytes, str]:
-    """The C FMU's model description from the Python one: (xml bytes, guid)."""
+def sources_digest(block: NativeBlock) -> str:
+    """SHA-256 over the block's hand-written sources (names and bytes): part of its GUID."""
+    digest = hashlib.sha256()
+    for path in block.source_paths():
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def model_description(block: NativeBlock, python_xml: bytes, source_digest: str,
+                      compiler: str) -> tuple[bytes, str]:
+    """The C FMU's model description from its Python twin's: (xml bytes, guid)."""
     root = etree.fromstring(python_xml)
-    layout = {}
-    for variable in root.find("ModelVariables"):
-        layout[int(variable.get("valueReference"))] = (variable.get("name"), variable[0].tag)
-    expected = {vr: (name, "Boolean" if name in _BOOLEANS else "Real")
-                for vr, name in EXPECTED_LAYOUT.items()}
-    if layout != expected:
-        mismatch = sorted(set(layout.items()) ^ set(expected.items()))
-        raise NativeBuildError(
-            "the Python FaultyActuator's variables no longer match the value references "
-            f"FaultyActuatorC.c hard-wires (update the C code and EXPECTED_LAYOUT): {mismatch[:6]}")
-    root.set("modelName", MODEL_IDENTIFIER)
+    root.set("modelName", block.model_identifier)
     root.set("generationTool", f"timoshenko-cosim fmus/native.py ({compiler})")
     root.set("description", root.get("description", "") + " - native C implementation, no Python")
     cosim = root.find("CoSimulation")
-    cosim.set("modelIdentifier", MODEL_IDENTIFIER)
+    cosim.set("modelIdentifier", block.model_identifier)
     cosim.set("needsExecutionTool", "false")
-    # reproducible GUID: the description (GUID blanked) and the C source
+    # reproducible GUID: the description (GUID blanked) and the C sources
     root.set("guid", "")
     digest = hashlib.sha256(etree.tostring(root) + source_digest.encode()).hexdigest()
     guid = "{%s}" % uuid.UUID(digest[:32])
@@ -129,62 +151,153 @@ def model_description(python_xml: bytes, source_digest: str, compiler: str) -> t
     return xml, guid
 
 
-def build_native(out_dir: Path | str = "build/fmus", python_fmu: Path | str | None = None,
-                 cc: str | None = None) -> Path:
-    """Compile FaultyActuatorC.c with gcc and package ``<out_dir>/FaultyActuatorC.fmu``.
+# ------------------------------------------------------------------ the generated header
+def c_name(variable_name: str) -> str:
+    """The C identifier part of a variable: ``effectiveness[1]`` -> ``effectiveness_1``."""
+    return re.sub(r"[^0-9A-Za-z_]+", "_", variable_name).strip("_")
 
-    python_fmu  the Python FaultyActuator.fmu to take the interface from (default: build one)
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_double(text: str | None, kind: str) -> str:
+    if text is None:
+        return "0.0"
+    if kind == "Boolean":
+        return "1.0" if text.strip().lower() in ("true", "1") else "0.0"
+    return repr(float(text))
+
+
+def _feedthrough(root) -> set[int]:
+    """Value references of the outputs that depend on an input (<ModelStructure>)."""
+    variables = list(root.find("ModelVariables"))
+    inputs = {index for index, v in enumerate(variables, 1) if v.get("causality") == "input"}
+    result = set()
+    for unknown in root.find("ModelStructure").find("Outputs"):
+        dependencies = unknown.get("dependencies")
+        depends = (set(map(int, dependencies.split())) if dependencies is not None else inputs)
+        if depends & inputs:
+            result.add(int(variables[int(unknown.get("index")) - 1].get("valueReference")))
+    return result
+
+
+def description_header(block: NativeBlock, xml: bytes) -> str:
+    """``<ModelIdentifier>_description.h``: the GUID, VR_<name> of every variable and the
+    variable table (start values, ranges, direct feedthrough) of the model description."""
+    root = etree.fromstring(xml)
+    feedthrough = _feedthrough(root)
+    constants, rows, seen = [], [], {}
+    for index, variable in enumerate(root.find("ModelVariables")):
+        name, kind = variable.get("name"), variable[0].tag
+        vr, causality = int(variable.get("valueReference")), variable.get("causality")
+        identifier = "VR_" + c_name(name)
+        if vr != index or kind not in _TYPES or causality not in _CAUSALITIES:
+            raise NativeBuildError(
+                f"{block.python_identifier}: variable {name!r} (value reference {vr}, {kind}, "
+                f"{causality}): the native layer takes value references 0, 1, ... in order, "
+                "Real/Integer/Boolean, parameter/input/output")
+        if identifier in seen:
+            raise NativeBuildError(f"{block.python_identifier}: variables {seen[identifier]!r} and "
+                                   f"{name!r} have the same C name {identifier}")
+        seen[identifier] = name
+        typed = variable[0]
+        low, high = typed.get("min"), typed.get("max")
+        constants.append(f"    {identifier} = {vr},")
+        rows.append(f"    {{{_c_string(name)}, {_TYPES[kind]}, {_CAUSALITIES[causality]}, "
+                    f"{_c_double(typed.get('start'), kind)}, {int(low is not None)}, "
+                    f"{int(high is not None)}, {_c_double(low, kind)}, {_c_double(high, kind)}, "
+                    f"{int(vr in feedthrough)}}},")
+    guard = f"TIMOSHENKO_{block.model_identifier.upper()}_DESCRIPTION_H"
+    return "\n".join([
+        f"/* {block.model_identifier}_description.h: generated by fmus/native.py from the model",
+        f" * description of {block.python_identifier} (do not edit): its GUID, the value reference",
+        " * of every variable by name and the variable table of block.h, in value-reference order */",
+        f"#ifndef {guard}", f"#define {guard}", "", '#include "block.h"', "",
+        f"#define MODEL_IDENTIFIER {_c_string(block.model_identifier)}",
+        f"#define FMU_GUID {_c_string(root.get('guid'))}", "",
+        "enum {", *constants, f"    N_VARIABLES = {len(rows)}", "};", "",
+        "/* name, type, causality, start, has_min, has_max, min, max, feedthrough */",
+        "static const BlockVariable VARIABLES[N_VARIABLES] = {", *rows, "};", "",
+        "#endif", ""])
+
+
+# ------------------------------------------------------------------ building
+def stage_sources(block: NativeBlock, xml: bytes, folder: Path) -> list[Path]:
+    """The FMU's sources, flat in ``folder``: the hand-written .c/.h and the generated header
+    (with the GUID baked in: compiling them needs no -D defines). Returns the .c files."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for path in block.source_paths():
+        if (folder / path.name).exists():
+            raise NativeBuildError(f"two sources named {path.name}: the FMU's sources/ is flat")
+        shutil.copyfile(path, folder / path.name)
+    (folder / f"{block.model_identifier}_description.h").write_text(description_header(block, xml))
+    return [folder / path.name for path in block.source_paths() if path.suffix == ".c"]
+
+
+def compile_sources(sources: list[Path], library: Path, cc: str, extra_flags=()) -> None:
+    """gcc -std=c99 ... -shared the sources into ``library`` (NativeBuildError with the output)."""
+    command = [cc, *CFLAGS, *extra_flags, f"-I{fmi_headers()}", f"-I{sources[0].parent}",
+               "-o", str(library), *map(str, sources), "-lm"]
+    completed = subprocess.run(command, capture_output=True, text=True)
+    if completed.returncode != 0:
+        raise NativeBuildError(f"compiling {library.stem} failed:\n$ {' '.join(command)}\n"
+                               f"{completed.stdout}{completed.stderr}")
+
+
+def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
+                 python_fmu: Path | str | None = None, cc: str | None = None) -> Path:
+    """Compile the native block ``model_identifier`` and package ``<out_dir>/<id>.fmu``.
+
+    python_fmu  its Python twin's .fmu to take the interface from (default: build one)
     cc          the C compiler (default $CC or gcc)
     """
+    block = native_block(model_identifier)
     cc = cc or os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
         raise NativeBuildError(f"C compiler {cc!r} not found (install gcc, or set CC)")
-    if not SOURCE.is_file():
-        raise NativeBuildError(f"C source {SOURCE} is missing (the native build needs the "
-                               "source tree: pip install -e .)")
+    missing = [str(path) for path in block.source_paths() if not path.is_file()]
+    if missing or not block.source_paths():
+        raise NativeBuildError(f"C sources {', '.join(missing)} are missing (the native build "
+                               "needs the source tree: pip install -e .)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    headers = fmi_headers()
     platform_folder = _platform_folder()
-    source = SOURCE.read_bytes()
-    compiler = _compiler_version(cc)
-    xml, guid = model_description(_python_description(Path(python_fmu) if python_fmu else None),
-                                  hashlib.sha256(source).hexdigest(), compiler)
+    python_xml = _python_description(block.python_identifier,
+                                     Path(python_fmu) if python_fmu else None)
+    xml, _ = model_description(block, python_xml, sources_digest(block), _compiler_version(cc))
     with tempfile.TemporaryDirectory(prefix="timoshenko_native_") as staging:
         staging = Path(staging)
-        library = staging / f"{MODEL_IDENTIFIER}.so"
-        command = [cc, *CFLAGS, f"-I{headers}", f'-DFMU_GUID="{guid}"', "-o", str(library),
-                   str(SOURCE), "-lm"]
-        completed = subprocess.run(command, capture_output=True, text=True)
-        if completed.returncode != 0:
-            raise NativeBuildError(f"compiling {SOURCE.name} failed:\n$ {' '.join(command)}\n"
-                                   f"{completed.stdout}{completed.stderr}")
+        library = staging / f"{block.model_identifier}.so"
+        compile_sources(stage_sources(block, xml, staging / "sources"), library, cc)
         _check_exports(library)
-        fmu = out_dir / f"{MODEL_IDENTIFIER}.fmu"
+        fmu = out_dir / f"{block.model_identifier}.fmu"
         partial = fmu.with_suffix(".fmu.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", xml)
-            archive.write(library, f"binaries/{platform_folder}/{MODEL_IDENTIFIER}.so")
+            archive.write(library, f"binaries/{platform_folder}/{block.model_identifier}.so")
         partial.replace(fmu)
     return fmu
+
+
+FMI2_FUNCTIONS = (
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
+    "fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2GetReal", "fmi2GetInteger",
+    "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
+    "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+    "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus", "fmi2GetStringStatus")
 
 
 def _check_exports(library: Path) -> None:
     """Every FMI 2.0 co-simulation function is exported, and nothing links libpython."""
     import ctypes
 
-    names = ["fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
-             "fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
-             "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2GetReal",
-             "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal", "fmi2SetInteger",
-             "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
-             "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate",
-             "fmi2DeSerializeFMUstate", "fmi2GetDirectionalDerivative",
-             "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2DoStep",
-             "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-             "fmi2GetBooleanStatus", "fmi2GetStringStatus"]
     handle = ctypes.CDLL(str(library))
-    missing = [n for n in names if not hasattr(handle, n)]
+    missing = [n for n in FMI2_FUNCTIONS if not hasattr(handle, n)]
     if missing:
         raise NativeBuildError(f"{library.name} does not export {', '.join(missing)}")
     try:
@@ -199,11 +312,24 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m fmus.native", description=__doc__.splitlines()[0])
+    parser.add_argument("blocks", nargs="*", metavar="MODEL_IDENTIFIER",
+                        help=f"native blocks to build (default: all, {', '.join(NATIVE_BLOCKS)}; "
+                             "with --python-fmu: those whose twins are given)")
     parser.add_argument("--out", type=Path, default=Path("build/fmus"))
-    parser.add_argument("--python-fmu", type=Path, default=None,
-                        help="the Python FaultyActuator.fmu to take the interface from")
+    parser.add_argument("--python-fmu", type=Path, action="append", default=[],
+                        help="a Python twin's .fmu (<PythonIdentifier>.fmu) to take the interface "
+                             "from; repeatable (default: build the twins)")
     args = parser.parse_args(argv)
-    print(f"built {build_native(args.out, args.python_fmu)}")
+    twins = {path.stem: path for path in args.python_fmu}
+    names = args.blocks or [name for name, block in NATIVE_BLOCKS.items()
+                            if not twins or block.python_identifier in twins]
+    try:
+        for name in names:
+            fmu = build_native(name, args.out, twins.get(native_block(name).python_identifier))
+            print(f"built {fmu}")
+    except NativeBuildError as error:
+        print(f"error: {error}")
+        return 1
     return 0
 
 

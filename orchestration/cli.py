@@ -15,27 +15,27 @@ from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PR
 def _cmd_build(args) -> int:
     from fmus.blocks import BLOCKS
     from fmus.build import build_fmu
-    from fmus.native import (MODEL_IDENTIFIER as NATIVE, PYTHON_IDENTIFIER, NativeBuildError,
-                             build_native)
+    from fmus.native import NATIVE_BLOCKS, NativeBuildError, build_native
 
     names = list(args.fmu or BLOCKS)
-    if args.native and NATIVE not in names:
-        names.append(NATIVE)
-    unknown = [name for name in names if name not in BLOCKS and name != NATIVE]
+    if args.native:
+        names += [name for name in NATIVE_BLOCKS if name not in names]
+    unknown = [name for name in names if name not in BLOCKS and name not in NATIVE_BLOCKS]
     if unknown:
         from .suggest import unknown as unknown_name
 
         for name in unknown:
-            print(f"error: build: {unknown_name(name, [*BLOCKS, NATIVE], 'FMU')}",
+            print(f"error: build: {unknown_name(name, [*BLOCKS, *NATIVE_BLOCKS], 'FMU')}",
                   file=sys.stderr)
         return 2
     if not _is_folder_or_new(args.out, "build"):
         return 2
     built = {}
     for name in names:
-        if name == NATIVE:
+        if name in NATIVE_BLOCKS:
+            twin = NATIVE_BLOCKS[name].python_identifier
             try:
-                built[name] = build_native(args.out, python_fmu=built.get(PYTHON_IDENTIFIER))
+                built[name] = build_native(name, args.out, python_fmu=built.get(twin))
             except NativeBuildError as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 1
@@ -245,9 +245,9 @@ def _add_build_parser(sub) -> None:
     build.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR,
                        help="folder for the .fmu files (default: build/fmus)")
     build.add_argument("fmu", nargs="*", help="model identifiers to build (default: all "
-                       "pythonfmu FMUs; FaultyActuatorC is the native one)")
+                       "pythonfmu FMUs; the native ones end in C, e.g. FaultyActuatorC)")
     build.add_argument("--native", action="store_true",
-                       help="also build FaultyActuatorC.fmu, the actuator in C (gcc, no Python)")
+                       help="also build the native FMUs, the blocks in C (gcc, no Python)")
     build.set_defaults(func=_cmd_build)
 
 
