@@ -13,6 +13,11 @@ and ranges): the C code uses names, never numbers.
     timoshenko-cosim build --native            # the Python FMUs and every native FMU
     python -m fmus.native --out build/fmus     # the native FMUs only
 
+Each archive is a source FMU: ``sources/`` holds every .c/.h it is compiled from (flat, with the
+generated header: compiling needs no -D defines), listed in ``<SourceFiles>``, beside the
+``binaries/linux64`` library compiled here. On another platform: ``fmpy compile X.fmu``, or
+``cc -std=c99 -O2 -ffp-contract=off -shared -fPIC -I<FMI 2.0 headers> sources/*.c -lm``.
+
 :data:`NATIVE_BLOCKS` is the one registry of native blocks (model identifier -> Python twin,
 source files). Registering a block: one :class:`NativeBlock` entry.
 """
@@ -142,6 +147,7 @@ def model_description(block: NativeBlock, python_xml: bytes, source_digest: str,
     cosim = root.find("CoSimulation")
     cosim.set("modelIdentifier", block.model_identifier)
     cosim.set("needsExecutionTool", "false")
+    _declare_sources(cosim, [*COMMON_SOURCES, *block.sources])
     # reproducible GUID: the description (GUID blanked) and the C sources
     root.set("guid", "")
     digest = hashlib.sha256(etree.tostring(root) + source_digest.encode()).hexdigest()
@@ -149,6 +155,17 @@ def model_description(block: NativeBlock, python_xml: bytes, source_digest: str,
     root.set("guid", guid)
     xml = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
     return xml, guid
+
+
+def _declare_sources(cosim, sources) -> None:
+    """<SourceFiles> (the first child of <CoSimulation>): the .c files, flat in sources/."""
+    for old in cosim.findall("SourceFiles"):
+        cosim.remove(old)
+    listing = etree.Element("SourceFiles")
+    for source in sources:
+        etree.SubElement(listing, "File", name=Path(source).name)
+    cosim.insert(0, listing)
+    etree.indent(cosim, space="\t", level=1)
 
 
 # ------------------------------------------------------------------ the generated header
@@ -269,13 +286,16 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
     with tempfile.TemporaryDirectory(prefix="timoshenko_native_") as staging:
         staging = Path(staging)
         library = staging / f"{block.model_identifier}.so"
-        compile_sources(stage_sources(block, xml, staging / "sources"), library, cc)
+        sources = staging / "sources"
+        compile_sources(stage_sources(block, xml, sources), library, cc)
         _check_exports(library)
         fmu = out_dir / f"{block.model_identifier}.fmu"
         partial = fmu.with_suffix(".fmu.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", xml)
             archive.write(library, f"binaries/{platform_folder}/{block.model_identifier}.so")
+            for path in sorted(sources.iterdir()):
+                archive.write(path, f"sources/{path.name}")
         partial.replace(fmu)
     return fmu
 

@@ -23,6 +23,26 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def native_dir(fmu_dir, tmp_path_factory) -> Path:
+    """A folder with every native FMU of fmus/native.py's registry, built from the Python twins
+    in fmu_dir (`python -m fmus.native`); skipped without gcc."""
+    import shutil
+
+    from fmus.native import NATIVE_BLOCKS
+
+    if shutil.which("gcc") is None:
+        pytest.skip("the native FMUs need gcc")
+    out = tmp_path_factory.mktemp("native_fmus")
+    twins = [arg for block in NATIVE_BLOCKS.values()
+             for arg in ("--python-fmu", str(fmu_dir / f"{block.python_identifier}.fmu"))]
+    done = subprocess.run([sys.executable, "-m", "fmus.native", "--out", str(out), *twins],
+                          cwd=ROOT, capture_output=True, text=True)
+    if done.returncode:
+        pytest.fail(f"building the native FMUs failed:\n{done.stdout}\n{done.stderr}", pytrace=False)
+    return out
+
+
 # pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
 # while tearing down, after the session has finished and reported (see
 # fmi_harness.module_command). The test session therefore ends without interpreter teardown,

@@ -55,8 +55,10 @@ def test_valid_and_native_only(fmus, tmp_path):
     fmu = fmus["c"]
     assert validate_fmu(str(fmu)) == []
     with zipfile.ZipFile(fmu) as archive:
-        assert sorted(archive.namelist()) == ["binaries/linux64/FaultyActuatorC.so",
-                                              "modelDescription.xml"]   # no Python code bundled
+        names = archive.namelist()
+        assert [n for n in names if not n.startswith("sources/")] == [
+            "modelDescription.xml", "binaries/linux64/FaultyActuatorC.so"]   # no Python code bundled
+        assert {n.rsplit(".", 1)[-1] for n in names if n.startswith("sources/")} == {"c", "h"}
         library = tmp_path / "FaultyActuatorC.so"
         library.write_bytes(archive.read("binaries/linux64/FaultyActuatorC.so"))
     linked = subprocess.run(["ldd", str(library)], capture_output=True, text=True).stdout

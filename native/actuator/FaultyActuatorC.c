@@ -52,11 +52,13 @@ static void describe_problem(ActuatorProblem problem, const double *values, int 
     const ChannelReferences *r = &CHANNEL[i];
     fmi2ValueReference vr = r->slope;
     const char *allowed = "finite and > 0 (backlash slope omega)";
+    BlockNumber a, b;
     switch (problem) {
     case ACTUATOR_CROSSINGS_ORDER:
-        snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %.17g must be greater than "
-                 "%s = %.17g (backlash crossings A_r > A_l)", VARIABLES[r->right_crossing].name,
-                 values[r->right_crossing], VARIABLES[r->left_crossing].name, values[r->left_crossing]);
+        snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %s must be greater than "
+                 "%s = %s (backlash crossings A_r > A_l)", VARIABLES[r->right_crossing].name,
+                 block_number(a, values[r->right_crossing]), VARIABLES[r->left_crossing].name,
+                 block_number(b, values[r->left_crossing]));
         return;
     case ACTUATOR_BAD_RIGHT_CROSSING: vr = r->right_crossing;
         allowed = "a finite number greater than left_crossing (backlash crossings A_r > A_l)"; break;
@@ -69,8 +71,8 @@ static void describe_problem(ActuatorProblem problem, const double *values, int 
         allowed = ">= 0 s (failure ramp duration)"; break;
     default: break;
     }
-    snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %.17g is out of range: must be %s",
-             VARIABLES[vr].name, values[vr], allowed);
+    snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %s is out of range: must be %s",
+             VARIABLES[vr].name, block_number(a, values[vr]), allowed);
 }
 
 static BlockStatus check_parameters(const double *values, BlockMessage message)

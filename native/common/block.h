@@ -52,6 +52,10 @@ typedef enum { BLOCK_OK, BLOCK_DISCARD, BLOCK_ERROR } BlockStatus;
 #define BLOCK_MESSAGE_SIZE 512
 typedef char BlockMessage[BLOCK_MESSAGE_SIZE];
 
+/* `value` as the shortest of %.15g and %.17g that reads back exactly (for messages) */
+typedef char BlockNumber[32];
+const char *block_number(BlockNumber text, double value);
+
 /* a part of the core's state, serialized as the FLOATS field `name` (count doubles) */
 typedef struct {
     const char *name;

@@ -65,6 +65,13 @@ typedef struct {
 } Instance;
 
 /* ------------------------------------------------------------------ logging */
+const char *block_number(BlockNumber text, double value)
+{
+    snprintf(text, sizeof(BlockNumber), "%.15g", value);
+    if (strtod(text, NULL) != value) snprintf(text, sizeof(BlockNumber), "%.17g", value);
+    return text;
+}
+
 static void log_error(Instance *inst, const char *format, ...)
 {
     char buffer[1024];
@@ -165,19 +172,23 @@ static unsigned group_of(fmi2ValueReference vr)
 /* the declared range of a parameter: finite (Real), min <= value <= max; 0 with the message */
 static int in_declared_range(const BlockVariable *v, double value, BlockMessage message)
 {
-    char allowed_range[128];
+    char allowed_range[96];
+    BlockNumber low, high, given;
+    block_number(low, v->min);
+    block_number(high, v->max);
     if (v->has_min && v->has_max)
-        snprintf(allowed_range, sizeof allowed_range, "in [%.17g, %.17g]", v->min, v->max);
+        snprintf(allowed_range, sizeof allowed_range, "in [%s, %s]", low, high);
     else if (v->has_min)
-        snprintf(allowed_range, sizeof allowed_range, ">= %.17g", v->min);
+        snprintf(allowed_range, sizeof allowed_range, ">= %s", low);
     else if (v->has_max)
-        snprintf(allowed_range, sizeof allowed_range, "<= %.17g", v->max);
+        snprintf(allowed_range, sizeof allowed_range, "<= %s", high);
     else
         snprintf(allowed_range, sizeof allowed_range, "a finite number");
     if (isfinite(value) && !(v->has_min && value < v->min) && !(v->has_max && value > v->max))
         return 1;
-    snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %.17g is out of range: must be "
-             "%s (the model description's range)", v->name, value, allowed_range);
+    snprintf(message, BLOCK_MESSAGE_SIZE, "invalid parameter: %s = %s is out of range: must be "
+             "%s (the model description's range)", v->name, block_number(given, value),
+             allowed_range);
     return 0;
 }
 
