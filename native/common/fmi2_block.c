@@ -699,16 +699,17 @@ static int read_state(const unsigned char *data, size_t size, BlockState *s, Blo
 {
     StateField fields[MAX_FIELDS];
     StateIndex index;
+    char text[STATE_TEXT_SIZE];
     const size_t max_fields = count_of(BLOCK_PARAMETER) + 4 + BLOCK_MAX_ARRAYS;
     if (max_fields > MAX_FIELDS) REFUSE("this FMU has more than %d state fields", MAX_FIELDS);
     if (!state_parse(data, size, &index, fields, (uint32_t)max_fields, message, BLOCK_MESSAGE_SIZE))
         return 0;
     if (!state_text_is(index.model_identifier, index.model_identifier_length, BLOCK.model_identifier))
-        REFUSE("the state is of model %.*s, not %s", (int)(index.model_identifier_length > 200 ? 200 :
-               index.model_identifier_length), index.model_identifier, BLOCK.model_identifier);
+        REFUSE("the state is of model %s, not %s", state_printable(index.model_identifier,
+               index.model_identifier_length, text), BLOCK.model_identifier);
     if (!state_text_is(index.guid, index.guid_length, BLOCK.guid))
-        REFUSE("the state has GUID %.*s, this FMU is %s", (int)(index.guid_length > 200 ? 200 :
-               index.guid_length), index.guid, BLOCK.guid);
+        REFUSE("the state has GUID %s, this FMU is %s", state_printable(index.guid,
+               index.guid_length, text), BLOCK.guid);
     return read_values(&index, s, message) && read_progress(&index, s, message) &&
            read_core(&index, s, message);
 }

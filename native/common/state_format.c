@@ -148,6 +148,15 @@ static int get_text16(Reader *r, const char **text, size_t *length)
     return 1;
 }
 
+const char *state_printable(const char *text, size_t length, char out[STATE_TEXT_SIZE])
+{
+    size_t k, n = length < STATE_TEXT_SIZE - 4 ? length : STATE_TEXT_SIZE - 4;
+    for (k = 0; k < n; ++k) out[k] = text[k] >= 0x20 && text[k] < 0x7f ? text[k] : '?';
+    if (n < length) out[n++] = '.', out[n++] = '.', out[n++] = '.';
+    out[n] = '\0';
+    return out;
+}
+
 int state_text_is(const char *text, size_t length, const char *expected)
 {
     return length == strlen(expected) && memcmp(text, expected, length) == 0;
@@ -169,26 +178,23 @@ static size_t data_size(unsigned kind, uint64_t count, int *ok)
 
 static int parse_field(Reader *r, StateField *field, uint32_t index, char *message, size_t message_size)
 {
+    char name[STATE_TEXT_SIZE];
     uint64_t kind = 0, count = 0;
     size_t size;
     int ok;
     if (!get_text16(r, &field->name, &field->name_length) || !get_uint(r, 1, &kind) ||
         !get_uint(r, 4, &count))
         FAIL("field %u is truncated", (unsigned)index);
+    state_printable(field->name, field->name_length, name);
     size = data_size((unsigned)kind, count, &ok);
     if (!ok)
-        FAIL("field %.*s: kind %u with count %llu; allowed: 0 none, 1 float, 2 floats, 3 integer, "
-             "4 boolean, 5 text (none count 0; float, integer, boolean count 1)",
-             (int)(field->name_length > 60 ? 60 : field->name_length), field->name,
+        FAIL("field %s: kind %u with count %llu; allowed: 0 none, 1 float, 2 floats, 3 integer, "
+             "4 boolean, 5 text (none count 0; float, integer, boolean count 1)", name,
              (unsigned)kind, (unsigned long long)count);
     if ((field->data = take(r, size)) == NULL)
-        FAIL("field %.*s needs %zu bytes, only %zu are left",
-             (int)(field->name_length > 60 ? 60 : field->name_length), field->name, size,
-             r->end - r->position);
+        FAIL("field %s needs %zu bytes, only %zu are left", name, size, r->end - r->position);
     if (kind == STATE_BOOLEAN && field->data[0] > 1)
-        FAIL("field %.*s: boolean byte %u; allowed: 0 or 1",
-             (int)(field->name_length > 60 ? 60 : field->name_length), field->name,
-             (unsigned)field->data[0]);
+        FAIL("field %s: boolean byte %u; allowed: 0 or 1", name, (unsigned)field->data[0]);
     field->kind = (unsigned)kind;
     field->count = (uint32_t)count;
     return 1;
@@ -217,6 +223,7 @@ int state_parse(const unsigned char *data, size_t size, StateIndex *index, State
                 uint32_t max_fields, char *message, size_t message_size)
 {
     Reader r;
+    char name[STATE_TEXT_SIZE];
     uint64_t count = 0;
     uint32_t f, g;
     if (!check_preamble(data, size, message, message_size)) return 0;
@@ -236,8 +243,7 @@ int state_parse(const unsigned char *data, size_t size, StateIndex *index, State
         for (g = 0; g < f; ++g)
             if (fields[g].name_length == fields[f].name_length &&
                 memcmp(fields[g].name, fields[f].name, fields[f].name_length) == 0)
-                FAIL("field %.*s appears twice", (int)(fields[f].name_length > 60 ? 60 :
-                     fields[f].name_length), fields[f].name);
+                FAIL("field %s appears twice", state_printable(fields[f].name, fields[f].name_length, name));
     }
     if (r.position != r.end)
         FAIL("%zu bytes after the last of %u fields", r.end - r.position, (unsigned)index->n_fields);

@@ -63,6 +63,10 @@ const StateField *state_find(const StateIndex *index, const char *name);
 double state_float(const StateField *field, size_t k);
 int64_t state_integer(const StateField *field);
 int state_boolean(const StateField *field);
+/* a counted text of a state as printable ASCII for a message: at most 60 characters, any
+ * other byte as '?' (a forged state may hold anything); returns out (of STATE_TEXT_SIZE) */
+#define STATE_TEXT_SIZE 64
+const char *state_printable(const char *text, size_t length, char out[STATE_TEXT_SIZE]);
 /* whether a counted text equals the NUL-terminated `expected` */
 int state_text_is(const char *text, size_t length, const char *expected);
 
