@@ -230,13 +230,13 @@ static int ensure_core(Instance *inst, const char *call)
     return 1;
 }
 
-/* the outputs of `group` are up to date; 0 after a logged failure */
-static int ensure_outputs(Instance *inst, unsigned group, const char *call)
+/* computes the outputs of `group` (not up to date); 0 after a logged failure */
+static int refresh_outputs(Instance *inst, unsigned group, const char *call)
 {
-    BlockMessage message = "";
-    if (inst->fresh & (1u << group)) return 1;
+    BlockMessage message;
     if (inst->s.failed) return 1; /* the values as they were when it failed */
     if (!ensure_core(inst, call)) return 0;
+    message[0] = '\0';
     if (BLOCK.outputs(inst->s.core, inst->s.time, inst->s.values, group, message) != BLOCK_OK) {
         fail(inst, fmi2Error, call, message);
         return 0;
@@ -394,13 +394,18 @@ static fmi2Status check_arrays(Instance *inst, const fmi2ValueReference vr[], si
     return allowed(inst, call, states) ? fmi2OK : fmi2Error;
 }
 
-/* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed */
+/* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed.
+ * On every output read of every step: the common case is two tests and a load. */
 static fmi2Status get_value(Instance *inst, fmi2ValueReference vr, BlockType type, const char *call,
                             double *out)
 {
-    const BlockVariable *v = variable(inst, vr, type, call);
+    const BlockVariable *v = vr < BLOCK.n_variables && BLOCK.variables[vr].type == type
+                             ? &BLOCK.variables[vr] : variable(inst, vr, type, call);
     if (v == NULL) return fmi2Error;
-    if (v->causality == BLOCK_OUTPUT && !ensure_outputs(inst, group_of(vr), call)) return fmi2Error;
+    if (v->causality == BLOCK_OUTPUT) {
+        const unsigned group = group_of(vr);
+        if (!(inst->fresh & (1u << group)) && !refresh_outputs(inst, group, call)) return fmi2Error;
+    }
     *out = inst->s.values[vr];
     return fmi2OK;
 }
@@ -444,8 +449,15 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_arrays(inst, vr, nvr, value, "fmi2GetReal", ALLOWED_GET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k)
-        if (get_value(inst, vr[k], BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK) return fmi2Error;
+    for (k = 0; k < nvr; ++k) {
+        const fmi2ValueReference r = vr[k];
+        const BlockVariable *v = r < BLOCK.n_variables ? &BLOCK.variables[r] : NULL;
+        if (v != NULL && v->type == BLOCK_REAL && /* the hot path: a ready value */
+            (v->causality != BLOCK_OUTPUT || (inst->fresh & (1u << group_of(r)))))
+            value[k] = inst->s.values[r];
+        else if (get_value(inst, r, BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK)
+            return fmi2Error;
+    }
     return fmi2OK;
 }
 
@@ -795,7 +807,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     Instance *inst = (Instance *)c;
-    BlockMessage message = "";
+    BlockMessage message; /* not zero-filled: this is on every step */
     BlockStatus status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL) return fmi2Error;
@@ -808,6 +820,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fmi2Error;
     }
     if (!ensure_core(inst, "fmi2DoStep")) return fmi2Error;
+    message[0] = '\0';
     status = BLOCK.step(inst->s.core, currentCommunicationPoint, communicationStepSize,
                         inst->s.values, message);
     inst->fresh = 0;
