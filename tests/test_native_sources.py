@@ -1,4 +1,4 @@
-"""Every native FMU is a source FMU (issue 16): ``sources/`` ships every .c/.h it is compiled
+"""Every native FMU is a source FMU: ``sources/`` ships every .c/.h it is compiled
 from, the generated header with the GUID baked in, listed in ``<SourceFiles>``; compiled from
 those sources alone (plain gcc, and fmpy's own build path) it gives the same results as the
 shipped binary, and ``fmpy validate`` reports nothing. Parametrized over fmus/native.py's
