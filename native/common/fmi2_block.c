@@ -4,7 +4,9 @@
  *
  * The FMI 2.0 co-simulation state machine (standard section 4.2.4): the state is the phase
  * (instantiated, initialization mode, step mode, terminated), or error once a call failed
- * (an invalid parameter, a non-finite input, a failed step). A call not allowed in the current
+ * (an invalid parameter, a non-finite input, a step the block reports as an error), or step
+ * failed after a step the block discards (fmi2Discard: the outputs stay readable and
+ * fmi2Terminate is allowed, a further doStep is not). A call not allowed in the current
  * state returns fmi2Error with a log message naming the call and the state, and has no effect.
  * Every refusal is logged at error level with the instance, the call, the variable, its value
  * and what is allowed. No global mutable state: any number of instances per process.
@@ -27,22 +29,24 @@
 typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEPPING, PHASE_TERMINATED } Phase;
 
 /* the states of the state machine as bits (a call's allowed states are a mask); ST_ERROR
- * stands for the flag `failed`, whatever the phase */
+ * and ST_STEP_FAILED stand for the flag `failed`, whatever the phase */
 enum {
     ST_INSTANTIATED = 1u << PHASE_INSTANTIATED,
     ST_INITIALIZATION = 1u << PHASE_INITIALIZATION,
     ST_STEP = 1u << PHASE_STEPPING,
     ST_TERMINATED = 1u << PHASE_TERMINATED,
-    ST_ERROR = 1u << 4
+    ST_ERROR = 1u << 4,
+    ST_STEP_FAILED = 1u << 5
 };
-#define N_STATES 5
+#define N_STATES 6
 static const char *const STATE_NAME[N_STATES] = {"instantiated", "initialization mode", "step mode",
-                                                 "terminated", "error"};
+                                                 "terminated", "error", "step failed"};
 /* the allowed states of the calls that depend on the state (section 4.2.4; these FMUs never
  * are in stepInProgress or stepCanceled: doStep is synchronous) */
-#define ALLOWED_GET (ST_INITIALIZATION | ST_STEP | ST_TERMINATED | ST_ERROR)
+#define ALLOWED_GET (ST_INITIALIZATION | ST_STEP | ST_TERMINATED | ST_ERROR | ST_STEP_FAILED)
 #define ALLOWED_SET (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP)
-#define ALLOWED_STATUS (ST_STEP | ST_TERMINATED)
+#define ALLOWED_STATUS (ST_STEP | ST_TERMINATED | ST_STEP_FAILED)
+enum { FAILED_NOT = 0, FAILED_ERROR = 1, FAILED_STEP = 2 }; /* BlockState.failed */
 
 static const char *const TYPE_NAME[] = {"Real", "Integer", "Boolean"};
 
@@ -52,7 +56,7 @@ typedef struct {
     void *core;     /* NULL until needed, and after a parameter changed */
     double time;    /* [s] */
     Phase phase;
-    int failed;     /* an error was reported: doStep refuses to continue */
+    int failed;     /* FAILED_ERROR, FAILED_STEP (a discarded step): doStep refuses to continue */
 } BlockState;
 
 typedef struct {
@@ -72,30 +76,48 @@ const char *block_number(BlockNumber text, double value)
     return text;
 }
 
-static void log_error(Instance *inst, const char *format, ...)
+/* the message, prefixed with the instance name, to the host's logger with `status`
+ * (fmi2Error or fmi2Discard, in the model description's category for it) */
+static void log_status(Instance *inst, fmi2Status status, const char *format, va_list args)
 {
     char buffer[1024];
-    va_list args;
     if (inst == NULL || inst->callbacks.logger == NULL) return;
-    va_start(args, format);
     vsnprintf(buffer, sizeof buffer, format, args);
-    va_end(args);
-    inst->callbacks.logger(inst->callbacks.componentEnvironment, inst->instance_name, fmi2Error,
-                           "logStatusError", "%s: %s", inst->instance_name, buffer);
+    inst->callbacks.logger(inst->callbacks.componentEnvironment, inst->instance_name, status,
+                           status == fmi2Discard ? "logStatusDiscard" : "logStatusError",
+                           "%s: %s", inst->instance_name, buffer);
 }
 
-/* a failure: logged, and the instance is in the error state from now on */
+static void log_error(Instance *inst, const char *format, ...)
+{
+    va_list args;
+    va_start(args, format);
+    log_status(inst, fmi2Error, format, args);
+    va_end(args);
+}
+
+static void log_discard(Instance *inst, const char *format, ...)
+{
+    va_list args;
+    va_start(args, format);
+    log_status(inst, fmi2Discard, format, args);
+    va_end(args);
+}
+
+/* a failure: logged, and the instance is in the error state (step failed for fmi2Discard) */
 static fmi2Status fail(Instance *inst, fmi2Status status, const char *call, const char *message)
 {
-    inst->s.failed = 1;
-    log_error(inst, "%s: %s", call, message);
+    inst->s.failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
+    if (status == fmi2Discard) log_discard(inst, "%s: %s", call, message);
+    else log_error(inst, "%s: %s", call, message);
     return status;
 }
 
 /* ------------------------------------------------------------------ the state machine */
 static unsigned current_state(const Instance *inst)
 {
-    return inst->s.failed ? ST_ERROR : 1u << inst->s.phase;
+    if (inst->s.failed) return inst->s.failed == FAILED_STEP ? ST_STEP_FAILED : ST_ERROR;
+    return 1u << inst->s.phase;
 }
 
 static void state_names(unsigned states, char *names, size_t size)
@@ -358,7 +380,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return fmi2Error;
-    if (!allowed(inst, "fmi2Terminate", ST_STEP)) return fmi2Error;
+    if (!allowed(inst, "fmi2Terminate", ST_STEP | ST_STEP_FAILED)) return fmi2Error;
     inst->s.phase = PHASE_TERMINATED;
     return fmi2OK;
 }
@@ -620,7 +642,7 @@ static size_t write_state(const BlockState *s, unsigned char *buffer)
     for (k = 0; k < n_arrays; ++k) state_put_floats(&w, arrays[k].name, arrays[k].data, arrays[k].count);
     state_put_float(&w, "time", s->time);
     state_put_integer(&w, "phase", s->phase);
-    state_put_boolean(&w, "failed", s->failed);
+    state_put_boolean(&w, "failed", s->failed != FAILED_NOT); /* restored as an error */
     return state_end(&w);
 }
 
@@ -678,7 +700,7 @@ static int read_progress(const StateIndex *index, BlockState *s, BlockMessage me
     if (state_integer(phase) < PHASE_INSTANTIATED || state_integer(phase) > PHASE_TERMINATED)
         REFUSE("phase = %lld is not a phase of the FMU (0 to 3)", (long long)state_integer(phase));
     s->phase = (Phase)state_integer(phase);
-    s->failed = state_boolean(failed);
+    s->failed = state_boolean(failed) ? FAILED_ERROR : FAILED_NOT;
     return 1;
 }
 
@@ -849,7 +871,7 @@ static fmi2Status status_query(fmi2Component c, const char *call, int known, con
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     const fmi2Status status = status_query(c, "fmi2GetStatus", s == fmi2DoStepStatus, value);
-    if (status == fmi2OK) *value = fmi2OK; /* allowed only before an error */
+    if (status == fmi2OK) *value = ((Instance *)c)->s.failed == FAILED_STEP ? fmi2Discard : fmi2OK;
     return status;
 }
 
@@ -869,7 +891,8 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     const fmi2Status status = status_query(c, "fmi2GetBooleanStatus", s == fmi2Terminated, value);
-    if (status == fmi2OK) *value = fmi2False; /* allowed only before an error */
+    if (status == fmi2OK) /* after a discarded step the FMU cannot go on */
+        *value = ((Instance *)c)->s.failed == FAILED_STEP ? fmi2True : fmi2False;
     return status;
 }
 

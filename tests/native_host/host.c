@@ -21,6 +21,8 @@
  *                                     instance's state) + fmi2SetFMUstate
  *     damage SLOT OFFSET MASK         buffer[OFFSET] ^= MASK (OFFSET < 0: from the end)
  *     truncate SLOT SIZE              the buffer's first SIZE bytes only
+ *     write SLOT PATH | read SLOT PATH  the buffer to / from a file (a state another program
+ *                                     decodes or wrote)
  *     reseal SLOT                     the buffer's total length (bytes 12..15) and CRC-32 (its
  *                                     last 4 bytes) made to fit again, as a forger would
  *     wire SLOT VR SLOT VR            a connection (Real) for loop
@@ -180,6 +182,28 @@ static int restore(Slot *s, const Slot *from)
     if (status == fmi2OK) status = s->set_state(s->c, state);
     if (state != NULL) s->free_state(s->c, &state);
     return status;
+}
+
+/* the slot's buffer written to, or read from, the file `path` */
+static int file_buffer(Slot *s, const char *path, int write)
+{
+    FILE *file = fopen(path, write ? "wb" : "rb");
+    long size;
+    int ok;
+    if (file == NULL) return -2;
+    if (write) {
+        ok = fwrite(s->buffer, 1, s->buffer_size, file) == s->buffer_size;
+    } else {
+        ok = fseek(file, 0, SEEK_END) == 0 && (size = ftell(file)) >= 0 && fseek(file, 0, SEEK_SET) == 0;
+        if (ok) {
+            free(s->buffer);
+            s->buffer_size = (size_t)size;
+            s->buffer = (unsigned char *)malloc(s->buffer_size + 1);
+            ok = s->buffer != NULL && fread(s->buffer, 1, s->buffer_size, file) == s->buffer_size;
+        }
+    }
+    fclose(file);
+    return ok ? fmi2OK : -2;
 }
 
 static void print_reals(const char *what, const char *name, const fmi2Real *x, int n)
@@ -355,6 +379,8 @@ static int slot_call(Host *h, char **tok, int n)
         if (size < s->buffer_size) s->buffer_size = size;
         return fmi2OK;
     }
+    if ((strcmp(tok[0], "read") == 0 || strcmp(tok[0], "write") == 0) && n == 3)
+        return file_buffer(s, tok[2], tok[0][0] == 'w');
     if (strcmp(tok[0], "free") == 0) {
         s->free_instance(s->c);
         s->c = NULL;
