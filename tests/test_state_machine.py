@@ -7,7 +7,7 @@ without an error message; a call the table does not allow is refused with a mess
 level naming the call and the state, and has no effect: the serialized FMU state (time, inputs,
 parameters, the model's state, the failure record and, for the C FMU, the phase) and every
 readable value are what they were before, and the same call is refused again (the state did
-not move). Refused means ``fmi2Error`` for the C actuator; the pythonfmu FMUs can return no
+not move). Refused means ``fmi2Error`` for the native (C) FMUs; the pythonfmu FMUs can return no
 error status (pythonfmu turns a raised exception into ``fmi2Fatal``): there doStep returns
 ``fmi2Discard``, a getter returns NaN, and the other calls return ``fmi2OK`` with the message.
 """
@@ -15,17 +15,14 @@ error status (pythonfmu turns a raised exception into ``fmi2Fatal``): there doSt
 from __future__ import annotations
 
 import math
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance
 from fmus.blocks import BLOCKS
+from native_fmus import NATIVE
 
-ROOT = Path(__file__).resolve().parents[1]
 STEP = 1e-3
 STATUS_OK = 0
 
@@ -53,16 +50,6 @@ SAID = {"instantiated": "instantiated", "initializationMode": "initialization mo
         "error": "error"}
 
 PYTHON_FMUS = tuple(BLOCKS)
-
-
-@pytest.fixture(scope="module")
-def c_actuator(tmp_path_factory) -> Path:
-    if shutil.which("gcc") is None:
-        pytest.skip("the native FMU needs gcc")
-    out = tmp_path_factory.mktemp("native")
-    subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(out),
-                    "FaultyActuatorC"], check=True, cwd=ROOT, capture_output=True)
-    return out / "FaultyActuatorC.fmu"
 
 
 # ------------------------------------------------------------------ driving an instance
@@ -182,8 +169,10 @@ def test_pythonfmu_fmus_follow_the_table(fmu_dir, identifier, state, call):
 
 
 @pytest.mark.parametrize("state, call", [c for c in CASES if c[0] != "stepFailed"])
-def test_c_actuator_follows_the_table(c_actuator, state, call):
-    check(c_actuator, True, state, call)
+@pytest.mark.parametrize("identifier", NATIVE)
+def test_native_fmus_follow_the_table(native_dir, identifier, state, call):
+    """Every native FMU of fmus/native.py's registry (the common layer's state machine)."""
+    check(native_dir / f"{identifier}.fmu", True, state, call)
 
 
 def test_refused_step_does_not_advance_and_initialization_still_works(fmu_dir):
