@@ -1,0 +1,834 @@
+/*
+ * arm_core.c: the flexible Timoshenko arm in plain C99 (the API and its units: arm_core.h).
+ *
+ * Each function is the Python core's (fmus/plant) with the same IEEE operations in the same
+ * order where the Python uses elementwise numpy or scalar arithmetic, so those results are
+ * bit-identical: the stencil force, the Verlet kicks and drifts, the masses, the Gershgorin
+ * bound (the Python COO assembly's summation order is kept), numpy's pairwise sum of the
+ * trapezoid rule. Where the Python uses a BLAS product (dot, matrix-vector: summation order
+ * and fused multiply-adds of the BLAS kernel), the C sums in index order instead.
+ */
+#include "arm_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define ARM_PI 3.141592653589793 /* math.pi */
+
+struct ArmModel {
+    ArmParameters params;
+    int n;                 /* N, cells */
+    size_t n_dof;          /* 2N+1 */
+    double length, h, inv_h; /* s [m], h = s/N [m], 1/h [1/m] */
+    double inv_I_h, inv_m_xN, inv_m_aN; /* inverse masses of theta, x_N, alpha_N */
+    double omega2_bound;   /* Gershgorin bound of the largest squared natural frequency [1/s^2] */
+    double stable_step;    /* [s] */
+    /* one block of doubles (block_size), the arrays below point into it */
+    double *block;
+    size_t block_size;
+    double *nodes;         /* N+1 [m] */
+    double *mass;          /* n_dof */
+    double *inv_mass;      /* n_dof */
+    double *y;             /* state [q, v], 2 n_dof */
+    double *acc;           /* the internal acceleration at q, n_dof (cache) */
+    /* the blow-up detector's energy balance (reset by arm_refresh) */
+    double energy_reference, work, work_moved; /* E0, W, sum |dW| [J] */
+    long unchecked_substeps;
+    double boundary_velocity[3];               /* v[0], v[N], v[2N] after the last kick */
+};
+
+/* ------------------------------------------------------------------ messages */
+static ArmStatus say(ArmStatus status, char *message, size_t message_size, const char *format, ...)
+{
+    va_list args;
+    if (message == NULL || message_size == 0) return status;
+    va_start(args, format);
+    vsnprintf(message, message_size, format, args);
+    va_end(args);
+    return status;
+}
+
+/* x as Python's repr(float) writes it (shortest round-trip digits; exponent form below 1e-4
+ * and from 1e16 on), so that the messages read as the Python core's */
+static const char *python_repr(double x, char text[40])
+{
+    char scientific[40], digits[20];
+    int precision, exponent, n_digits = 0, decimal_point, i;
+    const char *p;
+    char *out = text;
+    if (isnan(x)) return strcpy(text, "nan");
+    if (isinf(x)) return strcpy(text, x > 0 ? "inf" : "-inf");
+    for (precision = 1; precision <= 17; ++precision) {
+        snprintf(scientific, sizeof scientific, "%.*e", precision - 1, x);
+        if (strtod(scientific, NULL) == x) break;
+    }
+    p = scientific;
+    if (*p == '-') *out++ = *p++;
+    for (; *p != 'e'; ++p)
+        if (*p != '.') digits[n_digits++] = *p;
+    exponent = atoi(p + 1);
+    while (n_digits > 1 && digits[n_digits - 1] == '0') --n_digits;
+    if (exponent < -4 || exponent >= 16) {
+        *out++ = digits[0];
+        if (n_digits > 1) {
+            *out++ = '.';
+            memcpy(out, digits + 1, (size_t)(n_digits - 1));
+            out += n_digits - 1;
+        }
+        sprintf(out, "e%c%02d", exponent < 0 ? '-' : '+', abs(exponent));
+        return text;
+    }
+    decimal_point = exponent + 1; /* digits before the point */
+    if (decimal_point <= 0) {
+        *out++ = '0';
+        *out++ = '.';
+        for (i = 0; i < -decimal_point; ++i) *out++ = '0';
+        memcpy(out, digits, (size_t)n_digits);
+        out += n_digits;
+    } else {
+        for (i = 0; i < decimal_point; ++i) *out++ = i < n_digits ? digits[i] : '0';
+        *out++ = '.';
+        if (n_digits > decimal_point) {
+            memcpy(out, digits + decimal_point, (size_t)(n_digits - decimal_point));
+            out += n_digits - decimal_point;
+        } else {
+            *out++ = '0';
+        }
+    }
+    *out = '\0';
+    return text;
+}
+
+/* fmus/_checks.finite: x finite, else ARM_INVALID in its words */
+static ArmStatus check_finite(const char *name, double x, const char *allowed, char *message,
+                              size_t message_size)
+{
+    char text[40];
+    if (isnan(x))
+        return say(ARM_INVALID, message, message_size, "%s = nan is not a number: must be %s",
+                   name, allowed);
+    if (!isfinite(x))
+        return say(ARM_INVALID, message, message_size, "%s = %s is out of range: must be %s",
+                   name, python_repr(x, text), allowed);
+    return ARM_OK;
+}
+
+/* fmus/_checks.positive: x finite and > 0; about ends the allowed text */
+static ArmStatus check_positive(const char *name, double x, const char *about, char *message,
+                                size_t message_size)
+{
+    char allowed[200], text[40];
+    ArmStatus status;
+    snprintf(allowed, sizeof allowed, "finite and > 0%s", about);
+    status = check_finite(name, x, allowed, message, message_size);
+    if (status != ARM_OK) return status;
+    if (!(x > 0.0))
+        return say(ARM_INVALID, message, message_size, "%s = %s is out of range: must be > 0%s",
+                   name, python_repr(x, text), about);
+    return ARM_OK;
+}
+
+/* ------------------------------------------------------------------ parameters.py */
+/* PARAMETER_TABLE: name, unit, description of each ArmParameters field (in field order) */
+static const struct {
+    const char *name, *unit, *description;
+    size_t offset;
+} PARAMETER_TABLE[] = {
+    {"EI", "N.m2", "bending stiffness EI", offsetof(ArmParameters, EI)},
+    {"arm_length", "m", "arm length s", offsetof(ArmParameters, arm_length)},
+    {"I_rho", "kg.m", "rotary inertia per unit length I_rho", offsetof(ArmParameters, I_rho)},
+    {"J", "kg.m2", "tip payload rotary inertia J", offsetof(ArmParameters, J)},
+    {"M", "kg", "tip payload mass M", offsetof(ArmParameters, M)},
+    {"rho", "kg/m", "mass per unit length rho", offsetof(ArmParameters, rho)},
+    {"K", "N", "shear stiffness K = c*B*R", offsetof(ArmParameters, K)},
+    {"I_h", "kg.m2", "hub inertia I_h", offsetof(ArmParameters, I_h)},
+};
+#define N_PARAMETERS (sizeof PARAMETER_TABLE / sizeof PARAMETER_TABLE[0])
+
+static const struct {
+    const char *name;
+    size_t offset;
+} INITIAL_TABLE[] = {
+    {"theta_initial", offsetof(ArmInitialState, theta_initial)},
+    {"theta_dot_initial", offsetof(ArmInitialState, theta_dot_initial)},
+    {"gamma_tip_initial", offsetof(ArmInitialState, gamma_tip_initial)},
+    {"alpha_tip_initial", offsetof(ArmInitialState, alpha_tip_initial)},
+};
+#define N_INITIAL (sizeof INITIAL_TABLE / sizeof INITIAL_TABLE[0])
+
+ArmParameters arm_paper_parameters(void)
+{
+    ArmParameters p;
+    p.EI = 10.0;
+    p.arm_length = 1.0;
+    p.I_rho = 1.0;
+    p.J = 0.1;
+    p.M = 2.0;
+    p.rho = 1.0;
+    p.K = 2.0;
+    p.I_h = 1.0;
+    return p;
+}
+
+ArmInitialState arm_paper_initial_state(void)
+{
+    ArmInitialState s;
+    s.theta_initial = ARM_PI / 3 + 0.1;
+    s.theta_dot_initial = 0.0;
+    s.gamma_tip_initial = 0.5;
+    s.alpha_tip_initial = 0.5;
+    return s;
+}
+
+void arm_paper_disturbances(double t, double d[3])
+{
+    double c3 = cos(3.0 * ARM_PI * t);
+    double d12 = 0.25 * (sin(10.0 * ARM_PI * t) + c3);
+    d[0] = d12;
+    d[1] = d12;
+    d[2] = c3;
+}
+
+void arm_held_forces(void *held_forces, double t, double out[3])
+{
+    const ArmHeldForces *forces = (const ArmHeldForces *)held_forces;
+    double d[3];
+    int i;
+    if (!forces->paper_disturbances) {
+        for (i = 0; i < 3; ++i) out[i] = forces->held[i];
+        return;
+    }
+    arm_paper_disturbances(t, d);
+    for (i = 0; i < 3; ++i) out[i] = forces->held[i] + d[i];
+}
+
+ArmStatus arm_validate_parameters(const ArmParameters *params, char *message, size_t message_size)
+{
+    size_t i;
+    for (i = 0; i < N_PARAMETERS; ++i) {
+        char about[160];
+        double value = *(const double *)((const char *)params + PARAMETER_TABLE[i].offset);
+        ArmStatus status;
+        snprintf(about, sizeof about, " (%s [%s])", PARAMETER_TABLE[i].description,
+                 PARAMETER_TABLE[i].unit);
+        status = check_positive(PARAMETER_TABLE[i].name, value, about, message, message_size);
+        if (status != ARM_OK) return status;
+    }
+    return ARM_OK;
+}
+
+ArmStatus arm_validate_initial_state(const ArmInitialState *initial, char *message,
+                                     size_t message_size)
+{
+    size_t i;
+    for (i = 0; i < N_INITIAL; ++i) {
+        double value = *(const double *)((const char *)initial + INITIAL_TABLE[i].offset);
+        ArmStatus status = check_finite(INITIAL_TABLE[i].name, value, "a finite number", message,
+                                        message_size);
+        if (status != ARM_OK) return status;
+    }
+    return ARM_OK;
+}
+
+ArmStatus arm_validate_cells(long n_cells, char *message, size_t message_size)
+{
+    if (n_cells < 2 || n_cells > ARM_MAX_CELLS)
+        return say(ARM_INVALID, message, message_size,
+                   "n_cells = %ld is out of range: must be an integer in [2, %d] (number of "
+                   "cells of the spatial grid)", n_cells, ARM_MAX_CELLS);
+    return ARM_OK;
+}
+
+/* ------------------------------------------------------------------ discretisation.py */
+/* numpy's pairwise summation of n contiguous doubles (np.add.reduce: identity 0, then
+ * 8 accumulators per block of up to 128, halves beyond), so that sums agree bit for bit */
+static double pairwise_sum(const double *a, size_t n)
+{
+    if (n < 8) {
+        double sum = 0.0;
+        size_t i;
+        for (i = 0; i < n; ++i) sum += a[i];
+        return sum;
+    }
+    if (n <= 128) {
+        double r[8], sum;
+        size_t i, j;
+        for (j = 0; j < 8; ++j) r[j] = a[j];
+        for (i = 8; i < n - n % 8; i += 8)
+            for (j = 0; j < 8; ++j) r[j] += a[i + j];
+        sum = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; ++i) sum += a[i];
+        return sum;
+    }
+    {
+        size_t half = n / 2;
+        half -= half % 8;
+        return pairwise_sum(a, half) + pairwise_sum(a + half, n - half);
+    }
+}
+
+/* gamma_j = p_j*(-theta) + x_j at node j (0 at the clamp), as numpy computes it */
+static double nodal_gamma(const ArmModel *m, const double *q, int j)
+{
+    return j == 0 ? 0.0 : m->nodes[j] * -q[0] + q[j];
+}
+
+/* sigma_c = (gamma_c - gamma_{c-1})/h - (alpha_c + alpha_{c-1})/2 and kappa_c = (alpha_c -
+ * alpha_{c-1})/h of cell c from its end values, with numpy's rounding steps (times 1/h, times
+ * 0.5); cell N+1 (padding of the stencil) has none: both 0 */
+static void cell_strains(const ArmModel *m, const double *q, int c, double *sigma, double *kappa)
+{
+    const int n = m->n;
+    double gamma_c, gamma_prev, alpha_c, alpha_prev;
+    if (c > n) {
+        *sigma = *kappa = 0.0;
+        return;
+    }
+    gamma_c = nodal_gamma(m, q, c);
+    gamma_prev = nodal_gamma(m, q, c - 1);
+    alpha_c = q[n + c];
+    alpha_prev = c > 1 ? q[n + c - 1] : 0.0;
+    *sigma = (gamma_c - gamma_prev) * m->inv_h - (alpha_c + alpha_prev) * 0.5;
+    *kappa = (alpha_c - alpha_prev) * m->inv_h;
+}
+
+/* accel_stencil: -dV/dx_j = K (sigma_{j+1} - sigma_j), -dV/dalpha_j = EI (kappa_{j+1} -
+ * kappa_j) + h K/2 (sigma_j + sigma_{j+1}), -dV/dtheta = K (gamma_N - trapz(alpha)) (eq. 6),
+ * times M^-1 */
+void arm_accel(const ArmModel *m, const double *q, double *out)
+{
+    const int n = m->n;
+    const double K = m->params.K, EI = m->params.EI, h = m->h;
+    const double half_hK = 0.5 * h * K;
+    double sigma, kappa, sigma_next, kappa_next, trapezoid;
+    size_t i;
+    int j;
+    cell_strains(m, q, 1, &sigma, &kappa);
+    for (j = 1; j <= n; ++j) {
+        cell_strains(m, q, j + 1, &sigma_next, &kappa_next);
+        out[j] = (sigma_next - sigma) * K;
+        out[n + j] = (sigma_next + sigma) * half_hK + (kappa_next - kappa) * EI;
+        sigma = sigma_next;
+        kappa = kappa_next;
+    }
+    trapezoid = (0.0 + pairwise_sum(q + n + 1, (size_t)(n - 1))) + 0.5 * q[2 * n];
+    out[0] = K * (nodal_gamma(m, q, n) - h * trapezoid);
+    for (i = 0; i < m->n_dof; ++i) out[i] *= m->inv_mass[i];
+}
+
+/* the coefficient of dof d in the shear strain sigma_c (1 if d is in the cell, else 0):
+ * sigma_c = (x_c - x_{c-1})/h - theta*(p_c - p_{c-1})/h - (a_c + a_{c-1})/2 */
+static int shear_coefficient(const ArmModel *m, size_t d, int c, double *coefficient)
+{
+    const size_t n = (size_t)m->n, cell = (size_t)c;
+    if (d == 0) *coefficient = -1.0;
+    else if (d == cell) *coefficient = 1.0 / m->h;
+    else if (d == n + cell) *coefficient = -0.5;
+    else if (c > 1 && d == cell - 1) *coefficient = -1.0 / m->h;
+    else if (c > 1 && d == n + cell - 1) *coefficient = -0.5;
+    else return 0;
+    return 1;
+}
+
+/* the coefficient of dof d in the curvature kappa_c = (a_c - a_{c-1})/h */
+static int bending_coefficient(const ArmModel *m, size_t d, int c, double *coefficient)
+{
+    const size_t n = (size_t)m->n, cell = (size_t)c;
+    if (d == n + cell) *coefficient = 1.0 / m->h;
+    else if (c > 1 && d == n + cell - 1) *coefficient = -1.0 / m->h;
+    else return 0;
+    return 1;
+}
+
+/* the cells c (first..last) whose strains involve dof d */
+static void cells_of(const ArmModel *m, size_t d, int *first, int *last)
+{
+    int j = d == 0 ? 0 : (d <= (size_t)m->n ? (int)d : (int)d - m->n);
+    *first = d == 0 ? 1 : j;
+    *last = d == 0 ? m->n : (j < m->n ? j + 1 : m->n);
+}
+
+/* the stiffness entry K_stiff[r][col] = sum_c h (K s_c[r] s_c[col] + EI b_c[r] b_c[col]),
+ * summed as the Python assembly does (cells in order, shear before bending, from 0) */
+static double stiffness_entry(const ArmModel *m, size_t r, size_t col)
+{
+    const double hK = m->h * m->params.K, hEI = m->h * m->params.EI;
+    int first_r, last_r, first_col, last_col, c;
+    double sum = 0.0, a, b;
+    cells_of(m, r, &first_r, &last_r);
+    cells_of(m, col, &first_col, &last_col);
+    for (c = first_r > first_col ? first_r : first_col; c <= last_r && c <= last_col; ++c) {
+        if (shear_coefficient(m, r, c, &a) && shear_coefficient(m, col, c, &b)) sum += hK * (a * b);
+        if (bending_coefficient(m, r, c, &a) && bending_coefficient(m, col, c, &b)) sum += hEI * (a * b);
+    }
+    return sum;
+}
+
+/* sum over the columns of row r of |K_stiff[r][col]| / sqrt(m_col), in column order (the
+ * Python np.add.at over the sorted COO triplets); the columns with no common cell add 0 */
+static double gershgorin_row_sum(const ArmModel *m, size_t r, const double *inv_sqrt_mass)
+{
+    const size_t n = (size_t)m->n;
+    double sum = 0.0;
+    size_t col, base, k, j;
+    if (r == 0) {
+        for (col = 0; col < m->n_dof; ++col)
+            sum += fabs(stiffness_entry(m, r, col)) * inv_sqrt_mass[col];
+        return sum;
+    }
+    j = r <= n ? r : r - n;
+    sum += fabs(stiffness_entry(m, r, 0)) * inv_sqrt_mass[0];
+    for (base = 0; base <= n; base += n)      /* the x columns, then the alpha columns */
+        for (k = j - 1; k <= j + 1; ++k) {
+            if (k < 1 || k > n) continue;
+            col = base + k;
+            sum += fabs(stiffness_entry(m, r, col)) * inv_sqrt_mass[col];
+        }
+    return sum;
+}
+
+/* Gershgorin bound of the largest eigenvalue of M^-1/2 K_stiff M^-1/2 [1/s^2] */
+static double omega2_bound(const ArmModel *m, double *inv_sqrt_mass)
+{
+    double bound = 0.0;
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) inv_sqrt_mass[i] = 1.0 / sqrt(m->mass[i]);
+    for (i = 0; i < m->n_dof; ++i) {
+        double row = gershgorin_row_sum(m, i, inv_sqrt_mass) * inv_sqrt_mass[i];
+        if (row > bound || i == 0) bound = row;
+    }
+    return bound;
+}
+
+/* nodes, masses and their inverses (ArmDiscretisation.__init__) */
+static void assemble(ArmModel *m)
+{
+    const int n = m->n;
+    const ArmParameters *p = &m->params;
+    size_t i;
+    int j;
+    m->length = p->arm_length;
+    m->h = m->length / n;
+    m->inv_h = 1.0 / m->h;
+    for (j = 0; j <= n; ++j) m->nodes[j] = (double)j * m->h;
+    m->nodes[n] = m->length;
+    m->mass[0] = p->I_h;
+    for (j = 1; j < n; ++j) {
+        m->mass[j] = p->rho * m->h;
+        m->mass[n + j] = p->I_rho * m->h;
+    }
+    m->mass[n] = 0.5 * p->rho * m->h + p->M;
+    m->mass[2 * n] = 0.5 * p->I_rho * m->h + p->J;
+    for (i = 0; i < m->n_dof; ++i) m->inv_mass[i] = 1.0 / m->mass[i];
+    m->inv_I_h = 1.0 / m->mass[0];
+    m->inv_m_xN = 1.0 / m->mass[n];
+    m->inv_m_aN = 1.0 / m->mass[2 * n];
+}
+
+/* the arrays of the block: nodes, mass, inv_mass, y, acc */
+static void point_arrays(ArmModel *m)
+{
+    size_t nd = m->n_dof;
+    m->nodes = m->block;
+    m->mass = m->nodes + m->n + 1;
+    m->inv_mass = m->mass + nd;
+    m->y = m->inv_mass + nd;
+    m->acc = m->y + 2 * nd;
+}
+
+ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
+                     size_t message_size)
+{
+    ArmModel *m;
+    ArmStatus status;
+    ArmInitialState paper = arm_paper_initial_state();
+    *model = NULL;
+    status = arm_validate_parameters(params, message, message_size);
+    if (status == ARM_OK) status = arm_validate_cells(n_cells, message, message_size);
+    if (status != ARM_OK) return status;
+    m = (ArmModel *)calloc(1, sizeof *m);
+    if (m == NULL) return say(ARM_NO_MEMORY, message, message_size, "out of memory (arm model)");
+    m->params = *params;
+    m->n = (int)n_cells;
+    m->n_dof = 2 * (size_t)n_cells + 1;
+    m->block_size = (size_t)n_cells + 1 + 5 * m->n_dof;
+    m->block = (double *)calloc(m->block_size, sizeof(double));
+    if (m->block == NULL) {
+        free(m);
+        return say(ARM_NO_MEMORY, message, message_size,
+                   "out of memory (arm model of n_cells = %ld)", n_cells);
+    }
+    point_arrays(m);
+    assemble(m);
+    /* the acceleration cache is free until the state is set: it holds 1/sqrt(mass) meanwhile */
+    m->omega2_bound = omega2_bound(m, m->acc);
+    m->stable_step = ARM_STABILITY_SAFETY * 2.0 / sqrt(m->omega2_bound);
+    arm_set_paper_initial_state(m, &paper, NULL, 0);
+    *model = m;
+    return ARM_OK;
+}
+
+ArmModel *arm_clone(const ArmModel *model)
+{
+    ArmModel *copy = (ArmModel *)malloc(sizeof *copy);
+    if (copy == NULL) return NULL;
+    *copy = *model;
+    copy->block = (double *)malloc(model->block_size * sizeof(double));
+    if (copy->block == NULL) {
+        free(copy);
+        return NULL;
+    }
+    memcpy(copy->block, model->block, model->block_size * sizeof(double));
+    point_arrays(copy);
+    return copy;
+}
+
+void arm_destroy(ArmModel *model)
+{
+    if (model == NULL) return;
+    free(model->block);
+    free(model);
+}
+
+int arm_n_cells(const ArmModel *model) { return model->n; }
+size_t arm_n_dof(const ArmModel *model) { return model->n_dof; }
+const double *arm_nodes(const ArmModel *model) { return model->nodes; }
+const double *arm_mass_diagonal(const ArmModel *model) { return model->mass; }
+double arm_omega_max_bound(const ArmModel *model) { return sqrt(model->omega2_bound); }
+double arm_stable_step(const ArmModel *model) { return model->stable_step; }
+
+/* ------------------------------------------------------------------ outputs */
+/* (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) of coordinates w at stride 1 from w[1] (w[0] = clamp = 0)
+ * plus theta_coefficient * theta, summed in the measurement matrix's column order */
+static double tip_slope(const ArmModel *m, const double *w, double theta_coefficient, double theta)
+{
+    const int n = m->n;
+    const double two_h = 2.0 * m->h;
+    double sum = theta_coefficient * theta;
+    if (n - 2 >= 1) sum += 1.0 / two_h * w[n - 2];
+    sum += -4.0 / two_h * w[n - 1];
+    sum += 3.0 / two_h * w[n];
+    return sum;
+}
+
+void arm_measurement_vector(const ArmModel *m, double out[ARM_N_MEASUREMENTS])
+{
+    const int n = m->n;
+    const double *q = m->y, *v = m->y + m->n_dof;
+    const double s = m->length;
+    out[0] = q[0];                               /* theta */
+    out[1] = v[0];                               /* theta_dot */
+    out[2] = q[n] - s * q[0];                    /* gamma_tip = x_N - s theta */
+    out[3] = v[n] - s * v[0];                    /* gamma_tip_dot */
+    out[4] = tip_slope(m, q, -1.0, q[0]);        /* gamma'(s) = x-stencil - theta */
+    out[5] = tip_slope(m, v, -1.0, v[0]);        /* gamma_t'(s) */
+    out[6] = q[2 * n];                           /* alpha_tip */
+    out[7] = v[2 * n];                           /* alpha_tip_dot */
+    out[8] = tip_slope(m, q + n, 0.0, q[0]);     /* alpha'(s) */
+    out[9] = tip_slope(m, v + n, 0.0, v[0]);     /* alpha_t'(s) */
+    out[10] = v[n];                              /* x_tip_dot */
+}
+
+void arm_profiles(const ArmModel *m, double *gamma, double *alpha)
+{
+    const int n = m->n;
+    const double *q = m->y;
+    int j;
+    gamma[0] = alpha[0] = 0.0;
+    for (j = 1; j <= n; ++j) {
+        gamma[j] = m->nodes[j] * -q[0] + q[j];
+        alpha[j] = q[n + j];
+    }
+}
+
+double arm_kinetic_energy(const ArmModel *m)
+{
+    const double *v = m->y + m->n_dof;
+    double twice = 0.0;
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) twice += v[i] * v[i] * m->mass[i];
+    return 0.5 * twice;
+}
+
+double arm_potential_energy(const ArmModel *m)
+{
+    double sigma, kappa, sum_kappa2 = 0.0, sum_sigma2 = 0.0;
+    int c;
+    for (c = 1; c <= m->n; ++c) {
+        cell_strains(m, m->y, c, &sigma, &kappa);
+        sum_kappa2 += kappa * kappa;
+        sum_sigma2 += sigma * sigma;
+    }
+    return 0.5 * m->h * (m->params.EI * sum_kappa2 + m->params.K * sum_sigma2);
+}
+
+double arm_energy(const ArmModel *m) { return arm_kinetic_energy(m) + arm_potential_energy(m); }
+
+double arm_boundary_power(const ArmModel *m, const double forces_now[3])
+{
+    const double *v = m->y + m->n_dof;
+    return v[m->n] * forces_now[0] + v[2 * m->n] * forces_now[1] + v[0] * forces_now[2];
+}
+
+/* E = T + V from the cached acceleration (V = -q.M acc / 2): stepper._energy_from_cache */
+static double energy_from_cache(const ArmModel *m)
+{
+    const double *q = m->y, *v = m->y + m->n_dof;
+    double twice_kinetic = 0.0, q_mass_acc = 0.0;
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) twice_kinetic += v[i] * m->mass[i] * v[i];
+    for (i = 0; i < m->n_dof; ++i) q_mass_acc += q[i] * m->mass[i] * m->acc[i];
+    return 0.5 * (twice_kinetic - q_mass_acc);
+}
+
+void arm_energy_balance(const ArmModel *m, double *mismatch, double *scale)
+{
+    *mismatch = energy_from_cache(m) - m->energy_reference - m->work;
+    *scale = m->energy_reference + m->work_moved;
+}
+
+/* ------------------------------------------------------------------ state */
+void arm_refresh(ArmModel *m)
+{
+    const double *v = m->y + m->n_dof;
+    arm_accel(m, m->y, m->acc);
+    m->boundary_velocity[0] = v[0];
+    m->boundary_velocity[1] = v[m->n];
+    m->boundary_velocity[2] = v[2 * m->n];
+    m->energy_reference = energy_from_cache(m);
+    m->work = m->work_moved = 0.0;
+    m->unchecked_substeps = 0;
+}
+
+/* a nodal array (N+1) is finite and 0 at the clamp */
+static ArmStatus check_nodal(const char *name, const double *a, int n, char *message,
+                             size_t message_size)
+{
+    char text[40];
+    int j;
+    for (j = 0; j <= n; ++j)
+        if (!isfinite(a[j]))
+            return say(ARM_INVALID, message, message_size,
+                       "%s contains non-finite values: must be finite", name);
+    if (a[0] != 0.0)
+        return say(ARM_INVALID, message, message_size,
+                   "%s[0] = %s is out of range: must be 0 (clamped end p = 0)", name,
+                   python_repr(a[0], text));
+    return ARM_OK;
+}
+
+ArmStatus arm_set_state(ArmModel *m, double theta, double theta_dot, const double *gamma,
+                        const double *alpha, const double *gamma_dot, const double *alpha_dot,
+                        char *message, size_t message_size)
+{
+    const int n = m->n;
+    double *q = m->y, *v = m->y + m->n_dof;
+    ArmStatus status = check_finite("theta", theta, "a finite number", message, message_size);
+    int j;
+    if (status == ARM_OK)
+        status = check_finite("theta_dot", theta_dot, "a finite number", message, message_size);
+    if (status == ARM_OK) status = check_nodal("gamma", gamma, n, message, message_size);
+    if (status == ARM_OK) status = check_nodal("alpha", alpha, n, message, message_size);
+    if (status == ARM_OK) status = check_nodal("gamma_dot", gamma_dot, n, message, message_size);
+    if (status == ARM_OK) status = check_nodal("alpha_dot", alpha_dot, n, message, message_size);
+    if (status != ARM_OK) return status;
+    /* generalised_coordinates: x_j = p_j theta + gamma_j */
+    q[0] = theta;
+    v[0] = theta_dot;
+    for (j = 1; j <= n; ++j) {
+        q[j] = m->nodes[j] * theta + gamma[j];
+        q[n + j] = alpha[j];
+        v[j] = m->nodes[j] * theta_dot + gamma_dot[j];
+        v[n + j] = alpha_dot[j];
+    }
+    arm_refresh(m);
+    return ARM_OK;
+}
+
+ArmStatus arm_set_paper_initial_state(ArmModel *m, const ArmInitialState *initial, char *message,
+                                      size_t message_size)
+{
+    /* set_state with gamma = gamma_tip_initial*p/s, alpha = alpha_tip_initial*p/s, zero
+     * nodal velocities, written straight into the coordinates (no nodal arrays needed) */
+    const int n = m->n;
+    double *v = m->y + m->n_dof;
+    double *q = m->y;
+    ArmStatus status = arm_validate_initial_state(initial, message, message_size);
+    int j;
+    if (status != ARM_OK) return status;
+    q[0] = initial->theta_initial;
+    v[0] = initial->theta_dot_initial;
+    for (j = 1; j <= n; ++j) {
+        double ratio = m->nodes[j] / m->length;
+        q[j] = m->nodes[j] * initial->theta_initial + initial->gamma_tip_initial * ratio;
+        q[n + j] = initial->alpha_tip_initial * ratio;
+        v[j] = m->nodes[j] * initial->theta_dot_initial + 0.0;
+        v[n + j] = 0.0;
+    }
+    arm_refresh(m);
+    return ARM_OK;
+}
+
+size_t arm_state_length(const ArmModel *model) { return 2 * model->n_dof; }
+
+void arm_get_state_vector(const ArmModel *model, double *out)
+{
+    memcpy(out, model->y, arm_state_length(model) * sizeof(double));
+}
+
+ArmStatus arm_set_state_vector(ArmModel *m, const double *y, size_t length, char *message,
+                               size_t message_size)
+{
+    size_t i, expected = arm_state_length(m);
+    if (length != expected)
+        return say(ARM_INVALID, message, message_size,
+                   "state vector has shape (%lu,): must have shape (%lu,)", (unsigned long)length,
+                   (unsigned long)expected);
+    for (i = 0; i < length; ++i)
+        if (!isfinite(y[i]))
+            return say(ARM_INVALID, message, message_size,
+                       "state vector contains non-finite values: must be finite");
+    memcpy(m->y, y, length * sizeof(double));
+    arm_refresh(m);
+    return ARM_OK;
+}
+
+double *arm_state_data(ArmModel *model) { return model->y; }
+
+/* ------------------------------------------------------------------ dynamics */
+/* v += c * (acc + M^-1 F on the boundary coordinates), as the Python kick: the vector kick,
+ * then the three boundary velocities overwritten with their forced values */
+static void kick(ArmModel *m, double c, const double f[3], double *th, double *xN, double *aN)
+{
+    double *v = m->y + m->n_dof;
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) v[i] += m->acc[i] * c;
+    *th = v[0] + c * m->inv_I_h * f[2];
+    v[0] = *th;
+    *xN = v[m->n] + c * m->inv_m_xN * f[0];
+    v[m->n] = *xN;
+    *aN = v[2 * m->n] + c * m->inv_m_aN * f[1];
+    v[2 * m->n] = *aN;
+}
+
+static ArmStatus check_energy_balance(ArmModel *m, double t0, double H, double dt, char *message,
+                                      size_t message_size)
+{
+    double mismatch, scale;
+    char t0_text[40], t1_text[40], dt_text[40], stable_text[40];
+    m->unchecked_substeps = 0;
+    arm_energy_balance(m, &mismatch, &scale);
+    if (!(fabs(mismatch) > ARM_ENERGY_BALANCE_LIMIT * scale)) return ARM_OK;
+    return say(ARM_DIVERGED, message, message_size,
+               "numerical blow-up of the arm's time integration during the step from t = %s s "
+               "to t = %s s: its energy left the balance with the work of the boundary forces, "
+               "|E - E0 - W| = %.3g J > %g x the energy scale E0 + sum|dW| = %.3g J (substeps of "
+               "%s s; the stable step is %s s)", python_repr(t0, t0_text),
+               python_repr(t0 + H, t1_text), fabs(mismatch), ARM_ENERGY_BALANCE_LIMIT, scale,
+               python_repr(dt, dt_text), python_repr(m->stable_step, stable_text));
+}
+
+/* the sum of the state is finite (NaN and inf propagate into it) */
+static int state_is_finite(const ArmModel *m)
+{
+    double sum = 0.0;
+    size_t i;
+    for (i = 0; i < 2 * m->n_dof; ++i) sum += m->y[i];
+    return isfinite(sum);
+}
+
+ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps,
+                               ArmForces forces, void *context, char *message,
+                               size_t message_size)
+{
+    const long n = n_substeps;
+    const double dt = H / (double)n, hdt = 0.5 * dt;
+    double *q = m->y, *v = m->y + m->n_dof;
+    double f[3], th, xN, aN, power, c, work;
+    size_t i;
+    long k;
+    if (n < 1)
+        return say(ARM_INVALID, message, message_size,
+                   "n_substeps = %ld is out of range: must be >= 1", n);
+    forces(context, t0, f);
+    /* the boundary velocities as the kicks leave them; power * hdt is the work of the step
+     * (trapezoid rule on the full-step velocities; a merged inner kick counts twice) */
+    th = m->boundary_velocity[0];
+    xN = m->boundary_velocity[1];
+    aN = m->boundary_velocity[2];
+    power = f[0] * xN + f[1] * aN + f[2] * th;
+    kick(m, hdt, f, &th, &xN, &aN);
+    for (k = 1; k <= n; ++k) {
+        for (i = 0; i < m->n_dof; ++i) q[i] += v[i] * dt;   /* drift */
+        arm_accel(m, q, m->acc);
+        if (k < n) {
+            forces(context, t0 + (double)k * dt, f);
+            c = dt;                                          /* merged half kicks */
+            power += f[0] * xN + f[1] * aN + f[2] * th;
+        } else {
+            forces(context, t0 + H, f);
+            c = hdt;
+        }
+        kick(m, c, f, &th, &xN, &aN);
+        power += f[0] * xN + f[1] * aN + f[2] * th;
+    }
+    m->boundary_velocity[0] = th;
+    m->boundary_velocity[1] = xN;
+    m->boundary_velocity[2] = aN;
+    if (!state_is_finite(m)) {
+        char t0_text[40], t1_text[40], dt_text[40], stable_text[40];
+        return say(ARM_DIVERGED, message, message_size,
+                   "arm state became non-finite (numerical blow-up or non-finite forces) during "
+                   "the step from t = %s s to t = %s s (%ld substeps of %s s; stable step %s s)",
+                   python_repr(t0, t0_text), python_repr(t0 + H, t1_text), n,
+                   python_repr(dt, dt_text), python_repr(m->stable_step, stable_text));
+    }
+    work = hdt * power;
+    m->work += work;
+    m->work_moved += fabs(work);
+    m->unchecked_substeps += n;
+    if (m->unchecked_substeps >= ARM_BALANCE_CHECK_SUBSTEPS)
+        return check_energy_balance(m, t0, H, dt, message, message_size);
+    return ARM_OK;
+}
+
+ArmStatus arm_advance(ArmModel *m, double t0, double H, ArmForces forces, void *context,
+                      char *message, size_t message_size)
+{
+    char text[40], stable_text[40];
+    double ratio;
+    if (!isfinite(t0))
+        return say(ARM_INVALID, message, message_size,
+                   "t0 = %s is out of range: must be finite (start time, s)", python_repr(t0, text));
+    if (!(H >= 0.0) || isinf(H))
+        return say(ARM_INVALID, message, message_size,
+                   "H = %s is out of range: must be finite and >= 0 (communication step, s)",
+                   python_repr(H, text));
+    if (H == 0.0) return ARM_OK;
+    ratio = H / m->stable_step; /* may overflow to inf for H near the float maximum */
+    if (ratio > ARM_MAX_SUBSTEPS)
+        return say(ARM_INVALID, message, message_size,
+                   "H = %s s is out of range: it needs %.0f substeps of the stable step %s s, "
+                   "more than the %d allowed per step (MAX_SUBSTEPS); use a communication step "
+                   "<= %.6g s", python_repr(H, text), ceil(ratio),
+                   python_repr(m->stable_step, stable_text), ARM_MAX_SUBSTEPS,
+                   (double)ARM_MAX_SUBSTEPS * m->stable_step);
+    return arm_advance_substeps(m, t0, H, (long)ceil(ratio), forces, context, message,
+                                message_size);
+}
+
+void arm_rhs(const ArmModel *m, double t, const double *y, ArmForces forces, void *context,
+             double *out)
+{
+    const size_t nd = m->n_dof;
+    double *acc = out + nd, f[3];
+    memcpy(out, y + nd, nd * sizeof(double));
+    arm_accel(m, y, acc);
+    forces(context, t, f);
+    acc[0] += f[2] * m->inv_I_h;
+    acc[m->n] += f[0] * m->inv_m_xN;
+    acc[2 * m->n] += f[1] * m->inv_m_aN;
+}
