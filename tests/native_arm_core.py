@@ -24,6 +24,7 @@ HEADER = SOURCE.with_suffix(".h")
 ARM_OK, ARM_INVALID, ARM_DIVERGED, ARM_NO_MEMORY = 0, 1, 2, 3
 MESSAGE_SIZE = 1024
 N_MEASUREMENTS = 11
+STEPPER_SCALARS = 7
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 FORCES = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_double, _double_p)
@@ -44,9 +45,11 @@ class _HeldForces(ctypes.Structure):
 
 
 def compile_core(out_dir: Path, extra_flags=()) -> ctypes.CDLL:
-    """arm_core.c compiled alone into ``out_dir``/libarm_core.so, loaded, its signatures set."""
+    """arm_core.c compiled alone into ``out_dir``/libarm_core.so (its functions visible),
+    loaded, its signatures set."""
     library = Path(out_dir) / "libarm_core.so"
-    command = ["gcc", *CFLAGS, *extra_flags, "-o", str(library), str(SOURCE), "-lm"]
+    command = ["gcc", *CFLAGS, "-fvisibility=default", *extra_flags, "-o", str(library),
+               str(SOURCE), "-lm"]
     subprocess.run(command, check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(library))
     p, c_size, c_int = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int
@@ -84,6 +87,10 @@ def compile_core(out_dir: Path, extra_flags=()) -> ctypes.CDLL:
         "arm_set_state_vector": (c_int, [p, _double_p, c_size, ctypes.c_char_p, c_size]),
         "arm_state_data": (_double_p, [p]),
         "arm_refresh": (None, [p]),
+        "arm_acceleration_data": (_double_p, [p]),
+        "arm_stepper_data": (_double_p, [p]),
+        "arm_check_caches": (c_int, [p, ctypes.c_char_p, c_size]),
+        "arm_nodal_profile": (None, [p, c_int, _double_p, _double_p]),
         "arm_advance": (c_int, [p, ctypes.c_double, ctypes.c_double, FORCES, p,
                                 ctypes.c_char_p, c_size]),
         "arm_advance_substeps": (c_int, [p, ctypes.c_double, ctypes.c_double, ctypes.c_long,
@@ -191,6 +198,16 @@ class CArm:
     def set_state(self, theta, theta_dot, gamma, alpha, gamma_dot, alpha_dot) -> None:
         arrays = [np.ascontiguousarray(a, dtype=float) for a in (gamma, alpha, gamma_dot, alpha_dot)]
         self._call(self.lib.arm_set_state, theta, theta_dot, *map(_pointer, arrays))
+
+    def caches(self) -> dict[str, np.ndarray]:
+        """Views of the C core's state and stepper caches (written in place by a restore)."""
+        lib, handle = self.lib, self.handle
+        return {"state": np.ctypeslib.as_array(lib.arm_state_data(handle), (2 * self.n_dof,)),
+                "acceleration": np.ctypeslib.as_array(lib.arm_acceleration_data(handle), (self.n_dof,)),
+                "stepper": np.ctypeslib.as_array(lib.arm_stepper_data(handle), (STEPPER_SCALARS,))}
+
+    def check_caches(self) -> None:
+        self._call(self.lib.arm_check_caches)
 
     def set_paper_initial_state(self, initial: ArmInitialState = ArmInitialState()) -> None:
         self._call(self.lib.arm_set_paper_initial_state, ctypes.byref(initial_state(initial)))

@@ -150,7 +150,8 @@ def assert_close(python: dict, c: dict, n_cells: int, length: float) -> dict[str
 def test_constants_and_paper_values_are_the_python_cores(lib):
     header = HEADER.read_text()
     defines = dict(re.findall(r"#define (ARM_\w+) ([\d.]+)", header))
-    assert {k: float(v) for k, v in defines.items() if k != "ARM_MESSAGE_SIZE"} == {
+    assert {k: float(v) for k, v in defines.items()
+            if k not in ("ARM_MESSAGE_SIZE", "ARM_STEPPER_SCALARS")} == {
         "ARM_DEFAULT_CELLS": DEFAULT_CELLS, "ARM_MAX_CELLS": MAX_CELLS,
         "ARM_STABILITY_SAFETY": STABILITY_SAFETY, "ARM_ENERGY_BALANCE_LIMIT": ENERGY_BALANCE_LIMIT,
         "ARM_MAX_SUBSTEPS": MAX_SUBSTEPS,
@@ -279,6 +280,35 @@ def test_clone_and_state_vector_continue_bit_identically(lib):
     reference = replay([python], held[100:], STEP, start=0.1)[0]
     for record in ahead:
         assert_bit_identical(reference, record)
+
+
+def test_saved_caches_restore_the_whole_core(lib):
+    """State, acceleration and stepper written into a fresh core (as a deserialized FMU state)
+    continue bit-identically, the blow-up detector's balance included; a cache that is not the
+    state's is refused, naming it."""
+    held = _run_inputs("adaptive", 0.2)
+    c = CArm(lib, ArmParameters(), 40)
+    replay([c], held[:77], STEP)
+    saved = {name: array.copy() for name, array in c.caches().items()}
+    restored = CArm(lib, ArmParameters(), 40)
+    for name, array in restored.caches().items():
+        array[:] = saved[name]
+    restored.check_caches()
+    ahead = [replay([model], held[77:], STEP, start=0.077)[0] for model in (c, restored)]
+    assert_bit_identical(*ahead)
+    assert same_bits(c.energy_balance(), restored.energy_balance())
+    for name, index, value, says in [("acceleration", 3, 1.0, "acceleration[3] = "),
+                                     ("stepper", 1, 0.5, "stepper v[N] = 0.5"),
+                                     ("stepper", 4, math.inf, "boundary work W = inf"),
+                                     ("stepper", 6, 2.5, "substeps since the balance check = 2.5"),
+                                     ("stepper", 6, 32.0, "must be a whole number in [0, 32)")]:
+        caches = restored.caches()
+        kept = caches[name][index]
+        caches[name][index] = value
+        with pytest.raises(ValueError, match=re.escape(says)):
+            restored.check_caches()
+        caches[name][index] = kept
+    restored.check_caches()
 
 
 # ------------------------------------------------------------------ the same errors

@@ -34,11 +34,16 @@ struct ArmModel {
     double *inv_mass;      /* n_dof */
     double *y;             /* state [q, v], 2 n_dof */
     double *acc;           /* the internal acceleration at q, n_dof (cache) */
-    /* the blow-up detector's energy balance (reset by arm_refresh) */
-    double energy_reference, work, work_moved; /* E0, W, sum |dW| [J] */
-    long unchecked_substeps;
-    double boundary_velocity[3];               /* v[0], v[N], v[2N] after the last kick */
+    /* the boundary velocities after the last kick and the blow-up detector's energy balance
+     * (reset by arm_refresh), indexed by StepperScalar */
+    double stepper[ARM_STEPPER_SCALARS];
 };
+
+typedef enum {
+    THETA_DOT, X_TIP_DOT, ALPHA_TIP_DOT, /* v[0], v[N], v[2N] after the last kick */
+    ENERGY_REFERENCE, WORK, WORK_MOVED,  /* E0, W, sum |dW| [J] */
+    UNCHECKED_SUBSTEPS                   /* substeps since the last balance check */
+} StepperScalar;
 
 /* ------------------------------------------------------------------ messages */
 static ArmStatus say(ArmStatus status, char *message, size_t message_size, const char *format, ...)
@@ -532,16 +537,16 @@ void arm_measurement_vector(const ArmModel *m, double out[ARM_N_MEASUREMENTS])
     out[10] = v[n];                              /* x_tip_dot */
 }
 
+void arm_nodal_profile(const ArmModel *m, int j, double *gamma, double *alpha)
+{
+    *gamma = nodal_gamma(m, m->y, j);
+    *alpha = j == 0 ? 0.0 : m->y[m->n + j];
+}
+
 void arm_profiles(const ArmModel *m, double *gamma, double *alpha)
 {
-    const int n = m->n;
-    const double *q = m->y;
     int j;
-    gamma[0] = alpha[0] = 0.0;
-    for (j = 1; j <= n; ++j) {
-        gamma[j] = m->nodes[j] * -q[0] + q[j];
-        alpha[j] = q[n + j];
-    }
+    for (j = 0; j <= m->n; ++j) arm_nodal_profile(m, j, &gamma[j], &alpha[j]);
 }
 
 double arm_kinetic_energy(const ArmModel *m)
@@ -586,8 +591,8 @@ static double energy_from_cache(const ArmModel *m)
 
 void arm_energy_balance(const ArmModel *m, double *mismatch, double *scale)
 {
-    *mismatch = energy_from_cache(m) - m->energy_reference - m->work;
-    *scale = m->energy_reference + m->work_moved;
+    *mismatch = energy_from_cache(m) - m->stepper[ENERGY_REFERENCE] - m->stepper[WORK];
+    *scale = m->stepper[ENERGY_REFERENCE] + m->stepper[WORK_MOVED];
 }
 
 /* ------------------------------------------------------------------ state */
@@ -595,12 +600,12 @@ void arm_refresh(ArmModel *m)
 {
     const double *v = m->y + m->n_dof;
     arm_accel(m, m->y, m->acc);
-    m->boundary_velocity[0] = v[0];
-    m->boundary_velocity[1] = v[m->n];
-    m->boundary_velocity[2] = v[2 * m->n];
-    m->energy_reference = energy_from_cache(m);
-    m->work = m->work_moved = 0.0;
-    m->unchecked_substeps = 0;
+    m->stepper[THETA_DOT] = v[0];
+    m->stepper[X_TIP_DOT] = v[m->n];
+    m->stepper[ALPHA_TIP_DOT] = v[2 * m->n];
+    m->stepper[ENERGY_REFERENCE] = energy_from_cache(m);
+    m->stepper[WORK] = m->stepper[WORK_MOVED] = 0.0;
+    m->stepper[UNCHECKED_SUBSTEPS] = 0.0;
 }
 
 /* a nodal array (N+1) is finite and 0 at the clamp */
@@ -697,6 +702,52 @@ ArmStatus arm_set_state_vector(ArmModel *m, const double *y, size_t length, char
 }
 
 double *arm_state_data(ArmModel *model) { return model->y; }
+double *arm_acceleration_data(ArmModel *model) { return model->acc; }
+double *arm_stepper_data(ArmModel *model) { return model->stepper; }
+
+/* the first entry of the acceleration cache that is not arm_accel of q, or n_dof */
+static size_t first_stale_acceleration(const ArmModel *m, double *work)
+{
+    size_t i;
+    arm_accel(m, m->y, work);
+    for (i = 0; i < m->n_dof; ++i)
+        if (memcmp(&work[i], &m->acc[i], sizeof(double)) != 0) return i;
+    return m->n_dof;
+}
+
+ArmStatus arm_check_caches(const ArmModel *m, char *message, size_t message_size)
+{
+    static const char *const NAMES[ARM_STEPPER_SCALARS] = {
+        "v[0]", "v[N]", "v[2N]", "energy reference E0", "boundary work W", "work moved sum |dW|",
+        "substeps since the balance check"};
+    const double *v = m->y + m->n_dof;
+    const double velocity[3] = {v[0], v[m->n], v[2 * m->n]};
+    const double substeps = m->stepper[UNCHECKED_SUBSTEPS];
+    char text[40];
+    double *work = (double *)malloc(m->n_dof * sizeof(double));
+    size_t i;
+    if (work == NULL) return say(ARM_NO_MEMORY, message, message_size, "out of memory (cache check)");
+    i = first_stale_acceleration(m, work);
+    free(work);
+    if (i < m->n_dof)
+        return say(ARM_INVALID, message, message_size, "acceleration[%lu] = %s is out of range: "
+                   "must be the internal acceleration at the state's coordinates",
+                   (unsigned long)i, python_repr(m->acc[i], text));
+    for (i = THETA_DOT; i <= ALPHA_TIP_DOT; ++i)
+        if (memcmp(&m->stepper[i], &velocity[i], sizeof(double)) != 0)
+            return say(ARM_INVALID, message, message_size, "stepper %s = %s is out of range: must "
+                       "be the state's velocity", NAMES[i], python_repr(m->stepper[i], text));
+    for (i = ENERGY_REFERENCE; i <= WORK_MOVED; ++i)
+        if (!isfinite(m->stepper[i]) || (i == WORK_MOVED && m->stepper[i] < 0.0))
+            return say(ARM_INVALID, message, message_size, "stepper %s = %s is out of range: must "
+                       "be finite%s", NAMES[i], python_repr(m->stepper[i], text),
+                       i == WORK_MOVED ? " and >= 0" : "");
+    if (!(substeps >= 0.0 && substeps < ARM_BALANCE_CHECK_SUBSTEPS && substeps == floor(substeps)))
+        return say(ARM_INVALID, message, message_size, "stepper %s = %s is out of range: must be "
+                   "a whole number in [0, %d)", NAMES[UNCHECKED_SUBSTEPS],
+                   python_repr(substeps, text), ARM_BALANCE_CHECK_SUBSTEPS);
+    return ARM_OK;
+}
 
 /* ------------------------------------------------------------------ dynamics */
 /* v += c * (acc + M^-1 F on the boundary coordinates), as the Python kick: the vector kick,
@@ -719,7 +770,7 @@ static ArmStatus check_energy_balance(ArmModel *m, double t0, double H, double d
 {
     double mismatch, scale;
     char t0_text[40], t1_text[40], dt_text[40], stable_text[40];
-    m->unchecked_substeps = 0;
+    m->stepper[UNCHECKED_SUBSTEPS] = 0.0;
     arm_energy_balance(m, &mismatch, &scale);
     if (!(fabs(mismatch) > ARM_ENERGY_BALANCE_LIMIT * scale)) return ARM_OK;
     return say(ARM_DIVERGED, message, message_size,
@@ -756,9 +807,9 @@ ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps
     forces(context, t0, f);
     /* the boundary velocities as the kicks leave them; power * hdt is the work of the step
      * (trapezoid rule on the full-step velocities; a merged inner kick counts twice) */
-    th = m->boundary_velocity[0];
-    xN = m->boundary_velocity[1];
-    aN = m->boundary_velocity[2];
+    th = m->stepper[THETA_DOT];
+    xN = m->stepper[X_TIP_DOT];
+    aN = m->stepper[ALPHA_TIP_DOT];
     power = f[0] * xN + f[1] * aN + f[2] * th;
     kick(m, hdt, f, &th, &xN, &aN);
     for (k = 1; k <= n; ++k) {
@@ -775,9 +826,9 @@ ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps
         kick(m, c, f, &th, &xN, &aN);
         power += f[0] * xN + f[1] * aN + f[2] * th;
     }
-    m->boundary_velocity[0] = th;
-    m->boundary_velocity[1] = xN;
-    m->boundary_velocity[2] = aN;
+    m->stepper[THETA_DOT] = th;
+    m->stepper[X_TIP_DOT] = xN;
+    m->stepper[ALPHA_TIP_DOT] = aN;
     if (!state_is_finite(m)) {
         char t0_text[40], t1_text[40], dt_text[40], stable_text[40];
         return say(ARM_DIVERGED, message, message_size,
@@ -787,10 +838,10 @@ ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps
                    python_repr(dt, dt_text), python_repr(m->stable_step, stable_text));
     }
     work = hdt * power;
-    m->work += work;
-    m->work_moved += fabs(work);
-    m->unchecked_substeps += n;
-    if (m->unchecked_substeps >= ARM_BALANCE_CHECK_SUBSTEPS)
+    m->stepper[WORK] += work;
+    m->stepper[WORK_MOVED] += fabs(work);
+    m->stepper[UNCHECKED_SUBSTEPS] += (double)n;
+    if (m->stepper[UNCHECKED_SUBSTEPS] >= ARM_BALANCE_CHECK_SUBSTEPS)
         return check_energy_balance(m, t0, H, dt, message, message_size);
     return ARM_OK;
 }

@@ -128,6 +128,8 @@ void arm_measurement_vector(const ArmModel *model, double out[ARM_N_MEASUREMENTS
 /* the nodal profiles gamma [m] and alpha [rad] at the N+1 nodes (index 0 = clamp = 0); with
  * alpha = gamma + N + 1 this is the Python profile_vector's [gamma, alpha] */
 void arm_profiles(const ArmModel *model, double *gamma, double *alpha);
+/* gamma(p_j) [m] and alpha(p_j) [rad] at node j (0..N) alone, the same values */
+void arm_nodal_profile(const ArmModel *model, int j, double *gamma, double *alpha);
 /* discrete energies [J]: T = 1/2 sum m_i qdot_i^2, V = sum_c h (EI/2 kappa_c^2 + K/2 sigma_c^2),
  * E = T + V */
 double arm_kinetic_energy(const ArmModel *model);
@@ -164,6 +166,19 @@ double *arm_state_data(ArmModel *model);
 /* recompute the caches from y (internal acceleration, boundary velocities) and restart the
  * energy balance (E0 = E(y), W = 0) */
 void arm_refresh(ArmModel *model);
+/* the stepper's caches in place, for a caller that saves and restores the whole core (then a
+ * restore continues bit-identically, the blow-up detector's balance included): the internal
+ * acceleration at q (n_dof [1/s^2, m/s^2]) and ARM_STEPPER_SCALARS numbers: the boundary
+ * velocities v[0], v[N], v[2N] after the last kick, the energy balance's E0, W, sum |dW| [J]
+ * and the substeps since its last check */
+#define ARM_STEPPER_SCALARS 7
+double *arm_acceleration_data(ArmModel *model);
+double *arm_stepper_data(ArmModel *model);
+/* ARM_OK if the caches are those of y (as after a step or a refresh: the acceleration is
+ * arm_accel of q bit for bit, the boundary velocities are v's, the balance finite, the substep
+ * count a whole number in [0, ARM_BALANCE_CHECK_SUBSTEPS)), else ARM_INVALID naming the first
+ * that is not (ARM_NO_MEMORY if its work array cannot be allocated) */
+ArmStatus arm_check_caches(const ArmModel *model, char *message, size_t message_size);
 
 /* ------------------------------------------------------------------ dynamics (stepper.py) */
 /* advance from t0 to t0 + H [s] with ceil(H / stable step) equal velocity-Verlet substeps,
