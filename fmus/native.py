@@ -59,6 +59,7 @@ class NativeBlock:
 NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block in (
     NativeBlock("FaultyActuatorC", "FaultyActuator",
                 ("actuator/actuator_core.c", "actuator/FaultyActuatorC.c")),
+    NativeBlock("TimoshenkoArmC", "TimoshenkoArm", ("plant/arm_core.c", "plant/TimoshenkoArmC.c")),
 )}
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",

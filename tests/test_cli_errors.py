@@ -116,7 +116,7 @@ CASES = {
     "build-unknown-model": (["build", "NoSuchModel", "--out", "{out}"], 2,
                             "unknown FMU 'NoSuchModel'; known: TimoshenkoArm", True),
     "build-typo": (["build", "TimoshenkoArn", "--out", "{out}"], 2,
-                   "did you mean 'TimoshenkoArm'?", True),
+                   "did you mean 'TimoshenkoArm' or 'TimoshenkoArmC'?", True),
     "ssp-unknown-system": (["ssp", "nosuch", "--out", "{out}"], 2,
                            "unknown system 'nosuch'; known: paper, baseline, free", True),
     "ssp-typo": (["ssp", "papr", "--out", "{out}"], 2, "did you mean 'paper'?", True),

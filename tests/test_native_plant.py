@@ -41,6 +41,8 @@ SLOPE_ROWS = tuple(MEASUREMENT_NAMES.index(name) for name in
 #: the other rows: one coordinate, or x_N - s*theta
 PLAIN_ROWS = tuple(i for i in range(len(MEASUREMENT_NAMES)) if i not in SLOPE_ROWS)
 RTOL = 1e-12
+#: C against the dense force of the Python core on random parameter sets (see the test)
+DENSE_RTOL = 1e-10
 STEP = 1e-3
 
 
@@ -125,24 +127,26 @@ def assert_bit_identical(python: dict, c: dict) -> None:
     assert same_bits(python["m"][..., PLAIN_ROWS], c["m"][..., PLAIN_ROWS])
 
 
-def assert_close(python: dict, c: dict, n_cells: int, length: float) -> dict[str, float]:
-    """The state within RTOL of its max, each plain measurement within RTOL of its max; each tip
-    slope within what its stencil makes of the state's difference plus RTOL of its terms (it
-    differences neighbouring nodes, x 4/h: the velocity slopes carry the highest modes, where
-    the state differs most). Returns the figures (slopes: of the size of their terms)."""
+def assert_close(python: dict, c: dict, n_cells: int, length: float, rtol: float = RTOL) -> dict[str, float]:
+    """The state within rtol of its max; each plain measurement within rtol of its max or the
+    state's, whichever is larger (a signal that stays near 0 is judged by the state it is read
+    from); each tip slope within what its stencil makes of the state's difference plus rtol of
+    its terms (it differences neighbouring nodes, x 4/h: the velocity slopes carry the highest
+    modes, where the state differs most). Returns the figures (slopes: of their terms)."""
     figures = {"state": relative_difference(python["y"], c["y"])}
-    assert figures["state"] <= RTOL, figures
+    assert figures["state"] <= rtol, figures
     terms = slope_scale(python["y"], n_cells, length)
     propagated = slope_scale(python["y"] - c["y"], n_cells, length)
+    state_size = float(np.max(np.abs(python["y"])))
     for row, name in enumerate(MEASUREMENT_NAMES):
         a, b = python["m"][..., row], c["m"][..., row]
         if row in SLOPE_ROWS:
             column = SLOPE_ROWS.index(row)
-            assert np.all(np.abs(a - b) <= propagated[:, column] + RTOL * terms[:, column]), name
+            assert np.all(np.abs(a - b) <= propagated[:, column] + rtol * terms[:, column]), name
             figures[name] = relative_difference(a, b, terms[:, column])
         else:
-            figures[name] = relative_difference(a, b)
-            assert figures[name] <= RTOL, (name, figures)
+            figures[name] = relative_difference(a, b, max(float(np.max(np.abs(a))), state_size))
+            assert figures[name] <= rtol, (name, figures)
     return figures
 
 
@@ -262,7 +266,10 @@ def test_random_parameters_states_forces_and_steps(lib, case):
     step = substeps * models[0].stable_step()
     stencil, default, c = replay(models, forces, step, disturbances, start)
     assert_bit_identical(stencil, c)
-    assert_close(default, c, n_cells, params.arm_length)
+    # the default Python core's dense force (N <= 120) rounds otherwise than the stencil: on
+    # stiff draws (short arm, fine grid) by up to 9e-12 of the state within a few steps
+    # (measured over 1500 random draws), on the paper's parameters by 6e-13 over 10 s
+    assert_close(default, c, n_cells, params.arm_length, rtol=DENSE_RTOL)
 
 
 # ------------------------------------------------------------------ state

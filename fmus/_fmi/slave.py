@@ -628,11 +628,16 @@ class CoSimulationSlave(Fmi2Slave):
 
         variables = list(self.vars.values())
         index_of = {v.name: i + 1 for i, v in enumerate(variables)}
+        by_name = {v.name: v for v in variables}
         for element in root.find("ModelVariables"):
             meta = self._meta.get(element.get("name"))
             if meta is None:
                 continue
             typed = element[0]  # the <Real>, <Integer> or <Boolean> child
+            if typed.tag == "Real" and typed.get("start") is not None:
+                # the shortest literal that reads back as the default exactly (pythonfmu's 16
+                # digits miss some doubles, e.g. pi/3 + 0.1, by an ulp)
+                typed.set("start", repr(float(by_name[element.get("name")].start)))
             if meta["unit"] is not None:
                 typed.set("unit", meta["unit"])
             for key in ("min", "max"):
