@@ -263,7 +263,8 @@ def test_overflowing_forces_are_a_discarded_step(arm):
     with pytest.raises(FMICallException) as raised:
         arm.do_step(0.0, STEP)
     assert raised.value.status == 2   # fmi2Discard
-    assert any("arm state became non-finite" in text for text in arm.errors()), arm.messages
+    assert any(status == 2 and "arm state became non-finite" in text
+               for status, _, text in arm.messages), arm.messages
 
 
 # ------------------------------------------------------------------ many instances
