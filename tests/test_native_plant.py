@@ -246,8 +246,10 @@ def _factor():
 def cases(draw):
     paper = vars(ArmParameters())
     params = ArmParameters(**{name: value * draw(_factor()) for name, value in paper.items()})
-    n_cells = draw(st.integers(2, 160))
-    initial = ArmInitialState(*(draw(st.floats(-2.0, 2.0)) for _ in range(4)))
+    n_cells = draw(st.one_of(st.integers(2, 160), st.integers(161, MAX_CELLS)))
+    # the paper's shape of initial state, or any nodal state (drawn through a seed)
+    initial = draw(st.one_of(st.builds(ArmInitialState, *(st.floats(-2.0, 2.0) for _ in range(4))),
+                             st.integers(0, 2 ** 32 - 1)))
     n_steps = draw(st.integers(1, 12))
     forces = draw(st.lists(st.tuples(*(st.floats(-50.0, 50.0) for _ in range(3))),
                            min_size=n_steps, max_size=n_steps))
@@ -255,14 +257,22 @@ def cases(draw):
     return params, n_cells, initial, forces, substeps, draw(st.booleans()), draw(st.floats(-5.0, 5.0))
 
 
-@settings(max_examples=120, deadline=None, derandomize=True,
+@settings(max_examples=80, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(cases())
 def test_random_parameters_states_forces_and_steps(lib, case):
     params, n_cells, initial, forces, substeps, disturbances, start = case
     models = [python_arm(params, n_cells, True), ArmModel(params, n_cells), CArm(lib, params, n_cells)]
+    if isinstance(initial, int):
+        rng = np.random.default_rng(initial)
+        theta, theta_dot = rng.uniform(-2.0, 2.0, 2)
+        nodal = rng.standard_normal((4, n_cells + 1)) * rng.uniform(0.0, 2.0, (4, 1))
+        nodal[:, 0] = 0.0
     for model in models:
-        model.set_paper_initial_state(initial)
+        if isinstance(initial, int):
+            model.set_state(theta, theta_dot, *nodal)
+        else:
+            model.set_paper_initial_state(initial)
     step = substeps * models[0].stable_step()
     stencil, default, c = replay(models, forces, step, disturbances, start)
     assert_bit_identical(stencil, c)

@@ -135,10 +135,14 @@ def _signals(fmu_dir: Path, system: str, replace, stop_time: float):
 
 
 @pytest.mark.parametrize("stop_time", [1.0, pytest.param(10.0, marks=pytest.mark.slow)])
-@pytest.mark.parametrize("system", ["paper", "free"])
+@pytest.mark.parametrize("system", ["paper", "free", "baseline"])
 def test_runs_equal_the_python_plants(fmu_dir, fmus, system, stop_time):
     """`run <system> --replace plant=TimoshenkoArmC.fmu` against the Python plant: max |difference|
-    per signal over the run (printed), within RUN_RTOL of the signal's largest value."""
+    per signal over the run (printed), within RUN_RTOL of the signal's largest value. The
+    baseline's commands are compared from the second sample on: at t = 0 its varpi_1 =
+    alpha(s) - gamma'(s) is 0 in the Python run and -1.4e-14 in the C one (the tip slope's
+    round-off, 64 ulp of 0.5 but 1 ulp of its terms), and sgn(varpi_1) makes that a 0.5 N jump
+    of the command (which the backlash then absorbs: tau differs by 6e-13)."""
     python, c = (_signals(fmu_dir, system, replace, stop_time)
                  for replace in (None, {"plant": str(fmus["c"])}))
     figures = {}
@@ -146,7 +150,8 @@ def test_runs_equal_the_python_plants(fmu_dir, fmus, system, stop_time):
         assert recorded_python.dtype.names == recorded_c.dtype.names
         assert recorded_python["time"].tobytes() == recorded_c["time"].tobytes()
         for name in recorded_python.dtype.names[1:]:
-            difference = float(np.max(np.abs(recorded_python[name] - recorded_c[name])))
+            first = 1 if system == "baseline" and name.endswith("_command") else 0
+            difference = float(np.max(np.abs(recorded_python[name][first:] - recorded_c[name][first:])))
             scale = float(np.max(np.abs(recorded_python[name])))
             figures[name] = difference
             assert difference <= RUN_RTOL * scale, (name, difference, scale)
