@@ -72,8 +72,8 @@ static const char *python_repr(double x, char text[40])
     }
     p = scientific;
     if (*p == '-') *out++ = *p++;
-    for (; *p != 'e'; ++p)
-        if (*p != '.') digits[n_digits++] = *p;
+    for (; *p != 'e'; ++p) /* the digits, whatever the locale's decimal point */
+        if (*p >= '0' && *p <= '9') digits[n_digits++] = *p;
     exponent = atoi(p + 1);
     while (n_digits > 1 && digits[n_digits - 1] == '0') --n_digits;
     if (exponent < -4 || exponent >= 16) {

@@ -188,8 +188,8 @@ ArmStatus arm_check_caches(const ArmModel *model, char *message, size_t message_
  * nothing. */
 ArmStatus arm_advance(ArmModel *model, double t0, double H, ArmForces forces, void *context,
                       char *message, size_t message_size);
-/* the same with exactly n_substeps >= 1 substeps, no stability rule (convergence studies);
- * the blow-up detector runs */
+/* the same with exactly n_substeps substeps (ARM_INVALID if < 1), no stability rule
+ * (convergence studies); the blow-up detector runs */
 ArmStatus arm_advance_substeps(ArmModel *model, double t0, double H, long n_substeps,
                                ArmForces forces, void *context, char *message,
                                size_t message_size);
