@@ -437,6 +437,35 @@ def test_set_state_rejects_wrong_length():
         AdaptiveFTCLaw(derivative_mode=2).set_state([0.0] * 6)
 
 
+@pytest.mark.parametrize("kind", ["adaptive", "baseline"])
+@pytest.mark.parametrize("entry, value, name", [
+    (1, float("nan"), "state[1] (time of held sample 1)"),
+    (1, float("inf"), "state[1] (time of held sample 1)"),
+    (4, float("nan"), "state[4] (held sample 1, value 3)"),
+    (7, float("-inf"), "state[7] (time of held sample 2)"),
+    (12, float("nan"), "state[12] (held sample 2, value 5)"),
+    (7, 0.5, "state[7] (time of held sample 2)"),     # not later than sample 1 (t = 0.5)
+    (7, 0.25, "state[7] (time of held sample 2)"),
+])
+def test_set_state_rejects_bad_held_samples(kind, entry, value, name):
+    """Held samples must have finite times, later for the newer, and finite values: otherwise
+    the estimate divides by a zero or NaN spacing (a ZeroDivisionError or NaN rates later)."""
+    law = AdaptiveFTCLaw(derivative_mode=2) if kind == "adaptive" else BaselineLaw(derivative_mode=2)
+    offset = 6 if kind == "adaptive" else 0
+    held = [2.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 0.75, 1.0, 2.0, 3.0, 4.0, 5.0]
+    law.set_state([1.0] * offset + held)          # a good state is taken
+    good = law.get_state()
+    bad = list(held)
+    bad[entry] = value
+    with pytest.raises(ValueError) as ei:
+        law.set_state([1.0] * offset + bad)
+    assert_names(ei, name, value)
+    assert law.get_state() == good                # refused: nothing changed
+    # the slots past the sample count are not samples: anything goes there
+    unused = [1.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, float("nan"), *[float("nan")] * 5]
+    law.set_state([1.0] * offset + unused)
+
+
 # ---------------------------------------------------------------------------------------
 # 5. bad parameters and inputs
 # ---------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from .. import _checks
+from .parameters import ANY_FINITE
 
 _ALLOWED_COUNTS = (0.0, 1.0, 2.0)
 
@@ -128,6 +129,23 @@ class BackwardDifferenceEstimator:
         values = [
             list(map(float, s[2 + j * stride: 1 + (j + 1) * stride])) for j in range(self.order)
         ]
+        self._check_samples(int(count), times, values)
         self._count = int(count)
         self._times = times
         self._values = values
+
+    def _check_samples(self, count: int, times: list[float], values: list[list[float]]) -> None:
+        """The held samples of a state (the first ``count``): finite times, the newer later,
+        finite values; ValueError naming the entry of ``get_state()`` otherwise."""
+        stride = 1 + self.width
+        for j in range(count):
+            position = 1 + j * stride
+            _checks.finite(f"state[{position}] (time of held sample {j + 1})", times[j],
+                           ANY_FINITE)
+            for k, value in enumerate(values[j]):
+                _checks.finite(f"state[{position + 1 + k}] (held sample {j + 1}, value {k + 1})",
+                               value, ANY_FINITE)
+            if j and not times[j] > times[j - 1]:
+                raise ValueError(
+                    f"state[{position}] (time of held sample {j + 1}) = {times[j]!r} is outside "
+                    f"the allowed range: later than the time of held sample {j}, {times[j - 1]!r}")

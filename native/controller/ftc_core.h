@@ -143,7 +143,8 @@ FtcStatus ftc_estimator_estimate(const double *held, int order, double t,
 FtcStatus ftc_estimator_commit(double *held, int order, double t,
                                const double values[FTC_N_POSITIONS], char *message);
 /* set_state's check of a state s (ftc_estimator_state_size(order) entries): the sample count
- * s[0] is 0..order (times and values are taken as they are, as derivatives.py does) */
+ * s[0] is 0..order, the first s[0] held samples have finite times [s], the newer later, and
+ * finite values (the slots past the count are not samples: anything goes) */
 FtcStatus ftc_estimator_check_state(const double *s, int order, char *message);
 
 /* ------------------------------------------------------------------ laws.py: the laws */
@@ -182,7 +183,7 @@ size_t ftc_state_size(const FtcLaw *law);
 /* copy the state (ftc_state_size entries) into s */
 void ftc_get_state(const FtcLaw *law, double *s);
 /* restore a state of `size` entries exactly; FTC_ERROR (law unchanged) for a wrong size, a
- * non-finite qhat/Qhat or a bad sample count */
+ * non-finite qhat/Qhat or bad held samples (ftc_estimator_check_state) */
 FtcStatus ftc_set_state(FtcLaw *law, const double *s, size_t size, char *message);
 /* the current estimates qhat_1..3 [1] and Qhat_1m..3m [N, N.m, N.m] (adaptive; baseline: 0) */
 void ftc_estimates(const FtcLaw *law, double qhat[FTC_N_CHANNELS], double Qhat[FTC_N_CHANNELS]);
