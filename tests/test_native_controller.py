@@ -358,6 +358,22 @@ def test_random_runs_bit_identical(lib, parameters, start, sequence):
                                          else [0.0] * 6)
 
 
+@given(H=st.one_of(st.floats(1e-6, 1e3), st.sampled_from([0.5, 0.25, 1.0, 2.0, 10.0])),
+       rate=st.one_of(st.floats(0.0, 1e3), st.sampled_from([0.0, 0.4, 0.2, 1.0, 0.1])),
+       channel=st.integers(0, 5))
+@settings(max_examples=300, deadline=None)
+def test_substep_count_same(lib, H, rate, channel):
+    """max(1, ceil(H max(phi, varphi) / 0.1)), exact-integer quotients included (H = 0.5,
+    phi = 0.4: 2 sub-steps), and the same refusal beyond MAX_SUBSTEPS."""
+    leakage = [0.0] * 6
+    leakage[channel] = rate
+    gains = dict(PAPER_GAINS, phi=tuple(leakage[:3]), varphi=tuple(leakage[3:]))
+    py, c = make_both(lib, "adaptive", gains, PAPER_DESIGN)
+    assert construct(lambda: c.substep_count(H)) == construct(lambda: py.substep_count(H))
+    if H == 0.5 and rate == 0.4:
+        assert c.substep_count(H) == 2
+
+
 @given(m=st.lists(st.floats(-1e6, 1e6), min_size=11, max_size=11), theta_d=st.floats(-4, 4),
        parameters=parameter_sets(), q=st.floats(-1e3, 1e3), Q=st.floats(-1e3, 1e3))
 @settings(max_examples=300, deadline=None)
