@@ -59,6 +59,11 @@ class NativeBlock:
 NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block in (
     NativeBlock("FaultyActuatorC", "FaultyActuator",
                 ("actuator/actuator_core.c", "actuator/FaultyActuatorC.c")),
+    NativeBlock("AdaptiveFTCC", "AdaptiveFTC",
+                ("controller/ftc_core.c", "controller/ftc_block.c", "controller/AdaptiveFTCC.c")),
+    NativeBlock("BaselineControllerC", "BaselineController",
+                ("controller/ftc_core.c", "controller/ftc_block.c",
+                 "controller/BaselineControllerC.c")),
 )}
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
