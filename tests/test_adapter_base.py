@@ -216,3 +216,28 @@ def test_a_built_fmu_refuses_an_unknown_value_reference_after_planned_calls(fmu_
         with pytest.raises(FMICallException) as info:
             fmu.do_step(0.0, 1e-3)
         assert info.value.status == 2
+
+
+def test_the_model_description_start_is_the_small_slave_start_exactly():
+    """pythonfmu writes a Real start with 16 significant digits, which is not every double
+    (pi/3 came out as 1.047197551196598, one ulp off): to_xml writes the exact value."""
+    slave = _ScalingSlave(instance_name="s", resources=None)
+    slave.add_parameter("third", math.pi / 3, "1", "pi/3")
+    starts = {v.get("name"): v[0].get("start") for v in slave.to_xml().find("ModelVariables")}
+    assert float(starts["third"]) == math.pi / 3
+    assert float(starts["gain"]) == 2.0 and float(starts["a"]) == 0.0
+
+
+@pytest.mark.parametrize("identifier", ["AdaptiveFTC", "BaselineController", "TimoshenkoArm",
+                                        "FaultyActuator"])
+def test_every_real_start_is_the_value_the_fmu_starts_with(fmu_dir, identifier):
+    """A master that sets the declared start values (or a native twin generated from them) gets
+    the FMU's own start values exactly: as fmi2GetReal reads them in initialization mode."""
+    from fmi_harness import FMUInstance
+
+    with FMUInstance(fmu_dir / f"{identifier}.fmu") as fmu:
+        names = [name for name, v in fmu.variables.items()
+                 if v.type == "Real" and v.causality in ("parameter", "input")]
+        fmu.setup(0.0)
+        fmu.enter_initialization()
+        assert fmu.get(names) == [float(fmu.variables[name].start) for name in names]

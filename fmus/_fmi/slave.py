@@ -99,7 +99,7 @@ class CoSimulationSlave(Fmi2Slave):
         if kind is Real and unit not in UNITS:
             raise KeyError(f"unit {unit!r} of variable {name!r} is not in fmus._fmi.units.UNITS")
         self._meta[name] = dict(unit=unit if kind is Real else None, min=minimum, max=maximum,
-                                depends_on=depends_on)
+                                depends_on=depends_on, start=start)
         if causality == Fmi2Causality.output:
             role, position = "output", len(self._outputs)
             span = self._group_span.get(group)
@@ -635,6 +635,8 @@ class CoSimulationSlave(Fmi2Slave):
             typed = element[0]  # the <Real>, <Integer> or <Boolean> child
             if meta["unit"] is not None:
                 typed.set("unit", meta["unit"])
+            if typed.tag == "Real" and meta["start"] is not None:  # exact (pythonfmu: %.16g)
+                typed.set("start", repr(float(meta["start"])))
             for key in ("min", "max"):
                 if meta[key] is not None:
                     typed.set(key, f"{meta[key]:.16g}" if typed.tag == "Real" else str(int(meta[key])))
