@@ -31,6 +31,11 @@ MEASUREMENTS = ("theta", "theta_dot", "gamma_tip", "gamma_tip_dot", "gamma_slope
                 "alpha_slope_tip_dot", "x_tip_dot")
 
 
+#: what a variable of the model description declares (fmpy's attribute names)
+VARIABLE_ATTRIBUTES = ("name", "valueReference", "type", "causality", "variability", "initial",
+                       "start", "unit", "min", "max", "description")
+
+
 def _pair(native_dir, fmu_dir, identifier):
     return native_dir / f"{identifier}.fmu", fmu_dir / f"{TWINS[identifier]}.fmu"
 
@@ -47,13 +52,12 @@ def test_same_interface_as_the_python_twin(native_dir, fmu_dir, identifier):
     assert c.coSimulation.modelIdentifier == identifier and c.guid != py.guid
     assert c.coSimulation.needsExecutionTool is False
 
-    def variables(md):
-        return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.initial,
-                 v.start, v.unit, v.min, v.max, v.description) for v in md.modelVariables]
-
-    assert variables(c) == variables(py)
-    assert [(o.variable.name, [d.name for d in o.dependencies]) for o in c.outputs] == \
-        [(o.variable.name, [d.name for d in o.dependencies]) for o in py.outputs]
+    for ours, theirs in zip(c.modelVariables, py.modelVariables, strict=True):
+        assert [getattr(ours, a) for a in VARIABLE_ATTRIBUTES] == \
+            [getattr(theirs, a) for a in VARIABLE_ATTRIBUTES]
+    for ours, theirs in zip(c.outputs, py.outputs, strict=True):
+        assert ours.variable.name == theirs.variable.name
+        assert [d.name for d in ours.dependencies] == [d.name for d in theirs.dependencies]
 
 
 # ------------------------------------------------------------------ the closed loops

@@ -12,21 +12,11 @@
 #include "AdaptiveFTCC_description.h"
 #include "ftc_block.h"
 
-#define TRIPLE(name) {VR_##name##_1, VR_##name##_2, VR_##name##_3}
-#define NONE3 {NO_VARIABLE, NO_VARIABLE, NO_VARIABLE}
-
 static const FtcReferences REFERENCES = {
-    FTC_ADAPTIVE,
-    {VR_theta, VR_theta_dot, VR_gamma_tip, VR_gamma_tip_dot, VR_gamma_slope_tip,
-     VR_gamma_slope_tip_dot, VR_alpha_tip, VR_alpha_tip_dot, VR_alpha_slope_tip,
-     VR_alpha_slope_tip_dot, VR_x_tip_dot},
-    VR_k, VR_k1, VR_k2, VR_k3, VR_k4,
-    TRIPLE(phi), TRIPLE(varphi), NONE3,
-    VR_omega, VR_K, VR_M, VR_EI, VR_J, VR_I_h, VR_arm_length,
-    VR_theta_d, VR_derivative_mode,
-    TRIPLE(qhat_initial), TRIPLE(Qhat_initial),
-    {VR_tip_force_command, VR_tip_moment_command, VR_hub_torque_command}, TRIPLE(varpi),
-    TRIPLE(qhat), TRIPLE(Qhat)};
+    FTC_SHARED_REFERENCES(FTC_ADAPTIVE),
+    .phi = FTC_TRIPLE(phi), .varphi = FTC_TRIPLE(varphi), .varrho = FTC_NO_TRIPLE,
+    .omega = VR_omega, .qhat_initial = FTC_TRIPLE(qhat_initial),
+    .Qhat_initial = FTC_TRIPLE(Qhat_initial), .qhat = FTC_TRIPLE(qhat), .Qhat = FTC_TRIPLE(Qhat)};
 
 static void *create(const double *values, BlockMessage message)
 {

@@ -13,21 +13,11 @@
 #include "BaselineControllerC_description.h"
 #include "ftc_block.h"
 
-#define TRIPLE(name) {VR_##name##_1, VR_##name##_2, VR_##name##_3}
-#define NONE3 {NO_VARIABLE, NO_VARIABLE, NO_VARIABLE}
-
 static const FtcReferences REFERENCES = {
-    FTC_BASELINE,
-    {VR_theta, VR_theta_dot, VR_gamma_tip, VR_gamma_tip_dot, VR_gamma_slope_tip,
-     VR_gamma_slope_tip_dot, VR_alpha_tip, VR_alpha_tip_dot, VR_alpha_slope_tip,
-     VR_alpha_slope_tip_dot, VR_x_tip_dot},
-    VR_k, VR_k1, VR_k2, VR_k3, VR_k4,
-    NONE3, NONE3, TRIPLE(varrho),
-    NO_VARIABLE, VR_K, VR_M, VR_EI, VR_J, VR_I_h, VR_arm_length,
-    VR_theta_d, VR_derivative_mode,
-    NONE3, NONE3,
-    {VR_tip_force_command, VR_tip_moment_command, VR_hub_torque_command}, TRIPLE(varpi),
-    NONE3, NONE3};
+    FTC_SHARED_REFERENCES(FTC_BASELINE),
+    .phi = FTC_NO_TRIPLE, .varphi = FTC_NO_TRIPLE, .varrho = FTC_TRIPLE(varrho),
+    .omega = NO_VARIABLE, .qhat_initial = FTC_NO_TRIPLE, .Qhat_initial = FTC_NO_TRIPLE,
+    .qhat = FTC_NO_TRIPLE, .Qhat = FTC_NO_TRIPLE};
 
 static void *create(const double *values, BlockMessage message)
 {

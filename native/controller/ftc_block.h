@@ -14,6 +14,23 @@
  * phi, varphi, omega, initial estimates or estimate outputs: the core's defaults are used) */
 #define NO_VARIABLE (-1)
 
+/* for the adapters' tables, where the generated VR_<name> constants are defined: a channel
+ * triple name[1..3], no triple, and the references both controllers have (designated
+ * initializers: each adapter adds its own, NO_VARIABLE for what it lacks) */
+#define FTC_TRIPLE(name) {VR_##name##_1, VR_##name##_2, VR_##name##_3}
+#define FTC_NO_TRIPLE {NO_VARIABLE, NO_VARIABLE, NO_VARIABLE}
+#define FTC_SHARED_REFERENCES(law_kind)                                                       \
+    .kind = law_kind,                                                                        \
+    .measurements = {VR_theta, VR_theta_dot, VR_gamma_tip, VR_gamma_tip_dot,                 \
+                     VR_gamma_slope_tip, VR_gamma_slope_tip_dot, VR_alpha_tip,               \
+                     VR_alpha_tip_dot, VR_alpha_slope_tip, VR_alpha_slope_tip_dot,           \
+                     VR_x_tip_dot},                                                          \
+    .k = VR_k, .k1 = VR_k1, .k2 = VR_k2, .k3 = VR_k3, .k4 = VR_k4, .K = VR_K, .M = VR_M,      \
+    .EI = VR_EI, .J = VR_J, .I_h = VR_I_h, .arm_length = VR_arm_length, .theta_d = VR_theta_d, \
+    .derivative_mode = VR_derivative_mode,                                                   \
+    .commands = {VR_tip_force_command, VR_tip_moment_command, VR_hub_torque_command},        \
+    .varpi = FTC_TRIPLE(varpi)
+
 /* the value references of one controller FMU, by what they are */
 typedef struct {
     FtcKind kind;
