@@ -85,10 +85,11 @@ def _declare(lib) -> None:
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    """ftc_core.c alone, compiled with the native build's flags."""
+    """ftc_core.c alone, compiled with the native build's flags (its symbols visible: the FMUs
+    export only the fmi2 functions)."""
     library = tmp_path_factory.mktemp("ftc_core") / "libftc_core.so"
-    subprocess.run(["gcc", *CFLAGS, "-o", str(library), str(CORE), "-lm"], check=True,
-                   capture_output=True)
+    subprocess.run(["gcc", *CFLAGS, "-fvisibility=default", "-o", str(library), str(CORE), "-lm"],
+                   check=True, capture_output=True)
     handle = ctypes.CDLL(str(library))
     _declare(handle)
     return handle
