@@ -7,7 +7,8 @@ must be bit-identical: the paper's and the baseline's closed loops with the cont
 derivative mode, through rollbacks and serialized states. The C layer's own checks (declared
 ranges, NaN at the set call, state machine) are tested for every native block in
 tests/test_native_layer.py; here: what the controller core adds (the strict > 0 of the design
-values, the held-sample times of modes 1/2, the state's content) and the interface.
+values, the held-sample times of modes 1/2, the RK4 sub-step limit, the state's content) and
+the interface.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from fmi_harness import STATUS_ERROR, FMICallException, FMUInstance, started
+from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance, started
 from orchestration.api import simulate_system
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native FMUs need gcc")
@@ -191,18 +192,34 @@ def test_core_rules_give_fmi2error_naming_the_parameter(native_dir, fmu_dir, ide
         assert any(expected in text for text in twin.errors()), twin.errors()
 
 
-@pytest.mark.parametrize("identifier", TWINS)
-def test_a_step_back_in_time_in_mode_1_is_an_error_naming_the_times(native_dir, identifier):
-    """Modes 1/2 hold the sample of each step: a step from an earlier time (no rollback) cannot
-    be estimated; fmi2Error with the times in the message, and the instance is in error."""
-    with started(native_dir / f"{identifier}.fmu", {"derivative_mode": 1}) as instance:
-        instance.do_step(0.0, 0.01)
-        instance.do_step(0.01, 0.01)
-        with pytest.raises(FMICallException) as raised:
-            instance.do_step(0.005, 0.01)
-        assert raised.value.status == STATUS_ERROR
-        assert any("fmi2DoStep" in text and "t = 0.005 is outside the allowed range: later "
-                   "than the newest held sample time 0.01" in text
-                   for text in instance.errors()), instance.errors()
-        with pytest.raises(FMICallException):
-            instance.do_step(0.02, 0.01)   # an instance in error steps no further
+STEP_FAILURES = [   # (block, parameters, the steps (t, H) up to the one refused, its message)
+    ("AdaptiveFTCC", {"derivative_mode": 1}, [(0.0, 0.01), (0.01, 0.01), (0.005, 0.01)],
+     "t = 0.005 is outside the allowed range: later than the newest held sample time 0.01"),
+    ("BaselineControllerC", {"derivative_mode": 2}, [(0.0, 0.01), (0.01, 0.01), (0.01, 0.01)],
+     "t = 0.01 is outside the allowed range: later than the newest held sample time 0.01"),
+    ("AdaptiveFTCC", {"phi[2]": 1.0}, [(0.0, 0.01), (0.01, 1e5)],
+     "H = 100000.0 s is out of range: the adaptive law (largest rate max(phi, varphi) = 1.0 "
+     "1/s) needs 1000000 RK4 sub-steps, more than the 100000 allowed per step (MAX_SUBSTEPS); "
+     "use a communication step <= 10000 s"),
+]
+
+
+@pytest.mark.parametrize("identifier, parameters, steps, expected", STEP_FAILURES)
+def test_a_step_the_law_cannot_take_is_discarded_as_by_the_twin(native_dir, fmu_dir, identifier,
+                                                                parameters, steps, expected):
+    """A step from a time not later than the held sample (modes 1/2, no rollback) or one
+    needing more RK4 sub-steps than allowed: fmi2Discard (the master may roll back and retry,
+    with a smaller step) with the Python core's message, as the Python twin; a further step
+    is refused."""
+    statuses = {}
+    for key, fmu in zip(("c", "python"), _pair(native_dir, fmu_dir, identifier)):
+        with started(fmu, parameters) as instance:
+            for t, h in steps[:-1]:
+                instance.do_step(t, h)
+            with pytest.raises(FMICallException) as raised:
+                instance.do_step(*steps[-1])
+            statuses[key] = raised.value.status
+            assert any(expected in text for _, _, text in instance.messages), instance.messages
+            with pytest.raises(FMICallException):
+                instance.do_step(steps[-1][0], 1e-3)
+    assert statuses == {"c": STATUS_DISCARD, "python": STATUS_DISCARD}

@@ -166,9 +166,12 @@ BlockStatus ftc_block_step(void *core, double time, double h, const double *valu
     char prefix[96];
     FtcMessage text;
     measurements_of(block->references, values, m);
+    /* a time not later than the held sample, too many RK4 sub-steps: the step cannot be taken
+     * (the master may roll back and retry, smaller), as the Python twin discards it */
     if (ftc_do_step(&block->law, time, h, m, text)) {
         snprintf(prefix, sizeof prefix, "doStep from t = %.9g s (step %.9g s) failed: ", time, h);
-        return refuse(message, prefix, text);
+        refuse(message, prefix, text);
+        return BLOCK_DISCARD;
     }
     return BLOCK_OK;
 }
