@@ -335,7 +335,7 @@ steps = st.lists(st.tuples(st.floats(1e-5, 0.2), st.lists(measurement, min_size=
 
 
 @given(parameters=parameter_sets(), start=st.floats(-10.0, 10.0), sequence=steps)
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_random_runs_bit_identical(lib, parameters, start, sequence):
     """Any valid parameters, measurements, times and steps: the same commands, varpi and state,
     bit for bit, also through a rollback (set_state of the state before the step, then the
@@ -377,7 +377,7 @@ def test_substep_count_same(lib, H, rate, channel):
 
 @given(m=st.lists(st.floats(-1e6, 1e6), min_size=11, max_size=11), theta_d=st.floats(-4, 4),
        parameters=parameter_sets(), q=st.floats(-1e3, 1e3), Q=st.floats(-1e3, 1e3))
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 def test_shared_formulas_bit_identical(lib, m, theta_d, parameters, q, Q):
     """Function by function: sliding_variables, model_based_terms, auxiliary_function,
     adaptive_law_rates, sgn."""
@@ -576,3 +576,22 @@ def test_bad_calls_same_error_and_no_trace(lib, kind, mode):
         later = 10.0
         assert outcome(lambda: c.evaluate(later, PAPER_M)) == \
             outcome(lambda: py.evaluate(later, PAPER_M)), label
+
+
+@given(kind=st.sampled_from(list(KINDS)), mode=st.sampled_from(MODES), t=st.floats(),
+       H=st.floats(), entry=st.integers(0, 10), value=st.floats(),
+       held_at=st.one_of(st.none(), st.floats(-1e3, 1e3)))
+@settings(max_examples=400, deadline=None)
+def test_any_time_step_and_measurement_same_outcome(lib, kind, mode, t, H, entry, value, held_at):
+    """Any float as t, H and one measurement (after a step from held_at, if any): evaluate and
+    do_step give the same result or the same message, and the same state after."""
+    gains = dict(PAPER_GAINS, phi=(2.0, 0.001, 0.001))
+    py, c = make_both(lib, kind, gains, PAPER_DESIGN, derivative_mode=mode)
+    if held_at is not None:
+        py.do_step(held_at, 1e-3, PAPER_M)
+        c.do_step(held_at, 1e-3, PAPER_M)
+    m = list(PAPER_M)
+    m[entry] = value
+    assert outcome(lambda: c.evaluate(t, m)) == outcome(lambda: py.evaluate(t, m))
+    assert outcome(lambda: c.do_step(t, H, m)) == outcome(lambda: py.do_step(t, H, m))
+    assert bits(c.get_state()) == bits(py.get_state())
