@@ -231,6 +231,16 @@ def test_format_real_edges(lib, x):
     assert lib.ftc_format_real(x, text).decode() == repr(x)
 
 
+def test_format_real_powers_of_two_and_neighbours(lib):
+    """Where the rounding interval is lopsided (a power of two: wider above than below), and
+    the doubles next to each, over the whole exponent range."""
+    text = ctypes.create_string_buffer(40)
+    for k in range(-1074, 1024):
+        x = math.ldexp(1.0, k)
+        for y in (x, math.nextafter(x, 0.0), math.nextafter(x, math.inf), -x):
+            assert lib.ftc_format_real(y, text).decode() == repr(y)
+
+
 # ------------------------------------------------------------------ parameters
 def test_defaults_are_the_python_ones(lib):
     gains, design, qhat, Qhat = Gains(), Design(), Triple(), Triple()

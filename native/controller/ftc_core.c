@@ -39,11 +39,12 @@ static FtcStatus refuse(char *message, const char *format, ...)
     return FTC_ERROR;
 }
 
-/* whether the digits d1 d2 ... dn with x = 0.d1d2...dn * 10^decpt read back as x */
+/* whether the digits d1 d2 ... dn with x = 0.d1d2...dn * 10^decpt read back as x (written
+ * as the integer d1d2...dn * 10^(decpt - n): no decimal point, whatever the C locale) */
 static int reads_back(const char *digits, int decpt, double x)
 {
     char text[48];
-    snprintf(text, sizeof text, "0.%se%d", digits, decpt);
+    snprintf(text, sizeof text, "%se%d", digits, decpt - (int)strlen(digits));
     return strtod(text, NULL) == x;
 }
 
