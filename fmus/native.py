@@ -65,6 +65,11 @@ NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block
     NativeBlock("FaultyActuatorC", "FaultyActuator",
                 ("actuator/actuator_core.c", "actuator/FaultyActuatorC.c")),
     NativeBlock("TimoshenkoArmC", "TimoshenkoArm", ("plant/arm_core.c", "plant/TimoshenkoArmC.c")),
+    NativeBlock("AdaptiveFTCC", "AdaptiveFTC",
+                ("controller/ftc_core.c", "controller/ftc_block.c", "controller/AdaptiveFTCC.c")),
+    NativeBlock("BaselineControllerC", "BaselineController",
+                ("controller/ftc_core.c", "controller/ftc_block.c",
+                 "controller/BaselineControllerC.c")),
 )}
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
