@@ -15,13 +15,14 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
+from .blockset import blocks_that_ran, with_blocks
+from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
                        STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 from .master import SimulationError, SimulationResult, simulate
 from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
-from .replacement import parse_map, rename_parameters, replace_components
+from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
 from .runfiles import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
                        run_folder)
 from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
@@ -133,7 +134,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
                     ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                    figure_format: str = "png") -> RunReport:
+                    figure_format: str = "png", blocks: str = BLOCKS) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -168,6 +169,10 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     allow_external_fmus  run FMUs a system file names outside its folder / archive (absolute
                       or '..' sources; else SystemDescriptionError, ``orchestration.sandbox``)
     ssp_size_limit    at most this many bytes extracted from an .ssp (declared and actual)
+    blocks            "python" (default): the FMUs the system names; "native": each pythonfmu
+                      component on its C twin <fmu_dir>/<identifier>C.fmu (``timoshenko-cosim
+                      build --native``; SystemDescriptionError naming a twin not built), before
+                      ``replace`` (``orchestration.blockset``)
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
     result files only (a previous run's are removed first) and the user's other files. A run
@@ -179,10 +184,12 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     overrides = rename_parameters(split_assignments(set), renames)
     # an .ssp's extraction lives as long as the run (removed however it ends)
     with loaded_system(system, fmu_dir, stop_time or STOP_TIME, allow_external_fmus=allow_external_fmus,
-                       ssp_size_limit=ssp_size_limit) as loaded:
+                       ssp_size_limit=ssp_size_limit) as read:
+        loaded = with_blocks(read, blocks, fmu_dir, replaced=parse_replacements(replace))
         description = replace_components(loaded, replace, map, overrides)
         label = _label(system, loaded, set=set, replace=replace, map=map, stop_time=stop_time,
-                       step=step, ordering=ordering)
+                       step=step, ordering=ordering, blocks=blocks,
+                       components=blocks_that_ran(description))
         out = Path(out_dir) if out_dir is not None else None
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
                         task=f"run of {description.name}"):
@@ -296,14 +303,15 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
-                    envelope=None, figure_format: str = "png") -> dict[str, RunReport]:
+                    envelope=None, figure_format: str = "png",
+                    blocks: str = BLOCKS) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
     each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
     comparison.json. ``set`` applies
     to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
     ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
     :func:`simulate_system` (``overwrite``, ``wait_for_lock``), and both runs judged by the
-    same ``envelope`` (as there)."""
+    same ``envelope`` (as there), on the same ``blocks`` ("python" or "native")."""
     import contextlib
     import json
 
@@ -320,7 +328,8 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                                              step=step, set=common + per_side[label],
                                              out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
-                                             envelope=envelope, figure_format=figure_format)
+                                             envelope=envelope, figure_format=figure_format,
+                                             blocks=blocks)
         if out_dir is not None:
             from .figures import comparison_figure
 

@@ -8,8 +8,8 @@ import math
 import sys
 from pathlib import Path
 
-from .defaults import (FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
-                       STEP, STEPPING, STEPPINGS, STOP_TIME)
+from .defaults import (BLOCK_SETS, BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
+                       PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME)
 
 
 def _cmd_build(args) -> int:
@@ -141,7 +141,8 @@ def _cmd_run(args) -> int:
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
             envelope=args.envelope or None, allow_external_fmus=args.allow_external_fmus,
-            ssp_size_limit=size_limit_bytes(args.ssp_size_limit), figure_format=args.figure_format)
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit), figure_format=args.figure_format,
+            blocks=args.blocks)
     except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -174,7 +175,7 @@ def _cmd_compare(args) -> int:
                                   set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None,
-                                  figure_format=args.figure_format)
+                                  figure_format=args.figure_format, blocks=args.blocks)
     except SimulationError as error:
         return _report_failure(error)
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
@@ -201,6 +202,10 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
                         help="folder of the project's FMUs for the built-in systems (built if missing)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
+                        help="python (default): the FMUs the system names; native: each "
+                             "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
+                             "--native), before any --replace (README 'Native edition')")
     parser.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
                         help="when a run counts as diverged: COMPONENT.VARIABLE (fnmatch "
                              "pattern) within |value - centre| <= LIMIT instead of its default "

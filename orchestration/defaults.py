@@ -29,6 +29,11 @@ ORDERING: str = "gauss-seidel"
 STEPPINGS: tuple[str, ...] = ("auto", "compiled", "python")
 STEPPING: str = "auto"
 
+#: the block sets (``orchestration.blockset``): the FMUs the system names ("python"), or their
+#: native C twins ("native"); and the default among them
+BLOCK_SETS: tuple[str, ...] = ("python", "native")
+BLOCKS: str = "python"
+
 #: the desired hub angle theta_d [rad] of the paper's controllers (Section 4), bound in the
 #: built-in systems; the metrics measure the hub error from it when no component states its own
 THETA_D: float = math.pi / 3

@@ -6,7 +6,7 @@ The label names the system (a built-in name, a system file as given, or a System
 name) and, in parentheses, the command-line options that change what ran: every ``--set``,
 ``--replace`` and ``--map`` entry in the order given, and ``--stop-time``, ``--step`` and
 ``--ordering`` where they differ from the defaults (the system's own stop time, 1 ms,
-gauss-seidel). Recording intervals, the stepping executor and the envelope are left out: they
+gauss-seidel), with ``--blocks`` first where not python (``paper (--blocks native)``). Recording intervals, the stepping executor and the envelope are left out: they
 do not change the trajectory. It is the title prefix of a run's figures, the ``run`` field of
 its ``metrics.json`` and the start of the description of its recorded system.
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .defaults import ORDERING as DEFAULT_ORDERING
+from .defaults import BLOCKS as DEFAULT_BLOCKS, ORDERING as DEFAULT_ORDERING
 
 
 def _literal(value) -> str:
@@ -42,8 +42,9 @@ def _as_dict(texts: list[str], parse=str) -> dict:
 @dataclass(frozen=True)
 class RunLabel:
     """What ran (see the module docstring). ``settings``: stop time [s] (None: the system's
-    own), step [s] and ordering of the run; ``options``: those of them that are not the default,
-    as (command-line option, value)."""
+    own), step [s], ordering and block set of the run; ``options``: those of them that are not
+    the default, as (command-line option, value); ``components``: component -> the model
+    identifier of the FMU that ran it (``orchestration.blockset``)."""
 
     system: str
     set: tuple[str, ...] = ()
@@ -51,13 +52,16 @@ class RunLabel:
     map: tuple[str, ...] = ()
     settings: dict = field(default_factory=dict)
     options: tuple[tuple[str, object], ...] = ()
+    components: dict = field(default_factory=dict)
 
     @property
     def text(self) -> str:
-        given = [f"{option} {entry}" for option, entries in
+        blocks = [f"--blocks {v}" for option, v in self.options if option == "--blocks"]
+        given = blocks + [f"{option} {entry}" for option, entries in
                  (("--set", self.set), ("--replace", self.replace), ("--map", self.map))
                  for entry in entries]
-        given += [f"{option} {_literal(value)}" for option, value in self.options]
+        given += [f"{option} {_literal(value)}" for option, value in self.options
+                  if option != "--blocks"]
         return f"{self.system} ({' '.join(given)})" if given else self.system
 
     def __str__(self) -> str:
@@ -71,7 +75,7 @@ class RunLabel:
                 "overrides": {"set": _as_dict(list(self.set), parse_value),
                               "replace": _as_dict(list(self.replace)),
                               "map": _as_dict(list(self.map))},
-                "settings": dict(self.settings)}
+                "settings": dict(self.settings), "components": dict(self.components)}
 
     def describe(self, description: str) -> str:
         """The description of the run's recorded system: the label, then the system's own."""
@@ -80,10 +84,12 @@ class RunLabel:
 
 def run_label(system: str, *, set=None, replace=None, map=None, stop_time: float | None = None,
               system_stop_time: float | None = None, step: float, default_step: float,
-              ordering: str = DEFAULT_ORDERING) -> RunLabel:
+              ordering: str = DEFAULT_ORDERING, blocks: str = DEFAULT_BLOCKS,
+              components: dict | None = None) -> RunLabel:
     """The label of a run of ``system`` (its name as given) with these arguments of
-    ``simulate_system``; ``system_stop_time``: the system's own stop time [s]."""
-    options = []
+    ``simulate_system``; ``system_stop_time``: the system's own stop time [s]; ``components``:
+    component -> model identifier of what ran."""
+    options = [("--blocks", blocks)] if blocks != DEFAULT_BLOCKS else []
     if stop_time is not None and stop_time != system_stop_time:
         options.append(("--stop-time", float(stop_time)))
     if step != default_step:
@@ -91,9 +97,9 @@ def run_label(system: str, *, set=None, replace=None, map=None, stop_time: float
     if ordering != DEFAULT_ORDERING:
         options.append(("--ordering", ordering))
     settings = {"stop_time_s": system_stop_time if stop_time is None else float(stop_time),
-                "step_s": float(step), "ordering": ordering}
+                "step_s": float(step), "ordering": ordering, "blocks": blocks}
     return RunLabel(str(system), tuple(assignment_texts(set)), tuple(assignment_texts(replace)),
-                    tuple(assignment_texts(map)), settings, tuple(options))
+                    tuple(assignment_texts(map)), settings, tuple(options), dict(components or {}))
 
 
 def comparison_title(labels: dict[str, RunLabel]) -> str:

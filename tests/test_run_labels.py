@@ -66,7 +66,8 @@ def test_label_lists_the_overrides_as_given_and_the_non_default_settings():
                                            "controller.k": 30, "plant.energy_check": False},
                                    "replace": {"actuator": "My Act.fmu"},
                                    "map": {"controller.theta": "y_meas"}}
-    assert record["settings"] == {"stop_time_s": 2.0, "step_s": 5e-4, "ordering": "jacobi"}
+    assert record["settings"] == {"stop_time_s": 2.0, "step_s": 5e-4, "ordering": "jacobi",
+                                  "blocks": "python"}
 
 
 def test_label_of_a_default_run_is_the_system_name_and_cli_text_is_kept_as_given():

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..api import loaded_system, split_assignments
+from ..blockset import with_blocks
 from ..checks import binding_problem, check_system, load_model_descriptions
 from ..master import step_counts
 from ..metrics import compute_metrics
@@ -61,6 +62,7 @@ def _system_problems(spec: SweepSpec, label: str, fmu_dir) -> tuple[list[str], s
     reference = label if label in BUILTIN else _system_key(label, spec.base_dir)[1]
     try:
         with loaded_system(reference, fmu_dir, spec.stop_time, **spec.reading) as loaded:
+            loaded = with_blocks(loaded, spec.blocks, fmu_dir, replaced=spec.replace)
             system = replace_components(loaded, spec.replace, spec.map, _overrides(spec))
             descriptions, problems = load_model_descriptions(system)
             if problems:

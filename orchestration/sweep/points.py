@@ -18,6 +18,7 @@ from .errors import SweepSpecError
 from .spec import SweepSpec
 
 DEFAULT_FMU_DIR = defaults.FMU_DIR
+DEFAULT_BLOCKS = defaults.BLOCKS
 
 
 def _unit_sample(method: str, size: int, dimension: int, seed: int) -> np.ndarray:
@@ -65,6 +66,8 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
         identity["map"] = spec.map
     if spec.envelope is not None:  # likewise: a row's status depends on the envelope
         identity["envelope"] = spec.envelope
+    if spec.blocks != DEFAULT_BLOCKS:  # likewise: the C twins agree to 1e-12, not always bit for bit
+        identity["blocks"] = spec.blocks
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -100,6 +103,7 @@ class Task:
     step: float                      # communication step [s]
     output_interval: float | None    # signal recording interval [s]
     ordering: str                    # "gauss-seidel" or "jacobi"
+    blocks: str = DEFAULT_BLOCKS     # "python" or "native" (orchestration.blockset)
 
 def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[Task]:
     """Every run of the sweep (each point for each system), a :class:`Task` each; duplicate
@@ -118,6 +122,6 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[T
                 fixed=dict(spec.fixed), fmu_dir=fmu_dir, replace=dict(spec.replace),
                 map=dict(spec.map), envelope=spec.envelope, reading=dict(spec.reading),
                 stop_time=spec.stop_time, step=spec.step, output_interval=spec.output_interval,
-                ordering=spec.ordering))
+                ordering=spec.ordering, blocks=spec.blocks))
     return tasks
 

@@ -62,7 +62,7 @@ def run_point(task: Task) -> dict:
                 system, fmu_dir=task.fmu_dir, stop_time=task.stop_time,
                 step=task.step, output_interval=task.output_interval,
                 profile_interval=PROFILE_INTERVAL,
-                ordering=task.ordering, set={**task.fixed, **task.values},
+                ordering=task.ordering, blocks=task.blocks, set={**task.fixed, **task.values},
                 replace=task.replace, map=task.map,
                 envelope=task.envelope, figures=False, out_dir=None, progress=False,
                 **task.reading)

@@ -16,7 +16,7 @@ DEFAULT_METRIC = "max_abs_error_last_half_rad"
 METHODS = ("grid", "random", "latin-hypercube")
 _TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
              "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
-             "replace", "map", "envelope", "allow_external_fmus", "ssp_size_limit"}
+             "replace", "map", "envelope", "allow_external_fmus", "ssp_size_limit", "blocks"}
 
 
 @dataclass
@@ -33,6 +33,7 @@ class SweepSpec:
     step: float = defaults.STEP
     output_interval: float | None = defaults.OUTPUT_INTERVAL
     ordering: str = defaults.ORDERING
+    blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.blockset)
     fixed: dict = field(default_factory=dict)
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
@@ -97,7 +98,7 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         step=_positive(data, "step", defaults.STEP),
         output_interval=_positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
                                   allow_none=True),
-        ordering=ordering,
+        ordering=ordering, blocks=_blocks(data),
         fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
         reading=_reading(data),
         metrics=metrics, figure_x=figure.get("x"),
@@ -225,6 +226,15 @@ def _ordering(data: dict) -> str:
         raise SweepSpecError(f"SPEC: ordering must be {' or '.join(map(repr, algorithm.names()))}, "
                              f"got {ordering!r}")
     return ordering
+
+
+def _blocks(data: dict) -> str:
+    """The block set (``orchestration.blockset``; default: defaults.BLOCKS)."""
+    blocks = data.get("blocks", defaults.BLOCKS)
+    if blocks not in defaults.BLOCK_SETS:
+        raise SweepSpecError(f"SPEC: blocks must be {' or '.join(map(repr, defaults.BLOCK_SETS))}, "
+                             f"got {blocks!r}")
+    return blocks
 
 
 def _positive(data: dict, key: str, default, allow_none: bool = False) -> float | None:

@@ -1,0 +1,208 @@
+"""The native switch (``--blocks native``, ``orchestration.blockset``) and any mix of Python
+and C blocks in the paper's and the baseline's loop.
+
+The twin rule the orchestration states (model identifier + "C") is checked against the build's
+registry of native blocks (fmus/native.py); every subset of the loops' components swapped for
+its C twins (``--replace``; all of them by ``--blocks native``) runs the loop as the all-Python
+run does: bit for bit where each swapped block is bit-identical to its Python twin, else within
+the block's stated tolerance, per recorded signal. A twin that is not built is a clear error.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native FMUs need gcc")
+
+#: the components of the two closed loops
+LOOP_COMPONENTS = ("plant", "controller", "actuator")
+
+#: relative tolerance per native block against its Python twin, as the block's own equality
+#: tests state it (0: bit-identical, same IEEE operations in the same order)
+TOLERANCE = {"FaultyActuatorC": 0.0}
+
+
+def _registry() -> dict[str, str]:
+    """native model identifier -> its Python twin's, from the build (fmus/native.py)."""
+    from fmus import native
+
+    return {native.MODEL_IDENTIFIER: native.PYTHON_IDENTIFIER}
+
+
+@pytest.fixture(scope="module")
+def native_dir(tmp_path_factory) -> Path:
+    """Every FMU of the project with every native twin beside it (`build --native`)."""
+    out = tmp_path_factory.mktemp("native_loop")
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--native",
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
+    if done.returncode:
+        pytest.fail(f"build --native failed:\n{done.stdout}\n{done.stderr}", pytrace=False)
+    return out
+
+
+def test_the_orchestrations_twin_rule_names_every_registered_native_block():
+    from orchestration.blockset import native_twin
+
+    registry = _registry()
+    assert registry, "no native block registered"
+    for native, python in registry.items():
+        assert native_twin(python) == native
+    assert set(TOLERANCE) <= set(registry), "a tolerance for a block that is not registered"
+
+
+def test_the_orchestration_does_not_import_fmus_for_the_switch():
+    """blockset knows the twins by the rule only (the orchestration must not import fmus)."""
+    text = (ROOT / "orchestration" / "blockset.py").read_text()
+    assert "import fmus" not in text and "from fmus" not in text
+
+
+def test_a_twin_not_built_is_named_with_the_command_that_builds_it(fmu_dir, tmp_path):
+    """fmu_dir holds the pythonfmu FMUs only: exit 2, each missing twin and the build command."""
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
+                           "native", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "r"),
+                           "--quiet", "--no-figures"], cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    for component, identifier in (("plant", "TimoshenkoArm"), ("controller", "AdaptiveFTC"),
+                                  ("actuator", "FaultyActuator")):
+        assert f"component {component!r} ({identifier}): its native twin " \
+               f"{fmu_dir / (identifier + 'C.fmu')} is not built" in done.stderr
+    assert f"timoshenko-cosim build --native --out {fmu_dir}" in done.stderr
+    assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_blocks_refuses_an_unknown_block_set(fmu_dir):
+    from orchestration.api import simulate_system
+    from orchestration.sweep import SweepSpecError
+    from orchestration.sweep.spec import parse_spec
+
+    with pytest.raises(ValueError, match="blocks = 'c' is not a block set; expected one of "
+                                         "python, native"):
+        simulate_system("paper", fmu_dir=fmu_dir, blocks="c", stop_time=0.01, figures=False)
+    with pytest.raises(SweepSpecError, match="blocks must be 'python' or 'native', got 'C'"):
+        parse_spec('system = "paper"\nblocks = "C"\n[parameters]\n"plant.M" = [1.0]\n')
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "--blocks", "c"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 2 and "invalid choice: 'c'" in done.stderr
+
+
+def _available(native_dir: Path, system: str) -> dict[str, Path]:
+    """component -> its C twin in native_dir, for the loop's components that have one built."""
+    from orchestration.blockset import native_twin
+    from orchestration.systems import SYSTEMS
+
+    twins = {c: native_dir / f"{native_twin(identifier)}.fmu"
+             for c, identifier in SYSTEMS[system].components.items()}
+    return {c: path for c, path in twins.items() if path.is_file()}
+
+
+def _run(native_dir: Path, system: str, **options):
+    from orchestration.api import simulate_system
+
+    options = {"stop_time": 1.0, "output_interval": 1e-3, "figures": False, **options}
+    return simulate_system(system, fmu_dir=native_dir, **options)
+
+
+@pytest.fixture(scope="module")
+def python_runs(native_dir) -> dict:
+    """The all-Python run of each loop, 1 s (the reference of the mixes)."""
+    return {system: _run(native_dir, system).result for system in ("paper", "baseline")}
+
+
+MIXES = [(system, subset) for system in ("paper", "baseline")
+         for size in range(len(LOOP_COMPONENTS) + 1)
+         for subset in itertools.combinations(LOOP_COMPONENTS, size)]
+
+
+@pytest.mark.parametrize("system, native", MIXES,
+                         ids=[f"{s}-{'+'.join(n) or 'python'}" for s, n in MIXES])
+def test_any_mix_of_python_and_c_blocks_runs_the_loop_as_the_python_blocks(
+        native_dir, python_runs, system, native):
+    """The loop with the components ``native`` on their C twins (all three: by --blocks native,
+    else by --replace) equals the all-Python run per signal: bit for bit when every swapped
+    block is bit-identical, else within the largest tolerance of the swapped blocks times the
+    signal's scale."""
+    from orchestration.blockset import native_twin
+    from orchestration.systems import SYSTEMS
+
+    twins = _available(native_dir, system)
+    missing = [c for c in native if c not in twins]
+    if missing:
+        pytest.skip(f"no native twin built for {', '.join(missing)} yet")
+    if len(native) == len(LOOP_COMPONENTS):
+        report = _run(native_dir, system, blocks="native")
+    else:
+        report = _run(native_dir, system, replace={c: str(twins[c]) for c in native})
+    ran = {c: native_twin(i) if c in native else i for c, i in SYSTEMS[system].components.items()}
+    assert report.label.components == ran
+    reference, mixed = python_runs[system].signals, report.result.signals
+    assert mixed.dtype.names == reference.dtype.names and len(mixed) == len(reference) == 1001
+    tolerance = max((TOLERANCE[ran[c]] for c in native), default=0.0)
+    for name in reference.dtype.names:
+        if tolerance == 0.0:
+            assert np.array_equal(mixed[name], reference[name]), name
+        else:
+            scale = max(1.0, float(np.max(np.abs(reference[name]))))
+            np.testing.assert_allclose(mixed[name], reference[name], rtol=0,
+                                       atol=tolerance * scale, err_msg=name)
+
+
+def test_label_and_metrics_say_which_blocks_ran(native_dir, tmp_path):
+    """--blocks native with the twins not wanted replaced back: the label says --blocks
+    native first, metrics.json the model identifier of every component that ran."""
+    out = tmp_path / "run"
+    replace = [f"plant={native_dir / 'TimoshenkoArm.fmu'}",
+               f"controller={native_dir / 'AdaptiveFTC.fmu'}"]
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
+                           "native", *[a for r in replace for a in ("--replace", r)],
+                           "--fmu-dir", str(native_dir), "--stop-time", "0.1", "--quiet",
+                           "--no-figures", "--out", str(out)], cwd=ROOT, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    run = json.loads((out / "metrics.json").read_text())["run"]
+    assert run["label"] == f"paper (--blocks native --replace {replace[0]} --replace " \
+                           f"{replace[1]} --stop-time 0.1)"
+    assert run["settings"]["blocks"] == "native"
+    assert run["components"] == {"plant": "TimoshenkoArm", "controller": "AdaptiveFTC",
+                                 "actuator": "FaultyActuatorC"}
+    assert done.stdout.startswith(run["label"])
+
+
+def test_a_sweep_runs_on_the_native_blocks(native_dir, tmp_path):
+    """SPEC blocks = "native": its rows equal those of --blocks native runs of the same points;
+    a twin not built stops the sweep before any point runs, naming it."""
+    from orchestration.sweep import SweepSpecError, run_sweep
+    from orchestration.sweep.table import read_table
+
+    replace = {"plant": str(native_dir / "TimoshenkoArm.fmu"),
+               "controller": str(native_dir / "AdaptiveFTC.fmu")}
+    replace = {c: p for c, p in replace.items() if c not in _available(native_dir, "paper")}
+    spec = {"system": "paper", "stop_time": 1.2, "blocks": "native", "replace": replace,
+            "parameters": {"actuator.tip_force_effectiveness": [0.1, 0.6]}}
+    run_sweep(spec, tmp_path / "sweep", fmu_dir=native_dir, workers=1)
+    rows = read_table(tmp_path / "sweep" / "results.csv")
+    for row in rows:
+        alone = _run(native_dir, "paper", blocks="native", replace=replace, stop_time=1.2,
+                     output_interval=0.01,
+                     set={"actuator.tip_force_effectiveness": row["actuator.tip_force_effectiveness"]})
+        assert row["status"] == "ok"
+        assert row["max_abs_error_rad"] == alone.metrics["max_abs_error_rad"]
+        assert row["rms_gamma_tip_m"] == alone.metrics["rms_gamma_tip_m"]
+    python_only = tmp_path / "python_only"
+    python_only.mkdir()
+    for fmu in native_dir.glob("*.fmu"):
+        if fmu.stem not in _registry():
+            shutil.copy(fmu, python_only)
+    with pytest.raises(SweepSpecError, match="FaultyActuatorC.fmu is not built"):
+        run_sweep(spec, tmp_path / "refused", fmu_dir=python_only, workers=1)
+    assert not (tmp_path / "refused" / "results.csv").exists()
