@@ -322,6 +322,17 @@ class Monitor:
         if found:
             raise self._most_telling(found)
 
+    def rows_are_enough(self) -> bool:
+        """Whether a recorded row is all :meth:`check` looks at where there is one (every
+        bounded exchanged value is recorded too)."""
+        return self._store_recorded
+
+    def recorded_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(low, high) of the recorded columns (a row is inside when every value is within
+        them; NaN is not), None if no recorded column is bounded."""
+        check = self._recorded_check
+        return (check.low, check.high) if check else None
+
     def _store_violations(self, time: float) -> list[OutsideEnvelope]:
         if not self._store_check:
             return []

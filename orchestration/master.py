@@ -44,7 +44,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-from . import algorithm
+from . import algorithm, kernel_recording
 from .cache import extracted_fmu
 from .checks import checked_model_descriptions
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
@@ -399,6 +399,11 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
     output_every, profile_every = settings.output_every, settings.profile_every
     bar = _progress_bar(n_steps, progress)
     interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
+    if kernel_recording.applicable(run, loop, time_calls, _MAX_STRETCH):  # the same, faster
+        kernel_recording.step_through_in_kernel(run, loop, bar, interrupt)
+        if bar is not None:
+            bar.close()
+        return
     recording_ns = 0
     k = 0
     loop.exchange(0)

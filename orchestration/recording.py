@@ -206,6 +206,36 @@ class Recorder:
             self._signal_csv.write([repr(v) for v in row])
         return row
 
+    @property
+    def signal_readers(self) -> list:
+        """The fmi2GetReal reads of a signal row, in column order (after the time)."""
+        return list(self._signal_readers)
+
+    @property
+    def profile_readers(self) -> list:
+        """The fmi2GetReal reads of a profile row, in column order (after the time)."""
+        return list(self._profile_readers)
+
+    def last_signal_row(self) -> list[float]:
+        """The last recorded signal row, [time, *signal_columns' values]."""
+        return self._signal_rows[-1]
+
+    def add_signal_rows(self, rows) -> None:
+        """Record rows read elsewhere (the compiled kernel: ``stepping.KernelRecording``), each
+        [time, *signal_columns' values] as :meth:`record_signals` reads them."""
+        listed = rows.tolist()
+        self._signal_rows += listed
+        if self._signal_csv is not None:
+            for row in listed:
+                self._signal_csv.write([repr(v) for v in row])
+
+    def add_profile_rows(self, rows) -> None:
+        """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
+        for row in rows.tolist():
+            self._profile_rows.append((row[0], row[1:]))
+            if self._profile_csv is not None:
+                self._write_profile(row[0], row[1:])
+
     def record_profiles(self, time: float) -> None:
         if not self._profile_readers:
             return
@@ -214,11 +244,14 @@ class Recorder:
             values += reader.read()
         self._profile_rows.append((time, values))
         if self._profile_csv is not None:
-            literals, start = [repr(time)], 0
-            for _, n in self.profile_columns:
-                literals.append(" ".join(repr(v) for v in values[start:start + n]))
-                start += n
-            self._profile_csv.write(literals)
+            self._write_profile(time, values)
+
+    def _write_profile(self, time: float, values: list[float]) -> None:
+        literals, start = [repr(time)], 0
+        for _, n in self.profile_columns:
+            literals.append(" ".join(repr(v) for v in values[start:start + n]))
+            start += n
+        self._profile_csv.write(literals)
 
     def close(self) -> RecordingWriteError | None:
         """Close the CSV files; returns, rather than raises, the error of a last write that

@@ -21,6 +21,14 @@
  * the outcome (which step, which call, which status / element); the master turns it into its
  * error report. Compile with -ffp-contract=off so t0 + k*H is not fused into an FMA.
  *
+ * cosim_advance_recording() is cosim_advance() that also records: after the exchange at each
+ * t_{k+1} that is due for a recording (k+1 a multiple of its interval, or its last point), the
+ * recording's fmi2GetReal calls fill one row of its buffer, [t_{k+1}, values...], the calls
+ * and the time exactly those of the master's Python recorder (orchestration/recording.py), so
+ * a stretch of many recording points needs one call from Python instead of one per point. A
+ * row outside its recording's bounds (the envelope) ends the stretch after it: return value 2,
+ * outcome->step its k, so the master sees the run at that point as it would have without it.
+ *
  * With a non-NULL ``call_ns`` every call is timed (CLOCK_MONOTONIC): call_ns[b] accumulates the
  * nanoseconds spent in batch b, call_ns[n_batches + s] those in the doStep of stepper s.
  */
@@ -38,6 +46,7 @@
 
 #define COSIM_PHASE_EXCHANGE 1
 #define COSIM_PHASE_DO_STEP 2
+#define COSIM_PHASE_RECORD 3
 
 /* One fmi2GetReal or fmi2SetReal call of the exchange schedule. */
 typedef struct {
@@ -60,23 +69,39 @@ typedef struct {
     fmi2DoStepTYPE *do_step;
 } cosim_stepper;
 
+/* The rows one recorder fills: its fmi2GetReal batches write columns 1.. of a row (their
+ * ``slots`` are column indices), column 0 is the time. */
+typedef struct {
+    long long every;                   /* record at k % every == 0 ... */
+    long long k_last;                  /* ... and at k == k_last (the run's last point) */
+    const cosim_batch *batches;
+    int n_batches;
+    size_t width;                      /* doubles per row */
+    double *rows;                      /* capacity rows of width doubles */
+    long long capacity;
+    long long filled;                  /* rows written so far (the caller resets it) */
+    const double *low, *high;          /* NULL, or the bounds of columns 1..: a row with a
+                                          value outside them (or NaN) ends the stretch */
+} cosim_recording;
+
 /* What stopped the loop (filled only when cosim_advance / cosim_exchange return non-zero). */
 typedef struct {
     long long step;      /* k of the communication point t_k at which the failing call was made */
-    int phase;           /* COSIM_PHASE_EXCHANGE or COSIM_PHASE_DO_STEP */
-    int index;           /* index of the batch (exchange) or of the stepper (doStep) */
+    int phase;           /* COSIM_PHASE_EXCHANGE, COSIM_PHASE_DO_STEP or COSIM_PHASE_RECORD */
+    int index;           /* index of the batch (exchange), stepper (doStep) or recording */
     int status;          /* the fmi2Status returned; fmi2OK for a non-finite value */
     int element;         /* a non-finite value: its index in the batch, else -1 */
     double value;        /* the non-finite value */
 } cosim_outcome;
 
-/* sizeof of the three structs, so the Python side can check its ctypes layout: 0, 1, 2. */
+/* sizeof of the four structs, so the Python side can check its ctypes layout: 0, 1, 2, 3. */
 size_t cosim_struct_size(int which)
 {
     switch (which) {
     case 0: return sizeof(cosim_batch);
     case 1: return sizeof(cosim_stepper);
     case 2: return sizeof(cosim_outcome);
+    case 3: return sizeof(cosim_recording);
     default: return 0;
     }
 }
@@ -155,6 +180,67 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
         }
         if (cosim_exchange(batches, n_batches, store, k + 1, outcome, call_ns))
             return 1;
+    }
+    return 0;
+}
+
+/* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
+static int inside(const cosim_recording *rec, const double *row)
+{
+    if (rec->low == NULL)
+        return 1;
+    for (size_t i = 1; i < rec->width; i++) {
+        if (!(row[i] >= rec->low[i - 1] && row[i] <= rec->high[i - 1]))
+            return 0;
+    }
+    return 1;
+}
+
+/* The rows due at t_k = t0 + k*H (the time as the Python recorder computes it): 0, or 1 for a
+ * failed call (a full buffer is a caller's error: status fmi2Fatal, element -1), or 2 after a
+ * row outside its bounds. */
+int cosim_record(cosim_recording *recordings, int n_recordings, double t0, double step,
+                 long long k, cosim_outcome *outcome)
+{
+    for (int r = 0; r < n_recordings; r++) {
+        cosim_recording *rec = &recordings[r];
+        if (k % rec->every != 0 && k != rec->k_last)
+            continue;
+        if (rec->filled >= rec->capacity)
+            return stop(outcome, k, COSIM_PHASE_RECORD, r, fmi2Fatal, -1, 0.0);
+        double *row = rec->rows + (size_t)rec->filled * rec->width;
+        row[0] = t0 + (double)k * step;
+        for (int b = 0; b < rec->n_batches; b++) {
+            const cosim_batch *batch = &rec->batches[b];
+            const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(
+                batch->component, batch->vrs, batch->n, batch->values);
+            if (status > fmi2Warning)
+                return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
+            for (size_t i = 0; i < batch->n; i++)
+                row[batch->slots[i]] = batch->values[i];
+        }
+        rec->filled++;
+        if (!inside(rec, row)) {
+            outcome->step = k;
+            return 2;
+        }
+    }
+    return 0;
+}
+
+int cosim_advance_recording(const cosim_batch *batches, int n_batches,
+                            const cosim_stepper *steppers, int n_steppers, double *store,
+                            double t0, double step, long long k_begin, long long k_end,
+                            cosim_recording *recordings, int n_recordings,
+                            cosim_outcome *outcome)
+{
+    for (long long k = k_begin; k < k_end; k++) {
+        if (cosim_advance(batches, n_batches, steppers, n_steppers, store, t0, step, k, k + 1,
+                          outcome, NULL))
+            return 1;
+        const int recorded = cosim_record(recordings, n_recordings, t0, step, k + 1, outcome);
+        if (recorded)
+            return recorded;
     }
     return 0;
 }

@@ -34,6 +34,8 @@ import warnings
 from time import perf_counter_ns as wallclock_ns
 from pathlib import Path
 
+import numpy as np
+
 from . import manifest
 from .cache import cache_dir
 from .defaults import STEPPINGS
@@ -43,7 +45,7 @@ SOURCE = Path(__file__).with_name("stepping.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
 _GET_REAL, _SET_REAL = 0, 1
-_PHASE_EXCHANGE, _PHASE_DO_STEP = 1, 2
+_PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD = 1, 2, 3
 
 
 class SteppingUnavailable(RuntimeError):
@@ -57,6 +59,14 @@ class StepFailure(Exception):
     def __init__(self, block, function: str, status: int, k: int):
         super().__init__(f"{function} returned status {status}")
         self.block, self.function, self.status, self.k = block, function, status, k
+
+
+class RecordingCallFailure(Exception):
+    """The fmi2GetReal of ``block`` that records its outputs returned ``status`` at step k."""
+
+    def __init__(self, block, status: int, k: int):
+        super().__init__(f"fmi2GetReal returned status {status}")
+        self.block, self.status, self.k = block, status, k
 
 
 class NonFiniteOutput(Exception):
@@ -230,6 +240,57 @@ class _Outcome(ctypes.Structure):
                 ("status", ctypes.c_int), ("element", ctypes.c_int), ("value", ctypes.c_double)]
 
 
+class _Recording(ctypes.Structure):
+    _fields_ = [("every", ctypes.c_longlong), ("k_last", ctypes.c_longlong),
+                ("batches", ctypes.POINTER(_Batch)), ("n_batches", ctypes.c_int),
+                ("width", ctypes.c_size_t), ("rows", ctypes.POINTER(ctypes.c_double)),
+                ("capacity", ctypes.c_longlong), ("filled", ctypes.c_longlong),
+                ("low", ctypes.POINTER(ctypes.c_double)), ("high", ctypes.POINTER(ctypes.c_double))]
+
+
+class KernelRecording:
+    """The rows one recorder fills in the kernel (``cosim_recording``): at every ``every``-th
+    communication point and at ``k_last``, [t_k, the values of ``readers`` in order], each
+    reader (``block``, ``vrs``, ``n``, ``values`` as recording.py's) one fmi2GetReal; up to
+    ``capacity`` rows per stretch (``rows``, a numpy array). ``bounds``: None, or (low, high)
+    float64 arrays of the values' bounds: a row outside them ends the stretch after it."""
+
+    def __init__(self, readers, every: int, k_last: int, capacity: int, bounds=None):
+
+        self.readers = list(readers)
+        width = 1 + sum(reader.n for reader in self.readers)
+        self.rows = np.zeros((capacity, width))
+        keep, structs = [], (_Batch * max(1, len(self.readers)))()
+        column = 1
+        for i, reader in enumerate(self.readers):
+            columns = (ctypes.c_int * reader.n)(*range(column, column + reader.n))
+            column += reader.n
+            keep.append(columns)
+            structs[i] = _Batch(_GET_REAL, reader.block.fmu.component,
+                                _address(reader.block, "fmi2GetReal"), reader.n,
+                                ctypes.cast(reader.vrs, ctypes.POINTER(ctypes.c_uint)),
+                                ctypes.cast(columns, ctypes.POINTER(ctypes.c_int)),
+                                ctypes.cast(reader.values, ctypes.POINTER(ctypes.c_double)), 0,
+                                _pointer(None, ctypes.c_int), _pointer(None, ctypes.c_double),
+                                _pointer(None, ctypes.c_double))
+        self._keep, self._batches = keep, structs
+        if bounds is not None:
+            self._bounds = [np.ascontiguousarray(b, dtype=np.float64) for b in bounds]
+            assert all(len(b) == width - 1 for b in self._bounds), "a bound per value"
+            low, high = (b.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for b in self._bounds)
+        else:
+            low = high = _pointer(None, ctypes.c_double)
+        self.struct = _Recording(every, k_last, structs, len(self.readers), width,
+                                 self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                                 capacity, 0, low, high)
+
+    def taken(self):
+        """The rows filled since the last call (a copy), and the buffer emptied."""
+        filled = int(self.struct.filled)
+        self.struct.filled = 0
+        return self.rows[:filled].copy()
+
+
 class CompiledExecutor:
     """The loop in C: one ctypes call per stretch of steps between two recording points."""
 
@@ -239,6 +300,8 @@ class CompiledExecutor:
         self.plan = plan
         library = load_kernel()
         self._exchange_c, self._advance_c = library.cosim_exchange, library.cosim_advance
+        self._record_c, self._advance_recording_c = (library.cosim_record,
+                                                     library.cosim_advance_recording)
         self.store = (ctypes.c_double * max(1, plan.n_slots))()
         self._schedule, self._schedule_n = self._batches(plan.schedule)
         self._initial, self._initial_n = self._batches(plan.initial_schedule)
@@ -286,9 +349,51 @@ class CompiledExecutor:
                            ctypes.byref(self._outcome), self._call_ns):
             self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
-    def _raise(self, schedule):
+    def record(self, k: int, recordings: list[KernelRecording]) -> int | None:
+        """The rows of ``recordings`` due at t_k; k if a row is outside its bounds, else None."""
+        structs = self._recording_structs(recordings)
+        return self._recorded(self._record_c(structs, len(recordings), self.plan.t0,
+                                             self.plan.step, k, ctypes.byref(self._outcome)),
+                              recordings)
+
+    def advance_recording(self, k_begin: int, k_end: int,
+                          recordings: list[KernelRecording]) -> int | None:
+        """:meth:`advance`, and after the exchange at each t_{k+1} the rows of ``recordings``
+        due there (untimed); stops after a row outside its bounds and returns its k (None:
+        ran to k_end)."""
+        plan = self.plan
+        structs = self._recording_structs(recordings)
+        return self._recorded(self._advance_recording_c(
+            self._schedule, self._schedule_n, self._steppers, len(plan.blocks), self.store,
+            plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
+            ctypes.byref(self._outcome)), recordings)
+
+    def _recorded(self, returned: int, recordings) -> int | None:
+        if returned == 2:
+            return int(self._outcome.step)
+        if returned:
+            self._raise(self.plan.schedule, recordings)
+        return None
+
+    def _recording_structs(self, recordings):
+        key = tuple(id(r) for r in recordings)
+        if getattr(self, "_structs_key", None) != key:  # the recordings' structs, in one array
+            self._structs_key, self._structs = key, (_Recording * max(1, len(recordings)))()
+            for i, recording in enumerate(recordings):
+                self._structs[i] = recording.struct
+            for i, recording in enumerate(recordings):  # the array's copy is the live one
+                recording.struct = self._structs[i]
+        return self._structs
+
+    def _raise(self, schedule, recordings=()):
         outcome = self._outcome
         k = int(outcome.step)
+        if outcome.phase == _PHASE_RECORD:
+            recording = recordings[outcome.index]
+            if outcome.element < 0:
+                raise RuntimeError(f"the kernel's recording buffer is full at step {k}")
+            raise RecordingCallFailure(recording.readers[outcome.element].block,
+                                       outcome.status, k)
         if outcome.phase == _PHASE_DO_STEP:
             raise StepFailure(self.plan.blocks[outcome.index], "fmi2DoStep", outcome.status, k)
         batch = schedule[outcome.index]
@@ -419,7 +524,7 @@ def load_kernel() -> ctypes.CDLL:
     except OSError as error:
         raise SteppingUnavailable(f"cannot load {path}: {error}") from None
     library.cosim_struct_size.argtypes, library.cosim_struct_size.restype = [ctypes.c_int], ctypes.c_size_t
-    for which, struct in enumerate((_Batch, _Stepper, _Outcome)):
+    for which, struct in enumerate((_Batch, _Stepper, _Outcome, _Recording)):
         if library.cosim_struct_size(which) != ctypes.sizeof(struct):
             raise SteppingUnavailable(f"{path}: struct {struct.__name__} has "
                                       f"{library.cosim_struct_size(which)} bytes in C, "
@@ -434,5 +539,13 @@ def load_kernel() -> ctypes.CDLL:
                                       ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
                                       ctypes.POINTER(_Outcome), ctypes.POINTER(ctypes.c_longlong)]
     library.cosim_advance.restype = ctypes.c_int
+    library.cosim_record.argtypes = [ctypes.POINTER(_Recording), ctypes.c_int, ctypes.c_double,
+                                     ctypes.c_double, ctypes.c_longlong, ctypes.POINTER(_Outcome)]
+    library.cosim_record.restype = ctypes.c_int
+    library.cosim_advance_recording.argtypes = [
+        ctypes.POINTER(_Batch), ctypes.c_int, ctypes.POINTER(_Stepper), ctypes.c_int,
+        ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double, ctypes.c_longlong,
+        ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Outcome)]
+    library.cosim_advance_recording.restype = ctypes.c_int
     _loaded[path] = library
     return library
