@@ -3,6 +3,7 @@ optionally on a Dask LocalCluster.
 
     python -m benchmarks.sweep_throughput                     # 8 points of 10 s, 1 and 2 workers
     python -m benchmarks.sweep_throughput --points 4 --stop-time 2 --workers 1 2 4 --dask
+    python -m benchmarks.sweep_throughput --blocks native --points 120 --workers 2
 
 Each measurement is a fresh sweep (empty output folder) of the paper's closed loop over a grid
 of the tip-force effectiveness, timed end to end: worker start-up, every full co-simulation
@@ -25,16 +26,16 @@ from benchmarks.common import DEFAULT_FMU_DIR, RESULTS_DIR, build_fmus, environm
 from orchestration.sweep import parse_spec, read_table, run_sweep
 
 
-def _spec(points: int, stop_time: float):
+def _spec(points: int, stop_time: float, blocks: str = "python"):
     values = [round(0.1 + 0.9 * i / max(points - 1, 1), 6) for i in range(points)]
-    return parse_spec({"system": "paper", "stop_time": stop_time,
+    return parse_spec({"system": "paper", "stop_time": stop_time, "blocks": blocks,
                        "parameters": {"actuator.tip_force_effectiveness": values},
                        "set": {"actuator.tip_force_failure_time": min(1.0, stop_time / 2)}})
 
 
 def measure(points: int, stop_time: float, fmu_dir: Path, workers: int | None = None,
-            scheduler=None) -> dict:
-    spec = _spec(points, stop_time)
+            scheduler=None, blocks: str = "python") -> dict:
+    spec = _spec(points, stop_time, blocks)
     out = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
     try:
         start = time.perf_counter()

@@ -34,9 +34,9 @@ TOLERANCE = {"FaultyActuatorC": 0.0}
 
 def _registry() -> dict[str, str]:
     """native model identifier -> its Python twin's, from the build (fmus/native.py)."""
-    from fmus import native
+    from fmus.native import NATIVE_BLOCKS
 
-    return {native.MODEL_IDENTIFIER: native.PYTHON_IDENTIFIER}
+    return {identifier: block.python_identifier for identifier, block in NATIVE_BLOCKS.items()}
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,254 @@
+"""The native edition measured: the all-C loop against the pythonfmu loop and against the
+monolithic C loop of the same cores, where the milliseconds go, and the scaling with N.
+
+    python -m benchmarks.native                       # everything, ~1 min on 2 cores
+    python -m benchmarks.native --only paper monolithic --repeat 9
+
+Sections (all in this one process, runs interleaved so that a slow phase of the machine hits
+both sides; medians of ``--repeat`` runs, min-max shown):
+
+* ``paper``: the paper's 10 s run (1 ms, N = 40, recording every 0.01 s / 0.05 s) through the
+  project's master, ``blocks="native"`` (the C FMUs) beside the pythonfmu blocks: the master's
+  ``wall_time`` (loading, instantiating, the steps, the recording) and the whole
+  ``simulate_system`` call, the ratio pythonfmu / native, and theta(10 s) of both.
+* ``monolithic``: ``benchmarks/native_monolithic.c`` (the cores coupled in one C loop, no FMI,
+  the same schedule and recording) compiled with the native FMUs' flags: the physical limit.
+  The ratio native co-simulation / monolithic, on the wall time and on the loop alone (the
+  co-simulation's 10 s run minus its 1-step run, i.e. without loading and instantiating).
+* ``profile``: the native run's milliseconds: setup (a 1-step run), each block's FMI calls in
+  the loop (``time_calls``: a clock read around each), and the master's own part (the rest).
+* ``scaling``: the native plant with N = 40 ... 2560 cells at 1 ms in the paper's loop: wall
+  seconds per simulated second without the setup, the Verlet substeps per step, the local
+  growth exponent between neighbouring N and the fit over the grid.
+
+``python -m benchmarks.sweep_throughput --blocks native`` measures sweeps of native runs.
+Saved as JSON (``benchmarks/results/native.json`` or ``--json PATH``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.common import (DEFAULT_FMU_DIR, RESULTS_DIR, ROOT, build_fmus, environment,
+                               loglog_exponent, median, stats)
+
+SECTIONS = ("paper", "monolithic", "profile", "scaling")
+SCALING_CELLS = (40, 80, 160, 320, 640, 1280, 2560)
+STOP_TIME, STEP = 10.0, 1e-3
+
+
+def native_fmus(fmu_dir: Path) -> Path:
+    """The pythonfmu FMUs and every native twin in ``fmu_dir`` (built when missing or old)."""
+    from fmus.native import NATIVE_BLOCKS
+
+    build_fmus(fmu_dir)
+    twins = [fmu_dir / f"{identifier}.fmu" for identifier in NATIVE_BLOCKS]
+    newest = max(p.stat().st_mtime for p in (ROOT / "native").rglob("*.[ch]"))
+    if not all(t.is_file() and t.stat().st_mtime >= newest for t in twins):
+        subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--native", "--out",
+                        str(fmu_dir)], cwd=ROOT, check=True, capture_output=True)
+    return fmu_dir
+
+
+def paper_run(fmu_dir: Path, blocks: str, stop_time: float = STOP_TIME, **options) -> dict:
+    """One run of the paper's loop: the master's wall time, the call's, theta at the end."""
+    from orchestration.api import simulate_system
+    from orchestration.systems import builtin_system
+
+    system = builtin_system("paper", fmu_dir, stop_time)
+    started, cpu = time.perf_counter(), time.process_time()
+    report = simulate_system(system, fmu_dir=fmu_dir, blocks=blocks, figures=False,
+                             stop_time=stop_time, step=STEP, **options)
+    return {"wall_s": report.result.wall_time, "call_s": time.perf_counter() - started,
+            "cpu_s": time.process_time() - cpu,
+            "theta_end": float(report.result.signals["plant.theta"][-1]), "report": report}
+
+
+def section_paper(fmu_dir: Path, repeat: int) -> dict:
+    runs = {"native": [], "python": []}
+    for _ in range(repeat):
+        for blocks in runs:
+            runs[blocks].append(paper_run(fmu_dir, blocks))
+    out = {blocks: {key: stats([r[key] for r in rs]) for key in ("wall_s", "call_s", "cpu_s")}
+           for blocks, rs in runs.items()}
+    for blocks in runs:
+        out[blocks]["theta_end"] = runs[blocks][0]["theta_end"]
+    out["ratio_python_over_native"] = out["python"]["wall_s"]["median"] / out["native"]["wall_s"]["median"]
+    out["ratio_cpu"] = out["python"]["cpu_s"]["median"] / out["native"]["cpu_s"]["median"]
+    out["theta_end_difference"] = abs(out["python"]["theta_end"] - out["native"]["theta_end"])
+    return out
+
+
+def monolithic_binary(out_dir: Path) -> Path:
+    """benchmarks/native_monolithic.c and the cores compiled with the native FMUs' flags."""
+    from fmus.native import CFLAGS
+
+    flags = [f for f in CFLAGS if f not in ("-fPIC", "-shared") and not f.startswith("-fvis")]
+    sources = [ROOT / "benchmarks" / "native_monolithic.c",
+               *sorted((ROOT / "native").glob("*/*_core.c"))]
+    includes = [f"-I{folder}" for folder in sorted({s.parent for s in sources[1:]})]
+    binary = out_dir / "native_monolithic"
+    subprocess.run(["gcc", *flags, *includes, "-o", str(binary), *map(str, sources), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return binary
+
+
+def monolithic_runs(binary: Path, repeat: int, stop_time: float = STOP_TIME, n_cells: int = 40,
+                    law: int = 0) -> list[tuple[float, float]]:
+    """(wall s, theta at the end) of ``repeat`` runs of the monolithic loop."""
+    from fmus.actuator.backlash import PAPER_CHANNELS
+
+    channels = [str(x) for c in PAPER_CHANNELS for x in (c.slope, c.right_crossing,
+                                                          c.left_crossing, c.failure_time,
+                                                          c.effectiveness)]
+    done = subprocess.run([str(binary), str(repeat), repr(stop_time), repr(STEP), str(n_cells),
+                           str(law), *channels], check=True, capture_output=True, text=True)
+    return [(int(ns) * 1e-9, float(theta)) for ns, theta in
+            (line.split() for line in done.stdout.splitlines())]
+
+
+def section_monolithic(fmu_dir: Path, repeat: int) -> dict:
+    with tempfile.TemporaryDirectory(prefix="native-monolithic-") as folder:
+        binary = monolithic_binary(Path(folder))
+        mono, cosim, setup = [], [], []
+        for _ in range(repeat):
+            mono += monolithic_runs(binary, 1)
+            cosim.append(paper_run(fmu_dir, "native"))
+            setup.append(paper_run(fmu_dir, "native", stop_time=STEP)["wall_s"])
+    mono_wall = stats([w for w, _ in mono])
+    cosim_wall = stats([r["wall_s"] for r in cosim])
+    loop = stats([r["wall_s"] - s for r, s in zip(cosim, setup)])
+    return {"monolithic_wall_s": mono_wall, "cosim_wall_s": cosim_wall,
+            "cosim_setup_s": stats(setup), "cosim_loop_s": loop,
+            "ratio_cosim_over_monolithic": cosim_wall["median"] / mono_wall["median"],
+            "ratio_loop_over_monolithic": loop["median"] / mono_wall["median"],
+            "theta_end_monolithic": mono[0][1], "theta_end_cosim": cosim[0]["theta_end"]}
+
+
+def section_profile(fmu_dir: Path, repeat: int) -> dict:
+    """Where the native run's milliseconds go (medians over ``repeat`` runs)."""
+    calls: dict[str, list[float]] = {}
+    totals, setups, timed_totals = [], [], []
+    for _ in range(repeat):
+        totals.append(paper_run(fmu_dir, "native")["wall_s"])
+        setups.append(paper_run(fmu_dir, "native", stop_time=STEP)["wall_s"])
+        timed = paper_run(fmu_dir, "native", time_calls=True)
+        timed_totals.append(timed["wall_s"])
+        sums: dict[str, float] = {}
+        for component, call, seconds in timed["report"].result.call_times:
+            key = f"{component} {call.split('[')[0]}"
+            sums[key] = sums.get(key, 0.0) + seconds
+        for key, seconds in sums.items():
+            calls.setdefault(key, []).append(seconds)
+    fmu_calls = {key: median(v) for key, v in calls.items() if not key.startswith("master")}
+    total, setup = median(totals), median(setups)
+    in_blocks = sum(fmu_calls.values())
+    return {"total_s": total, "setup_s": setup, "fmu_calls_s": fmu_calls,
+            "fmu_calls_total_s": in_blocks,
+            "timed_run_recording_s": median(calls.get("master recording", [0.0])),
+            "timed_run_total_s": median(timed_totals),
+            "master_rest_s": total - setup - in_blocks}
+
+
+def section_scaling(fmu_dir: Path, repeat: int, cells=SCALING_CELLS) -> dict:
+    """Wall seconds per simulated second of the native loop (without the setup) over N."""
+    from fmus.plant.arm import ArmModel, ArmParameters
+
+    rows = []
+    for n in cells:
+        stop_time = max(0.5, min(STOP_TIME, 10.0 * 40 / n))  # ~the same work per run
+        options = {"set": {"plant.n_cells": n}}
+        loops = []
+        for _ in range(repeat):
+            run = paper_run(fmu_dir, "native", stop_time, **options)["wall_s"]
+            setup = paper_run(fmu_dir, "native", STEP, **options)["wall_s"]
+            loops.append((run - setup) / (stop_time - STEP))
+        substeps = math.ceil(STEP / ArmModel(ArmParameters(), n).stable_step())
+        rows.append({"n_cells": n, "stop_time_s": stop_time, "substeps_per_step": substeps,
+                     "wall_per_simulated_s": stats(loops)})
+    costs = [r["wall_per_simulated_s"]["median"] for r in rows]
+    for previous, row, cost in zip(rows, rows[1:], costs[1:]):
+        row["local_exponent"] = (math.log(cost / previous["wall_per_simulated_s"]["median"])
+                                 / math.log(row["n_cells"] / previous["n_cells"]))
+    return {"rows": rows, "exponent_all": loglog_exponent([r["n_cells"] for r in rows], costs)}
+
+
+def _ms(value: float) -> str:
+    return f"{value * 1e3:7.2f} ms"
+
+
+def _range(entry: dict) -> str:
+    return f"{_ms(entry['median'])} ({entry['min'] * 1e3:.1f}-{entry['max'] * 1e3:.1f})"
+
+
+def report(results: dict) -> None:
+    if "paper" in results:
+        p = results["paper"]
+        print("paper 10 s run, 1 ms, N = 40, through the project's master:")
+        print(f"  native blocks    wall {_range(p['native']['wall_s'])}   whole call "
+              f"{_ms(p['native']['call_s']['median'])}")
+        print(f"  pythonfmu blocks wall {_range(p['python']['wall_s'])}   whole call "
+              f"{_ms(p['python']['call_s']['median'])}")
+        print(f"  pythonfmu / native: {p['ratio_python_over_native']:.1f}x wall, "
+              f"{p['ratio_cpu']:.1f}x CPU; |theta_py - theta_c|(10 s) = "
+              f"{p['theta_end_difference']:.2e} rad")
+    if "monolithic" in results:
+        m = results["monolithic"]
+        print("monolithic C loop of the same cores (no FMI) against the native co-simulation:")
+        print(f"  monolithic {_range(m['monolithic_wall_s'])}; co-simulation "
+              f"{_range(m['cosim_wall_s'])} = setup {_ms(m['cosim_setup_s']['median'])} + "
+              f"loop {_ms(m['cosim_loop_s']['median'])}")
+        print(f"  co-simulation / monolithic: {m['ratio_cosim_over_monolithic']:.2f}x (the loop "
+              f"alone {m['ratio_loop_over_monolithic']:.2f}x); theta(10 s) "
+              f"{m['theta_end_monolithic']!r} / {m['theta_end_cosim']!r}")
+    if "profile" in results:
+        f = results["profile"]
+        print(f"where the native run's {_ms(f['total_s'])} go: setup {_ms(f['setup_s'])}, "
+              f"FMU calls {_ms(f['fmu_calls_total_s'])}, the master's own {_ms(f['master_rest_s'])}")
+        for key, seconds in sorted(f["fmu_calls_s"].items(), key=lambda kv: -kv[1]):
+            print(f"    {key:28s} {_ms(seconds)}")
+    if "scaling" in results:
+        s = results["scaling"]
+        print("scaling of the native loop with N (1 ms, wall s per simulated s, no setup):")
+        for row in s["rows"]:
+            local = row.get("local_exponent")
+            print(f"  N = {row['n_cells']:5d}: {row['wall_per_simulated_s']['median'] * 1e3:8.2f} ms/s,"
+                  f" {row['substeps_per_step']:3d} substeps/step"
+                  + (f", exponent {local:.2f} from the previous N" if local is not None else ""))
+        print(f"  fit over all N: cost ~ N^{s['exponent_all']:.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS))
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
+    parser.add_argument("--json", type=Path, default=RESULTS_DIR / "native.json")
+    args = parser.parse_args(argv)
+    fmu_dir = native_fmus(args.fmu_dir)
+    record = {"benchmark": "native", "environment": environment(), "repeat": args.repeat}
+    paper_run(fmu_dir, "native")  # warm: the kernel, the extracted FMUs, the imports
+    paper_run(fmu_dir, "python")
+    sections = {"paper": section_paper, "monolithic": section_monolithic,
+                "profile": section_profile, "scaling": section_scaling}
+    for name in args.only:
+        record[name] = sections[name](fmu_dir, args.repeat if name != "scaling"
+                                      else max(1, args.repeat // 2))
+        report({name: record[name]})
+    record["environment"]["load_average_end"] = list(os.getloadavg())
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(record, indent=2, default=str) + "\n")
+    print(f"saved {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
