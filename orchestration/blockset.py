@@ -19,20 +19,15 @@ in.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import os
 import zipfile
 from pathlib import Path
 
+from .checks import archive_files, read_description
 from .defaults import BLOCK_SETS
 from .ssp import SystemDescription, SystemDescriptionError
 
 #: a native twin's model identifier is its Python block's plus this
 TWIN_SUFFIX = "C"
-
-#: the member of a pythonfmu FMU that names its Python entry module (``python_modules.py``)
-_PYTHON_INSIDE = "resources/slavemodule.txt"
-
 
 def native_twin(model_identifier: str) -> str:
     """The model identifier of the native twin of the block ``model_identifier``."""
@@ -84,42 +79,17 @@ def blocks_that_ran(system: SystemDescription) -> dict[str, str]:
 def model_identifier(path: Path | str) -> str:
     """The co-simulation model identifier of the FMU at ``path`` ("" if it cannot be read:
     the system's checks report why)."""
-    return _cached(path, _identifier_of)
+    try:
+        return read_description(path).coSimulation.modelIdentifier
+    except Exception:  # missing, a corrupt archive, no co-simulation: the checks report it
+        return ""
 
 
 def _has_python_inside(path: Path | str) -> bool:
-    return _cached(path, _python_inside) is True
-
-
-def _cached(path: Path | str, read):
-    """``read(path)`` once per version of the file (size and modification time)."""
     try:
-        status = os.stat(path)
-    except OSError:
-        return None
-    return _read_once(read, os.path.abspath(path), status.st_mtime_ns, status.st_size)
-
-
-@functools.lru_cache(maxsize=256)
-def _read_once(read, path: str, mtime_ns: int, size: int):
-    return read(path)
-
-
-def _python_inside(path: str) -> bool:
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return _PYTHON_INSIDE in archive.namelist()
+        return archive_files(path)[1] is not None
     except (OSError, zipfile.BadZipFile):
         return False
-
-
-def _identifier_of(path: str) -> str:
-    from fmpy import read_model_description
-
-    try:
-        return read_model_description(path, validate=False).coSimulation.modelIdentifier
-    except Exception:  # a corrupt archive, no co-simulation: the checks report it
-        return ""
 
 
 __all__ = ["BLOCK_SETS", "TWIN_SUFFIX", "blocks_that_ran", "check_block_set", "model_identifier",

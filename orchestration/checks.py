@@ -9,6 +9,8 @@ or outside the range its model description declares) and reported together in on
 
 from __future__ import annotations
 
+import functools
+import os
 import zipfile
 
 from fmpy import platform, read_model_description, sharedLibraryExtension
@@ -37,7 +39,7 @@ def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelD
             problems.append(f"component {component.name!r}: FMU file {path} does not exist")
             continue
         try:
-            md = read_model_description(str(path), validate=False)
+            md = read_description(path)
         except Exception as error:  # a corrupt archive, bad XML, ...
             problems.append(f"component {component.name!r}: cannot read FMU {path}: {error}")
             continue
@@ -53,6 +55,36 @@ def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelD
     return descriptions, problems
 
 
+def read_description(path) -> ModelDescription:
+    """fmpy's model description of the FMU file ``path``, read once per version of the file
+    (its size and modification time: a run reads each FMU's three times, ~0.7 ms each); the
+    object is shared, never change it."""
+    status = os.stat(path)
+    return _read_description(os.path.abspath(path), status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _read_description(path: str, mtime_ns: int, size: int) -> ModelDescription:
+    return read_model_description(path, validate=False)
+
+
+def archive_files(path) -> tuple[frozenset[str], str | None]:
+    """(the member names of the FMU file ``path``, the entry module named in its
+    resources/slavemodule.txt or None), read once per version of the file; OSError or
+    zipfile.BadZipFile if it cannot be read."""
+    status = os.stat(path)
+    return _archive_files(os.path.abspath(path), status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _archive_files(path: str, mtime_ns: int, size: int) -> tuple[frozenset[str], str | None]:
+    with zipfile.ZipFile(path) as archive:
+        files = frozenset(archive.namelist())
+        entry = (archive.read(_SLAVE_MODULE).decode("utf-8", "replace").strip()
+                 if _SLAVE_MODULE in files else None)
+    return files, entry
+
+
 def _binary_problems(name: str, path, md: ModelDescription) -> list[str]:
     """Why the FMU at ``path`` cannot be loaded here (else []): no shared library for this
     platform, or a pythonfmu FMU without the Python code its library loads (pythonfmu 0.7
@@ -60,10 +92,7 @@ def _binary_problems(name: str, path, md: ModelDescription) -> list[str]:
     identifier = md.coSimulation.modelIdentifier
     binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
     try:
-        with zipfile.ZipFile(path) as archive:
-            files = set(archive.namelist())
-            entry = (archive.read(_SLAVE_MODULE).decode("utf-8", "replace").strip()
-                     if _SLAVE_MODULE in files else None)
+        files, entry = archive_files(path)
     except (OSError, zipfile.BadZipFile) as error:
         return [f"component {name!r}: cannot read FMU {path}: {error}"]
     if binary not in files:
