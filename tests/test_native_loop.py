@@ -28,8 +28,10 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native 
 LOOP_COMPONENTS = ("plant", "controller", "actuator")
 
 #: relative tolerance per native block against its Python twin, as the block's own equality
-#: tests state it (0: bit-identical, same IEEE operations in the same order)
-TOLERANCE = {"FaultyActuatorC": 0.0}
+#: tests state it (0: bit-identical, the same IEEE operations in the same order; the plant's
+#: stencil sums the internal force in another order than the Python core's dense product)
+TOLERANCE = {"FaultyActuatorC": 0.0, "AdaptiveFTCC": 0.0, "BaselineControllerC": 0.0,
+             "TimoshenkoArmC": 1e-12}
 
 
 def _registry() -> dict[str, str]:
@@ -57,7 +59,7 @@ def test_the_orchestrations_twin_rule_names_every_registered_native_block():
     assert registry, "no native block registered"
     for native, python in registry.items():
         assert native_twin(python) == native
-    assert set(TOLERANCE) <= set(registry), "a tolerance for a block that is not registered"
+    assert set(registry) <= set(TOLERANCE), "a native block without its stated tolerance"
 
 
 def test_the_orchestration_does_not_import_fmus_for_the_switch():
