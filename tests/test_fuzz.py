@@ -245,6 +245,7 @@ def run_options(draw, command: str):
                                                    "actuator.x", "nope.y", "controller."]))]
         for option, values in (("--ordering", ["jacobi", "gauss-seidel", "sideways"]),
                                ("--stepping", ["auto", "python", "compiled", "quantum"]),
+                               ("--blocks", ["native", "python", "C"]),
                                ("--ssp-size-limit", ODD_NUMBERS + ["0.001", "300"])):
             if draw(st.integers(0, 3)) == 0:
                 options += [option, draw(st.sampled_from(values))]
