@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
@@ -50,6 +50,7 @@ from .checks import checked_model_descriptions
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
+from .fmislave import FMU2FastSlave
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
@@ -153,8 +154,9 @@ class Block:
             if not self._cached:
                 shutil.rmtree(unzip_dir, ignore_errors=True)
             raise
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(self._log)  # referenced: the FMU calls it later
         self._callbacks.logger = self._logger
