@@ -62,15 +62,23 @@ def main(argv: list[str] | None = None) -> int:
                         help="local worker counts to measure (default 1 2)")
     parser.add_argument("--dask", action="store_true",
                         help="also measure a dask.distributed LocalCluster of the largest count")
+    parser.add_argument("--blocks", choices=("python", "native"), default="python",
+                        help="the block set of the runs (native: the C twins, built here)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
     parser.add_argument("--json", type=Path, default=RESULTS_DIR / "sweep_throughput.json")
     args = parser.parse_args(argv)
 
-    fmu_dir = build_fmus(args.fmu_dir)
+    if args.blocks == "native":
+        from benchmarks.native import native_fmus
+
+        fmu_dir = native_fmus(args.fmu_dir)
+    else:
+        fmu_dir = build_fmus(args.fmu_dir)
     env = environment()  # before the runs: its load average is the machine's, not ours
     results = []
     for workers in args.workers:
-        result = measure(args.points, args.stop_time, fmu_dir, workers=workers)
+        result = measure(args.points, args.stop_time, fmu_dir, workers=workers,
+                         blocks=args.blocks)
         results.append(result)
         print(f"{workers} worker(s): {result['points_per_minute']:6.1f} points/min "
               f"({result['points']} points of {args.stop_time:g} s in {result['wall_time_s']:.1f} s,"
@@ -82,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster:
             result = measure(args.points, args.stop_time, fmu_dir,
-                             scheduler=cluster.scheduler_address)
+                             scheduler=cluster.scheduler_address, blocks=args.blocks)
         result["workers"] = n
         results.append(result)
         print(f"dask LocalCluster, {n} worker(s): {result['points_per_minute']:6.1f} points/min "
@@ -92,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         result["speedup_vs_first"] = result["points_per_minute"] / base
     record = {"benchmark": "sweep_throughput", "environment": env,
               "settings": {"points": args.points, "stop_time_s": args.stop_time,
+                           "blocks": args.blocks,
                            "cpus": os.cpu_count()},
               "results": results}
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -267,16 +267,19 @@ class Recorder:
 
     def arrays(self):
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""
-        dtype = [("time", np.float64)] + [(c, np.float64) for c in self.signal_columns]
-        signals = np.array([tuple(r) for r in self._signal_rows], dtype=dtype)
+        dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
+        # every field is a float64: the rows as one 2-D array, viewed as records
+        table = np.array(self._signal_rows, dtype=np.float64).reshape(-1, len(dtype.names))
+        signals = table.view(dtype).reshape(-1)
         profiles = None
         if self.profile_columns:
             pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]
             profiles = np.zeros(len(self._profile_rows), dtype=pdtype)
-            for i, (t, values) in enumerate(self._profile_rows):
-                profiles["time"][i] = t
-                start = 0
-                for column, n in self.profile_columns:
-                    profiles[column][i] = values[start:start + n]
-                    start += n
+            profiles["time"] = [t for t, _ in self._profile_rows]
+            values = np.array([v for _, v in self._profile_rows], dtype=np.float64).reshape(
+                len(self._profile_rows), sum(n for _, n in self.profile_columns))
+            start = 0
+            for column, n in self.profile_columns:
+                profiles[column] = values[:, start:start + n]
+                start += n
         return signals, profiles, self.positions

@@ -16,8 +16,10 @@ from ..systems import BUILTIN
 from .errors import SweepRunnerError
 from .points import Task
 
-#: a local worker process is replaced after this many points (bounds any slow leak)
-MAX_TASKS_PER_CHILD = 100
+#: a local worker process is replaced after this many points (bounds any slow leak: a worker
+#: grows by ~5 MB over 200 pythonfmu points, not measurably over 400 native ones); a new one
+#: costs ~0.8 s of imports, ~2 ms a point at 500 (8 ms at 100: a quarter of a native point)
+MAX_TASKS_PER_CHILD = 500
 #: a point whose worker process died this many times is recorded as failed
 MAX_CRASHES = 2
 #: the profile recording interval of a point's run: the master's default, a whole number of
