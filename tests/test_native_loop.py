@@ -208,3 +208,18 @@ def test_a_sweep_runs_on_the_native_blocks(native_dir, tmp_path):
     with pytest.raises(SweepSpecError, match="FaultyActuatorC.fmu is not built"):
         run_sweep(spec, tmp_path / "refused", fmu_dir=python_only, workers=1)
     assert not (tmp_path / "refused" / "results.csv").exists()
+
+
+@pytest.mark.parametrize("system, law", [("paper", 0), ("baseline", 1)])
+def test_the_native_loop_is_the_monolithic_c_loop_of_the_same_cores(native_dir, tmp_path,
+                                                                   system, law):
+    """benchmarks/native_monolithic.c couples the C cores in one loop without FMI (the oracle's
+    schedule): the all-native co-simulation gives its hub angle bit for bit, so the FMI layer
+    adds no error of its own and the benchmark compares like with like."""
+    from benchmarks.native import monolithic_binary, monolithic_runs
+
+    if len(_available(native_dir, system)) < len(LOOP_COMPONENTS):
+        pytest.skip("not every native twin is built yet")
+    (_, theta_end), = monolithic_runs(monolithic_binary(tmp_path), 1, stop_time=1.0, law=law)
+    native = _run(native_dir, system, blocks="native", output_interval=0.01)
+    assert native.result.signals["plant.theta"][-1] == theta_end
