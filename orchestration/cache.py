@@ -3,7 +3,8 @@
 Extracting an FMU costs 4-7 ms here (and removing it again 1-2 ms); a sweep or a test session
 runs the same three FMUs hundreds of times. Each FMU is therefore extracted once per version of
 the file (its resolved path, size and modification time) into the cache and reused; FMI 2.0
-treats the unzipped folder, and its ``resources`` in particular, as read-only.
+treats the unzipped folder, and its ``resources`` in particular, as read-only. What no run
+reads (``sources/``, ``documentation/``) is left in the archive.
 
 Every extraction carries a manifest of its files (``manifest.py``) and is checked against it on
 every use: a damaged one (a truncated library, a deleted module) or a foreign one (no manifest)
@@ -108,9 +109,15 @@ def _prune(current: Path, source_of_current: Path) -> None:
             marker.unlink(missing_ok=True)
 
 
+#: folders of an FMU that no run reads (a source FMU's C code, its documentation): not
+#: extracted, so that the check on every use has fewer files to look at (and to hash)
+_NOT_RUN = ("sources/", "documentation/")
+
+
 def _unzip(path: Path, folder: Path) -> None:
     with zipfile.ZipFile(path) as archive:
-        archive.extractall(folder)
+        archive.extractall(folder, [name for name in archive.namelist()
+                                    if not name.startswith(_NOT_RUN)])
 
 
 def _private_copy(path: Path) -> Path:

@@ -223,3 +223,18 @@ def test_the_native_loop_is_the_monolithic_c_loop_of_the_same_cores(native_dir, 
     (_, theta_end), = monolithic_runs(monolithic_binary(tmp_path), 1, stop_time=1.0, law=law)
     native = _run(native_dir, system, blocks="native", output_interval=0.01)
     assert native.result.signals["plant.theta"][-1] == theta_end
+
+
+def test_the_cached_extraction_leaves_a_source_fmus_sources_in_the_archive(native_dir):
+    """What no run reads (sources/) is not extracted: fewer files to check on every use."""
+    import zipfile
+
+    from orchestration.cache import extracted_fmu
+
+    fmu = native_dir / "FaultyActuatorC.fmu"
+    with zipfile.ZipFile(fmu) as archive:
+        assert any(name.startswith("sources/") for name in archive.namelist())
+    folder, _ = extracted_fmu(fmu)
+    files = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+    assert "modelDescription.xml" in files and "binaries/linux64/FaultyActuatorC.so" in files
+    assert not any(name.startswith("sources") for name in files)
