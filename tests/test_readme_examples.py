@@ -3,7 +3,7 @@
 The shell lines of README.md's code blocks (indented, or fenced as sh or without a language)
 that run the simulation itself, `timoshenko-cosim run ...` and `fmpy simulate ...` (and the
 `mkdir` before them), run one after the other in a scratch checkout: `examples/` of this
-repository, `build/fmus` with the session's FMUs (and the C actuator where gcc is found), the
+repository, `build/fmus` with the session's FMUs (and the native ones where gcc is found), the
 commands found on PATH as after `. .venv/bin/activate`. The Python API example runs too. The
 other examples (builds, sweeps, third-party masters, benchmarks) are long or need extras: they
 are run by hand (see the issue's report), and their code is tested elsewhere.
@@ -99,9 +99,11 @@ def checkout(fmu_dir, tmp_path_factory) -> Path:
     fmus.mkdir(parents=True)
     for fmu in fmu_dir.glob("*.fmu"):
         (fmus / fmu.name).symlink_to(fmu)
-    if shutil.which("gcc"):
+    if shutil.which("gcc"):  # the native twins (their Python twins are the session's)
+        from fmus.native import NATIVE_BLOCKS
+
         subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(fmus),
-                        "FaultyActuatorC"], cwd=ROOT, check=True, capture_output=True)
+                        *NATIVE_BLOCKS], cwd=ROOT, check=True, capture_output=True)
     return folder
 
 
