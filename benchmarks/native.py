@@ -17,9 +17,10 @@ both sides; medians of ``--repeat`` runs, min-max shown):
   co-simulation's 10 s run minus its 1-step run, i.e. without loading and instantiating).
 * ``profile``: the native run's milliseconds: setup (a 1-step run), each block's FMI calls in
   the loop (``time_calls``: a clock read around each), and the master's own part (the rest).
-* ``scaling``: the native plant with N = 40 ... 2560 cells at 1 ms in the paper's loop: wall
-  seconds per simulated second without the setup, the Verlet substeps per step, the local
-  growth exponent between neighbouring N and the fit over the grid.
+* ``scaling``: the native plant with N = 40 ... 2560 cells at 1 ms in the paper's loop, and the
+  monolithic loop at the same N: wall seconds per simulated second (the native run without its
+  setup; the fastest of the runs), the Verlet substeps per step, the local growth exponent
+  between neighbouring N and the fit over the grid.
 
 ``python -m benchmarks.sweep_throughput --blocks native`` measures sweeps of native runs.
 Saved as JSON (``benchmarks/results/native.json`` or ``--json PATH``).
@@ -159,26 +160,38 @@ def section_profile(fmu_dir: Path, repeat: int) -> dict:
 
 
 def section_scaling(fmu_dir: Path, repeat: int, cells=SCALING_CELLS) -> dict:
-    """Wall seconds per simulated second of the native loop (without the setup) over N."""
+    """Wall seconds per simulated second over N: the native loop without its setup, and the
+    monolithic C loop; the fastest of ``repeat`` runs (the least disturbed by other load)."""
     from fmus.plant.arm import ArmModel, ArmParameters
 
     rows = []
-    for n in cells:
-        stop_time = max(0.5, min(STOP_TIME, 10.0 * 40 / n))  # ~the same work per run
-        options = {"set": {"plant.n_cells": n}}
-        loops = []
-        for _ in range(repeat):
-            run = paper_run(fmu_dir, "native", stop_time, **options)["wall_s"]
-            setup = paper_run(fmu_dir, "native", STEP, **options)["wall_s"]
-            loops.append((run - setup) / (stop_time - STEP))
-        substeps = math.ceil(STEP / ArmModel(ArmParameters(), n).stable_step())
-        rows.append({"n_cells": n, "stop_time_s": stop_time, "substeps_per_step": substeps,
-                     "wall_per_simulated_s": stats(loops)})
-    costs = [r["wall_per_simulated_s"]["median"] for r in rows]
-    for previous, row, cost in zip(rows, rows[1:], costs[1:]):
-        row["local_exponent"] = (math.log(cost / previous["wall_per_simulated_s"]["median"])
-                                 / math.log(row["n_cells"] / previous["n_cells"]))
-    return {"rows": rows, "exponent_all": loglog_exponent([r["n_cells"] for r in rows], costs)}
+    with tempfile.TemporaryDirectory(prefix="native-monolithic-") as folder:
+        binary = monolithic_binary(Path(folder))
+        for n in cells:
+            stop_time = max(0.5, min(STOP_TIME, 10.0 * 40 / n))  # ~the same work per run
+            options = {"set": {"plant.n_cells": n}}
+            runs, setups = [], []
+            for _ in range(repeat):
+                runs.append(paper_run(fmu_dir, "native", stop_time, **options)["wall_s"])
+                setups.append(paper_run(fmu_dir, "native", STEP, **options)["wall_s"])
+            # the fastest run less the fastest setup (a difference of two disturbed runs
+            # is not disturbed the less for being the smallest)
+            loops = [(min(runs) - min(setups)) / (stop_time - STEP)]
+            mono = [wall / stop_time for wall, _ in
+                    monolithic_runs(binary, repeat, stop_time=stop_time, n_cells=n)]
+            substeps = math.ceil(STEP / ArmModel(ArmParameters(), n).stable_step())
+            rows.append({"n_cells": n, "stop_time_s": stop_time, "substeps_per_step": substeps,
+                         "wall_per_simulated_s": stats(loops), "runs_s": runs,
+                         "setups_s": setups,
+                         "monolithic_per_simulated_s": stats(mono)})
+    out = {"rows": rows}
+    for key in ("wall_per_simulated_s", "monolithic_per_simulated_s"):
+        costs = [r[key]["min"] for r in rows]
+        for previous, row, cost in zip(rows, rows[1:], costs[1:]):
+            row.setdefault("local_exponent", {})[key] = (
+                math.log(cost / previous[key]["min"]) / math.log(row["n_cells"] / previous["n_cells"]))
+        out[f"exponent_all_{key}"] = loglog_exponent([r["n_cells"] for r in rows], costs)
+    return out
 
 
 def _ms(value: float) -> str:
@@ -217,13 +230,17 @@ def report(results: dict) -> None:
             print(f"    {key:28s} {_ms(seconds)}")
     if "scaling" in results:
         s = results["scaling"]
-        print("scaling of the native loop with N (1 ms, wall s per simulated s, no setup):")
+        print("scaling with N (1 ms; ms of wall time per simulated s, fastest run; the native "
+              "loop without its setup, the monolithic C loop; exponents from the previous N):")
         for row in s["rows"]:
-            local = row.get("local_exponent")
-            print(f"  N = {row['n_cells']:5d}: {row['wall_per_simulated_s']['median'] * 1e3:8.2f} ms/s,"
-                  f" {row['substeps_per_step']:3d} substeps/step"
-                  + (f", exponent {local:.2f} from the previous N" if local is not None else ""))
-        print(f"  fit over all N: cost ~ N^{s['exponent_all']:.2f}")
+            local = row.get("local_exponent", {})
+            print(f"  N = {row['n_cells']:5d}: {row['substeps_per_step']:3d} substeps/step, "
+                  f"native {row['wall_per_simulated_s']['min'] * 1e3:8.2f}"
+                  + (f" (N^{local['wall_per_simulated_s']:.2f})" if local else " " * 9)
+                  + f", monolithic {row['monolithic_per_simulated_s']['min'] * 1e3:8.2f}"
+                  + (f" (N^{local['monolithic_per_simulated_s']:.2f})" if local else ""))
+        print(f"  fit over all N: native ~ N^{s['exponent_all_wall_per_simulated_s']:.2f}, "
+              f"monolithic ~ N^{s['exponent_all_monolithic_per_simulated_s']:.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -240,8 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     sections = {"paper": section_paper, "monolithic": section_monolithic,
                 "profile": section_profile, "scaling": section_scaling}
     for name in args.only:
-        record[name] = sections[name](fmu_dir, args.repeat if name != "scaling"
-                                      else max(1, args.repeat // 2))
+        record[name] = sections[name](fmu_dir, args.repeat)
         report({name: record[name]})
     record["environment"]["load_average_end"] = list(os.getloadavg())
     args.json.parent.mkdir(parents=True, exist_ok=True)
