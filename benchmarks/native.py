@@ -15,8 +15,8 @@ both sides; medians of ``--repeat`` runs, min-max shown):
   the same schedule and recording) compiled with the native FMUs' flags: the physical limit.
   The ratio native co-simulation / monolithic, on the wall time and on the loop alone (the
   co-simulation's 10 s run minus its 1-step run, i.e. without loading and instantiating).
-* ``profile``: the native run's milliseconds: setup (a 1-step run), each block's FMI calls in
-  the loop (``time_calls``: a clock read around each), and the master's own part (the rest).
+* ``profile``: the native run's milliseconds: setup (a 1-step run), the steps (a run that
+  records only its ends), the recording (the rest), each block's FMI calls (``time_calls``).
 * ``scaling``: the native plant with N = 40 ... 2560 cells at 1 ms in the paper's loop, and the
   monolithic loop at the same N: wall seconds per simulated second (the native run without its
   setup; the fastest of the runs), the Verlet substeps per step, the local growth exponent
@@ -135,28 +135,32 @@ def section_monolithic(fmu_dir: Path, repeat: int) -> dict:
 
 
 def section_profile(fmu_dir: Path, repeat: int) -> dict:
-    """Where the native run's milliseconds go (medians over ``repeat`` runs)."""
+    """Where the native run's milliseconds go (medians over ``repeat`` runs of each kind): the
+    setup (a 1-step run), the steps (a run recording only its first and last point), the
+    recording (the default run less that), and each block's FMI calls (a ``time_calls`` run:
+    a clock read around each call, which adds its own ~50 ns a call)."""
+    kinds = {"total": {}, "setup": {"stop_time": STEP},
+             "steps": {"output_interval": STOP_TIME, "profile_interval": STOP_TIME},
+             "timed": {"time_calls": True}}
+    walls: dict[str, list[float]] = {kind: [] for kind in kinds}
     calls: dict[str, list[float]] = {}
-    totals, setups, timed_totals = [], [], []
     for _ in range(repeat):
-        totals.append(paper_run(fmu_dir, "native")["wall_s"])
-        setups.append(paper_run(fmu_dir, "native", stop_time=STEP)["wall_s"])
-        timed = paper_run(fmu_dir, "native", time_calls=True)
-        timed_totals.append(timed["wall_s"])
-        sums: dict[str, float] = {}
-        for component, call, seconds in timed["report"].result.call_times:
-            key = f"{component} {call.split('[')[0]}"
-            sums[key] = sums.get(key, 0.0) + seconds
-        for key, seconds in sums.items():
-            calls.setdefault(key, []).append(seconds)
+        for kind, options in kinds.items():
+            run = paper_run(fmu_dir, "native", **options)
+            walls[kind].append(run["wall_s"])
+            if kind == "timed":
+                sums: dict[str, float] = {}
+                for component, call, seconds in run["report"].result.call_times:
+                    key = f"{component} {call.split('[')[0]}"
+                    sums[key] = sums.get(key, 0.0) + seconds
+                for key, seconds in sums.items():
+                    calls.setdefault(key, []).append(seconds)
+    wall = {kind: median(values) for kind, values in walls.items()}
     fmu_calls = {key: median(v) for key, v in calls.items() if not key.startswith("master")}
-    total, setup = median(totals), median(setups)
-    in_blocks = sum(fmu_calls.values())
-    return {"total_s": total, "setup_s": setup, "fmu_calls_s": fmu_calls,
-            "fmu_calls_total_s": in_blocks,
-            "timed_run_recording_s": median(calls.get("master recording", [0.0])),
-            "timed_run_total_s": median(timed_totals),
-            "master_rest_s": total - setup - in_blocks}
+    return {"wall_s": wall, "setup_s": wall["setup"], "steps_s": wall["steps"] - wall["setup"],
+            "recording_s": wall["total"] - wall["steps"], "timed_fmu_calls_s": fmu_calls,
+            "timed_fmu_calls_total_s": sum(fmu_calls.values()),
+            "timed_python_recording_s": median(calls.get("master recording", [0.0]))}
 
 
 def section_scaling(fmu_dir: Path, repeat: int, cells=SCALING_CELLS) -> dict:
@@ -224,9 +228,13 @@ def report(results: dict) -> None:
               f"{m['theta_end_monolithic']!r} / {m['theta_end_cosim']!r}")
     if "profile" in results:
         f = results["profile"]
-        print(f"where the native run's {_ms(f['total_s'])} go: setup {_ms(f['setup_s'])}, "
-              f"FMU calls {_ms(f['fmu_calls_total_s'])}, the master's own {_ms(f['master_rest_s'])}")
-        for key, seconds in sorted(f["fmu_calls_s"].items(), key=lambda kv: -kv[1]):
+        print(f"where the native run's {_ms(f['wall_s']['total'])} go: setup {_ms(f['setup_s'])}, "
+              f"the steps {_ms(f['steps_s'])}, the recording (in the kernel) "
+              f"{_ms(f['recording_s'])}")
+        print(f"  a timed run ({_ms(f['wall_s']['timed'])}, the recording in Python "
+              f"{_ms(f['timed_python_recording_s'])}): FMI calls in the loop "
+              f"{_ms(f['timed_fmu_calls_total_s'])}")
+        for key, seconds in sorted(f["timed_fmu_calls_s"].items(), key=lambda kv: -kv[1]):
             print(f"    {key:28s} {_ms(seconds)}")
     if "scaling" in results:
         s = results["scaling"]
