@@ -38,10 +38,10 @@ def measure(points: int, stop_time: float, fmu_dir: Path, workers: int | None = 
     spec = _spec(points, stop_time, blocks)
     out = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
     try:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         report = run_sweep(spec, out, fmu_dir=fmu_dir, workers=workers, scheduler=scheduler,
                            figures=False, progress=False)
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu
         rows = read_table(report.table)
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -50,6 +50,11 @@ def measure(points: int, stop_time: float, fmu_dir: Path, workers: int | None = 
             "stop_time_s": stop_time, "ok": report.ok, "failed": report.failed,
             "wall_time_s": wall, "points_per_minute": points / wall * 60.0,
             "median_run_wall_time_s": statistics.median(run_times) if run_times else None,
+            # what the runs themselves take of the workers' time, and the parent's own CPU
+            # (checks, the table, the pool): the rest is starting workers and waiting
+            "runs_share_of_worker_time": (sum(run_times) / (wall * (workers or 1))
+                                          if run_times else None),
+            "parent_cpu_s": cpu,
             # other work on the machine slows the workers down: the 1-minute load after the run
             "load_average_1min_after": os.getloadavg()[0]}
 
@@ -82,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         results.append(result)
         print(f"{workers} worker(s): {result['points_per_minute']:6.1f} points/min "
               f"({result['points']} points of {args.stop_time:g} s in {result['wall_time_s']:.1f} s,"
-              f" median run {result['median_run_wall_time_s']:.2f} s)", flush=True)
+              f" median run {result['median_run_wall_time_s']:.3f} s; the runs "
+              f"{result['runs_share_of_worker_time']:.0%} of the workers' time, the parent "
+              f"{result['parent_cpu_s']:.1f} s CPU)", flush=True)
     if args.dask:
         from distributed import LocalCluster
 
