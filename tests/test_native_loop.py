@@ -238,3 +238,20 @@ def test_the_cached_extraction_leaves_a_source_fmus_sources_in_the_archive(nativ
     files = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
     assert "modelDescription.xml" in files and "binaries/linux64/FaultyActuatorC.so" in files
     assert not any(name.startswith("sources") for name in files)
+
+
+def test_compare_runs_both_sides_on_the_native_blocks(native_dir, tmp_path):
+    """compare --blocks native: each side on the C twins, as its own --blocks native run."""
+    if len(_available(native_dir, "baseline")) < len(LOOP_COMPONENTS):
+        pytest.skip("not every native twin is built yet")
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "compare", "--blocks",
+                           "native", "--fmu-dir", str(native_dir), "--stop-time", "0.3",
+                           "--quiet", "--out", str(tmp_path / "c")], cwd=ROOT,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    sides = json.loads((tmp_path / "c" / "comparison.json").read_text())
+    for side, system in (("proposed", "paper"), ("baseline", "baseline")):
+        alone = _run(native_dir, system, blocks="native", stop_time=0.3, output_interval=0.01)
+        assert sides[side]["run"]["label"] == f"{system} (--blocks native --stop-time 0.3)"
+        assert sides[side]["run"]["components"] == alone.label.components
+        assert sides[side]["max_abs_error_rad"] == alone.metrics["max_abs_error_rad"]
