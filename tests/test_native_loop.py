@@ -27,11 +27,13 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native 
 #: the components of the two closed loops
 LOOP_COMPONENTS = ("plant", "controller", "actuator")
 
-#: relative tolerance per native block against its Python twin, as the block's own equality
-#: tests state it (0: bit-identical, the same IEEE operations in the same order; the plant's
-#: stencil sums the internal force in another order than the Python core's dense product)
+#: per native block, its closed-loop difference from its Python twin as a fraction of each
+#: signal's largest value, as the block's own equality tests state it (0: bit-identical, the
+#: same IEEE operations in the same order; the plant's stencil sums the internal force in
+#: another order than the Python core's dense product: 1e-12 open loop, the tip slopes' feedback
+#: makes it 1e-9 in the loop, tests/test_native_plant_fmu.py)
 TOLERANCE = {"FaultyActuatorC": 0.0, "AdaptiveFTCC": 0.0, "BaselineControllerC": 0.0,
-             "TimoshenkoArmC": 1e-12}
+             "TimoshenkoArmC": 1e-9}
 
 
 def _registry() -> dict[str, str]:
@@ -133,7 +135,7 @@ def test_any_mix_of_python_and_c_blocks_runs_the_loop_as_the_python_blocks(
     """The loop with the components ``native`` on their C twins (all three: by --blocks native,
     else by --replace) equals the all-Python run per signal: bit for bit when every swapped
     block is bit-identical, else within the largest tolerance of the swapped blocks times the
-    signal's scale."""
+    signal's largest value."""
     from orchestration.blockset import native_twin
     from orchestration.systems import SYSTEMS
 
@@ -150,13 +152,34 @@ def test_any_mix_of_python_and_c_blocks_runs_the_loop_as_the_python_blocks(
     reference, mixed = python_runs[system].signals, report.result.signals
     assert mixed.dtype.names == reference.dtype.names and len(mixed) == len(reference) == 1001
     tolerance = max((TOLERANCE[ran[c]] for c in native), default=0.0)
+    flips = _sign_flips(system, reference, mixed, tolerance)
     for name in reference.dtype.names:
         if tolerance == 0.0:
             assert np.array_equal(mixed[name], reference[name]), name
-        else:
-            scale = max(1.0, float(np.max(np.abs(reference[name]))))
-            np.testing.assert_allclose(mixed[name], reference[name], rtol=0,
-                                       atol=tolerance * scale, err_msg=name)
+            continue
+        scale = float(np.max(np.abs(reference[name])))
+        allowed = np.full(len(reference), tolerance * scale)
+        if name in flips:
+            allowed[flips[name][0]] += flips[name][1]
+        difference = np.abs(mixed[name] - reference[name])
+        assert np.all(difference <= allowed), (name, float(np.max(difference - allowed)))
+
+
+def _sign_flips(system: str, reference, mixed, tolerance: float) -> dict:
+    """The baseline law's commands b_i - sgn(varpi_i) varrho_i jump by up to 2 varrho_i where
+    varpi_i crosses zero: where either run's varpi_i lies within the tolerance of zero, a
+    command may differ by that much more. command -> (those samples, 2 varrho_i)."""
+    from orchestration.systems import CHANNELS, PAPER_BASELINE
+
+    if system != "baseline" or tolerance == 0.0:
+        return {}
+    flips = {}
+    for i, channel in enumerate(CHANNELS, start=1):
+        varpi = f"controller.varpi[{i}]"
+        near_zero = tolerance * float(np.max(np.abs(reference[varpi])))
+        samples = (np.abs(reference[varpi]) <= near_zero) | (np.abs(mixed[varpi]) <= near_zero)
+        flips[f"controller.{channel}_command"] = (samples, 2 * PAPER_BASELINE[f"varrho[{i}]"])
+    return flips
 
 
 def test_label_and_metrics_say_which_blocks_ran(native_dir, tmp_path):
