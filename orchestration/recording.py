@@ -94,8 +94,13 @@ class _CsvStream:
         self.flush()
         self.last_flush = wallclock.perf_counter()
 
-    def write(self, literals: list[str]) -> None:
-        self._pending.append(",".join(literals) + "\n")
+    def write(self, literals) -> None:
+        """One row of ``literals`` (an iterable of the cells' text)."""
+        self.write_rows([literals])
+
+    def write_rows(self, rows) -> None:
+        """Rows of literals, in order."""
+        self._pending += [",".join(literals) + "\n" for literals in rows]
         now = wallclock.perf_counter()
         if now - self.last_flush > _FLUSH_SECONDS:
             self.flush()
@@ -203,7 +208,7 @@ class Recorder:
             row += reader.read()
         self._signal_rows.append(row)
         if self._signal_csv is not None:
-            self._signal_csv.write([repr(v) for v in row])
+            self._signal_csv.write(map(repr, row))
         return row
 
     @property
@@ -226,8 +231,7 @@ class Recorder:
         listed = rows.tolist()
         self._signal_rows += listed
         if self._signal_csv is not None:
-            for row in listed:
-                self._signal_csv.write([repr(v) for v in row])
+            self._signal_csv.write_rows(map(repr, row) for row in listed)
 
     def add_profile_rows(self, rows) -> None:
         """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
@@ -249,7 +253,7 @@ class Recorder:
     def _write_profile(self, time: float, values: list[float]) -> None:
         literals, start = [repr(time)], 0
         for _, n in self.profile_columns:
-            literals.append(" ".join(repr(v) for v in values[start:start + n]))
+            literals.append(" ".join(map(repr, values[start:start + n])))
             start += n
         self._profile_csv.write(literals)
 
