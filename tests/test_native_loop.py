@@ -279,3 +279,24 @@ def test_compare_runs_both_sides_on_the_native_blocks(native_dir, tmp_path):
         assert sides[side]["run"]["label"] == f"{system} (--blocks native --stop-time 0.3)"
         assert sides[side]["run"]["components"] == alone.label.components
         assert sides[side]["max_abs_error_rad"] == alone.metrics["max_abs_error_rad"]
+
+
+def test_a_system_file_runs_on_the_twins_and_a_native_one_as_it_is(native_dir, tmp_path):
+    """--blocks native on an .ssp: its pythonfmu components on the twins in --fmu-dir; the
+    recorded system.ssp of that run holds C FMUs already, which --blocks native keeps."""
+    from orchestration.api import simulate_system
+    from orchestration.ssp import write_ssp
+    from orchestration.systems import builtin_system
+
+    if len(_available(native_dir, "paper")) < len(LOOP_COMPONENTS):
+        pytest.skip("not every native twin is built yet")
+    ssp = write_ssp(builtin_system("paper", native_dir, 0.2), tmp_path / "paper.ssp")
+    builtin = _run(native_dir, "paper", blocks="native", stop_time=0.2)
+    from_file = simulate_system(ssp, fmu_dir=native_dir, blocks="native", stop_time=0.2,
+                                output_interval=1e-3, figures=False, out_dir=tmp_path / "run")
+    assert from_file.label.components == builtin.label.components
+    assert from_file.result.signals.tobytes() == builtin.result.signals.tobytes()
+    again = simulate_system(tmp_path / "run" / "system.ssp", fmu_dir=tmp_path / "nowhere",
+                            blocks="native", output_interval=1e-3, figures=False)
+    assert again.label.components == builtin.label.components
+    assert again.result.signals.tobytes() == builtin.result.signals.tobytes()
