@@ -264,6 +264,21 @@ def test_the_cached_extraction_leaves_a_source_fmus_sources_in_the_archive(nativ
     assert not any(name.startswith("sources") for name in files)
 
 
+def test_compare_systems_runs_both_sides_on_the_native_blocks(native_dir):
+    """compare_systems(blocks="native"): each side as its own blocks="native" run."""
+    from orchestration.api import compare_systems
+
+    if len(_available(native_dir, "baseline")) < len(LOOP_COMPONENTS):
+        pytest.skip("not every native twin is built yet")
+    reports = compare_systems(fmu_dir=native_dir, stop_time=0.3, blocks="native")
+    for side, system in (("proposed", "paper"), ("baseline", "baseline")):
+        alone = _run(native_dir, system, blocks="native", stop_time=0.3, output_interval=0.01)
+        assert str(reports[side].label) == f"{system} (--blocks native --stop-time 0.3)"
+        assert reports[side].label.components == alone.label.components
+        assert reports[side].result.signals.tobytes() == alone.result.signals.tobytes()
+
+
+@pytest.mark.slow
 def test_compare_runs_both_sides_on_the_native_blocks(native_dir, tmp_path):
     """compare --blocks native: each side on the C twins, as its own --blocks native run."""
     if len(_available(native_dir, "baseline")) < len(LOOP_COMPONENTS):
