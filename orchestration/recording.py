@@ -186,8 +186,10 @@ class Recorder:
                     column = f"{name}.{base}"
                     self.profile_columns.append((column, len(items)))
                     self.positions[column] = np.array([i for i, _ in items])
-        self._signal_rows: list[list[float]] = []
-        self._profile_rows: list[tuple[float, list[float]]] = []
+        # the recorded rows [time, *values] in order, in parts: lists of rows (recorded here)
+        # and 2-D arrays of them (recorded by the compiled kernel)
+        self._signal_parts: list = []
+        self._profile_parts: list = []
         self._signal_csv = self._profile_csv = None
         if out_dir is not None:
             out_dir = Path(out_dir)
@@ -206,7 +208,7 @@ class Recorder:
         row = [time]
         for reader in self._signal_readers:
             row += reader.read()
-        self._signal_rows.append(row)
+        _rows_part(self._signal_parts).append(row)
         if self._signal_csv is not None:
             self._signal_csv.write(map(repr, row))
         return row
@@ -223,21 +225,21 @@ class Recorder:
 
     def last_signal_row(self) -> list[float]:
         """The last recorded signal row, [time, *signal_columns' values]."""
-        return self._signal_rows[-1]
+        row = self._signal_parts[-1][-1]
+        return row.tolist() if isinstance(row, np.ndarray) else list(row)  # Python floats
 
-    def add_signal_rows(self, rows) -> None:
+    def add_signal_rows(self, rows: np.ndarray) -> None:
         """Record rows read elsewhere (the compiled kernel: ``stepping.KernelRecording``), each
-        [time, *signal_columns' values] as :meth:`record_signals` reads them."""
-        listed = rows.tolist()
-        self._signal_rows += listed
+        [time, *signal_columns' values] as :meth:`record_signals` reads them; ``rows`` is kept."""
+        self._signal_parts.append(rows)
         if self._signal_csv is not None:
-            self._signal_csv.write_rows(map(repr, row) for row in listed)
+            self._signal_csv.write_rows(map(repr, row) for row in rows.tolist())
 
-    def add_profile_rows(self, rows) -> None:
+    def add_profile_rows(self, rows: np.ndarray) -> None:
         """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
-        for row in rows.tolist():
-            self._profile_rows.append((row[0], row[1:]))
-            if self._profile_csv is not None:
+        self._profile_parts.append(rows)
+        if self._profile_csv is not None:
+            for row in rows.tolist():
                 self._write_profile(row[0], row[1:])
 
     def record_profiles(self, time: float) -> None:
@@ -246,7 +248,7 @@ class Recorder:
         values = []
         for reader in self._profile_readers:
             values += reader.read()
-        self._profile_rows.append((time, values))
+        _rows_part(self._profile_parts).append([time, *values])
         if self._profile_csv is not None:
             self._write_profile(time, values)
 
@@ -273,17 +275,28 @@ class Recorder:
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""
         dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
         # every field is a float64: the rows as one 2-D array, viewed as records
-        table = np.array(self._signal_rows, dtype=np.float64).reshape(-1, len(dtype.names))
-        signals = table.view(dtype).reshape(-1)
+        signals = _table(self._signal_parts, len(dtype.names)).view(dtype).reshape(-1)
         profiles = None
         if self.profile_columns:
             pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]
-            profiles = np.zeros(len(self._profile_rows), dtype=pdtype)
-            profiles["time"] = [t for t, _ in self._profile_rows]
-            values = np.array([v for _, v in self._profile_rows], dtype=np.float64).reshape(
-                len(self._profile_rows), sum(n for _, n in self.profile_columns))
-            start = 0
+            table = _table(self._profile_parts, 1 + sum(n for _, n in self.profile_columns))
+            profiles = np.zeros(len(table), dtype=pdtype)
+            profiles["time"] = table[:, 0]
+            start = 1
             for column, n in self.profile_columns:
-                profiles[column] = values[:, start:start + n]
+                profiles[column] = table[:, start:start + n]
                 start += n
         return signals, profiles, self.positions
+
+
+def _rows_part(parts: list) -> list:
+    """The list of rows at the end of ``parts`` (a new one after an array part)."""
+    if not parts or not isinstance(parts[-1], list):
+        parts.append([])
+    return parts[-1]
+
+
+def _table(parts: list, width: int) -> np.ndarray:
+    """The rows of ``parts`` (lists of rows, 2-D arrays) as one C-ordered float64 array."""
+    tables = [np.asarray(part, dtype=np.float64).reshape(-1, width) for part in parts]
+    return np.ascontiguousarray(np.concatenate(tables) if tables else np.zeros((0, width)))

@@ -71,6 +71,7 @@ def test_a_row_outside_the_envelope_stops_the_run_as_the_python_loop_does(fmu_di
     assert len(kernel_calls) == 1
     a, b = errors["python"], errors["compiled"]
     assert str(a) == str(b) and (a.signal, a.value, a.time) == (b.signal, b.value, b.time)
+    assert type(b.time) is type(b.value) is float  # as the Python loop's (repr in a table)
     assert 0.1 < a.time < 1.5 and abs(a.value) > 2.0
     _same(a.result, b.result)
     assert a.result.signals["time"][-1] == a.time
