@@ -82,7 +82,8 @@ def section_paper(fmu_dir: Path, repeat: int) -> dict:
            for blocks, rs in runs.items()}
     for blocks in runs:
         out[blocks]["theta_end"] = runs[blocks][0]["theta_end"]
-    out["ratio_python_over_native"] = out["python"]["wall_s"]["median"] / out["native"]["wall_s"]["median"]
+    native_wall, python_wall = out["native"]["wall_s"]["median"], out["python"]["wall_s"]["median"]
+    out["ratio_python_over_native"] = python_wall / native_wall
     out["ratio_cpu"] = out["python"]["cpu_s"]["median"] / out["native"]["cpu_s"]["median"]
     out["theta_end_difference"] = abs(out["python"]["theta_end"] - out["native"]["theta_end"])
     return out
@@ -192,8 +193,9 @@ def section_scaling(fmu_dir: Path, repeat: int, cells=SCALING_CELLS) -> dict:
     for key in ("wall_per_simulated_s", "monolithic_per_simulated_s"):
         costs = [r[key]["min"] for r in rows]
         for previous, row, cost in zip(rows, rows[1:], costs[1:]):
-            row.setdefault("local_exponent", {})[key] = (
-                math.log(cost / previous[key]["min"]) / math.log(row["n_cells"] / previous["n_cells"]))
+            growth = math.log(cost / previous[key]["min"])
+            row.setdefault("local_exponent", {})[key] = growth / math.log(row["n_cells"]
+                                                                          / previous["n_cells"])
         out[f"exponent_all_{key}"] = loglog_exponent([r["n_cells"] for r in rows], costs)
     return out
 

@@ -83,7 +83,8 @@ static double run(long n_steps, double step, long n_cells, FtcKind kind,
             fail("ftc_evaluate", law_message);
         actuator_evaluate(&actuator, t, u, tau, v, eff);
         if (k % SIGNALS_EVERY == 0 || k == n_steps) {
-            double *row = signals + (size_t)(k / SIGNALS_EVERY + (k % SIGNALS_EVERY != 0)) * ROW_WIDTH;
+            const size_t index = (size_t)(k / SIGNALS_EVERY + (k % SIGNALS_EVERY != 0));
+            double *row = signals + index * ROW_WIDTH;
             double now[3], *p = row + 1;
             arm_paper_disturbances(t, now);
             for (int i = 0; i < 3; i++)
@@ -105,7 +106,8 @@ static double run(long n_steps, double step, long n_cells, FtcKind kind,
             }
         }
         if (k % PROFILES_EVERY == 0 || k == n_steps) {
-            double *row = profiles + (size_t)(k / PROFILES_EVERY + (k % PROFILES_EVERY != 0)) * 2 * n_nodes;
+            const size_t index = (size_t)(k / PROFILES_EVERY + (k % PROFILES_EVERY != 0));
+            double *row = profiles + index * 2 * n_nodes;
             arm_profiles(plant, row, row + n_nodes);
         }
         if (k == n_steps) {

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .blockset import blocks_that_ran, with_blocks
-from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL,
-                       STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
+from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
+                       PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 from .master import SimulationError, SimulationResult, simulate
 from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder

@@ -1,11 +1,10 @@
 """fmpy's ``FMU2Slave`` with its table of FMI functions built once per process.
 
 fmpy binds the FMI functions of every instance it creates by inspecting the signatures of its
-own Python wrappers (``inspect.signature`` for each of ~40 functions): ~1.5 ms a block, the
-largest part of loading a native FMU and more than a 10 s run of the native loop costs per
-block. The signatures are those of the class, the same for every instance:
-:class:`FMU2FastSlave` inspects them for the first instance and gives every later one the same argument and result
-types, function by function, from its own library.
+own Python wrappers (``inspect.signature`` for each of ~40 functions): ~0.7 ms a block (a native
+10 s run takes 15 ms in all). The signatures are those of the class, the same for every
+instance: :class:`FMU2FastSlave` inspects them for the first instance and gives every later one
+the same argument and result types, function by function, from its own library.
 """
 
 from __future__ import annotations

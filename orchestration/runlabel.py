@@ -6,8 +6,9 @@ The label names the system (a built-in name, a system file as given, or a System
 name) and, in parentheses, the command-line options that change what ran: every ``--set``,
 ``--replace`` and ``--map`` entry in the order given, and ``--stop-time``, ``--step`` and
 ``--ordering`` where they differ from the defaults (the system's own stop time, 1 ms,
-gauss-seidel), with ``--blocks`` first where not python (``paper (--blocks native)``). Recording intervals, the stepping executor and the envelope are left out: they
-do not change the trajectory. It is the title prefix of a run's figures, the ``run`` field of
+gauss-seidel), with ``--blocks`` first where not python (``paper (--blocks native)``).
+Recording intervals, the stepping executor and the envelope are left out: they do not change
+the trajectory. It is the title prefix of a run's figures, the ``run`` field of
 its ``metrics.json`` and the start of the description of its recorded system.
 """
 

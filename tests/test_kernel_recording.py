@@ -56,7 +56,8 @@ def test_kernel_rows_and_files_are_the_python_recorders(fmu_dir, tmp_path, kerne
     _same(runs["python"], runs["compiled"])
     assert len(runs["compiled"].signals) > kernel_recording.CHUNK_ROWS
     for name in ("signals.csv", "profiles.csv"):
-        assert (tmp_path / "python" / name).read_bytes() == (tmp_path / "compiled" / name).read_bytes()
+        python, compiled = ((tmp_path / mode / name).read_bytes() for mode in ("python", "compiled"))
+        assert python == compiled, name
 
 
 def test_a_row_outside_the_envelope_stops_the_run_as_the_python_loop_does(fmu_dir, kernel_calls):

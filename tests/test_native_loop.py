@@ -218,9 +218,9 @@ def test_a_sweep_runs_on_the_native_blocks(native_dir, tmp_path):
     run_sweep(spec, tmp_path / "sweep", fmu_dir=native_dir, workers=1)
     rows = read_table(tmp_path / "sweep" / "results.csv")
     for row in rows:
+        value = row["actuator.tip_force_effectiveness"]
         alone = _run(native_dir, "paper", blocks="native", replace=replace, stop_time=1.2,
-                     output_interval=0.01,
-                     set={"actuator.tip_force_effectiveness": row["actuator.tip_force_effectiveness"]})
+                     output_interval=0.01, set={"actuator.tip_force_effectiveness": value})
         assert row["status"] == "ok"
         assert row["max_abs_error_rad"] == alone.metrics["max_abs_error_rad"]
         assert row["rms_gamma_tip_m"] == alone.metrics["rms_gamma_tip_m"]

@@ -66,7 +66,7 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
         identity["map"] = spec.map
     if spec.envelope is not None:  # likewise: a row's status depends on the envelope
         identity["envelope"] = spec.envelope
-    if spec.blocks != DEFAULT_BLOCKS:  # likewise: the C twins agree to 1e-12, not always bit for bit
+    if spec.blocks != DEFAULT_BLOCKS:  # likewise: the C plant agrees to round-off, not bit for bit
         identity["blocks"] = spec.blocks
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
