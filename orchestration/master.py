@@ -40,16 +40,17 @@ from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-from . import algorithm
+from . import algorithm, kernel_recording
 from .cache import extracted_fmu
 from .checks import checked_model_descriptions
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
+from .fmislave import FMU2FastSlave
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
@@ -153,8 +154,9 @@ class Block:
             if not self._cached:
                 shutil.rmtree(unzip_dir, ignore_errors=True)
             raise
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(self._log)  # referenced: the FMU calls it later
         self._callbacks.logger = self._logger
@@ -399,6 +401,11 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
     output_every, profile_every = settings.output_every, settings.profile_every
     bar = _progress_bar(n_steps, progress)
     interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
+    if kernel_recording.applicable(run, loop, time_calls, _MAX_STRETCH):  # the same, faster
+        kernel_recording.step_through_in_kernel(run, loop, bar, interrupt)
+        if bar is not None:
+            bar.close()
+        return
     recording_ns = 0
     k = 0
     loop.exchange(0)

@@ -94,8 +94,13 @@ class _CsvStream:
         self.flush()
         self.last_flush = wallclock.perf_counter()
 
-    def write(self, literals: list[str]) -> None:
-        self._pending.append(",".join(literals) + "\n")
+    def write(self, literals) -> None:
+        """One row of ``literals`` (an iterable of the cells' text)."""
+        self.write_rows([literals])
+
+    def write_rows(self, rows) -> None:
+        """Rows of literals, in order."""
+        self._pending += [",".join(literals) + "\n" for literals in rows]
         now = wallclock.perf_counter()
         if now - self.last_flush > _FLUSH_SECONDS:
             self.flush()
@@ -181,8 +186,10 @@ class Recorder:
                     column = f"{name}.{base}"
                     self.profile_columns.append((column, len(items)))
                     self.positions[column] = np.array([i for i, _ in items])
-        self._signal_rows: list[list[float]] = []
-        self._profile_rows: list[tuple[float, list[float]]] = []
+        # the recorded rows [time, *values] in order, in parts: lists of rows (recorded here)
+        # and 2-D arrays of them (recorded by the compiled kernel)
+        self._signal_parts: list = []
+        self._profile_parts: list = []
         self._signal_csv = self._profile_csv = None
         if out_dir is not None:
             out_dir = Path(out_dir)
@@ -201,10 +208,39 @@ class Recorder:
         row = [time]
         for reader in self._signal_readers:
             row += reader.read()
-        self._signal_rows.append(row)
+        _rows_part(self._signal_parts).append(row)
         if self._signal_csv is not None:
-            self._signal_csv.write([repr(v) for v in row])
+            self._signal_csv.write(map(repr, row))
         return row
+
+    @property
+    def signal_readers(self) -> list:
+        """The fmi2GetReal reads of a signal row, in column order (after the time)."""
+        return list(self._signal_readers)
+
+    @property
+    def profile_readers(self) -> list:
+        """The fmi2GetReal reads of a profile row, in column order (after the time)."""
+        return list(self._profile_readers)
+
+    def last_signal_row(self) -> list[float]:
+        """The last recorded signal row, [time, *signal_columns' values]."""
+        row = self._signal_parts[-1][-1]
+        return row.tolist() if isinstance(row, np.ndarray) else list(row)  # Python floats
+
+    def add_signal_rows(self, rows: np.ndarray) -> None:
+        """Record rows read elsewhere (the compiled kernel: ``stepping.KernelRecording``), each
+        [time, *signal_columns' values] as :meth:`record_signals` reads them; ``rows`` is kept."""
+        self._signal_parts.append(rows)
+        if self._signal_csv is not None:
+            self._signal_csv.write_rows(map(repr, row) for row in rows.tolist())
+
+    def add_profile_rows(self, rows: np.ndarray) -> None:
+        """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
+        self._profile_parts.append(rows)
+        if self._profile_csv is not None:
+            for row in rows.tolist():
+                self._write_profile(row[0], row[1:])
 
     def record_profiles(self, time: float) -> None:
         if not self._profile_readers:
@@ -212,13 +248,16 @@ class Recorder:
         values = []
         for reader in self._profile_readers:
             values += reader.read()
-        self._profile_rows.append((time, values))
+        _rows_part(self._profile_parts).append([time, *values])
         if self._profile_csv is not None:
-            literals, start = [repr(time)], 0
-            for _, n in self.profile_columns:
-                literals.append(" ".join(repr(v) for v in values[start:start + n]))
-                start += n
-            self._profile_csv.write(literals)
+            self._write_profile(time, values)
+
+    def _write_profile(self, time: float, values: list[float]) -> None:
+        literals, start = [repr(time)], 0
+        for _, n in self.profile_columns:
+            literals.append(" ".join(map(repr, values[start:start + n])))
+            start += n
+        self._profile_csv.write(literals)
 
     def close(self) -> RecordingWriteError | None:
         """Close the CSV files; returns, rather than raises, the error of a last write that
@@ -234,16 +273,30 @@ class Recorder:
 
     def arrays(self):
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""
-        dtype = [("time", np.float64)] + [(c, np.float64) for c in self.signal_columns]
-        signals = np.array([tuple(r) for r in self._signal_rows], dtype=dtype)
+        dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
+        # every field is a float64: the rows as one 2-D array, viewed as records
+        signals = _table(self._signal_parts, len(dtype.names)).view(dtype).reshape(-1)
         profiles = None
         if self.profile_columns:
             pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]
-            profiles = np.zeros(len(self._profile_rows), dtype=pdtype)
-            for i, (t, values) in enumerate(self._profile_rows):
-                profiles["time"][i] = t
-                start = 0
-                for column, n in self.profile_columns:
-                    profiles[column][i] = values[start:start + n]
-                    start += n
+            table = _table(self._profile_parts, 1 + sum(n for _, n in self.profile_columns))
+            profiles = np.zeros(len(table), dtype=pdtype)
+            profiles["time"] = table[:, 0]
+            start = 1
+            for column, n in self.profile_columns:
+                profiles[column] = table[:, start:start + n]
+                start += n
         return signals, profiles, self.positions
+
+
+def _rows_part(parts: list) -> list:
+    """The list of rows at the end of ``parts`` (a new one after an array part)."""
+    if not parts or not isinstance(parts[-1], list):
+        parts.append([])
+    return parts[-1]
+
+
+def _table(parts: list, width: int) -> np.ndarray:
+    """The rows of ``parts`` (lists of rows, 2-D arrays) as one C-ordered float64 array."""
+    tables = [np.asarray(part, dtype=np.float64).reshape(-1, width) for part in parts]
+    return np.ascontiguousarray(np.concatenate(tables) if tables else np.zeros((0, width)))
