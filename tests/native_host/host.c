@@ -44,9 +44,9 @@
 
 #define MAX_SLOTS 8
 #define MAX_WIRES 64
-#define MAX_RECORDS 64
-#define MAX_TOKENS 130
-#define LINE_SIZE 4096
+#define MAX_RECORDS 512
+#define MAX_TOKENS 520
+#define LINE_SIZE 8192
 
 typedef struct {
     char name[32];
