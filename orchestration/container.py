@@ -41,7 +41,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from .defaults import FMU_DIR, STEP, STOP_TIME
+from .defaults import BLOCKS, FMU_DIR, STEP, STOP_TIME
 from .outlock import file_in_the_way
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError
@@ -91,24 +91,27 @@ class ContainerReport:
 
 def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU_DIR,
                    step: float = STEP, stop_time: float | None = None, set=None, replace=None,
-                   map=None, allow_external_fmus: bool = False,
+                   map=None, blocks: str = BLOCKS, allow_external_fmus: bool = False,
                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> ContainerReport:
     """Build ``system`` (a built-in name, an .ssd/.ssp path or a SystemDescription) as one FMU
     at ``out`` (default ``build/container/<system>.fmu``), with ``set``, ``replace`` and
-    ``map`` as for ``simulate_system``. SystemDescriptionError or ValueError for what cannot
+    ``map`` as for ``simulate_system``, and ``blocks="native"`` for the blocks' C twins (a
+    container with no Python inside). SystemDescriptionError or ValueError for what cannot
     be built (every check of a run, and the container's own); the builder's warnings are in
     the report's ``notes``."""
     from .api import loaded_system, split_assignments
+    from .blockset import with_blocks
     from .checks import checked_model_descriptions
     from .master import effective_system, step_counts
-    from .replacement import parse_map, rename_parameters, replace_components
+    from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
     from .units import connection_maps
 
     overrides = rename_parameters(split_assignments(set), parse_map(map))
     with loaded_system(system, fmu_dir, stop_time or STOP_TIME,
                        allow_external_fmus=allow_external_fmus,
                        ssp_size_limit=ssp_size_limit) as loaded:
-        adapted = replace_components(loaded, replace, map, overrides)
+        chosen = with_blocks(loaded, blocks, fmu_dir, replaced=parse_replacements(replace))
+        adapted = replace_components(chosen, replace, map, overrides)
         stop = stop_time if stop_time is not None else (adapted.stop_time or STOP_TIME)
         step_counts(adapted.start_time, stop, step, None, None)  # ValueError naming the rule
         effective, applied = effective_system(adapted, stop, overrides)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .defaults import FMU_DIR, STEP
+from .defaults import BLOCK_SETS, BLOCKS, FMU_DIR, STEP
 
 HELP = "build a system (the closed loop) as one FMI 2.0 co-simulation FMU for other tools"
 DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simulation FMU "
@@ -34,6 +34,10 @@ def add_arguments(parser) -> None:
                         help="put another FMU in for a block (repeatable), as for run")
     parser.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                         help="names of a replaced block, as for run")
+    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
+                        help="python (default): the FMUs the system names; native: each "
+                             "pythonfmu block on its C twin in --fmu-dir (a container with no "
+                             "Python inside), before any --replace")
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
                         help="folder of the project's FMUs for the built-in systems (built if missing)")
     from .cli import add_sandbox_options
@@ -52,7 +56,7 @@ def command(args) -> int:
     try:
         report = make_container(
             args.system, args.out, fmu_dir=args.fmu_dir, step=args.step,
-            stop_time=args.stop_time, set=args.set, replace=args.replace, map=args.map,
+            stop_time=args.stop_time, set=args.set, replace=args.replace, map=args.map, blocks=args.blocks,
             allow_external_fmus=args.allow_external_fmus,
             ssp_size_limit=size_limit_bytes(args.ssp_size_limit))
     except (SystemDescriptionError, ValueError) as error:

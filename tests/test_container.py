@@ -343,3 +343,36 @@ def test_the_measured_step_limits_of_the_sequential_schedule(fmu_dir, system, st
     with pytest.raises(SimulationDiverged):
         simulate(loop, stop_time=unstable_stop, step=unstable, output_interval=None,
                  ordering="sequential", record=["plant.theta"])
+
+
+@pytest.mark.slow
+def test_an_all_native_container_has_no_python_inside_and_runs_with_no_environment(
+        fmu_dir, native_dir, tmp_path):
+    """--blocks native: the C twins inside, no Python code or libpython; fmpy runs it in a
+    process with an empty environment, and it is the master's sequential run of the same
+    native blocks to round-off."""
+    both = tmp_path / "fmus"
+    both.mkdir()
+    for fmu in [*fmu_dir.glob("*.fmu"), *native_dir.glob("*.fmu")]:
+        (both / fmu.name).symlink_to(fmu)
+    out = tmp_path / "native_loop.fmu"
+    assert main(["container", "paper", "--blocks", "native", "--out", str(out),
+                 "--fmu-dir", str(both)]) == 0
+    with zipfile.ZipFile(out) as archive:
+        names = archive.namelist()
+    assert not [n for n in names if n.endswith((".py", ".pyc")) or "python" in n.lower()], names
+    assert {Path(n).name for n in names if n.endswith(".so") and "resources/" in n} == {
+        "TimoshenkoArmC.so", "AdaptiveFTCC.so", "FaultyActuatorC.so"}
+    result = tmp_path / "run.npy"
+    script = ("import sys, numpy as np; from fmpy import simulate_fmu; "
+              f"np.save(sys.argv[2], simulate_fmu(sys.argv[1], stop_time={STOP}, "
+              f"output_interval={H}, output={COMPARED!r}, logger=lambda *a: None))")
+    done = subprocess.run([sys.executable, "-c", script, str(out), str(result)], env={},
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    from orchestration.blockset import with_blocks
+
+    system = with_blocks(builtin_system("paper", both), "native", both)
+    master = simulate(system, stop_time=STOP, step=H, output_interval=H, ordering="sequential",
+                      record=[glob.escape(n) for n in COMPARED]).signals
+    assert max(_largest_difference(np.load(result), master).values()) < 1e-9
