@@ -133,6 +133,37 @@ def test_states_written_by_the_python_format_are_read_or_refused(tmp_path):
                        for line in run.stderr.splitlines()), (name, run.stderr)
 
 
+def test_a_real_get_or_set_off_the_fast_path_is_refused_or_recomputed(tmp_path):
+    """fmi2GetReal / fmi2SetReal beside their per-value-reference fast paths: a value reference
+    that is no Real, out of range, an output or a fixed parameter is refused naming it (and the
+    values before it in the call are taken, one by one, as the standard's element-wise set);
+    an input set again to its own value gives the same outputs, a new value the feedthrough
+    output (y) recomputed and the state-only one (steps) as it was."""
+    host, library = build_host(tmp_path), _probe_library(tmp_path, sanitize=False)
+    plan = Plan().add("load", "P", library, GUID, "P").add("setup", "P", 0.0).add("enter", "P")
+    plan.add("set_real", "P", N, 2.0, expect="error")                  # an Integer
+    plan.add("exit", "P").add("set_real", "P", X, 1.0).add("step", "P", 0.0, 0.1)
+    plan.add("get_real", "P", N, expect="error").add("get_real", "P", 99, expect="error")
+    plan.add("set_real", "P", X, 3.0, Y, 1.0, expect="error")          # x taken, then y refused
+    plan.add("set_real", "P", GAIN, 1.0, expect="error")               # fixed after exit
+    plan.add("get_real", "P", X, Y, STEPS)                             # 1: x = 3 taken
+    plan.add("set_real", "P", X, 3.0).add("get_real", "P", Y, STEPS)   # 2: the same value
+    plan.add("set_real", "P", X, -4.0).add("get_real", "P", Y, STEPS)  # 3: recomputed
+    run = run_host(host, plan.write(tmp_path / "plan"))
+    assert run.returncode == 0, run.stdout + run.stderr[-3000:]
+    reals = run.rows("get_real")
+    assert reals[0] == [3.0, probe_y(3.0, 2.0, False, [1.0]), 1.0]
+    assert reals[1] == reals[0][1:]
+    assert reals[2] == [probe_y(-4.0, 2.0, False, [1.0]), 1.0]
+    errors = "\n".join(line for line in run.stderr.splitlines() if " error: " in line)
+    for refusal in ("fmi2SetReal: 0 is not the value reference of a Real variable",
+                    "fmi2GetReal: 0 is not the value reference of a Real variable",
+                    "fmi2GetReal: 99 is not the value reference of a Real variable",
+                    "fmi2SetReal: y is an output and cannot be set",
+                    "fmi2SetReal: gain is a fixed parameter"):
+        assert refusal in errors, (refusal, errors)
+
+
 @pytest.mark.slow
 def test_the_probe_under_sanitizers_reports_nothing(tmp_path):
     host, library = build_host(tmp_path, sanitize=True), _probe_library(tmp_path, sanitize=True)

@@ -59,9 +59,19 @@ typedef struct {
     int failed;     /* FAILED_ERROR, FAILED_STEP (a discarded step): doStep refuses to continue */
 } BlockState;
 
+/* what a Real get or set of a value reference must check, one word per value reference built
+ * at instantiation (no walk of the variable table per call): the output's group bit (ready when
+ * that group is fresh), ACCESS_NOT_REAL (the checked path: a refusal), ACCESS_REAL_INPUT (set
+ * directly when finite) */
+#define ACCESS_GROUPS ((1u << BLOCK_MAX_GROUPS) - 1u)
+#define ACCESS_REAL_INPUT (1u << 30)
+#define ACCESS_NOT_REAL (1u << 31)
+#define ACCESS_GET (ACCESS_GROUPS | ACCESS_NOT_REAL) /* never in `fresh` but the groups' bits */
+
 typedef struct {
     BlockState s;
     unsigned fresh;           /* bit g: the outputs of group g are up to date */
+    unsigned *access;         /* BLOCK.n_variables: ACCESS_* of each value reference */
     unsigned input_dependent; /* bit g: group g has an output that depends on an input */
     char *instance_name;
     fmi2CallbackFunctions callbacks;
@@ -144,6 +154,11 @@ static int allowed(Instance *inst, const char *call, unsigned states)
               "in: %s); the call had no effect", call, now, names);
     return 0;
 }
+
+/* allowed() on the calls of every step: the common case (not failed, in an allowed phase) is
+ * one test in the caller, no call */
+#define ALLOWED(inst, call, states) \
+    ((!(inst)->s.failed && ((1u << (inst)->s.phase) & (states))) || allowed(inst, call, states))
 
 /* ------------------------------------------------------------------ the block's state */
 static void reset_state(BlockState *s)
@@ -289,6 +304,18 @@ static const char *instantiate_problem(fmi2String instanceName, fmi2Type fmuType
     return NULL;
 }
 
+/* the ACCESS_* word of each value reference into access[BLOCK.n_variables] */
+static void fill_access(unsigned *access)
+{
+    size_t vr;
+    for (vr = 0; vr < BLOCK.n_variables; ++vr) {
+        const BlockVariable *v = &BLOCK.variables[vr];
+        if (v->type != BLOCK_REAL) access[vr] = ACCESS_NOT_REAL;
+        else if (v->causality == BLOCK_OUTPUT) access[vr] = 1u << group_of((fmi2ValueReference)vr);
+        else access[vr] = v->causality == BLOCK_INPUT ? ACCESS_REAL_INPUT : 0u;
+    }
+}
+
 static unsigned input_dependent_groups(void)
 {
     unsigned groups = 0;
@@ -318,12 +345,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (inst == NULL) return NULL;
     inst->instance_name = (char *)malloc(strlen(instanceName) + 1);
     inst->s.values = (double *)malloc(BLOCK.n_variables * sizeof(double));
-    if (inst->instance_name == NULL || inst->s.values == NULL) {
+    inst->access = (unsigned *)malloc(BLOCK.n_variables * sizeof(unsigned));
+    if (inst->instance_name == NULL || inst->s.values == NULL || inst->access == NULL) {
         free(inst->instance_name);
         free(inst->s.values);
+        free(inst->access);
         free(inst);
         return NULL;
     }
+    fill_access(inst->access);
     strcpy(inst->instance_name, instanceName);
     inst->callbacks = *functions;
     inst->logging_on = loggingOn ? 1 : 0;
@@ -338,6 +368,7 @@ void fmi2FreeInstance(fmi2Component c)
     if (inst == NULL) return;
     free_state(&inst->s);
     free(inst->instance_name);
+    free(inst->access);
     free(inst);
 }
 
@@ -413,7 +444,7 @@ static fmi2Status check_arrays(Instance *inst, const fmi2ValueReference vr[], si
         log_error(inst, "%s: null value-reference or value array for %zu values", call, nvr);
         return fmi2Error;
     }
-    return allowed(inst, call, states) ? fmi2OK : fmi2Error;
+    return ALLOWED(inst, call, states) ? fmi2OK : fmi2Error;
 }
 
 /* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed.
@@ -473,10 +504,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (check_arrays(inst, vr, nvr, value, "fmi2GetReal", ALLOWED_GET) != fmi2OK) return fmi2Error;
     for (k = 0; k < nvr; ++k) {
         const fmi2ValueReference r = vr[k];
-        const BlockVariable *v = r < BLOCK.n_variables ? &BLOCK.variables[r] : NULL;
-        if (v != NULL && v->type == BLOCK_REAL && /* the hot path: a ready value */
-            (v->causality != BLOCK_OUTPUT || (inst->fresh & (1u << group_of(r)))))
-            value[k] = inst->s.values[r];
+        const unsigned stale = ACCESS_GET & ~inst->fresh; /* here: get_value refreshes groups */
+        if (r < BLOCK.n_variables && !(inst->access[r] & stale))
+            value[k] = inst->s.values[r]; /* the hot path: a Real whose value is ready */
         else if (get_value(inst, r, BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK)
             return fmi2Error;
     }
@@ -514,8 +544,18 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = (Instance *)c;
     size_t k;
     if (check_arrays(inst, vr, nvr, value, "fmi2SetReal", ALLOWED_SET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k)
-        if (set_value(inst, vr[k], BLOCK_REAL, value[k], "fmi2SetReal") != fmi2OK) return fmi2Error;
+    for (k = 0; k < nvr; ++k) {
+        const fmi2ValueReference r = vr[k];
+        const double x = value[k];
+        double *const values = inst->s.values; /* here: set_value may replace the instance's arrays */
+        if (r < BLOCK.n_variables && (inst->access[r] & ACCESS_REAL_INPUT) && isfinite(x)) {
+            /* the hot path: a finite Real input, as set_value does it */
+            if (values[r] != x) inst->fresh &= ~inst->input_dependent;
+            values[r] = x;
+        } else if (set_value(inst, r, BLOCK_REAL, x, "fmi2SetReal") != fmi2OK) {
+            return fmi2Error;
+        }
+    }
     return fmi2OK;
 }
 
@@ -833,7 +873,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     BlockStatus status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL) return fmi2Error;
-    if (!allowed(inst, "fmi2DoStep", ST_STEP)) return fmi2Error; /* error: after a failure */
+    if (!ALLOWED(inst, "fmi2DoStep", ST_STEP)) return fmi2Error; /* error: after a failure */
     if (!isfinite(currentCommunicationPoint) || !(communicationStepSize > 0.0) ||
         !isfinite(communicationStepSize)) {
         log_error(inst, "fmi2DoStep: from t = %.9g s with communication step size %.9g s: out of "
