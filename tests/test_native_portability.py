@@ -131,12 +131,18 @@ def test_in_the_ecos_binary_with_only_its_libtbb(native_dir, identifier, tmp_pat
     command = interop.ecos_simulate_command(fmu, STEP, STEPS * STEP, tmp_path, names, actions)
     env = interop.tbb_environment({})
     assert set(env) == {"LD_LIBRARY_PATH"}
-    process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True)
-    maps = _mapped_while_running(process)
-    log = process.communicate()[0]
-    assert process.returncode == 0, log
-    assert f"{identifier}.so" in maps and "libpython" not in maps
+    # the maps are sampled while ecos runs: a quick run can end between two samples before its
+    # FMU is seen mapped, so a run is repeated until one was seen (libpython in none of them)
+    for _attempt in range(8):
+        process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True)
+        maps = _mapped_while_running(process)
+        log = process.communicate()[0]
+        assert process.returncode == 0, log
+        assert "libpython" not in maps
+        if f"{identifier}.so" in maps:
+            break
+    assert f"{identifier}.so" in maps, f"{identifier}.so was never seen mapped in 8 runs"
     table = interop.read_ecos_result(tmp_path, fmu, STEP, STEPS * STEP, names)
     result = {name: table[f"instance.{name}"].tolist() for name, _ in outputs}
     _assert_equal(result, _reference(fmu), atol=5.1e-7)     # its CSV's 6 decimals
