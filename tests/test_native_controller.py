@@ -217,7 +217,8 @@ MODES = (0, 1, 2)
 
 # ------------------------------------------------------------------ the message floats
 @given(st.floats(allow_nan=True, allow_infinity=True))
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_format_real_is_python_repr(lib, x):
     text = ctypes.create_string_buffer(40)
     assert lib.ftc_format_real(x, text).decode() == repr(x)
@@ -345,7 +346,8 @@ steps = st.lists(st.tuples(st.floats(1e-5, 0.2), st.lists(measurement, min_size=
 
 
 @given(parameters=parameter_sets(), start=st.floats(-10.0, 10.0), sequence=steps)
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_random_runs_bit_identical(lib, parameters, start, sequence):
     """Any valid parameters, measurements, times and steps: the same commands, varpi and state,
     bit for bit, also through a rollback (set_state of the state before the step, then the
@@ -372,7 +374,8 @@ def test_random_runs_bit_identical(lib, parameters, start, sequence):
 @given(H=st.one_of(st.floats(1e-6, 1e3), st.sampled_from([0.5, 0.25, 1.0, 2.0, 10.0])),
        rate=st.one_of(st.floats(0.0, 1e3), st.sampled_from([0.0, 0.4, 0.2, 1.0, 0.1])),
        channel=st.integers(0, 5))
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_substep_count_same(lib, H, rate, channel):
     """max(1, ceil(H max(phi, varphi) / 0.1)), exact-integer quotients included (H = 0.5,
     phi = 0.4: 2 sub-steps), and the same refusal beyond MAX_SUBSTEPS."""
@@ -387,7 +390,8 @@ def test_substep_count_same(lib, H, rate, channel):
 
 @given(m=st.lists(st.floats(-1e6, 1e6), min_size=11, max_size=11), theta_d=st.floats(-4, 4),
        parameters=parameter_sets(), q=st.floats(-1e3, 1e3), Q=st.floats(-1e3, 1e3))
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_shared_formulas_bit_identical(lib, m, theta_d, parameters, q, Q):
     """Function by function: sliding_variables, model_based_terms, auxiliary_function,
     adaptive_law_rates, sgn."""
@@ -419,7 +423,8 @@ def test_shared_formulas_bit_identical(lib, m, theta_d, parameters, q, Q):
        samples=st.lists(st.tuples(st.floats(1e-6, 1.0), st.lists(st.floats(-1e3, 1e3),
                                                                   min_size=5, max_size=5)),
                         min_size=1, max_size=6))
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_estimator_bit_identical(lib, order, start, samples):
     """BackwardDifferenceEstimator: estimate before each commit, non-uniform steps."""
     from fmus.controller import BackwardDifferenceEstimator
@@ -483,7 +488,8 @@ def test_bad_parameters_same_error(lib, kind, name, value):
 
 @given(name=st.sampled_from(GAIN_SCALARS + GAIN_TRIPLES + DESIGN_NAMES + ("theta_d",)),
        channel=st.integers(0, 2), value=st.floats(), kind=st.sampled_from(list(KINDS)))
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_any_parameter_value_same_outcome(lib, name, channel, value, kind):
     gains, design, extra = _with(name, value, channel)
     py, c = make_both(lib, kind, gains, design, **extra)
@@ -591,7 +597,8 @@ def test_bad_calls_same_error_and_no_trace(lib, kind, mode):
 @given(kind=st.sampled_from(list(KINDS)), mode=st.sampled_from(MODES), t=st.floats(),
        H=st.floats(), entry=st.integers(0, 10), value=st.floats(),
        held_at=st.one_of(st.none(), st.floats(-1e3, 1e3)))
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 def test_any_time_step_and_measurement_same_outcome(lib, kind, mode, t, H, entry, value, held_at):
     """Any float as t, H and one measurement (after a step from held_at, if any): evaluate and
     do_step give the same result or the same message, and the same state after."""
