@@ -19,6 +19,8 @@ in.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
 import zipfile
 from pathlib import Path
 
@@ -53,6 +55,7 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
         return system
     fmu_dir = Path(fmu_dir)
     components, missing = [], []
+    newest_source = _newest_source()
     for component in system.components:
         path = system.fmu_path(component)
         # native already, replaced, or not there (the checks say so): as it is
@@ -65,10 +68,56 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
             missing.append(f"component {component.name!r} ({identifier}): its native twin "
                            f"{twin} is not built (timoshenko-cosim build --native --out "
                            f"{fmu_dir} builds it)")
+        elif (stale := stale_twin(path, twin, newest_source)) is not None:
+            missing.append(f"component {component.name!r} ({identifier}): its native twin "
+                           f"{twin} {stale}: it was built from another version of the block "
+                           f"(timoshenko-cosim build --native --out {fmu_dir} rebuilds it)")
         components.append(dataclasses.replace(component, source=str(twin.resolve())))
     if missing:
         raise SystemDescriptionError(missing, what=f"--blocks native for {system.name!r}")
     return dataclasses.replace(system, components=components)
+
+
+#: what of a variable a twin must have as its Python block has it (fmpy's ModelVariable)
+_INTERFACE_FIELDS = ("name", "valueReference", "type", "causality", "variability", "initial",
+                     "start", "unit", "min", "max", "description")
+#: the C sources of the project's twins, where this is a source checkout
+_NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "native"
+
+
+def stale_twin(python_fmu: Path, twin: Path, newest_source: int | None = None) -> str | None:
+    """Why the native ``twin`` does not stand for ``python_fmu`` (a variable, its start value,
+    unit, range, ... differs, or it is older than the C sources in native/: ``newest_source``,
+    their newest modification time in ns, found here if not given), or None. A twin built
+    before its block changed would run the old block silently."""
+    ours, theirs = _interface(python_fmu), _interface(twin)
+    if ours != theirs:
+        if len(ours) != len(theirs):
+            return f"has {len(theirs)} variables where the block has {len(ours)}"
+        name, field, mine, other = next(
+            (a[0], f, x, y) for a, b in zip(ours, theirs)
+            for f, x, y in zip(_INTERFACE_FIELDS, a, b) if x != y)
+        return f"differs from the block in variable {name!r}: {field} {other!r}, not {mine!r}"
+    newest = _newest_source() if newest_source is None else newest_source
+    if newest > twin.stat().st_mtime_ns:
+        return f"is older than the C sources in {_NATIVE_SOURCES}"
+    return None
+
+
+def _interface(path: Path) -> tuple:
+    status = os.stat(path)
+    return _interface_of(os.path.abspath(path), status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _interface_of(path: str, mtime_ns: int, size: int) -> tuple:
+    return tuple(tuple(getattr(v, f) for f in _INTERFACE_FIELDS)
+                 for v in read_description(path).modelVariables)
+
+
+def _newest_source() -> int:
+    """The newest modification time [ns] of native/'s .c and .h files (0 outside a checkout)."""
+    return max((p.stat().st_mtime_ns for p in _NATIVE_SOURCES.rglob("*.[ch]")), default=0)
 
 
 def blocks_that_ran(system: SystemDescription) -> dict[str, str]:
@@ -93,4 +142,4 @@ def _has_python_inside(path: Path | str) -> bool:
 
 
 __all__ = ["BLOCK_SETS", "TWIN_SUFFIX", "blocks_that_ran", "check_block_set", "model_identifier",
-           "native_twin", "with_blocks"]
+           "native_twin", "stale_twin", "with_blocks"]

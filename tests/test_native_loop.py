@@ -86,6 +86,66 @@ def test_a_twin_not_built_is_named_with_the_command_that_builds_it(fmu_dir, tmp_
     assert not (tmp_path / "r" / "metrics.json").exists()
 
 
+def _folder_with(native_dir: Path, tmp_path: Path, changed_twin: Path | None = None) -> Path:
+    """A copy of native_dir's FMUs (links), with ``changed_twin`` in for its namesake."""
+    out = tmp_path / "fmus"
+    out.mkdir(parents=True)
+    for fmu in native_dir.glob("*.fmu"):
+        if changed_twin is None or fmu.name != changed_twin.name:
+            (out / fmu.name).symlink_to(fmu)
+    if changed_twin is not None:
+        shutil.copy2(changed_twin, out / changed_twin.name)
+    return out
+
+
+def _run_native(fmus: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
+                           "native", "--fmu-dir", str(fmus), "--out", str(out), "--quiet",
+                           "--no-figures", "--stop-time", "0.01"], cwd=ROOT, capture_output=True,
+                          text=True)
+
+
+def test_a_twin_built_from_another_version_of_its_block_is_refused(native_dir, tmp_path):
+    """A twin whose interface is not its block's (here the arm's mass M starts at 4.5, not the
+    Python block's): it would run the old block silently. Exit 2, naming the variable and the
+    rebuild; nothing runs."""
+    import zipfile
+
+    from lxml import etree
+
+    source = native_dir / "TimoshenkoArmC.fmu"
+    changed = tmp_path / "TimoshenkoArmC.fmu"
+    with zipfile.ZipFile(source) as archive, zipfile.ZipFile(changed, "w") as copy:
+        for member in archive.namelist():
+            data = archive.read(member)
+            if member == "modelDescription.xml":
+                root = etree.fromstring(data)
+                root.find("ModelVariables/ScalarVariable[@name='M']/Real").set("start", "4.5")
+                data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+            copy.writestr(member, data)
+    done = _run_native(_folder_with(native_dir, tmp_path, changed), tmp_path / "r")
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert "component 'plant' (TimoshenkoArm): its native twin" in done.stderr
+    assert "differs from the block in variable 'M': start '4.5', not '2.0'" in done.stderr
+    assert "timoshenko-cosim build --native --out" in done.stderr
+    assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_a_twin_older_than_the_c_sources_is_refused(native_dir, tmp_path):
+    """A twin built before native/'s sources last changed (here: its time set back to 2001)."""
+    import os
+
+    changed = tmp_path / "AdaptiveFTCC.fmu"
+    shutil.copy2(native_dir / "AdaptiveFTCC.fmu", changed)
+    os.utime(changed, (1e9, 1e9))
+    done = _run_native(_folder_with(native_dir, tmp_path, changed), tmp_path / "r")
+    assert done.returncode == 2, done.stderr
+    assert "component 'controller' (AdaptiveFTC): its native twin" in done.stderr
+    assert "is older than the C sources in" in done.stderr
+    assert _run_native(_folder_with(native_dir, tmp_path / "fresh"), tmp_path / "ok").returncode == 0
+
+
 def test_blocks_refuses_an_unknown_block_set(fmu_dir):
     from orchestration.api import simulate_system
     from orchestration.sweep import SweepSpecError
