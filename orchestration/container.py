@@ -43,6 +43,7 @@ from lxml import etree
 
 from .defaults import BLOCKS, FMU_DIR, STEP, STOP_TIME
 from .outlock import file_in_the_way
+from .runlabel import value_literal  # the builder reads start values as --set has them
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError
 
@@ -153,14 +154,6 @@ def exposed(component: str, variable: str) -> str:
     return f"{component}.{variable}"
 
 
-def literal(value) -> str:
-    """A start value as the builder reads it: booleans as true/false, reals at repr precision
-    (they round-trip exactly)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
 def content_of(system: SystemDescription, applied: dict[str, dict], descriptions: dict,
                maps: dict) -> ContainerContent:
     """The links, exposed inputs and outputs and start values of ``system`` (``applied``:
@@ -185,7 +178,7 @@ def content_of(system: SystemDescription, applied: dict[str, dict], descriptions
                 content.outputs.append((name, v.name, exposed(name, v.name)))
             elif v.causality == "parameter" or (v.causality == "input" and (name, v.name) not in fed):
                 content.inputs.append((exposed(name, v.name), name, v.name))
-        content.starts += [(name, var, literal(value)) for var, value in applied[name].items()]
+        content.starts += [(name, var, value_literal(value)) for var, value in applied[name].items()]
     if problems:
         raise SystemDescriptionError(problems, what=f"system {system.name!r} cannot be a container")
     return content

@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 from .defaults import BLOCKS as DEFAULT_BLOCKS, ORDERING as DEFAULT_ORDERING
 
 
-def _literal(value) -> str:
-    """A value as ``--set`` would be written for it (the inverse of api.parse_value)."""
+def value_literal(value) -> str:
+    """A value as ``--set`` would be written for it (the inverse of api.parse_value): booleans
+    as true/false, reals at repr precision (they round-trip exactly)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     return repr(float(value)) if isinstance(value, float) else str(value)  # numpy's too
@@ -32,7 +33,7 @@ def assignment_texts(assignments: dict | list | None) -> list[str]:
     if not assignments:
         return []
     if isinstance(assignments, dict):
-        return [f"{key}={_literal(value)}" for key, value in assignments.items()]
+        return [f"{key}={value_literal(value)}" for key, value in assignments.items()]
     return [str(text).strip() for text in assignments]
 
 
@@ -61,7 +62,7 @@ class RunLabel:
         given = blocks + [f"{option} {entry}" for option, entries in
                  (("--set", self.set), ("--replace", self.replace), ("--map", self.map))
                  for entry in entries]
-        given += [f"{option} {_literal(value)}" for option, value in self.options
+        given += [f"{option} {value_literal(value)}" for option, value in self.options
                   if option != "--blocks"]
         return f"{self.system} ({' '.join(given)})" if given else self.system
 
@@ -110,4 +111,4 @@ def comparison_title(labels: dict[str, RunLabel]) -> str:
     return "comparison: " + (joined if len(joined) <= 90 else "\nvs ".join(sides))
 
 
-__all__ = ["RunLabel", "assignment_texts", "comparison_title", "run_label"]
+__all__ = ["RunLabel", "assignment_texts", "comparison_title", "run_label", "value_literal"]
