@@ -188,32 +188,44 @@ class PythonExecutor:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
         self._steppers = [(block, raw_function(block.fmu, "fmi2DoStep")) for block in plan.blocks]
         self._call_ns = [0] * (len(plan.schedule) + len(plan.blocks)) if timed else None
+        self._indexed_schedule = list(enumerate(plan.schedule))  # (index for the call times, batch)
 
     def exchange(self, k: int) -> None:
         for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
             batch.call(self.store, k)
 
     def advance(self, k_begin: int, k_end: int) -> None:
-        t0, step, store, schedule = self.plan.t0, self.plan.step, self.store, self.plan.schedule
-        call_ns, n_batches = self._call_ns, len(schedule)
-        timed = call_ns is not None
+        t0, step, n_blocks = self.plan.t0, self.plan.step, len(self._steppers)
+        exchange = self._indexed_schedule
         for k in range(k_begin, k_end):
             time = t0 + k * step
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
-            for s, (block, do_step) in enumerate(self._steppers):
-                started = wallclock_ns() if timed else 0
-                status = do_step(block.fmu.component, time, step_size, 1)
-                if timed:
-                    call_ns[n_batches + s] += wallclock_ns() - started
-                if status > 1:
-                    raise StepFailure(block, "fmi2DoStep", status, k)
-            for b, batch in enumerate(schedule):
-                started = wallclock_ns() if timed else 0
-                batch.call(store, k + 1)
-                if timed:
-                    call_ns[b] += wallclock_ns() - started
+            for s in range(n_blocks):
+                self._do_step(s, k, time, step_size)
+            self._calls(exchange, k + 1)
+
+    def _calls(self, batches, k: int) -> None:
+        """The (schedule index, batch) pairs ``batches`` at step k, timed if asked."""
+        call_ns = self._call_ns
+        for b, batch in batches:
+            started = wallclock_ns() if call_ns is not None else 0
+            batch.call(self.store, k)
+            if call_ns is not None:
+                call_ns[b] += wallclock_ns() - started
+
+    def _do_step(self, s: int, k: int, time: float, step_size: float) -> None:
+        """The s-th block's fmi2DoStep from t_k = ``time`` [s], timed if asked; StepFailure
+        for a status worse than fmi2Warning."""
+        block, do_step = self._steppers[s]
+        call_ns = self._call_ns
+        started = wallclock_ns() if call_ns is not None else 0
+        status = do_step(block.fmu.component, time, step_size, 1)
+        if call_ns is not None:
+            call_ns[len(self.plan.schedule) + s] += wallclock_ns() - started
+        if status > 1:
+            raise StepFailure(block, "fmi2DoStep", status, k)
 
     def call_times(self) -> list[tuple[str, str, float]]:
         return _call_times(self.plan, self._call_ns)
@@ -228,7 +240,7 @@ class SequentialExecutor(PythonExecutor):
 
     def __init__(self, plan: Plan, timed: bool = False):
         super().__init__(plan, timed)
-        indexed = list(enumerate(plan.schedule))
+        indexed = self._indexed_schedule
         # per block: (its stepper's index, its set batches, its get batches), with each
         # batch's index in the schedule for the call times
         self._stages = [(s, [(b, x) for b, x in indexed if x.block is block and x.kind == "set"],
@@ -241,29 +253,15 @@ class SequentialExecutor(PythonExecutor):
             super().exchange(0)
 
     def advance(self, k_begin: int, k_end: int) -> None:
-        t0, step, call_ns = self.plan.t0, self.plan.step, self._call_ns
-        n_batches = len(self.plan.schedule)
+        t0, step = self.plan.t0, self.plan.step
         for k in range(k_begin, k_end):
             time = t0 + k * step
             step_size = (t0 + (k + 1) * step) - time  # as PythonExecutor: no drift
             for s, sets, gets in self._stages:
                 self._calls(sets, k)
-                block, do_step = self._steppers[s]
-                started = wallclock_ns() if call_ns is not None else 0
-                status = do_step(block.fmu.component, time, step_size, 1)
-                if call_ns is not None:
-                    call_ns[n_batches + s] += wallclock_ns() - started
-                if status > 1:
-                    raise StepFailure(block, "fmi2DoStep", status, k)
+                self._do_step(s, k, time, step_size)
                 self._calls(gets, k + 1)
 
-    def _calls(self, batches, k: int) -> None:
-        call_ns = self._call_ns
-        for b, batch in batches:
-            started = wallclock_ns() if call_ns is not None else 0
-            batch.call(self.store, k)
-            if call_ns is not None:
-                call_ns[b] += wallclock_ns() - started
 
 
 def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
