@@ -95,7 +95,8 @@ def monolithic_binary(out_dir: Path) -> Path:
 
     flags = [f for f in CFLAGS if f not in ("-fPIC", "-shared") and not f.startswith("-fvis")]
     sources = [ROOT / "benchmarks" / "native_monolithic.c",
-               *sorted((ROOT / "native").glob("*/*_core.c"))]
+               *sorted((ROOT / "native").glob("*/*_core.c")),
+               ROOT / "native" / "common" / "python_repr.c"]  # the cores' messages' repr
     includes = [f"-I{folder}" for folder in sorted({s.parent for s in sources[1:]})]
     binary = out_dir / "native_monolithic"
     subprocess.run(["gcc", *flags, *includes, "-o", str(binary), *map(str, sources), "-lm"],

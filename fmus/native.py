@@ -39,8 +39,9 @@ from lxml import etree
 
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE = ROOT / "native"
-#: the generic FMI 2.0 layer every native FMU is built from (under native/)
-COMMON_SOURCES = ("common/fmi2_block.c", "common/state_format.c")
+#: the generic FMI 2.0 layer every native FMU is built from (under native/), and the repr of
+#: floats the cores' messages use
+COMMON_SOURCES = ("common/fmi2_block.c", "common/state_format.c", "common/python_repr.c")
 
 
 @dataclass(frozen=True)

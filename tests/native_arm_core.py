@@ -19,6 +19,8 @@ from fmus.plant import ArmDivergedError, ArmInitialState, ArmParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "native" / "plant" / "arm_core.c"
+#: the shared C the core uses (the repr of floats in its messages)
+REPR_SOURCE = ROOT / "native" / "common" / "python_repr.c"
 HEADER = SOURCE.with_suffix(".h")
 
 ARM_OK, ARM_INVALID, ARM_DIVERGED, ARM_NO_MEMORY = 0, 1, 2, 3
@@ -45,11 +47,11 @@ class _HeldForces(ctypes.Structure):
 
 
 def compile_core(out_dir: Path, extra_flags=()) -> ctypes.CDLL:
-    """arm_core.c compiled alone into ``out_dir``/libarm_core.so (its functions visible),
+    """arm_core.c (with the shared python_repr.c) compiled into ``out_dir``/libarm_core.so (its functions visible),
     loaded, its signatures set."""
     library = Path(out_dir) / "libarm_core.so"
-    command = ["gcc", *CFLAGS, "-fvisibility=default", *extra_flags, "-o", str(library),
-               str(SOURCE), "-lm"]
+    command = ["gcc", *CFLAGS, "-fvisibility=default", *extra_flags, f"-I{REPR_SOURCE.parent}",
+               "-o", str(library), str(SOURCE), str(REPR_SOURCE), "-lm"]
     subprocess.run(command, check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(library))
     p, c_size, c_int = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int

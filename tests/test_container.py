@@ -360,7 +360,15 @@ def test_an_all_native_container_has_no_python_inside_and_runs_with_no_environme
                  "--fmu-dir", str(both)]) == 0
     with zipfile.ZipFile(out) as archive:
         names = archive.namelist()
-    assert not [n for n in names if n.endswith((".py", ".pyc")) or "python" in n.lower()], names
+        libraries = {n: archive.read(n) for n in names if n.endswith(".so")}
+    # no Python code, no pythonfmu block (its resources name the module to load), no library
+    # that links libpython
+    assert not [n for n in names if n.endswith((".py", ".pyc", "slavemodule.txt"))], names
+    for name, data in libraries.items():
+        library = tmp_path / Path(name).name
+        library.write_bytes(data)
+        linked = subprocess.run(["ldd", str(library)], capture_output=True, text=True).stdout
+        assert "libpython" not in linked, (name, linked)
     assert {Path(n).name for n in names if n.endswith(".so") and "resources/" in n} == {
         "TimoshenkoArmC.so", "AdaptiveFTCC.so", "FaultyActuatorC.so"}
     result = tmp_path / "run.npy"

@@ -6,8 +6,8 @@ communication point compared) and over hypothesis-drawn gains, design values, me
 times and steps in every derivative mode. Both sides use the same IEEE operations in the same
 order, so every number must be BIT-identical (commands, varpi, the whole state after each
 step); a bad argument must give the same error text as the Python ValueError, and leave both
-unchanged. Floats in those messages are Python's repr, which ftc_format_real mirrors (tested
-against repr itself).
+unchanged. Floats in those messages are Python's repr, which native/common/python_repr.c
+mirrors (tested against repr itself).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from fmus.native import CFLAGS
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "native" / "controller" / "ftc_core.c"
+REPR = ROOT / "native" / "common" / "python_repr.c"  # the repr of floats in the messages
 MESSAGE_SIZE = 1024                      # FTC_MESSAGE_SIZE
 KINDS = {"adaptive": 0, "baseline": 1}   # FtcKind
 PYTHON_LAWS = {"adaptive": AdaptiveFTCLaw, "baseline": BaselineLaw}
@@ -76,7 +77,7 @@ def _declare(lib) -> None:
         "ftc_sgn": (d, [d]),
         "ftc_estimator_estimate": (i, [p, i, d, p, p, p]),
         "ftc_estimator_commit": (i, [p, i, d, p, p]),
-        "ftc_format_real": (ctypes.c_char_p, [d, p]),
+        "python_repr": (ctypes.c_char_p, [d, p]),
     }
     for name, (restype, argtypes) in signatures.items():
         function = getattr(lib, name)
@@ -85,10 +86,11 @@ def _declare(lib) -> None:
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    """ftc_core.c alone, compiled with the native build's flags (its symbols visible: the FMUs
+    """ftc_core.c (with the shared python_repr.c), compiled with the native build's flags (its symbols visible: the FMUs
     export only the fmi2 functions)."""
     library = tmp_path_factory.mktemp("ftc_core") / "libftc_core.so"
-    subprocess.run(["gcc", *CFLAGS, "-fvisibility=default", "-o", str(library), str(CORE), "-lm"],
+    subprocess.run(["gcc", *CFLAGS, "-fvisibility=default", f"-I{REPR.parent}", "-o",
+                    str(library), str(CORE), str(REPR), "-lm"],
                    check=True, capture_output=True)
     handle = ctypes.CDLL(str(library))
     _declare(handle)
@@ -221,7 +223,7 @@ MODES = (0, 1, 2)
           suppress_health_check=[HealthCheck.too_slow])
 def test_format_real_is_python_repr(lib, x):
     text = ctypes.create_string_buffer(40)
-    assert lib.ftc_format_real(x, text).decode() == repr(x)
+    assert lib.python_repr(x, text).decode() == repr(x)
 
 
 @pytest.mark.parametrize("x", [0.0, -0.0, 1.0, -2.5, 0.1, 1 / 3, 1e-4, 1e-5, 9.999e-5, 1e15,
@@ -229,7 +231,7 @@ def test_format_real_is_python_repr(lib, x):
                                1.7976931348623157e308, 100000.0, math.pi / 3])
 def test_format_real_edges(lib, x):
     text = ctypes.create_string_buffer(40)
-    assert lib.ftc_format_real(x, text).decode() == repr(x)
+    assert lib.python_repr(x, text).decode() == repr(x)
 
 
 def test_format_real_powers_of_two_and_neighbours(lib):
@@ -239,7 +241,7 @@ def test_format_real_powers_of_two_and_neighbours(lib):
     for k in range(-1074, 1024):
         x = math.ldexp(1.0, k)
         for y in (x, math.nextafter(x, 0.0), math.nextafter(x, math.inf), -x):
-            assert lib.ftc_format_real(y, text).decode() == repr(y)
+            assert lib.python_repr(y, text).decode() == repr(y)
 
 
 # ------------------------------------------------------------------ parameters

@@ -343,7 +343,9 @@ def assert_same_error(python_call, c_call):
     assert _error(c_call) == expected
 
 
-BAD_NUMBERS = [math.nan, math.inf, -math.inf, 0.0, -0.0, -1.5, -1e-300]
+# -7.120236347223045e-307: a power of two's neighbour, whose repr is not %.16e's shortest
+# round trip (17 digits there: the message must still read as Python's)
+BAD_NUMBERS = [math.nan, math.inf, -math.inf, 0.0, -0.0, -1.5, -1e-300, -7.120236347223045e-307]
 
 
 @pytest.mark.parametrize("name", list(vars(ArmParameters())))

@@ -5,6 +5,7 @@
  * message texts. Plain C99, no FMI, no globals, no allocation.
  */
 #include "ftc_core.h"
+#include "python_repr.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -39,101 +40,6 @@ static FtcStatus refuse(char *message, const char *format, ...)
     return FTC_ERROR;
 }
 
-/* whether the digits d1 d2 ... dn with x = 0.d1d2...dn * 10^decpt read back as x (written
- * as the integer d1d2...dn * 10^(decpt - n): no decimal point, whatever the C locale) */
-static int reads_back(const char *digits, int decpt, double x)
-{
-    char text[48];
-    snprintf(text, sizeof text, "%se%d", digits, decpt - (int)strlen(digits));
-    return strtod(text, NULL) == x;
-}
-
-/* digits +-1 in the last place (n digits, carry and borrow), decpt adjusted */
-static void next_digits(char *digits, int n, int *decpt, int up)
-{
-    int i = n - 1;
-    if (up) {
-        while (i >= 0 && digits[i] == '9') digits[i--] = '0';
-        if (i >= 0) {
-            ++digits[i];
-        } else { /* 99..9 + 1 = 100..0 */
-            digits[0] = '1';
-            ++*decpt;
-        }
-    } else {
-        while (i >= 0 && digits[i] == '0') digits[i--] = '9';
-        --digits[i]; /* digits[0] >= 1: x > 0 */
-        if (digits[0] == '0') { /* 100..0 - 1 = 099..9: one place less */
-            memmove(digits, digits + 1, (size_t)(n - 1));
-            digits[n - 1] = '9';
-            --*decpt;
-        }
-    }
-}
-
-/* the shortest digits that read back as x > 0 (as repr: David Gay's shortest round trip) and
- * the decimal point's position, x = 0.d1d2d3... * 10^decpt: at each length the correctly
- * rounded digits, else the neighbour on the other side of x (at a power of two the rounding
- * interval is wider above x than below) */
-static int shortest_digits(double x, char digits[24], int *decpt)
-{
-    char text[40];
-    const char *c;
-    int precision, n = 0;
-    for (precision = 1; precision <= 17; ++precision) {
-        snprintf(text, sizeof text, "%.*e", precision - 1, x);
-        for (n = 0, c = text; *c != '\0' && *c != 'e'; ++c)
-            if (*c >= '0' && *c <= '9') digits[n++] = *c;
-        digits[n] = '\0';
-        *decpt = atoi(c + 1) + 1;
-        if (reads_back(digits, *decpt, x)) break;
-        next_digits(digits, n, decpt, strtod(text, NULL) < x);
-        if (reads_back(digits, *decpt, x)) break;
-    }
-    while (n > 1 && digits[n - 1] == '0') digits[--n] = '\0';
-    return n;
-}
-
-/* repr(float) of CPython (float_repr_style 'short'): exponent form iff decpt <= -4 or > 16 */
-char *ftc_format_real(double x, char *text)
-{
-    char digits[24];
-    int decpt, n, i;
-    char *out = text;
-    if (isnan(x)) return strcpy(text, "nan");
-    if (isinf(x)) return strcpy(text, x < 0 ? "-inf" : "inf");
-    if (signbit(x)) *out++ = '-';
-    if (x == 0.0) {
-        strcpy(out, "0.0");
-        return text;
-    }
-    n = shortest_digits(fabs(x), digits, &decpt);
-    if (decpt <= -4 || decpt > 16) {
-        *out++ = digits[0];
-        if (n > 1) {
-            *out++ = '.';
-            for (i = 1; i < n; ++i) *out++ = digits[i];
-        }
-        sprintf(out, "e%+.02d", decpt - 1);
-    } else if (decpt <= 0) {
-        *out++ = '0';
-        *out++ = '.';
-        for (i = 0; i < -decpt; ++i) *out++ = '0';
-        strcpy(out, digits);
-    } else if (decpt >= n) {
-        strcpy(out, digits);
-        out += n;
-        for (i = n; i < decpt; ++i) *out++ = '0';
-        strcpy(out, ".0");
-    } else {
-        memcpy(out, digits, (size_t)decpt);
-        out += decpt;
-        *out++ = '.';
-        strcpy(out, digits + decpt);
-    }
-    return text;
-}
-
 /* ------------------------------------------------------------------ fmus/_checks.py */
 /* _checks.finite: x finite, else the error naming `name` with what is `allowed` */
 static FtcStatus check_finite(const char *name, double x, const char *allowed, char *message)
@@ -142,7 +48,7 @@ static FtcStatus check_finite(const char *name, double x, const char *allowed, c
     if (isnan(x)) return refuse(message, "%s = nan is not a number: must be %s", name, allowed);
     if (isinf(x))
         return refuse(message, "%s = %s is out of range: must be %s", name,
-                      ftc_format_real(x, value), allowed);
+                      python_repr(x, value), allowed);
     return FTC_OK;
 }
 
@@ -153,7 +59,7 @@ static FtcStatus check_nonnegative(const char *name, double x, char *message)
     if (check_finite(name, x, "finite and >= 0" NONNEGATIVE, message)) return FTC_ERROR;
     if (!(x >= 0.0))
         return refuse(message, "%s = %s is out of range: must be >= 0" NONNEGATIVE, name,
-                      ftc_format_real(x, value));
+                      python_repr(x, value));
     return FTC_OK;
 }
 
@@ -164,7 +70,7 @@ static FtcStatus check_positive(const char *name, double x, char *message)
     if (check_finite(name, x, "finite and > 0" POSITIVE, message)) return FTC_ERROR;
     if (!(x > 0.0))
         return refuse(message, "%s = %s is out of range: must be > 0" POSITIVE, name,
-                      ftc_format_real(x, value));
+                      python_repr(x, value));
     return FTC_OK;
 }
 
@@ -341,8 +247,8 @@ static FtcStatus not_later(double t, double t_newest, char *message)
 {
     char t_text[32], newest_text[32];
     return refuse(message, "t = %s is outside the allowed range: later than the newest held "
-                  "sample time %s", ftc_format_real(t, t_text),
-                  ftc_format_real(t_newest, newest_text));
+                  "sample time %s", python_repr(t, t_text),
+                  python_repr(t_newest, newest_text));
 }
 
 FtcStatus ftc_estimator_estimate(const double *held, int order, double t,
@@ -414,8 +320,8 @@ static FtcStatus check_samples(const double *s, int count, char *message)
         if (j && !(s[position] > s[position - SAMPLE_STRIDE]))
             return refuse(message, "state[%d] (time of held sample %d) = %s is outside the "
                           "allowed range: later than the time of held sample %d, %s", position,
-                          j + 1, ftc_format_real(s[position], value), j,
-                          ftc_format_real(s[position - SAMPLE_STRIDE], previous));
+                          j + 1, python_repr(s[position], value), j,
+                          python_repr(s[position - SAMPLE_STRIDE], previous));
     }
     return FTC_OK;
 }
@@ -427,7 +333,7 @@ FtcStatus ftc_estimator_check_state(const double *s, int order, char *message)
     if (isnan(s[0])) return refuse(message, "%s = nan is not a number: must be a real number", name);
     if (!(s[0] == 0.0 || s[0] == 1.0 || s[0] == 2.0) || s[0] > order)
         return refuse(message, "%s = %s is outside the allowed range {0..%d}", name,
-                      ftc_format_real(s[0], value), order);
+                      python_repr(s[0], value), order);
     return check_samples(s, (int)s[0], message);
 }
 
@@ -573,11 +479,11 @@ FtcStatus ftc_substep_count(const FtcLaw *law, double H, long *substeps, char *m
         if (isfinite(x))
             snprintf(needed, sizeof needed, "%.0f", ceil(x));
         else
-            ftc_format_real(x, needed);
+            python_repr(x, needed);
         return refuse(message, "H = %s s is out of range: the adaptive law (largest rate "
                       "max(phi, varphi) = %s 1/s) needs %s RK4 sub-steps, more than the %d "
                       "allowed per step (MAX_SUBSTEPS); use a communication step <= %.6g s",
-                      ftc_format_real(H, h_text), ftc_format_real(law->max_leakage, rate_text),
+                      python_repr(H, h_text), python_repr(law->max_leakage, rate_text),
                       needed, FTC_MAX_SUBSTEPS,
                       FTC_MAX_SUBSTEPS * FTC_RK4_MAX_LEAKAGE_STEP / law->max_leakage);
     }

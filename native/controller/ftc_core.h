@@ -188,9 +188,6 @@ FtcStatus ftc_set_state(FtcLaw *law, const double *s, size_t size, char *message
 /* the current estimates qhat_1..3 [1] and Qhat_1m..3m [N, N.m, N.m] (adaptive; baseline: 0) */
 void ftc_estimates(const FtcLaw *law, double qhat[FTC_N_CHANNELS], double Qhat[FTC_N_CHANNELS]);
 
-/* ------------------------------------------------------------------ messages */
-/* x as Python's repr(float) writes it (shortest round trip: 0.5, 1.0, 1e-05, inf, nan) into
- * text (at least 32 chars); returns text */
-char *ftc_format_real(double x, char *text);
+/* (the floats in messages are written by native/common/python_repr.h, as Python's repr) */
 
 #endif

@@ -9,6 +9,7 @@
  * and fused multiply-adds of the BLAS kernel), the C sums in index order instead.
  */
 #include "arm_core.h"
+#include "python_repr.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -54,57 +55,6 @@ static ArmStatus say(ArmStatus status, char *message, size_t message_size, const
     vsnprintf(message, message_size, format, args);
     va_end(args);
     return status;
-}
-
-/* x as Python's repr(float) writes it (shortest round-trip digits; exponent form below 1e-4
- * and from 1e16 on), so that the messages read as the Python core's */
-static const char *python_repr(double x, char text[40])
-{
-    char scientific[40], digits[20];
-    int precision, exponent, n_digits = 0, decimal_point, i;
-    const char *p;
-    char *out = text;
-    if (isnan(x)) return strcpy(text, "nan");
-    if (isinf(x)) return strcpy(text, x > 0 ? "inf" : "-inf");
-    for (precision = 1; precision <= 17; ++precision) {
-        snprintf(scientific, sizeof scientific, "%.*e", precision - 1, x);
-        if (strtod(scientific, NULL) == x) break;
-    }
-    p = scientific;
-    if (*p == '-') *out++ = *p++;
-    for (; *p != 'e'; ++p) /* the digits, whatever the locale's decimal point */
-        if (*p >= '0' && *p <= '9') digits[n_digits++] = *p;
-    exponent = atoi(p + 1);
-    while (n_digits > 1 && digits[n_digits - 1] == '0') --n_digits;
-    if (exponent < -4 || exponent >= 16) {
-        *out++ = digits[0];
-        if (n_digits > 1) {
-            *out++ = '.';
-            memcpy(out, digits + 1, (size_t)(n_digits - 1));
-            out += n_digits - 1;
-        }
-        sprintf(out, "e%c%02d", exponent < 0 ? '-' : '+', abs(exponent));
-        return text;
-    }
-    decimal_point = exponent + 1; /* digits before the point */
-    if (decimal_point <= 0) {
-        *out++ = '0';
-        *out++ = '.';
-        for (i = 0; i < -decimal_point; ++i) *out++ = '0';
-        memcpy(out, digits, (size_t)n_digits);
-        out += n_digits;
-    } else {
-        for (i = 0; i < decimal_point; ++i) *out++ = i < n_digits ? digits[i] : '0';
-        *out++ = '.';
-        if (n_digits > decimal_point) {
-            memcpy(out, digits + decimal_point, (size_t)(n_digits - decimal_point));
-            out += n_digits - decimal_point;
-        } else {
-            *out++ = '0';
-        }
-    }
-    *out = '\0';
-    return text;
 }
 
 /* fmus/_checks.finite: x finite, else ARM_INVALID in its words */
