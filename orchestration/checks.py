@@ -17,13 +17,14 @@ from fmpy import platform, read_model_description, sharedLibraryExtension
 from fmpy.model_description import ModelDescription
 
 from .model_parameters import declared_range, model_parameters, range_text
+from .python_modules import SLAVE_MODULE_FILE
 from .ssp import SystemDescription, SystemDescriptionError
 from .suggest import listing, suggestion
 from .units import connection_maps
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")
-#: the file of a pythonfmu FMU that names the Python module its library loads
-_SLAVE_MODULE = "resources/slavemodule.txt"
+#: the archive member of a pythonfmu FMU that names the Python module its library loads
+_SLAVE_MODULE = f"resources/{SLAVE_MODULE_FILE}"
 
 
 def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelDescription], list[str]]:
