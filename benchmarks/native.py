@@ -14,7 +14,9 @@ both sides; medians of ``--repeat`` runs, min-max shown):
 * ``monolithic``: ``benchmarks/native_monolithic.c`` (the cores coupled in one C loop, no FMI,
   the same schedule and recording) compiled with the native FMUs' flags: the physical limit.
   The ratio native co-simulation / monolithic, on the wall time and on the loop alone (the
-  co-simulation's 10 s run minus its 1-step run, i.e. without loading and instantiating).
+  co-simulation's 10 s run minus its 1-step run, i.e. without the setup), for runs alone
+  (each loads its FMUs) and for runs of a prepared system (``api.prepare_system``: the FMUs
+  loaded once; each run instantiates, initializes, steps, records and frees its blocks).
 * ``profile``: the native run's milliseconds: setup (a 1-step run), the steps (a run that
   records only its ends), the recording (the rest), each block's FMI calls (``time_calls``).
 * ``scaling``: the native plant with N = 40 ... 2560 cells at 1 ms in the paper's loop, and the
@@ -59,15 +61,20 @@ def native_fmus(fmu_dir: Path) -> Path:
     return fmu_dir
 
 
-def paper_run(fmu_dir: Path, blocks: str, stop_time: float = STOP_TIME, **options) -> dict:
-    """One run of the paper's loop: the master's wall time, the call's, theta at the end."""
+def paper_run(fmu_dir: Path, blocks: str, stop_time: float = STOP_TIME, prepared=None,
+              **options) -> dict:
+    """One run of the paper's loop: the master's wall time, the call's, theta at the end;
+    through ``prepared`` (``api.prepare_system``: the FMUs loaded already) where given."""
     from orchestration.api import simulate_system
     from orchestration.systems import builtin_system
 
-    system = builtin_system("paper", fmu_dir, stop_time)
     started, cpu = time.perf_counter(), time.process_time()
-    report = simulate_system(system, fmu_dir=fmu_dir, blocks=blocks, figures=False,
-                             stop_time=stop_time, step=STEP, **options)
+    if prepared is None:
+        system = builtin_system("paper", fmu_dir, stop_time)
+        report = simulate_system(system, fmu_dir=fmu_dir, blocks=blocks, figures=False,
+                                 stop_time=stop_time, step=STEP, **options)
+    else:
+        report = prepared.simulate(figures=False, stop_time=stop_time, step=STEP, **options)
     return {"wall_s": report.result.wall_time, "call_s": time.perf_counter() - started,
             "cpu_s": time.process_time() - cpu,
             "theta_end": float(report.result.signals["plant.theta"][-1]), "report": report}
@@ -119,21 +126,38 @@ def monolithic_runs(binary: Path, repeat: int, stop_time: float = STOP_TIME, n_c
 
 
 def section_monolithic(fmu_dir: Path, repeat: int) -> dict:
-    with tempfile.TemporaryDirectory(prefix="native-monolithic-") as folder:
+    """The monolithic loop against the native co-simulation, each run alone ("cold": loading
+    the FMUs included) and through a prepared system ("prepared": the FMUs loaded once, each
+    run instantiating, initializing, stepping, recording and freeing its blocks)."""
+    from orchestration.api import prepare_system
+    from orchestration.systems import builtin_system
+
+    with tempfile.TemporaryDirectory(prefix="native-monolithic-") as folder, \
+            prepare_system(builtin_system("paper", fmu_dir), fmu_dir=fmu_dir,
+                           blocks="native") as prepared:
         binary = monolithic_binary(Path(folder))
-        mono, cosim, setup = [], [], []
+        paper_run(fmu_dir, "native", prepared=prepared)  # loads the FMUs
+        mono = []
+        runs: dict[str, list] = {"cold": [], "cold_setup": [], "prepared": [],
+                                 "prepared_setup": []}
         for _ in range(repeat):
             mono += monolithic_runs(binary, 1)
-            cosim.append(paper_run(fmu_dir, "native"))
-            setup.append(paper_run(fmu_dir, "native", stop_time=STEP)["wall_s"])
+            for kind in ("cold", "prepared"):
+                use = prepared if kind == "prepared" else None
+                runs[kind].append(paper_run(fmu_dir, "native", prepared=use))
+                runs[f"{kind}_setup"].append(
+                    paper_run(fmu_dir, "native", stop_time=STEP, prepared=use)["wall_s"])
     mono_wall = stats([w for w, _ in mono])
-    cosim_wall = stats([r["wall_s"] for r in cosim])
-    loop = stats([r["wall_s"] - s for r, s in zip(cosim, setup)])
-    return {"monolithic_wall_s": mono_wall, "cosim_wall_s": cosim_wall,
-            "cosim_setup_s": stats(setup), "cosim_loop_s": loop,
-            "ratio_cosim_over_monolithic": cosim_wall["median"] / mono_wall["median"],
-            "ratio_loop_over_monolithic": loop["median"] / mono_wall["median"],
-            "theta_end_monolithic": mono[0][1], "theta_end_cosim": cosim[0]["theta_end"]}
+    out = {"monolithic_wall_s": mono_wall, "theta_end_monolithic": mono[0][1]}
+    for kind in ("cold", "prepared"):
+        wall = stats([r["wall_s"] for r in runs[kind]])
+        loop = stats([r["wall_s"] - s for r, s in zip(runs[kind], runs[f"{kind}_setup"])])
+        out[kind] = {"wall_s": wall, "call_s": stats([r["call_s"] for r in runs[kind]]),
+                     "setup_s": stats(runs[f"{kind}_setup"]), "loop_s": loop,
+                     "ratio_over_monolithic": wall["median"] / mono_wall["median"],
+                     "ratio_loop_over_monolithic": loop["median"] / mono_wall["median"],
+                     "theta_end": runs[kind][0]["theta_end"]}
+    return out
 
 
 def section_profile(fmu_dir: Path, repeat: int) -> dict:
@@ -223,12 +247,16 @@ def report(results: dict) -> None:
     if "monolithic" in results:
         m = results["monolithic"]
         print("monolithic C loop of the same cores (no FMI) against the native co-simulation:")
-        print(f"  monolithic {_range(m['monolithic_wall_s'])}; co-simulation "
-              f"{_range(m['cosim_wall_s'])} = setup {_ms(m['cosim_setup_s']['median'])} + "
-              f"loop {_ms(m['cosim_loop_s']['median'])}")
-        print(f"  co-simulation / monolithic: {m['ratio_cosim_over_monolithic']:.2f}x (the loop "
-              f"alone {m['ratio_loop_over_monolithic']:.2f}x); theta(10 s) "
-              f"{m['theta_end_monolithic']!r} / {m['theta_end_cosim']!r}")
+        print(f"  monolithic {_range(m['monolithic_wall_s'])}, theta(10 s) "
+              f"{m['theta_end_monolithic']!r}")
+        for kind, what in (("cold", "each run alone (loading its FMUs)"),
+                           ("prepared", "a prepared system (FMUs loaded once)")):
+            c = m[kind]
+            print(f"  co-simulation, {what}: {_range(c['wall_s'])} = setup "
+                  f"{_ms(c['setup_s']['median'])} + loop {_ms(c['loop_s']['median'])}; whole "
+                  f"call {_ms(c['call_s']['median'])}")
+            print(f"    / monolithic: {c['ratio_over_monolithic']:.2f}x (the loop alone "
+                  f"{c['ratio_loop_over_monolithic']:.2f}x); theta(10 s) {c['theta_end']!r}")
     if "profile" in results:
         f = results["profile"]
         print(f"where the native run's {_ms(f['wall_s']['total'])} go: setup {_ms(f['setup_s'])}, "

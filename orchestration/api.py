@@ -15,6 +15,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
@@ -180,16 +181,93 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     """
     if figure_format not in FIGURE_FORMATS:  # before the run, not after it
         raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
-    renames = parse_map(map)
-    overrides = rename_parameters(split_assignments(set), renames)
-    # an .ssp's extraction lives as long as the run (removed however it ends)
-    with loaded_system(system, fmu_dir, stop_time or STOP_TIME, allow_external_fmus=allow_external_fmus,
-                       ssp_size_limit=ssp_size_limit) as read:
-        loaded = with_blocks(read, blocks, fmu_dir, replaced=parse_replacements(replace))
-        description = replace_components(loaded, replace, map, overrides)
-        label = _label(system, loaded, set=set, replace=replace, map=map, stop_time=stop_time,
-                       step=step, ordering=ordering, blocks=blocks,
-                       components=blocks_that_ran(description))
+    overrides = _overrides(set, parse_map(map))  # a malformed --set before the system is read
+    with prepare_system(system, fmu_dir=fmu_dir, stop_time=stop_time, replace=replace, map=map,
+                        allow_external_fmus=allow_external_fmus, ssp_size_limit=ssp_size_limit,
+                        blocks=blocks) as prepared:
+        return prepared._run(
+            overrides, set=set, stop_time=stop_time, step=step, output_interval=output_interval,
+            profile_interval=profile_interval, ordering=ordering, record=record, out_dir=out_dir,
+            figures=figures, progress=progress, stepping=stepping, time_calls=time_calls,
+            overwrite=overwrite, wait_for_lock=wait_for_lock, envelope=envelope,
+            figure_format=figure_format)
+
+
+def _overrides(set: dict | list | None, renames: dict[str, dict[str, str]]) -> dict[str, dict]:
+    """``set`` as {component: {parameter: value}}, in the replacements' names (``map``)."""
+    return rename_parameters(split_assignments(set), renames)
+
+
+def prepare_system(system: str | Path | SystemDescription = "paper", *,
+                   fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
+                   replace: dict | list | None = None, map: dict | list | None = None,
+                   allow_external_fmus: bool = False, ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
+                   blocks: str = BLOCKS) -> "PreparedSystem":
+    """A system read and its blocks chosen once, for many runs in this process: its
+    :meth:`PreparedSystem.simulate` takes the options of :func:`simulate_system` that a run can
+    vary (``set``, times, recording, ordering, envelope, output folder, ...) and gives the same
+    RunReport, while the FMUs stay loaded and the system's checks done from one run to the next
+    (``orchestration.block``). Every run instantiates its blocks afresh: runs do not share state.
+
+        with prepare_system("paper", blocks="native") as paper:
+            for effectiveness in (1.0, 0.5, 0.1):
+                run = paper.simulate(set={"actuator.tip_force_effectiveness": effectiveness})
+
+    The arguments are :func:`simulate_system`'s (``stop_time``: the system's default for the
+    runs that give none). Close it (or use ``with``) to unload the FMUs and remove an .ssp's
+    extraction. One run at a time."""
+    return PreparedSystem(system, fmu_dir=fmu_dir, stop_time=stop_time, replace=replace,
+                          map=map, allow_external_fmus=allow_external_fmus,
+                          ssp_size_limit=ssp_size_limit, blocks=blocks)
+
+
+class PreparedSystem:
+    """What :func:`prepare_system` returns."""
+
+    def __init__(self, system, *, fmu_dir, stop_time, replace, map, allow_external_fmus,
+                 ssp_size_limit, blocks):
+        self._system, self._blocks_choice = system, blocks
+        self._replace, self._map, self._renames = replace, map, parse_map(map)
+        self._stack = contextlib.ExitStack()
+        try:
+            # an .ssp's extraction lives as long as this object (removed however it ends)
+            read = self._stack.enter_context(loaded_system(
+                system, fmu_dir, stop_time or STOP_TIME, allow_external_fmus=allow_external_fmus,
+                ssp_size_limit=ssp_size_limit))
+            self._loaded = with_blocks(read, blocks, fmu_dir, replaced=parse_replacements(replace))
+            self._blocks = self._stack.enter_context(LoadedBlocks())
+        except BaseException:
+            self._stack.close()
+            raise
+
+    def simulate(self, *, set: dict | list | None = None, stop_time: float | None = None,
+                 step: float = DEFAULT_STEP, output_interval: float | None = OUTPUT_INTERVAL,
+                 profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
+                 record: list[str] | None = None, out_dir: Path | str | None = None,
+                 figures: bool = True, progress: bool = False, stepping: str = STEPPING,
+                 time_calls: bool = False, overwrite: bool = False,
+                 wait_for_lock: bool = False, envelope=None,
+                 figure_format: str = "png") -> RunReport:
+        """One run, as :func:`simulate_system` with the same options does it."""
+        if figure_format not in FIGURE_FORMATS:
+            raise ValueError(f"figure_format {figure_format!r}: expected one of "
+                             f"{', '.join(FIGURE_FORMATS)}")
+        return self._run(_overrides(set, self._renames), set=set, stop_time=stop_time,
+                         step=step, output_interval=output_interval,
+                         profile_interval=profile_interval, ordering=ordering, record=record,
+                         out_dir=out_dir, figures=figures, progress=progress, stepping=stepping,
+                         time_calls=time_calls, overwrite=overwrite,
+                         wait_for_lock=wait_for_lock, envelope=envelope,
+                         figure_format=figure_format)
+
+    def _run(self, overrides: dict[str, dict], *, set, stop_time, step, output_interval,
+             profile_interval, ordering, record, out_dir, figures, progress, stepping,
+             time_calls, overwrite, wait_for_lock, envelope, figure_format) -> RunReport:
+        loaded, renames = self._loaded, self._renames
+        description = replace_components(loaded, self._replace, self._map, overrides)
+        label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
+                       stop_time=stop_time, step=step, ordering=ordering,
+                       blocks=self._blocks_choice, components=blocks_that_ran(description))
         out = Path(out_dir) if out_dir is not None else None
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
                         task=f"run of {description.name}"):
@@ -197,10 +275,20 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                 description, loaded, renames, label, out, stop_time=stop_time, step=step,
                 output_interval=output_interval, profile_interval=profile_interval,
                 ordering=ordering, record=record, parameters=overrides, progress=progress,
-                stepping=stepping, time_calls=time_calls, envelope=envelope)
-            report = _summarise(result, loaded, renames, label, out, figures, description,
-                                figure_format)
-    return report
+                stepping=stepping, time_calls=time_calls, envelope=envelope,
+                loaded=self._blocks)
+            return _summarise(result, loaded, renames, label, out, figures, description,
+                              figure_format)
+
+    def close(self) -> None:
+        """Unload the FMUs and remove an .ssp's extraction."""
+        self._stack.close()
+
+    def __enter__(self) -> "PreparedSystem":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
@@ -212,7 +300,7 @@ def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
                      **options)
 
 
-def _simulate_keeping_failure(description: SystemDescription, loaded: SystemDescription,
+def _simulate_keeping_failure(description: SystemDescription, as_read: SystemDescription,
                               renames: dict[str, dict[str, str]], label: RunLabel,
                               out: Path | None, **options) -> SimulationResult:
     """``simulate`` the system into ``out``; a failed run's partial result is written there
@@ -221,7 +309,7 @@ def _simulate_keeping_failure(description: SystemDescription, loaded: SystemDesc
         return simulate(description, out_dir=out, **options)
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
-            named = _in_system_names(error.result.parameters, renames, loaded)
+            named = _in_system_names(error.result.parameters, renames, as_read)
             try:
                 _write_outputs(error.result, out, figures=False, named=named, label=label)
             except OSError:  # e.g. the disk is full: the run's own error says what failed

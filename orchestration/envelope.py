@@ -26,6 +26,7 @@ that a diverged run can name its likely cause.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from fnmatch import fnmatch
@@ -223,35 +224,53 @@ def default_bounds(descriptions: dict, parameters: dict[str, dict]) -> dict[str,
     bounds = {}
     for component, md in descriptions.items():
         arm_length = _parameter(descriptions, parameters, component, "arm_length")
-        for v in md.modelVariables:
-            if v.causality != "output" or v.type != "Real":
-                continue
-            nominal = _number(v.nominal)
-            if nominal:
-                limit = NOMINAL_FACTOR * abs(nominal)
-                rule = f"|value| <= {NOMINAL_FACTOR:g} x its nominal {nominal:g}"
-            else:
-                limit, rule = GENERIC_LIMIT, f"|value| <= {GENERIC_LIMIT:g} (any output, SI units)"
-            bound = Bound(-limit, limit, rule)
-            if v.name == "gamma_tip" and arm_length is not None and arm_length > 0:
+        for name, (generic, v) in _generic_bounds(md).items():
+            if name == "gamma_tip" and arm_length is not None and arm_length > 0:
                 bound = Bound(-arm_length, arm_length,
                               f"|gamma_tip| <= arm_length = {arm_length:g} m of {component}: a tip "
                               "deflection larger than the arm", physical=True)
-            elif v.name == "theta" and theta_d is not None:
+            elif name == "theta" and theta_d is not None:
                 owner, value = theta_d
                 bound = Bound(value - HUB_ERROR_LIMIT, value + HUB_ERROR_LIMIT,
                               f"|theta - theta_d| <= 2 pi rad, theta_d = {value:.6g} rad "
                               f"({owner}.theta_d): the hub a full turn away from its set point",
                               centre=value, physical=True)
-            low, high = _number(v.min), _number(v.max)
-            if low is not None and low - RANGE_SLACK * max(1.0, abs(low)) > bound.low:
-                bound = Bound(low - RANGE_SLACK * max(1.0, abs(low)), bound.high,
-                              f"value >= {low:g}, its declared min", bound.centre, bound.physical)
-            if high is not None and high + RANGE_SLACK * max(1.0, abs(high)) < bound.high:
-                bound = Bound(bound.low, high + RANGE_SLACK * max(1.0, abs(high)),
-                              f"value <= {high:g}, its declared max", bound.centre, bound.physical)
-            bounds[f"{component}.{v.name}"] = bound
+            else:
+                bounds[f"{component}.{name}"] = generic
+                continue
+            bounds[f"{component}.{name}"] = _within_declared_range(bound, v)
     return bounds
+
+
+@functools.lru_cache(maxsize=64)
+def _generic_bounds(md) -> dict:
+    """name -> (its Bound from the nominal or the generic limit and its declared range, the
+    variable) of every Real output of model description ``md`` (read once per file version,
+    ``checks.read_description``): the part of :func:`default_bounds` no parameter changes."""
+    generic = {}
+    for v in md.modelVariables:
+        if v.causality != "output" or v.type != "Real":
+            continue
+        nominal = _number(v.nominal)
+        if nominal:
+            limit = NOMINAL_FACTOR * abs(nominal)
+            rule = f"|value| <= {NOMINAL_FACTOR:g} x its nominal {nominal:g}"
+        else:
+            limit, rule = GENERIC_LIMIT, f"|value| <= {GENERIC_LIMIT:g} (any output, SI units)"
+        generic[v.name] = (_within_declared_range(Bound(-limit, limit, rule), v), v)
+    return generic
+
+
+def _within_declared_range(bound: Bound, v) -> Bound:
+    """``bound`` narrowed to the variable's declared min and max (with RANGE_SLACK)."""
+    low, high = _number(v.min), _number(v.max)
+    if low is not None and low - RANGE_SLACK * max(1.0, abs(low)) > bound.low:
+        bound = Bound(low - RANGE_SLACK * max(1.0, abs(low)), bound.high,
+                      f"value >= {low:g}, its declared min", bound.centre, bound.physical)
+    if high is not None and high + RANGE_SLACK * max(1.0, abs(high)) < bound.high:
+        bound = Bound(bound.low, high + RANGE_SLACK * max(1.0, abs(high)),
+                      f"value <= {high:g}, its declared max", bound.centre, bound.physical)
+    return bound
 
 
 _UNBOUNDED = Bound(-math.inf, math.inf, "no bound")

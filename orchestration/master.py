@@ -33,24 +33,18 @@ cause.
 from __future__ import annotations
 
 import math
-import shutil
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy import calloc, free
 
 from . import algorithm, kernel_recording
-from .cache import extracted_fmu
-from .checks import checked_model_descriptions
+from .block import Block, LoadedBlocks
+from .checks import binding_problem, checked_model_descriptions, read_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
-from .python_modules import claim_python_modules
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from .fmislave import FMU2FastSlave
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
@@ -60,7 +54,6 @@ from .stepping import (NonFiniteOutput, Plan, RealBatch, StepFailure, SteppingUn
 from .timegrid import step_count
 from .units import connection_maps
 
-_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
@@ -137,70 +130,6 @@ class SimulationResult:
     @property
     def completed(self) -> bool:
         return self.error is None
-
-
-class Block:
-    """One instantiated FMU and its log."""
-
-    def __init__(self, name: str, path: Path, md):
-        self.name, self.path, self.md = name, path, md
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.messages: list[tuple[str, str, str]] = []
-        unzip_dir, self._cached = extracted_fmu(path)
-        self.unzip_dir = str(unzip_dir)
-        try:  # before anything loads: pythonfmu's FMUs share one module cache per process
-            claim_python_modules(path, unzip_dir)
-        except SystemDescriptionError:
-            if not self._cached:
-                shutil.rmtree(unzip_dir, ignore_errors=True)
-            raise
-        self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=name)
-        self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(self._log)  # referenced: the FMU calls it later
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.instantiated = False
-
-    def _log(self, env, instance, status, category, message):
-        self.messages.append((_STATUS[status] if 0 <= status < len(_STATUS) else str(status),
-                              (category or b"").decode("utf-8", "replace"),
-                              (message or b"").decode("utf-8", "replace")))
-
-    def instantiate(self):
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self.instantiated = True
-
-    def log_text(self) -> str:
-        return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"
-
-    def set_value(self, name: str, value) -> None:
-        variable = self.variables[name]
-        vr = [variable.valueReference]
-        if variable.type == "Real":
-            self.fmu.setReal(vr, [float(value)])
-        elif variable.type in ("Integer", "Enumeration"):
-            self.fmu.setInteger(vr, [int(value)])
-        elif variable.type == "Boolean":
-            self.fmu.setBoolean(vr, [bool(value)])
-        else:
-            self.fmu.setString(vr, [str(value)])
-
-    def close(self):
-        if self.instantiated:
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass  # a failed instance may refuse to terminate; free it anyway
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
-            self.instantiated = False
-        if not self._cached:
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 @dataclass(frozen=True)
@@ -304,20 +233,76 @@ class RunSetup:
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
-                  settings: RunSettings, envelope) -> RunSetup:
+                  settings: RunSettings, envelope, loaded: LoadedBlocks | None = None) -> RunSetup:
     """The model descriptions checked against ``effective`` (SystemDescriptionError listing
-    every problem), its connections' maps, the envelope's bounds and the schedules."""
-    descriptions = checked_model_descriptions(effective)
-    maps, _ = connection_maps(effective, descriptions)
+    every problem), its connections' maps, the envelope's bounds and the schedules. With
+    ``loaded``, what was checked for the same system in an earlier run of it is not checked
+    again (:func:`_checked_structure`)."""
+    descriptions, maps, schedules = (_checked_structure(effective, loaded) if loaded is not None
+                                     else _structure(effective, checked_model_descriptions(effective)))
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
-    schedule = algorithm.named(settings.ordering).schedule(effective, descriptions)
+    schedule = _schedule(schedules, settings.ordering, effective, descriptions)
     initial = schedule.exchange  # the same slots: they follow the connections
     if settings.initial_exchange == "none":
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):
-        initial = algorithm.named(settings.initial_exchange).schedule(
-            effective, descriptions).exchange
+        initial = _schedule(schedules, settings.initial_exchange, effective, descriptions).exchange
     return RunSetup(descriptions, maps, bounds, schedule, initial)
+
+
+def _structure(effective: SystemDescription, descriptions: dict) -> tuple[dict, dict, dict]:
+    """(descriptions, the connections' maps, a memo for the schedules by ordering)."""
+    return descriptions, connection_maps(effective, descriptions)[0], {}
+
+
+def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
+    if ordering not in schedules:
+        schedules[ordering] = algorithm.named(ordering).schedule(effective, descriptions)
+    return schedules[ordering]
+
+
+def _checked_structure(effective: SystemDescription, loaded: LoadedBlocks):
+    """:func:`_structure` of ``effective``, checked as ``checked_model_descriptions`` does,
+    remembered in ``loaded.checks`` by the system ``effective`` was made from (its components'
+    FMUs and model descriptions, its connections and units) and its bindings: a later run of
+    the same system checks only the bindings it has not checked before, each exactly as the
+    full check does (``checks.binding_problem``)."""
+    key = _structure_key(effective)
+    memo = loaded.checks.get(key)
+    if memo is None or not _same_descriptions(effective, memo[0]):
+        descriptions = checked_model_descriptions(effective)
+        memo = (descriptions, _structure(effective, descriptions), _bindings(effective))
+        loaded.checks[key] = memo
+        return memo[1]
+    descriptions, structure, checked = memo
+    new = _bindings(effective) - checked
+    problems = [p for comp, name, _, value in sorted(new, key=repr)
+                if (p := binding_problem(comp, descriptions[comp], name, value)) is not None]
+    if problems:
+        raise SystemDescriptionError(problems, what=f"system {effective.name!r} cannot run")
+    checked |= new
+    return structure
+
+
+def _structure_key(effective: SystemDescription) -> tuple:
+    """What the checks see of a system apart from its bindings' values: its components, FMU
+    files and the names they bind, its connections and units."""
+    return (effective.name, str(effective.base_dir),
+            tuple((c.name, c.source, tuple(sorted(c.parameters))) for c in effective.components),
+            tuple(map(repr, effective.connections)), repr(effective.units))
+
+
+def _same_descriptions(effective: SystemDescription, descriptions: dict) -> bool:
+    """Whether every component's FMU file is the version ``descriptions`` were read from."""
+    return all(read_description(effective.fmu_path(c)) is descriptions.get(c.name)
+               for c in effective.components)
+
+
+def _bindings(effective: SystemDescription) -> set:
+    """Every binding as (component, name, type of the value, value): a value is checked once
+    per type (1 and 1.0 and True check differently)."""
+    return {(c.name, name, type(value).__name__, value)
+            for c in effective.components for name, value in c.parameters.items()}
 
 
 class _Run:
@@ -337,13 +322,13 @@ class _Run:
 
 
 def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: dict,
-                       applied: dict[str, dict], record, out_dir) -> None:
-    """Load every block's FMU, make the recorder, then instantiate and initialize each block
-    with its parameter values at the start time."""
+                       applied: dict[str, dict], record, out_dir, loaded: LoadedBlocks) -> None:
+    """Load every block's FMU (or take it loaded from ``loaded``), make the recorder, then
+    instantiate and initialize each block with its parameter values at the start time."""
     for component in effective.components:
         run.loading = component.name  # extracting and loading its FMU, for error messages
-        run.blocks[component.name] = Block(component.name, effective.fmu_path(component),
-                                           descriptions[component.name])
+        run.blocks[component.name] = loaded.block(component.name, effective.fmu_path(component),
+                                                  descriptions[component.name])
     run.loading = None
     run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir)
     t0 = run.settings.start_time
@@ -351,8 +336,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
         run.current = block
         block.instantiate()
         block.fmu.setupExperiment(startTime=t0, stopTime=run.settings.stop_time)
-        for variable, value in applied[name].items():
-            block.set_value(variable, value)
+        block.set_values(applied[name])
         block.fmu.enterInitializationMode()
         block.fmu.exitInitializationMode()
         _check_log(block, t0)
@@ -495,15 +479,19 @@ def _block_failure(error, run: _Run) -> SimulationError:
     return failure
 
 
-def close_run(run: _Run, failure: SimulationError | None) -> SimulationError | None:
-    """Close the recorder (flushing the CSV files) and every block; the run's failure, or the
-    last rows' write error where there is none (never over another one)."""
+def close_run(run: _Run, failure: SimulationError | None,
+              loaded: LoadedBlocks) -> SimulationError | None:
+    """Close the recorder (flushing the CSV files) and free every block's instance (after a
+    failure, close every block of ``loaded``: the next run loads afresh); the run's failure, or
+    the last rows' write error where there is none (never over another one)."""
     if run.recorder is not None:
         unwritten = run.recorder.close()
         if unwritten is not None and failure is None:
             failure = SimulationError(str(unwritten), time=run.time)
-    for block in run.blocks.values():
-        block.close()
+    if failure is None:
+        loaded.release_all()
+    else:
+        loaded.forget_all()
     return failure
 
 
@@ -530,7 +518,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
              progress: bool = False, initial_exchange: str | None = None,
              stepping: str = STEPPING, time_calls: bool = False,
-             envelope=None) -> SimulationResult:
+             envelope=None, loaded: LoadedBlocks | None = None) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -557,23 +545,46 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     envelope          when the run counts as diverged (``orchestration.envelope.Envelope``):
                       None (default bounds), "off", {"plant.theta": 0.5, ...} or
                       ["plant.theta=0.5", ...]; a diverged run raises SimulationDiverged
+    loaded            :class:`~orchestration.block.LoadedBlocks` that keep the FMUs loaded and
+                      the system's checks for the next run of this process (None: loaded for
+                      this run only); one run at a time
     """
+    if loaded is None:
+        with LoadedBlocks() as once:
+            return simulate(system, stop_time, step, output_interval, profile_interval, ordering,
+                            record, parameters, out_dir, progress, initial_exchange, stepping,
+                            time_calls, envelope, loaded=once)
+    if loaded.running:
+        raise RuntimeError("these LoadedBlocks are running another run: one run at a time")
+    loaded.running = True
+    try:
+        return _simulate(system, stop_time, step, output_interval, profile_interval, ordering,
+                         record, parameters, out_dir, progress, initial_exchange, stepping,
+                         time_calls, envelope, loaded)
+    finally:
+        loaded.running = False
+
+
+def _simulate(system, stop_time, step, output_interval, profile_interval, ordering, record,
+              parameters, out_dir, progress, initial_exchange, stepping, time_calls, envelope,
+              loaded: LoadedBlocks) -> SimulationResult:
     settings = run_settings(system, stop_time, step, output_interval, profile_interval,
                             ordering, initial_exchange, stepping)
     effective, applied = effective_system(system, settings.stop_time, parameters)
-    setup = checked_setup(effective, applied, settings, envelope)
+    setup = checked_setup(effective, applied, settings, envelope, loaded)
     run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
     try:
-        instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir)
+        instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir, loaded)
         loop = executor_for(run, setup, time_calls)
         step_through(run, loop, progress, time_calls, interrupt)
     except (SystemDescriptionError, SteppingUnavailable):
+        loaded.forget_all()
         raise
     except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
         failure = failure_report(error, run, effective, setup.descriptions)
     finally:
         interrupt.restore()
-        failure = close_run(run, failure)
+        failure = close_run(run, failure, loaded)
     result = run_result(system, run, applied, failure)
     if failure is not None:
         failure.result = result

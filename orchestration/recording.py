@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import functools
 import os
 import re
 import time as wallclock
@@ -31,6 +32,26 @@ _FLUSH_SECONDS = 0.5
 
 def _selected(column: str, patterns) -> bool:
     return patterns is None or any(fnmatch(column, p) for p in patterns)
+
+
+@functools.lru_cache(maxsize=256)
+def _layout(md, component: str, patterns: tuple | None, min_profile: int):
+    """(the recorded signals, the recorded profiles {base: [(index, name), ...]}) of the Real
+    outputs of model description ``md`` (read once per file version, ``checks.read_description``)
+    as ``component``: an output array of more than ``min_profile`` elements is a profile."""
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for v in outputs:
+        match = _ARRAY_ELEMENT.match(v.name)
+        if match:
+            groups.setdefault(match["base"], []).append((int(match["index"]), v.name))
+    large = {base: sorted(items) for base, items in groups.items() if len(items) > min_profile}
+    in_profile = {n for items in large.values() for _, n in items}
+    profiles = {base: items for base, items in large.items()
+                if _selected(f"{component}.{base}", patterns)}
+    signals = [v.name for v in outputs
+               if v.name not in in_profile and _selected(f"{component}.{v.name}", patterns)]
+    return signals, profiles
 
 
 class RecordingFailure(Exception):
@@ -163,19 +184,8 @@ class Recorder:
         self.positions: dict[str, np.ndarray] = {}
         self._signal_readers, self._profile_readers = [], []
         for name, block in blocks.items():
-            outputs = [v for v in block.md.modelVariables
-                       if v.causality == "output" and v.type == "Real"]
-            groups: dict[str, list[tuple[int, str]]] = {}
-            for v in outputs:
-                match = _ARRAY_ELEMENT.match(v.name)
-                if match:
-                    groups.setdefault(match["base"], []).append((int(match["index"]), v.name))
-            large = {base: sorted(items) for base, items in groups.items() if len(items) > min_profile}
-            in_profile = {n for items in large.values() for _, n in items}
-            profiles = {base: items for base, items in large.items()
-                        if _selected(f"{name}.{base}", patterns)}
-            signals = [v.name for v in outputs
-                       if v.name not in in_profile and _selected(f"{name}.{v.name}", patterns)]
+            signals, profiles = _layout(block.md, name, None if patterns is None
+                                        else tuple(patterns), min_profile)
             if signals:
                 self._signal_readers.append(_Reader(block, signals))
                 self.signal_columns += [f"{name}.{s}" for s in signals]

@@ -94,12 +94,16 @@ def raw_function(fmu, name: str):
     functions = getattr(fmu, "_functions", None)
     if not functions or name not in functions:
         return None
-    try:
-        function = getattr(ctypes.PyDLL(None, handle=fmu.dll._handle), name)
-    except (AttributeError, OSError):
-        return functions[name]
-    function.argtypes, function.restype = functions[name].argtypes, functions[name].restype
-    return function
+    raw = fmu.__dict__.setdefault("_raw_functions", {})  # made once per loaded FMU
+    if name not in raw:
+        try:
+            function = getattr(ctypes.PyDLL(None, handle=fmu.dll._handle), name)
+        except (AttributeError, OSError):
+            function = functions[name]
+        else:
+            function.argtypes, function.restype = functions[name].argtypes, functions[name].restype
+        raw[name] = function
+    return raw[name]
 
 
 class RealBatch:
@@ -498,7 +502,8 @@ _fallback_warned = False
 
 
 # ---------------------------------------------------------------------------------- the kernel
-_loaded: dict[str, ctypes.CDLL] = {}
+#: the kernels loaded in this process, by path and by (compiler, source mtime_ns, size)
+_loaded: dict = {}
 
 
 def _fmi_headers() -> Path:
@@ -574,8 +579,18 @@ def _build_kernel(cc: str, headers: Path, library: Path) -> None:
 def load_kernel() -> ctypes.CDLL:
     """The kernel library, bound through ``ctypes.PyDLL`` (the GIL stays held: a pythonfmu FMU
     called from the kernel takes it again at once, cheaply), its struct layout checked."""
-    path = str(kernel_path())
+    cc = os.environ.get("CC") or "gcc"
+    try:  # loaded in this process already from this version of the source: in memory, as built
+        status = SOURCE.stat()
+        version = (cc, status.st_mtime_ns, status.st_size)
+    except OSError:
+        version = None
+    if version is not None and version in _loaded:
+        return _loaded[version]
+    path = str(kernel_path(cc))
     if path in _loaded:
+        if version is not None:
+            _loaded[version] = _loaded[path]
         return _loaded[path]
     try:
         library = ctypes.PyDLL(path)
@@ -606,4 +621,6 @@ def load_kernel() -> ctypes.CDLL:
         ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Outcome)]
     library.cosim_advance_recording.restype = ctypes.c_int
     _loaded[path] = library
+    if version is not None:
+        _loaded[version] = library
     return library

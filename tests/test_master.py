@@ -55,16 +55,16 @@ def test_algebraic_loop_is_reported(fmu_dir):
 def test_a_block_whose_fmu_cannot_be_loaded_is_named(fmu_dir, monkeypatch):
     """Extracting the controller's FMU fails (e.g. a full disk): the error names the component,
     its model identifier and its file, not 'block None (?)'."""
-    import orchestration.master as master
+    import orchestration.block as block
 
-    real = master.extracted_fmu
+    real = block.extracted_fmu
 
     def failing(path):
         if "BaselineController" in str(path):
             raise OSError(28, "No space left on device")
         return real(path)
 
-    monkeypatch.setattr(master, "extracted_fmu", failing)
+    monkeypatch.setattr(block, "extracted_fmu", failing)
     with pytest.raises(SimulationError) as info:
         simulate(builtin_system("baseline", fmu_dir), stop_time=0.01, step=1e-3)
     assert info.value.block == "controller"

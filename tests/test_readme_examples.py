@@ -185,3 +185,21 @@ def test_readme_python_api_example_runs(checkout):
     metrics = json.loads((checkout / out / "metrics.json").read_text())
     # the example's printed number is the metric it names
     assert float(done.stdout.split()[-1]) == pytest.approx(metrics["max_abs_error_last_half_rad"])
+
+
+@pytest.mark.slow
+def test_readme_prepared_system_example_runs(checkout):
+    """The second ```python block of "## Python API": three runs of a prepared native paper
+    system, each printing its fault level and its metric; the fault levels take effect."""
+    if not shutil.which("gcc"):
+        pytest.skip("the example runs the native blocks, which need gcc")
+    section = README.read_text().split("\n## Python API", 1)[1].split("\n## ", 1)[0]
+    example = re.findall(r"```python\n(.*?)```", section, re.S)[1]
+    assert "prepare_system" in example
+    done = subprocess.run([sys.executable, "-c", example], cwd=checkout, env=_environment(),
+                          capture_output=True, text=True, timeout=300)
+    assert _exited_cleanly(done, hosts_fmus=False), done.stderr
+    rows = [line.split() for line in done.stdout.splitlines()]
+    assert [float(r[0]) for r in rows] == [1.0, 0.5, 0.1]
+    errors = [float(r[1]) for r in rows]
+    assert all(0 < e < 0.1 for e in errors) and len(set(errors)) == 3

@@ -46,28 +46,19 @@ def run_point(task: Task) -> dict:
     """Run one point (in a worker process) and return its row; never raises for a failed run."""
     import warnings
 
-    from ..api import simulate_system
     from ..master import SimulationDiverged, SimulationError, SimulationInterrupted
     from ..replacement import ReplacementWarning
-    from ..systems import builtin_system
 
     with _RUN_LOCK, warnings.catch_warnings(), np.errstate(all="ignore"):
         # a diverging loop overflows inside the FMUs (same interpreter); the row records it
         warnings.simplefilter("ignore", RuntimeWarning)
         warnings.simplefilter("ignore", ReplacementWarning)  # shown once, by run_sweep
         try:
-            # the parent made sure the FMUs are built: a worker never rebuilds them (that would
-            # race with the other workers loading them)
-            system = (builtin_system(task.reference, task.fmu_dir, task.stop_time)
-                      if task.reference in BUILTIN else task.reference)
-            report = simulate_system(
-                system, fmu_dir=task.fmu_dir, stop_time=task.stop_time,
-                step=task.step, output_interval=task.output_interval,
-                profile_interval=PROFILE_INTERVAL,
-                ordering=task.ordering, blocks=task.blocks, set={**task.fixed, **task.values},
-                replace=task.replace, map=task.map,
-                envelope=task.envelope, figures=False, out_dir=None, progress=False,
-                **task.reading)
+            report = _prepared(task).simulate(
+                stop_time=task.stop_time, step=task.step, output_interval=task.output_interval,
+                profile_interval=PROFILE_INTERVAL, ordering=task.ordering,
+                set={**task.fixed, **task.values}, envelope=task.envelope, figures=False,
+                out_dir=None, progress=False)
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
         except SimulationDiverged as error:
@@ -78,6 +69,35 @@ def run_point(task: Task) -> dict:
             return _failed_row(task, error)
     return {**_row_start(task), "status": "ok", "error": None, "error_block": None,
             "error_time_s": None, **report.metrics}
+
+
+def _prepared(task: Task):
+    """The worker's prepared system of ``task`` (``api.prepare_system``): a sweep's points of one
+    system share it, so each FMU is loaded once per worker process, not once per point (a native
+    10 s point steps in ~9 ms; loading its three FMUs costs ~2-3 ms more). The last few stay."""
+    from ..api import prepare_system
+    from ..systems import builtin_system
+
+    key = (task.reference, task.fmu_dir, task.stop_time, task.blocks, repr(task.replace),
+           repr(task.map), repr(sorted(task.reading.items())))
+    prepared = _PREPARED.pop(key, None)
+    if prepared is None:
+        # the parent made sure the FMUs are built: a worker never rebuilds them (that would
+        # race with the other workers loading them)
+        system = (builtin_system(task.reference, task.fmu_dir, task.stop_time)
+                  if task.reference in BUILTIN else task.reference)
+        prepared = prepare_system(system, fmu_dir=task.fmu_dir, stop_time=task.stop_time,
+                                  replace=task.replace, map=task.map, blocks=task.blocks,
+                                  **task.reading)
+    _PREPARED[key] = prepared  # the most recently used last
+    while len(_PREPARED) > _PREPARED_KEPT:
+        _PREPARED.pop(next(iter(_PREPARED))).close()
+    return prepared
+
+
+#: the prepared systems a worker keeps (a sweep of several systems runs their points interleaved)
+_PREPARED_KEPT = 4
+_PREPARED: dict = {}
 
 
 def _worker_init(parent_pid: int) -> None:

@@ -1,0 +1,154 @@
+"""A block of the master: one FMU loaded through fmpy, instantiated for a run, and its log; and
+:class:`LoadedBlocks`, the blocks a process keeps loaded from one run to the next.
+
+Loading a block (finding its extraction in the cache and checking it against its manifest,
+``dlopen``, binding ~45 FMI functions) costs 0.5-1 ms a block; a native 10 s paper run steps in
+~9 ms. A script or a sweep worker that runs the same system many times loads each FMU once:
+every run instantiates its blocks afresh (``fmi2Instantiate``, the parameters, initialization)
+and frees its instances at its end, so no state of an instance outlives its run; what stays is
+the library, its bindings and the checks of the system (``master.checked_setup``).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from fmpy import calloc, free
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from .cache import extracted_fmu
+from .fmislave import FMU2FastSlave
+from .python_modules import claim_python_modules
+from .ssp import SystemDescriptionError
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+#: how a value is given to fmi2Set<Type> (any other type: fmi2SetString of its str)
+_CONVERT = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+class Block:
+    """One FMU loaded (its library and FMI functions), instantiated by :meth:`instantiate`
+    for a run, and the log of its current instance (``messages``)."""
+
+    def __init__(self, name: str, path: Path, md):
+        self.name, self.path, self.md = name, path, md
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.messages: list[tuple[str, str, str]] = []
+        unzip_dir, self._cached = extracted_fmu(path)
+        self.unzip_dir = str(unzip_dir)
+        try:  # before anything loads: pythonfmu's FMUs share one module cache per process
+            claim_python_modules(path, unzip_dir)
+        except SystemDescriptionError:
+            if not self._cached:
+                shutil.rmtree(unzip_dir, ignore_errors=True)
+            raise
+        self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)  # referenced: the FMU calls it later
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.instantiated = False
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((_STATUS[status] if 0 <= status < len(_STATUS) else str(status),
+                              (category or b"").decode("utf-8", "replace"),
+                              (message or b"").decode("utf-8", "replace")))
+
+    def instantiate(self):
+        """A new instance (``fmi2Instantiate``), with a log of its own."""
+        self.messages = []
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.instantiated = True
+
+    def log_text(self) -> str:
+        return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"
+
+    def set_values(self, values: dict) -> None:
+        """Set ``values`` (variable name -> value): one fmi2Set<Type> call per type, in the
+        order of ``values`` within a type."""
+        by_type: dict[str, tuple[list, list]] = {}
+        for name, value in values.items():
+            variable = self.variables[name]
+            kind = "Integer" if variable.type == "Enumeration" else variable.type
+            vrs, converted = by_type.setdefault(kind, ([], []))
+            vrs.append(variable.valueReference)
+            converted.append(_CONVERT.get(kind, str)(value))
+        for kind, (vrs, converted) in by_type.items():
+            getattr(self.fmu, f"set{kind}")(vrs, converted)
+
+    def release(self) -> None:
+        """Terminate and free the instance (if any); the library stays loaded."""
+        if self.instantiated:
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass  # a failed instance may refuse to terminate; free it anyway
+            try:
+                self.fmu.fmi2FreeInstance(self.fmu.component)
+            except Exception:
+                pass
+            self.instantiated = False
+
+    def close(self) -> None:
+        """:meth:`release`, then unload the library and remove a private extraction."""
+        self.release()
+        try:
+            self.fmu.freeLibrary()
+        except Exception:
+            pass
+        if not self._cached:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+class LoadedBlocks:
+    """The blocks of the runs of one process, kept loaded between them (``master.simulate``'s
+    ``loaded``); one run at a time.
+
+    ``block(name, path, md)`` gives the loaded block of component ``name`` on the FMU ``path``
+    whose model description is ``md`` (as ``checks.read_description`` gives it: the same object
+    while the file is unchanged), loading it the first time and again when the file changed.
+    After a failed run every block is closed (:meth:`forget_all`): the next run loads afresh.
+    ``checks`` is the master's memo of the systems already checked (``master.checked_setup``).
+    """
+
+    def __init__(self):
+        self._blocks: dict[tuple[str, str], Block] = {}
+        self.checks: dict = {}
+        self.running = False
+
+    def block(self, name: str, path: Path, md) -> Block:
+        key = (name, str(path))
+        block = self._blocks.get(key)
+        if block is not None and block.md is md:
+            return block
+        if block is not None:  # the FMU file changed since: its new version
+            del self._blocks[key]
+            block.close()
+        block = Block(name, path, md)
+        self._blocks[key] = block
+        return block
+
+    def release_all(self) -> None:
+        """Free every instance; the libraries stay loaded for the next run."""
+        for block in self._blocks.values():
+            block.release()
+
+    def forget_all(self) -> None:
+        """Close every block and forget the checks (after a failed run, and at the end)."""
+        blocks, self._blocks = list(self._blocks.values()), {}
+        self.checks.clear()
+        for block in blocks:
+            block.close()
+
+    close = forget_all
+
+    def __enter__(self) -> "LoadedBlocks":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
