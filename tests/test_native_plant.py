@@ -4,15 +4,11 @@ The second implementation is the expectation: both cores step the same inputs (t
 the free run's actuator outputs, hypothesis-drawn parameters, states, forces, n_cells and steps)
 and must agree
 
-* bit for bit where they do the same IEEE operations in the same order: the discretisation
-  (nodes, masses, the stable step), the paper's disturbances, the stencil force, the Verlet
-  trajectory, the profiles, the boundary power, the measurements that are one or two terms.
-  The Python core uses the stencil only for N > 120 (n_dof > 241) and a dense BLAS product
-  below, so the bit-identical comparisons run against a Python core with the stencil switched
-  on for every N (``python_arm(..., stencil=True)``);
-* within 1e-12 relative where the Python sums through BLAS: against the default Python core
-  (dense force for N <= 120), and the tip slopes (four terms), the energies and the energy
-  balance on any core;
+* bit for bit everywhere: the Python core sums in orders its code pins (no BLAS; the banded
+  force for N <= 120, the stencil beyond) and the C core does the same IEEE operations in the
+  same order: the discretisation (nodes, masses, the stable step), the paper's disturbances,
+  the force, the Verlet trajectory, every measurement, the profiles, the energies, the boundary
+  power and the blow-up detector's energy balance;
 * with the same errors (type and message) for the same bad cases.
 """
 
@@ -30,35 +26,19 @@ from fmus.oracle import run_closed_loop
 from fmus.plant import (DEFAULT_CELLS, ENERGY_BALANCE_LIMIT, MAX_CELLS, MAX_SUBSTEPS,
                         MEASUREMENT_NAMES, STABILITY_SAFETY, ArmDivergedError, ArmInitialState,
                         ArmModel, ArmParameters, paper_disturbances)
+from fmus.plant import discretisation as python_discretisation
 from fmus.plant import stepper as python_stepper
 from native_arm_core import HEADER, CArm, compile_core
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the C core needs gcc")
 
-#: rows of the measurement vector that are the tip slopes (four-term stencils)
-SLOPE_ROWS = tuple(MEASUREMENT_NAMES.index(name) for name in
-                   ("gamma_slope_tip", "gamma_slope_tip_dot", "alpha_slope_tip", "alpha_slope_tip_dot"))
-#: the other rows: one coordinate, or x_N - s*theta
-PLAIN_ROWS = tuple(i for i in range(len(MEASUREMENT_NAMES)) if i not in SLOPE_ROWS)
 RTOL = 1e-12
-#: C against the dense force of the Python core on random parameter sets (see the test)
-DENSE_RTOL = 1e-10
 STEP = 1e-3
 
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
     return compile_core(tmp_path_factory.mktemp("arm_core"))
-
-
-def python_arm(params: ArmParameters, n_cells: int, stencil: bool) -> ArmModel:
-    """The Python core; with ``stencil`` its internal force is the stencil for every N (the
-    operations of the C core), else its default (dense BLAS product for N <= 120)."""
-    model = ArmModel(params, n_cells)
-    if stencil:
-        model.discretisation.accel = model.discretisation.accel_stencil
-        model.stepper.refresh()
-    return model
 
 
 def same_bits(a, b) -> bool:
@@ -73,24 +53,12 @@ def relative_difference(a, b, scale=None) -> float:
     return float(np.max(np.abs(a - b)) / reference) if reference > 0 else float(np.max(np.abs(b)))
 
 
-def slope_scale(y: np.ndarray, n_cells: int, length: float) -> np.ndarray:
-    """Per state (rows of y) and slope row: the size of the slope stencil's terms
-    (3|w_N| + 4|w_{N-1}| + |w_{N-2}|)/(2h) (+ |theta| for gamma), what its rounding is relative to."""
-    n, nd, h = n_cells, 2 * n_cells + 1, length / n_cells
-    y = np.atleast_2d(y)
-    columns = []
-    for offset, theta in ((0, 0), (nd, nd), (n, None), (nd + n, None)):
-        terms = 3 * np.abs(y[:, offset + n]) + 4 * np.abs(y[:, offset + n - 1])
-        if n > 2:
-            terms = terms + np.abs(y[:, offset + n - 2])
-        columns.append(terms / (2 * h) + (np.abs(y[:, theta]) if theta is not None else 0.0))
-    return np.column_stack(columns)
-
-
 def outputs(model) -> dict[str, np.ndarray]:
     measurements = np.empty(len(MEASUREMENT_NAMES))
     model.measurement_vector(measurements)
-    return {"y": model.get_state_vector(), "m": measurements, "profiles": np.concatenate(model.profiles())}
+    return {"y": model.get_state_vector(), "m": measurements, "profiles": np.concatenate(model.profiles()),
+            "energies": np.array([model.energy(), model.kinetic_energy(), model.potential_energy()]),
+            "balance": np.array(model.energy_balance())}
 
 
 def held_forces(held, disturbances: bool):
@@ -121,33 +89,13 @@ def replay(models, held_sequence, step, disturbances=True, start=0.0):
     return [{key: np.array([row[key] for row in record]) for key in record[0]} for record in records]
 
 
-def assert_bit_identical(python: dict, c: dict) -> None:
-    assert same_bits(python["y"], c["y"]), relative_difference(python["y"], c["y"])
-    assert same_bits(python["profiles"], c["profiles"])
-    assert same_bits(python["m"][..., PLAIN_ROWS], c["m"][..., PLAIN_ROWS])
-
-
-def assert_close(python: dict, c: dict, n_cells: int, length: float, rtol: float = RTOL) -> dict[str, float]:
-    """The state within rtol of its max; each plain measurement within rtol of its max or the
-    state's, whichever is larger (a signal that stays near 0 is judged by the state it is read
-    from); each tip slope within what its stencil makes of the state's difference plus rtol of
-    its terms (it differences neighbouring nodes, x 4/h: the velocity slopes carry the highest
-    modes, where the state differs most). Returns the figures (slopes: of their terms)."""
-    figures = {"state": relative_difference(python["y"], c["y"])}
-    assert figures["state"] <= rtol, figures
-    terms = slope_scale(python["y"], n_cells, length)
-    propagated = slope_scale(python["y"] - c["y"], n_cells, length)
-    state_size = float(np.max(np.abs(python["y"])))
-    for row, name in enumerate(MEASUREMENT_NAMES):
-        a, b = python["m"][..., row], c["m"][..., row]
-        if row in SLOPE_ROWS:
-            column = SLOPE_ROWS.index(row)
-            assert np.all(np.abs(a - b) <= propagated[:, column] + rtol * terms[:, column]), name
-            figures[name] = relative_difference(a, b, terms[:, column])
-        else:
-            figures[name] = relative_difference(a, b, max(float(np.max(np.abs(a))), state_size))
-            assert figures[name] <= rtol, (name, figures)
-    return figures
+def assert_bit_identical(python: dict, c: dict, keys=None) -> None:
+    """Every recorded output (state, measurements, profiles, energies and the energy balance;
+    or those of ``keys``) the same bits; np.testing names the first that differs."""
+    assert python.keys() == c.keys()
+    for key in keys or python:
+        np.testing.assert_array_equal(c[key], python[key], err_msg=key, strict=True)
+        assert same_bits(python[key], c[key]), key   # the signs of zeros too
 
 
 # ------------------------------------------------------------------ constants and the discretisation
@@ -160,7 +108,8 @@ def test_constants_and_paper_values_are_the_python_cores(lib):
         "ARM_STABILITY_SAFETY": STABILITY_SAFETY, "ARM_ENERGY_BALANCE_LIMIT": ENERGY_BALANCE_LIMIT,
         "ARM_MAX_SUBSTEPS": MAX_SUBSTEPS,
         "ARM_BALANCE_CHECK_SUBSTEPS": python_stepper._BALANCE_CHECK_SUBSTEPS,
-        "ARM_N_MEASUREMENTS": len(MEASUREMENT_NAMES)}
+        "ARM_N_MEASUREMENTS": len(MEASUREMENT_NAMES),
+        "ARM_BAND_MAX_DOF": python_discretisation._BAND_MAX_DOF}
     paper, initial = lib.arm_paper_parameters(), lib.arm_paper_initial_state()
     assert {name: getattr(paper, name) for name, _ in paper._fields_} == vars(ArmParameters())
     assert {name: getattr(initial, name) for name, _ in initial._fields_} == vars(ArmInitialState())
@@ -176,17 +125,20 @@ def test_paper_disturbances_bit_identical(lib):
 
 @pytest.mark.parametrize("n_cells", [2, 3, 7, 40, 120, 121, 333, MAX_CELLS])
 def test_discretisation_bit_identical(lib, n_cells):
+    """The force at a random q bit for bit (the banded force to N = 120, the stencil beyond),
+    and within 1e-12 of the Python core's other formulation of the same force."""
     params = ArmParameters(EI=3.7, arm_length=1.3, I_rho=0.6, J=0.02, M=5.0, rho=1.9, K=11.0, I_h=2.5)
-    python, dense, c = python_arm(params, n_cells, True), ArmModel(params, n_cells), CArm(lib, params, n_cells)
+    python, c = ArmModel(params, n_cells), CArm(lib, params, n_cells)
     assert same_bits(python.nodes, c.nodes)
     assert same_bits(python.mass_diagonal(), c.mass_diagonal())
     assert python.stable_step() == c.stable_step() and python.omega_max_bound() == c.omega_max_bound()
     assert same_bits(python.get_state_vector(), c.get_state_vector())   # the paper's initial state
     q = np.random.default_rng(n_cells).standard_normal(python.n_dof)
     force = np.empty(python.n_dof)
-    python.discretisation.accel_stencil(q, force)
+    python.discretisation.accel(q, force)
     assert same_bits(force, c.accel(q))
-    dense.discretisation.accel(q, force)
+    other = (python.discretisation.accel_stencil if n_cells <= 120 else python.discretisation.accel_banded)
+    other(q, force)
     assert relative_difference(force, c.accel(q)) <= RTOL
 
 
@@ -194,24 +146,18 @@ def test_discretisation_bit_identical(lib, n_cells):
 def test_outputs_of_random_states(lib, n_cells):
     """Measurements, profiles, energies, power and the energy balance of the same state."""
     rng = np.random.default_rng(n_cells)
-    python, c = python_arm(ArmParameters(), n_cells, True), CArm(lib, ArmParameters(), n_cells)
+    python, c = ArmModel(ArmParameters(), n_cells), CArm(lib, ArmParameters(), n_cells)
     for _ in range(20):
         nodal = rng.standard_normal((4, n_cells + 1)) * rng.uniform(0.01, 10.0, (4, 1))
         nodal[:, 0] = 0.0
         theta, theta_dot = rng.uniform(-4, 4, 2)
         for model in (python, c):
             model.set_state(theta, theta_dot, *nodal)
-        p, q = outputs(python), outputs(c)
-        assert_bit_identical(p, q)
-        assert assert_close(p, q, n_cells, 1.0)
+        assert_bit_identical(outputs(python), outputs(c))
+        assert math.isclose(python.discretisation.potential_energy_stencil(python.stepper.q),
+                            c.potential_energy(), rel_tol=RTOL)   # the strains' other formulation
         forces = tuple(rng.standard_normal(3))
         assert python.boundary_power(forces) == c.boundary_power(forces)
-        assert math.isclose(python.kinetic_energy(), c.kinetic_energy(), rel_tol=RTOL)
-        assert math.isclose(python.discretisation.potential_energy_stencil(python.stepper.q),
-                            c.potential_energy(), rel_tol=RTOL)
-        assert math.isclose(python.energy(), c.energy(), rel_tol=RTOL)
-        (mismatch_p, scale_p), (mismatch_c, scale_c) = python.energy_balance(), c.energy_balance()
-        assert math.isclose(scale_p, scale_c, rel_tol=RTOL) and abs(mismatch_p - mismatch_c) <= RTOL * scale_p
         y = rng.standard_normal(python.stepper.y.size)
         assert same_bits(python.rhs(0.3, y, held_forces(forces, True)), c.rhs(0.3, y, held_forces(forces, True)))
 
@@ -229,12 +175,8 @@ def _run_inputs(controller: str, stop_time: float) -> np.ndarray:
 def test_paper_and_free_run_inputs(lib, run, stop_time):
     held = _run_inputs(run, stop_time)
     params = ArmParameters()
-    stencil, default, c = (python_arm(params, DEFAULT_CELLS, True), ArmModel(params, DEFAULT_CELLS),
-                           CArm(lib, params, DEFAULT_CELLS))
-    record_stencil, record_default, record_c = replay([stencil, default, c], held, STEP)
-    assert_bit_identical(record_stencil, record_c)
-    figures = assert_close(record_default, record_c, DEFAULT_CELLS, params.arm_length)
-    print(f"{run} {stop_time} s, C against the default Python core: {figures}")
+    python, c = ArmModel(params, DEFAULT_CELLS), CArm(lib, params, DEFAULT_CELLS)
+    assert_bit_identical(*replay([python, c], held, STEP))
 
 
 # ------------------------------------------------------------------ property-based
@@ -262,7 +204,7 @@ def cases(draw):
 @given(cases())
 def test_random_parameters_states_forces_and_steps(lib, case):
     params, n_cells, initial, forces, substeps, disturbances, start = case
-    models = [python_arm(params, n_cells, True), ArmModel(params, n_cells), CArm(lib, params, n_cells)]
+    models = [ArmModel(params, n_cells), CArm(lib, params, n_cells)]
     if isinstance(initial, int):
         rng = np.random.default_rng(initial)
         theta, theta_dot = rng.uniform(-2.0, 2.0, 2)
@@ -274,12 +216,7 @@ def test_random_parameters_states_forces_and_steps(lib, case):
         else:
             model.set_paper_initial_state(initial)
     step = substeps * models[0].stable_step()
-    stencil, default, c = replay(models, forces, step, disturbances, start)
-    assert_bit_identical(stencil, c)
-    # the default Python core's dense force (N <= 120) rounds otherwise than the stencil: on
-    # stiff draws (short arm, fine grid) by up to 9e-12 of the state within a few steps
-    # (measured over 1500 random draws), on the paper's parameters by 6e-13 over 10 s
-    assert_close(default, c, n_cells, params.arm_length, rtol=DENSE_RTOL)
+    assert_bit_identical(*replay(models, forces, step, disturbances, start))
 
 
 # ------------------------------------------------------------------ state
@@ -292,11 +229,14 @@ def test_clone_and_state_vector_continue_bit_identically(lib):
     restored = CArm(lib, ArmParameters(), 200)
     restored.set_state_vector(y)
     ahead = [replay([model], held[100:], STEP, start=0.1)[0] for model in (c, twin, restored)]
-    python = python_arm(ArmParameters(), 200, True)
+    python = ArmModel(ArmParameters(), 200)
     python.set_state_vector(y)
     reference = replay([python], held[100:], STEP, start=0.1)[0]
-    for record in ahead:
-        assert_bit_identical(reference, record)
+    going_on, cloned, restored_record = ahead
+    assert_bit_identical(reference, restored_record)
+    assert_bit_identical(going_on, cloned)
+    # c and its clone keep the energy balance since their start; a restored core starts anew
+    assert_bit_identical(reference, going_on, keys=("y", "m", "profiles", "energies"))
 
 
 def test_saved_caches_restore_the_whole_core(lib):
@@ -363,7 +303,7 @@ def test_bad_cells(lib, n_cells):
 
 @pytest.fixture
 def pair(lib):
-    return python_arm(ArmParameters(), 40, True), CArm(lib, ArmParameters(), 40)
+    return ArmModel(ArmParameters(), 40), CArm(lib, ArmParameters(), 40)
 
 
 @pytest.mark.parametrize("name", list(vars(ArmInitialState())))

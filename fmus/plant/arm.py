@@ -96,7 +96,7 @@ class ArmModel:
         self.n_dof = grid.n_dof
         self.nodes = grid.nodes
         self._y, self._q, self._v = stepper.y, stepper.q, stepper.v
-        self._measurement_matrix = grid.measurement_matrix
+        self._measurement_vector = grid.measurement_vector
         # the per-step calls go straight to the stepper (no forwarding call)
         self.advance = stepper.advance
         self.advance_substeps = stepper.advance_substeps
@@ -145,7 +145,7 @@ class ArmModel:
         gamma(s) [m], gamma_t(s) [m/s], gamma'(s) [1], gamma_t'(s) [1/s], alpha(s) [rad],
         alpha_t(s) [rad/s], alpha'(s) [rad/m], alpha_t'(s) [rad/(m.s)], x_t(s) [m/s].
         Tip slopes use the second-order one-sided difference (3w_N - 4w_{N-1} + w_{N-2})/(2h)."""
-        self._measurement_matrix.dot(self._y, out=out)
+        self._measurement_vector(self._y, out)
 
     def measurements(self) -> dict[str, float]:
         """The boundary measurements as a dict (keys MEASUREMENT_NAMES, units as in

@@ -23,6 +23,12 @@ identity.
 
 Everything here is a function of a given q or v (the state lives in the time stepper,
 :mod:`.stepper`); the work arrays are private to the discretisation. Units: SI.
+
+No BLAS reaches the state or an output: every sum is in an order the code pins (numpy's
+elementwise operations are exactly rounded; ``np.add.reduce`` of a contiguous 1-D float64
+array is numpy's pairwise sum; an axis-0 reduce of a C-contiguous (k, m) array, m > 1, adds
+the k rows one after another, from 0), so the results do not depend on the CPU's BLAS kernel
+and the C core (native/plant/arm_core.c) repeats them bit for bit.
 """
 
 from __future__ import annotations
@@ -37,9 +43,20 @@ from .parameters import ArmParameters
 #: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
 MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
-# Dense internal-force matrix up to this many degrees of freedom (one BLAS matvec is much
-# cheaper than the ~15 numpy calls of the stencil for small N); the stencil beyond.
-_DENSE_MAX_DOF = 241
+# The step's internal force is the banded gather (accel_banded) up to this many degrees of
+# freedom (N <= 120: 5 numpy calls against the stencil's ~15), the stencil (accel_stencil)
+# beyond (fewer operations per node: 24 us against 40 us at N = 2560). Both pin their sums; the
+# C core switches at the same n_dof (ARM_BAND_MAX_DOF). The dense matrix acc_matrix, a
+# reference for the tests, is built in the same range.
+_BAND_MAX_DOF = 241
+
+#: the internal force of row i = 1..2N (x_j or alpha_j, j = i or i - N) sums BAND_WIDTH terms,
+#: its stiffness row's columns theta, x_{j-1}, x_j, x_{j+1}, alpha_{j-1}, alpha_j, alpha_{j+1}
+#: in this order (native/plant/arm_core.c: the same table)
+BAND_WIDTH = 7
+#: a strain row sums STRAIN_WIDTH terms: sigma_c over theta, x_{c-1}, x_c, alpha_{c-1},
+#: alpha_c; kappa_c over alpha_{c-1}, alpha_c (then two zero terms)
+STRAIN_WIDTH = 5
 
 
 class ArmDiscretisation:
@@ -50,8 +67,9 @@ class ArmDiscretisation:
     inverse), ``inv_I_h``, ``inv_m_xN``, ``inv_m_aN`` (the boundary coordinates' inverse masses
     as Python floats, which the kicks multiply with floats faster than numpy scalars),
     ``i_xN`` = N, ``i_aN`` = 2N (the tip coordinates' indices), ``omega2_bound`` (Gershgorin
-    bound of the largest squared natural frequency [1/s^2]), ``accel(q, out)`` (the internal-force
-    acceleration) and ``measurement_matrix`` (measurements = C @ [q, v]).
+    bound of the largest squared natural frequency [1/s^2]) and ``accel(q, out)`` (the
+    internal-force acceleration: :meth:`accel_banded` for n_dof <= 241, else
+    :meth:`accel_stencil`).
     """
 
     def __init__(self, params: ArmParameters, n_cells: int):
@@ -97,18 +115,27 @@ class ArmDiscretisation:
         self._cell = np.zeros(n)
         self._p_inner = np.ascontiguousarray(self.nodes[1:])
 
-        if nd <= _DENSE_MAX_DOF:
+        if nd <= _BAND_MAX_DOF:
             dense = np.zeros((nd, nd))
             dense[rows, cols] = -vals * self.inv_mass[rows]
             self.acc_matrix = dense
-            self.accel = self.accel_dense
-            self._strain_matrix = self._build_strain_matrix()
-            self._strain = np.zeros(2 * n)
+            self.accel = self.accel_banded
         else:
             self.acc_matrix = None
             self.accel = self.accel_stencil
-            self._strain_matrix = None
-        self.measurement_matrix = self._build_measurement_matrix()
+        self._hub_row, self._band_columns, self._band_coefficients = self._band_tables()
+        self._hub_terms = np.zeros(nd)
+        self._band_values = np.zeros((BAND_WIDTH, 2 * n))
+        self._strain_columns, self._strain_coefficients = self._strain_tables()
+        self._strain_values = np.zeros((STRAIN_WIDTH, 2 * n))
+        self._strain = np.zeros(2 * n)
+        self._measured = self._measured_indices()
+        self._measured_values = np.zeros(len(self._measured))
+        two_h = 2.0 * h
+        # the one-sided slope (3 w_N - 4 w_{N-1} + w_{N-2})/(2h); at N = 2, w_0 is the clamp
+        self._slope_far = 1.0 / two_h if n > 2 else 0.0
+        self._slope_mid = -4.0 / two_h
+        self._slope_tip = 3.0 / two_h
 
     # ------------------------------------------------------------------ assembly
     def _assemble_stiffness(self):
@@ -142,46 +169,62 @@ class ArmDiscretisation:
         summed = np.bincount(inverse, weights=vals)
         return uniq // nd, uniq % nd, summed
 
-    def _build_strain_matrix(self) -> np.ndarray:
-        """Dense B (2N x n_dof) with V = |B q|^2 / 2: rows sqrt(h*EI)*kappa_c, sqrt(h*K)*sigma_c."""
+    def _band_tables(self):
+        """The internal force M^-1 (-K_stiff q) as gather tables: the hub row (n_dof
+        coefficients, row 0 couples to every alpha) and, for rows i = 1..2N, the columns and
+        coefficients (BAND_WIDTH, 2N) of the terms of the BAND_WIDTH order; a term outside
+        the grid (x_0, alpha_0, x_{N+1}, alpha_{N+1}) has coefficient 0 on column i."""
+        n, nd = self.n_cells, self.n_dof
+        rows, cols, vals = self._K_rows, self._K_cols, self._K_vals
+        coefficient = -vals * self.inv_mass[rows]
+        hub_row = np.zeros(nd)
+        hub_row[cols[rows == 0]] = coefficient[rows == 0]
+        i = np.arange(1, nd)
+        columns = np.tile(i, (BAND_WIDTH, 1))
+        coefficients = np.zeros((BAND_WIDTH, 2 * n))
+        band = rows > 0
+        r, c = rows[band], cols[band]
+        j = np.where(r <= n, r, r - n)
+        term = np.where(c == 0, 0, np.where(c <= n, c - j + 2, c - n - j + 5))
+        columns[term, r - 1] = c
+        coefficients[term, r - 1] = coefficient[band]
+        return hub_row, columns, coefficients
+
+    def _strain_tables(self):
+        """B q = [sqrt(h EI) kappa_1..kappa_N, sqrt(h K) sigma_1..sigma_N] (V = |B q|^2 / 2) as
+        gather tables: columns and coefficients (STRAIN_WIDTH, 2N) in the STRAIN_WIDTH order;
+        the terms outside the grid (alpha_0, x_0, kappa's padding) have coefficient 0 on
+        column 0."""
         n, h = self.n_cells, self.h
-        cells = np.arange(1, n + 1)
-        kappa = np.zeros((n, self.n_dof))
-        kappa[cells - 1, n + cells] = 1.0 / h
-        kappa[cells[1:] - 1, n + cells[1:] - 1] = -1.0 / h
-        sigma = np.zeros((n, self.n_dof))
-        sigma[:, 0] = -1.0                      # -(p_c - p_{c-1})/h * theta
-        sigma[cells - 1, cells] = 1.0 / h
-        sigma[cells[1:] - 1, cells[1:] - 1] = -1.0 / h
-        sigma[cells - 1, n + cells] = -0.5
-        sigma[cells[1:] - 1, n + cells[1:] - 1] = -0.5
-        return np.vstack([math.sqrt(h * self._EI) * kappa, math.sqrt(h * self._K) * sigma])
+        inv_h = 1.0 / h
+        bending, shear = math.sqrt(h * self._EI), math.sqrt(h * self._K)
+        columns = np.zeros((STRAIN_WIDTH, 2 * n), dtype=np.intp)
+        coefficients = np.zeros((STRAIN_WIDTH, 2 * n))
+        c = np.arange(1, n + 1)
+        inner = c > 1                    # cells with a left node off the clamp
+        kappa, sigma = c - 1, n + c - 1  # their rows
+        columns[0, kappa[inner]] = n + c[inner] - 1
+        coefficients[0, kappa[inner]] = bending * -inv_h
+        columns[1, kappa] = n + c
+        coefficients[1, kappa] = bending * inv_h
+        coefficients[0, sigma] = -shear  # -(p_c - p_{c-1})/h * theta
+        columns[1, sigma[inner]] = c[inner] - 1
+        coefficients[1, sigma[inner]] = shear * -inv_h
+        columns[2, sigma] = c
+        coefficients[2, sigma] = shear * inv_h
+        columns[3, sigma[inner]] = n + c[inner] - 1
+        coefficients[3, sigma[inner]] = shear * -0.5
+        columns[4, sigma] = n + c
+        coefficients[4, sigma] = shear * -0.5
+        return columns, coefficients
 
-    def _build_measurement_matrix(self) -> np.ndarray:
-        """C (11 x 2 n_dof): the measurements (MEASUREMENT_NAMES order) = C @ [q, v]."""
-        n, nd, h, s = self.n_cells, self.n_dof, self.h, self.length
-        C = np.zeros((len(MEASUREMENT_NAMES), 2 * nd))
-
-        def slope(row, first, offset, theta_coeff):
-            # (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) on w = coordinate - p*theta (x-part) or alpha
-            for k, coeff in ((0, 3.0), (1, -4.0), (2, 1.0)):
-                j = n - k
-                if j >= 1:
-                    C[row, offset + first + j - 1] += coeff / (2.0 * h)
-            C[row, offset] += theta_coeff  # exact slope of p*theta is theta
-
-        C[0, 0] = 1.0                         # theta
-        C[1, nd] = 1.0                        # theta_dot
-        C[2, n] = 1.0; C[2, 0] = -s           # gamma_tip = x_N - s*theta
-        C[3, nd + n] = 1.0; C[3, nd] = -s     # gamma_tip_dot
-        slope(4, 1, 0, -1.0)                  # gamma'(s) = x-stencil - theta
-        slope(5, 1, nd, -1.0)                 # gamma_t'(s)
-        C[6, 2 * n] = 1.0                     # alpha_tip
-        C[7, nd + 2 * n] = 1.0                # alpha_tip_dot
-        slope(8, n + 1, 0, 0.0)               # alpha'(s)
-        slope(9, n + 1, nd, 0.0)              # alpha_t'(s)
-        C[10, nd + n] = 1.0                   # x_tip_dot
-        return C
+    def _measured_indices(self) -> np.ndarray:
+        """Indices into y = [q, v] of theta, x_{N-2}, x_{N-1}, x_N, alpha_{N-2}, alpha_{N-1},
+        alpha_N, then the same of v (measurement_vector's order; index 0 stands for the clamp's
+        x_0 and alpha_0 at N = 2, whose slope coefficient is 0)."""
+        n, nd = self.n_cells, self.n_dof
+        q_part = [0, n - 2, n - 1, n, 2 * n - 2 if n > 2 else 0, 2 * n - 1, 2 * n]
+        return np.array(q_part + [nd + i for i in q_part])
 
     def stiffness_matrix(self):
         """K_stiff, the Hessian of V in the coordinates q, as a scipy.sparse CSR matrix
@@ -191,8 +234,22 @@ class ArmDiscretisation:
         return sparse.csr_matrix((self._K_vals, (self._K_rows, self._K_cols)), shape=(nd, nd))
 
     # ------------------------------------------------------------------ forces
+    def accel_banded(self, q: np.ndarray, out: np.ndarray) -> None:
+        """out = M^-1 * (-K_stiff q), the step's internal force for n_dof <= 241: the hub row as
+        numpy's pairwise sum of its n_dof products, rows 1..2N by the gather tables, each the
+        sum of its BAND_WIDTH products in their order (one axis-0 reduce)."""
+        terms = self._hub_terms
+        np.multiply(self._hub_row, q, out=terms)
+        hub = np.add.reduce(terms)
+        values = self._band_values
+        q.take(self._band_columns, out=values, mode="wrap")   # (no index wraps: the fast mode)
+        values *= self._band_coefficients
+        np.add.reduce(values, axis=0, out=out[1:])
+        out[0] = hub
+
     def accel_dense(self, q: np.ndarray, out: np.ndarray) -> None:
-        """out = M^-1 * (-K_stiff q) with the precomputed dense matrix (small N)."""
+        """out = M^-1 * (-K_stiff q) by the dense matrix (N <= 120): a BLAS product, whose
+        summation order is the BLAS kernel's (a reference for the tests, not used in a step)."""
         self.acc_matrix.dot(q, out=out)
 
     def _strains(self, q: np.ndarray) -> None:
@@ -213,7 +270,9 @@ class ArmDiscretisation:
         k_ *= 1.0 / h
 
     def accel_stencil(self, q: np.ndarray, out: np.ndarray) -> None:
-        """out = M^-1 * (-dV/dq), vectorised stencil (used for large N)."""
+        """out = M^-1 * (-dV/dq), vectorised stencil of the equations of motion (README.md), the
+        step's internal force for n_dof > 241: the force of accel_banded, summed otherwise (the
+        trapezoid's sum is numpy's pairwise sum)."""
         n, h, EI, K = self.n_cells, self.h, self._EI, self._K
         self._strains(q)
         gam, alp, sig, kap = self._gam, self._alp, self._sig, self._kap
@@ -235,25 +294,42 @@ class ArmDiscretisation:
     # ------------------------------------------------------------------ energies
     def potential_energy(self, q: np.ndarray) -> float:
         """Discrete strain energy V [J] = sum_c h*(EI/2 kappa_c^2 + K/2 sigma_c^2) at q (from the
-        cell strains, not from the force operator)."""
-        if self._strain_matrix is None:
-            return self.potential_energy_stencil(q)
-        strain = self._strain
-        self._strain_matrix.dot(q, out=strain)
-        return 0.5 * float(strain.dot(strain))
+        cell strains B q by the strain gather tables, not from the force operator): |B q|^2 / 2,
+        numpy's pairwise sum of the squares."""
+        values, strain = self._strain_values, self._strain
+        q.take(self._strain_columns, out=values, mode="wrap")
+        values *= self._strain_coefficients
+        np.add.reduce(values, axis=0, out=strain)
+        strain *= strain
+        return 0.5 * float(np.add.reduce(strain))
 
     def potential_energy_stencil(self, q: np.ndarray) -> float:
-        """V [J] at q from the stencil's cell strains (the large-N path of potential_energy)."""
+        """V [J] at q from the stencil's cell strains, summed by BLAS (a reference for the tests)."""
         self._strains(q)
         n, h = self.n_cells, self.h
         sig, kap = self._sig[:n], self._kap[:n]
         return 0.5 * h * (self._EI * float(kap @ kap) + self._K * float(sig @ sig))
 
     def kinetic_energy(self, v: np.ndarray) -> float:
-        """Discrete kinetic energy T [J] = 1/2 sum_i m_i qdot_i^2 at the velocities v."""
+        """Discrete kinetic energy T [J] = 1/2 sum_i m_i qdot_i^2 at the velocities v (numpy's
+        pairwise sum of (v_i v_i) m_i)."""
         tmp = self._tmp
         np.multiply(v, v, out=tmp)
-        return 0.5 * float(tmp.dot(self.mass))
+        tmp *= self.mass
+        return 0.5 * float(np.add.reduce(tmp))
+
+    def measurement_vector(self, y: np.ndarray, out: np.ndarray) -> None:
+        """Write the 11 boundary measurements (MEASUREMENT_NAMES order, units in
+        ArmModel.measurement_vector) of the state y = [q, v] into ``out``, each by its scalar
+        formula: gamma(s) = x_N - s theta, the tip slopes (3 w_N - 4 w_{N-1} + w_{N-2})/(2h)
+        as ((w_{N-2}/(2h) - 4 w_{N-1}/(2h)) + 3 w_N/(2h)) (for gamma on x, minus the slope theta
+        of p*theta)."""
+        th, x2, x1, x0, a2, a1, a0, thd, v2, v1, v0, b2, b1, b0 = \
+            y.take(self._measured, out=self._measured_values).tolist()
+        far, mid, tip, s = self._slope_far, self._slope_mid, self._slope_tip, self.length
+        out[:] = (th, thd, x0 - s * th, v0 - s * thd,
+                  ((far * x2 + mid * x1) + tip * x0) - th, ((far * v2 + mid * v1) + tip * v0) - thd,
+                  a0, b0, (far * a2 + mid * a1) + tip * a0, (far * b2 + mid * b1) + tip * b0, v0)
 
     def boundary_power(self, v: np.ndarray, forces_now) -> float:
         """Power of the boundary forces [W]: x_t(s)*F1 + alpha_t(s)*F2 + theta_t*F3 at the

@@ -70,7 +70,6 @@ class VerletStepper:
         self.v = self.y[nd:]
         self._acc = np.zeros(nd)       # cached internal-force acceleration at the current q
         self._tmp = np.zeros(nd)
-        self._ones = np.ones(2 * nd)   # y.dot(ones) = sum(y) via BLAS: cheap finiteness check
         # energy balance of the blow-up detector (reset by every refresh)
         self._energy_reference = 0.0   # E0 [J]
         self._work = 0.0               # W, work of the boundary forces since then [J]
@@ -90,12 +89,12 @@ class VerletStepper:
 
     def _energy_from_cache(self) -> float:
         """E = T + V [J] from the cached internal acceleration (V = -q.M acc / 2, as
-        acc = -M^-1 K q): two products and two dots, cheaper than a full energy."""
-        tmp, mass = self._tmp, self.discretisation.mass
-        np.multiply(self.v, mass, out=tmp)
-        twice_kinetic = tmp.dot(self.v)
-        np.multiply(self.q, mass, out=tmp)
-        return 0.5 * float(twice_kinetic - tmp.dot(self._acc))
+        acc = -M^-1 K q), cheaper than a full energy: T as kinetic_energy, q.M acc as numpy's
+        pairwise sum of (q_i m_i) acc_i."""
+        grid, tmp = self.discretisation, self._tmp
+        np.multiply(self.q, grid.mass, out=tmp)
+        tmp *= self._acc
+        return grid.kinetic_energy(self.v) - 0.5 * float(np.add.reduce(tmp))
 
     def energy_balance(self) -> tuple[float, float]:
         """(E - E0 - W, E0 + sum |dW|) [J] since the last refresh: the mismatch of the discrete
@@ -179,7 +178,7 @@ class VerletStepper:
             v[iaN] = aN
             power += f1 * xN + f2 * aN + f3 * th
         self._boundary_velocity = (th, xN, aN)
-        if not math.isfinite(self.y.dot(self._ones)):
+        if not math.isfinite(np.add.reduce(self.y)):   # NaN and inf propagate into the sum
             raise ArmDivergedError(
                 f"arm state became non-finite (numerical blow-up or non-finite forces) "
                 f"during the step from t = {t0!r} s to t = {t0 + H!r} s "

@@ -2,11 +2,12 @@
  * arm_core.c: the flexible Timoshenko arm in plain C99 (the API and its units: arm_core.h).
  *
  * Each function is the Python core's (fmus/plant) with the same IEEE operations in the same
- * order where the Python uses elementwise numpy or scalar arithmetic, so those results are
- * bit-identical: the stencil force, the Verlet kicks and drifts, the masses, the Gershgorin
- * bound (the Python COO assembly's summation order is kept), numpy's pairwise sum of the
- * trapezoid rule. Where the Python uses a BLAS product (dot, matrix-vector: summation order
- * and fused multiply-adds of the BLAS kernel), the C sums in index order instead.
+ * order, so every result is bit-identical: the Python uses no BLAS, only elementwise numpy,
+ * scalar arithmetic, numpy's pairwise sum (np.add.reduce of a contiguous 1-D array: numpy_sum
+ * here) and axis-0 reduces of gathered products (the terms of a row one after another, from
+ * 0: band_row). So: the masses, the Gershgorin bound and the force tables (the Python COO
+ * assembly's summation order is kept), the banded force, the Verlet kicks and drifts, the
+ * measurements, the energies and the blow-up detector's balance.
  */
 #include "arm_core.h"
 #include "python_repr.h"
@@ -19,6 +20,19 @@
 
 #define ARM_PI 3.141592653589793 /* math.pi */
 
+/* a banded matrix as gather tables (discretisation.py's _band_tables, _strain_tables): row i
+ * (0..rows-1) is the sum of coefficients[k*rows + i] * x[columns[k*rows + i]], k = 0..width-1
+ * in order, from 0 */
+typedef struct {
+    size_t width, rows;
+    int *columns;
+    double *coefficients;
+} Band;
+
+/* the terms of the force and strain rows (BAND_WIDTH, STRAIN_WIDTH in discretisation.py) */
+#define BAND_WIDTH 7
+#define STRAIN_WIDTH 5
+
 struct ArmModel {
     ArmParameters params;
     int n;                 /* N, cells */
@@ -27,14 +41,22 @@ struct ArmModel {
     double inv_I_h, inv_m_xN, inv_m_aN; /* inverse masses of theta, x_N, alpha_N */
     double omega2_bound;   /* Gershgorin bound of the largest squared natural frequency [1/s^2] */
     double stable_step;    /* [s] */
-    /* one block of doubles (block_size), the arrays below point into it */
+    /* the tip slope's coefficients 1/(2h) (0 at N = 2: w_0 is the clamp), -4/(2h), 3/(2h) [1/m] */
+    double slope_far, slope_mid, slope_tip;
+    /* one block of doubles (block_size) and one of columns (columns_size), the arrays below
+     * point into them */
     double *block;
     size_t block_size;
+    int *columns;
+    size_t columns_size;
     double *nodes;         /* N+1 [m] */
     double *mass;          /* n_dof */
     double *inv_mass;      /* n_dof */
     double *y;             /* state [q, v], 2 n_dof */
     double *acc;           /* the internal acceleration at q, n_dof (cache) */
+    double *hub_row;       /* row 0 of M^-1 (-K_stiff), n_dof [1/s^2] */
+    Band band;             /* rows 1..2N of M^-1 (-K_stiff) */
+    Band strains;          /* B: B q = [sqrt(h EI) kappa_c, sqrt(h K) sigma_c], V = |B q|^2 / 2 */
     /* the boundary velocities after the last kick and the blow-up detector's energy balance
      * (reset by arm_refresh), indexed by StepperScalar */
     double stepper[ARM_STEPPER_SCALARS];
@@ -198,31 +220,52 @@ ArmStatus arm_validate_cells(long n_cells, char *message, size_t message_size)
 }
 
 /* ------------------------------------------------------------------ discretisation.py */
-/* numpy's pairwise summation of n contiguous doubles (np.add.reduce: identity 0, then
- * 8 accumulators per block of up to 128, halves beyond), so that sums agree bit for bit */
-static double pairwise_sum(const double *a, size_t n)
+/* the i-th term of a sum, from the model and an array (the state, q or v) */
+typedef double (*Term)(const ArmModel *m, const double *data, size_t i);
+
+/* numpy's pairwise summation of the terms first..first+n-1 (8 accumulators per block of up to
+ * 128, halves beyond), each term computed once */
+static double pairwise_sum(const ArmModel *m, const double *data, Term term, size_t first,
+                           size_t n)
 {
     if (n < 8) {
         double sum = 0.0;
         size_t i;
-        for (i = 0; i < n; ++i) sum += a[i];
+        for (i = 0; i < n; ++i) sum += term(m, data, first + i);
         return sum;
     }
     if (n <= 128) {
         double r[8], sum;
         size_t i, j;
-        for (j = 0; j < 8; ++j) r[j] = a[j];
+        for (j = 0; j < 8; ++j) r[j] = term(m, data, first + j);
         for (i = 8; i < n - n % 8; i += 8)
-            for (j = 0; j < 8; ++j) r[j] += a[i + j];
+            for (j = 0; j < 8; ++j) r[j] += term(m, data, first + i + j);
         sum = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        for (; i < n; ++i) sum += a[i];
+        for (; i < n; ++i) sum += term(m, data, first + i);
         return sum;
     }
     {
         size_t half = n / 2;
         half -= half % 8;
-        return pairwise_sum(a, half) + pairwise_sum(a + half, n - half);
+        return pairwise_sum(m, data, term, first, half) +
+               pairwise_sum(m, data, term, first + half, n - half);
     }
+}
+
+/* np.add.reduce of the n terms as a contiguous 1-D float64 array: 0 + their pairwise sum */
+static double numpy_sum(const ArmModel *m, const double *data, Term term, size_t n)
+{
+    return 0.0 + pairwise_sum(m, data, term, 0, n);
+}
+
+/* row i of a band at x: its terms in order, from 0 (the Python's axis-0 reduce) */
+static double band_row(const Band *band, const double *x, size_t i)
+{
+    double sum = 0.0;
+    size_t k;
+    for (k = 0; k < band->width; ++k)
+        sum += band->coefficients[k * band->rows + i] * x[band->columns[k * band->rows + i]];
+    return sum;
 }
 
 /* gamma_j = p_j*(-theta) + x_j at node j (0 at the clamp), as numpy computes it */
@@ -250,10 +293,16 @@ static void cell_strains(const ArmModel *m, const double *q, int c, double *sigm
     *kappa = (alpha_c - alpha_prev) * m->inv_h;
 }
 
-/* accel_stencil: -dV/dx_j = K (sigma_{j+1} - sigma_j), -dV/dalpha_j = EI (kappa_{j+1} -
- * kappa_j) + h K/2 (sigma_j + sigma_{j+1}), -dV/dtheta = K (gamma_N - trapz(alpha)) (eq. 6),
- * times M^-1 */
-void arm_accel(const ArmModel *m, const double *q, double *out)
+static double element_term(const ArmModel *m, const double *a, size_t i)
+{
+    (void)m;
+    return a[i];
+}
+
+/* accel_stencil (n_dof > ARM_BAND_MAX_DOF): -dV/dx_j = K (sigma_{j+1} - sigma_j), -dV/dalpha_j =
+ * EI (kappa_{j+1} - kappa_j) + h K/2 (sigma_j + sigma_{j+1}), -dV/dtheta = K (gamma_N -
+ * trapz(alpha)) (eq. 6), times M^-1 */
+static void accel_stencil(const ArmModel *m, const double *q, double *out)
 {
     const int n = m->n;
     const double K = m->params.K, EI = m->params.EI, h = m->h;
@@ -269,9 +318,28 @@ void arm_accel(const ArmModel *m, const double *q, double *out)
         sigma = sigma_next;
         kappa = kappa_next;
     }
-    trapezoid = (0.0 + pairwise_sum(q + n + 1, (size_t)(n - 1))) + 0.5 * q[2 * n];
+    trapezoid = numpy_sum(m, q + n + 1, element_term, (size_t)(n - 1)) + 0.5 * q[2 * n];
     out[0] = K * (nodal_gamma(m, q, n) - h * trapezoid);
     for (i = 0; i < m->n_dof; ++i) out[i] *= m->inv_mass[i];
+}
+
+static double hub_term(const ArmModel *m, const double *q, size_t i) { return m->hub_row[i] * q[i]; }
+
+/* accel_banded (n_dof <= ARM_BAND_MAX_DOF): out = M^-1 (-K_stiff q), row 0 numpy's sum of the
+ * hub row's products, rows 1..2N the force band's */
+static void accel_banded(const ArmModel *m, const double *q, double *out)
+{
+    size_t i;
+    out[0] = numpy_sum(m, q, hub_term, m->n_dof);
+    for (i = 0; i < m->band.rows; ++i) out[i + 1] = band_row(&m->band, q, i);
+}
+
+void arm_accel(const ArmModel *m, const double *q, double *out)
+{
+    if (m->n_dof <= ARM_BAND_MAX_DOF)
+        accel_banded(m, q, out);
+    else
+        accel_stencil(m, q, out);
 }
 
 /* the coefficient of dof d in the shear strain sigma_c (1 if d is in the cell, else 0):
@@ -358,6 +426,68 @@ static double omega2_bound(const ArmModel *m, double *inv_sqrt_mass)
     return bound;
 }
 
+/* column col of the force band's row i (1..2N) as term k, if that node is on the grid: theta,
+ * x_{j-1}, x_j, x_{j+1}, alpha_{j-1}, alpha_j, alpha_{j+1} (j = i or i - N) */
+static int band_column(const ArmModel *m, size_t i, int k, size_t *col)
+{
+    const size_t n = (size_t)m->n, j = i <= n ? i : i - n;
+    const int side = k == 0 ? 0 : (k - 1) % 3 - 1;   /* -1, 0, +1: node j-1, j, j+1 */
+    if ((side < 0 && j == 1) || (side > 0 && j == n)) return 0;
+    *col = k == 0 ? 0 : (k <= 3 ? 0 : n) + j + (size_t)(side + 1) - 1;
+    return 1;
+}
+
+/* the hub row and the force band (_band_tables): -K_stiff / m_row, a term off the grid 0 on
+ * column i */
+static void force_tables(ArmModel *m)
+{
+    Band *band = &m->band;
+    size_t i, col;
+    int k;
+    for (col = 0; col < m->n_dof; ++col)
+        m->hub_row[col] = -stiffness_entry(m, 0, col) * m->inv_mass[0];
+    for (i = 1; i < m->n_dof; ++i)
+        for (k = 0; k < BAND_WIDTH; ++k) {
+            size_t at = (size_t)k * band->rows + i - 1;
+            int on_grid = band_column(m, i, k, &col);
+            band->columns[at] = (int)(on_grid ? col : i);
+            band->coefficients[at] = on_grid ? -stiffness_entry(m, i, col) * m->inv_mass[i] : 0.0;
+        }
+}
+
+/* one term of the strain band: row r, term k, column col, coefficient c */
+static void strain_term(Band *band, size_t r, int k, size_t col, double c)
+{
+    band->columns[(size_t)k * band->rows + r] = (int)col;
+    band->coefficients[(size_t)k * band->rows + r] = c;
+}
+
+/* the strain band (_strain_tables): kappa_c over alpha_{c-1}, alpha_c; sigma_c over theta,
+ * x_{c-1}, x_c, alpha_{c-1}, alpha_c; the terms off the grid 0 on column 0 */
+static void strain_tables(ArmModel *m)
+{
+    const size_t n = (size_t)m->n;
+    const double inv_h = m->inv_h;
+    const double bending = sqrt(m->h * m->params.EI), shear = sqrt(m->h * m->params.K);
+    Band *band = &m->strains;
+    size_t c;
+    int k;
+    for (k = 0; k < STRAIN_WIDTH; ++k)
+        for (c = 0; c < band->rows; ++c) strain_term(band, c, k, 0, 0.0);
+    for (c = 1; c <= n; ++c) {
+        const size_t kappa = c - 1, sigma = n + c - 1;
+        if (c > 1) {
+            strain_term(band, kappa, 0, n + c - 1, bending * -inv_h);
+            strain_term(band, sigma, 1, c - 1, shear * -inv_h);
+            strain_term(band, sigma, 3, n + c - 1, shear * -0.5);
+        }
+        strain_term(band, kappa, 1, n + c, bending * inv_h);
+        strain_term(band, sigma, 0, 0, -shear);
+        strain_term(band, sigma, 2, c, shear * inv_h);
+        strain_term(band, sigma, 4, n + c, shear * -0.5);
+    }
+}
+
 /* nodes, masses and their inverses (ArmDiscretisation.__init__) */
 static void assemble(ArmModel *m)
 {
@@ -381,17 +511,37 @@ static void assemble(ArmModel *m)
     m->inv_I_h = 1.0 / m->mass[0];
     m->inv_m_xN = 1.0 / m->mass[n];
     m->inv_m_aN = 1.0 / m->mass[2 * n];
+    m->slope_far = n > 2 ? 1.0 / (2.0 * m->h) : 0.0;
+    m->slope_mid = -4.0 / (2.0 * m->h);
+    m->slope_tip = 3.0 / (2.0 * m->h);
 }
 
-/* the arrays of the block: nodes, mass, inv_mass, y, acc */
+/* the arrays of the blocks: nodes, mass, inv_mass, y, acc, hub_row, the bands' coefficients;
+ * the bands' columns */
 static void point_arrays(ArmModel *m)
 {
-    size_t nd = m->n_dof;
+    size_t nd = m->n_dof, rows = 2 * (size_t)m->n;
     m->nodes = m->block;
     m->mass = m->nodes + m->n + 1;
     m->inv_mass = m->mass + nd;
     m->y = m->inv_mass + nd;
     m->acc = m->y + 2 * nd;
+    m->hub_row = m->acc + nd;
+    m->band.width = BAND_WIDTH;
+    m->strains.width = STRAIN_WIDTH;
+    m->band.rows = m->strains.rows = rows;
+    m->band.coefficients = m->hub_row + nd;
+    m->strains.coefficients = m->band.coefficients + BAND_WIDTH * rows;
+    m->band.columns = m->columns;
+    m->strains.columns = m->columns + BAND_WIDTH * rows;
+}
+
+/* the sizes of the blocks of an arm of n_cells cells */
+static void block_sizes(ArmModel *m)
+{
+    size_t rows = 2 * (size_t)m->n;
+    m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + (BAND_WIDTH + STRAIN_WIDTH) * rows;
+    m->columns_size = (BAND_WIDTH + STRAIN_WIDTH) * rows;
 }
 
 ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
@@ -409,9 +559,12 @@ ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model
     m->params = *params;
     m->n = (int)n_cells;
     m->n_dof = 2 * (size_t)n_cells + 1;
-    m->block_size = (size_t)n_cells + 1 + 5 * m->n_dof;
+    block_sizes(m);
     m->block = (double *)calloc(m->block_size, sizeof(double));
-    if (m->block == NULL) {
+    m->columns = (int *)calloc(m->columns_size, sizeof(int));
+    if (m->block == NULL || m->columns == NULL) {
+        free(m->block);
+        free(m->columns);
         free(m);
         return say(ARM_NO_MEMORY, message, message_size,
                    "out of memory (arm model of n_cells = %ld)", n_cells);
@@ -421,6 +574,8 @@ ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model
     /* the acceleration cache is free until the state is set: it holds 1/sqrt(mass) meanwhile */
     m->omega2_bound = omega2_bound(m, m->acc);
     m->stable_step = ARM_STABILITY_SAFETY * 2.0 / sqrt(m->omega2_bound);
+    force_tables(m);
+    strain_tables(m);
     arm_set_paper_initial_state(m, &paper, NULL, 0);
     *model = m;
     return ARM_OK;
@@ -432,11 +587,15 @@ ArmModel *arm_clone(const ArmModel *model)
     if (copy == NULL) return NULL;
     *copy = *model;
     copy->block = (double *)malloc(model->block_size * sizeof(double));
-    if (copy->block == NULL) {
+    copy->columns = (int *)malloc(model->columns_size * sizeof(int));
+    if (copy->block == NULL || copy->columns == NULL) {
+        free(copy->block);
+        free(copy->columns);
         free(copy);
         return NULL;
     }
     memcpy(copy->block, model->block, model->block_size * sizeof(double));
+    memcpy(copy->columns, model->columns, model->columns_size * sizeof(int));
     point_arrays(copy);
     return copy;
 }
@@ -445,6 +604,7 @@ void arm_destroy(ArmModel *model)
 {
     if (model == NULL) return;
     free(model->block);
+    free(model->columns);
     free(model);
 }
 
@@ -456,35 +616,32 @@ double arm_omega_max_bound(const ArmModel *model) { return sqrt(model->omega2_bo
 double arm_stable_step(const ArmModel *model) { return model->stable_step; }
 
 /* ------------------------------------------------------------------ outputs */
-/* (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) of coordinates w at stride 1 from w[1] (w[0] = clamp = 0)
- * plus theta_coefficient * theta, summed in the measurement matrix's column order */
-static double tip_slope(const ArmModel *m, const double *w, double theta_coefficient, double theta)
+/* (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) as ((w_{N-2}/(2h) - 4 w_{N-1}/(2h)) + 3 w_N/(2h)) of the
+ * coordinates w[far], w[tip - 1], w[tip] (measurement_vector's formula) */
+static double tip_slope(const ArmModel *m, const double *w, size_t far, size_t tip)
 {
-    const int n = m->n;
-    const double two_h = 2.0 * m->h;
-    double sum = theta_coefficient * theta;
-    if (n - 2 >= 1) sum += 1.0 / two_h * w[n - 2];
-    sum += -4.0 / two_h * w[n - 1];
-    sum += 3.0 / two_h * w[n];
-    return sum;
+    return (m->slope_far * w[far] + m->slope_mid * w[tip - 1]) + m->slope_tip * w[tip];
 }
 
 void arm_measurement_vector(const ArmModel *m, double out[ARM_N_MEASUREMENTS])
 {
-    const int n = m->n;
+    const size_t n = (size_t)m->n;
     const double *q = m->y, *v = m->y + m->n_dof;
     const double s = m->length;
-    out[0] = q[0];                               /* theta */
-    out[1] = v[0];                               /* theta_dot */
-    out[2] = q[n] - s * q[0];                    /* gamma_tip = x_N - s theta */
-    out[3] = v[n] - s * v[0];                    /* gamma_tip_dot */
-    out[4] = tip_slope(m, q, -1.0, q[0]);        /* gamma'(s) = x-stencil - theta */
-    out[5] = tip_slope(m, v, -1.0, v[0]);        /* gamma_t'(s) */
-    out[6] = q[2 * n];                           /* alpha_tip */
-    out[7] = v[2 * n];                           /* alpha_tip_dot */
-    out[8] = tip_slope(m, q + n, 0.0, q[0]);     /* alpha'(s) */
-    out[9] = tip_slope(m, v + n, 0.0, v[0]);     /* alpha_t'(s) */
-    out[10] = v[n];                              /* x_tip_dot */
+    /* x_{N-2} and alpha_{N-2}; at N = 2 the clamp's (coefficient 0), read on theta as the
+     * Python does */
+    const size_t far_x = n > 2 ? n - 2 : 0, far_alpha = n > 2 ? 2 * n - 2 : 0;
+    out[0] = q[0];                                      /* theta */
+    out[1] = v[0];                                      /* theta_dot */
+    out[2] = q[n] - s * q[0];                           /* gamma_tip = x_N - s theta */
+    out[3] = v[n] - s * v[0];                           /* gamma_tip_dot */
+    out[4] = tip_slope(m, q, far_x, n) - q[0];          /* gamma'(s) = x-stencil - theta */
+    out[5] = tip_slope(m, v, far_x, n) - v[0];          /* gamma_t'(s) */
+    out[6] = q[2 * n];                                  /* alpha_tip */
+    out[7] = v[2 * n];                                  /* alpha_tip_dot */
+    out[8] = tip_slope(m, q, far_alpha, 2 * n);         /* alpha'(s) */
+    out[9] = tip_slope(m, v, far_alpha, 2 * n);         /* alpha_t'(s) */
+    out[10] = v[n];                                     /* x_tip_dot */
 }
 
 void arm_nodal_profile(const ArmModel *m, int j, double *gamma, double *alpha)
@@ -499,25 +656,25 @@ void arm_profiles(const ArmModel *m, double *gamma, double *alpha)
     for (j = 0; j <= m->n; ++j) arm_nodal_profile(m, j, &gamma[j], &alpha[j]);
 }
 
+static double kinetic_term(const ArmModel *m, const double *v, size_t i)
+{
+    return v[i] * v[i] * m->mass[i];
+}
+
 double arm_kinetic_energy(const ArmModel *m)
 {
-    const double *v = m->y + m->n_dof;
-    double twice = 0.0;
-    size_t i;
-    for (i = 0; i < m->n_dof; ++i) twice += v[i] * v[i] * m->mass[i];
-    return 0.5 * twice;
+    return 0.5 * numpy_sum(m, m->y + m->n_dof, kinetic_term, m->n_dof);
+}
+
+static double strain_square_term(const ArmModel *m, const double *q, size_t i)
+{
+    const double strain = band_row(&m->strains, q, i);
+    return strain * strain;
 }
 
 double arm_potential_energy(const ArmModel *m)
 {
-    double sigma, kappa, sum_kappa2 = 0.0, sum_sigma2 = 0.0;
-    int c;
-    for (c = 1; c <= m->n; ++c) {
-        cell_strains(m, m->y, c, &sigma, &kappa);
-        sum_kappa2 += kappa * kappa;
-        sum_sigma2 += sigma * sigma;
-    }
-    return 0.5 * m->h * (m->params.EI * sum_kappa2 + m->params.K * sum_sigma2);
+    return 0.5 * numpy_sum(m, m->y, strain_square_term, m->strains.rows);
 }
 
 double arm_energy(const ArmModel *m) { return arm_kinetic_energy(m) + arm_potential_energy(m); }
@@ -528,15 +685,15 @@ double arm_boundary_power(const ArmModel *m, const double forces_now[3])
     return v[m->n] * forces_now[0] + v[2 * m->n] * forces_now[1] + v[0] * forces_now[2];
 }
 
+static double mass_acceleration_term(const ArmModel *m, const double *q, size_t i)
+{
+    return q[i] * m->mass[i] * m->acc[i];
+}
+
 /* E = T + V from the cached acceleration (V = -q.M acc / 2): stepper._energy_from_cache */
 static double energy_from_cache(const ArmModel *m)
 {
-    const double *q = m->y, *v = m->y + m->n_dof;
-    double twice_kinetic = 0.0, q_mass_acc = 0.0;
-    size_t i;
-    for (i = 0; i < m->n_dof; ++i) twice_kinetic += v[i] * m->mass[i] * v[i];
-    for (i = 0; i < m->n_dof; ++i) q_mass_acc += q[i] * m->mass[i] * m->acc[i];
-    return 0.5 * (twice_kinetic - q_mass_acc);
+    return arm_kinetic_energy(m) - 0.5 * numpy_sum(m, m->y, mass_acceleration_term, m->n_dof);
 }
 
 void arm_energy_balance(const ArmModel *m, double *mismatch, double *scale)
@@ -732,13 +889,10 @@ static ArmStatus check_energy_balance(ArmModel *m, double t0, double H, double d
                python_repr(dt, dt_text), python_repr(m->stable_step, stable_text));
 }
 
-/* the sum of the state is finite (NaN and inf propagate into it) */
+/* numpy's sum of the state is finite (NaN and inf propagate into it) */
 static int state_is_finite(const ArmModel *m)
 {
-    double sum = 0.0;
-    size_t i;
-    for (i = 0; i < 2 * m->n_dof; ++i) sum += m->y[i];
-    return isfinite(sum);
+    return isfinite(numpy_sum(m, m->y, element_term, 2 * m->n_dof));
 }
 
 ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps,

@@ -40,6 +40,7 @@
 #define ARM_MAX_SUBSTEPS 100000         /* most Verlet substeps per arm_advance */
 #define ARM_BALANCE_CHECK_SUBSTEPS 32   /* the energy balance is checked every 32 substeps */
 #define ARM_N_MEASUREMENTS 11           /* the boundary measurements (fmus/interface.py) */
+#define ARM_BAND_MAX_DOF 241            /* the banded force up to this n_dof, the stencil beyond */
 #define ARM_MESSAGE_SIZE 1024           /* a message buffer large enough for every message */
 
 typedef enum {
