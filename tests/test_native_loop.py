@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_native_plant_fmu import RUN_RTOL as PLANT_RUN_RTOL
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,11 +29,10 @@ LOOP_COMPONENTS = ("plant", "controller", "actuator")
 
 #: per native block, its closed-loop difference from its Python twin as a fraction of each
 #: signal's largest value, as the block's own equality tests state it (0: bit-identical, the
-#: same IEEE operations in the same order; the plant's stencil sums the internal force in
-#: another order than the Python core's dense product: 1e-12 open loop, in the loop the plant's
-#: own test's RUN_RTOL)
+#: same IEEE operations in the same order; the plant too since its Python core sums in pinned
+#: orders, without BLAS)
 TOLERANCE = {"FaultyActuatorC": 0.0, "AdaptiveFTCC": 0.0, "BaselineControllerC": 0.0,
-             "TimoshenkoArmC": PLANT_RUN_RTOL}
+             "TimoshenkoArmC": 0.0}
 
 
 def _registry() -> dict[str, str]:

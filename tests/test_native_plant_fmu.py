@@ -1,9 +1,9 @@
 """The native (C) plant FMU TimoshenkoArmC against the Python TimoshenkoArm.
 
 Built by ``timoshenko-cosim build`` (gcc and fmpy's FMI 2.0 headers). The Python plant FMU is
-the expectation: swapped in with ``--replace`` the C plant gives the paper's and the free run to
-round-off (the figures are printed: ``pytest -s``); stepped side by side over the same inputs
-with n_cells > 120 (where the Python core uses the stencil force, the C core's operations) its
+the expectation: the two cores do the same IEEE operations in the same order at every N (the
+Python one uses no BLAS), so swapped in with ``--replace`` the C plant gives the paper's, the
+baseline's and the free run bit for bit, and stepped side by side over the same inputs its
 state and outputs are the Python FMU's bit for bit. Its FMU state restores bit-identically;
 bad parameters and NaN inputs are fmi2Error with a message naming them; instances of
 different n_cells share a process.
@@ -28,18 +28,11 @@ from fmus.interface import CHANNEL_NAMES, MEASUREMENT_NAMES
 from fmus.plant import ArmInitialState, ArmModel, ArmParameters, paper_disturbances
 
 ROOT = Path(__file__).resolve().parents[1]
-SLOPES = {"gamma_slope_tip", "gamma_slope_tip_dot", "alpha_slope_tip", "alpha_slope_tip_dot"}
 INPUTS = [*CHANNEL_NAMES, *(f"{c}_disturbance" for c in CHANNEL_NAMES)]
 PROFILE_POINTS = 41
 OUTPUTS = [*MEASUREMENT_NAMES, "energy", "boundary_power",
            *(f"gamma[{j}]" for j in range(PROFILE_POINTS)), *(f"alpha[{j}]" for j in range(PROFILE_POINTS))]
-#: the outputs the two FMUs compute with the same operations when both use the stencil force
-#: (the tip slopes and the energy sum through BLAS in the Python core)
-SAME_OPERATIONS = [name for name in OUTPUTS if name not in SLOPES and name != "energy"]
 STEP = 1e-3
-#: closed loop against the Python plant: the measured worst is 5e-11 of a signal's largest value
-#: (the controller feeds the tip slopes back; the open loop stays within 1e-12, test_native_plant)
-RUN_RTOL = 1e-9
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native FMU needs gcc")
 
@@ -68,10 +61,6 @@ def stepped(instance: FMUInstance, inputs, start: float = 0.0) -> np.ndarray:
     return np.array(rows)
 
 
-def column(names):
-    return [OUTPUTS.index(name) for name in names]
-
-
 # ------------------------------------------------------------------ the FMU
 def test_valid_with_the_python_plants_interface(fmus):
     assert validate_fmu(str(fmus["c"])) == []
@@ -87,10 +76,9 @@ def test_valid_with_the_python_plants_interface(fmus):
 
 @pytest.mark.parametrize("n_cells", [160, 40, 25])
 def test_stepped_beside_the_python_fmu(fmus, n_cells):
-    """Same parameters, initial state and inputs, paper disturbances on. n_cells = 160: both
-    cores use the stencil force, so every output but the tip slopes and the energy is
-    bit-identical; 40 and 25: the Python core's dense force, within 1e-12 (25: the profiles
-    are interpolated onto the 41 points, as numpy.interp)."""
+    """Same parameters, initial state and inputs, paper disturbances on: every output bit for
+    bit (160: the stencil force, 40 and 25: the banded one; 25: the profiles interpolated onto
+    the 41 points, as numpy.interp)."""
     parameters = {"n_cells": n_cells, "EI": 7.0, "K": 3.0, "M": 1.2, "theta_initial": 0.3,
                   "gamma_tip_initial": -0.2, "alpha_tip_initial": 0.4}
     inputs = random_inputs(150, n_cells)
@@ -100,63 +88,47 @@ def test_stepped_beside_the_python_fmu(fmus, n_cells):
             instance.initialize(0.0, parameters)
             records.append(stepped(instance, inputs))
     python, c = records
-    if n_cells == 160:
-        same = column(SAME_OPERATIONS)
-        assert python[:, same].tobytes() == c[:, same].tobytes()
-    scale = np.maximum(np.max(np.abs(python), axis=0), 1e-300)
-    relative = np.max(np.abs(python - c), axis=0) / scale
-    slopes = column(SLOPES)
-    assert np.all(np.delete(relative, slopes) <= 1e-12), dict(zip(OUTPUTS, relative))
-    assert np.all(relative[slopes] <= 1e-10), dict(zip(OUTPUTS, relative))
+    for k, name in enumerate(OUTPUTS):
+        np.testing.assert_array_equal(c[:, k], python[:, k], err_msg=name)
+    assert python.tobytes() == c.tobytes()
 
 
 def test_defaults_are_the_python_plants(fmus):
-    """Nothing set but n_cells (160: the same operations): the C FMU's parameters are the
-    start values of the model description, the Python FMU's its own defaults; both runs are
-    bit-identical only if each start literal is the default exactly (e.g. theta_initial =
-    pi/3 + 0.1, which 16 significant digits miss by one ulp)."""
+    """Nothing set: the C FMU's parameters are the start values of the model description, the
+    Python FMU's its own defaults; both runs are bit-identical only if each start literal is
+    the default exactly (e.g. theta_initial = pi/3 + 0.1, which 16 significant digits miss by
+    one ulp)."""
     inputs = random_inputs(30, 6)
     records = []
     for key in ("python", "c"):
         with FMUInstance(fmus[key]) as instance:
-            instance.initialize(0.0, {"n_cells": 160})
+            instance.initialize(0.0, {})
             records.append(stepped(instance, inputs))
-    same = column(SAME_OPERATIONS)
-    assert records[0][:, same].tobytes() == records[1][:, same].tobytes()
+    assert records[0].tobytes() == records[1].tobytes()
 
 
 # ------------------------------------------------------------------ the paper's and the free run
-def _signals(fmu_dir: Path, system: str, replace, stop_time: float):
+def _signals(fmu_dir: Path, system: str, replace, stop_time: float, n_cells: int):
     from orchestration.api import simulate_system
 
     report = simulate_system(system, fmu_dir=fmu_dir, stop_time=stop_time, step=STEP,
-                             replace=replace, figures=False)
+                             replace=replace, set={"plant.n_cells": n_cells}, figures=False)
     return report.result.signals, report.result.profiles
 
 
-@pytest.mark.parametrize("stop_time", [1.0, pytest.param(10.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("stop_time, n_cells", [(1.0, 40), (0.5, 160),
+                                                pytest.param(10.0, 40, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("system", ["paper", "free", "baseline"])
-def test_runs_equal_the_python_plants(fmu_dir, fmus, system, stop_time):
-    """`run <system> --replace plant=TimoshenkoArmC.fmu` against the Python plant: max |difference|
-    per signal over the run (printed), within RUN_RTOL of the signal's largest value. The
-    baseline's commands are compared from the second sample on: at t = 0 its varpi_1 =
-    alpha(s) - gamma'(s) is 0 in the Python run and -1.4e-14 in the C one (the tip slope's
-    round-off, 64 ulp of 0.5 but 1 ulp of its terms), and sgn(varpi_1) makes that a 0.5 N jump
-    of the command (which the backlash then absorbs: tau differs by 6e-13)."""
-    python, c = (_signals(fmu_dir, system, replace, stop_time)
+def test_runs_equal_the_python_plants(fmu_dir, fmus, system, stop_time, n_cells):
+    """`run <system> --replace plant=TimoshenkoArmC.fmu` against the Python plant: every
+    recorded signal and profile bit for bit (40 cells: the banded force, 160: the stencil)."""
+    python, c = (_signals(fmu_dir, system, replace, stop_time, n_cells)
                  for replace in (None, {"plant": str(fmus["c"])}))
-    figures = {}
     for recorded_python, recorded_c in zip(python, c):
         assert recorded_python.dtype.names == recorded_c.dtype.names
-        assert recorded_python["time"].tobytes() == recorded_c["time"].tobytes()
-        for name in recorded_python.dtype.names[1:]:
-            first = 1 if system == "baseline" and name.endswith("_command") else 0
-            difference = float(np.max(np.abs(recorded_python[name][first:] - recorded_c[name][first:])))
-            scale = float(np.max(np.abs(recorded_python[name])))
-            figures[name] = difference
-            assert difference <= RUN_RTOL * scale, (name, difference, scale)
-    worst = sorted(figures.items(), key=lambda item: -item[1])[:6]
-    print(f"{system} {stop_time} s, C plant against the Python plant, max |difference|: {worst}")
+        for name in recorded_python.dtype.names:
+            np.testing.assert_array_equal(recorded_c[name], recorded_python[name], err_msg=name)
+        assert recorded_python.tobytes() == recorded_c.tobytes()
 
 
 # ------------------------------------------------------------------ FMU state
@@ -196,13 +168,14 @@ def test_serialized_state_continues_in_a_new_instance(fmus, arm):
         assert stepped(other, inputs[30:], start=0.03).tobytes() == expected.tobytes()
 
 
-def test_serialized_core_is_the_python_fmus(fmus):
-    """The state vector y = [q, v] of both FMUs after the same steps (n_cells = 160: the same
-    operations) is the same, field "core" of both serialized states."""
+@pytest.mark.parametrize("n_cells", [40, 160])
+def test_serialized_core_is_the_python_fmus(fmus, n_cells):
+    """The state vector y = [q, v] of both FMUs after the same steps is the same, field "core"
+    of both serialized states."""
     cores = []
     for key in ("python", "c"):
         with FMUInstance(fmus[key]) as instance:
-            instance.initialize(0.0, {"n_cells": 160})
+            instance.initialize(0.0, {"n_cells": n_cells})
             stepped(instance, random_inputs(20, 3))
             state = instance.get_state()
             cores.append(state_format.decode(instance.serialize(state)).fields["core"])
@@ -275,7 +248,7 @@ def test_overflowing_forces_are_a_discarded_step(arm):
 # ------------------------------------------------------------------ many instances
 def test_two_instances_of_different_n_cells_in_one_process(fmus):
     """Interleaved steps of a 40-cell and a 333-cell instance, each equal to its own Python core
-    (333 > 120: the stencil, bit-identical; 40: within 1e-12)."""
+    bit for bit (40: the banded force, 333: the stencil)."""
     inputs = random_inputs(40, 5)
     cores = {40: ArmModel(ArmParameters(), 40), 333: ArmModel(ArmParameters(), 333)}
     for core in cores.values():
@@ -297,7 +270,5 @@ def test_two_instances_of_different_n_cells_in_one_process(fmus):
             expected = np.empty(len(MEASUREMENT_NAMES))
             cores[n].measurement_vector(expected)
             got = np.array(instance.get(MEASUREMENT_NAMES))
-            plain = [i for i, name in enumerate(MEASUREMENT_NAMES) if name not in SLOPES]
-            if n == 333:
-                assert got[plain].tobytes() == expected[plain].tobytes()
-            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * np.max(np.abs(expected)))
+            np.testing.assert_array_equal(got, expected)
+            assert got.tobytes() == expected.tobytes()

@@ -125,8 +125,9 @@ class ArmModel:
 
     def energy(self) -> float:
         """Discrete total energy E = T + V [J] (the continuum energy E with nodal trapezoid
-        quadrature for the inertia terms and midpoint quadrature for the strain terms)."""
-        return self.kinetic_energy() + self.potential_energy()
+        quadrature for the inertia terms and midpoint quadrature for the strain terms), summed
+        as one: it equals kinetic_energy() + potential_energy() to round-off."""
+        return self.discretisation.energy(self._y)
 
     def boundary_power(self, forces_now) -> float:
         """Power of the boundary forces [W]: x_t(s)*F1 + alpha_t(s)*F2 + theta_t*F3, where

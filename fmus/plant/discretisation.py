@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from .. import interface as _interface
+from .gather import GatherTable
 from .parameters import ArmParameters
 
 #: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
@@ -57,6 +58,8 @@ BAND_WIDTH = 7
 #: a strain row sums STRAIN_WIDTH terms: sigma_c over theta, x_{c-1}, x_c, alpha_{c-1},
 #: alpha_c; kappa_c over alpha_{c-1}, alpha_c (then two zero terms)
 STRAIN_WIDTH = 5
+#: a measurement sums MEASUREMENT_WIDTH terms (a tip slope: w_{N-2}, w_{N-1}, w_N, theta)
+MEASUREMENT_WIDTH = 4
 
 
 class ArmDiscretisation:
@@ -123,19 +126,15 @@ class ArmDiscretisation:
         else:
             self.acc_matrix = None
             self.accel = self.accel_stencil
-        self._hub_row, self._band_columns, self._band_coefficients = self._band_tables()
+        self._hub_row, self._band = self._band_tables()
         self._hub_terms = np.zeros(nd)
-        self._band_values = np.zeros((BAND_WIDTH, 2 * n))
-        self._strain_columns, self._strain_coefficients = self._strain_tables()
-        self._strain_values = np.zeros((STRAIN_WIDTH, 2 * n))
+        self._strain_rows = self._strain_table()
         self._strain = np.zeros(2 * n)
-        self._measured = self._measured_indices()
-        self._measured_values = np.zeros(len(self._measured))
-        two_h = 2.0 * h
-        # the one-sided slope (3 w_N - 4 w_{N-1} + w_{N-2})/(2h); at N = 2, w_0 is the clamp
-        self._slope_far = 1.0 / two_h if n > 2 else 0.0
-        self._slope_mid = -4.0 / two_h
-        self._slope_tip = 3.0 / two_h
+        # E = |z|^2 / 2, z = [sqrt(m_i) v_i, B q]: the kinetic rows (on y), then the strains
+        kinetic = GatherTable(np.arange(nd, 2 * nd)[None, :], np.sqrt(mass)[None, :])
+        self._energy_rows = kinetic.stacked(self._strain_rows)
+        self._energy_terms = np.zeros(self._energy_rows.rows)
+        self._measurements = self._measurement_table()
 
     # ------------------------------------------------------------------ assembly
     def _assemble_stiffness(self):
@@ -169,18 +168,16 @@ class ArmDiscretisation:
         summed = np.bincount(inverse, weights=vals)
         return uniq // nd, uniq % nd, summed
 
-    def _band_tables(self):
-        """The internal force M^-1 (-K_stiff q) as gather tables: the hub row (n_dof
-        coefficients, row 0 couples to every alpha) and, for rows i = 1..2N, the columns and
-        coefficients (BAND_WIDTH, 2N) of the terms of the BAND_WIDTH order; a term outside
+    def _band_tables(self) -> tuple[np.ndarray, GatherTable]:
+        """The internal force M^-1 (-K_stiff q): the hub row (n_dof coefficients; row 0 couples
+        to every alpha) and rows 1..2N as a gather table of the BAND_WIDTH order; a term off
         the grid (x_0, alpha_0, x_{N+1}, alpha_{N+1}) has coefficient 0 on column i."""
         n, nd = self.n_cells, self.n_dof
         rows, cols, vals = self._K_rows, self._K_cols, self._K_vals
         coefficient = -vals * self.inv_mass[rows]
         hub_row = np.zeros(nd)
         hub_row[cols[rows == 0]] = coefficient[rows == 0]
-        i = np.arange(1, nd)
-        columns = np.tile(i, (BAND_WIDTH, 1))
+        columns = np.tile(np.arange(1, nd), (BAND_WIDTH, 1))
         coefficients = np.zeros((BAND_WIDTH, 2 * n))
         band = rows > 0
         r, c = rows[band], cols[band]
@@ -188,13 +185,12 @@ class ArmDiscretisation:
         term = np.where(c == 0, 0, np.where(c <= n, c - j + 2, c - n - j + 5))
         columns[term, r - 1] = c
         coefficients[term, r - 1] = coefficient[band]
-        return hub_row, columns, coefficients
+        return hub_row, GatherTable(columns, coefficients)
 
-    def _strain_tables(self):
+    def _strain_table(self) -> GatherTable:
         """B q = [sqrt(h EI) kappa_1..kappa_N, sqrt(h K) sigma_1..sigma_N] (V = |B q|^2 / 2) as
-        gather tables: columns and coefficients (STRAIN_WIDTH, 2N) in the STRAIN_WIDTH order;
-        the terms outside the grid (alpha_0, x_0, kappa's padding) have coefficient 0 on
-        column 0."""
+        a gather table of the STRAIN_WIDTH order; the terms off the grid (alpha_0, x_0) and
+        kappa's padding have coefficient 0 on column 0."""
         n, h = self.n_cells, self.h
         inv_h = 1.0 / h
         bending, shear = math.sqrt(h * self._EI), math.sqrt(h * self._K)
@@ -216,15 +212,36 @@ class ArmDiscretisation:
         coefficients[3, sigma[inner]] = shear * -0.5
         columns[4, sigma] = n + c
         coefficients[4, sigma] = shear * -0.5
-        return columns, coefficients
+        return GatherTable(columns, coefficients)
 
-    def _measured_indices(self) -> np.ndarray:
-        """Indices into y = [q, v] of theta, x_{N-2}, x_{N-1}, x_N, alpha_{N-2}, alpha_{N-1},
-        alpha_N, then the same of v (measurement_vector's order; index 0 stands for the clamp's
-        x_0 and alpha_0 at N = 2, whose slope coefficient is 0)."""
-        n, nd = self.n_cells, self.n_dof
-        q_part = [0, n - 2, n - 1, n, 2 * n - 2 if n > 2 else 0, 2 * n - 1, 2 * n]
-        return np.array(q_part + [nd + i for i in q_part])
+    def _measurement_table(self) -> GatherTable:
+        """The measurements (MEASUREMENT_NAMES order) of y = [q, v] as a gather table: theta,
+        gamma(s) = x_N - s theta, the tip slopes (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) as
+        w_{N-2}/(2h) - 4 w_{N-1}/(2h) + 3 w_N/(2h) (gamma's on x, minus the slope theta of
+        p*theta), the tip values, and their rates. At N = 2, w_0 is the clamp's 0: coefficient
+        0 (on column 0 or nd)."""
+        n, nd, s = self.n_cells, self.n_dof, self.length
+        two_h = 2.0 * self.h
+        far, mid, tip = (1.0 / two_h if n > 2 else 0.0), -4.0 / two_h, 3.0 / two_h
+
+        def slope(last, rate):   # w = y[rate + ...], w_N at y[rate + last]
+            return [(rate + (last - 2 if n > 2 else 0), far), (rate + last - 1, mid), (rate + last, tip)]
+
+        rows = []
+        for rate in (0, nd):     # the values, then their rates (interleaved as the names are)
+            rows.append([(rate, 1.0)])                                   # theta
+            rows.append([(rate + n, 1.0), (rate, -s)])                   # gamma(s)
+            rows.append(slope(n, rate) + [(rate, -1.0)])                 # gamma'(s)
+            rows.append([(rate + 2 * n, 1.0)])                           # alpha(s)
+            rows.append(slope(2 * n, rate))                              # alpha'(s)
+        order = [0, 5, 1, 6, 2, 7, 3, 8, 4, 9]                           # theta, theta_dot, ...
+        rows = [rows[i] for i in order] + [[(nd + n, 1.0)]]              # x_t(s)
+        columns = np.zeros((MEASUREMENT_WIDTH, len(rows)), dtype=np.intp)
+        coefficients = np.zeros((MEASUREMENT_WIDTH, len(rows)))
+        for i, terms in enumerate(rows):
+            for k, (column, coefficient) in enumerate(terms):
+                columns[k, i], coefficients[k, i] = column, coefficient
+        return GatherTable(columns, coefficients)
 
     def stiffness_matrix(self):
         """K_stiff, the Hessian of V in the coordinates q, as a scipy.sparse CSR matrix
@@ -239,12 +256,9 @@ class ArmDiscretisation:
         numpy's pairwise sum of its n_dof products, rows 1..2N by the gather tables, each the
         sum of its BAND_WIDTH products in their order (one axis-0 reduce)."""
         terms = self._hub_terms
-        np.multiply(self._hub_row, q, out=terms)
+        np.multiply(self._hub_row, q, terms)
         hub = np.add.reduce(terms)
-        values = self._band_values
-        q.take(self._band_columns, out=values, mode="wrap")   # (no index wraps: the fast mode)
-        values *= self._band_coefficients
-        np.add.reduce(values, axis=0, out=out[1:])
+        self._band.apply(q, out[1:])
         out[0] = hub
 
     def accel_dense(self, q: np.ndarray, out: np.ndarray) -> None:
@@ -294,14 +308,20 @@ class ArmDiscretisation:
     # ------------------------------------------------------------------ energies
     def potential_energy(self, q: np.ndarray) -> float:
         """Discrete strain energy V [J] = sum_c h*(EI/2 kappa_c^2 + K/2 sigma_c^2) at q (from the
-        cell strains B q by the strain gather tables, not from the force operator): |B q|^2 / 2,
-        numpy's pairwise sum of the squares."""
-        values, strain = self._strain_values, self._strain
-        q.take(self._strain_columns, out=values, mode="wrap")
-        values *= self._strain_coefficients
-        np.add.reduce(values, axis=0, out=strain)
+        cell strains B q of the strain table, not from the force operator): |B q|^2 / 2, numpy's
+        pairwise sum of the squares."""
+        strain = self._strain
+        self._strain_rows.apply(q, strain)
         strain *= strain
         return 0.5 * float(np.add.reduce(strain))
+
+    def energy(self, y: np.ndarray) -> float:
+        """Discrete total energy E = T + V [J] of the state y = [q, v], in one gather:
+        |z|^2 / 2 with z = [sqrt(m_i) v_i, B q] (numpy's pairwise sum of the squares)."""
+        terms = self._energy_terms
+        self._energy_rows.apply(y, terms)
+        terms *= terms
+        return 0.5 * float(np.add.reduce(terms))
 
     def potential_energy_stencil(self, q: np.ndarray) -> float:
         """V [J] at q from the stencil's cell strains, summed by BLAS (a reference for the tests)."""
@@ -320,16 +340,9 @@ class ArmDiscretisation:
 
     def measurement_vector(self, y: np.ndarray, out: np.ndarray) -> None:
         """Write the 11 boundary measurements (MEASUREMENT_NAMES order, units in
-        ArmModel.measurement_vector) of the state y = [q, v] into ``out``, each by its scalar
-        formula: gamma(s) = x_N - s theta, the tip slopes (3 w_N - 4 w_{N-1} + w_{N-2})/(2h)
-        as ((w_{N-2}/(2h) - 4 w_{N-1}/(2h)) + 3 w_N/(2h)) (for gamma on x, minus the slope theta
-        of p*theta)."""
-        th, x2, x1, x0, a2, a1, a0, thd, v2, v1, v0, b2, b1, b0 = \
-            y.take(self._measured, out=self._measured_values).tolist()
-        far, mid, tip, s = self._slope_far, self._slope_mid, self._slope_tip, self.length
-        out[:] = (th, thd, x0 - s * th, v0 - s * thd,
-                  ((far * x2 + mid * x1) + tip * x0) - th, ((far * v2 + mid * v1) + tip * v0) - thd,
-                  a0, b0, (far * a2 + mid * a1) + tip * a0, (far * b2 + mid * b1) + tip * b0, v0)
+        ArmModel.measurement_vector) of the state y = [q, v] into ``out`` (the measurement
+        table: at most MEASUREMENT_WIDTH terms each, in a pinned order)."""
+        self._measurements.apply(y, out)
 
     def boundary_power(self, v: np.ndarray, forces_now) -> float:
         """Power of the boundary forces [W]: x_t(s)*F1 + alpha_t(s)*F2 + theta_t*F3 at the

@@ -20,7 +20,7 @@
 
 #define ARM_PI 3.141592653589793 /* math.pi */
 
-/* a banded matrix as gather tables (discretisation.py's _band_tables, _strain_tables): row i
+/* a banded matrix as gather tables (discretisation.py: gather.GatherTable): row i
  * (0..rows-1) is the sum of coefficients[k*rows + i] * x[columns[k*rows + i]], k = 0..width-1
  * in order, from 0 */
 typedef struct {
@@ -29,9 +29,11 @@ typedef struct {
     double *coefficients;
 } Band;
 
-/* the terms of the force and strain rows (BAND_WIDTH, STRAIN_WIDTH in discretisation.py) */
+/* the terms of the force, strain and measurement rows (BAND_WIDTH, STRAIN_WIDTH,
+ * MEASUREMENT_WIDTH in discretisation.py) */
 #define BAND_WIDTH 7
 #define STRAIN_WIDTH 5
+#define MEASUREMENT_WIDTH 4
 
 struct ArmModel {
     ArmParameters params;
@@ -41,8 +43,6 @@ struct ArmModel {
     double inv_I_h, inv_m_xN, inv_m_aN; /* inverse masses of theta, x_N, alpha_N */
     double omega2_bound;   /* Gershgorin bound of the largest squared natural frequency [1/s^2] */
     double stable_step;    /* [s] */
-    /* the tip slope's coefficients 1/(2h) (0 at N = 2: w_0 is the clamp), -4/(2h), 3/(2h) [1/m] */
-    double slope_far, slope_mid, slope_tip;
     /* one block of doubles (block_size) and one of columns (columns_size), the arrays below
      * point into them */
     double *block;
@@ -57,6 +57,8 @@ struct ArmModel {
     double *hub_row;       /* row 0 of M^-1 (-K_stiff), n_dof [1/s^2] */
     Band band;             /* rows 1..2N of M^-1 (-K_stiff) */
     Band strains;          /* B: B q = [sqrt(h EI) kappa_c, sqrt(h K) sigma_c], V = |B q|^2 / 2 */
+    Band energy;           /* z = [sqrt(m_i) v_i, B q] of y, E = |z|^2 / 2 */
+    Band measured;         /* the measurements of y */
     /* the boundary velocities after the last kick and the blow-up detector's energy balance
      * (reset by arm_refresh), indexed by StepperScalar */
     double stepper[ARM_STEPPER_SCALARS];
@@ -455,37 +457,86 @@ static void force_tables(ArmModel *m)
         }
 }
 
-/* one term of the strain band: row r, term k, column col, coefficient c */
-static void strain_term(Band *band, size_t r, int k, size_t col, double c)
+/* term k of row r of a band: column col, coefficient c */
+static void band_term(Band *band, size_t r, int k, size_t col, double c)
 {
     band->columns[(size_t)k * band->rows + r] = (int)col;
     band->coefficients[(size_t)k * band->rows + r] = c;
 }
 
-/* the strain band (_strain_tables): kappa_c over alpha_{c-1}, alpha_c; sigma_c over theta,
- * x_{c-1}, x_c, alpha_{c-1}, alpha_c; the terms off the grid 0 on column 0 */
-static void strain_tables(ArmModel *m)
+/* every term of a band 0 on column 0 */
+static void clear_band(Band *band)
+{
+    size_t i;
+    int k;
+    for (k = 0; k < (int)band->width; ++k)
+        for (i = 0; i < band->rows; ++i) band_term(band, i, k, 0, 0.0);
+}
+
+/* the strain rows (_strain_table) from row first of band on: kappa_c over alpha_{c-1},
+ * alpha_c; sigma_c over theta, x_{c-1}, x_c, alpha_{c-1}, alpha_c (the terms off the grid
+ * stay 0 on column 0) */
+static void strain_rows(const ArmModel *m, Band *band, size_t first)
 {
     const size_t n = (size_t)m->n;
     const double inv_h = m->inv_h;
     const double bending = sqrt(m->h * m->params.EI), shear = sqrt(m->h * m->params.K);
-    Band *band = &m->strains;
     size_t c;
-    int k;
-    for (k = 0; k < STRAIN_WIDTH; ++k)
-        for (c = 0; c < band->rows; ++c) strain_term(band, c, k, 0, 0.0);
     for (c = 1; c <= n; ++c) {
-        const size_t kappa = c - 1, sigma = n + c - 1;
+        const size_t kappa = first + c - 1, sigma = first + n + c - 1;
         if (c > 1) {
-            strain_term(band, kappa, 0, n + c - 1, bending * -inv_h);
-            strain_term(band, sigma, 1, c - 1, shear * -inv_h);
-            strain_term(band, sigma, 3, n + c - 1, shear * -0.5);
+            band_term(band, kappa, 0, n + c - 1, bending * -inv_h);
+            band_term(band, sigma, 1, c - 1, shear * -inv_h);
+            band_term(band, sigma, 3, n + c - 1, shear * -0.5);
         }
-        strain_term(band, kappa, 1, n + c, bending * inv_h);
-        strain_term(band, sigma, 0, 0, -shear);
-        strain_term(band, sigma, 2, c, shear * inv_h);
-        strain_term(band, sigma, 4, n + c, shear * -0.5);
+        band_term(band, kappa, 1, n + c, bending * inv_h);
+        band_term(band, sigma, 0, 0, -shear);
+        band_term(band, sigma, 2, c, shear * inv_h);
+        band_term(band, sigma, 4, n + c, shear * -0.5);
     }
+}
+
+/* the strain band, and the energy band: the kinetic rows sqrt(m_i) on v_i, then the strains */
+static void energy_tables(ArmModel *m)
+{
+    size_t i;
+    clear_band(&m->strains);
+    strain_rows(m, &m->strains, 0);
+    clear_band(&m->energy);
+    for (i = 0; i < m->n_dof; ++i) band_term(&m->energy, i, 0, m->n_dof + i, sqrt(m->mass[i]));
+    strain_rows(m, &m->energy, m->n_dof);
+}
+
+/* the rows of the tip slope (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) of w_N = y[last] into row r:
+ * w_{N-2}/(2h), -4 w_{N-1}/(2h), 3 w_N/(2h) (at N = 2 w_0 is the clamp's 0: coefficient 0
+ * on y[rate]) */
+static void slope_terms(ArmModel *m, size_t r, size_t rate, size_t last)
+{
+    const double two_h = 2.0 * m->h;
+    const int n = m->n;
+    band_term(&m->measured, r, 0, rate + (n > 2 ? last - 2 : 0), n > 2 ? 1.0 / two_h : 0.0);
+    band_term(&m->measured, r, 1, rate + last - 1, -4.0 / two_h);
+    band_term(&m->measured, r, 2, rate + last, 3.0 / two_h);
+}
+
+/* the measurement band (_measurement_table), on y = [q, v]: theta, gamma(s) = x_N - s theta,
+ * gamma'(s) = x-slope - theta, alpha(s), alpha'(s), interleaved with their rates, x_t(s) */
+static void measurement_table(ArmModel *m)
+{
+    const size_t n = (size_t)m->n, nd = m->n_dof;
+    Band *band = &m->measured;
+    size_t rate, r;
+    clear_band(band);
+    for (rate = 0, r = 0; rate <= nd; rate += nd, ++r) {
+        band_term(band, r, 0, rate, 1.0);                        /* theta, theta_dot */
+        band_term(band, r + 2, 0, rate + n, 1.0);                /* gamma(s), gamma_t(s) */
+        band_term(band, r + 2, 1, rate, -m->length);
+        slope_terms(m, r + 4, rate, n);                          /* gamma'(s), gamma_t'(s) */
+        band_term(band, r + 4, 3, rate, -1.0);
+        band_term(band, r + 6, 0, rate + 2 * n, 1.0);            /* alpha(s), alpha_t(s) */
+        slope_terms(m, r + 8, rate, 2 * n);                      /* alpha'(s), alpha_t'(s) */
+    }
+    band_term(band, 10, 0, nd + n, 1.0);                         /* x_t(s) */
 }
 
 /* nodes, masses and their inverses (ArmDiscretisation.__init__) */
@@ -511,9 +562,6 @@ static void assemble(ArmModel *m)
     m->inv_I_h = 1.0 / m->mass[0];
     m->inv_m_xN = 1.0 / m->mass[n];
     m->inv_m_aN = 1.0 / m->mass[2 * n];
-    m->slope_far = n > 2 ? 1.0 / (2.0 * m->h) : 0.0;
-    m->slope_mid = -4.0 / (2.0 * m->h);
-    m->slope_tip = 3.0 / (2.0 * m->h);
 }
 
 /* the arrays of the blocks: nodes, mass, inv_mass, y, acc, hub_row, the bands' coefficients;
@@ -527,21 +575,35 @@ static void point_arrays(ArmModel *m)
     m->y = m->inv_mass + nd;
     m->acc = m->y + 2 * nd;
     m->hub_row = m->acc + nd;
+    Band *bands[4];
+    size_t i, used = 0;
     m->band.width = BAND_WIDTH;
+    m->band.rows = rows;
     m->strains.width = STRAIN_WIDTH;
-    m->band.rows = m->strains.rows = rows;
-    m->band.coefficients = m->hub_row + nd;
-    m->strains.coefficients = m->band.coefficients + BAND_WIDTH * rows;
-    m->band.columns = m->columns;
-    m->strains.columns = m->columns + BAND_WIDTH * rows;
+    m->strains.rows = rows;
+    m->energy.width = STRAIN_WIDTH;
+    m->energy.rows = nd + rows;
+    m->measured.width = MEASUREMENT_WIDTH;
+    m->measured.rows = ARM_N_MEASUREMENTS;
+    bands[0] = &m->band;
+    bands[1] = &m->strains;
+    bands[2] = &m->energy;
+    bands[3] = &m->measured;
+    for (i = 0; i < 4; ++i) {
+        bands[i]->coefficients = m->hub_row + nd + used;
+        bands[i]->columns = m->columns + used;
+        used += bands[i]->width * bands[i]->rows;
+    }
 }
 
-/* the sizes of the blocks of an arm of n_cells cells */
+/* the sizes of the blocks of an arm of n_cells cells: the bands' terms, and 6 n_dof + N + 1
+ * doubles before them */
 static void block_sizes(ArmModel *m)
 {
     size_t rows = 2 * (size_t)m->n;
-    m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + (BAND_WIDTH + STRAIN_WIDTH) * rows;
-    m->columns_size = (BAND_WIDTH + STRAIN_WIDTH) * rows;
+    m->columns_size = BAND_WIDTH * rows + STRAIN_WIDTH * (rows + m->n_dof + rows) +
+                      MEASUREMENT_WIDTH * ARM_N_MEASUREMENTS;
+    m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + m->columns_size;
 }
 
 ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
@@ -575,7 +637,8 @@ ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model
     m->omega2_bound = omega2_bound(m, m->acc);
     m->stable_step = ARM_STABILITY_SAFETY * 2.0 / sqrt(m->omega2_bound);
     force_tables(m);
-    strain_tables(m);
+    energy_tables(m);
+    measurement_table(m);
     arm_set_paper_initial_state(m, &paper, NULL, 0);
     *model = m;
     return ARM_OK;
@@ -616,32 +679,10 @@ double arm_omega_max_bound(const ArmModel *model) { return sqrt(model->omega2_bo
 double arm_stable_step(const ArmModel *model) { return model->stable_step; }
 
 /* ------------------------------------------------------------------ outputs */
-/* (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) as ((w_{N-2}/(2h) - 4 w_{N-1}/(2h)) + 3 w_N/(2h)) of the
- * coordinates w[far], w[tip - 1], w[tip] (measurement_vector's formula) */
-static double tip_slope(const ArmModel *m, const double *w, size_t far, size_t tip)
-{
-    return (m->slope_far * w[far] + m->slope_mid * w[tip - 1]) + m->slope_tip * w[tip];
-}
-
 void arm_measurement_vector(const ArmModel *m, double out[ARM_N_MEASUREMENTS])
 {
-    const size_t n = (size_t)m->n;
-    const double *q = m->y, *v = m->y + m->n_dof;
-    const double s = m->length;
-    /* x_{N-2} and alpha_{N-2}; at N = 2 the clamp's (coefficient 0), read on theta as the
-     * Python does */
-    const size_t far_x = n > 2 ? n - 2 : 0, far_alpha = n > 2 ? 2 * n - 2 : 0;
-    out[0] = q[0];                                      /* theta */
-    out[1] = v[0];                                      /* theta_dot */
-    out[2] = q[n] - s * q[0];                           /* gamma_tip = x_N - s theta */
-    out[3] = v[n] - s * v[0];                           /* gamma_tip_dot */
-    out[4] = tip_slope(m, q, far_x, n) - q[0];          /* gamma'(s) = x-stencil - theta */
-    out[5] = tip_slope(m, v, far_x, n) - v[0];          /* gamma_t'(s) */
-    out[6] = q[2 * n];                                  /* alpha_tip */
-    out[7] = v[2 * n];                                  /* alpha_tip_dot */
-    out[8] = tip_slope(m, q, far_alpha, 2 * n);         /* alpha'(s) */
-    out[9] = tip_slope(m, v, far_alpha, 2 * n);         /* alpha_t'(s) */
-    out[10] = v[n];                                     /* x_tip_dot */
+    size_t r;
+    for (r = 0; r < ARM_N_MEASUREMENTS; ++r) out[r] = band_row(&m->measured, m->y, r);
 }
 
 void arm_nodal_profile(const ArmModel *m, int j, double *gamma, double *alpha)
@@ -677,7 +718,16 @@ double arm_potential_energy(const ArmModel *m)
     return 0.5 * numpy_sum(m, m->y, strain_square_term, m->strains.rows);
 }
 
-double arm_energy(const ArmModel *m) { return arm_kinetic_energy(m) + arm_potential_energy(m); }
+static double energy_square_term(const ArmModel *m, const double *y, size_t i)
+{
+    const double z = band_row(&m->energy, y, i);
+    return z * z;
+}
+
+double arm_energy(const ArmModel *m)
+{
+    return 0.5 * numpy_sum(m, m->y, energy_square_term, m->energy.rows);
+}
 
 double arm_boundary_power(const ArmModel *m, const double forces_now[3])
 {

@@ -6,7 +6,8 @@
  *
  *     fmus/plant/parameters.py      ArmParameters, ArmInitialState, arm_paper_disturbances,
  *                                   arm_validate_parameters / _initial_state / _cells
- *     fmus/plant/discretisation.py  arm_create (masses, stability bound), arm_accel (the stencil),
+ *     fmus/plant/discretisation.py  arm_create (masses, stability bound, the gather tables),
+ *                                   arm_accel (accel_banded or accel_stencil),
  *                                   arm_measurement_vector, arm_profiles, the energies,
  *                                   arm_boundary_power, arm_set_state
  *     fmus/plant/stepper.py         arm_stable_step, arm_advance, arm_advance_substeps,
@@ -17,10 +18,12 @@
  * p_j*theta + gamma_j, clamp eliminated), the state y = [q, qdot] (2*n_dof doubles), the same
  * layout as the Python stepper's y. Units: SI (m, rad, s, kg, N, N.m, J, W).
  *
- * The internal force is always the stencil (ArmDiscretisation.accel_stencil); the Python core
- * uses a dense BLAS matrix-vector product for n_dof <= 241 instead (one call is cheaper than
- * fifteen numpy calls there), the same operator in another summation order. Compile with
- * -ffp-contract=off: a fused multiply-add would change roundings against the Python twin.
+ * Every result is the Python core's bit for bit: the Python sums in orders its code pins (no
+ * BLAS), and this core does the same IEEE operations in the same order: the internal force is
+ * the banded gather for n_dof <= ARM_BAND_MAX_DOF (ArmDiscretisation.accel_banded), the stencil
+ * beyond (accel_stencil), the measurements and energies gather tables and numpy's pairwise sum.
+ * Compile with -ffp-contract=off: a fused multiply-add would change roundings against the
+ * Python twin.
  *
  * Errors: every function that can fail returns an ArmStatus and writes the reason into
  * message[0..message_size) in the Python core's words ("<name> = <value> is out of range: must
