@@ -126,12 +126,18 @@ class ArmDiscretisation:
         else:
             self.acc_matrix = None
             self.accel = self.accel_stencil
+        self._build_gather_tables()
+
+    def _build_gather_tables(self) -> None:
+        """The gather tables of the force, the strains, the energy and the measurements, and
+        their work arrays."""
+        n, nd = self.n_cells, self.n_dof
         self._hub_row, self._band = self._band_tables()
         self._hub_terms = np.zeros(nd)
         self._strain_rows = self._strain_table()
         self._strain = np.zeros(2 * n)
         # E = |z|^2 / 2, z = [sqrt(m_i) v_i, B q]: the kinetic rows (on y), then the strains
-        kinetic = GatherTable(np.arange(nd, 2 * nd)[None, :], np.sqrt(mass)[None, :])
+        kinetic = GatherTable(np.arange(nd, 2 * nd)[None, :], np.sqrt(self.mass)[None, :])
         self._energy_rows = kinetic.stacked(self._strain_rows)
         self._energy_terms = np.zeros(self._energy_rows.rows)
         self._measurements = self._measurement_table()
