@@ -23,6 +23,12 @@ identity.
 
 Everything here is a function of a given q or v (the state lives in the time stepper,
 :mod:`.stepper`); the work arrays are private to the discretisation. Units: SI.
+
+No BLAS reaches the state or an output: every sum is in an order the code pins (numpy's
+elementwise operations are exactly rounded; ``np.add.reduce`` of a contiguous 1-D float64
+array is numpy's pairwise sum; an axis-0 reduce of a C-contiguous (k, m) array, m > 1, adds
+the k rows one after another, from 0), so the results do not depend on the CPU's BLAS kernel
+and the C core (native/plant/arm_core.c) repeats them bit for bit.
 """
 
 from __future__ import annotations
@@ -32,14 +38,28 @@ import math
 import numpy as np
 
 from .. import interface as _interface
+from .gather import GatherTable
 from .parameters import ArmParameters
 
 #: names (and order) of the boundary measurements: the published interface (fmus/interface.py)
 MEASUREMENT_NAMES: tuple[str, ...] = _interface.MEASUREMENT_NAMES
 
-# Dense internal-force matrix up to this many degrees of freedom (one BLAS matvec is much
-# cheaper than the ~15 numpy calls of the stencil for small N); the stencil beyond.
-_DENSE_MAX_DOF = 241
+# The step's internal force is the banded gather (accel_banded) up to this many degrees of
+# freedom (N <= 120: 5 numpy calls against the stencil's ~15), the stencil (accel_stencil)
+# beyond (fewer operations per node: 24 us against 40 us at N = 2560). Both pin their sums; the
+# C core switches at the same n_dof (ARM_BAND_MAX_DOF). The dense matrix acc_matrix, a
+# reference for the tests, is built in the same range.
+_BAND_MAX_DOF = 241
+
+#: the internal force of row i = 1..2N (x_j or alpha_j, j = i or i - N) sums BAND_WIDTH terms,
+#: its stiffness row's columns theta, x_{j-1}, x_j, x_{j+1}, alpha_{j-1}, alpha_j, alpha_{j+1}
+#: in this order (native/plant/arm_core.c: the same table)
+BAND_WIDTH = 7
+#: a strain row sums STRAIN_WIDTH terms: sigma_c over theta, x_{c-1}, x_c, alpha_{c-1},
+#: alpha_c; kappa_c over alpha_{c-1}, alpha_c (then two zero terms)
+STRAIN_WIDTH = 5
+#: a measurement sums MEASUREMENT_WIDTH terms (a tip slope: w_{N-2}, w_{N-1}, w_N, theta)
+MEASUREMENT_WIDTH = 4
 
 
 class ArmDiscretisation:
@@ -50,8 +70,9 @@ class ArmDiscretisation:
     inverse), ``inv_I_h``, ``inv_m_xN``, ``inv_m_aN`` (the boundary coordinates' inverse masses
     as Python floats, which the kicks multiply with floats faster than numpy scalars),
     ``i_xN`` = N, ``i_aN`` = 2N (the tip coordinates' indices), ``omega2_bound`` (Gershgorin
-    bound of the largest squared natural frequency [1/s^2]), ``accel(q, out)`` (the internal-force
-    acceleration) and ``measurement_matrix`` (measurements = C @ [q, v]).
+    bound of the largest squared natural frequency [1/s^2]) and ``accel(q, out)`` (the
+    internal-force acceleration: :meth:`accel_banded` for n_dof <= 241, else
+    :meth:`accel_stencil`).
     """
 
     def __init__(self, params: ArmParameters, n_cells: int):
@@ -97,18 +118,29 @@ class ArmDiscretisation:
         self._cell = np.zeros(n)
         self._p_inner = np.ascontiguousarray(self.nodes[1:])
 
-        if nd <= _DENSE_MAX_DOF:
+        if nd <= _BAND_MAX_DOF:
             dense = np.zeros((nd, nd))
             dense[rows, cols] = -vals * self.inv_mass[rows]
             self.acc_matrix = dense
-            self.accel = self.accel_dense
-            self._strain_matrix = self._build_strain_matrix()
-            self._strain = np.zeros(2 * n)
+            self.accel = self.accel_banded
         else:
             self.acc_matrix = None
             self.accel = self.accel_stencil
-            self._strain_matrix = None
-        self.measurement_matrix = self._build_measurement_matrix()
+        self._build_gather_tables()
+
+    def _build_gather_tables(self) -> None:
+        """The gather tables of the force, the strains, the energy and the measurements, and
+        their work arrays."""
+        n, nd = self.n_cells, self.n_dof
+        self._hub_row, self._band = self._band_tables()
+        self._hub_terms = np.zeros(nd)
+        self._strain_rows = self._strain_table()
+        self._strain = np.zeros(2 * n)
+        # E = |z|^2 / 2, z = [sqrt(m_i) v_i, B q]: the kinetic rows (on y), then the strains
+        kinetic = GatherTable(np.arange(nd, 2 * nd)[None, :], np.sqrt(self.mass)[None, :])
+        self._energy_rows = kinetic.stacked(self._strain_rows)
+        self._energy_terms = np.zeros(self._energy_rows.rows)
+        self._measurements = self._measurement_table()
 
     # ------------------------------------------------------------------ assembly
     def _assemble_stiffness(self):
@@ -142,46 +174,80 @@ class ArmDiscretisation:
         summed = np.bincount(inverse, weights=vals)
         return uniq // nd, uniq % nd, summed
 
-    def _build_strain_matrix(self) -> np.ndarray:
-        """Dense B (2N x n_dof) with V = |B q|^2 / 2: rows sqrt(h*EI)*kappa_c, sqrt(h*K)*sigma_c."""
+    def _band_tables(self) -> tuple[np.ndarray, GatherTable]:
+        """The internal force M^-1 (-K_stiff q): the hub row (n_dof coefficients; row 0 couples
+        to every alpha) and rows 1..2N as a gather table of the BAND_WIDTH order; a term off
+        the grid (x_0, alpha_0, x_{N+1}, alpha_{N+1}) has coefficient 0 on column i."""
+        n, nd = self.n_cells, self.n_dof
+        rows, cols, vals = self._K_rows, self._K_cols, self._K_vals
+        coefficient = -vals * self.inv_mass[rows]
+        hub_row = np.zeros(nd)
+        hub_row[cols[rows == 0]] = coefficient[rows == 0]
+        columns = np.tile(np.arange(1, nd), (BAND_WIDTH, 1))
+        coefficients = np.zeros((BAND_WIDTH, 2 * n))
+        band = rows > 0
+        r, c = rows[band], cols[band]
+        j = np.where(r <= n, r, r - n)
+        term = np.where(c == 0, 0, np.where(c <= n, c - j + 2, c - n - j + 5))
+        columns[term, r - 1] = c
+        coefficients[term, r - 1] = coefficient[band]
+        return hub_row, GatherTable(columns, coefficients)
+
+    def _strain_table(self) -> GatherTable:
+        """B q = [sqrt(h EI) kappa_1..kappa_N, sqrt(h K) sigma_1..sigma_N] (V = |B q|^2 / 2) as
+        a gather table of the STRAIN_WIDTH order; the terms off the grid (alpha_0, x_0) and
+        kappa's padding have coefficient 0 on column 0."""
         n, h = self.n_cells, self.h
-        cells = np.arange(1, n + 1)
-        kappa = np.zeros((n, self.n_dof))
-        kappa[cells - 1, n + cells] = 1.0 / h
-        kappa[cells[1:] - 1, n + cells[1:] - 1] = -1.0 / h
-        sigma = np.zeros((n, self.n_dof))
-        sigma[:, 0] = -1.0                      # -(p_c - p_{c-1})/h * theta
-        sigma[cells - 1, cells] = 1.0 / h
-        sigma[cells[1:] - 1, cells[1:] - 1] = -1.0 / h
-        sigma[cells - 1, n + cells] = -0.5
-        sigma[cells[1:] - 1, n + cells[1:] - 1] = -0.5
-        return np.vstack([math.sqrt(h * self._EI) * kappa, math.sqrt(h * self._K) * sigma])
+        inv_h = 1.0 / h
+        bending, shear = math.sqrt(h * self._EI), math.sqrt(h * self._K)
+        columns = np.zeros((STRAIN_WIDTH, 2 * n), dtype=np.intp)
+        coefficients = np.zeros((STRAIN_WIDTH, 2 * n))
+        c = np.arange(1, n + 1)
+        inner = c > 1                    # cells with a left node off the clamp
+        kappa, sigma = c - 1, n + c - 1  # their rows
+        columns[0, kappa[inner]] = n + c[inner] - 1
+        coefficients[0, kappa[inner]] = bending * -inv_h
+        columns[1, kappa] = n + c
+        coefficients[1, kappa] = bending * inv_h
+        coefficients[0, sigma] = -shear  # -(p_c - p_{c-1})/h * theta
+        columns[1, sigma[inner]] = c[inner] - 1
+        coefficients[1, sigma[inner]] = shear * -inv_h
+        columns[2, sigma] = c
+        coefficients[2, sigma] = shear * inv_h
+        columns[3, sigma[inner]] = n + c[inner] - 1
+        coefficients[3, sigma[inner]] = shear * -0.5
+        columns[4, sigma] = n + c
+        coefficients[4, sigma] = shear * -0.5
+        return GatherTable(columns, coefficients)
 
-    def _build_measurement_matrix(self) -> np.ndarray:
-        """C (11 x 2 n_dof): the measurements (MEASUREMENT_NAMES order) = C @ [q, v]."""
-        n, nd, h, s = self.n_cells, self.n_dof, self.h, self.length
-        C = np.zeros((len(MEASUREMENT_NAMES), 2 * nd))
+    def _measurement_table(self) -> GatherTable:
+        """The measurements (MEASUREMENT_NAMES order) of y = [q, v] as a gather table: theta,
+        gamma(s) = x_N - s theta, the tip slopes (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) as
+        w_{N-2}/(2h) - 4 w_{N-1}/(2h) + 3 w_N/(2h) (gamma's on x, minus the slope theta of
+        p*theta), the tip values, and their rates. At N = 2, w_0 is the clamp's 0: coefficient
+        0 (on column 0 or nd)."""
+        n, nd, s = self.n_cells, self.n_dof, self.length
+        two_h = 2.0 * self.h
+        far, mid, tip = (1.0 / two_h if n > 2 else 0.0), -4.0 / two_h, 3.0 / two_h
 
-        def slope(row, first, offset, theta_coeff):
-            # (3 w_N - 4 w_{N-1} + w_{N-2})/(2h) on w = coordinate - p*theta (x-part) or alpha
-            for k, coeff in ((0, 3.0), (1, -4.0), (2, 1.0)):
-                j = n - k
-                if j >= 1:
-                    C[row, offset + first + j - 1] += coeff / (2.0 * h)
-            C[row, offset] += theta_coeff  # exact slope of p*theta is theta
+        def slope(last, rate):   # w = y[rate + ...], w_N at y[rate + last]
+            return [(rate + (last - 2 if n > 2 else 0), far), (rate + last - 1, mid), (rate + last, tip)]
 
-        C[0, 0] = 1.0                         # theta
-        C[1, nd] = 1.0                        # theta_dot
-        C[2, n] = 1.0; C[2, 0] = -s           # gamma_tip = x_N - s*theta
-        C[3, nd + n] = 1.0; C[3, nd] = -s     # gamma_tip_dot
-        slope(4, 1, 0, -1.0)                  # gamma'(s) = x-stencil - theta
-        slope(5, 1, nd, -1.0)                 # gamma_t'(s)
-        C[6, 2 * n] = 1.0                     # alpha_tip
-        C[7, nd + 2 * n] = 1.0                # alpha_tip_dot
-        slope(8, n + 1, 0, 0.0)               # alpha'(s)
-        slope(9, n + 1, nd, 0.0)              # alpha_t'(s)
-        C[10, nd + n] = 1.0                   # x_tip_dot
-        return C
+        rows = []
+        for rate in (0, nd):     # the values, then their rates (interleaved as the names are)
+            rows.append([(rate, 1.0)])                                   # theta
+            rows.append([(rate + n, 1.0), (rate, -s)])                   # gamma(s)
+            rows.append(slope(n, rate) + [(rate, -1.0)])                 # gamma'(s)
+            rows.append([(rate + 2 * n, 1.0)])                           # alpha(s)
+            rows.append(slope(2 * n, rate))                              # alpha'(s)
+        order = [0, 5, 1, 6, 2, 7, 3, 8, 4, 9]                           # theta, theta_dot, ...
+        rows = [rows[i] for i in order] + [[(nd + n, 1.0)]]              # x_t(s)
+        columns = np.zeros((MEASUREMENT_WIDTH, len(rows)), dtype=np.intp)
+        coefficients = np.zeros((MEASUREMENT_WIDTH, len(rows)))
+        for i, terms in enumerate(rows):
+            for k, (column, coefficient) in enumerate(terms):
+                columns[k, i], coefficients[k, i] = column, coefficient
+        return GatherTable(columns, coefficients)
 
     def stiffness_matrix(self):
         """K_stiff, the Hessian of V in the coordinates q, as a scipy.sparse CSR matrix
@@ -191,8 +257,19 @@ class ArmDiscretisation:
         return sparse.csr_matrix((self._K_vals, (self._K_rows, self._K_cols)), shape=(nd, nd))
 
     # ------------------------------------------------------------------ forces
+    def accel_banded(self, q: np.ndarray, out: np.ndarray) -> None:
+        """out = M^-1 * (-K_stiff q), the step's internal force for n_dof <= 241: the hub row as
+        numpy's pairwise sum of its n_dof products, rows 1..2N by the gather tables, each the
+        sum of its BAND_WIDTH products in their order (one axis-0 reduce)."""
+        terms = self._hub_terms
+        np.multiply(self._hub_row, q, terms)
+        hub = np.add.reduce(terms)
+        self._band.apply(q, out[1:])
+        out[0] = hub
+
     def accel_dense(self, q: np.ndarray, out: np.ndarray) -> None:
-        """out = M^-1 * (-K_stiff q) with the precomputed dense matrix (small N)."""
+        """out = M^-1 * (-K_stiff q) by the dense matrix (N <= 120): a BLAS product, whose
+        summation order is the BLAS kernel's (a reference for the tests, not used in a step)."""
         self.acc_matrix.dot(q, out=out)
 
     def _strains(self, q: np.ndarray) -> None:
@@ -213,7 +290,9 @@ class ArmDiscretisation:
         k_ *= 1.0 / h
 
     def accel_stencil(self, q: np.ndarray, out: np.ndarray) -> None:
-        """out = M^-1 * (-dV/dq), vectorised stencil (used for large N)."""
+        """out = M^-1 * (-dV/dq), vectorised stencil of the equations of motion (README.md), the
+        step's internal force for n_dof > 241: the force of accel_banded, summed otherwise (the
+        trapezoid's sum is numpy's pairwise sum)."""
         n, h, EI, K = self.n_cells, self.h, self._EI, self._K
         self._strains(q)
         gam, alp, sig, kap = self._gam, self._alp, self._sig, self._kap
@@ -235,25 +314,41 @@ class ArmDiscretisation:
     # ------------------------------------------------------------------ energies
     def potential_energy(self, q: np.ndarray) -> float:
         """Discrete strain energy V [J] = sum_c h*(EI/2 kappa_c^2 + K/2 sigma_c^2) at q (from the
-        cell strains, not from the force operator)."""
-        if self._strain_matrix is None:
-            return self.potential_energy_stencil(q)
+        cell strains B q of the strain table, not from the force operator): |B q|^2 / 2, numpy's
+        pairwise sum of the squares."""
         strain = self._strain
-        self._strain_matrix.dot(q, out=strain)
-        return 0.5 * float(strain.dot(strain))
+        self._strain_rows.apply(q, strain)
+        strain *= strain
+        return 0.5 * float(np.add.reduce(strain))
+
+    def energy(self, y: np.ndarray) -> float:
+        """Discrete total energy E = T + V [J] of the state y = [q, v], in one gather:
+        |z|^2 / 2 with z = [sqrt(m_i) v_i, B q] (numpy's pairwise sum of the squares)."""
+        terms = self._energy_terms
+        self._energy_rows.apply(y, terms)
+        terms *= terms
+        return 0.5 * float(np.add.reduce(terms))
 
     def potential_energy_stencil(self, q: np.ndarray) -> float:
-        """V [J] at q from the stencil's cell strains (the large-N path of potential_energy)."""
+        """V [J] at q from the stencil's cell strains, summed by BLAS (a reference for the tests)."""
         self._strains(q)
         n, h = self.n_cells, self.h
         sig, kap = self._sig[:n], self._kap[:n]
         return 0.5 * h * (self._EI * float(kap @ kap) + self._K * float(sig @ sig))
 
     def kinetic_energy(self, v: np.ndarray) -> float:
-        """Discrete kinetic energy T [J] = 1/2 sum_i m_i qdot_i^2 at the velocities v."""
+        """Discrete kinetic energy T [J] = 1/2 sum_i m_i qdot_i^2 at the velocities v (numpy's
+        pairwise sum of (v_i v_i) m_i)."""
         tmp = self._tmp
         np.multiply(v, v, out=tmp)
-        return 0.5 * float(tmp.dot(self.mass))
+        tmp *= self.mass
+        return 0.5 * float(np.add.reduce(tmp))
+
+    def measurement_vector(self, y: np.ndarray, out: np.ndarray) -> None:
+        """Write the 11 boundary measurements (MEASUREMENT_NAMES order, units in
+        ArmModel.measurement_vector) of the state y = [q, v] into ``out`` (the measurement
+        table: at most MEASUREMENT_WIDTH terms each, in a pinned order)."""
+        self._measurements.apply(y, out)
 
     def boundary_power(self, v: np.ndarray, forces_now) -> float:
         """Power of the boundary forces [W]: x_t(s)*F1 + alpha_t(s)*F2 + theta_t*F3 at the
