@@ -59,6 +59,7 @@ struct ArmModel {
     Band strains;          /* B: B q = [sqrt(h EI) kappa_c, sqrt(h K) sigma_c], V = |B q|^2 / 2 */
     Band energy;           /* z = [sqrt(m_i) v_i, B q] of y, E = |z|^2 / 2 */
     Band measured;         /* the measurements of y */
+    double *work;          /* scratch: the terms of a sum before they are summed (energy.rows) */
     /* the boundary velocities after the last kick and the blow-up detector's energy balance
      * (reset by arm_refresh), indexed by StepperScalar */
     double stepper[ARM_STEPPER_SCALARS];
@@ -222,42 +223,37 @@ ArmStatus arm_validate_cells(long n_cells, char *message, size_t message_size)
 }
 
 /* ------------------------------------------------------------------ discretisation.py */
-/* the i-th term of a sum, from the model and an array (the state, q or v) */
-typedef double (*Term)(const ArmModel *m, const double *data, size_t i);
-
-/* numpy's pairwise summation of the terms first..first+n-1 (8 accumulators per block of up to
- * 128, halves beyond), each term computed once */
-static double pairwise_sum(const ArmModel *m, const double *data, Term term, size_t first,
-                           size_t n)
+/* numpy's pairwise summation of a[0..n-1] (8 accumulators per block of up to 128, halves
+ * beyond) */
+static double pairwise_sum(const double *a, size_t n)
 {
     if (n < 8) {
         double sum = 0.0;
         size_t i;
-        for (i = 0; i < n; ++i) sum += term(m, data, first + i);
+        for (i = 0; i < n; ++i) sum += a[i];
         return sum;
     }
     if (n <= 128) {
         double r[8], sum;
         size_t i, j;
-        for (j = 0; j < 8; ++j) r[j] = term(m, data, first + j);
+        for (j = 0; j < 8; ++j) r[j] = a[j];
         for (i = 8; i < n - n % 8; i += 8)
-            for (j = 0; j < 8; ++j) r[j] += term(m, data, first + i + j);
+            for (j = 0; j < 8; ++j) r[j] += a[i + j];
         sum = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        for (; i < n; ++i) sum += term(m, data, first + i);
+        for (; i < n; ++i) sum += a[i];
         return sum;
     }
     {
         size_t half = n / 2;
         half -= half % 8;
-        return pairwise_sum(m, data, term, first, half) +
-               pairwise_sum(m, data, term, first + half, n - half);
+        return pairwise_sum(a, half) + pairwise_sum(a + half, n - half);
     }
 }
 
-/* np.add.reduce of the n terms as a contiguous 1-D float64 array: 0 + their pairwise sum */
-static double numpy_sum(const ArmModel *m, const double *data, Term term, size_t n)
+/* np.add.reduce of a[0..n-1] as a contiguous 1-D float64 array: 0 + their pairwise sum */
+static double numpy_sum(const double *a, size_t n)
 {
-    return 0.0 + pairwise_sum(m, data, term, 0, n);
+    return 0.0 + pairwise_sum(a, n);
 }
 
 /* row i of a band at x: its terms in order, from 0 (the Python's axis-0 reduce) */
@@ -268,6 +264,51 @@ static double band_row(const Band *band, const double *x, size_t i)
     for (k = 0; k < band->width; ++k)
         sum += band->coefficients[k * band->rows + i] * x[band->columns[k * band->rows + i]];
     return sum;
+}
+
+/* every row of a band at x into out[0..rows-1] (band_row of each) */
+static void band_rows(const Band *band, const double *x, double *out)
+{
+    size_t i;
+    for (i = 0; i < band->rows; ++i) out[i] = band_row(band, x, i);
+}
+
+/* 0.5 * numpy's sum of the squares of a band's rows at x (an energy |B x|^2 / 2) */
+static double half_sum_of_squares(const ArmModel *m, const Band *band, const double *x)
+{
+    size_t i;
+    band_rows(band, x, m->work);
+    for (i = 0; i < band->rows; ++i) m->work[i] *= m->work[i];
+    return 0.5 * numpy_sum(m->work, band->rows);
+}
+
+/* the force band's rows at q into out (band_rows of m->band): the rows of nodes 1 and N by
+ * the table; the others, whose seven terms are theta, x_{j-1}, x_j, x_{j+1}, alpha_{j-1},
+ * alpha_j, alpha_{j+1} in that order (band_column), read directly: the same operations
+ * without the gather of their columns */
+static void force_rows(const ArmModel *m, const double *q, double *out)
+{
+    const Band *band = &m->band;
+    const size_t n = (size_t)m->n, rows = band->rows;
+    const double *c = band->coefficients;
+    size_t half, j;
+    for (half = 0; half < 2; ++half) {
+        const size_t base = half * n; /* row base + j - 1 is node j's */
+        out[base] = band_row(band, q, base);
+        out[base + n - 1] = band_row(band, q, base + n - 1);
+        for (j = 2; j < n; ++j) {
+            const size_t r = base + j - 1;
+            double sum = 0.0;
+            sum += c[r] * q[0];
+            sum += c[rows + r] * q[j - 1];
+            sum += c[2 * rows + r] * q[j];
+            sum += c[3 * rows + r] * q[j + 1];
+            sum += c[4 * rows + r] * q[n + j - 1];
+            sum += c[5 * rows + r] * q[n + j];
+            sum += c[6 * rows + r] * q[n + j + 1];
+            out[r] = sum;
+        }
+    }
 }
 
 /* gamma_j = p_j*(-theta) + x_j at node j (0 at the clamp), as numpy computes it */
@@ -295,12 +336,6 @@ static void cell_strains(const ArmModel *m, const double *q, int c, double *sigm
     *kappa = (alpha_c - alpha_prev) * m->inv_h;
 }
 
-static double element_term(const ArmModel *m, const double *a, size_t i)
-{
-    (void)m;
-    return a[i];
-}
-
 /* accel_stencil (n_dof > ARM_BAND_MAX_DOF): -dV/dx_j = K (sigma_{j+1} - sigma_j), -dV/dalpha_j =
  * EI (kappa_{j+1} - kappa_j) + h K/2 (sigma_j + sigma_{j+1}), -dV/dtheta = K (gamma_N -
  * trapz(alpha)) (eq. 6), times M^-1 */
@@ -320,20 +355,19 @@ static void accel_stencil(const ArmModel *m, const double *q, double *out)
         sigma = sigma_next;
         kappa = kappa_next;
     }
-    trapezoid = numpy_sum(m, q + n + 1, element_term, (size_t)(n - 1)) + 0.5 * q[2 * n];
+    trapezoid = numpy_sum(q + n + 1, (size_t)(n - 1)) + 0.5 * q[2 * n];
     out[0] = K * (nodal_gamma(m, q, n) - h * trapezoid);
     for (i = 0; i < m->n_dof; ++i) out[i] *= m->inv_mass[i];
 }
-
-static double hub_term(const ArmModel *m, const double *q, size_t i) { return m->hub_row[i] * q[i]; }
 
 /* accel_banded (n_dof <= ARM_BAND_MAX_DOF): out = M^-1 (-K_stiff q), row 0 numpy's sum of the
  * hub row's products, rows 1..2N the force band's */
 static void accel_banded(const ArmModel *m, const double *q, double *out)
 {
     size_t i;
-    out[0] = numpy_sum(m, q, hub_term, m->n_dof);
-    for (i = 0; i < m->band.rows; ++i) out[i + 1] = band_row(&m->band, q, i);
+    for (i = 0; i < m->n_dof; ++i) m->work[i] = m->hub_row[i] * q[i];
+    out[0] = numpy_sum(m->work, m->n_dof);
+    force_rows(m, q, out + 1);
 }
 
 void arm_accel(const ArmModel *m, const double *q, double *out)
@@ -594,16 +628,17 @@ static void point_arrays(ArmModel *m)
         bands[i]->columns = m->columns + used;
         used += bands[i]->width * bands[i]->rows;
     }
+    m->work = m->hub_row + nd + used;
 }
 
-/* the sizes of the blocks of an arm of n_cells cells: the bands' terms, and 6 n_dof + N + 1
- * doubles before them */
+/* the sizes of the blocks of an arm of n_cells cells: the bands' terms, 6 n_dof + N + 1
+ * doubles before them and the scratch (energy.rows = n_dof + 2N) after them */
 static void block_sizes(ArmModel *m)
 {
     size_t rows = 2 * (size_t)m->n;
     m->columns_size = BAND_WIDTH * rows + STRAIN_WIDTH * (rows + m->n_dof + rows) +
                       MEASUREMENT_WIDTH * ARM_N_MEASUREMENTS;
-    m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + m->columns_size;
+    m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + m->columns_size + m->n_dof + rows;
 }
 
 ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
@@ -681,8 +716,7 @@ double arm_stable_step(const ArmModel *model) { return model->stable_step; }
 /* ------------------------------------------------------------------ outputs */
 void arm_measurement_vector(const ArmModel *m, double out[ARM_N_MEASUREMENTS])
 {
-    size_t r;
-    for (r = 0; r < ARM_N_MEASUREMENTS; ++r) out[r] = band_row(&m->measured, m->y, r);
+    band_rows(&m->measured, m->y, out);
 }
 
 void arm_nodal_profile(const ArmModel *m, int j, double *gamma, double *alpha)
@@ -697,36 +731,22 @@ void arm_profiles(const ArmModel *m, double *gamma, double *alpha)
     for (j = 0; j <= m->n; ++j) arm_nodal_profile(m, j, &gamma[j], &alpha[j]);
 }
 
-static double kinetic_term(const ArmModel *m, const double *v, size_t i)
-{
-    return v[i] * v[i] * m->mass[i];
-}
-
 double arm_kinetic_energy(const ArmModel *m)
 {
-    return 0.5 * numpy_sum(m, m->y + m->n_dof, kinetic_term, m->n_dof);
-}
-
-static double strain_square_term(const ArmModel *m, const double *q, size_t i)
-{
-    const double strain = band_row(&m->strains, q, i);
-    return strain * strain;
+    const double *v = m->y + m->n_dof;
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) m->work[i] = v[i] * v[i] * m->mass[i];
+    return 0.5 * numpy_sum(m->work, m->n_dof);
 }
 
 double arm_potential_energy(const ArmModel *m)
 {
-    return 0.5 * numpy_sum(m, m->y, strain_square_term, m->strains.rows);
-}
-
-static double energy_square_term(const ArmModel *m, const double *y, size_t i)
-{
-    const double z = band_row(&m->energy, y, i);
-    return z * z;
+    return half_sum_of_squares(m, &m->strains, m->y);
 }
 
 double arm_energy(const ArmModel *m)
 {
-    return 0.5 * numpy_sum(m, m->y, energy_square_term, m->energy.rows);
+    return half_sum_of_squares(m, &m->energy, m->y);
 }
 
 double arm_boundary_power(const ArmModel *m, const double forces_now[3])
@@ -735,15 +755,13 @@ double arm_boundary_power(const ArmModel *m, const double forces_now[3])
     return v[m->n] * forces_now[0] + v[2 * m->n] * forces_now[1] + v[0] * forces_now[2];
 }
 
-static double mass_acceleration_term(const ArmModel *m, const double *q, size_t i)
-{
-    return q[i] * m->mass[i] * m->acc[i];
-}
-
 /* E = T + V from the cached acceleration (V = -q.M acc / 2): stepper._energy_from_cache */
 static double energy_from_cache(const ArmModel *m)
 {
-    return arm_kinetic_energy(m) - 0.5 * numpy_sum(m, m->y, mass_acceleration_term, m->n_dof);
+    const double kinetic = arm_kinetic_energy(m);
+    size_t i;
+    for (i = 0; i < m->n_dof; ++i) m->work[i] = m->y[i] * m->mass[i] * m->acc[i];
+    return kinetic - 0.5 * numpy_sum(m->work, m->n_dof);
 }
 
 void arm_energy_balance(const ArmModel *m, double *mismatch, double *scale)
@@ -942,7 +960,7 @@ static ArmStatus check_energy_balance(ArmModel *m, double t0, double H, double d
 /* numpy's sum of the state is finite (NaN and inf propagate into it) */
 static int state_is_finite(const ArmModel *m)
 {
-    return isfinite(numpy_sum(m, m->y, element_term, 2 * m->n_dof));
+    return isfinite(numpy_sum(m->y, 2 * m->n_dof));
 }
 
 ArmStatus arm_advance_substeps(ArmModel *m, double t0, double H, long n_substeps,
