@@ -30,6 +30,7 @@ import pytest
 from fmi_harness import FMICallException, FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_description
 from fmus._fmi.state_format import StateFormatError, decode, encode
 from fmus.blocks import BLOCKS
+from fmus.native import NATIVE_BLOCKS
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -39,19 +40,18 @@ _has_gcc = shutil.which("gcc") is not None
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_dir, tmp_path_factory) -> dict[str, Path]:
-    """The four pythonfmu FMUs and, where gcc is found, the C actuator."""
+def fmus(fmu_dir, request) -> dict[str, Path]:
+    """The four pythonfmu FMUs and, where gcc is found, their C twins (conftest's native_dir)."""
     paths = {name: fmu_dir / f"{name}.fmu" for name in PYTHON_FMUS}
     if _has_gcc:
-        out = tmp_path_factory.mktemp("native")
-        subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--native", "--out",
-                        str(out), "FaultyActuator"], check=True, cwd=ROOT, capture_output=True)
-        paths["FaultyActuatorC"] = out / "FaultyActuatorC.fmu"
+        native = request.getfixturevalue("native_dir")
+        paths.update({name: native / f"{name}.fmu" for name in NATIVE_FMUS})
     return paths
 
 
-ALL_FMUS = [*PYTHON_FMUS, pytest.param("FaultyActuatorC", marks=pytest.mark.skipif(
-    not _has_gcc, reason="the native FMU needs gcc"))]
+NATIVE_FMUS = tuple(NATIVE_BLOCKS)
+ALL_FMUS = [*PYTHON_FMUS, *(pytest.param(name, marks=pytest.mark.skipif(
+    not _has_gcc, reason="the native FMUs need gcc")) for name in NATIVE_FMUS)]
 
 
 # ------------------------------------------------------------------ the format itself
@@ -242,7 +242,7 @@ def _hostile_bytes(fmus, identifier, marker: Path) -> dict[str, tuple[bytes, str
         "truncated": (own[:len(own) // 2], "truncated"),
         "crafted pickle": (pickle.dumps(_MarkerPayload(marker)), "magic"),
         "another FMU": (_serialized(fmus[other]), "not " + identifier
-                        if identifier == "FaultyActuatorC" else f"state of {other}"),
+                        if identifier in NATIVE_FMUS else f"state of {other}"),
     }
 
 
@@ -278,7 +278,7 @@ def _assert_refused(identifier: str, cases: dict, report: dict) -> None:
         result = report[case]
         assert result["unchanged"], (case, result)
         assert any(words in text for text in result["errors"]), (case, words, result["errors"])
-        if identifier == "FaultyActuatorC":   # fmi2Error from the call itself; keeps working
+        if identifier in NATIVE_FMUS:   # fmi2Error from the call itself; keeps working
             assert (result["deserialize"], result["next_step"]) == (STATUS_ERROR, "ok"), (case, result)
         else:    # pythonfmu: no error return for deserialize; the set refuses, doStep discards
             assert result["deserialize"] == "ok" and result["set"] == "ok", (case, result)
@@ -345,7 +345,7 @@ def test_mutated_states_with_valid_checksums_never_crash_the_host(fmus, identifi
     report = _run_hostile(fmus[identifier], cases, tmp_path)
     refusals = 0
     for case, result in report.items():   # a forgery may be applied (a changed value), or refused
-        if identifier == "FaultyActuatorC":
+        if identifier in NATIVE_FMUS:
             assert result["deserialize"] in ("ok", STATUS_ERROR), (case, result)
             refused = result["deserialize"] == STATUS_ERROR
             assert result["next_step"] in ("ok", STATUS_ERROR), (case, result)
