@@ -35,6 +35,7 @@
 
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 
+#include <limits.h>
 #include <math.h>
 #include <stddef.h>
 #include <time.h>
@@ -125,46 +126,84 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
     return 1;
 }
 
-int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
-                   cosim_outcome *outcome, long long *call_ns)
+/* Whether the n values are all finite, in one pass without a branch per value: x * 0 is 0 for
+ * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact. */
+static int all_finite(const double *values, size_t n)
+{
+    double sum_of_zeros = 0.0;
+    for (size_t i = 0; i < n; i++)
+        sum_of_zeros += values[i] * 0.0;
+    return sum_of_zeros == 0.0;
+}
+
+/* The index of the first non-finite of the n values (a batch that all_finite refused). */
+static int first_not_finite(const double *values, size_t n)
+{
+    size_t i = 0;
+    while (i < n - 1 && isfinite(values[i]))
+        i++;
+    return (int)i;
+}
+
+/* The call of one batch on the store: its status; a get's non-finite value sets *bad to its
+ * index and leaves the store as it was. */
+static fmi2Status call_batch(const cosim_batch *batch, double *store, int *bad)
+{
+    const size_t n = batch->n;
+    double *values = batch->values;
+    const int *slots = batch->slots;
+    fmi2Status status;
+    if (batch->kind == COSIM_GET_REAL) {
+        status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+        if (status <= fmi2Warning) {
+            if (!all_finite(values, n)) {
+                *bad = first_not_finite(values, n);
+                return status;
+            }
+            for (size_t i = 0; i < n; i++)
+                store[slots[i]] = values[i];
+        }
+        return status;
+    }
+    for (size_t i = 0; i < n; i++)
+        values[i] = store[slots[i]];
+    for (size_t j = 0; j < batch->n_transformed; j++) {
+        const int i = batch->transformed[j];
+        values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+    }
+    return ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+}
+
+/* cosim_exchange; inlined with call_ns NULL or not, so the untimed loop tests no clock */
+static inline int exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
+                           cosim_outcome *outcome, long long *call_ns)
 {
     for (int b = 0; b < n_batches; b++) {
-        const cosim_batch *batch = &batches[b];
         const long long started = call_ns ? now_ns() : 0;
-        fmi2Status status;
-        if (batch->kind == COSIM_GET_REAL) {
-            status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
-                                                          batch->values);
-            if (status <= fmi2Warning) {
-                for (size_t i = 0; i < batch->n; i++) {
-                    if (!isfinite(batch->values[i]))
-                        return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, (int)i,
-                                    batch->values[i]);
-                }
-                for (size_t i = 0; i < batch->n; i++)
-                    store[batch->slots[i]] = batch->values[i];
-            }
-        } else {
-            for (size_t i = 0; i < batch->n; i++)
-                batch->values[i] = store[batch->slots[i]];
-            for (size_t j = 0; j < batch->n_transformed; j++) {
-                const int i = batch->transformed[j];
-                batch->values[i] = batch->factors[j] * batch->values[i] + batch->offsets[j];
-            }
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
-                                                          batch->values);
-        }
+        int bad = -1;
+        const fmi2Status status = call_batch(&batches[b], store, &bad);
         if (call_ns)
             call_ns[b] += now_ns() - started;
+        if (bad >= 0)
+            return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, batches[b].values[bad]);
         if (status > fmi2Warning)
             return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, (int)status, -1, 0.0);
     }
     return 0;
 }
 
-int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
-                  int n_steppers, double *store, double t0, double step, long long k_begin,
-                  long long k_end, cosim_outcome *outcome, long long *call_ns)
+int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
+                   cosim_outcome *outcome, long long *call_ns)
+{
+    return call_ns ? exchange(batches, n_batches, store, k, outcome, call_ns)
+                   : exchange(batches, n_batches, store, k, outcome, NULL);
+}
+
+/* cosim_advance, inlined as exchange() is */
+static inline int advance(const cosim_batch *batches, int n_batches,
+                          const cosim_stepper *steppers, int n_steppers, double *store,
+                          double t0, double step, long long k_begin, long long k_end,
+                          cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
@@ -178,10 +217,20 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
-        if (cosim_exchange(batches, n_batches, store, k + 1, outcome, call_ns))
+        if (exchange(batches, n_batches, store, k + 1, outcome, call_ns))
             return 1;
     }
     return 0;
+}
+
+int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
+                  int n_steppers, double *store, double t0, double step, long long k_begin,
+                  long long k_end, cosim_outcome *outcome, long long *call_ns)
+{
+    return call_ns ? advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin,
+                             k_end, outcome, call_ns)
+                   : advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin,
+                             k_end, outcome, NULL);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -228,19 +277,47 @@ int cosim_record(cosim_recording *recordings, int n_recordings, double t0, doubl
     return 0;
 }
 
+/* The first point k' > k at which one of the recordings is due (k' a multiple of its interval,
+ * or its last point); LLONG_MAX for none. */
+static long long next_due(const cosim_recording *recordings, int n_recordings, long long k)
+{
+    long long next = LLONG_MAX;
+    for (int r = 0; r < n_recordings; r++) {
+        const cosim_recording *rec = &recordings[r];
+        long long past = k % rec->every; /* k's distance past a multiple, in [0, every) */
+        if (past < 0)
+            past += rec->every;
+        long long due = k + (rec->every - past);
+        if (rec->k_last > k && rec->k_last < due)
+            due = rec->k_last;
+        if (due < next)
+            next = due;
+    }
+    return next;
+}
+
+/* The steps run in stretches up to the next point that is due for a recording: the same calls
+ * as cosim_advance one step at a time with cosim_record after each (which records nothing at
+ * a point not due), without the test at every point. */
 int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             const cosim_stepper *steppers, int n_steppers, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
                             cosim_outcome *outcome)
 {
-    for (long long k = k_begin; k < k_end; k++) {
-        if (cosim_advance(batches, n_batches, steppers, n_steppers, store, t0, step, k, k + 1,
-                          outcome, NULL))
+    long long k = k_begin;
+    while (k < k_end) {
+        const long long due = next_due(recordings, n_recordings, k);
+        const long long reached = due < k_end ? due : k_end;
+        if (advance(batches, n_batches, steppers, n_steppers, store, t0, step, k, reached,
+                    outcome, NULL))
             return 1;
-        const int recorded = cosim_record(recordings, n_recordings, t0, step, k + 1, outcome);
-        if (recorded)
-            return recorded;
+        k = reached;
+        if (k == due) {
+            const int recorded = cosim_record(recordings, n_recordings, t0, step, k, outcome);
+            if (recorded)
+                return recorded;
+        }
     }
     return 0;
 }

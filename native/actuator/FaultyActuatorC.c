@@ -16,20 +16,28 @@
 #include "block.h"
 #include "FaultyActuatorC_description.h"
 
-/* the value references of one channel, by name */
+/* the value references of one channel's parameters, by name */
 typedef struct {
     fmi2ValueReference slope, right_crossing, left_crossing, failure_time, effectiveness,
-        ramp_duration, healthy, no_backlash, command, tau, ideal, effectiveness_output;
+        ramp_duration, healthy, no_backlash;
 } ChannelReferences;
 
-#define CHANNEL_REFERENCES(c, i)                                                              \
+#define CHANNEL_REFERENCES(c)                                                                 \
     {VR_##c##_slope, VR_##c##_right_crossing, VR_##c##_left_crossing, VR_##c##_failure_time, \
-     VR_##c##_effectiveness, VR_##c##_ramp_duration, VR_##c##_healthy, VR_##c##_no_backlash, \
-     VR_##c##_command, VR_##c, VR_##c##_ideal, VR_effectiveness_##i}
+     VR_##c##_effectiveness, VR_##c##_ramp_duration, VR_##c##_healthy, VR_##c##_no_backlash}
 
 static const ChannelReferences CHANNEL[ACTUATOR_CHANNELS] = {
-    CHANNEL_REFERENCES(tip_force, 1), CHANNEL_REFERENCES(tip_moment, 2),
-    CHANNEL_REFERENCES(hub_torque, 3)};
+    CHANNEL_REFERENCES(tip_force), CHANNEL_REFERENCES(tip_moment), CHANNEL_REFERENCES(hub_torque)};
+
+/* the commands (inputs) and each kind of output are consecutive by channel: the core reads and
+ * writes them in place from the first channel's */
+#define BY_CHANNEL(first, second, third) (VR_##second == VR_##first + 1 && VR_##third == VR_##first + 2)
+BLOCK_ASSERT(ACTUATOR_CHANNELS == 3 &&
+             BY_CHANNEL(tip_force_command, tip_moment_command, hub_torque_command) &&
+             BY_CHANNEL(tip_force, tip_moment, hub_torque) &&
+             BY_CHANNEL(tip_force_ideal, tip_moment_ideal, hub_torque_ideal) &&
+             BY_CHANNEL(effectiveness_1, effectiveness_2, effectiveness_3),
+             commands_and_outputs_are_consecutive_by_channel);
 
 static ActuatorChannel channel_parameters(const double *values, int i)
 {
@@ -118,35 +126,19 @@ static size_t arrays(void *core, BlockArray out[BLOCK_MAX_ARRAYS])
     return 1;
 }
 
-static void commands_of(const double *values, double commands[ACTUATOR_CHANNELS])
-{
-    int i;
-    for (i = 0; i < ACTUATOR_CHANNELS; ++i) commands[i] = values[CHANNEL[i].command];
-}
-
 static BlockStatus outputs(const void *core, double time, double *values, unsigned group,
                            BlockMessage message)
 {
-    double commands[ACTUATOR_CHANNELS], tau[ACTUATOR_CHANNELS], ideal[ACTUATOR_CHANNELS],
-        effectiveness[ACTUATOR_CHANNELS];
-    int i;
     (void)group; (void)message;
-    commands_of(values, commands);
-    actuator_evaluate((const ActuatorCore *)core, time, commands, tau, ideal, effectiveness);
-    for (i = 0; i < ACTUATOR_CHANNELS; ++i) {
-        values[CHANNEL[i].tau] = tau[i];
-        values[CHANNEL[i].ideal] = ideal[i];
-        values[CHANNEL[i].effectiveness_output] = effectiveness[i];
-    }
+    actuator_evaluate((const ActuatorCore *)core, time, &values[VR_tip_force_command],
+                      &values[VR_tip_force], &values[VR_tip_force_ideal], &values[VR_effectiveness_1]);
     return BLOCK_OK;
 }
 
 static BlockStatus step(void *core, double time, double h, const double *values, BlockMessage message)
 {
-    double commands[ACTUATOR_CHANNELS];
     (void)h; (void)message;
-    commands_of(values, commands);
-    actuator_commit((ActuatorCore *)core, time, commands);
+    actuator_commit((ActuatorCore *)core, time, &values[VR_tip_force_command]);
     return BLOCK_OK;
 }
 

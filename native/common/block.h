@@ -63,6 +63,10 @@ typedef struct {
     size_t count;
 } BlockArray;
 
+/* a check at compile time (C99 has no static_assert): the build stops where `condition` is
+ * false, with `what` (an identifier saying what must hold) in the compiler's message */
+#define BLOCK_ASSERT(condition, what) typedef char what[(condition) ? 1 : -1]
+
 /* at most this many arrays and output groups per block */
 #define BLOCK_MAX_ARRAYS 16
 #define BLOCK_MAX_GROUPS 8

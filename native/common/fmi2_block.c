@@ -60,10 +60,12 @@ typedef struct {
 } BlockState;
 
 /* what a Real get or set of a value reference must check, one word per value reference built
- * at instantiation (no walk of the variable table per call): the output's group bit (ready when
- * that group is fresh), ACCESS_NOT_REAL (the checked path: a refusal), ACCESS_REAL_INPUT (set
- * directly when finite) */
+ * at instantiation (no walk of the variable table per call): an output's group bit (ready when
+ * that group is fresh) and its group's number (ACCESS_GROUP), ACCESS_NOT_REAL (the checked
+ * path: a refusal), ACCESS_REAL_INPUT (set directly when finite) */
 #define ACCESS_GROUPS ((1u << BLOCK_MAX_GROUPS) - 1u)
+#define ACCESS_GROUP_SHIFT BLOCK_MAX_GROUPS
+#define ACCESS_GROUP(access) (((access) >> ACCESS_GROUP_SHIFT) & ACCESS_GROUPS)
 #define ACCESS_REAL_INPUT (1u << 30)
 #define ACCESS_NOT_REAL (1u << 31)
 #define ACCESS_GET (ACCESS_GROUPS | ACCESS_NOT_REAL) /* never in `fresh` but the groups' bits */
@@ -310,9 +312,10 @@ static void fill_access(unsigned *access)
     size_t vr;
     for (vr = 0; vr < BLOCK.n_variables; ++vr) {
         const BlockVariable *v = &BLOCK.variables[vr];
-        if (v->type != BLOCK_REAL) access[vr] = ACCESS_NOT_REAL;
-        else if (v->causality == BLOCK_OUTPUT) access[vr] = 1u << group_of((fmi2ValueReference)vr);
-        else access[vr] = v->causality == BLOCK_INPUT ? ACCESS_REAL_INPUT : 0u;
+        const unsigned group = group_of((fmi2ValueReference)vr);
+        access[vr] = v->type != BLOCK_REAL ? ACCESS_NOT_REAL : 0u;
+        if (v->causality == BLOCK_OUTPUT) access[vr] |= 1u << group | group << ACCESS_GROUP_SHIFT;
+        else if (v->causality == BLOCK_INPUT && v->type == BLOCK_REAL) access[vr] = ACCESS_REAL_INPUT;
     }
 }
 
@@ -447,6 +450,12 @@ static fmi2Status check_arrays(Instance *inst, const fmi2ValueReference vr[], si
     return ALLOWED(inst, call, states) ? fmi2OK : fmi2Error;
 }
 
+/* the common case of check_arrays(), tested in the caller of every step: the arrays given, not
+ * failed, in an allowed phase (where not, check_arrays decides and logs) */
+#define ARRAYS_READY(inst, vr, values, states)                                                \
+    ((inst) != NULL && (vr) != NULL && (values) != NULL && !(inst)->s.failed &&              \
+     ((1u << (inst)->s.phase) & (states)))
+
 /* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed.
  * On every output read of every step: the common case is two tests and a load. */
 static fmi2Status get_value(Instance *inst, fmi2ValueReference vr, BlockType type, const char *call,
@@ -456,7 +465,7 @@ static fmi2Status get_value(Instance *inst, fmi2ValueReference vr, BlockType typ
                              ? &BLOCK.variables[vr] : variable(inst, vr, type, call);
     if (v == NULL) return fmi2Error;
     if (v->causality == BLOCK_OUTPUT) {
-        const unsigned group = group_of(vr);
+        const unsigned group = ACCESS_GROUP(inst->access[vr]);
         if (!(inst->fresh & (1u << group)) && !refresh_outputs(inst, group, call)) return fmi2Error;
     }
     *out = inst->s.values[vr];
@@ -497,88 +506,133 @@ static fmi2Status set_value(Instance *inst, fmi2ValueReference vr, BlockType typ
     return fmi2OK;
 }
 
+/* the calls by BlockType */
+static const char *const GET_CALL[] = {"fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean"};
+static const char *const SET_CALL[] = {"fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean"};
+
+/* the checked path of the fmi2Get* of `type`: get_value into value[k..] (fmi2Real, fmi2Integer
+ * or fmi2Boolean by type), from the start (k = 0) the arrays and the state checked first. Six
+ * arguments: the hot paths' calls to it are tail calls. */
+static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size_t k, size_t nvr,
+                             void *value, BlockType type)
+{
+    const char *const call = GET_CALL[type];
+    double x;
+    if (k == 0 && check_arrays(inst, vr, nvr, value, call, ALLOWED_GET) != fmi2OK) return fmi2Error;
+    for (; k < nvr; ++k) {
+        if (get_value(inst, vr[k], type, call, &x) != fmi2OK) return fmi2Error;
+        if (type == BLOCK_REAL) ((fmi2Real *)value)[k] = x;
+        else if (type == BLOCK_INTEGER) ((fmi2Integer *)value)[k] = (fmi2Integer)x;
+        else ((fmi2Boolean *)value)[k] = x != 0.0 ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+/* the checked path of the fmi2Set* of `type`: value[k..] (fmi2Real, fmi2Integer or fmi2Boolean
+ * by type) through set_value, from the start (k = 0) the arrays and the state checked first */
+static fmi2Status set_values(Instance *inst, const fmi2ValueReference vr[], size_t k, size_t nvr,
+                             const void *value, BlockType type)
+{
+    const char *const call = SET_CALL[type];
+    if (k == 0 && check_arrays(inst, vr, nvr, value, call, ALLOWED_SET) != fmi2OK) return fmi2Error;
+    for (; k < nvr; ++k) {
+        const double x = type == BLOCK_REAL ? ((const fmi2Real *)value)[k]
+                         : type == BLOCK_INTEGER ? (double)((const fmi2Integer *)value)[k]
+                         : ((const fmi2Boolean *)value)[k] ? 1.0 : 0.0;
+        if (set_value(inst, vr[k], type, x, call) != fmi2OK) return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+/* the hot path of fmi2GetReal: value[k] = the value of vr[k] from k on while it is a Real
+ * whose value is ready; returns the first k that is not (nvr: all read) */
+static inline size_t get_ready_reals(const Instance *inst, const fmi2ValueReference vr[], size_t k,
+                                     size_t nvr, fmi2Real value[])
+{
+    const unsigned stale = ACCESS_GET & ~inst->fresh, *const access = inst->access;
+    const double *const values = inst->s.values;
+    for (; k < nvr; ++k) {
+        const fmi2ValueReference r = vr[k];
+        if (r >= BLOCK.n_variables || (access[r] & stale)) break;
+        value[k] = values[r];
+    }
+    return k;
+}
+
+/* on every step: two tests and a load per value, between the stretches of ready values
+ * get_value (it computes a stale group, or refuses) */
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     Instance *inst = (Instance *)c;
     size_t k;
-    if (check_arrays(inst, vr, nvr, value, "fmi2GetReal", ALLOWED_GET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k) {
-        const fmi2ValueReference r = vr[k];
-        const unsigned stale = ACCESS_GET & ~inst->fresh; /* here: get_value refreshes groups */
-        if (r < BLOCK.n_variables && !(inst->access[r] & stale))
-            value[k] = inst->s.values[r]; /* the hot path: a Real whose value is ready */
-        else if (get_value(inst, r, BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK)
-            return fmi2Error;
+    if (!ARRAYS_READY(inst, vr, value, ALLOWED_GET))
+        return get_values(inst, vr, 0, nvr, value, BLOCK_REAL);
+    for (k = 0;; ++k) {
+        if ((k = get_ready_reals(inst, vr, k, nvr, value)) == nvr) return fmi2OK;
+        if (get_value(inst, vr[k], BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK) return fmi2Error;
     }
-    return fmi2OK;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    Instance *inst = (Instance *)c;
-    size_t k;
-    double x;
-    if (check_arrays(inst, vr, nvr, value, "fmi2GetInteger", ALLOWED_GET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k) {
-        if (get_value(inst, vr[k], BLOCK_INTEGER, "fmi2GetInteger", &x) != fmi2OK) return fmi2Error;
-        value[k] = (fmi2Integer)x;
-    }
-    return fmi2OK;
+    return get_values((Instance *)c, vr, 0, nvr, value, BLOCK_INTEGER);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
-    Instance *inst = (Instance *)c;
-    size_t k;
-    double x;
-    if (check_arrays(inst, vr, nvr, value, "fmi2GetBoolean", ALLOWED_GET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k) {
-        if (get_value(inst, vr[k], BLOCK_BOOLEAN, "fmi2GetBoolean", &x) != fmi2OK) return fmi2Error;
-        value[k] = x != 0.0 ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return get_values((Instance *)c, vr, 0, nvr, value, BLOCK_BOOLEAN);
 }
 
+/* value x may go straight to vr r (the hot path of fmi2SetReal, as set_value would do it): a
+ * Real input, x finite */
+static inline int settable_input(const unsigned *access, fmi2ValueReference r, double x)
+{
+    return r < BLOCK.n_variables && (access[r] & ACCESS_REAL_INPUT) && isfinite(x);
+}
+
+/* the values of vr[k..] = value[k..] while settable_input; returns the first k that is not
+ * (nvr: all set). A changed value makes the input-dependent outputs stale: the values are
+ * compared only until one has changed, or not at all where those are stale already (after a
+ * step) */
+static inline size_t set_real_inputs(Instance *inst, const fmi2ValueReference vr[], size_t k,
+                                     size_t nvr, const fmi2Real value[])
+{
+    const unsigned *const access = inst->access;
+    double *const values = inst->s.values;
+    if (inst->fresh & inst->input_dependent) {
+        for (; k < nvr && settable_input(access, vr[k], value[k]); ++k) {
+            const int changed = values[vr[k]] != value[k];
+            values[vr[k]] = value[k];
+            if (changed) {
+                inst->fresh &= ~inst->input_dependent;
+                ++k;
+                break;
+            }
+        }
+    }
+    for (; k < nvr && settable_input(access, vr[k], value[k]); ++k) values[vr[k]] = value[k];
+    return k;
+}
+
+/* on every step: a leaf, unless a value is not a finite Real input (then a tail call) */
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     Instance *inst = (Instance *)c;
     size_t k;
-    if (check_arrays(inst, vr, nvr, value, "fmi2SetReal", ALLOWED_SET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k) {
-        const fmi2ValueReference r = vr[k];
-        const double x = value[k];
-        double *const values = inst->s.values; /* here: set_value may replace the instance's arrays */
-        if (r < BLOCK.n_variables && (inst->access[r] & ACCESS_REAL_INPUT) && isfinite(x)) {
-            /* the hot path: a finite Real input, as set_value does it */
-            if (values[r] != x) inst->fresh &= ~inst->input_dependent;
-            values[r] = x;
-        } else if (set_value(inst, r, BLOCK_REAL, x, "fmi2SetReal") != fmi2OK) {
-            return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    if (!ARRAYS_READY(inst, vr, value, ALLOWED_SET))
+        return set_values(inst, vr, 0, nvr, value, BLOCK_REAL);
+    k = set_real_inputs(inst, vr, 0, nvr, value); /* stopped at 0: set_values checks again, silently */
+    return k == nvr ? fmi2OK : set_values(inst, vr, k, nvr, value, BLOCK_REAL);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
-    Instance *inst = (Instance *)c;
-    size_t k;
-    if (check_arrays(inst, vr, nvr, value, "fmi2SetInteger", ALLOWED_SET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k)
-        if (set_value(inst, vr[k], BLOCK_INTEGER, (double)value[k], "fmi2SetInteger") != fmi2OK)
-            return fmi2Error;
-    return fmi2OK;
+    return set_values((Instance *)c, vr, 0, nvr, value, BLOCK_INTEGER);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
 {
-    Instance *inst = (Instance *)c;
-    size_t k;
-    if (check_arrays(inst, vr, nvr, value, "fmi2SetBoolean", ALLOWED_SET) != fmi2OK) return fmi2Error;
-    for (k = 0; k < nvr; ++k)
-        if (set_value(inst, vr[k], BLOCK_BOOLEAN, value[k] ? 1.0 : 0.0, "fmi2SetBoolean") != fmi2OK)
-            return fmi2Error;
-    return fmi2OK;
+    return set_values((Instance *)c, vr, 0, nvr, value, BLOCK_BOOLEAN);
 }
 
 /* the String functions and the derivative functions: these FMUs have no such variables */

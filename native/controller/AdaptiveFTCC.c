@@ -12,6 +12,8 @@
 #include "AdaptiveFTCC_description.h"
 #include "ftc_block.h"
 
+FTC_CONSECUTIVE_INPUTS_AND_OUTPUTS;
+
 static const FtcReferences REFERENCES = {
     FTC_SHARED_REFERENCES(FTC_ADAPTIVE),
     .phi = FTC_TRIPLE(phi), .varphi = FTC_TRIPLE(varphi), .varrho = FTC_NO_TRIPLE,

@@ -13,6 +13,8 @@
 #include "BaselineControllerC_description.h"
 #include "ftc_block.h"
 
+FTC_CONSECUTIVE_INPUTS_AND_OUTPUTS;
+
 static const FtcReferences REFERENCES = {
     FTC_SHARED_REFERENCES(FTC_BASELINE),
     .phi = FTC_NO_TRIPLE, .varphi = FTC_NO_TRIPLE, .varrho = FTC_TRIPLE(varrho),

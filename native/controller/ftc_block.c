@@ -122,19 +122,12 @@ BlockStatus ftc_block_check_state(const void *core, const double *values, BlockM
     return BLOCK_OK;
 }
 
-static void measurements_of(const FtcReferences *r, const double *values,
-                            double m[FTC_N_MEASUREMENTS])
-{
-    int i;
-    for (i = 0; i < FTC_N_MEASUREMENTS; ++i) m[i] = values[r->measurements[i]];
-}
-
 BlockStatus ftc_block_outputs(const void *core, double time, double *values, unsigned group,
                               BlockMessage message)
 {
     const FtcBlock *block = (const FtcBlock *)core;
     const FtcReferences *r = block->references;
-    double m[FTC_N_MEASUREMENTS], first[FTC_N_CHANNELS], second[FTC_N_CHANNELS];
+    double first[FTC_N_CHANNELS], second[FTC_N_CHANNELS];
     char prefix[64];
     FtcMessage text;
     int i;
@@ -146,14 +139,11 @@ BlockStatus ftc_block_outputs(const void *core, double time, double *values, uns
         }
         return BLOCK_OK;
     }
-    measurements_of(r, values, m);
-    if (ftc_evaluate(&block->law, time, m, first, second, text)) {
+    /* in place (ftc_block.h): a refused evaluation writes nothing */
+    if (ftc_evaluate(&block->law, time, &values[r->measurements], &values[r->commands],
+                     &values[r->varpi], text)) {
         snprintf(prefix, sizeof prefix, "t = %.9g s: ", time);
         return refuse(message, prefix, text);
-    }
-    for (i = 0; i < FTC_N_CHANNELS; ++i) {
-        values[r->commands[i]] = first[i];
-        values[r->varpi[i]] = second[i];
     }
     return BLOCK_OK;
 }
@@ -162,13 +152,11 @@ BlockStatus ftc_block_step(void *core, double time, double h, const double *valu
                            BlockMessage message)
 {
     FtcBlock *block = (FtcBlock *)core;
-    double m[FTC_N_MEASUREMENTS];
     char prefix[96];
     FtcMessage text;
-    measurements_of(block->references, values, m);
     /* a time not later than the held sample, too many RK4 sub-steps: the step cannot be taken
      * (the master may roll back and retry, smaller), as the Python twin discards it */
-    if (ftc_do_step(&block->law, time, h, m, text)) {
+    if (ftc_do_step(&block->law, time, h, &values[block->references->measurements], text)) {
         snprintf(prefix, sizeof prefix, "doStep from t = %.9g s (step %.9g s) failed: ", time, h);
         refuse(message, prefix, text);
         return BLOCK_DISCARD;

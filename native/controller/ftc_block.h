@@ -21,26 +21,41 @@
 #define FTC_NO_TRIPLE {NO_VARIABLE, NO_VARIABLE, NO_VARIABLE}
 #define FTC_SHARED_REFERENCES(law_kind)                                                       \
     .kind = law_kind,                                                                        \
-    .measurements = {VR_theta, VR_theta_dot, VR_gamma_tip, VR_gamma_tip_dot,                 \
-                     VR_gamma_slope_tip, VR_gamma_slope_tip_dot, VR_alpha_tip,               \
-                     VR_alpha_tip_dot, VR_alpha_slope_tip, VR_alpha_slope_tip_dot,           \
-                     VR_x_tip_dot},                                                          \
+    .measurements = VR_theta,                                                                \
     .k = VR_k, .k1 = VR_k1, .k2 = VR_k2, .k3 = VR_k3, .k4 = VR_k4, .K = VR_K, .M = VR_M,      \
     .EI = VR_EI, .J = VR_J, .I_h = VR_I_h, .arm_length = VR_arm_length, .theta_d = VR_theta_d, \
     .derivative_mode = VR_derivative_mode,                                                   \
-    .commands = {VR_tip_force_command, VR_tip_moment_command, VR_hub_torque_command},        \
-    .varpi = FTC_TRIPLE(varpi)
+    .commands = VR_tip_force_command, .varpi = VR_varpi_1
+
+/* what ftc_block.c reads and writes in place (no copy per call), stated at file scope in each
+ * adapter: the measurement inputs consecutive in MEASUREMENT_NAMES order, the commands and
+ * varpi outputs each consecutive by channel */
+#define FTC_FOLLOWS(a, b) (VR_##b == VR_##a + 1)
+#define FTC_CONSECUTIVE_INPUTS_AND_OUTPUTS                                                    \
+    BLOCK_ASSERT(FTC_FOLLOWS(theta, theta_dot) && FTC_FOLLOWS(theta_dot, gamma_tip) &&        \
+                 FTC_FOLLOWS(gamma_tip, gamma_tip_dot) &&                                     \
+                 FTC_FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&                               \
+                 FTC_FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&                         \
+                 FTC_FOLLOWS(gamma_slope_tip_dot, alpha_tip) &&                               \
+                 FTC_FOLLOWS(alpha_tip, alpha_tip_dot) &&                                     \
+                 FTC_FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&                               \
+                 FTC_FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&                         \
+                 FTC_FOLLOWS(alpha_slope_tip_dot, x_tip_dot) &&                               \
+                 FTC_FOLLOWS(tip_force_command, tip_moment_command) &&                        \
+                 FTC_FOLLOWS(tip_moment_command, hub_torque_command) &&                       \
+                 FTC_FOLLOWS(varpi_1, varpi_2) && FTC_FOLLOWS(varpi_2, varpi_3),               \
+                 ftc_measurements_commands_and_varpi_are_consecutive)
 
 /* the value references of one controller FMU, by what they are */
 typedef struct {
     FtcKind kind;
-    int measurements[FTC_N_MEASUREMENTS]; /* inputs, in MEASUREMENT_NAMES order */
+    int measurements; /* the first of the inputs, in MEASUREMENT_NAMES order */
     int k, k1, k2, k3, k4;
     int phi[FTC_N_CHANNELS], varphi[FTC_N_CHANNELS], varrho[FTC_N_CHANNELS];
     int omega, K, M, EI, J, I_h, arm_length;
     int theta_d, derivative_mode;
     int qhat_initial[FTC_N_CHANNELS], Qhat_initial[FTC_N_CHANNELS];
-    int commands[FTC_N_CHANNELS], varpi[FTC_N_CHANNELS]; /* output group 0 (feedthrough) */
+    int commands, varpi; /* the first of each by channel: output group 0 (feedthrough) */
     int qhat[FTC_N_CHANNELS], Qhat[FTC_N_CHANNELS];      /* output group 1 (the state) */
 } FtcReferences;
 

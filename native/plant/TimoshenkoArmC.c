@@ -22,11 +22,17 @@
 /* the output groups (those of the Python FMU): what a read brings up to date together */
 enum { GROUP_MEASUREMENTS, GROUP_ENERGY, GROUP_POWER, GROUP_PROFILES, N_GROUPS };
 
-/* the measurements in the core's order (fmus/interface.py MEASUREMENT_NAMES) */
-static const fmi2ValueReference MEASUREMENT[ARM_N_MEASUREMENTS] = {
-    VR_theta, VR_theta_dot, VR_gamma_tip, VR_gamma_tip_dot, VR_gamma_slope_tip,
-    VR_gamma_slope_tip_dot, VR_alpha_tip, VR_alpha_tip_dot, VR_alpha_slope_tip,
-    VR_alpha_slope_tip_dot, VR_x_tip_dot};
+/* the measurements are consecutive outputs in the core's order (fmus/interface.py
+ * MEASUREMENT_NAMES) from VR_theta on: the core writes them in place */
+#define FOLLOWS(a, b) (VR_##b == VR_##a + 1)
+BLOCK_ASSERT(FOLLOWS(theta, theta_dot) && FOLLOWS(theta_dot, gamma_tip) &&
+             FOLLOWS(gamma_tip, gamma_tip_dot) && FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&
+             FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&
+             FOLLOWS(gamma_slope_tip_dot, alpha_tip) && FOLLOWS(alpha_tip, alpha_tip_dot) &&
+             FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&
+             FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&
+             FOLLOWS(alpha_slope_tip_dot, x_tip_dot) && VR_x_tip_dot - VR_theta + 1 == ARM_N_MEASUREMENTS,
+             measurements_are_consecutive_in_the_cores_order);
 
 static ArmParameters parameters_of(const double *values)
 {
@@ -183,14 +189,12 @@ static BlockStatus outputs(const void *core, double time, double *values, unsign
                            BlockMessage message)
 {
     const ArmModel *arm = (const ArmModel *)core;
-    double measurements[ARM_N_MEASUREMENTS], forces_now[3];
+    double forces_now[3];
     ArmHeldForces forces;
-    int i;
     (void)message;
     switch (group) {
     case GROUP_MEASUREMENTS:
-        arm_measurement_vector(arm, measurements);
-        for (i = 0; i < ARM_N_MEASUREMENTS; ++i) values[MEASUREMENT[i]] = measurements[i];
+        arm_measurement_vector(arm, &values[VR_theta]);
         break;
     case GROUP_ENERGY:
         values[VR_energy] = arm_energy(arm);
