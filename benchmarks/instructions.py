@@ -3,8 +3,10 @@ drift (+-30 % on a shared 2-core machine), so a few-percent change is seen.
 
     python -m benchmarks.instructions                        # this checkout
     python -m benchmarks.instructions /path/to/old/checkout  # and another one, alternated
+    python -m benchmarks.instructions --blocks native        # the native (C) blocks' run
 
-Each checkout needs its own environment in ``.venv`` (``pip install -e .``). For each, the
+Each checkout needs its own environment in ``.venv`` (``pip install -e .``; the checkout's own
+code is imported first, whatever the environment's install points at). For each, the
 paper's closed loop runs in a fresh process for two lengths (``--short``, ``--long`` seconds of
 simulated time at H = 1 ms); the difference of the two totals over the difference of the step
 counts is the cost of one communication step (the FMUs' doSteps, the exchange, the recording
@@ -29,21 +31,27 @@ STEP = 1e-3
 _RUN = ("import os, sys\n"
         "from orchestration import simulate_system\n"
         "simulate_system('paper', stop_time=float(sys.argv[1]), figures=False,\n"
-        "                fmu_dir=sys.argv[2])\n"
+        "                fmu_dir=sys.argv[2], blocks=sys.argv[3])\n"
         "os._exit(0)\n")
 _COLLECTED = re.compile(r"Collected\s*:\s*(\d+)")
 
 
-def instructions(checkout: Path, stop_time: float, fmu_dir: Path, cache: Path) -> int:
-    """Instructions callgrind counts for one fresh process running the paper to ``stop_time``."""
+def instructions(checkout: Path, stop_time: float, fmu_dir: Path, cache: Path,
+                 blocks: str = "python", keep: Path | None = None) -> int:
+    """Instructions callgrind counts for one fresh process running the paper to ``stop_time``
+    on ``blocks`` ("python" or "native"); callgrind's output copied to ``keep`` if given."""
     with tempfile.TemporaryDirectory(prefix="timoshenko_callgrind_") as folder:
         script = Path(folder) / "run.py"
         script.write_text(_RUN)
         command = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={folder}/out",
                    str(checkout / ".venv" / "bin" / "python"), str(script), repr(stop_time),
-                   str(fmu_dir)]
+                   str(fmu_dir), blocks]
+        path = os.pathsep.join([str(checkout), *filter(None, [os.environ.get("PYTHONPATH")])])
         done = subprocess.run(command, cwd=checkout, capture_output=True, text=True,
-                              env={**os.environ, "TIMOSHENKO_COSIM_CACHE": str(cache)})
+                              env={**os.environ, "TIMOSHENKO_COSIM_CACHE": str(cache),
+                                   "PYTHONPATH": path})
+        if keep is not None and done.returncode == 0:
+            shutil.copyfile(Path(folder) / "out", keep)
     found = _COLLECTED.search(done.stderr)
     if done.returncode != 0 or found is None:
         sys.exit(f"error: callgrind run failed in {checkout} (exit {done.returncode}):\n"
@@ -51,14 +59,24 @@ def instructions(checkout: Path, stop_time: float, fmu_dir: Path, cache: Path) -
     return int(found.group(1))
 
 
-def measure(checkout: Path, short: float, long: float) -> tuple[float, float]:
-    """(fixed instructions of a fresh process, instructions per communication step)."""
+def build_and_cache(checkout: Path, warm_time: float, blocks: str = "python") -> tuple[Path, Path]:
+    """The checkout's FMUs built (with the native twins for ``blocks="native"``) and a cache of
+    its own filled by one run of ``warm_time`` s (the extraction, the kernel): (FMU folder,
+    cache folder)."""
     fmu_dir = checkout / "build" / "benchmark-fmus"
-    subprocess.run([str(checkout / ".venv" / "bin" / "timoshenko-cosim"), "build", "--out",
-                    str(fmu_dir)], cwd=checkout, check=True, capture_output=True)
+    native = ["--native"] if blocks == "native" else []
+    subprocess.run([str(checkout / ".venv" / "bin" / "python"), "-m", "orchestration.cli",
+                    "build", *native, "--out", str(fmu_dir)], cwd=checkout, check=True,
+                   capture_output=True)
     cache = Path(tempfile.gettempdir()) / f"timoshenko_callgrind_cache_{os.getpid()}_{checkout.name}"
-    instructions(checkout, short, fmu_dir, cache)  # fills the cache: extraction, kernel build
-    totals = [instructions(checkout, t, fmu_dir, cache) for t in (short, long)]
+    instructions(checkout, warm_time, fmu_dir, cache, blocks)
+    return fmu_dir, cache
+
+
+def measure(checkout: Path, short: float, long: float, blocks: str = "python") -> tuple[float, float]:
+    """(fixed instructions of a fresh process, instructions per communication step)."""
+    fmu_dir, cache = build_and_cache(checkout, short, blocks)
+    totals = [instructions(checkout, t, fmu_dir, cache, blocks) for t in (short, long)]
     shutil.rmtree(cache, ignore_errors=True)
     steps = [round(t / STEP) for t in (short, long)]
     per_step = (totals[1] - totals[0]) / (steps[1] - steps[0])
@@ -70,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("other", nargs="*", type=Path, help="other checkouts to compare")
     parser.add_argument("--short", type=float, default=0.2, help="short run [s] (default 0.2)")
     parser.add_argument("--long", type=float, default=1.2, help="long run [s] (default 1.2)")
+    parser.add_argument("--blocks", choices=("python", "native"), default="python",
+                        help="the pythonfmu blocks (default) or their native twins")
     args = parser.parse_args(argv)
     if shutil.which("valgrind") is None:
         print("error: valgrind not found (apt-get install valgrind)", file=sys.stderr)
@@ -77,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     here = Path(__file__).resolve().parents[1]
     rows = []
     for checkout in [here, *[p.resolve() for p in args.other]]:
-        fixed, per_step = measure(checkout, args.short, args.long)
+        fixed, per_step = measure(checkout, args.short, args.long, args.blocks)
         rows.append((checkout, fixed, per_step, fixed + 10000 * per_step))
         print(f"{checkout}: fixed {fixed / 1e6:.1f} M, per step {per_step / 1e3:.1f} k, "
               f"paper 10 s run {rows[-1][3] / 1e9:.3f} G instructions", flush=True)

@@ -15,7 +15,8 @@
  *           get: fmi2GetReal into the batch's values, each checked finite, copied to slots
  *           set: the slots copied into the batch's values, each transformed one mapped
  *                to factor*value + offset (a connection's transformation / unit conversion;
- *                none: no arithmetic at all), fmi2SetReal
+ *                none: no arithmetic at all), fmi2SetReal (slots that are consecutive and
+ *                unmapped: fmi2SetReal on the store's values in place, the same values)
  *
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
@@ -38,6 +39,7 @@
 #include <limits.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <time.h>
 
 #include "fmi2FunctionTypes.h"
@@ -145,47 +147,60 @@ static int first_not_finite(const double *values, size_t n)
     return (int)i;
 }
 
-/* The call of one batch on the store: its status; a get's non-finite value sets *bad to its
- * index and leaves the store as it was. */
-static fmi2Status call_batch(const cosim_batch *batch, double *store, int *bad)
+/* Bit b (b < 64): set batch b hands fmi2SetReal its values straight from the store, where they
+ * are already in call order (consecutive slots, none mapped): the values it would copy. */
+static uint64_t direct_sets(const cosim_batch *batches, int n_batches)
 {
-    const size_t n = batch->n;
-    double *values = batch->values;
-    const int *slots = batch->slots;
-    fmi2Status status;
-    if (batch->kind == COSIM_GET_REAL) {
-        status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
-        if (status <= fmi2Warning) {
-            if (!all_finite(values, n)) {
-                *bad = first_not_finite(values, n);
-                return status;
-            }
-            for (size_t i = 0; i < n; i++)
-                store[slots[i]] = values[i];
-        }
-        return status;
+    uint64_t direct = 0;
+    for (int b = 0; b < n_batches && b < 64; b++) {
+        const cosim_batch *batch = &batches[b];
+        size_t i = 1;
+        if (batch->kind != COSIM_SET_REAL || batch->n == 0 || batch->n_transformed != 0)
+            continue;
+        while (i < batch->n && batch->slots[i] == batch->slots[0] + (int)i)
+            i++;
+        if (i == batch->n)
+            direct |= (uint64_t)1 << b;
     }
-    for (size_t i = 0; i < n; i++)
-        values[i] = store[slots[i]];
-    for (size_t j = 0; j < batch->n_transformed; j++) {
-        const int i = batch->transformed[j];
-        values[i] = batch->factors[j] * values[i] + batch->offsets[j];
-    }
-    return ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+    return direct;
 }
 
-/* cosim_exchange; inlined with call_ns NULL or not, so the untimed loop tests no clock */
-static inline int exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
-                           cosim_outcome *outcome, long long *call_ns)
+/* cosim_exchange, the set batches in `direct` (direct_sets) from the store. A get's non-finite
+ * value stops the exchange with the store as it was. */
+static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, double *store,
+                    long long k, cosim_outcome *outcome, long long *call_ns)
 {
     for (int b = 0; b < n_batches; b++) {
+        const cosim_batch *batch = &batches[b];
+        const size_t n = batch->n;
+        double *values = batch->values;
+        const int *slots = batch->slots;
         const long long started = call_ns ? now_ns() : 0;
-        int bad = -1;
-        const fmi2Status status = call_batch(&batches[b], store, &bad);
+        fmi2Status status;
+        if (batch->kind == COSIM_GET_REAL) {
+            status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+            if (status <= fmi2Warning) {
+                if (!all_finite(values, n)) {
+                    const int bad = first_not_finite(values, n);
+                    return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, values[bad]);
+                }
+                for (size_t i = 0; i < n; i++)
+                    store[slots[i]] = values[i];
+            }
+        } else if (b < 64 && (direct >> b & 1)) {
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
+                                                          store + slots[0]);
+        } else {
+            for (size_t i = 0; i < n; i++)
+                values[i] = store[slots[i]];
+            for (size_t j = 0; j < batch->n_transformed; j++) {
+                const int i = batch->transformed[j];
+                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+            }
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+        }
         if (call_ns)
             call_ns[b] += now_ns() - started;
-        if (bad >= 0)
-            return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, batches[b].values[bad]);
         if (status > fmi2Warning)
             return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, (int)status, -1, 0.0);
     }
@@ -195,16 +210,17 @@ static inline int exchange(const cosim_batch *batches, int n_batches, double *st
 int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
                    cosim_outcome *outcome, long long *call_ns)
 {
-    return call_ns ? exchange(batches, n_batches, store, k, outcome, call_ns)
-                   : exchange(batches, n_batches, store, k, outcome, NULL);
+    return exchange(batches, n_batches, direct_sets(batches, n_batches), store, k, outcome,
+                    call_ns);
 }
 
-/* cosim_advance, inlined as exchange() is */
-static inline int advance(const cosim_batch *batches, int n_batches,
+/* cosim_advance (the set batches' direct_sets found once per stretch) */
+static int advance(const cosim_batch *batches, int n_batches,
                           const cosim_stepper *steppers, int n_steppers, double *store,
                           double t0, double step, long long k_begin, long long k_end,
                           cosim_outcome *outcome, long long *call_ns)
 {
+    const uint64_t direct = direct_sets(batches, n_batches);
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
@@ -217,7 +233,7 @@ static inline int advance(const cosim_batch *batches, int n_batches,
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
-        if (exchange(batches, n_batches, store, k + 1, outcome, call_ns))
+        if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
             return 1;
     }
     return 0;
@@ -227,10 +243,8 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
                   int n_steppers, double *store, double t0, double step, long long k_begin,
                   long long k_end, cosim_outcome *outcome, long long *call_ns)
 {
-    return call_ns ? advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin,
-                             k_end, outcome, call_ns)
-                   : advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin,
-                             k_end, outcome, NULL);
+    return advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin, k_end,
+                   outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */

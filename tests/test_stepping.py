@@ -145,6 +145,44 @@ def test_both_executors_stop_at_the_same_failing_call(options, expected):
     assert last[0] == "b" and last[1] == ("doStep" if expected[0] == "StepFailure" else "get")
 
 
+@needs_kernel
+def test_set_batches_take_their_values_by_slot_wherever_they_stand():
+    """b's outputs set into a's inputs in reverse slot order, by the 4th and again by the 66th
+    batch of the schedule (61 more reads of a between): both executors make the documented
+    calls with the values of those slots (the compiled loop hands a set batch its values
+    straight from the store only where its slots are consecutive, within the first 64
+    batches)."""
+    def plan(log):
+        a = ScriptedBlock("a", 1, log, n_out=1, n_in=2, gain=1.0)
+        b = ScriptedBlock("b", 2, log, n_out=2, n_in=1, gain=10.0)
+        schedule = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0]),
+                    RealBatch(b, "get", ["y0", "y1"], [1, 2]),
+                    RealBatch(a, "set", ["u1", "u0"], [2, 1]),
+                    *[RealBatch(a, "get", ["y0"], [0]) for _ in range(61)],
+                    RealBatch(a, "set", ["u1", "u0"], [2, 1])]
+        return Plan(schedule, schedule[:2], [a, b], 3, 0.0, 0.1)
+
+    expected, a_inputs, n_steps = [("a", "get", (0,)), ("b", "set", (0.0,))], [0.0, 0.0], 5
+    for k in range(n_steps):
+        expected += [("a", "doStep", k * 0.1, (k + 1) * 0.1 - k * 0.1),
+                     ("b", "doStep", k * 0.1, (k + 1) * 0.1 - k * 0.1)]
+        y_a = 1.0 * (k + 1) + sum(a_inputs)
+        y_b = [10.0 * (k + 1) + y_a + vr for vr in (0, 1)]
+        a_inputs = [y_b[0], y_b[1]]
+        expected += [("a", "get", (0,)), ("b", "set", (y_a,)), ("b", "get", (0, 1)),
+                     ("a", "set", (y_b[1], y_b[0])), *[("a", "get", (0,))] * 61,
+                     ("a", "set", (y_b[1], y_b[0]))]
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        log = []
+        loop = executor_class(plan(log))
+        loop.exchange(0)
+        loop.advance(0, 2)
+        loop.advance(2, n_steps)
+        assert log == expected, executor_class.__name__
+        # the reads after a's inputs were set: a's output on them
+        assert list(loop.store) == [1.0 * n_steps + sum(a_inputs), *y_b], executor_class.__name__
+
+
 def test_python_executor_runs_without_a_compiler(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-anywhere")
     monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", "/nonexistent/cache-for-this-test")

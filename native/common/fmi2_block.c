@@ -255,11 +255,10 @@ static void *checked_core(const double *values, BlockMessage message)
     return core;
 }
 
-/* the core exists (created now if needed); 0 after a logged failure */
-static int ensure_core(Instance *inst, const char *call)
+/* a new core (there is none); 0 after a logged failure */
+static int create_core(Instance *inst, const char *call)
 {
     BlockMessage message;
-    if (inst->s.core != NULL) return 1;
     inst->s.core = checked_core(inst->s.values, message);
     inst->fresh = 0;
     if (inst->s.core == NULL) {
@@ -269,8 +268,14 @@ static int ensure_core(Instance *inst, const char *call)
     return 1;
 }
 
+/* the core exists (created now if needed); 0 after a logged failure */
+static inline int ensure_core(Instance *inst, const char *call)
+{
+    return inst->s.core != NULL || create_core(inst, call);
+}
+
 /* computes the outputs of `group` (not up to date); 0 after a logged failure */
-static int refresh_outputs(Instance *inst, unsigned group, const char *call)
+static inline int refresh_outputs(Instance *inst, unsigned group, const char *call)
 {
     BlockMessage message;
     if (inst->s.failed) return 1; /* the values as they were when it failed */
@@ -559,8 +564,19 @@ static inline size_t get_ready_reals(const Instance *inst, const fmi2ValueRefere
     return k;
 }
 
-/* on every step: two tests and a load per value, between the stretches of ready values
- * get_value (it computes a stale group, or refuses) */
+/* the value of r where get_ready_reals stopped: a Real there is an output of a stale group,
+ * computed now (as get_value does it); anything else get_value refuses */
+static inline fmi2Status get_stale_real(Instance *inst, fmi2ValueReference r, fmi2Real *out)
+{
+    if (r >= BLOCK.n_variables || (inst->access[r] & ACCESS_NOT_REAL))
+        return get_value(inst, r, BLOCK_REAL, "fmi2GetReal", out);
+    if (!refresh_outputs(inst, ACCESS_GROUP(inst->access[r]), "fmi2GetReal")) return fmi2Error;
+    *out = inst->s.values[r];
+    return fmi2OK;
+}
+
+/* on every step: two tests and a load per value, between the stretches of ready values a
+ * stale group computed */
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     Instance *inst = (Instance *)c;
@@ -569,7 +585,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         return get_values(inst, vr, 0, nvr, value, BLOCK_REAL);
     for (k = 0;; ++k) {
         if ((k = get_ready_reals(inst, vr, k, nvr, value)) == nvr) return fmi2OK;
-        if (get_value(inst, vr[k], BLOCK_REAL, "fmi2GetReal", &value[k]) != fmi2OK) return fmi2Error;
+        if (get_stale_real(inst, vr[k], &value[k]) != fmi2OK) return fmi2Error;
     }
 }
 
