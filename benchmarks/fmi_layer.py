@@ -5,10 +5,12 @@ by valgrind's callgrind in the paper's run on ``blocks="native"``.
     python -m benchmarks.fmi_layer                        # this checkout
     python -m benchmarks.fmi_layer /path/to/old/checkout  # and another one
 
-Per checkout (its own ``.venv``, as for benchmarks.instructions), the paper's native run for
-two lengths (``--short``, ``--long`` s at H = 1 ms) in fresh processes; of each, every
-function's own instructions in the FMUs' libraries and every instruction of
-orchestration/stepping.c (wherever callgrind attributes the kernel's code), split into the
+Per checkout (its own ``.venv``, as for benchmarks.instructions), the FMUs and the kernel
+compiled with ``-g`` added (the line tables name each function's file; gcc's code is the same
+with or without), the paper's native run for two lengths (``--short``, ``--long`` s at
+H = 1 ms) in fresh processes; of each, every function's own instructions in the FMUs'
+libraries and every instruction of orchestration/stepping.c (wherever callgrind attributes the
+kernel's code: the body of a function ctypes calls is counted under libffi's), split into the
 cores (the functions of native/*/*_core.c) and the rest: the FMI layer. The difference of the
 two lengths over the difference of their steps is the cost of one communication step. The
 cores' calls into libm (tanh, sin, ...) are in neither; the monolithic loop of the same cores
@@ -18,7 +20,9 @@ cores' calls into libm (tanh, sin, ...) are in neither; the monolithic loop of t
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import shlex
 import shutil
 import sys
 import tempfile
@@ -92,6 +96,14 @@ def layer_per_step(checkout: Path, short: float, long: float):
     return layer, cores, functions
 
 
+def debug_compiler(folder: Path) -> str:
+    """A C compiler command in ``folder``: $CC (or gcc) with -g added."""
+    wrapper = folder / "cc-g"
+    wrapper.write_text(f'#!/bin/sh\nexec {shlex.quote(os.environ.get("CC") or "gcc")} -g "$@"\n')
+    wrapper.chmod(0o755)
+    return str(wrapper)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("other", nargs="*", type=Path, help="other checkouts to compare")
@@ -108,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     here = Path(__file__).resolve().parents[1]
     rows = []
+    tools = tempfile.TemporaryDirectory(prefix="timoshenko_fmi_layer_cc_")
+    os.environ["CC"] = debug_compiler(Path(tools.name))  # the builds and the kernel's
     for checkout in [here, *[p.resolve() for p in args.other]]:
         layer, cores, functions = layer_per_step(checkout, args.short, args.long)
         rows.append(layer)
