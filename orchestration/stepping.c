@@ -214,13 +214,12 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
                     call_ns);
 }
 
-/* cosim_advance (the set batches' direct_sets found once per stretch) */
-static int advance(const cosim_batch *batches, int n_batches,
-                          const cosim_stepper *steppers, int n_steppers, double *store,
-                          double t0, double step, long long k_begin, long long k_end,
-                          cosim_outcome *outcome, long long *call_ns)
+/* cosim_advance, the set batches in `direct` (direct_sets) from the store */
+static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
+                   const cosim_stepper *steppers, int n_steppers, double *store, double t0,
+                   double step, long long k_begin, long long k_end, cosim_outcome *outcome,
+                   long long *call_ns)
 {
-    const uint64_t direct = direct_sets(batches, n_batches);
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
@@ -243,8 +242,8 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
                   int n_steppers, double *store, double t0, double step, long long k_begin,
                   long long k_end, cosim_outcome *outcome, long long *call_ns)
 {
-    return advance(batches, n_batches, steppers, n_steppers, store, t0, step, k_begin, k_end,
-                   outcome, call_ns);
+    return advance(batches, n_batches, direct_sets(batches, n_batches), steppers, n_steppers,
+                   store, t0, step, k_begin, k_end, outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -319,11 +318,12 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             cosim_recording *recordings, int n_recordings,
                             cosim_outcome *outcome)
 {
+    const uint64_t direct = direct_sets(batches, n_batches);
     long long k = k_begin;
     while (k < k_end) {
         const long long due = next_due(recordings, n_recordings, k);
         const long long reached = due < k_end ? due : k_end;
-        if (advance(batches, n_batches, steppers, n_steppers, store, t0, step, k, reached,
+        if (advance(batches, n_batches, direct, steppers, n_steppers, store, t0, step, k, reached,
                     outcome, NULL))
             return 1;
         k = reached;

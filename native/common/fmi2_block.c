@@ -317,10 +317,13 @@ static void fill_access(unsigned *access)
     size_t vr;
     for (vr = 0; vr < BLOCK.n_variables; ++vr) {
         const BlockVariable *v = &BLOCK.variables[vr];
-        const unsigned group = group_of((fmi2ValueReference)vr);
         access[vr] = v->type != BLOCK_REAL ? ACCESS_NOT_REAL : 0u;
-        if (v->causality == BLOCK_OUTPUT) access[vr] |= 1u << group | group << ACCESS_GROUP_SHIFT;
-        else if (v->causality == BLOCK_INPUT && v->type == BLOCK_REAL) access[vr] = ACCESS_REAL_INPUT;
+        if (v->causality == BLOCK_OUTPUT) {
+            const unsigned group = group_of((fmi2ValueReference)vr);
+            access[vr] |= (1u << group) | (group << ACCESS_GROUP_SHIFT);
+        } else if (v->causality == BLOCK_INPUT && v->type == BLOCK_REAL) {
+            access[vr] = ACCESS_REAL_INPUT;
+        }
     }
 }
 
@@ -461,8 +464,8 @@ static fmi2Status check_arrays(Instance *inst, const fmi2ValueReference vr[], si
     ((inst) != NULL && (vr) != NULL && (values) != NULL && !(inst)->s.failed &&              \
      ((1u << (inst)->s.phase) & (states)))
 
-/* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed.
- * On every output read of every step: the common case is two tests and a load. */
+/* reads the value of vr, of `type`, into *out (as a double); outputs computed if needed. The
+ * checked path of every get (fmi2GetReal's hot path is get_ready_reals). */
 static fmi2Status get_value(Instance *inst, fmi2ValueReference vr, BlockType type, const char *call,
                             double *out)
 {
