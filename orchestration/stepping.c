@@ -129,12 +129,13 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
 }
 
 /* Whether the n values are all finite, in one pass without a branch per value: x * 0 is 0 for
- * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact. */
+ * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact (two at a time:
+ * half the loop's own instructions). */
 static int all_finite(const double *values, size_t n)
 {
-    double sum_of_zeros = 0.0;
-    for (size_t i = 0; i < n; i++)
-        sum_of_zeros += values[i] * 0.0;
+    double sum_of_zeros = n % 2 ? values[n - 1] * 0.0 : 0.0;
+    for (size_t i = 0; i + 1 < n; i += 2)
+        sum_of_zeros += values[i] * 0.0 + values[i + 1] * 0.0;
     return sum_of_zeros == 0.0;
 }
 
@@ -147,15 +148,16 @@ static int first_not_finite(const double *values, size_t n)
     return (int)i;
 }
 
-/* Bit b (b < 64): set batch b hands fmi2SetReal its values straight from the store, where they
- * are already in call order (consecutive slots, none mapped): the values it would copy. */
-static uint64_t direct_sets(const cosim_batch *batches, int n_batches)
+/* Bit b (b < 64): batch b's values are in call order in the store (consecutive slots, for a
+ * set none mapped). A set hands fmi2SetReal the store's values in place (the values it would
+ * copy), a get copies its values there without the slots. */
+static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
 {
     uint64_t direct = 0;
     for (int b = 0; b < n_batches && b < 64; b++) {
         const cosim_batch *batch = &batches[b];
         size_t i = 1;
-        if (batch->kind != COSIM_SET_REAL || batch->n == 0 || batch->n_transformed != 0)
+        if (batch->n == 0 || (batch->kind == COSIM_SET_REAL && batch->n_transformed != 0))
             continue;
         while (i < batch->n && batch->slots[i] == batch->slots[0] + (int)i)
             i++;
@@ -165,8 +167,8 @@ static uint64_t direct_sets(const cosim_batch *batches, int n_batches)
     return direct;
 }
 
-/* cosim_exchange, the set batches in `direct` (direct_sets) from the store. A get's non-finite
- * value stops the exchange with the store as it was. */
+/* cosim_exchange, the batches in `direct` (direct_batches) on the store in place. A get's
+ * non-finite value stops the exchange with the store as it was. */
 static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, double *store,
                     long long k, cosim_outcome *outcome, long long *call_ns)
 {
@@ -184,8 +186,14 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                     const int bad = first_not_finite(values, n);
                     return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, values[bad]);
                 }
-                for (size_t i = 0; i < n; i++)
-                    store[slots[i]] = values[i];
+                if (b < 64 && (direct >> b & 1)) {
+                    double *to = store + slots[0];
+                    for (size_t i = 0; i < n; i++)
+                        to[i] = values[i];
+                } else {
+                    for (size_t i = 0; i < n; i++)
+                        store[slots[i]] = values[i];
+                }
             }
         } else if (b < 64 && (direct >> b & 1)) {
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
@@ -210,11 +218,11 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
 int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
                    cosim_outcome *outcome, long long *call_ns)
 {
-    return exchange(batches, n_batches, direct_sets(batches, n_batches), store, k, outcome,
+    return exchange(batches, n_batches, direct_batches(batches, n_batches), store, k, outcome,
                     call_ns);
 }
 
-/* cosim_advance, the set batches in `direct` (direct_sets) from the store */
+/* cosim_advance, the batches in `direct` (direct_batches) on the store in place */
 static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
                    const cosim_stepper *steppers, int n_steppers, double *store, double t0,
                    double step, long long k_begin, long long k_end, cosim_outcome *outcome,
@@ -242,7 +250,7 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
                   int n_steppers, double *store, double t0, double step, long long k_begin,
                   long long k_end, cosim_outcome *outcome, long long *call_ns)
 {
-    return advance(batches, n_batches, direct_sets(batches, n_batches), steppers, n_steppers,
+    return advance(batches, n_batches, direct_batches(batches, n_batches), steppers, n_steppers,
                    store, t0, step, k_begin, k_end, outcome, call_ns);
 }
 
@@ -318,7 +326,7 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             cosim_recording *recordings, int n_recordings,
                             cosim_outcome *outcome)
 {
-    const uint64_t direct = direct_sets(batches, n_batches);
+    const uint64_t direct = direct_batches(batches, n_batches);
     long long k = k_begin;
     while (k < k_end) {
         const long long due = next_due(recordings, n_recordings, k);

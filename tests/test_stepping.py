@@ -36,14 +36,15 @@ class ScriptedBlock:
 
     Its outputs (valueReferences 0..n_out-1) are ``gain * (steps taken) + input sum``; it
     returns ``status`` from the doStep numbered ``fail_step`` and NaN from the get after
-    ``nan_after`` steps.
+    ``nan_after`` steps (only for output ``nan_only`` where given).
     """
 
     def __init__(self, name, handle, log, n_out=1, n_in=1, gain=1.0, fail_step=None,
-                 status=3, nan_after=None):
+                 status=3, nan_after=None, nan_only=None):
         self.name, self.log, self.gain = name, log, gain
         self.steps, self.inputs = 0, [0.0] * n_in
         self.fail_step, self.status, self.nan_after = fail_step, status, nan_after
+        self.nan_only = nan_only
         self.variables = {**{f"y{i}": SimpleNamespace(valueReference=i) for i in range(n_out)},
                           **{f"u{i}": SimpleNamespace(valueReference=100 + i) for i in range(n_in)}}
         callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
@@ -56,7 +57,8 @@ class ScriptedBlock:
     def _get(self, component, vrs, n, values):
         nan = self.nan_after is not None and self.steps >= self.nan_after
         for i in range(n):
-            values[i] = float("nan") if nan else self.gain * self.steps + sum(self.inputs) + vrs[i]
+            values[i] = (float("nan") if nan and self.nan_only in (None, vrs[i])
+                         else self.gain * self.steps + sum(self.inputs) + vrs[i])
         self.log.append((self.name, "get", tuple(vrs[i] for i in range(n))))
         return 0
 
@@ -181,6 +183,37 @@ def test_set_batches_take_their_values_by_slot_wherever_they_stand():
         assert log == expected, executor_class.__name__
         # the reads after a's inputs were set: a's output on them
         assert list(loop.store) == [1.0 * n_steps + sum(a_inputs), *y_b], executor_class.__name__
+
+
+@needs_kernel
+@pytest.mark.parametrize("n_out, nan_only", [(1, 0), (2, 1), (3, 0), (3, 2), (4, 3)])
+def test_a_non_finite_output_anywhere_in_a_batch_stops_both_executors_alike(n_out, nan_only):
+    """b's output y<nan_only> alone NaN from t_2, in a batch of n_out: both executors stop at
+    the same call naming it, the store as it was before that get."""
+    def plan(log):
+        a = ScriptedBlock("a", 1, log, n_out=1, n_in=n_out, gain=1.0)
+        b = ScriptedBlock("b", 2, log, n_out=n_out, n_in=1, gain=10.0, nan_after=2,
+                          nan_only=nan_only)
+        outputs, slots = [f"y{i}" for i in range(n_out)], list(range(1, n_out + 1))
+        schedule = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0]),
+                    RealBatch(b, "get", outputs, slots),
+                    RealBatch(a, "set", [f"u{i}" for i in range(n_out)], slots)]
+        return Plan(schedule, schedule[:2], [a, b], n_out + 1, 0.0, 0.1)
+
+    runs = []
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        loop = executor_class(plan([]))
+        loop.exchange(0)
+        with pytest.raises(NonFiniteOutput) as info:
+            loop.advance(0, 4)
+        runs.append((info.value.name, info.value.k, list(loop.store)))
+    assert runs[0] == runs[1]
+    name, k, store = runs[0]
+    assert (name, k) == (f"y{nan_only}", 2)
+    y_a = [1.0 * 1 + 0.0, None]                          # a's output at t_1 (no inputs yet)
+    y_b = [10.0 * 1 + y_a[0] + vr for vr in range(n_out)]  # b's at t_1, set into a
+    y_a[1] = 1.0 * 2 + sum(y_b)                           # a's output at t_2
+    assert store == [y_a[1], *y_b]  # b's outputs of t_1: its failing get at t_2 stored nothing
 
 
 def test_python_executor_runs_without_a_compiler(monkeypatch):
