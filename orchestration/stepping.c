@@ -148,6 +148,17 @@ static int first_not_finite(const double *values, size_t n)
     return (int)i;
 }
 
+/* Whether the batch has values and its slots are consecutive: slots[i] = slots[0] + i. */
+static int consecutive(const cosim_batch *batch)
+{
+    size_t i = 1;
+    if (batch->n == 0)
+        return 0;
+    while (i < batch->n && batch->slots[i] == batch->slots[0] + (int)i)
+        i++;
+    return i == batch->n;
+}
+
 /* Bit b (b < 64): batch b's values are in call order in the store (consecutive slots, for a
  * set none mapped). A set hands fmi2SetReal the store's values in place (the values it would
  * copy), a get copies its values there without the slots. */
@@ -156,12 +167,7 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     uint64_t direct = 0;
     for (int b = 0; b < n_batches && b < 64; b++) {
         const cosim_batch *batch = &batches[b];
-        size_t i = 1;
-        if (batch->n == 0 || (batch->kind == COSIM_SET_REAL && batch->n_transformed != 0))
-            continue;
-        while (i < batch->n && batch->slots[i] == batch->slots[0] + (int)i)
-            i++;
-        if (i == batch->n)
+        if ((batch->kind == COSIM_GET_REAL || batch->n_transformed == 0) && consecutive(batch))
             direct |= (uint64_t)1 << b;
     }
     return direct;
@@ -266,27 +272,46 @@ static int inside(const cosim_recording *rec, const double *row)
     return 1;
 }
 
-/* The rows due at t_k = t0 + k*H (the time as the Python recorder computes it): 0, or 1 for a
- * failed call (a full buffer is a caller's error: status fmi2Fatal, element -1), or 2 after a
- * row outside its bounds. */
-int cosim_record(cosim_recording *recordings, int n_recordings, double t0, double step,
-                 long long k, cosim_outcome *outcome)
+/* Bit j (j < 64, the batches of all the recordings counted in order): batch j's columns are
+ * consecutive, so its fmi2GetReal writes them into the row in place (a row counts once all its
+ * calls succeeded: what a failed one leaves is never taken). */
+static uint64_t direct_columns(const cosim_recording *recordings, int n_recordings)
 {
+    uint64_t direct = 0;
+    int j = 0;
+    for (int r = 0; r < n_recordings; r++) {
+        for (int b = 0; b < recordings[r].n_batches; b++, j++) {
+            if (j < 64 && consecutive(&recordings[r].batches[b]))
+                direct |= (uint64_t)1 << j;
+        }
+    }
+    return direct;
+}
+
+/* cosim_record, the batches in `direct` (direct_columns) into the row in place */
+static int record(cosim_recording *recordings, int n_recordings, uint64_t direct, double t0,
+                  double step, long long k, cosim_outcome *outcome)
+{
+    int j = 0; /* the batch's number over all the recordings */
     for (int r = 0; r < n_recordings; r++) {
         cosim_recording *rec = &recordings[r];
-        if (k % rec->every != 0 && k != rec->k_last)
+        if (k % rec->every != 0 && k != rec->k_last) {
+            j += rec->n_batches;
             continue;
+        }
         if (rec->filled >= rec->capacity)
             return stop(outcome, k, COSIM_PHASE_RECORD, r, fmi2Fatal, -1, 0.0);
         double *row = rec->rows + (size_t)rec->filled * rec->width;
         row[0] = t0 + (double)k * step;
-        for (int b = 0; b < rec->n_batches; b++) {
+        for (int b = 0; b < rec->n_batches; b++, j++) {
             const cosim_batch *batch = &rec->batches[b];
+            const int in_place = j < 64 && (direct >> j & 1);
             const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(
-                batch->component, batch->vrs, batch->n, batch->values);
+                batch->component, batch->vrs, batch->n,
+                in_place ? row + batch->slots[0] : batch->values);
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
-            for (size_t i = 0; i < batch->n; i++)
+            for (size_t i = 0; !in_place && i < batch->n; i++)
                 row[batch->slots[i]] = batch->values[i];
         }
         rec->filled++;
@@ -296,6 +321,16 @@ int cosim_record(cosim_recording *recordings, int n_recordings, double t0, doubl
         }
     }
     return 0;
+}
+
+/* The rows due at t_k = t0 + k*H (the time as the Python recorder computes it): 0, or 1 for a
+ * failed call (a full buffer is a caller's error: status fmi2Fatal, element -1), or 2 after a
+ * row outside its bounds. */
+int cosim_record(cosim_recording *recordings, int n_recordings, double t0, double step,
+                 long long k, cosim_outcome *outcome)
+{
+    return record(recordings, n_recordings, direct_columns(recordings, n_recordings), t0, step, k,
+                  outcome);
 }
 
 /* The first point k' > k at which one of the recordings is due (k' a multiple of its interval,
@@ -327,6 +362,7 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             cosim_outcome *outcome)
 {
     const uint64_t direct = direct_batches(batches, n_batches);
+    const uint64_t direct_rows = direct_columns(recordings, n_recordings);
     long long k = k_begin;
     while (k < k_end) {
         const long long due = next_due(recordings, n_recordings, k);
@@ -336,7 +372,8 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
             return 1;
         k = reached;
         if (k == due) {
-            const int recorded = cosim_record(recordings, n_recordings, t0, step, k, outcome);
+            const int recorded = record(recordings, n_recordings, direct_rows, t0, step, k,
+                                        outcome);
             if (recorded)
                 return recorded;
         }

@@ -12,9 +12,9 @@ import pytest
 
 from orchestration.api import simulate_system
 from orchestration.master import SimulationError
-from orchestration.stepping import (CompiledExecutor, NonFiniteOutput, Plan, PythonExecutor,
-                                    RealBatch, StepFailure, SteppingUnavailable, executor,
-                                    load_kernel)
+from orchestration.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
+                                    PythonExecutor, RealBatch, StepFailure, SteppingUnavailable,
+                                    executor, load_kernel)
 
 try:
     load_kernel()
@@ -214,6 +214,36 @@ def test_a_non_finite_output_anywhere_in_a_batch_stops_both_executors_alike(n_ou
     y_b = [10.0 * 1 + y_a[0] + vr for vr in range(n_out)]  # b's at t_1, set into a
     y_a[1] = 1.0 * 2 + sum(y_b)                           # a's output at t_2
     assert store == [y_a[1], *y_b]  # b's outputs of t_1: its failing get at t_2 stored nothing
+
+
+@needs_kernel
+@pytest.mark.parametrize("b_columns", [(1, 2), (2, 1)])
+def test_the_kernel_records_each_value_in_its_column(b_columns):
+    """b's two outputs and a's one recorded by the kernel at every 2nd point and the last: rows
+    [t_k, b.y0, b.y1, a.y0] of the documented loop, b's two swapped where its columns are (the
+    kernel writes a batch of consecutive columns in place, any other one column by column)."""
+    log = []
+    plan = _scripted_plan(log)
+    a, b = plan.blocks
+
+    def reader(block, n):
+        return SimpleNamespace(block=block, vrs=(ctypes.c_uint * n)(*range(n)), n=n,
+                               values=(ctypes.c_double * n)())
+
+    recording = KernelRecording([reader(b, 2), reader(a, 1)], every=2, k_last=5, capacity=8)
+    recording._keep[0][0], recording._keep[0][1] = b_columns  # b's columns, as given
+    loop = CompiledExecutor(plan)
+    loop.exchange(0)
+    assert loop.advance_recording(0, 5, [recording]) is None
+    expected, a_inputs = [], [0.0, 0.0]
+    for k in range(1, 6):
+        y_a = 1.0 * k + sum(a_inputs)
+        a_inputs = [10.0 * k + y_a + vr for vr in (0, 1)]  # b's outputs, set into a
+        if k % 2 == 0 or k == 5:
+            row = [0.25 + k * 0.1, 0.0, 0.0, 1.0 * k + sum(a_inputs)]
+            row[b_columns[0]], row[b_columns[1]] = a_inputs
+            expected.append(row)
+    assert recording.taken().tolist() == expected
 
 
 def test_python_executor_runs_without_a_compiler(monkeypatch):
