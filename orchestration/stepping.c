@@ -129,8 +129,8 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
 }
 
 /* Whether the n values are all finite, in one pass without a branch per value: x * 0 is 0 for
- * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact (two at a time:
- * half the loop's own instructions). */
+ * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact (two values per
+ * turn of the loop: half its own counting and branching). */
 static int all_finite(const double *values, size_t n)
 {
     double sum_of_zeros = n % 2 ? values[n - 1] * 0.0 : 0.0;
