@@ -3,7 +3,6 @@ drift (+-30 % on a shared 2-core machine), so a few-percent change is seen.
 
     python -m benchmarks.instructions                        # this checkout
     python -m benchmarks.instructions /path/to/old/checkout  # and another one, alternated
-    python -m benchmarks.instructions --blocks native        # the native (C) blocks' run
 
 Each checkout needs its own environment in ``.venv`` (``pip install -e .``; the checkout's own
 code is imported first, whatever the environment's install points at). For each, the
@@ -12,8 +11,10 @@ simulated time at H = 1 ms); the difference of the two totals over the differenc
 counts is the cost of one communication step (the FMUs' doSteps, the exchange, the recording
 and the master's checks), and the short run's total less its steps is the fixed cost of a fresh
 process (interpreter start, imports, reading the system, instantiating the FMUs). The paper's
-10 s run costs fixed + 10000 x per step. Needs valgrind (Debian's package); takes 1-2 minutes
-per checkout.
+10 s run costs fixed + 10000 x per step. This is for the pythonfmu blocks: a whole process's
+count varies by a few million instructions from run to run, the native blocks' cost of ~500
+steps (benchmarks.fmi_layer counts their run by function). Needs valgrind (Debian's package);
+takes 1-2 minutes per checkout.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ from pathlib import Path
 STEP = 1e-3
 _RUN = ("import os, sys\n"
         "from orchestration import simulate_system\n"
+        "native = {'blocks': 'native'} if sys.argv[3] == 'native' else {}  # older checkouts\n"
         "simulate_system('paper', stop_time=float(sys.argv[1]), figures=False,\n"
-        "                fmu_dir=sys.argv[2], blocks=sys.argv[3])\n"
+        "                fmu_dir=sys.argv[2], **native)\n"
         "os._exit(0)\n")
 _COLLECTED = re.compile(r"Collected\s*:\s*(\d+)")
 
@@ -73,10 +75,10 @@ def build_and_cache(checkout: Path, warm_time: float, blocks: str = "python") ->
     return fmu_dir, cache
 
 
-def measure(checkout: Path, short: float, long: float, blocks: str = "python") -> tuple[float, float]:
+def measure(checkout: Path, short: float, long: float) -> tuple[float, float]:
     """(fixed instructions of a fresh process, instructions per communication step)."""
-    fmu_dir, cache = build_and_cache(checkout, short, blocks)
-    totals = [instructions(checkout, t, fmu_dir, cache, blocks) for t in (short, long)]
+    fmu_dir, cache = build_and_cache(checkout, short)
+    totals = [instructions(checkout, t, fmu_dir, cache) for t in (short, long)]
     shutil.rmtree(cache, ignore_errors=True)
     steps = [round(t / STEP) for t in (short, long)]
     per_step = (totals[1] - totals[0]) / (steps[1] - steps[0])
@@ -88,8 +90,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("other", nargs="*", type=Path, help="other checkouts to compare")
     parser.add_argument("--short", type=float, default=0.2, help="short run [s] (default 0.2)")
     parser.add_argument("--long", type=float, default=1.2, help="long run [s] (default 1.2)")
-    parser.add_argument("--blocks", choices=("python", "native"), default="python",
-                        help="the pythonfmu blocks (default) or their native twins")
     args = parser.parse_args(argv)
     if shutil.which("valgrind") is None:
         print("error: valgrind not found (apt-get install valgrind)", file=sys.stderr)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     here = Path(__file__).resolve().parents[1]
     rows = []
     for checkout in [here, *[p.resolve() for p in args.other]]:
-        fixed, per_step = measure(checkout, args.short, args.long, args.blocks)
+        fixed, per_step = measure(checkout, args.short, args.long)
         rows.append((checkout, fixed, per_step, fixed + 10000 * per_step))
         print(f"{checkout}: fixed {fixed / 1e6:.1f} M, per step {per_step / 1e3:.1f} k, "
               f"paper 10 s run {rows[-1][3] / 1e9:.3f} G instructions", flush=True)
