@@ -19,7 +19,6 @@ cores' calls into libm (tanh, sin, ...) are in neither; the monolithic loop of t
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import shlex
@@ -29,7 +28,8 @@ import tempfile
 from collections import defaultdict
 from pathlib import Path
 
-from benchmarks.instructions import STEP, build_and_cache, instructions
+from benchmarks.instructions import (STEP, build_and_cache, checkouts_parser, instructions,
+                                     valgrind_missing)
 
 _FMU_LIBRARY = re.compile(r"/binaries/[^/]+/([^/]+)\.so$")
 _CORE_FILE = re.compile(r"_core\.c$")
@@ -105,14 +105,10 @@ def debug_compiler(folder: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("other", nargs="*", type=Path, help="other checkouts to compare")
-    parser.add_argument("--short", type=float, default=1.0, help="short run [s] (default 1)")
-    parser.add_argument("--long", type=float, default=3.0, help="long run [s] (default 3)")
+    parser = checkouts_parser(__doc__.split("\n\n")[0], 1.0, 3.0)
     parser.add_argument("--top", type=int, default=12, help="functions listed (default 12)")
     args = parser.parse_args(argv)
-    if shutil.which("valgrind") is None:
-        print("error: valgrind not found (apt-get install valgrind)", file=sys.stderr)
+    if valgrind_missing():
         return 2
     if not 0 < args.short < args.long:
         print(f"error: --short {args.short} and --long {args.long}: need 0 < short < long",

@@ -61,7 +61,8 @@ def instructions(checkout: Path, stop_time: float, fmu_dir: Path, cache: Path,
     return int(found.group(1))
 
 
-def build_and_cache(checkout: Path, warm_time: float, blocks: str = "python") -> tuple[Path, Path]:
+def build_and_cache(checkout: Path, warm_time: float,
+                    blocks: str = "python") -> tuple[Path, Path]:
     """The checkout's FMUs built (with the native twins for ``blocks="native"``) and a cache of
     its own filled by one run of ``warm_time`` s (the extraction, the kernel): (FMU folder,
     cache folder)."""
@@ -85,14 +86,27 @@ def measure(checkout: Path, short: float, long: float) -> tuple[float, float]:
     return totals[0] - steps[0] * per_step, per_step
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def checkouts_parser(description: str, short: float, long: float) -> argparse.ArgumentParser:
+    """The options of a callgrind benchmark: other checkouts, the --short and --long runs [s]."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("other", nargs="*", type=Path, help="other checkouts to compare")
-    parser.add_argument("--short", type=float, default=0.2, help="short run [s] (default 0.2)")
-    parser.add_argument("--long", type=float, default=1.2, help="long run [s] (default 1.2)")
-    args = parser.parse_args(argv)
-    if shutil.which("valgrind") is None:
-        print("error: valgrind not found (apt-get install valgrind)", file=sys.stderr)
+    parser.add_argument("--short", type=float, default=short,
+                        help=f"short run [s] (default {short:g})")
+    parser.add_argument("--long", type=float, default=long, help=f"long run [s] (default {long:g})")
+    return parser
+
+
+def valgrind_missing() -> bool:
+    """Whether valgrind is missing (then said on stderr)."""
+    if shutil.which("valgrind") is not None:
+        return False
+    print("error: valgrind not found (apt-get install valgrind)", file=sys.stderr)
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = checkouts_parser(__doc__.split("\n\n")[0], 0.2, 1.2).parse_args(argv)
+    if valgrind_missing():
         return 2
     here = Path(__file__).resolve().parents[1]
     rows = []

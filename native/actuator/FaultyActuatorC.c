@@ -31,7 +31,8 @@ static const ChannelReferences CHANNEL[ACTUATOR_CHANNELS] = {
 
 /* the commands (inputs) and each kind of output are consecutive by channel: the core reads and
  * writes them in place from the first channel's */
-#define BY_CHANNEL(first, second, third) (VR_##second == VR_##first + 1 && VR_##third == VR_##first + 2)
+#define BY_CHANNEL(first, second, third)                                                      \
+    (BLOCK_FOLLOWS(first, second) && BLOCK_FOLLOWS(second, third))
 BLOCK_ASSERT(ACTUATOR_CHANNELS == 3 &&
              BY_CHANNEL(tip_force_command, tip_moment_command, hub_torque_command) &&
              BY_CHANNEL(tip_force, tip_moment, hub_torque) &&
@@ -131,7 +132,8 @@ static BlockStatus outputs(const void *core, double time, double *values, unsign
 {
     (void)group; (void)message;
     actuator_evaluate((const ActuatorCore *)core, time, &values[VR_tip_force_command],
-                      &values[VR_tip_force], &values[VR_tip_force_ideal], &values[VR_effectiveness_1]);
+                      &values[VR_tip_force], &values[VR_tip_force_ideal],
+                      &values[VR_effectiveness_1]);
     return BLOCK_OK;
 }
 

@@ -66,6 +66,8 @@ typedef struct {
 /* a check at compile time (C99 has no static_assert): the build stops where `condition` is
  * false, with `what` (an identifier saying what must hold) in the compiler's message */
 #define BLOCK_ASSERT(condition, what) typedef char what[(condition) ? 1 : -1]
+/* for it in an adapter (over its generated VR_<name> constants): b's value reference is a's + 1 */
+#define BLOCK_FOLLOWS(a, b) (VR_##b == VR_##a + 1)
 
 /* at most this many arrays and output groups per block */
 #define BLOCK_MAX_ARRAYS 16

@@ -640,7 +640,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     size_t k;
     if (!ARRAYS_READY(inst, vr, value, ALLOWED_SET))
         return set_values(inst, vr, 0, nvr, value, BLOCK_REAL);
-    k = set_real_inputs(inst, vr, 0, nvr, value); /* stopped at 0: set_values checks again, silently */
+    k = set_real_inputs(inst, vr, 0, nvr, value); /* stopped at 0: checked again, silently */
     return k == nvr ? fmi2OK : set_values(inst, vr, k, nvr, value, BLOCK_REAL);
 }
 

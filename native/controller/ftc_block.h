@@ -30,20 +30,19 @@
 /* what ftc_block.c reads and writes in place (no copy per call), stated at file scope in each
  * adapter: the measurement inputs consecutive in MEASUREMENT_NAMES order, the commands and
  * varpi outputs each consecutive by channel */
-#define FTC_FOLLOWS(a, b) (VR_##b == VR_##a + 1)
 #define FTC_CONSECUTIVE_INPUTS_AND_OUTPUTS                                                    \
-    BLOCK_ASSERT(FTC_FOLLOWS(theta, theta_dot) && FTC_FOLLOWS(theta_dot, gamma_tip) &&        \
-                 FTC_FOLLOWS(gamma_tip, gamma_tip_dot) &&                                     \
-                 FTC_FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&                               \
-                 FTC_FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&                         \
-                 FTC_FOLLOWS(gamma_slope_tip_dot, alpha_tip) &&                               \
-                 FTC_FOLLOWS(alpha_tip, alpha_tip_dot) &&                                     \
-                 FTC_FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&                               \
-                 FTC_FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&                         \
-                 FTC_FOLLOWS(alpha_slope_tip_dot, x_tip_dot) &&                               \
-                 FTC_FOLLOWS(tip_force_command, tip_moment_command) &&                        \
-                 FTC_FOLLOWS(tip_moment_command, hub_torque_command) &&                       \
-                 FTC_FOLLOWS(varpi_1, varpi_2) && FTC_FOLLOWS(varpi_2, varpi_3),               \
+    BLOCK_ASSERT(BLOCK_FOLLOWS(theta, theta_dot) && BLOCK_FOLLOWS(theta_dot, gamma_tip) &&    \
+                 BLOCK_FOLLOWS(gamma_tip, gamma_tip_dot) &&                                   \
+                 BLOCK_FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&                             \
+                 BLOCK_FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&                       \
+                 BLOCK_FOLLOWS(gamma_slope_tip_dot, alpha_tip) &&                             \
+                 BLOCK_FOLLOWS(alpha_tip, alpha_tip_dot) &&                                   \
+                 BLOCK_FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&                             \
+                 BLOCK_FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&                       \
+                 BLOCK_FOLLOWS(alpha_slope_tip_dot, x_tip_dot) &&                             \
+                 BLOCK_FOLLOWS(tip_force_command, tip_moment_command) &&                      \
+                 BLOCK_FOLLOWS(tip_moment_command, hub_torque_command) &&                     \
+                 BLOCK_FOLLOWS(varpi_1, varpi_2) && BLOCK_FOLLOWS(varpi_2, varpi_3),          \
                  ftc_measurements_commands_and_varpi_are_consecutive)
 
 /* the value references of one controller FMU, by what they are */

@@ -24,14 +24,16 @@ enum { GROUP_MEASUREMENTS, GROUP_ENERGY, GROUP_POWER, GROUP_PROFILES, N_GROUPS }
 
 /* the measurements are consecutive outputs in the core's order (fmus/interface.py
  * MEASUREMENT_NAMES) from VR_theta on: the core writes them in place */
-#define FOLLOWS(a, b) (VR_##b == VR_##a + 1)
-BLOCK_ASSERT(FOLLOWS(theta, theta_dot) && FOLLOWS(theta_dot, gamma_tip) &&
-             FOLLOWS(gamma_tip, gamma_tip_dot) && FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&
-             FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&
-             FOLLOWS(gamma_slope_tip_dot, alpha_tip) && FOLLOWS(alpha_tip, alpha_tip_dot) &&
-             FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&
-             FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&
-             FOLLOWS(alpha_slope_tip_dot, x_tip_dot) && VR_x_tip_dot - VR_theta + 1 == ARM_N_MEASUREMENTS,
+BLOCK_ASSERT(BLOCK_FOLLOWS(theta, theta_dot) && BLOCK_FOLLOWS(theta_dot, gamma_tip) &&
+             BLOCK_FOLLOWS(gamma_tip, gamma_tip_dot) &&
+             BLOCK_FOLLOWS(gamma_tip_dot, gamma_slope_tip) &&
+             BLOCK_FOLLOWS(gamma_slope_tip, gamma_slope_tip_dot) &&
+             BLOCK_FOLLOWS(gamma_slope_tip_dot, alpha_tip) &&
+             BLOCK_FOLLOWS(alpha_tip, alpha_tip_dot) &&
+             BLOCK_FOLLOWS(alpha_tip_dot, alpha_slope_tip) &&
+             BLOCK_FOLLOWS(alpha_slope_tip, alpha_slope_tip_dot) &&
+             BLOCK_FOLLOWS(alpha_slope_tip_dot, x_tip_dot) &&
+             VR_x_tip_dot - VR_theta + 1 == ARM_N_MEASUREMENTS,
              measurements_are_consecutive_in_the_cores_order);
 
 static ArmParameters parameters_of(const double *values)
