@@ -15,7 +15,8 @@
  *           get: fmi2GetReal into the batch's values, each checked finite, copied to slots
  *           set: the slots copied into the batch's values, each transformed one mapped
  *                to factor*value + offset (a connection's transformation / unit conversion;
- *                none: no arithmetic at all), fmi2SetReal
+ *                none: no arithmetic at all), fmi2SetReal (slots that are consecutive and
+ *                unmapped: fmi2SetReal on the store's values in place, the same values)
  *
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
@@ -35,8 +36,10 @@
 
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 
+#include <limits.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <time.h>
 
 #include "fmi2FunctionTypes.h"
@@ -125,34 +128,90 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
     return 1;
 }
 
-int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
-                   cosim_outcome *outcome, long long *call_ns)
+/* Whether the n values are all finite, in one pass without a branch per value: x * 0 is 0 for
+ * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact (two values per
+ * turn of the loop: half its own counting and branching). */
+static int all_finite(const double *values, size_t n)
+{
+    double sum_of_zeros = n % 2 ? values[n - 1] * 0.0 : 0.0;
+    for (size_t i = 0; i + 1 < n; i += 2)
+        sum_of_zeros += values[i] * 0.0 + values[i + 1] * 0.0;
+    return sum_of_zeros == 0.0;
+}
+
+/* The index of the first non-finite of the n values (a batch that all_finite refused). */
+static int first_not_finite(const double *values, size_t n)
+{
+    size_t i = 0;
+    while (i < n - 1 && isfinite(values[i]))
+        i++;
+    return (int)i;
+}
+
+/* Whether the batch has values and its slots are consecutive: slots[i] = slots[0] + i. */
+static int consecutive(const cosim_batch *batch)
+{
+    size_t i = 1;
+    if (batch->n == 0)
+        return 0;
+    while (i < batch->n && batch->slots[i] == batch->slots[0] + (int)i)
+        i++;
+    return i == batch->n;
+}
+
+/* Bit b (b < 64): batch b's values are in call order in the store (consecutive slots, for a
+ * set none mapped). A set hands fmi2SetReal the store's values in place (the values it would
+ * copy), a get copies its values there without the slots. */
+static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
+{
+    uint64_t direct = 0;
+    for (int b = 0; b < n_batches && b < 64; b++) {
+        const cosim_batch *batch = &batches[b];
+        if ((batch->kind == COSIM_GET_REAL || batch->n_transformed == 0) && consecutive(batch))
+            direct |= (uint64_t)1 << b;
+    }
+    return direct;
+}
+
+/* cosim_exchange, the batches in `direct` (direct_batches) on the store in place. A get's
+ * non-finite value stops the exchange with the store as it was. */
+static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, double *store,
+                    long long k, cosim_outcome *outcome, long long *call_ns)
 {
     for (int b = 0; b < n_batches; b++) {
         const cosim_batch *batch = &batches[b];
+        const size_t n = batch->n;
+        double *values = batch->values;
+        const int *slots = batch->slots;
         const long long started = call_ns ? now_ns() : 0;
         fmi2Status status;
         if (batch->kind == COSIM_GET_REAL) {
-            status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
-                                                          batch->values);
+            status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
             if (status <= fmi2Warning) {
-                for (size_t i = 0; i < batch->n; i++) {
-                    if (!isfinite(batch->values[i]))
-                        return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, (int)i,
-                                    batch->values[i]);
+                if (!all_finite(values, n)) {
+                    const int bad = first_not_finite(values, n);
+                    return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, values[bad]);
                 }
-                for (size_t i = 0; i < batch->n; i++)
-                    store[batch->slots[i]] = batch->values[i];
+                if (b < 64 && (direct >> b & 1)) {
+                    double *to = store + slots[0];
+                    for (size_t i = 0; i < n; i++)
+                        to[i] = values[i];
+                } else {
+                    for (size_t i = 0; i < n; i++)
+                        store[slots[i]] = values[i];
+                }
             }
+        } else if (b < 64 && (direct >> b & 1)) {
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
+                                                          store + slots[0]);
         } else {
-            for (size_t i = 0; i < batch->n; i++)
-                batch->values[i] = store[batch->slots[i]];
+            for (size_t i = 0; i < n; i++)
+                values[i] = store[slots[i]];
             for (size_t j = 0; j < batch->n_transformed; j++) {
                 const int i = batch->transformed[j];
-                batch->values[i] = batch->factors[j] * batch->values[i] + batch->offsets[j];
+                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
             }
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n,
-                                                          batch->values);
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
         }
         if (call_ns)
             call_ns[b] += now_ns() - started;
@@ -162,9 +221,18 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
     return 0;
 }
 
-int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
-                  int n_steppers, double *store, double t0, double step, long long k_begin,
-                  long long k_end, cosim_outcome *outcome, long long *call_ns)
+int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, long long k,
+                   cosim_outcome *outcome, long long *call_ns)
+{
+    return exchange(batches, n_batches, direct_batches(batches, n_batches), store, k, outcome,
+                    call_ns);
+}
+
+/* cosim_advance, the batches in `direct` (direct_batches) on the store in place */
+static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
+                   const cosim_stepper *steppers, int n_steppers, double *store, double t0,
+                   double step, long long k_begin, long long k_end, cosim_outcome *outcome,
+                   long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
@@ -178,10 +246,18 @@ int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
-        if (cosim_exchange(batches, n_batches, store, k + 1, outcome, call_ns))
+        if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
             return 1;
     }
     return 0;
+}
+
+int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
+                  int n_steppers, double *store, double t0, double step, long long k_begin,
+                  long long k_end, cosim_outcome *outcome, long long *call_ns)
+{
+    return advance(batches, n_batches, direct_batches(batches, n_batches), steppers, n_steppers,
+                   store, t0, step, k_begin, k_end, outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -196,27 +272,46 @@ static int inside(const cosim_recording *rec, const double *row)
     return 1;
 }
 
-/* The rows due at t_k = t0 + k*H (the time as the Python recorder computes it): 0, or 1 for a
- * failed call (a full buffer is a caller's error: status fmi2Fatal, element -1), or 2 after a
- * row outside its bounds. */
-int cosim_record(cosim_recording *recordings, int n_recordings, double t0, double step,
-                 long long k, cosim_outcome *outcome)
+/* Bit j (j < 64, the batches of all the recordings counted in order): batch j's columns are
+ * consecutive, so its fmi2GetReal writes them into the row in place (a row counts once all its
+ * calls succeeded: what a failed one leaves is never taken). */
+static uint64_t direct_columns(const cosim_recording *recordings, int n_recordings)
 {
+    uint64_t direct = 0;
+    int j = 0;
+    for (int r = 0; r < n_recordings; r++) {
+        for (int b = 0; b < recordings[r].n_batches; b++, j++) {
+            if (j < 64 && consecutive(&recordings[r].batches[b]))
+                direct |= (uint64_t)1 << j;
+        }
+    }
+    return direct;
+}
+
+/* cosim_record, the batches in `direct` (direct_columns) into the row in place */
+static int record(cosim_recording *recordings, int n_recordings, uint64_t direct, double t0,
+                  double step, long long k, cosim_outcome *outcome)
+{
+    int j = 0; /* the batch's number over all the recordings */
     for (int r = 0; r < n_recordings; r++) {
         cosim_recording *rec = &recordings[r];
-        if (k % rec->every != 0 && k != rec->k_last)
+        if (k % rec->every != 0 && k != rec->k_last) {
+            j += rec->n_batches;
             continue;
+        }
         if (rec->filled >= rec->capacity)
             return stop(outcome, k, COSIM_PHASE_RECORD, r, fmi2Fatal, -1, 0.0);
         double *row = rec->rows + (size_t)rec->filled * rec->width;
         row[0] = t0 + (double)k * step;
-        for (int b = 0; b < rec->n_batches; b++) {
+        for (int b = 0; b < rec->n_batches; b++, j++) {
             const cosim_batch *batch = &rec->batches[b];
+            const int in_place = j < 64 && (direct >> j & 1);
             const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(
-                batch->component, batch->vrs, batch->n, batch->values);
+                batch->component, batch->vrs, batch->n,
+                in_place ? row + batch->slots[0] : batch->values);
             if (status > fmi2Warning)
                 return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
-            for (size_t i = 0; i < batch->n; i++)
+            for (size_t i = 0; !in_place && i < batch->n; i++)
                 row[batch->slots[i]] = batch->values[i];
         }
         rec->filled++;
@@ -228,19 +323,60 @@ int cosim_record(cosim_recording *recordings, int n_recordings, double t0, doubl
     return 0;
 }
 
+/* The rows due at t_k = t0 + k*H (the time as the Python recorder computes it): 0, or 1 for a
+ * failed call (a full buffer is a caller's error: status fmi2Fatal, element -1), or 2 after a
+ * row outside its bounds. */
+int cosim_record(cosim_recording *recordings, int n_recordings, double t0, double step,
+                 long long k, cosim_outcome *outcome)
+{
+    return record(recordings, n_recordings, direct_columns(recordings, n_recordings), t0, step, k,
+                  outcome);
+}
+
+/* The first point k' > k at which one of the recordings is due (k' a multiple of its interval,
+ * or its last point); LLONG_MAX for none. */
+static long long next_due(const cosim_recording *recordings, int n_recordings, long long k)
+{
+    long long next = LLONG_MAX;
+    for (int r = 0; r < n_recordings; r++) {
+        const cosim_recording *rec = &recordings[r];
+        long long past = k % rec->every; /* k's distance past a multiple, in [0, every) */
+        if (past < 0)
+            past += rec->every;
+        long long due = k + (rec->every - past);
+        if (rec->k_last > k && rec->k_last < due)
+            due = rec->k_last;
+        if (due < next)
+            next = due;
+    }
+    return next;
+}
+
+/* The steps run in stretches up to the next point that is due for a recording: the same calls
+ * as cosim_advance one step at a time with cosim_record after each (which records nothing at
+ * a point not due), without the test at every point. */
 int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             const cosim_stepper *steppers, int n_steppers, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
                             cosim_outcome *outcome)
 {
-    for (long long k = k_begin; k < k_end; k++) {
-        if (cosim_advance(batches, n_batches, steppers, n_steppers, store, t0, step, k, k + 1,
-                          outcome, NULL))
+    const uint64_t direct = direct_batches(batches, n_batches);
+    const uint64_t direct_rows = direct_columns(recordings, n_recordings);
+    long long k = k_begin;
+    while (k < k_end) {
+        const long long due = next_due(recordings, n_recordings, k);
+        const long long reached = due < k_end ? due : k_end;
+        if (advance(batches, n_batches, direct, steppers, n_steppers, store, t0, step, k, reached,
+                    outcome, NULL))
             return 1;
-        const int recorded = cosim_record(recordings, n_recordings, t0, step, k + 1, outcome);
-        if (recorded)
-            return recorded;
+        k = reached;
+        if (k == due) {
+            const int recorded = record(recordings, n_recordings, direct_rows, t0, step, k,
+                                        outcome);
+            if (recorded)
+                return recorded;
+        }
     }
     return 0;
 }

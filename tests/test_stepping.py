@@ -12,9 +12,9 @@ import pytest
 
 from orchestration.api import simulate_system
 from orchestration.master import SimulationError
-from orchestration.stepping import (CompiledExecutor, NonFiniteOutput, Plan, PythonExecutor,
-                                    RealBatch, StepFailure, SteppingUnavailable, executor,
-                                    load_kernel)
+from orchestration.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
+                                    PythonExecutor, RealBatch, StepFailure, SteppingUnavailable,
+                                    executor, load_kernel)
 
 try:
     load_kernel()
@@ -36,14 +36,15 @@ class ScriptedBlock:
 
     Its outputs (valueReferences 0..n_out-1) are ``gain * (steps taken) + input sum``; it
     returns ``status`` from the doStep numbered ``fail_step`` and NaN from the get after
-    ``nan_after`` steps.
+    ``nan_after`` steps (only for output ``nan_only`` where given).
     """
 
     def __init__(self, name, handle, log, n_out=1, n_in=1, gain=1.0, fail_step=None,
-                 status=3, nan_after=None):
+                 status=3, nan_after=None, nan_only=None):
         self.name, self.log, self.gain = name, log, gain
         self.steps, self.inputs = 0, [0.0] * n_in
         self.fail_step, self.status, self.nan_after = fail_step, status, nan_after
+        self.nan_only = nan_only
         self.variables = {**{f"y{i}": SimpleNamespace(valueReference=i) for i in range(n_out)},
                           **{f"u{i}": SimpleNamespace(valueReference=100 + i) for i in range(n_in)}}
         callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
@@ -56,7 +57,8 @@ class ScriptedBlock:
     def _get(self, component, vrs, n, values):
         nan = self.nan_after is not None and self.steps >= self.nan_after
         for i in range(n):
-            values[i] = float("nan") if nan else self.gain * self.steps + sum(self.inputs) + vrs[i]
+            values[i] = (float("nan") if nan and self.nan_only in (None, vrs[i])
+                         else self.gain * self.steps + sum(self.inputs) + vrs[i])
         self.log.append((self.name, "get", tuple(vrs[i] for i in range(n))))
         return 0
 
@@ -143,6 +145,105 @@ def test_both_executors_stop_at_the_same_failing_call(options, expected):
     assert failure == expected
     last = log[-1]
     assert last[0] == "b" and last[1] == ("doStep" if expected[0] == "StepFailure" else "get")
+
+
+@needs_kernel
+def test_set_batches_take_their_values_by_slot_wherever_they_stand():
+    """b's outputs set into a's inputs in reverse slot order, by the 4th and again by the 66th
+    batch of the schedule (61 more reads of a between): both executors make the documented
+    calls with the values of those slots (the compiled loop hands a set batch its values
+    straight from the store only where its slots are consecutive, within the first 64
+    batches)."""
+    def plan(log):
+        a = ScriptedBlock("a", 1, log, n_out=1, n_in=2, gain=1.0)
+        b = ScriptedBlock("b", 2, log, n_out=2, n_in=1, gain=10.0)
+        schedule = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0]),
+                    RealBatch(b, "get", ["y0", "y1"], [1, 2]),
+                    RealBatch(a, "set", ["u1", "u0"], [2, 1]),
+                    *[RealBatch(a, "get", ["y0"], [0]) for _ in range(61)],
+                    RealBatch(a, "set", ["u1", "u0"], [2, 1])]
+        return Plan(schedule, schedule[:2], [a, b], 3, 0.0, 0.1)
+
+    expected, a_inputs, n_steps = [("a", "get", (0,)), ("b", "set", (0.0,))], [0.0, 0.0], 5
+    for k in range(n_steps):
+        expected += [("a", "doStep", k * 0.1, (k + 1) * 0.1 - k * 0.1),
+                     ("b", "doStep", k * 0.1, (k + 1) * 0.1 - k * 0.1)]
+        y_a = 1.0 * (k + 1) + sum(a_inputs)
+        y_b = [10.0 * (k + 1) + y_a + vr for vr in (0, 1)]
+        a_inputs = [y_b[0], y_b[1]]
+        expected += [("a", "get", (0,)), ("b", "set", (y_a,)), ("b", "get", (0, 1)),
+                     ("a", "set", (y_b[1], y_b[0])), *[("a", "get", (0,))] * 61,
+                     ("a", "set", (y_b[1], y_b[0]))]
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        log = []
+        loop = executor_class(plan(log))
+        loop.exchange(0)
+        loop.advance(0, 2)
+        loop.advance(2, n_steps)
+        assert log == expected, executor_class.__name__
+        # the reads after a's inputs were set: a's output on them
+        assert list(loop.store) == [1.0 * n_steps + sum(a_inputs), *y_b], executor_class.__name__
+
+
+@needs_kernel
+@pytest.mark.parametrize("n_out, nan_only", [(1, 0), (2, 1), (3, 0), (3, 2), (4, 3)])
+def test_a_non_finite_output_anywhere_in_a_batch_stops_both_executors_alike(n_out, nan_only):
+    """b's output y<nan_only> alone NaN from t_2, in a batch of n_out: both executors stop at
+    the same call naming it, the store as it was before that get."""
+    def plan(log):
+        a = ScriptedBlock("a", 1, log, n_out=1, n_in=n_out, gain=1.0)
+        b = ScriptedBlock("b", 2, log, n_out=n_out, n_in=1, gain=10.0, nan_after=2,
+                          nan_only=nan_only)
+        outputs, slots = [f"y{i}" for i in range(n_out)], list(range(1, n_out + 1))
+        schedule = [RealBatch(a, "get", ["y0"], [0]), RealBatch(b, "set", ["u0"], [0]),
+                    RealBatch(b, "get", outputs, slots),
+                    RealBatch(a, "set", [f"u{i}" for i in range(n_out)], slots)]
+        return Plan(schedule, schedule[:2], [a, b], n_out + 1, 0.0, 0.1)
+
+    runs = []
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        loop = executor_class(plan([]))
+        loop.exchange(0)
+        with pytest.raises(NonFiniteOutput) as info:
+            loop.advance(0, 4)
+        runs.append((info.value.name, info.value.k, list(loop.store)))
+    assert runs[0] == runs[1]
+    name, k, store = runs[0]
+    assert (name, k) == (f"y{nan_only}", 2)
+    y_a = [1.0 * 1 + 0.0, None]                          # a's output at t_1 (no inputs yet)
+    y_b = [10.0 * 1 + y_a[0] + vr for vr in range(n_out)]  # b's at t_1, set into a
+    y_a[1] = 1.0 * 2 + sum(y_b)                           # a's output at t_2
+    assert store == [y_a[1], *y_b]  # b's outputs of t_1: its failing get at t_2 stored nothing
+
+
+@needs_kernel
+@pytest.mark.parametrize("b_columns", [(1, 2), (2, 1)])
+def test_the_kernel_records_each_value_in_its_column(b_columns):
+    """b's two outputs and a's one recorded by the kernel at every 2nd point and the last: rows
+    [t_k, b.y0, b.y1, a.y0] of the documented loop, b's two swapped where its columns are (the
+    kernel writes a batch of consecutive columns in place, any other one column by column)."""
+    log = []
+    plan = _scripted_plan(log)
+    a, b = plan.blocks
+
+    def reader(block, n):
+        return SimpleNamespace(block=block, vrs=(ctypes.c_uint * n)(*range(n)), n=n,
+                               values=(ctypes.c_double * n)())
+
+    recording = KernelRecording([reader(b, 2), reader(a, 1)], every=2, k_last=5, capacity=8)
+    recording._keep[0][0], recording._keep[0][1] = b_columns  # b's columns, as given
+    loop = CompiledExecutor(plan)
+    loop.exchange(0)
+    assert loop.advance_recording(0, 5, [recording]) is None
+    expected, a_inputs = [], [0.0, 0.0]
+    for k in range(1, 6):
+        y_a = 1.0 * k + sum(a_inputs)
+        a_inputs = [10.0 * k + y_a + vr for vr in (0, 1)]  # b's outputs, set into a
+        if k % 2 == 0 or k == 5:
+            row = [0.25 + k * 0.1, 0.0, 0.0, 1.0 * k + sum(a_inputs)]
+            row[b_columns[0]], row[b_columns[1]] = a_inputs
+            expected.append(row)
+    assert recording.taken().tolist() == expected
 
 
 def test_python_executor_runs_without_a_compiler(monkeypatch):
