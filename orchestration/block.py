@@ -6,7 +6,8 @@ Loading a block (finding its extraction in the cache and checking it against its
 ~9 ms. A script or a sweep worker that runs the same system many times loads each FMU once:
 every run instantiates its blocks afresh (``fmi2Instantiate``, the parameters, initialization)
 and frees its instances at its end, so no state of an instance outlives its run; what stays is
-the library, its bindings and the checks of the system (``master.checked_setup``).
+the library and its bindings (the checks of a system are remembered by ``master.checked_setup``
+for every run of the process).
 """
 
 from __future__ import annotations
@@ -113,12 +114,10 @@ class LoadedBlocks:
     whose model description is ``md`` (as ``checks.read_description`` gives it: the same object
     while the file is unchanged), loading it the first time and again when the file changed.
     After a failed run every block is closed (:meth:`forget_all`): the next run loads afresh.
-    ``checks`` is the master's memo of the systems already checked (``master.checked_setup``).
     """
 
     def __init__(self):
         self._blocks: dict[tuple[str, str], Block] = {}
-        self.checks: dict = {}
         self.running = False
 
     def block(self, name: str, path: Path, md) -> Block:
@@ -139,9 +138,8 @@ class LoadedBlocks:
             block.release()
 
     def forget_all(self) -> None:
-        """Close every block and forget the checks (after a failed run, and at the end)."""
+        """Close every block (after a failed run, and at the end)."""
         blocks, self._blocks = list(self._blocks.values()), {}
-        self.checks.clear()
         for block in blocks:
             block.close()
 

@@ -233,13 +233,12 @@ class RunSetup:
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
-                  settings: RunSettings, envelope, loaded: LoadedBlocks | None = None) -> RunSetup:
+                  settings: RunSettings, envelope) -> RunSetup:
     """The model descriptions checked against ``effective`` (SystemDescriptionError listing
-    every problem), its connections' maps, the envelope's bounds and the schedules. With
-    ``loaded``, what was checked for the same system in an earlier run of it is not checked
-    again (:func:`_checked_structure`)."""
-    descriptions, maps, schedules = (_checked_structure(effective, loaded) if loaded is not None
-                                     else _structure(effective, checked_model_descriptions(effective)))
+    every problem), its connections' maps, the envelope's bounds and the schedules. What was
+    checked for the same system before in this process is not checked again
+    (:func:`_checked_structure`)."""
+    descriptions, maps, schedules = _checked_structure(effective)
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = _schedule(schedules, settings.ordering, effective, descriptions)
     initial = schedule.exchange  # the same slots: they follow the connections
@@ -250,38 +249,44 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     return RunSetup(descriptions, maps, bounds, schedule, initial)
 
 
-def _structure(effective: SystemDescription, descriptions: dict) -> tuple[dict, dict, dict]:
-    """(descriptions, the connections' maps, a memo for the schedules by ordering)."""
-    return descriptions, connection_maps(effective, descriptions)[0], {}
-
-
 def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
     if ordering not in schedules:
         schedules[ordering] = algorithm.named(ordering).schedule(effective, descriptions)
     return schedules[ordering]
 
 
-def _checked_structure(effective: SystemDescription, loaded: LoadedBlocks):
-    """:func:`_structure` of ``effective``, checked as ``checked_model_descriptions`` does,
-    remembered in ``loaded.checks`` by the system ``effective`` was made from (its components'
-    FMUs and model descriptions, its connections and units) and its bindings: a later run of
-    the same system checks only the bindings it has not checked before, each exactly as the
-    full check does (``checks.binding_problem``)."""
+#: the systems checked in this process (:func:`_checked_structure`), the most recent last
+_CHECKED: dict = {}
+_CHECKED_KEPT = 32
+
+
+def _checked_structure(effective: SystemDescription) -> tuple[dict, dict, dict]:
+    """(the model descriptions, the connections' maps, a memo of the schedules by ordering) of
+    ``effective``, checked as ``checked_model_descriptions`` does. The checks are a function of
+    the system's components, FMU files and the names they bind, its connections and units
+    (:func:`_structure_key`), the versions of the FMU files and the bindings' values: they are
+    remembered for the first four, and a later run of the same system checks only the bindings
+    it has not checked before, each exactly as the full check does
+    (``checks.binding_problem``); a changed FMU file checks everything again."""
     key = _structure_key(effective)
-    memo = loaded.checks.get(key)
+    memo = _CHECKED.pop(key, None)
     if memo is None or not _same_descriptions(effective, memo[0]):
         descriptions = checked_model_descriptions(effective)
-        memo = (descriptions, _structure(effective, descriptions), _bindings(effective))
-        loaded.checks[key] = memo
-        return memo[1]
-    descriptions, structure, checked = memo
-    new = _bindings(effective) - checked
-    problems = [p for comp, name, _, value in sorted(new, key=repr)
-                if (p := binding_problem(comp, descriptions[comp], name, value)) is not None]
-    if problems:
-        raise SystemDescriptionError(problems, what=f"system {effective.name!r} cannot run")
-    checked |= new
-    return structure
+        memo = (descriptions, connection_maps(effective, descriptions)[0], {},
+                _bindings(effective))
+    else:
+        descriptions, checked = memo[0], memo[3]
+        new = _bindings(effective) - checked
+        problems = [p for comp, name, _, value in sorted(new, key=repr)
+                    if (p := binding_problem(comp, descriptions[comp], name, value)) is not None]
+        if problems:
+            _CHECKED[key] = memo
+            raise SystemDescriptionError(problems, what=f"system {effective.name!r} cannot run")
+        checked |= new
+    _CHECKED[key] = memo
+    while len(_CHECKED) > _CHECKED_KEPT:
+        _CHECKED.pop(next(iter(_CHECKED)))
+    return memo[:3]
 
 
 def _structure_key(effective: SystemDescription) -> tuple:
@@ -571,7 +576,7 @@ def _simulate(system, stop_time, step, output_interval, profile_interval, orderi
     settings = run_settings(system, stop_time, step, output_interval, profile_interval,
                             ordering, initial_exchange, stepping)
     effective, applied = effective_system(system, settings.stop_time, parameters)
-    setup = checked_setup(effective, applied, settings, envelope, loaded)
+    setup = checked_setup(effective, applied, settings, envelope)
     run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
     try:
         instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir, loaded)

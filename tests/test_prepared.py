@@ -108,3 +108,19 @@ def test_loaded_blocks_run_one_run_at_a_time(fmu_dir):
         loaded.running = True  # as during a run
         with pytest.raises(RuntimeError, match="one run at a time"):
             simulate(builtin_system("paper", fmu_dir), stop_time=0.01, loaded=loaded)
+
+
+def test_a_changed_fmu_file_is_checked_again(fmu_dir, tmp_path):
+    """The checks of a system are remembered for the runs of a process; an FMU file replaced
+    by another (here the actuator's by the baseline controller's) is checked again before
+    anything runs, and refused, as a run in a new process refuses it."""
+    folder = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, folder)
+    system = builtin_system("paper", folder)
+    simulate(system, stop_time=0.01)
+    actuator = folder / "FaultyActuator.fmu"
+    shutil.copy(fmu_dir / "BaselineController.fmu", actuator)
+    status = actuator.stat()
+    os.utime(actuator, ns=(status.st_atime_ns, status.st_mtime_ns + 10**9))
+    with pytest.raises(SystemDescriptionError, match="BaselineController has no variable"):
+        simulate(system, stop_time=0.01)
