@@ -4,15 +4,17 @@ monolithic C loop of the same cores, where the milliseconds go, and the scaling 
     python -m benchmarks.native                       # everything, ~1 min on 2 cores
     python -m benchmarks.native --only paper monolithic --repeat 9
 
-Sections (all in this one process, runs interleaved so that a slow phase of the machine hits
-both sides; medians of ``--repeat`` runs, min-max shown):
+Sections (all in this one process, pinned to one CPU with the monolithic runs it starts
+(``--no-pin``: not), runs interleaved so that a slow phase of the machine hits both sides;
+medians of ``--repeat`` runs, min-max shown):
 
 * ``paper``: the paper's 10 s run (1 ms, N = 40, recording every 0.01 s / 0.05 s) through the
   project's master, ``blocks="native"`` (the C FMUs) beside the pythonfmu blocks: the master's
   ``wall_time`` (loading, instantiating, the steps, the recording) and the whole
   ``simulate_system`` call, the ratio pythonfmu / native, and theta(10 s) of both.
 * ``monolithic``: ``benchmarks/native_monolithic.c`` (the cores coupled in one C loop, no FMI,
-  the same schedule and recording) compiled with the native FMUs' flags: the physical limit.
+  the same schedule and recording) compiled with the native FMUs' flags: the physical limit,
+  timed on warm runs (each round: a run, then the runs timed, in one process).
   The ratio native co-simulation / monolithic, on the wall time and on the loop alone (the
   co-simulation's 10 s run minus its 1-step run, i.e. without the setup), for runs alone
   (each loads its FMUs) and for runs of a prepared system (``api.prepare_system``: the FMUs
@@ -46,6 +48,8 @@ from benchmarks.common import (DEFAULT_FMU_DIR, RESULTS_DIR, ROOT, build_fmus, e
 SECTIONS = ("paper", "monolithic", "profile", "scaling")
 SCALING_CELLS = (40, 80, 160, 320, 640, 1280, 2560)
 STOP_TIME, STEP = 10.0, 1e-3
+#: monolithic runs timed per round, after a first one in the same process that is not
+MONOLITHIC_WARM_RUNS = 2
 
 
 def native_fmus(fmu_dir: Path) -> Path:
@@ -141,7 +145,9 @@ def section_monolithic(fmu_dir: Path, repeat: int) -> dict:
         runs: dict[str, list] = {"cold": [], "cold_setup": [], "prepared": [],
                                  "prepared_setup": []}
         for _ in range(repeat):
-            mono += monolithic_runs(binary, 1)
+            # warm runs, as the co-simulation's are (runs of a long-lived process): the first
+            # run of a new process pays its page faults and cold caches, 6-11 ms here
+            mono += monolithic_runs(binary, 1 + MONOLITHIC_WARM_RUNS)[1:]
             for kind in ("cold", "prepared"):
                 use = prepared if kind == "prepared" else None
                 runs[kind].append(paper_run(fmu_dir, "native", prepared=use))
@@ -282,15 +288,33 @@ def report(results: dict) -> None:
               f"monolithic ~ N^{s['exponent_all_monolithic_per_simulated_s']:.2f}")
 
 
+def pin_to_one_cpu() -> int | None:
+    """Pin this process, and so the monolithic runs it starts, to the lowest CPU it may use
+    (None where it cannot): the co-simulation and the monolithic loop then run on the same CPU.
+    Their ratio is the robust number: this machine's CPUs change speed by up to 1.7x between
+    minutes and between the two CPUs (both sides slow down together when pinned; unpinned,
+    the monolithic subprocess was measured at 6.4 or 10.4 ms within one minute)."""
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+    except (AttributeError, OSError, ValueError):
+        return None
+    return cpu
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS))
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
     parser.add_argument("--json", type=Path, default=RESULTS_DIR / "native.json")
+    parser.add_argument("--no-pin", action="store_true",
+                        help="do not pin this process and the monolithic runs to one CPU")
     args = parser.parse_args(argv)
+    pinned = None if args.no_pin else pin_to_one_cpu()
     fmu_dir = native_fmus(args.fmu_dir)
-    record = {"benchmark": "native", "environment": environment(), "repeat": args.repeat}
+    record = {"benchmark": "native", "environment": environment(), "repeat": args.repeat,
+              "pinned_cpu": pinned}
     paper_run(fmu_dir, "native")  # warm: the kernel, the extracted FMUs, the imports
     paper_run(fmu_dir, "python")
     sections = {"paper": section_paper, "monolithic": section_monolithic,
