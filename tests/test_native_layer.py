@@ -65,6 +65,33 @@ def test_a_non_finite_real_is_refused_at_the_set_call(native_dir, identifier):
 
 
 @pytest.mark.parametrize("identifier", NATIVE)
+def test_an_output_not_computed_before_a_failure_reads_nan_as_in_the_python_twin(
+        native_dir, fmu_dir, identifier):
+    """After a refused input (the error state), an output the block had not computed reads NaN,
+    as every output of the Python twin does there: never a number the block did not compute
+    (the C layer's buffer held 0.0). One computed before the failure keeps its value."""
+    twin = fmu_dir / f"{NATIVE_BLOCKS[identifier].python_identifier}.fmu"
+    for fmu in (native_dir / f"{identifier}.fmu", twin):
+        outputs = [v.name for v in _variables(fmu, "output")]
+        first_input = _variables(fmu, "input")[0].name
+        with FMUInstance(fmu) as instance:
+            instance.initialize(0.0)
+            try:
+                instance.set({first_input: math.nan})
+            except FMICallException:
+                pass  # the C twin refuses it at the call; the Python twin logs and stores it
+            assert instance.errors(), fmu.name
+            values = instance.get(outputs)
+        assert all(math.isnan(x) for x in values), (fmu.name, dict(zip(outputs, values)))
+    with FMUInstance(native_dir / f"{identifier}.fmu") as instance:
+        instance.initialize(0.0)
+        computed = instance.get(outputs)
+        with pytest.raises(FMICallException):
+            instance.set({first_input: math.nan})
+        assert instance.get(outputs) == computed
+
+
+@pytest.mark.parametrize("identifier", NATIVE)
 def test_a_step_of_no_size_is_refused_as_by_the_python_twin(native_dir, fmu_dir, identifier):
     twin = fmu_dir / f"{NATIVE_BLOCKS[identifier].python_identifier}.fmu"
     statuses = {}

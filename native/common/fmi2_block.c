@@ -116,9 +116,19 @@ static void log_discard(Instance *inst, const char *format, ...)
     va_end(args);
 }
 
-/* a failure: logged, and the instance is in the error state (step failed for fmi2Discard) */
+/* a failure: logged, and the instance is in the error state (step failed for fmi2Discard).
+ * The outputs stay as they were computed last; one whose group was not computed since the
+ * last change (an input, a step, the state) reads NaN from now on, as the Python twin's do:
+ * never a value it did not compute. */
+static unsigned group_of(fmi2ValueReference vr);
+
 static fmi2Status fail(Instance *inst, fmi2Status status, const char *call, const char *message)
 {
+    size_t vr;
+    for (vr = 0; inst->s.values != NULL && vr < BLOCK.n_variables; ++vr)
+        if (BLOCK.variables[vr].causality == BLOCK_OUTPUT && BLOCK.variables[vr].type == BLOCK_REAL
+            && !(inst->fresh & (1u << group_of((fmi2ValueReference)vr))))
+            inst->s.values[vr] = NAN;
     inst->s.failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
     if (status == fmi2Discard) log_discard(inst, "%s: %s", call, message);
     else log_error(inst, "%s: %s", call, message);
