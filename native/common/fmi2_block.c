@@ -116,19 +116,9 @@ static void log_discard(Instance *inst, const char *format, ...)
     va_end(args);
 }
 
-/* a failure: logged, and the instance is in the error state (step failed for fmi2Discard).
- * The outputs stay as they were computed last; one whose group was not computed since the
- * last change (an input, a step, the state) reads NaN from now on, as the Python twin's do:
- * never a value it did not compute. */
-static unsigned group_of(fmi2ValueReference vr);
-
+/* a failure: logged, and the instance is in the error state (step failed for fmi2Discard) */
 static fmi2Status fail(Instance *inst, fmi2Status status, const char *call, const char *message)
 {
-    size_t vr;
-    for (vr = 0; inst->s.values != NULL && vr < BLOCK.n_variables; ++vr)
-        if (BLOCK.variables[vr].causality == BLOCK_OUTPUT && BLOCK.variables[vr].type == BLOCK_REAL
-            && !(inst->fresh & (1u << group_of((fmi2ValueReference)vr))))
-            inst->s.values[vr] = NAN;
     inst->s.failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
     if (status == fmi2Discard) log_discard(inst, "%s: %s", call, message);
     else log_error(inst, "%s: %s", call, message);
@@ -173,11 +163,14 @@ static int allowed(Instance *inst, const char *call, unsigned states)
     ((!(inst)->s.failed && ((1u << (inst)->s.phase) & (states))) || allowed(inst, call, states))
 
 /* ------------------------------------------------------------------ the block's state */
+/* every variable at its start value; an output NaN until computed, so that one read where it
+ * cannot be computed (after a failure) is never a number the block did not compute, as in the
+ * Python twin */
 static void reset_state(BlockState *s)
 {
     size_t vr;
     for (vr = 0; vr < BLOCK.n_variables; ++vr)
-        s->values[vr] = BLOCK.variables[vr].causality == BLOCK_OUTPUT ? 0.0 : BLOCK.variables[vr].start;
+        s->values[vr] = BLOCK.variables[vr].causality == BLOCK_OUTPUT ? NAN : BLOCK.variables[vr].start;
     if (s->core != NULL) BLOCK.destroy(s->core);
     s->core = NULL;
     s->time = 0.0;
