@@ -550,9 +550,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     envelope          when the run counts as diverged (``orchestration.envelope.Envelope``):
                       None (default bounds), "off", {"plant.theta": 0.5, ...} or
                       ["plant.theta=0.5", ...]; a diverged run raises SimulationDiverged
-    loaded            :class:`~orchestration.block.LoadedBlocks` that keep the FMUs loaded and
-                      the system's checks for the next run of this process (None: loaded for
-                      this run only); one run at a time
+    loaded            :class:`~orchestration.block.LoadedBlocks` that keep the FMUs loaded
+                      for the next run of this process (None: loaded for this run only); one
+                      run at a time. (The system's checks are remembered for every run of the
+                      process: :func:`checked_setup`.)
     """
     if loaded is None:
         with LoadedBlocks() as once:
