@@ -12,6 +12,7 @@ for every run of the process).
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 from pathlib import Path
 
@@ -131,6 +132,17 @@ class LoadedBlocks:
         block = Block(name, path, md)
         self._blocks[key] = block
         return block
+
+    @contextlib.contextmanager
+    def one_run(self):
+        """The span of a run on these blocks: RuntimeError if another run is in its span."""
+        if self.running:
+            raise RuntimeError("these LoadedBlocks are running another run: one run at a time")
+        self.running = True
+        try:
+            yield self
+        finally:
+            self.running = False
 
     def release_all(self) -> None:
         """Free every instance; the libraries stay loaded for the next run."""

@@ -32,6 +32,7 @@ cause.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time as wallclock
 from dataclasses import dataclass, field
@@ -555,43 +556,29 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       run at a time. (The system's checks are remembered for every run of the
                       process: :func:`checked_setup`.)
     """
-    if loaded is None:
-        with LoadedBlocks() as once:
-            return simulate(system, stop_time, step, output_interval, profile_interval, ordering,
-                            record, parameters, out_dir, progress, initial_exchange, stepping,
-                            time_calls, envelope, loaded=once)
-    if loaded.running:
-        raise RuntimeError("these LoadedBlocks are running another run: one run at a time")
-    loaded.running = True
-    try:
-        return _simulate(system, stop_time, step, output_interval, profile_interval, ordering,
-                         record, parameters, out_dir, progress, initial_exchange, stepping,
-                         time_calls, envelope, loaded)
-    finally:
-        loaded.running = False
-
-
-def _simulate(system, stop_time, step, output_interval, profile_interval, ordering, record,
-              parameters, out_dir, progress, initial_exchange, stepping, time_calls, envelope,
-              loaded: LoadedBlocks) -> SimulationResult:
-    settings = run_settings(system, stop_time, step, output_interval, profile_interval,
-                            ordering, initial_exchange, stepping)
-    effective, applied = effective_system(system, settings.stop_time, parameters)
-    setup = checked_setup(effective, applied, settings, envelope)
-    run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
-    try:
-        instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir, loaded)
-        loop = executor_for(run, setup, time_calls)
-        step_through(run, loop, progress, time_calls, interrupt)
-    except (SystemDescriptionError, SteppingUnavailable):
-        loaded.forget_all()
-        raise
-    except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
-        failure = failure_report(error, run, effective, setup.descriptions)
-    finally:
-        interrupt.restore()
-        failure = close_run(run, failure, loaded)
-    result = run_result(system, run, applied, failure)
+    with contextlib.ExitStack() as stack:
+        if loaded is None:
+            loaded = stack.enter_context(LoadedBlocks())  # for this run only
+        stack.enter_context(loaded.one_run())
+        settings = run_settings(system, stop_time, step, output_interval, profile_interval,
+                                ordering, initial_exchange, stepping)
+        effective, applied = effective_system(system, settings.stop_time, parameters)
+        setup = checked_setup(effective, applied, settings, envelope)
+        run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
+        try:
+            instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
+                               loaded)
+            loop = executor_for(run, setup, time_calls)
+            step_through(run, loop, progress, time_calls, interrupt)
+        except (SystemDescriptionError, SteppingUnavailable):
+            loaded.forget_all()
+            raise
+        except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
+            failure = failure_report(error, run, effective, setup.descriptions)
+        finally:
+            interrupt.restore()
+            failure = close_run(run, failure, loaded)
+        result = run_result(system, run, applied, failure)
     if failure is not None:
         failure.result = result
         raise failure
