@@ -179,8 +179,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     result files only (a previous run's are removed first) and the user's other files. A run
     that leaves the envelope raises the subclass SimulationDiverged.
     """
-    if figure_format not in FIGURE_FORMATS:  # before the run, not after it
-        raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
+    _check_figure_format(figure_format)
     overrides = _overrides(set, parse_map(map))  # a malformed --set before the system is read
     with prepare_system(system, fmu_dir=fmu_dir, stop_time=stop_time, replace=replace, map=map,
                         allow_external_fmus=allow_external_fmus, ssp_size_limit=ssp_size_limit,
@@ -191,6 +190,12 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
             figures=figures, progress=progress, stepping=stepping, time_calls=time_calls,
             overwrite=overwrite, wait_for_lock=wait_for_lock, envelope=envelope,
             figure_format=figure_format)
+
+
+def _check_figure_format(figure_format: str) -> None:
+    """ValueError for a figure format not in FIGURE_FORMATS (before the run, not after it)."""
+    if figure_format not in FIGURE_FORMATS:
+        raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
 
 
 def _overrides(set: dict | list | None, renames: dict[str, dict[str, str]]) -> dict[str, dict]:
@@ -249,9 +254,7 @@ class PreparedSystem:
                  wait_for_lock: bool = False, envelope=None,
                  figure_format: str = "png") -> RunReport:
         """One run, as :func:`simulate_system` with the same options does it."""
-        if figure_format not in FIGURE_FORMATS:
-            raise ValueError(f"figure_format {figure_format!r}: expected one of "
-                             f"{', '.join(FIGURE_FORMATS)}")
+        _check_figure_format(figure_format)
         return self._run(_overrides(set, self._renames), set=set, stop_time=stop_time,
                          step=step, output_interval=output_interval,
                          profile_interval=profile_interval, ordering=ordering, record=record,
