@@ -59,7 +59,7 @@ import numpy as np
 from .timegrid import step_count
 
 __all__ = [
-    "MASTERS", "host_env", "tbb_library", "tbb_environment", "format_host_env", "ecos_binary", "ssp_parameters",
+    "MASTERS", "host_env", "import_ecospy", "tbb_library", "tbb_environment", "format_host_env", "ecos_binary", "ssp_parameters",
     "run_libcosim", "run_ecospy", "run_ecos_cli", "run_fmpy_ssp", "run_master",
     "ecos_simulate_command", "read_ecos_result",
     "project_reference", "INITIAL_EXCHANGE",
@@ -98,6 +98,21 @@ def _load_tbb() -> None:
     library = tbb_library()
     if library is not None:
         ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
+
+
+def import_ecospy():
+    """The ``ecospy`` module, the tbb wheel's libtbb loaded first (:func:`_load_tbb`). ImportError
+    where ecospy is not installed, and also where its library cannot load (the loader's OSError:
+    no ``libtbb.so.12`` from the wheel nor the system, or a damaged one), naming the library and
+    the extra."""
+    try:
+        _load_tbb()
+        import ecospy
+    except OSError as error:
+        raise ImportError(f"ecospy is installed but cannot load its library: {error} (the "
+                          f"interop extra's tbb wheel installs {TBB_SONAME}: "
+                          "pip install -e '.[interop]')") from error
+    return ecospy
 
 
 def tbb_environment(base: dict[str, str] | None = None) -> dict[str, str]:
@@ -291,8 +306,8 @@ def run_ecospy(ssp: Path | str, step: float, stop_time: float, variables: list[s
     """Run ``ssp`` with ecos through its Python API (ecospy); the ``variables`` after each
     step. ``parameter_set``: the ssv:ParameterSet to apply (default: the .ssp's only one;
     ecos applies a parameter set only by name)."""
-    _load_tbb()
-    from ecospy import EcosLib, EcosSimulation
+    ecospy = import_ecospy()
+    EcosLib, EcosSimulation = ecospy.EcosLib, ecospy.EcosSimulation
 
     EcosLib.set_log_level("err")
     if parameter_set is None:

@@ -43,6 +43,19 @@ def native_dir(fmu_dir, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture
+def ecospy():
+    """The ecospy module, loaded as the project loads it (interop.import_ecospy: the tbb wheel's
+    libtbb.so.12 first); skipped with the reason where it is not installed or cannot load
+    (pytest.importorskip lets the loader's OSError out: a missing libtbb.so.12 failed the test)."""
+    from orchestration import interop
+
+    try:
+        return interop.import_ecospy()
+    except ImportError as error:
+        pytest.skip(str(error))
+
+
 # pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
 # while tearing down, after the session has finished and reported (see
 # fmi_harness.module_command). The test session therefore ends without interpreter teardown,

@@ -269,7 +269,7 @@ def test_a_connection_that_changes_its_value_is_refused(fmu_dir, tmp_path, capsy
 # ---------------------------------------------------------------------- other masters
 @pytest.mark.interop
 @pytest.mark.slow
-def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_path):
+def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_path, ecospy):
     """libcosim (the container as the one component of an .ssp) to round-off, the ecos binary
     (the .fmu itself, in `timoshenko-cosim host-env`: pythonfmu FMUs are inside) to its CSV's
     6 decimals, against fmpy's run of the same container."""
@@ -277,7 +277,6 @@ def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_pat
     from orchestration.ssp import write_ssp
 
     pytest.importorskip("libcosimpy")
-    pytest.importorskip("ecospy")
     stop, names = 0.5, ["plant.theta", "actuator.tip_force", "controller.qhat[3]"]
     expected = _fmpy_run(paper_container, stop=stop)[1:]
     ssp = write_ssp(SystemDescription("one", [Component("loop", str(paper_container))], []),

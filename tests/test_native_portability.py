@@ -119,9 +119,8 @@ def test_in_libcosim_with_no_environment(native_dir, identifier):
 
 
 @pytest.mark.parametrize("identifier", NATIVE)
-def test_in_the_ecos_binary_with_only_its_libtbb(native_dir, identifier, tmp_path):
+def test_in_the_ecos_binary_with_only_its_libtbb(native_dir, identifier, tmp_path, ecospy):
     """`env -i LD_LIBRARY_PATH=<libtbb's folder> ecos simulate X.fmu`: no libpython mapped."""
-    pytest.importorskip("ecospy")
     if interop.tbb_library() is None:
         pytest.skip("the ecos binary needs libtbb.so.12 (the interop extra's tbb wheel)")
     fmu = native_dir / f"{identifier}.fmu"
