@@ -91,8 +91,7 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
         raise ValueError(f"model_identifier = {identifier!r} is not a valid C identifier")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    script = functools.partial(_SCRIPT.format, identifier=identifier,
-                               block=_source(block).name, slave_class=block.adapter)
+    script = _script(block, identifier)
 
     with tempfile.TemporaryDirectory(prefix="timoshenko_build_") as staging:
         staging = Path(staging)
@@ -108,6 +107,24 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
         )
     return Path(fmu)
+
+
+def block_code_digest(name: str, model_identifier: str | None = None,
+                      blocks: dict[str, Block] = BLOCKS) -> str:
+    """The code digest that :func:`build_fmu` gives the FMU of block ``name`` from the sources
+    as they are now (its entry module is ``<identifier>_<digest>``), without building it: the
+    version of the block that its native twin records (fmus/native.py)."""
+    block = blocks[name]
+    with tempfile.TemporaryDirectory(prefix="timoshenko_digest_") as staging:
+        package = Path(staging) / "bundle"
+        _stage_bundle(block, package)
+        return code_digest(package, _script(block, model_identifier or name)(bundle="{bundle}"))
+
+
+def _script(block: Block, identifier: str):
+    """The entry script's text of ``block``'s FMU as a function of the bundle's name."""
+    return functools.partial(_SCRIPT.format, identifier=identifier, block=_source(block).name,
+                             slave_class=block.adapter)
 
 
 def allowed_imports(block: str) -> frozenset[str]:

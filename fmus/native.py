@@ -18,6 +18,15 @@ generated header: compiling needs no -D defines), listed in ``<SourceFiles>``, b
 ``binaries/linux64`` library compiled here. On another platform: ``fmpy compile X.fmu``, or
 ``cc -std=c99 -O2 -ffp-contract=off -shared -fPIC -I<FMI 2.0 headers> sources/*.c -lm``.
 
+A twin mirrors one version of its Python block: the code digest of the block's FMU
+(:func:`fmus.build.block_code_digest`, the ``<digest>`` of its entry module
+``<identifier>_<digest>``), recorded in the C source as ``#define MIRRORS_CODE_DIGEST "<digest>"``
+in the twin's ``<ModelIdentifier>.c``. The build refuses a Python twin of another version (the C
+code would run the old block: port the change, then record the new digest, ``python -m
+fmus.native --record-mirrors``), and writes the digest into the FMU's model description as its
+``version``, which ``--blocks native`` compares with the Python FMU it stands for
+(orchestration/blockset.py).
+
 :data:`NATIVE_BLOCKS` is the one registry of native blocks (model identifier -> Python twin,
 source files). Registering a block: one :class:`NativeBlock` entry.
 """
@@ -36,6 +45,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lxml import etree
+
+from .build import DIGEST_LENGTH
 
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE = ROOT / "native"
@@ -60,6 +71,11 @@ class NativeBlock:
         headers = [header for folder in folders for header in sorted(folder.glob("*.h"))]
         return [*sources, *headers]
 
+    def adapter_source(self) -> Path:
+        """The twin's own adapter, ``<ModelIdentifier>.c``: it records the version it mirrors."""
+        return NATIVE / next(name for name in self.sources
+                             if Path(name).name == f"{self.model_identifier}.c")
+
 
 #: model identifier -> native block (the plant and the controllers add theirs here)
 NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block in (
@@ -72,6 +88,9 @@ NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block
                 ("controller/ftc_core.c", "controller/ftc_block.c",
                  "controller/BaselineControllerC.c")),
 )}
+
+#: how a twin's adapter records the version of its Python block (fmus/build.py's code digest)
+_MIRRORS = re.compile(r'^#define MIRRORS_CODE_DIGEST "([0-9a-f]+)"$', re.MULTILINE)
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
           "-ffp-contract=off", "-fvisibility=hidden"]
@@ -115,17 +134,55 @@ def _platform_folder() -> str:
     raise NativeBuildError(f"the native build supports Linux only (this is {system} {machine})")
 
 
-def _python_description(python_identifier: str, python_fmu: Path | None) -> bytes:
-    """modelDescription.xml of the Python twin (built in a temporary folder when no FMU is given)."""
+def _python_description(python_identifier: str, python_fmu: Path | None) -> tuple[bytes, str]:
+    """(modelDescription.xml, code digest) of the Python twin (built in a temporary folder when
+    no FMU is given); NativeBuildError for an FMU that is not a build of this project's block."""
     if python_fmu is not None:
-        with zipfile.ZipFile(python_fmu) as archive:
-            return archive.read("modelDescription.xml")
+        return _read_python_fmu(python_identifier, python_fmu)
     from .build import build_fmu
 
     with tempfile.TemporaryDirectory(prefix="timoshenko_native_") as staging:
-        fmu = build_fmu(python_identifier, staging)
-        with zipfile.ZipFile(fmu) as archive:
-            return archive.read("modelDescription.xml")
+        return _read_python_fmu(python_identifier, build_fmu(python_identifier, staging))
+
+
+def _read_python_fmu(python_identifier: str, python_fmu: Path) -> tuple[bytes, str]:
+    with zipfile.ZipFile(python_fmu) as archive:
+        names = set(archive.namelist())
+        entry = (archive.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+                 if "resources/slavemodule.txt" in names else "")
+        xml = archive.read("modelDescription.xml")
+    identifier, _, digest = entry.rpartition("_")
+    if identifier != python_identifier or not re.fullmatch(r"[0-9a-f]{%d}" % DIGEST_LENGTH, digest):
+        raise NativeBuildError(
+            f"{python_fmu} is not a build of the block {python_identifier} by timoshenko-cosim "
+            f"build (its entry module is {entry or 'missing'!r}, not {python_identifier}_<code "
+            "digest>): no twin is known to mirror it")
+    return xml, digest
+
+
+def mirrored_digest(block: NativeBlock) -> str:
+    """The code digest of the Python block version the C code of ``block`` mirrors (its
+    adapter's ``#define MIRRORS_CODE_DIGEST``); NativeBuildError where it records none."""
+    source = block.adapter_source()
+    found = _MIRRORS.findall(source.read_text())
+    if len(found) != 1:
+        raise NativeBuildError(f"{source} must record the version of {block.python_identifier} it "
+                               f'mirrors once, as #define MIRRORS_CODE_DIGEST "<{DIGEST_LENGTH} hex '
+                               f"digits>\" (found {len(found)})")
+    return found[0]
+
+
+def check_mirrors(block: NativeBlock, digest: str, python_fmu: Path | None = None) -> None:
+    """NativeBuildError unless the C code of ``block`` mirrors the Python block of code digest
+    ``digest`` (of ``python_fmu``, if given; else of the sources in fmus/)."""
+    mirrored = mirrored_digest(block)
+    if mirrored != digest:
+        what = f"{python_fmu}" if python_fmu is not None else "its sources in fmus/"
+        raise NativeBuildError(
+            f"{block.model_identifier} mirrors {block.python_identifier} of code digest {mirrored} "
+            f"({block.adapter_source()}), but {block.python_identifier} ({what}) is {digest}: the "
+            "twin would run the old block. Port the change to its C sources in native/, then "
+            f"record the new digest there (python -m fmus.native --record-mirrors)")
 
 
 def _compiler_version(cc: str) -> str:
@@ -145,12 +202,15 @@ def sources_digest(block: NativeBlock) -> str:
 
 
 def model_description(block: NativeBlock, python_xml: bytes, source_digest: str,
-                      compiler: str) -> tuple[bytes, str]:
-    """The C FMU's model description from its Python twin's: (xml bytes, guid)."""
+                      compiler: str, mirrored: str) -> tuple[bytes, str]:
+    """The C FMU's model description from its Python twin's: (xml bytes, guid); its
+    ``version`` is ``mirrored``, the code digest of the Python block version it mirrors."""
     root = etree.fromstring(python_xml)
     root.set("modelName", block.model_identifier)
+    root.set("version", mirrored)
     root.set("generationTool", f"timoshenko-cosim fmus/native.py ({compiler})")
-    root.set("description", root.get("description", "") + " - native C implementation, no Python")
+    root.set("description", root.get("description", "") + " - native C implementation, no "
+             f"Python; version {mirrored}: mirrors {block.python_identifier} of that code digest")
     cosim = root.find("CoSimulation")
     cosim.set("modelIdentifier", block.model_identifier)
     cosim.set("needsExecutionTool", "false")
@@ -287,9 +347,11 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     platform_folder = _platform_folder()
-    python_xml = _python_description(block.python_identifier,
-                                     Path(python_fmu) if python_fmu else None)
-    xml, _ = model_description(block, python_xml, sources_digest(block), _compiler_version(cc))
+    python_fmu = Path(python_fmu) if python_fmu else None
+    python_xml, digest = _python_description(block.python_identifier, python_fmu)
+    check_mirrors(block, digest, python_fmu)
+    xml, _ = model_description(block, python_xml, sources_digest(block), _compiler_version(cc),
+                               digest)
     with tempfile.TemporaryDirectory(prefix="timoshenko_native_") as staging:
         staging = Path(staging)
         library = staging / f"{block.model_identifier}.so"
@@ -346,7 +408,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--python-fmu", type=Path, action="append", default=[],
                         help="a Python twin's .fmu (<PythonIdentifier>.fmu) to take the interface "
                              "from; repeatable (default: build the twins)")
+    parser.add_argument("--mirrors", action="store_true",
+                        help="print, per native block, the version of its Python block it mirrors "
+                             "(MIRRORS_CODE_DIGEST in its C adapter) and the block's version now "
+                             "(the code digest of fmus/); exit 1 where they differ")
+    parser.add_argument("--record-mirrors", action="store_true",
+                        help="record the Python blocks' versions now as the ones the C code "
+                             "mirrors: only after porting their changes to native/ (or checking "
+                             "that the C code needs none)")
     args = parser.parse_args(argv)
+    if args.mirrors or args.record_mirrors:
+        return _mirrors(args.blocks or list(NATIVE_BLOCKS), record=args.record_mirrors)
     twins = {path.stem: path for path in args.python_fmu}
     names = args.blocks or [name for name, block in NATIVE_BLOCKS.items()
                             if not twins or block.python_identifier in twins]
@@ -358,6 +430,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}")
         return 1
     return 0
+
+
+def _mirrors(names: list[str], record: bool) -> int:
+    """--mirrors, --record-mirrors: one line per block; 1 if a block differs (and not recorded)."""
+    from .build import block_code_digest
+
+    differs = 0
+    for name in names:
+        try:
+            block = native_block(name)
+            mirrored, digest = mirrored_digest(block), block_code_digest(block.python_identifier)
+        except NativeBuildError as error:
+            print(f"error: {error}")
+            return 1
+        source = block.adapter_source()
+        if record and mirrored != digest:
+            text = source.read_text()
+            source.write_text(_MIRRORS.sub(f'#define MIRRORS_CODE_DIGEST "{digest}"', text))
+            print(f"{name}: recorded {block.python_identifier} {digest} in {source} (was {mirrored})")
+        else:
+            state = "the same" if mirrored == digest else "DIFFERS"
+            differs += mirrored != digest
+            print(f"{name}: mirrors {block.python_identifier} {mirrored} ({source}); the block is "
+                  f"now {digest}: {state}")
+    return 1 if differs else 0
 
 
 if __name__ == "__main__":

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import os
+import re
 import zipfile
 from pathlib import Path
 
@@ -55,7 +57,6 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
         return system
     fmu_dir = Path(fmu_dir)
     components, missing = [], []
-    newest_source = _newest_source()
     for component in system.components:
         path = system.fmu_path(component)
         # native already, replaced, or not there (the checks say so): as it is
@@ -68,10 +69,11 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
             missing.append(f"component {component.name!r} ({identifier}): its native twin "
                            f"{twin} is not built (timoshenko-cosim build --native --out "
                            f"{fmu_dir} builds it)")
-        elif (stale := stale_twin(path, twin, newest_source)) is not None:
+        elif (stale := stale_twin(path, twin)) is not None:
             missing.append(f"component {component.name!r} ({identifier}): its native twin "
                            f"{twin} {stale}: it was built from another version of the block "
-                           f"(timoshenko-cosim build --native --out {fmu_dir} rebuilds it)")
+                           f"(timoshenko-cosim build --native --out {fmu_dir} rebuilds it, or "
+                           "names the C code that does not mirror the block yet)")
         components.append(dataclasses.replace(component, source=str(twin.resolve())))
     if missing:
         raise SystemDescriptionError(missing, what=f"--blocks native for {system.name!r}")
@@ -83,13 +85,20 @@ _INTERFACE_FIELDS = ("name", "valueReference", "type", "causality", "variability
                      "start", "unit", "min", "max", "description")
 #: the C sources of the project's twins, where this is a source checkout
 _NATIVE_SOURCES = Path(__file__).resolve().parents[1] / "native"
+#: a pythonfmu FMU of this project's build names its entry module by its code's digest
+#: (fmus/build.py; python_modules.CODE_NAMED): the block's version
+_CODE_DIGEST = "[0-9a-f]{12}"
+_CODE_NAMED_ENTRY = re.compile(rf"(\w+)_({_CODE_DIGEST})")
 
 
-def stale_twin(python_fmu: Path, twin: Path, newest_source: int | None = None) -> str | None:
-    """Why the native ``twin`` does not stand for ``python_fmu`` (a variable, its start value,
-    unit, range, ... differs, or it is older than the C sources in native/: ``newest_source``,
-    their newest modification time in ns, found here if not given), or None. A twin built
-    before its block changed would run the old block silently."""
+def stale_twin(python_fmu: Path, twin: Path) -> str | None:
+    """Why the native ``twin`` does not stand for ``python_fmu``, or None: a variable differs
+    (its start value, unit, range, ...); the twin mirrors another version of the block (its
+    model description's ``version``, the code digest of the Python block its C code mirrors,
+    fmus/native.py, is not the digest in ``python_fmu``'s entry module ``<identifier>_<digest>``);
+    or its C sources (its ``sources/``) are not those in native/, where this is a source checkout.
+    Contents only, never file times: a file copied, checked out, or edited and reverted is the
+    version it holds. A twin of another version would run the old block silently."""
     ours, theirs = _interface(python_fmu), _interface(twin)
     if ours != theirs:
         if len(ours) != len(theirs):
@@ -98,10 +107,22 @@ def stale_twin(python_fmu: Path, twin: Path, newest_source: int | None = None) -
             (a[0], f, x, y) for a, b in zip(ours, theirs)
             for f, x, y in zip(_INTERFACE_FIELDS, a, b) if x != y)
         return f"differs from the block in variable {name!r}: {field} {other!r}, not {mine!r}"
-    newest = _newest_source() if newest_source is None else newest_source
-    if newest > twin.stat().st_mtime_ns:
-        return f"is older than the C sources in {_NATIVE_SOURCES}"
-    return None
+    identifier = model_identifier(python_fmu)
+    entry = archive_files(python_fmu)[1] or ""
+    named = _CODE_NAMED_ENTRY.fullmatch(entry)
+    if named is None or named.group(1) != identifier:
+        return (f"cannot be known to mirror {python_fmu}: that FMU records no version of "
+                f"{identifier} (its entry module {entry!r} is not {identifier}_<code digest>, as "
+                "timoshenko-cosim build names it)")
+    block_version, twin_version = named.group(2), read_description(twin).version
+    if twin_version != block_version:
+        if not re.fullmatch(_CODE_DIGEST, twin_version or ""):
+            return (f"records no version of {identifier} that it mirrors (its model description's "
+                    f"version is {twin_version!r}, not a code digest: an older build), and the "
+                    f"block is version {block_version} ({python_fmu})")
+        return (f"mirrors {identifier} version {twin_version}, not the block's version "
+                f"{block_version} ({python_fmu})")
+    return _other_sources(twin)
 
 
 def _interface(path: Path) -> tuple:
@@ -115,12 +136,51 @@ def _interface_of(path: str, mtime_ns: int, size: int) -> tuple:
                  for v in read_description(path).modelVariables)
 
 
-def _newest_source() -> int:
-    """The newest modification time [ns] of native/'s .c and .h files (0 outside a checkout);
-    os.walk, 2.5x faster than Path.rglob here (80 against 200 us, every native run)."""
-    return max((os.stat(os.path.join(folder, name)).st_mtime_ns
-                for folder, _, names in os.walk(_NATIVE_SOURCES)
-                for name in names if name.endswith((".c", ".h"))), default=0)
+def _other_sources(twin: Path) -> str | None:
+    """Why the C sources ``twin`` ships are not native/'s (a file of its ``sources/`` is not
+    there, or holds other bytes), or None; None outside a source checkout. The generated
+    description header is the model description's, which the interface check compares."""
+    if not _NATIVE_SOURCES.is_dir():
+        return None
+    here: dict[str, list[str]] = {}
+    for folder, _, names in os.walk(_NATIVE_SOURCES):
+        for name in names:
+            here.setdefault(name, []).append(os.path.join(folder, name))
+    for name, digest in _shipped_sources(twin).items():
+        paths = here.get(name, [])
+        if not paths:
+            return f"was built from a C source {name} that {_NATIVE_SOURCES} no longer has"
+        if not any(_file_digest(path) == digest for path in paths):
+            return (f"was built from other C sources than those in {_NATIVE_SOURCES}: its "
+                    f"{name} differs from {' and '.join(paths)}")
+    return None
+
+
+def _shipped_sources(twin: Path) -> dict[str, str]:
+    status = os.stat(twin)
+    return _shipped_sources_of(os.path.abspath(twin), status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _shipped_sources_of(path: str, mtime_ns: int, size: int) -> dict[str, str]:
+    """{file name: SHA-256} of the hand-written C sources in the twin's ``sources/``."""
+    generated = f"{model_identifier(path)}_description.h"
+    with zipfile.ZipFile(path) as archive:
+        return {Path(member).name: hashlib.sha256(archive.read(member)).hexdigest()
+                for member in archive.namelist()
+                if member.startswith("sources/") and member.endswith((".c", ".h"))
+                and Path(member).name != generated}
+
+
+def _file_digest(path: str) -> str:
+    status = os.stat(path)
+    return _file_digest_of(path, status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=256)
+def _file_digest_of(path: str, mtime_ns: int, size: int) -> str:
+    with open(path, "rb") as file:
+        return hashlib.sha256(file.read()).hexdigest()
 
 
 def blocks_that_ran(system: SystemDescription) -> dict[str, str]:

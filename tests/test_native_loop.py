@@ -130,20 +130,6 @@ def test_a_twin_built_from_another_version_of_its_block_is_refused(native_dir, t
     assert not (tmp_path / "r" / "metrics.json").exists()
 
 
-def test_a_twin_older_than_the_c_sources_is_refused(native_dir, tmp_path):
-    """A twin built before native/'s sources last changed (here: its time set back to 2001)."""
-    import os
-
-    changed = tmp_path / "AdaptiveFTCC.fmu"
-    shutil.copy2(native_dir / "AdaptiveFTCC.fmu", changed)
-    os.utime(changed, (1e9, 1e9))
-    done = _run_native(_folder_with(native_dir, tmp_path, changed), tmp_path / "r")
-    assert done.returncode == 2, done.stderr
-    assert "component 'controller' (AdaptiveFTC): its native twin" in done.stderr
-    assert "is older than the C sources in" in done.stderr
-    assert _run_native(_folder_with(native_dir, tmp_path / "fresh"), tmp_path / "ok").returncode == 0
-
-
 def test_blocks_refuses_an_unknown_block_set(fmu_dir):
     from orchestration.api import simulate_system
     from orchestration.sweep import SweepSpecError

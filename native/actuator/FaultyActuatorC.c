@@ -8,6 +8,14 @@
  * the play operator applied to the current command against the committed memory (direct
  * feedthrough, pure, any number of reads); fmi2DoStep commits the memory once.
  */
+
+/* The version of the Python block FaultyActuator this C code mirrors: the code digest of its
+ * FMU (fmus/build.py block_code_digest: fmus/actuator, the shared modules it bundles, its entry
+ * script). fmus/native.py builds this twin only for that version and records it as the
+ * FMU's version; after porting a change of the block, record its new digest here
+ * (python -m fmus.native --record-mirrors). */
+#define MIRRORS_CODE_DIGEST "1e898efffd39"
+
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>

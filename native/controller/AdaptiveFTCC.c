@@ -9,6 +9,14 @@
  * the law at the current inputs (direct feedthrough, pure) and the estimates qhat, Qhat of the
  * state; fmi2DoStep advances the estimates by RK4 at the held inputs.
  */
+
+/* The version of the Python block AdaptiveFTC this C code mirrors: the code digest of its
+ * FMU (fmus/build.py block_code_digest: fmus/controller, the shared modules it bundles, its entry
+ * script). fmus/native.py builds this twin only for that version and records it as the
+ * FMU's version; after porting a change of the block, record its new digest here
+ * (python -m fmus.native --record-mirrors). */
+#define MIRRORS_CODE_DIGEST "7a8174a1899b"
+
 #include "AdaptiveFTCC_description.h"
 #include "ftc_block.h"
 

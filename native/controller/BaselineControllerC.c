@@ -10,6 +10,14 @@
  * modes 1/2 the held position samples are its state, committed by fmi2DoStep). It has no
  * omega, phi, varphi: the core's defaults, which eqs 67-69 do not use.
  */
+
+/* The version of the Python block BaselineController this C code mirrors: the code digest of its
+ * FMU (fmus/build.py block_code_digest: fmus/controller, the shared modules it bundles, its entry
+ * script). fmus/native.py builds this twin only for that version and records it as the
+ * FMU's version; after porting a change of the block, record its new digest here
+ * (python -m fmus.native --record-mirrors). */
+#define MIRRORS_CODE_DIGEST "da80e79bac23"
+
 #include "BaselineControllerC_description.h"
 #include "ftc_block.h"
 

@@ -10,6 +10,14 @@
  * P + 1 points j*s/P of the interface (the nodal values when n_cells = P, else numpy.interp of
  * the nodal values there).
  */
+
+/* The version of the Python block TimoshenkoArm this C code mirrors: the code digest of its
+ * FMU (fmus/build.py block_code_digest: fmus/plant, the shared modules it bundles, its entry
+ * script). fmus/native.py builds this twin only for that version and records it as the
+ * FMU's version; after porting a change of the block, record its new digest here
+ * (python -m fmus.native --record-mirrors). */
+#define MIRRORS_CODE_DIGEST "568513294dc4"
+
 #include <stdio.h>
 
 #include "arm_core.h"
