@@ -52,11 +52,12 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
     """``system`` with its pythonfmu components on their native twins in ``fmu_dir`` for
     ``blocks == "native"`` (as it is for "python"), except the ``replaced`` components (names:
     ``--replace`` swaps them anyway); SystemDescriptionError listing every twin that is not
-    built, with the command that builds them."""
+    built or not of its block's version (:func:`stale_twin`), with the command that builds them."""
     if check_block_set(blocks) == "python":
         return system
     fmu_dir = Path(fmu_dir)
     components, missing = [], []
+    checkout = _checkout_sources()
     for component in system.components:
         path = system.fmu_path(component)
         # native already, replaced, or not there (the checks say so): as it is
@@ -69,7 +70,7 @@ def with_blocks(system: SystemDescription, blocks: str, fmu_dir: Path | str,
             missing.append(f"component {component.name!r} ({identifier}): its native twin "
                            f"{twin} is not built (timoshenko-cosim build --native --out "
                            f"{fmu_dir} builds it)")
-        elif (stale := stale_twin(path, twin)) is not None:
+        elif (stale := stale_twin(path, twin, checkout)) is not None:
             missing.append(f"component {component.name!r} ({identifier}): its native twin "
                            f"{twin} {stale}: it was built from another version of the block "
                            f"(timoshenko-cosim build --native --out {fmu_dir} rebuilds it, or "
@@ -91,14 +92,15 @@ _CODE_DIGEST = "[0-9a-f]{12}"
 _CODE_NAMED_ENTRY = re.compile(rf"(\w+)_({_CODE_DIGEST})")
 
 
-def stale_twin(python_fmu: Path, twin: Path) -> str | None:
+def stale_twin(python_fmu: Path, twin: Path, checkout: tuple | None = None) -> str | None:
     """Why the native ``twin`` does not stand for ``python_fmu``, or None: a variable differs
     (its start value, unit, range, ...); the twin mirrors another version of the block (its
     model description's ``version``, the code digest of the Python block its C code mirrors,
     fmus/native.py, is not the digest in ``python_fmu``'s entry module ``<identifier>_<digest>``);
     or its C sources (its ``sources/``) are not those in native/, where this is a source checkout.
     Contents only, never file times: a file copied, checked out, or edited and reverted is the
-    version it holds. A twin of another version would run the old block silently."""
+    version it holds. A twin of another version would run the old block silently. ``checkout``:
+    native/'s files (:func:`_checkout_sources`), listed here if not given."""
     ours, theirs = _interface(python_fmu), _interface(twin)
     if ours != theirs:
         if len(ours) != len(theirs):
@@ -122,7 +124,7 @@ def stale_twin(python_fmu: Path, twin: Path) -> str | None:
                     f"block is version {block_version} ({python_fmu})")
         return (f"mirrors {identifier} version {twin_version}, not the block's version "
                 f"{block_version} ({python_fmu})")
-    return _other_sources(twin)
+    return _other_sources(twin, checkout)
 
 
 def _interface(path: Path) -> tuple:
@@ -136,24 +138,57 @@ def _interface_of(path: str, mtime_ns: int, size: int) -> tuple:
                  for v in read_description(path).modelVariables)
 
 
-def _other_sources(twin: Path) -> str | None:
+def _other_sources(twin: Path, checkout: tuple | None = None) -> str | None:
     """Why the C sources ``twin`` ships are not native/'s (a file of its ``sources/`` is not
-    there, or holds other bytes), or None; None outside a source checkout. The generated
+    there, or holds other bytes), or None; None outside a source checkout. ``checkout``: native/'s
+    files as :func:`_checkout_sources` lists them (listed here if not given). The generated
     description header is the model description's, which the interface check compares."""
-    if not _NATIVE_SOURCES.is_dir():
+    checkout = _checkout_sources() if checkout is None else checkout
+    if not checkout:
         return None
-    here: dict[str, list[str]] = {}
-    for folder, _, names in os.walk(_NATIVE_SOURCES):
-        for name in names:
-            here.setdefault(name, []).append(os.path.join(folder, name))
+    here = _digests_of(checkout)
     for name, digest in _shipped_sources(twin).items():
-        paths = here.get(name, [])
-        if not paths:
+        candidates = here.get(name, ())
+        if not candidates:
             return f"was built from a C source {name} that {_NATIVE_SOURCES} no longer has"
-        if not any(_file_digest(path) == digest for path in paths):
+        if all(digest != other for _, other in candidates):
             return (f"was built from other C sources than those in {_NATIVE_SOURCES}: its "
-                    f"{name} differs from {' and '.join(paths)}")
+                    f"{name} differs from {' and '.join(path for path, _ in candidates)}")
     return None
+
+
+def _checkout_sources() -> tuple:
+    """(name, path, mtime_ns, size) of every .c and .h file under native/, sorted; () outside a
+    source checkout. One scandir per folder and a stat per file (~20 files, tens of us: every
+    native run), so that their contents are hashed again only when a file changed."""
+    found, folders = [], [str(_NATIVE_SOURCES)]
+    while folders:
+        try:
+            entries = os.scandir(folders.pop())
+        except OSError:  # no checkout (an installed package), or a folder gone meanwhile
+            continue
+        with entries:
+            for entry in entries:
+                if entry.is_dir():
+                    folders.append(entry.path)
+                elif entry.name.endswith((".c", ".h")):
+                    status = entry.stat()
+                    found.append((entry.name, entry.path, status.st_mtime_ns, status.st_size))
+    return tuple(sorted(found))
+
+
+@functools.lru_cache(maxsize=8)
+def _digests_of(checkout: tuple) -> dict[str, list[tuple[str, str]]]:
+    """file name -> [(path, SHA-256 of its bytes)] of the files ``checkout`` lists."""
+    digests: dict[str, list[tuple[str, str]]] = {}
+    for name, path, _, _ in checkout:
+        try:
+            with open(path, "rb") as file:
+                digest = hashlib.sha256(file.read()).hexdigest()
+        except OSError:  # removed since it was listed: no file to mirror
+            continue
+        digests.setdefault(name, []).append((path, digest))
+    return digests
 
 
 def _shipped_sources(twin: Path) -> dict[str, str]:
@@ -170,17 +205,6 @@ def _shipped_sources_of(path: str, mtime_ns: int, size: int) -> dict[str, str]:
                 for member in archive.namelist()
                 if member.startswith("sources/") and member.endswith((".c", ".h"))
                 and Path(member).name != generated}
-
-
-def _file_digest(path: str) -> str:
-    status = os.stat(path)
-    return _file_digest_of(path, status.st_mtime_ns, status.st_size)
-
-
-@functools.lru_cache(maxsize=256)
-def _file_digest_of(path: str, mtime_ns: int, size: int) -> str:
-    with open(path, "rb") as file:
-        return hashlib.sha256(file.read()).hexdigest()
 
 
 def blocks_that_ran(system: SystemDescription) -> dict[str, str]:
