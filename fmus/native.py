@@ -90,7 +90,8 @@ NATIVE_BLOCKS: dict[str, NativeBlock] = {block.model_identifier: block for block
 )}
 
 #: how a twin's adapter records the version of its Python block (fmus/build.py's code digest)
-_MIRRORS = re.compile(r'^#define MIRRORS_CODE_DIGEST "([0-9a-f]+)"$', re.MULTILINE)
+_MIRRORS = re.compile(r'^#define MIRRORS_CODE_DIGEST "([0-9a-f]{%d})"$' % DIGEST_LENGTH,
+                      re.MULTILINE)
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
           "-ffp-contract=off", "-fvisibility=hidden"]

@@ -101,6 +101,17 @@ def stale_twin(python_fmu: Path, twin: Path, checkout: tuple | None = None) -> s
     Contents only, never file times: a file copied, checked out, or edited and reverted is the
     version it holds. A twin of another version would run the old block silently. ``checkout``:
     native/'s files (:func:`_checkout_sources`), listed here if not given."""
+    checkout = _checkout_sources() if checkout is None else checkout
+    block, native = os.stat(python_fmu), os.stat(twin)
+    return _stale_twin(os.path.abspath(python_fmu), block.st_mtime_ns, block.st_size,
+                       os.path.abspath(twin), native.st_mtime_ns, native.st_size, checkout)
+
+
+@functools.lru_cache(maxsize=32)
+def _stale_twin(python_fmu: str, block_mtime_ns: int, block_size: int, twin: str,
+                twin_mtime_ns: int, twin_size: int, checkout: tuple) -> str | None:
+    """:func:`stale_twin` once per version of the two files and of native/ (two stats per
+    twin and every run, not a dozen)."""
     ours, theirs = _interface(python_fmu), _interface(twin)
     if ours != theirs:
         if len(ours) != len(theirs):
