@@ -1,8 +1,9 @@
 """A block of the master: one FMU loaded through fmpy, instantiated for a run, and its log; and
 :class:`LoadedBlocks`, the blocks a process keeps loaded from one run to the next.
 
-Loading a block (finding its extraction in the cache and checking it against its manifest,
-``dlopen``, binding ~45 FMI functions) costs 0.5-1 ms a block; a native 10 s paper run steps in
+Loading a block (finding its extraction in the cache and checking it against its manifest, this
+process's copy of it (``cache.hold``), the check of its library (``sharedlib``), ``dlopen``,
+binding ~45 FMI functions) costs 0.5-1 ms a block; a native 10 s paper run steps in
 ~9 ms. A script or a sweep worker that runs the same system many times loads each FMU once:
 every run instantiates its blocks afresh (``fmi2Instantiate``, the parameters, initialization)
 and frees its instances at its end, so no state of an instance outlives its run; what stays is
@@ -13,21 +14,24 @@ for every run of the process).
 from __future__ import annotations
 
 import contextlib
-import shutil
 from pathlib import Path
 
-from fmpy import calloc, free
+from fmpy import calloc, free, platform, sharedLibraryExtension
 from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from .cache import extracted_fmu
+from .cache import extracted_fmu, held, hold
 from .fmislave import FMU2FastSlave
 from .python_modules import claim_python_modules
-from .ssp import SystemDescriptionError
+from .sharedlib import library_damage
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: how a value is given to fmi2Set<Type> (any other type: fmi2SetString of its str)
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+class DamagedLibrary(Exception):
+    """The platform binary of an FMU cannot be loaded safely (the message says what is wrong)."""
 
 
 class Block:
@@ -38,14 +42,19 @@ class Block:
         self.name, self.path, self.md = name, path, md
         self.variables = {v.name: v for v in md.modelVariables}
         self.messages: list[tuple[str, str, str]] = []
-        unzip_dir, self._cached = extracted_fmu(path)
+        unzip_dir = held(path)  # this process's own copy, made once per version of the file
+        if unzip_dir is None:
+            unzip_dir = hold(path, *extracted_fmu(path))
         self.unzip_dir = str(unzip_dir)
-        try:  # before anything loads: pythonfmu's FMUs share one module cache per process
-            claim_python_modules(path, unzip_dir)
-        except SystemDescriptionError:
-            if not self._cached:
-                shutil.rmtree(unzip_dir, ignore_errors=True)
-            raise
+        identifier = md.coSimulation.modelIdentifier
+        library = Path(unzip_dir, "binaries", platform, identifier + sharedLibraryExtension)
+        if library.is_file():  # (a missing one: fmpy says so)
+            problem = library_damage(library)  # mapped as it is, a truncated one is a SIGBUS
+            if problem is not None:
+                raise DamagedLibrary(f"the FMU's shared library binaries/{platform}/"
+                                     f"{library.name} is damaged: {problem}")
+        # before anything loads: pythonfmu's FMUs share one module cache per process
+        claim_python_modules(path, unzip_dir)
         self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=name)
@@ -97,14 +106,13 @@ class Block:
             self.instantiated = False
 
     def close(self) -> None:
-        """:meth:`release`, then unload the library and remove a private extraction."""
+        """:meth:`release`, then unload the library (its folder stays this process's until it
+        ends: ``cache.hold``)."""
         self.release()
         try:
             self.fmu.freeLibrary()
         except Exception:
             pass
-        if not self._cached:
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 class LoadedBlocks:

@@ -9,19 +9,33 @@ reads (``sources/``, ``documentation/``) is left in the archive.
 Every extraction carries a manifest of its files (``manifest.py``) and is checked against it on
 every use: a damaged one (a truncated library, a deleted module) or a foreign one (no manifest)
 is extracted again, with one warning, instead of crashing the process that maps it.
+
+An entry is named by the hash of its FMU file's version alone, never by the file's name: the
+folder an FMU runs from must be one pythonfmu 0.7 can use (:func:`unusable_characters`).
+
+No FMU runs from the cache itself: :func:`held_folder` gives each process its own copy of an
+entry (hard links, else copies) in a private temporary folder, checked against the entry's
+manifest after it was made, that a concurrent ``rm -rf`` of the cache cannot pull from under
+the process: a pythonfmu FMU reads its ``resources/`` on every ``fmi2Instantiate``, long after
+its library was mapped. The copies live until the process ends (:func:`remove_held`, also
+called at exit); those of a process that died are removed by the next one.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 import shutil
+import string
 import tempfile
+import threading
 import warnings
 import zipfile
 from pathlib import Path
 
 from . import manifest
+from .ssp import SystemDescriptionError
 
 
 def cache_dir() -> Path:
@@ -36,12 +50,10 @@ def cache_dir() -> Path:
 
 def extracted_fmu(path: Path | str) -> tuple[Path, bool]:
     """The folder holding the unzipped FMU ``path``, and whether it is a cached one (never to be
-    removed by the caller) or a private temporary one (the caller removes it): the latter only
-    where the cache cannot be written."""
+    removed) or a private copy of this process (:func:`hold` keeps it until the process ends):
+    the latter only where the cache cannot be written."""
     path = Path(path).resolve()
-    stat = path.stat()
-    key = hashlib.sha256(f"{path}\0{stat.st_size}\0{stat.st_mtime_ns}".encode()).hexdigest()[:20]
-    target = cache_dir() / "fmus" / f"{path.stem}-{key}"
+    target = cache_dir() / "fmus" / version_key(path)
     if target.is_dir() and _damage(target) is None:
         return target, True
     try:
@@ -51,6 +63,13 @@ def extracted_fmu(path: Path | str) -> tuple[Path, bool]:
     except OSError:  # no writable cache: a private folder, as fmpy's extract would make
         return _private_copy(path), False
     return target, True
+
+
+def version_key(path: Path) -> str:
+    """The name of the cache entry of the FMU file ``path`` (resolved) as it is now: a hash of
+    its path, size and modification time (letters and digits only, whatever the file's name)."""
+    stat = path.stat()
+    return hashlib.sha256(f"{path}\0{stat.st_size}\0{stat.st_mtime_ns}".encode()).hexdigest()[:20]
 
 
 def _damage(folder: Path) -> str | None:
@@ -121,6 +140,158 @@ def _unzip(path: Path, folder: Path) -> None:
 
 
 def _private_copy(path: Path) -> Path:
-    folder = Path(tempfile.mkdtemp(prefix="timoshenko_fmu_"))
+    folder = _new_private_folder()
     _unzip(path, folder)
+    manifest.write_folder_manifest(folder)
     return folder
+
+
+# ---------------------------------------------------------------- where an FMU can run
+#: the characters pythonfmu 0.7 finds its ``resources/`` by: fmpy passes the folder as a file
+#: URI (``Path.as_uri``, every other character %-escaped) and pythonfmu strips ``file://`` and
+#: decodes ``%20`` only, so any other escaped character (é, +, @, ...) names a folder that does
+#: not exist; it then calls a class it never found (SIGSEGV in fmi2Instantiate)
+URI_SAFE = frozenset(string.ascii_letters + string.digits + "-_.~/ ")
+
+
+def unusable_characters(folder: Path | str) -> str:
+    """The characters of ``folder`` (absolute) that a pythonfmu FMU cannot have in the folder
+    it runs from, in order and each once ("" if there are none)."""
+    return "".join(dict.fromkeys(c for c in str(folder) if c not in URI_SAFE))
+
+
+class UnusableFolder(SystemDescriptionError):
+    """No folder this process may write has a path the pythonfmu FMUs can run from."""
+
+    def __init__(self, message: str):
+        super().__init__([message], what="where the FMUs run")
+
+
+#: + "<pid>-": the private folders of this project's FMU copies (mkdtemp adds no "-")
+_PREFIX = "timoshenko-fmu-"
+_HELD: dict[str, Path] = {}  # version_key of an FMU file -> this process's copy
+_MADE: list[Path] = []  # every private folder this process made (removed at its end)
+_HELD_LOCK = threading.Lock()
+_warned_fallback: set[str] = set()
+#: where the copies go when the temporary folder has characters pythonfmu cannot use
+FALLBACK_TEMPORARY = Path("/tmp")
+
+
+def temporary_root() -> Path:
+    """The folder of this process's private FMU copies: the temporary folder ($TMPDIR), else
+    /tmp (with one warning) where that has characters pythonfmu cannot use; UnusableFolder if
+    neither will do."""
+    preferred = Path(tempfile.gettempdir()).resolve()
+    bad = unusable_characters(preferred)
+    if not bad:
+        return preferred
+    fallback = FALLBACK_TEMPORARY
+    if fallback.is_dir() and os.access(fallback, os.W_OK | os.X_OK) \
+            and not unusable_characters(fallback.resolve()):
+        if str(preferred) not in _warned_fallback:
+            _warned_fallback.add(str(preferred))
+            warnings.warn(f"the temporary folder {preferred} has characters the pythonfmu FMUs "
+                          f"cannot run from ({bad!r}): they run from copies in {fallback} instead "
+                          f"(set TMPDIR to a folder of ASCII letters, digits, - _ . ~ and spaces "
+                          f"to use it)", RuntimeWarning, stacklevel=4)
+        return fallback
+    raise UnusableFolder(
+        f"the FMUs run from copies in the temporary folder {preferred}, whose path has "
+        f"characters pythonfmu FMUs cannot use ({bad!r}), and {fallback} cannot be used "
+        f"instead: set TMPDIR to a writable folder whose path has only ASCII letters, digits, "
+        f"- _ . ~ and spaces (e.g. TMPDIR=/var/tmp)")
+
+
+def _new_private_folder() -> Path:
+    """A new folder of this process for one FMU copy (mode 0700), in :func:`temporary_root`;
+    the folders of processes that died are removed first."""
+    root = temporary_root()
+    _remove_orphans(root)
+    folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))
+    with _HELD_LOCK:
+        _MADE.append(folder)
+    return folder
+
+
+def held(path: Path | str) -> Path | None:
+    """The folder this process already runs the FMU ``path`` (its current version) from, if
+    it is still intact; else None (then :func:`hold` one)."""
+    key = version_key(Path(path).resolve())
+    with _HELD_LOCK:
+        folder = _HELD.get(key)
+    return folder if folder is not None and _damage(folder) is None else None
+
+
+def hold(path: Path | str, entry: Path, cached: bool) -> Path:
+    """The folder this process runs the FMU ``path`` from, for as long as it runs: its own copy
+    of the checked cache entry ``entry`` (``cached``; else ``entry`` is a private copy already
+    and is kept as it is), checked against the entry's manifest once made (OSError if the
+    cache changed meanwhile); found again by :func:`held` for the same version of the file."""
+    key = version_key(Path(path).resolve())
+    if cached:
+        folder = _new_private_folder()
+        try:
+            _link_or_copy(entry, folder)
+            problem = _damage(folder)
+            if problem is not None:
+                raise OSError(f"the cached extraction {entry} changed while this process "
+                              f"copied it ({problem})")
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+    else:
+        folder = entry
+    with _HELD_LOCK:
+        _HELD[key] = folder
+    return folder
+
+
+def _link_or_copy(entry: Path, held: Path) -> None:
+    """The files of the manifest of ``entry`` (and the manifest) into ``held``: hard links
+    where the file system allows them, else copies keeping the modification times."""
+    content = manifest.read(entry / manifest.MANIFEST_FILE)
+    if content is None:
+        raise OSError(f"the cached extraction {entry} lost its manifest")
+    for name in [manifest.MANIFEST_FILE, *content["files"]]:
+        source, target = entry / name, held / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(source, target)
+        except OSError:  # another file system (EXDEV), or links not allowed
+            shutil.copy2(source, target)
+
+
+def remove_held() -> None:
+    """Remove this process's FMU copies (at its end: a library stays mapped while it runs)."""
+    with _HELD_LOCK:
+        folders = _MADE[:]
+        _MADE.clear()
+        _HELD.clear()
+    for folder in folders:
+        if folder.name.startswith(f"{_PREFIX}{os.getpid()}-"):  # not a forked parent's
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+atexit.register(remove_held)
+
+
+def _remove_orphans(root: Path) -> None:
+    """Remove the FMU copies in ``root`` of this user's processes that no longer exist."""
+    for folder in root.glob(_PREFIX + "*"):
+        try:
+            pid = int(folder.name[len(_PREFIX):].split("-", 1)[0])
+            if folder.stat().st_uid != os.getuid() or pid == os.getpid() or _alive(pid):
+                continue
+        except (ValueError, OSError):
+            continue
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -474,11 +474,13 @@ def entry_point() -> None:
     """
     import os
 
+    from .cache import remove_held
     from .ssp import remove_extractions
 
     sys.stdout = _ReaderMayLeave(sys.stdout)
     code = main()
     remove_extractions()  # os._exit skips atexit
+    remove_held()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -61,6 +61,8 @@ def pytest_unconfigure(config):
 
         if "orchestration.ssp" in sys.modules:  # what read_system extracted: atexit won't run
             sys.modules["orchestration.ssp"].remove_extractions()
+        if "orchestration.cache" in sys.modules:  # the FMU copies of this process: the same
+            sys.modules["orchestration.cache"].remove_held()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_session_status[-1])

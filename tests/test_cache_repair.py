@@ -45,7 +45,9 @@ def warm_cache(fmu_dir, tmp_path):
 
 
 def _extraction(cache: Path, identifier: str) -> Path:
-    (folder,) = [p for p in (cache / "fmus").glob(f"{identifier}-*") if p.is_dir()]
+    """The cache entry (named by a hash) of the FMU file ``identifier``.fmu, by its marker."""
+    (folder,) = [marker.with_suffix("") for marker in (cache / "fmus").glob("*.source")
+                 if Path(marker.read_text()).name == f"{identifier}.fmu"]
     return folder
 
 
