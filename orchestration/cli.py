@@ -115,12 +115,26 @@ def _is_folder_or_new(out: Path, command: str) -> bool:
 def _report_failure(error) -> int:
     from .master import SimulationInterrupted
 
-    print(f"\n{'interrupted' if isinstance(error, SimulationInterrupted) else 'FAILED'}: {error}",
-          file=sys.stderr)
+    interrupted = isinstance(error, SimulationInterrupted)
+    print(f"\n{_stopped_by() if interrupted else 'FAILED'}: {error}", file=sys.stderr)
     if error.result is not None and len(error.result.signals):  # none if it failed at setup
         print(f"recorded up to t = {error.result.signals['time'][-1]:.6g} s "
               f"({len(error.result.signals)} rows)", file=sys.stderr)
-    return 130 if isinstance(error, SimulationInterrupted) else 1
+    return _interrupted_status() if interrupted else 1
+
+
+def _stopped_by() -> str:
+    """How the command was stopped: 'interrupted' (Ctrl-C) or 'terminated (SIGTERM)'."""
+    from .stopping import TERMINATED_EXIT_STATUS
+
+    return "terminated (SIGTERM)" if _interrupted_status() == TERMINATED_EXIT_STATUS \
+        else "interrupted"
+
+
+def _interrupted_status() -> int:
+    from .stopping import interrupted_exit_status
+
+    return interrupted_exit_status()
 
 
 def _cmd_run(args) -> int:
@@ -450,6 +464,9 @@ class _ReaderMayLeave:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .stopping import terminate_as_interrupt
+
+    terminate_as_interrupt()  # SIGTERM (a scheduler, timeout, docker stop) stops as Ctrl-C does
     args = make_parser().parse_args(argv)
     _one_line_warnings()
     if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
@@ -460,8 +477,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)
-        print("\ninterrupted", file=sys.stderr)
-        return 130
+        print(f"\n{_stopped_by()}", file=sys.stderr)
+        return _interrupted_status()
 
 
 def entry_point() -> None:

@@ -565,19 +565,25 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         effective, applied = effective_system(system, settings.stop_time, parameters)
         setup = checked_setup(effective, applied, settings, envelope)
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
+        interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
                                loaded)
             loop = executor_for(run, setup, time_calls)
             step_through(run, loop, progress, time_calls, interrupt)
+            if interrupt.requested:  # at the very end: the run is whole, but it was stopped
+                raise KeyboardInterrupt
         except (SystemDescriptionError, SteppingUnavailable):
+            interrupt.restore()
             loaded.forget_all()
             raise
         except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
             failure = failure_report(error, run, effective, setup.descriptions)
         finally:
-            interrupt.restore()
-            failure = close_run(run, failure, loaded)
+            try:
+                failure = close_run(run, failure, loaded)  # the last rows flushed whole
+            finally:
+                interrupt.restore()
         result = run_result(system, run, applied, failure)
     if failure is not None:
         failure.result = result

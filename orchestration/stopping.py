@@ -10,6 +10,11 @@ with their parent.
   is: inside a pythonfmu FMU's code it becomes fmi2Fatal, inside a weakref callback of
   matplotlib it is printed as "Exception ignored" with a traceback and lost (the run then
   ended with status 0).
+* SIGTERM (what batch schedulers, ``timeout``, Docker and Dask end work with) is Ctrl-C for
+  the command line: :func:`terminate_as_interrupt` makes it raise :class:`Terminated` (a
+  KeyboardInterrupt) where Python's default would kill the process outright, and a
+  DeferredInterrupt then defers it like Ctrl-C; the command exits with
+  :func:`interrupted_exit_status`, 143 after SIGTERM (130 after SIGINT).
 * :func:`exit_with_parent` (a sweep worker's initializer) makes a worker end when the process
   that started it dies, even by SIGKILL: ``prctl(PR_SET_PDEATHSIG)`` on Linux, and everywhere a
   daemon thread that polls the parent's pid.
@@ -34,6 +39,9 @@ PARENT_POLL_SECONDS: float = 0.5
 #: exit status after a second Ctrl-C (128 + SIGINT, as a shell reports a process it interrupted)
 INTERRUPTED_EXIT_STATUS: int = 130
 
+#: exit status after SIGTERM (128 + SIGTERM)
+TERMINATED_EXIT_STATUS: int = 143
+
 #: exit status of a worker whose parent died (the status of a SIGKILLed process is -9 anyway)
 ORPHAN_EXIT_STATUS: int = 1
 
@@ -52,51 +60,95 @@ def check_step_count(step: float, span: float) -> None:
                          f"{span / MAX_STEPS:.3g} s")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C is (:func:`terminate_as_interrupt`)."""
+
+
+_last_signal = signal.SIGINT  # the signal that last asked this process to stop
+
+
+def interrupted_exit_status() -> int:
+    """The exit status of a command stopped by a signal: 128 + the signal that last asked this
+    process to stop (130 for Ctrl-C, the default; 143 for SIGTERM)."""
+    return 128 + int(_last_signal)
+
+
+def _noted(signum: int) -> None:
+    global _last_signal
+    _last_signal = signal.Signals(signum)
+
+
+def _raise_terminated(signum, frame):
+    _noted(signum)
+    raise Terminated
+
+
+def terminate_as_interrupt() -> None:
+    """SIGTERM raises :class:`Terminated` in the main thread from now on (the command line's
+    setting; a DeferredInterrupt defers it then). No-op outside the main thread."""
+    try:
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:
+        pass
+
+
 class DeferredInterrupt:
     """Ctrl-C (SIGINT) sets ``requested``; :meth:`checkpoint` raises KeyboardInterrupt then. A
     second Ctrl-C calls ``before_exit`` (errors ignored: the interrupted code may have been
     using what it closes), says so on stderr and ends the process at once, status 130.
+    SIGTERM does the same (:class:`Terminated`, status 143) where the process made it an
+    interruption (:func:`terminate_as_interrupt`); else it keeps its handler.
 
     As a context manager (``with DeferredInterrupt() as interrupt:``) it installs itself and,
     leaving a block that ran to its end, raises the KeyboardInterrupt of a Ctrl-C not yet
-    acted on. Outside the main thread it does nothing (Ctrl-C is not delivered there)."""
+    acted on. Installing it again only updates ``before_exit``. Outside the main thread it
+    does nothing (signals are not delivered there)."""
 
     def __init__(self, before_exit=None):
         self.requested = False
+        self.signum: int | None = None  # the first signal received
         self._before_exit = before_exit
-        self._previous = None
+        self._previous: dict[int, object] = {}
 
     def _handler(self, signum, frame):
+        _noted(signum)
         if not self.requested:
-            self.requested = True
+            self.requested, self.signum = True, signum
             return
         try:
             if self._before_exit is not None:
                 self._before_exit()
         except Exception:
             pass
-        print("\ninterrupted again: stopped at once (what was written so far is kept)",
+        again = "interrupted again" if signum == signal.SIGINT else \
+            f"{signal.Signals(signum).name} after an interruption"
+        print(f"\n{again}: stopped at once (what was written so far is kept)",
               file=sys.stderr, flush=True)
         sys.stdout.flush()
-        os._exit(INTERRUPTED_EXIT_STATUS)
+        os._exit(128 + int(signum))
 
     def install(self, before_exit=None) -> None:
         if before_exit is not None:
             self._before_exit = before_exit
+        if self._previous:
+            return
         try:
-            self._previous = signal.signal(signal.SIGINT, self._handler)
+            self._previous[signal.SIGINT] = signal.signal(signal.SIGINT, self._handler)
+            if signal.getsignal(signal.SIGTERM) is _raise_terminated:
+                self._previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._handler)
         except ValueError:  # not the main thread
-            self._previous = None
+            self._previous = {}
 
     def restore(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+        self._previous = {}
 
     def checkpoint(self) -> None:
-        """Raise KeyboardInterrupt if Ctrl-C was pressed (a safe place to stop)."""
+        """Raise KeyboardInterrupt (Terminated after SIGTERM) if Ctrl-C was pressed (a safe
+        place to stop)."""
         if self.requested:
-            raise KeyboardInterrupt
+            raise Terminated if self.signum == signal.SIGTERM else KeyboardInterrupt
 
     def __enter__(self) -> "DeferredInterrupt":
         self.install()

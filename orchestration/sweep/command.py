@@ -90,10 +90,14 @@ def command(args) -> int:
     except OSError as error:  # writing the table or the figures, e.g. on a full disk
         print(f"\nFAILED: writing the sweep's files failed: {error}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("\ninterrupted: the finished runs are in the table; rerun the same command to "
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (stopping.Terminated): status 130 / 143
+        from ..stopping import TERMINATED_EXIT_STATUS, interrupted_exit_status
+
+        status = interrupted_exit_status()
+        stopped = "terminated (SIGTERM)" if status == TERMINATED_EXIT_STATUS else "interrupted"
+        print(f"\n{stopped}: the finished runs are in the table; rerun the same command to "
               "resume", file=sys.stderr)
-        return 130
+        return status
     print(format_summary(report))
     for path in report.figures:
         print(f"figure: {path}")

@@ -104,7 +104,22 @@ def _worker_init(parent_pid: int) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    # SIGTERM (from the parent stopping the pool, or sent to the whole process group by
+    # timeout or a batch scheduler): the point in flight is dropped (it is not in the table,
+    # the next session runs it) and the worker ends at once, its FMU copies removed
+    signal.signal(signal.SIGTERM, _end_worker)
     exit_with_parent(parent_pid)  # a parent killed by SIGKILL must not leave workers running
+
+
+def _end_worker(signum, frame) -> None:
+    from ..cache import remove_held
+    from ..ssp import remove_extractions
+
+    try:
+        remove_held()
+        remove_extractions()
+    finally:
+        os._exit(128 + signum)
 
 
 def _run_local(tasks: list[Task], on_row, workers: int) -> None:
@@ -151,7 +166,7 @@ def _run_local(tasks: list[Task], on_row, workers: int) -> None:
 
 def _death(pool) -> str:
     """How a worker of the broken ``pool`` died, e.g. " (killed by SIGBUS)", or "" if unknown;
-    the workers the pool stopped itself (SIGTERM) after the death are passed over."""
+    the workers the pool stopped itself (SIGTERM, ended by _end_worker) are passed over."""
     import signal
     from multiprocessing.connection import wait
     from time import monotonic, sleep
@@ -165,7 +180,7 @@ def _death(pool) -> str:
         while code is None and process.sentinel in ended and monotonic() < deadline:
             sleep(0.01)  # the pool's thread may be reaping it
             code = process.exitcode
-        if code is None or code == 0 or code == -signal.SIGTERM:
+        if code is None or code == 0 or code in (-signal.SIGTERM, 128 + signal.SIGTERM):
             continue
         if code > 0:
             return f" (exit status {code})"
