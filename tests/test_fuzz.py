@@ -602,3 +602,170 @@ def test_a_block_failing_before_the_first_row_is_a_clean_failure(fmu_dir, tmp_pa
     assert done.returncode == 1 and TRACEBACK not in done.stderr, done.stderr
     assert "tip_force_effectiveness = 0.0 is out of range: must be in (0, 1]" in done.stderr
     assert "recorded up to" not in done.stderr
+
+
+# ------------------------------------------------------------------ odd paths (issue 23)
+#: characters a file URI %-escapes (pythonfmu 0.7 decodes only %20), and some it keeps
+ODD_CHARACTERS = list("éüñß中😀+@#%,;=()'!$&[]{}^`  ~-_.") + ["\u00a0", "\u200b", "\\"]
+
+
+def _odd_name():
+    """A file name of odd characters (never '.', '..', nor one an option parser reads); no
+    control characters: XML cannot hold them, and the run's system.ssp names its FMUs' paths
+    (such a path is refused after the run: a separate case, not this property)."""
+    return st.text(st.one_of(st.sampled_from(ODD_CHARACTERS),
+                             st.characters(codec="utf-8", exclude_characters="/",
+                                           exclude_categories=("Cc", "Cs"))),
+                   min_size=1, max_size=8).filter(
+        lambda name: name not in (".", "..") and not name.startswith("-")
+        and len(name.encode()) < 200)
+
+
+@pytest.fixture(scope="module")
+def plain_signals(workspace) -> bytes:
+    """signals.csv of the short paper run in the workspace's plain folders."""
+    argv, done, run = _run_cli(workspace, lambda run: [
+        "run", "paper", "--stop-time", "0.02", "--fmu-dir", workspace.fmu_dir, "--out",
+        run / "out" / "plain", "--quiet", "--no-figures"])
+    _check(argv, done, run, allowed={0})
+    return (run / "out" / "plain" / "signals.csv").read_bytes()
+
+
+@st.composite
+def odd_path_example(draw):
+    """Where the odd name goes: any of the output folder, a system file's folder and name, a
+    replacement FMU's folder and name, the cache root, the temporary folder."""
+    places = draw(st.sets(st.sampled_from(["out", "system", "fmu", "cache", "tmp"]),
+                          min_size=1))
+    return {place: draw(_odd_name()) for place in sorted(places)}
+
+
+def _run_odd(ws: Workspace, names: dict[str, str]):
+    """``run`` of the paper system with the odd names placed; (argv, done, run, out)."""
+    run = ws.new_run()
+    odd = run / "tmp"  # the run's own folders only: the workspace check stays as it is
+    out = run / "out" / names.get("out", "plain") / "result"
+    env = ws.env(run)
+    if "cache" in names:
+        env["TIMOSHENKO_COSIM_CACHE"] = str(odd / "caches" / names["cache"])
+    if "tmp" in names:
+        (odd / "temporaries" / names["tmp"]).mkdir(parents=True)
+        env["TMPDIR"] = str(odd / "temporaries" / names["tmp"])
+    system, fmu_dir = "paper", ws.fmu_dir
+    argv = []
+    if "system" in names:
+        folder = odd / "systems" / names["system"]
+        shutil.copytree(ws.inputs / "system", folder)
+        system = str(shutil.copy(folder / "paper.ssd", folder / f"{names['system']}.ssd"))
+    if "fmu" in names:
+        folder = odd / "fmus" / names["fmu"]
+        folder.mkdir(parents=True)
+        # the file's name without % [ ]: the run's system.ssp names it in an xs:anyURI
+        # unescaped, which these make invalid (the run is then refused after it ran, exit 2:
+        # a separate case of the SSP writer, not this property)
+        stem = "".join(c for c in names["fmu"] if c not in "%[]") or "x"
+        replacement = shutil.copy(ws.fmu_dir / "FaultyActuator.fmu", folder / f"{stem}.fmu")
+        argv += ["--replace", f"actuator={replacement}"]
+    argv = ["run", system, "--stop-time", "0.02", "--fmu-dir", str(fmu_dir), "--out", str(out),
+            "--quiet", "--no-figures", *argv]
+    try:
+        done = subprocess.run([sys.executable, "-m", "orchestration.cli", *argv],
+                              cwd=run / "cwd", env=env, capture_output=True, text=True,
+                              timeout=RUN_TIMEOUT, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired as error:
+        done = subprocess.CompletedProcess(error.cmd, "timeout", str(error.stdout),
+                                           str(error.stderr))
+    return argv, done, run, out
+
+
+@pytest.mark.slow
+@_fuzz_settings(5)
+@given(batch=st.lists(odd_path_example(), min_size=PARALLEL, max_size=PARALLEL))
+def test_odd_characters_in_any_path_run_the_same(workspace, plain_signals, batch):
+    """Odd characters (accents, emoji, URI-escaped ASCII, spaces) in the output folder, the
+    system file, a replacement FMU, the cache root or $TMPDIR: the run ends with status 0 and
+    the very same signals (the old code: SIGSEGV in pythonfmu for most of them)."""
+    before = workspace.snapshot()
+    with ThreadPoolExecutor(PARALLEL) as pool:
+        results = list(pool.map(lambda names: _run_odd(workspace, names), batch))
+    for names, (argv, done, run, out) in zip(batch, results):
+        _check(argv, done, run, allowed={0})
+        assert (out / "signals.csv").read_bytes() == plain_signals, (names, argv)
+    assert sorted(set(before.items()) ^ set(workspace.snapshot().items())) == []
+
+
+# ------------------------------------------------------------------ signals (issue 23)
+#: what each signal's interruption exits with
+SIGNAL_STATUS = {"SIGINT": 130, "SIGTERM": 143}
+
+
+@st.composite
+def signal_example(draw):
+    """(signal, delay after the output folder appears [s], command line kind)."""
+    return (draw(st.sampled_from(sorted(SIGNAL_STATUS))),
+            draw(st.floats(0.0, 2.5)),
+            draw(st.sampled_from(["long run", "short run with figures", "compare"])))
+
+
+def _signalled(ws: Workspace, example):
+    """Run the command, send the signal ``delay`` s after its output folder appeared."""
+    import signal as signals
+
+    name, delay, kind = example
+    run = ws.new_run()
+    out = run / "out" / "result"
+    argv = {"long run": ["run", "paper", "--stop-time", "1000", "--no-figures"],
+            "short run with figures": ["run", "paper", "--stop-time", "0.3"],
+            "compare": ["compare", "--stop-time", "0.2"]}[kind]
+    argv = [*argv, "--fmu-dir", str(ws.fmu_dir), "--out", str(out), "--quiet"]
+    process = subprocess.Popen([sys.executable, "-m", "orchestration.cli", *argv],
+                               cwd=run / "cwd", env=ws.env(run), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    import time
+
+    deadline = time.monotonic() + RUN_TIMEOUT
+    while not out.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(delay)
+    ended_before = process.poll() is not None
+    if not ended_before:
+        process.send_signal(getattr(signals, name))
+    try:
+        stdout, stderr = process.communicate(timeout=RUN_TIMEOUT)
+        status = process.returncode
+    except subprocess.TimeoutExpired:
+        process.kill()
+        stdout, stderr = process.communicate()
+        status = "timeout"
+    return argv, subprocess.CompletedProcess(argv, status, stdout, stderr), run, out, \
+        ended_before
+
+
+def _assert_whole_csv(path: Path, shown: str) -> None:
+    import csv
+
+    text = path.read_text()
+    assert text == "" or text.endswith("\n"), f"{path} ends inside a row:\n{shown}"
+    rows = list(csv.reader(text.splitlines()))
+    assert all(len(row) == len(rows[0]) for row in rows), f"a torn row in {path}:\n{shown}"
+
+
+@pytest.mark.slow
+@_fuzz_settings(6)
+@given(batch=st.lists(signal_example(), min_size=PARALLEL, max_size=PARALLEL))
+def test_signals_at_any_moment_stop_cleanly(workspace, batch):
+    """SIGINT or SIGTERM at a random moment of a run (loading, stepping, writing, drawing) or
+    a comparison: exit 130 or 143 as the signal says (0 only if it had ended already), no
+    traceback, every CSV file of whole rows, a metrics.json that is whole JSON."""
+    with ThreadPoolExecutor(PARALLEL) as pool:
+        results = list(pool.map(lambda example: _signalled(workspace, example), batch))
+    for example, (argv, done, run, out, ended_before) in zip(batch, results):
+        expected = {0} if ended_before else {SIGNAL_STATUS[example[0]]}
+        _check(argv, done, run, allowed=expected)
+        shown = f"{example}: {argv}\n{done.stderr[-2000:]}"
+        for table in out.rglob("*.csv"):
+            _assert_whole_csv(table, shown)
+        for metrics in out.rglob("metrics.json"):
+            content = json.loads(metrics.read_text())
+            if not ended_before and example[2] == "long run":
+                assert content["failed"].startswith("interrupted at t = "), shown
