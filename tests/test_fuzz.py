@@ -604,7 +604,7 @@ def test_a_block_failing_before_the_first_row_is_a_clean_failure(fmu_dir, tmp_pa
     assert "recorded up to" not in done.stderr
 
 
-# ------------------------------------------------------------------ odd paths (issue 23)
+# ------------------------------------------------------------------ odd characters in paths
 #: characters a file URI %-escapes (pythonfmu 0.7 decodes only %20), and some it keeps
 ODD_CHARACTERS = list("éüñß中😀+@#%,;=()'!$&[]{}^`  ~-_.") + ["\u00a0", "\u200b", "\\"]
 
@@ -694,7 +694,7 @@ def test_odd_characters_in_any_path_run_the_same(workspace, plain_signals, batch
     assert sorted(set(before.items()) ^ set(workspace.snapshot().items())) == []
 
 
-# ------------------------------------------------------------------ signals (issue 23)
+# ------------------------------------------------------------------ signals at any moment
 #: what each signal's interruption exits with
 SIGNAL_STATUS = {"SIGINT": 130, "SIGTERM": 143}
 
