@@ -65,6 +65,7 @@ def test_a_block_whose_fmu_cannot_be_loaded_is_named(fmu_dir, monkeypatch):
         return real(path)
 
     monkeypatch.setattr(block, "extracted_fmu", failing)
+    monkeypatch.setattr(block, "held", lambda path: None)  # no copy this process made before
     with pytest.raises(SimulationError) as info:
         simulate(builtin_system("baseline", fmu_dir), stop_time=0.01, step=1e-3)
     assert info.value.block == "controller"
