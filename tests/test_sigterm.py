@@ -86,12 +86,13 @@ def test_a_second_sigterm_ends_a_long_step_at_once(fmu_dir, tmp_path):
     """A doStep of 5 s at 4000 cells takes seconds: the first SIGTERM alone would wait for
     it (as Ctrl-C does), the second ends the process at once with what was recorded."""
     out = tmp_path / "out"
-    process = _start(tmp_path, "run", "free", "--step", "5", "--stop-time", "10",
+    process = _start(tmp_path, "run", "free", "--step", "5", "--stop-time", "30",
                      "--output-interval", "5", "--profile-interval", "5", "--set",
                      "plant.n_cells=4000", "--fmu-dir", fmu_dir, "--out", out, "--quiet",
                      "--no-figures")
     _wait_for_rows(process, out / "signals.csv", 1)
-    time.sleep(0.5)  # inside the first doStep
+    time.sleep(0.5)  # inside a doStep (6 of 5 s each: a loaded machine never sees the end)
+    assert process.poll() is None, "the run ended before the signals"
     process.send_signal(signal.SIGTERM)
     time.sleep(0.2)
     process.send_signal(signal.SIGTERM)
