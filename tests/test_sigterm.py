@@ -84,12 +84,14 @@ def test_sigterm_mid_run_keeps_the_rows_and_marks_the_metrics(fmu_dir, tmp_path)
 @pytest.mark.slow
 def test_a_second_sigterm_ends_a_long_step_at_once(fmu_dir, tmp_path):
     """A doStep of 5 s at 4000 cells takes seconds: the first SIGTERM alone would wait for
-    it (as Ctrl-C does), the second ends the process at once with what was recorded."""
+    it (as Ctrl-C does), the second ends the process at once with what was recorded. (The
+    Python stepping: the compiled kernel hands over the rows of up to 100 steps at once, so
+    the first rows would appear only when this run ends.)"""
     out = tmp_path / "out"
     process = _start(tmp_path, "run", "free", "--step", "5", "--stop-time", "30",
                      "--output-interval", "5", "--profile-interval", "5", "--set",
                      "plant.n_cells=4000", "--fmu-dir", fmu_dir, "--out", out, "--quiet",
-                     "--no-figures")
+                     "--no-figures", "--stepping", "python")  # rows written as they come
     _wait_for_rows(process, out / "signals.csv", 1)
     time.sleep(0.5)  # inside a doStep (6 of 5 s each: a loaded machine never sees the end)
     assert process.poll() is None, "the run ended before the signals"
@@ -105,7 +107,8 @@ def test_a_second_sigterm_ends_a_long_step_at_once(fmu_dir, tmp_path):
     assert process.returncode == 143, (process.returncode, stderr)
     assert TRACEBACK not in stderr and "SIGTERM after an interruption" in stderr
     header, *rows = _whole_rows(out / "signals.csv")
-    assert [float(row[0]) for row in rows] == [0.0]
+    times = [float(row[0]) for row in rows]
+    assert times and times == [5.0 * k for k in range(len(times))] and times[-1] < 30.0
 
 
 def test_sigterm_while_waiting_for_the_output_folder(fmu_dir, tmp_path):
