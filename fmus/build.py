@@ -83,6 +83,8 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
     """
     from pythonfmu.builder import FmuBuilder
 
+    from orchestration.atomic import copy_atomic
+
     if name not in blocks:
         raise ValueError(f"unknown FMU {name!r}; known: {', '.join(blocks)}")
     block = blocks[name]
@@ -103,11 +105,12 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
         package = package.rename(staging / bundle)
         entry = staging / f"{identifier}_{digest}.py"   # its stem goes into slavemodule.txt
         entry.write_text(script(bundle=bundle))
-        fmu = FmuBuilder.build_FMU(
-            entry, dest=out_dir, project_files=[package],
+        built = Path(FmuBuilder.build_FMU(
+            entry, dest=staging / "fmu", project_files=[package],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-        )
-    return Path(fmu)
+        ))
+        # built beside, then renamed into place: never a torn .fmu under its real name
+        return copy_atomic(built, out_dir / built.name)
 
 
 def allowed_imports(block: str) -> frozenset[str]:

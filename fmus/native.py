@@ -276,6 +276,8 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
     python_fmu  its Python twin's .fmu to take the interface from (default: build one)
     cc          the C compiler (default $CC or gcc)
     """
+    from orchestration.atomic import atomic_path
+
     block = native_block(model_identifier)
     cc = cc or os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
@@ -297,13 +299,13 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
         compile_sources(stage_sources(block, xml, sources), library, cc)
         _check_exports(library)
         fmu = out_dir / f"{block.model_identifier}.fmu"
-        partial = fmu.with_suffix(".fmu.partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        # whole or not at all: no torn .fmu, no .partial left by a failed write
+        with atomic_path(fmu) as partial, \
+                zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", xml)
             archive.write(library, f"binaries/{platform_folder}/{block.model_identifier}.so")
             for path in sorted(sources.iterdir()):
                 archive.write(path, f"sources/{path.name}")
-        partial.replace(fmu)
     return fmu
 
 

@@ -10,11 +10,11 @@
 from __future__ import annotations
 
 import contextlib
-import subprocess
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import fmudir
+from .atomic import write_atomic
 from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
@@ -30,7 +30,7 @@ from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
-from .systems import BUILTIN, builtin_system, model_identifiers, unknown_system
+from .systems import BUILTIN, builtin_system, unknown_system
 
 
 @dataclass
@@ -45,18 +45,10 @@ class RunReport:
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
-    """Build the project's FMUs into ``fmu_dir`` if any is missing or older than the sources in
-    ``fmus/`` (in a subprocess, so this process never imports the bundles it loads as FMUs)."""
-    fmu_dir = Path(fmu_dir)
-    fmus = [fmu_dir / f"{identifier}.fmu" for identifier in model_identifiers()]
-    sources = [p for p in (Path(__file__).resolve().parents[1] / "fmus").rglob("*.py")]
-    newest_source = max((p.stat().st_mtime for p in sources), default=0.0)
-    if not all(f.is_file() and f.stat().st_mtime >= newest_source for f in fmus):
-        print(f"building the FMUs into {fmu_dir} (missing or older than the sources) ...",
-              file=sys.stderr)
-        subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(fmu_dir)],
-                       check=True)
-    return fmu_dir
+    """Build the project's FMUs missing from ``fmu_dir`` (and rebuild its own builds there that
+    are older than the sources in ``fmus/``); an FMU there that the project's build did not
+    write is used as it is, never replaced (``orchestration.fmudir``)."""
+    return fmudir.ensure_fmus(fmu_dir)
 
 
 def parse_value(literal: str):
@@ -226,11 +218,16 @@ def prepare_system(system: str | Path | SystemDescription = "paper", *,
                           ssp_size_limit=ssp_size_limit, blocks=blocks)
 
 
+class PreparedSystemClosed(RuntimeError):
+    """A run asked of a :class:`PreparedSystem` after its :meth:`~PreparedSystem.close`."""
+
+
 class PreparedSystem:
     """What :func:`prepare_system` returns."""
 
     def __init__(self, system, *, fmu_dir, stop_time, replace, map, allow_external_fmus,
                  ssp_size_limit, blocks):
+        self._closed = False
         self._system, self._blocks_choice = system, blocks
         self._replace, self._map, self._renames = replace, map, parse_map(map)
         self._stack = contextlib.ExitStack()
@@ -253,7 +250,9 @@ class PreparedSystem:
                  time_calls: bool = False, overwrite: bool = False,
                  wait_for_lock: bool = False, envelope=None,
                  figure_format: str = "png") -> RunReport:
-        """One run, as :func:`simulate_system` with the same options does it."""
+        """One run, as :func:`simulate_system` with the same options does it
+        (PreparedSystemClosed after :meth:`close`)."""
+        self._check_open()
         _check_figure_format(figure_format)
         return self._run(_overrides(set, self._renames), set=set, stop_time=stop_time,
                          step=step, output_interval=output_interval,
@@ -266,6 +265,7 @@ class PreparedSystem:
     def _run(self, overrides: dict[str, dict], *, set, stop_time, step, output_interval,
              profile_interval, ordering, record, out_dir, figures, progress, stepping,
              time_calls, overwrite, wait_for_lock, envelope, figure_format) -> RunReport:
+        self._check_open()
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
         label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
@@ -283,8 +283,16 @@ class PreparedSystem:
             return _summarise(result, loaded, renames, label, out, figures, description,
                               figure_format)
 
+    def _check_open(self) -> None:
+        if self._closed:  # its FMUs are unloaded, an .ssp's extraction removed: never reloaded
+            raise PreparedSystemClosed(
+                f"the prepared system is closed (system {_system_name(self._system)}): "
+                "prepare_system() it again for more runs")
+
     def close(self) -> None:
-        """Unload the FMUs and remove an .ssp's extraction."""
+        """Unload the FMUs and remove an .ssp's extraction; a later run raises
+        PreparedSystemClosed. Closing again does nothing."""
+        self._closed = True
         self._stack.close()
 
     def __enter__(self) -> "PreparedSystem":
@@ -355,9 +363,12 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
                    description: SystemDescription | None = None,
                    named: dict[str, dict] | None = None,
                    label: RunLabel | None = None, figure_format: str = "png") -> list[Path]:
-    """Write the run's files; ``named``: its parameters under the system's names (default
-    ``result.parameters``); ``label``: what ran (in metrics.json, the recorded system's
-    description and the figure titles; default: the system's name)."""
+    """Write the run's files, each whole or not at all (``orchestration.atomic``), metrics.json
+    last: marked ``failed`` for a failed run (``metrics`` None: computed here from the partial
+    result) and when writing system.ssp or a figure failed (that error then goes on).
+    ``named``: the run's parameters under the system's names (default ``result.parameters``);
+    ``label``: what ran (in metrics.json, the recorded system's description and the figure
+    titles; default: the system's name)."""
     label = label or RunLabel(result.system)
     named = result.parameters if named is None else named
     files = [out / SIGNALS_FILE]
@@ -366,23 +377,46 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if metrics is None:
         metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
         metrics["failed"] = result.error
-    files.append(write_metrics({**metrics, "run": label.record()}, out / METRICS_FILE))
-    if description is not None:
-        effective = SystemDescription(
-            name=description.name, description=label.describe(description.description),
-            components=[type(c)(c.name, str(description.fmu_path(c)), result.parameters[c.name])
-                        for c in description.components],
-            connections=description.connections, start_time=description.start_time,
-            stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
-            units=description.units)
-        files.append(write_ssp(effective, out / SYSTEM_FILE, compress_fmus=False))
-    if figures:
-        from .figures import result_figures
+    stopped = None
+    try:
+        with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them
+            if description is not None:
+                files.append(write_ssp(_system_that_ran(result, description, label),
+                                       out / SYSTEM_FILE, compress_fmus=False))
+            if figures:
+                from .figures import result_figures
 
-        with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figures, not in them
-            files += result_figures(result, out, title_prefix=label.text, parameters=named,
-                                    figure_format=figure_format)
+                files += result_figures(result, out, title_prefix=label.text,
+                                        parameters=named, figure_format=figure_format)
+    except KeyboardInterrupt as interrupt:  # raised once the files above are whole
+        stopped = interrupt
+    except Exception as error:  # metrics.json says the folder is incomplete, and why
+        with contextlib.suppress(OSError):  # the disk may be full: the first error goes on
+            write_metrics({**metrics, "failed": _writing_failed(error, metrics),
+                           "run": label.record()}, out / METRICS_FILE)
+        raise
+    files.append(write_metrics({**metrics, "run": label.record()}, out / METRICS_FILE))
+    if stopped is not None:
+        raise stopped
     return files
+
+
+def _writing_failed(error: Exception, metrics: dict) -> str:
+    """The ``failed`` entry of a run whose files could not all be written."""
+    what = f"writing the results failed: {error}"
+    return f"{metrics['failed']}; {what}" if metrics.get("failed") else what
+
+
+def _system_that_ran(result: SimulationResult, description: SystemDescription,
+                     label: RunLabel) -> SystemDescription:
+    """The system as it ran (the values applied, up to the last recorded time): system.ssp."""
+    return SystemDescription(
+        name=description.name, description=label.describe(description.description),
+        components=[type(c)(c.name, str(description.fmu_path(c)), result.parameters[c.name])
+                    for c in description.components],
+        connections=description.connections, start_time=description.start_time,
+        stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
+        units=description.units)
 
 
 #: the sides of a comparison: label -> built-in system
@@ -431,7 +465,7 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                                   theta_d=theta_desired(reports["proposed"].result.parameters),
                                   title=comparison_title({k: r.label for k, r in reports.items()}))
             # each side as in its metrics.json: the metrics and what ran
-            (out / "comparison.json").write_text(json.dumps(
+            write_atomic(out / "comparison.json", json.dumps(
                 {label: {**r.metrics, "run": r.label.record()} for label, r in reports.items()},
                 indent=2) + "\n")
     return reports
@@ -463,4 +497,4 @@ def _refuse_one_sided(common: list[str], fmu_dir, stop_time: float) -> None:
                 f"(API: set_{having[0]}=)")
 
 
-__all__ = ["RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]
+__all__ = ["PreparedSystem", "PreparedSystemClosed", "RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]

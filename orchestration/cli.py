@@ -10,6 +10,7 @@ from pathlib import Path
 
 from .defaults import (BLOCK_SETS, BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME)
+from .fmudir import FMU_DIR_HELP
 
 
 def _cmd_build(args) -> int:
@@ -30,19 +31,28 @@ def _cmd_build(args) -> int:
         return 2
     if not _is_folder_or_new(args.out, "build"):
         return 2
+    from .atomic import describe_os_error
+    from .fmudir import record_builds
+
     built = {}
     for name in names:
-        if name in NATIVE_BLOCKS:
-            twin = NATIVE_BLOCKS[name].python_identifier
-            try:
+        try:
+            if name in NATIVE_BLOCKS:
+                twin = NATIVE_BLOCKS[name].python_identifier
                 built[name] = build_native(name, args.out, python_fmu=built.get(twin))
-            except NativeBuildError as error:
-                print(f"error: {error}", file=sys.stderr)
-                return 1
-        else:
-            built[name] = build_fmu(name, args.out)
+            else:
+                built[name] = build_fmu(name, args.out)
+            record_builds(args.out, [built[name]])  # the project's own: a run may rebuild it
+        except NativeBuildError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        except OSError as error:  # a folder it may not write, a full disk: no file torn
+            print(f"error: build: writing {name}.fmu into {args.out} failed: "
+                  f"{describe_os_error(error)}", file=sys.stderr)
+            return 1
         print(f"built {built[name]}")
     return 0
+
 
 
 def _cmd_host_env(args) -> int:
@@ -199,8 +209,7 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
-    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                        help="folder of the project's FMUs for the built-in systems (built if missing)")
+    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
                         help="python (default): the FMUs the system names; native: each "
@@ -275,7 +284,7 @@ def _add_ssp_parser(sub) -> None:
     ssp = sub.add_parser("ssp", help="write the built-in systems as SSP 1.0 .ssp archives and .ssd files")
     ssp.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")
     ssp.add_argument("--out", type=Path, default=Path("build/ssp"), help="folder (default build/ssp)")
-    ssp.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
+    ssp.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
     ssp.add_argument("--stop-time", type=float, default=STOP_TIME)
     ssp.set_defaults(func=_cmd_ssp)
 

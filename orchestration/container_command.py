@@ -38,8 +38,9 @@ def add_arguments(parser) -> None:
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                        help="folder of the project's FMUs for the built-in systems (built if missing)")
+    from .fmudir import FMU_DIR_HELP
+
+    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     from .cli import add_sandbox_options
 
     add_sandbox_options(parser)

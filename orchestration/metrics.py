@@ -108,15 +108,10 @@ def compute_metrics(signals: np.ndarray, theta_d: float = THETA_D,
 
 
 def write_metrics(metrics: dict, path: Path | str) -> Path:
-    path = Path(path)
-    temporary = path.with_name(path.name + ".tmp")
-    try:  # whole or not at all (a full disk)
-        temporary.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    except OSError:
-        temporary.unlink(missing_ok=True)
-        raise
-    os.replace(temporary, path)
-    return path
+    """Write ``metrics`` as JSON to ``path``, whole or not at all (``orchestration.atomic``)."""
+    from .atomic import write_atomic
+
+    return write_atomic(path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
 
 
 def format_metrics(metrics: dict, title: str = "") -> str:

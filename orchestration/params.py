@@ -270,9 +270,9 @@ def add_arguments(parser) -> None:
     output = parser.add_mutually_exclusive_group()
     output.add_argument("--json", action="store_true", help="a JSON list of objects")
     output.add_argument("--markdown", action="store_true", help="Markdown tables")
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                        help="folder of the project's FMUs for the built-in systems "
-                             "(built if missing)")
+    from .fmudir import FMU_DIR_HELP
+
+    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
 
 
 def command(args) -> int:

@@ -14,6 +14,11 @@ writes into ``OUT``:
 * ``report.md``: the paper's claims (as the README's "What the paper's run shows" states them)
   against this run's numbers, all computed from the recorded signals
   (:func:`orchestration.metrics.compute_metrics` and the ratios tau/v, qhat at the end).
+
+``OUT`` follows the rules of a run folder (:func:`orchestration.runfiles.run_folder` with
+:func:`reproduction_files`): the files of a previous reproduction there give way to the new
+ones, a file of those names that the project did not write is replaced only with
+``overwrite`` (else the reproduction stops before it runs anything).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_atomic
 from .metrics import find_column, parameter_value, theta_desired
 from .runfiles import FIGURE_FORMATS, add_figure_format_option
 from .systems import CHANNELS
@@ -82,22 +88,29 @@ def figure_file_names(figure_format: str = FIGURE_FORMATS[0]) -> list[str]:
     return [f"{name}.{figure_format}" for name in [*names, "comparison"]]
 
 
+def reproduction_files() -> tuple[str, ...]:
+    """Every file :func:`reproduce` may write into its folder (the figures in any format)."""
+    return (REPORT_FILE, *(name for suffix in FIGURE_FORMATS for name in figure_file_names(suffix)))
+
+
 def reproduce(out_dir: Path | str = DEFAULT_OUT, *, fmu_dir=None, stop_time: float = 10.0,
               figure_format: str = FIGURE_FORMATS[0], progress: bool = False,
               overwrite: bool = False, wait_for_lock: bool = False) -> Reproduction:
     """Run free, paper and baseline for ``stop_time`` seconds [s] (the paper: 10) and write the
     paper's figures, the comparison and ``report.md`` into ``out_dir`` (see the module doc).
-    ``overwrite``, ``wait_for_lock``: as for :func:`orchestration.api.simulate_system`."""
+    ``overwrite``, ``wait_for_lock``: as for :func:`orchestration.api.simulate_system`, for
+    ``out_dir`` (report.md and the figures) and the run folders in it."""
     from .api import DEFAULT_FMU_DIR, simulate_system
     from .figures import comparison_figure, result_run_figures, save_figure
-    from .outlock import hold_folder
+    from .runfiles import run_folder
     from .stopping import DeferredInterrupt
 
     if figure_format not in FIGURE_FORMATS:
         raise ValueError(f"figure format {figure_format!r}: expected one of "
                          f"{', '.join(FIGURE_FORMATS)}")
     out = Path(out_dir)
-    with hold_folder(out, "reproduction of the paper's figures", wait_for_lock):
+    with run_folder(out, overwrite=overwrite, wait=wait_for_lock, names=reproduction_files(),
+                    task="reproduction of the paper's figures"):
         reports = {}
         for system in SYSTEMS:
             if progress:
@@ -216,8 +229,7 @@ def write_report(reproduction: Reproduction, path: Path) -> Path:
     lines += ["", "## Figures", ""]
     lines += [f"- `{p.name}`" for p in reproduction.figures]
     lines += ["", "Each run's files: " + ", ".join(f"`{s}/`" for s in reproduction.reports), ""]
-    path.write_text("\n".join(lines))
-    return path
+    return write_atomic(path, "\n".join(lines))
 
 
 # ----------------------------------------------------------------------------------- command line
@@ -227,12 +239,15 @@ def add_arguments(parser) -> None:
 
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
-    parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"),
-                        help="folder of the project's FMUs (built if missing)")
+    from .defaults import FMU_DIR
+    from .fmudir import FMU_DIR_HELP
+
+    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true", help="no progress")
     parser.add_argument("--overwrite", action="store_true",
-                        help="replace run files in the run folders that no run of this project "
-                             "wrote")
+                        help="replace files of the names reproduce writes (report.md, the "
+                             "figures; the run files in the run folders) that no run of this "
+                             "project wrote (by default it refuses them)")
     parser.add_argument("--stop-time", type=float, default=10.0, help=argparse.SUPPRESS)  # tests: short runs
     add_figure_format_option(parser)
     add_wait_option(parser)
@@ -268,4 +283,5 @@ def command(args) -> int:
 
 
 __all__ = ["PAPER_FIGURES", "EXTRA_FIGURES", "REPORT_FILE", "Reproduction", "reproduce",
+           "reproduction_files",
            "figure_file_names", "report_rows", "write_report", "add_arguments", "command"]

@@ -1,23 +1,30 @@
 """The files a run writes into its output folder, and the rules for writing them there.
 
-A run's folder holds only that run's result files: before a run writes, the files of a
-previous run of this project (:data:`RUN_FILES`) are removed, the user's other files are kept.
-Which files this project wrote is in the folder's manifest (:data:`MANIFEST_FILE`: each file's
-size and SHA-256, written when the run ends; while it runs, the list of the files it may
-write). A file of a run's name that is not in the manifest, or has changed since, is the
-user's: it is replaced only with ``overwrite`` (``--overwrite``), else the run stops before it
-writes anything (:class:`UserFilesInTheWay`). The run holds the folder's lock
-(:mod:`orchestration.outlock`) from the check to its end.
+A run's folder holds only that run's result files and the user's other files. Which files this
+project wrote is in the folder's manifest (:data:`MANIFEST_FILE`: each file's size and SHA-256,
+written when the run ends; while it runs, the list of the files it may write). A file of a
+run's name that is not in the manifest, or has changed since, is the user's: it is replaced
+only with ``overwrite`` (``--overwrite``), else the run stops before it touches anything
+(:class:`UserFilesInTheWay`). The run holds the folder's lock (:mod:`orchestration.outlock`)
+from the check to its end.
+
+A previous run's files give way to the new run's only once the new run has written one: when
+the run claims the folder they are moved aside into :data:`PREVIOUS_FOLDER` (a rename, in the
+folder itself); a run refused by its checks (it wrote nothing) puts them back as they were, a
+run that started (also one that fails later, or is interrupted: its partial results are kept)
+removes them when it ends. A run killed in between is settled by the next claim of the folder
+the same way.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 
+from .atomic import file_digest, write_atomic
 from .outlock import OutputFolderError, hold_folder
 
 SIGNALS_FILE = "signals.csv"
@@ -38,6 +45,8 @@ FIGURE_FILES = {key: f"{name}.{FIGURE_FORMATS[0]}" for key, name in FIGURE_NAMES
 RUN_FILES = (SIGNALS_FILE, PROFILES_FILE, METRICS_FILE, SYSTEM_FILE, _OLD_SYSTEM_FILE,
              *(f"{name}.{suffix}" for name in FIGURE_NAMES.values() for suffix in FIGURE_FORMATS))
 MANIFEST_FILE = ".timoshenko-cosim-run.json"
+#: where a claimed folder keeps the previous run's files until the new run has written one
+PREVIOUS_FOLDER = ".timoshenko-cosim-previous"
 _PENDING = None  # a manifest entry of a file that a run is writing (no hash yet)
 
 
@@ -52,14 +61,6 @@ class UserFilesInTheWay(OutputFolderError):
             "--overwrite (API: overwrite=True) to replace, or choose another output folder")
 
 
-def _digest(path: Path) -> dict:
-    sha = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            sha.update(block)
-    return {"size": path.stat().st_size, "sha256": sha.hexdigest()}
-
-
 def read_manifest(folder: Path) -> dict:
     """file name -> {size, sha256} (or None while a run writes it); {} without a manifest."""
     try:
@@ -70,14 +71,9 @@ def read_manifest(folder: Path) -> dict:
 
 
 def _write_manifest(folder: Path, files: dict) -> None:
-    temporary = folder / (MANIFEST_FILE + ".tmp")
-    try:
-        temporary.write_text(json.dumps({"written_by": "timoshenko-cosim", "files": files},
-                                        indent=1, sort_keys=True) + "\n")
-    except OSError:  # e.g. a full disk: the previous manifest stays as it was
-        temporary.unlink(missing_ok=True)
-        raise
-    os.replace(temporary, folder / MANIFEST_FILE)
+    """Whole or not at all (on a full disk the previous manifest stays as it was)."""
+    write_atomic(folder / MANIFEST_FILE, json.dumps(
+        {"written_by": "timoshenko-cosim", "files": files}, indent=1, sort_keys=True) + "\n")
 
 
 def _is_ours(path: Path, entry) -> bool:
@@ -85,18 +81,19 @@ def _is_ours(path: Path, entry) -> bool:
         return True  # a run that did not end (killed) was writing it
     if not isinstance(entry, dict) or entry.get("size") != path.stat().st_size:
         return False
-    return _digest(path) == entry
+    return file_digest(path) == entry
 
 
-def user_files(folder: Path) -> list[str]:
-    """The run file names in ``folder`` that no run of this project wrote as they are."""
+def user_files(folder: Path, names=RUN_FILES) -> list[str]:
+    """The file names of ``names`` (default: a run's) in ``folder`` that no run of this project
+    wrote as they are."""
     manifest = read_manifest(folder)
-    return [name for name in RUN_FILES if (folder / name).is_file()
+    return [name for name in names if (folder / name).is_file()
             and (name not in manifest or not _is_ours(folder / name, manifest[name]))]
 
 
 def _digests(folder: Path, names) -> dict:
-    return {name: _digest(folder / name) for name in names if (folder / name).is_file()}
+    return {name: file_digest(folder / name) for name in names if (folder / name).is_file()}
 
 
 def record_files(folder: Path | str, names) -> None:
@@ -107,29 +104,64 @@ def record_files(folder: Path | str, names) -> None:
 
 @contextlib.contextmanager
 def run_folder(folder: Path | str | None, *, overwrite: bool = False, wait: bool = False,
-               task: str = ""):
-    """Claim ``folder`` for a run: hold its lock, check and clear the previous run's files,
-    and at the end (also on failure or interruption) record the files the run left there.
-    ``folder`` None: nothing to do."""
+               task: str = "", names=RUN_FILES):
+    """Claim ``folder`` for a run: hold its lock, check the files of ``names`` there (default:
+    a run's, :data:`RUN_FILES`) and move the previous run's aside; at the end (also on failure
+    or interruption) keep them or the new run's (module doc) and record the files the run left
+    there. ``folder`` None: nothing to do."""
     if folder is None:
         yield None
         return
     folder = Path(folder)
+    names = tuple(names)
     with hold_folder(folder, task=task, wait=wait):
-        in_the_way = user_files(folder)
+        _settle(folder, names)  # what a run killed before it ended left
+        in_the_way = user_files(folder, names)
         if in_the_way and not overwrite:
             raise UserFilesInTheWay(folder, in_the_way)
-        _write_manifest(folder, dict.fromkeys(RUN_FILES, _PENDING))
-        for name in RUN_FILES:
-            with contextlib.suppress(FileNotFoundError):
-                (folder / name).unlink()
+        _move_aside(folder, names)
         try:
             yield folder
-        except BaseException:  # the folder holds no run file but this run's
+        except BaseException:
             with contextlib.suppress(OSError):  # a full disk: never over the run's own error
-                _write_manifest(folder, _digests(folder, RUN_FILES))
+                _settle(folder, names)
             raise
-        _write_manifest(folder, _digests(folder, RUN_FILES))
+        _settle(folder, names)
+
+
+def _move_aside(folder: Path, names: tuple) -> None:
+    """Move the files of ``names`` into :data:`PREVIOUS_FOLDER` with a copy of the manifest,
+    then mark every name as being written (the files of a run killed while it writes stay the
+    project's). In this order a kill at any point leaves what :func:`_settle` needs."""
+    previous = folder / PREVIOUS_FOLDER
+    previous.mkdir()
+    if (folder / MANIFEST_FILE).is_file():
+        shutil.copy2(folder / MANIFEST_FILE, previous / MANIFEST_FILE)
+    for name in names:
+        with contextlib.suppress(FileNotFoundError):
+            os.rename(folder / name, previous / name)
+    _write_manifest(folder, dict.fromkeys(names, _PENDING))
+
+
+def _settle(folder: Path, names: tuple) -> None:
+    """End a claim of ``folder`` (of a run that ended, or was killed): if the run wrote none of
+    ``names``, put the previous files and manifest back as they were; else remove the previous
+    files and record the run's. Nothing to do without :data:`PREVIOUS_FOLDER`."""
+    previous = folder / PREVIOUS_FOLDER
+    if not previous.is_dir():
+        return
+    if any((folder / name).is_file() for name in names):
+        shutil.rmtree(previous)
+        _write_manifest(folder, _digests(folder, names))
+        return
+    for name in names:
+        with contextlib.suppress(FileNotFoundError):
+            os.rename(previous / name, folder / name)
+    if (previous / MANIFEST_FILE).is_file():
+        os.replace(previous / MANIFEST_FILE, folder / MANIFEST_FILE)
+    else:
+        (folder / MANIFEST_FILE).unlink(missing_ok=True)
+    shutil.rmtree(previous)
 
 
 def add_figure_format_option(parser) -> None:
@@ -140,5 +172,5 @@ def add_figure_format_option(parser) -> None:
 
 
 __all__ = ["FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "add_figure_format_option", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
-           "SIGNALS_FILE", "SYSTEM_FILE", "UserFilesInTheWay", "read_manifest", "record_files",
+           "SIGNALS_FILE", "SYSTEM_FILE", "PREVIOUS_FOLDER", "UserFilesInTheWay", "read_manifest", "record_files",
            "run_folder", "user_files"]

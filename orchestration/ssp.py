@@ -55,6 +55,7 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
+from .atomic import atomic_path, write_atomic
 from .sandbox import (ALLOW_EXTERNAL_FLAG, DEFAULT_SIZE_LIMIT, ArchiveTooLarge, Budget,
                       SourceRefused, archive_members, check_declared, contained_member,
                       contained_path, extract_members, extraction_folder, read_member)
@@ -772,7 +773,7 @@ def write_ssd(system: SystemDescription, path: Path | str) -> Path:
             sources[component.name] = str(Path(_relpath(fmu, path.parent.resolve())))
         except ValueError:
             sources[component.name] = str(fmu)
-    path.write_bytes(to_xml(system, sources))
+    write_atomic(path, to_xml(system, sources))
     return path
 
 
@@ -799,7 +800,8 @@ def write_ssp(system: SystemDescription, path: Path | str, *,
             entry = f"resources/{fmu.stem}_{number}{fmu.suffix}"
         sources[component.name], entries[entry] = entry, fmu
     xml = to_xml(system, sources)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+    with atomic_path(path) as partial, \
+            zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("SystemStructure.ssd", xml)
         for entry, fmu in entries.items():
             archive.write(fmu, entry, None if compress_fmus else zipfile.ZIP_STORED)

@@ -17,8 +17,8 @@ from fmpy.util import read_csv
 
 from orchestration.api import simulate_system
 from orchestration.outlock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
-from orchestration.runfiles import (FIGURE_FILES, MANIFEST_FILE, RUN_FILES, UserFilesInTheWay,
-                                    run_folder)
+from orchestration.runfiles import (FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, RUN_FILES,
+                                    UserFilesInTheWay, run_folder)
 from orchestration.ssp import SystemDescriptionError
 from orchestration.sweep import read_table, run_sweep
 
@@ -43,6 +43,12 @@ def _wait_until(condition, what: str, seconds: float = 60.0) -> None:
         if time.monotonic() > deadline:
             pytest.fail(f"timed out waiting until {what}")
         time.sleep(0.01)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    """Every file below ``folder`` (but the lock) and its content."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != LOCK_FILE}
 
 
 def _lock_holder_pid(folder: Path) -> int | None:
@@ -212,11 +218,13 @@ def test_a_run_leaves_no_file_of_the_previous_run(fmu_dir, tmp_path):
     assert not list(out.glob("*.png"))
     assert read_csv(str(out / "signals.csv"))["time"][-1] == pytest.approx(0.2)
     assert json.loads((out / "metrics.json").read_text())["simulated_time_s"] == pytest.approx(0.2)
-    # a run that fails before its first step leaves nothing of the one before
+    # a run refused by its checks leaves the one before as it was (issue 23: a typo in --set
+    # destroyed the previous results)
+    before = _files(out)
     with pytest.raises(SystemDescriptionError, match="no_such_parameter"):
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=out,
                         set={"plant.no_such_parameter": 1.0})
-    assert not [name for name in RUN_FILES if (out / name).exists()]
+    assert _files(out) == before
     assert (out / "notes.txt").read_text() == "the user's own file\n"
 
 
@@ -287,3 +295,82 @@ def test_run_folder_records_what_the_run_left(tmp_path):
         with run_folder(tmp_path):
             pass
     assert (tmp_path / "signals.csv").is_file()  # nothing cleared when refused
+
+
+# ------------------------------------------- the previous results give way only to new ones
+
+def _previous_run(folder: Path) -> dict[str, bytes]:
+    """A run's files written through run_folder (as a run writes them); returns the folder."""
+    with run_folder(folder, task="test"):
+        (folder / "signals.csv").write_text('"time"\n0.0\n0.01\n')
+        (folder / "theta.png").write_bytes(b"\x89PNG previous")
+    (folder / "notes.txt").write_text("the user's own file\n")
+    return _files(folder)
+
+
+def test_a_run_refused_by_its_checks_leaves_the_previous_results(tmp_path):
+    before = _previous_run(tmp_path)
+    with pytest.raises(ValueError, match="did you mean"):
+        with run_folder(tmp_path, task="test"):
+            raise ValueError("--set controller.kk1: did you mean k1")  # before it wrote a file
+    assert _files(tmp_path) == before
+    with run_folder(tmp_path):  # and they are still the project's: the next run replaces them
+        (tmp_path / "signals.csv").write_text('"time"\n0.0\n')
+    assert not (tmp_path / "theta.png").exists()
+    assert (tmp_path / "notes.txt").is_file()
+
+
+def test_a_run_that_started_replaces_the_previous_results_also_when_it_fails(tmp_path):
+    _previous_run(tmp_path)
+    with pytest.raises(RuntimeError):
+        with run_folder(tmp_path, task="test"):
+            (tmp_path / "signals.csv").write_text('"time"\n0.0\n')  # its rows up to the failure
+            raise RuntimeError("the plant failed at t = 0.01 s")
+    assert (tmp_path / "signals.csv").read_text() == '"time"\n0.0\n'
+    assert not (tmp_path / "theta.png").exists()  # nothing of the previous run beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST_FILE, "notes.txt",
+                                                          "signals.csv"]
+
+
+def test_a_run_killed_before_it_wrote_leaves_the_previous_results(tmp_path):
+    before = _previous_run(tmp_path)
+    script = ("import os, sys\nfrom orchestration.runfiles import run_folder\n"
+              "with run_folder(sys.argv[1], task='killed'):\n    os._exit(9)\n")
+    killed = subprocess.run([sys.executable, "-c", script, str(tmp_path)], cwd=ROOT, timeout=60)
+    assert killed.returncode == 9
+    assert (tmp_path / PREVIOUS_FOLDER).is_dir()  # killed while they were moved aside
+    with run_folder(tmp_path, task="next"):  # the next claim puts them back first
+        pass
+    assert _files(tmp_path) == before
+
+
+@pytest.mark.slow
+def test_a_typo_in_set_keeps_the_previous_run(fmu_dir, tmp_path):
+    """The issue's case, by the command line: the second run is refused (exit 2), R keeps the
+    first run's signals, metrics and system as they were."""
+    out = tmp_path / "R"
+    first = subprocess.run(_run_command(fmu_dir, out, "--stop-time", "0.05", "--no-figures"),
+                           cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert first.returncode == 0, first.stderr
+    before = _files(out)
+    assert {"signals.csv", "metrics.json", "system.ssp"} <= set(before)
+    typo = subprocess.run(_run_command(fmu_dir, out, "--stop-time", "0.05", "--no-figures",
+                                       "--set", "controller.kk1=3"),
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert typo.returncode == 2 and "kk1" in typo.stderr, typo.stderr
+    assert _files(out) == before
+
+
+def test_reproduce_refuses_to_replace_the_users_report(fmu_dir, tmp_path):
+    """reproduce's folder follows a run folder's rules (issue 23: it replaced a user's
+    report.md without a word); --overwrite replaces it as for a run (run_folder's rule)."""
+    out = tmp_path / "paper-figures"
+    out.mkdir()
+    (out / "report.md").write_text("my own report\n")
+    command = [*CLI, "reproduce", "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet",
+               "--stop-time", "0.02"]
+    refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2, refused.stderr
+    assert "report.md" in refused.stderr and "--overwrite" in refused.stderr
+    assert (out / "report.md").read_text() == "my own report\n"
+    assert not (out / "paper").exists()  # refused before anything ran

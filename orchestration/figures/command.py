@@ -50,16 +50,19 @@ def add_arguments(parser) -> None:
 
 def command(args) -> int:
     """The ``figures`` subcommand: 0 drawn, 2 a folder it cannot draw from, 1 writing failed."""
+    from ..atomic import describe_os_error
     from ..ssp import SystemDescriptionError
     from ..sweep import SweepSpecError
+    from .recorded import NotARunFolder, RunFileUnreadable
 
     try:
         written = _compare(args) if args.compare else _redraw_all(args)
-    except (FolderError, SweepSpecError, OutputFolderError, SystemDescriptionError) as error:
+    except (FolderError, SweepSpecError, OutputFolderError, SystemDescriptionError,
+            NotARunFolder, RunFileUnreadable) as error:
         print(f"error: figures: {error}", file=sys.stderr)
         return 2
-    except OSError as error:  # writing the figures, e.g. on a full disk
-        print(f"\nFAILED: writing the figures failed: {error}", file=sys.stderr)
+    except OSError as error:  # writing the figures (each whole or not at all), a full disk
+        print(f"\nFAILED: figures: {describe_os_error(error)}", file=sys.stderr)
         return 1
     for path in written:
         print(f"wrote {path}")

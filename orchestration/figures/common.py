@@ -11,6 +11,7 @@ from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..atomic import atomic_path
 from ..metrics import find_column
 from ..runfiles import FIGURE_FORMATS
 from ..systems import CHANNELS as SYSTEM_CHANNELS
@@ -89,9 +90,12 @@ def _save(figure: Figure, path: Path, tight: bool = False) -> Path:
     if suffix not in FIGURE_FORMATS:
         raise ValueError(f"figure file {path}: format {suffix!r} is not one of "
                          f"{', '.join(FIGURE_FORMATS)}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, format=suffix, dpi=DPI, bbox_inches="tight" if tight else None)
-    figure.clear()
+    try:
+        with atomic_path(path) as partial:  # whole or not at all (a full disk, Ctrl-C)
+            figure.savefig(partial, format=suffix, dpi=DPI,
+                           bbox_inches="tight" if tight else None)
+    finally:
+        figure.clear()
     return path
 
 

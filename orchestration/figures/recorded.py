@@ -23,6 +23,10 @@ class NotARunFolder(ValueError):
     """A folder without a run's signals.csv (with the folder and what is missing)."""
 
 
+class RunFileUnreadable(ValueError):
+    """A run's CSV file that cannot be read: torn, damaged or not readable (the file, why)."""
+
+
 @dataclass
 class RecordedRun:
     """What :func:`~orchestration.figures.result_run_figures` takes from a SimulationResult,
@@ -36,14 +40,27 @@ class RecordedRun:
 
 
 def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
-    """(signals, profiles) read from ``run_dir``/signals.csv and profiles.csv (None if absent)."""
+    """(signals, profiles) read from ``run_dir``/signals.csv and profiles.csv (None if absent);
+    RunFileUnreadable for one that cannot be read."""
+    run_dir = Path(run_dir)
+    profiles_path = run_dir / PROFILES_FILE
+    return (_read_csv(run_dir / SIGNALS_FILE),
+            _read_csv(profiles_path) if profiles_path.exists() else None)
+
+
+def _read_csv(path: Path) -> np.ndarray:
+    """The table in the CSV file ``path``, or RunFileUnreadable saying why not."""
     from fmpy.util import read_csv
 
-    run_dir = Path(run_dir)
-    signals = read_csv(str(run_dir / SIGNALS_FILE))
-    profiles_path = run_dir / PROFILES_FILE
-    profiles = read_csv(str(profiles_path)) if profiles_path.exists() else None
-    return signals, profiles
+    from ..atomic import describe_os_error
+
+    try:
+        return read_csv(str(path))
+    except OSError as error:
+        raise RunFileUnreadable(f"{path} cannot be read: {describe_os_error(error)}") from None
+    except (ValueError, IndexError) as error:  # a torn row, a row of another table's width
+        raise RunFileUnreadable(f"{path} is not a table of whole rows (torn or damaged: "
+                                f"{str(error).rstrip('.')}); rerun the run that wrote it") from None
 
 
 def read_run(run_dir) -> RecordedRun:

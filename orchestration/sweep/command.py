@@ -27,8 +27,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scheduler-timeout", type=float, default=SCHEDULER_TIMEOUT,
                         metavar="SECONDS", help="how long to wait for the scheduler to answer "
                                                 f"(default {SCHEDULER_TIMEOUT:g} s)")
-    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                        help="folder of the project's FMUs (built if missing)")
+    from ..fmudir import FMU_DIR_HELP
+
+    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--retry-failed", action="store_true",
                         help="run failed and diverged points again")
     parser.add_argument("--metric", action="append", default=None,

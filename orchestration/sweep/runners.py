@@ -3,6 +3,7 @@ local process pool and a Dask cluster."""
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import sys
@@ -98,6 +99,16 @@ def _prepared(task: Task):
 #: the prepared systems a worker keeps (a sweep of several systems runs their points interleaved)
 _PREPARED_KEPT = 4
 _PREPARED: dict = {}
+
+
+def close_prepared() -> None:
+    """Close the worker's prepared systems: unload their FMUs and remove the extractions of
+    .ssp systems (in $TMPDIR). A worker process does so when it ends."""
+    while _PREPARED:
+        _PREPARED.popitem()[1].close()
+
+
+atexit.register(close_prepared)  # a spawned worker ends with sys.exit: atexit runs
 
 
 def _worker_init(parent_pid: int) -> None:

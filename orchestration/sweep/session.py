@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..atomic import write_atomic
 from ..outlock import hold_folder
 from ..systems import BUILTIN
 from .points import DEFAULT_FMU_DIR, make_tasks
@@ -81,7 +82,7 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir: Path, workers, scheduler,
     """:func:`run_sweep` in its held output folder, the SPEC checked."""
     tasks = make_tasks(spec, fmu_dir)
     if spec.text:
-        (out / "spec.toml").write_text(spec.text)
+        write_atomic(out / "spec.toml", spec.text)
     table = ResultsTable(out / RESULTS_FILE,
                          [*ID_COLUMNS, *spec.parameter_names, *STATUS_COLUMNS])
     done = table.done(retry_failed)
@@ -159,7 +160,7 @@ def _write_manifest(report: SweepReport, workers, scheduler, remaining: int) -> 
                 "diverged_this_session": report.diverged,
                 "wall_time_s": report.wall_time_s, "runner": runner,
                 "table": report.table.name, "spec_dir": str(report.spec.base_dir)}
-    (report.out_dir / "sweep.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_atomic(report.out_dir / "sweep.json", json.dumps(manifest, indent=2) + "\n")
 
 
 def format_summary(report: SweepReport) -> str:

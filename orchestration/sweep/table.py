@@ -9,6 +9,8 @@ import io
 import os
 from pathlib import Path
 
+from ..atomic import atomic_path
+
 RESULTS_FILE = "results.csv"
 #: columns of every row before the parameter values and after them (then the metrics)
 ID_COLUMNS = ("point_id", "index", "system")
@@ -120,16 +122,11 @@ class ResultsTable:
 
     def rewrite(self, rows: list[dict]) -> None:
         """Replace the file atomically with ``rows`` (every column of the table)."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = self.path.with_name(self.path.name + ".tmp")
-        with open(temporary, "w", newline="") as handle:
+        with atomic_path(self.path) as partial, open(partial, "w", newline="") as handle:
             writer = csv.DictWriter(handle, self.columns, restval="", lineterminator="\n")
             writer.writeheader()
             for row in rows:
                 writer.writerow({k: row.get(k, "") for k in self.columns})
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, self.path)
 
     def finalize(self, tasks: list) -> int:
         """Rewrite in the point order of ``tasks`` (the SPEC's :class:`~.points.Task` list; index
