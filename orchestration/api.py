@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import fmudir
-from .atomic import write_atomic
+from .atomic import describe_os_error, write_atomic
 from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
@@ -377,7 +377,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if metrics is None:
         metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
         metrics["failed"] = result.error
-    stopped = None
+    stopped, writing = None, SYSTEM_FILE
     try:
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them
             if description is not None:
@@ -386,13 +386,14 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
             if figures:
                 from .figures import result_figures
 
+                writing = "the figures"
                 files += result_figures(result, out, title_prefix=label.text,
                                         parameters=named, figure_format=figure_format)
     except KeyboardInterrupt as interrupt:  # raised once the files above are whole
         stopped = interrupt
     except Exception as error:  # metrics.json says the folder is incomplete, and why
         with contextlib.suppress(OSError):  # the disk may be full: the first error goes on
-            write_metrics({**metrics, "failed": _writing_failed(error, metrics),
+            write_metrics({**metrics, "failed": _writing_failed(error, writing, metrics),
                            "run": label.record()}, out / METRICS_FILE)
         raise
     files.append(write_metrics({**metrics, "run": label.record()}, out / METRICS_FILE))
@@ -401,9 +402,10 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     return files
 
 
-def _writing_failed(error: Exception, metrics: dict) -> str:
-    """The ``failed`` entry of a run whose files could not all be written."""
-    what = f"writing the results failed: {error}"
+def _writing_failed(error: Exception, writing: str, metrics: dict) -> str:
+    """The ``failed`` entry of a run whose file(s) ``writing`` could not be written."""
+    what = (f"writing the results failed: {writing}: "
+            f"{describe_os_error(error) if isinstance(error, OSError) else error}")
     return f"{metrics['failed']}; {what}" if metrics.get("failed") else what
 
 

@@ -124,3 +124,28 @@ def test_a_changed_fmu_file_is_checked_again(fmu_dir, tmp_path):
     os.utime(actuator, ns=(status.st_atime_ns, status.st_mtime_ns + 10**9))
     with pytest.raises(SystemDescriptionError, match="BaselineController has no variable"):
         simulate(system, stop_time=0.01)
+
+
+@pytest.mark.parametrize("kind", ["builtin", "ssp"])
+def test_a_closed_prepared_system_refuses_to_run(fmu_dir, tmp_path, monkeypatch, kind):
+    """After close(): PreparedSystemClosed, never a silent reload of the FMUs, never a
+    FileNotFoundError naming the removed extraction of an .ssp (issue 23)."""
+    import tempfile
+
+    from orchestration.api import PreparedSystemClosed
+    from orchestration.ssp import write_ssp
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    system = "paper"
+    if kind == "ssp":
+        system = write_ssp(builtin_system("paper", fmu_dir, 0.02), tmp_path / "paper.ssp")
+    prepared = prepare_system(system, fmu_dir=fmu_dir, stop_time=0.02)
+    prepared.simulate(figures=False)
+    prepared.close()
+    for _ in range(2):  # and again: the same error, nothing loaded or extracted meanwhile
+        with pytest.raises(PreparedSystemClosed, match="the prepared system is closed"):
+            prepared.simulate(figures=False)
+    assert list((tmp_path / "tmp").iterdir()) == []
+    prepared.close()  # closing twice is harmless

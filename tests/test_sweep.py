@@ -436,3 +436,25 @@ def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
                            scheduler=cluster.scheduler_address, progress=False)
     assert report.complete and (report.ok, report.failed) == (4, 0)
     assert _table(report.table) == _table(full.table)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_sweep_over_an_ssp_leaves_nothing_in_tmpdir(fmu_dir, tmp_path, monkeypatch, workers):
+    """The workers close their prepared systems when they end: the .ssp's extraction in
+    $TMPDIR goes with them (issue 23: one extraction per worker stayed after every sweep)."""
+    import tempfile
+
+    from orchestration.ssp import write_ssp
+    from orchestration.systems import builtin_system
+
+    write_ssp(builtin_system("paper", fmu_dir, 0.05), tmp_path / "paper.ssp")
+    spec = _write(tmp_path, 'system = "paper.ssp"\nstop_time = 0.05\n[parameters]\n'
+                            '"actuator.tip_force_effectiveness" = [0.2, 0.5, 1.0]\n')
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setenv("TMPDIR", str(temporary))  # the workers' (spawned: they inherit it)
+    monkeypatch.setattr(tempfile, "tempdir", None)  # and this process's
+    report = run_sweep(spec, tmp_path / "out", fmu_dir=fmu_dir, workers=workers,
+                       progress=False, figures=False)
+    assert report.ok == 3
+    assert list(temporary.iterdir()) == []
