@@ -217,7 +217,7 @@ sys.exit(main(["build", "--out", sys.argv[1], *sys.argv[4:]]))
 @pytest.mark.slow
 def test_a_full_disk_while_building_leaves_no_torn_fmu(tmp_path):
     """ENOSPC while an FMU is zipped (pythonfmu's build; the native build): exit 1 with a
-    sentence, no file under the FMU's name, no .partial (issue 23)."""
+    sentence, no file under the FMU's name, no .partial."""
     out = tmp_path / "fmus"
     done = _python(_BUILD_ON_A_FILLING_DISK, out, "FaultyActuator", "resources",
                    "FaultyActuator")

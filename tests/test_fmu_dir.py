@@ -1,7 +1,7 @@
 """The folder of the project's FMUs (orchestration/fmudir.py, ``--fmu-dir``): a file the project
 did not write there is never replaced, only what is missing is built, the project's own stale
-builds are rebuilt (issue 23: `--fmu-dir` replaced a user's modified TimoshenkoArm.fmu by a build
-of the unmodified plant, and the run exited 0)."""
+builds are rebuilt (a user's modified TimoshenkoArm.fmu was once replaced by a build of the
+unmodified plant, and the run exited 0)."""
 
 from __future__ import annotations
 

@@ -218,7 +218,7 @@ def test_a_run_leaves_no_file_of_the_previous_run(fmu_dir, tmp_path):
     assert not list(out.glob("*.png"))
     assert read_csv(str(out / "signals.csv"))["time"][-1] == pytest.approx(0.2)
     assert json.loads((out / "metrics.json").read_text())["simulated_time_s"] == pytest.approx(0.2)
-    # a run refused by its checks leaves the one before as it was (issue 23: a typo in --set
+    # a run refused by its checks leaves the one before as it was (a typo in --set once
     # destroyed the previous results)
     before = _files(out)
     with pytest.raises(SystemDescriptionError, match="no_such_parameter"):
@@ -346,7 +346,7 @@ def test_a_run_killed_before_it_wrote_leaves_the_previous_results(tmp_path):
 
 @pytest.mark.slow
 def test_a_typo_in_set_keeps_the_previous_run(fmu_dir, tmp_path):
-    """The issue's case, by the command line: the second run is refused (exit 2), R keeps the
+    """A misspelt --set, by the command line: the second run is refused (exit 2), R keeps the
     first run's signals, metrics and system as they were."""
     out = tmp_path / "R"
     first = subprocess.run(_run_command(fmu_dir, out, "--stop-time", "0.05", "--no-figures"),
@@ -362,8 +362,8 @@ def test_a_typo_in_set_keeps_the_previous_run(fmu_dir, tmp_path):
 
 
 def test_reproduce_refuses_to_replace_the_users_report(fmu_dir, tmp_path):
-    """reproduce's folder follows a run folder's rules (issue 23: it replaced a user's
-    report.md without a word); --overwrite replaces it as for a run (run_folder's rule)."""
+    """reproduce's folder follows a run folder's rules (it once replaced a
+    user's report.md without a word); --overwrite replaces it as for a run (run_folder's rule)."""
     out = tmp_path / "paper-figures"
     out.mkdir()
     (out / "report.md").write_text("my own report\n")

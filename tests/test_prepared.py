@@ -129,7 +129,7 @@ def test_a_changed_fmu_file_is_checked_again(fmu_dir, tmp_path):
 @pytest.mark.parametrize("kind", ["builtin", "ssp"])
 def test_a_closed_prepared_system_refuses_to_run(fmu_dir, tmp_path, monkeypatch, kind):
     """After close(): PreparedSystemClosed, never a silent reload of the FMUs, never a
-    FileNotFoundError naming the removed extraction of an .ssp (issue 23)."""
+    FileNotFoundError naming the removed extraction of an .ssp."""
     import tempfile
 
     from orchestration.api import PreparedSystemClosed

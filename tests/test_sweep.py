@@ -441,7 +441,7 @@ def test_dask_local_cluster_gives_the_same_table(grid_sweep, fmu_dir, tmp_path):
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_sweep_over_an_ssp_leaves_nothing_in_tmpdir(fmu_dir, tmp_path, monkeypatch, workers):
     """The workers close their prepared systems when they end: the .ssp's extraction in
-    $TMPDIR goes with them (issue 23: one extraction per worker stayed after every sweep)."""
+    $TMPDIR goes with them (one extraction per worker once stayed after every sweep)."""
     import tempfile
 
     from orchestration.ssp import write_ssp
