@@ -109,7 +109,7 @@ def test_a_real_full_tmpfs(fmu_dir, tmp_path):
     rows = _assert_whole_rows(kept / "signals.csv")
     assert rows < 301  # cut short: a whole run has 301 rows
     assert (kept / "profiles.csv").read_bytes().endswith(b"\n")
-    assert not list(kept.glob("*.tmp"))
+    assert not [p.name for p in kept.iterdir() if p.name.endswith((".tmp", ".partial"))]
 
 
 # ----------------------------------------- every file a command writes: whole or not at all
