@@ -134,9 +134,25 @@ _NOT_RUN = ("sources/", "documentation/")
 
 
 def _unzip(path: Path, folder: Path) -> None:
+    """Extract what a run reads of ``path`` into ``folder``, then check that every file is there
+    with the archive's size (OSError if not): a folder emptied meanwhile (an ``rm -rf`` of the
+    cache during the extraction) would otherwise get a manifest of what was left, and a
+    pythonfmu FMU missing a module of its resources crashes fmi2Instantiate (SIGSEGV)."""
     with zipfile.ZipFile(path) as archive:
-        archive.extractall(folder, [name for name in archive.namelist()
-                                    if not name.startswith(_NOT_RUN)])
+        members = [info for info in archive.infolist() if not info.filename.startswith(_NOT_RUN)]
+        archive.extractall(folder, members)
+    for info in members:
+        if info.is_dir():
+            continue
+        target = folder / info.filename
+        try:
+            size = target.stat().st_size
+        except OSError:
+            size = None
+        if size != info.file_size:
+            raise OSError(f"extracting {path} into {folder}: {info.filename} "
+                          f"{'is missing' if size is None else f'has {size} bytes'} "
+                          f"({info.file_size} in the archive): the folder changed meanwhile")
 
 
 def _private_copy(path: Path) -> Path:

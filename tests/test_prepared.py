@@ -144,8 +144,11 @@ def test_a_closed_prepared_system_refuses_to_run(fmu_dir, tmp_path, monkeypatch,
     prepared = prepare_system(system, fmu_dir=fmu_dir, stop_time=0.02)
     prepared.simulate(figures=False)
     prepared.close()
+    # what stays: this process's checked copies of the FMUs (cache.hold, removed at its exit)
+    left = sorted((tmp_path / "tmp").iterdir())
+    assert [p.name for p in left if not p.name.startswith("timoshenko-fmu-")] == []
     for _ in range(2):  # and again: the same error, nothing loaded or extracted meanwhile
         with pytest.raises(PreparedSystemClosed, match="the prepared system is closed"):
             prepared.simulate(figures=False)
-    assert list((tmp_path / "tmp").iterdir()) == []
+    assert sorted((tmp_path / "tmp").iterdir()) == left
     prepared.close()  # closing twice is harmless
