@@ -27,6 +27,7 @@ import tempfile
 from pathlib import Path
 
 from .blocks import BLOCKS, Block
+from .status_layer import add_status_layer
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -107,6 +108,7 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
             entry, dest=out_dir, project_files=[package],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
         )
+    add_status_layer(Path(fmu), identifier)   # errors reach the host, refusals fail the call
     return Path(fmu)
 
 

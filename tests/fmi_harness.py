@@ -24,12 +24,12 @@ from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from fmpy.fmi2 import (FMU2Slave, fmi2Terminated, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-__all__ = ["FMUInstance", "FMICallException", "model_description", "started", "STATUS_DISCARD",
-           "STATUS_ERROR"]
+__all__ = ["FMUInstance", "FMICallException", "model_description", "started", "entered",
+           "refused_then_discards", "STATUS_DISCARD", "STATUS_ERROR"]
 
 STATUS_DISCARD = 2
 STATUS_ERROR = 3
@@ -88,6 +88,7 @@ class FMUInstance:
                              instanceName=self.name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self._alive = True
+        self._initialized = False    # fmi2ExitInitializationMode returned fmi2OK
 
     # ------------------------------------------------------------------ values by name
     def _by_type(self, names):
@@ -126,6 +127,7 @@ class FMUInstance:
 
     def exit_initialization(self) -> None:
         self.fmu.exitInitializationMode()
+        self._initialized = True
 
     def initialize(self, start_time: float = 0.0, parameters: dict | None = None) -> None:
         """setupExperiment, enterInitializationMode, set ``parameters``, exitInitializationMode."""
@@ -170,13 +172,41 @@ class FMUInstance:
         return self
 
     def __exit__(self, *exc):
-        try:  # FMI 2.0 allows no fmi2Terminate after an error (only reset or free)
-            if exc[0] is None and self._alive and not self.errors():
+        try:  # FMI 2.0 allows fmi2Terminate after initialization only, and not after an error
+            if exc[0] is None and self._alive and self._initialized and not self.errors():
                 self.terminate()
         finally:
             self.free()
         return False
 
+
+
+def entered(fmu, start_time: float = 0.0) -> FMUInstance:
+    """A new instance of ``fmu`` in initialization mode (set up at ``start_time``)."""
+    instance = FMUInstance(fmu)
+    instance.setup(start_time)
+    instance.enter_initialization()
+    return instance
+
+
+def refused_then_discards(instance, call, t: float, h: float) -> list[tuple[str, str]]:
+    """``call()`` fails with fmi2Error (a bad value refused by the call that applies it), and
+    every later fmi2DoStep is discarded with fmi2Terminated; the (category, text) of the
+    instance's error messages."""
+    import pytest
+
+    with pytest.raises(FMICallException) as failure:
+        call()
+    assert failure.value.status == STATUS_ERROR, failure.value
+    for _ in range(2):  # it stays failed: no step is taken
+        with pytest.raises(FMICallException) as step:
+            instance.do_step(t, h)
+        assert step.value.status == STATUS_DISCARD
+    assert instance.fmu.getBooleanStatus(fmi2Terminated)
+    errors = [(category, text) for status, category, text in instance.messages
+              if status == STATUS_ERROR]
+    assert errors and all(category == "logStatusError" for category, _ in errors), errors
+    return errors
 
 
 def started(fmu, parameters: dict | None = None, start_time: float = 0.0) -> FMUInstance:

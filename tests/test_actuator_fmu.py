@@ -19,7 +19,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+                         refused_then_discards,
                          model_description, module_command, started)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -349,16 +350,11 @@ BAD_PARAMETERS = [
 ]
 
 
-def assert_discarded_with_message(instance, t, name, allowed):
-    with pytest.raises(FMICallException) as failure:
-        instance.do_step(t, 0.01)
-    assert failure.value.status == STATUS_DISCARD
-    assert instance.fmu.getBooleanStatus(fmi2Terminated)
-    errors = [(status, category, text) for status, category, text in instance.messages
-              if status == STATUS_ERROR]
-    assert errors, instance.messages
-    assert any(f"{name} = " in text and allowed in text for _, _, text in errors), errors
-    assert all(category == "logStatusError" for _, category, _ in errors)
+def assert_refused_with_message(instance, call, t, name, allowed):
+    """``call`` (the one that applies a bad value) fails with fmi2Error, with a message naming
+    the variable and what is allowed, whatever loggingOn; no step is taken after it."""
+    errors = refused_then_discards(instance, call, t, 0.01)
+    assert any(f"{name} = " in text and allowed in text for _, text in errors), errors
 
 
 def assert_new_instance_works(fmu):
@@ -371,22 +367,25 @@ def assert_new_instance_works(fmu):
 
 @pytest.mark.parametrize("parameters, name, allowed", BAD_PARAMETERS,
                          ids=[f"{n}={list(p.values())[0]}" for p, n, _ in BAD_PARAMETERS])
-def test_bad_parameter_discards_and_names_it(fmu, parameters, name, allowed):
-    instance = started(fmu, parameters)
+def test_bad_parameter_fails_initialization_and_names_it(fmu, parameters, name, allowed):
+    instance = entered(fmu)
     try:
-        assert_discarded_with_message(instance, 0.0, name, allowed)
+        def apply():  # a NaN is refused by its setter, any other bad value by the exit
+            instance.set(parameters)
+            instance.exit_initialization()
+        assert_refused_with_message(instance, apply, 0.0, name, allowed)
     finally:
         instance.free()
     assert_new_instance_works(fmu)
 
 
-def test_nan_command_discards_and_names_it(fmu):
+def test_nan_command_is_refused_and_named(fmu):
     instance = started(fmu)
     try:
         instance.set({COMMANDS[0]: 1.0})
         instance.do_step(0.0, 0.01)
-        instance.set({COMMANDS[1]: math.nan})
-        assert_discarded_with_message(instance, 0.01, COMMANDS[1], "finite")
+        assert_refused_with_message(instance, lambda: instance.set({COMMANDS[1]: math.nan}),
+                                    0.01, COMMANDS[1], "finite")
     finally:
         instance.free()
     assert_new_instance_works(fmu)

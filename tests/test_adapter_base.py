@@ -141,10 +141,10 @@ def test_an_unknown_value_reference_is_refused_next_to_planned_lists():
     result = slave.get_real(outputs + [999])
     assert len(result) == 3 and all(value != value for value in result)
     slave.set_real([vr["a"], 999], [5.0, 6.0])
-    assert _errors(slave) == ["test: fmi2GetReal: no Real variable with valueReference 999",
-                              "test: fmi2SetReal: no Real variable with valueReference 999"]
+    assert _errors(slave) == ["test: fmi2GetReal: 999 is not the value reference of a Real variable",
+                              "test: fmi2SetReal: 999 is not the value reference of a Real variable"]
     assert slave.get_real([vr["a"]]) == [5.0]
-    assert not slave.do_step(0.0, 0.1)
+    assert slave.do_step(0.0, 0.1)   # refused calls have no effect, as in the C twins
 
 
 def test_outputs_and_frozen_parameters_in_a_set_are_refused():
@@ -209,13 +209,13 @@ def test_a_built_fmu_refuses_an_unknown_value_reference_after_planned_calls(fmu_
         planned = fmu.fmu.getReal(outputs)
         assert fmu.get(["tip_force_command", "tip_force", "hub_torque_ideal"]) == [
             0.5, planned[0], fmu.get(["hub_torque_ideal"])[0]]
-        values = fmu.fmu.getReal(outputs + [10**6])
-        assert all(v != v for v in values)
-        assert fmu.errors() == [f"{fmu.name}: fmi2GetReal: no Real variable with "
-                                "valueReference 1000000"]
         with pytest.raises(FMICallException) as info:
-            fmu.do_step(0.0, 1e-3)
-        assert info.value.status == 2
+            fmu.fmu.getReal(outputs + [10**6])
+        assert info.value.status == 3
+        assert fmu.errors() == [f"{fmu.name}: fmi2GetReal: 1000000 is not the value reference "
+                                "of a Real variable"]
+        fmu.do_step(0.0, 1e-3)   # the refusal had no effect
+        assert fmu.fmu.getReal(outputs) == planned
 
 
 def test_the_model_description_start_is_the_small_slave_start_exactly():

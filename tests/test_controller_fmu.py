@@ -16,7 +16,8 @@ from fmpy import simulate_fmu
 from fmpy.fmi2 import fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+                         refused_then_discards,
                          model_description, started)
 
 # fmus/interface.py: the plant outputs the controllers read, with their SI units
@@ -426,16 +427,11 @@ BAD = [
 ]
 
 
-def assert_discarded_with_message(instance, t, name, allowed):
-    with pytest.raises(FMICallException) as failure:
-        instance.do_step(t, 0.01)
-    assert failure.value.status == STATUS_DISCARD
-    assert instance.fmu.getBooleanStatus(fmi2Terminated)
-    errors = [(category, text) for status, category, text in instance.messages
-              if status == STATUS_ERROR]
-    assert errors, instance.messages
+def assert_refused_with_message(instance, call, t, name, allowed):
+    """``call`` (the one that applies a bad value) fails with fmi2Error, with a message naming
+    the variable and what is allowed, whatever loggingOn; no step is taken after it."""
+    errors = refused_then_discards(instance, call, t, 0.01)
     assert any(f"{name} = " in text and allowed in text for _, text in errors), errors
-    assert all(category == "logStatusError" for category, _ in errors)
 
 
 def assert_new_instance_works(fmu, identifier):
@@ -451,25 +447,29 @@ def assert_new_instance_works(fmu, identifier):
 
 @pytest.mark.parametrize("identifier, parameters, name, allowed", BAD,
                          ids=[f"{i}-{n}={list(p.values())[0]}" for i, p, n, _ in BAD])
-def test_bad_parameter_discards_and_names_it(fmu_dir, identifier, parameters, name, allowed):
+def test_bad_parameter_fails_initialization_and_names_it(fmu_dir, identifier, parameters, name,
+                                                         allowed):
     fmu = fmu_dir / f"{identifier}.fmu"
-    instance = started(fmu, parameters)
+    instance = entered(fmu)
     try:
-        assert_discarded_with_message(instance, 0.0, name, allowed)
+        def apply():  # a NaN is refused by its setter, any other bad value by the exit
+            instance.set(parameters)
+            instance.exit_initialization()
+        assert_refused_with_message(instance, apply, 0.0, name, allowed)
     finally:
         instance.free()
     assert_new_instance_works(fmu, identifier)
 
 
 @pytest.mark.parametrize("name", ["alpha_slope_tip", "x_tip_dot", "gamma_tip"])
-def test_nan_measurement_discards_and_names_it(controller, name):
+def test_nan_measurement_is_refused_and_named(controller, name):
     identifier, fmu = controller
     instance = started(fmu)
     try:
         instance.set(measurements_at(0))
         instance.do_step(0.0, 0.01)
-        instance.set({name: math.nan})
-        assert_discarded_with_message(instance, 0.01, name, "finite")
+        assert_refused_with_message(instance, lambda: instance.set({name: math.nan}), 0.01, name,
+                                    "finite")
     finally:
         instance.free()
     assert_new_instance_works(fmu, identifier)

@@ -61,23 +61,42 @@ def test_fmu_runs_without_the_project_or_pythonfmu_installed(fmu_dir, tmp_path, 
     assert "fmus" not in modules.split() and "orchestration" not in modules.split()
 
 
+#: the FMI 2.0 types of variables and calls, and a value of each for fmi2Set<Type>
+TYPES = {"Real": 1.0, "Integer": 1, "Boolean": True, "String": "1"}
+
+
+def _same(a, b) -> bool:
+    return a == b or (a != a and b != b)
+
+
 @pytest.mark.parametrize("identifier", FMUS)
-def test_calls_with_wrong_value_references_are_refused_not_fatal(fmu_dir, identifier):
-    """pythonfmu turns a Python exception into fmi2Fatal, and freeing an instance after that
-    releases its Python objects twice (a crash of the host). The adapters refuse instead: the
-    call returns, the error is logged, the next doStep discards."""
-    from fmpy.fmi1 import FMICallException
+def test_every_call_of_another_type_is_refused_with_fmi2_error(fmu_dir, identifier):
+    """fmi2Get<Type> and fmi2Set<Type> on the valueReference of a variable of another type (and
+    on one of no variable): fmi2Error, the C twins' message (logged with loggingOn off), no
+    effect: every value as it was, initialization and a step still work. (pythonfmu would take
+    fmi2SetBoolean(True) on the Real M as M = 1.0; an exception would be fmi2Fatal.)"""
+    from fmi_harness import STATUS_ERROR, FMICallException, FMUInstance
 
-    from fmi_harness import FMUInstance
-
-    with FMUInstance(fmu_dir / f"{identifier}.fmu") as fmu:
-        fmu.initialize()
-        integer_vr = next(v.valueReference for v in fmu.md.modelVariables if v.type == "Integer"
-                          ) if any(v.type == "Integer" for v in fmu.md.modelVariables) else 10**6
-        values = fmu.fmu.getReal([integer_vr, 10**6])   # no such Real variables
-        assert all(v != v for v in values)              # NaN, not a crash
-        fmu.fmu.setReal([10**6], [1.0])
-        with pytest.raises(FMICallException) as info:
-            fmu.do_step(0.0, 1e-3)
-        assert info.value.status == 2
-        assert any("valueReference" in e for e in fmu.errors())
+    with FMUInstance(fmu_dir / f"{identifier}.fmu", logging_on=False) as fmu:
+        fmu.setup()
+        fmu.enter_initialization()
+        variables = list(fmu.md.modelVariables)
+        names = [v.name for v in variables]
+        before = fmu.get(names)
+        cases = [(v.valueReference, kind) for v in variables for kind in TYPES if kind != v.type]
+        cases += [(10**6, kind) for kind in TYPES]
+        assert {kind for _, kind in cases} == set(TYPES)
+        for vr, kind in cases:
+            article = "an" if kind == "Integer" else "a"
+            for call, args in ((f"get{kind}", ([vr],)), (f"set{kind}", ([vr], [TYPES[kind]]))):
+                seen = len(fmu.messages)
+                with pytest.raises(FMICallException) as info:
+                    getattr(fmu.fmu, call)(*args)
+                assert info.value.status == STATUS_ERROR, (call, vr)
+                assert [(status, text) for status, _, text in fmu.messages[seen:]] == [
+                    (STATUS_ERROR, f"{fmu.name}: fmi2{call[:3].title()}{kind}: {vr} is not the "
+                                   f"value reference of {article} {kind} variable")]
+        after = fmu.get(names)
+        assert [n for n, a, b in zip(names, before, after) if not _same(a, b)] == []
+        fmu.exit_initialization()
+        fmu.do_step(0.0, 1e-3)

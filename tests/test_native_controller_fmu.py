@@ -185,10 +185,10 @@ def test_core_rules_give_fmi2error_naming_the_parameter(native_dir, fmu_dir, ide
         assert raised.value.status == STATUS_ERROR
         assert any("fmi2ExitInitializationMode" in text and expected in text
                    for text in instance.errors()), instance.errors()
-    with FMUInstance(py_fmu) as twin:   # the Python FMU says the same (when it steps)
-        twin.initialize(0.0, {name: value})
-        with pytest.raises(FMICallException):
-            twin.do_step(0.0, 1e-3)
+    with FMUInstance(py_fmu) as twin:   # the Python FMU says the same, at the same call
+        with pytest.raises(FMICallException) as raised:
+            twin.initialize(0.0, {name: value})
+        assert raised.value.status == STATUS_ERROR
         assert any(expected in text for text in twin.errors()), twin.errors()
 
 

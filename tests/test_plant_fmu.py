@@ -24,7 +24,8 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException,
+from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+                         refused_then_discards,
                          model_description, module_command, started)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -309,7 +310,7 @@ BAD_PARAMETERS = [
     pytest.param({"I_h": 0.0}, "I_h", POSITIVE, id="I_h=0"),
     pytest.param({"arm_length": 0.0}, "arm_length", POSITIVE, id="arm_length=0"),
     pytest.param({"arm_length": -1.0}, "arm_length", POSITIVE, id="arm_length=-1"),
-    pytest.param({"EI": math.nan}, "EI", POSITIVE, id="EI=nan"),
+    pytest.param({"EI": math.nan}, "EI", r"finite", id="EI=nan"),
     pytest.param({"n_cells": 1}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=1"),
     pytest.param({"n_cells": -5}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=-5"),
 ]
@@ -319,20 +320,11 @@ def names_variable(name, text):
     return re.search(rf"(?<![\w.\[]){re.escape(name)}\s*=", text) is not None
 
 
-def assert_discarded_with_message(instance, t, h, name, allowed):
-    with pytest.raises(FMICallException) as failure:
-        instance.do_step(t, h)
-    assert failure.value.status == STATUS_DISCARD
-    assert instance.fmu.getBooleanStatus(fmi2Terminated)
-    errors = [(category, text) for status, category, text in instance.messages
-              if status == STATUS_ERROR]
-    assert errors, instance.messages
-    assert all(category == "logStatusError" for category, _ in errors)
+def assert_refused_with_message(instance, call, t, h, name, allowed):
+    """``call`` (the one that applies a bad value) fails with fmi2Error, with a message naming
+    the variable and what is allowed, whatever loggingOn; no step is taken after it."""
+    errors = refused_then_discards(instance, call, t, h)
     assert any(names_variable(name, text) and re.search(allowed, text) for _, text in errors), errors
-    # it stays failed: no further step is taken
-    with pytest.raises(FMICallException) as again:
-        instance.do_step(t, h)
-    assert again.value.status == STATUS_DISCARD
 
 
 def assert_new_instance_works(fmu):
@@ -343,10 +335,13 @@ def assert_new_instance_works(fmu):
 
 
 @pytest.mark.parametrize("parameters, name, allowed", BAD_PARAMETERS)
-def test_bad_parameter_discards_and_names_it(fmu, parameters, name, allowed):
-    instance = started(fmu, parameters)
+def test_bad_parameter_fails_initialization_and_names_it(fmu, parameters, name, allowed):
+    instance = entered(fmu)
     try:
-        assert_discarded_with_message(instance, 0.0, 1e-3, name, allowed)
+        def apply():  # a NaN is refused by its setter, any other bad value by the exit
+            instance.set(parameters)
+            instance.exit_initialization()
+        assert_refused_with_message(instance, apply, 0.0, 1e-3, name, allowed)
     finally:
         instance.free()
     assert_new_instance_works(fmu)
@@ -354,13 +349,13 @@ def test_bad_parameter_discards_and_names_it(fmu, parameters, name, allowed):
 
 @pytest.mark.parametrize("name, value", [("tip_force", math.nan), ("hub_torque_disturbance", math.inf),
                                          ("tip_moment", -math.inf)])
-def test_non_finite_input_discards_and_names_it(fmu, name, value):
+def test_non_finite_input_is_refused_and_named(fmu, name, value):
     instance = started(fmu)
     try:
         run_steps(instance, 5, 1e-3, ["theta"])
         assert instance.errors() == []
-        instance.set({name: value})
-        assert_discarded_with_message(instance, 5e-3, 1e-3, name, r"finite")
+        assert_refused_with_message(instance, lambda: instance.set({name: value}), 5e-3, 1e-3,
+                                    name, r"finite")
         assert any("t = " in text for text in instance.errors())
     finally:
         instance.free()

@@ -7,9 +7,9 @@ without an error message; a call the table does not allow is refused with a mess
 level naming the call and the state, and has no effect: the serialized FMU state (time, inputs,
 parameters, the model's state, the failure record and, for the C FMU, the phase) and every
 readable value are what they were before, and the same call is refused again (the state did
-not move). Refused means ``fmi2Error`` for the native (C) FMUs; the pythonfmu FMUs can return no
-error status (pythonfmu turns a raised exception into ``fmi2Fatal``): there doStep returns
-``fmi2Discard``, a getter returns NaN, and the other calls return ``fmi2OK`` with the message.
+not move). Refused means ``fmi2Error``, but for a pythonfmu FMU's doStep: ``fmi2Discard`` (the
+only failure status pythonfmu's wrapper gives a Python call; fmus/status_layer.c turns the
+error message of any other call into its ``fmi2Error``).
 """
 
 from __future__ import annotations
@@ -85,13 +85,13 @@ class _Case:
         if state == "terminated":
             fmu.terminate()
         elif state in ("stepFailed", "error"):
-            # a non-finite input: the C FMU answers fmi2Error at once (error), a pythonfmu FMU
-            # logs it and its next doStep returns fmi2Discard (stepFailed)
+            # a non-finite input: fmi2Error at once; the C FMU is then in error, a pythonfmu
+            # FMU's next doStep returns fmi2Discard (stepFailed)
             status, _ = _status(lambda: fmu.setReal([self.input.valueReference], [math.nan]))
+            assert status == STATUS_ERROR
             if not self.native:
-                assert status == STATUS_OK
                 status, _ = _status(lambda: fmu.doStep(self.time, STEP))
-            assert status == (STATUS_ERROR if self.native else STATUS_DISCARD)
+                assert status == STATUS_DISCARD
         assert self.instance.errors() == [] or state in ("stepFailed", "error"), \
             self.instance.messages
 
@@ -129,9 +129,7 @@ def _allowed_calls(state: str) -> set[str]:
 
 
 def _refused_status(native: bool, call: str) -> int:
-    if native:
-        return STATUS_ERROR
-    return STATUS_DISCARD if call == "fmi2DoStep" else STATUS_OK
+    return STATUS_DISCARD if call == "fmi2DoStep" and not native else STATUS_ERROR
 
 
 def check(path: Path, native: bool, state: str, call: str) -> None:
@@ -147,8 +145,6 @@ def check(path: Path, native: bool, state: str, call: str) -> None:
             return
         assert status == _refused_status(native, call), f"{call} in {state}: refused"
         assert any(call in text and f"state {SAID[state]}" in text for text in errors), errors
-        if call == "fmi2GetReal" and not native:
-            assert all(math.isnan(v) for v in result)
         assert case.snapshot(state) == before, f"{call} in {state} had an effect"
         since = len(case.instance.messages)
         status, _ = case.call(call)
@@ -215,11 +211,14 @@ def test_rollback_out_of_the_error_state(fmu_dir):
     with FMUInstance(fmu_dir / "FaultyActuator.fmu") as instance:
         instance.initialize(0.0)
         saved = instance.get_state()
-        instance.set({"tip_force_command": math.nan})
+        with pytest.raises(FMICallException) as refused:
+            instance.set({"tip_force_command": math.nan})
+        assert refused.value.status == STATUS_ERROR
         with pytest.raises(FMICallException) as failed:
             instance.do_step(0.0, STEP)
         assert failed.value.status == STATUS_DISCARD
-        instance.set({"tip_force_command": 1.0})          # refused: stepFailed
+        with pytest.raises(FMICallException):
+            instance.set({"tip_force_command": 1.0})      # refused: stepFailed
         assert any("fmi2SetReal is not allowed in state error" in e for e in instance.errors())
         instance.set_state(saved)
         instance.free_state(saved)

@@ -11,8 +11,13 @@ standards ask for:
   model description's content (building twice from the same sources gives the same file);
 * errors never escape into the pythonfmu C wrapper (where any Python exception becomes
   ``fmi2Fatal``): bad parameters, NaN inputs and failures inside a step are logged with status
-  ``fmi2Error`` (category ``logStatusError``), and the next ``fmi2DoStep`` returns
-  ``fmi2Discard`` with ``fmi2Terminated`` set - pythonfmu's only non-fatal failure status;
+  ``fmi2Error`` (category ``logStatusError``); the FMU's binary, fmus/status_layer.c, passes
+  such messages to the host whatever ``loggingOn`` is and makes the call that logged one
+  return ``fmi2Error`` (bad parameters: ``fmi2ExitInitializationMode``; a NaN input: its
+  ``fmi2SetReal``); a failure inside a step makes that ``fmi2DoStep`` return ``fmi2Discard``
+  with ``fmi2Terminated`` set, and so does every later step of a failed instance;
+* a call on a valueReference of another type (``fmi2SetBoolean`` on a Real, ...) is refused
+  with no effect, as the C twins do: logged, the call returns ``fmi2Error``;
 * the FMU state (get/set/serialize) covers the physics core's full internal state; serialized
   it is data only (``state_format``: magic, version, model identifier, GUID, CRC-32), and bytes
   that are not a state of this FMU are refused, never run;
@@ -330,8 +335,7 @@ class CoSimulationSlave(Fmi2Slave):
                 else:
                     result.append(parameters[name])
         except KeyError as error:
-            return self._refuse("fmi2GetReal", f"no Real variable with valueReference {error}",
-                                [_NAN] * len(vrs))
+            return self._refuse_variable("fmi2GetReal", error.args[0], Real, [_NAN] * len(vrs))
         return result
 
     def set_real(self, vrs, values):
@@ -367,7 +371,7 @@ class CoSimulationSlave(Fmi2Slave):
         for vr, value in zip(vrs, values):
             entry = table.get(vr)
             if entry is None:
-                self._refuse("fmi2SetReal", f"no Real variable with valueReference {vr}")
+                self._refuse_variable("fmi2SetReal", vr, Real)
                 continue
             name, role, position = entry
             if role == "output":
@@ -393,13 +397,13 @@ class CoSimulationSlave(Fmi2Slave):
         return positions
 
     def set_integer(self, vrs, values):
-        self._set_values(vrs, values, "fmi2SetInteger")
+        self._set_values(vrs, values, Integer, "fmi2SetInteger")
 
     def set_boolean(self, vrs, values):
-        self._set_values(vrs, values, "fmi2SetBoolean")
+        self._set_values(vrs, values, Boolean, "fmi2SetBoolean")
 
     def set_string(self, vrs, values):
-        self._set_values(vrs, values, "fmi2SetString")
+        self._set_values(vrs, values, String, "fmi2SetString")
 
     def get_integer(self, vrs):
         return self._get_typed(vrs, Integer, int, 0, "fmi2GetInteger")
@@ -411,17 +415,26 @@ class CoSimulationSlave(Fmi2Slave):
         return self._get_typed(vrs, String, str, "", "fmi2GetString")
 
     def _get_typed(self, vrs, kind, convert, default, call):
-        """Values of non-Real variables; a wrong valueReference is refused, never raised."""
+        """Values of non-Real variables; a valueReference of another type (or of none) is
+        refused, never raised."""
         if self._state == INSTANTIATED:
             return self._refuse_in_state(call, [default] * len(vrs))
         result = []
         for vr in vrs:
             variable = self.vars.get(vr)
-            if variable is None or kind is None or not isinstance(variable, kind):
-                return self._refuse(f"get of a {convert.__name__}",
-                                    f"no such variable with valueReference {vr}",
-                                    [default] * len(vrs))
+            if type(variable) is not kind:
+                return self._refuse_variable(call, vr, kind, [default] * len(vrs))
             result.append(convert(variable.getter()))
+        return result
+
+    def _refuse_variable(self, call: str, vr, kind, result=None):
+        """``vr`` is not the valueReference of a variable of type ``kind`` (pythonfmu's Real,
+        Integer, Boolean or String), the only type ``call`` reads or sets: logged at error
+        level (the call returns fmi2Error, see fmus/status_layer.c) and refused with no effect,
+        as the C twins do; ``result`` is returned."""
+        article = "an" if kind is Integer else "a"
+        self.log(f"{self.instance_name}: {call}: {vr} is not the value reference of {article} "
+                 f"{kind.__name__} variable", Fmi2Status.error)
         return result
 
     def _refuse(self, call: str, reason: str, result=None):
@@ -445,14 +458,16 @@ class CoSimulationSlave(Fmi2Slave):
         self._refuse_in_state(call)
         return False
 
-    def _set_values(self, vrs, values, call):
-        """Set parameters or inputs of any type; a parameter change rebuilds the core lazily."""
+    def _set_values(self, vrs, values, kind, call):
+        """Set parameters of type ``kind`` (pythonfmu's Integer, Boolean or String); a
+        valueReference of another type is refused. A parameter change rebuilds the core
+        lazily."""
         if self._state > STEP_MODE:  # terminated or error
             return self._refuse_in_state(call)
         for vr, value in zip(vrs, values):
             variable = self.vars.get(vr)
-            if variable is None:
-                self._refuse("set", f"no variable with valueReference {vr}")
+            if type(variable) is not kind:  # e.g. fmi2SetBoolean on M would set M = 1.0
+                self._refuse_variable(call, vr, kind)
                 continue
             if variable.setter is None:
                 self._reject_output(variable.name)
@@ -472,8 +487,10 @@ class CoSimulationSlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         if self._allowed("fmi2ExitInitializationMode", (INITIALIZATION_MODE,)):
-            self._ensure_core()
-            self._state = self._phase = STEP_MODE
+            if self._ensure_core():
+                self._state = self._phase = STEP_MODE
+            else:  # logged: this call returns fmi2Error; only terminate, reset, a state, ...
+                self._state = ERROR
 
     def terminate(self):
         # ERROR: a failure was reported by fmi2Discard, after which the standard allows it

@@ -6,10 +6,11 @@ pythonfmu handles the other calls itself: fmi2Reset makes a new Python instance 
 ``instantiated``), fmi2Get/Set/Free/SerializeFMUstate are allowed in every state of an instance,
 and fmi2SetDebugLogging, fmi2CancelStep and the status calls never reach Python.
 
-The FMUs report an error the only non-fatal way pythonfmu has: the failure is logged at error
-level and the next fmi2DoStep returns fmi2Discard. After that discard the instance is in
-``error`` (the standard's stepFailed for a slave that cannot continue): values can still be
-read and the instance terminated, reset or set to an earlier FMU state, nothing else.
+A failure is logged at error level, which fmus/status_layer.c turns into fmi2Error of the
+call that logged it; a failed fmi2ExitInitializationMode puts the instance in ``error``, and
+so does the fmi2Discard of the next fmi2DoStep after any other failure (the standard's
+stepFailed for a slave that cannot continue): values can still be read and the instance
+terminated, reset or set to an earlier FMU state, nothing else.
 """
 
 from __future__ import annotations
