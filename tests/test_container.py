@@ -384,3 +384,19 @@ def test_an_all_native_container_has_no_python_inside_and_runs_with_no_environme
     master = simulate(system, stop_time=STOP, step=H, output_interval=H, ordering="sequential",
                       record=[glob.escape(n) for n in COMPARED]).signals
     assert max(_largest_difference(np.load(result), master).values()) < 1e-9
+
+
+@pytest.mark.slow
+def test_a_bad_parameter_inside_the_container_fails_initialization_naming_it(paper_container):
+    """The container gives its embedded FMUs its own logger and loggingOn: the plant's refusal
+    must still reach the host, naming the parameter, and fail fmi2ExitInitializationMode."""
+    from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
+
+    messages = []
+    with pytest.raises(FMICallException) as failure:
+        simulate_fmu(str(paper_container), stop_time=0.01, start_values={"plant.M": -1.0},
+                     debug_logging=False, logger=lambda *args: messages.append(args[2:]))
+    assert (failure.value.function, failure.value.status) == ("fmi2ExitInitializationMode", 3)
+    assert any(status == 3 and b"M = -1.0 is out of range: must be > 0" in text
+               for status, _, text in messages), messages
