@@ -58,7 +58,7 @@ from lxml import etree
 from .sandbox import (ALLOW_EXTERNAL_FLAG, DEFAULT_SIZE_LIMIT, ArchiveTooLarge, Budget,
                       SourceRefused, archive_members, check_declared, contained_member,
                       contained_path, extract_members, extraction_folder, read_member)
-from .units import BASE_UNITS, Unit, conversion, fmu_units
+from .units import BASE_UNITS, Unit, conversion, definition_problem, fmu_units
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -302,14 +302,25 @@ def _parameter_value(type_name: str, literal: str):
     return literal
 
 
-def _units(element) -> dict[str, Unit]:
-    """The ``ssc:Unit`` definitions of an ``ssd:Units`` / ``ssv:Units`` element (or None)."""
-    units = {}
+def _units(element, where: str) -> dict[str, Unit]:
+    """The ``ssc:Unit`` definitions of an ``ssd:Units`` / ``ssv:Units`` element (or None) in
+    ``where`` (the file); SystemDescriptionError for two of one name or an impossible factor or
+    offset (:func:`orchestration.units.definition_problem`)."""
+    units, lines, problems = {}, {}, []
     for unit in element.findall("ssc:Unit", NS) if element is not None else ():
+        name, line = unit.get("name"), unit.sourceline
         base = unit.find("ssc:BaseUnit", NS)
-        units[unit.get("name")] = Unit(
-            unit.get("name"), tuple(int(base.get(b, 0)) for b in BASE_UNITS),
-            float(base.get("factor", 1.0)), float(base.get("offset", 0.0)))
+        factor, offset = float(base.get("factor", 1.0)), float(base.get("offset", 0.0))
+        if name in units:
+            problems.append(f"{where}: two ssc:Unit named {name!r} (lines {lines[name]} and "
+                            f"{line}): one definition per name")
+        problem = definition_problem(factor, offset)
+        if problem is not None:
+            problems.append(f"{where} line {line}: unit {name!r}: BaseUnit {problem}")
+        units[name], lines[name] = Unit(name, tuple(int(base.get(b, 0)) for b in BASE_UNITS),
+                                        factor, offset, where), line
+    if problems:
+        raise SystemDescriptionError(problems)
     return units
 
 
@@ -368,15 +379,24 @@ def _binding_entries(owner, base_dir: Path, origin: str) -> list[tuple]:
             where = f"{origin} line {parameter_set.sourceline} (inline ParameterSet)"
             _valid_tree(etree.tostring(parameter_set), where, _SSV_SCHEMA,
                         "SSP 1.0 parameter values (SSV)")
-        units = _units(parameter_set.find("ssv:Units", NS))
+        units = _units(parameter_set.find("ssv:Units", NS), where)
         prefix = binding.get("prefix", "")
+        lines, duplicates = {}, []
         for parameter in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
+            name, line = parameter.get("name"), parameter.sourceline
+            if name in lines:   # the last would win silently
+                duplicates.append(f"{where}: ssv:ParameterSet {parameter_set.get('name')!r}: two "
+                                  f"ssv:Parameter named {name!r} (lines {lines[name]} and {line}): "
+                                  "one value per name and set")
+            lines.setdefault(name, line)
             for type_name in _TYPES:
                 typed = parameter.find(f"ssv:{type_name}", NS)
                 if typed is not None:
                     entries.append((prefix + parameter.get("name"),
                                     _parameter_value(type_name, typed.get("value")),
                                     typed.get("unit"), units))
+        if duplicates:
+            raise SystemDescriptionError(duplicates)
     return entries
 
 
@@ -455,7 +475,7 @@ def _valid_ssd(xml: bytes, origin: str):
 
 def _parse_root(root, base_dir: Path, origin: str) -> SystemDescription:
     system = root.find("ssd:System", NS)
-    units = _units(root.find("ssd:Units", NS))
+    units = _units(root.find("ssd:Units", NS), origin)
     components, pending, connector_units, problems = [], {}, {}, []
 
     def bind(component, name, value, unit, set_units):

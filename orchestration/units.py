@@ -16,7 +16,9 @@ A connection whose map is the identity has none: its value is copied without ari
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import sys
+from dataclasses import dataclass, field
 
 #: the SI base units of an SSP / FMI 2.0 BaseUnit, in the order of :attr:`Unit.exponents`
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -31,6 +33,8 @@ class Unit:
     exponents: tuple[int, ...] | None = None
     factor: float = 1.0
     offset: float = 0.0
+    #: where it is defined ("the FMU TimoshenkoArm", a file), for messages
+    source: str = field(default="", compare=False)
 
     def describe(self) -> str:
         if self.exponents is None:
@@ -39,34 +43,60 @@ class Unit:
         return f"{self.name!r} ({dims or '1'})"
 
 
-def unit_from_fmi(unit) -> Unit:
+def definition_problem(factor: float, offset: float) -> str | None:
+    """Why a unit definition with this BaseUnit ``factor`` and ``offset`` converts nothing
+    (value_SI = factor * value + offset), or None: a factor that is 0, negative, NaN, infinite
+    or subnormal (a division by it, or a sign flipped, or digits lost) or an offset that is not
+    finite."""
+    if not (math.isfinite(factor) and factor >= sys.float_info.min):
+        return (f"factor = {factor!r} is out of range: must be a finite number > 0 (at least "
+                f"{sys.float_info.min!r}, the smallest normal double)")
+    if not math.isfinite(offset):
+        return f"offset = {offset!r} is out of range: must be finite"
+    return None
+
+
+def unit_from_fmi(unit, source: str = "") -> Unit:
     """An fmpy ``Unit`` of a model description's UnitDefinitions as a :class:`Unit`."""
     base = unit.baseUnit
     if base is None:
-        return Unit(unit.name)
+        return Unit(unit.name, source=source)
     return Unit(unit.name, tuple(int(getattr(base, b, 0) or 0) for b in BASE_UNITS),
-                float(base.factor), float(base.offset))
+                float(base.factor), float(base.offset), source)
 
 
 def fmu_units(md) -> dict[str, Unit]:
     """The units a model description defines, by name."""
-    return {u.name: unit_from_fmi(u) for u in md.unitDefinitions}
+    cosimulation = getattr(md, "coSimulation", None)
+    identifier = cosimulation.modelIdentifier if cosimulation is not None else md.modelName
+    return {u.name: unit_from_fmi(u, f"the UnitDefinitions of FMU {identifier}")
+            for u in md.unitDefinitions}
 
 
 def conversion(source: Unit | None, target: Unit | None, source_name: str,
                target_name: str) -> tuple[float, float]:
     """(factor, offset) with value_target = factor * value_source + offset; raises ValueError
-    when a unit is undefined, has no base unit, or the dimensions differ."""
+    when a unit is undefined, has no base unit or an impossible factor or offset
+    (:func:`definition_problem`), the dimensions differ, or the map is not finite."""
     for name, unit in ((source_name, source), (target_name, target)):
         if unit is None:
             raise ValueError(f"unit {name!r} is not defined (neither by the FMU's UnitDefinitions "
                              "nor by the system's Units), so it cannot be converted")
         if unit.exponents is None:
             raise ValueError(f"unit {name!r} has no BaseUnit, so it cannot be converted")
+        problem = definition_problem(unit.factor, unit.offset)
+        if problem is not None:
+            where = f" of {unit.source}" if unit.source else ""
+            raise ValueError(f"unit {name!r}{where}: BaseUnit {problem}")
     if source.exponents != target.exponents:
         raise ValueError(f"unit {source.describe()} cannot be converted to {target.describe()}: "
                          "different dimensions")
-    return source.factor / target.factor, (source.offset - target.offset) / target.factor
+    factor = source.factor / target.factor
+    offset = (source.offset - target.offset) / target.factor
+    if not (math.isfinite(factor) and factor >= sys.float_info.min and math.isfinite(offset)):
+        raise ValueError(f"unit {source.describe()} cannot be converted to {target.describe()}: "
+                         f"the map value * {factor!r} + {offset!r} is out of the range of a double")
+    return factor, offset
 
 
 def connection_map(connection, start_variable, end_variable, start_units: dict[str, Unit],
