@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import os
 import pickle
 import shutil
@@ -602,3 +603,106 @@ def test_a_block_failing_before_the_first_row_is_a_clean_failure(fmu_dir, tmp_pa
     assert done.returncode == 1 and TRACEBACK not in done.stderr, done.stderr
     assert "tip_force_effectiveness = 0.0 is out of range: must be in (0, 1]" in done.stderr
     assert "recorded up to" not in done.stderr
+
+
+# ------------------------------------------------------------------ unit definitions, duplicate SSV names
+#: BaseUnit factors and offsets as xs:double literals: impossible ones (0, negative, NaN,
+#: infinite, subnormal), extreme ones and plain ones
+ODD_DOUBLES = ["0", "-0", "-1", "-0.001", "NaN", "INF", "-INF", "5e-324", "2.2250738585072014e-308",
+               "1e-300", "1e300", "1.7976931348623157e308", "0.001", "1", "1000"]
+
+
+def _xs_double(value: float) -> str:
+    return "NaN" if value != value else "INF" if value == math.inf else \
+        "-INF" if value == -math.inf else repr(value)
+
+
+_DOUBLE = st.one_of(st.sampled_from(ODD_DOUBLES), st.floats().map(_xs_double))
+
+
+@st.composite
+def unit_and_names(draw):
+    """A unit 'fz' (mass) of random factor and offset, in the system's ssd:Units or the set's
+    ssv:Units, perhaps defined twice; the plant's M given in it by a system-level inline set
+    that perhaps names M (or theta0) twice."""
+    return {"factor": draw(_DOUBLE), "offset": draw(st.one_of(st.none(), _DOUBLE)),
+            "in_set": draw(st.booleans()), "unit_twice": draw(st.booleans()),
+            "value": draw(st.sampled_from(["3500", "0", "-1", "1e300", "5e-324"])),
+            "twice": draw(st.sampled_from([None, "M", "theta0"]))}
+
+
+def _with_units_and_names(ssd: bytes, example) -> bytes:
+    from lxml import etree
+
+    from orchestration.ssp import NS
+
+    ssd_ns, ssc_ns, ssv_ns = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
+    root = etree.fromstring(ssd)
+    parameter_set = etree.Element(f"{ssv_ns}ParameterSet", version="1.0", name="fuzz")
+    parameters = etree.SubElement(parameter_set, f"{ssv_ns}Parameters")
+    entries = [("M", example["value"], "fz")]
+    if example["twice"]:
+        entries += [(example["twice"], "2", "fz" if example["twice"] == "M" else None)] * 2
+    for name, value, unit in entries:
+        real = etree.SubElement(etree.SubElement(parameters, f"{ssv_ns}Parameter", name=name),
+                                f"{ssv_ns}Real", value=value)
+        if unit:
+            real.set("unit", unit)
+    if example["in_set"]:
+        units = etree.SubElement(parameter_set, f"{ssv_ns}Units")
+    else:
+        units = root.find(f"{ssd_ns}Units")
+    for _ in range(2 if example["unit_twice"] else 1):
+        base = etree.SubElement(etree.SubElement(units, f"{ssc_ns}Unit", name="fz"),
+                                f"{ssc_ns}BaseUnit", kg="1", factor=example["factor"])
+        if example["offset"] is not None:
+            base.set("offset", example["offset"])
+    system = root.find(f"{ssd_ns}System")
+    bindings = etree.Element(f"{ssd_ns}ParameterBindings")
+    binding = etree.SubElement(bindings, f"{ssd_ns}ParameterBinding", prefix="plant.")
+    etree.SubElement(binding, f"{ssd_ns}ParameterValues").append(parameter_set)
+    system.insert(list(system).index(system.find(f"{ssd_ns}Elements")), bindings)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+
+
+@pytest.mark.slow
+@_fuzz_settings(8)
+@given(data=st.data())
+def test_unit_definitions_and_duplicate_names_fail_cleanly(workspace, data):
+    """Odd unit definitions and parameters named twice in one set: exit 0, 1 or 2, no
+    traceback (the impossible ones refused with the unit and the file)."""
+    system_dir = workspace.inputs / "system"
+    original = (system_dir / "paper.ssd").read_bytes()
+    examples = []
+    for _ in range(PARALLEL):
+        example = data.draw(unit_and_names())
+
+        def argv_of(run, changed=_with_units_and_names(original, example)):
+            ssd = system_dir / f"mutated-{run.name}.ssd"   # beside the FMUs, as it names them
+            ssd.write_bytes(changed)
+            return ["run", ssd, "--stop-time", "0.003", "--no-figures", "--quiet",
+                    "--out", run / "out", "--fmu-dir", workspace.fmu_dir]
+        examples.append(argv_of)
+    _run_batch_with_inputs(workspace, examples, system_dir)
+
+
+@pytest.mark.slow   # the module's workspace fixture
+@pytest.mark.parametrize("factor", ["0", "-0.001", "NaN", "5e-324"])
+def test_an_impossible_unit_factor_is_bad_input_naming_it(workspace, factor):
+    """The explicit cases of the generator above: exit 2, the unit and the file named."""
+    system_dir = workspace.inputs / "system"
+    example = {"factor": factor, "offset": None, "in_set": False, "unit_twice": False,
+               "value": "3500", "twice": None}
+    changed = _with_units_and_names((system_dir / "paper.ssd").read_bytes(), example)
+    seen = {}
+
+    def argv_of(run):
+        ssd = system_dir / f"mutated-{run.name}.ssd"
+        ssd.write_bytes(changed)
+        seen["ssd"] = ssd.name
+        return ["run", ssd, "--stop-time", "0.003", "--no-figures", "--quiet",
+                "--out", run / "out", "--fmu-dir", workspace.fmu_dir]
+    argv, done, run = _run_cli(workspace, argv_of)
+    (system_dir / seen["ssd"]).unlink()
+    _check(argv, done, run, allowed={2})
+    assert "unit 'fz'" in done.stderr and seen["ssd"] in done.stderr, done.stderr
