@@ -553,8 +553,9 @@ def test_state_bytes_never_crash_the_host(workspace, real_states, data):
     _check([identifier, "states"], done, run, allowed={0})
     assert not marker.exists(), "a serialized state ran code"
     for case, result in json.loads(done.stdout.strip().splitlines()[-1]).items():
-        assert result["deserialize"] == "ok" and result["set"] == "ok", (case, result)
-        assert result["next_step"] in ("ok", 2), (case, result)       # fmi2Discard if refused
+        assert result["deserialize"] == "ok" and result["set"] in ("ok", 3), (case, result)
+        # refused (fmi2Error): the next step discards
+        assert result["next_step"] == ("ok" if result["set"] == "ok" else 2), (case, result)
     assert workspace.snapshot() == before
 
 

@@ -280,8 +280,9 @@ def _assert_refused(identifier: str, cases: dict, report: dict) -> None:
         assert any(words in text for text in result["errors"]), (case, words, result["errors"])
         if identifier in NATIVE_FMUS:   # fmi2Error from the call itself; keeps working
             assert (result["deserialize"], result["next_step"]) == (STATUS_ERROR, "ok"), (case, result)
-        else:    # pythonfmu: no error return for deserialize; the set refuses, doStep discards
-            assert result["deserialize"] == "ok" and result["set"] == "ok", (case, result)
+        else:    # pythonfmu: deserialize cannot log (a call on the class); the set refuses with
+            # fmi2Error (fmus/status_layer.c), doStep discards
+            assert result["deserialize"] == "ok" and result["set"] == STATUS_ERROR, (case, result)
             assert result["next_step"] == STATUS_DISCARD, (case, result)
 
 
@@ -350,8 +351,10 @@ def test_mutated_states_with_valid_checksums_never_crash_the_host(fmus, identifi
             refused = result["deserialize"] == STATUS_ERROR
             assert result["next_step"] in ("ok", STATUS_ERROR), (case, result)
         else:
-            assert result["deserialize"] == "ok" and result["set"] == "ok", (case, result)
-            refused = any("fmi2SetFMUstate" in text for text in result["errors"])
+            assert result["deserialize"] == "ok" and result["set"] in ("ok", STATUS_ERROR), \
+                (case, result)
+            refused = result["set"] == STATUS_ERROR
+            assert refused == any("fmi2SetFMUstate" in text for text in result["errors"])
             assert result["next_step"] in ("ok", STATUS_DISCARD), (case, result)
         if refused:
             assert result["unchanged"], (case, result)

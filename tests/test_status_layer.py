@@ -17,14 +17,19 @@ from orchestration import SimulationError, simulate_system
 M_REFUSED = "M = -1.0 is out of range: must be > 0 (tip payload mass M [kg])"
 
 
-def test_fmpy_simulate_without_debug_logging_fails_naming_the_parameter(fmu_dir, capfd):
-    """fmpy's own logger (printing every message it gets) with debug_logging off."""
+def test_fmpy_simulate_without_debug_logging_fails_naming_the_parameter(fmu_dir):
+    """fmpy's simulate_fmu with debug_logging off (and a logger of the test's: fmpy's printing
+    default goes through one process-wide proxy that the harness' instances re-point)."""
+    messages = []
     with pytest.raises(FMICallException) as failure:
         simulate_fmu(str(fmu_dir / "TimoshenkoArm.fmu"), start_values={"M": -1.0},
-                     stop_time=0.01, debug_logging=False)
+                     stop_time=0.01, debug_logging=False,
+                     logger=lambda _env, _name, status, _category, text: messages.append(
+                         (status, text.decode())))
     assert (failure.value.function, failure.value.status) == ("fmi2ExitInitializationMode",
                                                               STATUS_ERROR)
-    assert M_REFUSED in capfd.readouterr().out
+    assert [(status, text.split(": ", 1)[1]) for status, text in messages] == [
+        (STATUS_ERROR, f"invalid parameter: {M_REFUSED}")]
 
 
 @pytest.mark.parametrize("logging_on", [False, True])
