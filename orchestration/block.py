@@ -46,10 +46,13 @@ class Block:
         if unzip_dir is None:
             unzip_dir = hold(path, *extracted_fmu(path))
         self.unzip_dir = str(unzip_dir)
-        identifier = md.coSimulation.modelIdentifier
-        library = Path(unzip_dir, "binaries", platform, identifier + sharedLibraryExtension)
-        if library.is_file():  # (a missing one: fmpy says so)
-            problem = library_damage(library)  # mapped as it is, a truncated one is a SIGBUS
+        binaries = Path(unzip_dir, "binaries", platform)
+        # the FMU's library and those it ships beside it and may load (the project's pythonfmu
+        # FMUs: pythonfmu's own library under the status layer): mapped as they are, a
+        # truncated one is a SIGBUS. (A missing FMU library: fmpy says so.)
+        libraries = sorted(binaries.glob("*" + sharedLibraryExtension)) if binaries.is_dir() else []
+        for library in libraries:
+            problem = library_damage(library) if library.is_file() else None
             if problem is not None:
                 raise DamagedLibrary(f"the FMU's shared library binaries/{platform}/"
                                      f"{library.name} is damaged: {problem}")

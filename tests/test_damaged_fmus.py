@@ -72,6 +72,21 @@ def test_a_replacement_with_a_truncated_library_is_named_not_mapped(fmu_dir, tmp
     assert "binaries/linux64/FaultyActuator.so is damaged: it is truncated" in done.stderr
 
 
+def test_a_library_the_fmus_library_loads_is_checked_too(fmu_dir, tmp_path):
+    """The project's pythonfmu FMUs: the status layer is the FMU's library and loads
+    pythonfmu's from beside it; a truncated one of those is named too (the layer's dlopen would
+    map it as it is: SIGBUS)."""
+    def damage(library: Path) -> None:
+        beside = library.with_name("libpythonfmu-export.so")
+        if not beside.is_file():
+            pytest.skip("built without the status layer (no C compiler)")
+        _truncate_to(0.6)(beside)
+    broken = _damaged_actuator(fmu_dir, tmp_path, damage)
+    done = _run_replaced(fmu_dir, tmp_path, broken)
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    assert "binaries/linux64/libpythonfmu-export.so is damaged: it is truncated" in done.stderr
+
+
 def test_a_replacement_whose_library_is_not_elf_is_named(fmu_dir, tmp_path):
     broken = _damaged_actuator(fmu_dir, tmp_path, lambda p: p.write_bytes(b"MZ" + b"\0" * 300))
     done = _run_replaced(fmu_dir, tmp_path, broken)
