@@ -20,7 +20,7 @@ from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 from .master import SimulationError, SimulationResult, simulate
-from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
+from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
@@ -42,6 +42,8 @@ class RunReport:
     metrics: dict
     files: list[Path] = field(default_factory=list)
     label: RunLabel | None = None
+    #: what the metrics could not take as it is (``SimulationResult.metrics_notes``)
+    notes: list[str] = field(default_factory=list)
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
@@ -274,12 +276,15 @@ class PreparedSystem:
         out = Path(out_dir) if out_dir is not None else None
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
                         task=f"run of {description.name}"):
+            # theta_d of the metrics, under the system's names (a replacement's --map undone)
+            named = _in_system_names({c.name: {**c.parameters, **overrides.get(c.name, {})}
+                                      for c in description.components}, renames, loaded)
             result = _simulate_keeping_failure(
                 description, loaded, renames, label, out, stop_time=stop_time, step=step,
                 output_interval=output_interval, profile_interval=profile_interval,
                 ordering=ordering, record=record, parameters=overrides, progress=progress,
                 stepping=stepping, time_calls=time_calls, envelope=envelope,
-                loaded=self._blocks)
+                loaded=self._blocks, theta_d=theta_desired(named))
             return _summarise(result, loaded, renames, label, out, figures, description,
                               figure_format)
 
@@ -326,10 +331,10 @@ def _summarise(result: SimulationResult, loaded: SystemDescription,
     """A finished run's metrics (from its parameters under the system's names) and its files
     written into ``out`` (none without one)."""
     named = _in_system_names(result.parameters, renames, loaded)
-    metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
+    metrics = dict(result.metrics)  # over every communication point (master.simulate)
     files = [] if out is None else _write_outputs(result, out, figures, metrics, description,
                                                   named, label, figure_format)
-    return RunReport(result, metrics, files, label)
+    return RunReport(result, metrics, files, label, list(result.metrics_notes))
 
 
 def _system_name(system: str | Path | SystemDescription) -> str:
@@ -364,9 +369,9 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if result.profiles is not None:
         files.append(out / PROFILES_FILE)
     if metrics is None:
-        metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
-        metrics["failed"] = result.error
-    files.append(write_metrics({**metrics, "run": label.record()}, out / METRICS_FILE))
+        metrics = {**result.metrics, "failed": result.error}
+    notes = {"notes": list(result.metrics_notes)} if result.metrics_notes else {}
+    files.append(write_metrics({**metrics, **notes, "run": label.record()}, out / METRICS_FILE))
     if description is not None:
         effective = SystemDescription(
             name=description.name, description=label.describe(description.description),

@@ -46,12 +46,13 @@ from .block import Block, LoadedBlocks
 from .checks import binding_problem, checked_model_descriptions, read_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
+from .metrics import Observation, metric_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
 from .suggest import listing, suggestion
-from .stepping import (NonFiniteOutput, Plan, RealBatch, StepFailure, SteppingUnavailable,
-                       executor)
+from .stepping import (NonFiniteOutput, Plan, RealBatch, RecordingCallFailure, StepFailure,
+                       SteppingUnavailable, executor)
 from .timegrid import step_count
 from .units import connection_maps
 
@@ -59,6 +60,9 @@ from .units import connection_maps
 PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
 _MAX_STRETCH = 100
+#: bytes of recorded rows a result keeps in memory by default, per table (simulate's
+#: ``keep_in_memory``): 16 MiB, every row of 10 s of the paper's signals at every 1 ms step
+KEEP_IN_MEMORY = 16 * 2 ** 20
 
 
 class SimulationError(RuntimeError):
@@ -113,6 +117,12 @@ class SimulationResult:
     stepping   the executor that ran the steps: "compiled" or "python"
     call_times with ``time_calls``: (component, call, seconds) of each FMI call of the steps
                (e.g. ("plant", "fmi2GetReal[11]", 0.08)), and ("master", "recording", s)
+    metrics    the metrics (README "Metrics", ``orchestration.metrics``) over every
+               communication point that ran, not only the recorded rows; ``metrics_notes``
+               what they could not take as it is (a unit that cannot be converted, an early stop)
+    rows       signal rows recorded (all in signals.csv); ``signals`` holds every
+               ``signals_every``-th of them and the last (``recording.KeptRows``), as
+               ``profiles`` every ``profiles_every``-th profile row
     """
 
     system: str
@@ -127,6 +137,11 @@ class SimulationResult:
     error: str | None = None
     stepping: str | None = None
     call_times: list = field(default_factory=list)
+    metrics: dict = field(default_factory=dict)
+    metrics_notes: list = field(default_factory=list)
+    rows: int = 0
+    signals_every: int = 1
+    profiles_every: int = 1
 
     @property
     def completed(self) -> bool:
@@ -319,6 +334,7 @@ class _Run:
         self.blocks: dict[str, Block] = {}
         self.recorder: Recorder | None = None
         self.monitor: Monitor | None = None
+        self.observation: Observation | None = None
         self.time = settings.start_time  # the last communication point reached [s]
         self.current: Block | None = None  # the block being called, for error messages
         self.loading: str | None = None  # the component whose FMU is being loaded
@@ -328,7 +344,8 @@ class _Run:
 
 
 def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: dict,
-                       applied: dict[str, dict], record, out_dir, loaded: LoadedBlocks) -> None:
+                       applied: dict[str, dict], record, out_dir, loaded: LoadedBlocks,
+                       keep_in_memory: int | None = None) -> None:
     """Load every block's FMU (or take it loaded from ``loaded``), make the recorder, then
     instantiate and initialize each block with its parameter values at the start time."""
     for component in effective.components:
@@ -336,7 +353,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
         run.blocks[component.name] = loaded.block(component.name, effective.fmu_path(component),
                                                   descriptions[component.name])
     run.loading = None
-    run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir)
+    run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir, keep_in_memory)
     t0 = run.settings.start_time
     for name, block in run.blocks.items():
         run.current = block
@@ -349,7 +366,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 
 
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
-            t0: float, step: float) -> Plan:
+            t0: float, step: float, observation: Observation | None = None) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
     Block): its exchange and ``initial`` (the exchange at t0) as fmi2GetReal/SetReal batches,
     ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step order."""
@@ -361,7 +378,16 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
     exchange = batches(schedule.exchange)
     initial_batches = exchange if initial is schedule.exchange else batches(initial)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
-                len(schedule.slots.of_output), t0, step, schedule.shape)
+                len(schedule.slots.of_output), t0, step, schedule.shape, observation)
+
+
+def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
+                   theta_d: float) -> Observation:
+    """The accumulators of the metrics over every communication point of the run: its signals
+    among the recorded ones, each converted from its block's declared unit."""
+    settings = run.settings
+    signals = metric_signals(run.recorder.signal_columns, theta_d, descriptions, effective.units)
+    return Observation(signals, settings.start_time, settings.step, settings.n_steps)
 
 
 def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
@@ -369,7 +395,7 @@ def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
     and the run's envelope monitor over its value store."""
     settings = run.settings
     plan = plan_of(setup.schedule, setup.initial, run.blocks, setup.maps, settings.start_time,
-                   settings.step)
+                   settings.step, run.observation)
     loop = executor(plan, settings.stepping, timed=time_calls)
     run.stepping = loop.name
     slot_of = setup.schedule.slots.of_output
@@ -437,6 +463,10 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
         return _diverged(error, settings.ordering, settings.step)
+    if isinstance(error, RecordingCallFailure):  # reading the metrics' values
+        run.time = settings.start_time + error.k * settings.step
+        failure = FMICallException(function="fmi2GetReal", status=error.status)
+        error = RecordingFailure(error.block, failure)
     if isinstance(error, (StepFailure, NonFiniteOutput, RecordingFailure)):
         return _block_failure(error, run)
     if isinstance(error, RecordingWriteError):  # a full disk: the CSV files end with whole rows
@@ -509,13 +539,19 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
     # failure before the first recording point
     signals, profiles, positions = (recorder.arrays() if recorder is not None else
                                     (np.zeros(0, dtype=[("time", float)]), None, {}))
+    wall_time = wallclock.perf_counter() - run.started
+    metrics, notes = (run.observation.metrics(wall_time) if run.observation is not None
+                      else ({}, []))
     return SimulationResult(
         system=system.name, step=settings.step, ordering=settings.ordering, signals=signals,
         profiles=profiles, profile_positions=positions, parameters=applied,
-        wall_time=wallclock.perf_counter() - run.started,
+        wall_time=wall_time,
         steps=round((run.time - settings.start_time) / settings.step),
         error=str(failure) if failure is not None else None, stepping=run.stepping,
-        call_times=run.call_times)
+        call_times=run.call_times, metrics=metrics, metrics_notes=notes,
+        rows=recorder.rows if recorder is not None else 0,
+        signals_every=recorder.signals_every if recorder is not None else 1,
+        profiles_every=recorder.profiles_every if recorder is not None else 1)
 
 
 def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
@@ -524,7 +560,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
              progress: bool = False, initial_exchange: str | None = None,
              stepping: str = STEPPING, time_calls: bool = False,
-             envelope=None, loaded: LoadedBlocks | None = None) -> SimulationResult:
+             envelope=None, loaded: LoadedBlocks | None = None, theta_d: float | None = None,
+             keep_in_memory: int | None = KEEP_IN_MEMORY) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
@@ -555,6 +592,13 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       for the next run of this process (None: loaded for this run only); one
                       run at a time. (The system's checks are remembered for every run of the
                       process: :func:`checked_setup`.)
+    theta_d           the hub angle's set point of the metrics [rad] (``result.metrics``;
+                      None: the run's ``theta_d`` parameter, else pi/3)
+    keep_in_memory    bytes of the recorded rows ``result.signals`` and ``result.profiles``
+                      hold at most, each (None: every row; default 16 MiB, 10 s of all the
+                      paper's signals at every step): beyond it they hold every 2nd, 4th, ...
+                      row and the last (``result.signals_every``, a RuntimeWarning says so);
+                      the files in ``out_dir`` and the metrics have every row
     """
     with contextlib.ExitStack() as stack:
         if loaded is None:
@@ -567,7 +611,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
-                               loaded)
+                               loaded, keep_in_memory)
+            run.observation = observation_of(
+                run, effective, setup.descriptions,
+                theta_desired(applied) if theta_d is None else float(theta_d))
             loop = executor_for(run, setup, time_calls)
             step_through(run, loop, progress, time_calls, interrupt)
         except (SystemDescriptionError, SteppingUnavailable):

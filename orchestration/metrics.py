@@ -1,5 +1,15 @@
 """The metrics summary of a run: how well the arm is held at theta_d.
 
+The metrics are taken over every communication point of the run, not only over the recorded
+rows (a peak between two rows would be missed): the master hands each point's values of the
+metrics' signals to an :class:`Observation`, which accumulates the peaks, the windows' peaks
+and the RMS integrals as the run goes (in the compiled kernel, ``stepping.c``, the same
+arithmetic in C), so the metrics do not depend on ``--output-interval`` and need no row kept in
+memory. Each value is converted from the unit its block declares into the metric's unit
+(README "Metrics", :data:`SIGNAL_UNITS`), as the connections convert (``units.to_si``); a
+signal whose unit cannot be converted gives its metrics as None with a note, never a number in
+another unit.
+
 Columns are found by variable name (the part after ``component.``), so any component naming
 works; a free run (no controller, no actuator) simply has no command/actuator metrics.
 """
@@ -9,12 +19,14 @@ from __future__ import annotations
 import json
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .defaults import THETA_D
 from .systems import CHANNELS
+from .units import declared_unit, to_si
 
 #: the start transient [s]: the loop's response to the initial error and deflection (in the
 #: paper's run a jump at t = 0 to |u_3| = (k_2 + k_3) |e(0)| / omega = 30 N m that falls below
@@ -22,15 +34,37 @@ from .systems import CHANNELS
 #: only it (README "Metrics")
 START_TRANSIENT_S = 0.1
 
+#: the unit of each metric's signal (README "Metrics"), by variable name: e = theta - theta_d,
+#: the tip's deflection and rotation, per channel the command u_i and the actuator output tau_i
+SIGNAL_UNITS = {"theta": "rad", "gamma_tip": "m", "alpha_tip": "rad",
+                **{name: unit for channel, unit in zip(CHANNELS, ("N", "N.m", "N.m"))
+                   for name in (f"{channel}_command", channel)}}
 
-def find_column(array: np.ndarray | None, variable: str, component: str | None = None) -> str | None:
-    """The column of ``array`` whose variable name (after the first dot) is ``variable``.
+#: the accumulators of one signal in :attr:`Observation.acc`, in this order
+ACCUMULATORS = ("max_abs", "max_abs_last_half", "max_abs_after_start", "max_abs_start",
+                "integral_of_square", "last", "last_square")
+_N_ACC = len(ACCUMULATORS)
+
+
+def _names_of(signals) -> tuple[str, ...]:
+    """The column names of a structured array (or of a sequence of names)."""
+    if signals is None:
+        return ()
+    dtype = getattr(signals, "dtype", None)
+    if dtype is not None:
+        return dtype.names or ()
+    return tuple(signals)
+
+
+def find_column(array, variable: str, component: str | None = None) -> str | None:
+    """The column of ``array`` (a structured array, or a sequence of column names) whose
+    variable name (after the first dot) is ``variable``.
 
     A full column name (``plant.gamma``) is accepted as is when present. With ``component``,
     that component's column is preferred. None when there is no such column; the first one
     in column order when several components have it.
     """
-    names = () if array is None or array.dtype.names is None else array.dtype.names
+    names = _names_of(array)
     if variable in names and variable != "time":
         return variable
     if component is not None and f"{component}.{variable}" in names:
@@ -39,13 +73,6 @@ def find_column(array: np.ndarray | None, variable: str, component: str | None =
         if name != "time" and name.split(".", 1)[-1] == variable:
             return name
     return None
-
-
-def _rms(x: np.ndarray, t: np.ndarray) -> float:
-    """Root mean square over time (trapezoid rule, so the sampling interval does not bias it)."""
-    if len(t) < 2:
-        return float(abs(x[0])) if len(x) else math.nan
-    return float(math.sqrt(np.trapezoid(x * x, t) / (t[-1] - t[0])))
 
 
 def parameter_value(parameters: dict | None, name: str, default):
@@ -62,49 +89,241 @@ def theta_desired(parameters: dict | None, default: float = THETA_D) -> float:
     return float(parameter_value(parameters, "theta_d", default))
 
 
-def _peak(x: np.ndarray, window: np.ndarray) -> float:
-    """max |x| over ``window`` (a mask), NaN when the window holds no sample."""
-    return float(np.max(np.abs(x[window]))) if window.any() else math.nan
+# ---------------------------------------------------------------------- the metrics' signals
+@dataclass(frozen=True)
+class MetricSignal:
+    """One signal the metrics are taken of.
+
+    key      its part of the metrics' names: "theta" (e = theta - theta_d), "gamma_tip",
+             "alpha_tip", "<channel>_command", "<channel>_actuator_output"
+    column   its recorded column, "component.variable"
+    unit     the metrics' unit (:data:`SIGNAL_UNITS`)
+    factor, offset, centre   the metrics see factor * value + offset - centre (the unit
+             conversion from the block's declared unit; centre: theta_d for theta, else 0)
+    problem  None, or why the block's unit cannot be converted (the metrics are None)
+    """
+
+    key: str
+    column: str
+    unit: str
+    factor: float = 1.0
+    offset: float = 0.0
+    centre: float = 0.0
+    problem: str | None = None
+
+
+def metric_signals(columns, theta_d: float = THETA_D, descriptions: dict | None = None,
+                   system_units: dict | None = None) -> list[MetricSignal]:
+    """The signals of the metrics among ``columns`` (recorded "component.variable" names, or a
+    structured array), in the metrics' order, each with the conversion from the unit its block
+    declares in ``descriptions`` (component -> model description; None: taken as they are)."""
+    wanted = [("theta", "theta", theta_d), ("gamma_tip", "gamma_tip", 0.0),
+              ("alpha_tip", "alpha_tip", 0.0)]
+    # the plant also has inputs named like the channels, but only outputs are recorded
+    wanted += [(f"{channel}_{label}", variable, 0.0) for channel in CHANNELS
+               for variable, label in ((f"{channel}_command", "command"),
+                                       (channel, "actuator_output"))]
+    found = []
+    for key, variable, centre in wanted:
+        column = find_column(columns, variable)
+        if column is None:
+            continue
+        unit = SIGNAL_UNITS[variable]
+        factor, offset, problem = 1.0, 0.0, None
+        component, _, name = column.partition(".")
+        md = (descriptions or {}).get(component)
+        declared = next((v for v in md.modelVariables if v.name == name), None) if md else None
+        if declared is not None:
+            try:
+                factor, offset = to_si(declared, md, unit, system_units)
+            except ValueError as error:
+                problem = (f"{column} is in {declared_unit(declared)!r}, which cannot be "
+                           f"converted to {unit!r}, the unit of its metrics ({error}): they "
+                           "are null")
+        found.append(MetricSignal(key, column, unit, float(factor), float(offset),
+                                  float(centre), problem))
+    return found
+
+
+# ---------------------------------------------------------------------- the accumulation
+def first_point_at(t0: float, step: float, time: float, n_steps: int) -> int:
+    """The first k in [0, n_steps + 1] whose t_k = t0 + k * step (as the master computes the
+    communication points) is >= ``time``."""
+    k = (min(max(0, int((time - t0) / step) - 1), n_steps + 1)
+         if math.isfinite((time - t0) / step) else n_steps + 1)
+    while k > 0 and t0 + (k - 1) * step >= time:
+        k -= 1
+    while k <= n_steps and t0 + k * step < time:
+        k += 1
+    return k
+
+
+class Observation:
+    """The metrics' accumulators over the communication points t_k = t0 + k H, k = 0..n_steps,
+    of a run: per signal (:data:`ACCUMULATORS`, in ``acc``) max |x| over the run, over the
+    last half (k >= ``k_half``), after the start transient (k >= ``k_after``) and within it,
+    the trapezoid integral of x^2, the last x and x^2, with x = factor * value + offset -
+    centre; ``acc[-1]`` the time of the last point, ``points`` (points observed, k of the
+    last). The windows are the planned run's (t_end = t0 + n_steps H, known before it runs).
+
+    :class:`Accumulator` adds points from Python; the compiled kernel (``stepping.c``,
+    ``observe``) adds them in C with the same operations in the same order, into the same
+    arrays: both give bit-identical metrics.
+    """
+
+    def __init__(self, signals: list[MetricSignal], t0: float, step: float, n_steps: int):
+        self.signals = list(signals)
+        self.t0, self.step, self.n_steps = float(t0), float(step), int(n_steps)
+        self.t_end = t0 + n_steps * step
+        self.t_after = t0 + START_TRANSIENT_S - 1e-9  # a hair below (round-off) counts as it
+        self.t_half = t0 + 0.5 * (self.t_end - t0)
+        self.k_after = first_point_at(t0, step, self.t_after, n_steps)
+        self.k_half = first_point_at(t0, step, self.t_half, n_steps)
+        n = len(self.signals)
+        self.factors = np.array([s.factor for s in self.signals], dtype=np.float64)
+        self.offsets = np.array([s.offset for s in self.signals], dtype=np.float64)
+        self.centres = np.array([s.centre for s in self.signals], dtype=np.float64)
+        self.acc = np.zeros(n * _N_ACC + 1)
+        table = self.table()
+        table[:, :4] = -math.inf   # no sample yet
+        table[:, 5:] = math.nan
+        self.acc[-1] = math.nan
+        self.points = np.zeros(2, dtype=np.int64)
+        self.pending: Accumulator | None = None  # adding in Python: saved before the metrics
+
+    @property
+    def columns(self) -> list[str]:
+        return [s.column for s in self.signals]
+
+    def table(self) -> np.ndarray:
+        """The accumulators as an (n signals, len(ACCUMULATORS)) view."""
+        return self.acc[:-1].reshape(len(self.signals), _N_ACC)
+
+    def accumulator(self) -> "Accumulator":
+        return Accumulator(self)
+
+    def metrics(self, wall_time: float | None = None) -> tuple[dict, list[str]]:
+        """(the metrics of the points observed, the notes): README "Metrics". A metric whose
+        signal's unit cannot be converted is None (a note says why); a window no point fell
+        into gives NaN. A run that stopped early has its metrics over what ran (t_0 to its
+        last point), the windows as planned (a note says so)."""
+        if self.pending is not None:
+            self.pending.save()
+        count, k_last = (int(p) for p in self.points)
+        duration = float(self.acc[-1] - self.t0) if count else 0.0
+        metrics: dict = {"simulated_time_s": duration}
+        rows = {s.key: (s, row) for s, row in zip(self.signals, self.table())}
+
+        def peak(value: float) -> float:
+            return math.nan if value == -math.inf else float(value)
+
+        def rms(row) -> float:
+            if duration > 0:
+                return float(math.sqrt(row[4] / duration))
+            return float(abs(row[5])) if count else math.nan
+
+        def put(signal: MetricSignal, values: dict) -> None:
+            metrics.update({name: (None if signal.problem else value)
+                            for name, value in values.items()})
+
+        if "theta" in rows:
+            signal, row = rows["theta"]
+            put(signal, {"final_abs_error_rad": float(abs(row[5])),
+                         "max_abs_error_rad": peak(row[0]),
+                         "max_abs_error_last_half_rad": peak(row[1]),
+                         "rms_error_rad": rms(row)})
+        for variable, unit in (("gamma_tip", "m"), ("alpha_tip", "rad")):
+            if variable in rows:
+                signal, row = rows[variable]
+                put(signal, {f"max_abs_{variable}_last_half_{unit}": peak(row[1]),
+                             f"rms_{variable}_{unit}": rms(row)})
+        channels = [key for key in rows if key not in ("theta", "gamma_tip", "alpha_tip")]
+        for prefix, index in (("peak_abs", 2), ("start_peak_abs", 3)):
+            for key in channels:
+                signal, row = rows[key]
+                put(signal, {f"{prefix}_{key}": peak(row[index])})
+        if wall_time is not None:
+            metrics["wall_time_s"] = float(wall_time)
+            metrics["real_time_factor"] = (float(duration / wall_time) if wall_time > 0
+                                           else math.inf)
+        notes = [s.problem for s in self.signals if s.problem]
+        if count and k_last < self.n_steps:
+            notes.append(f"the run stopped at t = {self.acc[-1]:.6g} s, before its end "
+                         f"t = {self.t_end:.6g} s: the metrics are over what ran, in the "
+                         f"planned windows (last half t >= {self.t_half:.6g} s, start transient "
+                         f"t < {self.t_after + 1e-9:.6g} s; a window not reached is NaN)")
+        return metrics, notes
+
+
+class Accumulator:
+    """Adds points to an :class:`Observation` from Python (the Python stepping; rows of a
+    recorded array): the operations of ``stepping.c``'s ``observe`` in the same order.
+    :meth:`save` writes the state back into the observation's arrays."""
+
+    def __init__(self, observation: Observation):
+        self.observation = observation
+        self.t0, self.step = observation.t0, observation.step
+        self.k_after, self.k_half = observation.k_after, observation.k_half
+        self.maps = list(zip(observation.factors.tolist(), observation.offsets.tolist(),
+                             observation.centres.tolist()))
+        self.acc = observation.acc.tolist()
+        self.count, self.k_last = (int(p) for p in observation.points)
+
+    def observe(self, k: int, values) -> None:
+        """The values of the signals at t_k = t0 + k H."""
+        self.add(self.t0 + k * self.step, k >= self.k_after, k >= self.k_half, values)
+        self.k_last = k
+
+    def add(self, t: float, after_start: bool, last_half: bool, values) -> None:
+        """The values of the signals at time ``t`` [s], in or out of the windows."""
+        acc = self.acc
+        first = self.count == 0
+        dt_half = 0.0 if first else 0.5 * (t - acc[-1])
+        window = 2 if after_start else 3
+        j = 0
+        for value, (factor, offset, centre) in zip(values, self.maps):
+            x = factor * value + offset - centre
+            a = abs(x)
+            square = x * x
+            # a new maximum; NaN, once seen, stays (as numpy's max)
+            if not a <= acc[j] and acc[j] == acc[j]:
+                acc[j] = a
+            if last_half and not a <= acc[j + 1] and acc[j + 1] == acc[j + 1]:
+                acc[j + 1] = a
+            if not a <= acc[j + window] and acc[j + window] == acc[j + window]:
+                acc[j + window] = a
+            if not first:
+                acc[j + 4] += dt_half * (acc[j + 6] + square)
+            acc[j + 5] = x
+            acc[j + 6] = square
+            j += _N_ACC
+        acc[-1] = t
+        self.count += 1
+
+    def save(self) -> None:
+        self.observation.acc[:] = self.acc
+        self.observation.points[:] = (self.count, self.k_last)
 
 
 def compute_metrics(signals: np.ndarray, theta_d: float = THETA_D,
                     wall_time: float | None = None) -> dict[str, float]:
-    """The summary: final |e|, max |e| (whole run and last half), max |gamma(s)| and |alpha(s)|
-    over the last half, RMS of e, gamma(s), alpha(s) over the run, peak |u| and |tau| per
-    channel after the start transient (t >= t_0 + START_TRANSIENT_S) and within it, wall time
-    and real-time factor. e = theta - theta_d [rad]. README "Metrics" says what each is."""
-    t = signals["time"]
-    half = t >= t[0] + 0.5 * (t[-1] - t[0])
-    # a recording time a hair below t_0 + START_TRANSIENT_S (round-off) is that time
-    after_start = t >= t[0] + START_TRANSIENT_S - 1e-9
-    metrics: dict[str, float] = {"simulated_time_s": float(t[-1] - t[0])}
-    theta = find_column(signals, "theta")
-    if theta is not None:
-        e = signals[theta] - theta_d
-        metrics.update({
-            "final_abs_error_rad": float(abs(e[-1])),
-            "max_abs_error_rad": float(np.max(np.abs(e))),
-            "max_abs_error_last_half_rad": float(np.max(np.abs(e[half]))),
-            "rms_error_rad": _rms(e, t),
-        })
-    for variable, unit in (("gamma_tip", "m"), ("alpha_tip", "rad")):
-        column = find_column(signals, variable)
-        if column is not None:
-            x = signals[column]
-            metrics[f"max_abs_{variable}_last_half_{unit}"] = float(np.max(np.abs(x[half])))
-            metrics[f"rms_{variable}_{unit}"] = _rms(x, t)
-    channels = [(f"{channel}_{label}", column) for channel in CHANNELS
-                for variable, label in ((f"{channel}_command", "command"),
-                                        (channel, "actuator_output"))
-                # the plant also has inputs named like the channels, but only outputs are recorded
-                if (column := find_column(signals, variable)) is not None]
-    for prefix, window in (("peak_abs", after_start), ("start_peak_abs", ~after_start)):
-        metrics.update({f"{prefix}_{name}": _peak(signals[column], window)
-                        for name, column in channels})
-    if wall_time is not None:
-        metrics["wall_time_s"] = float(wall_time)
-        metrics["real_time_factor"] = float((t[-1] - t[0]) / wall_time) if wall_time > 0 else math.inf
-    return metrics
+    """The metrics (README "Metrics") of a recorded array's rows, the columns taken in the
+    metrics' units as they are, the windows from its first and last time: what a run's
+    :class:`Observation` computes over every communication point, over these rows only."""
+    t = np.asarray(signals["time"], dtype=float)
+    found = metric_signals(signals, theta_d)
+    if not len(t):
+        raise ValueError("the signals have no row")
+    observation = Observation(found, float(t[0]), 1.0, 0)
+    observation.t_end = float(t[-1])
+    accumulator = observation.accumulator()
+    t_half = t[0] + 0.5 * (t[-1] - t[0])
+    after = t >= observation.t_after
+    columns = [np.asarray(signals[s.column], dtype=float).tolist() for s in found]
+    for i, time in enumerate(t.tolist()):
+        accumulator.add(time, bool(after[i]), time >= t_half, [c[i] for c in columns])
+    accumulator.save()
+    return observation.metrics(wall_time)[0]
 
 
 def write_metrics(metrics: dict, path: Path | str) -> Path:
@@ -123,7 +342,7 @@ def format_metrics(metrics: dict, title: str = "") -> str:
     """A printable two-column table."""
     width = max(len(k) for k in metrics) if metrics else 0
     lines = [title] if title else []
-    lines += [f"  {k:<{width}}  {v:.6g}" for k, v in metrics.items()]
+    lines += [f"  {k:<{width}}  {_cell(v)}" for k, v in metrics.items()]
     return "\n".join(lines)
 
 
@@ -134,5 +353,10 @@ def format_comparison(table: dict[str, dict], metric_names=None) -> str:
     width = max(len(n) for n in names)
     lines = [f"  {'metric':<{width}}  " + "  ".join(f"{l:>12}" for l in labels)]
     for n in names:
-        lines.append(f"  {n:<{width}}  " + "  ".join(f"{table[l][n]:>12.5g}" for l in labels))
+        lines.append(f"  {n:<{width}}  " + "  ".join(f"{_cell(table[l][n], '.5g'):>12}" for l in labels))
     return "\n".join(lines)
+
+
+def _cell(value, spec: str = ".6g") -> str:
+    """A metric's value as printed: None (a signal in a unit that cannot be converted) as null."""
+    return "null" if value is None else format(value, spec)

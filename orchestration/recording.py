@@ -1,4 +1,4 @@
-"""Recording of a run's outputs, in memory and (optionally) streamed to CSV as the run goes.
+"""Recording of a run's outputs, streamed to CSV as the run goes and (bounded) in memory.
 
 Signals go to ``signals.csv`` (columns ``"time","component.variable",...``), the spatial
 profiles (output arrays ``name[j]`` with many elements, e.g. the arm's ``gamma[0..N]``) to
@@ -6,7 +6,9 @@ profiles (output arrays ``name[j]`` with many elements, e.g. the arm's ``gamma[0
 by spaces. Both are read by ``fmpy.util.read_csv``. Rows are flushed about every half second, so
 whatever was recorded before a failure or an interruption is on disk, in whole rows: a write
 that fails (a full disk) is cut back to the last complete row and ends the run with
-:class:`RecordingWriteError`.
+:class:`RecordingWriteError`. In memory (the API's result) at most a given number of bytes of
+rows are kept per table (:class:`KeptRows`): past it every 2nd, then 4th, ... row and the
+last, so a run of any length needs bounded memory; the files have every row.
 """
 
 from __future__ import annotations
@@ -169,16 +171,99 @@ class _CsvStream:
                 self._fd = None
 
 
+class KeptRows:
+    """The rows of one recorded table kept in memory, at most ``limit`` bytes of them (None:
+    all): while they fit, every row; when the next would not, every other kept row is dropped
+    and from then on only every ``every``-th row recorded is kept (``every`` doubles each
+    time), so the rows kept are those whose number (from 0) is a multiple of ``every``, plus
+    always the last one recorded. The first time ``every`` grows a RuntimeWarning says so."""
+
+    def __init__(self, width: int, limit: int | None, what: str):
+        self.width, self.what = width, what
+        self.capacity = None if limit is None else max(2, int(limit) // (8 * max(1, width)))
+        self.every = 1
+        self.recorded = 0        # rows recorded
+        self._data = np.zeros((min(1024, self.capacity or 1024), width))
+        self._kept = 0
+        self._last: np.ndarray | None = None
+        self._buffer: list = []  # rows recorded from Python, added in a block
+
+    def add_row(self, row: list[float]) -> None:
+        self._buffer.append(row)
+        if len(self._buffer) >= 256:
+            self._flush_buffer()
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        self._flush_buffer()
+        if len(rows):
+            self._add(np.asarray(rows, dtype=np.float64).reshape(-1, self.width))
+
+    def last_row(self) -> list[float]:
+        if self._buffer:
+            return list(self._buffer[-1])
+        return self._last.tolist()  # Python floats
+
+    def _flush_buffer(self) -> None:
+        if self._buffer:
+            rows, self._buffer = np.array(self._buffer, dtype=np.float64), []
+            self._add(rows.reshape(-1, self.width))
+
+    def _add(self, rows: np.ndarray) -> None:
+        first = self.recorded
+        self.recorded += len(rows)
+        self._last = rows[-1].copy()
+        while True:
+            offset = (-first) % self.every  # the first of these rows whose number is a multiple
+            taken = rows[offset::self.every]
+            if self.capacity is None or self._kept + len(taken) <= self.capacity:
+                break
+            self._thin()
+        needed = self._kept + len(taken)
+        if needed > len(self._data):
+            size = max(needed, 2 * len(self._data))
+            grown = np.zeros((size if self.capacity is None else min(size, self.capacity),
+                              self.width))
+            grown[:self._kept] = self._data[:self._kept]
+            self._data = grown
+        self._data[self._kept:needed] = taken
+        self._kept = needed
+
+    def _thin(self) -> None:
+        """Keep every other kept row (those whose number is a multiple of 2 * every)."""
+        if self.every == 1:
+            import warnings
+
+            warnings.warn(f"the run records more {self.what} rows than the result keeps in "
+                          f"memory ({self.capacity} rows): the result holds every 2nd, "
+                          "4th, ... row and the last (result.signals_every, "
+                          "result.profiles_every); the CSV files and the metrics have every row",
+                          RuntimeWarning, stacklevel=2)
+        half = self._data[:self._kept:2]
+        self._kept = len(half)
+        self._data[:self._kept] = half.copy()
+        self.every *= 2
+
+    def table(self) -> np.ndarray:
+        """The kept rows (and the last one recorded) as one C-ordered float64 array."""
+        self._flush_buffer()
+        kept = self._data[:self._kept]
+        if self.recorded and (self.recorded - 1) % self.every != 0:
+            kept = np.concatenate([kept, self._last[None, :]])
+        return np.ascontiguousarray(kept)
+
+
 class Recorder:
     """Collects the recorded outputs of the blocks.
 
-    blocks        component name -> master Block (with ``variables`` and ``fmu``)
-    patterns      fnmatch patterns of ``component.variable`` to record (None: all outputs)
-    min_profile   output arrays with more elements than this are profiles
-    out_dir       folder for signals.csv / profiles.csv (None: memory only)
+    blocks          component name -> master Block (with ``variables`` and ``fmu``)
+    patterns        fnmatch patterns of ``component.variable`` to record (None: all outputs)
+    min_profile     output arrays with more elements than this are profiles
+    out_dir         folder for signals.csv / profiles.csv (None: memory only)
+    keep_in_memory  bytes of rows kept in memory per table (:class:`KeptRows`; None: all)
     """
 
-    def __init__(self, blocks: dict, patterns, min_profile: int, out_dir=None):
+    def __init__(self, blocks: dict, patterns, min_profile: int, out_dir=None,
+                 keep_in_memory: int | None = None):
         self.signal_columns: list[str] = []
         self.profile_columns: list[tuple[str, int]] = []   # (component.base, number of elements)
         self.positions: dict[str, np.ndarray] = {}
@@ -196,10 +281,10 @@ class Recorder:
                     column = f"{name}.{base}"
                     self.profile_columns.append((column, len(items)))
                     self.positions[column] = np.array([i for i, _ in items])
-        # the recorded rows [time, *values] in order, in parts: lists of rows (recorded here)
-        # and 2-D arrays of them (recorded by the compiled kernel)
-        self._signal_parts: list = []
-        self._profile_parts: list = []
+        # the recorded rows [time, *values] kept in memory (bounded)
+        self._signals = KeptRows(1 + len(self.signal_columns), keep_in_memory, "signal")
+        self._profiles = KeptRows(1 + sum(n for _, n in self.profile_columns), keep_in_memory,
+                                  "profile")
         self._signal_csv = self._profile_csv = None
         if out_dir is not None:
             out_dir = Path(out_dir)
@@ -218,10 +303,23 @@ class Recorder:
         row = [time]
         for reader in self._signal_readers:
             row += reader.read()
-        _rows_part(self._signal_parts).append(row)
+        self._signals.add_row(row)
         if self._signal_csv is not None:
             self._signal_csv.write(map(repr, row))
         return row
+
+    @property
+    def rows(self) -> int:
+        """The signal rows recorded."""
+        return self._signals.recorded
+
+    @property
+    def signals_every(self) -> int:
+        return self._signals.every
+
+    @property
+    def profiles_every(self) -> int:
+        return self._profiles.every
 
     @property
     def signal_readers(self) -> list:
@@ -235,19 +333,18 @@ class Recorder:
 
     def last_signal_row(self) -> list[float]:
         """The last recorded signal row, [time, *signal_columns' values]."""
-        row = self._signal_parts[-1][-1]
-        return row.tolist() if isinstance(row, np.ndarray) else list(row)  # Python floats
+        return self._signals.last_row()
 
     def add_signal_rows(self, rows: np.ndarray) -> None:
         """Record rows read elsewhere (the compiled kernel: ``stepping.KernelRecording``), each
-        [time, *signal_columns' values] as :meth:`record_signals` reads them; ``rows`` is kept."""
-        self._signal_parts.append(rows)
+        [time, *signal_columns' values] as :meth:`record_signals` reads them."""
+        self._signals.add_rows(rows)
         if self._signal_csv is not None:
             self._signal_csv.write_rows(map(repr, row) for row in rows.tolist())
 
     def add_profile_rows(self, rows: np.ndarray) -> None:
         """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
-        self._profile_parts.append(rows)
+        self._profiles.add_rows(rows)
         if self._profile_csv is not None:
             for row in rows.tolist():
                 self._write_profile(row[0], row[1:])
@@ -258,7 +355,7 @@ class Recorder:
         values = []
         for reader in self._profile_readers:
             values += reader.read()
-        _rows_part(self._profile_parts).append([time, *values])
+        self._profiles.add_row([time, *values])
         if self._profile_csv is not None:
             self._write_profile(time, values)
 
@@ -285,11 +382,11 @@ class Recorder:
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""
         dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
         # every field is a float64: the rows as one 2-D array, viewed as records
-        signals = _table(self._signal_parts, len(dtype.names)).view(dtype).reshape(-1)
+        signals = self._signals.table().view(dtype).reshape(-1)
         profiles = None
         if self.profile_columns:
             pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]
-            table = _table(self._profile_parts, 1 + sum(n for _, n in self.profile_columns))
+            table = self._profiles.table()
             profiles = np.zeros(len(table), dtype=pdtype)
             profiles["time"] = table[:, 0]
             start = 1
@@ -297,16 +394,3 @@ class Recorder:
                 profiles[column] = table[:, start:start + n]
                 start += n
         return signals, profiles, self.positions
-
-
-def _rows_part(parts: list) -> list:
-    """The list of rows at the end of ``parts`` (a new one after an array part)."""
-    if not parts or not isinstance(parts[-1], list):
-        parts.append([])
-    return parts[-1]
-
-
-def _table(parts: list, width: int) -> np.ndarray:
-    """The rows of ``parts`` (lists of rows, 2-D arrays) as one C-ordered float64 array."""
-    tables = [np.asarray(part, dtype=np.float64).reshape(-1, width) for part in parts]
-    return np.ascontiguousarray(np.concatenate(tables) if tables else np.zeros((0, width)))

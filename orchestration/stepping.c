@@ -50,6 +50,10 @@
 #define COSIM_PHASE_EXCHANGE 1
 #define COSIM_PHASE_DO_STEP 2
 #define COSIM_PHASE_RECORD 3
+#define COSIM_PHASE_OBSERVE 4
+
+/* the accumulators of one observed signal (orchestration/metrics.py ACCUMULATORS) */
+#define COSIM_ACCUMULATORS 7
 
 /* One fmi2GetReal or fmi2SetReal call of the exchange schedule. */
 typedef struct {
@@ -87,6 +91,28 @@ typedef struct {
                                           value outside them (or NaN) ends the stretch */
 } cosim_recording;
 
+/* Where the observed signals' values are at a communication point: the exchange's value store
+ * where it holds the value a recording would read there, else a tap (one more fmi2GetReal). */
+typedef struct {
+    const int *sources;                /* per signal: >= 0 a store slot, < 0 tap value -1 - s */
+    const cosim_batch *taps;           /* fmi2GetReal calls; their slots index tap_values */
+    int n_taps;
+    double *tap_values;
+} cosim_sources;
+
+/* The metrics' accumulators over every communication point (orchestration/metrics.py
+ * Observation; Accumulator.add does the same operations in the same order in Python). */
+typedef struct {
+    int n;                             /* observed signals */
+    cosim_sources at_start;            /* k = 0, after the start's exchange */
+    cosim_sources at_steps;            /* k >= 1 */
+    const double *factors, *offsets, *centres; /* x = factor * value + offset - centre */
+    double t0, step;
+    long long k_after, k_half;         /* the windows: after the start transient, last half */
+    double *acc;                       /* n * COSIM_ACCUMULATORS, then the last point's time */
+    long long *points;                 /* points observed, k of the last */
+} cosim_observer;
+
 /* What stopped the loop (filled only when cosim_advance / cosim_exchange return non-zero). */
 typedef struct {
     long long step;      /* k of the communication point t_k at which the failing call was made */
@@ -97,7 +123,7 @@ typedef struct {
     double value;        /* the non-finite value */
 } cosim_outcome;
 
-/* sizeof of the four structs, so the Python side can check its ctypes layout: 0, 1, 2, 3. */
+/* sizeof of the structs, so the Python side can check its ctypes layout: 0, 1, 2, 3, 4. */
 size_t cosim_struct_size(int which)
 {
     switch (which) {
@@ -105,6 +131,7 @@ size_t cosim_struct_size(int which)
     case 1: return sizeof(cosim_stepper);
     case 2: return sizeof(cosim_outcome);
     case 3: return sizeof(cosim_recording);
+    case 4: return sizeof(cosim_observer);
     default: return 0;
     }
 }
@@ -173,6 +200,60 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     return direct;
 }
 
+/* m = max(m, a); a NaN, once seen, stays (as numpy's max) */
+static void new_max(double *m, double a)
+{
+    if (!(a <= *m) && *m == *m)
+        *m = a;
+}
+
+/* The observed signals' values at t_k (its taps read first) added to the accumulators. */
+static int observe(const cosim_observer *obs, const cosim_sources *src, const double *store,
+                   long long k, cosim_outcome *outcome)
+{
+    for (int b = 0; b < src->n_taps; b++) {
+        const cosim_batch *tap = &src->taps[b];
+        const fmi2Status status = ((fmi2GetRealTYPE *)tap->function)(tap->component, tap->vrs,
+                                                                     tap->n, tap->values);
+        if (status > fmi2Warning)
+            return stop(outcome, k, COSIM_PHASE_OBSERVE, b, (int)status, -1, 0.0);
+        for (size_t i = 0; i < tap->n; i++)
+            src->tap_values[tap->slots[i]] = tap->values[i];
+    }
+    double *acc = obs->acc;
+    const double t = obs->t0 + (double)k * obs->step;
+    const int first = obs->points[0] == 0;
+    const double dt_half = first ? 0.0 : 0.5 * (t - obs->acc[obs->n * COSIM_ACCUMULATORS]);
+    const int window = k >= obs->k_after ? 2 : 3;
+    const int last_half = k >= obs->k_half;
+    for (int i = 0; i < obs->n; i++, acc += COSIM_ACCUMULATORS) {
+        const int s = src->sources[i];
+        const double value = s >= 0 ? store[s] : src->tap_values[-1 - s];
+        const double x = obs->factors[i] * value + obs->offsets[i] - obs->centres[i];
+        const double a = fabs(x), square = x * x;
+        new_max(&acc[0], a);
+        if (last_half)
+            new_max(&acc[1], a);
+        new_max(&acc[window], a);
+        if (!first)
+            acc[4] += dt_half * (acc[6] + square);
+        acc[5] = x;
+        acc[6] = square;
+    }
+    obs->acc[obs->n * COSIM_ACCUMULATORS] = t;
+    obs->points[0]++;
+    obs->points[1] = k;
+    return 0;
+}
+
+/* The observation at t_k (k = 0: the start's sources), after the exchange there. */
+int cosim_observe(const cosim_observer *observer, const double *store, long long k,
+                  cosim_outcome *outcome)
+{
+    return observe(observer, k == 0 ? &observer->at_start : &observer->at_steps, store, k,
+                   outcome);
+}
+
 /* cosim_exchange, the batches in `direct` (direct_batches) on the store in place. A get's
  * non-finite value stops the exchange with the store as it was. */
 static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, double *store,
@@ -231,8 +312,8 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
 /* cosim_advance, the batches in `direct` (direct_batches) on the store in place */
 static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
                    const cosim_stepper *steppers, int n_steppers, double *store, double t0,
-                   double step, long long k_begin, long long k_end, cosim_outcome *outcome,
-                   long long *call_ns)
+                   double step, long long k_begin, long long k_end,
+                   const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
@@ -248,16 +329,19 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
         }
         if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
             return 1;
+        if (observer && observe(observer, &observer->at_steps, store, k + 1, outcome))
+            return 1;
     }
     return 0;
 }
 
 int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
                   int n_steppers, double *store, double t0, double step, long long k_begin,
-                  long long k_end, cosim_outcome *outcome, long long *call_ns)
+                  long long k_end, const cosim_observer *observer, cosim_outcome *outcome,
+                  long long *call_ns)
 {
     return advance(batches, n_batches, direct_batches(batches, n_batches), steppers, n_steppers,
-                   store, t0, step, k_begin, k_end, outcome, call_ns);
+                   store, t0, step, k_begin, k_end, observer, outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -359,7 +443,7 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             const cosim_stepper *steppers, int n_steppers, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
-                            cosim_outcome *outcome)
+                            const cosim_observer *observer, cosim_outcome *outcome)
 {
     const uint64_t direct = direct_batches(batches, n_batches);
     const uint64_t direct_rows = direct_columns(recordings, n_recordings);
@@ -368,7 +452,7 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
         const long long due = next_due(recordings, n_recordings, k);
         const long long reached = due < k_end ? due : k_end;
         if (advance(batches, n_batches, direct, steppers, n_steppers, store, t0, step, k, reached,
-                    outcome, NULL))
+                    observer, outcome, NULL))
             return 1;
         k = reached;
         if (k == due) {

@@ -49,7 +49,7 @@ SOURCE = Path(__file__).with_name("stepping.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
 _GET_REAL, _SET_REAL = 0, 1
-_PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD = 1, 2, 3
+_PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE = 1, 2, 3, 4
 
 
 class SteppingUnavailable(RuntimeError):
@@ -66,7 +66,8 @@ class StepFailure(Exception):
 
 
 class RecordingCallFailure(Exception):
-    """The fmi2GetReal of ``block`` that records its outputs returned ``status`` at step k."""
+    """The fmi2GetReal of ``block`` that records its outputs (or reads them for the metrics)
+    returned ``status`` at step k."""
 
     def __init__(self, block, status: int, k: int):
         super().__init__(f"fmi2GetReal returned status {status}")
@@ -169,13 +170,82 @@ class Plan:
     t0, step          start time and communication step H [s]
     shape             the loop (``algorithm.Schedule.shape``): "exchange-then-step", or
                       "sequential" (:class:`SequentialExecutor`)
+    observation       None, or the metrics' ``metrics.Observation``: the executor adds the
+                      values of its signals at every communication point t_k, k >= 0, after
+                      the exchange there (:func:`observed_sources`)
     """
 
     def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float,
-                 shape: str = "exchange-then-step"):
+                 shape: str = "exchange-then-step", observation=None):
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
         self.shape = shape
+        self.observation = observation
+
+
+class Sources:
+    """Where the observed signals' values are after an exchange (:func:`observed_sources`):
+    ``sources`` per signal a store slot (>= 0) or the tap value -1 - s; ``taps`` the
+    fmi2GetReal batches (RealBatch, slots: indices into ``tap_values``) that read the others."""
+
+    def __init__(self, sources: list[int], taps: list, n_tap_values: int):
+        self.sources, self.taps, self.n_tap_values = sources, taps, n_tap_values
+
+
+def observed_sources(columns: list[str], schedule: list, blocks: dict,
+                     gets_last: bool = False) -> Sources:
+    """The sources of the signals ``columns`` ("component.variable") after the exchange
+    ``schedule`` (RealBatch list): a value's slot in the store where the exchange's last read of
+    it comes after the last set of its block (the block's state is then the one a recording
+    reads after the exchange: the same value); ``gets_last``: every read comes after its
+    block's sets (the sequential loop). Every other signal gets a tap: one more fmi2GetReal per
+    block and point (a signal no connection reads, a direct feedthrough read before its inputs
+    are set by the jacobi exchange)."""
+    last_set, last_get = {}, {}
+    for i, batch in enumerate(schedule):
+        if batch.kind == "set":
+            last_set[batch.block.name] = i
+        else:
+            for name, slot in zip(batch.names, batch.slots):
+                last_get[(batch.block.name, name)] = (i, slot)
+    sources, tapped, n_taps = [], {}, 0
+    for column in columns:
+        component, _, variable = column.partition(".")
+        got = last_get.get((component, variable))
+        if got is not None and (gets_last or got[0] > last_set.get(component, -1)):
+            sources.append(got[1])
+        else:
+            tapped.setdefault(component, []).append((variable, n_taps))
+            sources.append(-1 - n_taps)
+            n_taps += 1
+    taps = [RealBatch(blocks[component], "get", [v for v, _ in items], [i for _, i in items])
+            for component, items in tapped.items()]
+    return Sources(sources, taps, n_taps)
+
+
+class _PythonObserver:
+    """The executor's observation in Python: per point the taps read, the values handed to
+    the observation's ``metrics.Accumulator``."""
+
+    def __init__(self, plan: Plan, gets_last: bool):
+        blocks = {block.name: block for block in plan.blocks}
+        columns = plan.observation.columns
+        self.at_start = observed_sources(columns, plan.initial_schedule, blocks)
+        self.at_steps = observed_sources(columns, plan.schedule, blocks, gets_last)
+        self.accumulator = plan.observation.accumulator()
+        plan.observation.pending = self.accumulator  # saved when the metrics are asked for
+
+    def observe(self, k: int, store) -> None:
+        sources = self.at_start if k == 0 else self.at_steps
+        values = [0.0] * sources.n_tap_values
+        for tap in sources.taps:
+            status = tap.function(tap.block.fmu.component, tap.vrs, tap.n, tap.values)
+            if status > 1:
+                raise RecordingCallFailure(tap.block, status, k)
+            for slot, value in zip(tap.slots, tap.values[:]):
+                values[slot] = value
+        self.accumulator.observe(k, [store[s] if s >= 0 else values[-1 - s]
+                                     for s in sources.sources])
 
 
 # ---------------------------------------------------------------------------------- executors
@@ -193,14 +263,18 @@ class PythonExecutor:
         self._steppers = [(block, raw_function(block.fmu, "fmi2DoStep")) for block in plan.blocks]
         self._call_ns = [0] * (len(plan.schedule) + len(plan.blocks)) if timed else None
         self._indexed_schedule = list(enumerate(plan.schedule))  # (index for the call times, batch)
+        self._observer = (_PythonObserver(plan, gets_last=plan.shape == "sequential")
+                          if plan.observation is not None else None)
 
     def exchange(self, k: int) -> None:
         for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
             batch.call(self.store, k)
+        if self._observer is not None:
+            self._observer.observe(k, self.store)
 
     def advance(self, k_begin: int, k_end: int) -> None:
         t0, step, n_blocks = self.plan.t0, self.plan.step, len(self._steppers)
-        exchange = self._indexed_schedule
+        exchange, observer = self._indexed_schedule, self._observer
         for k in range(k_begin, k_end):
             time = t0 + k * step
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
@@ -209,6 +283,8 @@ class PythonExecutor:
             for s in range(n_blocks):
                 self._do_step(s, k, time, step_size)
             self._calls(exchange, k + 1)
+            if observer is not None:
+                observer.observe(k + 1, self.store)
 
     def _calls(self, batches, k: int) -> None:
         """The (schedule index, batch) pairs ``batches`` at step k, timed if asked."""
@@ -257,7 +333,7 @@ class SequentialExecutor(PythonExecutor):
             super().exchange(0)
 
     def advance(self, k_begin: int, k_end: int) -> None:
-        t0, step = self.plan.t0, self.plan.step
+        t0, step, observer = self.plan.t0, self.plan.step, self._observer
         for k in range(k_begin, k_end):
             time = t0 + k * step
             step_size = (t0 + (k + 1) * step) - time  # as PythonExecutor: no drift
@@ -265,6 +341,8 @@ class SequentialExecutor(PythonExecutor):
                 self._calls(sets, k)
                 self._do_step(s, k, time, step_size)
                 self._calls(gets, k + 1)
+            if observer is not None:
+                observer.observe(k + 1, self.store)
 
 
 
@@ -303,6 +381,22 @@ class _Recording(ctypes.Structure):
                 ("width", ctypes.c_size_t), ("rows", ctypes.POINTER(ctypes.c_double)),
                 ("capacity", ctypes.c_longlong), ("filled", ctypes.c_longlong),
                 ("low", ctypes.POINTER(ctypes.c_double)), ("high", ctypes.POINTER(ctypes.c_double))]
+
+
+class _Sources(ctypes.Structure):
+    _fields_ = [("sources", ctypes.POINTER(ctypes.c_int)), ("taps", ctypes.POINTER(_Batch)),
+                ("n_taps", ctypes.c_int), ("tap_values", ctypes.POINTER(ctypes.c_double))]
+
+
+class _Observer(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int), ("at_start", _Sources), ("at_steps", _Sources),
+                ("factors", ctypes.POINTER(ctypes.c_double)),
+                ("offsets", ctypes.POINTER(ctypes.c_double)),
+                ("centres", ctypes.POINTER(ctypes.c_double)),
+                ("t0", ctypes.c_double), ("step", ctypes.c_double),
+                ("k_after", ctypes.c_longlong), ("k_half", ctypes.c_longlong),
+                ("acc", ctypes.POINTER(ctypes.c_double)),
+                ("points", ctypes.POINTER(ctypes.c_longlong))]
 
 
 class KernelRecording:
@@ -368,6 +462,41 @@ class CompiledExecutor:
         self._outcome = _Outcome()
         n_calls = len(plan.schedule) + len(plan.blocks)
         self._call_ns = (ctypes.c_longlong * n_calls)() if timed else None
+        self._observe_c = library.cosim_observe
+        self._observer, self._sources = self._observer_struct(plan)
+
+    def _observer_struct(self, plan: Plan):
+        """The plan's observation as a cosim_observer (None: no observation), and its
+        sources at the start and at the steps."""
+        observation = plan.observation
+        if observation is None:
+            return None, ()
+        blocks = {block.name: block for block in plan.blocks}
+        found = (observed_sources(observation.columns, plan.initial_schedule, blocks),
+                 observed_sources(observation.columns, plan.schedule, blocks))
+        keep, parts = [observation], []
+        for sources in found:
+            indices = (ctypes.c_int * max(1, len(sources.sources)))(*sources.sources)
+            taps, _ = self._batches(sources.taps)
+            values = (ctypes.c_double * max(1, sources.n_tap_values))()
+            keep += [indices, taps, values]
+            parts.append(_Sources(ctypes.cast(indices, ctypes.POINTER(ctypes.c_int)),
+                                  ctypes.cast(taps, ctypes.POINTER(_Batch)), len(sources.taps),
+                                  ctypes.cast(values, ctypes.POINTER(ctypes.c_double))))
+
+        def doubles(array):
+            return array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+        struct = _Observer(len(observation.signals), parts[0], parts[1],
+                           doubles(observation.factors), doubles(observation.offsets),
+                           doubles(observation.centres), observation.t0, observation.step,
+                           observation.k_after, observation.k_half, doubles(observation.acc),
+                           observation.points.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)))
+        struct._keep = keep  # the arrays it points to live as long as it
+        return struct, found
+
+    def _observer_pointer(self):
+        return ctypes.byref(self._observer) if self._observer is not None else None
 
     def call_times(self) -> list[tuple[str, str, float]]:
         return _call_times(self.plan, self._call_ns)
@@ -398,12 +527,15 @@ class CompiledExecutor:
         structs, n = (self._initial, self._initial_n) if k == 0 else (self._schedule, self._schedule_n)
         if self._exchange_c(structs, n, self.store, k, ctypes.byref(self._outcome), None):
             self._raise(self.plan.initial_schedule if k == 0 else self.plan.schedule)
+        if self._observer is not None and self._observe_c(
+                ctypes.byref(self._observer), self.store, k, ctypes.byref(self._outcome)):
+            self._raise(())
 
     def advance(self, k_begin: int, k_end: int) -> None:
         plan = self.plan
         if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
                            self.store, plan.t0, plan.step, k_begin, k_end,
-                           ctypes.byref(self._outcome), self._call_ns):
+                           self._observer_pointer(), ctypes.byref(self._outcome), self._call_ns):
             self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
     def record(self, k: int, recordings: list[KernelRecording]) -> int | None:
@@ -423,7 +555,7 @@ class CompiledExecutor:
         return self._recorded(self._advance_recording_c(
             self._schedule, self._schedule_n, self._steppers, len(plan.blocks), self.store,
             plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
-            ctypes.byref(self._outcome)), recordings)
+            self._observer_pointer(), ctypes.byref(self._outcome)), recordings)
 
     def _recorded(self, returned: int, recordings) -> int | None:
         if returned == 2:
@@ -445,6 +577,9 @@ class CompiledExecutor:
     def _raise(self, schedule, recordings=()):
         outcome = self._outcome
         k = int(outcome.step)
+        if outcome.phase == _PHASE_OBSERVE:
+            tap = self._sources[0 if k == 0 else 1].taps[outcome.index]
+            raise RecordingCallFailure(tap.block, outcome.status, k)
         if outcome.phase == _PHASE_RECORD:
             recording = recordings[outcome.index]
             if outcome.element < 0:
@@ -597,7 +732,7 @@ def load_kernel() -> ctypes.CDLL:
     except OSError as error:
         raise SteppingUnavailable(f"cannot load {path}: {error}") from None
     library.cosim_struct_size.argtypes, library.cosim_struct_size.restype = [ctypes.c_int], ctypes.c_size_t
-    for which, struct in enumerate((_Batch, _Stepper, _Outcome, _Recording)):
+    for which, struct in enumerate((_Batch, _Stepper, _Outcome, _Recording, _Observer)):
         if library.cosim_struct_size(which) != ctypes.sizeof(struct):
             raise SteppingUnavailable(f"{path}: struct {struct.__name__} has "
                                       f"{library.cosim_struct_size(which)} bytes in C, "
@@ -610,15 +745,20 @@ def load_kernel() -> ctypes.CDLL:
                                       ctypes.POINTER(_Stepper), ctypes.c_int,
                                       ctypes.POINTER(ctypes.c_double), ctypes.c_double,
                                       ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
-                                      ctypes.POINTER(_Outcome), ctypes.POINTER(ctypes.c_longlong)]
+                                      ctypes.POINTER(_Observer), ctypes.POINTER(_Outcome),
+                                      ctypes.POINTER(ctypes.c_longlong)]
     library.cosim_advance.restype = ctypes.c_int
+    library.cosim_observe.argtypes = [ctypes.POINTER(_Observer), ctypes.POINTER(ctypes.c_double),
+                                      ctypes.c_longlong, ctypes.POINTER(_Outcome)]
+    library.cosim_observe.restype = ctypes.c_int
     library.cosim_record.argtypes = [ctypes.POINTER(_Recording), ctypes.c_int, ctypes.c_double,
                                      ctypes.c_double, ctypes.c_longlong, ctypes.POINTER(_Outcome)]
     library.cosim_record.restype = ctypes.c_int
     library.cosim_advance_recording.argtypes = [
         ctypes.POINTER(_Batch), ctypes.c_int, ctypes.POINTER(_Stepper), ctypes.c_int,
         ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double, ctypes.c_longlong,
-        ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Outcome)]
+        ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Observer),
+        ctypes.POINTER(_Outcome)]
     library.cosim_advance_recording.restype = ctypes.c_int
     _loaded[path] = library
     if version is not None:

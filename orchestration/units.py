@@ -113,3 +113,42 @@ def connection_maps(system, descriptions) -> tuple[dict[tuple[str, str], tuple[f
         if linear is not None:
             maps[(c.end_element, c.end_connector)] = linear
     return maps, problems
+
+
+def _si(**exponents: int) -> tuple[int, ...]:
+    return tuple(exponents.get(b, 0) for b in BASE_UNITS)
+
+
+#: the SI units the orchestration reports in (the metrics' units, README "Metrics"; the same
+#: definitions as the project's FMUs declare, fmus/_fmi/units.py), by name
+SI_UNITS: dict[str, Unit] = {
+    "s": Unit("s", _si(s=1)),
+    "m": Unit("m", _si(m=1)),
+    "rad": Unit("rad", _si(rad=1)),
+    "N": Unit("N", _si(kg=1, m=1, s=-2)),
+    "N.m": Unit("N.m", _si(kg=1, m=2, s=-2)),
+}
+
+
+def declared_unit(variable) -> str | None:
+    """The unit a model description's variable declares (its own, else its declared type's);
+    None when it declares none."""
+    unit = getattr(variable, "unit", None)
+    if not unit and getattr(variable, "declaredType", None) is not None:
+        unit = getattr(variable.declaredType, "unit", None)
+    return unit or None
+
+
+def to_si(variable, md, target: str, system_units: dict[str, Unit] | None = None
+          ) -> tuple[float, float]:
+    """(factor, offset) with value_target = factor * value + offset for the value of
+    ``variable`` (of model description ``md``) in the SI unit ``target`` (of :data:`SI_UNITS`):
+    the conversion the connections make (:func:`conversion`), from the unit the variable
+    declares, defined by the FMU's UnitDefinitions, else the system's Units. A variable that
+    declares no unit, or ``target`` itself, is taken as it is: (1.0, 0.0). Raises ValueError
+    when the declared unit cannot be converted to ``target``."""
+    unit = declared_unit(variable)
+    if unit is None or unit == target:
+        return 1.0, 0.0
+    source = fmu_units(md).get(unit, (system_units or {}).get(unit))
+    return conversion(source, SI_UNITS[target], unit, target)
