@@ -19,7 +19,7 @@ from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
-from .master import SimulationError, SimulationResult, simulate
+from .master import KEEP_IN_MEMORY, SimulationError, SimulationResult, simulate
 from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
@@ -137,7 +137,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
                     ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                    figure_format: str = "png", blocks: str = BLOCKS) -> RunReport:
+                    figure_format: str = "png", blocks: str = BLOCKS,
+                    keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -176,6 +177,10 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                       component on its C twin <fmu_dir>/<identifier>C.fmu (``timoshenko-cosim
                       build --native``; SystemDescriptionError naming a twin not built), before
                       ``replace`` (``orchestration.blockset``)
+    keep_in_memory    bytes of recorded rows the result holds at most per table (default
+                      4 MiB; None: every row): past it every 2nd, 4th, ... row and the last
+                      (``result.signals_every``, with a RuntimeWarning); the files in out_dir
+                      and the metrics (over every communication step) have all of them
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
     result files only (a previous run's are removed first) and the user's other files. A run
@@ -191,7 +196,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
             profile_interval=profile_interval, ordering=ordering, record=record, out_dir=out_dir,
             figures=figures, progress=progress, stepping=stepping, time_calls=time_calls,
             overwrite=overwrite, wait_for_lock=wait_for_lock, envelope=envelope,
-            figure_format=figure_format)
+            figure_format=figure_format, keep_in_memory=keep_in_memory)
 
 
 def _check_figure_format(figure_format: str) -> None:
@@ -254,7 +259,8 @@ class PreparedSystem:
                  figures: bool = True, progress: bool = False, stepping: str = STEPPING,
                  time_calls: bool = False, overwrite: bool = False,
                  wait_for_lock: bool = False, envelope=None,
-                 figure_format: str = "png") -> RunReport:
+                 figure_format: str = "png",
+                 keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
         """One run, as :func:`simulate_system` with the same options does it."""
         _check_figure_format(figure_format)
         return self._run(_overrides(set, self._renames), set=set, stop_time=stop_time,
@@ -263,11 +269,12 @@ class PreparedSystem:
                          out_dir=out_dir, figures=figures, progress=progress, stepping=stepping,
                          time_calls=time_calls, overwrite=overwrite,
                          wait_for_lock=wait_for_lock, envelope=envelope,
-                         figure_format=figure_format)
+                         figure_format=figure_format, keep_in_memory=keep_in_memory)
 
     def _run(self, overrides: dict[str, dict], *, set, stop_time, step, output_interval,
              profile_interval, ordering, record, out_dir, figures, progress, stepping,
-             time_calls, overwrite, wait_for_lock, envelope, figure_format) -> RunReport:
+             time_calls, overwrite, wait_for_lock, envelope, figure_format,
+             keep_in_memory=KEEP_IN_MEMORY) -> RunReport:
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
         label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
@@ -284,7 +291,8 @@ class PreparedSystem:
                 output_interval=output_interval, profile_interval=profile_interval,
                 ordering=ordering, record=record, parameters=overrides, progress=progress,
                 stepping=stepping, time_calls=time_calls, envelope=envelope,
-                loaded=self._blocks, theta_d=theta_desired(named))
+                loaded=self._blocks, theta_d=theta_desired(named),
+                keep_in_memory=keep_in_memory)
             return _summarise(result, loaded, renames, label, out, figures, description,
                               figure_format)
 

@@ -61,8 +61,9 @@ PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
 _MAX_STRETCH = 100
 #: bytes of recorded rows a result keeps in memory by default, per table (simulate's
-#: ``keep_in_memory``): 16 MiB, every row of 10 s of the paper's signals at every 1 ms step
-KEEP_IN_MEMORY = 16 * 2 ** 20
+#: ``keep_in_memory``): 4 MiB, every row of 10 s of the paper's 34 signals at every 1 ms
+#: step (2.8 MB), so a run of any length needs ~10 MB for its rows
+KEEP_IN_MEMORY = 4 * 2 ** 20
 
 
 class SimulationError(RuntimeError):
@@ -595,7 +596,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     theta_d           the hub angle's set point of the metrics [rad] (``result.metrics``;
                       None: the run's ``theta_d`` parameter, else pi/3)
     keep_in_memory    bytes of the recorded rows ``result.signals`` and ``result.profiles``
-                      hold at most, each (None: every row; default 16 MiB, 10 s of all the
+                      hold at most, each (None: every row; default 4 MiB, 10 s of all the
                       paper's signals at every step): beyond it they hold every 2nd, 4th, ...
                       row and the last (``result.signals_every``, a RuntimeWarning says so);
                       the files in ``out_dir`` and the metrics have every row

@@ -200,7 +200,9 @@ class Observation:
         return self.acc[:-1].reshape(len(self.signals), _N_ACC)
 
     def accumulator(self) -> "Accumulator":
-        return Accumulator(self)
+        """An :class:`Accumulator` that adds points from Python (saved before the metrics)."""
+        self.pending = Accumulator(self)
+        return self.pending
 
     def metrics(self, wall_time: float | None = None) -> tuple[dict, list[str]]:
         """(the metrics of the points observed, the notes): README "Metrics". A metric whose

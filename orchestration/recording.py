@@ -30,6 +30,8 @@ from .stepping import raw_function
 
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 _FLUSH_SECONDS = 0.5
+#: characters of rows collected at most before they are written (bounded memory, ~1 MB)
+_FLUSH_CHARACTERS = 2 ** 20
 
 
 def _selected(column: str, patterns) -> bool:
@@ -109,6 +111,7 @@ class _CsvStream:
         self.rows = 0           # data rows whole on disk
         self.size = 0           # bytes whole on disk
         self._pending = [",".join(f'"{h}"' for h in header) + "\n"]
+        self._pending_characters = 0
         self._header_pending = True
         try:
             self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
@@ -123,9 +126,12 @@ class _CsvStream:
 
     def write_rows(self, rows) -> None:
         """Rows of literals, in order."""
-        self._pending += [",".join(literals) + "\n" for literals in rows]
+        lines = [",".join(literals) + "\n" for literals in rows]
+        self._pending += lines
+        self._pending_characters += sum(map(len, lines))
         now = wallclock.perf_counter()
-        if now - self.last_flush > _FLUSH_SECONDS:
+        if (now - self.last_flush > _FLUSH_SECONDS
+                or self._pending_characters > _FLUSH_CHARACTERS):
             self.flush()
             self.last_flush = now
 
@@ -137,6 +143,7 @@ class _CsvStream:
         data = "".join(self._pending).encode()
         lines = len(self._pending)
         self._pending.clear()
+        self._pending_characters = 0
         written = 0
         try:
             while written < len(data):

@@ -233,7 +233,6 @@ class _PythonObserver:
         self.at_start = observed_sources(columns, plan.initial_schedule, blocks)
         self.at_steps = observed_sources(columns, plan.schedule, blocks, gets_last)
         self.accumulator = plan.observation.accumulator()
-        plan.observation.pending = self.accumulator  # saved when the metrics are asked for
 
     def observe(self, k: int, store) -> None:
         sources = self.at_start if k == 0 else self.at_steps
