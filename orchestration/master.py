@@ -46,7 +46,7 @@ from .block import Block, LoadedBlocks
 from .checks import binding_problem, checked_model_descriptions, read_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from .metrics import Observation, metric_signals, theta_desired
+from .metrics import Observation, documented_units, metric_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
@@ -121,6 +121,9 @@ class SimulationResult:
     metrics    the metrics (README "Metrics", ``orchestration.metrics``) over every
                communication point that ran, not only the recorded rows; ``metrics_notes``
                what they could not take as it is (a unit that cannot be converted, an early stop)
+    units      column -> (unit, factor, offset, problem) of the columns in a documented unit
+               (``metrics.documented_units``: rad, m, N, N.m): unit = factor * value + offset
+               (``problem``: why the block's unit cannot be converted to it); for the figures
     rows       signal rows recorded (all in signals.csv); ``signals`` holds every
                ``signals_every``-th of them and the last (``recording.KeptRows``), as
                ``profiles`` every ``profiles_every``-th profile row
@@ -140,6 +143,7 @@ class SimulationResult:
     call_times: list = field(default_factory=list)
     metrics: dict = field(default_factory=dict)
     metrics_notes: list = field(default_factory=list)
+    units: dict = field(default_factory=dict)
     rows: int = 0
     signals_every: int = 1
     profiles_every: int = 1
@@ -387,8 +391,11 @@ def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
     """The accumulators of the metrics over every communication point of the run: its signals
     among the recorded ones, each converted from its block's declared unit."""
     settings = run.settings
-    signals = metric_signals(run.recorder.signal_columns, theta_d, descriptions, effective.units)
-    return Observation(signals, settings.start_time, settings.step, settings.n_steps)
+    columns = run.recorder.signal_columns
+    signals = metric_signals(columns, theta_d, descriptions, effective.units)
+    observation = Observation(signals, settings.start_time, settings.step, settings.n_steps)
+    observation.units = documented_units(columns, descriptions, effective.units)
+    return observation
 
 
 def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
@@ -543,13 +550,14 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
     wall_time = wallclock.perf_counter() - run.started
     metrics, notes = (run.observation.metrics(wall_time) if run.observation is not None
                       else ({}, []))
+    units = run.observation.units if run.observation is not None else {}
     return SimulationResult(
         system=system.name, step=settings.step, ordering=settings.ordering, signals=signals,
         profiles=profiles, profile_positions=positions, parameters=applied,
         wall_time=wall_time,
         steps=round((run.time - settings.start_time) / settings.step),
         error=str(failure) if failure is not None else None, stepping=run.stepping,
-        call_times=run.call_times, metrics=metrics, metrics_notes=notes,
+        call_times=run.call_times, metrics=metrics, metrics_notes=notes, units=units,
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
         profiles_every=recorder.profiles_every if recorder is not None else 1)

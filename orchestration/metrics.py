@@ -129,19 +129,41 @@ def metric_signals(columns, theta_d: float = THETA_D, descriptions: dict | None 
         if column is None:
             continue
         unit = SIGNAL_UNITS[variable]
-        factor, offset, problem = 1.0, 0.0, None
-        component, _, name = column.partition(".")
-        md = (descriptions or {}).get(component)
-        declared = next((v for v in md.modelVariables if v.name == name), None) if md else None
-        if declared is not None:
-            try:
-                factor, offset = to_si(declared, md, unit, system_units)
-            except ValueError as error:
-                problem = (f"{column} is in {declared_unit(declared)!r}, which cannot be "
-                           f"converted to {unit!r}, the unit of its metrics ({error}): they "
-                           "are null")
+        factor, offset, problem = _conversion(column, unit, descriptions, system_units)
         found.append(MetricSignal(key, column, unit, float(factor), float(offset),
                                   float(centre), problem))
+    return found
+
+
+def _conversion(column: str, unit: str, descriptions: dict | None,
+                system_units: dict | None) -> tuple[float, float, str | None]:
+    """(factor, offset, None) that take ``column``'s value from its block's declared unit to
+    ``unit``; (1, 0, why) when it cannot be converted; (1, 0, None) without a description."""
+    component, _, name = column.partition(".")
+    md = (descriptions or {}).get(component)
+    declared = next((v for v in md.modelVariables if v.name == name), None) if md else None
+    if declared is None:
+        return 1.0, 0.0, None
+    try:
+        factor, offset = to_si(declared, md, unit, system_units)
+    except ValueError as error:
+        return 1.0, 0.0, (f"{column} is in {declared_unit(declared)!r}, which cannot be "
+                          f"converted to {unit!r}, the unit of its metrics ({error}): they "
+                          "are null")
+    return float(factor), float(offset), None
+
+
+def documented_units(columns, descriptions: dict | None,
+                     system_units: dict | None = None) -> dict[str, tuple]:
+    """column -> (unit, factor, offset, problem) of every recorded column whose variable has a
+    documented unit (:data:`SIGNAL_UNITS`, and a channel's ideal input v_i in its unit): what
+    the figures, which label those units, convert it by (``problem``: it cannot be)."""
+    units = {**SIGNAL_UNITS, **{f"{c}_ideal": SIGNAL_UNITS[c] for c in CHANNELS}}
+    found = {}
+    for column in _names_of(columns):
+        unit = units.get(column.partition(".")[2])
+        if unit is not None:
+            found[column] = (unit, *_conversion(column, unit, descriptions, system_units))
     return found
 
 
@@ -190,6 +212,7 @@ class Observation:
         self.acc[-1] = math.nan
         self.points = np.zeros(2, dtype=np.int64)
         self.pending: Accumulator | None = None  # adding in Python: saved before the metrics
+        self.units: dict = {}  # documented_units of the run's columns, for its result
 
     @property
     def columns(self) -> list[str]:

@@ -30,6 +30,11 @@
  * row outside its recording's bounds (the envelope) ends the stretch after it: return value 2,
  * outcome->step its k, so the master sees the run at that point as it would have without it.
  *
+ * With a non-NULL ``observer`` (cosim_observer) the metrics' signals are accumulated at every
+ * communication point after its exchange (observe(): max |x| over the run and its windows, the
+ * trapezoid integral of x^2), the same operations in the same order as orchestration/metrics.py
+ * Accumulator.add, so the metrics are over every step, whatever the recording interval.
+ *
  * With a non-NULL ``call_ns`` every call is timed (CLOCK_MONOTONIC): call_ns[b] accumulates the
  * nanoseconds spent in batch b, call_ns[n_batches + s] those in the doStep of stepper s.
  */

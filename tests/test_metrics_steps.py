@@ -172,6 +172,13 @@ def test_a_kN_actuator_gives_its_metrics_in_N(native_dir, tmp_path):
                  "peak_abs_tip_force_command"):
         assert in_kilo.metrics[name] == pytest.approx(plain.metrics[name], rel=1e-9), name
     assert in_kilo.notes == []
+    # the figures label tau_1 in N: they draw the force converted
+    from orchestration.figures.runs import in_documented_units
+
+    drawn = in_documented_units(in_kilo.result.signals, in_kilo.result.units)
+    for column in ("actuator.tip_force", "actuator.tip_force_ideal"):
+        assert np.allclose(drawn[column], plain.result.signals[column], rtol=1e-9, atol=1e-12)
+    assert np.array_equal(drawn["plant.theta"], in_kilo.result.signals["plant.theta"])
 
 
 def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, tmp_path):
@@ -194,6 +201,12 @@ def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, tmp_p
     assert "plant.theta" in note and "'deg_unknown'" in note and "'rad'" in note
     written = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert written["max_abs_error_rad"] is None and written["notes"] == [note]
+    # no figure draws theta under a 'rad' label
+    from orchestration.figures.runs import result_run_figures
+
+    with pytest.warns(RuntimeWarning, match="left out of the figures.*plant.theta"):
+        makers = result_run_figures(odd.result)
+    assert "theta" not in makers and "theta" in result_run_figures(plain.result)
 
 
 def test_metric_signal_in_unconvertible_unit_is_null():

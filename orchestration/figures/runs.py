@@ -49,6 +49,31 @@ def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str =
     return makers
 
 
+def in_documented_units(signals, units: dict):
+    """``signals`` with each column of ``units`` (``SimulationResult.units``: column -> (unit,
+    factor, offset, problem)) in the unit the figures label it with: converted (a copy), or
+    left out with a RuntimeWarning where its block's unit cannot be converted (never drawn
+    under another unit's label)."""
+    convert = {c: u for c, u in units.items() if signals is not None
+               and c in (signals.dtype.names or ()) and (u[3] is not None or u[1:3] != (1.0, 0.0))}
+    if not convert:
+        return signals
+    import warnings
+
+    import numpy as np
+
+    dropped = [c for c, u in convert.items() if u[3] is not None]
+    if dropped:
+        warnings.warn(f"left out of the figures (unit cannot be converted): {'; '.join(units[c][3] for c in dropped)}",
+                      RuntimeWarning, stacklevel=3)
+    kept = [n for n in signals.dtype.names if n not in dropped]
+    converted = np.empty(len(signals), dtype=[(n, signals.dtype[n]) for n in kept])
+    for name in kept:
+        unit = convert.get(name)
+        converted[name] = signals[name] if unit is None else unit[1] * signals[name] + unit[2]
+    return converted
+
+
 def save_figure(figure: Figure, path, key: str | None = None) -> Path:
     """Write ``figure`` to ``path`` (format by its suffix: png, pdf, svg) and free it; ``key``
     of a run figure (the surfaces are cropped to their content)."""
@@ -78,7 +103,8 @@ def result_run_figures(result, title_prefix: str | None = None,
     title prefix defaults to the system's name."""
     parameters = result.parameters if parameters is None else parameters
     return run_figures(
-        result.signals, result.profiles,
+        in_documented_units(result.signals, getattr(result, "units", None) or {}),
+        result.profiles,
         theta_d=float(parameter_value(parameters, "theta_d", THETA_D)),
         title_prefix=result.system if title_prefix is None else title_prefix,
         length=float(parameter_value(parameters, "arm_length", 1.0)),
