@@ -1,4 +1,4 @@
-"""The cost of taking the metrics over every communication step (issue 23): this checkout
+"""The cost of taking the metrics over every communication step: this checkout
 against another one (e.g. a worktree of main before the change), alternating.
 
     python -m benchmarks.metrics_cost OTHER_CHECKOUT [--rounds 7] [--repeat 5]
