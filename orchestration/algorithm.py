@@ -214,7 +214,7 @@ def exchange_schedule(system: SystemDescription, descriptions: dict, ordering: s
     return schedule.exchange, schedule.slots.of_output
 
 
-def _dependencies(md) -> dict[str, set[str]]:
+def output_dependencies(md) -> dict[str, set[str]]:
     """output name -> names of the inputs it depends on directly (all inputs when undeclared)."""
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     result = {}
@@ -229,7 +229,7 @@ def _dependencies(md) -> dict[str, set[str]]:
 def _variable_graph(system, descriptions, slots: Slots) -> dict:
     """("get", output) -> the ("set", input)s it feeds; ("set", input) -> the ("get", output)s
     of connected outputs of the same block that depend on it directly."""
-    dependencies = {name: _dependencies(md) for name, md in descriptions.items()}
+    dependencies = {name: output_dependencies(md) for name, md in descriptions.items()}
     successors = {("get", k): [] for k in slots.of_output}
     successors.update({("set", k): [] for k in slots.of_input})
     for c in system.connections:

@@ -40,9 +40,11 @@ SIGNAL_UNITS = {"theta": "rad", "gamma_tip": "m", "alpha_tip": "rad",
                 **{name: unit for channel, unit in zip(CHANNELS, ("N", "N.m", "N.m"))
                    for name in (f"{channel}_command", channel)}}
 
-#: the accumulators of one signal in :attr:`Observation.acc`, in this order
-ACCUMULATORS = ("max_abs", "max_abs_last_half", "max_abs_after_start", "max_abs_start",
-                "integral_of_square", "last", "last_square")
+#: the accumulators of one signal in :attr:`Observation.acc`, in this order: max |x| in each
+#: segment of the windows (segment = after the start transient + 2 * in the last half), the
+#: trapezoid integral of x^2, the last x and x^2
+ACCUMULATORS = ("max_abs_start", "max_abs_after_start", "max_abs_start_last_half",
+                "max_abs_last_half", "integral_of_square", "last", "last_square")
 _N_ACC = len(ACCUMULATORS)
 
 
@@ -182,11 +184,12 @@ def first_point_at(t0: float, step: float, time: float, n_steps: int) -> int:
 
 class Observation:
     """The metrics' accumulators over the communication points t_k = t0 + k H, k = 0..n_steps,
-    of a run: per signal (:data:`ACCUMULATORS`, in ``acc``) max |x| over the run, over the
-    last half (k >= ``k_half``), after the start transient (k >= ``k_after``) and within it,
+    of a run: per signal (:data:`ACCUMULATORS`, in ``acc``) max |x| in each segment of the
+    windows (after the start transient: k >= ``k_after``; the last half: k >= ``k_half``),
     the trapezoid integral of x^2, the last x and x^2, with x = factor * value + offset -
     centre; ``acc[-1]`` the time of the last point, ``points`` (points observed, k of the
     last). The windows are the planned run's (t_end = t0 + n_steps H, known before it runs).
+    A NaN value makes the integral NaN, and then every maximum of that signal NaN.
 
     :class:`Accumulator` adds points from Python; the compiled kernel (``stepping.c``,
     ``observe``) adds them in C with the same operations in the same order, into the same
@@ -208,7 +211,7 @@ class Observation:
         self.acc = np.zeros(n * _N_ACC + 1)
         table = self.table()
         table[:, :4] = -math.inf   # no sample yet
-        table[:, 5:] = math.nan
+        table[:, 5] = math.nan
         self.acc[-1] = math.nan
         self.points = np.zeros(2, dtype=np.int64)
         self.pending: Accumulator | None = None  # adding in Python: saved before the metrics
@@ -239,7 +242,10 @@ class Observation:
         metrics: dict = {"simulated_time_s": duration}
         rows = {s.key: (s, row) for s, row in zip(self.signals, self.table())}
 
-        def peak(value: float) -> float:
+        def peak(row, *segments) -> float:
+            value = max(row[s] for s in segments)
+            if math.isnan(row[4]) or math.isnan(row[5]):  # a NaN value (see the docstring)
+                return math.nan
             return math.nan if value == -math.inf else float(value)
 
         def rms(row) -> float:
@@ -254,19 +260,19 @@ class Observation:
         if "theta" in rows:
             signal, row = rows["theta"]
             put(signal, {"final_abs_error_rad": float(abs(row[5])),
-                         "max_abs_error_rad": peak(row[0]),
-                         "max_abs_error_last_half_rad": peak(row[1]),
+                         "max_abs_error_rad": peak(row, 0, 1, 2, 3),
+                         "max_abs_error_last_half_rad": peak(row, 2, 3),
                          "rms_error_rad": rms(row)})
         for variable, unit in (("gamma_tip", "m"), ("alpha_tip", "rad")):
             if variable in rows:
                 signal, row = rows[variable]
-                put(signal, {f"max_abs_{variable}_last_half_{unit}": peak(row[1]),
+                put(signal, {f"max_abs_{variable}_last_half_{unit}": peak(row, 2, 3),
                              f"rms_{variable}_{unit}": rms(row)})
         channels = [key for key in rows if key not in ("theta", "gamma_tip", "alpha_tip")]
-        for prefix, index in (("peak_abs", 2), ("start_peak_abs", 3)):
+        for prefix, segments in (("peak_abs", (1, 3)), ("start_peak_abs", (0, 2))):
             for key in channels:
                 signal, row = rows[key]
-                put(signal, {f"{prefix}_{key}": peak(row[index])})
+                put(signal, {f"{prefix}_{key}": peak(row, *segments)})
         if wall_time is not None:
             metrics["wall_time_s"] = float(wall_time)
             metrics["real_time_factor"] = (float(duration / wall_time) if wall_time > 0
@@ -302,26 +308,19 @@ class Accumulator:
     def add(self, t: float, after_start: bool, last_half: bool, values) -> None:
         """The values of the signals at time ``t`` [s], in or out of the windows."""
         acc = self.acc
-        first = self.count == 0
-        dt_half = 0.0 if first else 0.5 * (t - acc[-1])
-        window = 2 if after_start else 3
-        j = 0
+        dt_half = 0.0 if self.count == 0 else 0.5 * (t - acc[-1])
+        segment = (1 if after_start else 0) + (2 if last_half else 0)
+        b = 0  # the signal's first accumulator
         for value, (factor, offset, centre) in zip(values, self.maps):
             x = factor * value + offset - centre
             a = abs(x)
             square = x * x
-            # a new maximum; NaN, once seen, stays (as numpy's max)
-            if not a <= acc[j] and acc[j] == acc[j]:
-                acc[j] = a
-            if last_half and not a <= acc[j + 1] and acc[j + 1] == acc[j + 1]:
-                acc[j + 1] = a
-            if not a <= acc[j + window] and acc[j + window] == acc[j + window]:
-                acc[j + window] = a
-            if not first:
-                acc[j + 4] += dt_half * (acc[j + 6] + square)
-            acc[j + 5] = x
-            acc[j + 6] = square
-            j += _N_ACC
+            if a > acc[b + segment]:
+                acc[b + segment] = a
+            acc[b + 4] += dt_half * (acc[b + 6] + square)
+            acc[b + 5] = x
+            acc[b + 6] = square
+            b += _N_ACC
         acc[-1] = t
         self.count += 1
 

@@ -31,8 +31,8 @@
  * outcome->step its k, so the master sees the run at that point as it would have without it.
  *
  * With a non-NULL ``observer`` (cosim_observer) the metrics' signals are accumulated at every
- * communication point after its exchange (observe(): max |x| over the run and its windows, the
- * trapezoid integral of x^2), the same operations in the same order as orchestration/metrics.py
+ * communication point after its exchange (observe(): max |x| per window segment, the trapezoid
+ * integral of x^2), the same operations in the same order as orchestration/metrics.py
  * Accumulator.add, so the metrics are over every step, whatever the recording interval.
  *
  * With a non-NULL ``call_ns`` every call is timed (CLOCK_MONOTONIC): call_ns[b] accumulates the
@@ -205,14 +205,11 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     return direct;
 }
 
-/* m = max(m, a); a NaN, once seen, stays (as numpy's max) */
-static void new_max(double *m, double a)
-{
-    if (!(a <= *m) && *m == *m)
-        *m = a;
-}
-
-/* The observed signals' values at t_k (its taps read first) added to the accumulators. */
+/* The observed signals' values at t_k (its taps read first) added to the accumulators: per
+ * signal, max |x| of the window segment t_k falls in (before/after the start transient x
+ * before/in the last half: one compare a point), the trapezoid integral of x^2, the last x and
+ * x^2. A NaN is not a maximum here: it turns the integral NaN, which makes every maximum NaN
+ * (orchestration/metrics.py). */
 static int observe(const cosim_observer *obs, const cosim_sources *src, const double *store,
                    long long k, cosim_outcome *outcome)
 {
@@ -226,26 +223,24 @@ static int observe(const cosim_observer *obs, const cosim_sources *src, const do
             src->tap_values[tap->slots[i]] = tap->values[i];
     }
     double *acc = obs->acc;
+    const int n = obs->n;
     const double t = obs->t0 + (double)k * obs->step;
-    const int first = obs->points[0] == 0;
-    const double dt_half = first ? 0.0 : 0.5 * (t - obs->acc[obs->n * COSIM_ACCUMULATORS]);
-    const int window = k >= obs->k_after ? 2 : 3;
-    const int last_half = k >= obs->k_half;
-    for (int i = 0; i < obs->n; i++, acc += COSIM_ACCUMULATORS) {
-        const int s = src->sources[i];
-        const double value = s >= 0 ? store[s] : src->tap_values[-1 - s];
+    const double dt_half = obs->points[0] == 0 ? 0.0 : 0.5 * (t - acc[n * COSIM_ACCUMULATORS]);
+    const int segment = (k >= obs->k_after) + 2 * (k >= obs->k_half);
+    const int *sources = src->sources;
+    const double *taps = src->tap_values;
+    for (int i = 0; i < n; i++, acc += COSIM_ACCUMULATORS) {
+        const int s = sources[i];
+        const double value = s >= 0 ? store[s] : taps[-1 - s];
         const double x = obs->factors[i] * value + obs->offsets[i] - obs->centres[i];
         const double a = fabs(x), square = x * x;
-        new_max(&acc[0], a);
-        if (last_half)
-            new_max(&acc[1], a);
-        new_max(&acc[window], a);
-        if (!first)
-            acc[4] += dt_half * (acc[6] + square);
+        if (a > acc[segment])
+            acc[segment] = a;
+        acc[4] += dt_half * (acc[6] + square);
         acc[5] = x;
         acc[6] = square;
     }
-    obs->acc[obs->n * COSIM_ACCUMULATORS] = t;
+    obs->acc[n * COSIM_ACCUMULATORS] = t;
     obs->points[0]++;
     obs->points[1] = k;
     return 0;

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from . import manifest
+from .algorithm import output_dependencies
 from .cache import cache_dir
 from .defaults import STEPPINGS
 
@@ -195,24 +196,31 @@ class Sources:
 def observed_sources(columns: list[str], schedule: list, blocks: dict,
                      gets_last: bool = False) -> Sources:
     """The sources of the signals ``columns`` ("component.variable") after the exchange
-    ``schedule`` (RealBatch list): a value's slot in the store where the exchange's last read of
-    it comes after the last set of its block (the block's state is then the one a recording
-    reads after the exchange: the same value); ``gets_last``: every read comes after its
-    block's sets (the sequential loop). Every other signal gets a tap: one more fmi2GetReal per
-    block and point (a signal no connection reads, a direct feedthrough read before its inputs
-    are set by the jacobi exchange)."""
-    last_set, last_get = {}, {}
+    ``schedule`` (RealBatch list): a value's slot in the store where no input it depends on
+    (the model description's output dependencies, all inputs where undeclared) is set after
+    the exchange's last read of it (the block's output is then the one a recording reads after
+    the exchange: the same value); ``gets_last``: every read comes after its block's sets (the
+    sequential loop). Every other signal gets a tap: one more fmi2GetReal per block and point
+    (a signal no connection reads, a direct feedthrough read before the jacobi exchange sets
+    its inputs)."""
+    last_get = {}
     for i, batch in enumerate(schedule):
-        if batch.kind == "set":
-            last_set[batch.block.name] = i
-        else:
+        if batch.kind == "get":
             for name, slot in zip(batch.names, batch.slots):
                 last_get[(batch.block.name, name)] = (i, slot)
+
+    def set_later(component: str, variable: str, after: int) -> bool:
+        block = blocks[component]
+        depends = output_dependencies(block.md).get(variable)
+        return any(batch.kind == "set" and batch.block.name == component
+                   and (depends is None or set(batch.names) & depends)
+                   for batch in schedule[after + 1:])
+
     sources, tapped, n_taps = [], {}, 0
     for column in columns:
         component, _, variable = column.partition(".")
         got = last_get.get((component, variable))
-        if got is not None and (gets_last or got[0] > last_set.get(component, -1)):
+        if got is not None and (gets_last or not set_later(component, variable, got[0])):
             sources.append(got[1])
         else:
             tapped.setdefault(component, []).append((variable, n_taps))
