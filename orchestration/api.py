@@ -19,8 +19,8 @@ from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
-from .master import SimulationError, SimulationResult, simulate
-from .metrics import compute_metrics, format_metrics, theta_desired, write_metrics
+from .master import KEEP_IN_MEMORY, SimulationError, SimulationResult, simulate
+from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
@@ -42,6 +42,8 @@ class RunReport:
     metrics: dict
     files: list[Path] = field(default_factory=list)
     label: RunLabel | None = None
+    #: what the metrics could not take as it is (``SimulationResult.metrics_notes``)
+    notes: list[str] = field(default_factory=list)
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
@@ -127,7 +129,8 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     wait_for_lock: bool = False, envelope=None,
                     allow_external_fmus: bool = False,
                     ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                    figure_format: str = "png", blocks: str = BLOCKS) -> RunReport:
+                    figure_format: str = "png", blocks: str = BLOCKS,
+                    keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
     """Run a system and summarise it.
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
@@ -166,6 +169,10 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                       component on its C twin <fmu_dir>/<identifier>C.fmu (``timoshenko-cosim
                       build --native``; SystemDescriptionError naming a twin not built), before
                       ``replace`` (``orchestration.blockset``)
+    keep_in_memory    bytes of recorded rows the result holds at most per table (default
+                      4 MiB; None: every row): past it every 2nd, 4th, ... row and the last
+                      (``result.signals_every``, with a RuntimeWarning); the files in out_dir
+                      and the metrics (over every communication step) have all of them
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
     result files only (a previous run's are removed first) and the user's other files. A run
@@ -181,7 +188,7 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
             profile_interval=profile_interval, ordering=ordering, record=record, out_dir=out_dir,
             figures=figures, progress=progress, stepping=stepping, time_calls=time_calls,
             overwrite=overwrite, wait_for_lock=wait_for_lock, envelope=envelope,
-            figure_format=figure_format)
+            figure_format=figure_format, keep_in_memory=keep_in_memory)
 
 
 def _check_figure_format(figure_format: str) -> None:
@@ -249,7 +256,8 @@ class PreparedSystem:
                  figures: bool = True, progress: bool = False, stepping: str = STEPPING,
                  time_calls: bool = False, overwrite: bool = False,
                  wait_for_lock: bool = False, envelope=None,
-                 figure_format: str = "png") -> RunReport:
+                 figure_format: str = "png",
+                 keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
         """One run, as :func:`simulate_system` with the same options does it
         (PreparedSystemClosed after :meth:`close`)."""
         self._check_open()
@@ -260,11 +268,12 @@ class PreparedSystem:
                          out_dir=out_dir, figures=figures, progress=progress, stepping=stepping,
                          time_calls=time_calls, overwrite=overwrite,
                          wait_for_lock=wait_for_lock, envelope=envelope,
-                         figure_format=figure_format)
+                         figure_format=figure_format, keep_in_memory=keep_in_memory)
 
     def _run(self, overrides: dict[str, dict], *, set, stop_time, step, output_interval,
              profile_interval, ordering, record, out_dir, figures, progress, stepping,
-             time_calls, overwrite, wait_for_lock, envelope, figure_format) -> RunReport:
+             time_calls, overwrite, wait_for_lock, envelope, figure_format,
+             keep_in_memory=KEEP_IN_MEMORY) -> RunReport:
         self._check_open()
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
@@ -274,12 +283,16 @@ class PreparedSystem:
         out = Path(out_dir) if out_dir is not None else None
         with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
                         task=f"run of {description.name}"):
+            # theta_d of the metrics, under the system's names (a replacement's --map undone)
+            named = _in_system_names({c.name: {**c.parameters, **overrides.get(c.name, {})}
+                                      for c in description.components}, renames, loaded)
             result = _simulate_keeping_failure(
                 description, loaded, renames, label, out, stop_time=stop_time, step=step,
                 output_interval=output_interval, profile_interval=profile_interval,
                 ordering=ordering, record=record, parameters=overrides, progress=progress,
                 stepping=stepping, time_calls=time_calls, envelope=envelope,
-                loaded=self._blocks)
+                loaded=self._blocks, theta_d=theta_desired(named),
+                keep_in_memory=keep_in_memory)
             return _summarise(result, loaded, renames, label, out, figures, description,
                               figure_format)
 
@@ -334,10 +347,10 @@ def _summarise(result: SimulationResult, loaded: SystemDescription,
     """A finished run's metrics (from its parameters under the system's names) and its files
     written into ``out`` (none without one)."""
     named = _in_system_names(result.parameters, renames, loaded)
-    metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
+    metrics = dict(result.metrics)  # over every communication point (master.simulate)
     files = [] if out is None else _write_outputs(result, out, figures, metrics, description,
                                                   named, label, figure_format)
-    return RunReport(result, metrics, files, label)
+    return RunReport(result, metrics, files, label, list(result.metrics_notes))
 
 
 def _system_name(system: str | Path | SystemDescription) -> str:
@@ -375,8 +388,9 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if result.profiles is not None:
         files.append(out / PROFILES_FILE)
     if metrics is None:
-        metrics = compute_metrics(result.signals, theta_desired(named), result.wall_time)
-        metrics["failed"] = result.error
+        metrics = {**result.metrics, "failed": result.error}
+    if result.metrics_notes:
+        metrics = {**metrics, "notes": list(result.metrics_notes)}
     stopped, writing = None, SYSTEM_FILE
     try:
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them

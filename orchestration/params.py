@@ -18,7 +18,6 @@ Targets (``TARGET`` on the command line, :func:`target_rows` here):
 from __future__ import annotations
 
 import json
-import math
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path

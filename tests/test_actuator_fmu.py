@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+from fmi_harness import (entered,
                          refused_then_discards,
                          model_description, module_command, started)
 

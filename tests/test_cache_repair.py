@@ -7,7 +7,6 @@ damage is followed by a run in a fresh process whose exit code and output are ch
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys

@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi2 import fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+from fmi_harness import (entered,
                          refused_then_discards,
                          model_description, started)
 

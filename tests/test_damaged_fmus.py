@@ -10,12 +10,10 @@ signal.
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import struct
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import pytest

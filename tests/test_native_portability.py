@@ -8,7 +8,6 @@ first step; the step 2^-7 s (exact in libcosim's nanosecond clock and in ecos's 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import textwrap

@@ -17,8 +17,7 @@ from fmpy.util import read_csv
 
 from orchestration.api import simulate_system
 from orchestration.outlock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
-from orchestration.runfiles import (FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, RUN_FILES,
-                                    UserFilesInTheWay, run_folder)
+from orchestration.runfiles import (FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
 from orchestration.ssp import SystemDescriptionError
 from orchestration.sweep import read_table, run_sweep
 

@@ -24,7 +24,7 @@ from fmpy.fmi2 import fmi2Terminated
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
-from fmi_harness import (STATUS_DISCARD, STATUS_ERROR, FMICallException, entered,
+from fmi_harness import (STATUS_DISCARD, FMICallException, entered,
                          refused_then_discards,
                          model_description, module_command, started)
 

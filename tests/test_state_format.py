@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from fmi_harness import FMICallException, FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_description
+from fmi_harness import FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_description
 from fmus._fmi.state_format import StateFormatError, decode, encode
 from fmus.blocks import BLOCKS
 from fmus.native import NATIVE_BLOCKS
