@@ -25,6 +25,16 @@ STEP = 1e-3
 TIMING = ("wall_time_s", "real_time_factor")
 
 
+@pytest.fixture(scope="module")
+def loop_dir(fmu_dir, native_dir, tmp_path_factory) -> Path:
+    """The Python FMUs and their C twins in one folder (links): a native run's --fmu-dir. (Not
+    native_dir itself: the run would build the missing Python FMUs into the session's folder.)"""
+    folder = tmp_path_factory.mktemp("loop")
+    for fmu in [*fmu_dir.glob("*.fmu"), *native_dir.glob("*.fmu")]:
+        (folder / fmu.name).symlink_to(fmu)
+    return folder
+
+
 def _run(system="paper", **options):
     options.setdefault("stop_time", 1.0)
     return simulate_system(system, figures=False, **options)
@@ -92,36 +102,36 @@ def test_metrics_do_not_change_with_the_output_interval(fmu_dir):
         assert metrics == first, key
 
 
-def test_metrics_do_not_change_with_the_output_interval_native(native_dir):
+def test_metrics_do_not_change_with_the_output_interval_native(loop_dir):
     """The same on the C twins (fast): both executors, three intervals."""
     runs = {(interval, stepping): _without_timing(
-        _run(fmu_dir=native_dir, blocks="native", output_interval=interval,
+        _run(fmu_dir=loop_dir, blocks="native", output_interval=interval,
              stepping=stepping).metrics)
         for interval in (STEP, 0.01, 0.05) for stepping in ("compiled", "python")}
     first = next(iter(runs.values()))
     for key, metrics in runs.items():
         assert metrics == first, key
-    every_step = _run(fmu_dir=native_dir, blocks="native", output_interval=STEP)
+    every_step = _run(fmu_dir=loop_dir, blocks="native", output_interval=STEP)
     _check_against(first, _independent(every_step.result.signals))
 
 
 @pytest.mark.parametrize("ordering", ["jacobi", "sequential"])
-def test_metrics_where_the_store_does_not_hold_the_recorded_value(native_dir, ordering):
+def test_metrics_where_the_store_does_not_hold_the_recorded_value(loop_dir, ordering):
     """jacobi reads a direct feedthrough's outputs before its inputs are set, so the metrics
     read them again (a tap); sequential steps each block on the last values: both match a
     recording at every step."""
     step = 0.0005  # jacobi's stability limit is 0.7 ms
-    options = dict(fmu_dir=native_dir, blocks="native", ordering=ordering, stop_time=0.5,
+    options = dict(fmu_dir=loop_dir, blocks="native", ordering=ordering, stop_time=0.5,
                    step=step)
     every_step = _run(output_interval=step, **options)
     coarse = _run(output_interval=0.01, **options)
     _check_against(coarse.metrics, _independent(every_step.result.signals))
 
 
-def test_free_arm_metrics_read_unconnected_outputs(native_dir):
+def test_free_arm_metrics_read_unconnected_outputs(loop_dir):
     """The free arm's outputs are connected to nothing: the metrics read them by a tap."""
-    every_step = _run("free", fmu_dir=native_dir, blocks="native", output_interval=STEP)
-    coarse = _run("free", fmu_dir=native_dir, blocks="native", output_interval=0.05)
+    every_step = _run("free", fmu_dir=loop_dir, blocks="native", output_interval=STEP)
+    coarse = _run("free", fmu_dir=loop_dir, blocks="native", output_interval=0.05)
     expected = _independent(every_step.result.signals)
     _check_against(coarse.metrics, expected)
     assert "peak_abs_tip_force_actuator_output" not in coarse.metrics
@@ -156,15 +166,15 @@ def _actuator_in(unit: str, factor: float, native_dir: Path, folder: Path) -> Pa
                        '</Unit>')
 
 
-def test_a_kN_actuator_gives_its_metrics_in_N(native_dir, tmp_path):
+def test_a_kN_actuator_gives_its_metrics_in_N(native_dir, loop_dir, tmp_path):
     """Declared in kN, the actuator's force is 1000 times smaller as a number; the metric is
     in N: the value of the same run in N (to round-off: the kN run scales the force there and
     back, which is not exact in binary)."""
     kilo = _actuator_in("kN", 1000.0, native_dir, tmp_path)
     crossings = {"actuator.tip_force_right_crossing": 0.5e-3,
                  "actuator.tip_force_left_crossing": -0.3e-3}
-    plain = _run(fmu_dir=native_dir, blocks="native")
-    in_kilo = _run(fmu_dir=native_dir, blocks="native", replace={"actuator": str(kilo)},
+    plain = _run(fmu_dir=loop_dir, blocks="native")
+    in_kilo = _run(fmu_dir=loop_dir, blocks="native", replace={"actuator": str(kilo)},
                    set=crossings)
     recorded = np.max(np.abs(in_kilo.result.signals["actuator.tip_force"]))
     assert recorded < 0.01  # the block's own numbers, in kN
@@ -181,7 +191,7 @@ def test_a_kN_actuator_gives_its_metrics_in_N(native_dir, tmp_path):
     assert np.array_equal(drawn["plant.theta"], in_kilo.result.signals["plant.theta"])
 
 
-def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, tmp_path):
+def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, loop_dir, tmp_path):
     """The free arm's theta declared in a unit without a base unit (connected to nothing, so
     the run goes): its metrics are None, a note names the signal, its unit and the metric's;
     metrics.json holds null and the note; the other metrics are as before."""
@@ -189,8 +199,8 @@ def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, tmp_p
 
     plant = _with_units(native_dir / "TimoshenkoArmC.fmu", tmp_path / "arm.fmu",
                         {"theta": "deg_unknown"}, '<Unit name="deg_unknown"/>')
-    plain = _run("free", fmu_dir=native_dir, blocks="native")
-    odd = simulate_system("free", fmu_dir=native_dir, blocks="native", stop_time=1.0,
+    plain = _run("free", fmu_dir=loop_dir, blocks="native")
+    odd = simulate_system("free", fmu_dir=loop_dir, blocks="native", stop_time=1.0,
                           replace={"plant": str(plant)}, out_dir=tmp_path / "run",
                           figures=False)
     for name in ("final_abs_error_rad", "max_abs_error_rad", "max_abs_error_last_half_rad",
@@ -222,6 +232,7 @@ def test_metric_signal_in_unconvertible_unit_is_null():
         return SimpleNamespace(name=name, baseUnit=base)
 
     md = SimpleNamespace(
+        modelName="arm", coSimulation=SimpleNamespace(modelIdentifier="Arm"),
         modelVariables=[SimpleNamespace(name="theta", unit="m", declaredType=None),
                         SimpleNamespace(name="gamma_tip", unit="mm", declaredType=None)],
         unitDefinitions=[unit("m", (0, 1, 0, 0, 0, 0, 0, 0)),
@@ -281,12 +292,12 @@ def test_kept_rows_are_bounded_and_every_nth():
     assert np.array_equal(unbounded.table(), rows) and unbounded.every == 1
 
 
-def test_a_long_runs_result_holds_every_nth_row(native_dir):
+def test_a_long_runs_result_holds_every_nth_row(loop_dir):
     """A result over its memory bound says so (a warning, signals_every) and keeps the
     last row; the metrics are those of the run with every row kept."""
-    full = _run(fmu_dir=native_dir, blocks="native", output_interval=STEP, keep_in_memory=None)
+    full = _run(fmu_dir=loop_dir, blocks="native", output_interval=STEP, keep_in_memory=None)
     with pytest.warns(RuntimeWarning, match="more signal rows than the result keeps"):
-        bounded = _run(fmu_dir=native_dir, blocks="native", output_interval=STEP,
+        bounded = _run(fmu_dir=loop_dir, blocks="native", output_interval=STEP,
                        keep_in_memory=200 * 8 * len(full.result.signals.dtype))
     every = bounded.result.signals_every
     assert every > 1 and bounded.result.rows == len(full.result.signals) == 1001
@@ -313,10 +324,10 @@ _RSS_SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.slow
-def test_memory_stays_flat_over_a_run_100_times_longer(native_dir, tmp_path):
+def test_memory_stays_flat_over_a_run_100_times_longer(loop_dir, tmp_path):
     """1000 s on the C twins (100 001 rows, ~50 MB of rows): the peak RSS grows by less than
     20 MB over that of the 10 s run, and signals.csv has every row."""
-    done = subprocess.run([sys.executable, "-c", _RSS_SCRIPT, str(native_dir),
+    done = subprocess.run([sys.executable, "-c", _RSS_SCRIPT, str(loop_dir),
                            str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stderr
