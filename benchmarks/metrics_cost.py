@@ -31,16 +31,18 @@ from orchestration.api import prepare_system
 from orchestration.systems import builtin_system
 fmu_dir, repeat = sys.argv[1], int(sys.argv[2])
 out = {}
-for blocks in ("python", "native"):
+for kind, blocks, files in (("python", "python", True), ("native", "native", True),
+                            ("native-memory", "native", False)):
     with prepare_system(builtin_system("paper", fmu_dir, 10.0), fmu_dir=fmu_dir,
                         blocks=blocks) as prepared, tempfile.TemporaryDirectory() as folder:
-        prepared.simulate(out_dir=folder, figures=False, overwrite=True)  # warm
+        where = dict(out_dir=folder, overwrite=True) if files else {}
+        prepared.simulate(figures=False, **where)  # warm
         times = []
         for _ in range(repeat):
             started = time.process_time()
-            prepared.simulate(out_dir=folder, figures=False, overwrite=True)
+            prepared.simulate(figures=False, **where)
             times.append(time.process_time() - started)
-        out[blocks] = times
+        out[kind] = times
 print(json.dumps(out))
 """
 
@@ -75,8 +77,9 @@ def main(argv=None) -> int:
         fmu_dirs = {name: Path(folder) / f"fmus-{name}" for name in checkouts}
         for name, checkout in checkouts.items():
             _build(checkout, fmu_dirs[name])
-        ratios: dict[str, list[float]] = {"python": [], "native": []}
-        medians: dict[str, dict[str, list[float]]] = {n: {"python": [], "native": []}
+        kinds = ("python", "native", "native-memory")
+        ratios: dict[str, list[float]] = {kind: [] for kind in kinds}
+        medians: dict[str, dict[str, list[float]]] = {n: {kind: [] for kind in kinds}
                                                       for n in checkouts}
         for round_ in range(args.rounds):
             order = ["old", "new"] if round_ % 2 == 0 else ["new", "old"]
