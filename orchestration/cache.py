@@ -35,6 +35,7 @@ import zipfile
 from pathlib import Path
 
 from . import manifest
+from .sandbox import remove_orphans
 from .ssp import SystemDescriptionError
 
 
@@ -222,7 +223,7 @@ def _new_private_folder() -> Path:
     """A new folder of this process for one FMU copy (mode 0700), in :func:`temporary_root`;
     the folders of processes that died are removed first."""
     root = temporary_root()
-    _remove_orphans(root)
+    remove_orphans(root, _PREFIX)
     folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))
     with _HELD_LOCK:
         _MADE.append(folder)
@@ -289,25 +290,3 @@ def remove_held() -> None:
 
 
 atexit.register(remove_held)
-
-
-def _remove_orphans(root: Path) -> None:
-    """Remove the FMU copies in ``root`` of this user's processes that no longer exist."""
-    for folder in root.glob(_PREFIX + "*"):
-        try:
-            pid = int(folder.name[len(_PREFIX):].split("-", 1)[0])
-            if folder.stat().st_uid != os.getuid() or pid == os.getpid() or _alive(pid):
-                continue
-        except (ValueError, OSError):
-            continue
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

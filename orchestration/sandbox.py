@@ -126,14 +126,16 @@ def archive_members(archive: zipfile.ZipFile) -> dict[PurePosixPath, zipfile.Zip
 def extraction_folder() -> Path:
     """A new private folder for one .ssp's extraction; folders left by processes that died
     (killed, crashed) are removed first."""
-    _remove_orphans()
+    remove_orphans(Path(tempfile.gettempdir()), _PREFIX)
     return Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-"))
 
 
-def _remove_orphans() -> None:
-    for folder in Path(tempfile.gettempdir()).glob(_PREFIX + "*"):
+def remove_orphans(root: Path, prefix: str) -> None:
+    """Remove the folders ``<prefix><pid>-*`` in ``root`` of this user's processes that no
+    longer exist (killed or crashed before they could remove their own)."""
+    for folder in root.glob(prefix + "*"):
         try:
-            pid = int(folder.name[len(_PREFIX):].split("-", 1)[0])
+            pid = int(folder.name[len(prefix):].split("-", 1)[0])
             if folder.stat().st_uid != os.getuid() or pid == os.getpid() or _alive(pid):
                 continue
         except (ValueError, OSError):
