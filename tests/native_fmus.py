@@ -3,6 +3,8 @@ pytest parameters, unpacking and repacking an FMU, and a standalone fmpy run wit
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -10,6 +12,8 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
 from fmus.native import NATIVE_BLOCKS
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: every registered native block, as pytest parameters
 NATIVE = tuple(NATIVE_BLOCKS)
@@ -48,3 +52,11 @@ def standalone_run(fmu: Path, stop_time: float = 2.0) -> np.ndarray:
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
     return simulate_fmu(str(fmu), stop_time=stop_time, step_size=step, output_interval=step,
                         input=input_signals(fmu, stop_time, step), output=outputs)
+
+
+def run_native_paper(fmus: Path, out: Path) -> subprocess.CompletedProcess:
+    """`timoshenko-cosim run paper --blocks native` for 10 ms from the FMU folder ``fmus``."""
+    return subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
+                           "native", "--fmu-dir", str(fmus), "--out", str(out), "--quiet",
+                           "--no-figures", "--stop-time", "0.01"], cwd=ROOT, capture_output=True,
+                          text=True)

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from native_fmus import run_native_paper
+
 ROOT = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native FMUs need gcc")
@@ -96,13 +98,6 @@ def _folder_with(native_dir: Path, tmp_path: Path, changed_twin: Path | None = N
     return out
 
 
-def _run_native(fmus: Path, out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
-                           "native", "--fmu-dir", str(fmus), "--out", str(out), "--quiet",
-                           "--no-figures", "--stop-time", "0.01"], cwd=ROOT, capture_output=True,
-                          text=True)
-
-
 def test_a_twin_built_from_another_version_of_its_block_is_refused(native_dir, tmp_path):
     """A twin whose interface is not its block's (here the arm's mass M starts at 4.5, not the
     Python block's): it would run the old block silently. Exit 2, naming the variable and the
@@ -121,7 +116,7 @@ def test_a_twin_built_from_another_version_of_its_block_is_refused(native_dir, t
                 root.find("ModelVariables/ScalarVariable[@name='M']/Real").set("start", "4.5")
                 data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
             copy.writestr(member, data)
-    done = _run_native(_folder_with(native_dir, tmp_path, changed), tmp_path / "r")
+    done = run_native_paper(_folder_with(native_dir, tmp_path, changed), tmp_path / "r")
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr
     assert "component 'plant' (TimoshenkoArm): its native twin" in done.stderr

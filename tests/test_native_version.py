@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
+from native_fmus import run_native_paper
 from fmus.native import NATIVE_BLOCKS, NativeBuildError, build_native, mirrored_digest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,13 +97,6 @@ def _folder(fmu_dir: Path, native_dir: Path, out: Path, *replaced: Path) -> Path
     return out
 
 
-def _run_native(fmus: Path, out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
-                           "native", "--fmu-dir", str(fmus), "--out", str(out), "--quiet",
-                           "--no-figures", "--stop-time", "0.01"], cwd=ROOT, capture_output=True,
-                          text=True)
-
-
 def test_each_twin_mirrors_its_block_as_the_sources_are_now(fmu_dir, native_dir):
     """The version each C adapter records is the code digest the Python build gives its block
     (read from the built Python FMU's entry module), and the twin FMU records it as its version.
@@ -132,7 +126,7 @@ def test_the_twin_of_a_changed_block_is_refused_naming_both_versions(
     block_version = _entry_digest(changed_actuator)
     assert block_version != twin_version
     fmus = _folder(fmu_dir, native_dir, tmp_path / "fmus", changed_actuator)
-    done = _run_native(fmus, tmp_path / "r")
+    done = run_native_paper(fmus, tmp_path / "r")
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr
     assert (f"component 'actuator' (FaultyActuator): its native twin {fmus / 'FaultyActuatorC.fmu'} "
@@ -169,7 +163,7 @@ def test_a_python_fmu_not_built_by_the_project_has_no_twin(fmu_dir, native_dir, 
             copy.writestr(member.replace(entry, "FaultyActuator_mine"),
                           b"FaultyActuator_mine" if member.endswith("slavemodule.txt") else data)
     fmus = _folder(fmu_dir, native_dir, tmp_path / "fmus", foreign)
-    done = _run_native(fmus, tmp_path / "r")
+    done = run_native_paper(fmus, tmp_path / "r")
     assert done.returncode == 2, done.stderr
     assert (f"cannot be known to mirror {fmus / 'FaultyActuator.fmu'}: that FMU records no version "
             "of FaultyActuator (its entry module 'FaultyActuator_mine' is not "
@@ -188,7 +182,7 @@ def test_file_times_do_not_decide_a_block_rebuilt_and_a_twin_touched_run(
         os.utime(twins[-1], (1e9, 1e9))
     assert _entry_digest(reverted_actuator) == _entry_digest(fmu_dir / "FaultyActuator.fmu")
     fmus = _folder(fmu_dir, native_dir, tmp_path / "fmus", reverted_actuator, *map(Path, twins))
-    done = _run_native(fmus, tmp_path / "r")
+    done = run_native_paper(fmus, tmp_path / "r")
     assert done.returncode == 0, done.stderr
     metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert set(metrics["run"]["components"].values()) == {"TimoshenkoArmC", "AdaptiveFTCC",
@@ -206,7 +200,7 @@ def test_a_twin_built_from_other_c_sources_is_refused(fmu_dir, native_dir, tmp_p
             copy.writestr(member, data + b"/* another core */\n"
                           if member == "sources/ftc_core.c" else data)
     fmus = _folder(fmu_dir, native_dir, tmp_path / "fmus", changed)
-    done = _run_native(fmus, tmp_path / "r")
+    done = run_native_paper(fmus, tmp_path / "r")
     assert done.returncode == 2, done.stderr
     assert (f"component 'controller' (AdaptiveFTC): its native twin {fmus / 'AdaptiveFTCC.fmu'} "
             f"was built from other C sources than those in {ROOT / 'native'}: its ftc_core.c "
