@@ -46,6 +46,7 @@ import contextlib
 import math
 import numbers
 import os
+import re
 import shutil
 import zipfile
 import zlib
@@ -803,6 +804,10 @@ def _relpath(target: Path, start: Path) -> str:
     return os.path.relpath(target, start)
 
 
+#: characters of an FMU's file name that are not kept in its entry of a written .ssp
+_URI_UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
+
+
 def write_ssp(system: SystemDescription, path: Path | str, *,
               compress_fmus: bool = True) -> Path:
     """Write ``system`` as a self-contained ``.ssp`` archive: ``SystemStructure.ssd`` plus the
@@ -814,10 +819,13 @@ def write_ssp(system: SystemDescription, path: Path | str, *,
     sources, entries = {}, {}  # component -> entry; entry -> FMU file
     for component in system.components:
         fmu = system.fmu_path(component).resolve()
-        entry, number = f"resources/{fmu.name}", 1
+        # the entry's name is a component source, an xs:anyURI: only characters that need no
+        # escaping (an FMU file called 'Act[1]%20.fmu' is stored as resources/Act_1__20.fmu)
+        stem = _URI_UNSAFE.sub("_", fmu.stem) or "fmu"
+        entry, number = f"resources/{stem}.fmu", 1
         while entries.get(entry, fmu) != fmu:
             number += 1
-            entry = f"resources/{fmu.stem}_{number}{fmu.suffix}"
+            entry = f"resources/{stem}_{number}.fmu"
         sources[component.name], entries[entry] = entry, fmu
     xml = to_xml(system, sources)
     with atomic_path(path) as partial, \

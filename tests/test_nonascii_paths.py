@@ -77,6 +77,20 @@ def test_fmu_files_with_odd_names_in_odd_folders(fmu_dir, tmp_path, plain):
     _assert_same_run(done, out, plain)
 
 
+def test_fmu_files_named_with_uri_characters_run_and_rerun(fmu_dir, tmp_path, plain):
+    """An FMU file named 'Act[1]%20.fmu': the run's system.ssp stores it under a name a
+    component source (xs:anyURI) can hold, and reruns as it ran (the old writer used the file's
+    name: the run ended with exit 2 after its rows, 'not a valid value of xs:anyURI')."""
+    replacement = tmp_path / "Act[1]%20 #x.fmu"
+    shutil.copy(fmu_dir / "FaultyActuator.fmu", replacement)
+    done, out = _run(tmp_path, "uri", tmp_path / "cache", tmp_path / "tmp", "paper",
+                     "--replace", f"actuator={replacement}", fmu_dir=fmu_dir)
+    _assert_same_run(done, out, plain)
+    again, rerun = _run(tmp_path, "rerun", tmp_path / "cache", tmp_path / "tmp",
+                        str(out / "system.ssp"), fmu_dir=fmu_dir)
+    _assert_same_run(again, rerun, plain)
+
+
 def test_an_odd_temporary_folder_falls_back_to_tmp_with_one_warning(fmu_dir, tmp_path, plain):
     """$TMPDIR and the cache both odd: the FMUs run from copies in /tmp, said once."""
     done, out = _run(tmp_path, "tmpdir", tmp_path / ODD / "cache", tmp_path / ODD / "tmp",
