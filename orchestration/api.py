@@ -473,10 +473,12 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                                              blocks=blocks)
         if out_dir is not None:
             from .figures import comparison_figure
+            from .figures.runs import in_documented_units
 
             out = Path(out_dir)
             with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
-                comparison_figure({label: r.result.signals for label, r in reports.items()},
+                comparison_figure({label: in_documented_units(r.result.signals, r.result.units)
+                                   for label, r in reports.items()},
                                   out / f"comparison.{figure_format}",
                                   theta_d=theta_desired(reports["proposed"].result.parameters),
                                   title=comparison_title({k: r.label for k, r in reports.items()}))

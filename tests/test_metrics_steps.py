@@ -191,6 +191,30 @@ def test_a_kN_actuator_gives_its_metrics_in_N(native_dir, loop_dir, tmp_path):
     assert np.array_equal(drawn["plant.theta"], in_kilo.result.signals["plant.theta"])
 
 
+def test_a_kN_run_read_back_from_its_folder_is_drawn_in_N(native_dir, loop_dir, tmp_path):
+    """`timoshenko-cosim figures FOLDER` and `figures --compare`: the units come from the
+    recorded system's FMUs (system.ssp), as the run's own figures had them (the old read-back
+    knew no units: the kN actuator's force drawn as 0.002 under an 'N' label)."""
+    from orchestration.figures import read_run
+    from orchestration.figures.runs import in_documented_units
+
+    kilo = _actuator_in("kN", 1000.0, native_dir, tmp_path)
+    crossings = {"actuator.tip_force_right_crossing": 0.5e-3,
+                 "actuator.tip_force_left_crossing": -0.3e-3}
+    plain = _run(fmu_dir=loop_dir, blocks="native", stop_time=0.5)
+    simulate_system("paper", fmu_dir=loop_dir, blocks="native", stop_time=0.5,
+                    replace={"actuator": str(kilo)}, set=crossings, out_dir=tmp_path / "kN",
+                    figures=False)
+    run = read_run(tmp_path / "kN")
+    assert run.units["actuator.tip_force"][:3] == ("N", 1000.0, 0.0)
+    drawn = in_documented_units(run.signals, run.units)
+    recorded = plain.result.signals
+    index = np.searchsorted(recorded["time"], run.signals["time"])
+    assert np.array_equal(recorded["time"][index], run.signals["time"])  # the same rows
+    assert np.allclose(drawn["actuator.tip_force"], recorded["actuator.tip_force"][index],
+                       rtol=1e-9, atol=1e-12)
+
+
 def test_a_unit_that_cannot_be_converted_gives_null_and_a_note(native_dir, loop_dir, tmp_path):
     """The free arm's theta declared in a unit without a base unit (connected to nothing, so
     the run goes): its metrics are None, a note names the signal, its unit and the metric's;

@@ -130,6 +130,7 @@ def _compare(args) -> list[Path]:
     from ..metrics import theta_desired
     from ..runlabel import comparison_title
     from . import comparison_figure, read_run  # the package's (as the API draws)
+    from .runs import in_documented_units
 
     runs = dict(_labelled(text) for text in args.folders)
     if len(runs) < 2:
@@ -143,7 +144,8 @@ def _compare(args) -> list[Path]:
     first = next(iter(recorded.values()))
     with hold_folder(path.parent, task="comparison figure", wait=args.wait_for_lock), \
             DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
-        return [comparison_figure({label: run.signals for label, run in recorded.items()}, path,
+        return [comparison_figure({label: in_documented_units(run.signals, run.units)
+                                   for label, run in recorded.items()}, path,
                                   theta_d=theta_desired(first.parameters),
                                   title=comparison_title({label: run.system
                                                           for label, run in recorded.items()}))]

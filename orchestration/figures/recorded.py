@@ -37,6 +37,9 @@ class RecordedRun:
     profiles: np.ndarray | None
     parameters: dict = field(default_factory=dict)         # component -> {name: value}
     profile_positions: dict = field(default_factory=dict)  # profile column -> indices j
+    #: column -> (unit, factor, offset, problem) of the columns the figures label with a unit,
+    #: from the recorded blocks' declared units (``metrics.documented_units``)
+    units: dict = field(default_factory=dict)
 
 
 def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
@@ -74,10 +77,11 @@ def read_run(run_dir) -> RecordedRun:
         raise NotARunFolder(f"{run_dir}: {what}")
     signals, profiles = load_run(run_dir)
     record = _run_record(run_dir)
-    parameters, positions = _recorded_system(run_dir, record.get("overrides", {}).get("map", {}))
+    parameters, positions, units = _recorded_system(
+        run_dir, record.get("overrides", {}).get("map", {}), signals.dtype.names or ())
     return RecordedRun(str(record.get("label", run_dir.name)), signals, profiles, parameters,
                        {c: p for c, p in positions.items()
-                        if profiles is not None and c in (profiles.dtype.names or ())})
+                        if profiles is not None and c in (profiles.dtype.names or ())}, units)
 
 
 def _run_record(run_dir: Path) -> dict:
@@ -89,17 +93,19 @@ def _run_record(run_dir: Path) -> dict:
     return record if isinstance(record, dict) else {}
 
 
-def _recorded_system(run_dir: Path, renames: dict) -> tuple[dict, dict]:
-    """(parameters under the system's names, profile column -> element indices) of the
-    folder's recorded system; ({}, {}) without one."""
+def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict]:
+    """(parameters under the system's names, profile column -> element indices, the units of
+    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them) of the
+    folder's recorded system; ({}, {}, {}) without one."""
     from ..checks import load_model_descriptions
+    from ..metrics import documented_units
     from ..replacement import parse_map
     from ..ssp import SystemDescriptionError, opened_system
 
     path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)
                  if (run_dir / name).is_file()), None)
     if path is None:
-        return {}, {}
+        return {}, {}, {}
     try:  # nothing runs: an older run's .ssd may name the FMUs' folder
         with opened_system(path, allow_external_fmus=True) as system:
             back = {component: {own: name for name, own in names.items()}
@@ -107,10 +113,11 @@ def _recorded_system(run_dir: Path, renames: dict) -> tuple[dict, dict]:
             parameters = {c.name: {back.get(c.name, {}).get(n, n): v
                                    for n, v in c.parameters.items()} for c in system.components}
             descriptions, _ = load_model_descriptions(system)
+            units = documented_units(columns, descriptions, system.units)
     except (SystemDescriptionError, ValueError, OSError) as error:
         warnings.warn(f"{path}: not read ({error}); the figures take theta_d = pi/3, s = 1 m")
-        return {}, {}
-    return parameters, _profile_positions(descriptions)
+        return {}, {}, {}
+    return parameters, _profile_positions(descriptions), units
 
 
 def _profile_positions(descriptions: dict) -> dict:
