@@ -188,12 +188,23 @@ class KeptRows:
     def __init__(self, width: int, limit: int | None, what: str):
         self.width, self.what = width, what
         self.capacity = None if limit is None else max(2, int(limit) // (8 * max(1, width)))
-        self.every = 1
-        self.recorded = 0        # rows recorded
+        self._every = 1
+        self._recorded = 0       # rows recorded, those in _buffer not counted yet
         self._data = np.zeros((min(1024, self.capacity or 1024), width))
         self._kept = 0
         self._last: np.ndarray | None = None
         self._buffer: list = []  # rows recorded from Python, added in a block
+
+    @property
+    def recorded(self) -> int:
+        """The rows recorded (kept or not)."""
+        return self._recorded + len(self._buffer)
+
+    @property
+    def every(self) -> int:
+        """Every how many-th row recorded is kept (1 while every row fits)."""
+        self._flush_buffer()  # the buffered rows may not fit
+        return self._every
 
     def add_row(self, row: list[float]) -> None:
         self._buffer.append(row)
@@ -216,12 +227,12 @@ class KeptRows:
             self._add(rows.reshape(-1, self.width))
 
     def _add(self, rows: np.ndarray) -> None:
-        first = self.recorded
-        self.recorded += len(rows)
+        first = self._recorded
+        self._recorded += len(rows)
         self._last = rows[-1].copy()
         while True:
-            offset = (-first) % self.every  # the first of these rows whose number is a multiple
-            taken = rows[offset::self.every]
+            offset = (-first) % self._every  # the first of these whose number is a multiple
+            taken = rows[offset::self._every]
             if self.capacity is None or self._kept + len(taken) <= self.capacity:
                 break
             self._thin()
@@ -237,7 +248,7 @@ class KeptRows:
 
     def _thin(self) -> None:
         """Keep every other kept row (those whose number is a multiple of 2 * every)."""
-        if self.every == 1:
+        if self._every == 1:
             import warnings
 
             warnings.warn(f"the run records more {self.what} rows than the result keeps in "
@@ -248,13 +259,13 @@ class KeptRows:
         half = self._data[:self._kept:2]
         self._kept = len(half)
         self._data[:self._kept] = half.copy()
-        self.every *= 2
+        self._every *= 2
 
     def table(self) -> np.ndarray:
         """The kept rows (and the last one recorded) as one C-ordered float64 array."""
         self._flush_buffer()
         kept = self._data[:self._kept]
-        if self.recorded and (self.recorded - 1) % self.every != 0:
+        if self._recorded and (self._recorded - 1) % self._every != 0:
             kept = np.concatenate([kept, self._last[None, :]])
         return np.ascontiguousarray(kept)
 

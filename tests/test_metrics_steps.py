@@ -313,6 +313,8 @@ def test_kept_rows_are_bounded_and_every_nth():
     unbounded = KeptRows(2, None, "signal")
     for row in rows.tolist():
         unbounded.add_row(row)
+        # counted as they come, also while they wait in the block added from Python
+        assert unbounded.recorded == row[0] + 1
     assert np.array_equal(unbounded.table(), rows) and unbounded.every == 1
 
 
