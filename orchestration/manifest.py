@@ -12,13 +12,14 @@ Files that are not in the manifest (``__pycache__`` written by the FMU's Python)
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import json
 import os
 import shutil
 from contextlib import contextmanager
 from pathlib import Path
 from stat import S_ISREG
+
+from .atomic import file_digest, write_atomic
 
 #: the manifest's file name inside an entry folder
 MANIFEST_FILE = ".timoshenko-cosim-manifest.json"
@@ -29,11 +30,7 @@ _VERSION = 1
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as file:
-        for chunk in iter(lambda: file.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
+    return file_digest(path)["sha256"]
 
 
 def describe(files: dict[str, Path]) -> dict:
@@ -65,10 +62,8 @@ def write_folder_manifest(folder: Path) -> None:
 
 
 def write_json(path: Path, content: dict) -> None:
-    """Write ``path`` atomically: a temporary file beside it, then a rename."""
-    partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
-    partial.write_text(json.dumps(content, indent=0))
-    os.replace(partial, path)
+    """Write ``path`` whole or not at all (``orchestration.atomic``)."""
+    write_atomic(path, json.dumps(content, indent=0))
 
 
 def read(path: Path) -> dict | None:
