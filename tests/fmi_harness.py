@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import atexit
 import itertools
+import os
 import shutil
 from ctypes import byref
 from pathlib import Path
@@ -231,6 +232,14 @@ _WITHOUT_TEARDOWN = (
     "sys.stdout.flush(); sys.stderr.flush()\n"
     "os._exit(code)\n"
 )
+
+
+def private_env(tmp_path: Path) -> dict[str, str]:
+    """This process's environment with a cache and a $TMPDIR of the test's own, below
+    ``tmp_path``, for a command run in a subprocess."""
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    return {**os.environ, "TIMOSHENKO_COSIM_CACHE": str(tmp_path / "cache"),
+            "TMPDIR": str(tmp_path / "tmp")}
 
 
 def module_command(module: str, *arguments) -> list[str]:

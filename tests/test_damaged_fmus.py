@@ -9,7 +9,6 @@ signal.
 
 from __future__ import annotations
 
-import os
 import signal
 import struct
 import subprocess
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from fmi_harness import module_command
+from fmi_harness import module_command, private_env
 from native_fmus import repack, unpack
 from orchestration.sharedlib import library_damage
 
@@ -26,12 +25,6 @@ ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = "binaries/linux64/FaultyActuator.so"
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF libraries")
-
-
-def _env(tmp_path: Path) -> dict[str, str]:
-    (tmp_path / "tmp").mkdir(exist_ok=True)
-    return {**os.environ, "TIMOSHENKO_COSIM_CACHE": str(tmp_path / "cache"),
-            "TMPDIR": str(tmp_path / "tmp")}
 
 
 def _damaged_actuator(fmu_dir: Path, tmp_path: Path, damage) -> Path:
@@ -54,7 +47,7 @@ def _run_replaced(fmu_dir: Path, tmp_path: Path, replacement: Path) -> subproces
         module_command("orchestration.cli", "run", "paper", "--stop-time", "0.02",
                        "--fmu-dir", fmu_dir, "--replace", f"actuator={replacement}",
                        "--out", tmp_path / "out", "--quiet", "--no-figures"),
-        cwd=ROOT, env=_env(tmp_path), capture_output=True, text=True, timeout=120)
+        cwd=ROOT, env=private_env(tmp_path), capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize("fraction", [0.6, 0.98])
@@ -151,7 +144,7 @@ def test_removing_the_cache_between_two_runs_of_loaded_fmus(fmu_dir, tmp_path):
     """The old code ran the FMUs from the cache: the second run's fmi2Instantiate of the
     pythonfmu blocks read their deleted resources/ and crashed (SIGSEGV)."""
     done = subprocess.run([sys.executable, "-c", _RUN_REMOVE_RUN, str(fmu_dir)], cwd=ROOT,
-                          env=_env(tmp_path), capture_output=True, text=True, timeout=120)
+                          env=private_env(tmp_path), capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, (done.returncode, done.stderr[-3000:])
     assert "same rows 3" in done.stdout  # 0, 10 and 20 ms
     assert not (tmp_path / "cache").exists()
@@ -191,7 +184,7 @@ def test_runs_while_the_cache_is_removed_again_and_again_do_not_crash(fmu_dir, t
     (each run extracts, checks, copies and loads its FMUs afresh): every run either succeeds
     or fails with a sentence; none kills the process."""
     done = subprocess.run([sys.executable, "-c", _CONCURRENT_REMOVAL, str(fmu_dir)], cwd=ROOT,
-                          env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+                          env=private_env(tmp_path), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, (done.returncode, done.stderr[-3000:])
     assert "Traceback" not in done.stderr
     runs = int(done.stdout.split()[1])
@@ -201,7 +194,7 @@ def test_runs_while_the_cache_is_removed_again_and_again_do_not_crash(fmu_dir, t
 
 
 def test_private_copies_are_removed_when_the_process_ends(fmu_dir, tmp_path):
-    env = _env(tmp_path)
+    env = private_env(tmp_path)
     done = subprocess.run(
         module_command("orchestration.cli", "run", "paper", "--stop-time", "0.01", "--fmu-dir",
                        fmu_dir, "--out", tmp_path / "out", "--quiet", "--no-figures"),

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from fmi_harness import module_command
+from fmi_harness import module_command, private_env
 from orchestration.stopping import DeferredInterrupt, Terminated, terminate_as_interrupt
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,16 +29,10 @@ TRACEBACK = "Traceback (most recent call last)"
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals")
 
 
-def _env(tmp_path: Path) -> dict[str, str]:
-    (tmp_path / "tmp").mkdir(exist_ok=True)
-    return {**os.environ, "TIMOSHENKO_COSIM_CACHE": str(tmp_path / "cache"),
-            "TMPDIR": str(tmp_path / "tmp")}
-
-
 def _start(tmp_path: Path, *arguments, new_session: bool = False) -> subprocess.Popen:
     return subprocess.Popen(module_command("orchestration.cli", *arguments), cwd=ROOT,
-                            env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=new_session)
+                            env=private_env(tmp_path), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=new_session)
 
 
 def _wait_for_rows(process: subprocess.Popen, table: Path, rows: int, timeout: float = 60):
@@ -176,7 +170,7 @@ def test_sigterm_stops_a_sweep_which_then_resumes(fmu_dir, tmp_path, whole_group
     assert 1 <= len(done_rows) < len(values)
     assert json.loads((out / "sweep.json").read_text())["remaining"] == len(values) - len(done_rows)
     again = subprocess.run(module_command("orchestration.cli", *arguments), cwd=ROOT,
-                           env=_env(tmp_path), capture_output=True, text=True, timeout=300)
+                           env=private_env(tmp_path), capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     header, *rows = _whole_rows(out / "results.csv")
     column = header.index("controller.k1")
