@@ -391,6 +391,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         metrics = {**result.metrics, "failed": result.error}
     if result.metrics_notes:
         metrics = {**metrics, "notes": list(result.metrics_notes)}
+    metrics = {**metrics, **result.run_notes()}  # unfed inputs, a termination request
     stopped, writing = None, SYSTEM_FILE
     try:
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them

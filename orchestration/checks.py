@@ -1,7 +1,8 @@
 """Check a system description against its FMUs' model descriptions before anything runs.
 
 Every problem is collected (unknown component or variable, wrong causality or type, unit
-mismatch, an input fed twice, an unconnected input the system gives no value, a missing or
+mismatch, an input fed twice, an unconnected input the system gives no value that declares no
+start value (one with a start value runs at it: :func:`unfed_inputs`), a missing or
 unreadable FMU or one without a binary for this platform, a parameter value of the wrong type
 or outside the range its model description declares) and reported together in one
 :class:`~orchestration.ssp.SystemDescriptionError`.
@@ -16,7 +17,7 @@ import zipfile
 from fmpy import platform, read_model_description, sharedLibraryExtension
 from fmpy.model_description import ModelDescription
 
-from .model_parameters import declared_range, model_parameters, range_text
+from .model_parameters import declared_range, model_parameters, range_text, start_value
 from .python_modules import SLAVE_MODULE_FILE
 from .ssp import SystemDescription, SystemDescriptionError
 from .suggest import listing, suggestion
@@ -204,12 +205,35 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
                                       table)
             if problem is not None:
                 problems.append(problem)
-        for variable in table.values():
-            if (variable.causality == "input" and (component.name, variable.name) not in fed
-                    and variable.name not in component.parameters):
-                problems.append(f"input {component.name}.{variable.name} is not connected and "
-                                "the system gives it no value")
+    for component, variable in _unfed(system, variables, fed):
+        if start_value(variable) is None:
+            problems.append(f"input {component}.{variable.name} is not connected, the system "
+                            "gives it no value and it declares no start value: connect it, "
+                            f"bind it in the system or give it one (--set "
+                            f"{component}.{variable.name}=VALUE)")
     return problems
+
+
+def _unfed(system: SystemDescription, variables: dict, fed) -> list:
+    """(component, variable) of every input that no connection feeds (``fed``: the connected
+    (component, input)s) and the system gives no value, in component and model order."""
+    return [(component.name, variable) for component in system.components
+            if component.name in variables
+            for variable in variables[component.name].values()
+            if variable.causality == "input" and (component.name, variable.name) not in fed
+            and variable.name not in component.parameters]
+
+
+def unfed_inputs(system: SystemDescription,
+                 descriptions: dict[str, ModelDescription]) -> list[str]:
+    """"component.input = start" of every input that no connection feeds and the system gives
+    no value, which runs at its declared start value (FMI 2.0 requires an input's start
+    value; one without is a problem of :func:`check_system`)."""
+    variables = {name: {v.name: v for v in md.modelVariables} for name, md in descriptions.items()}
+    fed = {(c.end_element, c.end_connector) for c in system.connections}
+    return [f"{component}.{variable.name} = {start_value(variable)!r}"
+            for component, variable in _unfed(system, variables, fed)
+            if start_value(variable) is not None]
 
 
 def checked_model_descriptions(system: SystemDescription) -> dict[str, ModelDescription]:

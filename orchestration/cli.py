@@ -171,6 +171,8 @@ def _cmd_run(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except SimulationError as error:
+        if error.result is not None:
+            _say_run_notes(error.result)
         print(f"partial results in {out}", file=sys.stderr)
         return _report_failure(error)
     except ValueError as error:
@@ -180,9 +182,23 @@ def _cmd_run(args) -> int:
         full = "the disk is full: " if error.errno == errno.ENOSPC else ""
         print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
         return 1
+    _say_run_notes(report.result)
     print(format_metrics(report.metrics, f"{report.label}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0
+
+
+def _say_run_notes(result) -> None:
+    """One line each on stdout: the inputs that ran at their start values, the block that
+    ended the run (``SimulationResult.run_notes``, in metrics.json too)."""
+    notes = result.run_notes()
+    if "unfed_inputs" in notes:
+        print("inputs fed by no connection and no value run at their start values: "
+              + ", ".join(notes["unfed_inputs"]))
+    if "terminated" in notes:
+        ended = notes["terminated"]
+        print(f"{ended['component']} asked to end the simulation (fmi2Terminated): the run "
+              f"ended at t = {ended['time']:.6g} s")
 
 
 def _cmd_compare(args) -> int:

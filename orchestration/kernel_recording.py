@@ -13,7 +13,8 @@ and its errors are bit for bit those of ``step_through``.
 It is used where that holds by construction (:func:`applicable`): the compiled executor, not
 timed, every profile point a signal point, a signal row at least every ``max_stretch`` steps
 (``step_through`` looks at the exchanged values where a stretch ends between rows), and every
-bounded exchanged value among the recorded signals (so that a row is all the envelope looks at).
+bounded exchanged value among the recorded signals (so that a row is all the envelope looks at),
+and no String output recorded (the kernel records numbers; a String row is read from Python).
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def applicable(run, loop, time_calls: bool, max_stretch: int) -> bool:
     return (isinstance(loop, CompiledExecutor) and not time_calls
             and settings.output_every <= max_stretch
             and settings.profile_every % settings.output_every == 0
-            and run.monitor.rows_are_enough())
+            and run.monitor.rows_are_enough()
+            and not run.recorder.has_text)  # a String row is read from Python
 
 
 def step_through_in_kernel(run, loop: CompiledExecutor, progress_bar, interrupt) -> None:

@@ -40,10 +40,11 @@ from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2Terminated
 
 from . import algorithm, kernel_recording
 from .block import Block, LoadedBlocks
-from .checks import binding_problem, checked_model_descriptions, read_description
+from .checks import binding_problem, checked_model_descriptions, read_description, unfed_inputs
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .metrics import Observation, documented_units, metric_signals, theta_desired
@@ -51,11 +52,13 @@ from .recording import Recorder, RecordingFailure, RecordingWriteError
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
 from .suggest import listing, suggestion
-from .stepping import (NonFiniteOutput, Plan, RealBatch, RecordingCallFailure, StepFailure,
-                       SteppingUnavailable, executor)
+from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallFailure,
+                       StepFailure, SteppingUnavailable, executor, value_kind)
 from .timegrid import step_count
 from .units import connection_maps
 
+#: the fmi2Status of a termination request's fmi2DoStep (fmi2Discard)
+_DISCARD = 2
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
@@ -127,6 +130,11 @@ class SimulationResult:
     rows       signal rows recorded (all in signals.csv); ``signals`` holds every
                ``signals_every``-th of them and the last (``recording.KeptRows``), as
                ``profiles`` every ``profiles_every``-th profile row
+    unfed_inputs  "component.input = start" of every input no connection feeds and the system
+               gives no value: it ran at its declared start value
+    terminated  None, or {"component": ..., "time": t} when a block asked to end the run
+               (fmi2DoStep from t returned fmi2Discard, fmi2Terminated true): the run ended
+               normally at t, its rows and metrics up to there
     """
 
     system: str
@@ -147,10 +155,24 @@ class SimulationResult:
     rows: int = 0
     signals_every: int = 1
     profiles_every: int = 1
+    unfed_inputs: list = field(default_factory=list)
+    terminated: dict | None = None
 
     @property
     def completed(self) -> bool:
         return self.error is None
+
+    def run_notes(self) -> dict:
+        """What metrics.json says of the run beyond its metrics (README "Running other FMUs"):
+        ``unfed_inputs`` ("component.input = start" of the inputs that ran at their start
+        value) and ``terminated`` ({"component", "time"}: the block that asked to end the run,
+        and when), each only where there is one."""
+        notes = {}
+        if self.unfed_inputs:
+            notes["unfed_inputs"] = list(self.unfed_inputs)
+        if self.terminated is not None:
+            notes["terminated"] = dict(self.terminated)
+        return notes
 
 
 @dataclass(frozen=True)
@@ -244,6 +266,7 @@ class RunSetup:
     bounds        signal -> envelope Bound
     schedule      the master algorithm's :class:`~orchestration.algorithm.Schedule`
     initial       the exchange at the start time (``initial_exchange``)
+    unfed         the inputs that run at their start value (``checks.unfed_inputs``)
     """
 
     descriptions: dict
@@ -251,6 +274,7 @@ class RunSetup:
     bounds: dict
     schedule: algorithm.Schedule
     initial: list
+    unfed: list = field(default_factory=list)
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
@@ -267,7 +291,8 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):
         initial = _schedule(schedules, settings.initial_exchange, effective, descriptions).exchange
-    return RunSetup(descriptions, maps, bounds, schedule, initial)
+    return RunSetup(descriptions, maps, bounds, schedule, initial,
+                    unfed_inputs(effective, descriptions))
 
 
 def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
@@ -345,6 +370,7 @@ class _Run:
         self.loading: str | None = None  # the component whose FMU is being loaded
         self.stepping: str | None = None
         self.call_times: list = []
+        self.terminated: dict | None = None  # the termination request that ended the run
         self.started = wallclock.perf_counter()
 
 
@@ -373,17 +399,35 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
             t0: float, step: float, observation: Observation | None = None) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
-    Block): its exchange and ``initial`` (the exchange at t0) as fmi2GetReal/SetReal batches,
-    ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step order."""
+    Block): its exchange and ``initial`` (the exchange at t0) as fmi2Get/Set<Kind> batches
+    (an entry's variables in one call per value kind, Real first, each kind in the entry's
+    order), ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step
+    order."""
     def batches(spec):
-        return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
-                          [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
-                for comp, kind, items in spec]
+        made = []
+        for comp, kind, items in spec:
+            variables = blocks[comp].variables
+            for value_kind, group in _by_value_kind(items, variables):
+                made.append(Batch(blocks[comp], kind, [v for v, _ in group],
+                                  [s for _, s in group],
+                                  [maps.get((comp, v)) for v, _ in group] if kind == "set"
+                                  else None, value_kind))
+        return made
 
     exchange = batches(schedule.exchange)
     initial_batches = exchange if initial is schedule.exchange else batches(initial)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation)
+
+
+def _by_value_kind(items: list, variables: dict) -> list:
+    """The (variable, slot) ``items`` of one exchange entry as [(value kind, items of it)],
+    in VALUE_KINDS order (all Real: the entry as it is)."""
+    kinds = [value_kind(variables[v]) for v, _ in items]
+    if all(kind == "Real" for kind in kinds):
+        return [("Real", items)]
+    return [(kind, [item for item, k in zip(items, kinds) if k == kind])
+            for kind in VALUE_KINDS if kind in kinds]
 
 
 def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
@@ -458,6 +502,26 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
         bar.close()
     if time_calls:
         run.call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
+
+
+def termination_request(error: BaseException, run: _Run) -> dict | None:
+    """{"component", "time"} when ``error`` is a block's request to end the run: its
+    fmi2DoStep from t_k returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) says
+    true (FMI 2.0 4.2.3); the run then ends normally at t_k (``run.time``), with what was
+    recorded up to there. None for anything else: a discard without the request (or an FMU
+    that cannot say) stays a failure."""
+    if not (isinstance(error, StepFailure) and error.function == "fmi2DoStep"
+            and error.status == _DISCARD):
+        return None
+    try:
+        requested = error.block.fmu.getBooleanStatus(fmi2Terminated)
+    except Exception:  # fmi2GetBooleanStatus not supported (or failing): no request
+        return None
+    if not requested:
+        return None
+    settings = run.settings
+    run.time = settings.start_time + error.k * settings.step
+    return {"component": error.block.name, "time": run.time}
 
 
 def failure_report(error: BaseException, run: _Run, effective: SystemDescription,
@@ -560,7 +624,8 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         call_times=run.call_times, metrics=metrics, metrics_notes=notes, units=units,
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
-        profiles_every=recorder.profiles_every if recorder is not None else 1)
+        profiles_every=recorder.profiles_every if recorder is not None else 1,
+        terminated=run.terminated)
 
 
 def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
@@ -634,13 +699,16 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             loaded.forget_all()
             raise
         except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
-            failure = failure_report(error, run, effective, setup.descriptions)
+            run.terminated = termination_request(error, run)
+            if run.terminated is None:
+                failure = failure_report(error, run, effective, setup.descriptions)
         finally:
             try:
                 failure = close_run(run, failure, loaded)  # the last rows flushed whole
             finally:
                 interrupt.restore()
         result = run_result(system, run, applied, failure)
+        result.unfed_inputs = list(setup.unfed)
     if failure is not None:
         failure.result = result
         raise failure

@@ -26,12 +26,23 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from .runfiles import PROFILES_FILE, SIGNALS_FILE
-from .stepping import raw_function
+from .stepping import VALUE_KINDS, raw_function, value_kind
 
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 _FLUSH_SECONDS = 0.5
 #: characters of rows collected at most before they are written (bounded memory, ~1 MB)
 _FLUSH_CHARACTERS = 2 ** 20
+
+
+def _quoted(text: str) -> str:
+    return '"' + text.replace('"', '""') + '"'
+
+
+#: the CSV cell of a recorded value by value kind (a String's value: its index in ``texts``)
+_CELLS = {"Real": lambda value, texts: repr(value),
+          "Integer": lambda value, texts: repr(int(value)),
+          "Boolean": lambda value, texts: "1" if value else "0",
+          "String": lambda value, texts: _quoted(texts[int(value)])}
 
 
 def _selected(column: str, patterns) -> bool:
@@ -40,10 +51,15 @@ def _selected(column: str, patterns) -> bool:
 
 @functools.lru_cache(maxsize=256)
 def _layout(md, component: str, patterns: tuple | None, min_profile: int):
-    """(the recorded signals, the recorded profiles {base: [(index, name), ...]}) of the Real
-    outputs of model description ``md`` (read once per file version, ``checks.read_description``)
-    as ``component``: an output array of more than ``min_profile`` elements is a profile."""
+    """(the recorded Real signals, the recorded profiles {base: [(index, name), ...]}, the
+    recorded outputs of the other kinds {value kind: [name, ...]} in VALUE_KINDS order) of
+    model description ``md`` (read once per file version, ``checks.read_description``) as
+    ``component``: a Real output array of more than ``min_profile`` elements is a profile."""
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    others = {kind: [v.name for v in md.modelVariables
+                     if v.causality == "output" and v.type != "Real" and value_kind(v) == kind
+                     and _selected(f"{component}.{v.name}", patterns)]
+              for kind in VALUE_KINDS if kind != "Real"}
     groups: dict[str, list[tuple[int, str]]] = {}
     for v in outputs:
         match = _ARRAY_ELEMENT.match(v.name)
@@ -55,7 +71,7 @@ def _layout(md, component: str, patterns: tuple | None, min_profile: int):
                 if _selected(f"{component}.{base}", patterns)}
     signals = [v.name for v in outputs
                if v.name not in in_profile and _selected(f"{component}.{v.name}", patterns)]
-    return signals, profiles
+    return signals, profiles, {kind: names for kind, names in others.items() if names}
 
 
 class RecordingFailure(Exception):
@@ -67,26 +83,34 @@ class RecordingFailure(Exception):
 
 
 class _Reader:
-    """Reads a fixed list of Real outputs of one block with one fmi2GetReal call."""
+    """Reads a fixed list of outputs of one value kind (``stepping.VALUE_KINDS``, default Real)
+    of one block with one fmi2Get<Kind> call."""
 
-    def __init__(self, block, names):
+    def __init__(self, block, names, kind: str = "Real"):
         self.block, self.n = block, len(names)
+        self.value_kind = VALUE_KINDS[kind]
         self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
-        self.values = (ctypes.c_double * self.n)()
-        self._get_real = raw_function(block.fmu, "fmi2GetReal")
+        self.values = (self.value_kind.c_type * self.n)()
+        self._get = raw_function(block.fmu, self.value_kind.get)
 
-    def read(self) -> list[float]:
-        fmu = self.block.fmu
+    def read(self) -> list:
+        """The values: Real and Integer as floats, a Boolean as 1.0 or 0.0, a String as str."""
+        fmu, function = self.block.fmu, self.value_kind.get
         try:
-            if self._get_real is None:
-                fmu.fmi2GetReal(fmu.component, self.vrs, self.n, self.values)  # raises on error
+            if self._get is None:
+                getattr(fmu, function)(fmu.component, self.vrs, self.n, self.values)  # raises
             else:
-                status = self._get_real(fmu.component, self.vrs, self.n, self.values)
+                status = self._get(fmu.component, self.vrs, self.n, self.values)
                 if status > 1:
-                    raise FMICallException(function="fmi2GetReal", status=status)
+                    raise FMICallException(function=function, status=status)
         except Exception as error:
             raise RecordingFailure(self.block, error) from error
-        return self.values[:]
+        code = self.value_kind.code
+        if code == 0:
+            return self.values[:]
+        if code == 3:  # copied now: the FMU's pointers are valid only until its next call
+            return [(v or b"").decode("utf-8", "replace") for v in self.values[:]]
+        return [float(v != 0) if code == 2 else float(v) for v in self.values[:]]
 
 
 class RecordingWriteError(Exception):
@@ -285,13 +309,16 @@ class Recorder:
         self.signal_columns: list[str] = []
         self.profile_columns: list[tuple[str, int]] = []   # (component.base, number of elements)
         self.positions: dict[str, np.ndarray] = {}
+        #: the value kind of each signal column ("Real", "Integer", "Boolean", "String")
+        self.signal_kinds: list[str] = []
         self._signal_readers, self._profile_readers = [], []
         for name, block in blocks.items():
-            signals, profiles = _layout(block.md, name, None if patterns is None
-                                        else tuple(patterns), min_profile)
-            if signals:
-                self._signal_readers.append(_Reader(block, signals))
-                self.signal_columns += [f"{name}.{s}" for s in signals]
+            signals, profiles, others = _layout(block.md, name, None if patterns is None
+                                                else tuple(patterns), min_profile)
+            for kind, names in ([("Real", signals)] if signals else []) + list(others.items()):
+                self._signal_readers.append(_Reader(block, names, kind))
+                self.signal_columns += [f"{name}.{s}" for s in names]
+                self.signal_kinds += [kind] * len(names)
             if profiles:
                 names = [n for items in profiles.values() for _, n in items]
                 self._profile_readers.append(_Reader(block, names))
@@ -303,6 +330,11 @@ class Recorder:
         self._signals = KeptRows(1 + len(self.signal_columns), keep_in_memory, "signal")
         self._profiles = KeptRows(1 + sum(n for _, n in self.profile_columns), keep_in_memory,
                                   "profile")
+        # a recorded row holds a String as the index of its text in _texts (a row is numbers)
+        self._texts: list[str] = []
+        self._text_index: dict[str, int] = {}
+        typed = any(kind != "Real" for kind in self.signal_kinds)
+        self._cells = ([_CELLS[kind] for kind in self.signal_kinds] if typed else None)
         self._signal_csv = self._profile_csv = None
         if out_dir is not None:
             out_dir = Path(out_dir)
@@ -320,11 +352,34 @@ class Recorder:
         """Record the signals at ``time``; returns the row [time, *signal_columns' values]."""
         row = [time]
         for reader in self._signal_readers:
-            row += reader.read()
+            if reader.value_kind.numeric:
+                row += reader.read()
+            else:
+                row += [self._text_number(text) for text in reader.read()]
         self._signals.add_row(row)
         if self._signal_csv is not None:
-            self._signal_csv.write(map(repr, row))
+            self._signal_csv.write(self._literals(row))
         return row
+
+    @property
+    def has_text(self) -> bool:
+        """Whether a String output is recorded (read from Python only, not by the kernel)."""
+        return "String" in self.signal_kinds
+
+    def _text_number(self, text: str) -> float:
+        number = self._text_index.get(text)
+        if number is None:
+            number = self._text_index[text] = len(self._texts)
+            self._texts.append(text)
+        return float(number)
+
+    def _literals(self, row):
+        """The CSV cells of a recorded row: a Real as repr, an Integer or Enumeration as an
+        integer, a Boolean as 1 or 0, a String as its quoted text."""
+        if self._cells is None:
+            return map(repr, row)
+        return [repr(row[0])] + [cell(value, self._texts)
+                                 for cell, value in zip(self._cells, row[1:])]
 
     @property
     def rows(self) -> int:
@@ -358,7 +413,7 @@ class Recorder:
         [time, *signal_columns' values] as :meth:`record_signals` reads them."""
         self._signals.add_rows(rows)
         if self._signal_csv is not None:
-            self._signal_csv.write_rows(map(repr, row) for row in rows.tolist())
+            self._signal_csv.write_rows(self._literals(row) for row in rows.tolist())
 
     def add_profile_rows(self, rows: np.ndarray) -> None:
         """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
@@ -398,9 +453,21 @@ class Recorder:
 
     def arrays(self):
         """(signals, profiles, positions) as structured arrays (profiles None if none)."""
-        dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
-        # every field is a float64: the rows as one 2-D array, viewed as records
-        signals = self._signals.table().view(dtype).reshape(-1)
+        table = self._signals.table()
+        if not self.has_text:
+            dtype = np.dtype([("time", np.float64)] + [(c, np.float64) for c in self.signal_columns])
+            # every field is a float64: the rows as one 2-D array, viewed as records
+            signals = table.view(dtype).reshape(-1)
+        else:  # a String column holds its texts (object), the others float64 as always
+            dtype = np.dtype([("time", np.float64)] + [
+                (c, object if kind == "String" else np.float64)
+                for c, kind in zip(self.signal_columns, self.signal_kinds)])
+            signals = np.zeros(len(table), dtype=dtype)
+            signals["time"] = table[:, 0]
+            for i, (column, kind) in enumerate(zip(self.signal_columns, self.signal_kinds)):
+                values = table[:, 1 + i]
+                signals[column] = ([self._texts[int(v)] for v in values] if kind == "String"
+                                   else values)
         profiles = None
         if self.profile_columns:
             pdtype = [("time", np.float64)] + [(c, np.float64, (n,)) for c, n in self.profile_columns]

@@ -45,12 +45,23 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 #include "fmi2FunctionTypes.h"
 
 #define COSIM_GET_REAL 0
 #define COSIM_SET_REAL 1
+
+/* The value kind of a batch (orchestration/stepping.py VALUE_KINDS): Real values go through
+ * `values`; the others through `typed`, numbers converted to and from the double store (an
+ * FMI 2.0 Integer is exact in a double, a Boolean is 1.0 or 0.0), Strings copied into a store
+ * of their own (the FMU's pointers are valid only until its next call). */
+#define COSIM_KIND_REAL 0
+#define COSIM_KIND_INTEGER 1
+#define COSIM_KIND_BOOLEAN 2
+#define COSIM_KIND_STRING 3
 
 #define COSIM_PHASE_EXCHANGE 1
 #define COSIM_PHASE_DO_STEP 2
@@ -60,7 +71,7 @@
 /* the accumulators of one observed signal (orchestration/metrics.py ACCUMULATORS) */
 #define COSIM_ACCUMULATORS 7
 
-/* One fmi2GetReal or fmi2SetReal call of the exchange schedule. */
+/* One fmi2Get<Kind> or fmi2Set<Kind> call of the exchange schedule. */
 typedef struct {
     int kind;                          /* COSIM_GET_REAL or COSIM_SET_REAL */
     fmi2Component component;
@@ -73,6 +84,9 @@ typedef struct {
     const int *transformed;            /* n_transformed indices into values */
     const double *factors;             /* their factors */
     const double *offsets;             /* their offsets */
+    int value_kind;                    /* COSIM_KIND_* */
+    void *typed;                       /* not Real: n fmi2Integer, fmi2Boolean or fmi2String */
+    char **strings;                    /* String: the String store, by slot (malloc'd copies) */
 } cosim_batch;
 
 /* The fmi2DoStep of one block. */
@@ -199,10 +213,78 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     uint64_t direct = 0;
     for (int b = 0; b < n_batches && b < 64; b++) {
         const cosim_batch *batch = &batches[b];
-        if ((batch->kind == COSIM_GET_REAL || batch->n_transformed == 0) && consecutive(batch))
+        if (batch->value_kind == COSIM_KIND_REAL
+            && (batch->kind == COSIM_GET_REAL || batch->n_transformed == 0) && consecutive(batch))
             direct |= (uint64_t)1 << b;
     }
     return direct;
+}
+
+/* A get of a batch that is not Real: the values into dest[index[i]] (the store and the slots,
+ * or a recording row and its columns); a String's copied into batch->strings[index[i]]. */
+static fmi2Status typed_get(const cosim_batch *batch, double *dest, const int *index)
+{
+    const size_t n = batch->n;
+    fmi2Status status;
+    if (batch->value_kind == COSIM_KIND_STRING) {
+        fmi2String *got = batch->typed;
+        status = ((fmi2GetStringTYPE *)batch->function)(batch->component, batch->vrs, n, got);
+        if (status > fmi2Warning)
+            return status;
+        for (size_t i = 0; i < n; i++) {
+            const char *text = got[i] ? got[i] : "";
+            const size_t size = strlen(text) + 1;
+            char *copy = realloc(batch->strings[index[i]], size);
+            if (copy == NULL)
+                return fmi2Fatal; /* out of memory: the run cannot go on */
+            memcpy(copy, text, size);
+            batch->strings[index[i]] = copy;
+        }
+        return status;
+    }
+    fmi2Integer *got = batch->typed; /* fmi2Boolean is an int as fmi2Integer */
+    if (batch->value_kind == COSIM_KIND_BOOLEAN) {
+        status = ((fmi2GetBooleanTYPE *)batch->function)(batch->component, batch->vrs, n, got);
+        for (size_t i = 0; status <= fmi2Warning && i < n; i++)
+            dest[index[i]] = got[i] != 0;
+    } else {
+        status = ((fmi2GetIntegerTYPE *)batch->function)(batch->component, batch->vrs, n, got);
+        for (size_t i = 0; status <= fmi2Warning && i < n; i++)
+            dest[index[i]] = (double)got[i];
+    }
+    return status;
+}
+
+/* A set of a batch that is not Real, from the store (a Boolean true for any non-zero value;
+ * a String slot never got: ""). */
+static fmi2Status typed_set(const cosim_batch *batch, const double *store)
+{
+    const size_t n = batch->n;
+    const int *slots = batch->slots;
+    if (batch->value_kind == COSIM_KIND_STRING) {
+        fmi2String *to = batch->typed;
+        for (size_t i = 0; i < n; i++)
+            to[i] = batch->strings[slots[i]] ? batch->strings[slots[i]] : "";
+        return ((fmi2SetStringTYPE *)batch->function)(batch->component, batch->vrs, n, to);
+    }
+    fmi2Integer *to = batch->typed;
+    if (batch->value_kind == COSIM_KIND_BOOLEAN) {
+        for (size_t i = 0; i < n; i++)
+            to[i] = store[slots[i]] != 0.0;
+        return ((fmi2SetBooleanTYPE *)batch->function)(batch->component, batch->vrs, n, to);
+    }
+    for (size_t i = 0; i < n; i++)
+        to[i] = (fmi2Integer)store[slots[i]];
+    return ((fmi2SetIntegerTYPE *)batch->function)(batch->component, batch->vrs, n, to);
+}
+
+/* Free the n copies of a String store (and empty it). */
+void cosim_free_strings(char **strings, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        free(strings[i]);
+        strings[i] = NULL;
+    }
 }
 
 /* The observed signals' values at t_k (its taps read first) added to the accumulators: per
@@ -266,7 +348,10 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
         const int *slots = batch->slots;
         const long long started = call_ns ? now_ns() : 0;
         fmi2Status status;
-        if (batch->kind == COSIM_GET_REAL) {
+        if (batch->value_kind != COSIM_KIND_REAL) {
+            status = batch->kind == COSIM_GET_REAL ? typed_get(batch, store, slots)
+                                                   : typed_set(batch, store);
+        } else if (batch->kind == COSIM_GET_REAL) {
             status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
             if (status <= fmi2Warning) {
                 if (!all_finite(values, n)) {
@@ -365,7 +450,8 @@ static uint64_t direct_columns(const cosim_recording *recordings, int n_recordin
     int j = 0;
     for (int r = 0; r < n_recordings; r++) {
         for (int b = 0; b < recordings[r].n_batches; b++, j++) {
-            if (j < 64 && consecutive(&recordings[r].batches[b]))
+            if (j < 64 && recordings[r].batches[b].value_kind == COSIM_KIND_REAL
+                && consecutive(&recordings[r].batches[b]))
                 direct |= (uint64_t)1 << j;
         }
     }
@@ -389,6 +475,12 @@ static int record(cosim_recording *recordings, int n_recordings, uint64_t direct
         row[0] = t0 + (double)k * step;
         for (int b = 0; b < rec->n_batches; b++, j++) {
             const cosim_batch *batch = &rec->batches[b];
+            if (batch->value_kind != COSIM_KIND_REAL) { /* numbers only: no String here */
+                const fmi2Status status = typed_get(batch, row, batch->slots);
+                if (status > fmi2Warning)
+                    return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
+                continue;
+            }
             const int in_place = j < 64 && (direct >> j & 1);
             const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(
                 batch->component, batch->vrs, batch->n,

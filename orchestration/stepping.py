@@ -35,6 +35,8 @@ import subprocess
 import sys
 import tempfile
 import warnings
+import weakref
+from dataclasses import dataclass
 from time import perf_counter_ns as wallclock_ns
 from pathlib import Path
 
@@ -108,36 +110,81 @@ def raw_function(fmu, name: str):
     return raw[name]
 
 
-class RealBatch:
-    """One fmi2GetReal or fmi2SetReal call of the exchange schedule on a block.
+@dataclass(frozen=True)
+class ValueKind:
+    """What one kind of value is to the exchange: the FMI functions that get and set it, the C
+    type of their value arrays, and its code in the kernel (``stepping.c`` COSIM_KIND_*).
 
-    block  the master's block (``name``, ``variables`` by name, ``fmu`` an fmpy FMU2Slave)
-    kind   "get" (outputs into the value slots) or "set" (slots into inputs)
-    names  the block's variables, in call order
-    slots  the value slot of each variable
-    maps   "set" only: per variable None, or the (factor, offset) of its connection: the input
-           gets factor * slot + offset (a transformation or unit conversion, see ``units.py``)
+    Numbers (every kind but String) live in the float64 value store: an FMI 2.0 Integer
+    (int32) and a Boolean (0 or 1) are exact there. Strings live in a store of their own,
+    copied out of the FMU (its pointer is valid only until its next call). An FMI 3.0 kind is
+    one more entry here (its functions, its C type) and one more case in the kernel.
+    """
+
+    name: str
+    code: int
+    get: str
+    set: str
+    c_type: type
+
+    @property
+    def numeric(self) -> bool:
+        return self.c_type is not ctypes.c_char_p
+
+
+#: the FMI 2.0 value kinds by the master's name (an Enumeration is exchanged as an Integer)
+VALUE_KINDS = {kind.name: kind for kind in (
+    ValueKind("Real", 0, "fmi2GetReal", "fmi2SetReal", ctypes.c_double),
+    ValueKind("Integer", 1, "fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
+    ValueKind("Boolean", 2, "fmi2GetBoolean", "fmi2SetBoolean", ctypes.c_int),
+    ValueKind("String", 3, "fmi2GetString", "fmi2SetString", ctypes.c_char_p))}
+
+
+def value_kind(variable) -> str:
+    """The value kind (:data:`VALUE_KINDS`) of a model description's variable."""
+    return "Integer" if variable.type == "Enumeration" else variable.type
+
+
+class Batch:
+    """One fmi2Get<Kind> or fmi2Set<Kind> call of the exchange schedule on a block: every
+    variable of a batch has its one value kind.
+
+    block       the master's block (``name``, ``variables`` by name, ``fmu`` an fmpy FMU2Slave)
+    kind        "get" (outputs into the value slots) or "set" (slots into inputs)
+    names       the block's variables, in call order
+    slots       the value slot of each variable
+    maps        "set" only: per variable None, or the (factor, offset) of its connection: the
+                input gets factor * slot + offset (a transformation or unit conversion, see
+                ``units.py``; Real values only)
+    value_kind  the name of its :class:`ValueKind` (default "Real")
 
     ``transformed`` lists (index, factor, offset) of the mapped variables, None when there is
     none: an unmapped value is copied without arithmetic, so a batch without maps does exactly
     what it did before maps existed.
     """
 
-    def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None):
+    def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None,
+                 value_kind: str = "Real"):
         self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
         n = len(names)
         self.n = n
+        self.value_kind = VALUE_KINDS[value_kind]
         self.vrs = (ctypes.c_uint * n)(*[block.variables[x].valueReference for x in names])
-        self.values = (ctypes.c_double * n)()
-        self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
+        self.values = (self.value_kind.c_type * n)()
+        self.function_name = self.value_kind.get if kind == "get" else self.value_kind.set
         self.function = raw_function(block.fmu, self.function_name)
         if maps is not None and kind != "set":
             raise ValueError("only a set batch maps its values")
         self.transformed = [(i, float(m[0]), float(m[1])) for i, m in enumerate(maps or ())
                             if m is not None] or None
+        if self.transformed is not None and value_kind != "Real":
+            raise ValueError(f"only Real values are mapped, not {value_kind}")
 
-    def call(self, store, k: int) -> None:
-        """The call at step k on ``store`` (indexable by slot)."""
+    def call(self, store, k: int, strings=None) -> None:
+        """The call at step k on ``store`` (indexable by slot; ``strings``: the String
+        values by slot, for a String batch)."""
+        if self.value_kind.code:
+            return self._call_typed(store, k, strings)
         values, component = self.values, self.block.fmu.component
         if self.kind == "get":
             status = self.function(component, self.vrs, self.n, values)
@@ -160,12 +207,39 @@ class RealBatch:
             if status > 1:
                 raise StepFailure(self.block, self.function_name, status, k)
 
+    def _call_typed(self, store, k: int, strings) -> None:
+        """:meth:`call` of an Integer, Boolean or String batch: as stepping.c's typed_call (a
+        Boolean is 1.0 or 0.0 in the store, any non-zero value of it true)."""
+        values, component, code = self.values, self.block.fmu.component, self.value_kind.code
+        if self.kind == "get":
+            status = self.function(component, self.vrs, self.n, values)
+            if status > 1:
+                raise StepFailure(self.block, self.function_name, status, k)
+            received = values[:]  # a String's bytes copied: the FMU's pointer is short-lived
+            if code == 3:
+                for slot, value in zip(self.slots, received):
+                    strings[slot] = value if value is not None else b""
+            else:
+                for slot, value in zip(self.slots, received):
+                    store[slot] = float(value != 0) if code == 2 else float(value)
+        else:
+            for i, slot in enumerate(self.slots):
+                values[i] = (strings[slot] if code == 3 else
+                             int(store[slot] != 0.0) if code == 2 else int(store[slot]))
+            status = self.function(component, self.vrs, self.n, values)
+            if status > 1:
+                raise StepFailure(self.block, self.function_name, status, k)
+
+
+#: a batch of Real values (a :class:`Batch` of its default kind)
+RealBatch = Batch
+
 
 class Plan:
     """What one communication step does: the exchange schedules and the blocks to step.
 
-    schedule          RealBatch list of the exchange at every t_k, k >= 1
-    initial_schedule  RealBatch list of the exchange at t_0
+    schedule          Batch list of the exchange at every t_k, k >= 1
+    initial_schedule  Batch list of the exchange at t_0
     blocks            the blocks, in the order their fmi2DoStep is called
     n_slots           number of value slots (one per connected output)
     t0, step          start time and communication step H [s]
@@ -196,7 +270,7 @@ class Sources:
 def observed_sources(columns: list[str], schedule: list, blocks: dict,
                      gets_last: bool = False) -> Sources:
     """The sources of the signals ``columns`` ("component.variable") after the exchange
-    ``schedule`` (RealBatch list): a value's slot in the store where no input it depends on
+    ``schedule`` (Batch list): a value's slot in the store where no input it depends on
     (the model description's output dependencies, all inputs where undeclared) is set after
     the exchange's last read of it (the block's output is then the one a recording reads after
     the exchange: the same value); ``gets_last``: every read comes after its block's sets (the
@@ -264,6 +338,7 @@ class PythonExecutor:
     def __init__(self, plan: Plan, timed: bool = False):
         self.plan = plan
         self.store = [0.0] * plan.n_slots
+        self.strings = [b""] * plan.n_slots  # the String slots' values (bytes)
         missing = [b for b in plan.schedule + plan.initial_schedule if b.function is None]
         if missing:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
@@ -275,7 +350,7 @@ class PythonExecutor:
 
     def exchange(self, k: int) -> None:
         for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
-            batch.call(self.store, k)
+            batch.call(self.store, k, self.strings)
         if self._observer is not None:
             self._observer.observe(k, self.store)
 
@@ -298,7 +373,7 @@ class PythonExecutor:
         call_ns = self._call_ns
         for b, batch in batches:
             started = wallclock_ns() if call_ns is not None else 0
-            batch.call(self.store, k)
+            batch.call(self.store, k, self.strings)
             if call_ns is not None:
                 call_ns[b] += wallclock_ns() - started
 
@@ -370,7 +445,27 @@ class _Batch(ctypes.Structure):
                 ("values", ctypes.POINTER(ctypes.c_double)), ("n_transformed", ctypes.c_size_t),
                 ("transformed", ctypes.POINTER(ctypes.c_int)),
                 ("factors", ctypes.POINTER(ctypes.c_double)),
-                ("offsets", ctypes.POINTER(ctypes.c_double))]
+                ("offsets", ctypes.POINTER(ctypes.c_double)),
+                ("value_kind", ctypes.c_int), ("typed", ctypes.c_void_p),
+                ("strings", ctypes.c_void_p)]
+
+
+def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, factors=None,
+                  offsets=None, strings=None) -> "_Batch":
+    """The kernel's cosim_batch of ``batch`` (a :class:`Batch`, or a recording's reader with
+    its ``value_kind``, ``vrs``, ``values``), a get or a set: ``function`` the address of its
+    FMI function,
+    ``slots`` the slot (or column) array, the maps, ``strings`` the String store."""
+    real = batch.value_kind.code == 0
+    return _Batch(_GET_REAL if get else _SET_REAL, batch.block.fmu.component,
+                  function, batch.n, ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
+                  ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
+                  ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)) if real
+                  else _pointer(None, ctypes.c_double), m,
+                  _pointer(indices, ctypes.c_int), _pointer(factors, ctypes.c_double),
+                  _pointer(offsets, ctypes.c_double), batch.value_kind.code,
+                  None if real else ctypes.cast(batch.values, ctypes.c_void_p).value,
+                  None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value)
 
 
 class _Stepper(ctypes.Structure):
@@ -421,16 +516,13 @@ class KernelRecording:
         keep, structs = [], (_Batch * max(1, len(self.readers)))()
         column = 1
         for i, reader in enumerate(self.readers):
+            if not reader.value_kind.numeric:
+                raise ValueError(f"the kernel records numbers only, not {reader.value_kind.name}")
             columns = (ctypes.c_int * reader.n)(*range(column, column + reader.n))
             column += reader.n
             keep.append(columns)
-            structs[i] = _Batch(_GET_REAL, reader.block.fmu.component,
-                                _address(reader.block, "fmi2GetReal"), reader.n,
-                                ctypes.cast(reader.vrs, ctypes.POINTER(ctypes.c_uint)),
-                                ctypes.cast(columns, ctypes.POINTER(ctypes.c_int)),
-                                ctypes.cast(reader.values, ctypes.POINTER(ctypes.c_double)), 0,
-                                _pointer(None, ctypes.c_int), _pointer(None, ctypes.c_double),
-                                _pointer(None, ctypes.c_double))
+            structs[i] = _batch_struct(reader, True,
+                                       _address(reader.block, reader.value_kind.get), columns)
         self._keep, self._batches = keep, structs
         if bounds is not None:
             self._bounds = [np.ascontiguousarray(b, dtype=np.float64) for b in bounds]
@@ -461,6 +553,9 @@ class CompiledExecutor:
         self._record_c, self._advance_recording_c = (library.cosim_record,
                                                      library.cosim_advance_recording)
         self.store = (ctypes.c_double * max(1, plan.n_slots))()
+        # the String slots' values: copies the kernel makes (malloc), freed with the executor
+        self.strings = (ctypes.c_void_p * max(1, plan.n_slots))()
+        weakref.finalize(self, library.cosim_free_strings, self.strings, len(self.strings))
         self._schedule, self._schedule_n = self._batches(plan.schedule)
         self._initial, self._initial_n = self._batches(plan.initial_schedule)
         self._steppers = (_Stepper * len(plan.blocks))(
@@ -519,14 +614,9 @@ class CompiledExecutor:
             factors = (ctypes.c_double * m)(*[t[1] for t in transformed]) if m else None
             offsets = (ctypes.c_double * m)(*[t[2] for t in transformed]) if m else None
             keep += [slots, indices, factors, offsets]
-            structs[i] = _Batch(_GET_REAL if batch.kind == "get" else _SET_REAL,
-                                batch.block.fmu.component,
-                                _address(batch.block, batch.function_name), batch.n,
-                                ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
-                                ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
-                                ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)), m,
-                                _pointer(indices, ctypes.c_int), _pointer(factors, ctypes.c_double),
-                                _pointer(offsets, ctypes.c_double))
+            structs[i] = _batch_struct(batch, batch.kind == "get",
+                                       _address(batch.block, batch.function_name), slots, m,
+                                       indices, factors, offsets, self.strings)
         structs._keep = keep
         return structs, len(schedule)
 
@@ -744,6 +834,8 @@ def load_kernel() -> ctypes.CDLL:
             raise SteppingUnavailable(f"{path}: struct {struct.__name__} has "
                                       f"{library.cosim_struct_size(which)} bytes in C, "
                                       f"{ctypes.sizeof(struct)} in ctypes")
+    library.cosim_free_strings.argtypes = [ctypes.c_void_p, ctypes.c_size_t]
+    library.cosim_free_strings.restype = None
     library.cosim_exchange.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
                                        ctypes.POINTER(ctypes.c_double), ctypes.c_longlong,
                                        ctypes.POINTER(_Outcome), ctypes.POINTER(ctypes.c_longlong)]

@@ -4,6 +4,7 @@ once before anything runs."""
 from __future__ import annotations
 
 import pytest
+from fmpy import read_model_description
 
 from orchestration import SystemDescriptionError, simulate
 from orchestration.ssp import Connection
@@ -37,8 +38,14 @@ def test_unit_and_causality_mismatches_are_reported(fmu_dir):
     assert "plant.tip_force_disturbance is fed twice" not in text
 
 
-def test_unconnected_input_without_value_is_reported(fmu_dir):
+def test_unconnected_input_without_value_runs_at_its_start_value(fmu_dir):
+    """An input no connection feeds and the system gives no value runs at the start value its
+    model description declares (the refusal of one without: tests/test_unfed_inputs.py)."""
     system = builtin_system("free", fmu_dir)
     del system.component("plant").parameters["hub_torque"]
-    with pytest.raises(SystemDescriptionError, match="plant.hub_torque is not connected"):
-        simulate(system, stop_time=0.1)
+    plant = read_model_description(str(system.fmu_path(system.component("plant"))),
+                                   validate=False)
+    (hub_torque,) = [v for v in plant.modelVariables if v.name == "hub_torque"]
+    result = simulate(system, stop_time=0.01)
+    assert result.completed
+    assert result.unfed_inputs == [f"plant.hub_torque = {float(hub_torque.start)!r}"]

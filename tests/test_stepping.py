@@ -14,7 +14,7 @@ from orchestration.api import simulate_system
 from orchestration.master import SimulationError
 from orchestration.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
                                     PythonExecutor, RealBatch, StepFailure, SteppingUnavailable,
-                                    executor, load_kernel)
+                                    VALUE_KINDS, executor, load_kernel)
 
 try:
     load_kernel()
@@ -228,7 +228,7 @@ def test_the_kernel_records_each_value_in_its_column(b_columns):
 
     def reader(block, n):
         return SimpleNamespace(block=block, vrs=(ctypes.c_uint * n)(*range(n)), n=n,
-                               values=(ctypes.c_double * n)())
+                               values=(ctypes.c_double * n)(), value_kind=VALUE_KINDS["Real"])
 
     recording = KernelRecording([reader(b, 2), reader(a, 1)], every=2, k_last=5, capacity=8)
     recording._keep[0][0], recording._keep[0][1] = b_columns  # b's columns, as given
