@@ -734,6 +734,8 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
             typed = etree.SubElement(connector, _q("ssc", variable.type))
             if variable.type == "Real" and variable.unit:
                 typed.set("unit", variable.unit)
+            if variable.type == "Enumeration":  # SSP 1.0 requires the enumeration's name
+                typed.set("name", getattr(variable.declaredType, "name", None) or variable.name)
         if component.parameters:
             bindings = etree.SubElement(xcomponent, _q("ssd", "ParameterBindings"))
             binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
