@@ -37,6 +37,8 @@ VARIABLES = [
     ("prefix", "String", "parameter", "> "),
     ("u_enum", "Enumeration", "input", 2), ("y_enum", "Enumeration", "output", None),
 ]
+#: every input's start value (TypesAll.c defaults): bound in a system, no input is unfed
+STARTS = {name: start for name, _, causality, start in VARIABLES if causality == "input"}
 #: output -> the input it depends on directly (None: on none, a state)
 FEEDTHROUGH = {"y_real": "u_real", "clock": None, "y_int": "u_int", "steps": None,
                "y_bool": "u_bool", "y_str": "u_str", "y_enum": "u_enum"}

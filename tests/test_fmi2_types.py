@@ -57,8 +57,8 @@ def expected_chain(n_rows: int, gain=2.0, u_real=1.5, u_int=3, offset=1, u_bool=
 
 @pytest.mark.parametrize("stepping", STEPPINGS)
 def test_every_type_is_recorded_and_connected(fmu, tmp_path, stepping):
-    result = simulate(T.chain(fmu), stop_time=0.05, step=STEP, stepping=stepping,
-                      out_dir=tmp_path)
+    result = simulate(T.chain(fmu, parameters={"a": T.STARTS}), stop_time=0.05, step=STEP,
+                      stepping=stepping, out_dir=tmp_path)
     assert result.stepping == stepping
     expected = expected_chain(6)
     assert set(result.signals.dtype.names) == {"time", *expected}
@@ -82,8 +82,8 @@ def test_every_type_is_recorded_and_connected(fmu, tmp_path, stepping):
 def test_set_reaches_every_type_and_both_executors_agree(fmu):
     values = {"u_real": 0.25, "gain": -4.0, "u_int": -7, "offset": 100, "u_bool": False,
               "u_str": 'quote " and, comma', "prefix": "", "u_enum": 3}
-    runs = [simulate(T.chain(fmu, parameters={"a": values}), stop_time=0.03, step=STEP,
-                     stepping=stepping) for stepping in STEPPINGS]
+    runs = [simulate(T.chain(fmu, parameters={"a": {**T.STARTS, **values}}), stop_time=0.03,
+                     step=STEP, stepping=stepping) for stepping in STEPPINGS]
     expected = expected_chain(4, **values)
     for result in runs:
         for column, want in expected.items():
@@ -98,8 +98,9 @@ def test_the_kernel_records_the_numbers_of_every_kind(fmu, tmp_path):
     """No String recorded: the compiled loop records the rows itself (kernel_recording), the
     Integer, Boolean and Enumeration values converted as the Python recorder converts them."""
     record = ["*.y_real", "*.y_int", "*.steps", "*.y_bool", "*.y_enum"]
-    runs = {stepping: simulate(T.chain(fmu), stop_time=0.05, step=STEP, stepping=stepping,
-                               record=record, output_interval=2 * STEP)
+    runs = {stepping: simulate(T.chain(fmu, parameters={"a": T.STARTS}), stop_time=0.05,
+                               step=STEP, stepping=stepping, record=record,
+                               output_interval=2 * STEP)
             for stepping in STEPPINGS}
     expected = expected_chain(6)
     for result in runs.values():
@@ -112,7 +113,8 @@ def test_the_kernel_records_the_numbers_of_every_kind(fmu, tmp_path):
 def test_a_connection_of_different_types_is_refused(fmu):
     system = T.system(fmu, ("a", "b"), [("a", "y_int", "b", "u_real"),
                                         ("a", "y_enum", "b", "u_int"),
-                                        ("a", "y_bool", "b", "u_bool")])
+                                        ("a", "y_bool", "b", "u_bool")],
+                      parameters={"a": T.STARTS, "b": {"u_str": "", "u_enum": 1}})
     with pytest.raises(SystemDescriptionError) as info:
         simulate(system, stop_time=0.02, step=STEP)
     text = str(info.value)
@@ -124,7 +126,8 @@ def test_a_connection_of_different_types_is_refused(fmu):
 def test_cli_sets_every_type_and_records_it(fmu, tmp_path):
     local = tmp_path / fmu.name  # beside the .ssd: a system runs the FMUs of its folder
     local.write_bytes(fmu.read_bytes())
-    ssd = write_ssd(T.system(local, ("a",)), tmp_path / "types.ssd")
+    ssd = write_ssd(T.system(local, ("a",), parameters={"a": T.STARTS}),
+                    tmp_path / "types.ssd")
     out = tmp_path / "out"
     done = subprocess.run(
         [sys.executable, "-m", "orchestration.cli", "run", str(ssd), "--stop-time", "0.02",

@@ -35,17 +35,24 @@ def fmu(tmp_path_factory):
     return T.package(T.build_library(folder), folder / "fmu" / "TypesAll.fmu")
 
 
-# every stepping, and the compiled loop recording in the kernel (no String recorded)
+def real_pair(fmu, **a):
+    """a.y_real -> b.u_real, every other input bound (only Real values exchanged)."""
+    return T.system(fmu, ("a", "b"), [("a", "y_real", "b", "u_real")],
+                    parameters={"a": {**T.STARTS, **a},
+                                "b": {k: v for k, v in T.STARTS.items() if k != "u_real"}})
+
+
+# every stepping, the Python recorder and the compiled loop recording in the kernel
 @pytest.mark.parametrize("stepping, record", [(s, None) for s in STEPPINGS]
-                         + [(s, ["*.y_real", "*.steps"]) for s in STEPPINGS[1:]])
+                         + [(s, ["*.y_real", "*.clock"]) for s in STEPPINGS[1:]])
 def test_a_termination_request_ends_the_run_normally_at_its_time(fmu, stepping, record):
     # b steps after a (component order), so a's request comes before b's step from 0.05
-    result = simulate(T.chain(fmu, parameters={"a": {"stop_at": 0.05}}), stop_time=0.1,
-                      step=STEP, stepping=stepping, record=record)
+    result = simulate(real_pair(fmu, stop_at=0.05), stop_time=0.1, step=STEP,
+                      stepping=stepping, record=record)
     assert result.completed and result.stepping == stepping
     assert result.terminated == {"component": "a", "time": 0.05}
     assert list(result.signals["time"]) == [k * STEP for k in range(6)]
-    assert list(result.signals["a.steps"]) == list(range(6))
+    assert max(abs(result.signals["a.clock"] - result.signals["time"])) < 1e-12
     assert result.steps == 5
     assert result.metrics["simulated_time_s"] == 0.05
 
@@ -53,7 +60,7 @@ def test_a_termination_request_ends_the_run_normally_at_its_time(fmu, stepping, 
 def test_metrics_json_and_the_cli_say_who_ended_it_and_when(fmu, tmp_path):
     local = tmp_path / fmu.name
     local.write_bytes(fmu.read_bytes())
-    ssd = write_ssd(T.system(local, ("a",), parameters={"a": {"stop_at": 0.03}}),
+    ssd = write_ssd(T.system(local, ("a",), parameters={"a": {**T.STARTS, "stop_at": 0.03}}),
                     tmp_path / "ends.ssd")
     out = tmp_path / "out"
     done = subprocess.run(
@@ -71,7 +78,7 @@ def test_metrics_json_and_the_cli_say_who_ended_it_and_when(fmu, tmp_path):
 @pytest.mark.parametrize("stepping", STEPPINGS)
 def test_a_discard_without_the_request_stays_a_failure(fmu, stepping):
     with pytest.raises(SimulationError) as info:
-        simulate_system(T.chain(fmu, parameters={"a": {"discard_at": 0.05}}), stop_time=0.1,
+        simulate_system(real_pair(fmu, discard_at=0.05), stop_time=0.1,
                         step=STEP, output_interval=STEP, profile_interval=STEP,
                         stepping=stepping, figures=False)
     error = info.value
