@@ -17,6 +17,8 @@
  *                to factor*value + offset (a connection's transformation / unit conversion;
  *                none: no arithmetic at all), fmi2SetReal (slots that are consecutive and
  *                unmapped: fmi2SetReal on the store's values in place, the same values)
+ *           a batch of another value kind (Integer, Boolean, String): fmi2Get/Set<Kind>, the
+ *           numbers converted to and from the double store, Strings copied into their own
  *
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
@@ -53,6 +55,10 @@
 
 #define COSIM_GET_REAL 0
 #define COSIM_SET_REAL 1
+/* a get or set of another value kind (value_kind says which): tested after the Real cases, so
+ * a Real batch costs what it did before there were other kinds */
+#define COSIM_GET_TYPED 2
+#define COSIM_SET_TYPED 3
 
 /* The value kind of a batch (orchestration/stepping.py VALUE_KINDS): Real values go through
  * `values`; the others through `typed`, numbers converted to and from the double store (an
@@ -73,7 +79,7 @@
 
 /* One fmi2Get<Kind> or fmi2Set<Kind> call of the exchange schedule. */
 typedef struct {
-    int kind;                          /* COSIM_GET_REAL or COSIM_SET_REAL */
+    int kind;                          /* COSIM_GET_REAL, COSIM_SET_REAL, COSIM_*_TYPED */
     fmi2Component component;
     void *function;                    /* the block's fmi2GetReal or fmi2SetReal */
     size_t n;                          /* number of values */
@@ -213,8 +219,9 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     uint64_t direct = 0;
     for (int b = 0; b < n_batches && b < 64; b++) {
         const cosim_batch *batch = &batches[b];
-        if (batch->value_kind == COSIM_KIND_REAL
-            && (batch->kind == COSIM_GET_REAL || batch->n_transformed == 0) && consecutive(batch))
+        if ((batch->kind == COSIM_GET_REAL
+             || (batch->kind == COSIM_SET_REAL && batch->n_transformed == 0))
+            && consecutive(batch))
             direct |= (uint64_t)1 << b;
     }
     return direct;
@@ -348,10 +355,7 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
         const int *slots = batch->slots;
         const long long started = call_ns ? now_ns() : 0;
         fmi2Status status;
-        if (batch->value_kind != COSIM_KIND_REAL) {
-            status = batch->kind == COSIM_GET_REAL ? typed_get(batch, store, slots)
-                                                   : typed_set(batch, store);
-        } else if (batch->kind == COSIM_GET_REAL) {
+        if (batch->kind == COSIM_GET_REAL) {
             status = ((fmi2GetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
             if (status <= fmi2Warning) {
                 if (!all_finite(values, n)) {
@@ -370,7 +374,7 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
         } else if (b < 64 && (direct >> b & 1)) {
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
                                                           store + slots[0]);
-        } else {
+        } else if (batch->kind == COSIM_SET_REAL) {
             for (size_t i = 0; i < n; i++)
                 values[i] = store[slots[i]];
             for (size_t j = 0; j < batch->n_transformed; j++) {
@@ -378,6 +382,9 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                 values[i] = batch->factors[j] * values[i] + batch->offsets[j];
             }
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+        } else {
+            status = batch->kind == COSIM_GET_TYPED ? typed_get(batch, store, slots)
+                                                    : typed_set(batch, store);
         }
         if (call_ns)
             call_ns[b] += now_ns() - started;
@@ -450,7 +457,7 @@ static uint64_t direct_columns(const cosim_recording *recordings, int n_recordin
     int j = 0;
     for (int r = 0; r < n_recordings; r++) {
         for (int b = 0; b < recordings[r].n_batches; b++, j++) {
-            if (j < 64 && recordings[r].batches[b].value_kind == COSIM_KIND_REAL
+            if (j < 64 && recordings[r].batches[b].kind == COSIM_GET_REAL
                 && consecutive(&recordings[r].batches[b]))
                 direct |= (uint64_t)1 << j;
         }
@@ -475,13 +482,13 @@ static int record(cosim_recording *recordings, int n_recordings, uint64_t direct
         row[0] = t0 + (double)k * step;
         for (int b = 0; b < rec->n_batches; b++, j++) {
             const cosim_batch *batch = &rec->batches[b];
-            if (batch->value_kind != COSIM_KIND_REAL) { /* numbers only: no String here */
+            const int in_place = j < 64 && (direct >> j & 1);
+            if (!in_place && batch->kind == COSIM_GET_TYPED) { /* numbers only: no String */
                 const fmi2Status status = typed_get(batch, row, batch->slots);
                 if (status > fmi2Warning)
                     return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
                 continue;
             }
-            const int in_place = j < 64 && (direct >> j & 1);
             const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(
                 batch->component, batch->vrs, batch->n,
                 in_place ? row + batch->slots[0] : batch->values);

@@ -51,7 +51,7 @@ SOURCE = Path(__file__).with_name("stepping.c")
 # no -Werror: a newer gcc's new warning must not turn the fallback on for everyone
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
-_GET_REAL, _SET_REAL = 0, 1
+_GET_REAL, _SET_REAL, _GET_TYPED, _SET_TYPED = 0, 1, 2, 3
 _PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE = 1, 2, 3, 4
 
 
@@ -457,7 +457,8 @@ def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, fac
     FMI function,
     ``slots`` the slot (or column) array, the maps, ``strings`` the String store."""
     real = batch.value_kind.code == 0
-    return _Batch(_GET_REAL if get else _SET_REAL, batch.block.fmu.component,
+    kind = (_GET_REAL if get else _SET_REAL) if real else (_GET_TYPED if get else _SET_TYPED)
+    return _Batch(kind, batch.block.fmu.component,
                   function, batch.n, ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
                   ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
                   ctypes.cast(batch.values, ctypes.POINTER(ctypes.c_double)) if real
