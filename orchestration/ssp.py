@@ -35,7 +35,7 @@ refused (SystemDescriptionError naming the element and the file)
     (absolute paths, ``..``, URLs), component sources likewise (unless
     ``allow_external_fmus``), ``ssv:Enumeration`` and ``ssv:Binary`` values,
     ``ssc:BooleanMappingTransformation``, ``ssc:IntegerMappingTransformation`` and
-    ``ssc:EnumerationMappingTransformation`` (the master exchanges Real values only), and any
+    ``ssc:EnumerationMappingTransformation`` (the master maps Real values only), and any
     element the SSP 1.0 schemas allow as free content (``xs:any``) other than an
     ``ssv:ParameterSet`` in ``ssd:ParameterValues``.
 """
@@ -180,7 +180,7 @@ _APPLIED = {_q("ssd", t) for t in (
 _IGNORED = {_q("ssd", t) for t in (
     "Annotations", "ElementGeometry", "ConnectorGeometry", "ConnectionGeometry", "SystemGeometry",
     "GraphicalElements", "Enumerations")} | {_q("ssv", "Annotations"), _q("ssv", "Enumerations")}
-_REAL_ONLY = "the master exchanges Real values only"
+_REAL_ONLY = "the master maps Real values only (LinearTransformation)"
 _REFUSED = {
     _q("ssd", "SignalDictionaries"): "signal dictionaries are not supported",
     _q("ssd", "SignalDictionaryReference"): "signal dictionaries are not supported",

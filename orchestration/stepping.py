@@ -1,8 +1,8 @@
 """The master's fixed-step loop between two recording points, in two interchangeable executors.
 
 The master builds one *plan* - the exchange schedule as batches of ``fmi2GetReal`` /
-``fmi2SetReal`` calls on value slots, and the ``fmi2DoStep`` of every block - and asks an
-executor to
+``fmi2SetReal`` calls on value slots (or of another value kind's ``fmi2Get/Set<Kind>``, one kind
+a batch: :data:`VALUE_KINDS`), and the ``fmi2DoStep`` of every block - and asks an executor to
 
 * ``exchange(k)``: make the exchange of the communication point t_k (the start's own schedule
   at k = 0), and
