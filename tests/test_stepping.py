@@ -45,8 +45,9 @@ class ScriptedBlock:
         self.steps, self.inputs = 0, [0.0] * n_in
         self.fail_step, self.status, self.nan_after = fail_step, status, nan_after
         self.nan_only = nan_only
-        self.variables = {**{f"y{i}": SimpleNamespace(valueReference=i) for i in range(n_out)},
-                          **{f"u{i}": SimpleNamespace(valueReference=100 + i) for i in range(n_in)}}
+        self.variables = {
+            **{f"y{i}": SimpleNamespace(valueReference=i, type="Real") for i in range(n_out)},
+            **{f"u{i}": SimpleNamespace(valueReference=100 + i, type="Real") for i in range(n_in)}}
         callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
                          fmi2DoStep=_STEP(self._step))
         # no _handle on the "dll": raw_function falls back to the callbacks themselves
