@@ -358,7 +358,7 @@ class Recorder:
                 row += [self._text_number(text) for text in reader.read()]
         self._signals.add_row(row)
         if self._signal_csv is not None:
-            self._signal_csv.write(self._literals(row))
+            self._signal_csv.write(map(repr, row) if self._cells is None else self._literals(row))
         return row
 
     @property
@@ -376,8 +376,6 @@ class Recorder:
     def _literals(self, row):
         """The CSV cells of a recorded row: a Real as repr, an Integer or Enumeration as an
         integer, a Boolean as 1 or 0, a String as its quoted text."""
-        if self._cells is None:
-            return map(repr, row)
         return [repr(row[0])] + [cell(value, self._texts)
                                  for cell, value in zip(self._cells, row[1:])]
 
@@ -413,7 +411,10 @@ class Recorder:
         [time, *signal_columns' values] as :meth:`record_signals` reads them."""
         self._signals.add_rows(rows)
         if self._signal_csv is not None:
-            self._signal_csv.write_rows(self._literals(row) for row in rows.tolist())
+            if self._cells is None:  # every column Real (the arm's runs): as it always was
+                self._signal_csv.write_rows(map(repr, row) for row in rows.tolist())
+            else:
+                self._signal_csv.write_rows(self._literals(row) for row in rows.tolist())
 
     def add_profile_rows(self, rows: np.ndarray) -> None:
         """Record profile rows read elsewhere, each [time, *values] as :meth:`record_profiles`."""
