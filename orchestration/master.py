@@ -27,7 +27,8 @@ then is kept (and, with an output folder, already on disk). Ctrl-C does the same
 signals leave the envelope of meaningful values (``orchestration.envelope``: checked at the
 recording points and after each stretch of steps) stops the same way with
 :class:`SimulationDiverged`, naming the signal, its value, the time, the bound and the likely
-cause.
+cause. A block that asks to end the simulation (``fmi2DoStep`` returns fmi2Discard with
+fmi2Terminated true: :func:`termination_request`) ends the run normally at that time.
 """
 
 from __future__ import annotations
