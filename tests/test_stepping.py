@@ -14,7 +14,7 @@ from orchestration.api import simulate_system
 from orchestration.master import SimulationError
 from orchestration.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
                                     PythonExecutor, RealBatch, StepFailure, SteppingUnavailable,
-                                    executor, load_kernel)
+                                    VALUE_KINDS, executor, load_kernel)
 
 try:
     load_kernel()
@@ -45,8 +45,9 @@ class ScriptedBlock:
         self.steps, self.inputs = 0, [0.0] * n_in
         self.fail_step, self.status, self.nan_after = fail_step, status, nan_after
         self.nan_only = nan_only
-        self.variables = {**{f"y{i}": SimpleNamespace(valueReference=i) for i in range(n_out)},
-                          **{f"u{i}": SimpleNamespace(valueReference=100 + i) for i in range(n_in)}}
+        self.variables = {
+            **{f"y{i}": SimpleNamespace(valueReference=i, type="Real") for i in range(n_out)},
+            **{f"u{i}": SimpleNamespace(valueReference=100 + i, type="Real") for i in range(n_in)}}
         callbacks = dict(fmi2GetReal=_GET(self._get), fmi2SetReal=_SET(self._set),
                          fmi2DoStep=_STEP(self._step))
         # no _handle on the "dll": raw_function falls back to the callbacks themselves
@@ -228,7 +229,7 @@ def test_the_kernel_records_each_value_in_its_column(b_columns):
 
     def reader(block, n):
         return SimpleNamespace(block=block, vrs=(ctypes.c_uint * n)(*range(n)), n=n,
-                               values=(ctypes.c_double * n)())
+                               values=(ctypes.c_double * n)(), value_kind=VALUE_KINDS["Real"])
 
     recording = KernelRecording([reader(b, 2), reader(a, 1)], every=2, k_last=5, capacity=8)
     recording._keep[0][0], recording._keep[0][1] = b_columns  # b's columns, as given
