@@ -19,7 +19,7 @@ from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
-from .master import KEEP_IN_MEMORY, SimulationError, SimulationResult, simulate
+from .master import KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step, simulate
 from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
@@ -30,7 +30,8 @@ from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
 from .ssp import SystemDescription, SystemDescriptionError, opened_system, read_system, write_ssp
 from .stopping import DeferredInterrupt
-from .systems import BUILTIN, builtin_system, unknown_system
+from .systems import BUILTIN, builtin_system, fmu_system, unknown_system
+from .timegrid import step_count
 
 
 @dataclass
@@ -91,13 +92,22 @@ def split_assignments(assignments: dict | list | None) -> dict[str, dict]:
 def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                 stop_time: float = STOP_TIME, **reading) -> SystemDescription:
     """A built-in system by name (building missing FMUs), an .ssd/.ssp path (``reading``:
-    ``allow_external_fmus``, ``ssp_size_limit`` of :func:`read_system`), or as given."""
+    ``allow_external_fmus``, ``ssp_size_limit`` of :func:`read_system`), a lone .fmu
+    (``systems.fmu_system``), or as given."""
     if isinstance(system, SystemDescription):
         return system
     if str(system) in BUILTIN:
         return builtin_system(str(system), ensure_fmus(fmu_dir), stop_time)
     _require_file(system)
+    if _is_fmu(system):
+        return fmu_system(system)
     return read_system(system, **reading)
+
+
+def _is_fmu(system: str | Path) -> bool:
+    """Whether a system file is a lone FMU (by its suffix, as FMI names them)."""
+    return Path(system).suffix.lower() == ".fmu"
+
 
 
 def _require_file(system: str | Path) -> None:
@@ -109,7 +119,8 @@ def _require_file(system: str | Path) -> None:
 def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                   stop_time: float = STOP_TIME, **reading):
     """:func:`load_system` for a ``with`` block: an .ssp's extraction is removed at its end."""
-    if isinstance(system, SystemDescription) or str(system) in BUILTIN:
+    if isinstance(system, SystemDescription) or str(system) in BUILTIN or (
+            _is_fmu(system) and Path(system).is_file()):
         yield load_system(system, fmu_dir, stop_time)
     else:
         _require_file(system)
@@ -119,7 +130,7 @@ def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
-                    step: float = DEFAULT_STEP, output_interval: float | None = OUTPUT_INTERVAL,
+                    step: float | None = None, output_interval: float | None = OUTPUT_INTERVAL,
                     profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
                     set: dict | list | None = None, replace: dict | list | None = None,
                     map: dict | list | None = None,
@@ -133,11 +144,14 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
     """Run a system and summarise it.
 
-    system            "paper" (default), "baseline", "free", an .ssd/.ssp path, or a SystemDescription
+    system            "paper" (default), "baseline", "free", an .ssd/.ssp path, a lone .fmu, or
+                      a SystemDescription
     fmu_dir           where the built-in systems find the project's FMUs (built if missing)
     stop_time         end time [s] (default: the system's, 10 s for the built-in ones)
-    step              communication step [s]
-    output_interval   signal recording interval [s] (a multiple of step)
+    step              communication step [s] (default: the system's default experiment's, an
+                      .ssd's OSP annotation or a lone FMU's stepSize, else 1 ms)
+    output_interval   signal recording interval [s] (a multiple of step; the default 10 ms is
+                      every step for a system file whose step does not divide it)
     profile_interval  profile recording interval [s]
     ordering          the master algorithm: "gauss-seidel" (default) or "jacobi"
                       (``orchestration.algorithm``)
@@ -250,7 +264,7 @@ class PreparedSystem:
             raise
 
     def simulate(self, *, set: dict | list | None = None, stop_time: float | None = None,
-                 step: float = DEFAULT_STEP, output_interval: float | None = OUTPUT_INTERVAL,
+                 step: float | None = None, output_interval: float | None = OUTPUT_INTERVAL,
                  profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
                  record: list[str] | None = None, out_dir: Path | str | None = None,
                  figures: bool = True, progress: bool = False, stepping: str = STEPPING,
@@ -277,6 +291,8 @@ class PreparedSystem:
         self._check_open()
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
+        step = default_step(loaded) if step is None else step  # the command line's wins
+        output_interval = _output_interval(self._system, output_interval, step)
         label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
                        stop_time=stop_time, step=step, ordering=ordering,
                        blocks=self._blocks_choice, components=blocks_that_ran(description))
@@ -315,11 +331,25 @@ class PreparedSystem:
         self.close()
 
 
+def _output_interval(system, output_interval: float | None, step: float) -> float | None:
+    """The recording interval of a run: as given, but the default OUTPUT_INTERVAL (the arm's
+    10 ms) for a system file whose step it is not a whole number of is every step (None):
+    the default is not an option a foreign system's user must set (README "Running other
+    FMUs"). The built-in systems keep their rule (the interval must be whole steps)."""
+    if output_interval != OUTPUT_INTERVAL or str(system) in BUILTIN:
+        return output_interval
+    try:
+        step_count("output_interval", output_interval, step)
+    except ValueError:
+        return None
+    return output_interval
+
+
 def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
            **options) -> RunLabel:
     """The label of a run of ``system`` (``loaded``: as read) with these ``simulate_system``
     options (``orchestration.runlabel``)."""
-    return run_label(_system_name(system), default_step=DEFAULT_STEP,
+    return run_label(_system_name(system), default_step=default_step(loaded),
                      system_stop_time=STOP_TIME if str(system) in BUILTIN else loaded.stop_time,
                      **options)
 
@@ -432,7 +462,7 @@ def _system_that_ran(result: SimulationResult, description: SystemDescription,
                     for c in description.components],
         connections=description.connections, start_time=description.start_time,
         stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
-        units=description.units)
+        units=description.units, step=description.step)
 
 
 #: the sides of a comparison: label -> built-in system
@@ -440,7 +470,7 @@ COMPARED = {"proposed": "paper", "baseline": "baseline"}
 
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                    stop_time: float = STOP_TIME, step: float = DEFAULT_STEP,
+                    stop_time: float = STOP_TIME, step: float | None = None,
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,

@@ -160,7 +160,9 @@ def _cmd_run(args) -> int:
     try:
         report = simulate_system(
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
-            output_interval=args.output_interval, profile_interval=args.profile_interval,
+            output_interval=(OUTPUT_INTERVAL if args.output_interval is None
+                             else args.output_interval),
+            profile_interval=args.profile_interval,
             ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
@@ -218,8 +220,9 @@ def _add_run_options(parser, with_system=True):
                             help="built-in system (paper, baseline, free) or an .ssd/.ssp file "
                                  "(default: paper)")
     parser.add_argument("--stop-time", type=float, default=None, help=f"end time [s] (default {STOP_TIME:g})")
-    parser.add_argument("--step", type=float, default=STEP,
-                        help=f"communication step [s] (default {STEP:g}, see the README's step study)")
+    parser.add_argument("--step", type=float, default=None,
+                        help=f"communication step [s] (default: the system file's default "
+                             f"experiment, else {STEP:g}, see the README's step study)")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
@@ -307,11 +310,12 @@ def _add_run_parser(sub) -> None:
     """``run``: one system through the FMUs."""
     run = sub.add_parser("run", help="run a system through the FMUs; write results, figures, metrics")
     _add_run_options(run)
-    run.add_argument("--output-interval", type=float, default=OUTPUT_INTERVAL,
-                     help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g})")
+    run.add_argument("--output-interval", type=float, default=None,
+                     help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g}; for a "
+                          "system file whose step does not divide it, every step)")
     run.add_argument("--profile-interval", type=float, default=PROFILE_INTERVAL,
                      help=f"interval of the gamma/alpha profile recording [s] (default "
-                          f"{PROFILE_INTERVAL:g})")
+                          f"{PROFILE_INTERVAL:g}; only systems with the arm have profiles)")
     from . import algorithm
 
     run.add_argument("--ordering", choices=algorithm.names(), default=ORDERING,
@@ -422,19 +426,24 @@ def _bad_time(args) -> str | None:
 
 def _not_whole_steps(args) -> str | None:
     """The first of --stop-time, --output-interval, --profile-interval that is not a whole
-    number of --step steps, as a message in the options' names; else None. The stop time is
-    checked here for the built-in systems only: they start at 0 s, a system file may not (the
-    master checks it then)."""
+    number of --step steps, as a message in the options' names; else None. The stop time and
+    the profile interval are checked here for the built-in systems only: they start at 0 s and
+    have the arm's profiles, a system file may not (the master checks them then); without
+    --step, a built-in system's step is the default one, a system file's is its own."""
     from .systems import BUILTIN
     from .timegrid import step_count
 
+    builtin = args.command == "compare" or str(getattr(args, "system", "")) in BUILTIN
     step = getattr(args, "step", None)
+    if step is None and builtin:
+        step = STEP
     if step is None:
         return None
-    starts_at_zero = args.command == "compare" or str(getattr(args, "system", "")) in BUILTIN
-    options = ("stop_time",) * starts_at_zero + ("output_interval", "profile_interval")
+    options = ("stop_time",) * builtin + ("output_interval",) + ("profile_interval",) * builtin
     for option in options:
         value = getattr(args, option, None)
+        if value is None and option == "output_interval" and builtin and hasattr(args, option):
+            value = OUTPUT_INTERVAL  # the default, whole steps for the built-in systems
         if value is None:
             continue
         try:

@@ -7,7 +7,8 @@ model descriptions and the system's parameter values), never from knowing the bl
 * every Real output: ``|value| <= 1e6 x |nominal|`` where the model description declares a
   nominal, else ``|value| <= 1e6`` (SI units; the paper's loop peaks at 7e2), and inside its
   declared ``min`` / ``max`` (up to a rounding slack);
-* an output ``gamma_tip`` of a component with a parameter ``arm_length``: ``|gamma_tip| <=
+* in a system that has the arm (``orchestration.arm``), and only there:
+  an output ``gamma_tip`` of a component with a parameter ``arm_length``: ``|gamma_tip| <=
   arm_length`` (a tip deflection larger than the arm);
 * an output ``theta`` when some component has a parameter ``theta_d``: ``|theta - theta_d| <=
   2 pi`` (the hub a full turn away from where the controller holds it). Without a ``theta_d``
@@ -32,6 +33,8 @@ from dataclasses import dataclass
 from fnmatch import fnmatch
 
 import numpy as np
+
+from .arm import system_has_arm
 
 #: |value| bound of a Real output that declares no nominal [SI units]
 GENERIC_LIMIT = 1e6
@@ -217,13 +220,15 @@ def _parameter(descriptions: dict, parameters: dict, component: str, name: str) 
 
 
 def default_bounds(descriptions: dict, parameters: dict[str, dict]) -> dict[str, Bound]:
-    """The default envelope (module docstring) of every Real output ``component.variable``."""
+    """The default envelope (module docstring) of every Real output ``component.variable``:
+    the arm's bounds only in a system that has the arm."""
+    arm = system_has_arm(descriptions)
     theta_d = next(((c, v) for c in descriptions
                     if (v := _parameter(descriptions, parameters, c, "theta_d")) is not None),
-                   None)
+                   None) if arm else None
     bounds = {}
     for component, md in descriptions.items():
-        arm_length = _parameter(descriptions, parameters, component, "arm_length")
+        arm_length = _parameter(descriptions, parameters, component, "arm_length") if arm else None
         for name, (generic, v) in _generic_bounds(md).items():
             if name == "gamma_tip" and arm_length is not None and arm_length > 0:
                 bound = Bound(-arm_length, arm_length,

@@ -42,12 +42,13 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from . import algorithm, kernel_recording
+from .arm import system_has_arm
 from .block import Block, LoadedBlocks
 from .checks import binding_problem, checked_model_descriptions, read_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from .metrics import Observation, documented_units, metric_signals, theta_desired
-from .recording import Recorder, RecordingFailure, RecordingWriteError
+from .metrics import Observation, documented_units, observed_signals, theta_desired
+from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
 from .suggest import listing, suggestion
@@ -175,11 +176,19 @@ class RunSettings:
     stepping: str
 
 
-def run_settings(system: SystemDescription, stop_time: float | None, step: float,
+def default_step(system: SystemDescription) -> float:
+    """The communication step [s] of a run that names none: the system's default experiment's
+    (an .ssd's OSP annotation, a lone FMU's stepSize), else :data:`defaults.STEP`."""
+    return STEP if system.step is None else float(system.step)
+
+
+def run_settings(system: SystemDescription, stop_time: float | None, step: float | None,
                  output_interval: float | None, profile_interval: float | None, ordering: str,
-                 initial_exchange: str | None, stepping: str) -> RunSettings:
+                 initial_exchange: str | None, stepping: str,
+                 profiles: bool = True) -> RunSettings:
     """The settings of :func:`simulate` checked, the intervals as step counts; ValueError
-    naming the first setting that is out of range, its value and what is allowed."""
+    naming the first setting that is out of range, its value and what is allowed.
+    ``profiles``: whether the run records profiles (else ``profile_interval`` is not used)."""
     if initial_exchange not in (None, "none", *algorithm.names()):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
                          f"{', '.join(repr(o) for o in algorithm.names())}")
@@ -188,19 +197,23 @@ def run_settings(system: SystemDescription, stop_time: float | None, step: float
     algorithm.named(ordering)  # ValueError naming the choices
     start_time = system.start_time
     stop_time = system.stop_time if stop_time is None else stop_time
+    step = default_step(system) if step is None else step
     n_steps, output_every, profile_every = step_counts(start_time, stop_time, step,
-                                                       output_interval, profile_interval)
+                                                       output_interval, profile_interval,
+                                                       profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
                        ordering, initial_exchange, stepping)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
-                output_interval: float | None, profile_interval: float | None
-                ) -> tuple[int, int, int]:
+                output_interval: float | None, profile_interval: float | None,
+                profiles: bool = True) -> tuple[int, int, int]:
     """The master's step rules (those of :func:`run_settings`): (communication steps of the run,
     steps between two signal recordings, between two profile recordings) for a run from
     ``start_time`` to ``stop_time`` with communication step ``step`` and the recording intervals
-    [s] (None: every step, about every PROFILE_INTERVAL); ValueError naming the rule broken."""
+    [s] (None: every step, about every PROFILE_INTERVAL); ValueError naming the rule broken.
+    Without ``profiles`` (a system that records none) the profile interval is not checked: the
+    steps between two profile recordings are those between two signal recordings."""
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
         raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
     if stop_time is None or not (stop_time > start_time):
@@ -210,6 +223,8 @@ def step_counts(start_time: float, stop_time: float | None, step: float,
     n_steps = step_count("stop_time - start_time", stop_time, step, start_time)
     output_every = 1 if output_interval is None else step_count("output_interval",
                                                                 output_interval, step)
+    if not profiles:
+        return n_steps, output_every, output_every
     profile_every = (max(1, round(PROFILE_INTERVAL / step)) if profile_interval is None
                      else step_count("profile_interval", profile_interval, step))
     return n_steps, output_every, profile_every
@@ -244,6 +259,8 @@ class RunSetup:
     bounds        signal -> envelope Bound
     schedule      the master algorithm's :class:`~orchestration.algorithm.Schedule`
     initial       the exchange at the start time (``initial_exchange``)
+    arm           whether the system has the arm (``orchestration.arm``): its profiles, bounds,
+                  metrics; else none of them, the generic ones
     """
 
     descriptions: dict
@@ -251,6 +268,7 @@ class RunSetup:
     bounds: dict
     schedule: algorithm.Schedule
     initial: list
+    arm: bool = True
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
@@ -267,7 +285,7 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):
         initial = _schedule(schedules, settings.initial_exchange, effective, descriptions).exchange
-    return RunSetup(descriptions, maps, bounds, schedule, initial)
+    return RunSetup(descriptions, maps, bounds, schedule, initial, system_has_arm(descriptions))
 
 
 def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
@@ -348,17 +366,25 @@ class _Run:
         self.started = wallclock.perf_counter()
 
 
+def profile_min_elements(arm: bool):
+    """The recorder's ``min_profile``: output arrays of more elements are profiles in a system
+    with the arm (``orchestration.arm``); in any other, every element is a signal column."""
+    return PROFILE_MIN_ELEMENTS if arm else math.inf
+
+
 def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: dict,
                        applied: dict[str, dict], record, out_dir, loaded: LoadedBlocks,
-                       keep_in_memory: int | None = None) -> None:
-    """Load every block's FMU (or take it loaded from ``loaded``), make the recorder, then
-    instantiate and initialize each block with its parameter values at the start time."""
+                       keep_in_memory: int | None = None, arm: bool = True) -> None:
+    """Load every block's FMU (or take it loaded from ``loaded``), make the recorder (profiles
+    only with the ``arm``), then instantiate and initialize each block with its parameter values
+    at the start time."""
     for component in effective.components:
         run.loading = component.name  # extracting and loading its FMU, for error messages
         run.blocks[component.name] = loaded.block(component.name, effective.fmu_path(component),
                                                   descriptions[component.name])
     run.loading = None
-    run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir, keep_in_memory)
+    run.recorder = Recorder(run.blocks, record, profile_min_elements(arm), out_dir,
+                            keep_in_memory)
     t0 = run.settings.start_time
     for name, block in run.blocks.items():
         run.current = block
@@ -389,11 +415,13 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
 def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
                    theta_d: float) -> Observation:
     """The accumulators of the metrics over every communication point of the run: its signals
-    among the recorded ones, each converted from its block's declared unit."""
+    among the recorded ones, each converted from its block's declared unit (the arm's metrics,
+    else the generic ones: ``metrics.observed_signals``)."""
     settings = run.settings
     columns = run.recorder.signal_columns
-    signals = metric_signals(columns, theta_d, descriptions, effective.units)
-    observation = Observation(signals, settings.start_time, settings.step, settings.n_steps)
+    signals, generic = observed_signals(columns, theta_d, descriptions, effective.units)
+    observation = Observation(signals, settings.start_time, settings.step, settings.n_steps,
+                              generic)
     observation.units = documented_units(columns, descriptions, effective.units)
     return observation
 
@@ -563,7 +591,7 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         profiles_every=recorder.profiles_every if recorder is not None else 1)
 
 
-def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
+def simulate(system: SystemDescription, stop_time: float | None = None, step: float | None = None,
              output_interval: float | None = None, profile_interval: float | None = None,
              ordering: str = ORDERING, record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
@@ -574,9 +602,11 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
-    step              fixed communication step H [s]
+    step              fixed communication step H [s] (default: the system's, ``default_step``)
     output_interval   recording interval of the signals [s], a multiple of H (default H)
-    profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H)
+    profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H);
+                      only a system with the arm has profiles (``orchestration.arm``): for any
+                      other it is not used
     ordering          the master algorithm (``orchestration.algorithm.ALGORITHMS``):
                       "gauss-seidel" (default) or "jacobi"
     record            fnmatch patterns of "component.variable" outputs to record (default: all)
@@ -614,14 +644,17 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             loaded = stack.enter_context(LoadedBlocks())  # for this run only
         stack.enter_context(loaded.one_run())
         settings = run_settings(system, stop_time, step, output_interval, profile_interval,
-                                ordering, initial_exchange, stepping)
+                                ordering, initial_exchange, stepping, profiles=False)
         effective, applied = effective_system(system, settings.stop_time, parameters)
         setup = checked_setup(effective, applied, settings, envelope)
+        if setup.arm and records_profiles(setup.descriptions, record, PROFILE_MIN_ELEMENTS):
+            settings = run_settings(system, stop_time, step, output_interval, profile_interval,
+                                    ordering, initial_exchange, stepping)  # and its profiles
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
         interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
-                               loaded, keep_in_memory)
+                               loaded, keep_in_memory, setup.arm)
             run.observation = observation_of(
                 run, effective, setup.descriptions,
                 theta_desired(applied) if theta_d is None else float(theta_d))

@@ -12,6 +12,11 @@ another unit.
 
 Columns are found by variable name (the part after ``component.``), so any component naming
 works; a free run (no controller, no actuator) simply has no command/actuator metrics.
+
+These are the arm's metrics, for a system that has the arm (``orchestration.arm.has_arm``).
+Any other system gets the generic metrics (:func:`generic_signals`): per recorded Real output
+``component.variable``, ``final.<column>``, ``min.<column>``, ``max.<column>`` and
+``rms.<column>`` in the unit its block declares, over the same communication points.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .arm import has_arm, system_has_arm
 from .defaults import THETA_D
 from .systems import CHANNELS
 from .units import declared_unit, to_si
@@ -41,9 +47,12 @@ SIGNAL_UNITS = {"theta": "rad", "gamma_tip": "m", "alpha_tip": "rad",
 
 #: the accumulators of one signal in :attr:`Observation.acc`, in this order: max |x| in each
 #: segment of the windows (segment = after the start transient + 2 * in the last half), the
-#: trapezoid integral of x^2, the last x and x^2
+#: trapezoid integral of x^2, the last x and x^2, the least and the greatest x (the generic
+#: metrics); stepping.c's COSIM_ACCUMULATORS is their number
 ACCUMULATORS = ("max_abs_start", "max_abs_after_start", "max_abs_start_last_half",
-                "max_abs_last_half", "integral_of_square", "last", "last_square")
+                "max_abs_last_half", "integral_of_square", "last", "last_square", "min", "max")
+#: the generic metrics of each signal, in this order (README "Metrics")
+GENERIC_METRICS = ("final", "min", "max", "rms")
 _N_ACC = len(ACCUMULATORS)
 
 
@@ -136,6 +145,37 @@ def metric_signals(columns, theta_d: float = THETA_D, descriptions: dict | None 
     return found
 
 
+def generic_signals(columns, descriptions: dict | None = None) -> list[MetricSignal]:
+    """The signals of the generic metrics among ``columns``: every recorded Real output (all
+    the columns but ``time`` where ``descriptions`` is None), as it is, in its block's declared
+    unit (``MetricSignal.unit``: "" where it declares none)."""
+    found = []
+    for column in _names_of(columns):
+        if column == "time":
+            continue
+        component, _, name = column.partition(".")
+        md = (descriptions or {}).get(component)
+        variable = (next((v for v in md.modelVariables if v.name == name), None)
+                    if md is not None else None)
+        if md is not None and (variable is None or variable.type not in ("Real", "Float64",
+                                                                         "Float32")):
+            continue
+        found.append(MetricSignal(column, column,
+                                  (declared_unit(variable) or "") if variable is not None else ""))
+    return found
+
+
+def observed_signals(columns, theta_d: float = THETA_D, descriptions: dict | None = None,
+                     system_units: dict | None = None) -> tuple[list[MetricSignal], bool]:
+    """(the signals the metrics are taken of, whether they are the generic ones): the arm's
+    (:func:`metric_signals`) for a system that has the arm (its blocks' outputs in
+    ``descriptions``, else the ``columns``), else every recorded Real output's."""
+    arm = system_has_arm(descriptions) if descriptions else has_arm(_names_of(columns))
+    if arm:
+        return metric_signals(columns, theta_d, descriptions, system_units), False
+    return generic_signals(columns, descriptions), True
+
+
 def _conversion(column: str, unit: str, descriptions: dict | None,
                 system_units: dict | None) -> tuple[float, float, str | None]:
     """(factor, offset, None) that take ``column``'s value from its block's declared unit to
@@ -158,7 +198,12 @@ def documented_units(columns, descriptions: dict | None,
                      system_units: dict | None = None) -> dict[str, tuple]:
     """column -> (unit, factor, offset, problem) of every recorded column whose variable has a
     documented unit (:data:`SIGNAL_UNITS`, and a channel's ideal input v_i in its unit): what
-    the figures, which label those units, convert it by (``problem``: it cannot be)."""
+    the figures, which label those units, convert it by (``problem``: it cannot be). For a
+    system without the arm (``orchestration.arm``): every Real column in the unit its block
+    declares, unconverted (the generic figure's axes)."""
+    if descriptions and not system_has_arm(descriptions):
+        return {s.column: (s.unit, 1.0, 0.0, None)
+                for s in generic_signals(columns, descriptions) if s.unit}
     units = {**SIGNAL_UNITS, **{f"{c}_ideal": SIGNAL_UNITS[c] for c in CHANNELS}}
     found = {}
     for column in _names_of(columns):
@@ -195,8 +240,10 @@ class Observation:
     arrays: both give bit-identical metrics.
     """
 
-    def __init__(self, signals: list[MetricSignal], t0: float, step: float, n_steps: int):
+    def __init__(self, signals: list[MetricSignal], t0: float, step: float, n_steps: int,
+                 generic: bool = False):
         self.signals = list(signals)
+        self.generic = generic  # the generic metrics of the signals, not the arm's
         self.t0, self.step, self.n_steps = float(t0), float(step), int(n_steps)
         self.t_end = t0 + n_steps * step
         self.t_after = t0 + START_TRANSIENT_S - 1e-9  # a hair below (round-off) counts as it
@@ -211,6 +258,8 @@ class Observation:
         table = self.table()
         table[:, :4] = -math.inf   # no sample yet
         table[:, 5] = math.nan
+        table[:, 7] = math.inf    # the least x: none yet
+        table[:, 8] = -math.inf   # the greatest
         self.acc[-1] = math.nan
         self.points = np.zeros(2, dtype=np.int64)
         self.pending: Accumulator | None = None  # adding in Python: saved before the metrics
@@ -256,6 +305,18 @@ class Observation:
             metrics.update({name: (None if signal.problem else value)
                             for name, value in values.items()})
 
+        def extreme(row, index: int) -> float:
+            if not count or math.isnan(row[4]) or math.isnan(row[5]):  # as for the peaks
+                return math.nan
+            return float(row[index])
+
+        if self.generic:
+            rows = {}  # none of the arm's: the generic metrics of every signal
+            for signal, row in zip(self.signals, self.table()):
+                put(signal, {f"final.{signal.key}": float(row[5]) if count else math.nan,
+                             f"min.{signal.key}": extreme(row, 7),
+                             f"max.{signal.key}": extreme(row, 8),
+                             f"rms.{signal.key}": rms(row)})
         if "theta" in rows:
             signal, row = rows["theta"]
             put(signal, {"final_abs_error_rad": float(abs(row[5])),
@@ -319,6 +380,10 @@ class Accumulator:
             acc[b + 4] += dt_half * (acc[b + 6] + square)
             acc[b + 5] = x
             acc[b + 6] = square
+            if x < acc[b + 7]:
+                acc[b + 7] = x
+            if x > acc[b + 8]:
+                acc[b + 8] = x
             b += _N_ACC
         acc[-1] = t
         self.count += 1
@@ -334,10 +399,10 @@ def compute_metrics(signals: np.ndarray, theta_d: float = THETA_D,
     metrics' units as they are, the windows from its first and last time: what a run's
     :class:`Observation` computes over every communication point, over these rows only."""
     t = np.asarray(signals["time"], dtype=float)
-    found = metric_signals(signals, theta_d)
+    found, generic = observed_signals(signals, theta_d)
     if not len(t):
         raise ValueError("the signals have no row")
-    observation = Observation(found, float(t[0]), 1.0, 0)
+    observation = Observation(found, float(t[0]), 1.0, 0, generic)
     observation.t_end = float(t[-1])
     accumulator = observation.accumulator()
     t_half = t[0] + 0.5 * (t[-1] - t[0])

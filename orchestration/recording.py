@@ -58,6 +58,13 @@ def _layout(md, component: str, patterns: tuple | None, min_profile: int):
     return signals, profiles
 
 
+def records_profiles(descriptions: dict, patterns, min_profile: int) -> bool:
+    """Whether a :class:`Recorder` of these blocks (component -> model description) with
+    these ``patterns`` and ``min_profile`` records any profile."""
+    patterns = None if patterns is None else tuple(patterns)
+    return any(_layout(md, name, patterns, min_profile)[1] for name, md in descriptions.items())
+
+
 class RecordingFailure(Exception):
     """Reading the recorded outputs of ``block`` failed (``cause``: the FMI call's error)."""
 

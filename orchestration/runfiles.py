@@ -38,7 +38,8 @@ _OLD_SYSTEM_FILE = "system.ssd"
 FIGURE_FORMATS = ("png", "pdf", "svg")
 #: figure -> file name without suffix of the run figures written by orchestration.figures
 FIGURE_NAMES = {"gamma": "gamma_surface", "alpha": "alpha_surface", "theta": "theta",
-                "channels": "channels", "estimates": "estimates", "energy": "energy"}
+                "channels": "channels", "estimates": "estimates", "energy": "energy",
+                "outputs": "outputs"}  # outputs: the generic figure of a system without the arm
 #: figure -> file name of the run figures in the default format (PNG)
 FIGURE_FILES = {key: f"{name}.{FIGURE_FORMATS[0]}" for key, name in FIGURE_NAMES.items()}
 #: every file a run may write into its output folder (its figures in any format)

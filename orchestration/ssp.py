@@ -20,9 +20,11 @@ applied
     or inside the ``.ssp``, validated against the SSV schema), ``ssv:Real`` (with ``unit``:
     converted to the FMU's unit), ``ssv:Integer``, ``ssv:Boolean``, ``ssv:String``,
     ``ssd:Units`` / ``ssv:Units`` (unit conversion, see ``orchestration.units``), the
-    connectors' declared units (must equal the FMU's), ``ssd:DefaultExperiment``.
+    connectors' declared units (must equal the FMU's), ``ssd:DefaultExperiment`` (start and
+    stop time, and the step from libcosim's OSP annotation ``osp:FixedStepAlgorithm
+    baseStepSize`` on it: the defaults of ``run``).
 ignored (no effect on a run)
-    ``Annotations``, ``ElementGeometry``, ``ConnectorGeometry``, ``ConnectionGeometry``,
+    other ``Annotations``, ``ElementGeometry``, ``ConnectorGeometry``, ``ConnectionGeometry``,
     ``SystemGeometry``, ``GraphicalElements``, ``Enumerations``, the top system's own
     ``Connectors`` (nothing can connect to them, see below), metadata attributes (``id``,
     ``description``, ``author``, ...).
@@ -131,6 +133,8 @@ class SystemDescription:
     base_dir    folder that relative component sources are resolved against
     units       the system's own unit definitions (``<ssd:Units>``), by name; an FMU's
                 UnitDefinitions take precedence for its own connectors
+    step        the communication step [s] its default experiment gives (libcosim's OSP
+                annotation; a lone FMU's stepSize), or None: a run's default step then
     """
 
     name: str
@@ -141,6 +145,7 @@ class SystemDescription:
     stop_time: float | None = None
     base_dir: Path = field(default_factory=Path.cwd)
     units: dict[str, Unit] = field(default_factory=dict)
+    step: float | None = None
 
     def component(self, name: str) -> Component:
         for component in self.components:
@@ -522,7 +527,40 @@ def _parse_root(root, base_dir: Path, origin: str) -> SystemDescription:
     return SystemDescription(
         name=root.get("name"), components=components, connections=connections,
         description=system.get("description", ""), start_time=start,
-        stop_time=float(stop) if stop is not None else None, base_dir=base_dir, units=units)
+        stop_time=float(stop) if stop is not None else None, base_dir=base_dir, units=units,
+        step=_osp_step(experiment, origin))
+
+
+#: the ``ssc:Annotation`` type of libcosim's (the Open Simulation Platform's) annotations, and
+#: the namespace of their elements
+OSP_ANNOTATION = "com.opensimulationplatform"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+
+def _osp_step(experiment, origin: str) -> float | None:
+    """The ``baseStepSize`` [s] of an ``osp:FixedStepAlgorithm`` in the OSP annotation of the
+    ``ssd:DefaultExperiment`` (as libcosim reads it), or None; SystemDescriptionError for one
+    that is not a finite time > 0 s."""
+    if experiment is None:
+        return None
+    for annotation in experiment.findall("ssd:Annotations/ssc:Annotation", NS):
+        if annotation.get("type") != OSP_ANNOTATION:
+            continue
+        for element in annotation.iter():
+            if not (isinstance(element.tag, str)
+                    and etree.QName(element).localname == "FixedStepAlgorithm"):
+                continue
+            literal = element.get("baseStepSize")
+            try:
+                step = float(literal)
+            except (TypeError, ValueError):
+                step = math.nan
+            if not (math.isfinite(step) and step > 0):
+                raise SystemDescriptionError([
+                    f"{origin} line {element.sourceline}: <osp:FixedStepAlgorithm "
+                    f"baseStepSize={literal!r}>: the step must be a finite time > 0 s"])
+            return step
+    return None
 
 
 def read_system(path: Path | str, *, allow_external_fmus: bool = False,
@@ -775,6 +813,12 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
                                   startTime=repr(float(system.start_time)))
     if system.stop_time is not None:
         experiment.set("stopTime", repr(float(system.stop_time)))
+    if system.step is not None:  # as libcosim reads it (and this reader)
+        annotation = etree.SubElement(etree.SubElement(experiment, _q("ssd", "Annotations")),
+                                      _q("ssc", "Annotation"), type=OSP_ANNOTATION)
+        algorithm = etree.SubElement(annotation, f"{{{OSP_NS}}}Algorithm", nsmap={"osp": OSP_NS})
+        etree.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm",
+                         baseStepSize=repr(float(system.step)))
     xml = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
     schema = _schema()
     if not schema.validate(etree.fromstring(xml)):  # our own output must be valid SSP 1.0

@@ -58,7 +58,7 @@
 #define COSIM_PHASE_OBSERVE 4
 
 /* the accumulators of one observed signal (orchestration/metrics.py ACCUMULATORS) */
-#define COSIM_ACCUMULATORS 7
+#define COSIM_ACCUMULATORS 9
 
 /* One fmi2GetReal or fmi2SetReal call of the exchange schedule. */
 typedef struct {
@@ -208,7 +208,7 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
 /* The observed signals' values at t_k (its taps read first) added to the accumulators: per
  * signal, max |x| of the window segment t_k falls in (before/after the start transient x
  * before/in the last half: one compare a point), the trapezoid integral of x^2, the last x and
- * x^2. A NaN is not a maximum here: it turns the integral NaN, which makes every maximum NaN
+ * x^2, the least and the greatest x. A NaN is not a maximum here: it turns the integral NaN, which makes every maximum NaN
  * (orchestration/metrics.py). */
 static int observe(const cosim_observer *obs, const cosim_sources *src, const double *store,
                    long long k, cosim_outcome *outcome)
@@ -239,6 +239,10 @@ static int observe(const cosim_observer *obs, const cosim_sources *src, const do
         acc[4] += dt_half * (acc[6] + square);
         acc[5] = x;
         acc[6] = square;
+        if (x < acc[7])
+            acc[7] = x;
+        if (x > acc[8])
+            acc[8] = x;
     }
     obs->acc[n * COSIM_ACCUMULATORS] = t;
     obs->points[0]++;

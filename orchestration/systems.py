@@ -151,6 +151,34 @@ def _chain_name(entry: BuiltinSystem, component: str, variable: str) -> str:
     return entry.renames.get(component, {}).get(variable, variable)
 
 
+def fmu_system(path: Path | str) -> SystemDescription:
+    """A lone FMU as a system: one component named by its model identifier, no connections,
+    its inputs at their start values; start, stop and step from its ``DefaultExperiment``
+    (``startTime``, ``stopTime``, ``stepSize`` where given, the defaults of ``run``).
+    SystemDescriptionError for a file whose model description cannot be read."""
+    from .checks import read_description
+
+    path = Path(path).resolve()
+    try:
+        md = read_description(path)
+    except Exception as error:  # not an FMU, a damaged one: say which file and why
+        raise SystemDescriptionError([f"{path}: not a readable FMU: {error}"]) from None
+    if md.coSimulation is None:
+        raise SystemDescriptionError([f"{path}: {md.modelName} is not a co-simulation FMU"])
+    experiment = md.defaultExperiment
+
+    def time(name: str):
+        value = getattr(experiment, name, None) if experiment is not None else None
+        return float(value) if value not in (None, "") else None
+
+    name = md.coSimulation.modelIdentifier
+    return SystemDescription(
+        name=name, description=md.description or f"the FMU {path.name} alone",
+        components=[Component(name, str(path), {})], connections=[],
+        start_time=time("startTime") or 0.0, stop_time=time("stopTime"), base_dir=path.parent,
+        step=time("stepSize"))
+
+
 def unknown_system(reference) -> str:
     """The message for a system argument that is neither a built-in system nor a file."""
     return (f"system {str(reference)!r} is neither a built-in system nor an existing file; "

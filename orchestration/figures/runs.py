@@ -9,6 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from ..arm import has_arm
 from ..defaults import THETA_D
 from ..metrics import find_column, parameter_value
 from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES
@@ -19,9 +20,13 @@ from .surfaces import surface_figure
 
 def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str = "", *,
                 length: float = 1.0, profile_indices: dict | None = None,
-                max_rows: int = 200) -> dict:
+                max_rows: int = 200, units: dict | None = None) -> dict:
     """The figures the data of one run can make: key (of
     :data:`~orchestration.runfiles.FIGURE_NAMES`) -> a function that builds that Figure.
+
+    A run without the arm's signals (``orchestration.arm``) makes the generic figure only:
+    outputs (every recorded output over time, one panel per component, ``units``: column ->
+    (unit, ...) on the axes). A run of the arm makes:
 
     gamma, alpha (when ``profiles`` has them), theta (when the signals have ``theta``),
     channels (actuator outputs), estimates (qhat/Qhat of the adaptive law), energy (the arm's
@@ -29,6 +34,11 @@ def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str =
     (``SimulationResult.profile_positions``); ``length``: arm length s [m].
     """
     makers = {}
+    if signals is not None and len(signals) and not has_arm(_columns(signals)):
+        from .outputs import outputs_figure
+
+        return {"outputs": functools.partial(outputs_figure, signals, units,
+                                             title_prefix=title_prefix)}
     for base in ("gamma", "alpha"):
         column = find_column(profiles, base) if profiles is not None else None
         if column is not None and len(profiles):
@@ -47,6 +57,10 @@ def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str =
         if present:
             makers[key] = functools.partial(make, title_prefix=title_prefix)
     return makers
+
+
+def _columns(signals) -> tuple[str, ...]:
+    return signals.dtype.names or ()
 
 
 def in_documented_units(signals, units: dict):
@@ -102,13 +116,14 @@ def result_run_figures(result, title_prefix: str | None = None,
     defaults pi/3 and 1 m), the profile positions from ``result.profile_positions``, the
     title prefix defaults to the system's name."""
     parameters = result.parameters if parameters is None else parameters
+    units = getattr(result, "units", None) or {}
     return run_figures(
-        in_documented_units(result.signals, getattr(result, "units", None) or {}),
+        in_documented_units(result.signals, units),
         result.profiles,
         theta_d=float(parameter_value(parameters, "theta_d", THETA_D)),
         title_prefix=result.system if title_prefix is None else title_prefix,
         length=float(parameter_value(parameters, "arm_length", 1.0)),
-        profile_indices=result.profile_positions)
+        profile_indices=result.profile_positions, units=units)
 
 
 def result_figures(result, out_dir, title_prefix: str | None = None,
