@@ -128,6 +128,8 @@ class SimulationResult:
     rows       signal rows recorded (all in signals.csv); ``signals`` holds every
                ``signals_every``-th of them and the last (``recording.KeptRows``), as
                ``profiles`` every ``profiles_every``-th profile row
+    arm        whether the system has the arm (``orchestration.arm``): the arm's metrics and
+               figures, else the generic ones
     """
 
     system: str
@@ -148,6 +150,7 @@ class SimulationResult:
     rows: int = 0
     signals_every: int = 1
     profiles_every: int = 1
+    arm: bool = True
 
     @property
     def completed(self) -> bool:
@@ -362,6 +365,7 @@ class _Run:
         self.current: Block | None = None  # the block being called, for error messages
         self.loading: str | None = None  # the component whose FMU is being loaded
         self.stepping: str | None = None
+        self.arm = True  # the system has the arm (RunSetup.arm)
         self.call_times: list = []
         self.started = wallclock.perf_counter()
 
@@ -588,7 +592,7 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         call_times=run.call_times, metrics=metrics, metrics_notes=notes, units=units,
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
-        profiles_every=recorder.profiles_every if recorder is not None else 1)
+        profiles_every=recorder.profiles_every if recorder is not None else 1, arm=run.arm)
 
 
 def simulate(system: SystemDescription, stop_time: float | None = None, step: float | None = None,
@@ -651,6 +655,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             settings = run_settings(system, stop_time, step, output_interval, profile_interval,
                                     ordering, initial_exchange, stepping)  # and its profiles
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
+        run.arm = setup.arm
         interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,

@@ -40,6 +40,9 @@ class RecordedRun:
     #: column -> (unit, factor, offset, problem) of the columns the figures label with a unit,
     #: from the recorded blocks' declared units (``metrics.documented_units``)
     units: dict = field(default_factory=dict)
+    #: whether the recorded system has the arm (``orchestration.arm``); None: no recorded
+    #: system (the figures its columns can make)
+    arm: bool | None = None
 
 
 def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
@@ -77,11 +80,12 @@ def read_run(run_dir) -> RecordedRun:
         raise NotARunFolder(f"{run_dir}: {what}")
     signals, profiles = load_run(run_dir)
     record = _run_record(run_dir)
-    parameters, positions, units = _recorded_system(
+    parameters, positions, units, arm = _recorded_system(
         run_dir, record.get("overrides", {}).get("map", {}), signals.dtype.names or ())
     return RecordedRun(str(record.get("label", run_dir.name)), signals, profiles, parameters,
                        {c: p for c, p in positions.items()
-                        if profiles is not None and c in (profiles.dtype.names or ())}, units)
+                        if profiles is not None and c in (profiles.dtype.names or ())}, units,
+                       arm)
 
 
 def _run_record(run_dir: Path) -> dict:
@@ -93,10 +97,11 @@ def _run_record(run_dir: Path) -> dict:
     return record if isinstance(record, dict) else {}
 
 
-def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict]:
+def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict, bool | None]:
     """(parameters under the system's names, profile column -> element indices, the units of
-    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them) of the
-    folder's recorded system; ({}, {}, {}) without one."""
+    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them,
+    whether it has the arm) of the folder's recorded system; ({}, {}, {}, None) without one."""
+    from ..arm import system_has_arm
     from ..checks import load_model_descriptions
     from ..metrics import documented_units
     from ..replacement import parse_map
@@ -105,7 +110,7 @@ def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict,
     path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)
                  if (run_dir / name).is_file()), None)
     if path is None:
-        return {}, {}, {}
+        return {}, {}, {}, None
     try:  # nothing runs: an older run's .ssd may name the FMUs' folder
         with opened_system(path, allow_external_fmus=True) as system:
             back = {component: {own: name for name, own in names.items()}
@@ -116,8 +121,8 @@ def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict,
             units = documented_units(columns, descriptions, system.units)
     except (SystemDescriptionError, ValueError, OSError) as error:
         warnings.warn(f"{path}: not read ({error}); the figures take theta_d = pi/3, s = 1 m")
-        return {}, {}, {}
-    return parameters, _profile_positions(descriptions), units
+        return {}, {}, {}, None
+    return parameters, _profile_positions(descriptions), units, system_has_arm(descriptions)
 
 
 def _profile_positions(descriptions: dict) -> dict:

@@ -9,7 +9,6 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from ..arm import has_arm
 from ..defaults import THETA_D
 from ..metrics import find_column, parameter_value
 from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES
@@ -20,25 +19,36 @@ from .surfaces import surface_figure
 
 def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str = "", *,
                 length: float = 1.0, profile_indices: dict | None = None,
-                max_rows: int = 200, units: dict | None = None) -> dict:
+                max_rows: int = 200, units: dict | None = None,
+                arm: bool | None = None) -> dict:
     """The figures the data of one run can make: key (of
     :data:`~orchestration.runfiles.FIGURE_NAMES`) -> a function that builds that Figure.
 
-    A run without the arm's signals (``orchestration.arm``) makes the generic figure only:
-    outputs (every recorded output over time, one panel per component, ``units``: column ->
-    (unit, ...) on the axes). A run of the arm makes:
+    A run of a system without the arm (``arm`` False: ``orchestration.arm``; None, not known:
+    when its columns make none of the arm's figures) makes the generic figure only: outputs
+    (every recorded output over time, one panel per component, ``units``: column -> (unit,
+    ...) on the axes). A run of the arm makes:
 
     gamma, alpha (when ``profiles`` has them), theta (when the signals have ``theta``),
     channels (actuator outputs), estimates (qhat/Qhat of the adaptive law), energy (the arm's
     ``energy``). ``profile_indices``: column -> element indices j
     (``SimulationResult.profile_positions``); ``length``: arm length s [m].
     """
-    makers = {}
-    if signals is not None and len(signals) and not has_arm(_columns(signals)):
+    makers = {} if arm is False else _arm_figures(signals, profiles, theta_d, title_prefix,
+                                                  length, profile_indices, max_rows)
+    generic = arm is False or (arm is None and not makers)
+    if generic and signals is not None and len(signals) and len(_columns(signals)) > 1:
         from .outputs import outputs_figure
 
-        return {"outputs": functools.partial(outputs_figure, signals, units,
-                                             title_prefix=title_prefix)}
+        makers["outputs"] = functools.partial(outputs_figure, signals, units,
+                                              title_prefix=title_prefix)
+    return makers
+
+
+def _arm_figures(signals, profiles, theta_d, title_prefix, length, profile_indices,
+                 max_rows) -> dict:
+    """The arm's figures ``run_figures`` makes of the data."""
+    makers = {}
     for base in ("gamma", "alpha"):
         column = find_column(profiles, base) if profiles is not None else None
         if column is not None and len(profiles):
@@ -123,7 +133,8 @@ def result_run_figures(result, title_prefix: str | None = None,
         theta_d=float(parameter_value(parameters, "theta_d", THETA_D)),
         title_prefix=result.system if title_prefix is None else title_prefix,
         length=float(parameter_value(parameters, "arm_length", 1.0)),
-        profile_indices=result.profile_positions, units=units)
+        profile_indices=result.profile_positions, units=units,
+        arm=getattr(result, "arm", None))
 
 
 def result_figures(result, out_dir, title_prefix: str | None = None,

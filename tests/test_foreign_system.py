@@ -1,0 +1,144 @@
+"""A system of foreign FMUs gets none of the arm's behaviour (issue 24, part 3).
+
+The system is tests/data/foreign_msd (tests/foreign_msd.py): a mass-spring-damper under PI
+position control, two small FMI 2.0 C FMUs built here with gcc, none of the arm's signals. It
+runs with any step (no profile interval asked for), gets the generic metrics (final, min, max,
+RMS of each recorded Real output over every communication point), the generic envelope (no
+``gamma_tip <= arm_length`` bound however its variables are named) and the generic figure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv
+
+from foreign_msd import K, R, build_fmu, build_system, description_of, needs_gcc
+from orchestration.api import simulate_system
+from orchestration.cli import main
+from orchestration.envelope import default_bounds
+from orchestration.figures import read_run
+
+pytestmark = needs_gcc
+
+OUTPUTS = ("msd.x", "msd.v", "controller.u")
+UNITS = {"msd.x": "m", "msd.v": "m/s", "controller.u": "N"}
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory) -> Path:
+    return build_system(tmp_path_factory.mktemp("foreign_msd"))
+
+
+@pytest.fixture(scope="module")
+def run(system, tmp_path_factory):
+    """The system's own run (its step 0.01 s, 20 s), recorded at every step, in a folder."""
+    out = tmp_path_factory.mktemp("run") / "msd"
+    report = simulate_system(system, out_dir=out)
+    return report, out
+
+
+def test_a_step_the_arm_profile_interval_is_no_whole_number_of_runs(system, tmp_path):
+    """`run other.ssd --step 0.1` (the issue's report): no profile interval to fit."""
+    out = tmp_path / "coarse"
+    assert main(["run", str(system), "--step", "0.1", "--stop-time", "2", "--out", str(out),
+                 "--quiet", "--no-figures"]) == 0
+    signals = read_csv(str(out / "signals.csv"))
+    assert np.allclose(signals["time"], np.arange(21) * 0.1, rtol=0, atol=1e-12)
+    assert not (out / "profiles.csv").exists()
+
+
+def test_generic_metrics_are_final_min_max_rms_of_every_real_output(run):
+    report, out = run
+    metrics = json.loads((out / "metrics.json").read_text())
+    expected = {f"{stat}.{column}" for stat in ("final", "min", "max", "rms") for column in OUTPUTS}
+    assert expected | {"simulated_time_s", "wall_time_s", "real_time_factor"} \
+        == set(metrics) - {"run"}
+    # the closed loop settles: x = r, u = k r (tests/foreign_msd.py: slowest root -0.6 1/s)
+    assert metrics["final.msd.x"] == pytest.approx(R, abs=1e-4)
+    assert metrics["final.controller.u"] == pytest.approx(K * R, abs=1e-3)
+    # recorded at every communication point: the same statistics of the rows (numpy)
+    signals = read_csv(str(out / "signals.csv"))
+    t = signals["time"]
+    assert len(t) == 2001 and t[-1] == pytest.approx(20.0)
+    for column in OUTPUTS:
+        x = signals[column]
+        assert metrics[f"final.{column}"] == x[-1]
+        assert metrics[f"min.{column}"] == x.min()
+        assert metrics[f"max.{column}"] == x.max()
+        rms = math.sqrt(np.trapezoid(x * x, t) / (t[-1] - t[0]))
+        assert metrics[f"rms.{column}"] == pytest.approx(rms, rel=1e-12)
+
+
+def test_generic_metrics_are_over_every_point_not_the_rows(system, run):
+    """Recorded every 0.5 s, the metrics still see every 0.01 s step: the same as above."""
+    every_step = run[0].metrics
+    sparse = simulate_system(system, output_interval=0.5, figures=False).metrics
+    assert len(read_csv(str(run[1] / "signals.csv"))) == 2001
+    for column in OUTPUTS:
+        for stat in ("min", "max", "rms", "final"):
+            assert sparse[f"{stat}.{column}"] == every_step[f"{stat}.{column}"]
+
+
+def test_generic_figure_one_panel_per_component_units_on_the_axes(run, tmp_path):
+    report, out = run
+    assert (out / "outputs.png").is_file()
+    assert not any((out / f"{name}.png").exists()
+                   for name in ("theta", "channels", "gamma_surface", "energy"))
+    from orchestration.figures.outputs import outputs_figure
+
+    recorded = read_run(out)  # the units from the recorded system.ssp
+    assert {c: u[0] for c, u in recorded.units.items()} == UNITS
+    figure = outputs_figure(recorded.signals, recorded.units)
+    labels = [ax.get_ylabel() for ax in figure.axes]
+    assert labels == ["msd [m, m/s]", "controller [N]"]
+    legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
+    assert legend == ["x [m]", "v [m/s]"]
+    # `figures FOLDER` draws it again from the folder alone
+    copy = Path(shutil.copytree(out, tmp_path / "copy"))
+    (copy / "outputs.png").unlink()
+    assert main(["figures", str(copy)]) == 0
+    assert (copy / "outputs.png").is_file()
+
+
+def test_the_arms_envelope_bounds_do_not_apply_to_a_foreign_system(system, tmp_path):
+    """The MSD's velocity named ``gamma_tip`` and its mass ``arm_length`` (1 kg): the arm's
+    bound |gamma_tip| <= arm_length would stop the run at the velocity's 1.11 m/s peak; the
+    system has no hub angle theta beside it (not the arm): the generic bound holds."""
+    folder = tmp_path / "named"
+    folder.mkdir()
+    xml = (description_of("MassSpringDamper")
+           .replace('name="v" valueReference', 'name="gamma_tip" valueReference')
+           .replace('name="m" valueReference', 'name="arm_length" valueReference'))
+    build_fmu("MassSpringDamper", folder, xml)
+    build_fmu("PIController", folder)
+    ssd = system.read_text().replace('Connector name="v"', 'Connector name="gamma_tip"')
+    (folder / "system.ssd").write_text(ssd)
+    report = simulate_system(folder / "system.ssd", stop_time=3.0, figures=False)
+    peak = report.metrics["max.msd.gamma_tip"]
+    assert peak > 1.0  # beyond the arm's |gamma_tip| <= arm_length = 1 m bound
+    from orchestration.checks import load_model_descriptions
+    from orchestration.ssp import read_system
+
+    descriptions, problems = load_model_descriptions(read_system(folder / "system.ssd"))
+    assert not problems
+    bounds = default_bounds(descriptions, {"msd": {}, "controller": {}})
+    assert bounds["msd.gamma_tip"].high == pytest.approx(1e6)
+    assert "arm_length" not in bounds["msd.gamma_tip"].rule
+
+
+def test_the_arm_keeps_its_bounds(fmu_dir):
+    """The paper's system: the arm's bounds as before (the same function decides)."""
+    from orchestration.checks import load_model_descriptions
+    from orchestration.systems import PAPER_PLANT, builtin_system
+
+    descriptions, _ = load_model_descriptions(builtin_system("paper", fmu_dir))
+    bounds = default_bounds(descriptions, {"plant": dict(PAPER_PLANT), "controller":
+                                           {"theta_d": math.pi / 3}})
+    assert bounds["plant.gamma_tip"].high == PAPER_PLANT["arm_length"]
+    assert bounds["plant.theta"].high == pytest.approx(math.pi / 3 + 2 * math.pi)
