@@ -462,7 +462,9 @@ def _system_that_ran(result: SimulationResult, description: SystemDescription,
                     for c in description.components],
         connections=description.connections, start_time=description.start_time,
         stop_time=float(result.signals["time"][-1]), base_dir=description.base_dir,
-        units=description.units, step=description.step)
+        units=description.units,
+        # the step that ran, for a system that states its own (the arm's systems do not)
+        step=result.step if description.step is not None else None)
 
 
 #: the sides of a comparison: label -> built-in system

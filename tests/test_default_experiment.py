@@ -1,5 +1,5 @@
-"""The DefaultExperiment of a system file and of a lone FMU gives the defaults of ``run``
-(issue 24, part 2): an .ssd's start and stop time and libcosim's OSP annotation
+"""The DefaultExperiment of a system file and of a lone FMU gives the defaults of ``run``:
+an .ssd's start and stop time and libcosim's OSP annotation
 ``osp:FixedStepAlgorithm baseStepSize`` as the step; a lone FMU's startTime, stopTime and
 stepSize. Options given on the command line (or to the API) win.
 
@@ -64,6 +64,7 @@ def test_the_command_line_wins(system, tmp_path):
     assert len(time) == 21 and time[-1] == pytest.approx(1.0)
     settings = json.loads((out / "metrics.json").read_text())["run"]["settings"]
     assert settings["step_s"] == 0.05 and settings["stop_time_s"] == 1.0
+    assert read_system(out / "system.ssp").step == 0.05  # the system as it ran
 
 
 def test_start_and_stop_time_of_the_experiment(system, tmp_path):

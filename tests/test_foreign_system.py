@@ -1,4 +1,4 @@
-"""A system of foreign FMUs gets none of the arm's behaviour (issue 24, part 3).
+"""A system of foreign FMUs gets none of the arm's behaviour.
 
 The system is tests/data/foreign_msd (tests/foreign_msd.py): a mass-spring-damper under PI
 position control, two small FMI 2.0 C FMUs built here with gcc, none of the arm's signals. It

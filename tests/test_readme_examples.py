@@ -28,7 +28,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 # files the README says stand for the reader's own: a line naming one is not run
-PLACEHOLDERS = ("MyBaseline.fmu",)
+PLACEHOLDERS = ("MyBaseline.fmu", "build/foreign_msd/")  # the latter: built by a python line
 SHELL_OPERATORS = {"&&", "||", "|", ";", ">", ">>", "<", "&"}
 # glibc's words when pythonfmu 0.7's heap corruption aborts fmpy at exit (README, Known issues)
 HEAP_ABORT = re.compile(r"corrupted|double free|free\(\)|malloc")
