@@ -292,7 +292,7 @@ class PreparedSystem:
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
         step = default_step(loaded) if step is None else step  # the command line's wins
-        output_interval = _output_interval(self._system, output_interval, step)
+        output_interval = output_interval_for(self._system, output_interval, step)
         label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
                        stop_time=stop_time, step=step, ordering=ordering,
                        blocks=self._blocks_choice, components=blocks_that_ran(description))
@@ -331,12 +331,12 @@ class PreparedSystem:
         self.close()
 
 
-def _output_interval(system, output_interval: float | None, step: float) -> float | None:
+def output_interval_for(system, output_interval: float | None, step: float) -> float | None:
     """The recording interval of a run: as given, but the default OUTPUT_INTERVAL (the arm's
     10 ms) for a system file whose step it is not a whole number of is every step (None):
     the default is not an option a foreign system's user must set (README "Running other
     FMUs"). The built-in systems keep their rule (the interval must be whole steps)."""
-    if output_interval != OUTPUT_INTERVAL or str(system) in BUILTIN:
+    if output_interval != OUTPUT_INTERVAL or _system_name(system) in BUILTIN:
         return output_interval
     try:
         step_count("output_interval", output_interval, step)

@@ -142,3 +142,29 @@ def test_the_arm_keeps_its_bounds(fmu_dir):
                                            {"theta_d": math.pi / 3}})
     assert bounds["plant.gamma_tip"].high == PAPER_PLANT["arm_length"]
     assert bounds["plant.theta"].high == pytest.approx(math.pi / 3 + 2 * math.pi)
+
+
+def test_a_sweep_of_a_foreign_system_takes_its_defaults(system, run, tmp_path):
+    """A SPEC without stop_time and step runs the system file's (20 s at 10 ms), checked and
+    identified as such; the built-in systems' points keep their 10 s at 1 ms."""
+    from orchestration.sweep import make_tasks, parse_spec, run_point, run_sweep
+    from orchestration.sweep.checks import check_spec
+    from orchestration.sweep.points import point_id
+
+    spec = parse_spec({"system": str(system), "parameters": {"controller.Kp": [10.0]}},
+                      base_dir=tmp_path)
+    check_spec(spec, tmp_path)  # a profile or output interval to fit would be a SweepSpecError
+    (task,) = make_tasks(spec, tmp_path)
+    assert (task.stop_time, task.step) == (None, None)
+    row = run_point(task)
+    assert row["status"] == "ok", row["error"]
+    for column in OUTPUTS:  # Kp = 10 is the system's own: the same run as its own defaults
+        assert row[f"max.{column}"] == run[0].metrics[f"max.{column}"]
+    # the whole sweep: no figure of the arm's default metric is asked of it
+    report = run_sweep(spec, tmp_path / "sweep", fmu_dir=tmp_path, workers=1, progress=False)
+    assert report.ok == 1 and not report.failed and report.figures == []
+    paper = parse_spec({"system": "paper", "parameters": {"plant.M": [2.0]}})
+    given = parse_spec({"system": "paper", "stop_time": 10.0, "step": 1e-3,
+                        "parameters": {"plant.M": [2.0]}})
+    assert point_id("paper", paper, {"plant.M": 2.0}) == point_id("paper", given,
+                                                                   {"plant.M": 2.0})

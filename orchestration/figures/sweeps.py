@@ -45,13 +45,15 @@ def sweep_labels(spec, fmu_dir=None) -> dict[str, str]:
     from fmpy import read_model_description
 
     from ..api import DEFAULT_FMU_DIR, loaded_system
+    from ..defaults import STOP_TIME
     from ..checks import load_model_descriptions
     from ..systems import BUILTIN, builtin_system
 
     first = spec.systems[0]
     try:
         if first in BUILTIN:  # the FMUs as built (none built here: missing ones are skipped)
-            system = builtin_system(first, fmu_dir or DEFAULT_FMU_DIR, spec.stop_time)
+            system = builtin_system(first, fmu_dir or DEFAULT_FMU_DIR,
+                                    spec.stop_time or STOP_TIME)
             descriptions, _ = load_model_descriptions(system)
         else:
             path = Path(first) if Path(first).is_absolute() else spec.base_dir / first
@@ -226,6 +228,7 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
     ``fmu_dir``)."""
     from ..stopping import DeferredInterrupt
     from ..sweep import read_table
+    from ..sweep.spec import figure_metrics
 
     suffix = _check_format(figure_format)
     rows = read_table(table)
@@ -237,7 +240,8 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
     labels = sweep_labels(spec, fmu_dir)
     files = []
     with DeferredInterrupt() as interrupt:  # Ctrl-C: KeyboardInterrupt between the figures
-        for metric in metrics or spec.metrics:
+        available = {name for row in rows for name in row}
+        for metric in metrics or figure_metrics(spec, available):
             interrupt.checkpoint()
             others = [n for n in names if n not in (x, y)]
             figure = sweep_figure(rows, metric, x, y, spec.systems, labels=labels,
@@ -251,10 +255,12 @@ def _check_table_metrics(spec, table: Path) -> None:
     """Every metric to draw is a metric column of the table (else SweepSpecError)."""
     from ..suggest import unknown
     from ..sweep import ResultsTable, SweepSpecError
+    from ..sweep.spec import figure_metrics
     from ..sweep.table import _metric_columns
 
     metrics = _metric_columns(ResultsTable(table, [], repair=False).columns)
-    problems = [unknown(m, metrics, "metric") for m in spec.metrics if m not in metrics]
+    problems = [unknown(m, metrics, "metric") for m in figure_metrics(spec, metrics)
+                if m not in metrics]
     if problems:
         raise SweepSpecError(f"{table}: " + "; ".join(problems))
 

@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..api import loaded_system, split_assignments
+from ..api import loaded_system, output_interval_for, split_assignments
 from ..blockset import with_blocks
 from ..checks import binding_problem, check_system, load_model_descriptions
-from ..master import step_counts
+from ..defaults import STOP_TIME
+from ..master import default_step, step_counts
 from ..metrics import compute_metrics
 from ..replacement import parse_map, rename_parameters, replace_components
 from ..ssp import SystemDescription, SystemDescriptionError
@@ -35,7 +36,7 @@ from ..systems import BUILTIN
 from .errors import SweepSpecError
 from .points import _system_key
 from .runners import PROFILE_INTERVAL
-from .spec import SweepSpec
+from .spec import SweepSpec, figure_metrics, run_times
 
 
 def check_spec(spec: SweepSpec, fmu_dir) -> None:
@@ -50,7 +51,7 @@ def check_spec(spec: SweepSpec, fmu_dir) -> None:
         metrics |= computed
     if metrics:  # else the systems could not be read: already reported
         problems += [f"[figure] metric / --metric: {unknown(m, sorted(metrics), 'metric')}"
-                     for m in spec.metrics if m not in metrics]
+                     for m in figure_metrics(spec, metrics) if m not in metrics]
     problems = list(dict.fromkeys(problems))
     if problems:
         raise SweepSpecError(f"SPEC {spec.name!r} cannot run (nothing was run): "
@@ -61,14 +62,15 @@ def _system_problems(spec: SweepSpec, label: str, fmu_dir) -> tuple[list[str], s
     """(problems of the SPEC with system ``label``, the metrics its runs compute)."""
     reference = label if label in BUILTIN else _system_key(label, spec.base_dir)[1]
     try:
-        with loaded_system(reference, fmu_dir, spec.stop_time, **spec.reading) as loaded:
+        stop_time = run_times(spec, label)[0]
+        with loaded_system(reference, fmu_dir, stop_time or STOP_TIME, **spec.reading) as loaded:
             loaded = with_blocks(loaded, spec.blocks, fmu_dir, replaced=spec.replace)
             system = replace_components(loaded, spec.replace, spec.map, _overrides(spec))
             descriptions, problems = load_model_descriptions(system)
             if problems:
                 return problems, set()
             problems += check_system(system, descriptions)
-            problems += _timing_problems(spec, system)
+            problems += _timing_problems(spec, label, system)
             problems += _value_problems(spec, system, descriptions)
             return problems, _metric_names(descriptions)
     except (SystemDescriptionError, ValueError) as error:
@@ -82,9 +84,12 @@ def _overrides(spec: SweepSpec) -> dict[str, dict]:
     return rename_parameters(split_assignments({**spec.fixed, **first}), parse_map(spec.map))
 
 
-def _timing_problems(spec: SweepSpec, system: SystemDescription) -> list[str]:
-    try:  # the arguments run_point gives the master
-        step_counts(system.start_time, spec.stop_time, spec.step, spec.output_interval,
+def _timing_problems(spec: SweepSpec, label: str, system: SystemDescription) -> list[str]:
+    stop_time, step = run_times(spec, label)
+    step = default_step(system) if step is None else step
+    try:  # the arguments run_point gives the master, a system file's defaults filled in
+        step_counts(system.start_time, system.stop_time if stop_time is None else stop_time,
+                    step, output_interval_for(label, spec.output_interval, step),
                     PROFILE_INTERVAL)
     except ValueError as error:
         return [f"{error} (SPEC stop_time, step, output_interval)"]

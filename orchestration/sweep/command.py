@@ -63,7 +63,7 @@ def command(args) -> int:
     try:
         spec = parse_spec(args.spec)
         if args.metric:
-            spec.metrics = args.metric
+            spec.metrics, spec.metrics_given = args.metric, True
         out = args.out or Path("results") / "sweeps" / spec.name
         if args.figures_only:
             table = out / RESULTS_FILE

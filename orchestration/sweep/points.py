@@ -15,7 +15,7 @@ import numpy as np
 from .. import defaults
 from ..systems import BUILTIN, unknown_system
 from .errors import SweepSpecError
-from .spec import SweepSpec
+from .spec import SweepSpec, run_times
 
 DEFAULT_FMU_DIR = defaults.FMU_DIR
 DEFAULT_BLOCKS = defaults.BLOCKS
@@ -58,7 +58,8 @@ def _system_key(system: str, base_dir: Path) -> tuple[str, str]:
 
 def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
     """A stable id of one run: the system, the base settings, the fixed overrides and the point."""
-    identity = {"system": system_key, "stop_time": spec.stop_time, "step": spec.step,
+    stop_time, step = run_times(spec, system_key)  # a file's key is its content's digest
+    identity = {"system": system_key, "stop_time": stop_time, "step": step,
                 "output_interval": spec.output_interval, "ordering": spec.ordering,
                 "set": spec.fixed, "point": values}
     if spec.replace or spec.map:  # only then: the ids of sweeps without them stay as they were
@@ -99,8 +100,8 @@ class Task:
     map: dict                        # [map]: "component.name" -> the replacement's name
     envelope: dict | str | None      # [envelope] (None: the default bounds)
     reading: dict                    # allow_external_fmus, ssp_size_limit [bytes]
-    stop_time: float                 # [s]
-    step: float                      # communication step [s]
+    stop_time: float | None          # [s] (None: the system file's own)
+    step: float | None               # communication step [s] (None: the system file's own)
     output_interval: float | None    # signal recording interval [s]
     ordering: str                    # "gauss-seidel" or "jacobi"
     blocks: str = DEFAULT_BLOCKS     # "python" or "native" (orchestration.blockset)
@@ -121,7 +122,8 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[T
                 point_id=pid, index=index, system=label, reference=reference, values=values,
                 fixed=dict(spec.fixed), fmu_dir=fmu_dir, replace=dict(spec.replace),
                 map=dict(spec.map), envelope=spec.envelope, reading=dict(spec.reading),
-                stop_time=spec.stop_time, step=spec.step, output_interval=spec.output_interval,
+                **dict(zip(("stop_time", "step"), run_times(spec, label))),
+                output_interval=spec.output_interval,
                 ordering=spec.ordering, blocks=spec.blocks))
     return tasks
 

@@ -29,8 +29,8 @@ class SweepSpec:
     method: str = "grid"
     size: int | None = None
     seed: int | None = None
-    stop_time: float = defaults.STOP_TIME
-    step: float = defaults.STEP
+    stop_time: float | None = None                # None: the system's (run_times)
+    step: float | None = None                     # None: the system's (run_times)
     output_interval: float | None = defaults.OUTPUT_INTERVAL
     ordering: str = defaults.ORDERING
     blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.blockset)
@@ -40,6 +40,7 @@ class SweepSpec:
     envelope: dict | str | None = None            # orchestration.envelope setting (None: defaults)
     reading: dict = field(default_factory=dict)   # allow_external_fmus, ssp_size_limit [bytes]
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
+    metrics_given: bool = True                    # False: the default, figure_metrics
     figure_x: str | None = None
     figure_y: str | None = None
     description: str = ""
@@ -94,14 +95,14 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
     ordering = _ordering(data)
     return SweepSpec(
         name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
-        size=size, seed=seed, stop_time=_positive(data, "stop_time", defaults.STOP_TIME),
-        step=_positive(data, "step", defaults.STEP),
+        size=size, seed=seed, stop_time=_positive(data, "stop_time", None, allow_none=True),
+        step=_positive(data, "step", None, allow_none=True),
         output_interval=_positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
                                   allow_none=True),
         ordering=ordering, blocks=_blocks(data),
         fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
         reading=_reading(data),
-        metrics=metrics, figure_x=figure.get("x"),
+        metrics=metrics, metrics_given="metric" in figure, figure_x=figure.get("x"),
         figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
 
 
@@ -235,6 +236,27 @@ def _blocks(data: dict) -> str:
         raise SweepSpecError(f"SPEC: blocks must be {' or '.join(map(repr, defaults.BLOCK_SETS))}, "
                              f"got {blocks!r}")
     return blocks
+
+
+def figure_metrics(spec: SweepSpec, available) -> list[str]:
+    """The metrics the sweep's figures show: the SPEC's ([figure] metric, ``--metric``); by
+    default the arm's DEFAULT_METRIC where the runs compute it (among ``available``), none for
+    systems without the arm (their generic metrics: README "Metrics")."""
+    if spec.metrics_given:
+        return list(spec.metrics)
+    return [metric for metric in spec.metrics if metric in set(available)]
+
+
+def run_times(spec: SweepSpec, system: str) -> tuple[float | None, float | None]:
+    """(stop time, step) [s] of the runs of ``system`` (a SPEC's entry): the SPEC's, else the
+    built-in systems' defaults (10 s, 1 ms); None for a system file's: its own default
+    experiment's then (``api.simulate_system``)."""
+    from ..systems import BUILTIN
+
+    builtin = system in BUILTIN
+    return (spec.stop_time if spec.stop_time is not None else
+            defaults.STOP_TIME if builtin else None,
+            spec.step if spec.step is not None else defaults.STEP if builtin else None)
 
 
 def _positive(data: dict, key: str, default, allow_none: bool = False) -> float | None:
