@@ -168,3 +168,28 @@ def test_a_sweep_of_a_foreign_system_takes_its_defaults(system, run, tmp_path):
                         "parameters": {"plant.M": [2.0]}})
     assert point_id("paper", paper, {"plant.M": 2.0}) == point_id("paper", given,
                                                                    {"plant.M": 2.0})
+
+
+def test_an_output_array_of_a_foreign_system_is_columns_not_a_profile(system, tmp_path):
+    """Five outputs w[1]..w[5] (aliases of u): in the arm's system an array of more than 4
+    elements is a profile (profiles.csv); here each element is a signals.csv column."""
+    folder = tmp_path / "array"
+    xml = description_of("PIController")
+    aliases = "\n".join(
+        f'    <ScalarVariable name="w[{i}]" valueReference="4" causality="output" '
+        'variability="continuous" initial="calculated"><Real unit="N"/></ScalarVariable>'
+        for i in range(1, 6))
+    xml = xml.replace("  </ModelVariables>", aliases + "\n  </ModelVariables>")
+    xml = xml.replace('      <Unknown index="5" dependencies="4"/>\n    </Outputs>',
+                      '      <Unknown index="5" dependencies="4"/>\n' + "".join(
+                          f'      <Unknown index="{i}" dependencies="4"/>\n'
+                          for i in range(6, 11)) + "    </Outputs>")
+    build_fmu("PIController", folder, xml)
+    build_fmu("MassSpringDamper", folder)
+    shutil.copy(system, folder / "system.ssd")
+    out = tmp_path / "run"
+    report = simulate_system(folder / "system.ssd", stop_time=1.0, out_dir=out, figures=False)
+    assert report.result.profiles is None and not (out / "profiles.csv").exists()
+    signals = read_csv(str(out / "signals.csv"))
+    for i in range(1, 6):
+        assert np.array_equal(signals[f"controller.w[{i}]"], signals["controller.u"])
