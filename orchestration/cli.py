@@ -217,8 +217,8 @@ def _cmd_compare(args) -> int:
 def _add_run_options(parser, with_system=True):
     if with_system:
         parser.add_argument("system", nargs="?", default="paper",
-                            help="built-in system (paper, baseline, free) or an .ssd/.ssp file "
-                                 "(default: paper)")
+                            help="built-in system (paper, baseline, free), an .ssd/.ssp file or "
+                                 "a lone .fmu (default: paper)")
     parser.add_argument("--stop-time", type=float, default=None, help=f"end time [s] (default {STOP_TIME:g})")
     parser.add_argument("--step", type=float, default=None,
                         help=f"communication step [s] (default: the system file's default "
