@@ -109,7 +109,6 @@ def _is_fmu(system: str | Path) -> bool:
     return Path(system).suffix.lower() == ".fmu"
 
 
-
 def _require_file(system: str | Path) -> None:
     if not Path(system).is_file():
         raise SystemDescriptionError([unknown_system(system)])

@@ -311,12 +311,11 @@ class Observation:
             return float(row[index])
 
         if self.generic:
-            rows = {}  # none of the arm's: the generic metrics of every signal
+            rows = {}  # none of the arm's below: the generic metrics of every signal
             for signal, row in zip(self.signals, self.table()):
-                put(signal, {f"final.{signal.key}": float(row[5]) if count else math.nan,
-                             f"min.{signal.key}": extreme(row, 7),
-                             f"max.{signal.key}": extreme(row, 8),
-                             f"rms.{signal.key}": rms(row)})
+                values = {"final": float(row[5]) if count else math.nan,
+                          "min": extreme(row, 7), "max": extreme(row, 8), "rms": rms(row)}
+                put(signal, {f"{stat}.{signal.key}": values[stat] for stat in GENERIC_METRICS})
         if "theta" in rows:
             signal, row = rows["theta"]
             put(signal, {"final_abs_error_rad": float(abs(row[5])),
