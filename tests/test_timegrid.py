@@ -54,8 +54,18 @@ def _one_block(stop_time=None):
 @pytest.mark.parametrize("options, named", [
     (dict(stop_time=0.3 + 1e-8, step=0.1), "stop_time - start_time"),
     (dict(stop_time=0.01, step=1e-3, output_interval=1e-3 * (2e9 + 0.5)), "output_interval"),
-    (dict(stop_time=0.01, step=1e-3, profile_interval=2.5e-3), "profile_interval"),
 ])
 def test_the_master_refuses_times_off_the_grid_before_loading(options, named):
     with pytest.raises(ValueError, match=f"^{named} = .* multiple of the communication step"):
         simulate(_one_block(), **options)
+
+
+def test_the_profile_interval_is_refused_off_the_grid_where_there_are_profiles(fmu_dir):
+    """Only a system with the arm records profiles (orchestration.arm): its model descriptions
+    say so, and the interval is refused before any FMU is loaded (tests/test_foreign_system.py:
+    a system without profiles does not use it)."""
+    from orchestration.systems import builtin_system
+
+    with pytest.raises(ValueError, match="^profile_interval = .* multiple of the communication"):
+        simulate(builtin_system("free", fmu_dir), stop_time=0.01, step=1e-3,
+                 profile_interval=2.5e-3)
