@@ -169,3 +169,25 @@ def test_the_test_fmu_gets_and_sets_its_state(fmu, tmp_path):
     slave.freeFMUState(state)
     slave.terminate()
     slave.freeInstance()
+
+
+def test_the_generic_figure_draws_the_numbers_and_leaves_the_text(fmu, tmp_path):
+    """A lone FMU of every type run with its figures: outputs.png has a curve for each numeric
+    output (Real, Integer, Enumeration, Boolean) and none for the String, both from the run and
+    redrawn from its folder (where the String column is read back as text)."""
+    from orchestration.cli import main
+    from orchestration.figures.outputs import outputs_figure
+    from orchestration.figures.recorded import read_run
+
+    out = tmp_path / "out"
+    assert main(["run", str(fmu), "--stop-time", "0.05", "--step", "0.01", "--quiet",
+                 "--out", str(out)]) == 0
+    assert (out / "outputs.png").is_file()
+    numeric = {"y_real", "clock", "y_int", "steps", "y_enum", "y_bool"}
+    figure = outputs_figure(read_run(out).signals)
+    (panel,) = figure.axes
+    drawn = {text.get_text().split(" [")[0] for text in panel.get_legend().get_texts()}
+    assert drawn == numeric
+    (out / "outputs.png").unlink()
+    assert main(["figures", str(out)]) == 0
+    assert (out / "outputs.png").is_file()

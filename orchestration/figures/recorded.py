@@ -40,6 +40,9 @@ class RecordedRun:
     #: column -> (unit, factor, offset, problem) of the columns the figures label with a unit,
     #: from the recorded blocks' declared units (``metrics.documented_units``)
     units: dict = field(default_factory=dict)
+    #: whether the recorded system has the arm (``orchestration.arm``); None: no recorded
+    #: system (the figures its columns can make)
+    arm: bool | None = None
 
 
 def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
@@ -52,18 +55,39 @@ def load_run(run_dir) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def _read_csv(path: Path) -> np.ndarray:
-    """The table in the CSV file ``path``, or RunFileUnreadable saying why not."""
+    """The table in the CSV file ``path`` as a structured array, or RunFileUnreadable saying why
+    not: read by ``fmpy.util.read_csv`` (a profile's values in one cell, separated by spaces),
+    or, where a String output's column is in it (its value quoted), by :func:`_read_text_csv`."""
     from fmpy.util import read_csv
 
     from ..atomic import describe_os_error
 
     try:
-        return read_csv(str(path))
+        with open(path, newline="") as file:
+            file.readline()
+            has_text = '"' in file.readline()
+        return _read_text_csv(path) if has_text else read_csv(str(path))
     except OSError as error:
         raise RunFileUnreadable(f"{path} cannot be read: {describe_os_error(error)}") from None
-    except (ValueError, IndexError) as error:  # a torn row, a row of another table's width
+    except (ValueError, IndexError, TypeError) as error:  # a torn row, one of another width
         raise RunFileUnreadable(f"{path} is not a table of whole rows (torn or damaged: "
                                 f"{str(error).rstrip('.')}); rerun the run that wrote it") from None
+
+
+def _read_text_csv(path: Path) -> np.ndarray:
+    """A signals.csv with String columns: a number unquoted (float64), a text quoted (a column
+    of Python strings, as ``SimulationResult.signals`` has it); ValueError for a torn row."""
+    import csv
+
+    with open(path, newline="") as file:
+        # QUOTE_NONNUMERIC: an unquoted field is read as a float, a quoted one as text
+        names, *rows = csv.reader(file, quoting=csv.QUOTE_NONNUMERIC)
+    widths = sorted({len(row) for row in rows} - {len(names)})
+    if widths:
+        raise ValueError(f"rows of {widths} fields under {len(names)} names")
+    dtype = [(str(name), object if isinstance(value, str) else np.float64)
+             for name, value in zip(names, rows[0])]
+    return np.array([tuple(row) for row in rows], dtype=dtype)
 
 
 def read_run(run_dir) -> RecordedRun:
@@ -77,11 +101,12 @@ def read_run(run_dir) -> RecordedRun:
         raise NotARunFolder(f"{run_dir}: {what}")
     signals, profiles = load_run(run_dir)
     record = _run_record(run_dir)
-    parameters, positions, units = _recorded_system(
+    parameters, positions, units, arm = _recorded_system(
         run_dir, record.get("overrides", {}).get("map", {}), signals.dtype.names or ())
     return RecordedRun(str(record.get("label", run_dir.name)), signals, profiles, parameters,
                        {c: p for c, p in positions.items()
-                        if profiles is not None and c in (profiles.dtype.names or ())}, units)
+                        if profiles is not None and c in (profiles.dtype.names or ())}, units,
+                       arm)
 
 
 def _run_record(run_dir: Path) -> dict:
@@ -93,10 +118,11 @@ def _run_record(run_dir: Path) -> dict:
     return record if isinstance(record, dict) else {}
 
 
-def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict]:
+def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict, bool | None]:
     """(parameters under the system's names, profile column -> element indices, the units of
-    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them) of the
-    folder's recorded system; ({}, {}, {}) without one."""
+    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them,
+    whether it has the arm) of the folder's recorded system; ({}, {}, {}, None) without one."""
+    from ..arm import system_has_arm
     from ..checks import load_model_descriptions
     from ..metrics import documented_units
     from ..replacement import parse_map
@@ -105,7 +131,7 @@ def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict,
     path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)
                  if (run_dir / name).is_file()), None)
     if path is None:
-        return {}, {}, {}
+        return {}, {}, {}, None
     try:  # nothing runs: an older run's .ssd may name the FMUs' folder
         with opened_system(path, allow_external_fmus=True) as system:
             back = {component: {own: name for name, own in names.items()}
@@ -116,8 +142,8 @@ def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict,
             units = documented_units(columns, descriptions, system.units)
     except (SystemDescriptionError, ValueError, OSError) as error:
         warnings.warn(f"{path}: not read ({error}); the figures take theta_d = pi/3, s = 1 m")
-        return {}, {}, {}
-    return parameters, _profile_positions(descriptions), units
+        return {}, {}, {}, None
+    return parameters, _profile_positions(descriptions), units, system_has_arm(descriptions)
 
 
 def _profile_positions(descriptions: dict) -> dict:
