@@ -19,7 +19,8 @@ from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
-from .master import KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step, simulate
+from .master import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
+                     default_stop_time, simulate)
 from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
@@ -349,7 +350,7 @@ def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
     """The label of a run of ``system`` (``loaded``: as read) with these ``simulate_system``
     options (``orchestration.runlabel``)."""
     return run_label(_system_name(system), default_step=default_step(loaded),
-                     system_stop_time=STOP_TIME if str(system) in BUILTIN else loaded.stop_time,
+                     system_stop_time=STOP_TIME if str(system) in BUILTIN else default_stop_time(loaded),
                      **options)
 
 

@@ -235,7 +235,9 @@ def _add_run_options(parser, with_system=True):
         parser.add_argument("system", nargs="?", default="paper",
                             help="built-in system (paper, baseline, free), an .ssd/.ssp file or "
                                  "a lone .fmu (default: paper)")
-    parser.add_argument("--stop-time", type=float, default=None, help=f"end time [s] (default {STOP_TIME:g})")
+    parser.add_argument("--stop-time", type=float, default=None,
+                        help=f"end time [s] (default: the system file's default experiment, "
+                             f"else {STOP_TIME:g} s after its start)")
     parser.add_argument("--step", type=float, default=None,
                         help=f"communication step [s] (default: the system file's default "
                              f"experiment, else {STEP:g}, see the README's step study)")

@@ -47,7 +47,7 @@ from . import algorithm, kernel_recording
 from .arm import system_has_arm
 from .block import Block, LoadedBlocks
 from .checks import binding_problem, checked_model_descriptions, read_description, unfed_inputs
-from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
+from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .metrics import Observation, documented_units, observed_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
@@ -208,6 +208,13 @@ def default_step(system: SystemDescription) -> float:
     return STEP if system.step is None else float(system.step)
 
 
+def default_stop_time(system: SystemDescription) -> float:
+    """The end time [s] of a run that names none: the system's (an .ssd's or a lone FMU's
+    DefaultExperiment stopTime, the built-in systems' 10 s), else :data:`defaults.STOP_TIME`
+    after its start time."""
+    return system.start_time + STOP_TIME if system.stop_time is None else system.stop_time
+
+
 def run_settings(system: SystemDescription, stop_time: float | None, step: float | None,
                  output_interval: float | None, profile_interval: float | None, ordering: str,
                  initial_exchange: str | None, stepping: str,
@@ -222,7 +229,7 @@ def run_settings(system: SystemDescription, stop_time: float | None, step: float
         raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(STEPPINGS)}")
     algorithm.named(ordering)  # ValueError naming the choices
     start_time = system.start_time
-    stop_time = system.stop_time if stop_time is None else stop_time
+    stop_time = default_stop_time(system) if stop_time is None else stop_time
     step = default_step(system) if step is None else step
     n_steps, output_every, profile_every = step_counts(start_time, stop_time, step,
                                                        output_interval, profile_interval,
@@ -671,7 +678,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
              keep_in_memory: int | None = KEEP_IN_MEMORY) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
-    stop_time         end of the run [s] (default: the system's stop time)
+    stop_time         end of the run [s] (default: the system's, ``default_stop_time``)
     step              fixed communication step H [s] (default: the system's, ``default_step``)
     output_interval   recording interval of the signals [s], a multiple of H (default H)
     profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H);

@@ -77,6 +77,22 @@ def test_start_and_stop_time_of_the_experiment(system, tmp_path):
     assert time[0] == 1.0 and time[-1] == pytest.approx(1.5) and len(time) == 51
 
 
+def test_an_experiment_without_a_stop_time_runs_ten_seconds_from_its_start(system, tmp_path):
+    """SSP leaves stopTime optional: the run's default (defaults.STOP_TIME = 10 s) after the
+    experiment's start, on the system's step; the run label states it."""
+    ssd = tmp_path / "system.ssd"
+    ssd.write_text(system.read_text().replace('startTime="0" stopTime="20"', 'startTime="2"'))
+    for fmu in system.parent.glob("*.fmu"):
+        shutil.copy(fmu, tmp_path / fmu.name)
+    assert read_system(ssd).stop_time is None
+    out = tmp_path / "out"
+    assert main(["run", str(ssd), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    time = read_csv(str(out / "signals.csv"))["time"]
+    assert time[0] == 2.0 and time[-1] == pytest.approx(12.0) and len(time) == 1001
+    settings = json.loads((out / "metrics.json").read_text())["run"]["settings"]
+    assert settings["stop_time_s"] == pytest.approx(12.0)
+
+
 def test_a_step_that_is_no_time_is_refused_by_name(system, tmp_path):
     ssd = tmp_path / "system.ssd"
     ssd.write_text(system.read_text().replace('baseStepSize="0.01"', 'baseStepSize="-1"'))

@@ -27,7 +27,7 @@ from ..api import loaded_system, output_interval_for, split_assignments
 from ..blockset import with_blocks
 from ..checks import binding_problem, check_system, load_model_descriptions
 from ..defaults import STOP_TIME
-from ..master import default_step, step_counts
+from ..master import default_step, default_stop_time, step_counts
 from ..metrics import compute_metrics
 from ..replacement import parse_map, rename_parameters, replace_components
 from ..ssp import SystemDescription, SystemDescriptionError
@@ -88,7 +88,7 @@ def _timing_problems(spec: SweepSpec, label: str, system: SystemDescription) -> 
     stop_time, step = run_times(spec, label)
     step = default_step(system) if step is None else step
     try:  # the arguments run_point gives the master, a system file's defaults filled in
-        step_counts(system.start_time, system.stop_time if stop_time is None else stop_time,
+        step_counts(system.start_time, default_stop_time(system) if stop_time is None else stop_time,
                     step, output_interval_for(label, spec.output_interval, step),
                     PROFILE_INTERVAL)
     except ValueError as error:
