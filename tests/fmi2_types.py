@@ -19,11 +19,18 @@ import pytest
 
 from fmus.native import fmi_headers
 from orchestration.ssp import Component, Connection, SystemDescription
+from orchestration.stepping import SteppingUnavailable, load_kernel
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "tests" / "data" / "fmi2_types" / "TypesAll.c"
 IDENTIFIER = "TypesAll"
 GUID = "{0b6f4c5e-8f3a-4d2e-9a71-24c1e3b5d6f8}"
+
+try:  # the executors a test runs the FMU in: the compiled loop where it builds here
+    load_kernel()
+    STEPPINGS = ["python", "compiled"]
+except SteppingUnavailable:
+    STEPPINGS = ["python"]
 
 #: (name, type, causality, start) in value-reference order (the enum of TypesAll.c)
 VARIABLES = [
@@ -101,6 +108,11 @@ def build_library(out_dir: Path) -> Path:
                f"-I{fmi_headers()}", f'-DFMU_GUID="{GUID}"', "-o", str(library), str(SOURCE)]
     subprocess.run(command, check=True, capture_output=True, text=True)
     return library
+
+
+def built_fmu(folder: Path) -> Path:
+    """TypesAll.c compiled and packaged with :func:`model_description` in ``folder``."""
+    return package(build_library(folder), folder / "fmu" / f"{IDENTIFIER}.fmu")
 
 
 def package(library: Path, fmu: Path, no_start=()) -> Path:

@@ -21,22 +21,15 @@ from fmpy.fmi2 import FMU2Slave
 import fmi2_types as T
 from orchestration import SystemDescriptionError, simulate
 from orchestration.ssp import write_ssd
-from orchestration.stepping import SteppingUnavailable, load_kernel
 
-try:
-    load_kernel()
-    STEPPINGS = ["python", "compiled"]
-except SteppingUnavailable:
-    STEPPINGS = ["python"]
-
+STEPPINGS = T.STEPPINGS
 pytestmark = T.needs_gcc
 STEP = 0.01
 
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("types")
-    return T.package(T.build_library(folder), folder / "fmu" / "TypesAll.fmu")
+    return T.built_fmu(tmp_path_factory.mktemp("types"))
 
 
 def expected_chain(n_rows: int, gain=2.0, u_real=1.5, u_int=3, offset=1, u_bool=True,

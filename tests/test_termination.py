@@ -17,22 +17,15 @@ from orchestration import simulate
 from orchestration.api import simulate_system
 from orchestration.master import SimulationError
 from orchestration.ssp import write_ssd
-from orchestration.stepping import SteppingUnavailable, load_kernel
 
-try:
-    load_kernel()
-    STEPPINGS = ["python", "compiled"]
-except SteppingUnavailable:
-    STEPPINGS = ["python"]
-
+STEPPINGS = T.STEPPINGS
 pytestmark = T.needs_gcc
 STEP = 0.01
 
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("types")
-    return T.package(T.build_library(folder), folder / "fmu" / "TypesAll.fmu")
+    return T.built_fmu(tmp_path_factory.mktemp("types"))
 
 
 def real_pair(fmu, **a):

@@ -40,4 +40,4 @@ static void model_step(const double *v, double *s, double h)
     }
 }
 
-#include "fmi2_common.h"
+#include "../fmi2_common.h"

@@ -17,4 +17,4 @@ static void model_outputs(double *v, const double *s) { v[U] = v[KP] * (v[R] - v
 
 static void model_step(const double *v, double *s, double h) { s[0] += (v[R] - v[Y]) * h; }
 
-#include "fmi2_common.h"
+#include "../fmi2_common.h"

@@ -1,8 +1,8 @@
 /*
- * The FMI 2.0 co-simulation boilerplate of the foreign test blocks (MassSpringDamper.c,
- * PIController.c): instances holding the Real variables v[] by value reference, get/set by
- * value reference, and every other fmi2 function fmpy binds (the unsupported ones return
- * fmi2Error with a log message). The model file defines, before including this one:
+ * The FMI 2.0 co-simulation boilerplate of the Real-only foreign test blocks
+ * (foreign_msd/MassSpringDamper.c, foreign_msd/PIController.c, ForeignBaseline.c): instances
+ * holding the Real variables v[] by value reference, get/set by value reference, and every
+ * other fmi2 function fmpy binds (the unsupported ones return fmi2Error with a log message). The model file defines, before including this one:
  *
  *   N_VARIABLES, FIRST_OUTPUT       variables v[0..N_VARIABLES), settable below FIRST_OUTPUT
  *   DEFAULTS[FIRST_OUTPUT]          the start values of the model description
@@ -11,8 +11,9 @@
  *   model_outputs(v, s)             the outputs v[FIRST_OUTPUT..] from the inputs and state
  *   model_step(v, s, h)             advance the state by h seconds (inputs held)
  *
- * tests/test_foreign_system.py compiles each model with gcc against fmpy's FMI 2.0 headers
- * (-DFMU_GUID) and writes its modelDescription.xml (the .xml beside it, value reference = index).
+ * The tests (tests/foreign_msd.py, tests/test_replace_foreign.py) compile each model with gcc
+ * against fmpy's FMI 2.0 headers (-DFMU_GUID) and write its modelDescription.xml (value
+ * reference = index in v[]).
  */
 
 #include <math.h>
