@@ -40,6 +40,10 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 FIGURE_NAMES = {"gamma": "gamma_surface", "alpha": "alpha_surface", "theta": "theta",
                 "channels": "channels", "estimates": "estimates", "energy": "energy",
                 "outputs": "outputs"}  # outputs: the generic figure of a system without the arm
+#: the figure of a system without the arm (orchestration.arm); a run of the arm makes the others
+GENERIC_FIGURE = "outputs"
+#: the figures a run of the arm can make (the paper run makes them all)
+ARM_FIGURES = tuple(key for key in FIGURE_NAMES if key != GENERIC_FIGURE)
 #: figure -> file name of the run figures in the default format (PNG)
 FIGURE_FILES = {key: f"{name}.{FIGURE_FORMATS[0]}" for key, name in FIGURE_NAMES.items()}
 #: every file a run may write into its output folder (its figures in any format)
@@ -172,6 +176,6 @@ def add_figure_format_option(parser) -> None:
                              "PNG at 200 dpi, PDF and SVG as vector graphics)")
 
 
-__all__ = ["FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "add_figure_format_option", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
+__all__ = ["ARM_FIGURES", "GENERIC_FIGURE", "FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "add_figure_format_option", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
            "SIGNALS_FILE", "SYSTEM_FILE", "PREVIOUS_FOLDER", "UserFilesInTheWay", "read_manifest", "record_files",
            "run_folder", "user_files"]

@@ -17,7 +17,7 @@ from fmpy.util import read_csv
 
 from orchestration.api import simulate_system
 from orchestration.outlock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
-from orchestration.runfiles import (FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
+from orchestration.runfiles import (ARM_FIGURES, FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
 from orchestration.ssp import SystemDescriptionError
 from orchestration.sweep import read_table, run_sweep
 
@@ -209,7 +209,7 @@ def test_a_run_leaves_no_file_of_the_previous_run(fmu_dir, tmp_path):
     out.mkdir()
     (out / "notes.txt").write_text("the user's own file\n")
     simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=out, figures=True)
-    assert sorted(p.name for p in out.glob("*.png")) == sorted(FIGURE_FILES.values())
+    assert sorted(p.name for p in out.glob("*.png")) == sorted(FIGURE_FILES[k] for k in ARM_FIGURES)
     # a run without figures: none of the old run's figures stays beside its CSV
     rerun = subprocess.run(_run_command(fmu_dir, out, "--stop-time", "0.2", "--no-figures"),
                            cwd=ROOT, capture_output=True, text=True, timeout=120)

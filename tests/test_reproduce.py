@@ -18,7 +18,7 @@ from fmus.interface import CHANNEL_NAMES
 from orchestration import simulate_system
 from orchestration.cli import main
 from orchestration.metrics import compute_metrics
-from orchestration.runfiles import FIGURE_NAMES
+from orchestration.runfiles import ARM_FIGURES, FIGURE_NAMES
 
 STOP = 1.5  # past the actuator failure at 1 s, short enough for a test
 
@@ -121,13 +121,13 @@ def test_run_writes_its_figures_in_the_asked_format_and_a_png_rerun_clears_them(
     report = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.2, out_dir=tmp_path,
                              figure_format="pdf")
     pdfs = sorted(p.name for p in tmp_path.glob("*.pdf"))
-    assert pdfs == sorted(f"{name}.pdf" for name in FIGURE_NAMES.values())
+    assert pdfs == sorted(f"{FIGURE_NAMES[key]}.pdf" for key in ARM_FIGURES)
     assert all((tmp_path / name).read_bytes()[:4] == b"%PDF" for name in pdfs)
     assert not list(tmp_path.glob("*.png"))
     assert {p.name for p in report.files} >= set(pdfs)
     simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.2, out_dir=tmp_path)
     assert not list(tmp_path.glob("*.pdf"))                  # a run's folder: this run's files
-    assert len(list(tmp_path.glob("*.png"))) == len(FIGURE_NAMES)
+    assert len(list(tmp_path.glob("*.png"))) == len(ARM_FIGURES)
 
 
 def test_sweep_axes_are_labelled_from_the_model_descriptions(fmu_dir, tmp_path):

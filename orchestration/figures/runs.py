@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from ..defaults import THETA_D
 from ..metrics import find_column, parameter_value
-from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES
+from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES, GENERIC_FIGURE
 from .common import _check_format, _save, has_channels
 from .signals import angle_figure, channels_figure, energy_figure, estimates_figure, has_estimates
 from .surfaces import surface_figure
@@ -40,7 +40,7 @@ def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str =
     if generic and signals is not None and len(signals) and len(_columns(signals)) > 1:
         from .outputs import outputs_figure
 
-        makers["outputs"] = functools.partial(outputs_figure, signals, units,
+        makers[GENERIC_FIGURE] = functools.partial(outputs_figure, signals, units,
                                               title_prefix=title_prefix)
     return makers
 
