@@ -54,8 +54,12 @@ def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
 
 
 def parse_value(literal: str):
-    """A --set value: true/false, an integer, a real, else the string itself."""
+    """A --set value: true/false, an integer, a real, a list of them in brackets ("[1, 2.5]",
+    an FMI 3.0 array's values, row-major), else the string itself."""
     text = literal.strip()
+    if len(text) >= 2 and text[0] == "[" and text[-1] == "]":
+        inner = text[1:-1].strip()
+        return [parse_value(item) for item in inner.split(",")] if inner else []
     if text.lower() in ("true", "false"):
         return text.lower() == "true"
     for convert in (int, float):
@@ -391,6 +395,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         metrics = {**result.metrics, "failed": result.error}
     if result.metrics_notes:
         metrics = {**metrics, "notes": list(result.metrics_notes)}
+    if result.terminated is not None:  # the run ended where a block asked it to
+        metrics = {**metrics, "terminated": dict(result.terminated)}
     stopped, writing = None, SYSTEM_FILE
     try:
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them

@@ -34,6 +34,29 @@ class DamagedLibrary(Exception):
     """The platform binary of an FMU cannot be loaded safely (the message says what is wrong)."""
 
 
+def check_libraries(binaries: Path, folder: str) -> None:
+    """DamagedLibrary if a shared library in the FMU's platform folder ``binaries``
+    (binaries/``folder``) is damaged: the FMU's library and those it ships beside it and may
+    load (the project's pythonfmu FMUs: pythonfmu's own library under the status layer) are
+    mapped as they are, and a truncated one is a SIGBUS. (A missing FMU library: fmpy says so.)"""
+    libraries = sorted(binaries.glob("*" + sharedLibraryExtension)) if binaries.is_dir() else []
+    for library in libraries:
+        problem = library_damage(library) if library.is_file() else None
+        if problem is not None:
+            raise DamagedLibrary(f"the FMU's shared library binaries/{folder}/"
+                                 f"{library.name} is damaged: {problem}")
+
+
+def load_block(name: str, path: Path, md):
+    """The block of component ``name`` on the FMU ``path`` of model description ``md``: a
+    :class:`Block` for FMI 2.0, an ``fmi3_block.Fmi3Block`` for FMI 3.0."""
+    if str(md.fmiVersion).startswith("3."):
+        from .fmi3_block import Fmi3Block
+
+        return Fmi3Block(name, path, md)
+    return Block(name, path, md)
+
+
 class Block:
     """One FMU loaded (its library and FMI functions), instantiated by :meth:`instantiate`
     for a run, and the log of its current instance (``messages``)."""
@@ -46,16 +69,7 @@ class Block:
         if unzip_dir is None:
             unzip_dir = hold(path, *extracted_fmu(path))
         self.unzip_dir = str(unzip_dir)
-        binaries = Path(unzip_dir, "binaries", platform)
-        # the FMU's library and those it ships beside it and may load (the project's pythonfmu
-        # FMUs: pythonfmu's own library under the status layer): mapped as they are, a
-        # truncated one is a SIGBUS. (A missing FMU library: fmpy says so.)
-        libraries = sorted(binaries.glob("*" + sharedLibraryExtension)) if binaries.is_dir() else []
-        for library in libraries:
-            problem = library_damage(library) if library.is_file() else None
-            if problem is not None:
-                raise DamagedLibrary(f"the FMU's shared library binaries/{platform}/"
-                                     f"{library.name} is damaged: {problem}")
+        check_libraries(Path(unzip_dir, "binaries", platform), platform)
         # before anything loads: pythonfmu's FMUs share one module cache per process
         claim_python_modules(path, unzip_dir)
         self.fmu = FMU2FastSlave(guid=md.guid, unzipDirectory=self.unzip_dir,
@@ -78,6 +92,14 @@ class Block:
         self.messages = []
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.instantiated = True
+
+    def initialize(self, start_time: float, stop_time: float, values: dict) -> None:
+        """``fmi2SetupExperiment`` from ``start_time`` to ``stop_time`` [s], ``values`` set
+        (:meth:`set_values`), ``fmi2EnterInitializationMode``, ``fmi2ExitInitializationMode``."""
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.set_values(values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
 
     def log_text(self) -> str:
         return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"
@@ -140,7 +162,7 @@ class LoadedBlocks:
         if block is not None:  # the FMU file changed since: its new version
             del self._blocks[key]
             block.close()
-        block = Block(name, path, md)
+        block = load_block(name, path, md)
         self._blocks[key] = block
         return block
 

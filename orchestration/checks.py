@@ -13,9 +13,10 @@ import functools
 import os
 import zipfile
 
-from fmpy import platform, read_model_description, sharedLibraryExtension
+from fmpy import platform, platform_tuple, read_model_description, sharedLibraryExtension
 from fmpy.model_description import ModelDescription
 
+from . import fmi3_description
 from .model_parameters import declared_range, model_parameters, range_text
 from .python_modules import SLAVE_MODULE_FILE
 from .ssp import SystemDescription, SystemDescriptionError
@@ -44,9 +45,15 @@ def load_model_descriptions(system: SystemDescription) -> tuple[dict[str, ModelD
         except Exception as error:  # a corrupt archive, bad XML, ...
             problems.append(f"component {component.name!r}: cannot read FMU {path}: {error}")
             continue
-        if md.fmiVersion != "2.0":
+        if fmi3_description.is_fmi3(md):
+            refused = fmi3_description.problems(md)
+            if refused:
+                problems += [f"component {component.name!r}: {path.name}: {p}" for p in refused]
+                continue
+            md = component_description(path, component.parameters)
+        elif md.fmiVersion != "2.0":
             problems.append(f"component {component.name!r}: {path.name} is FMI {md.fmiVersion}; "
-                            "this master runs FMI 2.0 co-simulation FMUs")
+                            "this master runs FMI 2.0 and 3.0 co-simulation FMUs")
             continue
         if md.coSimulation is None:
             problems.append(f"component {component.name!r}: {path.name} is not a co-simulation FMU")
@@ -64,9 +71,24 @@ def read_description(path) -> ModelDescription:
     return _read_description(os.path.abspath(path), status.st_mtime_ns, status.st_size)
 
 
+def component_description(path, parameters: dict) -> ModelDescription:
+    """:func:`read_description` of a component's FMU with its bindings ``parameters``: an
+    FMI 3.0 view's arrays sized by the structural parameters it binds (the same object for the
+    same file version and values)."""
+    md = read_description(path)
+    found = fmi3_description.layout(md)
+    if found is None or not found.structural:
+        return md
+    values = {n: v for n, v in parameters.items() if n in found.structural
+              and isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer()}
+    return fmi3_description.sized(md, values)
+
+
 @functools.lru_cache(maxsize=64)
 def _read_description(path: str, mtime_ns: int, size: int) -> ModelDescription:
-    return read_model_description(path, validate=False)
+    md = read_model_description(path, validate=False)
+    # FMI 3.0: the master's view (kinds, array elements), ``fmi3_description``
+    return fmi3_description.master_view(md) if fmi3_description.is_fmi3(md) else md
 
 
 def archive_files(path) -> tuple[frozenset[str], str | None]:
@@ -91,7 +113,8 @@ def _binary_problems(name: str, path, md: ModelDescription) -> list[str]:
     platform, or a pythonfmu FMU without the Python code its library loads (pythonfmu 0.7
     crashes the process on that instead of failing fmi2Instantiate)."""
     identifier = md.coSimulation.modelIdentifier
-    binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+    folder = platform_tuple if fmi3_description.is_fmi3(md) else platform
+    binary = f"binaries/{folder}/{identifier}{sharedLibraryExtension}"
     try:
         files, entry = archive_files(path)
     except (OSError, zipfile.BadZipFile) as error:
@@ -134,6 +157,18 @@ def binding_problem(component: str, md: ModelDescription, name: str, value,
         variables = {v.name: v for v in md.modelVariables}
     variable = variables.get(name)
     identifier = md.coSimulation.modelIdentifier
+    arrays = getattr(fmi3_description.layout(md), "arrays", {})
+    if variable is None and name in arrays:  # an FMI 3.0 array given all its values
+        shape, names = arrays[name]
+        if not isinstance(value, (list, tuple)) or len(value) != len(names):
+            return (f"parameter {component}.{name} = {value!r}: {name} is an array of shape "
+                    f"{'x'.join(map(str, shape))}: give a list of its {len(names)} values "
+                    "(row-major), e.g. [1, 2, ...]")
+        for element, item in zip(names, value):
+            problem = binding_problem(component, md, element, item, variables)
+            if problem is not None:
+                return problem
+        return None
     if variable is None:
         parameters = model_parameters(md)
         return (f"parameter {component}.{name}: {identifier} has no variable {name!r}; "
@@ -166,7 +201,13 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
         if element not in variables:  # its FMU could not be read: already reported
             return None
         variable = variables[element].get(connector)
-        if variable is None:
+        arrays = getattr(fmi3_description.layout(descriptions[element]), "arrays", {})
+        if variable is None and connector in arrays:
+            problems.append(f"connection {role} {element}.{connector}: an array of shape "
+                            f"{'x'.join(map(str, arrays[connector][0]))} connects only to an "
+                            "array of the same shape, or element by element "
+                            f"({connector}[0], ...)")
+        elif variable is None:
             problems.append(f"connection {role} {element}.{connector}: {identifiers[element]} "
                             f"has no variable {connector!r}")
         return variable
@@ -206,7 +247,9 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
                 problems.append(problem)
         for variable in table.values():
             if (variable.causality == "input" and (component.name, variable.name) not in fed
-                    and variable.name not in component.parameters):
+                    and variable.name not in component.parameters
+                    and fmi3_description.array_name(descriptions[component.name], variable.name)
+                    not in component.parameters):
                 problems.append(f"input {component.name}.{variable.name} is not connected and "
                                 "the system gives it no value")
     return problems

@@ -43,8 +43,10 @@ from fmpy.fmi1 import FMICallException
 
 from . import algorithm, kernel_recording
 from .block import Block, LoadedBlocks
-from .checks import binding_problem, checked_model_descriptions, read_description
+from .fmi3_block import TerminationRequested
+from .checks import binding_problem, checked_model_descriptions, component_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
+from .fmi3_description import element_connections
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .metrics import Observation, documented_units, metric_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError
@@ -127,6 +129,8 @@ class SimulationResult:
     rows       signal rows recorded (all in signals.csv); ``signals`` holds every
                ``signals_every``-th of them and the last (``recording.KeptRows``), as
                ``profiles`` every ``profiles_every``-th profile row
+    terminated None, or {"component": name, "time": t} when a block asked to end the
+               simulation (FMI 3.0 ``terminateSimulation``): the run ended normally at t [s]
     """
 
     system: str
@@ -147,6 +151,7 @@ class SimulationResult:
     rows: int = 0
     signals_every: int = 1
     profiles_every: int = 1
+    terminated: dict | None = None
 
     @property
     def completed(self) -> bool:
@@ -227,12 +232,29 @@ def effective_system(system: SystemDescription, stop_time: float,
                                           f"{suggestion(comp, applied)}components: "
                                           f"{listing(applied)}"])
         applied[comp].update(values)
+    components = [type(c)(c.name, c.source, applied[c.name]) for c in system.components]
     effective = SystemDescription(
         name=system.name, description=system.description, start_time=system.start_time,
-        stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
-        units=system.units,
-        components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
+        stop_time=stop_time, base_dir=system.base_dir,
+        connections=_element_connections(system, components), units=system.units,
+        components=components)
     return effective, applied
+
+
+def _element_connections(system: SystemDescription, components) -> list:
+    """The system's connections, a whole FMI 3.0 array's as one per element
+    (``fmi3_description.element_connections``)."""
+    by_name = {c.name: c for c in components}
+
+    def description_of(name):
+        component = by_name.get(name)
+        try:
+            md = component_description(system.fmu_path(component), component.parameters)
+        except Exception:  # no such component or FMU: the checks say so
+            return None
+        return md
+
+    return element_connections(system.connections, description_of)
 
 
 @dataclass
@@ -320,14 +342,15 @@ def _structure_key(effective: SystemDescription) -> tuple:
 
 def _same_descriptions(effective: SystemDescription, descriptions: dict) -> bool:
     """Whether every component's FMU file is the version ``descriptions`` were read from."""
-    return all(read_description(effective.fmu_path(c)) is descriptions.get(c.name)
-               for c in effective.components)
+    return all(component_description(effective.fmu_path(c), c.parameters)
+               is descriptions.get(c.name) for c in effective.components)
 
 
 def _bindings(effective: SystemDescription) -> set:
     """Every binding as (component, name, type of the value, value): a value is checked once
     per type (1 and 1.0 and True check differently)."""
-    return {(c.name, name, type(value).__name__, value)
+    return {(c.name, name, type(value).__name__,
+             tuple(value) if isinstance(value, list) else value)  # an FMI 3.0 array's values
             for c in effective.components for name, value in c.parameters.items()}
 
 
@@ -345,6 +368,7 @@ class _Run:
         self.loading: str | None = None  # the component whose FMU is being loaded
         self.stepping: str | None = None
         self.call_times: list = []
+        self.terminated: dict | None = None  # who asked to end the run, and when
         self.started = wallclock.perf_counter()
 
 
@@ -363,10 +387,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
     for name, block in run.blocks.items():
         run.current = block
         block.instantiate()
-        block.fmu.setupExperiment(startTime=t0, stopTime=run.settings.stop_time)
-        block.set_values(applied[name])
-        block.fmu.enterInitializationMode()
-        block.fmu.exitInitializationMode()
+        block.initialize(t0, run.settings.stop_time, applied[name])
         _check_log(block, t0)
 
 
@@ -458,6 +479,15 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
         bar.close()
     if time_calls:
         run.call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
+
+
+def end_at_request(run: _Run, request: TerminationRequested) -> None:
+    """The run ends normally where a block asked to end the simulation (FMI 3.0
+    ``terminateSimulation`` in its step from t_k): at t_k, the last communication point every
+    block reached, with the rows and metrics recorded up to there; ``run.terminated`` says who
+    and when (``SimulationResult.terminated``)."""
+    run.time = request.time
+    run.terminated = {"component": request.block.name, "time": request.time}
 
 
 def failure_report(error: BaseException, run: _Run, effective: SystemDescription,
@@ -560,7 +590,8 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         call_times=run.call_times, metrics=metrics, metrics_notes=notes, units=units,
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
-        profiles_every=recorder.profiles_every if recorder is not None else 1)
+        profiles_every=recorder.profiles_every if recorder is not None else 1,
+        terminated=run.terminated)
 
 
 def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
@@ -626,7 +657,10 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                 run, effective, setup.descriptions,
                 theta_desired(applied) if theta_d is None else float(theta_d))
             loop = executor_for(run, setup, time_calls)
-            step_through(run, loop, progress, time_calls, interrupt)
+            try:
+                step_through(run, loop, progress, time_calls, interrupt)
+            except TerminationRequested as request:  # a normal end, at the block's request
+                end_at_request(run, request)
             if interrupt.requested:  # at the very end: the run is whole, but it was stopped
                 raise KeyboardInterrupt
         except (SystemDescriptionError, SteppingUnavailable):

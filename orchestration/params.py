@@ -111,13 +111,13 @@ def system_rows(system, descriptions: dict, components=None) -> list[ParameterRo
 
 def fmu_rows(path: Path | str) -> list[ParameterRow]:
     """The parameters of one FMU file with their start values (no system: nothing bound)."""
-    from fmpy import read_model_description
+    from .checks import read_description  # the master's view (of an FMI 3.0 FMU too)
 
     path = Path(path)
     if not path.is_file():
         raise ParamsError(f"params: FMU file {path} does not exist")
     try:
-        md = read_model_description(str(path), validate=False)
+        md = read_description(path)
     except Exception as error:  # not a zip, no or bad modelDescription.xml, ...
         raise ParamsError(f"params: cannot read the model description of {path}: {error}") from None
     if md.coSimulation is None:

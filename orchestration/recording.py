@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from .fmi3_description import is_fmi3
 from .runfiles import PROFILES_FILE, SIGNALS_FILE
 from .stepping import raw_function
 
@@ -45,7 +46,7 @@ def _layout(md, component: str, patterns: tuple | None, min_profile: int):
     as ``component``: an output array of more than ``min_profile`` elements is a profile."""
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     groups: dict[str, list[tuple[int, str]]] = {}
-    for v in outputs:
+    for v in outputs if not is_fmi3(md) else ():  # an FMI 3.0 array: a column per element
         match = _ARRAY_ELEMENT.match(v.name)
         if match:
             groups.setdefault(match["base"], []).append((int(match["index"]), v.name))
@@ -74,6 +75,9 @@ class _Reader:
         self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
         self.values = (ctypes.c_double * self.n)()
         self._get_real = raw_function(block.fmu, "fmi2GetReal")
+        access = getattr(block, "batch_access", None)  # an FMI 3.0 block: its typed calls
+        if access is not None:
+            self._get_real = access("get", names)[1]
 
     def read(self) -> list[float]:
         fmu = self.block.fmu

@@ -403,10 +403,10 @@ def _binding_entries(owner, base_dir: Path, origin: str) -> list[tuple]:
 
 
 def _model_description(path: Path):
-    from fmpy import read_model_description
+    from .checks import read_description  # the master's view (of an FMI 3.0 FMU too)
 
     try:
-        return read_model_description(str(path), validate=False)
+        return read_description(str(path))
     except Exception:  # missing or unreadable: the checks report it with the rest
         return None
 
@@ -707,7 +707,7 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
     are read from the FMUs' model descriptions, so the file states the interface exactly as
     the FMUs declare it (a Real parameter given as 4 is written as the Real 4.0).
     """
-    from fmpy import read_model_description
+    from .checks import component_description  # the master's view (of an FMI 3.0 FMU too)
 
     sources = sources or {}
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS,
@@ -718,7 +718,7 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
     elements = etree.SubElement(xsystem, _q("ssd", "Elements"))
     units: dict[str, Unit] = {}
     for component in system.components:
-        md = read_model_description(str(system.fmu_path(component)), validate=False)
+        md = component_description(system.fmu_path(component), component.parameters)
         for name, unit in fmu_units(md).items():
             units.setdefault(name, unit)
         variables = {v.name: v for v in md.modelVariables}
@@ -734,6 +734,8 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
             typed = etree.SubElement(connector, _q("ssc", variable.type))
             if variable.type == "Real" and variable.unit:
                 typed.set("unit", variable.unit)
+            if variable.type == "Enumeration":  # SSC requires the enumeration's name
+                typed.set("name", getattr(variable.declaredType, "name", None) or variable.name)
         if component.parameters:
             bindings = etree.SubElement(xcomponent, _q("ssd", "ParameterBindings"))
             binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
@@ -743,7 +745,7 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
             parameter_set = etree.SubElement(values, _q("ssv", "ParameterSet"), version="1.0",
                                              name=PARAMETER_SET_NAME)
             parameters = etree.SubElement(parameter_set, _q("ssv", "Parameters"))
-            for name, value in component.parameters.items():
+            for name, value in _element_bindings(md, component.parameters):
                 if name not in variables:
                     raise SystemDescriptionError(
                         [f"parameter {component.name}.{name}: "
@@ -754,7 +756,7 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
                 etree.SubElement(xparameter, _q("ssv", type_name), value=literal)
     if system.connections:
         xconnections = etree.SubElement(xsystem, _q("ssd", "Connections"))
-        for c in system.connections:
+        for c in _element_wise(system):
             xconnection = etree.SubElement(
                 xconnections, _q("ssd", "Connection"), startElement=c.start_element,
                 startConnector=c.start_connector, endElement=c.end_element,
@@ -780,6 +782,38 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
     if not schema.validate(etree.fromstring(xml)):  # our own output must be valid SSP 1.0
         raise SystemDescriptionError([str(e) for e in schema.error_log], what="generated SSD")
     return xml
+
+
+def _element_bindings(md, parameters: dict) -> list[tuple[str, object]]:
+    """The bindings ``parameters`` as the .ssd states them: an FMI 3.0 array's list of values
+    as one binding per element (``x[0]``, ... row-major: SSP 1.0 binds scalars)."""
+    from .fmi3_description import layout
+
+    arrays = getattr(layout(md), "arrays", {})
+    items = []
+    for name, value in parameters.items():
+        if name in arrays and isinstance(value, (list, tuple)) and len(value) == len(arrays[name][1]):
+            items += list(zip(arrays[name][1], value))
+        else:
+            items.append((name, value))
+    return items
+
+
+def _element_wise(system: SystemDescription) -> list:
+    """The system's connections, a whole FMI 3.0 array's as one per element (connectors are
+    the view's element variables)."""
+    from .checks import component_description
+    from .fmi3_description import element_connections
+
+    by_name = {c.name: c for c in system.components}
+
+    def description_of(name):
+        try:
+            return component_description(system.fmu_path(by_name[name]), by_name[name].parameters)
+        except Exception:  # the checks say what is wrong
+            return None
+
+    return element_connections(system.connections, description_of)
 
 
 def write_ssd(system: SystemDescription, path: Path | str) -> Path:

@@ -131,6 +131,9 @@ class RealBatch:
         self.values = (ctypes.c_double * n)()
         self.function_name = "fmi2GetReal" if kind == "get" else "fmi2SetReal"
         self.function = raw_function(block.fmu, self.function_name)
+        access = getattr(block, "batch_access", None)  # an FMI 3.0 block: its typed calls
+        if access is not None:
+            self.function_name, self.function = access(kind, self.names)
         if maps is not None and kind != "set":
             raise ValueError("only a set batch maps its values")
         self.transformed = [(i, float(m[0]), float(m[1])) for i, m in enumerate(maps or ())
@@ -256,6 +259,18 @@ class _PythonObserver:
 
 
 # ---------------------------------------------------------------------------------- executors
+def do_step_function(block):
+    """The block's do-step as ``fmi2DoStep`` is called (instance, t, h, noSetPrior) -> status:
+    its raw fmi2DoStep, or an FMI 3.0 block's own (``fmi3_block``)."""
+    own = getattr(block, "do_step_function", None)
+    return own() if own is not None else raw_function(block.fmu, "fmi2DoStep")
+
+
+def fmi3_blocks(plan: "Plan") -> list[str]:
+    """The names of the plan's FMI 3.0 blocks, which the compiled loop does not run yet."""
+    return [block.name for block in plan.blocks if getattr(block, "fmi_version", "2.0") != "2.0"]
+
+
 class PythonExecutor:
     """The loop in Python, one ctypes call per FMI call."""
 
@@ -267,7 +282,7 @@ class PythonExecutor:
         missing = [b for b in plan.schedule + plan.initial_schedule if b.function is None]
         if missing:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
-        self._steppers = [(block, raw_function(block.fmu, "fmi2DoStep")) for block in plan.blocks]
+        self._steppers = [(block, do_step_function(block)) for block in plan.blocks]
         self._call_ns = [0] * (len(plan.schedule) + len(plan.blocks)) if timed else None
         self._indexed_schedule = list(enumerate(plan.schedule))  # (index for the call times, batch)
         self._observer = (_PythonObserver(plan, gets_last=plan.shape == "sequential")
@@ -626,6 +641,13 @@ def executor(plan: Plan, choice: str = "auto", timed: bool = False):
                                       "the Python stepping only (use auto or python)")
         return SequentialExecutor(plan, timed)
     if choice == "python":
+        return PythonExecutor(plan, timed)
+    newer = fmi3_blocks(plan)
+    if newer:  # the compiled loop calls FMI 2.0 functions only (for now)
+        if choice == "compiled":
+            raise SteppingUnavailable(f"stepping = 'compiled': block {newer[0]!r} is an FMI 3.0 "
+                                      "FMU, which only the Python stepping runs (use auto or "
+                                      "python)")
         return PythonExecutor(plan, timed)
     try:
         return CompiledExecutor(plan, timed)

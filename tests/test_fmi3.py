@@ -1,0 +1,289 @@
+"""FMI 3.0 co-simulation FMUs in the master (``orchestration.fmi3_description``,
+``orchestration.fmi3_block``), on ``tests/data/fmi3_types/Fmi3Types.c`` built here with gcc:
+every type the master exchanges, an array sized by a structural parameter, a termination
+request at a known time, a wrong lastSuccessfulTime; and the refusals (Binary, Clock,
+Scheduled Execution, the compiled stepping).
+
+Every expectation is the FMU's documented arithmetic (Fmi3Types.c's header), evaluated here.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from orchestration.api import parse_value, simulate_system
+from orchestration.checks import read_description
+from orchestration.master import SimulationError, simulate
+from orchestration.params import fmu_rows
+from orchestration.ssp import (Component, Connection, SystemDescription, SystemDescriptionError,
+                               read_system, write_ssd)
+from orchestration.stepping import SteppingUnavailable
+from tests.fmi3_harness import DATA, ROOT, build_library, package
+
+IDENTIFIER = "Fmi3Types"
+TOKEN = "{8c4e810f-3df3-4a00-8276-176fa3c9f003}"
+SOURCE = DATA / "fmi3_types" / f"{IDENTIFIER}.c"
+INTEGERS = ["Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"]
+PREFIXES = ["i8", "u8", "i16", "u16", "i32", "u32", "i64", "u64"]
+STEP, STOP = 0.1, 1.0
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None,
+                                reason="the FMI 3.0 test FMUs need gcc")
+
+
+def model_description(extra: str = "", co_simulation: bool = True, n_start: int = 3) -> str:
+    """Fmi3Types' modelDescription.xml (the value references of Fmi3Types.c); ``extra``: more
+    variables; ``co_simulation`` False: Scheduled Execution only."""
+    integers = "\n".join(
+        f'    <{t} name="{p}_in" valueReference="{7 + i}" causality="input" start="{i + 1}"/>\n'
+        f'    <{t} name="{p}_out" valueReference="{15 + i}" causality="output"/>'
+        for i, (t, p) in enumerate(zip(INTEGERS, PREFIXES)))
+    interface = (f'  <CoSimulation modelIdentifier="{IDENTIFIER}" '
+                 'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true"/>'
+                 if co_simulation else
+                 f'  <ScheduledExecution modelIdentifier="{IDENTIFIER}"/>')
+    outputs = [(3, "2"), (6, "5"), *((15 + i, str(7 + i)) for i in range(8)), (24, "23"),
+               (26, "25"), (28, " ".join(str(v) for v in [*range(7, 15), 23, 25])), (30, "")]
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="3.0" modelName="{IDENTIFIER}" '
+        f'instantiationToken="{TOKEN}" generationTool="tests/test_fmi3.py" '
+        'variableNamingConvention="structured">',
+        interface,
+        '  <UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit>'
+        '<Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit></UnitDefinitions>',
+        '  <TypeDefinitions><EnumerationType name="Mode"><Item name="off" value="0"/>'
+        '<Item name="on" value="1"/><Item name="auto" value="2"/></EnumerationType>'
+        '</TypeDefinitions>',
+        "  <ModelVariables>",
+        '    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>',
+        f'    <UInt64 name="n" valueReference="1" causality="structuralParameter" variability="fixed" start="{n_start}" min="1" max="16"/>',
+        '    <Float64 name="u" valueReference="2" causality="input" unit="m" start="1 2 3"><Dimension valueReference="1"/></Float64>',
+        '    <Float64 name="y" valueReference="3" causality="output" unit="m"><Dimension valueReference="1"/></Float64>',
+        '    <Float64 name="gain" valueReference="4" causality="parameter" variability="fixed" start="2" min="0" max="10"/>',
+        '    <Float32 name="x32_in" valueReference="5" causality="input" start="0.5"/>',
+        '    <Float32 name="x32_out" valueReference="6" causality="output"/>',
+        integers,
+        '    <Boolean name="b_in" valueReference="23" causality="input" start="false"/>',
+        '    <Boolean name="b_out" valueReference="24" causality="output"/>',
+        '    <Enumeration name="e_in" valueReference="25" declaredType="Mode" causality="input" start="1"/>',
+        '    <Enumeration name="e_out" valueReference="26" declaredType="Mode" causality="output"/>',
+        '    <String name="label" valueReference="27" causality="parameter" variability="fixed"><Start value="abc"/></String>',
+        '    <Float64 name="checksum" valueReference="28" causality="output" nominal="1e11"/>',
+        '    <Float64 name="stop_at" valueReference="29" causality="parameter" variability="fixed" start="1e300"/>',
+        '    <Float64 name="steps" valueReference="30" causality="output"/>',
+        '    <Boolean name="late" valueReference="31" causality="parameter" variability="fixed" start="false"/>',
+        extra,
+        "  </ModelVariables>",
+        "  <ModelStructure>",
+        *(f'    <Output valueReference="{vr}" dependencies="{d}"/>' for vr, d in outputs),
+        "  </ModelStructure>",
+        "</fmiModelDescription>", ""])
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmi3") / f"{IDENTIFIER}.so"
+    return build_library(SOURCE, out, {"FMU_TOKEN": f'"{TOKEN}"'})
+
+
+@pytest.fixture(scope="module")
+def make(library, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fmi3_variants")
+
+    def made(label: str, **options):
+        return package(folder / label, IDENTIFIER, model_description(**options), library)
+
+    return made
+
+
+@pytest.fixture(scope="module")
+def fmu(make):
+    return make("plain")
+
+
+def inputs_fed(name: str, source: str = "a") -> list[Connection]:
+    """Connections feeding every input of ``name`` from the same-named outputs of ``source``
+    (the outputs of a Fmi3Types computed from its inputs)."""
+    pairs = [("y", "u"), ("x32_out", "x32_in"), *((f"{p}_out", f"{p}_in") for p in PREFIXES),
+             ("b_out", "b_in"), ("e_out", "e_in")]
+    return [Connection(source, out, name, into) for out, into in pairs]
+
+
+def chain(fmu, a_parameters=None, b_parameters=None, tmp_path=None) -> SystemDescription:
+    """Two Fmi3Types: b's inputs fed by a's outputs (whole arrays), a's bound to constants."""
+    a = {"u": [1.0, 2.0, 3.0], "x32_in": 0.25, **{f"{p}_in": i + 1 for i, p in enumerate(PREFIXES)},
+         "b_in": False, "e_in": 1, **(a_parameters or {})}
+    return SystemDescription(
+        name="fmi3chain", start_time=0.0, stop_time=STOP, base_dir=fmu.parent,
+        components=[Component("a", str(fmu), a), Component("b", str(fmu), b_parameters or {})],
+        connections=inputs_fed("b"))
+
+
+# ------------------------------------------------------------------ the view
+def test_the_view_maps_types_and_expands_arrays_row_major(fmu, make):
+    md = read_description(fmu)
+    variables = {v.name: v for v in md.modelVariables}
+    assert [variables[f"u[{i}]"].start for i in range(3)] == ["1", "2", "3"]
+    assert "u" not in variables and variables["y[2]"].causality == "output"
+    assert variables["y[0]"].unit == "m" and variables["gain"].max == "10"
+    assert {variables[f"{p}_in"].type for p in PREFIXES} == {"Integer"}
+    assert variables["x32_in"].type == variables["y[0]"].type == "Real"
+    assert (variables["b_in"].type, variables["e_in"].type, variables["label"].type) == (
+        "Boolean", "Enumeration", "String")
+    assert variables["n"].causality == "parameter"
+    # dependencies per element: y[i] depends on every u[j]
+    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert deps["y[1]"] == {"u[0]", "u[1]", "u[2]"}
+    # the sizes follow the structural parameter's start
+    five = {v.name for v in read_description(make("five", n_start=5)).modelVariables}
+    assert "u[4]" in five and "u[5]" not in five
+
+
+def test_params_lists_an_fmi3_fmus_parameters(fmu):
+    rows = {row.name: row for row in fmu_rows(fmu)}
+    assert rows["gain"].type == "Real" and rows["gain"].max == 10.0
+    assert "n" in rows and "label" in rows and "stop_at" in rows
+
+
+# ------------------------------------------------------------------ running
+def test_two_fmi3_blocks_exchange_every_type(fmu):
+    """b's outputs are a's outputs through b's arithmetic: y_b = gain^2 u_a, x32 through two
+    float multiplications, every integer + 2, the Boolean negated twice, the enumeration kept."""
+    system = chain(fmu, {"label": "hello"}, {"gain": 3.0})
+    result = simulate(system, step=STEP, stepping="auto")
+    assert result.stepping == "python"
+    signals = result.signals
+    assert len(signals) == round(STOP / STEP) + 1
+    for i, u in enumerate((1.0, 2.0, 3.0)):
+        assert np.all(signals[f"a.y[{i}]"] == 2.0 * u)
+        assert np.all(signals[f"b.y[{i}]"] == 3.0 * (2.0 * u))
+    x32 = np.float32(3.0) * (np.float32(3.0) * np.float32(0.25))
+    assert np.all(signals["b.x32_out"] == float(x32))
+    # b's integer inputs are a's outputs (in + 1): its checksum says what it received
+    received = [(i + 1) + 1 for i in range(8)]
+    expected = (sum(v * 10.0 ** i for i, v in enumerate(received)) + 1e9 * 1.0  # b_in = !False
+                + 1e10 * 1 + 1e11 * 3)  # e_in = 1, its own label "abc"
+    assert np.all(signals["b.checksum"] == expected)
+    a_expected = (sum((i + 1) * 10.0 ** i for i in range(8)) + 1e10 * 1 + 1e11 * 5)
+    assert np.all(signals["a.checksum"] == a_expected)
+    np.testing.assert_array_equal(signals["a.steps"], np.arange(len(signals), dtype=float))
+
+
+def test_compiled_stepping_names_the_fmi3_block(fmu):
+    with pytest.raises(SteppingUnavailable, match="block 'a' is an FMI 3.0 FMU"):
+        simulate(chain(fmu), step=STEP, stepping="compiled")
+
+
+def test_arrays_element_wise_and_set_as_a_list(fmu):
+    system = chain(fmu)
+    system.connections = [c for c in system.connections if c.start_connector != "y"]
+    system.connections += [Connection("a", "y[2]", "b", "u[0]")]  # one element
+    # b.u[1], b.u[2] keep the values of the list; u[0] comes from a.y[2] = 2 * 3
+    system.component("b").parameters["u"] = parse_value("[0.5, 7, -1.5]")
+    signals = simulate(system, step=STEP).signals
+    np.testing.assert_array_equal(signals["b.y[0]"], 2.0 * 6.0)
+    np.testing.assert_array_equal(signals["b.y[1]"], 2.0 * 7.0)
+    np.testing.assert_array_equal(signals["b.y[2]"], 2.0 * -1.5)
+
+
+def test_a_structural_parameter_resizes_its_arrays(fmu):
+    system = chain(fmu, {"n": 5, "u": [1.0, 2.0, 3.0, 4.0, 5.0]}, {"n": 5})
+    signals = simulate(system, step=STEP).signals
+    assert "b.y[4]" in signals.dtype.names and "b.y[5]" not in signals.dtype.names
+    np.testing.assert_array_equal(signals["b.y[4]"], 2.0 * (2.0 * 5.0))
+    # a mismatch of shapes is refused by name
+    with pytest.raises(SystemDescriptionError, match="array of shape 5 connects only"):
+        simulate(chain(fmu, {"n": 5, "u": [1.0] * 5}), step=STEP)
+
+
+def test_bindings_are_checked_against_the_fmi3_declarations(fmu):
+    with pytest.raises(SystemDescriptionError) as info:
+        simulate(chain(fmu, {"gain": 11.0, "u": [1.0, 2.0]}), step=STEP)
+    message = str(info.value)
+    assert "a.gain = 11.0 is out of range" in message
+    assert "u is an array of shape 3: give a list of its 3 values" in message
+
+
+def test_a_termination_request_ends_the_run_normally_at_its_time(fmu, tmp_path):
+    system = chain(fmu, {"stop_at": 0.5})
+    report = simulate_system(system, step=STEP, output_interval=STEP, profile_interval=STEP,
+                             out_dir=tmp_path,
+                             figures=False)
+    result = report.result
+    assert result.completed and result.terminated == {"component": "a", "time": 0.5}
+    np.testing.assert_allclose(result.signals["time"], np.arange(6) * STEP, rtol=0, atol=1e-12)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["terminated"] == {"component": "a", "time": 0.5}
+
+
+def test_a_wrong_last_successful_time_fails_the_block(fmu):
+    with pytest.raises(SimulationError) as info:
+        simulate(chain(fmu, b_parameters={"late": True}), step=STEP)
+    message = str(info.value)
+    assert "block 'b'" in message and "lastSuccessfulTime = 0.0 s" in message
+    assert "not the communication point 0.1 s" in message
+
+
+def test_an_fmi3_system_written_to_an_ssd_runs_the_same(fmu, tmp_path):
+    """write_ssd states the whole-array connection and the list binding element by element
+    (SSP 1.0 connects and binds scalars); read back, it runs the same."""
+    system = chain(fmu, {"u": [1.5, -2.0, 4.0]})
+    path = write_ssd(system, tmp_path / "chain.ssd")
+    again = read_system(path, allow_external_fmus=True)
+    assert {c.end_connector for c in again.connections} >= {"u[0]", "u[1]", "u[2]"}
+    assert again.component("a").parameters["u[1]"] == -2.0
+    first, second = simulate(system, step=STEP).signals, simulate(again, step=STEP).signals
+    assert first.dtype.names == second.dtype.names
+    for name in first.dtype.names:
+        np.testing.assert_array_equal(first[name], second[name])
+    np.testing.assert_array_equal(second["b.y[1]"], 2.0 * (2.0 * -2.0))
+
+
+# ------------------------------------------------------------------ refusals
+@pytest.mark.parametrize("extra, named", [
+    ('<Binary name="blob" valueReference="40" causality="parameter" variability="fixed"/>',
+     "variable 'blob' is of type Binary"),
+    ('<Clock name="tick" valueReference="41" causality="input" intervalVariability="triggered"/>',
+     "variable 'tick' is of type Clock: a Clock needs event mode")])
+def test_binary_and_clock_are_refused_by_name(make, extra, named, tmp_path):
+    fmu = make(f"refused{len(extra)}", extra="    " + extra)
+    with pytest.raises(SystemDescriptionError, match=named):
+        simulate(chain(fmu), step=STEP)
+
+
+def test_scheduled_execution_is_refused_by_name(make):
+    fmu = make("scheduled", co_simulation=False)
+    with pytest.raises(SystemDescriptionError, match="Scheduled Execution only"):
+        simulate(chain(fmu), step=STEP)
+
+
+def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_path):
+    from fmpy.util import read_csv
+
+    shutil.copy(fmu, tmp_path / fmu.name)
+    system = chain(tmp_path / fmu.name)
+    path = write_ssd(system, tmp_path / "chain.ssd")
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", str(path),
+                           "--step", "0.05", "--output-interval", "0.05", "--stop-time", "0.5",
+                           "--no-figures", "--quiet", "--out", str(out),
+                           "--set", "a.u=[4, 5, 6]", "--set", "a.gain=0.5",
+                           "--set", "b.stop_at=0.2"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    signals = read_csv(out / "signals.csv")
+    np.testing.assert_allclose(signals["time"], [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
+    for i, u in enumerate((4.0, 5.0, 6.0)):
+        np.testing.assert_array_equal(signals[f"a.y[{i}]"], 0.5 * u)
+        np.testing.assert_array_equal(signals[f"b.y[{i}]"], 2.0 * (0.5 * u))
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["terminated"]["component"] == "b"
+    assert abs(metrics["terminated"]["time"] - 0.2) < 1e-12
