@@ -37,7 +37,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None,
                                 reason="the FMI 3.0 test FMUs need gcc")
 
 
-def model_description(extra: str = "", co_simulation: bool = True, n_start: int = 3) -> str:
+def model_description(extra: str = "", co_simulation: bool = True, n_start: int = 3,
+                      u_unit: str = "m", u_size: str = '<Dimension valueReference="1"/>') -> str:
     """Fmi3Types' modelDescription.xml (the value references of Fmi3Types.c); ``extra``: more
     variables; ``co_simulation`` False: Scheduled Execution only."""
     integers = "\n".join(
@@ -64,7 +65,7 @@ def model_description(extra: str = "", co_simulation: bool = True, n_start: int 
         "  <ModelVariables>",
         '    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>',
         f'    <UInt64 name="n" valueReference="1" causality="structuralParameter" variability="fixed" start="{n_start}" min="1" max="16"/>',
-        '    <Float64 name="u" valueReference="2" causality="input" unit="m" start="1 2 3"><Dimension valueReference="1"/></Float64>',
+        f'    <Float64 name="u" valueReference="2" causality="input" unit="{u_unit}" start="1 2 3">{u_size}</Float64>',
         '    <Float64 name="y" valueReference="3" causality="output" unit="m"><Dimension valueReference="1"/></Float64>',
         '    <Float64 name="gain" valueReference="4" causality="parameter" variability="fixed" start="2" min="0" max="10"/>',
         '    <Float32 name="x32_in" valueReference="5" causality="input" start="0.5"/>',
@@ -201,6 +202,39 @@ def test_a_structural_parameter_resizes_its_arrays(fmu):
     # a mismatch of shapes is refused by name
     with pytest.raises(SystemDescriptionError, match="array of shape 5 connects only"):
         simulate(chain(fmu, {"n": 5, "u": [1.0] * 5}), step=STEP)
+
+
+def test_kinds_convert_and_units_are_converted_on_connections(fmu, make):
+    """A Float32 output feeds a Float64 input, an Int16 output an Int64 input; a connection
+    from y [m] into u [mm] multiplies by 1000; an element set by its own name."""
+    # b's unconnected inputs bound to their start values (the rule of unfed inputs is part 2's)
+    b_inputs = {"u[2]": 0.125, "x32_in": 0.5, "b_in": False, "e_in": 1,
+                **{f"{p}_in": i + 1 for i, p in enumerate(PREFIXES) if p != "i64"}}
+    system = chain(fmu, {"i16_in": -300}, b_inputs)
+    system.components[1] = Component("b", str(make("millimetres", u_unit="mm")),
+                                     system.component("b").parameters)
+    system.connections = [Connection("a", "y[0]", "b", "u[0]"),
+                          Connection("a", "x32_out", "b", "u[1]"),
+                          Connection("a", "i16_out", "b", "i64_in")]
+    signals = simulate(system, step=STEP).signals
+    np.testing.assert_array_equal(signals["b.y[0]"], 2.0 * (1000.0 * (2.0 * 1.0)))
+    np.testing.assert_array_equal(signals["b.y[1]"], 2.0 * float(np.float32(3.0) * np.float32(0.25)))
+    np.testing.assert_array_equal(signals["b.y[2]"], 2.0 * 0.125)
+    # b's checksum: its i64_in (10^6) is a's i16_out = -300 + 1; its other integers at start
+    starts = [i + 1 for i in range(8)]
+    starts[6] = -299
+    expected = sum(v * 10.0 ** i for i, v in enumerate(starts)) + 1e10 * 1 + 1e11 * 3
+    np.testing.assert_array_equal(signals["b.checksum"], expected)
+    # an Int16 into a Float64 is refused
+    system.connections.append(Connection("a", "i16_out", "b", "u[2]"))
+    with pytest.raises(SystemDescriptionError, match="type Integer does not match type Real"):
+        simulate(system, step=STEP)
+
+
+def test_an_array_sized_by_a_variable_is_refused(make):
+    fmu = make("sized_by_gain", u_size='<Dimension valueReference="4"/>')
+    with pytest.raises(SystemDescriptionError, match="'gain', which is no structural parameter"):
+        simulate(chain(fmu), step=STEP)
 
 
 def test_bindings_are_checked_against_the_fmi3_declarations(fmu):
