@@ -120,6 +120,23 @@ class Fmi3Block:
         self.set_values({n: v for n, v in values.items() if n not in structural})
         self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time)
         self.fmu.exitInitializationMode()
+        self._read_arrays()
+
+    def _read_arrays(self) -> None:
+        """The arrays' values as the FMU has them after initialization (an exchange sets whole
+        arrays: the elements it does not feed keep these), where it can give them."""
+        for _, names in self.layout.arrays.values():
+            element = self.layout.elements[names[0]]
+            if element.fmi_type == "String":
+                continue
+            fmi_type = _function_type(element.fmi_type)
+            vr = element.variable.valueReference
+            vrs = (ctypes.c_uint32 * 1)(vr)
+            array = (C_TYPES[fmi_type] * element.size)()
+            status = self.fmu._functions[f"fmi3Get{fmi_type}"](self.fmu.component, vrs, 1, array,
+                                                               element.size)
+            if status <= 1:
+                self._array_values[vr] = list(array)
 
     def log_text(self) -> str:
         return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"

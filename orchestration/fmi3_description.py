@@ -65,14 +65,13 @@ class Element:
 class Layout:
     """The FMI 3.0 side of a view: element variable name -> :class:`Element`; arrays: base name
     -> (shape, element names); structural: the structural parameters' names; problems: what the
-    master cannot run of this FMU (:func:`problems`)."""
+    master cannot run of this FMU (:func:`problems`); original: fmpy's description it views."""
 
     elements: dict = field(default_factory=dict)
     arrays: dict = field(default_factory=dict)
     structural: set = field(default_factory=set)
     problems: list = field(default_factory=list)
     original: object = None
-    sizes: tuple = ()
 
 
 _LAYOUTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -111,7 +110,7 @@ def master_view(md, structural_values: dict | None = None):
     by the start values of their structural parameters, or by ``structural_values`` (name ->
     value) where given."""
     structural_values = structural_values or {}
-    found = Layout(original=md, sizes=tuple(sorted(structural_values.items())))
+    found = Layout(original=md)
     by_vr = {v.valueReference: v for v in md.modelVariables}
     if md.coSimulation is None:
         what = ("Scheduled Execution only, which needs the importer to activate its model "
@@ -175,15 +174,6 @@ def sized(view, structural_values: dict):
     return made
 
 
-def same_fmu(one, other) -> bool:
-    """Whether two model descriptions (views, of any size) were read from the same version of
-    an FMU file."""
-    if one is other:
-        return True
-    a, b = layout(one), layout(other)
-    return a is not None and b is not None and a.original is b.original
-
-
 def _shape(variable, by_vr: dict, structural_values: dict, found: Layout) -> tuple[int, ...]:
     shape = []
     for dimension in variable.dimensions:
@@ -213,7 +203,7 @@ def _array_starts(variable, size: int) -> list:
     values = text.split() if variable.type != "String" else [text]
     if len(values) == 1:
         return values * size
-    if len(values) != size:  # resized: the start values of another size do not apply
+    if len(values) != size:  # resized: the FMU's own values are read after initialization
         return [values[0]] * size
     return values
 

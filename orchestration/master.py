@@ -46,7 +46,7 @@ from .block import Block, LoadedBlocks
 from .fmi3_block import TerminationRequested
 from .checks import binding_problem, checked_model_descriptions, component_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
-from .fmi3_description import element_connections
+from .fmi3_description import element_connections, is_fmi3
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .metrics import Observation, documented_units, metric_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError
@@ -244,17 +244,16 @@ def effective_system(system: SystemDescription, stop_time: float,
 def _element_connections(system: SystemDescription, components) -> list:
     """The system's connections, a whole FMI 3.0 array's as one per element
     (``fmi3_description.element_connections``)."""
-    by_name = {c.name: c for c in components}
-
-    def description_of(name):
-        component = by_name.get(name)
+    read = {}
+    for component in components:
         try:
-            md = component_description(system.fmu_path(component), component.parameters)
-        except Exception:  # no such component or FMU: the checks say so
-            return None
-        return md
-
-    return element_connections(system.connections, description_of)
+            read[component.name] = component_description(system.fmu_path(component),
+                                                          component.parameters)
+        except Exception:  # no such FMU, or not readable: the checks say so
+            read[component.name] = None
+    if not any(map(is_fmi3, read.values())):  # only FMI 2.0: the connections as they are
+        return system.connections
+    return element_connections(system.connections, read.get)
 
 
 @dataclass
