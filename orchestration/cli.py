@@ -181,6 +181,10 @@ def _cmd_run(args) -> int:
         print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
         return 1
     print(format_metrics(report.metrics, f"{report.label}: metrics"))
+    ended = report.result.terminated
+    if ended is not None:  # a normal end, where a block asked for it
+        print(f"the run ended at t = {ended['time']:.6g} s: block {ended['component']!r} asked "
+              "to end the simulation")
     print(f"results, figures and metrics in {out}/")
     return 0
 

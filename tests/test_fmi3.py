@@ -313,6 +313,7 @@ def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_
                           cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
+    assert "the run ended at t = 0.2 s: block 'b' asked to end the simulation" in done.stdout
     signals = read_csv(out / "signals.csv")
     np.testing.assert_allclose(signals["time"], [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
     for i, u in enumerate((4.0, 5.0, 6.0)):
@@ -321,3 +322,31 @@ def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["terminated"]["component"] == "b"
     assert abs(metrics["terminated"]["time"] - 0.2) < 1e-12
+
+
+def test_the_test_fmu_gets_and_sets_its_state(fmu, tmp_path):
+    """The FMU itself (through fmpy): a state saved after 3 steps and restored after 5 more
+    brings its step count back to 3."""
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_description(fmu)
+    slave = FMU3Slave(guid=TOKEN, unzipDirectory=extract(fmu, str(tmp_path / "x")),
+                      modelIdentifier=IDENTIFIER, instanceName="s")
+    slave.instantiate()
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    steps = [md.modelVariables[i].valueReference for i, v in enumerate(md.modelVariables)
+             if v.name == "steps"]
+    for k in range(3):
+        slave.doStep(k * 0.1, 0.1)
+    state = slave.getFMUState()
+    for k in range(3, 8):
+        slave.doStep(k * 0.1, 0.1)
+    assert slave.getFloat64(steps) == [8.0]
+    slave.setFMUState(state)
+    assert slave.getFloat64(steps) == [3.0]
+    slave.freeFMUState(state)
+    slave.terminate()
+    slave.freeInstance()
+    slave.freeLibrary()
