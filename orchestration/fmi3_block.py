@@ -27,6 +27,7 @@ from . import fmi3_description
 from .block import check_libraries
 from .cache import extracted_fmu, held, hold
 from .python_modules import claim_python_modules
+from .stepping import TerminationRequested
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal"]
 #: FMI 3.0 type -> the C type of its value arrays
@@ -37,17 +38,6 @@ C_TYPES = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes
            "Enumeration": ctypes.c_int64}
 #: the relative difference of lastSuccessfulTime from the communication point tolerated
 _TIME_TOLERANCE = 1e-12
-
-
-class TerminationRequested(Exception):
-    """``block``'s step from ``time`` [s] asked to end the simulation (FMI 3.0
-    ``terminateSimulation``): the run ends normally at ``time``, the last communication point
-    every block reached."""
-
-    def __init__(self, block, time: float):
-        super().__init__(f"block {block.name!r} asked to end the simulation in its step from "
-                         f"t = {time:.6g} s")
-        self.block, self.time = block, time
 
 
 def _function_type(fmi_type: str) -> str:
@@ -187,6 +177,9 @@ class Fmi3Block:
         places = []  # per name: (function type, offset in that type's buffer)
         for name in names:
             element = self.layout.elements[name]
+            if element.fmi_type == "String":  # the slots hold float64 values only
+                raise ValueError(f"block {self.name!r}: {name} is a String: String values are "
+                                 "not exchanged between FMI 3.0 blocks yet")
             fmi_type = _function_type(element.fmi_type)
             members = groups.setdefault(fmi_type, [])
             vr = element.variable.valueReference

@@ -43,7 +43,6 @@ from fmpy.fmi1 import FMICallException
 
 from . import algorithm, kernel_recording
 from .block import Block, LoadedBlocks
-from .fmi3_block import TerminationRequested
 from .checks import binding_problem, checked_model_descriptions, component_description
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .fmi3_description import element_connections, is_fmi3
@@ -54,7 +53,7 @@ from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
 from .suggest import listing, suggestion
 from .stepping import (NonFiniteOutput, Plan, RealBatch, RecordingCallFailure, StepFailure,
-                       SteppingUnavailable, executor)
+                       SteppingUnavailable, TerminationRequested, executor)
 from .timegrid import step_count
 from .units import connection_maps
 

@@ -66,6 +66,17 @@ class StepFailure(Exception):
         self.block, self.function, self.status, self.k = block, function, status, k
 
 
+class TerminationRequested(Exception):
+    """``block``'s step from ``time`` [s] asked to end the simulation (FMI 3.0
+    ``terminateSimulation``, ``fmi3_block``): the run ends normally at ``time``, the last
+    communication point every block reached (``master.end_at_request``)."""
+
+    def __init__(self, block, time: float):
+        super().__init__(f"block {block.name!r} asked to end the simulation in its step from "
+                         f"t = {time:.6g} s")
+        self.block, self.time = block, time
+
+
 class RecordingCallFailure(Exception):
     """The fmi2GetReal of ``block`` that records its outputs (or reads them for the metrics)
     returned ``status`` at step k."""
