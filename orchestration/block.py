@@ -18,7 +18,7 @@ from pathlib import Path
 
 from fmpy import calloc, free, platform, sharedLibraryExtension
 from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Terminated)
 
 from .cache import extracted_fmu, held, hold
 from .fmislave import FMU2FastSlave
@@ -61,6 +61,9 @@ class Block:
     """One FMU loaded (its library and FMI functions), instantiated by :meth:`instantiate`
     for a run, and the log of its current instance (``messages``)."""
 
+    fmi_version = "2.0"
+    do_step_name = "fmi2DoStep"
+
     def __init__(self, name: str, path: Path, md):
         self.name, self.path, self.md = name, path, md
         self.variables = {v.name: v for v in md.modelVariables}
@@ -100,6 +103,15 @@ class Block:
         self.set_values(values)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
+
+    def termination_requested(self) -> bool:
+        """Whether the FMU asked to end the simulation: after an fmi2DoStep that returned
+        fmi2Discard, fmi2GetBooleanStatus(fmi2Terminated) (FMI 2.0 4.2.3); False where the FMU
+        cannot say."""
+        try:
+            return bool(self.fmu.getBooleanStatus(fmi2Terminated))
+        except Exception:  # fmi2GetBooleanStatus not supported (or failing): no request
+            return False
 
     def log_text(self) -> str:
         return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"

@@ -11,8 +11,9 @@ master's kinds).
   ``fmi3Set<Type>`` of the variables' FMI 3.0 types with whole arrays (an input array's other
   elements keep their last value), converted to and from the master's float64 slots;
 * its ``fmi3DoStep`` (:meth:`Fmi3Block.do_step_function`) checks ``lastSuccessfulTime`` (it
-  must be the communication point asked for) and turns ``terminateSimulation`` into
-  :class:`TerminationRequested`, which ends the run normally (``master``).
+  must be the communication point asked for) and reports ``terminateSimulation`` as a discard
+  with :meth:`Fmi3Block.termination_requested` true, which ends the run normally as an FMI 2.0
+  block's fmi2Discard with fmi2Terminated does (``master.termination_request``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from . import fmi3_description
 from .block import check_libraries
 from .cache import extracted_fmu, held, hold
 from .python_modules import claim_python_modules
-from .stepping import TerminationRequested
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal"]
 #: FMI 3.0 type -> the C type of its value arrays
@@ -36,6 +36,13 @@ C_TYPES = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes
            "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
            "UInt64": ctypes.c_uint64, "Boolean": ctypes.c_bool, "String": ctypes.c_char_p,
            "Enumeration": ctypes.c_int64}
+#: the value range of each FMI 3.0 integer type (an Enumeration is an Int64)
+INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1),
+                  "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),
+                  "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+                  "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
+#: the largest magnitude up to which a float64 holds every integer
+_FLOAT64_EXACT = 2**53
 #: the relative difference of lastSuccessfulTime from the communication point tolerated
 _TIME_TOLERANCE = 1e-12
 
@@ -61,6 +68,7 @@ class Fmi3Block:
     its current instance (``messages``), as :class:`~orchestration.block.Block` is for FMI 2.0."""
 
     fmi_version = "3.0"
+    do_step_name = "fmi3DoStep"
 
     def __init__(self, name: str, path: Path, md):
         self.name, self.path, self.md = name, path, md
@@ -78,6 +86,7 @@ class Fmi3Block:
         self._logger = self._log  # fmpy keeps the ctypes callback on the FMU object
         self.instantiated = False
         self._array_values: dict[int, list] = {}
+        self._terminate = False  # the last fmi3DoStep's terminateSimulation
 
     def _log(self, environment, status, category, message):
         self.messages.append((_STATUS[status] if 0 <= status < len(_STATUS) else str(status),
@@ -90,6 +99,7 @@ class Fmi3Block:
         self.fmu.instantiate(visible=False, loggingOn=True, eventModeUsed=False,
                              earlyReturnAllowed=False, logMessage=self._logger)
         self.instantiated = True
+        self._terminate = False
         self._array_values = {}
         for base, (_, names) in self.layout.arrays.items():
             variable = self.layout.elements[names[0]].variable
@@ -127,6 +137,11 @@ class Fmi3Block:
                                                                element.size)
             if status <= 1:
                 self._array_values[vr] = list(array)
+
+    def termination_requested(self) -> bool:
+        """Whether the FMU asked to end the simulation: terminateSimulation of its last
+        fmi3DoStep (which the block reported as a discard, :meth:`do_step_function`)."""
+        return self._terminate
 
     def log_text(self) -> str:
         return "\n".join(f"[{s}] {m}" for s, _, m in self.messages if s != "ok") or "(no log message)"
@@ -168,18 +183,22 @@ class Fmi3Block:
                                                     array, len(flat))
 
     def batch_access(self, kind: str, names: list[str]):
-        """(function name, function(instance, vrs, n, values) -> status) of one exchange call:
-        ``kind`` "get" reads the variables ``names`` (view names) into the float64 array
-        ``values``, "set" sets them from it; the FMI 2.0 block's fmi2GetReal/fmi2SetReal have
-        that signature (``stepping.RealBatch``). One fmi3Get/Set<Type> per FMI 3.0 type, of the
-        whole arrays the elements belong to."""
+        """(function name, function(instance, vrs, n, values) -> status) of one exchange call
+        (or a recording's read) of the view's variables ``names``, all of one value kind
+        (``stepping.VALUE_KINDS``): ``kind`` "get" reads them into ``values``, "set" sets them
+        from it. ``values`` is a float64 array for the numbers (Real, Integer, Enumeration,
+        Boolean as 1.0/0.0: the FMI 2.0 value kinds' store), a char* array for Strings; the
+        FMI 2.0 block's fmi2Get/Set<Kind> have that signature (``stepping.Batch``). One
+        fmi3Get/Set<Type> per FMI 3.0 type, of the whole arrays the elements belong to.
+
+        A float64 holds every integer of up to 2^53 exactly: an Int64/UInt64 value beyond
+        that is not rounded, the call fails (status error, the variable and value in the
+        block's log). An integer set outside its type's range (e.g. 300 into an Int8) fails
+        the same way, where C would wrap it."""
         groups: dict[str, list] = {}  # function type -> [(vr, size)], in first-use order
         places = []  # per name: (function type, offset in that type's buffer)
         for name in names:
             element = self.layout.elements[name]
-            if element.fmi_type == "String":  # the slots hold float64 values only
-                raise ValueError(f"block {self.name!r}: {name} is a String: String values are "
-                                 "not exchanged between FMI 3.0 blocks yet")
             fmi_type = _function_type(element.fmi_type)
             members = groups.setdefault(fmi_type, [])
             vr = element.variable.valueReference
@@ -191,6 +210,8 @@ class Fmi3Block:
             else:
                 members.append((vr, element.size))
             places.append((fmi_type, offset + element.index))
+        if "String" in groups and len(groups) > 1:
+            raise ValueError(f"block {self.name!r}: one call of Strings and numbers: {names}")
         calls = []
         for fmi_type, members in groups.items():
             n_values = sum(size for _, size in members)
@@ -200,14 +221,20 @@ class Fmi3Block:
             function = self.fmu._functions[prefix + fmi_type]
             calls.append((fmi_type, function, vrs, len(members), buffer, n_values, members))
         buffers = {call[0]: call[4] for call in calls}
-        # a float64 slot into an integer or Boolean array: converted (exact for integers of
-        # up to 2^53; the master's slots are float64)
-        converters = {t: (None if t in ("Float64", "Float32") else
+        # a float64 slot into an integer or Boolean array: converted, the integers checked
+        converters = {t: (None if t in ("Float64", "Float32", "String") else
                           (lambda x: x != 0.0) if t == "Boolean" else int) for t in groups}
+        limits = [INTEGER_RANGES.get(t) for t, _ in places]
+        exact = [t in ("Int64", "UInt64") for t, _ in places]
         where = [(buffers[t], i) for t, i in places]
         setters = [(buffers[t], i, converters[t]) for t, i in places]
         function_name = ("fmi3Get" if kind == "get" else "fmi3Set") + "/".join(groups)
-        array_values = self._array_values
+        array_values, messages = self._array_values, self.messages
+        wide = any(exact)
+
+        def refuse(j, value, why):
+            messages.append(("error", "master", f"{function_name}: {names[j]} = {value}: {why}"))
+            return 3
 
         if kind == "get":
             def access(instance, _vrs, _n, values):
@@ -216,7 +243,11 @@ class Fmi3Block:
                     if status > 1:
                         return status
                 for j, (buffer, i) in enumerate(where):
-                    values[j] = buffer[i]
+                    value = buffer[i]
+                    if wide and exact[j] and abs(value) > _FLOAT64_EXACT:
+                        return refuse(j, value, "beyond 2^53, which the master's float64 "
+                                      "values cannot hold exactly (not rounded: refused)")
+                    values[j] = value
                 return 0
         else:
             def access(instance, _vrs, _n, values):
@@ -227,7 +258,12 @@ class Fmi3Block:
                             buffer[offset:offset + size] = array_values[vr]
                         offset += size
                 for j, (buffer, i, convert) in enumerate(setters):
-                    buffer[i] = values[j] if convert is None else convert(values[j])
+                    value = values[j] if convert is None else convert(values[j])
+                    limit = limits[j]
+                    if limit is not None and not limit[0] <= value <= limit[1]:
+                        return refuse(j, value, f"outside the range {limit[0]}..{limit[1]} of "
+                                      f"its type {places[j][0]}")
+                    buffer[i] = value
                 for _, function, vrs, n_vrs, buffer, n_values, members in calls:
                     offset = 0
                     for vr, size in members:
@@ -244,8 +280,9 @@ class Fmi3Block:
     def do_step_function(self):
         """function(instance, t, h, noSetFMUStatePriorToCurrentPoint) -> status: the block's
         ``fmi3DoStep``, as the FMI 2.0 block's ``fmi2DoStep`` is called
-        (``stepping.PythonExecutor``). ``terminateSimulation`` raises
-        :class:`TerminationRequested`; a step that reports success but a ``lastSuccessfulTime``
+        (``stepping.PythonExecutor``). ``terminateSimulation`` (with ok, warning or discard) is
+        reported as a discard, :meth:`termination_requested` true: the FMI 2.0 form of the
+        request (``master.termination_request``); a step that reports success but a ``lastSuccessfulTime``
         other than t + h, or an early return the master did not allow, is an error (status 3,
         the reason in the block's log)."""
         do_step = self.fmu._functions["fmi3DoStep"]
@@ -257,7 +294,8 @@ class Fmi3Block:
         def step(instance, time, step_size, no_set_prior):
             status = do_step(instance, time, step_size, no_set_prior, *pointers)
             if terminate.value and status <= 2:
-                raise TerminationRequested(self, time)
+                self._terminate = True
+                return 2
             if status > 1:
                 return status
             target = time + step_size

@@ -27,7 +27,9 @@ then is kept (and, with an output folder, already on disk). Ctrl-C does the same
 signals leave the envelope of meaningful values (``orchestration.envelope``: checked at the
 recording points and after each stretch of steps) stops the same way with
 :class:`SimulationDiverged`, naming the signal, its value, the time, the bound and the likely
-cause.
+cause. A block that asks to end the simulation (``fmi2DoStep`` returns fmi2Discard with
+fmi2Terminated true, ``fmi3DoStep`` sets terminateSimulation: :func:`termination_request`)
+ends the run normally at that time.
 """
 
 from __future__ import annotations
@@ -42,21 +44,24 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from . import algorithm, kernel_recording
+from .arm import system_has_arm
 from .block import Block, LoadedBlocks
-from .checks import binding_problem, checked_model_descriptions, component_description
+from .checks import binding_problem, checked_model_descriptions, component_description, unfed_inputs
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS
 from .fmi3_description import element_connections, is_fmi3
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from .metrics import Observation, documented_units, metric_signals, theta_desired
-from .recording import Recorder, RecordingFailure, RecordingWriteError
+from .metrics import Observation, documented_units, observed_signals, theta_desired
+from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from .ssp import SystemDescription, SystemDescriptionError
 from .stopping import DeferredInterrupt, check_step_count
 from .suggest import listing, suggestion
-from .stepping import (NonFiniteOutput, Plan, RealBatch, RecordingCallFailure, StepFailure,
-                       SteppingUnavailable, TerminationRequested, executor)
+from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallFailure,
+                       StepFailure, SteppingUnavailable, executor, value_kind)
 from .timegrid import step_count
 from .units import connection_maps
 
+#: the status of a termination request's do-step (fmi2Discard; an FMI 3.0 block's too)
+_DISCARD = 2
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
@@ -128,8 +133,13 @@ class SimulationResult:
     rows       signal rows recorded (all in signals.csv); ``signals`` holds every
                ``signals_every``-th of them and the last (``recording.KeptRows``), as
                ``profiles`` every ``profiles_every``-th profile row
-    terminated None, or {"component": name, "time": t} when a block asked to end the
-               simulation (FMI 3.0 ``terminateSimulation``): the run ended normally at t [s]
+    unfed_inputs  "component.input = start" of every input no connection feeds and the system
+               gives no value: it ran at its declared start value
+    terminated  None, or {"component": ..., "time": t} when a block asked to end the run
+               (``termination_request``: FMI 2.0 and 3.0): the run ended
+               normally at t, its rows and metrics up to there
+    arm        whether the system has the arm (``orchestration.arm``): the arm's metrics and
+               figures, else the generic ones
     """
 
     system: str
@@ -150,11 +160,25 @@ class SimulationResult:
     rows: int = 0
     signals_every: int = 1
     profiles_every: int = 1
+    unfed_inputs: list = field(default_factory=list)
     terminated: dict | None = None
+    arm: bool = True
 
     @property
     def completed(self) -> bool:
         return self.error is None
+
+    def run_notes(self) -> dict:
+        """What metrics.json says of the run beyond its metrics (README "Running other FMUs"):
+        ``unfed_inputs`` ("component.input = start" of the inputs that ran at their start
+        value) and ``terminated`` ({"component", "time"}: the block that asked to end the run,
+        and when), each only where there is one."""
+        notes = {}
+        if self.unfed_inputs:
+            notes["unfed_inputs"] = list(self.unfed_inputs)
+        if self.terminated is not None:
+            notes["terminated"] = dict(self.terminated)
+        return notes
 
 
 @dataclass(frozen=True)
@@ -179,11 +203,19 @@ class RunSettings:
     stepping: str
 
 
-def run_settings(system: SystemDescription, stop_time: float | None, step: float,
+def default_step(system: SystemDescription) -> float:
+    """The communication step [s] of a run that names none: the system's default experiment's
+    (an .ssd's OSP annotation, a lone FMU's stepSize), else :data:`defaults.STEP`."""
+    return STEP if system.step is None else float(system.step)
+
+
+def run_settings(system: SystemDescription, stop_time: float | None, step: float | None,
                  output_interval: float | None, profile_interval: float | None, ordering: str,
-                 initial_exchange: str | None, stepping: str) -> RunSettings:
+                 initial_exchange: str | None, stepping: str,
+                 profiles: bool = True) -> RunSettings:
     """The settings of :func:`simulate` checked, the intervals as step counts; ValueError
-    naming the first setting that is out of range, its value and what is allowed."""
+    naming the first setting that is out of range, its value and what is allowed.
+    ``profiles``: whether the run records profiles (else ``profile_interval`` is not used)."""
     if initial_exchange not in (None, "none", *algorithm.names()):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
                          f"{', '.join(repr(o) for o in algorithm.names())}")
@@ -192,19 +224,23 @@ def run_settings(system: SystemDescription, stop_time: float | None, step: float
     algorithm.named(ordering)  # ValueError naming the choices
     start_time = system.start_time
     stop_time = system.stop_time if stop_time is None else stop_time
+    step = default_step(system) if step is None else step
     n_steps, output_every, profile_every = step_counts(start_time, stop_time, step,
-                                                       output_interval, profile_interval)
+                                                       output_interval, profile_interval,
+                                                       profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
                        ordering, initial_exchange, stepping)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
-                output_interval: float | None, profile_interval: float | None
-                ) -> tuple[int, int, int]:
+                output_interval: float | None, profile_interval: float | None,
+                profiles: bool = True) -> tuple[int, int, int]:
     """The master's step rules (those of :func:`run_settings`): (communication steps of the run,
     steps between two signal recordings, between two profile recordings) for a run from
     ``start_time`` to ``stop_time`` with communication step ``step`` and the recording intervals
-    [s] (None: every step, about every PROFILE_INTERVAL); ValueError naming the rule broken."""
+    [s] (None: every step, about every PROFILE_INTERVAL); ValueError naming the rule broken.
+    Without ``profiles`` (a system that records none) the profile interval is not checked: the
+    steps between two profile recordings are those between two signal recordings."""
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
         raise ValueError(f"step = {step!r} s is out of range: must be a finite number > 0")
     if stop_time is None or not (stop_time > start_time):
@@ -214,6 +250,8 @@ def step_counts(start_time: float, stop_time: float | None, step: float,
     n_steps = step_count("stop_time - start_time", stop_time, step, start_time)
     output_every = 1 if output_interval is None else step_count("output_interval",
                                                                 output_interval, step)
+    if not profiles:
+        return n_steps, output_every, output_every
     profile_every = (max(1, round(PROFILE_INTERVAL / step)) if profile_interval is None
                      else step_count("profile_interval", profile_interval, step))
     return n_steps, output_every, profile_every
@@ -264,6 +302,9 @@ class RunSetup:
     bounds        signal -> envelope Bound
     schedule      the master algorithm's :class:`~orchestration.algorithm.Schedule`
     initial       the exchange at the start time (``initial_exchange``)
+    unfed         the inputs that run at their start value (``checks.unfed_inputs``)
+    arm           whether the system has the arm (``orchestration.arm``): its profiles, bounds,
+                  metrics; else none of them, the generic ones
     """
 
     descriptions: dict
@@ -271,6 +312,8 @@ class RunSetup:
     bounds: dict
     schedule: algorithm.Schedule
     initial: list
+    unfed: list = field(default_factory=list)
+    arm: bool = True
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
@@ -287,7 +330,8 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
         initial = []
     elif settings.initial_exchange not in (None, settings.ordering):
         initial = _schedule(schedules, settings.initial_exchange, effective, descriptions).exchange
-    return RunSetup(descriptions, maps, bounds, schedule, initial)
+    return RunSetup(descriptions, maps, bounds, schedule, initial,
+                    unfed_inputs(effective, descriptions), system_has_arm(descriptions))
 
 
 def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
@@ -365,22 +409,31 @@ class _Run:
         self.current: Block | None = None  # the block being called, for error messages
         self.loading: str | None = None  # the component whose FMU is being loaded
         self.stepping: str | None = None
+        self.arm = True  # the system has the arm (RunSetup.arm)
         self.call_times: list = []
-        self.terminated: dict | None = None  # who asked to end the run, and when
+        self.terminated: dict | None = None  # the termination request that ended the run
         self.started = wallclock.perf_counter()
+
+
+def profile_min_elements(arm: bool):
+    """The recorder's ``min_profile``: output arrays of more elements are profiles in a system
+    with the arm (``orchestration.arm``); in any other, every element is a signal column."""
+    return PROFILE_MIN_ELEMENTS if arm else math.inf
 
 
 def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: dict,
                        applied: dict[str, dict], record, out_dir, loaded: LoadedBlocks,
-                       keep_in_memory: int | None = None) -> None:
-    """Load every block's FMU (or take it loaded from ``loaded``), make the recorder, then
-    instantiate and initialize each block with its parameter values at the start time."""
+                       keep_in_memory: int | None = None, arm: bool = True) -> None:
+    """Load every block's FMU (or take it loaded from ``loaded``), make the recorder (profiles
+    only with the ``arm``), then instantiate and initialize each block with its parameter values
+    at the start time."""
     for component in effective.components:
         run.loading = component.name  # extracting and loading its FMU, for error messages
         run.blocks[component.name] = loaded.block(component.name, effective.fmu_path(component),
                                                   descriptions[component.name])
     run.loading = None
-    run.recorder = Recorder(run.blocks, record, PROFILE_MIN_ELEMENTS, out_dir, keep_in_memory)
+    run.recorder = Recorder(run.blocks, record, profile_min_elements(arm), out_dir,
+                            keep_in_memory)
     t0 = run.settings.start_time
     for name, block in run.blocks.items():
         run.current = block
@@ -392,12 +445,20 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
             t0: float, step: float, observation: Observation | None = None) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
-    Block): its exchange and ``initial`` (the exchange at t0) as fmi2GetReal/SetReal batches,
-    ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step order."""
+    Block): its exchange and ``initial`` (the exchange at t0) as fmi2Get/Set<Kind> batches
+    (an entry's variables in one call per value kind, Real first, each kind in the entry's
+    order), ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step
+    order."""
     def batches(spec):
-        return [RealBatch(blocks[comp], kind, [v for v, _ in items], [s for _, s in items],
-                          [maps.get((comp, v)) for v, _ in items] if kind == "set" else None)
-                for comp, kind, items in spec]
+        made = []
+        for comp, kind, items in spec:
+            variables = blocks[comp].variables
+            for value_kind, group in _by_value_kind(items, variables):
+                made.append(Batch(blocks[comp], kind, [v for v, _ in group],
+                                  [s for _, s in group],
+                                  [maps.get((comp, v)) for v, _ in group] if kind == "set"
+                                  else None, value_kind))
+        return made
 
     exchange = batches(schedule.exchange)
     initial_batches = exchange if initial is schedule.exchange else batches(initial)
@@ -405,14 +466,26 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation)
 
 
+def _by_value_kind(items: list, variables: dict) -> list:
+    """The (variable, slot) ``items`` of one exchange entry as [(value kind, items of it)],
+    in VALUE_KINDS order (all Real: the entry as it is)."""
+    kinds = [value_kind(variables[v]) for v, _ in items]
+    if all(kind == "Real" for kind in kinds):
+        return [("Real", items)]
+    return [(kind, [item for item, k in zip(items, kinds) if k == kind])
+            for kind in VALUE_KINDS if kind in kinds]
+
+
 def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
                    theta_d: float) -> Observation:
     """The accumulators of the metrics over every communication point of the run: its signals
-    among the recorded ones, each converted from its block's declared unit."""
+    among the recorded ones, each converted from its block's declared unit (the arm's metrics,
+    else the generic ones: ``metrics.observed_signals``)."""
     settings = run.settings
     columns = run.recorder.signal_columns
-    signals = metric_signals(columns, theta_d, descriptions, effective.units)
-    observation = Observation(signals, settings.start_time, settings.step, settings.n_steps)
+    signals, generic = observed_signals(columns, theta_d, descriptions, effective.units)
+    observation = Observation(signals, settings.start_time, settings.step, settings.n_steps,
+                              generic)
     observation.units = documented_units(columns, descriptions, effective.units)
     return observation
 
@@ -479,13 +552,22 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
         run.call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
 
 
-def end_at_request(run: _Run, request: TerminationRequested) -> None:
-    """The run ends normally where a block asked to end the simulation (FMI 3.0
-    ``terminateSimulation`` in its step from t_k): at t_k, the last communication point every
-    block reached, with the rows and metrics recorded up to there; ``run.terminated`` says who
-    and when (``SimulationResult.terminated``)."""
-    run.time = request.time
-    run.terminated = {"component": request.block.name, "time": request.time}
+def termination_request(error: BaseException, run: _Run) -> dict | None:
+    """{"component", "time"} when ``error`` is a block's request to end the run: its do-step
+    from t_k returned discard and the block says it asked to end the simulation
+    (``termination_requested``: FMI 2.0 fmi2GetBooleanStatus(fmi2Terminated), 4.2.3; FMI 3.0
+    fmi3DoStep's terminateSimulation, which the FMI 3.0 block reports as a discard); the run
+    then ends normally at t_k (``run.time``), with what was recorded up to there. None for
+    anything else: a discard without the request (or an FMU that cannot say) stays a failure."""
+    if not (isinstance(error, StepFailure) and error.status == _DISCARD
+            and error.function == getattr(error.block, "do_step_name", "fmi2DoStep")):
+        return None
+    asked = getattr(error.block, "termination_requested", None)
+    if asked is None or not asked():
+        return None
+    settings = run.settings
+    run.time = settings.start_time + error.k * settings.step
+    return {"component": error.block.name, "time": run.time}
 
 
 def failure_report(error: BaseException, run: _Run, effective: SystemDescription,
@@ -589,10 +671,10 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
         profiles_every=recorder.profiles_every if recorder is not None else 1,
-        terminated=run.terminated)
+        terminated=run.terminated, arm=run.arm)
 
 
-def simulate(system: SystemDescription, stop_time: float | None = None, step: float = STEP,
+def simulate(system: SystemDescription, stop_time: float | None = None, step: float | None = None,
              output_interval: float | None = None, profile_interval: float | None = None,
              ordering: str = ORDERING, record: list[str] | None = None,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
@@ -603,9 +685,11 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
 
     stop_time         end of the run [s] (default: the system's stop time)
-    step              fixed communication step H [s]
+    step              fixed communication step H [s] (default: the system's, ``default_step``)
     output_interval   recording interval of the signals [s], a multiple of H (default H)
-    profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H)
+    profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H);
+                      only a system with the arm has profiles (``orchestration.arm``): for any
+                      other it is not used
     ordering          the master algorithm (``orchestration.algorithm.ALGORITHMS``):
                       "gauss-seidel" (default) or "jacobi"
     record            fnmatch patterns of "component.variable" outputs to record (default: all)
@@ -643,22 +727,23 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             loaded = stack.enter_context(LoadedBlocks())  # for this run only
         stack.enter_context(loaded.one_run())
         settings = run_settings(system, stop_time, step, output_interval, profile_interval,
-                                ordering, initial_exchange, stepping)
+                                ordering, initial_exchange, stepping, profiles=False)
         effective, applied = effective_system(system, settings.stop_time, parameters)
         setup = checked_setup(effective, applied, settings, envelope)
+        if setup.arm and records_profiles(setup.descriptions, record, PROFILE_MIN_ELEMENTS):
+            settings = run_settings(system, stop_time, step, output_interval, profile_interval,
+                                    ordering, initial_exchange, stepping)  # and its profiles
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
+        run.arm = setup.arm
         interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
-                               loaded, keep_in_memory)
+                               loaded, keep_in_memory, setup.arm)
             run.observation = observation_of(
                 run, effective, setup.descriptions,
                 theta_desired(applied) if theta_d is None else float(theta_d))
             loop = executor_for(run, setup, time_calls)
-            try:
-                step_through(run, loop, progress, time_calls, interrupt)
-            except TerminationRequested as request:  # a normal end, at the block's request
-                end_at_request(run, request)
+            step_through(run, loop, progress, time_calls, interrupt)
             if interrupt.requested:  # at the very end: the run is whole, but it was stopped
                 raise KeyboardInterrupt
         except (SystemDescriptionError, SteppingUnavailable):
@@ -666,13 +751,16 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
             loaded.forget_all()
             raise
         except (KeyboardInterrupt, Exception) as error:  # the block, the time, what was recorded
-            failure = failure_report(error, run, effective, setup.descriptions)
+            run.terminated = termination_request(error, run)
+            if run.terminated is None:
+                failure = failure_report(error, run, effective, setup.descriptions)
         finally:
             try:
                 failure = close_run(run, failure, loaded)  # the last rows flushed whole
             finally:
                 interrupt.restore()
         result = run_result(system, run, applied, failure)
+        result.unfed_inputs = list(setup.unfed)
     if failure is not None:
         failure.result = result
         raise failure

@@ -38,9 +38,11 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None,
 
 
 def model_description(extra: str = "", co_simulation: bool = True, n_start: int = 3,
-                      u_unit: str = "m", u_size: str = '<Dimension valueReference="1"/>') -> str:
+                      u_unit: str = "m", u_size: str = '<Dimension valueReference="1"/>',
+                      experiment: str = "") -> str:
     """Fmi3Types' modelDescription.xml (the value references of Fmi3Types.c); ``extra``: more
-    variables; ``co_simulation`` False: Scheduled Execution only."""
+    variables; ``co_simulation`` False: Scheduled Execution only; ``experiment``: the
+    attributes of a DefaultExperiment (none where empty)."""
     integers = "\n".join(
         f'    <{t} name="{p}_in" valueReference="{7 + i}" causality="input" start="{i + 1}"/>\n'
         f'    <{t} name="{p}_out" valueReference="{15 + i}" causality="output"/>'
@@ -57,6 +59,7 @@ def model_description(extra: str = "", co_simulation: bool = True, n_start: int 
         f'instantiationToken="{TOKEN}" generationTool="tests/test_fmi3.py" '
         'variableNamingConvention="structured">',
         interface,
+        *([f"  <DefaultExperiment {experiment}/>"] if experiment else []),
         '  <UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit>'
         '<Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit></UnitDefinitions>',
         '  <TypeDefinitions><EnumerationType name="Mode"><Item name="off" value="0"/>'
@@ -280,6 +283,46 @@ def test_an_fmi3_system_written_to_an_ssd_runs_the_same(fmu, tmp_path):
     np.testing.assert_array_equal(second["b.y[1]"], 2.0 * (2.0 * -2.0))
 
 
+def test_an_unfed_fmi3_input_runs_at_its_start_value(fmu):
+    """b.i64_in and b.b_in fed by nothing: they run at their declared starts (7, false),
+    reported once as FMI 2.0's are (main's rule of unfed inputs applies to FMI 3.0 blocks)."""
+    system = chain(fmu)
+    system.connections = [c for c in system.connections if c.end_connector not in
+                          ("i64_in", "b_in")]
+    result = simulate(system, step=STEP)
+    assert result.unfed_inputs == ["b.i64_in = 7", "b.b_in = False"]
+    received = [(i + 1) + 1 for i in range(8)]
+    received[6] = 7  # i64_in at its start
+    expected = sum(v * 10.0 ** i for i, v in enumerate(received)) + 1e10 * 1 + 1e11 * 3
+    np.testing.assert_array_equal(result.signals["b.checksum"], expected)
+
+
+def test_a_lone_fmi3_fmu_runs_on_its_default_experiment(make, tmp_path):
+    """`run X.fmu` of an FMI 3.0 FMU: its DefaultExperiment's stop time and step, its inputs at
+    their starts (u = 1 2 3, y = gain u), the generic metrics of its Real outputs."""
+    from orchestration.cli import main
+
+    fmu = make("alone", experiment='startTime="0" stopTime="0.4" stepSize="0.05"')
+    out = tmp_path / "alone"
+    assert main(["run", str(fmu), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["run"]["settings"]["step_s"] == 0.05
+    assert metrics["run"]["settings"]["stop_time_s"] == 0.4
+    assert metrics[f"final.{IDENTIFIER}.y[2]"] == 2.0 * 3.0
+    assert metrics[f"max.{IDENTIFIER}.steps"] == 0.4 / 0.05
+    assert f"{IDENTIFIER}.u[0] = '1'" not in metrics["unfed_inputs"]  # starts as values
+    assert f"{IDENTIFIER}.u[0] = 1.0" in metrics["unfed_inputs"]
+
+
+def test_fmi2_and_fmi3_termination_requests_end_the_run_alike(fmu, tmp_path):
+    """One mechanism: an FMI 3.0 terminateSimulation is a discard with the request, as FMI
+    2.0's fmi2Discard + fmi2Terminated: the same result and the same failure-free end."""
+    result = simulate(chain(fmu, b_parameters={"stop_at": 0.3}), step=STEP)
+    assert result.completed and result.terminated == {"component": "b", "time": 3 * STEP}
+    assert result.steps == 3 and result.signals["time"][-1] == 3 * STEP
+    assert result.run_notes() == {"terminated": {"component": "b", "time": 3 * STEP}}
+
+
 # ------------------------------------------------------------------ refusals
 @pytest.mark.parametrize("extra, named", [
     ('<Binary name="blob" valueReference="40" causality="parameter" variability="fixed"/>',
@@ -313,7 +356,7 @@ def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_
                           cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
-    assert "the run ended at t = 0.2 s: block 'b' asked to end the simulation" in done.stdout
+    assert "b asked to end the simulation: the run ended at t = 0.2 s" in done.stdout
     signals = read_csv(out / "signals.csv")
     np.testing.assert_allclose(signals["time"], [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
     for i, u in enumerate((4.0, 5.0, 6.0)):
