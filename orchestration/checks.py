@@ -184,6 +184,12 @@ def binding_problem(component: str, md: ModelDescription, name: str, value,
     if (low is not None and not value >= low) or (high is not None and not value <= high):
         return (f"parameter {component}.{name} = {value!r} is out of range: {identifier} "
                 f"declares {range_text(variable)}")
+    width = fmi3_description.integer_type(md, variable)
+    if width is not None and not (fmi3_description.INTEGER_RANGES[width][0] <= value
+                                  <= fmi3_description.INTEGER_RANGES[width][1]):
+        low, high = fmi3_description.INTEGER_RANGES[width]
+        return (f"parameter {component}.{name} = {value!r} is out of the range {low}..{high} "
+                f"of its type {width}")
     return None
 
 
@@ -235,6 +241,12 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
             if start.type != end.type:
                 problems.append(f"connection {connection}: type {start.type} does not match "
                                 f"type {end.type}")
+            elif start.type == "Integer":  # FMI 3.0's integer widths
+                problem = fmi3_description.integer_problem(
+                    descriptions[connection.start_element], start,
+                    descriptions[connection.end_element], end)
+                if problem is not None:
+                    problems.append(f"connection {connection}: {problem}")
     problems += connection_maps(system, descriptions)[1]  # units converted, or why they cannot be
 
     for component in system.components:

@@ -25,6 +25,7 @@ from fmpy import platform_tuple
 from fmpy.fmi3 import FMU3Slave
 
 from . import fmi3_description
+from .fmi3_description import INTEGER_RANGES
 from .block import check_libraries
 from .cache import extracted_fmu, held, hold
 from .python_modules import claim_python_modules
@@ -36,11 +37,6 @@ C_TYPES = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes
            "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
            "UInt64": ctypes.c_uint64, "Boolean": ctypes.c_bool, "String": ctypes.c_char_p,
            "Enumeration": ctypes.c_int64}
-#: the value range of each FMI 3.0 integer type (an Enumeration is an Int64)
-INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1),
-                  "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),
-                  "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
-                  "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
 #: the largest magnitude up to which a float64 holds every integer
 _FLOAT64_EXACT = 2**53
 #: the relative difference of lastSuccessfulTime from the communication point tolerated

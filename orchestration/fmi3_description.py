@@ -36,6 +36,12 @@ KINDS = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Inte
          "Int16": "Integer", "UInt16": "Integer", "Int32": "Integer", "UInt32": "Integer",
          "Int64": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
          "Enumeration": "Enumeration"}
+#: the value range of each FMI 3.0 integer type (an FMI 2.0 Integer is an Int32, an FMI 3.0
+#: Enumeration an Int64)
+INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1),
+                  "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),
+                  "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+                  "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
 #: FMI 3.0 types the master cannot exchange, and why
 REFUSED_TYPES = {"Binary": "the master does not exchange Binary values",
                  "Clock": "a Clock needs event mode, which the master does not use"}
@@ -95,6 +101,35 @@ def problems(md) -> list[str]:
     """Why the master cannot run the FMU of view ``md`` (empty: it can)."""
     found = layout(md)
     return list(found.problems) if found is not None else []
+
+
+def integer_type(md, variable) -> str | None:
+    """The integer type (:data:`INTEGER_RANGES`) of the Integer ``variable`` of view or model
+    description ``md``: its FMI 3.0 type, Int32 for an FMI 2.0 Integer; None for any other
+    variable."""
+    if variable.type != "Integer":
+        return None
+    found = layout(md)
+    if found is None:
+        return "Int32"
+    element = found.elements.get(variable.name)
+    return element.fmi_type if element is not None else None
+
+
+def integer_problem(start_md, start, end_md, end) -> str | None:
+    """Why the Integer output ``start`` of ``start_md`` cannot feed the Integer input ``end``
+    of ``end_md`` (None: it can): a connection converts from one integer type to another only
+    where the input's type holds every value of the output's (Int16 -> Int64, UInt8 -> Int16,
+    an FMI 2.0 Integer -> Int32 or Int64), as C converts exactly; a narrower one would wrap."""
+    source, target = integer_type(start_md, start), integer_type(end_md, end)
+    if source is None or target is None or source == target:
+        return None
+    (low, high), (into_low, into_high) = INTEGER_RANGES[source], INTEGER_RANGES[target]
+    if into_low <= low and high <= into_high:
+        return None
+    return (f"{source} ({low}..{high}) does not fit in {target} ({into_low}..{into_high}): "
+            "an integer connection must widen (its input's type holds every value of its "
+            "output's)")
 
 
 def array_name(md, name: str) -> str | None:

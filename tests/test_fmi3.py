@@ -52,7 +52,8 @@ def model_description(extra: str = "", co_simulation: bool = True, n_start: int 
                  if co_simulation else
                  f'  <ScheduledExecution modelIdentifier="{IDENTIFIER}"/>')
     outputs = [(3, "2"), (6, "5"), *((15 + i, str(7 + i)) for i in range(8)), (24, "23"),
-               (26, "25"), (28, " ".join(str(v) for v in [*range(7, 15), 23, 25])), (30, "")]
+               (26, "25"), (28, " ".join(str(v) for v in [*range(7, 15), 23, 25])), (30, ""),
+               (33, "32")]
     return "\n".join([
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="3.0" modelName="{IDENTIFIER}" '
@@ -83,6 +84,8 @@ def model_description(extra: str = "", co_simulation: bool = True, n_start: int 
         '    <Float64 name="stop_at" valueReference="29" causality="parameter" variability="fixed" start="1e300"/>',
         '    <Float64 name="steps" valueReference="30" causality="output"/>',
         '    <Boolean name="late" valueReference="31" causality="parameter" variability="fixed" start="false"/>',
+        '    <String name="s_in" valueReference="32" causality="input"><Start value="x"/></String>',
+        '    <String name="s_out" valueReference="33" causality="output"/>',
         extra,
         "  </ModelVariables>",
         "  <ModelStructure>",
@@ -116,14 +119,14 @@ def inputs_fed(name: str, source: str = "a") -> list[Connection]:
     """Connections feeding every input of ``name`` from the same-named outputs of ``source``
     (the outputs of a Fmi3Types computed from its inputs)."""
     pairs = [("y", "u"), ("x32_out", "x32_in"), *((f"{p}_out", f"{p}_in") for p in PREFIXES),
-             ("b_out", "b_in"), ("e_out", "e_in")]
+             ("b_out", "b_in"), ("e_out", "e_in"), ("s_out", "s_in")]
     return [Connection(source, out, name, into) for out, into in pairs]
 
 
 def chain(fmu, a_parameters=None, b_parameters=None, tmp_path=None) -> SystemDescription:
     """Two Fmi3Types: b's inputs fed by a's outputs (whole arrays), a's bound to constants."""
     a = {"u": [1.0, 2.0, 3.0], "x32_in": 0.25, **{f"{p}_in": i + 1 for i, p in enumerate(PREFIXES)},
-         "b_in": False, "e_in": 1, **(a_parameters or {})}
+         "b_in": False, "e_in": 1, "s_in": "x", **(a_parameters or {})}
     return SystemDescription(
         name="fmi3chain", start_time=0.0, stop_time=STOP, base_dir=fmu.parent,
         components=[Component("a", str(fmu), a), Component("b", str(fmu), b_parameters or {})],
@@ -323,6 +326,92 @@ def test_fmi2_and_fmi3_termination_requests_end_the_run_alike(fmu, tmp_path):
     assert result.run_notes() == {"terminated": {"component": "b", "time": 3 * STEP}}
 
 
+# ------------------------------------------------------------------ every kind of value
+def test_every_fmi3_kind_is_recorded_in_signals_csv(fmu, tmp_path):
+    """Integer (every width), Boolean, Enumeration and String outputs are signals.csv columns
+    as FMI 2.0's are (an integer as an integer, a Boolean 1/0, a String quoted), in
+    result.signals as numbers and strings."""
+    report = simulate_system(chain(fmu), stop_time=0.2, step=STEP, output_interval=STEP,
+                             out_dir=tmp_path, figures=False)
+    texts = {"a.s_out", "b.s_out"}
+    columns = read_signals(tmp_path / "signals.csv", texts)
+    for i, p in enumerate(PREFIXES):
+        assert columns[f"a.{p}_out"] == [(i + 1) + 1.0] * 3  # in + 1
+        assert columns[f"b.{p}_out"] == [(i + 1) + 2.0] * 3  # fed a's, + 1
+    assert columns["a.b_out"] == [1.0] * 3 and columns["b.b_out"] == [0.0] * 3  # !False, !!False
+    assert columns["a.e_out"] == columns["b.e_out"] == [1.0] * 3
+    assert columns["a.s_out"] == ["abcx"] * 3  # label + s_in
+    assert columns["b.s_out"] == ["abcabcx"] * 3  # fed a's s_out
+    lines = (tmp_path / "signals.csv").read_text().splitlines()
+    header = [name.strip('"') for name in lines[0].split(",")]
+    cells = lines[1].split(",")
+    assert cells[header.index("a.i8_out")] == "2" and cells[header.index("a.b_out")] == "1"
+    assert cells[header.index("b.s_out")] == '"abcabcx"'
+    signals = report.result.signals
+    assert signals["b.u64_out"][0] == 10.0 and signals["b.s_out"][-1] == "abcabcx"
+
+
+def test_strings_cross_between_fmi2_and_fmi3_blocks(fmu, tmp_path):
+    """An FMI 2.0 String output feeds an FMI 3.0 String input and back: TypesAll's y_str =
+    prefix + u_str ("> " + "hello"), Fmi3Types' s_out = label + s_in."""
+    import fmi2_types as T
+
+    fmi2 = T.package(T.build_library(tmp_path), tmp_path / "fmi2" / "TypesAll.fmu")
+    system = SystemDescription(
+        name="mixed", start_time=0.0, stop_time=0.3, base_dir=tmp_path,
+        components=[Component("t1", str(fmi2), dict(T.STARTS)), Component("a", str(fmu), {}),
+                    Component("t2", str(fmi2), {k: v for k, v in T.STARTS.items()
+                                                if k != "u_str"})],
+        connections=[Connection("t1", "y_str", "a", "s_in"),
+                     Connection("a", "s_out", "t2", "u_str"),
+                     Connection("t1", "y_int", "a", "i64_in"),  # Int32 -> Int64 widens
+                     Connection("a", "i8_out", "t2", "u_int")])  # Int8 -> Int32 widens
+    signals = simulate(system, step=STEP).signals
+    assert list(signals["a.s_out"]) == ["abc> hello"] * 4
+    assert list(signals["t2.y_str"]) == ["> abc> hello"] * 4
+    assert np.all(signals["a.i64_out"] == (3 + 1) + 1)  # t1's u_int + offset, + 1
+    assert np.all(signals["t2.y_int"] == (1 + 1) + 1)  # a's i8_in start + 1, + offset
+
+
+def test_a_float64_output_feeds_a_float32_input_rounded_to_nearest(fmu):
+    """a.y[0] = 0.1 * 1 (Float64) into b.x32_in (Float32): set as float32(0.1), as C converts;
+    b.x32_out = 3f * that, in float arithmetic."""
+    system = chain(fmu, {"gain": 0.1})
+    system.connections = [c for c in system.connections if c.end_connector != "x32_in"]
+    system.connections.append(Connection("a", "y[0]", "b", "x32_in"))
+    signals = simulate(system, step=STEP, stop_time=0.2).signals
+    assert np.all(signals["b.x32_out"] == float(np.float32(3.0) * np.float32(0.1 * 1.0)))
+
+
+def test_a_narrowing_integer_connection_is_refused_by_name(fmu):
+    system = chain(fmu)
+    system.connections = [c for c in system.connections if c.end_connector != "i8_in"]
+    system.connections.append(Connection("a", "i64_out", "b", "i8_in"))
+    with pytest.raises(SystemDescriptionError) as info:
+        simulate(system, step=STEP)
+    assert ("a.i64_out -> b.i8_in" in str(info.value) or "i8_in" in str(info.value))
+    assert "Int64 (-9223372036854775808..9223372036854775807) does not fit in Int8 (-128..127)" \
+        in str(info.value)
+    with pytest.raises(SystemDescriptionError, match=r"a.i8_in = 300 is out of the range "
+                                                     r"-128..127 of its type Int8"):
+        simulate(chain(fmu, {"i8_in": 300}), step=STEP)
+
+
+def test_int64_values_travel_exactly_up_to_2_53_and_are_refused_beyond(fmu):
+    """a.i64_in = 2^53 - 2: a.i64_out = 2^53 - 1 and b.i64_out = 2^53 exactly (float64 holds
+    them); 2^60 is not rounded: the run fails, naming the variable, the value and why."""
+    big = 2**53 - 2  # (the checksum outgrows its envelope: off)
+    signals = simulate(chain(fmu, {"i64_in": big}), step=STEP, stop_time=0.2,
+                       envelope="off").signals
+    assert np.all(signals["a.i64_out"] == float(big + 1))
+    assert np.all(signals["b.i64_out"] == float(big + 2))
+    with pytest.raises(SimulationError) as info:
+        simulate(chain(fmu, {"i64_in": 2**60}), step=STEP, stop_time=0.2, envelope="off")
+    message = str(info.value)
+    assert f"i64_out = {2**60 + 1}" in message and "beyond 2^53" in message
+    assert "block 'a'" in message or "a:" in message
+
+
 # ------------------------------------------------------------------ refusals
 @pytest.mark.parametrize("extra, named", [
     ('<Binary name="blob" valueReference="40" causality="parameter" variability="fixed"/>',
@@ -341,9 +430,18 @@ def test_scheduled_execution_is_refused_by_name(make):
         simulate(chain(fmu), step=STEP)
 
 
-def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_path):
-    from fmpy.util import read_csv
+def read_signals(path, texts=()) -> dict:
+    """signals.csv as {column: [cell, ...]}: the columns ``texts`` (Strings) as text, the
+    others as floats."""
+    import csv
 
+    with open(path, newline="") as file:
+        header, *rows = list(csv.reader(file))
+    return {name: [cell if name in texts else float(cell) for cell in column]
+            for name, column in zip(header, zip(*rows))}
+
+
+def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_path):
     shutil.copy(fmu, tmp_path / fmu.name)
     system = chain(tmp_path / fmu.name)
     path = write_ssd(system, tmp_path / "chain.ssd")
@@ -357,7 +455,7 @@ def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     assert "b asked to end the simulation: the run ended at t = 0.2 s" in done.stdout
-    signals = read_csv(out / "signals.csv")
+    signals = read_signals(out / "signals.csv", {"a.s_out", "b.s_out"})
     np.testing.assert_allclose(signals["time"], [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
     for i, u in enumerate((4.0, 5.0, 6.0)):
         np.testing.assert_array_equal(signals[f"a.y[{i}]"], 0.5 * u)

@@ -13,6 +13,7 @@
  *   b_in     Boolean input;        b_out = !b_in
  *   e_in     Enumeration input;    e_out = e_in
  *   label    String parameter
+ *   s_in     String input;         s_out = label + s_in (String output, the FMU's own copy)
  *   checksum Float64 output: sum of the integer inputs * 10^i + 1e9 b_in + 1e10 e_in
  *            + 1e11 strlen(label) (an independent witness of what was set)
  *   stop_at  Float64 parameter: the step from t >= stop_at asks to end the simulation
@@ -22,6 +23,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -39,7 +41,7 @@ enum {
     VR_I8_OUT = 15, VR_U8_OUT, VR_I16_OUT, VR_U16_OUT, VR_I32_OUT, VR_U32_OUT, VR_I64_OUT,
     VR_U64_OUT,
     VR_B_IN = 23, VR_B_OUT = 24, VR_E_IN = 25, VR_E_OUT = 26, VR_LABEL = 27, VR_CHECKSUM = 28,
-    VR_STOP_AT = 29, VR_STEPS = 30, VR_LATE = 31
+    VR_STOP_AT = 29, VR_STEPS = 30, VR_LATE = 31, VR_S_IN = 32, VR_S_OUT = 33
 };
 
 typedef struct {
@@ -50,13 +52,14 @@ typedef struct {
     int64_t i64; uint64_t u64;
     bool b, late, configuring;
     int64_t e;
-    char label[64];
+    char label[64], s_in[64];
 } State;
 
 typedef struct {
     State s;
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log;
+    char s_out[128];  /* label + s_in, valid until the next call */
 } Instance;
 
 static fmi3Status fail(Instance *inst, const char *text)
@@ -80,6 +83,7 @@ static void defaults(State *s)
     s->i8 = 1; s->u8 = 2; s->i16 = 3; s->u16 = 4; s->i32 = 5; s->u32 = 6; s->i64 = 7; s->u64 = 8;
     s->e = 1; s->stop_at = 1e300;
     strcpy(s->label, "abc");
+    strcpy(s->s_in, "x");
 }
 
 /* ------------------------------------------------------------------ lifecycle */
@@ -337,8 +341,13 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     CHECK(inst, vr, nvr, values);
     if (nvr != nValues) return fail(inst, "fmi3GetString: scalars only");
     for (i = 0; i < nvr; ++i) {
-        if (vr[i] != VR_LABEL) return fail(inst, "fmi3GetString: no such variable");
-        values[i] = inst->s.label;
+        if (vr[i] == VR_LABEL) values[i] = inst->s.label;
+        else if (vr[i] == VR_S_IN) values[i] = inst->s.s_in;
+        else if (vr[i] == VR_S_OUT) {
+            snprintf(inst->s_out, sizeof inst->s_out, "%s%s", inst->s.label, inst->s.s_in);
+            values[i] = inst->s_out;
+        }
+        else return fail(inst, "fmi3GetString: no such variable");
     }
     return fmi3OK;
 }
@@ -351,9 +360,10 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     CHECK(inst, vr, nvr, values);
     if (nvr != nValues) return fail(inst, "fmi3SetString: scalars only");
     for (i = 0; i < nvr; ++i) {
-        if (vr[i] != VR_LABEL || values[i] == NULL || strlen(values[i]) >= sizeof inst->s.label)
-            return fail(inst, "fmi3SetString: not the label, or too long");
-        strcpy(inst->s.label, values[i]);
+        char *into = vr[i] == VR_LABEL ? inst->s.label : vr[i] == VR_S_IN ? inst->s.s_in : NULL;
+        if (into == NULL || values[i] == NULL || strlen(values[i]) >= sizeof inst->s.label)
+            return fail(inst, "fmi3SetString: not the label or s_in, or too long");
+        strcpy(into, values[i]);
     }
     return fmi3OK;
 }
