@@ -178,21 +178,16 @@ class Fmi3Block:
             getattr(self.fmu, f"fmi3Set{fmi_type}")(self.fmu.component, array_vrs, len(vrs),
                                                     array, len(flat))
 
-    def batch_access(self, kind: str, names: list[str]):
-        """(function name, function(instance, vrs, n, values) -> status) of one exchange call
-        (or a recording's read) of the view's variables ``names``, all of one value kind
-        (``stepping.VALUE_KINDS``): ``kind`` "get" reads them into ``values``, "set" sets them
-        from it. ``values`` is a float64 array for the numbers (Real, Integer, Enumeration,
-        Boolean as 1.0/0.0: the FMI 2.0 value kinds' store), a char* array for Strings; the
-        FMI 2.0 block's fmi2Get/Set<Kind> have that signature (``stepping.Batch``). One
-        fmi3Get/Set<Type> per FMI 3.0 type, of the whole arrays the elements belong to.
+    def call_type(self, name: str) -> str:
+        """The type of the fmi3Get/Set functions of the view's variable ``name`` (Float64 ...
+        String; an Enumeration's Int64): the exchange makes one call per block and type."""
+        return _function_type(self.layout.elements[name].fmi_type)
 
-        A float64 holds every integer of up to 2^53 exactly: an Int64/UInt64 value beyond
-        that is not rounded, the call fails (status error, the variable and value in the
-        block's log). An integer set outside its type's range (e.g. 300 into an Int8) fails
-        the same way, where C would wrap it."""
-        groups: dict[str, list] = {}  # function type -> [(vr, size)], in first-use order
-        places = []  # per name: (function type, offset in that type's buffer)
+    def _groups(self, names: list[str]):
+        """({function type: [(vr, size)] in first-use order}, per name (function type, its
+        index in that type's values)): the calls that get or set ``names``, whole arrays."""
+        groups: dict[str, list] = {}
+        places = []
         for name in names:
             element = self.layout.elements[name]
             fmi_type = _function_type(element.fmi_type)
@@ -206,6 +201,64 @@ class Fmi3Block:
             else:
                 members.append((vr, element.size))
             places.append((fmi_type, offset + element.index))
+        return groups, places
+
+    def kernel_calls(self, kind: str, names: list[str]) -> list[dict]:
+        """The fmi3Get/Set<Type> calls of ``names`` as the compiled loop makes them
+        (``stepping._fmi3_structs``), one per type in first-use order: "type", "function"
+        (its name), "positions" (the indices in ``names`` it serves), "vrs" (one per scalar
+        or whole array), "n_values", "places" (per position its index in the call's values),
+        "start" (the values a set starts from: an array's elements it does not set keep
+        them), "partial" (the arrays it sets only some elements of)."""
+        groups, places = self._groups(names)
+        calls = []
+        for fmi_type, members in groups.items():
+            positions = [i for i, (t, _) in enumerate(places) if t == fmi_type]
+            start = []
+            for vr, size in members:
+                start += self._array_values[vr] if size > 1 else [_convert(fmi_type, 0)
+                                                                  if fmi_type != "String"
+                                                                  else b""]
+            covered: dict[int, int] = {}
+            for i in positions:
+                element = self.layout.elements[names[i]]
+                if element.size > 1:
+                    covered[element.variable.valueReference] = covered.get(
+                        element.variable.valueReference, 0) + 1
+            partial = [vr for vr, size in members if size > 1 and covered.get(vr, 0) < size]
+            calls.append({"type": fmi_type,
+                          "function": ("fmi3Get" if kind == "get" else "fmi3Set") + fmi_type,
+                          "positions": positions, "vrs": [vr for vr, _ in members],
+                          "n_values": sum(size for _, size in members),
+                          "places": [places[i][1] for i in positions], "start": start,
+                          "partial": partial})
+        return calls
+
+    def refused_message(self, kind: str, function_name: str, name: str, value) -> str:
+        """The log line of a value the master refused in a call (:meth:`batch_access`)."""
+        if kind == "get":
+            why = "beyond 2^53, which the master's float64 values cannot hold exactly (not " \
+                  "rounded: refused)"
+        else:
+            fmi_type = self.call_type(name)
+            low, high = INTEGER_RANGES[fmi_type]
+            why = f"outside the range {low}..{high} of its type {fmi_type}"
+        return f"{function_name}: {name} = {value}: {why}"
+
+    def batch_access(self, kind: str, names: list[str]):
+        """(function name, function(instance, vrs, n, values) -> status) of one exchange call
+        (or a recording's read) of the view's variables ``names``, all of one value kind
+        (``stepping.VALUE_KINDS``): ``kind`` "get" reads them into ``values``, "set" sets them
+        from it. ``values`` is a float64 array for the numbers (Real, Integer, Enumeration,
+        Boolean as 1.0/0.0: the FMI 2.0 value kinds' store), a char* array for Strings; the
+        FMI 2.0 block's fmi2Get/Set<Kind> have that signature (``stepping.Batch``). One
+        fmi3Get/Set<Type> per FMI 3.0 type, of the whole arrays the elements belong to.
+
+        A float64 holds every integer of up to 2^53 exactly: an Int64/UInt64 value beyond
+        that is not rounded, the call fails (status error, the variable and value in the
+        block's log). An integer set outside its type's range (e.g. 300 into an Int8) fails
+        the same way, where C would wrap it."""
+        groups, places = self._groups(names)
         if "String" in groups and len(groups) > 1:
             raise ValueError(f"block {self.name!r}: one call of Strings and numbers: {names}")
         calls = []
@@ -225,28 +278,31 @@ class Fmi3Block:
         where = [(buffers[t], i) for t, i in places]
         setters = [(buffers[t], i, converters[t]) for t, i in places]
         function_name = ("fmi3Get" if kind == "get" else "fmi3Set") + "/".join(groups)
-        array_values, messages = self._array_values, self.messages
         wide = any(exact)
 
-        def refuse(j, value, why):
-            messages.append(("error", "master", f"{function_name}: {names[j]} = {value}: {why}"))
+        def refuse(j, value):  # (self.messages: the current instance's log)
+            called = ("fmi3Get" if kind == "get" else "fmi3Set") + places[j][0]
+            self.messages.append(("error", "master",
+                                  self.refused_message(kind, called, names[j], value)))
             return 3
 
         if kind == "get":
             def access(instance, _vrs, _n, values):
-                for _, function, vrs, n_vrs, buffer, n_values, _ in calls:
+                for fmi_type, function, vrs, n_vrs, buffer, n_values, _ in calls:
                     status = function(instance, vrs, n_vrs, buffer, n_values)
                     if status > 1:
+                        access.failed = "fmi3Get" + fmi_type
                         return status
                 for j, (buffer, i) in enumerate(where):
                     value = buffer[i]
                     if wide and exact[j] and abs(value) > _FLOAT64_EXACT:
-                        return refuse(j, value, "beyond 2^53, which the master's float64 "
-                                      "values cannot hold exactly (not rounded: refused)")
+                        access.failed = "fmi3Get" + places[j][0]
+                        return refuse(j, value)
                     values[j] = value
                 return 0
         else:
             def access(instance, _vrs, _n, values):
+                array_values = self._array_values  # the current instance's
                 for _, _, _, _, buffer, _, members in calls:
                     offset = 0
                     for vr, size in members:  # the arrays' other elements as last set
@@ -257,8 +313,7 @@ class Fmi3Block:
                     value = values[j] if convert is None else convert(values[j])
                     limit = limits[j]
                     if limit is not None and not limit[0] <= value <= limit[1]:
-                        return refuse(j, value, f"outside the range {limit[0]}..{limit[1]} of "
-                                      f"its type {places[j][0]}")
+                        return refuse(j, value)
                     buffer[i] = value
                 for _, function, vrs, n_vrs, buffer, n_values, members in calls:
                     offset = 0
@@ -296,16 +351,31 @@ class Fmi3Block:
                 return status
             target = time + step_size
             if early.value or abs(reached.value - target) > _TIME_TOLERANCE * max(1.0, abs(target)):
-                self.messages.append((
-                    "error", "master",
-                    f"fmi3DoStep from t = {time!r} s by {step_size!r} s returned fmi3OK with "
-                    f"lastSuccessfulTime = {reached.value!r} s"
-                    + (" and earlyReturn, which the master did not allow" if early.value
-                       else f", not the communication point {target!r} s")))
+                self.messages.append(("error", "master", self.step_problem(
+                    time, step_size, reached.value, early.value)))
                 return 3
             return status
 
         return step
+
+    def step_problem(self, time: float, step_size: float, reached: float, early: bool) -> str:
+        """The log line of a successful fmi3DoStep from ``time`` by ``step_size`` [s] that
+        returned early or reached ``reached`` [s], not the communication point."""
+        target = time + step_size
+        return (f"fmi3DoStep from t = {time!r} s by {step_size!r} s returned fmi3OK with "
+                f"lastSuccessfulTime = {reached!r} s"
+                + (" and earlyReturn, which the master did not allow" if early
+                   else f", not the communication point {target!r} s"))
+
+    def kernel_step_outcome(self, why: int, time: float, step_size: float,
+                            reached: float) -> None:
+        """What the compiled loop's fmi3DoStep said (stepping.c COSIM_STEP_*: 1 terminate, 2
+        early return, 3 another time), recorded as :meth:`do_step_function` records it."""
+        if why == 1:
+            self._terminate = True
+        elif why in (2, 3):
+            self.messages.append(("error", "master",
+                                  self.step_problem(time, step_size, reached, why == 2)))
 
     # ------------------------------------------------------------------ end
     def release(self) -> None:

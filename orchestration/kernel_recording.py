@@ -84,7 +84,7 @@ def _recorded(run, call, recordings: list[KernelRecording]) -> int | None:
                 run.recorder.add_profile_rows(recordings[1].taken())
     except RecordingCallFailure as error:
         run.time = run.settings.start_time + error.k * run.settings.step
-        failure = FMICallException(function="fmi2GetReal", status=error.status)
+        failure = FMICallException(function=error.function, status=error.status)
         raise RecordingFailure(error.block, failure) from failure
 
 

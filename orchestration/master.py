@@ -453,7 +453,8 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         made = []
         for comp, kind, items in spec:
             variables = blocks[comp].variables
-            for value_kind, group in _by_value_kind(items, variables):
+            for value_kind, group in _by_value_kind(items, variables,
+                                                    getattr(blocks[comp], "call_type", None)):
                 made.append(Batch(blocks[comp], kind, [v for v, _ in group],
                                   [s for _, s in group],
                                   [maps.get((comp, v)) for v, _ in group] if kind == "set"
@@ -466,14 +467,23 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation)
 
 
-def _by_value_kind(items: list, variables: dict) -> list:
+def _by_value_kind(items: list, variables: dict, call_type=None) -> list:
     """The (variable, slot) ``items`` of one exchange entry as [(value kind, items of it)],
-    in VALUE_KINDS order (all Real: the entry as it is)."""
+    in VALUE_KINDS order (all Real: the entry as it is); ``call_type``: an FMI 3.0 block's
+    (``Fmi3Block.call_type``): each kind's items split by the type of their fmi3 call, in
+    first-use order (one call a batch, as an FMI 2.0 block's)."""
     kinds = [value_kind(variables[v]) for v, _ in items]
-    if all(kind == "Real" for kind in kinds):
+    if call_type is None and all(kind == "Real" for kind in kinds):
         return [("Real", items)]
-    return [(kind, [item for item, k in zip(items, kinds) if k == kind])
-            for kind in VALUE_KINDS if kind in kinds]
+    grouped = [(kind, [item for item, k in zip(items, kinds) if k == kind])
+               for kind in VALUE_KINDS if kind in kinds]
+    if call_type is None:
+        return grouped
+    split = []
+    for kind, group in grouped:
+        types = list(dict.fromkeys(call_type(v) for v, _ in group))
+        split += [(kind, [item for item in group if call_type(item[0]) == t]) for t in types]
+    return split
 
 
 def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
@@ -583,7 +593,7 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
         return _diverged(error, settings.ordering, settings.step)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
-        failure = FMICallException(function="fmi2GetReal", status=error.status)
+        failure = FMICallException(function=error.function, status=error.status)
         error = RecordingFailure(error.block, failure)
     if isinstance(error, (StepFailure, NonFiniteOutput, RecordingFailure)):
         return _block_failure(error, run)

@@ -95,7 +95,7 @@ class _Reader:
     of one block with one fmi2Get<Kind> call."""
 
     def __init__(self, block, names, kind: str = "Real"):
-        self.block, self.n = block, len(names)
+        self.block, self.n, self.names = block, len(names), list(names)
         self.value_kind = VALUE_KINDS[kind]
         self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
         self.values = (self.value_kind.c_type * self.n)()
@@ -114,8 +114,9 @@ class _Reader:
                 getattr(fmu, function)(fmu.component, self.vrs, self.n, self.values)  # raises
             else:
                 status = self._get(fmu.component, self.vrs, self.n, self.values)
-                if status > 1:
-                    raise FMICallException(function=function, status=status)
+                if status > 1:  # (an FMI 3.0 block's calls: the one that failed)
+                    raise FMICallException(function=getattr(self._get, "failed", function),
+                                           status=status)
         except Exception as error:
             raise RecordingFailure(self.block, error) from error
         code = self.value_kind.code

@@ -19,6 +19,10 @@
  *                unmapped: fmi2SetReal on the store's values in place, the same values)
  *           a batch of another value kind (Integer, Boolean, String): fmi2Get/Set<Kind>, the
  *           numbers converted to and from the double store, Strings copied into their own
+ *           a batch of an FMI 3.0 block: one fmi3Get/Set<Type> (whole arrays), its values
+ *           converted to and from the double store as orchestration/fmi3_block.py does
+ *       (an FMI 3.0 block's fmi3DoStep: terminateSimulation a discard, lastSuccessfulTime
+ *       checked, as fmi3_block.Fmi3Block.do_step_function)
  *
  * A status worse than fmi2Warning, or a non-finite output, stops the loop and is described in
  * the outcome (which step, which call, which status / element); the master turns it into its
@@ -45,6 +49,7 @@
 
 #include <limits.h>
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -69,6 +74,37 @@
 #define COSIM_KIND_BOOLEAN 2
 #define COSIM_KIND_STRING 3
 
+/* A batch of an FMI 3.0 block (tested after every FMI 2.0 case: an FMI 2.0 batch costs what it
+ * did before FMI 3.0): one fmi3Get<Type> or fmi3Set<Type> of whole arrays into `typed`, its
+ * value_kind the FMI 3.0 type (COSIM_FMI3_*, orchestration/stepping.py FMI3_TYPE_CODES). */
+#define COSIM_GET_FMI3 4
+#define COSIM_SET_FMI3 5
+
+#define COSIM_FMI3_FLOAT64 0
+#define COSIM_FMI3_FLOAT32 1
+#define COSIM_FMI3_INT8 2
+#define COSIM_FMI3_UINT8 3
+#define COSIM_FMI3_INT16 4
+#define COSIM_FMI3_UINT16 5
+#define COSIM_FMI3_INT32 6
+#define COSIM_FMI3_UINT32 7
+#define COSIM_FMI3_INT64 8
+#define COSIM_FMI3_UINT64 9
+#define COSIM_FMI3_BOOLEAN 10
+#define COSIM_FMI3_STRING 11
+
+/* a double holds every integer of magnitude up to 2^53 exactly */
+#define COSIM_EXACT_INTEGER 9007199254740992.0
+
+/* fmi3Get<Type> / fmi3Set<Type> (fmi3Status, fmi3Instance, const fmi3ValueReference[], size_t,
+ * values, size_t nValues) and fmi3DoStep, without the FMI 3.0 headers: an fmi3Status is an
+ * enum, an fmi3ValueReference an uint32_t (as fmi2's unsigned int here), fmi3Boolean a bool */
+typedef int cosim_fmi3_values(void *instance, const unsigned int vrs[], size_t n_vrs,
+                              void *values, size_t n_values);
+typedef int cosim_fmi3_do_step(void *instance, double t, double h, bool no_set_prior,
+                               bool *event_handling_needed, bool *terminate, bool *early_return,
+                               double *last_successful_time);
+
 #define COSIM_PHASE_EXCHANGE 1
 #define COSIM_PHASE_DO_STEP 2
 #define COSIM_PHASE_RECORD 3
@@ -91,15 +127,28 @@ typedef struct {
     const double *factors;             /* their factors */
     const double *offsets;             /* their offsets */
     int value_kind;                    /* COSIM_KIND_* */
-    void *typed;                       /* not Real: n fmi2Integer, fmi2Boolean or fmi2String */
+    void *typed;                       /* not Real: n fmi2Integer, fmi2Boolean or fmi2String;
+                                          FMI 3.0: n_values of its type (whole arrays) */
     char **strings;                    /* String: the String store, by slot (malloc'd copies) */
+    size_t n_vrs;                      /* FMI 3.0: the call's value references (vrs) */
+    size_t n_values;                   /* FMI 3.0: the call's values (every array's all) */
+    const int *places;                 /* FMI 3.0: per value i of the batch, its index in typed */
+    int *refused;                      /* FMI 3.0: the value the master refused (an integer
+                                          beyond 2^53, or outside its type), else untouched */
 } cosim_batch;
 
-/* The fmi2DoStep of one block. */
+/* The fmi2DoStep of one block (fmi3: an fmi3DoStep). */
 typedef struct {
     fmi2Component component;
     fmi2DoStepTYPE *do_step;
+    int fmi3;
 } cosim_stepper;
+
+/* What an FMI 3.0 block's step said beyond its status (cosim_outcome's element for a failed
+ * do-step): it asked to end the simulation, returned early, or reached another time. */
+#define COSIM_STEP_TERMINATE 1
+#define COSIM_STEP_EARLY 2
+#define COSIM_STEP_ELSEWHERE 3
 
 /* The rows one recorder fills: its fmi2GetReal batches write columns 1.. of a row (their
  * ``slots`` are column indices), column 0 is the time. */
@@ -144,8 +193,9 @@ typedef struct {
     int phase;           /* COSIM_PHASE_EXCHANGE, COSIM_PHASE_DO_STEP or COSIM_PHASE_RECORD */
     int index;           /* index of the batch (exchange), stepper (doStep) or recording */
     int status;          /* the fmi2Status returned; fmi2OK for a non-finite value */
-    int element;         /* a non-finite value: its index in the batch, else -1 */
-    double value;        /* the non-finite value */
+    int element;         /* a non-finite value: its index in the batch, else -1; an FMI 3.0
+                            do-step: COSIM_STEP_* */
+    double value;        /* the non-finite value; an FMI 3.0 do-step: its lastSuccessfulTime */
 } cosim_outcome;
 
 /* sizeof of the structs, so the Python side can check its ctypes layout: 0, 1, 2, 3, 4. */
@@ -294,6 +344,175 @@ void cosim_free_strings(char **strings, size_t n)
     }
 }
 
+/* The fmi3Get<Type> of an FMI 3.0 batch: its n values converted into batch->values (a Boolean
+ * 1.0 or 0.0), a String's copied into batch->strings[index[i]]; an Int64/UInt64 beyond 2^53
+ * is refused (*refused = its index, fmi2Error), never rounded. */
+static int fmi3_read(const cosim_batch *batch, const int *index)
+{
+    const size_t n = batch->n;
+    const int *at = batch->places;
+    double *v = batch->values;
+    const int status = ((cosim_fmi3_values *)batch->function)(batch->component, batch->vrs,
+                                                              batch->n_vrs, batch->typed,
+                                                              batch->n_values);
+    if (status > fmi2Warning)
+        return status;
+    switch (batch->value_kind) {
+#define COSIM_READ(CT) { const CT *got = batch->typed; \
+        for (size_t i = 0; i < n; i++) v[i] = (double)got[at[i]]; } break
+    case COSIM_FMI3_FLOAT64: COSIM_READ(double);
+    case COSIM_FMI3_FLOAT32: COSIM_READ(float);
+    case COSIM_FMI3_INT8: COSIM_READ(int8_t);
+    case COSIM_FMI3_UINT8: COSIM_READ(uint8_t);
+    case COSIM_FMI3_INT16: COSIM_READ(int16_t);
+    case COSIM_FMI3_UINT16: COSIM_READ(uint16_t);
+    case COSIM_FMI3_INT32: COSIM_READ(int32_t);
+    case COSIM_FMI3_UINT32: COSIM_READ(uint32_t);
+#undef COSIM_READ
+    case COSIM_FMI3_INT64: {
+        const int64_t *got = batch->typed;
+        for (size_t i = 0; i < n; i++) {
+            const int64_t x = got[at[i]];
+            if (x > (int64_t)COSIM_EXACT_INTEGER || x < -(int64_t)COSIM_EXACT_INTEGER) {
+                *batch->refused = (int)i;
+                return fmi2Error;
+            }
+            v[i] = (double)x;
+        }
+        break;
+    }
+    case COSIM_FMI3_UINT64: {
+        const uint64_t *got = batch->typed;
+        for (size_t i = 0; i < n; i++) {
+            if (got[at[i]] > (uint64_t)COSIM_EXACT_INTEGER) {
+                *batch->refused = (int)i;
+                return fmi2Error;
+            }
+            v[i] = (double)got[at[i]];
+        }
+        break;
+    }
+    case COSIM_FMI3_BOOLEAN: {
+        const bool *got = batch->typed;
+        for (size_t i = 0; i < n; i++)
+            v[i] = got[at[i]] ? 1.0 : 0.0;
+        break;
+    }
+    default: { /* COSIM_FMI3_STRING */
+        const char *const *got = batch->typed;
+        for (size_t i = 0; i < n; i++) {
+            const char *text = got[at[i]] ? got[at[i]] : "";
+            const size_t size = strlen(text) + 1;
+            char *copy = realloc(batch->strings[index[i]], size);
+            if (copy == NULL)
+                return fmi2Fatal; /* out of memory: the run cannot go on */
+            memcpy(copy, text, size);
+            batch->strings[index[i]] = copy;
+        }
+    }
+    }
+    return status;
+}
+
+/* The fmi3Set<Type> of an FMI 3.0 batch from the store: a Real value mapped (factor * value
+ * + offset) where its connection maps it, an integer truncated and refused outside its type
+ * (*refused = its index, fmi2Error: C would wrap it), a Boolean true for any non-zero value, a
+ * String slot never got "". The arrays' elements the batch does not set keep their values in
+ * typed (the block's, orchestration/fmi3_block.py). */
+static int fmi3_write(const cosim_batch *batch, const double *store)
+{
+    const size_t n = batch->n;
+    const int *at = batch->places, *slots = batch->slots;
+    double *v = batch->values;
+    for (size_t i = 0; i < n; i++)
+        v[i] = store[slots[i]];
+    for (size_t j = 0; j < batch->n_transformed; j++) {
+        const int i = batch->transformed[j];
+        v[i] = batch->factors[j] * v[i] + batch->offsets[j];
+    }
+    switch (batch->value_kind) {
+    case COSIM_FMI3_FLOAT64: {
+        double *to = batch->typed;
+        for (size_t i = 0; i < n; i++) to[at[i]] = v[i];
+        break;
+    }
+    case COSIM_FMI3_FLOAT32: {
+        float *to = batch->typed;
+        for (size_t i = 0; i < n; i++) to[at[i]] = (float)v[i];
+        break;
+    }
+#define COSIM_WRITE(CT, LOW, HIGH) { CT *to = batch->typed; \
+        for (size_t i = 0; i < n; i++) { const double x = trunc(v[i]); \
+            if (!(x >= (LOW) && x < (HIGH))) { *batch->refused = (int)i; return fmi2Error; } \
+            to[at[i]] = (CT)x; } } break
+    case COSIM_FMI3_INT8: COSIM_WRITE(int8_t, -128.0, 128.0);
+    case COSIM_FMI3_UINT8: COSIM_WRITE(uint8_t, 0.0, 256.0);
+    case COSIM_FMI3_INT16: COSIM_WRITE(int16_t, -32768.0, 32768.0);
+    case COSIM_FMI3_UINT16: COSIM_WRITE(uint16_t, 0.0, 65536.0);
+    case COSIM_FMI3_INT32: COSIM_WRITE(int32_t, -2147483648.0, 2147483648.0);
+    case COSIM_FMI3_UINT32: COSIM_WRITE(uint32_t, 0.0, 4294967296.0);
+    case COSIM_FMI3_INT64: COSIM_WRITE(int64_t, -9223372036854775808.0, 9223372036854775808.0);
+    case COSIM_FMI3_UINT64: COSIM_WRITE(uint64_t, 0.0, 18446744073709551616.0);
+#undef COSIM_WRITE
+    case COSIM_FMI3_BOOLEAN: {
+        bool *to = batch->typed;
+        for (size_t i = 0; i < n; i++) to[at[i]] = v[i] != 0.0;
+        break;
+    }
+    default: { /* COSIM_FMI3_STRING */
+        const char **to = batch->typed;
+        for (size_t i = 0; i < n; i++)
+            to[at[i]] = batch->strings[slots[i]] ? batch->strings[slots[i]] : "";
+    }
+    }
+    return ((cosim_fmi3_values *)batch->function)(batch->component, batch->vrs, batch->n_vrs,
+                                                  batch->typed, batch->n_values);
+}
+
+/* An FMI 3.0 batch's get into dest[index[i]] (the store and the slots, a recording row and its
+ * columns, or a tap's values): 1 for a non-finite value (its index in *bad), else 0 with the
+ * call's status in *status. */
+static int fmi3_get(const cosim_batch *batch, double *dest, const int *index, int *status,
+                    int *bad)
+{
+    *status = fmi3_read(batch, index);
+    if (*status > fmi2Warning || batch->value_kind == COSIM_FMI3_STRING)
+        return 0;
+    if (!all_finite(batch->values, batch->n)) {
+        *bad = first_not_finite(batch->values, batch->n);
+        return 1;
+    }
+    for (size_t i = 0; i < batch->n; i++)
+        dest[index[i]] = batch->values[i];
+    return 0;
+}
+
+/* An FMI 3.0 block's fmi3DoStep from t by h, as fmi3_block.Fmi3Block.do_step_function: a
+ * terminateSimulation (with ok, warning or discard) is a discard (*why COSIM_STEP_TERMINATE);
+ * a success that returned early or reached a lastSuccessfulTime (*reached) other than t + h
+ * (relative 1e-12) an error (*why COSIM_STEP_EARLY, COSIM_STEP_ELSEWHERE). */
+static int fmi3_step(const cosim_stepper *stepper, double time, double step_size, int *why,
+                     double *reached)
+{
+    bool event = false, terminate = false, early = false;
+    double last = 0.0;
+    const int status = ((cosim_fmi3_do_step *)(void *)stepper->do_step)(
+        stepper->component, time, step_size, true, &event, &terminate, &early, &last);
+    *reached = last;
+    if (terminate && status <= fmi2Discard) {
+        *why = COSIM_STEP_TERMINATE;
+        return fmi2Discard;
+    }
+    if (status > fmi2Warning)
+        return status;
+    const double target = time + step_size;
+    if (early || fabs(last - target) > 1e-12 * fmax(1.0, fabs(target))) {
+        *why = early ? COSIM_STEP_EARLY : COSIM_STEP_ELSEWHERE;
+        return fmi2Error;
+    }
+    return status;
+}
+
 /* The observed signals' values at t_k (its taps read first) added to the accumulators: per
  * signal, max |x| of the window segment t_k falls in (before/after the start transient x
  * before/in the last half: one compare a point), the trapezoid integral of x^2, the last x and
@@ -304,6 +523,17 @@ static int observe(const cosim_observer *obs, const cosim_sources *src, const do
 {
     for (int b = 0; b < src->n_taps; b++) {
         const cosim_batch *tap = &src->taps[b];
+        if (tap->kind == COSIM_GET_FMI3) { /* (a non-finite value: the accumulators say so) */
+            int status, bad;
+            if (!fmi3_get(tap, src->tap_values, tap->slots, &status, &bad)) {
+                if (status > fmi2Warning)
+                    return stop(outcome, k, COSIM_PHASE_OBSERVE, b, status, -1, 0.0);
+                continue;
+            }
+            for (size_t i = 0; i < tap->n; i++)
+                src->tap_values[tap->slots[i]] = tap->values[i];
+            continue;
+        }
         const fmi2Status status = ((fmi2GetRealTYPE *)tap->function)(tap->component, tap->vrs,
                                                                      tap->n, tap->values);
         if (status > fmi2Warning)
@@ -386,9 +616,16 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                 values[i] = batch->factors[j] * values[i] + batch->offsets[j];
             }
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
-        } else {
+        } else if (batch->kind <= COSIM_SET_TYPED) {
             status = batch->kind == COSIM_GET_TYPED ? typed_get(batch, store, slots)
                                                     : typed_set(batch, store);
+        } else if (batch->kind == COSIM_GET_FMI3) {
+            int got, bad;
+            if (fmi3_get(batch, store, slots, &got, &bad))
+                return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad, values[bad]);
+            status = got;
+        } else {
+            status = fmi3_write(batch, store);
         }
         if (call_ns)
             call_ns[b] += now_ns() - started;
@@ -416,12 +653,15 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
         const double step_size = (t0 + (double)(k + 1) * step) - time;
         for (int s = 0; s < n_steppers; s++) {
             const long long started = call_ns ? now_ns() : 0;
-            const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
-                                                          fmi2True);
+            int why = -1;
+            double reached = 0.0;
+            const int status = !steppers[s].fmi3
+                ? (int)steppers[s].do_step(steppers[s].component, time, step_size, fmi2True)
+                : fmi3_step(&steppers[s], time, step_size, &why, &reached);
             if (call_ns)
                 call_ns[n_batches + s] += now_ns() - started;
             if (status > fmi2Warning)
-                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
+                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, status, why, reached);
         }
         if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
             return 1;
@@ -491,6 +731,15 @@ static int record(cosim_recording *recordings, int n_recordings, uint64_t direct
                 const fmi2Status status = typed_get(batch, row, batch->slots);
                 if (status > fmi2Warning)
                     return stop(outcome, k, COSIM_PHASE_RECORD, r, (int)status, b, 0.0);
+                continue;
+            }
+            if (batch->kind == COSIM_GET_FMI3) { /* numbers only; a non-finite value recorded */
+                int status, bad;
+                if (fmi3_get(batch, row, batch->slots, &status, &bad))
+                    for (size_t i = 0; i < batch->n; i++)
+                        row[batch->slots[i]] = batch->values[i];
+                else if (status > fmi2Warning)
+                    return stop(outcome, k, COSIM_PHASE_RECORD, r, status, b, 0.0);
                 continue;
             }
             const fmi2Status status = ((fmi2GetRealTYPE *)batch->function)(

@@ -51,7 +51,13 @@ SOURCE = Path(__file__).with_name("stepping.c")
 # no -Werror: a newer gcc's new warning must not turn the fallback on for everyone
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
-_GET_REAL, _SET_REAL, _GET_TYPED, _SET_TYPED = 0, 1, 2, 3
+_GET_REAL, _SET_REAL, _GET_TYPED, _SET_TYPED, _GET_FMI3, _SET_FMI3 = 0, 1, 2, 3, 4, 5
+#: an FMI 3.0 call's type as the kernel names it (stepping.c COSIM_FMI3_*)
+FMI3_TYPE_CODES = {name: code for code, name in enumerate(
+    ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+     "UInt64", "Boolean", "String"))}
+#: an FMI 3.0 do-step's outcome in the kernel (stepping.c COSIM_STEP_*)
+_STEP_TERMINATE = 1
 _PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE = 1, 2, 3, 4
 
 
@@ -72,9 +78,9 @@ class RecordingCallFailure(Exception):
     """The fmi2GetReal of ``block`` that records its outputs (or reads them for the metrics)
     returned ``status`` at step k."""
 
-    def __init__(self, block, status: int, k: int):
-        super().__init__(f"fmi2GetReal returned status {status}")
-        self.block, self.status, self.k = block, status, k
+    def __init__(self, block, status: int, k: int, function: str = "fmi2GetReal"):
+        super().__init__(f"{function} returned status {status}")
+        self.block, self.status, self.k, self.function = block, status, k, function
 
 
 class NonFiniteOutput(Exception):
@@ -301,12 +307,14 @@ def observed_sources(columns: list[str], schedule: list, blocks: dict,
         got = last_get.get((component, variable))
         if got is not None and (gets_last or not set_later(component, variable, got[0])):
             sources.append(got[1])
-        else:
-            tapped.setdefault(component, []).append((variable, n_taps))
+        else:  # one tap per block (an FMI 3.0 block's: per type, one call each)
+            call_type = getattr(blocks[component], "call_type", None)
+            key = (component, call_type(variable) if call_type is not None else None)
+            tapped.setdefault(key, []).append((variable, n_taps))
             sources.append(-1 - n_taps)
             n_taps += 1
     taps = [RealBatch(blocks[component], "get", [v for v, _ in items], [i for _, i in items])
-            for component, items in tapped.items()]
+            for (component, _), items in tapped.items()]
     return Sources(sources, taps, n_taps)
 
 
@@ -346,11 +354,6 @@ def do_step_name(block) -> str:
     """The name of the block's do-step function, for errors and call times: fmi2DoStep, or an
     FMI 3.0 block's fmi3DoStep."""
     return getattr(block, "do_step_name", "fmi2DoStep")
-
-
-def fmi3_blocks(plan: "Plan") -> list[str]:
-    """The names of the plan's FMI 3.0 blocks, which the compiled loop does not run yet."""
-    return [block.name for block in plan.blocks if getattr(block, "fmi_version", "2.0") != "2.0"]
 
 
 class PythonExecutor:
@@ -470,7 +473,73 @@ class _Batch(ctypes.Structure):
                 ("factors", ctypes.POINTER(ctypes.c_double)),
                 ("offsets", ctypes.POINTER(ctypes.c_double)),
                 ("value_kind", ctypes.c_int), ("typed", ctypes.c_void_p),
-                ("strings", ctypes.c_void_p)]
+                ("strings", ctypes.c_void_p), ("n_vrs", ctypes.c_size_t),
+                ("n_values", ctypes.c_size_t), ("places", ctypes.POINTER(ctypes.c_int)),
+                ("refused", ctypes.POINTER(ctypes.c_int))]
+
+
+def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=None,
+                  shared: dict | None = None) -> list:
+    """The kernel's cosim_batch structs of ``batch`` (a :class:`Batch` or a recording's reader
+    of an FMI 3.0 block: its ``block``, ``names``): [(struct, the positions in ``batch.names``
+    it serves, what it keeps alive)], one fmi3Get/Set<Type> per type (``Fmi3Block.
+    kernel_calls``); ``slots`` per name its slot (or column); ``transformed`` the set's maps
+    (index, factor, offset); ``shared``: per (block, array) the names of the set that sets it
+    in part, so that no two sets keep different values of one array (SteppingUnavailable)."""
+    block = batch.block
+    made = []
+    for call in block.kernel_calls("get" if get else "set", batch.names):
+        positions = call["positions"]
+        if not get and shared is not None:
+            for vr in call["partial"]:
+                owner = shared.setdefault((block.name, vr), tuple(batch.names))
+                if owner != tuple(batch.names):
+                    raise SteppingUnavailable(
+                        f"block {block.name!r}: two exchange calls set parts of one FMI 3.0 "
+                        "array: the Python stepping runs it")
+        from .fmi3_block import C_TYPES  # (fmpy.fmi3 is imported only for FMI 3.0 systems)
+
+        typed = (C_TYPES[call["type"]] * max(1, call["n_values"]))(*call["start"])
+        vrs = (ctypes.c_uint * len(call["vrs"]))(*call["vrs"])
+        places = (ctypes.c_int * len(positions))(*call["places"])
+        own_slots = (ctypes.c_int * len(positions))(*[slots[i] for i in positions])
+        scratch = (ctypes.c_double * max(1, len(positions)))()
+        refused = ctypes.c_int(-1)
+        maps = [(positions.index(i), f, o) for i, f, o in (transformed or []) if i in positions]
+        m = len(maps)
+        indices = (ctypes.c_int * m)(*[t[0] for t in maps]) if m else None
+        factors = (ctypes.c_double * m)(*[t[1] for t in maps]) if m else None
+        offsets = (ctypes.c_double * m)(*[t[2] for t in maps]) if m else None
+        struct = _Batch(
+            _GET_FMI3 if get else _SET_FMI3, block.fmu.component, _address(block, call["function"]),
+            len(positions), ctypes.cast(vrs, ctypes.POINTER(ctypes.c_uint)),
+            ctypes.cast(own_slots, ctypes.POINTER(ctypes.c_int)),
+            ctypes.cast(scratch, ctypes.POINTER(ctypes.c_double)), m,
+            _pointer(indices, ctypes.c_int), _pointer(factors, ctypes.c_double),
+            _pointer(offsets, ctypes.c_double), FMI3_TYPE_CODES[call["type"]],
+            ctypes.cast(typed, ctypes.c_void_p).value,
+            None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value,
+            len(call["vrs"]), call["n_values"], ctypes.cast(places, ctypes.POINTER(ctypes.c_int)),
+            ctypes.pointer(refused))
+        made.append((struct, positions, {"keep": [typed, vrs, places, own_slots, scratch,
+                                                   indices, factors, offsets, call["start"]],
+                                          "refused": refused, "typed": typed,
+                                          "scratch": scratch, "function": call["function"],
+                                          "places": call["places"], "positions": positions}))
+    return made
+
+
+def _fmi3_refusal(block, kind: str, names: list[str], served: dict) -> None:
+    """The log line of the value the kernel refused in an FMI 3.0 call (``served``: its
+    _fmi3_structs entry), as the Python executor writes it (``Fmi3Block.refused_message``)."""
+    j = served["refused"].value
+    if j < 0:
+        return
+    name = names[served["positions"][j]]
+    value = (served["typed"][served["places"][j]] if kind == "get"
+             else int(served["scratch"][j]))
+    block.messages.append(("error", "master",
+                           block.refused_message(kind, served["function"], name, value)))
 
 
 def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, factors=None,
@@ -493,7 +562,8 @@ def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, fac
 
 
 class _Stepper(ctypes.Structure):
-    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p)]
+    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("fmi3", ctypes.c_int)]
 
 
 class _Outcome(ctypes.Structure):
@@ -537,16 +607,27 @@ class KernelRecording:
         self.readers = list(readers)
         width = 1 + sum(reader.n for reader in self.readers)
         self.rows = np.zeros((capacity, width))
-        keep, structs = [], (_Batch * max(1, len(self.readers)))()
+        keep, made = [], []
+        self.owners = []  # per struct: the index of its reader (an FMI 3.0 reader: a call a type)
         column = 1
         for i, reader in enumerate(self.readers):
             if not reader.value_kind.numeric:
                 raise ValueError(f"the kernel records numbers only, not {reader.value_kind.name}")
+            if getattr(reader.block, "kernel_calls", None) is not None:
+                for struct, _, kept in _fmi3_structs(reader, True,
+                                                     list(range(column, column + reader.n))):
+                    made.append(struct)
+                    keep.append(kept)
+                    self.owners.append(i)
+                column += reader.n
+                continue
             columns = (ctypes.c_int * reader.n)(*range(column, column + reader.n))
             column += reader.n
             keep.append(columns)
-            structs[i] = _batch_struct(reader, True,
-                                       _address(reader.block, reader.value_kind.get), columns)
+            made.append(_batch_struct(reader, True,
+                                      _address(reader.block, reader.value_kind.get), columns))
+            self.owners.append(i)
+        structs = (_Batch * max(1, len(made)))(*made)
         self._keep, self._batches = keep, structs
         if bounds is not None:
             self._bounds = [np.ascontiguousarray(b, dtype=np.float64) for b in bounds]
@@ -554,7 +635,7 @@ class KernelRecording:
             low, high = (b.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for b in self._bounds)
         else:
             low = high = _pointer(None, ctypes.c_double)
-        self.struct = _Recording(every, k_last, structs, len(self.readers), width,
+        self.struct = _Recording(every, k_last, structs, len(made), width,
                                  self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                                  capacity, 0, low, high)
 
@@ -580,11 +661,13 @@ class CompiledExecutor:
         # the String slots' values: copies the kernel makes (malloc), freed with the executor
         self.strings = (ctypes.c_void_p * max(1, plan.n_slots))()
         weakref.finalize(self, library.cosim_free_strings, self.strings, len(self.strings))
+        self._fmi3 = {}  # id of an FMI 3.0 batch -> its kernel struct's entry (shared)
+        self._partial_sets: dict = {}  # (block, FMI 3.0 array) -> the names of its one set
         self._schedule, self._schedule_n = self._batches(plan.schedule)
         self._initial, self._initial_n = self._batches(plan.initial_schedule)
         self._steppers = (_Stepper * len(plan.blocks))(
-            *[_Stepper(block.fmu.component, _address(block, "fmi2DoStep"))
-              for block in plan.blocks])
+            *[_Stepper(block.fmu.component, _address(block, do_step_name(block)),
+                       int(do_step_name(block) == "fmi3DoStep")) for block in plan.blocks])
         self._outcome = _Outcome()
         n_calls = len(plan.schedule) + len(plan.blocks)
         self._call_ns = (ctypes.c_longlong * n_calls)() if timed else None
@@ -631,6 +714,9 @@ class CompiledExecutor:
         keep = []  # the slot arrays must live as long as the structs that point to them
         structs = (_Batch * max(1, len(schedule)))()
         for i, batch in enumerate(schedule):
+            if getattr(batch.block, "kernel_calls", None) is not None:  # an FMI 3.0 block
+                structs[i] = self._fmi3_struct(batch)
+                continue
             slots = (ctypes.c_int * batch.n)(*batch.slots)
             transformed = batch.transformed or []
             m = len(transformed)
@@ -643,6 +729,21 @@ class CompiledExecutor:
                                        indices, factors, offsets, self.strings)
         structs._keep = keep
         return structs, len(schedule)
+
+    def _fmi3_struct(self, batch) -> "_Batch":
+        """The one cosim_batch of an FMI 3.0 block's batch (one type a batch: ``master.
+        plan_of``), the same for the same batch in the start's and the steps' schedules (its
+        values of an array it sets in part are the block's, kept between calls)."""
+        entry = self._fmi3.get(id(batch))
+        if entry is None:
+            made = _fmi3_structs(batch, batch.kind == "get", batch.slots, batch.transformed,
+                                 self.strings, self._partial_sets)
+            if len(made) != 1:
+                raise SteppingUnavailable(f"block {batch.block.name!r}: a batch of several "
+                                          "FMI 3.0 types")
+            struct, positions, kept = made[0]
+            entry = self._fmi3[id(batch)] = (batch, struct, kept)
+        return entry[1]
 
     def exchange(self, k: int) -> None:
         structs, n = (self._initial, self._initial_n) if k == 0 else (self._schedule, self._schedule_n)
@@ -705,14 +806,27 @@ class CompiledExecutor:
             recording = recordings[outcome.index]
             if outcome.element < 0:
                 raise RuntimeError(f"the kernel's recording buffer is full at step {k}")
-            raise RecordingCallFailure(recording.readers[outcome.element].block,
-                                       outcome.status, k)
+            reader = recording.readers[recording.owners[outcome.element]]
+            kept = recording._keep[outcome.element]
+            if isinstance(kept, dict):  # an FMI 3.0 call: a value it refused, logged
+                _fmi3_refusal(reader.block, "get", reader.names, kept)
+            raise RecordingCallFailure(reader.block, outcome.status, k,
+                                       kept["function"] if isinstance(kept, dict)
+                                       else reader.value_kind.get)
         if outcome.phase == _PHASE_DO_STEP:
             block = self.plan.blocks[outcome.index]
+            if outcome.element > 0 and hasattr(block, "kernel_step_outcome"):
+                plan = self.plan
+                time = plan.t0 + k * plan.step
+                block.kernel_step_outcome(outcome.element, time,
+                                          (plan.t0 + (k + 1) * plan.step) - time, outcome.value)
             raise StepFailure(block, do_step_name(block), outcome.status, k)
         batch = schedule[outcome.index]
         if outcome.element >= 0:
             raise NonFiniteOutput(batch.block, batch.names[outcome.element], outcome.value, k)
+        entry = self._fmi3.get(id(batch))
+        if entry is not None:
+            _fmi3_refusal(batch.block, batch.kind, batch.names, entry[2])
         raise StepFailure(batch.block, batch.function_name, outcome.status, k)
 
 
@@ -741,13 +855,6 @@ def executor(plan: Plan, choice: str = "auto", timed: bool = False):
                                       "the Python stepping only (use auto or python)")
         return SequentialExecutor(plan, timed)
     if choice == "python":
-        return PythonExecutor(plan, timed)
-    newer = fmi3_blocks(plan)
-    if newer:  # the compiled loop calls FMI 2.0 functions only (for now)
-        if choice == "compiled":
-            raise SteppingUnavailable(f"stepping = 'compiled': block {newer[0]!r} is an FMI 3.0 "
-                                      "FMU, which only the Python stepping runs (use auto or "
-                                      "python)")
         return PythonExecutor(plan, timed)
     try:
         return CompiledExecutor(plan, timed)

@@ -165,7 +165,7 @@ def test_two_fmi3_blocks_exchange_every_type(fmu):
     float multiplications, every integer + 2, the Boolean negated twice, the enumeration kept."""
     system = chain(fmu, {"label": "hello"}, {"gain": 3.0})
     result = simulate(system, step=STEP, stepping="auto")
-    assert result.stepping == "python"
+    assert result.stepping == "compiled"  # auto: the compiled loop runs FMI 3.0 blocks too
     signals = result.signals
     assert len(signals) == round(STOP / STEP) + 1
     for i, u in enumerate((1.0, 2.0, 3.0)):
@@ -183,9 +183,52 @@ def test_two_fmi3_blocks_exchange_every_type(fmu):
     np.testing.assert_array_equal(signals["a.steps"], np.arange(len(signals), dtype=float))
 
 
-def test_compiled_stepping_names_the_fmi3_block(fmu):
-    with pytest.raises(SteppingUnavailable, match="block 'a' is an FMI 3.0 FMU"):
-        simulate(chain(fmu), step=STEP, stepping="compiled")
+def same_runs(system, **options):
+    """The run of ``system`` in the Python and in the compiled stepping: every signal the same
+    exactly (Strings too), the same metrics but the wall time's; the compiled result."""
+    python = simulate(system, stepping="python", **options)
+    compiled = simulate(system, stepping="compiled", **options)
+    assert (python.stepping, compiled.stepping) == ("python", "compiled")
+    assert python.signals.dtype.names == compiled.signals.dtype.names
+    for name in python.signals.dtype.names:
+        assert list(python.signals[name]) == list(compiled.signals[name]), name
+    timing = ("wall_time_s", "real_time_factor")
+    assert ({k: v for k, v in python.metrics.items() if k not in timing}
+            == {k: v for k, v in compiled.metrics.items() if k not in timing})
+    assert python.terminated == compiled.terminated and python.steps == compiled.steps
+    return compiled
+
+
+#: every output but the Strings (so the kernel records the rows itself)
+NUMBERS = ["a.[!s]*", "b.[!s]*"]
+
+
+@pytest.mark.parametrize("a, b, record", [
+    ({"label": "hello"}, {"gain": 3.0}, None),  # every type, whole arrays
+    ({"label": "hello"}, {"gain": 3.0}, NUMBERS),
+    ({"stop_at": 0.5}, {}, NUMBERS),  # a termination request
+    ({"i64_in": 2**53 - 2}, {"x32_in": 0.1}, NUMBERS)])  # 2^53 exactly
+def test_the_compiled_stepping_runs_fmi3_blocks_as_the_python_one(fmu, a, b, record):
+    result = same_runs(chain(fmu, a, b), step=STEP, envelope="off", record=record)
+    assert result.rows > 1 and ("a.s_out" in result.signals.dtype.names) == (record is None)
+
+
+def test_the_compiled_stepping_fails_fmi3_blocks_as_the_python_one(fmu):
+    """The same failures, the same messages: a wrong lastSuccessfulTime, an Int64 beyond 2^53
+    (exchanged and recorded)."""
+    recorded_only = chain(fmu, {"i64_in": 2**60})  # a.i64_out read by the recording alone
+    recorded_only.connections = [c for c in recorded_only.connections
+                                 if c.start_connector != "i64_out"]
+    for system, record in ((chain(fmu, b_parameters={"late": True}), None),
+                           (chain(fmu, {"i64_in": 2**60}), None),
+                           (recorded_only, ["a.i64_out"])):
+        messages = []
+        for stepping in ("python", "compiled"):
+            with pytest.raises(SimulationError) as info:
+                simulate(system, step=STEP, stepping=stepping, envelope="off", record=record)
+            messages.append(str(info.value))
+        assert messages[0] == messages[1]
+        assert "lastSuccessfulTime" in messages[0] or f"i64_out = {2**60 + 1}" in messages[0]
 
 
 def test_arrays_element_wise_and_set_as_a_list(fmu):

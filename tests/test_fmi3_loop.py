@@ -65,18 +65,18 @@ def controller(tmp_path_factory):
     return package(folder / "fmu", IDENTIFIER, model_description(), library)
 
 
-def run(fmu_dir, **options):
+def run(fmu_dir, stop_time=STOP, **options):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ReplacementWarning)  # the 2 unused measurements
-        return simulate_system("baseline", fmu_dir=fmu_dir, stop_time=STOP, output_interval=1e-3,
-                               figures=False, **options)
+        return simulate_system("baseline", fmu_dir=fmu_dir, stop_time=stop_time,
+                               output_interval=1e-3, figures=False, **options)
 
 
 def test_the_fmi3_controller_gives_the_baseline_trajectory(fmu_dir, controller, tmp_path):
     reference = run(fmu_dir).result
     swapped = run(fmu_dir, replace={"controller": controller}, map=FULL_MAP, out_dir=tmp_path)
     result = swapped.result
-    assert result.stepping == "python"  # an FMI 3.0 block: the Python stepping
+    assert result.stepping == "compiled"  # auto: the compiled loop runs FMI 3.0 blocks too
     signals = result.signals
     assert len(signals) == len(reference.signals) == round(STOP / 1e-3) + 1
     for name in ("plant.theta", "plant.gamma_tip", "plant.x_tip_dot"):
@@ -89,6 +89,21 @@ def test_the_fmi3_controller_gives_the_baseline_trajectory(fmu_dir, controller, 
     again = simulate_system(tmp_path / "system.ssp", stop_time=STOP, output_interval=1e-3,
                             figures=False).result.signals
     np.testing.assert_array_equal(again["plant.theta"], signals["plant.theta"])
+
+
+def test_both_executors_run_the_fmi3_controller_alike(fmu_dir, controller):
+    """The FMI 3.0 controller mixed with FMI 2.0 blocks, in the Python and the compiled
+    stepping: every signal and metric the same exactly."""
+    results = [run(fmu_dir, replace={"controller": controller}, map=FULL_MAP,
+                   stepping=stepping, stop_time=0.1).result for stepping in ("python", "compiled")]
+    assert [r.stepping for r in results] == ["python", "compiled"]
+    python, compiled = (r.signals for r in results)
+    assert python.dtype.names == compiled.dtype.names
+    for name in python.dtype.names:
+        np.testing.assert_array_equal(python[name], compiled[name], err_msg=name)
+    timing = ("wall_time_s", "real_time_factor")
+    assert ({k: v for k, v in results[0].metrics.items() if k not in timing}
+            == {k: v for k, v in results[1].metrics.items() if k not in timing})
 
 
 def test_the_fmi3_controller_in_a_sweep(fmu_dir, controller, tmp_path):
