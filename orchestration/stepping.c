@@ -132,7 +132,9 @@ typedef struct {
     char **strings;                    /* String: the String store, by slot (malloc'd copies) */
     size_t n_vrs;                      /* FMI 3.0: the call's value references (vrs) */
     size_t n_values;                   /* FMI 3.0: the call's values (every array's all) */
-    const int *places;                 /* FMI 3.0: per value i of the batch, its index in typed */
+    const int *places;                 /* FMI 3.0: per value i of the batch, its index in typed;
+                                          NULL: Float64 scalars, the call on values (or, direct,
+                                          on the store) as a Real batch's */
     int *refused;                      /* FMI 3.0: the value the master refused (an integer
                                           beyond 2^53, or outside its type), else untouched */
 } cosim_batch;
@@ -269,8 +271,11 @@ static uint64_t direct_batches(const cosim_batch *batches, int n_batches)
     uint64_t direct = 0;
     for (int b = 0; b < n_batches && b < 64; b++) {
         const cosim_batch *batch = &batches[b];
-        if ((batch->kind == COSIM_GET_REAL
-             || (batch->kind == COSIM_SET_REAL && batch->n_transformed == 0))
+        const int real = batch->kind == COSIM_GET_REAL || batch->kind == COSIM_SET_REAL
+            || ((batch->kind == COSIM_GET_FMI3 || batch->kind == COSIM_SET_FMI3)
+                && batch->places == NULL);
+        if (real && (batch->kind == COSIM_GET_REAL || batch->kind == COSIM_GET_FMI3
+                     || batch->n_transformed == 0)
             && consecutive(batch))
             direct |= (uint64_t)1 << b;
     }
@@ -352,6 +357,8 @@ static int fmi3_read(const cosim_batch *batch, const int *index)
     const size_t n = batch->n;
     const int *at = batch->places;
     double *v = batch->values;
+    if (at == NULL) /* Float64 scalars: straight into the values */
+        return ((cosim_fmi3_values *)batch->function)(batch->component, batch->vrs, n, v, n);
     const int status = ((cosim_fmi3_values *)batch->function)(batch->component, batch->vrs,
                                                               batch->n_vrs, batch->typed,
                                                               batch->n_values);
@@ -430,6 +437,8 @@ static int fmi3_write(const cosim_batch *batch, const double *store)
         const int i = batch->transformed[j];
         v[i] = batch->factors[j] * v[i] + batch->offsets[j];
     }
+    if (at == NULL) /* Float64 scalars: the values as they are */
+        return ((cosim_fmi3_values *)batch->function)(batch->component, batch->vrs, n, v, n);
     switch (batch->value_kind) {
     case COSIM_FMI3_FLOAT64: {
         double *to = batch->typed;
@@ -605,20 +614,42 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                         store[slots[i]] = values[i];
                 }
             }
-        } else if (b < 64 && (direct >> b & 1)) {
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
-                                                          store + slots[0]);
         } else if (batch->kind == COSIM_SET_REAL) {
-            for (size_t i = 0; i < n; i++)
-                values[i] = store[slots[i]];
-            for (size_t j = 0; j < batch->n_transformed; j++) {
-                const int i = batch->transformed[j];
-                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+            if (b < 64 && (direct >> b & 1)) {
+                status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
+                                                              store + slots[0]);
+            } else {
+                for (size_t i = 0; i < n; i++)
+                    values[i] = store[slots[i]];
+                for (size_t j = 0; j < batch->n_transformed; j++) {
+                    const int i = batch->transformed[j];
+                    values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+                }
+                status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
+                                                              values);
             }
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
         } else if (batch->kind <= COSIM_SET_TYPED) {
             status = batch->kind == COSIM_GET_TYPED ? typed_get(batch, store, slots)
                                                     : typed_set(batch, store);
+        } else if (batch->places == NULL && b < 64 && (direct >> b & 1)) {
+            /* FMI 3.0 Float64 scalars in consecutive slots: a get as a Real one, a set on the
+             * store in place */
+            cosim_fmi3_values *call = (cosim_fmi3_values *)batch->function;
+            if (batch->kind == COSIM_GET_FMI3) {
+                status = call(batch->component, batch->vrs, n, values, n);
+                if (status <= fmi2Warning) {
+                    if (!all_finite(values, n)) {
+                        const int bad = first_not_finite(values, n);
+                        return stop(outcome, k, COSIM_PHASE_EXCHANGE, b, fmi2OK, bad,
+                                    values[bad]);
+                    }
+                    double *to = store + slots[0];
+                    for (size_t i = 0; i < n; i++)
+                        to[i] = values[i];
+                }
+            } else {
+                status = call(batch->component, batch->vrs, n, store + slots[0], n);
+            }
         } else if (batch->kind == COSIM_GET_FMI3) {
             int got, bad;
             if (fmi3_get(batch, store, slots, &got, &bad))

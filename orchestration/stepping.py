@@ -501,6 +501,9 @@ def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=
 
         typed = (C_TYPES[call["type"]] * max(1, call["n_values"]))(*call["start"])
         vrs = (ctypes.c_uint * len(call["vrs"]))(*call["vrs"])
+        # Float64 scalars: no typed buffer (NULL places), the call on doubles as a Real one's
+        scalars = (call["type"] == "Float64" and call["n_values"] == len(positions)
+                   == len(call["vrs"]) and call["places"] == list(range(len(positions))))
         places = (ctypes.c_int * len(positions))(*call["places"])
         own_slots = (ctypes.c_int * len(positions))(*[slots[i] for i in positions])
         scratch = (ctypes.c_double * max(1, len(positions)))()
@@ -519,8 +522,8 @@ def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=
             _pointer(offsets, ctypes.c_double), FMI3_TYPE_CODES[call["type"]],
             ctypes.cast(typed, ctypes.c_void_p).value,
             None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value,
-            len(call["vrs"]), call["n_values"], ctypes.cast(places, ctypes.POINTER(ctypes.c_int)),
-            ctypes.pointer(refused))
+            len(call["vrs"]), call["n_values"],
+            _pointer(None if scalars else places, ctypes.c_int), ctypes.pointer(refused))
         made.append((struct, positions, {"keep": [typed, vrs, places, own_slots, scratch,
                                                    indices, factors, offsets, call["start"]],
                                           "refused": refused, "typed": typed,

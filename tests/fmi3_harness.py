@@ -1,4 +1,5 @@
-"""Building the tests' FMI 3.0 C FMUs (tests/data/fmi3_types, tests/data/fmi3_baseline).
+"""Building the tests' FMI 3.0 C FMUs (tests/data/fmi3_types, tests/data/fmi3_baseline), and
+FMI 2.0 ones of the same kind (benchmarks/fmi3_exchange.py: one C model exported both ways).
 
 fmpy binds all 75 fmi3* functions when it loads an FMU, so a test FMU must define every one.
 A test source defines those it implements; :func:`unsupported_functions` writes the others from
@@ -19,28 +20,31 @@ from fmus.native import fmi_headers
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
-_TYPEDEF = re.compile(r"typedef\s+([\w\s\*]+?)\s*\b(fmi3\w+)TYPE\s*\(([^;]*?)\)\s*;", re.S)
+_TYPEDEF = {v: re.compile(rf"typedef\s+([\w\s\*]+?)\s*\b(fmi{v}\w+)TYPE\s*\(([^;]*?)\)\s*;", re.S)
+            for v in (2, 3)}
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
 
-def unsupported_functions(defined: set[str]) -> str:
-    """C definitions of every FMI 3.0 function not in ``defined``: each returns fmi3Error
-    (NULL for an instantiation, nothing for a void one)."""
-    header = (fmi_headers() / "fmi3FunctionTypes.h").read_text()
-    lines = ['#include "fmi3Functions.h"', ""]
-    for returns, name, arguments in _TYPEDEF.findall(header):
+def unsupported_functions(defined: set[str], version: int = 3) -> str:
+    """C definitions of every FMI ``version`` (3 or 2) function not in ``defined``: each
+    returns fmi<v>Error (NULL for an instantiation, nothing for a void one)."""
+    header = (fmi_headers() / f"fmi{version}FunctionTypes.h").read_text()
+    lines = [f'#include "fmi{version}Functions.h"', ""]
+    for returns, name, arguments in _TYPEDEF[version].findall(header):
         if name in defined:
             continue
         returns = " ".join(returns.split())
-        body = {"fmi3Status": "return fmi3Error;", "fmi3Instance": "return NULL;",
-                "void": "return;"}.get(returns, 'return "3.0";')
+        body = {f"fmi{version}Status": f"return fmi{version}Error;",
+                "fmi3Instance": "return NULL;", "fmi2Component": "return NULL;",
+                "void": "return;"}.get(returns, f'return "{version}.0";')
         lines.append(f"{returns} {name}({' '.join(arguments.split())}) {{ {body} }}")
     return "\n".join(lines) + "\n"
 
 
-def build_library(source: Path, out: Path, defines: dict[str, str] | None = None) -> Path:
-    """Compile ``source`` and the stubs of the FMI 3.0 functions it does not define (read from
-    its object's symbol table) into ``out``."""
+def build_library(source: Path, out: Path, defines: dict[str, str] | None = None,
+                  version: int = 3) -> Path:
+    """Compile ``source`` and the stubs of the FMI ``version`` functions it does not define
+    (read from its object's symbol table) into ``out``."""
     flags = [*CFLAGS, "-Werror", f"-I{fmi_headers()}",
              *(f"-D{k}={v}" for k, v in (defines or {}).items())]
     obj = out.with_suffix(".o")
@@ -50,7 +54,7 @@ def build_library(source: Path, out: Path, defines: dict[str, str] | None = None
                              capture_output=True, text=True).stdout
     defined = {line.split()[-1] for line in symbols.splitlines() if line.strip()}
     stubs = out.with_name(out.stem + "_unsupported.c")
-    stubs.write_text(unsupported_functions(defined))
+    stubs.write_text(unsupported_functions(defined, version))
     subprocess.run(["gcc", *CFLAGS, f"-I{fmi_headers()}", "-Wno-unused-parameter", "-o",
                     str(out), str(obj), str(stubs), "-lm"], check=True, capture_output=True,
                    text=True)
