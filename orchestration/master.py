@@ -103,9 +103,14 @@ class SimulationDiverged(SimulationError):
         self.signal, self.value, self.bound, self.cause = signal, value, bound, cause
 
 
+#: the likely cause of a divergence in a system without the arm (the step limits are the arm's)
+_GENERIC_CAUSE = ("no step limit is measured for this system (the master's are the arm's): "
+                  "suspect the communication step, the parameters or a block")
+
+
 def _diverged(violation: OutsideEnvelope, ordering: str, step: float,
-              failure: str = "") -> SimulationDiverged:
-    cause = likely_cause(ordering, step)
+              failure: str = "", arm: bool = True) -> SimulationDiverged:
+    cause = likely_cause(ordering, step) if arm else _GENERIC_CAUSE
     block = violation.signal.split(".", 1)[0]
     return SimulationDiverged(f"diverged: {violation}\nlikely cause: {cause}{failure}",
                               violation.signal, violation.value, violation.bound, cause,
@@ -590,7 +595,7 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
     if isinstance(error, KeyboardInterrupt):
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
-        return _diverged(error, settings.ordering, settings.step)
+        return _diverged(error, settings.ordering, settings.step, arm=run.arm)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
         failure = FMICallException(function=error.function, status=error.status)
@@ -639,7 +644,8 @@ def _block_failure(error, run: _Run) -> SimulationError:
         f"{block.name}.{error.name}" if isinstance(error, NonFiniteOutput) else None,
         getattr(error, "value", None), run.time) if run.monitor is not None else None
     if violation is not None:
-        return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}")
+        return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}",
+                         arm=run.arm)
     return failure
 
 

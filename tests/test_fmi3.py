@@ -455,6 +455,16 @@ def test_int64_values_travel_exactly_up_to_2_53_and_are_refused_beyond(fmu):
     assert "block 'a'" in message or "a:" in message
 
 
+def test_a_divergence_outside_the_arm_names_no_arm_step_limit(fmu):
+    """b.checksum (nominal 1e11) outgrows its envelope with i64_in = 2^50: the likely cause is
+    not the arm's measured step limit (the paper's gains) in a system without the arm."""
+    with pytest.raises(SimulationError) as info:
+        simulate(chain(fmu, {"i64_in": 2**50}), step=STEP, stop_time=0.2)
+    message = str(info.value)
+    assert "diverged: b.checksum" in message or "diverged: a.checksum" in message
+    assert "paper's gains" not in message and "no step limit is measured" in message
+
+
 # ------------------------------------------------------------------ refusals
 @pytest.mark.parametrize("extra, named", [
     ('<Binary name="blob" valueReference="40" causality="parameter" variability="fixed"/>',
