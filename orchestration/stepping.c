@@ -235,7 +235,10 @@ static int stop(cosim_outcome *outcome, long long k, int phase, int index, int s
 /* Whether the n values are all finite, in one pass without a branch per value: x * 0 is 0 for
  * a finite x and NaN for an infinite or NaN one, and a sum of zeros is exact (two values per
  * turn of the loop: half its own counting and branching). */
-static int all_finite(const double *values, size_t n)
+#if defined(__GNUC__)
+__attribute__((always_inline)) /* inlined in each caller, as when it had one */
+#endif
+static inline int all_finite(const double *values, size_t n)
 {
     double sum_of_zeros = n % 2 ? values[n - 1] * 0.0 : 0.0;
     for (size_t i = 0; i + 1 < n; i += 2)
@@ -684,15 +687,22 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
         const double step_size = (t0 + (double)(k + 1) * step) - time;
         for (int s = 0; s < n_steppers; s++) {
             const long long started = call_ns ? now_ns() : 0;
-            int why = -1;
-            double reached = 0.0;
-            const int status = !steppers[s].fmi3
-                ? (int)steppers[s].do_step(steppers[s].component, time, step_size, fmi2True)
-                : fmi3_step(&steppers[s], time, step_size, &why, &reached);
+            if (steppers[s].fmi3) { /* its own call: an FMI 2.0 step costs what it did */
+                int why = -1;
+                double reached = 0.0;
+                const int status = fmi3_step(&steppers[s], time, step_size, &why, &reached);
+                if (call_ns)
+                    call_ns[n_batches + s] += now_ns() - started;
+                if (status > fmi2Warning)
+                    return stop(outcome, k, COSIM_PHASE_DO_STEP, s, status, why, reached);
+                continue;
+            }
+            const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
+                                                          fmi2True);
             if (call_ns)
                 call_ns[n_batches + s] += now_ns() - started;
             if (status > fmi2Warning)
-                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, status, why, reached);
+                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
         }
         if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
             return 1;
