@@ -2,7 +2,8 @@
 
 The master builds one *plan* - the exchange schedule as batches of ``fmi2GetReal`` /
 ``fmi2SetReal`` calls on value slots (or of another value kind's ``fmi2Get/Set<Kind>``, one kind
-a batch: :data:`VALUE_KINDS`), and the ``fmi2DoStep`` of every block - and asks an executor to
+a batch: :data:`VALUE_KINDS`; an FMI 3.0 block's ``fmi3Get/Set<Type>``, one type a batch,
+``fmi3_block``), and the ``fmi2DoStep`` (``fmi3DoStep``) of every block - and asks an executor to
 
 * ``exchange(k)``: make the exchange of the communication point t_k (the start's own schedule
   at k = 0), and
