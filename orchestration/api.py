@@ -56,8 +56,12 @@ def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
 
 
 def parse_value(literal: str):
-    """A --set value: true/false, an integer, a real, else the string itself."""
+    """A --set value: true/false, an integer, a real, a list of them in brackets ("[1, 2.5]",
+    an FMI 3.0 array's values, row-major), else the string itself."""
     text = literal.strip()
+    if len(text) >= 2 and text[0] == "[" and text[-1] == "]":
+        inner = text[1:-1].strip()
+        return [parse_value(item) for item in inner.split(",")] if inner else []
     if text.lower() in ("true", "false"):
         return text.lower() == "true"
     for convert in (int, float):

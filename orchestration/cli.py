@@ -199,8 +199,8 @@ def _say_run_notes(result) -> None:
               + ", ".join(notes["unfed_inputs"]))
     if "terminated" in notes:
         ended = notes["terminated"]
-        print(f"{ended['component']} asked to end the simulation (fmi2Terminated): the run "
-              f"ended at t = {ended['time']:.6g} s")
+        print(f"{ended['component']} asked to end the simulation: the run ended at "
+              f"t = {ended['time']:.6g} s")
 
 
 def _cmd_compare(args) -> int:

@@ -28,7 +28,8 @@ signals leave the envelope of meaningful values (``orchestration.envelope``: che
 recording points and after each stretch of steps) stops the same way with
 :class:`SimulationDiverged`, naming the signal, its value, the time, the bound and the likely
 cause. A block that asks to end the simulation (``fmi2DoStep`` returns fmi2Discard with
-fmi2Terminated true: :func:`termination_request`) ends the run normally at that time.
+fmi2Terminated true, ``fmi3DoStep`` sets terminateSimulation: :func:`termination_request`)
+ends the run normally at that time.
 """
 
 from __future__ import annotations
@@ -41,13 +42,14 @@ from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import fmi2Terminated
 
 from . import algorithm, kernel_recording
 from .arm import system_has_arm
 from .block import Block, LoadedBlocks
-from .checks import binding_problem, checked_model_descriptions, read_description, unfed_inputs
+from .checks import (binding_problem, checked_model_descriptions, component_description,
+                     unfed_inputs)
 from .defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME
+from .fmi3_description import element_connections, is_fmi3
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from .metrics import Observation, documented_units, observed_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
@@ -59,7 +61,7 @@ from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallF
 from .timegrid import step_count
 from .units import connection_maps
 
-#: the fmi2Status of a termination request's fmi2DoStep (fmi2Discard)
+#: the status of a termination request's do-step (fmi2Discard; an FMI 3.0 block's too)
 _DISCARD = 2
 #: an output array with more elements than this is a spatial profile, recorded at its own interval
 PROFILE_MIN_ELEMENTS = 4
@@ -102,9 +104,14 @@ class SimulationDiverged(SimulationError):
         self.signal, self.value, self.bound, self.cause = signal, value, bound, cause
 
 
+#: the likely cause of a divergence in a system without the arm (the step limits are the arm's)
+_GENERIC_CAUSE = ("no step limit is measured for this system (the master's are the arm's): "
+                  "suspect the communication step, the parameters or a block")
+
+
 def _diverged(violation: OutsideEnvelope, ordering: str, step: float,
-              failure: str = "") -> SimulationDiverged:
-    cause = likely_cause(ordering, step)
+              failure: str = "", arm: bool = True) -> SimulationDiverged:
+    cause = likely_cause(ordering, step) if arm else _GENERIC_CAUSE
     block = violation.signal.split(".", 1)[0]
     return SimulationDiverged(f"diverged: {violation}\nlikely cause: {cause}{failure}",
                               violation.signal, violation.value, violation.bound, cause,
@@ -135,7 +142,7 @@ class SimulationResult:
     unfed_inputs  "component.input = start" of every input no connection feeds and the system
                gives no value: it ran at its declared start value
     terminated  None, or {"component": ..., "time": t} when a block asked to end the run
-               (fmi2DoStep from t returned fmi2Discard, fmi2Terminated true): the run ended
+               (``termination_request``: FMI 2.0 and 3.0): the run ended
                normally at t, its rows and metrics up to there
     arm        whether the system has the arm (``orchestration.arm``): the arm's metrics and
                figures, else the generic ones
@@ -275,12 +282,28 @@ def effective_system(system: SystemDescription, stop_time: float,
                                           f"{suggestion(comp, applied)}components: "
                                           f"{listing(applied)}"])
         applied[comp].update(values)
+    components = [type(c)(c.name, c.source, applied[c.name]) for c in system.components]
     effective = SystemDescription(
         name=system.name, description=system.description, start_time=system.start_time,
-        stop_time=stop_time, base_dir=system.base_dir, connections=system.connections,
-        units=system.units,
-        components=[type(c)(c.name, c.source, applied[c.name]) for c in system.components])
+        stop_time=stop_time, base_dir=system.base_dir,
+        connections=_element_connections(system, components), units=system.units,
+        components=components)
     return effective, applied
+
+
+def _element_connections(system: SystemDescription, components) -> list:
+    """The system's connections, a whole FMI 3.0 array's as one per element
+    (``fmi3_description.element_connections``)."""
+    read = {}
+    for component in components:
+        try:
+            read[component.name] = component_description(system.fmu_path(component),
+                                                          component.parameters)
+        except Exception:  # no such FMU, or not readable: the checks say so
+            read[component.name] = None
+    if not any(map(is_fmi3, read.values())):  # only FMI 2.0: the connections as they are
+        return system.connections
+    return element_connections(system.connections, read.get)
 
 
 @dataclass
@@ -374,14 +397,15 @@ def _structure_key(effective: SystemDescription) -> tuple:
 
 def _same_descriptions(effective: SystemDescription, descriptions: dict) -> bool:
     """Whether every component's FMU file is the version ``descriptions`` were read from."""
-    return all(read_description(effective.fmu_path(c)) is descriptions.get(c.name)
-               for c in effective.components)
+    return all(component_description(effective.fmu_path(c), c.parameters)
+               is descriptions.get(c.name) for c in effective.components)
 
 
 def _bindings(effective: SystemDescription) -> set:
     """Every binding as (component, name, type of the value, value): a value is checked once
     per type (1 and 1.0 and True check differently)."""
-    return {(c.name, name, type(value).__name__, value)
+    return {(c.name, name, type(value).__name__,
+             tuple(value) if isinstance(value, list) else value)  # an FMI 3.0 array's values
             for c in effective.components for name, value in c.parameters.items()}
 
 
@@ -427,10 +451,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
     for name, block in run.blocks.items():
         run.current = block
         block.instantiate()
-        block.fmu.setupExperiment(startTime=t0, stopTime=run.settings.stop_time)
-        block.set_values(applied[name])
-        block.fmu.enterInitializationMode()
-        block.fmu.exitInitializationMode()
+        block.initialize(t0, run.settings.stop_time, applied[name])
         _check_log(block, t0)
 
 
@@ -445,7 +466,8 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         made = []
         for comp, kind, items in spec:
             variables = blocks[comp].variables
-            for value_kind, group in _by_value_kind(items, variables):
+            for value_kind, group in _by_value_kind(items, variables,
+                                                    getattr(blocks[comp], "call_type", None)):
                 made.append(Batch(blocks[comp], kind, [v for v, _ in group],
                                   [s for _, s in group],
                                   [maps.get((comp, v)) for v, _ in group] if kind == "set"
@@ -458,14 +480,23 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation)
 
 
-def _by_value_kind(items: list, variables: dict) -> list:
+def _by_value_kind(items: list, variables: dict, call_type=None) -> list:
     """The (variable, slot) ``items`` of one exchange entry as [(value kind, items of it)],
-    in VALUE_KINDS order (all Real: the entry as it is)."""
+    in VALUE_KINDS order (all Real: the entry as it is); ``call_type``: an FMI 3.0 block's
+    (``Fmi3Block.call_type``): each kind's items split by the type of their fmi3 call, in
+    first-use order (one call a batch, as an FMI 2.0 block's)."""
     kinds = [value_kind(variables[v]) for v, _ in items]
-    if all(kind == "Real" for kind in kinds):
+    if call_type is None and all(kind == "Real" for kind in kinds):
         return [("Real", items)]
-    return [(kind, [item for item, k in zip(items, kinds) if k == kind])
-            for kind in VALUE_KINDS if kind in kinds]
+    grouped = [(kind, [item for item, k in zip(items, kinds) if k == kind])
+               for kind in VALUE_KINDS if kind in kinds]
+    if call_type is None:
+        return grouped
+    split = []
+    for kind, group in grouped:
+        types = list(dict.fromkeys(call_type(v) for v, _ in group))
+        split += [(kind, [item for item in group if call_type(item[0]) == t]) for t in types]
+    return split
 
 
 def observation_of(run: _Run, effective: SystemDescription, descriptions: dict,
@@ -545,19 +576,17 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
 
 
 def termination_request(error: BaseException, run: _Run) -> dict | None:
-    """{"component", "time"} when ``error`` is a block's request to end the run: its
-    fmi2DoStep from t_k returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) says
-    true (FMI 2.0 4.2.3); the run then ends normally at t_k (``run.time``), with what was
-    recorded up to there. None for anything else: a discard without the request (or an FMU
-    that cannot say) stays a failure."""
-    if not (isinstance(error, StepFailure) and error.function == "fmi2DoStep"
-            and error.status == _DISCARD):
+    """{"component", "time"} when ``error`` is a block's request to end the run: its do-step
+    from t_k returned discard and the block says it asked to end the simulation
+    (``termination_requested``: FMI 2.0 fmi2GetBooleanStatus(fmi2Terminated), 4.2.3; FMI 3.0
+    fmi3DoStep's terminateSimulation, which the FMI 3.0 block reports as a discard); the run
+    then ends normally at t_k (``run.time``), with what was recorded up to there. None for
+    anything else: a discard without the request (or an FMU that cannot say) stays a failure."""
+    if not (isinstance(error, StepFailure) and error.status == _DISCARD
+            and error.function == getattr(error.block, "do_step_name", "fmi2DoStep")):
         return None
-    try:
-        requested = error.block.fmu.getBooleanStatus(fmi2Terminated)
-    except Exception:  # fmi2GetBooleanStatus not supported (or failing): no request
-        return None
-    if not requested:
+    asked = getattr(error.block, "termination_requested", None)
+    if asked is None or not asked():
         return None
     settings = run.settings
     run.time = settings.start_time + error.k * settings.step
@@ -574,10 +603,10 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
     if isinstance(error, KeyboardInterrupt):
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
-        return _diverged(error, settings.ordering, settings.step)
+        return _diverged(error, settings.ordering, settings.step, arm=run.arm)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
-        failure = FMICallException(function="fmi2GetReal", status=error.status)
+        failure = FMICallException(function=error.function, status=error.status)
         error = RecordingFailure(error.block, failure)
     if isinstance(error, (StepFailure, NonFiniteOutput, RecordingFailure)):
         return _block_failure(error, run)
@@ -623,7 +652,8 @@ def _block_failure(error, run: _Run) -> SimulationError:
         f"{block.name}.{error.name}" if isinstance(error, NonFiniteOutput) else None,
         getattr(error, "value", None), run.time) if run.monitor is not None else None
     if violation is not None:
-        return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}")
+        return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}",
+                         arm=run.arm)
     return failure
 
 

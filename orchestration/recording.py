@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from .fmi3_description import is_fmi3
 from .runfiles import PROFILES_FILE, SIGNALS_FILE
 from .stepping import VALUE_KINDS, raw_function, value_kind
 
@@ -61,7 +62,7 @@ def _layout(md, component: str, patterns: tuple | None, min_profile: int):
                      and _selected(f"{component}.{v.name}", patterns)]
               for kind in VALUE_KINDS if kind != "Real"}
     groups: dict[str, list[tuple[int, str]]] = {}
-    for v in outputs:
+    for v in outputs if not is_fmi3(md) else ():  # an FMI 3.0 array: a column per element
         match = _ARRAY_ELEMENT.match(v.name)
         if match:
             groups.setdefault(match["base"], []).append((int(match["index"]), v.name))
@@ -94,11 +95,16 @@ class _Reader:
     of one block with one fmi2Get<Kind> call."""
 
     def __init__(self, block, names, kind: str = "Real"):
-        self.block, self.n = block, len(names)
+        self.block, self.n, self.names = block, len(names), list(names)
         self.value_kind = VALUE_KINDS[kind]
         self.vrs = (ctypes.c_uint * self.n)(*[block.variables[n].valueReference for n in names])
         self.values = (self.value_kind.c_type * self.n)()
         self._get = raw_function(block.fmu, self.value_kind.get)
+        access = getattr(block, "batch_access", None)  # an FMI 3.0 block: its typed calls
+        if access is not None:  # on float64 values for the numbers (``fmi3_block``)
+            self._get = access("get", names)[1]
+            if self.value_kind.numeric:
+                self.values = (ctypes.c_double * self.n)()
 
     def read(self) -> list:
         """The values: Real and Integer as floats, a Boolean as 1.0 or 0.0, a String as str."""
@@ -108,8 +114,9 @@ class _Reader:
                 getattr(fmu, function)(fmu.component, self.vrs, self.n, self.values)  # raises
             else:
                 status = self._get(fmu.component, self.vrs, self.n, self.values)
-                if status > 1:
-                    raise FMICallException(function=function, status=status)
+                if status > 1:  # (an FMI 3.0 block's calls: the one that failed)
+                    raise FMICallException(function=getattr(self._get, "failed", function),
+                                           status=status)
         except Exception as error:
             raise RecordingFailure(self.block, error) from error
         code = self.value_kind.code
