@@ -43,7 +43,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Terminated
 
-from . import algorithm, kernel_recording
+from . import algorithm, kernel_recording, latency
 from .arm import system_has_arm
 from .block import Block, LoadedBlocks
 from .checks import binding_problem, checked_model_descriptions, read_description, unfed_inputs
@@ -726,6 +726,7 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
                                loaded, keep_in_memory, setup.arm)
+            latency.warn_late_blocks(run.blocks, effective.connections)  # a lag: warned once
             run.observation = observation_of(
                 run, effective, setup.descriptions,
                 theta_desired(applied) if theta_d is None else float(theta_d))
