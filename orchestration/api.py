@@ -477,21 +477,43 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
                     envelope=None, figure_format: str = "png",
-                    blocks: str = BLOCKS) -> dict[str, RunReport]:
+                    blocks: str = BLOCKS, replace: list | None = None,
+                    replace_proposed: dict | list | None = None,
+                    replace_baseline: dict | list | None = None, map: list | None = None,
+                    map_proposed: dict | list | None = None,
+                    map_baseline: dict | list | None = None) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
     each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
     comparison.json. ``set`` applies
     to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
     ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
     :func:`simulate_system` (``overwrite``, ``wait_for_lock``), and both runs judged by the
-    same ``envelope`` (as there), on the same ``blocks`` ("python" or "native")."""
+    same ``envelope`` (as there), on the same ``blocks`` ("python" or "native").
+
+    replace  ["SIDE:COMPONENT=PATH.fmu", ...]: a side's component swapped for another FMU, as
+             ``simulate_system``'s ``replace`` (an entry without ``SIDE:`` on both sides), e.g.
+             ["baseline:controller=MyLaw.fmu"] compares one's own law with the paper's;
+             ``replace_proposed`` / ``replace_baseline``: one side's, without the prefix
+    map      ["SIDE:COMPONENT.NAME=VARIABLE", ...] and ``map_proposed`` / ``map_baseline``: the
+             replacements' names, as ``simulate_system``'s ``map``
+    Every side's replacements are checked before either side runs (SystemDescriptionError
+    naming the side)."""
     import contextlib
     import json
+
+    from .replacement import split_sides
 
     common = assignment_texts(set)
     _refuse_one_sided(common, fmu_dir, stop_time)
     per_side = {"proposed": assignment_texts(set_proposed),
                 "baseline": assignment_texts(set_baseline)}
+    replaced = _sided(split_sides(replace, COMPARED, "--replace"),
+                      {"proposed": replace_proposed, "baseline": replace_baseline})
+    mapped = _sided(split_sides(map, COMPARED, "--map"),
+                    {"proposed": map_proposed, "baseline": map_baseline})
+    for label, name in COMPARED.items():
+        _check_side(label, name, fmu_dir, stop_time, blocks, replaced[label], mapped[label],
+                    common + per_side[label])
     reports = {}
     with (hold_folder(out_dir, "comparison", wait_for_lock) if out_dir is not None
           else contextlib.nullcontext()):
@@ -502,7 +524,8 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                                              out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
                                              envelope=envelope, figure_format=figure_format,
-                                             blocks=blocks)
+                                             blocks=blocks, replace=replaced[label] or None,
+                                             map=mapped[label] or None)
         if out_dir is not None:
             from .figures import comparison_figure
             from .figures.runs import in_documented_units
@@ -519,6 +542,34 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                 {label: {**r.metrics, "run": r.label.record()} for label, r in reports.items()},
                 indent=2) + "\n")
     return reports
+
+
+def _sided(common: dict[str, list[str]], own: dict[str, dict | list | None]) -> dict[str, list]:
+    """Each side's entries: the common ones (``split_sides``), then its own option's."""
+    return {side: entries + assignment_texts(own[side]) for side, entries in common.items()}
+
+
+def _check_side(label: str, name: str, fmu_dir, stop_time: float, blocks: str, replace: list,
+                map: list, settings: list) -> None:
+    """The ``label`` side's system adapted to its replacements as its run will adapt it, so a
+    replacement that cannot run is refused before either side runs (SystemDescriptionError
+    naming the side; ValueError for a malformed entry, as ``run`` gives it)."""
+    import warnings
+
+    from .replacement import ReplacementWarning
+
+    if not replace and not map:
+        return
+    overrides = _overrides(settings, parse_map(map))
+    system = with_blocks(builtin_system(name, ensure_fmus(fmu_dir), stop_time), blocks, fmu_dir,
+                         replaced=parse_replacements(replace))
+    with warnings.catch_warnings():  # the run itself says what it drops
+        warnings.simplefilter("ignore", ReplacementWarning)
+        try:
+            replace_components(system, replace, map, overrides)
+        except SystemDescriptionError as error:
+            raise SystemDescriptionError(error.problems, what=f"compare: the {label} side "
+                                         f"({name}) cannot run with the replacement(s)") from None
 
 
 def _refuse_one_sided(common: list[str], fmu_dir, stop_time: float) -> None:

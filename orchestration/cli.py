@@ -217,7 +217,10 @@ def _cmd_compare(args) -> int:
                                   set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None,
-                                  figure_format=args.figure_format, blocks=args.blocks)
+                                  figure_format=args.figure_format, blocks=args.blocks,
+                                  replace=args.replace, replace_proposed=args.replace_proposed,
+                                  replace_baseline=args.replace_baseline, map=args.map,
+                                  map_proposed=args.map_proposed, map_baseline=args.map_baseline)
     except SimulationError as error:
         return _report_failure(error)
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
@@ -362,6 +365,23 @@ def _add_compare_parser(sub) -> None:
                              metavar="COMPONENT.PARAMETER=VALUE",
                              help=f"override a parameter of the {side} side ({system}) only, "
                                   "after --set (repeatable)")
+    compare.add_argument("--replace", action="append", default=[],
+                         metavar="[SIDE:]COMPONENT=PATH.fmu",
+                         help="swap a block of one side (proposed, baseline) for another FMU, "
+                              "as run --replace does (repeatable; without SIDE: both sides), "
+                              "e.g. baseline:controller=MyLaw.fmu compares your law with the "
+                              "paper's")
+    compare.add_argument("--map", action="append", default=[],
+                         metavar="[SIDE:]COMPONENT.NAME=VARIABLE",
+                         help="the names of a replaced component of one side, as run --map "
+                              "(repeatable; without SIDE: both sides)")
+    for side in ("proposed", "baseline"):
+        compare.add_argument(f"--replace-{side}", action="append", default=[],
+                             metavar="COMPONENT=PATH.fmu",
+                             help=f"--replace {side}:COMPONENT=PATH.fmu")
+        compare.add_argument(f"--map-{side}", action="append", default=[],
+                             metavar="COMPONENT.NAME=VARIABLE",
+                             help=f"--map {side}:COMPONENT.NAME=VARIABLE")
     compare.set_defaults(func=_cmd_compare)
 
 

@@ -51,6 +51,32 @@ def parse_replacements(replace: dict | list | None) -> dict[str, str]:
     return result
 
 
+def split_sides(entries: list | None, sides, option: str) -> dict[str, list[str]]:
+    """``[SIDE:]ENTRY`` entries of ``option`` (``compare``'s ``--replace`` and ``--map``) as
+    {side: [ENTRY, ...]} for every side of ``sides``: an entry without a side is every side's,
+    as a common ``--set`` is. ValueError for a side that is not one of ``sides``. The entries
+    themselves are parsed as ``run`` parses them (:func:`parse_replacements`, :func:`parse_map`)."""
+    result = {side: [] for side in sides}
+    form, example = _SIDED_FORMS[option]
+    for text in entries or []:
+        text = str(text)
+        key = text.partition("=")[0]
+        side, colon, rest = text.partition(":") if ":" in key else ("", "", text)
+        if colon and side not in result:
+            raise ValueError(f"{option} {text!r}: no side {side!r}; expected [SIDE:]{form} "
+                             f"with SIDE one of {', '.join(result)} (none: every side)")
+        if not rest.partition("=")[0] or not rest.partition("=")[2]:
+            raise ValueError(f"{option} {text!r}: expected [SIDE:]{form} (e.g. {example})")
+        for name in [side] if colon else result:
+            result[name].append(rest)
+    return result
+
+
+#: option -> (the form of its sided entries, an example) for split_sides's messages
+_SIDED_FORMS = {"--replace": ("COMPONENT=PATH.fmu", "baseline:controller=MyLaw.fmu"),
+                "--map": ("COMPONENT.NAME=VARIABLE", "baseline:controller.theta=y_meas")}
+
+
 def parse_map(entries: dict | list | None) -> dict[str, dict[str, str]]:
     """{"controller.theta": "y_meas"} or ["controller.theta=y_meas"] -> {component: {system
     name: replacement's name}}."""
