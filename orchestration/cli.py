@@ -55,6 +55,25 @@ def _cmd_build(args) -> int:
 
 
 
+def _cmd_new(args) -> int:
+    from fmus.new import NewBlockError, new_block
+
+    try:
+        files = new_block(args.role, args.name, args.out)
+    except NewBlockError as error:
+        print(f"error: new: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"error: new: writing {args.out or args.name} failed: {error}", file=sys.stderr)
+        return 1
+    folder = files[0].parent.parent
+    for file in files:
+        print(f"wrote {file}")
+    print(f"next, in {folder}: edit {files[1].relative_to(folder)}, then `python -m pytest -q`, "
+          f"`python make_fmu.py` (README.md there)")
+    return 0
+
+
 def _cmd_host_env(args) -> int:
     import os
 
@@ -282,7 +301,7 @@ def make_parser() -> argparse.ArgumentParser:
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
                     "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add_parser in (_add_build_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
+    for add_parser in (_add_build_parser, _add_new_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
                        _add_compare_parser, _add_params_parser, _add_sweep_parser,
                        _add_figures_parser, _add_reproduce_parser, _add_container_parser):
         add_parser(sub)
@@ -299,6 +318,24 @@ def _add_build_parser(sub) -> None:
     build.add_argument("--native", action="store_true",
                        help="also build the native FMUs, the blocks in C (gcc, no Python)")
     build.set_defaults(func=_cmd_build)
+
+
+def _add_new_parser(sub) -> None:
+    """``new``: a block of one's own, as a package outside the repository."""
+    new = sub.add_parser(
+        "new", help="write a package for your own controller, actuator or plant: the law to "
+                    "edit, the project's adapter, a test, the command that builds its FMU",
+        description="Write a small package for a block of your own (README 'Your own "
+                    "controller'): NAME/law.py to edit, the FMI adapter with the role's "
+                    "interface, test_block.py (its FMU in the paper's loop) and make_fmu.py "
+                    "(python make_fmu.py builds build/NAME.fmu, for run/compare --replace).")
+    from fmus.interface import ROLES
+
+    new.add_argument("role", choices=list(ROLES), help="the component it stands in for")
+    new.add_argument("name", help="its model identifier, e.g. MyController")
+    new.add_argument("--out", type=Path, default=None,
+                     help="a new or empty folder (default: ./NAME)")
+    new.set_defaults(func=_cmd_new)
 
 
 def _add_host_env_parser(sub) -> None:
