@@ -5,8 +5,6 @@ name to name. Every adapter of the project declares its interface variables from
 and the physics cores order their measurement vectors by them. Plain data: no FMI in here.
 """
 
-from typing import NamedTuple
-
 #: (name, unit, description) of the plant's boundary measurements, in ArmModel order
 MEASUREMENTS = (
     ("theta", "rad", "hub angle theta(t)"),
@@ -41,40 +39,3 @@ COMMANDS = tuple(f"{name}_command" for name in CHANNEL_NAMES)
 #: the paper's run (Section 4): start and stop time [s] and communication step [s], every
 #: FMU's DefaultExperiment
 PAPER_EXPERIMENT = {"start_time": 0.0, "stop_time": 10.0, "step_size": 1e-3}
-
-
-class Role(NamedTuple):
-    """The interface of one role of the paper's loop (plant -> controller -> actuator -> plant).
-
-    inputs, outputs  (name, unit, description) of what it reads and what it gives, the names
-                     the connections join
-    feedthrough      whether its outputs depend directly on its inputs (at the same
-                     communication point): then they must be computed from the inputs as set,
-                     when they are read
-    """
-
-    inputs: tuple
-    outputs: tuple
-    feedthrough: bool
-
-
-#: role -> its interface: what a block must offer to drop in for the project's (``timoshenko-cosim
-#: new ROLE NAME`` writes a block of it); the project's blocks have these and more
-ROLES = {
-    "controller": Role(
-        tuple((name, unit, f"measured {text}") for name, unit, text in MEASUREMENTS),
-        tuple((command, unit, f"command u{symbol[-1]} to the {channel} actuator")
-              for (channel, unit, symbol), command in zip(CHANNELS, COMMANDS)),
-        True),
-    "actuator": Role(
-        tuple((command, unit, f"command u{symbol[-1]} from the controller")
-              for (_, unit, symbol), command in zip(CHANNELS, COMMANDS)),
-        tuple((channel, unit, f"actuator output {symbol}, applied to the arm")
-              for channel, unit, symbol in CHANNELS),
-        True),
-    "plant": Role(
-        tuple((channel, unit, f"boundary control {symbol} (actuator output)")
-              for channel, unit, symbol in CHANNELS),
-        MEASUREMENTS,
-        False),
-}

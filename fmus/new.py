@@ -17,7 +17,7 @@ from pathlib import Path
 from string import Template
 
 from .blocks import BLOCKS
-from .interface import ROLES
+from .roles import ROLES
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -58,6 +58,7 @@ def new_block(role: str, identifier: str, out: Path | str | None = None) -> list
                   interface=_interface_table(role), feedthrough=_feedthrough_text(role))
     files = {f"{package}/__init__.py": f'"""{identifier}: a {role} block (README.md)."""\n',
              f"{package}/law.py": _filled(f"law_{role}.py.tmpl", fields),
+             f"{package}/role.py": _role_module(role),
              f"{package}/fmu.py": _filled("fmu.py.tmpl", fields),
              "make_fmu.py": _filled("make_fmu.py.tmpl", fields),
              "test_block.py": _filled("test_block.py.tmpl", fields),
@@ -73,6 +74,21 @@ def new_block(role: str, identifier: str, out: Path | str | None = None) -> list
 
 def _filled(template: str, fields: dict) -> str:
     return Template((TEMPLATES / template).read_text()).substitute(fields)
+
+
+def _role_module(role: str) -> str:
+    """The package's role.py: the role's interface as ROLES has it, written out."""
+    interface = ROLES[role]
+    lines = [f'"""The interface of the {role} role: fmus/roles.py ROLES["{role}"] as it was when '
+             '`timoshenko-cosim new` wrote this\npackage (inputs and outputs as (name, unit, '
+             'description); whether the outputs depend directly on\nthe inputs). The FMU '
+             'declares exactly this."""', ""]
+    for name, variables in (("INPUTS", interface.inputs), ("OUTPUTS", interface.outputs)):
+        lines.append(f"{name} = (")
+        lines += [f"    {variable!r}," for variable in variables]
+        lines.append(")")
+    lines.append(f"FEEDTHROUGH = {interface.feedthrough!r}")
+    return "\n".join(lines) + "\n"
 
 
 def _interface_table(role: str) -> str:

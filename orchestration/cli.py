@@ -329,7 +329,7 @@ def _add_new_parser(sub) -> None:
                     "controller'): NAME/law.py to edit, the FMI adapter with the role's "
                     "interface, test_block.py (its FMU in the paper's loop) and make_fmu.py "
                     "(python make_fmu.py builds build/NAME.fmu, for run/compare --replace).")
-    from fmus.interface import ROLES
+    from fmus.roles import ROLES
 
     new.add_argument("role", choices=list(ROLES), help="the component it stands in for")
     new.add_argument("name", help="its model identifier, e.g. MyController")

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import hashlib
 import math
-import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -51,14 +52,18 @@ class {identifier}(Fmi2Slave):
 
 def build_plain_controller(out: Path) -> Path:
     """The plain pythonfmu controller's FMU in ``out``; its module named by a hash of its code
-    (all pythonfmu FMUs of a process share one module cache)."""
-    from pythonfmu.builder import FmuBuilder
-
+    (all pythonfmu FMUs of a process share one module cache). Built in a process of its own:
+    in this one, pythonfmu may be the copy an FMU loaded already brought, without the builder's
+    binaries."""
     text = _PLAIN.format(identifier="PlainPD", inputs=MEASUREMENT_NAMES, outputs=COMMANDS,
                          kp=KP, theta_d=THETA_D)
     script = out / f"PlainPD_{hashlib.sha256(text.encode()).hexdigest()[:12]}.py"
     script.write_text(text)
-    return Path(FmuBuilder.build_FMU(script, dest=out))
+    done = subprocess.run([sys.executable, "-c", "import sys; from pythonfmu.builder import "
+                           "FmuBuilder; print(FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2]))",
+                           str(script), str(out)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return Path(done.stdout.strip().splitlines()[-1])
 
 
 def _late_warnings(caught) -> list[str]:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmus.interface import ROLES
+from fmus.roles import ROLES
 from fmus.new import NewBlockError, new_block
 from orchestration.cli import main
 from orchestration.replacement import split_sides
@@ -54,6 +54,8 @@ def test_the_package_has_the_roles_interface(my_controller):
     package, fmu = my_controller
     assert sorted(p.name for p in package.iterdir()) == ["README.md", "make_fmu.py", "my_pd",
                                                          "test_block.py"]
+    assert sorted(p.name for p in (package / "my_pd").iterdir()) == [
+        "__init__.py", "fmu.py", "law.py", "role.py"]
     md = read_model_description(str(fmu))
     assert md.coSimulation.modelIdentifier == "MyPD"
     variables = {v.name: v for v in md.modelVariables}
