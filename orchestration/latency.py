@@ -23,7 +23,8 @@ inputs in the start state (a law saturated there) looks late too: the warning sa
 declare that.
 
 The probe uses what the master uses of a block (``orchestration.block.Block``: its model
-description, its FMU's get/set of Real values), so it follows the master to other FMI versions.
+description; ``stepping.Batch``: the exchange's get and set calls of Real values, which fail on
+an error status or a non-finite output), so it follows the master to other FMI versions.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import math
 import warnings
 
 from .algorithm import output_dependencies
+from .stepping import Batch
 
 #: the sizes of the probe's moves, in units of each input's scale (its magnitude, its declared
 #: nominal, at least 1): small first, then large enough to leave a dead band (an actuator's
@@ -70,25 +72,26 @@ def late_outputs(block, connected=None) -> list[str]:
     if not dependent:
         return []
     inputs = sorted({name for deps in dependent.values() for name in deps})
-    variables = block.variables
-    input_vrs = [variables[n].valueReference for n in inputs]
-    output_vrs = [variables[n].valueReference for n in dependent]
-    fmu = block.fmu
+    outputs = list(dependent)
+    # the master's own calls (stepping.Batch: fmi2GetReal/fmi2SetReal on value slots)
+    read_inputs = Batch(block, "get", inputs, range(len(inputs)))
+    read_outputs = Batch(block, "get", outputs, range(len(outputs)))
+    set_inputs = Batch(block, "set", inputs, range(len(inputs)))
+    start, before = [0.0] * len(inputs), [0.0] * len(outputs)
     try:
-        start = list(fmu.getReal(input_vrs))
-        before = list(fmu.getReal(output_vrs))
-    except Exception:  # it cannot say: nothing to judge
+        read_inputs.call(start, 0)
+        read_outputs.call(before, 0)
+    except Exception:  # it cannot say (a failing call, a non-finite value): nothing to judge
         return []
-    if not all(math.isfinite(v) for v in start):
-        return []
+    variables = [block.variables[name] for name in inputs]
+    after = [0.0] * len(outputs)
     changed = False
     try:
         for size in MOVES:
             for sign in (1.0, -1.0):
-                fmu.setReal(input_vrs, _moved(start, [variables[n] for n in inputs],
-                                              sign * size))
-                after = fmu.getReal(output_vrs)
-                if any(_differs(a, b) for a, b in zip(after, before)):
+                set_inputs.call(_moved(start, variables, sign * size), 0)
+                read_outputs.call(after, 0)
+                if after != before:
                     changed = True
                     break
             if changed:
@@ -97,16 +100,25 @@ def late_outputs(block, connected=None) -> list[str]:
         changed = True
     finally:
         try:
-            fmu.setReal(input_vrs, start)
+            set_inputs.call(start, 0)
         except Exception:
             pass
-    return [] if changed else list(dependent)
+    return [] if changed else outputs
+
+
+#: id of a model description -> (it, its _dependent_outputs): a function of the model
+#: description alone, which is one object while its FMU file is unchanged (checks.read_description)
+_DEPENDENT: dict[int, tuple] = {}
+_DEPENDENT_KEPT = 64
 
 
 def _dependent_outputs(block) -> dict[str, list[str]]:
     """Real output -> the Real inputs it depends on directly (``algorithm.output_dependencies``:
     all inputs where the model description lists no dependencies), for the outputs that have
-    any."""
+    any; worked out once per model description."""
+    known = _DEPENDENT.get(id(block.md))
+    if known is not None and known[0] is block.md:
+        return known[1]
     variables = block.variables
     result = {}
     for output, inputs in output_dependencies(block.md).items():
@@ -115,6 +127,9 @@ def _dependent_outputs(block) -> dict[str, list[str]]:
         real = sorted(n for n in inputs if variables[n].type == "Real")
         if real:
             result[output] = real
+    _DEPENDENT[id(block.md)] = (block.md, result)  # kept: its id is not reused meanwhile
+    while len(_DEPENDENT) > _DEPENDENT_KEPT:
+        _DEPENDENT.pop(next(iter(_DEPENDENT)))
     return result
 
 
@@ -146,10 +161,6 @@ def _bound(text, default: float) -> float:
     except (TypeError, ValueError):
         return default
     return value if not math.isnan(value) else default
-
-
-def _differs(a: float, b: float) -> bool:
-    return a != b and not (math.isnan(a) and math.isnan(b))
 
 
 def _message(block, outputs: list[str]) -> str:
