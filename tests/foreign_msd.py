@@ -30,15 +30,18 @@ needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None,
                                reason="the foreign C FMUs need gcc")
 
 
-def build_fmu(identifier: str, out: Path, model_description: str | None = None) -> Path:
+def build_fmu(identifier: str, out: Path, model_description: str | None = None,
+              defines: tuple[str, ...] = ()) -> Path:
     """``out``/<identifier>.fmu compiled from tests/data/foreign_msd/<identifier>.c, with its
-    .xml model description (or ``model_description``: a variant of it, same binary)."""
+    .xml model description (or ``model_description``: a variant of it, same binary); ``defines``:
+    preprocessor macros (``LATE_OUTPUTS``: the outputs computed only in doStep, fmi2_common.h)."""
     guid = BLOCKS[identifier]
     out.mkdir(parents=True, exist_ok=True)
     library = out / f"{identifier}.so"
     done = subprocess.run(["gcc", "-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra",
                            "-Werror", "-ffp-contract=off", f"-I{fmi_headers()}",
-                           f'-DFMU_GUID="{guid}"', "-o", str(library),
+                           f'-DFMU_GUID="{guid}"', *(f"-D{macro}" for macro in defines),
+                           "-o", str(library),
                            str(DATA / f"{identifier}.c"), "-lm"], capture_output=True, text=True)
     if done.returncode:
         raise RuntimeError(f"gcc failed on {identifier}.c:\n{done.stderr}")

@@ -20,7 +20,7 @@ from orchestration.api import simulate_system
 from orchestration.latency import LateOutputsWarning
 from orchestration.master import simulate
 
-from foreign_msd import build_system as build_foreign_msd, needs_gcc
+from foreign_msd import build_fmu as build_foreign_fmu, build_system as build_foreign_msd, needs_gcc
 
 #: the plain controller's hub gain [N.m/rad] and set point [rad]: u3 = -KP (theta - THETA_D)
 KP, THETA_D = 300.0, math.pi / 3
@@ -130,6 +130,25 @@ def test_a_foreign_c_controller_with_direct_feedthrough_is_not_warned_about(tmp_
         warnings.simplefilter("always")
         simulate(system, stop_time=0.05)
     assert _late_warnings(caught) == []
+
+
+@needs_gcc
+def test_a_foreign_c_controller_computing_in_do_step_is_warned_about(tmp_path):
+    """The same C controller with its outputs computed only in fmi2DoStep (LATE_OUTPUTS), its
+    model description unchanged (u depends on y): warned about, and the run is another one."""
+    from orchestration.ssp import read_system
+
+    system = read_system(build_foreign_msd(tmp_path))
+    on_time = simulate(system, stop_time=0.05).signals
+    build_foreign_fmu("PIController", tmp_path, defines=("LATE_OUTPUTS",))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        late = simulate(read_system(tmp_path / "system.ssd"), stop_time=0.05).signals
+    messages = _late_warnings(caught)
+    assert len(messages) == 1 and "(PIController, " in messages[0], messages
+    assert "as its model description declares" in messages[0]
+    force = next(c for c in late.dtype.names if c.endswith(".u"))
+    assert not np.array_equal(on_time[force], late[force])   # the lag changes the run
 
 
 def test_the_check_changes_no_value(fmu_dir, monkeypatch):

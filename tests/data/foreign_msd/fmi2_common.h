@@ -106,7 +106,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = (Instance *)c;
     size_t i;
     if (inst == NULL || (nvr > 0 && (vr == NULL || value == NULL))) return fmi2Error;
+#ifndef LATE_OUTPUTS  /* (defined: the outputs of the last doStep, one step late) */
     model_outputs(inst->v, inst->s);  /* direct feedthrough: from the inputs as set now */
+#endif
     for (i = 0; i < nvr; ++i) {
         if (vr[i] >= N_VARIABLES) {
             log_error(inst, "fmi2GetReal: unknown value reference");
