@@ -2,7 +2,7 @@
 but do not change when its inputs change before the step.
 
 A direct-feedthrough output y(t_k) = f(x(t_k), u(t_k)) must be computed from the inputs u set at
-t_k when it is read (FMI 2.0 4.2.4). A block that computes it only in ``fmi2DoStep`` (a plain
+t_k when it is read (direct feedthrough). A block that computes it only in ``fmi2DoStep`` (a plain
 pythonfmu ``Fmi2Slave`` does) gives at t_k what it computed from the inputs of t_{k-1}: every
 block that reads it, in the master's dependency order, gets it one communication step late, and
 nothing fails. Its model description cannot say so: pythonfmu lists no ``dependencies``, which

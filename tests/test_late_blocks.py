@@ -112,13 +112,18 @@ def test_the_projects_blocks_are_not_warned_about(fmu_dir, system):
 
 @needs_gcc
 @pytest.mark.parametrize("system", ["paper", "baseline"])
-def test_the_c_twins_are_not_warned_about(native_dir, system):
+def test_the_c_twins_are_not_warned_about(fmu_dir, native_dir, tmp_path, system):
+    # the Python FMUs and their twins linked into one folder: a run on native_dir itself would
+    # build the Python FMUs into the session's folder of twins
+    for fmu in [*fmu_dir.glob("*.fmu"), *native_dir.glob("*.fmu")]:
+        (tmp_path / fmu.name).symlink_to(fmu)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        run = simulate_system(system, fmu_dir=native_dir, stop_time=STOP_TIME, figures=False,
+        run = simulate_system(system, fmu_dir=tmp_path, stop_time=STOP_TIME, figures=False,
                               blocks="native")
     assert _late_warnings(caught) == []
     assert run.result.completed
+    assert set(run.label.record()["components"].values()) >= {"TimoshenkoArmC", "FaultyActuatorC"}
 
 
 @needs_gcc
