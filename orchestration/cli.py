@@ -55,6 +55,25 @@ def _cmd_build(args) -> int:
 
 
 
+def _cmd_new(args) -> int:
+    from fmus.new import NewBlockError, new_block
+
+    try:
+        files = new_block(args.role, args.name, args.out)
+    except NewBlockError as error:
+        print(f"error: new: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"error: new: writing {args.out or args.name} failed: {error}", file=sys.stderr)
+        return 1
+    folder = files[0].parent.parent
+    for file in files:
+        print(f"wrote {file}")
+    print(f"next, in {folder}: edit {files[1].relative_to(folder)}, then `python -m pytest -q`, "
+          f"`python make_fmu.py` (README.md there)")
+    return 0
+
+
 def _cmd_host_env(args) -> int:
     import os
 
@@ -217,7 +236,10 @@ def _cmd_compare(args) -> int:
                                   set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None,
-                                  figure_format=args.figure_format, blocks=args.blocks)
+                                  figure_format=args.figure_format, blocks=args.blocks,
+                                  replace=args.replace, replace_proposed=args.replace_proposed,
+                                  replace_baseline=args.replace_baseline, map=args.map,
+                                  map_proposed=args.map_proposed, map_baseline=args.map_baseline)
     except SimulationError as error:
         return _report_failure(error)
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
@@ -281,7 +303,7 @@ def make_parser() -> argparse.ArgumentParser:
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
                     "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add_parser in (_add_build_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
+    for add_parser in (_add_build_parser, _add_new_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
                        _add_compare_parser, _add_params_parser, _add_sweep_parser,
                        _add_figures_parser, _add_reproduce_parser, _add_container_parser):
         add_parser(sub)
@@ -298,6 +320,24 @@ def _add_build_parser(sub) -> None:
     build.add_argument("--native", action="store_true",
                        help="also build the native FMUs, the blocks in C (gcc, no Python)")
     build.set_defaults(func=_cmd_build)
+
+
+def _add_new_parser(sub) -> None:
+    """``new``: a block of one's own, as a package outside the repository."""
+    new = sub.add_parser(
+        "new", help="write a package for your own controller, actuator or plant: the law to "
+                    "edit, the project's adapter, a test, the command that builds its FMU",
+        description="Write a small package for a block of your own (README 'Your own "
+                    "controller'): NAME/law.py to edit, the FMI adapter with the role's "
+                    "interface, test_block.py (its FMU in the paper's loop) and make_fmu.py "
+                    "(python make_fmu.py builds build/NAME.fmu, for run/compare --replace).")
+    from fmus.roles import ROLES
+
+    new.add_argument("role", choices=list(ROLES), help="the component it stands in for")
+    new.add_argument("name", help="its model identifier, e.g. MyController")
+    new.add_argument("--out", type=Path, default=None,
+                     help="a new or empty folder (default: ./NAME)")
+    new.set_defaults(func=_cmd_new)
 
 
 def _add_host_env_parser(sub) -> None:
@@ -364,6 +404,23 @@ def _add_compare_parser(sub) -> None:
                              metavar="COMPONENT.PARAMETER=VALUE",
                              help=f"override a parameter of the {side} side ({system}) only, "
                                   "after --set (repeatable)")
+    compare.add_argument("--replace", action="append", default=[],
+                         metavar="[SIDE:]COMPONENT=PATH.fmu",
+                         help="swap a block of one side (proposed, baseline) for another FMU, "
+                              "as run --replace does (repeatable; without SIDE: both sides), "
+                              "e.g. baseline:controller=MyLaw.fmu compares your law with the "
+                              "paper's")
+    compare.add_argument("--map", action="append", default=[],
+                         metavar="[SIDE:]COMPONENT.NAME=VARIABLE",
+                         help="the names of a replaced component of one side, as run --map "
+                              "(repeatable; without SIDE: both sides)")
+    for side in ("proposed", "baseline"):
+        compare.add_argument(f"--replace-{side}", action="append", default=[],
+                             metavar="COMPONENT=PATH.fmu",
+                             help=f"--replace {side}:COMPONENT=PATH.fmu")
+        compare.add_argument(f"--map-{side}", action="append", default=[],
+                             metavar="COMPONENT.NAME=VARIABLE",
+                             help=f"--map {side}:COMPONENT.NAME=VARIABLE")
     compare.set_defaults(func=_cmd_compare)
 
 
