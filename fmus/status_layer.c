@@ -17,6 +17,9 @@
  *
  * pythonfmu hands a message to the logger as its format string; here it is never formatted,
  * and passed on with every '%' doubled (see log_message).
+ *
+ * It also keeps pythonfmu's library from corrupting the heap when the process exits (see
+ * release_at_exit).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -71,6 +74,24 @@ static struct {
 static pthread_once_t api_once = PTHREAD_ONCE_INIT;
 static char api_problem[1024]; /* why pythonfmu's library could not be loaded ("": it was) */
 
+/* pythonfmu's finalizePythonInterpreter: releases its global interpreter keeper (PyState) */
+static void (*release_pythonfmu_state)(void);
+
+/* pythonfmu 0.7's library can never be unloaded (its C++ code has STB_GNU_UNIQUE symbols), so
+ * its teardown runs at exit, in two steps in the wrong order: exit's handlers first run the C++
+ * destructor of its global std::shared_ptr<PyState> (freeing the PyState's block), then its
+ * __attribute__((destructor)) assigns nullptr to that destroyed shared_ptr, which decrements
+ * the use count inside the freed block: 8 bytes in, where glibc keeps a free chunk's back link.
+ * glibc aborts later ("corrupted double-linked list") when a neighbouring block is freed, which
+ * depends on the heap's layout: now and then, more often under load. Releasing the PyState
+ * through pythonfmu's own call from an exit handler registered after its library was loaded
+ * (exit runs handlers in reverse order) happens before both steps, which then see an empty
+ * pointer and touch nothing. */
+static void release_at_exit(void)
+{
+    release_pythonfmu_state();
+}
+
 typedef struct {
     fmi2Component inner;            /* pythonfmu's instance */
     fmi2CallbackFunctions host;     /* the host's callbacks */
@@ -115,6 +136,12 @@ static void load_api(void)
     LOAD(DoStep) LOAD(CancelStep) LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetIntegerStatus)
     LOAD(GetBooleanStatus) LOAD(GetStringStatus)
 #undef LOAD
+    /* this layer stays loaded as pythonfmu's library does, so that the handler runs at exit and
+     * not when a host unloads the FMU (a native host's interpreter would end with it) */
+    *(void **)&release_pythonfmu_state = dlsym(library, "finalizePythonInterpreter");
+    if (release_pythonfmu_state != NULL &&
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) != NULL)
+        atexit(release_at_exit);
     api_problem[0] = '\0';
 }
 

@@ -518,10 +518,12 @@ def main(argv: list[str] | None = None) -> int:
 def entry_point() -> None:
     """The console script: :func:`main`, then exit without interpreter teardown.
 
-    pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
-    while tearing down ("corrupted double-linked list"), after every result is written. All
-    files are closed by then; ending here keeps such an abort from turning a finished run into
-    a failed command.
+    pythonfmu 0.7's library writes into a block it has freed when a process exits, and glibc
+    then aborts now and then ("corrupted double-linked list"), after every result is written.
+    The project's FMUs prevent it (fmus/status_layer.c, release_at_exit); a pythonfmu FMU
+    without that layer (built without a C compiler, or someone else's) does not. All files are
+    closed by then; ending here keeps such an abort from turning a finished run into a failed
+    command.
     """
     import os
 

@@ -56,10 +56,10 @@ def ecospy():
         pytest.skip(str(error))
 
 
-# pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
-# while tearing down, after the session has finished and reported (see
-# fmi_harness.module_command). The test session therefore ends without interpreter teardown,
-# with pytest's own exit status.
+# pythonfmu 0.7's library writes into a freed block at exit, and glibc then aborts now and then
+# (see fmi_harness.module_command; the project's FMUs prevent it, tests/test_fmpy_exits.py, but
+# the tests also load pythonfmu FMUs without the status layer). The test session therefore ends
+# without interpreter teardown, with pytest's own exit status.
 _session_status: list[int] = []
 
 

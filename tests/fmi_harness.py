@@ -216,11 +216,12 @@ def started(fmu, parameters: dict | None = None, start_time: float = 0.0) -> FMU
     instance.initialize(start_time, parameters)
     return instance
 
-# pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
-# while it tears down, after the work is done and the output written ("corrupted double-linked
-# list", exit status -6; a few processes in a hundred here, never reproducible on demand). The
-# processes that tests start therefore end without interpreter teardown: what they are tested
-# for has already happened, and an abort in teardown must not masquerade as a failed test.
+# pythonfmu 0.7's library writes into a block it has freed when a process exits, and glibc then
+# aborts now and then, after the work is done and the output written ("corrupted double-linked
+# list", exit status -6). The project's FMUs prevent it (fmus/status_layer.c, release_at_exit;
+# tests/test_fmpy_exits.py); pythonfmu FMUs without that layer, which some tests build, do not.
+# The processes that tests start therefore end without interpreter teardown: what they are
+# tested for has already happened, and an abort in teardown must not masquerade as a failed test.
 _WITHOUT_TEARDOWN = (
     "import os, runpy, sys\n"
     "sys.argv = sys.argv[1:]\n"

@@ -18,7 +18,6 @@ import os
 import re
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -30,8 +29,6 @@ README = ROOT / "README.md"
 # files the README says stand for the reader's own: a line naming one is not run
 PLACEHOLDERS = ("MyBaseline.fmu", "build/foreign_msd/")  # the latter: built by a python line
 SHELL_OPERATORS = {"&&", "||", "|", ";", ">", ">>", "<", "&"}
-# glibc's words when pythonfmu 0.7's heap corruption aborts fmpy at exit (README, Known issues)
-HEAP_ABORT = re.compile(r"corrupted|double free|free\(\)|malloc")
 
 
 def code_lines(text: str) -> list[str]:
@@ -115,18 +112,11 @@ def _environment() -> dict[str, str]:
     return {**os.environ, "PATH": bin_dir + os.pathsep + os.environ.get("PATH", "")}
 
 
-def _exited_cleanly(done: subprocess.CompletedProcess, hosts_fmus: bool) -> bool:
-    """Exit status 0; for a plain Python process that hosted pythonfmu FMUs (fmpy, a script)
-    also the abort at interpreter teardown that the README lists under Known issues."""
-    return done.returncode == 0 or (hosts_fmus and done.returncode == -signal.SIGABRT
-                                    and bool(HEAP_ABORT.search(done.stderr)))
-
-
 def _problems(argv: list[str], done: subprocess.CompletedProcess, folder: Path,
               top_before: set[str]) -> list[str]:
     """What is wrong with one example's run (empty: nothing)."""
     problems = []
-    if not _exited_cleanly(done, hosts_fmus=argv[0] == "fmpy"):
+    if done.returncode != 0:
         problems.append(f"exit status {done.returncode}")
     if "Traceback" in done.stderr:
         problems.append("a traceback")
@@ -179,7 +169,7 @@ def test_readme_python_api_example_runs(checkout):
     top_before = set(os.listdir(checkout))
     done = subprocess.run([sys.executable, "-c", example], cwd=checkout, env=_environment(),
                           capture_output=True, text=True, timeout=300)
-    assert _exited_cleanly(done, hosts_fmus=True), done.stderr
+    assert done.returncode == 0, done.stderr
     assert set(os.listdir(checkout)) - top_before <= {"results"}
     out = re.search(r'out_dir="([^"]+)"', example).group(1)
     metrics = json.loads((checkout / out / "metrics.json").read_text())
@@ -198,7 +188,7 @@ def test_readme_prepared_system_example_runs(checkout):
     assert "prepare_system" in example
     done = subprocess.run([sys.executable, "-c", example], cwd=checkout, env=_environment(),
                           capture_output=True, text=True, timeout=300)
-    assert _exited_cleanly(done, hosts_fmus=False), done.stderr
+    assert done.returncode == 0, done.stderr
     rows = [line.split() for line in done.stdout.splitlines()]
     assert [float(r[0]) for r in rows] == [1.0, 0.5, 0.1]
     errors = [float(r[1]) for r in rows]
