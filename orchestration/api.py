@@ -473,6 +473,8 @@ COMPARED = {"proposed": "paper", "baseline": "baseline"}
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                     stop_time: float = STOP_TIME, step: float | None = None,
+                    output_interval: float | None = OUTPUT_INTERVAL,
+                    profile_interval: float | None = PROFILE_INTERVAL,
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
                     set_baseline: dict | list | None = None, progress: bool = False,
                     overwrite: bool = False, wait_for_lock: bool = False,
@@ -480,7 +482,8 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
                     blocks: str = BLOCKS) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
     each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
-    comparison.json. ``set`` applies
+    comparison.json; ``step``, ``output_interval`` and ``profile_interval`` as in
+    :func:`simulate_system`, for both sides. ``set`` applies
     to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
     ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
     :func:`simulate_system` (``overwrite``, ``wait_for_lock``), and both runs judged by the
@@ -498,7 +501,9 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
         for label, name in COMPARED.items():
             sub = Path(out_dir) / label if out_dir is not None else None
             reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
-                                             step=step, set=common + per_side[label],
+                                             step=step, output_interval=output_interval,
+                                             profile_interval=profile_interval,
+                                             set=common + per_side[label],
                                              out_dir=sub, progress=progress,
                                              overwrite=overwrite, wait_for_lock=wait_for_lock,
                                              envelope=envelope, figure_format=figure_format,

@@ -162,7 +162,8 @@ def _cmd_run(args) -> int:
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=(OUTPUT_INTERVAL if args.output_interval is None
                              else args.output_interval),
-            profile_interval=args.profile_interval,
+            profile_interval=(PROFILE_INTERVAL if args.profile_interval is None
+                              else args.profile_interval),
             ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
@@ -213,7 +214,12 @@ def _cmd_compare(args) -> int:
     out = args.out or Path("results") / "compare"
     try:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step, set=args.set, set_proposed=args.set_proposed,
+                                  step=args.step,
+                                  output_interval=getattr(args, "output_interval", None)
+                                  or OUTPUT_INTERVAL,
+                                  profile_interval=getattr(args, "profile_interval", None)
+                                  or PROFILE_INTERVAL,
+                                  set=args.set, set_proposed=args.set_proposed,
                                   set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None,
@@ -329,7 +335,7 @@ def _add_run_parser(sub) -> None:
     run.add_argument("--output-interval", type=float, default=None,
                      help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g}; for a "
                           "system file whose step does not divide it, every step)")
-    run.add_argument("--profile-interval", type=float, default=PROFILE_INTERVAL,
+    run.add_argument("--profile-interval", type=float, default=None,
                      help=f"interval of the gamma/alpha profile recording [s] (default "
                           f"{PROFILE_INTERVAL:g}; only systems with the arm have profiles)")
     from . import algorithm
@@ -437,36 +443,66 @@ def _bad_time(args) -> str | None:
         value = getattr(args, option, None)
         if value is not None and not (math.isfinite(value) and value > 0):
             return f"--{option.replace('_', '-')} {value!r}: must be a finite time > 0 s"
-    return _not_whole_steps(args)
+    return None
 
 
-def _not_whole_steps(args) -> str | None:
-    """The first of --stop-time, --output-interval, --profile-interval that is not a whole
-    number of --step steps, as a message in the options' names; else None. The stop time and
-    the profile interval are checked here for the built-in systems only: they start at 0 s and
-    have the arm's profiles, a system file may not (the master checks them then); without
-    --step, a built-in system's step is the default one, a system file's is its own."""
+#: the lengths of a run that must be whole numbers of steps, and their defaults (those of
+#: ``run`` and ``compare`` with a built-in system follow --step when not given)
+_LENGTH_DEFAULTS = {"stop_time": STOP_TIME, "output_interval": OUTPUT_INTERVAL,
+                    "profile_interval": PROFILE_INTERVAL}
+
+
+def _fit_to_step(args) -> str | None:
+    """The stop time and the recording intervals on the grid of the step, or a message.
+
+    Those given must be whole numbers of steps: else one message naming each that is not, with
+    the values next to it that are, and the steps near --step that divide them all. Those not
+    given, for ``run`` and ``compare`` of a built-in system, follow the step: set in ``args`` to
+    the whole number of steps nearest their defaults, said once on stderr (not with --quiet).
+    The stop time and the profile interval are fitted here for the built-in systems only: they
+    start at 0 s and have the arm's profiles, a system file may not (the master checks them
+    then); without --step, a built-in system's step is the default one, a system file's is its
+    own."""
     from .systems import BUILTIN
-    from .timegrid import step_count
+    from .timegrid import divides, nearest_whole_steps, steps_dividing, whole_steps_around
 
     builtin = args.command == "compare" or str(getattr(args, "system", "")) in BUILTIN
     step = getattr(args, "step", None)
-    if step is None and builtin:
-        step = STEP
-    if step is None:
+    if step is None and not builtin:
         return None
-    options = ("stop_time",) * builtin + ("output_interval",) + ("profile_interval",) * builtin
-    for option in options:
-        value = getattr(args, option, None)
-        if value is None and option == "output_interval" and builtin and hasattr(args, option):
-            value = OUTPUT_INTERVAL  # the default, whole steps for the built-in systems
-        if value is None:
+    given_step = step is not None
+    step = STEP if step is None else step
+    names = tuple(_LENGTH_DEFAULTS) if builtin else ("output_interval",)
+    given = {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
+    follows = args.command in ("run", "compare") and builtin
+    off = [name for name, value in given.items() if not divides(value, step)]
+    if off:
+        option = lambda name: f"--{name.replace('_', '-')}"  # noqa: E731
+        step_text = f"--step {step:g} s" + ("" if given_step else " (the default)")
+        listed = " and ".join(f"{option(n)} {given[n]:g} s" for n in off)
+        nearby = " and ".join(f"{option(n)} " + " or ".join(f"{v:g}" for v in
+                                                            whole_steps_around(given[n], step))
+                              for n in off)
+        steps = steps_dividing(list(given.values()), step)
+        alternative = (f", or --step {' or '.join(f'{s:g}' for s in steps)} with "
+                       f"{'them' if len(given) > 1 else 'it'}") if steps else ""
+        return (f"{step_text} does not divide {listed} (each must be a whole number of "
+                f"steps): {nearby} would work with it{alternative}")
+    if not follows:
+        return None
+    moved = {}
+    for name in names:
+        if name in given:
             continue
-        try:
-            step_count(option, value, step)
-        except ValueError:
-            return (f"--{option.replace('_', '-')} {value!r} s is not a whole number of "
-                    f"--step {step!r} s steps")
+        default = _LENGTH_DEFAULTS[name]
+        if not divides(default, step):
+            moved[name] = (default, nearest_whole_steps(default, step))
+            setattr(args, name, moved[name][1])
+    if moved and not getattr(args, "quiet", False):
+        print(f"note: --step {step:g} s: " + ", ".join(
+            f"{name.replace('_', ' ')} {new:g} s (default {old:g} s)"
+            for name, (old, new) in moved.items())
+            + ", the whole numbers of steps nearest the defaults", file=sys.stderr)
     return None
 
 
@@ -503,11 +539,13 @@ def main(argv: list[str] | None = None) -> int:
     terminate_as_interrupt()  # SIGTERM (a scheduler, timeout, docker stop) stops as Ctrl-C does
     args = make_parser().parse_args(argv)
     _one_line_warnings()
-    if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
-        args.stop_time = None if args.command == "run" else STOP_TIME
-    if args.command in ("run", "compare", "ssp", "container") and _bad_time(args):
-        print(f"error: {args.command}: {_bad_time(args)}", file=sys.stderr)
-        return 2
+    if args.command in ("run", "compare", "ssp", "container"):
+        problem = _bad_time(args) or _fit_to_step(args)
+        if problem:
+            print(f"error: {args.command}: {problem}", file=sys.stderr)
+            return 2
+    if getattr(args, "stop_time", None) is None and args.command == "compare":
+        args.stop_time = STOP_TIME
     try:
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)

@@ -70,14 +70,15 @@ CASES = {
                       "--stop-time inf: must be a finite time > 0 s", True),
     "step-zero": (_run("--step", "0"), 2, "--step 0.0: must be a finite time > 0 s", True),
     "stop-time-not-whole-steps": (["run", "paper", "--stop-time", "0.0205", "--out", "{out}"], 2,
-                                  "--stop-time 0.0205 s is not a whole number of --step 0.001 s "
-                                  "steps", True),
+                                  "--step 0.001 s (the default) does not divide --stop-time "
+                                  "0.0205 s (each must be a whole number of steps): --stop-time "
+                                  "0.02 or 0.021 would work with it", True),
     "compare-stop-time-not-whole-steps": (["compare", "--stop-time", "0.0205", "--out", "{out}"],
-                                          2, "--stop-time 0.0205 s is not a whole number of "
-                                             "--step 0.001 s steps", True),
+                                          2, "does not divide --stop-time 0.0205 s", True),
     "output-interval-not-whole-steps": (_run("--output-interval", "0.0015"), 2,
-                                        "--output-interval 0.0015 s is not a whole number of "
-                                        "--step 0.001 s steps", True),
+                                        "does not divide --output-interval 0.0015 s (each must "
+                                        "be a whole number of steps): --output-interval 0.001 or "
+                                        "0.002 would work with it", True),
     "output-interval-nan": (_run("--output-interval", "nan"), 2,
                             "--output-interval nan: must be a finite time > 0 s", True),
     "unknown-system": (["run", "papr", "--stop-time", "0.02", "--out", "{out}"], 2,

@@ -12,7 +12,8 @@ import pytest
 
 from orchestration import simulate
 from orchestration.ssp import Component, SystemDescription
-from orchestration.timegrid import MULTIPLE_RTOL, step_count
+from orchestration.timegrid import (MULTIPLE_RTOL, divides, nearest_whole_steps, step_count,
+                                    steps_dividing, whole_steps_around)
 
 
 @pytest.mark.parametrize("end, step, start, steps", [
@@ -69,3 +70,28 @@ def test_the_profile_interval_is_refused_off_the_grid_where_there_are_profiles(f
     with pytest.raises(ValueError, match="^profile_interval = .* multiple of the communication"):
         simulate(builtin_system("free", fmu_dir), stop_time=0.01, step=1e-3,
                  profile_interval=2.5e-3)
+
+
+@pytest.mark.parametrize("length, step, nearest, around", [
+    (0.01, 0.003, 0.009, [0.009, 0.012]),   # 3.33 steps
+    (0.05, 0.003, 0.051, [0.048, 0.051]),   # 16.67 steps
+    (10.0, 0.003, 9.999, [9.999, 10.002]),  # 3333.33 steps
+    (0.01, 0.004, 0.008, [0.008, 0.012]),   # 2.5 steps: round half to even, 2
+    (0.001, 0.003, 0.003, [0.003]),         # shorter than a step: one step
+])
+def test_the_whole_numbers_of_steps_near_a_length(length, step, nearest, around):
+    """Written down by hand; each is printed as typed (3 x 0.003 is 0.009, not 0.009000...1)."""
+    assert nearest_whole_steps(length, step) == nearest
+    assert whole_steps_around(length, step) == around
+    assert all(divides(value, step) for value in [nearest, *around])
+    assert not divides(length, step)
+
+
+@pytest.mark.parametrize("lengths, step, steps", [
+    ([10.0, 0.01], 0.003, [0.0025, 0.005]),   # 4000 and 4, 2000 and 2 steps
+    ([0.0125], 0.001, [0.000625, 0.00125]),   # 20 and 10 steps
+    ([10.0, 0.0123], 0.001, [0.0001]),        # nothing above 1 ms divides both
+])
+def test_the_steps_near_a_step_that_divide_every_length(lengths, step, steps):
+    assert steps_dividing(lengths, step) == steps
+    assert all(divides(length, s) for s in steps for length in lengths)
