@@ -1,4 +1,4 @@
-"""One --step change, one command (issue 25, item 5).
+"""One --step change, one command.
 
 The stop time and the recording intervals must be whole numbers of steps. Those the user did
 not set follow --step (the whole number of steps nearest each default, said once); those set
