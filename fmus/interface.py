@@ -5,6 +5,13 @@ name to name. Every adapter of the project declares its interface variables from
 and the physics cores order their measurement vectors by them. Plain data: no FMI in here.
 """
 
+import math
+
+#: the declared minimum of a parameter that must be > 0: the smallest positive double. FMI's
+#: min is inclusive; for a double, x >= ABOVE_ZERO is exactly x > 0, so a master that checks
+#: the declared range refuses 0 as the block does (shown as "> 0" by the orchestration)
+ABOVE_ZERO: float = math.nextafter(0.0, 1.0)
+
 #: (name, unit, description) of the plant's boundary measurements, in ArmModel order
 MEASUREMENTS = (
     ("theta", "rad", "hub angle theta(t)"),

@@ -10,6 +10,10 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 #: variabilities of a parameter that can be given a value before initialization
 SETTABLE_VARIABILITIES = ("fixed", "tunable")
 
+#: a declared min of the smallest positive double is the open bound > 0 (FMI's min is
+#: inclusive; for a double, x >= it is exactly x > 0): shown as "> 0"
+ABOVE_ZERO = math.nextafter(0.0, 1.0)
+
 
 def model_parameters(md: ModelDescription) -> dict[str, ScalarVariable]:
     """name -> variable of every parameter (causality "parameter", variability fixed or
@@ -60,14 +64,17 @@ def declared_unit(variable: ScalarVariable) -> str | None:
 
 
 def range_text(variable: ScalarVariable) -> str:
-    """The declared range as text, e.g. "M >= 0 kg", "0 <= n_cells <= 4000"; "" when none."""
+    """The declared range as text, e.g. "M > 0 kg" (a min of :data:`ABOVE_ZERO`), "c >= 0",
+    "0 <= n_cells <= 4000"; "" when none."""
     low, high = declared_range(variable)
     unit = declared_unit(variable)
     unit = f" {unit}" if unit and unit != "1" else ""
+    below = "<" if low == ABOVE_ZERO else "<="
+    low = 0.0 if low == ABOVE_ZERO else low
     if low is not None and high is not None:
-        return f"{low:g} <= {variable.name} <= {high:g}{unit}"
+        return f"{low:g} {below} {variable.name} <= {high:g}{unit}"
     if low is not None:
-        return f"{variable.name} >= {low:g}{unit}"
+        return f"{variable.name} {'>' if below == '<' else '>='} {low:g}{unit}"
     if high is not None:
         return f"{variable.name} <= {high:g}{unit}"
     return ""

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .defaults import FMU_DIR
-from .model_parameters import declared_range, declared_unit, start_value
+from .model_parameters import ABOVE_ZERO, declared_range, declared_unit, start_value
 from .suggest import suggestion
 from .systems import BUILTIN
 
@@ -203,13 +203,15 @@ def format_value(value) -> str:
 
 
 def format_range(low, high) -> str:
-    """'[a, b]', '>= a', '<= b' or '' (unbounded)."""
+    """'[a, b]', '>= a', '<= b', '> 0' or '(0, b]' (a min of ABOVE_ZERO), or '' (unbounded)."""
     if low is None and high is None:
         return ""
     if high is None:
-        return f">= {format_value(low)}"
+        return "> 0" if low == ABOVE_ZERO else f">= {format_value(low)}"
     if low is None:
         return f"<= {format_value(high)}"
+    if low == ABOVE_ZERO:
+        return f"(0, {format_value(high)}]"
     return f"[{format_value(low)}, {format_value(high)}]"
 
 

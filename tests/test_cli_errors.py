@@ -54,15 +54,22 @@ def _sweep(name, *argv):
 CASES = {
     # a parameter value outside the range the block declares: refused before the run
     "set-M-negative": (_run("--set", "plant.M=-1"), 2,
-                       "plant.M = -1 is out of range: TimoshenkoArm declares M >= 0 kg", True),
+                       "plant.M = -1 is out of range: TimoshenkoArm declares M > 0 kg", True),
     "set-effectiveness-2": (_run("--set", "actuator.tip_force_effectiveness=2"), 2,
                             "tip_force_effectiveness = 2 is out of range: FaultyActuator "
-                            "declares 0 <= tip_force_effectiveness <= 1", True),
+                            "declares 0 < tip_force_effectiveness <= 1", True),
+    # the open bound > 0 of what the blocks accept (declared min: the smallest positive double)
+    "set-effectiveness-0": (_run("--set", "actuator.tip_force_effectiveness=0"), 2,
+                            "tip_force_effectiveness = 0 is out of range: FaultyActuator "
+                            "declares 0 < tip_force_effectiveness <= 1", True),
     "set-n_cells-1": (_run("--set", "plant.n_cells=1"), 2,
                       "plant.n_cells = 1 is out of range: TimoshenkoArm declares "
                       "2 <= n_cells <= 4000", True),
-    # inside the declared range (min 0) but refused by the block: a failed run
-    "set-M-zero": (_run("--set", "plant.M=0"), 1, "FAILED: block 'plant' (TimoshenkoArm", True),
+    "set-M-zero": (_run("--set", "plant.M=0"), 2,
+                   "plant.M = 0 is out of range: TimoshenkoArm declares M > 0 kg", True),
+    # inside every declared range but refused by the block (A_r > A_l): a failed run
+    "set-crossings-crossed": (_run("--set", "actuator.tip_force_right_crossing=-0.5"), 1,
+                              "FAILED: block 'actuator' (FaultyActuator", True),
     "set-unknown-component": (_run("--set", "plnt.M=2"), 2,
                               "no component 'plnt' in the system; did you mean 'plant'? "
                               "components: actuator, controller, plant", True),

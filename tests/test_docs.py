@@ -67,9 +67,12 @@ def _range(low, high) -> str:
         return ""
     literal = lambda x: "true" if x is True else "false" if x is False else (  # noqa: E731
         repr(x)[:-2] if isinstance(x, float) and repr(x).endswith(".0") else repr(x))
+    above_zero = low == math.nextafter(0.0, 1.0)  # the declared open bound > 0
     if high is None:
-        return f">= {literal(low)}"
-    return f"<= {literal(high)}" if low is None else f"[{literal(low)}, {literal(high)}]"
+        return "> 0" if above_zero else f">= {literal(low)}"
+    if low is None:
+        return f"<= {literal(high)}"
+    return f"(0, {literal(high)}]" if above_zero else f"[{literal(low)}, {literal(high)}]"
 
 
 def test_model_md_parameter_tables_agree_with_the_built_fmus(fmu_dir, variables, tmp_path):

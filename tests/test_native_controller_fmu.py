@@ -14,6 +14,7 @@ the interface.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 
 import numpy as np
@@ -162,34 +163,36 @@ def test_default_parameters_bit_identical(native_dir, fmu_dir, identifier):
 
 
 # ------------------------------------------------------------------ what the core refuses
-CORE_RULES = [   # (block, parameter, value, the allowed text of the Python core)
-    ("AdaptiveFTCC", "omega", 0.0, "must be > 0 (allowed range (0, inf))"),
-    ("AdaptiveFTCC", "EI", 0.0, "must be > 0 (allowed range (0, inf))"),
-    ("AdaptiveFTCC", "arm_length", 0.0, "must be > 0 (allowed range (0, inf))"),
-    ("BaselineControllerC", "K", 0.0, "must be > 0 (allowed range (0, inf))"),
-    ("BaselineControllerC", "I_h", 0.0, "must be > 0 (allowed range (0, inf))"),
+CORE_RULES = [   # (block, parameter, value)
+    ("AdaptiveFTCC", "omega", 0.0),
+    ("AdaptiveFTCC", "EI", 0.0),
+    ("AdaptiveFTCC", "arm_length", 0.0),
+    ("BaselineControllerC", "K", 0.0),
+    ("BaselineControllerC", "I_h", 0.0),
 ]
 
 
-@pytest.mark.parametrize("identifier, name, value, allowed", CORE_RULES)
+@pytest.mark.parametrize("identifier, name, value", CORE_RULES)
 def test_core_rules_give_fmi2error_naming_the_parameter(native_dir, fmu_dir, identifier, name,
-                                                        value, allowed):
-    """A design value of 0 passes the declared min = 0 but not the core's > 0: fmi2Error at
-    fmi2ExitInitializationMode, logged with the call, the parameter, its value and the allowed
-    range, as the Python twin's message says it."""
+                                                        value):
+    """A design value of 0 is outside the declared open bound > 0 (fmus/interface.py,
+    ABOVE_ZERO) as the core's rule says: fmi2Error at fmi2ExitInitializationMode, logged with
+    the call, the parameter, its value and the allowed range, in both twins (the C layer's
+    declared-range check speaks first, the core's own > 0 stays behind it)."""
     c_fmu, py_fmu = _pair(native_dir, fmu_dir, identifier)
-    expected = f"invalid parameter: {name} = {value!r} is out of range: {allowed}"
+    expected = re.compile(rf"invalid parameter: {re.escape(name)} = 0(\.0)? is out of range: "
+                          r"must be > 0 \(")
     with FMUInstance(c_fmu) as instance:
         with pytest.raises(FMICallException) as raised:
             instance.initialize(0.0, {name: value})
         assert raised.value.status == STATUS_ERROR
-        assert any("fmi2ExitInitializationMode" in text and expected in text
+        assert any("fmi2ExitInitializationMode" in text and expected.search(text)
                    for text in instance.errors()), instance.errors()
-    with FMUInstance(py_fmu) as twin:   # the Python FMU says the same, at the same call
+    with FMUInstance(py_fmu) as twin:   # the Python FMU says it too, at the same call
         with pytest.raises(FMICallException) as raised:
             twin.initialize(0.0, {name: value})
         assert raised.value.status == STATUS_ERROR
-        assert any(expected in text for text in twin.errors()), twin.errors()
+        assert any(expected.search(text) for text in twin.errors()), twin.errors()
 
 
 STEP_FAILURES = [   # (block, parameters, the steps (t, H) up to the one refused, its message)

@@ -60,15 +60,16 @@ def test_a_percent_sign_in_a_message_arrives_as_it_is(fmu_dir):
 
 
 def test_the_master_names_the_call_the_parameter_and_its_range(fmu_dir, tmp_path):
-    """M = 0 passes the declared min = 0 and the master's checks; the plant refuses it at
-    fmi2ExitInitializationMode, the call that applies it."""
+    """A right crossing below the left one passes every declared range and the master's
+    checks; the actuator refuses it at fmi2ExitInitializationMode, the call that applies it."""
     with pytest.raises(SimulationError) as info:
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=tmp_path, figures=False,
-                        set={"plant.M": 0.0})
+                        set={"actuator.tip_force_right_crossing": -0.5})
     error = info.value
-    assert error.block == "plant" and error.time == 0.0
+    assert error.block == "actuator" and error.time == 0.0
     assert "fmi2ExitInitializationMode failed with status 3 (error)" in str(error)
-    assert "M = 0.0 is out of range: must be > 0 (tip payload mass M [kg])" in str(error)
+    assert ("tip_force_right_crossing = -0.5 must be greater than tip_force_left_crossing = -0.3 "
+            "(backlash crossings A_r > A_l)") in str(error)
 
 
 def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_with_one_warning(tmp_path,

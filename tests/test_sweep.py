@@ -358,21 +358,23 @@ stop_time = 0.5
         assert "SimulationDiverged" in bad["error"] and bad["error_block"]
         assert 0 < bad["error_time_s"] <= 0.5
         assert bad["max_abs_error_last_half_rad"] is None
-    # a value the block refuses at initialization (M = 0 is inside its declared min 0, but the
-    # arm needs M > 0): that point's rows fail, naming it
+    # a value the block refuses at initialization (a right crossing below the left one is
+    # inside every declared range, but the backlash needs A_r > A_l): that point's rows fail,
+    # naming it
     spec = _write(tmp_path, """
 systems = ["paper", "baseline"]
 stop_time = 0.2
 [parameters]
-"plant.M" = [2.0, 0.0]
+"actuator.tip_force_right_crossing" = [0.5, -0.5]
 """, "payload.toml")
     report = run_sweep(spec, tmp_path / "payload", fmu_dir=fmu_dir, workers=2, progress=False)
-    rows = {(r["system"], r["plant.M"]): r for r in read_table(report.table)}
+    rows = {(r["system"], r["actuator.tip_force_right_crossing"]): r
+            for r in read_table(report.table)}
     for system in ("paper", "baseline"):
-        assert rows[(system, 2.0)]["status"] == "ok"
-        refused = rows[(system, 0.0)]
-        assert refused["status"] == "failed" and refused["error_block"] == "plant"
-        assert "M = 0.0 is out of range" in refused["error"]
+        assert rows[(system, 0.5)]["status"] == "ok"
+        refused = rows[(system, -0.5)]
+        assert refused["status"] == "failed" and refused["error_block"] == "actuator"
+        assert "tip_force_right_crossing = -0.5 must be greater than" in refused["error"]
     # failed points count as done; --retry-failed runs them again
     again = run_sweep(spec, tmp_path / "payload", fmu_dir=fmu_dir, progress=False, figures=False)
     assert (again.ok, again.failed, again.skipped) == (0, 0, 4)
@@ -395,7 +397,7 @@ stop_time = 0.2
     ('method = "random"\nsize = 2\nseed = 1\n[parameters]\n'
      '"actuator.tip_force_effectiveness" = { low = 0.5, high = 1.5 }\n',
      "tip_force_effectiveness = 1.5 is out of range: FaultyActuator declares "
-     "0 <= tip_force_effectiveness <= 1"),
+     "0 < tip_force_effectiveness <= 1"),
     ('[set]\n"plant.n_cells" = 1\n[parameters]\n"plant.M" = [1.0]\n',
      "[set] plant.n_cells = 1 is out of range"),
     ('[parameters]\n"plant.n_cells" = [40, 40.5]\n', "n_cells = 40.5: not a valid Integer"),

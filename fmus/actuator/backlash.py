@@ -53,12 +53,12 @@ CHANNEL_NAMES: tuple[str, ...] = _interface.CHANNEL_NAMES
 #: every ChannelParameters field, in the FMU's order (its parameters are <channel>_<field>);
 #: unit None: the channel's unit (fmus/interface.py); the Booleans have none
 PARAMETER_TABLE: dict[str, tuple[str | None, str, float | None, float | None]] = {
-    "slope": ("1", "backlash slope omega of channel {i} (> 0)", 0.0, None),
+    "slope": ("1", "backlash slope omega of channel {i} (> 0)", _interface.ABOVE_ZERO, None),
     "right_crossing": (None, "backlash right crossing A_r{i} (> left crossing)", None, None),
     "left_crossing": (None, "backlash left crossing A_l{i} (< right crossing)", None, None),
     "failure_time": ("s", "failure time t_f of channel {i} (>= 0)", 0.0, None),
     "effectiveness": ("1", "remaining effectiveness varsigma_{i} after the failure, in (0, 1]",
-                      0.0, 1.0),
+                      _interface.ABOVE_ZERO, 1.0),
     "ramp_duration": ("s", "duration of a linear ramp of the effectiveness from 1 to "
                            "varsigma_{i} starting at t_f, not in the paper (0 = the paper's "
                            "jump) (>= 0)", 0.0, None),

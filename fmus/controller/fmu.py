@@ -16,7 +16,7 @@ from dataclasses import asdict
 
 from pythonfmu import Integer
 
-from ..interface import CHANNELS, COMMANDS, MEASUREMENT_NAMES, MEASUREMENTS
+from ..interface import ABOVE_ZERO, CHANNELS, COMMANDS, MEASUREMENT_NAMES, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .laws import AdaptiveFTCLaw, BaselineLaw
 from .parameters import (CHANNEL_TABLE, CHANNEL_UNITS, DERIVATIVE_MODES, DESIGN_TABLE, GAIN_TABLE,
@@ -56,7 +56,7 @@ class _BoundaryControllerSlave(CoSimulationSlave):
         for name in self._design_names:
             unit, text = DESIGN_TABLE[name]
             self.add_parameter(name, getattr(design, name), unit, f"{text} (> 0) [{unit}]",
-                               minimum=0.0)
+                               minimum=ABOVE_ZERO)
         unit, text = THETA_D_ENTRY
         self.add_parameter("theta_d", THETA_D_DEFAULT, unit, f"{text} [{unit}]")
         self.add_parameter("derivative_mode", DERIVATIVE_MODES[0], None,

@@ -18,7 +18,7 @@ from dataclasses import asdict
 import numpy as np
 from pythonfmu import Boolean, Integer
 
-from ..interface import CHANNELS, MEASUREMENTS
+from ..interface import ABOVE_ZERO, CHANNELS, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
 from .arm import (DEFAULT_CELLS, INITIAL_TABLE, MAX_CELLS, PARAMETER_TABLE, ArmInitialState,
                   ArmModel, ArmParameters, PlantCore, paper_disturbances)
@@ -46,7 +46,8 @@ class TimoshenkoArmSlave(CoSimulationSlave):
         super().__init__(**kwargs)
         for name, default in asdict(ArmParameters()).items():
             unit, text = PARAMETER_TABLE[name]
-            self.add_parameter(name, default, unit, f"{text} (> 0) [{unit}]", minimum=0.0)
+            self.add_parameter(name, default, unit, f"{text} (> 0) [{unit}]",
+                               minimum=ABOVE_ZERO)
         self.add_parameter("n_cells", DEFAULT_CELLS, None,
                            "number N of finite-difference cells (structural: changes accuracy "
                            "and cost, not the interface)", minimum=2, maximum=MAX_CELLS,

@@ -216,10 +216,16 @@ static int in_declared_range(const BlockVariable *v, double value, BlockMessage 
 {
     char allowed_range[96];
     BlockNumber low, high, given;
+    /* a min of the smallest positive double is the open bound > 0 (fmus/interface.py) */
+    int above_zero = v->has_min && v->min == nextafter(0.0, 1.0);
     block_number(low, v->min);
     block_number(high, v->max);
-    if (v->has_min && v->has_max)
+    if (v->has_min && v->has_max && above_zero)
+        snprintf(allowed_range, sizeof allowed_range, "in (0, %s]", high);
+    else if (v->has_min && v->has_max)
         snprintf(allowed_range, sizeof allowed_range, "in [%s, %s]", low, high);
+    else if (above_zero)
+        snprintf(allowed_range, sizeof allowed_range, "> 0");
     else if (v->has_min)
         snprintf(allowed_range, sizeof allowed_range, ">= %s", low);
     else if (v->has_max)

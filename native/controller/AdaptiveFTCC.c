@@ -15,7 +15,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "1ff8eafb18d7"
+#define MIRRORS_CODE_DIGEST "4268aaed70c6"
 
 #include "AdaptiveFTCC_description.h"
 #include "ftc_block.h"
