@@ -185,8 +185,9 @@ def _cmd_run(args) -> int:
         full = "the disk is full: " if error.errno == errno.ENOSPC else ""
         print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
         return 1
-    _say_run_notes(report.result)
-    print(format_metrics(report.metrics, f"{report.label}: metrics"))
+    if not args.quiet:  # --quiet: the folder alone (the notes and metrics are in metrics.json)
+        _say_run_notes(report.result)
+        print(format_metrics(report.metrics, f"{report.label}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0
 
@@ -229,9 +230,10 @@ def _cmd_compare(args) -> int:
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    for side, report in reports.items():
-        print(f"{side}: {report.label}")
-    print(format_comparison({label: r.metrics for label, r in reports.items()}))
+    if not args.quiet:  # --quiet: the folder alone (the table is comparison.json)
+        for side, report in reports.items():
+            print(f"{side}: {report.label}")
+        print(format_comparison({label: r.metrics for label, r in reports.items()}))
     print(f"figures and metrics in {out}/ (comparison.{args.figure_format}, comparison.json)")
     return 0
 
@@ -249,7 +251,8 @@ def _add_run_options(parser, with_system=True):
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
     parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
@@ -278,12 +281,49 @@ def add_sandbox_options(parser) -> None:
                         help="at most this many MB extracted from an .ssp (default 300)")
 
 
+#: the distributions whose versions --version prints after the project's (what a run depends on)
+_VERSIONED = ("fmpy", "pythonfmu", "numpy", "scipy")
+
+
+def version_text() -> str:
+    """``timoshenko-cosim 0.1.0 (Python 3.11.7, fmpy 0.3.32, ...)``: the installed distribution's
+    version (pyproject.toml's) and those of Python and :data:`_VERSIONED`."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    own = installed("timoshenko-cosim")
+    if own == "not installed":
+        own = "(not installed: pip install -e .)"
+    return (f"timoshenko-cosim {own} (Python {platform.python_version()}, "
+            + ", ".join(f"{name} {installed(name)}" for name in _VERSIONED) + ")")
+
+
+class _VersionAction(argparse.Action):
+    """--version: :func:`version_text` (looked up only when asked), then exit 0."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The command line: one subcommand per step of the work, in the order --help lists them."""
     parser = argparse.ArgumentParser(
         prog="timoshenko-cosim",
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
                     "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the version (and those of Python, fmpy, pythonfmu, numpy, "
+                             "scipy) and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for add_parser in (_add_build_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
                        _add_compare_parser, _add_params_parser, _add_sweep_parser,

@@ -243,7 +243,8 @@ def add_arguments(parser) -> None:
     from .fmudir import FMU_DIR_HELP
 
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
-    parser.add_argument("--quiet", action="store_true", help="no progress")
+    parser.add_argument("--quiet", action="store_true",
+                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files of the names reproduce writes (report.md, the "
                              "figures; the run files in the run folders) that no run of this "
@@ -277,7 +278,8 @@ def command(args) -> int:
     except OSError as error:
         print(f"\nFAILED: writing into {args.out} failed: {error}", file=sys.stderr)
         return 1
-    print(done.report.read_text())
+    if not args.quiet:  # --quiet: the folder alone (the report is report.md)
+        print(done.report.read_text())
     print(f"figures, report.md and the runs in {done.out_dir}/")
     return 0
 

@@ -13,7 +13,7 @@ from orchestration.ssp import read_system
 
 def test_cli_run_and_errors(fmu_dir, tmp_path):
     command = [sys.executable, "-m", "orchestration.cli", "run", "paper", "--fmu-dir", str(fmu_dir),
-               "--stop-time", "0.2", "--out", str(tmp_path / "run"), "--no-figures", "--quiet",
+               "--stop-time", "0.2", "--out", str(tmp_path / "run"), "--no-figures",
                "--set", "controller.k=25", "--set", "plant.paper_disturbances=false"]
     done = subprocess.run(command, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

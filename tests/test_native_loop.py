@@ -230,7 +230,7 @@ def test_label_and_metrics_say_which_blocks_ran(native_dir, tmp_path):
                f"controller={native_dir / 'AdaptiveFTC.fmu'}"]
     done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", "paper", "--blocks",
                            "native", *[a for r in replace for a in ("--replace", r)],
-                           "--fmu-dir", str(native_dir), "--stop-time", "0.1", "--quiet",
+                           "--fmu-dir", str(native_dir), "--stop-time", "0.1",
                            "--no-figures", "--out", str(out)], cwd=ROOT, capture_output=True,
                           text=True)
     assert done.returncode == 0, done.stderr

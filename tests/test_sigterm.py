@@ -169,7 +169,8 @@ def test_sigterm_stops_a_sweep_which_then_resumes(fmu_dir, tmp_path, whole_group
     header, *done_rows = _whole_rows(out / "results.csv")
     assert 1 <= len(done_rows) < len(values)
     assert json.loads((out / "sweep.json").read_text())["remaining"] == len(values) - len(done_rows)
-    again = subprocess.run(module_command("orchestration.cli", *arguments), cwd=ROOT,
+    again = subprocess.run(module_command("orchestration.cli",  # its summary: no --quiet
+                                          *[a for a in arguments if a != "--quiet"]), cwd=ROOT,
                            env=private_env(tmp_path), capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     header, *rows = _whole_rows(out / "results.csv")

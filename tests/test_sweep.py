@@ -333,7 +333,8 @@ def test_ctrl_c_then_rerun_completes_the_table(grid_sweep, fmu_dir, tmp_path):
     assert process.returncode == 130, stderr.decode()
     done = len(_table(table))
     assert 1 <= done < 4
-    rerun = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    rerun = subprocess.run([a for a in command if a != "--quiet"], cwd=ROOT,  # its summary
+                           capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     assert f"{4 - done} ok, 0 failed, 0 diverged, {done} already done" in rerun.stdout
     assert _table(table) == _table(full.table)

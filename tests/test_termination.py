@@ -65,7 +65,7 @@ def test_metrics_json_and_the_cli_say_who_ended_it_and_when(fmu, tmp_path):
     out = tmp_path / "out"
     done = subprocess.run(
         [sys.executable, "-m", "orchestration.cli", "run", str(ssd), "--stop-time", "0.1",
-         "--step", "0.01", "--output-interval", "0.01", "--no-figures", "--quiet",
+         "--step", "0.01", "--output-interval", "0.01", "--no-figures",
          "--out", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "a asked to end the simulation" in done.stdout and "t = 0.03 s" in done.stdout

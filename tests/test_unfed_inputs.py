@@ -74,7 +74,7 @@ def test_cli_says_it_once_on_stdout(fmu, tmp_path):
     ssd = write_ssd(T.system(local, ("a",)), tmp_path / "lone.ssd")
     done = subprocess.run(
         [sys.executable, "-m", "orchestration.cli", "run", str(ssd), "--stop-time", "0.02",
-         "--step", "0.01", "--output-interval", "0.01", "--no-figures", "--quiet",
+         "--step", "0.01", "--output-interval", "0.01", "--no-figures",
          "--out", str(tmp_path / "out")], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stdout.splitlines() if "start value" in line]

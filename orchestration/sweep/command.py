@@ -39,7 +39,8 @@ def add_arguments(parser) -> None:
                         help="only redraw the figure(s) from the existing table")
     parser.add_argument("--dry-run", action="store_true",
                         help="list the points and how many are already done; run nothing")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
     add_wait_option(parser)
     add_figure_format_option(parser)
 
@@ -99,6 +100,11 @@ def command(args) -> int:
         print(f"\n{stopped}: the finished runs are in the table; rerun the same command to "
               "resume", file=sys.stderr)
         return status
+    if args.quiet:  # the folder alone, and the summary (on stderr) when points failed
+        if report.failed or report.diverged or not report.complete:
+            print(format_summary(report), file=sys.stderr)
+        print(f"table and figures in {out}/")
+        return 0 if report.complete else 1
     print(format_summary(report))
     for path in report.figures:
         print(f"figure: {path}")
