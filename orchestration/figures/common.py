@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from ..atomic import atomic_path
 from ..metrics import find_column
@@ -81,15 +82,68 @@ def _new_figure(**kwargs) -> Figure:
     return figure
 
 
+#: the margin a title keeps from the figure's edges, as a share of the figure's width
+TITLE_MARGIN = 0.03
+
+
+def _room(text, renderer, box) -> float:
+    """The width [px] ``text`` can take where it is anchored (centred, left or right) and stay
+    :data:`TITLE_MARGIN` inside the figure's box."""
+    extent = text.get_window_extent(renderer)
+    margin = TITLE_MARGIN * box.width
+    align = text.get_horizontalalignment()
+    if align == "left":
+        return box.x1 - margin - extent.x0
+    if align == "right":
+        return extent.x1 - box.x0 - margin
+    centre = 0.5 * (extent.x0 + extent.x1)
+    return 2.0 * (min(centre - box.x0, box.x1 - centre) - margin)
+
+
+def fit_titles(figure: Figure) -> bool:
+    """Wrap each title of ``figure`` (its suptitle, the axes' titles) that does not fit inside
+    the figure where it is anchored at spaces, into as few lines as fit (a run label with many
+    overrides is long: a title wider than the figure is clipped at its edges). True when one
+    was wrapped (the figure must then be laid out again)."""
+    import textwrap
+
+    renderer = figure.canvas.get_renderer()
+    texts = [figure._suptitle] + [t for ax in figure.axes
+                                  for t in (ax.title, ax._left_title, ax._right_title)]
+    wrapped = False
+    for text in texts:
+        if text is None or not text.get_text():
+            continue
+        limit = _room(text, renderer, figure.bbox)
+        width = text.get_window_extent(renderer).width
+        if width <= limit:
+            continue
+        original = text.get_text()
+        longest = max(len(line) for line in original.splitlines())
+        columns = max(8, int(longest * limit / width))  # a first guess, narrowed until it fits
+        while True:
+            text.set_text("\n".join(textwrap.fill(line, columns, break_on_hyphens=False)
+                                    for line in original.splitlines()))
+            if text.get_window_extent(renderer).width <= limit or columns <= 8:
+                break
+            columns -= max(1, columns // 20)
+        wrapped = True
+    return wrapped
+
+
 def _save(figure: Figure, path: Path, tight: bool = False) -> Path:
     """Write the figure in the format of the path's suffix (png, pdf, svg) and free it. 2-D
-    figures are laid out by ``tight_layout`` already; ``tight`` (a second draw) crops the 3-D
-    ones, whose labels stick out of the axes box."""
+    figures are laid out by ``tight_layout`` already (again when a title had to be wrapped,
+    :func:`fit_titles`); ``tight`` (a second draw) crops the 3-D ones, whose labels stick out
+    of the axes box."""
     path = Path(path)
     suffix = path.suffix.lstrip(".").lower()
     if suffix not in FIGURE_FORMATS:
         raise ValueError(f"figure file {path}: format {suffix!r} is not one of "
                          f"{', '.join(FIGURE_FORMATS)}")
+    if fit_titles(figure) and not tight and not isinstance(figure.get_layout_engine(),
+                                                           ConstrainedLayoutEngine):
+        figure.tight_layout()  # room for the lines the wrapped titles took (constrained: drawn)
     try:
         with atomic_path(path) as partial:  # whole or not at all (a full disk, Ctrl-C)
             figure.savefig(partial, format=suffix, dpi=DPI,
