@@ -586,11 +586,17 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     if getattr(args, "stop_time", None) is None and args.command == "compare":
         args.stop_time = STOP_TIME
-    try:
+    from . import fmudir
+
+    announcing = fmudir.announce_builds
+    fmudir.announce_builds = announcing and not getattr(args, "quiet", False)  # --quiet: nor
+    try:                                                     # the FMUs built on the way
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)
         print(f"\n{_stopped_by()}", file=sys.stderr)
         return _interrupted_status()
+    finally:
+        fmudir.announce_builds = announcing
 
 
 def entry_point() -> None:

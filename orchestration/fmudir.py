@@ -66,6 +66,10 @@ def newest_source_time() -> float:
     return max((p.stat().st_mtime for p in SOURCES.rglob("*.py")), default=0.0)
 
 
+#: whether ensure_fmus says what it builds (the command line's --quiet turns it off: errors only)
+announce_builds: bool = True
+
+
 def ensure_fmus(fmu_dir: Path | str, identifiers=None) -> Path:
     """Make ``fmu_dir`` hold the project's FMUs (``identifiers``: default every built-in
     system's): build the missing ones and rebuild the project's own builds older than the
@@ -92,9 +96,11 @@ def ensure_fmus(fmu_dir: Path | str, identifiers=None) -> Path:
     if missing or stale:
         why = ", ".join([*(f"{i} (missing)" for i in missing),
                          *(f"{i} (older than the sources)" for i in stale)])
-        print(f"building into {fmu_dir}: {why} ...", file=sys.stderr)
+        if announce_builds:
+            print(f"building into {fmu_dir}: {why} ...", file=sys.stderr)
         subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out",
-                        str(fmu_dir), *missing, *stale], check=True)
+                        str(fmu_dir), *missing, *stale], check=True,
+                       stdout=None if announce_builds else subprocess.DEVNULL)
     return fmu_dir
 
 

@@ -46,3 +46,15 @@ def test_compare_quiet_prints_the_folder_alone(fmu_dir, tmp_path, capsys):
     assert status == 0, printed.err
     assert printed.err == ""
     assert printed.out == f"figures and metrics in {out}/ (comparison.png, comparison.json)\n"
+
+
+def test_run_quiet_builds_missing_fmus_without_a_word(tmp_path, capfd):
+    """The FMUs a run builds on the way (here into an empty folder, in a subprocess: capfd
+    sees its output too) are not announced under --quiet."""
+    out = tmp_path / "run"
+    status = main(["run", "free", "--stop-time", "0.01", "--no-figures", "--quiet",
+                   "--fmu-dir", str(tmp_path / "fmus"), "--out", str(out)])
+    printed = capfd.readouterr()
+    assert status == 0, printed.err
+    assert (printed.out, printed.err) == (f"results, figures and metrics in {out}/\n", "")
+    assert (tmp_path / "fmus" / "TimoshenkoArm.fmu").is_file()
