@@ -23,6 +23,8 @@ STOP_TIME = 2.0  # [s]: past the failure at 1 s, so every fault acts for a secon
 LEVELS = [1.0, 0.2, 0.05]  # the notebook's tip-force effectiveness levels
 # run-to-run values, not results of the simulation
 TIMING_METRICS = {"wall_time_s", "real_time_factor"}
+# left in the sweep's folder as by an earlier run of the notebook (another STOP_TIME's rows)
+EARLIER = "from_an_earlier_run.txt"
 
 
 def _printed(notebook, tag: str) -> str:
@@ -48,6 +50,8 @@ def executed(fmu_dir, tmp_path_factory):
     work = tmp_path_factory.mktemp("notebook")
     kernelspec.write_kernel_spec(work / "jupyter" / "kernels" / "python3")
     out = work / "out"
+    (out / "sweep").mkdir(parents=True)
+    (out / "sweep" / EARLIER).write_text("an earlier run's sweep\n")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("JUPYTER_PATH", str(work / "jupyter"))
         patch.setenv("TIMOSHENKO_NOTEBOOK_STOP_TIME", str(STOP_TIME))
@@ -75,6 +79,22 @@ def test_every_plot_is_drawn(executed):
     assert len(plotting) >= 5
     for cell in plotting:
         assert any("image/png" in o.get("data", {}) for o in cell.outputs), cell.source
+
+
+def test_every_figure_is_saved(executed):
+    """Each plotting cell writes its figure into OUT/figures (`jupyter execute` shows none)."""
+    notebook, out = executed
+    plotting = [c for c in notebook.cells if c.cell_type == "code" and "plt.show()" in c.source]
+    saved = sorted((out / "figures").glob("*.png"))
+    assert len(saved) == len(plotting), [p.name for p in saved]
+    assert all(path.stat().st_size > 10_000 for path in saved)  # a drawn figure, not a stub
+
+
+def test_a_rerun_starts_the_sweep_afresh(executed):
+    """The sweep's folder of an earlier run is removed first: the table holds this run's
+    points only (test_sweep_rows_match_the_direct_runs), nothing of the earlier one."""
+    _, out = executed
+    assert not (out / "sweep" / EARLIER).exists()
 
 
 def test_fault_levels_reach_the_actuator(executed):
