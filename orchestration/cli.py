@@ -252,7 +252,8 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true",
-                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
+                        help="nothing but errors, warnings and the output folder (no progress, "
+                             "metrics or notes)")
     parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "

@@ -244,7 +244,8 @@ def add_arguments(parser) -> None:
 
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true",
-                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
+                        help="nothing but errors, warnings and the output folder (no progress, "
+                             "metrics or notes)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files of the names reproduce writes (report.md, the "
                              "figures; the run files in the run folders) that no run of this "

@@ -40,7 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="list the points and how many are already done; run nothing")
     parser.add_argument("--quiet", action="store_true",
-                        help="nothing but errors, warnings and the output folder (no progress, metrics or notes)")
+                        help="nothing but errors, warnings and the output folder (no progress, "
+                             "metrics or notes)")
     add_wait_option(parser)
     add_figure_format_option(parser)
 
