@@ -116,16 +116,22 @@ def test_incompatible_replacement_is_rejected_with_every_mismatch(fmu_dir):
 def test_parameter_out_of_range_stops_before_the_first_step(fmu_dir, tmp_path):
     # outside the range the model description declares (max 1): refused before the run
     with pytest.raises(SystemDescriptionError, match=r"hub_torque_effectiveness = 1.5 is out of "
-                       r"range: FaultyActuator declares 0 <= hub_torque_effectiveness <= 1"):
+                       r"range: FaultyActuator declares 0 < hub_torque_effectiveness <= 1"):
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, out_dir=tmp_path, figures=False,
                         set={"actuator.hub_torque_effectiveness": 1.5})
-    # inside it (min 0), refused by the block itself when it initializes
-    with pytest.raises(SimulationError) as info:
+    # and its open bound: 0 (the declared min is the smallest positive double)
+    with pytest.raises(SystemDescriptionError, match=r"hub_torque_effectiveness = 0.0 is out of "
+                       r"range: FaultyActuator declares 0 < hub_torque_effectiveness <= 1"):
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, out_dir=tmp_path, figures=False,
                         set={"actuator.hub_torque_effectiveness": 0.0})
+    # inside every declared range (A_r below A_l), refused by the block itself when it
+    # initializes
+    with pytest.raises(SimulationError) as info:
+        simulate_system("paper", fmu_dir=fmu_dir, stop_time=1.0, out_dir=tmp_path, figures=False,
+                        set={"actuator.hub_torque_right_crossing": -0.5})
     error = info.value
     assert error.block == "actuator" and error.time == 0.0
-    assert "hub_torque_effectiveness = 0.0" in str(error) and "(0, 1]" in str(error)
+    assert "hub_torque_right_crossing = -0.5 must be greater than" in str(error)
 
 
 def test_block_failing_mid_run_keeps_results_on_disk(fmu_dir, tmp_path):

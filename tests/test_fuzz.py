@@ -597,12 +597,13 @@ def test_a_block_failing_before_the_first_row_is_a_clean_failure(fmu_dir, tmp_pa
     """Found by the fuzzer: a run that failed at initialization (nothing recorded) ended with
     an IndexError traceback while saying how far it had recorded."""
     done = subprocess.run([sys.executable, "-m", "orchestration.cli", command, "--stop-time",
-                           "0.01", "--set", "actuator.tip_force_effectiveness=0", "--quiet",
+                           "0.01", "--set", "actuator.tip_force_right_crossing=-0.5", "--quiet",
                            "--out", str(tmp_path / "out"), "--fmu-dir", str(fmu_dir)],
                           cwd=tmp_path, capture_output=True, text=True,
                           env={**os.environ, "TMPDIR": str(tmp_path)})
     assert done.returncode == 1 and TRACEBACK not in done.stderr, done.stderr
-    assert "tip_force_effectiveness = 0.0 is out of range: must be in (0, 1]" in done.stderr
+    assert ("tip_force_right_crossing = -0.5 must be greater than tip_force_left_crossing"
+            in done.stderr)
     assert "recorded up to" not in done.stderr
 
 

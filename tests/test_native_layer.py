@@ -27,7 +27,8 @@ def _variables(fmu_or_instance, causality, types=("Real",)):
 def test_declared_ranges_are_refused_naming_parameter_value_and_range(native_dir, identifier):
     """Every min/max the Python twin declares is enforced (the generated header carries them):
     just beyond it, fmi2ExitInitializationMode fails with a message naming the parameter, the
-    value and the declared bound."""
+    value and the declared bound (a min of the smallest positive double, fmus/interface.py's
+    ABOVE_ZERO: the open bound "> 0")."""
     fmu = native_dir / f"{identifier}.fmu"
     cases = []
     for v in _variables(fmu, "parameter", ("Real", "Integer")):
@@ -43,7 +44,8 @@ def test_declared_ranges_are_refused_naming_parameter_value_and_range(native_dir
                 instance.initialize(0.0, {name: value})
             assert raised.value.status == STATUS_ERROR
             text = " ".join(instance.errors())
-            assert f"{name} = {value:.15g}" in text and f"{bound:.15g}" in text, (name, text)
+            shown = ("> 0", "(0, ") if bound == math.nextafter(0.0, 1.0) else (f"{bound:.15g}",)
+            assert f"{name} = {value:.15g}" in text and any(s in text for s in shown), (name, text)
 
 
 @pytest.mark.parametrize("identifier", NATIVE)

@@ -206,7 +206,7 @@ def test_tampered_state_is_refused(arm, field, index, says):
 
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("name, value, says", [
-    ("EI", 0.0, "EI = 0.0 is out of range: must be > 0 (bending stiffness EI [N.m2])"),
+    ("EI", 0.0, "EI = 0 is out of range: must be > 0 (the model description's range)"),
     ("K", -2.0, "K = -2 is out of range"),
     ("arm_length", math.inf, "arm_length"),
     ("theta_initial", math.nan, "theta_initial"),
