@@ -181,7 +181,8 @@ def _cmd_run(args) -> int:
             args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
             output_interval=(OUTPUT_INTERVAL if args.output_interval is None
                              else args.output_interval),
-            profile_interval=args.profile_interval,
+            profile_interval=(PROFILE_INTERVAL if args.profile_interval is None
+                              else args.profile_interval),
             ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
             figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
             overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
@@ -203,8 +204,9 @@ def _cmd_run(args) -> int:
         full = "the disk is full: " if error.errno == errno.ENOSPC else ""
         print(f"\nFAILED: writing the results into {out} failed: {full}{error}", file=sys.stderr)
         return 1
-    _say_run_notes(report.result)
-    print(format_metrics(report.metrics, f"{report.label}: metrics"))
+    if not args.quiet:  # --quiet: the folder alone (the notes and metrics are in metrics.json)
+        _say_run_notes(report.result)
+        print(format_metrics(report.metrics, f"{report.label}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0
 
@@ -232,7 +234,12 @@ def _cmd_compare(args) -> int:
     out = args.out or Path("results") / "compare"
     try:
         reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step, set=args.set, set_proposed=args.set_proposed,
+                                  step=args.step,
+                                  output_interval=getattr(args, "output_interval", None)
+                                  or OUTPUT_INTERVAL,
+                                  profile_interval=getattr(args, "profile_interval", None)
+                                  or PROFILE_INTERVAL,
+                                  set=args.set, set_proposed=args.set_proposed,
                                   set_baseline=args.set_baseline, progress=not args.quiet,
                                   overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
                                   envelope=args.envelope or None,
@@ -245,9 +252,10 @@ def _cmd_compare(args) -> int:
     except (OutputFolderError, SystemDescriptionError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    for side, report in reports.items():
-        print(f"{side}: {report.label}")
-    print(format_comparison({label: r.metrics for label, r in reports.items()}))
+    if not args.quiet:  # --quiet: the folder alone (the table is comparison.json)
+        for side, report in reports.items():
+            print(f"{side}: {report.label}")
+        print(format_comparison({label: r.metrics for label, r in reports.items()}))
     print(f"figures and metrics in {out}/ (comparison.{args.figure_format}, comparison.json)")
     return 0
 
@@ -267,7 +275,9 @@ def _add_run_options(parser, with_system=True):
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="nothing but errors, warnings and the output folder (no progress, "
+                             "metrics or notes)")
     parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
@@ -296,12 +306,49 @@ def add_sandbox_options(parser) -> None:
                         help="at most this many MB extracted from an .ssp (default 300)")
 
 
+#: the distributions whose versions --version prints after the project's (what a run depends on)
+_VERSIONED = ("fmpy", "pythonfmu", "numpy", "scipy")
+
+
+def version_text() -> str:
+    """``timoshenko-cosim 0.1.0 (Python 3.11.7, fmpy 0.3.32, ...)``: the installed distribution's
+    version (pyproject.toml's) and those of Python and :data:`_VERSIONED`."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    own = installed("timoshenko-cosim")
+    if own == "not installed":
+        own = "(not installed: pip install -e .)"
+    return (f"timoshenko-cosim {own} (Python {platform.python_version()}, "
+            + ", ".join(f"{name} {installed(name)}" for name in _VERSIONED) + ")")
+
+
+class _VersionAction(argparse.Action):
+    """--version: :func:`version_text` (looked up only when asked), then exit 0."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The command line: one subcommand per step of the work, in the order --help lists them."""
     parser = argparse.ArgumentParser(
         prog="timoshenko-cosim",
         description="Co-simulation of boundary fault-tolerant control of a flexible Timoshenko "
                     "arm as FMI 2.0 FMUs: build them, run the paper's scenarios, compare controllers.")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the version (and those of Python, fmpy, pythonfmu, numpy, "
+                             "scipy) and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for add_parser in (_add_build_parser, _add_new_parser, _add_host_env_parser, _add_ssp_parser, _add_run_parser,
                        _add_compare_parser, _add_params_parser, _add_sweep_parser,
@@ -371,7 +418,7 @@ def _add_run_parser(sub) -> None:
     run.add_argument("--output-interval", type=float, default=None,
                      help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g}; for a "
                           "system file whose step does not divide it, every step)")
-    run.add_argument("--profile-interval", type=float, default=PROFILE_INTERVAL,
+    run.add_argument("--profile-interval", type=float, default=None,
                      help=f"interval of the gamma/alpha profile recording [s] (default "
                           f"{PROFILE_INTERVAL:g}; only systems with the arm have profiles)")
     from . import algorithm
@@ -496,36 +543,66 @@ def _bad_time(args) -> str | None:
         value = getattr(args, option, None)
         if value is not None and not (math.isfinite(value) and value > 0):
             return f"--{option.replace('_', '-')} {value!r}: must be a finite time > 0 s"
-    return _not_whole_steps(args)
+    return None
 
 
-def _not_whole_steps(args) -> str | None:
-    """The first of --stop-time, --output-interval, --profile-interval that is not a whole
-    number of --step steps, as a message in the options' names; else None. The stop time and
-    the profile interval are checked here for the built-in systems only: they start at 0 s and
-    have the arm's profiles, a system file may not (the master checks them then); without
-    --step, a built-in system's step is the default one, a system file's is its own."""
+#: the lengths of a run that must be whole numbers of steps, and their defaults (those of
+#: ``run`` and ``compare`` with a built-in system follow --step when not given)
+_LENGTH_DEFAULTS = {"stop_time": STOP_TIME, "output_interval": OUTPUT_INTERVAL,
+                    "profile_interval": PROFILE_INTERVAL}
+
+
+def _fit_to_step(args) -> str | None:
+    """The stop time and the recording intervals on the grid of the step, or a message.
+
+    Those given must be whole numbers of steps: else one message naming each that is not, with
+    the values next to it that are, and the steps near --step that divide them all. Those not
+    given, for ``run`` and ``compare`` of a built-in system, follow the step: set in ``args`` to
+    the whole number of steps nearest their defaults, said once on stderr (not with --quiet).
+    The stop time and the profile interval are fitted here for the built-in systems only: they
+    start at 0 s and have the arm's profiles, a system file may not (the master checks them
+    then); without --step, a built-in system's step is the default one, a system file's is its
+    own."""
     from .systems import BUILTIN
-    from .timegrid import step_count
+    from .timegrid import divides, nearest_whole_steps, steps_dividing, whole_steps_around
 
     builtin = args.command == "compare" or str(getattr(args, "system", "")) in BUILTIN
     step = getattr(args, "step", None)
-    if step is None and builtin:
-        step = STEP
-    if step is None:
+    if step is None and not builtin:
         return None
-    options = ("stop_time",) * builtin + ("output_interval",) + ("profile_interval",) * builtin
-    for option in options:
-        value = getattr(args, option, None)
-        if value is None and option == "output_interval" and builtin and hasattr(args, option):
-            value = OUTPUT_INTERVAL  # the default, whole steps for the built-in systems
-        if value is None:
+    given_step = step is not None
+    step = STEP if step is None else step
+    names = tuple(_LENGTH_DEFAULTS) if builtin else ("output_interval",)
+    given = {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
+    follows = args.command in ("run", "compare") and builtin
+    off = [name for name, value in given.items() if not divides(value, step)]
+    if off:
+        option = lambda name: f"--{name.replace('_', '-')}"  # noqa: E731
+        step_text = f"--step {step:g} s" + ("" if given_step else " (the default)")
+        listed = " and ".join(f"{option(n)} {given[n]:g} s" for n in off)
+        nearby = " and ".join(f"{option(n)} " + " or ".join(f"{v:g}" for v in
+                                                            whole_steps_around(given[n], step))
+                              for n in off)
+        steps = steps_dividing(list(given.values()), step)
+        alternative = (f", or --step {' or '.join(f'{s:g}' for s in steps)} with "
+                       f"{'them' if len(given) > 1 else 'it'}") if steps else ""
+        return (f"{step_text} does not divide {listed} (each must be a whole number of "
+                f"steps): {nearby} would work with it{alternative}")
+    if not follows:
+        return None
+    moved = {}
+    for name in names:
+        if name in given:
             continue
-        try:
-            step_count(option, value, step)
-        except ValueError:
-            return (f"--{option.replace('_', '-')} {value!r} s is not a whole number of "
-                    f"--step {step!r} s steps")
+        default = _LENGTH_DEFAULTS[name]
+        if not divides(default, step):
+            moved[name] = (default, nearest_whole_steps(default, step))
+            setattr(args, name, moved[name][1])
+    if moved and not getattr(args, "quiet", False):
+        print(f"note: --step {step:g} s: " + ", ".join(
+            f"{name.replace('_', ' ')} {new:g} s (default {old:g} s)"
+            for name, (old, new) in moved.items())
+            + ", the whole numbers of steps nearest the defaults", file=sys.stderr)
     return None
 
 
@@ -562,25 +639,35 @@ def main(argv: list[str] | None = None) -> int:
     terminate_as_interrupt()  # SIGTERM (a scheduler, timeout, docker stop) stops as Ctrl-C does
     args = make_parser().parse_args(argv)
     _one_line_warnings()
-    if getattr(args, "stop_time", None) is None and args.command in ("run", "compare"):
-        args.stop_time = None if args.command == "run" else STOP_TIME
-    if args.command in ("run", "compare", "ssp", "container") and _bad_time(args):
-        print(f"error: {args.command}: {_bad_time(args)}", file=sys.stderr)
-        return 2
-    try:
+    if args.command in ("run", "compare", "ssp", "container"):
+        problem = _bad_time(args) or _fit_to_step(args)
+        if problem:
+            print(f"error: {args.command}: {problem}", file=sys.stderr)
+            return 2
+    if getattr(args, "stop_time", None) is None and args.command == "compare":
+        args.stop_time = STOP_TIME
+    from . import fmudir
+
+    announcing = fmudir.announce_builds
+    fmudir.announce_builds = announcing and not getattr(args, "quiet", False)  # --quiet: nor
+    try:                                                     # the FMUs built on the way
         return args.func(args)
     except KeyboardInterrupt:  # e.g. while waiting for an output folder (--wait-for-lock)
         print(f"\n{_stopped_by()}", file=sys.stderr)
         return _interrupted_status()
+    finally:
+        fmudir.announce_builds = announcing
 
 
 def entry_point() -> None:
     """The console script: :func:`main`, then exit without interpreter teardown.
 
-    pythonfmu 0.7's native layer occasionally corrupts the heap so that the interpreter aborts
-    while tearing down ("corrupted double-linked list"), after every result is written. All
-    files are closed by then; ending here keeps such an abort from turning a finished run into
-    a failed command.
+    pythonfmu 0.7's library writes into a block it has freed when a process exits, and glibc
+    then aborts now and then ("corrupted double-linked list"), after every result is written.
+    The project's FMUs prevent it (fmus/status_layer.c, release_at_exit); a pythonfmu FMU
+    without that layer (built without a C compiler, or someone else's) does not. All files are
+    closed by then; ending here keeps such an abort from turning a finished run into a failed
+    command.
     """
     import os
 
