@@ -501,7 +501,7 @@ def test_the_cli_runs_an_fmi3_system_sets_an_array_and_ends_on_request(fmu, tmp_
     out = tmp_path / "out"
     done = subprocess.run([sys.executable, "-m", "orchestration.cli", "run", str(path),
                            "--step", "0.05", "--output-interval", "0.05", "--stop-time", "0.5",
-                           "--no-figures", "--quiet", "--out", str(out),
+                           "--no-figures", "--out", str(out),  # not --quiet: its notes
                            "--set", "a.u=[4, 5, 6]", "--set", "a.gain=0.5",
                            "--set", "b.stop_at=0.2"],
                           cwd=ROOT, capture_output=True, text=True)
