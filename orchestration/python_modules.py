@@ -67,6 +67,8 @@ def claim_python_modules(fmu: Path | str, unzip_dir: Path | str) -> None:
     ``unzip_dir``) for this process, or raise :class:`SystemDescriptionError` naming both files
     if one of them is taken by different code. Call it before the FMU is instantiated."""
     modules = python_modules(os.path.join(unzip_dir, "resources"))
+    if modules:
+        _import_host_runtime()
     fmu = Path(os.path.abspath(fmu))  # normalised for the messages, without the cost of resolve()
     with _lock:
         problems = [problem for name, digest in modules.items()
@@ -75,6 +77,14 @@ def claim_python_modules(fmu: Path | str, unzip_dir: Path | str) -> None:
             raise SystemDescriptionError(problems, what="Python code of the pythonfmu FMUs")
         for name, digest in modules.items():
             _claimed.setdefault(name, (digest, fmu))
+
+
+def _import_host_runtime() -> None:
+    """Import the host's installed pythonfmu before the first pythonfmu FMU loads: that FMU's
+    loader puts its ``resources/`` first on ``sys.path``, so an ``import pythonfmu`` after it
+    would give the FMU's embedded copy, which lacks the builder's binaries, and every FMU this
+    process then builds (``fmus.build``) would have no binary."""
+    import pythonfmu  # noqa: F401  (the installed package, while no FMU's folder is on sys.path)
 
 
 def _conflict(name: str, digest: str, fmu: Path) -> str | None:

@@ -285,3 +285,26 @@ def test_python_modules_of_a_resources_folder(tmp_path):
     changed = python_modules(copy)
     assert {n for n in modules if changed[n] != modules[n]} == {"pkg"}
     assert python_modules(tmp_path / "copy") == {}   # no slavemodule.txt: not a pythonfmu FMU
+
+
+# Runs the paper loop briefly, then builds an FMU, in one fresh process (argv: fmu_dir, out).
+_BUILD_AFTER_A_RUN = r'''
+import json, os, sys, zipfile
+from orchestration.api import simulate_system
+simulate_system("paper", fmu_dir=sys.argv[1], stop_time=0.002, figures=False, progress=False)
+from fmus.build import build_fmu
+with zipfile.ZipFile(build_fmu("FaultyActuator", sys.argv[2])) as archive:
+    print(json.dumps([n for n in archive.namelist() if n.startswith("binaries/")]))
+os._exit(0)
+'''
+
+
+def test_an_fmu_built_after_a_run_in_the_same_process_has_its_binary(fmu_dir, tmp_path):
+    """A run loads pythonfmu FMUs, whose loader puts their resources/ (with an embedded copy
+    of pythonfmu, without the builder's binaries) first on sys.path; an FMU built afterwards in
+    that process still gets pythonfmu's export library, under its model identifier."""
+    done = subprocess.run([sys.executable, "-c", _BUILD_AFTER_A_RUN, str(fmu_dir),
+                           str(tmp_path / "built")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    binaries = json.loads(done.stdout.strip().splitlines()[-1])
+    assert "binaries/linux64/FaultyActuator.so" in binaries
