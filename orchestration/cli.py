@@ -206,6 +206,10 @@ def _cmd_run(args) -> int:
         return 1
     if not args.quiet:  # --quiet: the folder alone (the notes and metrics are in metrics.json)
         _say_run_notes(report.result)
+        if args.profile_interval is not None and not report.result.arm:
+            print(f"note: --profile-interval {args.profile_interval:g} s is not used: this "
+                  "system has no profiles (the arm's deflection and rotation arrays)",
+                  file=sys.stderr)
         print(format_metrics(report.metrics, f"{report.label}: metrics"))
     print(f"results, figures and metrics in {out}/")
     return 0

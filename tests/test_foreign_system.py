@@ -53,6 +53,17 @@ def test_a_step_the_arm_profile_interval_is_no_whole_number_of_runs(system, tmp_
     assert not (out / "profiles.csv").exists()
 
 
+def test_a_profile_interval_given_for_a_system_without_profiles_is_said_unused(system, tmp_path,
+                                                                             capsys):
+    out = tmp_path / "given"
+    assert main(["run", str(system), "--profile-interval", "0.05", "--stop-time", "0.5",
+                 "--out", str(out), "--no-figures"]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if "--profile-interval" in line]
+    assert notes == ["note: --profile-interval 0.05 s is not used: this system has no profiles "
+                     "(the arm's deflection and rotation arrays)"]
+    assert not (out / "profiles.csv").exists()
+
+
 def test_generic_metrics_are_final_min_max_rms_of_every_real_output(run):
     report, out = run
     metrics = json.loads((out / "metrics.json").read_text())
