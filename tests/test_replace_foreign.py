@@ -39,7 +39,7 @@ IDENTIFIER = "ForeignBaseline"
 GUID = "{5d0c6f7e-2b1a-4c39-9e84-7f3a1b2c4d5e}"
 STOP = 0.5
 
-#: (name, causality, unit, start) in value-reference order: the enum of ForeignBaseline.c
+#: (name, causality, unit, start) in value-reference order: the enum of tests/data/baseline_law.h
 VARIABLES = [
     ("Kp", "parameter", "N.s/m", 20.0), ("Kp1", "parameter", "N.m.s", 40.0),
     ("Kp2", "parameter", "N.m.s", 100.0), ("Kp3", "parameter", "N.m", 200.0),
