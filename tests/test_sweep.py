@@ -461,3 +461,34 @@ def test_a_sweep_over_an_ssp_leaves_nothing_in_tmpdir(fmu_dir, tmp_path, monkeyp
                        progress=False, figures=False)
     assert report.ok == 3
     assert list(temporary.iterdir()) == []
+
+
+def test_a_spec_that_sets_only_its_step_runs_on_the_nearest_whole_steps(fmu_dir, tmp_path,
+                                                                          capsys):
+    """As `run --step`: a SPEC step of 3 ms that divides neither the default 10 s nor the 10 ms
+    recording interval runs 3333 steps (9.999 s, nearer than 10.002 s) and records every 3rd
+    (9 ms, nearer than 12 ms), with one note; a recording interval the SPEC gives stays an
+    error."""
+    from orchestration.cli import main
+    from orchestration.sweep.checks import check_spec
+
+    spec = parse_spec({"system": "paper", "step": 0.003,
+                       "parameters": {"actuator.tip_force_effectiveness": [0.5]}})
+    (task,) = make_tasks(spec, fmu_dir)
+    assert (task.stop_time, task.step, task.output_interval) == (9.999, 0.003, 0.009)
+    check_spec(spec, fmu_dir)  # no problem left
+    given = parse_spec({"system": "paper", "step": 0.003, "output_interval": 0.01,
+                        "parameters": {"actuator.tip_force_effectiveness": [0.5]}})
+    with pytest.raises(SweepSpecError, match="output_interval = 0.01 s must be a positive "
+                                             "integer multiple of the communication step"):
+        check_spec(given, fmu_dir)
+    short = tmp_path / "short.toml"
+    short.write_text('system = "paper"\nstop_time = 0.03\nstep = 0.003\n'
+                     '[parameters]\n"actuator.tip_force_effectiveness" = [0.5]\n')
+    assert main(["sweep", str(short), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "out"),
+                 "--no-figures"]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note:")]
+    assert notes == ["note: SPEC step 0.003 s: system 'paper': output interval 0.009 s "
+                     "(default 0.01 s), the whole numbers of steps nearest the defaults"]
+    (row,) = read_table(tmp_path / "out" / "results.csv")
+    assert row["status"] == "ok" and row["simulated_time_s"] == pytest.approx(0.03)

@@ -36,7 +36,7 @@ from ..systems import BUILTIN
 from .errors import SweepSpecError
 from .points import _system_key
 from .runners import PROFILE_INTERVAL
-from .spec import SweepSpec, figure_metrics, run_times
+from .spec import SweepSpec, figure_metrics, output_interval_of, run_times
 
 
 def check_spec(spec: SweepSpec, fmu_dir) -> None:
@@ -88,8 +88,9 @@ def _timing_problems(spec: SweepSpec, label: str, system: SystemDescription) -> 
     stop_time, step = run_times(spec, label)
     step = default_step(system) if step is None else step
     try:  # the arguments run_point gives the master, a system file's defaults filled in
-        step_counts(system.start_time, default_stop_time(system) if stop_time is None else stop_time,
-                    step, output_interval_for(label, spec.output_interval, step),
+        step_counts(system.start_time,
+                    default_stop_time(system) if stop_time is None else stop_time,
+                    step, output_interval_for(label, output_interval_of(spec, label), step),
                     PROFILE_INTERVAL)
     except ValueError as error:
         return [f"{error} (SPEC stop_time, step, output_interval)"]

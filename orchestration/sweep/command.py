@@ -11,7 +11,7 @@ from .errors import SweepRunnerError, SweepSpecError
 from .points import DEFAULT_FMU_DIR, make_tasks
 from .runners import SCHEDULER_TIMEOUT
 from .session import check_against_systems, format_summary, run_sweep
-from .spec import parse_spec
+from .spec import fitted_to_step, parse_spec
 from .table import ID_COLUMNS, RESULTS_FILE, ResultsTable
 
 
@@ -82,6 +82,10 @@ def command(args) -> int:
             return 0
         if args.dry_run:
             return _dry_run(spec, out, args)
+        moved = fitted_to_step(spec)
+        if moved and not args.quiet:
+            print(f"note: SPEC step {spec.step:g} s: " + "; ".join(moved)
+                  + ", the whole numbers of steps nearest the defaults", file=sys.stderr)
         report = run_sweep(spec, out, fmu_dir=args.fmu_dir, workers=args.workers,
                            scheduler=args.scheduler, retry_failed=args.retry_failed,
                            figures=not args.no_figures, progress=not args.quiet,

@@ -15,7 +15,7 @@ import numpy as np
 from .. import defaults
 from ..systems import BUILTIN, unknown_system
 from .errors import SweepSpecError
-from .spec import SweepSpec, run_times
+from .spec import SweepSpec, output_interval_of, run_times
 
 DEFAULT_FMU_DIR = defaults.FMU_DIR
 DEFAULT_BLOCKS = defaults.BLOCKS
@@ -60,7 +60,7 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
     """A stable id of one run: the system, the base settings, the fixed overrides and the point."""
     stop_time, step = run_times(spec, system_key)  # a file's key is its content's digest
     identity = {"system": system_key, "stop_time": stop_time, "step": step,
-                "output_interval": spec.output_interval, "ordering": spec.ordering,
+                "output_interval": output_interval_of(spec, system_key), "ordering": spec.ordering,
                 "set": spec.fixed, "point": values}
     if spec.replace or spec.map:  # only then: the ids of sweeps without them stay as they were
         identity["replace"] = {name: _file_digest(path) for name, path in spec.replace.items()}
@@ -123,7 +123,7 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[T
                 fixed=dict(spec.fixed), fmu_dir=fmu_dir, replace=dict(spec.replace),
                 map=dict(spec.map), envelope=spec.envelope, reading=dict(spec.reading),
                 **dict(zip(("stop_time", "step"), run_times(spec, label))),
-                output_interval=spec.output_interval,
+                output_interval=output_interval_of(spec, label),
                 ordering=spec.ordering, blocks=spec.blocks))
     return tasks
 

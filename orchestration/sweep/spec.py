@@ -32,6 +32,7 @@ class SweepSpec:
     stop_time: float | None = None                # None: the system's (run_times)
     step: float | None = None                     # None: the system's (run_times)
     output_interval: float | None = defaults.OUTPUT_INTERVAL
+    output_interval_given: bool = True            # False: the default, fitted to the step
     ordering: str = defaults.ORDERING
     blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.blockset)
     fixed: dict = field(default_factory=dict)
@@ -99,6 +100,7 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
         step=_positive(data, "step", None, allow_none=True),
         output_interval=_positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
                                   allow_none=True),
+        output_interval_given="output_interval" in data,
         ordering=ordering, blocks=_blocks(data),
         fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
         reading=_reading(data),
@@ -249,14 +251,55 @@ def figure_metrics(spec: SweepSpec, available) -> list[str]:
 
 def run_times(spec: SweepSpec, system: str) -> tuple[float | None, float | None]:
     """(stop time, step) [s] of the runs of ``system`` (a SPEC's entry): the SPEC's, else the
-    built-in systems' defaults (10 s, 1 ms); None for a system file's: its own default
-    experiment's then (``api.simulate_system``)."""
+    built-in systems' defaults (10 s, 1 ms; the 10 s at a SPEC's step that does not divide it
+    the whole number of steps nearest it, as ``run --step`` has it); None for a system file's:
+    its own default experiment's then (``api.simulate_system``)."""
     from ..systems import BUILTIN
+    from ..timegrid import divides, nearest_whole_steps
 
     builtin = system in BUILTIN
-    return (spec.stop_time if spec.stop_time is not None else
-            defaults.STOP_TIME if builtin else None,
-            spec.step if spec.step is not None else defaults.STEP if builtin else None)
+    step = spec.step if spec.step is not None else defaults.STEP if builtin else None
+    stop_time = spec.stop_time
+    if stop_time is None and builtin:
+        stop_time = defaults.STOP_TIME if divides(defaults.STOP_TIME, step) else \
+            nearest_whole_steps(defaults.STOP_TIME, step)
+    return stop_time, step
+
+
+def output_interval_of(spec: SweepSpec, system: str) -> float | None:
+    """The signal recording interval [s] of the runs of ``system``: the SPEC's; not given, the
+    default 10 ms, for a built-in system at a SPEC step that does not divide it the whole
+    number of steps nearest it (a system file's runs record every step then:
+    ``api.output_interval_for``)."""
+    from ..systems import BUILTIN
+    from ..timegrid import divides, nearest_whole_steps
+
+    interval = spec.output_interval
+    if spec.output_interval_given or system not in BUILTIN or interval is None:
+        return interval
+    step = run_times(spec, system)[1]
+    return interval if divides(interval, step) else nearest_whole_steps(interval, step)
+
+
+def fitted_to_step(spec: SweepSpec) -> list[str]:
+    """What a SPEC that sets only its step had moved to whole steps (``run_times``,
+    :func:`output_interval_of`), one entry per built-in system, for a note; empty if nothing."""
+    from ..systems import BUILTIN
+
+    notes = []
+    for system in spec.systems:
+        if system not in BUILTIN:
+            continue
+        moved = []
+        if spec.stop_time is None and run_times(spec, system)[0] != defaults.STOP_TIME:
+            moved.append(f"stop time {run_times(spec, system)[0]:g} s "
+                         f"(default {defaults.STOP_TIME:g} s)")
+        if output_interval_of(spec, system) != spec.output_interval:
+            moved.append(f"output interval {output_interval_of(spec, system):g} s "
+                         f"(default {spec.output_interval:g} s)")
+        if moved:
+            notes.append(f"system {system!r}: " + ", ".join(moved))
+    return notes
 
 
 def _positive(data: dict, key: str, default, allow_none: bool = False) -> float | None:
