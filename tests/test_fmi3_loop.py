@@ -118,3 +118,35 @@ def test_the_fmi3_controller_in_a_sweep(fmu_dir, controller, tmp_path):
     direct = simulate_system("baseline", fmu_dir=fmu_dir, stop_time=0.1, output_interval=1e-3,
                              figures=False, set={"controller.k3": 250.0})
     assert abs(row["max_abs_error_rad"] - direct.metrics["max_abs_error_rad"]) < 1e-12
+
+
+def test_a_late_fmi3_controller_is_warned_about_and_a_prompt_one_is_not(fmu_dir, controller,
+                                                                        tmp_path):
+    """The late-block check on FMI 3.0 blocks (orchestration.latency): Fmi3Baseline built with
+    LATE_OUTPUTS computes its commands in fmi3DoStep only, so at t = 0 they are its start
+    values (0) where the law's hub torque is not (theta(0) != theta_d), and one step later
+    what the law gave at t = 0: it is warned about; the prompt build is not."""
+    from orchestration.latency import LateOutputsWarning
+
+    late_library = build_library(SOURCE, tmp_path / f"{IDENTIFIER}.so",
+                                 {"FMU_TOKEN": f'"{TOKEN}"', "LATE_OUTPUTS": "1"})
+    late = package(tmp_path / "late", IDENTIFIER, model_description(), late_library)
+    runs = {}
+    for name, fmu in (("prompt", controller), ("late", late)):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", LateOutputsWarning)
+            runs[name] = simulate_system("baseline", fmu_dir=fmu_dir, stop_time=0.01,
+                                         output_interval=1e-3, figures=False,
+                                         replace={"controller": fmu}, map=FULL_MAP).result
+        runs[name + " warnings"] = [str(w.message) for w in caught
+                                    if issubclass(w.category, LateOutputsWarning)]
+    assert runs["prompt warnings"] == []
+    (message,) = runs["late warnings"]
+    assert "'controller'" in message and "one step late" in message
+    # the lag itself: the late build's commands at t = 0 are its start values, the prompt
+    # build's the law's; one step later the late one gives what the prompt one gave at t = 0
+    prompt, late_signals = runs["prompt"].signals, runs["late"].signals
+    assert late_signals["controller.hub_torque_command"][0] == 0.0
+    assert prompt["controller.hub_torque_command"][0] != 0.0
+    assert late_signals["controller.hub_torque_command"][1] == \
+        prompt["controller.hub_torque_command"][0]

@@ -98,7 +98,9 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     size_t i;
     if (inst == NULL || (nvr > 0 && (vr == NULL || values == NULL))) return fmi3Error;
     if (nvr != nValues) return fail(inst, "fmi3GetFloat64: this FMU has scalars only");
-    commands(inst->v);
+#ifndef LATE_OUTPUTS  /* (defined: the commands of the last doStep, one step late) */
+    commands(inst->v);  /* direct feedthrough: from the measurements as set now */
+#endif
     for (i = 0; i < nvr; ++i) {
         if (vr[i] >= N_VARIABLES) return fail(inst, "fmi3GetFloat64: unknown value reference");
         values[i] = inst->v[vr[i]];
@@ -133,6 +135,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     inst->v[TIME] = t + h;  /* no state: nothing else to advance */
+#ifdef LATE_OUTPUTS
+    commands(inst->v);
+#endif
     *lastSuccessfulTime = t + h;
     return fmi3OK;
 }
