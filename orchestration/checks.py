@@ -241,10 +241,11 @@ def check_system(system: SystemDescription, descriptions: dict[str, ModelDescrip
             if start.type != end.type:
                 problems.append(f"connection {connection}: type {start.type} does not match "
                                 f"type {end.type}")
-            elif start.type == "Integer":  # FMI 3.0's integer widths
-                problem = fmi3_description.integer_problem(
-                    descriptions[connection.start_element], start,
-                    descriptions[connection.end_element], end)
+            elif start.type in ("Integer", "Enumeration"):  # FMI 3.0's integer widths
+                check = fmi3_description.integer_problem if start.type == "Integer" else \
+                    fmi3_description.enumeration_problem
+                problem = check(descriptions[connection.start_element], start,
+                                descriptions[connection.end_element], end)
                 if problem is not None:
                     problems.append(f"connection {connection}: {problem}")
     problems += connection_maps(system, descriptions)[1]  # units converted, or why they cannot be

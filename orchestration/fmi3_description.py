@@ -132,6 +132,29 @@ def integer_problem(start_md, start, end_md, end) -> str | None:
             "output's)")
 
 
+def enumeration_problem(start_md, start, end_md, end) -> str | None:
+    """Why the Enumeration output ``start`` of ``start_md`` cannot feed the Enumeration input
+    ``end`` of ``end_md`` (None: it can): an FMI 3.0 Enumeration is an Int64, an FMI 2.0 one an
+    Int32, so one from FMI 3.0 feeds an FMI 2.0 input only where every value its type declares
+    (its items; without items, every Int64) is an Int32; the C conversion would wrap others."""
+    target = "Int64" if layout(end_md) is not None or is_fmi3(end_md) else "Int32"
+    source = "Int64" if layout(start_md) is not None or is_fmi3(start_md) else "Int32"
+    (into_low, into_high), (low, high) = INTEGER_RANGES[target], INTEGER_RANGES[source]
+    items = getattr(getattr(start, "declaredType", None), "items", None) or []
+    try:
+        values = [int(item.value) for item in items]
+    except (TypeError, ValueError):
+        values = []
+    if values:
+        low, high = min(values), max(values)
+    if into_low <= low and high <= into_high:
+        return None
+    declared = "its items' values" if values else f"its type's ({source})"
+    return (f"the Enumeration values {low}..{high} ({declared}) do not fit in the "
+            f"{target} of an FMI {'3.0' if target == 'Int64' else '2.0'} Enumeration "
+            f"({into_low}..{into_high})")
+
+
 def array_name(md, name: str) -> str | None:
     """The name of the FMI 3.0 array whose element is the view's variable ``name`` (None for a
     scalar, or any other model description)."""

@@ -544,3 +544,30 @@ def test_the_test_fmu_gets_and_sets_its_state(fmu, tmp_path):
     slave.terminate()
     slave.freeInstance()
     slave.freeLibrary()
+
+
+def test_an_fmi3_enumeration_feeds_an_fmi2_one_only_where_its_items_fit(library, tmp_path):
+    """An FMI 3.0 Enumeration is an Int64, an FMI 2.0 one an Int32: Fmi3Types' e_out (items 0,
+    1, 2) feeds TypesAll's u_enum (y_enum = u_enum, the value 1 of a's e_in start); with an
+    item of value 2^32 the connection is refused by name, where C would wrap the value."""
+    import fmi2_types as T
+
+    fmi2 = T.package(T.build_library(tmp_path), tmp_path / "fmi2" / "TypesAll.fmu")
+
+    def mixed(fmi3_fmu):
+        return SystemDescription(
+            name="enums", start_time=0.0, stop_time=0.2, base_dir=tmp_path,
+            components=[Component("a", str(fmi3_fmu), {}),
+                        Component("t", str(fmi2), {k: v for k, v in T.STARTS.items()
+                                                   if k != "u_enum"})],
+            connections=[Connection("a", "e_out", "t", "u_enum")])
+
+    fits = package(tmp_path / "fits", IDENTIFIER, model_description(), library)
+    assert np.all(simulate(mixed(fits), step=STEP).signals["t.y_enum"] == 1)
+    wide = model_description().replace('<Item name="auto" value="2"/>',
+                                       f'<Item name="auto" value="{2**32}"/>')
+    with pytest.raises(SystemDescriptionError) as info:
+        simulate(mixed(package(tmp_path / "wide", IDENTIFIER, wide, library)), step=STEP)
+    assert ("a.e_out -> t.u_enum: the Enumeration values 0..4294967296 (its items' values) do "
+            "not fit in the Int32 of an FMI 2.0 Enumeration (-2147483648..2147483647)") \
+        in str(info.value)
