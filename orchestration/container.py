@@ -172,6 +172,12 @@ def content_of(system: SystemDescription, applied: dict[str, dict], descriptions
         content.links.append((c.start_element, c.start_connector, c.end_element, c.end_connector))
     for component in system.components:
         name, md = component.name, descriptions[component.name]
+        if not str(md.fmiVersion).startswith("2."):
+            problems.append(f"component {name!r} ({Path(component.source).name}) is an FMI "
+                            f"{md.fmiVersion} FMU; this command builds an FMI 2.0 container of "
+                            "FMI 2.0 co-simulation FMUs only: run the system with "
+                            "`timoshenko-cosim run`, which runs FMI 3.0 FMUs")
+            continue
         content.fmu_names[name] = f"{name}_{Path(component.source).stem}.fmu"
         for v in md.modelVariables:
             if v.causality == "output":

@@ -571,3 +571,19 @@ def test_an_fmi3_enumeration_feeds_an_fmi2_one_only_where_its_items_fit(library,
     assert ("a.e_out -> t.u_enum: the Enumeration values 0..4294967296 (its items' values) do "
             "not fit in the Int32 of an FMI 2.0 Enumeration (-2147483648..2147483647)") \
         in str(info.value)
+
+
+def test_the_container_refuses_an_fmi3_component_by_name(fmu, tmp_path, capsys):
+    """`timoshenko-cosim container` builds an FMI 2.0 container of FMI 2.0 FMUs: a system with
+    FMI 3.0 components is refused naming each, before the builder runs (which said only that
+    the array port y[0] does not exist)."""
+    from orchestration.cli import main
+
+    shutil.copy(fmu, tmp_path / fmu.name)
+    ssd = write_ssd(chain(tmp_path / fmu.name), tmp_path / "chain.ssd")
+    assert main(["container", str(ssd), "--out", str(tmp_path / "chain.fmu")]) == 2
+    error = capsys.readouterr().err
+    for component in ("a", "b"):
+        assert (f"component {component!r} ({fmu.name}) is an FMI 3.0 FMU; this command builds "
+                "an FMI 2.0 container of FMI 2.0 co-simulation FMUs only") in error
+    assert not (tmp_path / "chain.fmu").exists()
