@@ -27,6 +27,7 @@ import tempfile
 from pathlib import Path
 
 from .blocks import BLOCKS, Block
+from .status_layer import add_status_layer
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -108,8 +109,6 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", model_identifier: s
             entry, dest=staging / "fmu", project_files=[package],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
         ))
-        from .status_layer import add_status_layer  # (it imports .native, which imports this)
-
         add_status_layer(built, identifier)   # errors reach the host, refusals fail the call
         # built beside, then renamed into place: never a torn .fmu under its real name
         return copy_atomic(built, out_dir / built.name)

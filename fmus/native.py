@@ -47,6 +47,8 @@ from pathlib import Path
 from lxml import etree
 
 from .build import DIGEST_LENGTH
+# the C build's basics (re-exported: fmus.native.fmi_headers, NativeBuildError)
+from .c_toolchain import NativeBuildError, fmi_headers
 
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE = ROOT / "native"
@@ -99,11 +101,6 @@ _TYPES = {"Real": "BLOCK_REAL", "Integer": "BLOCK_INTEGER", "Boolean": "BLOCK_BO
 _CAUSALITIES = {"parameter": "BLOCK_PARAMETER", "input": "BLOCK_INPUT", "output": "BLOCK_OUTPUT"}
 
 
-class NativeBuildError(RuntimeError):
-    """A native FMU could not be built (no compiler, no headers, an interface the C code does not
-    fit, ...)."""
-
-
 def native_block(model_identifier: str) -> NativeBlock:
     """The registered block ``model_identifier``; NativeBuildError naming the known ones."""
     try:
@@ -111,16 +108,6 @@ def native_block(model_identifier: str) -> NativeBlock:
     except KeyError:
         raise NativeBuildError(f"{model_identifier!r} is not a native block; known: "
                                f"{', '.join(NATIVE_BLOCKS)}") from None
-
-
-def fmi_headers() -> Path:
-    """The folder of fmpy's FMI 2.0 headers (fmi2Functions.h, ...)."""
-    import fmpy
-
-    for candidate in sorted(Path(fmpy.__file__).parent.rglob("fmi2Functions.h")):
-        if (candidate.parent / "fmi2FunctionTypes.h").is_file():
-            return candidate.parent
-    raise NativeBuildError(f"no fmi2Functions.h under {Path(fmpy.__file__).parent}")
 
 
 def _platform_folder() -> str:

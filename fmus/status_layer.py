@@ -24,7 +24,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .native import NativeBuildError, fmi_headers
+from .c_toolchain import NativeBuildError, fmi_headers
 
 SOURCE = Path(__file__).resolve().with_name("status_layer.c")
 #: the name pythonfmu's library gets beside the layer (status_layer.c loads it by this name)
