@@ -16,35 +16,18 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 
-from fmpy import calloc, free, platform, sharedLibraryExtension
+from fmpy import calloc, free, platform
 from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Terminated)
 
 from .cache import extracted_fmu, held, hold
 from .fmislave import FMU2FastSlave
 from .python_modules import claim_python_modules
-from .sharedlib import library_damage
+from .sharedlib import DamagedLibrary, check_libraries  # noqa: F401  (DamagedLibrary re-exported)
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: how a value is given to fmi2Set<Type> (any other type: fmi2SetString of its str)
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool}
-
-
-class DamagedLibrary(Exception):
-    """The platform binary of an FMU cannot be loaded safely (the message says what is wrong)."""
-
-
-def check_libraries(binaries: Path, folder: str) -> None:
-    """DamagedLibrary if a shared library in the FMU's platform folder ``binaries``
-    (binaries/``folder``) is damaged: the FMU's library and those it ships beside it and may
-    load (the project's pythonfmu FMUs: pythonfmu's own library under the status layer) are
-    mapped as they are, and a truncated one is a SIGBUS. (A missing FMU library: fmpy says so.)"""
-    libraries = sorted(binaries.glob("*" + sharedLibraryExtension)) if binaries.is_dir() else []
-    for library in libraries:
-        problem = library_damage(library) if library.is_file() else None
-        if problem is not None:
-            raise DamagedLibrary(f"the FMU's shared library binaries/{folder}/"
-                                 f"{library.name} is damaged: {problem}")
 
 
 def load_block(name: str, path: Path, md):
@@ -157,8 +140,8 @@ class LoadedBlocks:
     ``loaded``); one run at a time.
 
     ``block(name, path, md)`` gives the loaded block of component ``name`` on the FMU ``path``
-    whose model description is ``md`` (as ``checks.read_description`` gives it: the same object
-    while the file is unchanged), loading it the first time and again when the file changed.
+    whose model description is ``md`` (as ``descriptions.read_description`` gives it: the same
+    object while the file is unchanged), loading it the first time and again when the file changed.
     After a failed run every block is closed (:meth:`forget_all`): the next run loads afresh.
     """
 

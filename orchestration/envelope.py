@@ -251,7 +251,7 @@ def default_bounds(descriptions: dict, parameters: dict[str, dict]) -> dict[str,
 def _generic_bounds(md) -> dict:
     """name -> (its Bound from the nominal or the generic limit and its declared range, the
     variable) of every Real output of model description ``md`` (read once per file version,
-    ``checks.read_description``): the part of :func:`default_bounds` no parameter changes."""
+    ``descriptions.read_description``): the part of :func:`default_bounds` no parameter changes."""
     generic = {}
     for v in md.modelVariables:
         if v.causality != "output" or v.type != "Real":

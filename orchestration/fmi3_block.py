@@ -26,7 +26,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from . import fmi3_description
 from .fmi3_description import INTEGER_RANGES
-from .block import check_libraries
+from .sharedlib import check_libraries
 from .cache import extracted_fmu, held, hold
 from .python_modules import claim_python_modules
 

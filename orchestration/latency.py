@@ -107,7 +107,8 @@ def late_outputs(block, connected=None) -> list[str]:
 
 
 #: id of a model description -> (it, its _dependent_outputs): a function of the model
-#: description alone, which is one object while its FMU file is unchanged (checks.read_description)
+#: description alone, which is one object while its FMU file is unchanged
+#: (descriptions.read_description)
 _DEPENDENT: dict[int, tuple] = {}
 _DEPENDENT_KEPT = 64
 

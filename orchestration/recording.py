@@ -54,7 +54,7 @@ def _selected(column: str, patterns) -> bool:
 def _layout(md, component: str, patterns: tuple | None, min_profile: int):
     """(the recorded Real signals, the recorded profiles {base: [(index, name), ...]}, the
     recorded outputs of the other kinds {value kind: [name, ...]} in VALUE_KINDS order) of
-    model description ``md`` (read once per file version, ``checks.read_description``) as
+    model description ``md`` (read once per file version, ``descriptions.read_description``) as
     ``component``: a Real output array of more than ``min_profile`` elements is a profile."""
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     others = {kind: [v.name for v in md.modelVariables

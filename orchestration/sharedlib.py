@@ -7,7 +7,8 @@ the process with SIGBUS. :func:`library_damage` reads the ELF header and the pro
 whole: not ELF, of another class, byte order or machine than this process, not a shared
 object, or a header table or segment that ends beyond the file (a truncation also cuts the
 section header table at the end of the file, so that is checked too). Only ELF platforms
-(Linux) are checked.
+(Linux) are checked. :func:`check_libraries` checks every library of an FMU's platform folder
+(for the FMI 2.0 and the FMI 3.0 blocks alike) and raises :class:`DamagedLibrary`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import os
 import struct
 import sys
 from pathlib import Path
+
+from fmpy import sharedLibraryExtension
 
 _ELF_MAGIC = b"\x7fELF"
 _ET_DYN = 3
@@ -97,3 +100,20 @@ def _damage(file, size: int) -> str | None:
         return (f"it is truncated: {size} bytes, its section header table ends at byte "
                 f"{sections_end}")
     return None
+
+
+class DamagedLibrary(Exception):
+    """The platform binary of an FMU cannot be loaded safely (the message says what is wrong)."""
+
+
+def check_libraries(binaries: Path, folder: str) -> None:
+    """DamagedLibrary if a shared library in the FMU's platform folder ``binaries``
+    (binaries/``folder``) is damaged: the FMU's library and those it ships beside it and may
+    load (the project's pythonfmu FMUs: pythonfmu's own library under the status layer) are
+    mapped as they are, and a truncated one is a SIGBUS. (A missing FMU library: fmpy says so.)"""
+    libraries = sorted(binaries.glob("*" + sharedLibraryExtension)) if binaries.is_dir() else []
+    for library in libraries:
+        problem = library_damage(library) if library.is_file() else None
+        if problem is not None:
+            raise DamagedLibrary(f"the FMU's shared library binaries/{folder}/"
+                                 f"{library.name} is damaged: {problem}")

@@ -408,7 +408,7 @@ def _binding_entries(owner, base_dir: Path, origin: str) -> list[tuple]:
 
 
 def _model_description(path: Path):
-    from .checks import read_description  # the master's view (of an FMI 3.0 FMU too)
+    from .descriptions import read_description  # the master's view (of an FMI 3.0 FMU too)
 
     try:
         return read_description(str(path))
@@ -745,7 +745,7 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
     are read from the FMUs' model descriptions, so the file states the interface exactly as
     the FMUs declare it (a Real parameter given as 4 is written as the Real 4.0).
     """
-    from .checks import component_description  # the master's view (of an FMI 3.0 FMU too)
+    from .descriptions import component_description  # the master's view (of an FMI 3.0 FMU too)
 
     sources = sources or {}
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS,
@@ -846,7 +846,7 @@ def _element_bindings(md, parameters: dict) -> list[tuple[str, object]]:
 def _element_wise(system: SystemDescription) -> list:
     """The system's connections, a whole FMI 3.0 array's as one per element (connectors are
     the view's element variables)."""
-    from .checks import component_description
+    from .descriptions import component_description
     from .fmi3_description import element_connections
 
     by_name = {c.name: c for c in system.components}

@@ -156,7 +156,7 @@ def fmu_system(path: Path | str) -> SystemDescription:
     its inputs at their start values; start, stop and step from its ``DefaultExperiment``
     (``startTime``, ``stopTime``, ``stepSize`` where given, the defaults of ``run``).
     SystemDescriptionError for a file whose model description cannot be read."""
-    from .checks import read_description
+    from .descriptions import read_description
 
     path = Path(path).resolve()
     try:
