@@ -13,25 +13,28 @@ import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import fmudir
 from .atomic import describe_os_error, write_atomic
 from .block import LoadedBlocks
 from .blockset import blocks_that_ran, with_blocks
 from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
+# ensure_fmus, load_system, loaded_system: re-exported (api's names)
+from .loading import ensure_fmus, load_system, loaded_system  # noqa: F401
 from .master import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
                      default_stop_time, simulate)
 from .metrics import format_metrics, theta_desired, write_metrics
 from .outlock import hold_folder
+# parse_value, split_assignments, parse_replacements, parse_map: re-exported (api's names)
+from .overrides import parse_map, parse_replacements, parse_value, split_assignments  # noqa: F401
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
-from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
+from .replacement import rename_parameters, replace_components
 from .runfiles import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
                        run_folder)
 from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
 from .sandbox import DEFAULT_SIZE_LIMIT
-from .ssp import SystemDescription, SystemDescriptionError, opened_system, read_system, write_ssp
+from .ssp import SystemDescription, SystemDescriptionError, read_system, write_ssp
 from .stopping import DeferredInterrupt
-from .systems import BUILTIN, builtin_system, fmu_system, unknown_system
+from .systems import BUILTIN, builtin_system
 from .timegrid import step_count
 
 
@@ -46,90 +49,6 @@ class RunReport:
     label: RunLabel | None = None
     #: what the metrics could not take as it is (``SimulationResult.metrics_notes``)
     notes: list[str] = field(default_factory=list)
-
-
-def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:
-    """Build the project's FMUs missing from ``fmu_dir`` (and rebuild its own builds there that
-    are older than the sources in ``fmus/``); an FMU there that the project's build did not
-    write is used as it is, never replaced (``orchestration.fmudir``)."""
-    return fmudir.ensure_fmus(fmu_dir)
-
-
-def parse_value(literal: str):
-    """A --set value: true/false, an integer, a real, a list of them in brackets ("[1, 2.5]",
-    an FMI 3.0 array's values, row-major), else the string itself."""
-    text = literal.strip()
-    if len(text) >= 2 and text[0] == "[" and text[-1] == "]":
-        inner = text[1:-1].strip()
-        return [parse_value(item) for item in inner.split(",")] if inner else []
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    for convert in (int, float):
-        try:
-            return convert(text)
-        except ValueError:
-            pass
-    return text
-
-
-def split_assignments(assignments: dict | list | None) -> dict[str, dict]:
-    """{"comp.param": value} or ["comp.param=value", ...] -> {comp: {param: value}}."""
-    result: dict[str, dict] = {}
-    if assignments is None:
-        return result
-    if isinstance(assignments, dict):
-        items = list(assignments.items())
-    else:
-        items = []
-        for text in assignments:
-            if "=" not in text:
-                raise ValueError(f"--set {text!r}: expected COMPONENT.PARAMETER=VALUE")
-            key, value = text.split("=", 1)
-            items.append((key, parse_value(value)))
-    for key, value in items:
-        if "." not in key:
-            raise ValueError(f"--set {key!r}: expected COMPONENT.PARAMETER (e.g. plant.EI)")
-        component, parameter = key.split(".", 1)
-        result.setdefault(component, {})[parameter] = value
-    return result
-
-
-def load_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                stop_time: float = STOP_TIME, **reading) -> SystemDescription:
-    """A built-in system by name (building missing FMUs), an .ssd/.ssp path (``reading``:
-    ``allow_external_fmus``, ``ssp_size_limit`` of :func:`read_system`), a lone .fmu
-    (``systems.fmu_system``), or as given."""
-    if isinstance(system, SystemDescription):
-        return system
-    if str(system) in BUILTIN:
-        return builtin_system(str(system), ensure_fmus(fmu_dir), stop_time)
-    _require_file(system)
-    if _is_fmu(system):
-        return fmu_system(system)
-    return read_system(system, **reading)
-
-
-def _is_fmu(system: str | Path) -> bool:
-    """Whether a system file is a lone FMU (by its suffix, as FMI names them)."""
-    return Path(system).suffix.lower() == ".fmu"
-
-
-def _require_file(system: str | Path) -> None:
-    if not Path(system).is_file():
-        raise SystemDescriptionError([unknown_system(system)])
-
-
-@contextlib.contextmanager
-def loaded_system(system: str | Path | SystemDescription, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                  stop_time: float = STOP_TIME, **reading):
-    """:func:`load_system` for a ``with`` block: an .ssp's extraction is removed at its end."""
-    if isinstance(system, SystemDescription) or str(system) in BUILTIN or (
-            _is_fmu(system) and Path(system).is_file()):
-        yield load_system(system, fmu_dir, stop_time)
-    else:
-        _require_file(system)
-        with opened_system(system, **reading) as read:
-            yield read
 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
@@ -509,7 +428,7 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
     import contextlib
     import json
 
-    from .replacement import split_sides
+    from .overrides import split_sides
 
     common = assignment_texts(set)
     _refuse_one_sided(common, fmu_dir, stop_time)

@@ -11,6 +11,7 @@ from pathlib import Path
 from .defaults import (BLOCK_SETS, BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                        PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME)
 from .fmudir import FMU_DIR_HELP
+from .sandbox import add_sandbox_options  # noqa: F401  (re-exported: cli.add_sandbox_options)
 
 
 def _cmd_build(args) -> int:
@@ -106,7 +107,7 @@ def _cmd_host_env(args) -> int:
 
 
 def _cmd_ssp(args) -> int:
-    from .api import ensure_fmus
+    from .loading import ensure_fmus
     from .ssp import write_ssd, write_ssp
     from .systems import BUILTIN, builtin_system
 
@@ -299,15 +300,6 @@ def _add_run_options(parser, with_system=True):
 
     add_wait_option(parser)
     add_figure_format_option(parser)
-
-
-def add_sandbox_options(parser) -> None:
-    """--allow-external-fmus and --ssp-size-limit (README 'Security')."""
-    parser.add_argument("--allow-external-fmus", action="store_true",
-                        help="run FMUs that a system file names outside its folder or archive "
-                             "(absolute or '..' sources; refused by default: an FMU is code)")
-    parser.add_argument("--ssp-size-limit", type=float, default=None, metavar="MB",
-                        help="at most this many MB extracted from an .ssp (default 300)")
 
 
 #: the distributions whose versions --version prints after the project's (what a run depends on)

@@ -100,11 +100,12 @@ def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU
     container with no Python inside). SystemDescriptionError or ValueError for what cannot
     be built (every check of a run, and the container's own); the builder's warnings are in
     the report's ``notes``."""
-    from .api import loaded_system, split_assignments
     from .blockset import with_blocks
     from .checks import checked_model_descriptions
+    from .loading import loaded_system
     from .master import effective_system, step_counts
-    from .replacement import parse_map, parse_replacements, rename_parameters, replace_components
+    from .overrides import parse_map, parse_replacements, split_assignments
+    from .replacement import rename_parameters, replace_components
     from .units import connection_maps
 
     overrides = rename_parameters(split_assignments(set), parse_map(map))

@@ -41,7 +41,7 @@ def add_arguments(parser) -> None:
     from .fmudir import FMU_DIR_HELP
 
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
-    from .cli import add_sandbox_options
+    from .sandbox import add_sandbox_options
 
     add_sandbox_options(parser)
 

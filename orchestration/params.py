@@ -111,7 +111,7 @@ def system_rows(system, descriptions: dict, components=None) -> list[ParameterRo
 
 def fmu_rows(path: Path | str) -> list[ParameterRow]:
     """The parameters of one FMU file with their start values (no system: nothing bound)."""
-    from .checks import read_description  # the master's view (of an FMI 3.0 FMU too)
+    from .descriptions import read_description  # the master's view (of an FMI 3.0 FMU too)
 
     path = Path(path)
     if not path.is_file():
@@ -176,7 +176,7 @@ def target_rows(target: str, fmu_dir: Path | str) -> list[ParameterRow]:
         system_name, component = DEFAULT_TARGET, target
     if system_name not in BUILTIN or not target.strip() or (dot and not component):
         raise _unknown(target)
-    from .api import ensure_fmus
+    from .loading import ensure_fmus
     from .systems import builtin_system
 
     system = builtin_system(system_name, ensure_fmus(fmu_dir))

@@ -27,77 +27,14 @@ from pathlib import Path
 
 from .checks import check_system, load_model_descriptions
 from .model_parameters import start_value
+# the options' parsing (re-exported: replacement.parse_map, ... keep working)
+from .overrides import parse_map, parse_replacements, split_sides  # noqa: F401
 from .ssp import Connection, SystemDescription, SystemDescriptionError
 from .suggest import listing as _names, suggestion as _suggest
 
 
 class ReplacementWarning(UserWarning):
     """What adapting the system to a replacement FMU dropped or left at its start value."""
-
-
-def parse_replacements(replace: dict | list | None) -> dict[str, str]:
-    """{"actuator": "path/Other.fmu"} or ["actuator=path/Other.fmu"] -> {component: path}."""
-    if not replace:
-        return {}
-    if isinstance(replace, dict):
-        return {str(name): str(path) for name, path in replace.items()}
-    result = {}
-    for text in replace:
-        name, separator, path = str(text).partition("=")
-        if not (separator and name and path):
-            raise ValueError(f"--replace {text!r}: expected COMPONENT=PATH.fmu "
-                             "(e.g. actuator=build/fmus/FaultyActuatorC.fmu)")
-        result[name] = path
-    return result
-
-
-def split_sides(entries: list | None, sides, option: str) -> dict[str, list[str]]:
-    """``[SIDE:]ENTRY`` entries of ``option`` (``compare``'s ``--replace`` and ``--map``) as
-    {side: [ENTRY, ...]} for every side of ``sides``: an entry without a side is every side's,
-    as a common ``--set`` is. ValueError for a side that is not one of ``sides``. The entries
-    themselves are parsed as ``run`` parses them (:func:`parse_replacements`, :func:`parse_map`)."""
-    result = {side: [] for side in sides}
-    form, example = _SIDED_FORMS[option]
-    for text in entries or []:
-        text = str(text)
-        key = text.partition("=")[0]
-        side, colon, rest = text.partition(":") if ":" in key else ("", "", text)
-        if colon and side not in result:
-            raise ValueError(f"{option} {text!r}: no side {side!r}; expected [SIDE:]{form} "
-                             f"with SIDE one of {', '.join(result)} (none: every side)")
-        if not rest.partition("=")[0] or not rest.partition("=")[2]:
-            raise ValueError(f"{option} {text!r}: expected [SIDE:]{form} (e.g. {example})")
-        for name in [side] if colon else result:
-            result[name].append(rest)
-    return result
-
-
-#: option -> (the form of its sided entries, an example) for split_sides's messages
-_SIDED_FORMS = {"--replace": ("COMPONENT=PATH.fmu", "baseline:controller=MyLaw.fmu"),
-                "--map": ("COMPONENT.NAME=VARIABLE", "baseline:controller.theta=y_meas")}
-
-
-def parse_map(entries: dict | list | None) -> dict[str, dict[str, str]]:
-    """{"controller.theta": "y_meas"} or ["controller.theta=y_meas"] -> {component: {system
-    name: replacement's name}}."""
-    if not entries:
-        return {}
-    if isinstance(entries, dict):
-        items = [(str(key), str(value)) for key, value in entries.items()]
-    else:
-        items = []
-        for text in entries:
-            key, separator, value = str(text).partition("=")
-            items.append((key, value) if separator else (key, ""))
-    result: dict[str, dict[str, str]] = {}
-    for key, value in items:
-        component, dot, name = key.partition(".")
-        if not (component and dot and name and value):
-            raise ValueError(f"--map {key}={value}: expected COMPONENT.NAME=VARIABLE (the "
-                             "system's connector or parameter NAME of COMPONENT is the "
-                             "replacement's VARIABLE, e.g. controller.theta=y_meas)")
-        result.setdefault(component, {})[name] = value
-    return result
 
 
 def rename_parameters(values: dict[str, dict],

@@ -17,10 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .defaults import BLOCKS as DEFAULT_BLOCKS, ORDERING as DEFAULT_ORDERING
+from .overrides import parse_value
 
 
 def value_literal(value) -> str:
-    """A value as ``--set`` would be written for it (the inverse of api.parse_value): booleans
+    """A value as ``--set`` would be written for it (the inverse of overrides.parse_value): booleans
     as true/false, reals at repr precision (they round-trip exactly)."""
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -71,8 +72,6 @@ class RunLabel:
 
     def record(self) -> dict:
         """The ``run`` field of metrics.json: the label and what it says, as data."""
-        from .api import parse_value
-
         return {"label": self.text, "system": self.system,
                 "overrides": {"set": _as_dict(list(self.set), parse_value),
                               "replace": _as_dict(list(self.replace)),

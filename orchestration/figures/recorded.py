@@ -125,7 +125,7 @@ def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict,
     from ..arm import system_has_arm
     from ..checks import load_model_descriptions
     from ..metrics import documented_units
-    from ..replacement import parse_map
+    from ..overrides import parse_map
     from ..ssp import SystemDescriptionError, opened_system
 
     path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)

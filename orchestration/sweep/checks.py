@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..api import loaded_system, output_interval_for, split_assignments
+from ..api import output_interval_for
 from ..blockset import with_blocks
 from ..checks import binding_problem, check_system, load_model_descriptions
 from ..defaults import STOP_TIME
+from ..loading import loaded_system
 from ..master import default_step, default_stop_time, step_counts
 from ..metrics import compute_metrics
-from ..replacement import parse_map, rename_parameters, replace_components
+from ..overrides import parse_map, split_assignments
+from ..replacement import rename_parameters, replace_components
 from ..ssp import SystemDescription, SystemDescriptionError
 from ..suggest import listing, suggestion, unknown
 from ..systems import BUILTIN
