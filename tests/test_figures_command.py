@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import orchestration.figures as figures
-import orchestration.figures.sweeps as sweep_figures_module
+import orchestration.sweep.figures as sweep_figures_module
 from orchestration import compare_systems, simulate_system
 from orchestration.cli import main
 from orchestration.sweep import parse_spec, run_sweep

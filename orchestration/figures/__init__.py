@@ -24,9 +24,10 @@ PDF, SVG: ``--figure-format``). Log axes span whole decades with one label per d
 
 The package: :mod:`~.common` (columns, new figures, saving, log axes), :mod:`~.surfaces` and
 :mod:`~.signals` (one run's figures), :mod:`~.runs` (which figures a run makes, written into a
-folder), :mod:`~.recorded` (a run read back from its folder), :mod:`~.comparison`,
-:mod:`~.sweeps` and :mod:`~.command` (``timoshenko-cosim figures FOLDER... [--compare]``, also
-``python -m orchestration.figures``).
+folder), :mod:`~.recorded` (a run read back from its folder), :mod:`~.comparison` and
+:mod:`~.command` (``timoshenko-cosim figures FOLDER... [--compare]``, also
+``python -m orchestration.figures``). A sweep's figures are :mod:`orchestration.sweep.figures`
+(this package serves their names too: ``sweep_figure``, ``write_sweep_figures``, ...).
 """
 
 import importlib
@@ -46,8 +47,9 @@ _SOURCES = {
     **dict.fromkeys(("angle_figure", "channels_figure", "energy_figure", "estimates_figure",
                      "has_estimates"), ".signals"),
     "surface_figure": ".surfaces",
+    # a sweep's figures (orchestration.sweep.figures), served here by their old names too
     **dict.fromkeys(("metric_label", "read_sweep_spec", "redraw_sweep_figures", "sweep_figure",
-                     "sweep_labels", "write_sweep_figures"), ".sweeps"),
+                     "sweep_labels", "write_sweep_figures"), "..sweep.figures"),
 }
 
 

@@ -119,7 +119,7 @@ def _redraw_run(folder: Path, out: Path, args) -> list[Path]:
 
 
 def _redraw_sweep(folder: Path, out: Path, args) -> list[Path]:
-    from .sweeps import read_sweep_spec, redraw_sweep_figures
+    from ..sweep.figures import read_sweep_spec, redraw_sweep_figures
 
     return redraw_sweep_figures(read_sweep_spec(folder), folder / SWEEP_FILES[0], out,
                                 fmu_dir=args.fmu_dir, figure_format=args.figure_format,

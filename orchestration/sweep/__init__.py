@@ -61,8 +61,9 @@ The package: :mod:`~.spec` (parsing; :mod:`~.parameters`, one varied parameter),
 :mod:`~.checks` (the SPEC against its systems), :mod:`~.points` (the points, their ids, the
 :class:`Task` of each run), :mod:`~.table` (the results table), :mod:`~.runners` (a point in a
 worker, the local pool, Dask; :mod:`~.progress`, the bar), :mod:`~.session`
-(:func:`run_sweep`) and :mod:`~.command` (the ``timoshenko-cosim sweep`` subcommand). The
-figures: :mod:`orchestration.figures`.
+(:func:`run_sweep`), :mod:`~.figures` (the sweep's figures, drawn with
+:mod:`orchestration.figures`' helpers; imported when a sweep draws, not by this package) and
+:mod:`~.command` (the ``timoshenko-cosim sweep`` subcommand).
 """
 
 from .errors import SweepRunnerError, SweepSpecError

@@ -72,7 +72,7 @@ def command(args) -> int:
             if not table.is_file():
                 print(f"error: no results table {table}", file=sys.stderr)
                 return 2
-            from ..figures import redraw_sweep_figures
+            from .figures import redraw_sweep_figures
 
             written = redraw_sweep_figures(spec, table, out, fmu_dir=args.fmu_dir,
                                            figure_format=args.figure_format,

@@ -130,7 +130,7 @@ def _run_sweep(spec: SweepSpec, out: Path, fmu_dir: Path, workers, scheduler,
                       f"{table.path}", file=sys.stderr)
         _write_manifest(report, workers, scheduler, remaining)
     if figures and report.complete:
-        from ..figures import write_sweep_figures
+        from .figures import write_sweep_figures
 
         report.figures = write_sweep_figures(spec, table.path, out, fmu_dir=fmu_dir,
                                              figure_format=figure_format)
@@ -142,7 +142,7 @@ def check_against_systems(spec: SweepSpec, fmu_dir: Path) -> None:
     against its systems (orchestration.sweep_checks): SweepSpecError before any point runs.
     A replacement's ReplacementWarning is shown here once, not by every run."""
     if any(s in BUILTIN for s in spec.systems):
-        from ..api import ensure_fmus
+        from ..loading import ensure_fmus
 
         ensure_fmus(fmu_dir)
     from .checks import check_spec

@@ -33,7 +33,7 @@ def _cell(value) -> str:
     return str(value)
 
 
-def _metric_columns(header: list[str]) -> list[str]:
+def metric_columns(header: list[str]) -> list[str]:
     """The metric columns of a table's header: those after the status columns."""
     if STATUS_COLUMNS[-1] not in header:
         return []
@@ -84,7 +84,7 @@ class ResultsTable:
             self._dirty = True
         reader = csv.DictReader(io.StringIO(text, newline=""))
         header = reader.fieldnames or []
-        metrics = _metric_columns(header)
+        metrics = metric_columns(header)
         for row in reader:
             if not _is_complete(row, metrics):
                 self._dirty = True  # a torn or malformed line: run again, not kept

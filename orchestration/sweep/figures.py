@@ -1,5 +1,11 @@
 """The figures of a sweep: a heat map (two parameters) or a line plot (one) of a metric per
-system, axes labelled from the model descriptions."""
+system, axes labelled from the model descriptions; written after a sweep (``session``) and
+redrawn from a sweep's folder (``command``, ``timoshenko-cosim figures SWEEP_DIR``).
+
+It draws with the run figures' helpers (``orchestration.figures.common``); matplotlib is
+loaded only when this module is (the sweep imports it when it draws). Its public names are
+also served by ``orchestration.figures`` (``sweep_figure``, ...), as before they moved here.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +16,8 @@ import numpy as np
 from matplotlib import colors
 from matplotlib.figure import Figure
 
+from ..figures.common import _check_format, _new_figure, _save, decade_log_axis
 from ..runfiles import FIGURE_FORMATS
-from .common import _check_format, _new_figure, _save, decade_log_axis
 
 _SYSTEM_LABELS = {"paper": "proposed (paper)", "baseline": "baseline"}
 #: the unit of a metric is the last word of its name (orchestration.metrics.compute_metrics)
@@ -44,9 +50,9 @@ def sweep_labels(spec, fmu_dir=None) -> dict[str, str]:
 
     from fmpy import read_model_description
 
-    from ..api import DEFAULT_FMU_DIR, loaded_system
-    from ..defaults import STOP_TIME
     from ..checks import load_model_descriptions
+    from ..defaults import FMU_DIR as DEFAULT_FMU_DIR, STOP_TIME
+    from ..loading import loaded_system
     from ..systems import BUILTIN, builtin_system
 
     first = spec.systems[0]
@@ -227,8 +233,8 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
     ``out_dir``; axes labelled from the model descriptions (:func:`sweep_labels`, the FMUs in
     ``fmu_dir``)."""
     from ..stopping import DeferredInterrupt
-    from ..sweep import read_table
-    from ..sweep.spec import figure_metrics
+    from .spec import figure_metrics
+    from .table import read_table
 
     suffix = _check_format(figure_format)
     rows = read_table(table)
@@ -254,11 +260,11 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
 def _check_table_metrics(spec, table: Path) -> None:
     """Every metric to draw is a metric column of the table (else SweepSpecError)."""
     from ..suggest import unknown
-    from ..sweep import ResultsTable, SweepSpecError
-    from ..sweep.spec import figure_metrics
-    from ..sweep.table import _metric_columns
+    from .errors import SweepSpecError
+    from .spec import figure_metrics
+    from .table import ResultsTable, metric_columns
 
-    metrics = _metric_columns(ResultsTable(table, [], repair=False).columns)
+    metrics = metric_columns(ResultsTable(table, [], repair=False).columns)
     problems = [unknown(m, metrics, "metric") for m in figure_metrics(spec, metrics)
                 if m not in metrics]
     if problems:
@@ -284,7 +290,7 @@ def read_sweep_spec(folder: Path | str):
     to the SPEC's own folder as ``sweep.json`` says (else the folder's)."""
     import json
 
-    from ..sweep import parse_spec
+    from .spec import parse_spec
 
     folder = Path(folder)
     try:
