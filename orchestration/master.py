@@ -784,6 +784,8 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                 failure = close_run(run, failure, loaded)  # the last rows flushed whole
             finally:
                 interrupt.restore()
+        if failure is None and interrupt.requested:  # noted while the run closed: stopped too
+            failure = failure_report(KeyboardInterrupt(), run, effective, setup.descriptions)
         result = run_result(system, run, applied, failure)
         result.unfed_inputs = list(setup.unfed)
     if failure is not None:

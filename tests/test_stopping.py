@@ -5,6 +5,7 @@ workers die with their parent."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -170,6 +171,48 @@ def test_ctrl_c_while_figures_are_drawn_exits_130_without_traceback(fmu_dir, tmp
     rows = read_csv(out / "signals.csv")  # the data is kept
     assert rows["time"][-1] == pytest.approx(0.2)
     assert (out / "metrics.json").is_file() and (out / "theta.png").is_file()
+
+
+_CLOSING_INTERRUPTED = """
+import os, signal, sys
+import orchestration.master as master
+
+closed = master.close_run
+
+
+def close_run(*args, **kwargs):  # the signal arrives while the run's blocks are being freed
+    os.kill(os.getpid(), getattr(signal, os.environ["THE_SIGNAL"]))
+    sum(range(100000))  # the handler runs here, after the run's last check of the flag
+    return closed(*args, **kwargs)
+
+
+master.close_run = close_run
+from orchestration.cli import main
+
+code = main(sys.argv[1:])
+sys.stdout.flush(); sys.stderr.flush()
+os._exit(code)
+"""
+
+
+@pytest.mark.parametrize("name, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_while_the_run_closes_its_blocks_stops_the_command(fmu_dir, tmp_path, name,
+                                                                   status):
+    """A signal after the last step, while the master closes the run (flushes its files, frees
+    the blocks): the run's DeferredInterrupt noted it and was then restored without acting on
+    it, and the command exited 0 as if never stopped. Now it exits 130 / 143 as the signal says,
+    with every row recorded and metrics.json marked interrupted."""
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-c", _CLOSING_INTERRUPTED, "run", "paper",
+                           "--stop-time", "0.05", "--no-figures", "--fmu-dir", str(fmu_dir),
+                           "--out", str(out), "--quiet"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "THE_SIGNAL": name})
+    assert done.returncode == status, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr
+    rows = read_csv(out / "signals.csv")  # the whole run: its last step was taken
+    assert rows["time"][-1] == pytest.approx(0.05)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["failed"].startswith("interrupted at t = 0.05 s"), metrics["failed"]
 
 
 def test_deferred_interrupt_acts_after_its_block_and_restores_the_handler():
