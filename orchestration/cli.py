@@ -677,11 +677,21 @@ def entry_point() -> None:
 
     from .cache import remove_held
     from .ssp import remove_extractions
+    from .stopping import DeferredInterrupt
 
     sys.stdout = _ReaderMayLeave(sys.stdout)
-    code = main()
+    exiting = DeferredInterrupt()
+    try:
+        code = main()
+        exiting.install()  # a signal from here on: the clean-up below still runs
+    except KeyboardInterrupt:  # after main's own handling: its work is done, but it was stopped
+        exiting.install()
+        exiting.requested = True
     remove_extractions()  # os._exit skips atexit
     remove_held()
+    if exiting.requested:
+        print(f"\n{_stopped_by()}", file=sys.stderr)
+        code = _interrupted_status()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

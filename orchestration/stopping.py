@@ -15,6 +15,12 @@ with their parent.
   KeyboardInterrupt) where Python's default would kill the process outright, and a
   DeferredInterrupt then defers it like Ctrl-C; the command exits with
   :func:`interrupted_exit_status`, 143 after SIGTERM (130 after SIGINT).
+* A signal at any moment of a command stops it with that status, also one after the run's
+  last step: while the master closes the run (flushes its files, frees the blocks: the run's
+  DeferredInterrupt is acted on after it is restored, ``master.simulate``), while the results
+  are written, and while the console script cleans up before it exits (``cli.entry_point``).
+  The run's files are then whole, those of the run up to where it was stopped, or of the
+  whole run; its metrics.json says "interrupted at t = ..." when the run itself was stopped.
 * :func:`exit_with_parent` (a sweep worker's initializer) makes a worker end when the process
   that started it dies, even by SIGKILL: ``prctl(PR_SET_PDEATHSIG)`` on Linux, and everywhere a
   daemon thread that polls the parent's pid.

@@ -215,6 +215,45 @@ def test_signal_while_the_run_closes_its_blocks_stops_the_command(fmu_dir, tmp_p
     assert metrics["failed"].startswith("interrupted at t = 0.05 s"), metrics["failed"]
 
 
+_EXIT_INTERRUPTED = """
+import os, signal, sys
+import orchestration.ssp as ssp
+
+removed = ssp.remove_extractions
+
+
+def remove_extractions():  # the signal arrives while the command cleans up before it exits
+    os.kill(os.getpid(), getattr(signal, os.environ["THE_SIGNAL"]))
+    sum(range(100000))  # the handler runs here, after main() returned
+    removed()
+
+
+ssp.remove_extractions = remove_extractions
+from orchestration.cli import entry_point
+
+entry_point()
+"""
+
+
+@pytest.mark.parametrize("name, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_while_the_command_exits_stops_it_without_traceback(fmu_dir, tmp_path, name,
+                                                                   status):
+    """A signal after the command's work, while the console script cleans up before it exits:
+    the default handler's KeyboardInterrupt escaped with a traceback (the process then died
+    by the signal). Now the command exits 130 / 143 as the signal says, and says so; the
+    run's files are those of the finished run."""
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-c", _EXIT_INTERRUPTED, "run", "paper",
+                           "--stop-time", "0.05", "--no-figures", "--fmu-dir", str(fmu_dir),
+                           "--out", str(out), "--quiet"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "THE_SIGNAL": name})
+    assert done.returncode == status, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    assert ("terminated (SIGTERM)" if name == "SIGTERM" else "interrupted") in done.stderr
+    assert read_csv(out / "signals.csv")["time"][-1] == pytest.approx(0.05)
+    assert json.loads((out / "metrics.json").read_text()).get("failed") is None  # it finished
+
+
 def test_deferred_interrupt_acts_after_its_block_and_restores_the_handler():
     events = []
 
