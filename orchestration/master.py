@@ -535,17 +535,28 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
     """The loop: record and check at each recording point, then let the executor run the
     steps to the next one (at most _MAX_STRETCH, so Ctrl-C and the progress bar are seen in
     time); ``run.time`` follows the communication points."""
+    bar = _progress_bar(run.settings.n_steps, progress)
+    interrupt.install(before_exit=run.recorder.close)  # a 2nd Ctrl-C: flush, exit 130
+    recording = [0]  # [ns] of recording and checks, for the call times
+    try:  # however the steps end (the last one, a termination request, a failure):
+        if kernel_recording.applicable(run, loop, time_calls, _MAX_STRETCH):  # the same, faster
+            kernel_recording.step_through_in_kernel(run, loop, bar, interrupt)
+        else:
+            _step_in_python(run, loop, bar, time_calls, interrupt, recording)
+    finally:  # the bar closed and the calls timed up to there
+        if bar is not None:
+            bar.close()
+        if time_calls:
+            run.call_times = loop.call_times() + [("master", "recording", recording[0] * 1e-9)]
+
+
+def _step_in_python(run: _Run, loop, bar, time_calls: bool, interrupt: DeferredInterrupt,
+                    recording: list) -> None:
+    """:func:`step_through`'s loop with the recording in Python (``recording[0]``: the ns
+    spent recording and checking, added to as it goes)."""
     settings, recorder, monitor = run.settings, run.recorder, run.monitor
     t0, step, n_steps = settings.start_time, settings.step, settings.n_steps
     output_every, profile_every = settings.output_every, settings.profile_every
-    bar = _progress_bar(n_steps, progress)
-    interrupt.install(before_exit=recorder.close)  # a 2nd Ctrl-C: flush, exit 130
-    if kernel_recording.applicable(run, loop, time_calls, _MAX_STRETCH):  # the same, faster
-        kernel_recording.step_through_in_kernel(run, loop, bar, interrupt)
-        if bar is not None:
-            bar.close()
-        return
-    recording_ns = 0
     k = 0
     loop.exchange(0)
     while True:
@@ -558,7 +569,7 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
         if k % profile_every == 0 or k == n_steps:
             recorder.record_profiles(time)
         if time_calls:
-            recording_ns += wallclock.perf_counter_ns() - started_recording
+            recording[0] += wallclock.perf_counter_ns() - started_recording
         if k == n_steps:
             break
         if interrupt.requested:
@@ -569,10 +580,6 @@ def step_through(run: _Run, loop, progress: bool, time_calls: bool,
         if bar is not None:
             bar.update(k_next - k)
         k = k_next
-    if bar is not None:
-        bar.close()
-    if time_calls:
-        run.call_times = loop.call_times() + [("master", "recording", recording_ns * 1e-9)]
 
 
 def termination_request(error: BaseException, run: _Run) -> dict | None:

@@ -79,3 +79,15 @@ def test_a_discard_without_the_request_stays_a_failure(fmu, stepping):
     assert "fmi2DoStep" in str(error)
     assert error.result.terminated is None
     assert list(error.result.signals["time"]) == [k * STEP for k in range(6)]
+
+
+@pytest.mark.parametrize("stepping", STEPPINGS)
+def test_a_terminated_run_keeps_its_call_times(fmu, stepping):
+    """time_calls: the calls of the steps that ran are timed up to the request, as for a run
+    that reaches its stop time (each block's doStep, the master's recording)."""
+    result = simulate(real_pair(fmu, stop_at=0.05), stop_time=0.1, step=STEP,
+                      stepping=stepping, time_calls=True)
+    assert result.terminated == {"component": "a", "time": 0.05}
+    timed = {(component, call.split("[")[0]) for component, call, _ in result.call_times}
+    assert {("a", "fmi2DoStep"), ("b", "fmi2DoStep"), ("master", "recording")} <= timed
+    assert all(seconds >= 0 for _, _, seconds in result.call_times)
