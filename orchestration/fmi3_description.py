@@ -137,8 +137,8 @@ def enumeration_problem(start_md, start, end_md, end) -> str | None:
     ``end`` of ``end_md`` (None: it can): an FMI 3.0 Enumeration is an Int64, an FMI 2.0 one an
     Int32, so one from FMI 3.0 feeds an FMI 2.0 input only where every value its type declares
     (its items; without items, every Int64) is an Int32; the C conversion would wrap others."""
-    target = "Int64" if layout(end_md) is not None or is_fmi3(end_md) else "Int32"
-    source = "Int64" if layout(start_md) is not None or is_fmi3(start_md) else "Int32"
+    target = "Int64" if is_fmi3(end_md) else "Int32"
+    source = "Int64" if is_fmi3(start_md) else "Int32"
     (into_low, into_high), (low, high) = INTEGER_RANGES[target], INTEGER_RANGES[source]
     items = getattr(getattr(start, "declaredType", None), "items", None) or []
     try:

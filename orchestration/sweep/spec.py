@@ -291,12 +291,11 @@ def fitted_to_step(spec: SweepSpec) -> list[str]:
         if system not in BUILTIN:
             continue
         moved = []
-        if spec.stop_time is None and run_times(spec, system)[0] != defaults.STOP_TIME:
-            moved.append(f"stop time {run_times(spec, system)[0]:g} s "
-                         f"(default {defaults.STOP_TIME:g} s)")
-        if output_interval_of(spec, system) != spec.output_interval:
-            moved.append(f"output interval {output_interval_of(spec, system):g} s "
-                         f"(default {spec.output_interval:g} s)")
+        stop_time, interval = run_times(spec, system)[0], output_interval_of(spec, system)
+        if spec.stop_time is None and stop_time != defaults.STOP_TIME:
+            moved.append(f"stop time {stop_time:g} s (default {defaults.STOP_TIME:g} s)")
+        if interval != spec.output_interval:
+            moved.append(f"output interval {interval:g} s (default {spec.output_interval:g} s)")
         if moved:
             notes.append(f"system {system!r}: " + ", ".join(moved))
     return notes
