@@ -11,7 +11,7 @@ fmi2GetReal/fmi3GetFloat64 and one Set of N values per block), runs with
 ``stepping="compiled"`` for two lengths at H = 1 ms, recording one signal once.
 
 * callgrind (valgrind, as benchmarks.fmi_layer): the instructions of the kernel
-  (orchestration/stepping.c, compiled with -g) and of the FMUs' own code, per step (the
+  (orchestration/master/stepping.c, compiled with -g) and of the FMUs' own code, per step (the
   difference of the two lengths over that of their steps); per exchanged value the difference
   of N = 64 and N = 8 over the difference of their values (the per-step costs, the doSteps,
   cancel out). Repeatable to the instruction.
@@ -100,7 +100,7 @@ def build(folder: Path, version: int, n: int) -> Path:
 
 def system(fmu: str | Path, n: int):
     """Two instances of ``fmu``, each one's y_i feeding the other's u_i."""
-    from orchestration.ssp import Component, Connection, SystemDescription
+    from orchestration.system.description import Component, Connection, SystemDescription
 
     connections = [Connection(a, f"y_{i}", b, f"u_{i}") for a, b in (("a", "b"), ("b", "a"))
                    for i in range(n)]
@@ -113,7 +113,7 @@ def system(fmu: str | Path, n: int):
 
 def run(fmu: str, n: int, stop_time: float):
     """One run of the system of ``fmu`` to ``stop_time`` in the compiled loop."""
-    from orchestration.master import simulate
+    from orchestration.master.simulation import simulate
 
     result = simulate(system(fmu, n), stop_time=stop_time, step=STEP, stepping="compiled",
                       output_interval=stop_time, record=["a.y_0"], envelope="off")

@@ -9,7 +9,7 @@ Per checkout (its own ``.venv``, as for benchmarks.instructions), the FMUs and t
 compiled with ``-g`` added (the line tables name each function's file; gcc's code is the same
 with or without), the paper's native run for two lengths (``--short``, ``--long`` s at
 H = 1 ms) in fresh processes; of each, every function's own instructions in the FMUs'
-libraries and every instruction of orchestration/stepping.c (wherever callgrind attributes the
+libraries and every instruction of orchestration/master/stepping.c (wherever callgrind attributes the
 kernel's code: the body of a function ctypes calls is counted under libffi's), split into the
 cores (the functions of native/*/*_core.c) and the rest: the FMI layer. The difference of the
 two lengths over the difference of their steps is the cost of one communication step. The

@@ -1,4 +1,4 @@
-"""The cost of the late-block check (orchestration/latency.py) on the paper's 10 s run.
+"""The cost of the late-block check (orchestration/master/latency.py) on the paper's 10 s run.
 
     python -m benchmarks.late_check [--rounds 7] [--fmu-dir build/benchmark-fmus]
 
@@ -25,9 +25,9 @@ def main(argv=None) -> None:
     parser.add_argument("--fmu-dir", type=Path, default=Path("build/benchmark-fmus"))
     args = parser.parse_args(argv)
 
-    from orchestration import latency
+    from orchestration.master import latency
     from orchestration.api import prepare_system
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     fmu_dir = build_fmus(args.fmu_dir)
     if not (fmu_dir / "TimoshenkoArmC.fmu").exists():

@@ -77,7 +77,7 @@ def traced_handler(self, signum, frame):
     note(f"handled {signum}")
     return handler(self, signum, frame)
 stopping.DeferredInterrupt._handler = traced_handler
-from orchestration.cli import entry_point
+from orchestration.cli.main import entry_point
 sys.argv = ["timoshenko-cosim", *sys.argv[1:]]
 entry_point()
 """
@@ -109,7 +109,7 @@ def counted_exit(code):
     exiting(code)
 os._exit = counted_exit
 sys.settrace(tracer)
-from orchestration.cli import entry_point
+from orchestration.cli.main import entry_point
 sys.argv = ["timoshenko-cosim", *sys.argv[1:]]
 entry_point()
 """

@@ -60,7 +60,7 @@ def signal_patterns(fmu_dir) -> list[str]:
 
     from fmpy import read_model_description
 
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     from benchmarks.steploop import PROFILE_MIN_ELEMENTS
 
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
 
     from fmus.oracle import run_closed_loop
     from orchestration import simulate_system
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     record = {"minimal": ["plant.theta"], "all": None}.get(args.case)
     if args.case == "signals":

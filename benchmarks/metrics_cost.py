@@ -28,7 +28,7 @@ HERE = Path(__file__).resolve().parents[1]
 _SCRIPT = r"""
 import json, sys, tempfile, time, warnings
 from orchestration.api import prepare_system
-from orchestration.systems import builtin_system
+from orchestration.system.builtin import builtin_system
 fmu_dir, repeat = sys.argv[1], int(sys.argv[2])
 out = {}
 for kind, blocks, files in (("python", "python", True), ("native", "native", True),

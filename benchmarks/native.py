@@ -70,7 +70,7 @@ def paper_run(fmu_dir: Path, blocks: str, stop_time: float = STOP_TIME, prepared
     """One run of the paper's loop: the master's wall time, the call's, theta at the end;
     through ``prepared`` (``api.prepare_system``: the FMUs loaded already) where given."""
     from orchestration.api import simulate_system
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     started, cpu = time.perf_counter(), time.process_time()
     if prepared is None:
@@ -134,7 +134,7 @@ def section_monolithic(fmu_dir: Path, repeat: int) -> dict:
     the FMUs included) and through a prepared system ("prepared": the FMUs loaded once, each
     run instantiating, initializing, stepping, recording and freeing its blocks)."""
     from orchestration.api import prepare_system
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     with tempfile.TemporaryDirectory(prefix="native-monolithic-") as folder, \
             prepare_system(builtin_system("paper", fmu_dir), fmu_dir=fmu_dir,

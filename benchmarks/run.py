@@ -64,7 +64,7 @@ def _master(fmu_dir, stop_time, n_cells=None, record=None, stepping="auto", time
     """One run of the project's master; returns (result, wall seconds of the whole API call,
     CPU seconds of this process during the call). ``stepping`` as in simulate_system."""
     from orchestration import simulate_system
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     # the built-in "paper" system as a SystemDescription: simulate_system("paper") would rebuild
     # the FMUs whenever fmus/ changes, i.e. change the code under test in the middle of a suite

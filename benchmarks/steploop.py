@@ -9,7 +9,7 @@
                ``timed=False`` it is a lower bound for what a Python master on fmpy can cost.
 ``core_loop``  the physics cores alone (the oracle's loop) with a timer around every call.
 
-Both only use public names: orchestration.systems.builtin_system, the interface's names
+Both only use public names: orchestration.system.builtin.builtin_system, the interface's names
 (fmus.interface), fmpy, and the cores' classes.
 """
 
@@ -101,7 +101,7 @@ def fmi_loop(fmu_dir, n_cells: int | None = None, stop_time: float = 10.0, step:
     """Run the paper's loop on fmpy directly; returns wall times [s], per-call totals [s]
     (``timed``), the number of steps and the final hub angle (to check it matches the master)."""
     from fmus.interface import CHANNEL_NAMES as CHANNELS, COMMANDS, MEASUREMENT_NAMES as MEASUREMENTS
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     system = builtin_system("paper", fmu_dir, stop_time)
     comps = {c.name: c for c in system.components}

@@ -4,7 +4,7 @@ block").
 One line per block: the package that holds its physics core and FMI adapter, the adapter class
 and the block's role. :mod:`fmus.build` builds what is listed here, and the tests list the FMUs
 from here. The orchestration does not read this module (it knows a block only by its FMU's model
-description): a built-in system (orchestration/systems.py) names its components' model
+description): a built-in system (orchestration/system/builtin.py) names its components' model
 identifiers, the FMU files ``<identifier>.fmu`` that ``timoshenko-cosim build`` writes, and
 tests/test_systems.py checks that each one is a block listed here, in its role. Plain data.
 """

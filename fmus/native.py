@@ -25,7 +25,7 @@ in the twin's ``<ModelIdentifier>.c``. The build refuses a Python twin of anothe
 code would run the old block: port the change, then record the new digest, ``python -m
 fmus.native --record-mirrors``), and writes the digest into the FMU's model description as its
 ``version``, which ``--blocks native`` compares with the Python FMU it stands for
-(orchestration/blockset.py).
+(orchestration/system/block_sets.py).
 
 :data:`NATIVE_BLOCKS` is the one registry of native blocks (model identifier -> Python twin,
 source files). Registering a block: one :class:`NativeBlock` entry.
@@ -324,7 +324,7 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
     python_fmu  its Python twin's .fmu to take the interface from (default: build one)
     cc          the C compiler (default $CC or gcc)
     """
-    from orchestration.atomic import atomic_path
+    from orchestration.files.atomic import atomic_path
 
     block = native_block(model_identifier)
     cc = cc or os.environ.get("CC") or "gcc"

@@ -5,9 +5,10 @@ The master knows the blocks only through their model descriptions and the system
 """
 
 from .api import PreparedSystem, RunReport, compare_systems, prepare_system, simulate_system
-from .master import (SimulationDiverged, SimulationError, SimulationInterrupted, SimulationResult,
-                     simulate)
-from .ssp import SystemDescription, SystemDescriptionError, read_system, write_ssd, write_ssp
+from .master.simulation import (SimulationDiverged, SimulationError, SimulationInterrupted,
+                                SimulationResult, simulate)
+from .system.description import SystemDescription, SystemDescriptionError
+from .system.ssp import read_system, write_ssd, write_ssp
 
 __all__ = ["PreparedSystem", "RunReport", "SimulationDiverged", "SimulationError", "SimulationInterrupted",
            "SimulationResult", "SystemDescription", "SystemDescriptionError", "compare_systems", "prepare_system", "read_system",

@@ -13,35 +13,36 @@ import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .atomic import describe_os_error, write_atomic
-from .block import LoadedBlocks
-from .blockset import blocks_that_ran, with_blocks
-from .defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
-                       PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
+from .files.atomic import describe_os_error, write_atomic
+from .fmi.block import LoadedBlocks
+from .system.block_sets import blocks_that_ran, with_blocks
+from .system.defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
+                              PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 # ensure_fmus, load_system, loaded_system: re-exported (api's names)
-from .loading import ensure_fmus, load_system, loaded_system  # noqa: F401
-from .master import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
-                     default_stop_time, simulate)
-from .metrics import format_metrics, theta_desired, write_metrics
-from .outlock import hold_folder
+from .system.loading import ensure_fmus, load_system, loaded_system  # noqa: F401
+from .master.simulation import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
+                                default_stop_time, simulate)
+from .results.metrics import format_metrics, theta_desired, write_metrics
+from .files.lock import hold_folder
 # parse_value, split_assignments, parse_replacements, parse_map: re-exported (api's names)
-from .overrides import parse_map, parse_replacements, parse_value, split_assignments  # noqa: F401
+from .system.overrides import (parse_map, parse_replacements, parse_value, split_assignments)  # noqa: F401
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
-from .replacement import rename_parameters, replace_components
-from .runfiles import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
-                       run_folder)
-from .runlabel import RunLabel, assignment_texts, comparison_title, run_label
-from .sandbox import DEFAULT_SIZE_LIMIT
-from .ssp import SystemDescription, SystemDescriptionError, read_system, write_ssp
-from .stopping import DeferredInterrupt
-from .systems import BUILTIN, builtin_system
-from .timegrid import step_count
+from .system.replacement import rename_parameters, replace_components
+from .results.files import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
+                            run_folder)
+from .results.label import RunLabel, assignment_texts, comparison_title, run_label
+from .files.sandbox import DEFAULT_SIZE_LIMIT
+from .system.description import SystemDescription, SystemDescriptionError
+from .system.ssp import read_system, write_ssp
+from .master.interrupts import DeferredInterrupt
+from .system.builtin import BUILTIN, builtin_system
+from .master.timegrid import step_count
 
 
 @dataclass
 class RunReport:
     """A finished (or failed) run: the result, its metrics, the files written and what ran
-    (``label``: the system and its overrides, ``orchestration.runlabel``)."""
+    (``label``: the system and its overrides, ``orchestration.results.label``)."""
 
     result: SimulationResult
     metrics: dict
@@ -77,11 +78,11 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                       every step for a system file whose step does not divide it)
     profile_interval  profile recording interval [s]
     ordering          the master algorithm: "gauss-seidel" (default) or "jacobi"
-                      (``orchestration.algorithm``)
+                      (``orchestration.master.algorithms``)
     set               parameter overrides {"component.parameter": value}
     replace           component FMU replacements {"component": "path.fmu"}; connections into
                       inputs and bindings of parameters a replacement lacks are dropped (one
-                      ReplacementWarning lists them), orchestration.replacement
+                      ReplacementWarning lists them), orchestration.system.replacement
     map               names of replaced components: {"controller.theta": "y_meas"} (the
                       system's connector or parameter theta is the replacement's y_meas; also
                       applies to ``set``)
@@ -92,20 +93,20 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     figures           write the figures into out_dir
     figure_format     their file format: "png" (200 dpi), "pdf" or "svg"
     stepping          "auto" (default), "compiled" or "python": the master's step executor
-                      (``orchestration.master.simulate``; same results, the compiled one faster)
+                      (``orchestration.master.simulation.simulate``; same results, the compiled one faster)
     time_calls        time every FMI call: ``report.result.call_times``
     overwrite         replace files of a run's names in out_dir that this project did not write
-                      (else OutputFolderError; see ``orchestration.runfiles``)
+                      (else OutputFolderError; see ``orchestration.results.files``)
     wait_for_lock     wait while another process writes into out_dir (else OutputFolderBusy)
     envelope          when the run counts as diverged: None (the default bounds), "off",
-                      {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.envelope``)
+                      {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.master.envelope``)
     allow_external_fmus  run FMUs a system file names outside its folder / archive (absolute
-                      or '..' sources; else SystemDescriptionError, ``orchestration.sandbox``)
+                      or '..' sources; else SystemDescriptionError, ``orchestration.files.sandbox``)
     ssp_size_limit    at most this many bytes extracted from an .ssp (declared and actual)
     blocks            "python" (default): the FMUs the system names; "native": each pythonfmu
                       component on its C twin <fmu_dir>/<identifier>C.fmu (``timoshenko-cosim
                       build --native``; SystemDescriptionError naming a twin not built), before
-                      ``replace`` (``orchestration.blockset``)
+                      ``replace`` (``orchestration.system.block_sets``)
     keep_in_memory    bytes of recorded rows the result holds at most per table (default
                       4 MiB; None: every row): past it every 2nd, 4th, ... row and the last
                       (``result.signals_every``, with a RuntimeWarning); the files in out_dir
@@ -148,7 +149,7 @@ def prepare_system(system: str | Path | SystemDescription = "paper", *,
     :meth:`PreparedSystem.simulate` takes the options of :func:`simulate_system` that a run can
     vary (``set``, times, recording, ordering, envelope, output folder, ...) and gives the same
     RunReport, while the FMUs stay loaded and the system's checks done from one run to the next
-    (``orchestration.block``). Every run instantiates its blocks afresh: runs do not share state.
+    (``orchestration.fmi.block``). Every run instantiates its blocks afresh: runs do not share state.
 
         with prepare_system("paper", blocks="native") as paper:
             for effectiveness in (1.0, 0.5, 0.1):
@@ -271,7 +272,7 @@ def output_interval_for(system, output_interval: float | None, step: float) -> f
 def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
            **options) -> RunLabel:
     """The label of a run of ``system`` (``loaded``: as read) with these ``simulate_system``
-    options (``orchestration.runlabel``)."""
+    options (``orchestration.results.label``)."""
     return run_label(_system_name(system), default_step=default_step(loaded),
                      system_stop_time=STOP_TIME if str(system) in BUILTIN else default_stop_time(loaded),
                      **options)
@@ -329,7 +330,7 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
                    description: SystemDescription | None = None,
                    named: dict[str, dict] | None = None,
                    label: RunLabel | None = None, figure_format: str = "png") -> list[Path]:
-    """Write the run's files, each whole or not at all (``orchestration.atomic``), metrics.json
+    """Write the run's files, each whole or not at all (``orchestration.files.atomic``), metrics.json
     last: marked ``failed`` for a failed run (``metrics`` None: computed here from the partial
     result) and when writing system.ssp or a figure failed (that error then goes on).
     ``named``: the run's parameters under the system's names (default ``result.parameters``);
@@ -428,7 +429,7 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
     import contextlib
     import json
 
-    from .overrides import split_sides
+    from .system.overrides import split_sides
 
     common = assignment_texts(set)
     _refuse_one_sided(common, fmu_dir, stop_time)
@@ -485,7 +486,7 @@ def _check_side(label: str, name: str, fmu_dir, stop_time: float, blocks: str, r
     naming the side; ValueError for a malformed entry, as ``run`` gives it)."""
     import warnings
 
-    from .replacement import ReplacementWarning
+    from .system.replacement import ReplacementWarning
 
     if not replace and not map:
         return
@@ -504,7 +505,7 @@ def _check_side(label: str, name: str, fmu_dir, stop_time: float, blocks: str, r
 def _refuse_one_sided(common: list[str], fmu_dir, stop_time: float) -> None:
     """ValueError for a common ``--set`` entry that names a variable only one side of the
     comparison has (the per-side option sets it); other entries are the run's checks' business."""
-    from .checks import load_model_descriptions
+    from .system.checks import load_model_descriptions
 
     entries = [(text, *text.partition("=")[0].split(".", 1)) for text in common
                if "." in text.partition("=")[0]]

@@ -13,9 +13,9 @@ writes into ``OUT``:
   ``comparison`` (proposed against baseline), each ``.png`` (200 dpi), ``.pdf`` or ``.svg``;
 * ``report.md``: the paper's claims (as the README's "What the paper's run shows" states them)
   against this run's numbers, all computed from the recorded signals
-  (:func:`orchestration.metrics.compute_metrics` and the ratios tau/v, qhat at the end).
+  (:func:`orchestration.results.metrics.compute_metrics` and the ratios tau/v, qhat at the end).
 
-``OUT`` follows the rules of a run folder (:func:`orchestration.runfiles.run_folder` with
+``OUT`` follows the rules of a run folder (:func:`orchestration.results.files.run_folder` with
 :func:`reproduction_files`): the files of a previous reproduction there give way to the new
 ones, a file of those names that the project did not write is replaced only with
 ``overwrite`` (else the reproduction stops before it runs anything).
@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_atomic
-from .metrics import find_column, parameter_value, theta_desired
-from .runfiles import FIGURE_FORMATS, add_figure_format_option
-from .systems import CHANNELS
+from .files.atomic import write_atomic
+from .results.metrics import find_column, parameter_value, theta_desired
+from .results.files import FIGURE_FORMATS, add_figure_format_option
+from .system.builtin import CHANNELS
 
 HELP = "run free, paper and baseline (10 s) and write the paper's Figs 4-8, the comparison and report.md"
 DESCRIPTION = (HELP + ". Figures are named by the paper's figure (fig4_free_gamma.png, ...); "
@@ -42,7 +42,7 @@ DESCRIPTION = (HELP + ". Figures are named by the paper's figure (fig4_free_gamm
 DEFAULT_OUT = Path("results/reproduce")
 #: the systems in the order they run
 SYSTEMS = ("free", "paper", "baseline")
-#: (paper figure, system, run figure keys of orchestration.runfiles.FIGURE_NAMES)
+#: (paper figure, system, run figure keys of orchestration.results.files.FIGURE_NAMES)
 PAPER_FIGURES = (("fig4", "free", ("gamma", "alpha", "theta")),
                  ("fig5", "paper", ("gamma", "alpha", "theta")),
                  ("fig6", "paper", ("channels",)),
@@ -102,8 +102,8 @@ def reproduce(out_dir: Path | str = DEFAULT_OUT, *, fmu_dir=None, stop_time: flo
     ``out_dir`` (report.md and the figures) and the run folders in it."""
     from .api import DEFAULT_FMU_DIR, simulate_system
     from .figures import comparison_figure, result_run_figures, save_figure
-    from .runfiles import run_folder
-    from .stopping import DeferredInterrupt
+    from .results.files import run_folder
+    from .master.interrupts import DeferredInterrupt
 
     if figure_format not in FIGURE_FORMATS:
         raise ValueError(f"figure format {figure_format!r}: expected one of "
@@ -235,12 +235,12 @@ def write_report(reproduction: Reproduction, path: Path) -> Path:
 # ----------------------------------------------------------------------------------- command line
 
 def add_arguments(parser) -> None:
-    from .outlock import add_wait_option
+    from .files.lock import add_wait_option
 
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
-    from .defaults import FMU_DIR
-    from .fmudir import FMU_DIR_HELP
+    from .system.defaults import FMU_DIR
+    from .system.fmu_dir import FMU_DIR_HELP
 
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true",
@@ -258,9 +258,9 @@ def add_arguments(parser) -> None:
 
 def command(args) -> int:
     """The ``reproduce`` subcommand."""
-    from .master import SimulationError
-    from .outlock import OutputFolderError
-    from .ssp import SystemDescriptionError
+    from .master.simulation import SimulationError
+    from .files.lock import OutputFolderError
+    from .system.description import SystemDescriptionError
 
     if not (math.isfinite(args.stop_time) and args.stop_time > 0):
         print(f"error: reproduce: --stop-time {args.stop_time!r}: must be a finite time > 0 s",

@@ -48,7 +48,7 @@ def ecospy():
     """The ecospy module, loaded as the project loads it (interop.import_ecospy: the tbb wheel's
     libtbb.so.12 first); skipped with the reason where it is not installed or cannot load
     (pytest.importorskip lets the loader's OSError out: a missing libtbb.so.12 failed the test)."""
-    from orchestration import interop
+    from orchestration.export import masters as interop
 
     try:
         return interop.import_ecospy()
@@ -72,10 +72,10 @@ def pytest_unconfigure(config):
     if _session_status:
         import os
 
-        if "orchestration.ssp" in sys.modules:  # what read_system extracted: atexit won't run
-            sys.modules["orchestration.ssp"].remove_extractions()
-        if "orchestration.cache" in sys.modules:  # the FMU copies of this process: the same
-            sys.modules["orchestration.cache"].remove_held()
+        if "orchestration.system.ssp" in sys.modules:  # what read_system extracted: atexit won't run
+            sys.modules["orchestration.system.ssp"].remove_extractions()
+        if "orchestration.fmi.cache" in sys.modules:  # the FMU copies of this process: the same
+            sys.modules["orchestration.fmi.cache"].remove_held()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_session_status[-1])

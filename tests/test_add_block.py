@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from fmus.interface import MEASUREMENT_NAMES
-from orchestration.master import simulate
-from orchestration.systems import SYSTEMS, BuiltinSystem, builtin_system
+from orchestration.master.simulation import simulate
+from orchestration.system.builtin import SYSTEMS, BuiltinSystem, builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 SENSOR = Path(__file__).resolve().parent / "data" / "sensor"

@@ -1,4 +1,4 @@
-"""The master algorithms (orchestration/algorithm.py): the registry that --ordering, the sweep
+"""The master algorithms (orchestration/master/algorithms.py): the registry that --ordering, the sweep
 SPEC and the README take their choices from, and a third static-schedule algorithm added as
 one class in this file, run through both executors.
 
@@ -17,17 +17,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from orchestration import SimulationError, algorithm
-from orchestration.algorithm import GaussSeidel, Jacobi, exchange_schedule
+from orchestration import SimulationError
+from orchestration.master import algorithms as algorithm
+from orchestration.master.algorithms import GaussSeidel, Jacobi, exchange_schedule
 from orchestration.api import simulate_system
-from orchestration.checks import checked_model_descriptions
-from orchestration.master import plan_of
-from orchestration.ssp import Component, Connection, SystemDescription
-from orchestration.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
+from orchestration.system.checks import checked_model_descriptions
+from orchestration.master.simulation import plan_of
+from orchestration.system.description import Component, Connection, SystemDescription
+from orchestration.master.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
                                     load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
 from test_stepping import ScriptedBlock
-from orchestration.systems import builtin_system
+from orchestration.system.builtin import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -114,7 +115,7 @@ def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, e
 
 
 def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
-    from orchestration.cli import make_parser
+    from orchestration.cli.main import make_parser
 
     run = make_parser()._subparsers._group_actions[0].choices["run"]
     ordering = next(a for a in run._actions if "--ordering" in a.option_strings)

@@ -97,11 +97,11 @@ def test_the_check_catches_an_import_of_another_block_or_of_the_orchestration(tm
     (fake / "plant" / "__init__.py").write_text("")
     (fake / "plant" / "arm.py").write_text(
         "from .. import _checks, interface\nfrom . import fmu\n"
-        "from ..controller.laws import x\nimport orchestration.master\n"
+        "from ..controller.laws import x\nimport orchestration.master.simulation\n"
         "def f():\n    from .._fmi import slave\n")
     (fake / "plant" / "fmu.py").write_text("from .._fmi.slave import CoSimulationSlave\n")
     monkeypatch.setattr(sys.modules[__name__], "FMUS", fake)
     bad = violations("plant")
     assert [entry.split(": ", 1)[1] for entry in bad] == [
-        "fmus.controller.laws", "orchestration.master",
+        "fmus.controller.laws", "orchestration.master.simulation",
         "fmus._fmi.slave (FMI code in a physics core)"], bad

@@ -1,11 +1,11 @@
-"""The master's cache of extracted FMUs (orchestration/cache.py)."""
+"""The master's cache of extracted FMUs (orchestration/fmi/cache.py)."""
 
 from __future__ import annotations
 
 import os
 import zipfile
 
-from orchestration.cache import extracted_fmu
+from orchestration.fmi.cache import extracted_fmu
 
 
 def _fake_fmu(path, text):

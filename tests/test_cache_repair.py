@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import manifest
+from orchestration.fmi import manifest
 from orchestration.sweep import runners as sweep_runners
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -133,7 +133,7 @@ def test_same_size_and_time_but_other_bytes_is_found_by_the_hash(tmp_path):
 
 def test_an_extraction_without_manifest_is_replaced(fmu_dir, tmp_path, monkeypatch):
     """A foreign entry (an older version's extraction, no manifest) is extracted again."""
-    from orchestration import cache
+    from orchestration.fmi import cache
 
     monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", str(tmp_path / "cache"))
     fmu = fmu_dir / "AdaptiveFTC.fmu"

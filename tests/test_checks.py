@@ -1,4 +1,4 @@
-"""The checks of a system against its FMUs (orchestration/checks.py): every problem listed at
+"""The checks of a system against its FMUs (orchestration/system/checks.py): every problem listed at
 once before anything runs."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import pytest
 from fmpy import read_model_description
 
 from orchestration import SystemDescriptionError, simulate
-from orchestration.ssp import Connection
-from orchestration.systems import builtin_system
+from orchestration.system.description import Connection
+from orchestration.system.builtin import builtin_system
 
 
 def test_missing_fmu_and_bad_connections_are_all_listed(fmu_dir, tmp_path):

@@ -2,7 +2,7 @@
 
 One table: each bad command line, the exit status it must end with (2: bad input, nothing
 ran; 1: a run that failed) and words its message must contain (the bad thing named, the valid
-names or the fix). Most run in this process through ``orchestration.cli.main``; the ones that
+names or the fix). Most run in this process through ``orchestration.cli.main.main``; the ones that
 connect to a Dask scheduler or load a broken FMU run the console's module in a subprocess.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.cli import main
+from orchestration.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACEBACK = "Traceback"

@@ -1,4 +1,4 @@
-"""``timoshenko-cosim run`` (orchestration/cli.py) in a subprocess: overrides recorded, bad
+"""``timoshenko-cosim run`` (orchestration/cli/main.py) in a subprocess: overrides recorded, bad
 input exit 2, Ctrl-C exit 130 with what was recorded kept."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import sys
 
 from fmpy.util import read_csv
 
-from orchestration.ssp import read_system
+from orchestration.system.ssp import read_system
 
 
 def test_cli_run_and_errors(fmu_dir, tmp_path):

@@ -14,8 +14,8 @@ import re
 
 import pytest
 
-from orchestration.cli import main
-from orchestration.timegrid import divides
+from orchestration.cli.main import main
+from orchestration.master.timegrid import divides
 
 
 def _rows(path):

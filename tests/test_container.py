@@ -1,4 +1,4 @@
-"""`timoshenko-cosim container` (orchestration/container.py): a system as one FMU.
+"""`timoshenko-cosim container` (orchestration/export/container.py): a system as one FMU.
 
 Independent expectations: the blocks' own model descriptions (what the container must expose,
 with which units, descriptions and start values: the system's bindings), the schedule written
@@ -21,13 +21,15 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from orchestration import algorithm
-from orchestration.cli import main
-from orchestration.container import make_container
-from orchestration.master import plan_of, simulate
-from orchestration.ssp import Component, Connection, LinearTransformation, SystemDescription, write_ssd
-from orchestration.stepping import SequentialExecutor, SteppingUnavailable, executor
-from orchestration.systems import builtin_system
+from orchestration.master import algorithms as algorithm
+from orchestration.cli.main import main
+from orchestration.export.container import make_container
+from orchestration.master.simulation import plan_of, simulate
+from orchestration.system.description import (Component, Connection, LinearTransformation,
+                                              SystemDescription)
+from orchestration.system.ssp import write_ssd
+from orchestration.master.stepping import SequentialExecutor, SteppingUnavailable, executor
+from orchestration.system.builtin import builtin_system
 from test_algorithm import EchoBlock, _echo_loop
 
 pytest.importorskip("fmu_manipulation_toolbox", reason="pip install -e '.[interop]'")
@@ -158,7 +160,7 @@ def _fmpy_run(fmu: Path, stop=STOP, start_values=None):
 
 
 def _project_run(fmu_dir, ordering, stop=STOP, parameters=None, replace=None):
-    from orchestration.replacement import replace_components
+    from orchestration.system.replacement import replace_components
 
     system = replace_components(builtin_system("paper", fmu_dir), replace)
     return simulate(system, stop_time=stop, step=H, output_interval=H, ordering=ordering,
@@ -273,8 +275,8 @@ def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_pat
     """libcosim (the container as the one component of an .ssp) to round-off, the ecos binary
     (the .fmu itself, in `timoshenko-cosim host-env`: pythonfmu FMUs are inside) to its CSV's
     6 decimals, against fmpy's run of the same container."""
-    from orchestration import interop
-    from orchestration.ssp import write_ssp
+    from orchestration.export import masters as interop
+    from orchestration.system.ssp import write_ssp
 
     pytest.importorskip("libcosimpy")
     stop, names = 0.5, ["plant.theta", "actuator.tip_force", "controller.qhat[3]"]
@@ -293,7 +295,7 @@ def test_libcosim_and_the_ecos_binary_run_the_container(paper_container, tmp_pat
 def test_a_step_above_the_measured_limit_builds_with_a_warning(fmu_dir, tmp_path, capsys):
     """The loop's limit under this schedule (envelope.STEP_LIMITS) is named; a system without
     connections (the free arm) has no coupling to destabilize: no warning."""
-    from orchestration.envelope import STEP_LIMITS
+    from orchestration.master.envelope import STEP_LIMITS
 
     limit = STEP_LIMITS["sequential"].stable
     assert main(["container", "--step", "0.0025", "--out", str(tmp_path / "coarse.fmu"),
@@ -330,8 +332,8 @@ def test_the_measured_step_limits_of_the_sequential_schedule(fmu_dir, system, st
                                                              unstable, unstable_stop):
     """What envelope.STEP_LIMITS["sequential"] (and the README) says, run: the last stable
     step holds the hub near theta_d, the next one diverges."""
-    from orchestration.envelope import STEP_LIMITS
-    from orchestration.master import SimulationDiverged
+    from orchestration.master.envelope import STEP_LIMITS
+    from orchestration.master.simulation import SimulationDiverged
 
     assert f"{stable * 1e3:g} ms and diverges at {unstable * 1e3:g} ms" in \
         STEP_LIMITS["sequential"].measured
@@ -377,7 +379,7 @@ def test_an_all_native_container_has_no_python_inside_and_runs_with_no_environme
     done = subprocess.run([sys.executable, "-c", script, str(out), str(result)], env={},
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    from orchestration.blockset import with_blocks
+    from orchestration.system.block_sets import with_blocks
 
     system = with_blocks(builtin_system("paper", both), "native", both)
     master = simulate(system, stop_time=STOP, step=H, output_interval=H, ordering="sequential",

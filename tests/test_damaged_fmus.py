@@ -19,7 +19,7 @@ import pytest
 
 from fmi_harness import module_command, private_env
 from native_fmus import repack, unpack
-from orchestration.sharedlib import library_damage
+from orchestration.fmi.sharedlib import library_damage
 
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = "binaries/linux64/FaultyActuator.so"
@@ -127,8 +127,8 @@ def test_library_check_reads_the_headers_against_the_file_size(fmu_dir, tmp_path
 _RUN_REMOVE_RUN = """
 import shutil, sys
 from orchestration.api import prepare_system
-from orchestration.cache import cache_dir
-from orchestration.systems import builtin_system
+from orchestration.fmi.cache import cache_dir
+from orchestration.system.builtin import builtin_system
 
 fmu_dir = sys.argv[1]
 with prepare_system(builtin_system("paper", fmu_dir, 0.02), fmu_dir=fmu_dir) as prepared:
@@ -153,7 +153,7 @@ def test_removing_the_cache_between_two_runs_of_loaded_fmus(fmu_dir, tmp_path):
 _CONCURRENT_REMOVAL = """
 import os, shutil, sys, threading
 from orchestration.api import simulate_system
-from orchestration.cache import cache_dir
+from orchestration.fmi.cache import cache_dir
 
 fmu_dir = sys.argv[1]
 stop = threading.Event()

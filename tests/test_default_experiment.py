@@ -18,8 +18,9 @@ from fmpy.util import read_csv
 
 from foreign_msd import build_fmu, build_system, description_of, needs_gcc
 from orchestration.api import simulate_system
-from orchestration.cli import main
-from orchestration.ssp import SystemDescriptionError, read_system, write_ssd
+from orchestration.cli.main import main
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.ssp import read_system, write_ssd
 
 pytestmark = needs_gcc
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv
 
-from orchestration import cli, recording
+from orchestration.cli import main as cli
+from orchestration.master import recording
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT_INTERVAL = 0.01  # [s] the CLI's default: signals.csv has a row every 10 ms
@@ -209,7 +210,7 @@ def write(self, filename, arcname=None, *args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     return original(self, filename, arcname, *args, **kwargs)
 zipfile.ZipFile.write = write
-from orchestration.cli import main
+from orchestration.cli.main import main
 sys.exit(main(["build", "--out", sys.argv[1], *sys.argv[4:]]))
 """
 
@@ -245,7 +246,7 @@ def test_build_into_a_folder_it_may_not_write_is_a_sentence(tmp_path):
             "        raise PermissionError(13, 'Permission denied', str(self))\n"
             "    return original(self, *a, **k)\n"
             "pathlib.Path.mkdir = mkdir\n"
-            "from orchestration.cli import main\n"
+            "from orchestration.cli.main import main\n"
             "sys.exit(main(['build', '--out', sys.argv[1], 'FaultyActuator']))\n")
     done = _python(code, tmp_path / "locked")
     assert done.returncode == 1, done.stderr

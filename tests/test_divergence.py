@@ -1,4 +1,4 @@
-"""A diverged run is a failed run: the master's envelope (orchestration/envelope.py),
+"""A diverged run is a failed run: the master's envelope (orchestration/master/envelope.py),
 its reports through the CLI, the API and sweeps, and the plant FMU's own blow-up detector.
 
 The diverging cases are the ones of the issue, shortened: the Jacobi exchange at 1 ms (its
@@ -20,11 +20,11 @@ import pytest
 from fmi_harness import model_description, module_command
 
 from orchestration import SimulationDiverged, SimulationError, simulate_system
-from orchestration.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
+from orchestration.master.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
                                     default_bounds, likely_cause)
 from orchestration.figures import sweep_figure
 from orchestration.sweep import read_table, run_sweep
-from orchestration.systems import PAPER_ADAPTIVE
+from orchestration.system.builtin import PAPER_ADAPTIVE
 
 ROOT = Path(__file__).resolve().parents[1]
 MESSAGE = re.compile(r"diverged: (?P<signal>[\w.\[\]]+) = (?P<value>\S+) at t = (?P<time>\S+) s")

@@ -19,7 +19,7 @@ from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, D
 from fmus.interface import CHANNEL_NAMES
 from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
-from orchestration.params import format_markdown, target_rows
+from orchestration.cli.params import format_markdown, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"
@@ -284,18 +284,20 @@ def _layout_section() -> str:
 
 
 def test_the_readme_layout_names_every_folder_and_module():
-    """Every top-level folder, every module of orchestration/ and every module and package of
-    fmus/ appears in README "Layout", as ``name/`` or ``name.py``."""
+    """Every top-level folder, every package and module of orchestration/ (at any depth) and
+    every module and package of fmus/ appears in README "Layout", as ``name/`` or ``name.py``."""
     tracked = [Path(p) for p in {str(f.relative_to(ROOT)) for f in _tracked_text_files()}]
     folders = {f"{p.parts[0]}/" for p in tracked if len(p.parts) > 1}
-    entries = {f"{p.parts[1]}/" if len(p.parts) > 2 else p.name
-               for p in tracked if p.parts[0] in ("orchestration", "fmus")
-               and p.suffix in (".py", ".c", "") and p.name != "__init__.py"
-               or len(p.parts) > 2 and p.parts[0] in ("orchestration", "fmus")}
+    fmus = {f"{p.parts[1]}/" if len(p.parts) > 2 else p.name
+            for p in tracked if p.parts[0] == "fmus"
+            and (p.suffix in (".py", ".c", "") and p.name != "__init__.py" or len(p.parts) > 2)}
+    orchestration = {name for p in tracked if p.parts[0] == "orchestration"
+                     for name in [f"{part}/" for part in p.parts[1:-1]]
+                     + ([p.name] if p.suffix in (".py", ".c") and p.name != "__init__.py" else [])}
     layout = _layout_section()
-    missing = sorted(name for name in folders | entries
+    missing = sorted(name for name in folders | fmus | orchestration
                      if not re.search(rf"(?<![\w.]){re.escape(name)}", layout))
-    assert len(entries) > 30 and not missing, missing
+    assert len(fmus) > 10 and len(orchestration) > 60 and not missing, missing
 
 
 def test_every_python_m_command_in_the_docs_names_a_module_of_the_project():

@@ -10,7 +10,7 @@ import pytest
 
 from orchestration.figures.common import _save
 from orchestration.figures.signals import angle_figure
-from orchestration.runlabel import run_label
+from orchestration.results.label import run_label
 
 # what `run paper --set ... --replace ... --step ...` puts before every title
 LONG_LABEL = str(run_label("paper", default_step=1e-3, system_stop_time=10.0, set=[

@@ -404,8 +404,8 @@ def test_pdf_and_svg_are_written_when_asked(tmp_path, figure_format, magic):
 
 
 def test_figure_format_option_on_every_figure_command():
-    from orchestration.cli import make_parser
-    from orchestration.runfiles import FIGURE_FORMATS
+    from orchestration.cli.main import make_parser
+    from orchestration.results.files import FIGURE_FORMATS
 
     parser = make_parser()
     for command in (["run"], ["compare"], ["sweep", "s.toml"], ["reproduce"]):

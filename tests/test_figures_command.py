@@ -12,7 +12,7 @@ import pytest
 import orchestration.figures as figures
 import orchestration.sweep.figures as sweep_figures_module
 from orchestration import compare_systems, simulate_system
-from orchestration.cli import main
+from orchestration.cli.main import main
 from orchestration.sweep import parse_spec, run_sweep
 
 THETA_D = 1.0  # not the default pi/3: the redraw must read it from the recorded system
@@ -157,8 +157,8 @@ def test_a_sweep_folder_redraws_its_sweep_figures(fmu_dir, tmp_path, monkeypatch
 def test_parse_of_a_sweep_folder_takes_paths_relative_to_the_spec(fmu_dir, tmp_path):
     """spec.toml in the sweep folder is read with the SPEC's own folder (sweep.json)."""
     from orchestration.api import ensure_fmus
-    from orchestration.ssp import write_ssd
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssd
+    from orchestration.system.builtin import builtin_system
 
     spec_dir = tmp_path / "spec"
     write_ssd(builtin_system("paper", ensure_fmus(fmu_dir), 0.2), spec_dir / "mine.ssd")

@@ -20,7 +20,7 @@ from fmpy.fmi2 import FMU2Slave
 
 import fmi2_types as T
 from orchestration import SystemDescriptionError, simulate
-from orchestration.ssp import write_ssd
+from orchestration.system.ssp import write_ssd
 
 STEPPINGS = T.STEPPINGS
 pytestmark = T.needs_gcc
@@ -168,7 +168,7 @@ def test_the_generic_figure_draws_the_numbers_and_leaves_the_text(fmu, tmp_path)
     """A lone FMU of every type run with its figures: outputs.png has a curve for each numeric
     output (Real, Integer, Enumeration, Boolean) and none for the String, both from the run and
     redrawn from its folder (where the String column is read back as text)."""
-    from orchestration.cli import main
+    from orchestration.cli.main import main
     from orchestration.figures.outputs import outputs_figure
     from orchestration.figures.recorded import read_run
 

@@ -1,5 +1,5 @@
-"""FMI 3.0 co-simulation FMUs in the master (``orchestration.fmi3_description``,
-``orchestration.fmi3_block``), on ``tests/data/fmi3_types/Fmi3Types.c`` built here with gcc:
+"""FMI 3.0 co-simulation FMUs in the master (``orchestration.system.fmi3_description``,
+``orchestration.fmi.fmi3_block``), on ``tests/data/fmi3_types/Fmi3Types.c`` built here with gcc:
 every type the master exchanges, an array sized by a structural parameter, a termination
 request at a known time, a wrong lastSuccessfulTime; and the refusals (Binary, Clock,
 Scheduled Execution, the compiled stepping).
@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 from orchestration.api import parse_value, simulate_system
-from orchestration.checks import read_description
-from orchestration.master import SimulationError, simulate
-from orchestration.params import fmu_rows
-from orchestration.ssp import (Component, Connection, SystemDescription, SystemDescriptionError,
-                               read_system, write_ssd)
-from orchestration.stepping import SteppingUnavailable
+from orchestration.system.checks import read_description
+from orchestration.master.simulation import SimulationError, simulate
+from orchestration.cli.params import fmu_rows
+from orchestration.system.description import (Component, Connection, SystemDescription,
+                                              SystemDescriptionError)
+from orchestration.system.ssp import read_system, write_ssd
+from orchestration.master.stepping import SteppingUnavailable
 from tests.fmi3_harness import DATA, ROOT, build_library, package
 
 IDENTIFIER = "Fmi3Types"
@@ -346,7 +347,7 @@ def test_an_unfed_fmi3_input_runs_at_its_start_value(fmu):
 def test_a_lone_fmi3_fmu_runs_on_its_default_experiment(make, tmp_path):
     """`run X.fmu` of an FMI 3.0 FMU: its DefaultExperiment's stop time and step, its inputs at
     their starts (u = 1 2 3, y = gain u), the generic metrics of its Real outputs."""
-    from orchestration.cli import main
+    from orchestration.cli.main import main
 
     fmu = make("alone", experiment='startTime="0" stopTime="0.4" stepSize="0.05"')
     out = tmp_path / "alone"
@@ -577,7 +578,7 @@ def test_the_container_refuses_an_fmi3_component_by_name(fmu, tmp_path, capsys):
     """`timoshenko-cosim container` builds an FMI 2.0 container of FMI 2.0 FMUs: a system with
     FMI 3.0 components is refused naming each, before the builder runs (which said only that
     the array port y[0] does not exist)."""
-    from orchestration.cli import main
+    from orchestration.cli.main import main
 
     shutil.copy(fmu, tmp_path / fmu.name)
     ssd = write_ssd(chain(tmp_path / fmu.name), tmp_path / "chain.ssd")

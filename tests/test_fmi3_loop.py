@@ -16,7 +16,7 @@ import pytest
 
 from fmus.interface import COMMANDS
 from orchestration.api import simulate_system
-from orchestration.replacement import ReplacementWarning
+from orchestration.system.replacement import ReplacementWarning
 from orchestration.sweep import make_tasks, parse_spec, run_point
 from tests.fmi3_harness import DATA, build_library, package
 from tests.test_replace_foreign import FULL_MAP, VARIABLES
@@ -122,11 +122,11 @@ def test_the_fmi3_controller_in_a_sweep(fmu_dir, controller, tmp_path):
 
 def test_a_late_fmi3_controller_is_warned_about_and_a_prompt_one_is_not(fmu_dir, controller,
                                                                         tmp_path):
-    """The late-block check on FMI 3.0 blocks (orchestration.latency): Fmi3Baseline built with
+    """The late-block check on FMI 3.0 blocks (orchestration.master.latency): Fmi3Baseline built with
     LATE_OUTPUTS computes its commands in fmi3DoStep only, so at t = 0 they are its start
     values (0) where the law's hub torque is not (theta(0) != theta_d), and one step later
     what the law gave at t = 0: it is warned about; the prompt build is not."""
-    from orchestration.latency import LateOutputsWarning
+    from orchestration.master.latency import LateOutputsWarning
 
     late_library = build_library(SOURCE, tmp_path / f"{IDENTIFIER}.so",
                                  {"FMU_TOKEN": f'"{TOKEN}"', "LATE_OUTPUTS": "1"})

@@ -1,4 +1,4 @@
-"""orchestration.fmislave: fmpy's FMU2Slave with its function table inspected once per process
+"""orchestration.fmi.slave: fmpy's FMU2Slave with its function table inspected once per process
 gives every instance fmpy's own table (names, argument names and types, result types)."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestration.fmislave import FMU2FastSlave
+from orchestration.fmi.slave import FMU2FastSlave
 
 
 def _table(slave) -> dict:

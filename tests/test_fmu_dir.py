@@ -1,4 +1,4 @@
-"""The folder of the project's FMUs (orchestration/fmudir.py, ``--fmu-dir``): a file the project
+"""The folder of the project's FMUs (orchestration/system/fmu_dir.py, ``--fmu-dir``): a file the project
 did not write there is never replaced, only what is missing is built, the project's own stale
 builds are rebuilt (a user's modified TimoshenkoArm.fmu was once replaced by a build of the
 unmodified plant, and the run exited 0)."""
@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import fmudir
+from orchestration.system import fmu_dir as fmudir
 from orchestration.api import ensure_fmus
-from orchestration.systems import model_identifiers
+from orchestration.system.builtin import model_identifiers
 
 ROOT = Path(__file__).resolve().parents[1]
 USERS_FMU = b"PK\x05\x06" + bytes(18)  # an empty zip: the user's own file, whatever it holds

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.ssp import Component, write_ssd
+from orchestration.system.description import Component
+from orchestration.system.ssp import write_ssd
 from orchestration.sweep import read_table, run_sweep
-from orchestration.systems import builtin_system
+from orchestration.system.builtin import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP_TIME, STEP = 0.05, 1e-3
@@ -262,7 +263,7 @@ def test_cli_refuses_colliding_components_with_one_message(fmu_dir, foreign, tmp
 
 
 def test_python_modules_of_a_resources_folder(tmp_path):
-    from orchestration.python_modules import python_modules
+    from orchestration.fmi.python_modules import python_modules
 
     resources = tmp_path / "unzipped" / "resources"
     files = {"slavemodule.txt": "Entry\n", "Entry.py": "import helper\n", "helper.py": "x = 1\n",

@@ -20,8 +20,8 @@ from fmpy.util import read_csv
 
 from foreign_msd import K, R, build_fmu, build_system, description_of, needs_gcc
 from orchestration.api import simulate_system
-from orchestration.cli import main
-from orchestration.envelope import default_bounds
+from orchestration.cli.main import main
+from orchestration.master.envelope import default_bounds
 from orchestration.figures import read_run
 
 pytestmark = needs_gcc
@@ -133,8 +133,8 @@ def test_the_arms_envelope_bounds_do_not_apply_to_a_foreign_system(system, tmp_p
     report = simulate_system(folder / "system.ssd", stop_time=3.0, figures=False)
     peak = report.metrics["max.msd.gamma_tip"]
     assert peak > 1.0  # beyond the arm's |gamma_tip| <= arm_length = 1 m bound
-    from orchestration.checks import load_model_descriptions
-    from orchestration.ssp import read_system
+    from orchestration.system.checks import load_model_descriptions
+    from orchestration.system.ssp import read_system
 
     descriptions, problems = load_model_descriptions(read_system(folder / "system.ssd"))
     assert not problems
@@ -145,8 +145,8 @@ def test_the_arms_envelope_bounds_do_not_apply_to_a_foreign_system(system, tmp_p
 
 def test_the_arm_keeps_its_bounds(fmu_dir):
     """The paper's system: the arm's bounds as before (the same function decides)."""
-    from orchestration.checks import load_model_descriptions
-    from orchestration.systems import PAPER_PLANT, builtin_system
+    from orchestration.system.checks import load_model_descriptions
+    from orchestration.system.builtin import PAPER_PLANT, builtin_system
 
     descriptions, _ = load_model_descriptions(builtin_system("paper", fmu_dir))
     bounds = default_bounds(descriptions, {"plant": dict(PAPER_PLANT), "controller":

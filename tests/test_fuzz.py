@@ -118,8 +118,8 @@ def workspace(fmu_dir, tmp_path_factory):
     tree is checked before and after the whole module."""
     before = _git_status()
     ws = Workspace(tmp_path_factory.mktemp("fuzz"), fmu_dir)
-    from orchestration.ssp import write_ssd, write_ssp
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssd, write_ssp
+    from orchestration.system.builtin import builtin_system
 
     system_dir = ws.inputs / "system"
     system_dir.mkdir()
@@ -803,7 +803,7 @@ def unit_and_names(draw):
 def _with_units_and_names(ssd: bytes, example) -> bytes:
     from lxml import etree
 
-    from orchestration.ssp import NS
+    from orchestration.system.ssp import NS
 
     ssd_ns, ssc_ns, ssv_ns = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
     root = etree.fromstring(ssd)

@@ -3,7 +3,7 @@
 Masters (``pip install -e '.[interop]'``; its tbb wheel has the libtbb.so.12 that ecos links):
 libcosim (libcosimpy), ecos through its Python API (ecospy) and its native ``ecos`` binary,
 and fmpy's SSP runner (fmpy.ssp). Each third-party run happens in its own Python process
-(``orchestration.interop.run_isolated``). The reference is the project's master on the same
+(``orchestration.export.masters.run_isolated``). The reference is the project's master on the same
 .ssp file, in Jacobi mode with the master's own start convention (``INITIAL_EXCHANGE``).
 
 Stated tolerances (README, "What to expect"; measured values in brackets, 2 s, h = 0.5 ms):
@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 from fmus.interface import CHANNEL_NAMES as CHANNELS, MEASUREMENT_NAMES as MEASUREMENTS
-from orchestration import interop
+from orchestration.export import masters as interop
 
 pytestmark = pytest.mark.interop
 
@@ -186,8 +186,8 @@ def test_paper_matches_project_jacobi_at_the_same_step(master, ssp_dir, referenc
 def test_ssp_parameter_bindings_reach_the_fmus(master, fmu_dir, tmp_path_factory, third_party):
     """A system whose bindings differ from the FMUs' start values (a Boolean among them): each
     master applies them (ecos needs the one parameter-set name the project's ssd uses)."""
-    from orchestration.ssp import write_ssp
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssp
+    from orchestration.system.builtin import builtin_system
 
     ssp = tmp_path_factory.getbasetemp() / "variant.ssp"
     if not ssp.is_file():
@@ -318,7 +318,7 @@ def test_paper_with_the_c_actuator_in_the_ecos_binary(ssp_dir, fmu_dir, native_f
     """The paper's loop with the C actuator swapped in, run by the ecos binary: the same
     trajectory as the project's master with the Python actuator (same failure step)."""
     _require("ecos-cli")
-    from orchestration.ssp import read_system, write_ssp
+    from orchestration.system.ssp import read_system, write_ssp
 
     system = read_system(ssp_dir / "paper.ssp")
     system.component("actuator").source = str(native_fmu)

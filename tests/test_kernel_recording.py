@@ -1,4 +1,4 @@
-"""The recording inside the compiled kernel (``orchestration.kernel_recording``) against the
+"""The recording inside the compiled kernel (``orchestration.master.kernel_recording``) against the
 master's Python loop (``stepping="python"``, which records from Python at every point): the same
 rows, profiles, files and errors, bit for bit, where the kernel records; the Python recorder
 where it does not apply."""
@@ -10,9 +10,9 @@ import shutil
 import numpy as np
 import pytest
 
-from orchestration import kernel_recording
+from orchestration.master import kernel_recording
 from orchestration.api import simulate_system
-from orchestration.master import SimulationDiverged
+from orchestration.master.simulation import SimulationDiverged
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the kernel needs gcc")
 

@@ -1,4 +1,4 @@
-"""The late-block check (orchestration/latency.py): a plain pythonfmu ``Fmi2Slave`` controller,
+"""The late-block check (orchestration/master/latency.py): a plain pythonfmu ``Fmi2Slave`` controller,
 which computes its commands only in do_step while its model description says they depend on all
 its inputs, is warned about once and is one step late; the project's blocks, their C twins and a
 foreign C FMU with direct feedthrough are not warned about, and the check changes no value."""
@@ -17,8 +17,8 @@ import pytest
 
 from fmus.interface import COMMANDS, MEASUREMENT_NAMES
 from orchestration.api import simulate_system
-from orchestration.latency import LateOutputsWarning
-from orchestration.master import simulate
+from orchestration.master.latency import LateOutputsWarning
+from orchestration.master.simulation import simulate
 
 from foreign_msd import build_fmu as build_foreign_fmu, build_system as build_foreign_msd, needs_gcc
 
@@ -91,7 +91,7 @@ def test_a_plain_pythonfmu_controller_is_warned_about_once_and_is_one_step_late(
 
 
 def test_the_warning_is_one_line_of_the_command_line(fmu_dir, tmp_path, capsys):
-    from orchestration.cli import main
+    from orchestration.cli.main import main
 
     fmu = build_plain_controller(tmp_path)
     status = main(["run", "paper", "--fmu-dir", str(fmu_dir), "--stop-time", "0.01",
@@ -128,7 +128,7 @@ def test_the_c_twins_are_not_warned_about(fmu_dir, native_dir, tmp_path, system)
 
 @needs_gcc
 def test_a_foreign_c_controller_with_direct_feedthrough_is_not_warned_about(tmp_path):
-    from orchestration.ssp import read_system
+    from orchestration.system.ssp import read_system
 
     system = read_system(build_foreign_msd(tmp_path))
     with warnings.catch_warnings(record=True) as caught:
@@ -141,7 +141,7 @@ def test_a_foreign_c_controller_with_direct_feedthrough_is_not_warned_about(tmp_
 def test_a_foreign_c_controller_computing_in_do_step_is_warned_about(tmp_path):
     """The same C controller with its outputs computed only in fmi2DoStep (LATE_OUTPUTS), its
     model description unchanged (u depends on y): warned about, and the run is another one."""
-    from orchestration.ssp import read_system
+    from orchestration.system.ssp import read_system
 
     system = read_system(build_foreign_msd(tmp_path))
     on_time = simulate(system, stop_time=0.05).signals
@@ -160,7 +160,7 @@ def test_the_check_changes_no_value(fmu_dir, monkeypatch):
     """The probe moves the inputs and sets them back before the first exchange: the run is the
     run without it, bit for bit (the executors, --blocks native and the paper's 10 s run:
     README "Your own controller")."""
-    from orchestration import latency
+    from orchestration.master import latency
 
     probed = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.02, figures=False)
     monkeypatch.setattr(latency, "warn_late_blocks", lambda blocks, connections: [])

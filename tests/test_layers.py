@@ -17,23 +17,29 @@ from import_graph import ROOT, ImportGraph
 #: (and none in a circle). A module is on the floor of its most specific pattern ("X": the
 #: module or package X itself, "X.*": every module under it).
 FLOORS = {
-    # files whole or not at all: the blocks' build writes its FMUs through it too
-    "files": ["orchestration.atomic"],
+    # files whole or not at all, the lock of an output folder, archives opened within limits;
+    # the blocks' build writes its FMUs through them too
+    "files": ["orchestration.files", "orchestration.files.*"],
     # the blocks: physics cores, FMI adapters, their builds and native twins
     "blocks": ["fmus", "fmus.*"],
-    # one run and all it needs: systems, checks, the master, its executors, results, metrics
-    "master": ["orchestration.*"],
+    # the system description: its model, SSP, model descriptions, built-in systems, checks
+    "system": ["orchestration.system", "orchestration.system.*"],
+    # one FMU in this process: loading and calling it, pythonfmu's modules, the cache
+    "fmi": ["orchestration.fmi", "orchestration.fmi.*"],
+    # a run's files, its label and its metrics
+    "results": ["orchestration.results", "orchestration.results.*"],
+    # one run: the algorithms, the executors, recording, envelope, limits, time grid
+    "master": ["orchestration.master", "orchestration.master.*"],
     # the figures of a run or of a comparison (drawn with matplotlib)
     "figures": ["orchestration.figures.*"],
-    # a run as a script asks for it, and what runs a system elsewhere
-    "api": ["orchestration.api", "orchestration.container", "orchestration.interop",
-            "orchestration.reproduce"],
+    # a run as a script asks for it, and a run folder run again
+    "api": ["orchestration.api", "orchestration.reproduce"],
+    # what runs a system elsewhere: other masters and hosts, the container FMU
+    "export": ["orchestration.export", "orchestration.export.*"],
     # many runs: the SPEC, its points, the pool, the results table, the sweep's figures
     "sweep": ["orchestration.sweep", "orchestration.sweep.*"],
     # the command line: the parser and its subcommands
-    "commands": ["orchestration.cli", "orchestration.params", "orchestration.container_command",
-                 "orchestration.figures.command", "orchestration.figures.__main__",
-                 "orchestration.sweep.command"],
+    "commands": ["orchestration.cli", "orchestration.cli.*", "orchestration.figures.__main__"],
     # the public faces: the Python API's package and the figures' names served on first use
     "faces": ["orchestration", "orchestration.figures"],
 }
@@ -46,10 +52,10 @@ LAZY_IMPORTS = {
     "matplotlib": ["orchestration.figures.*", "orchestration.sweep.figures"],
     "mpl_toolkits": ["orchestration.figures.*"],
     "dask": ["orchestration.sweep.runners"],
-    "fmu_manipulation_toolbox": ["orchestration.container"],
+    "fmu_manipulation_toolbox": ["orchestration.export.container"],
 }
 #: what a user loads first: the command line's module and the Python API's package
-ENTRY_POINTS = ("orchestration.cli", "orchestration")
+ENTRY_POINTS = ("orchestration.cli.main", "orchestration")
 
 
 def _matches(module: str, pattern: str) -> bool:
@@ -76,13 +82,13 @@ def test_the_walk_finds_the_kinds_of_import_it_must(graph):
     # independent expectations, read off the source: a function-level relative import, a
     # submodule imported by "from package import name", a module-level absolute one
     found = {(i.source, i.target, i.lazy) for i in graph.imports}
-    assert ("orchestration.block", "orchestration.fmi3_block", True) in found  # load_block
-    assert ("orchestration.checks", "orchestration.fmi3_description", False) in found
-    assert ("fmus.build", "orchestration.atomic", True) in found
+    assert ("orchestration.fmi.block", "orchestration.fmi.fmi3_block", True) in found  # load_block
+    assert ("orchestration.system.checks", "orchestration.system.fmi3_description", False) in found
+    assert ("fmus.build", "orchestration.files.atomic", True) in found
     # a name served by a lazy package resolves to the module that defines it
     assert ("orchestration.api", "orchestration.figures.runs", True) in found
     assert ("orchestration.sweep.session", "orchestration.sweep.figures", True) in found
-    assert len(graph.modules) > 90 and "orchestration.stepping" in graph.modules
+    assert len(graph.modules) > 90 and "orchestration.master.stepping" in graph.modules
 
 
 def test_no_circle_of_imports(graph):
@@ -94,9 +100,10 @@ def test_no_circle_of_imports(graph):
 def test_every_module_is_on_a_floor(graph):
     assert all(floor_of(m) in FLOORS for m in graph.modules)
     assert floor_of("orchestration.figures.common") == "figures"
-    assert floor_of("orchestration.figures.command") == "commands"
+    assert floor_of("orchestration.cli.figures") == "commands"
     assert floor_of("orchestration.figures") == "faces"
-    assert floor_of("orchestration.ssp") == "master"
+    assert floor_of("orchestration.system.ssp") == "system"
+    assert floor_of("orchestration.master.stepping") == "master"
 
 
 def test_every_import_goes_down_the_floors(graph):
@@ -122,19 +129,20 @@ def test_the_entry_points_load_no_heavy_or_optional_package(graph, entry):
              for t in graph.third_party
              if t.source in loaded and not t.lazy and t.name.split(".")[0] in LAZY_IMPORTS]
     assert not eager, "\n".join(eager)
-    assert "orchestration.atomic" in graph.closure("orchestration")  # the closure follows imports
+    assert "orchestration.files.atomic" in graph.closure("orchestration")  # the closure follows imports
 
 
 def test_the_walk_finds_a_circle_and_an_upward_import(tmp_path):
-    # a tree of our own with a function-level circle and a master module importing the API
+    # a tree of our own with a function-level circle and a system module importing the API
     package = tmp_path / "orchestration"
-    package.mkdir()
+    (package / "system").mkdir(parents=True)
     (tmp_path / "fmus").mkdir()
     (tmp_path / "fmus" / "__init__.py").write_text("")
     (package / "__init__.py").write_text("from .api import run\n")
-    (package / "api.py").write_text("from .ssp import read\n\ndef run():\n    pass\n")
-    (package / "ssp.py").write_text("def read():\n    from . import api\n")
+    (package / "api.py").write_text("from .system.ssp import read\n\ndef run():\n    pass\n")
+    (package / "system" / "__init__.py").write_text("")
+    (package / "system" / "ssp.py").write_text("def read():\n    from .. import api\n")
     graph = ImportGraph(tmp_path)
-    assert graph.cycles() == [["orchestration.api", "orchestration.ssp", "orchestration.api"]]
+    assert graph.cycles() == [["orchestration.api", "orchestration.system.ssp", "orchestration.api"]]
     rank = {floor: index for index, floor in enumerate(FLOORS)}
     assert any(rank[floor_of(i.target)] > rank[floor_of(i.source)] for i in graph.imports)

@@ -1,4 +1,4 @@
-"""The master (orchestration/master.py) through the built FMUs: the co-simulation against the
+"""The master (orchestration/master/simulation.py) through the built FMUs: the co-simulation against the
 in-process oracle, its convergence in the step, an algebraic loop, a block that cannot load.
 
 Independent expectation: the oracle (the same cores coupled without FMI, fmus/oracle.py).
@@ -11,8 +11,8 @@ import pytest
 
 from fmus.oracle import run_closed_loop
 from orchestration import SimulationError, SystemDescriptionError, simulate, simulate_system
-from orchestration.ssp import Connection
-from orchestration.systems import builtin_system
+from orchestration.system.description import Connection
+from orchestration.system.builtin import builtin_system
 
 
 def test_cosimulation_equals_the_oracle_at_the_same_step(fmu_dir):
@@ -55,7 +55,7 @@ def test_algebraic_loop_is_reported(fmu_dir):
 def test_a_block_whose_fmu_cannot_be_loaded_is_named(fmu_dir, monkeypatch):
     """Extracting the controller's FMU fails (e.g. a full disk): the error names the component,
     its model identifier and its file, not 'block None (?)'."""
-    import orchestration.block as block
+    import orchestration.fmi.block as block
 
     real = block.extracted_fmu
 

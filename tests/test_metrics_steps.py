@@ -1,6 +1,6 @@
 """The metrics over every communication point, in the metrics' units, and bounded memory.
 
-The expectations are independent of orchestration.metrics: numpy maxima and np.trapezoid over
+The expectations are independent of orchestration.results.metrics: numpy maxima and np.trapezoid over
 a recording at every step (output_interval = step), and the unit factor of a kN declaration.
 """
 
@@ -248,7 +248,7 @@ def test_metric_signal_in_unconvertible_unit_is_null():
     dimension: the metric signal carries the problem, and the metrics are None with a note."""
     from types import SimpleNamespace
 
-    from orchestration.metrics import Observation, metric_signals
+    from orchestration.results.metrics import Observation, metric_signals
 
     def unit(name, exponents):
         base = SimpleNamespace(factor=1.0, offset=0.0, **dict(zip(
@@ -281,7 +281,7 @@ def test_metric_signal_in_unconvertible_unit_is_null():
 def test_a_run_that_stops_early_has_metrics_over_what_ran():
     """Points up to k = 3 of a planned 10: the metrics over t in [0, 0.3], the last half
     (t >= 0.5) not reached: NaN, and a note says so."""
-    from orchestration.metrics import MetricSignal, Observation
+    from orchestration.results.metrics import MetricSignal, Observation
 
     observation = Observation([MetricSignal("gamma_tip", "plant.gamma_tip", "m")], 0.0, 0.1, 10)
     accumulator = observation.accumulator()
@@ -299,7 +299,7 @@ def test_a_run_that_stops_early_has_metrics_over_what_ran():
 def test_kept_rows_are_bounded_and_every_nth():
     """KeptRows with room for 10 rows of 2 columns: after 100 rows it holds those whose number
     is a multiple of its stride, and the last; the stride doubled until they fit."""
-    from orchestration.recording import KeptRows
+    from orchestration.master.recording import KeptRows
 
     kept = KeptRows(2, 10 * 2 * 8, "signal")
     rows = np.column_stack([np.arange(100.0), -np.arange(100.0)])

@@ -182,9 +182,9 @@ def _native_twin(python_identifier: str):
 
 
 def _paper_plan(blocks: dict, steps: int) -> Plan:
-    """The paper's closed loop (orchestration/systems.py: components in doStep order, bindings,
+    """The paper's closed loop (orchestration/system/builtin.py: components in doStep order, bindings,
     the plant -> controller -> actuator -> plant chain) as a host plan; the plant's outputs recorded."""
-    from orchestration.systems import SYSTEMS, chain_connections
+    from orchestration.system.builtin import SYSTEMS, chain_connections
 
     entry = SYSTEMS["paper"]
     plan = Plan()
@@ -205,7 +205,7 @@ def _paper_plan(blocks: dict, steps: int) -> Plan:
 def test_paper_closed_loop_in_the_sanitized_host(native_dir, hosts, tmp_path):
     """plant -> controller -> actuator, all native, 1 s at 1 ms in the sanitized host: no
     report, and the same trajectory as the plain host with the shipped binaries."""
-    from orchestration.systems import SYSTEMS
+    from orchestration.system.builtin import SYSTEMS
 
     twins = {component: _native_twin(identifier)
              for component, identifier in SYSTEMS["paper"].components.items()}

@@ -1,4 +1,4 @@
-"""The native switch (``--blocks native``, ``orchestration.blockset``) and any mix of Python
+"""The native switch (``--blocks native``, ``orchestration.system.block_sets``) and any mix of Python
 and C blocks in the paper's and the baseline's loop.
 
 The twin rule the orchestration states (model identifier + "C") is checked against the build's
@@ -56,7 +56,7 @@ def native_dir(tmp_path_factory) -> Path:
 
 
 def test_the_orchestrations_twin_rule_names_every_registered_native_block():
-    from orchestration.blockset import native_twin
+    from orchestration.system.block_sets import native_twin
 
     registry = _registry()
     assert registry, "no native block registered"
@@ -66,8 +66,8 @@ def test_the_orchestrations_twin_rule_names_every_registered_native_block():
 
 
 def test_the_orchestration_does_not_import_fmus_for_the_switch():
-    """blockset knows the twins by the rule only (the orchestration must not import fmus)."""
-    text = (ROOT / "orchestration" / "blockset.py").read_text()
+    """block_sets knows the twins by the rule only (the orchestration must not import fmus)."""
+    text = (ROOT / "orchestration" / "system" / "block_sets.py").read_text()
     assert "import fmus" not in text and "from fmus" not in text
 
 
@@ -142,8 +142,8 @@ def test_blocks_refuses_an_unknown_block_set(fmu_dir):
 
 def _available(native_dir: Path, system: str) -> dict[str, Path]:
     """component -> its C twin in native_dir, for the loop's components that have one built."""
-    from orchestration.blockset import native_twin
-    from orchestration.systems import SYSTEMS
+    from orchestration.system.block_sets import native_twin
+    from orchestration.system.builtin import SYSTEMS
 
     twins = {c: native_dir / f"{native_twin(identifier)}.fmu"
              for c, identifier in SYSTEMS[system].components.items()}
@@ -176,8 +176,8 @@ def test_any_mix_of_python_and_c_blocks_runs_the_loop_as_the_python_blocks(
     else by --replace) equals the all-Python run per signal: bit for bit when every swapped
     block is bit-identical, else within the largest tolerance of the swapped blocks times the
     signal's largest value."""
-    from orchestration.blockset import native_twin
-    from orchestration.systems import SYSTEMS
+    from orchestration.system.block_sets import native_twin
+    from orchestration.system.builtin import SYSTEMS
 
     twins = _available(native_dir, system)
     missing = [c for c in native if c not in twins]
@@ -209,7 +209,7 @@ def _sign_flips(system: str, reference, mixed, tolerance: float) -> dict:
     """The baseline law's commands b_i - sgn(varpi_i) varrho_i jump by up to 2 varrho_i where
     varpi_i crosses zero: where either run's varpi_i lies within the tolerance of zero, a
     command may differ by that much more. command -> (those samples, 2 varrho_i)."""
-    from orchestration.systems import CHANNELS, PAPER_BASELINE
+    from orchestration.system.builtin import CHANNELS, PAPER_BASELINE
 
     if system != "baseline" or tolerance == 0.0:
         return {}
@@ -292,7 +292,7 @@ def test_the_cached_extraction_leaves_a_source_fmus_sources_in_the_archive(nativ
     """What no run reads (sources/) is not extracted: fewer files to check on every use."""
     import zipfile
 
-    from orchestration.cache import extracted_fmu
+    from orchestration.fmi.cache import extracted_fmu
 
     fmu = native_dir / "FaultyActuatorC.fmu"
     with zipfile.ZipFile(fmu) as archive:
@@ -339,8 +339,8 @@ def test_a_system_file_runs_on_the_twins_and_a_native_one_as_it_is(native_dir, t
     """--blocks native on an .ssp: its pythonfmu components on the twins in --fmu-dir; the
     recorded system.ssp of that run holds C FMUs already, which --blocks native keeps."""
     from orchestration.api import simulate_system
-    from orchestration.ssp import write_ssp
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssp
+    from orchestration.system.builtin import builtin_system
 
     if len(_available(native_dir, "paper")) < len(LOOP_COMPONENTS):
         pytest.skip("not every native twin is built yet")

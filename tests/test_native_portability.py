@@ -19,7 +19,7 @@ from fmpy import read_model_description
 
 from fmi_harness import FMUInstance
 from native_fmus import NATIVE
-from orchestration import interop
+from orchestration.export import masters as interop
 
 pytestmark = pytest.mark.interop
 STEP = 2.0 ** -7

@@ -15,8 +15,8 @@ import pytest
 
 from fmus.roles import ROLES
 from fmus.new import NewBlockError, new_block
-from orchestration.cli import main
-from orchestration.replacement import split_sides
+from orchestration.cli.main import main
+from orchestration.system.replacement import split_sides
 
 #: the paper's initial hub error theta(0) - theta_d [rad] and the template's hub gain [N.m/rad]
 INITIAL_ERROR, KP = 0.1, 300.0
@@ -48,7 +48,7 @@ def test_the_package_has_the_roles_interface(my_controller):
     import zipfile
     from xml.etree import ElementTree
 
-    from orchestration.algorithm import output_dependencies
+    from orchestration.master.algorithms import output_dependencies
     from fmpy import read_model_description
 
     package, fmu = my_controller

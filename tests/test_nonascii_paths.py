@@ -112,8 +112,8 @@ def test_a_cache_that_cannot_be_written_and_an_odd_temporary_folder(fmu_dir, tmp
 
 def test_an_ssp_with_odd_member_names_read_in_an_odd_temporary_folder(fmu_dir, tmp_path, plain):
     """The .ssp is extracted into $TMPDIR (odd) and its FMUs have odd names."""
-    from orchestration.ssp import write_ssp
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssp
+    from orchestration.system.builtin import builtin_system
 
     odd_dir = tmp_path / f"system {ODD}"
     odd_dir.mkdir()
@@ -131,8 +131,8 @@ def test_an_ssp_with_odd_member_names_read_in_an_odd_temporary_folder(fmu_dir, t
 _NOWHERE = """
 import sys
 from pathlib import Path
-import orchestration.cache as cache
-from orchestration.cli import main
+import orchestration.fmi.cache as cache
+from orchestration.cli.main import main
 
 cache.FALLBACK_TEMPORARY = Path(sys.argv[1])  # as if /tmp were odd too
 sys.exit(main(sys.argv[2:]))
@@ -159,7 +159,7 @@ def test_nowhere_to_run_from_is_refused_with_the_fix(fmu_dir, tmp_path):
 def test_unusable_characters_are_those_the_uri_escapes_but_space():
     from pathlib import PurePosixPath
 
-    from orchestration.cache import unusable_characters
+    from orchestration.fmi.cache import unusable_characters
 
     plain = "/home/a-b_c.d~e/f g/0123"
     assert unusable_characters(plain) == ""

@@ -1,4 +1,4 @@
-"""Output folders (orchestration/outlock.py, orchestration/runfiles.py): one writer at a time,
+"""Output folders (orchestration/files/lock.py, orchestration/results/files.py): one writer at a time,
 a run's files never mixed with another run's, the user's files never replaced unasked."""
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import pytest
 from fmpy.util import read_csv
 
 from orchestration.api import simulate_system
-from orchestration.outlock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
-from orchestration.runfiles import (ARM_FIGURES, FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
-from orchestration.ssp import SystemDescriptionError
+from orchestration.files.lock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
+from orchestration.results.files import (ARM_FIGURES, FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
+from orchestration.system.description import SystemDescriptionError
 from orchestration.sweep import read_table, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,7 +78,7 @@ def test_the_lock_names_its_holder_and_goes_with_it(tmp_path):
 def test_a_killed_holder_never_blocks(tmp_path):
     folder = tmp_path / "out"
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from orchestration.outlock import hold_folder\n"
+        [sys.executable, "-c", "import sys, time; from orchestration.files.lock import hold_folder\n"
          "with hold_folder(sys.argv[1], task='sleeper'):\n    time.sleep(120)", str(folder)],
         cwd=ROOT)
     try:
@@ -333,7 +333,7 @@ def test_a_run_that_started_replaces_the_previous_results_also_when_it_fails(tmp
 
 def test_a_run_killed_before_it_wrote_leaves_the_previous_results(tmp_path):
     before = _previous_run(tmp_path)
-    script = ("import os, sys\nfrom orchestration.runfiles import run_folder\n"
+    script = ("import os, sys\nfrom orchestration.results.files import run_folder\n"
               "with run_folder(sys.argv[1], task='killed'):\n    os._exit(9)\n")
     killed = subprocess.run([sys.executable, "-c", script, str(tmp_path)], cwd=ROOT, timeout=60)
     assert killed.returncode == 9

@@ -15,8 +15,8 @@ import pytest
 
 from fmus.blocks import BLOCKS
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
-from orchestration import cli
-from orchestration.params import ParameterRow, format_range, format_value, target_rows
+from orchestration.cli import main as cli
+from orchestration.cli.params import ParameterRow, format_range, format_value, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -184,7 +184,7 @@ def test_a_reader_that_stops_early_is_no_error(fmu_dir):
 
 def test_params_reads_the_blocks_without_importing_them(fmu_dir):
     """The orchestration knows the blocks only by their model descriptions."""
-    code = ("import sys; from orchestration.params import target_rows; "
+    code = ("import sys; from orchestration.cli.params import target_rows; "
             f"rows = target_rows('paper', {str(fmu_dir)!r}) + target_rows('baseline', {str(fmu_dir)!r}); "
             "print(len(rows), sorted(m for m in sys.modules if m.split('.')[0] == 'fmus'))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from orchestration.api import prepare_system, simulate_system
-from orchestration.block import LoadedBlocks
-from orchestration.checks import read_description
-from orchestration.master import SimulationDiverged, simulate
-from orchestration.ssp import SystemDescriptionError
-from orchestration.systems import builtin_system
+from orchestration.fmi.block import LoadedBlocks
+from orchestration.system.checks import read_description
+from orchestration.master.simulation import SimulationDiverged, simulate
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.builtin import builtin_system
 
 STOP = 0.3
 WEAK = {"actuator.tip_force_effectiveness": 0.1, "controller.k1": 40.0}
@@ -133,7 +133,7 @@ def test_a_closed_prepared_system_refuses_to_run(fmu_dir, tmp_path, monkeypatch,
     import tempfile
 
     from orchestration.api import PreparedSystemClosed
-    from orchestration.ssp import write_ssp
+    from orchestration.system.ssp import write_ssp
 
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()

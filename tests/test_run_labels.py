@@ -20,7 +20,7 @@ from fmi_harness import module_command
 from fmus.interface import CHANNEL_NAMES
 from orchestration import figures
 from orchestration.api import compare_systems, simulate_system
-from orchestration.metrics import compute_metrics
+from orchestration.results.metrics import compute_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
@@ -45,7 +45,7 @@ def same_run(a: dict, b: dict) -> dict:
 # ------------------------------------------------------------------------------ the label
 
 def run_label(*args, **kwargs):
-    from orchestration.runlabel import run_label  # imported here: the old code has no such module
+    from orchestration.results.label import run_label  # imported here: the old code has no such module
 
     return run_label(*args, **kwargs)
 
@@ -158,7 +158,7 @@ def test_set_proposed_changes_only_the_proposed_side(fmu_dir, tmp_path, monkeypa
     table = json.loads((out / "comparison.json").read_text())
     for side in ("proposed", "baseline"):
         assert table[side] == json.loads((out / side / "metrics.json").read_text())
-    from orchestration.runlabel import comparison_title
+    from orchestration.results.label import comparison_title
 
     assert titles == [comparison_title({s: r.label for s, r in reports.items()})]
     assert all(str(r.label) in titles[0] for r in reports.values())

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from fmi_harness import module_command, private_env
-from orchestration.stopping import DeferredInterrupt, Terminated, terminate_as_interrupt
+from orchestration.master.interrupts import DeferredInterrupt, Terminated, terminate_as_interrupt
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACEBACK = "Traceback (most recent call last)"
@@ -107,7 +107,7 @@ def test_a_second_sigterm_ends_a_long_step_at_once(fmu_dir, tmp_path):
 
 def test_sigterm_while_waiting_for_the_output_folder(fmu_dir, tmp_path):
     """Before any run (waiting for another process's folder): exit 143, a sentence."""
-    from orchestration.outlock import hold_folder
+    from orchestration.files.lock import hold_folder
 
     out = tmp_path / "out"
     with hold_folder(out, "a test", wait=False):

@@ -1,4 +1,4 @@
-"""SSP files (orchestration/ssp.py): a system written as .ssp and .ssd runs the same, broken
+"""SSP files (orchestration/system/ssp.py): a system written as .ssp and .ssd runs the same, broken
 files are reported."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from orchestration import SystemDescriptionError, simulate
-from orchestration.ssp import read_system, write_ssd, write_ssp
-from orchestration.systems import builtin_system
+from orchestration.system.ssp import read_system, write_ssd, write_ssp
+from orchestration.system.builtin import builtin_system
 
 
 def test_ssp_round_trip_runs_the_same(fmu_dir, tmp_path):

@@ -24,13 +24,14 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from orchestration import interop
+from orchestration.export import masters as interop
 from orchestration.api import simulate_system, split_assignments
-from orchestration.master import simulate
-from orchestration.ssp import (NS, Connection, LinearTransformation, SystemDescriptionError,
-                               parse_ssd, read_system, to_xml, write_ssd, write_ssp)
-from orchestration.stepping import Plan, PythonExecutor
-from orchestration.systems import CHANNELS, DISTURBANCE_INPUTS, builtin_system
+from orchestration.master.simulation import simulate
+from orchestration.system.ssp import NS, parse_ssd, read_system, to_xml, write_ssd, write_ssp
+from orchestration.system.description import (Connection, LinearTransformation,
+                                              SystemDescriptionError)
+from orchestration.master.stepping import Plan, PythonExecutor
+from orchestration.system.builtin import CHANNELS, DISTURBANCE_INPUTS, builtin_system
 
 SSD, SSC, SSV = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
 OVERRIDES = ["plant.M=4", "controller.M=3"]          # integer-looking values of Real parameters
@@ -209,7 +210,7 @@ def test_the_maps_are_applied_in_both_executors_and_the_initial_exchange():
     """Scripted blocks: b gets 3*a.y0 + 0.5, a gets b.y0 unchanged and 0.25*b.y1 - 1; both
     executors make these set calls, at t_0 too."""
     from test_stepping import HAVE_KERNEL, ScriptedBlock
-    from orchestration.stepping import CompiledExecutor, RealBatch
+    from orchestration.master.stepping import CompiledExecutor, RealBatch
 
     def plan(log):
         a = ScriptedBlock("a", 1, log, n_out=1, n_in=2, gain=1.0)

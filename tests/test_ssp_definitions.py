@@ -18,10 +18,11 @@ from pathlib import Path
 import pytest
 from lxml import etree
 
-from orchestration.cli import main
-from orchestration.master import simulate
-from orchestration.ssp import NS, SystemDescriptionError, read_system, to_xml
-from orchestration.systems import builtin_system
+from orchestration.cli.main import main
+from orchestration.master.simulation import simulate
+from orchestration.system.ssp import NS, read_system, to_xml
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.builtin import builtin_system
 
 SSD, SSC, SSV = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
 SUBNORMAL = 5e-324
@@ -162,7 +163,7 @@ def test_an_fmu_unit_a_connection_converts_is_refused_naming_the_fmu(fmu_dir, tm
 
 
 def test_a_conversion_that_overflows_is_refused():
-    from orchestration.units import Unit, conversion
+    from orchestration.system.units import Unit, conversion
 
     huge, tiny = Unit("huge", (0, 1) + (0,) * 6, 1e300), Unit("tiny", (0, 1) + (0,) * 6, 1e-300)
     assert conversion(huge, huge, "huge", "huge") == (1.0, 0.0)

@@ -1,4 +1,4 @@
-"""SSP files are data: what they may make a run read, extract and execute (orchestration/sandbox.py).
+"""SSP files are data: what they may make a run read, extract and execute (orchestration/files/sandbox.py).
 
 * component sources that are absolute, climb with '..' or are symbolic links out of the
   .ssd's folder / the archive are refused (exit 2 naming --allow-external-fmus), run with it;
@@ -26,8 +26,9 @@ import pytest
 from lxml import etree
 
 from orchestration.api import simulate_system
-from orchestration.ssp import SystemDescriptionError, read_system, to_xml, write_ssp
-from orchestration.systems import builtin_system
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.ssp import read_system, to_xml, write_ssp
+from orchestration.system.builtin import builtin_system
 
 ROOT = Path(__file__).resolve().parents[1]
 SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
@@ -184,7 +185,7 @@ def test_a_zip_whose_directory_lies_is_stopped(fmu_dir, tmp_path, monkeypatch):
 
 def test_the_extraction_counts_the_bytes_it_writes(tmp_path):
     """Against a reader that believes the directory: the bytes written stop at the limit."""
-    from orchestration.sandbox import ArchiveTooLarge, Budget, extract_members
+    from orchestration.files.sandbox import ArchiveTooLarge, Budget, extract_members
 
     class Believing:  # gives 5 MB for an entry declared as 1 kB
         def open(self, info):

@@ -1,4 +1,4 @@
-"""The master's two step executors (orchestration/stepping.py): the compiled C loop and the
+"""The master's two step executors (orchestration/master/stepping.py): the compiled C loop and the
 Python loop make the same FMI calls in the same order with the same arguments, stop at the
 same failing call, and give bit-identical runs of the paper's system."""
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from orchestration.api import simulate_system
-from orchestration.master import SimulationError
-from orchestration.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
+from orchestration.master.simulation import SimulationError
+from orchestration.master.stepping import (CompiledExecutor, KernelRecording, NonFiniteOutput, Plan,
                                     PythonExecutor, RealBatch, StepFailure, SteppingUnavailable,
                                     VALUE_KINDS, executor, load_kernel)
 
@@ -250,7 +250,7 @@ def test_the_kernel_records_each_value_in_its_column(b_columns):
 def test_python_executor_runs_without_a_compiler(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-anywhere")
     monkeypatch.setenv("TIMOSHENKO_COSIM_CACHE", "/nonexistent/cache-for-this-test")
-    monkeypatch.setattr("orchestration.stepping._fallback_warned", False)
+    monkeypatch.setattr("orchestration.master.stepping._fallback_warned", False)
     plan = _scripted_plan([])
     with pytest.warns(RuntimeWarning, match="no-such-compiler-anywhere"):
         assert executor(plan, "auto").name == "python"
@@ -334,7 +334,7 @@ def test_timed_calls_cover_every_call_and_fit_in_the_wall_time(fmu_dir, stepping
 def test_the_kernel_compiles_without_warnings(tmp_path):
     import subprocess
 
-    from orchestration.stepping import CFLAGS, SOURCE, _fmi_headers
+    from orchestration.master.stepping import CFLAGS, SOURCE, _fmi_headers
 
     done = subprocess.run(["gcc", *CFLAGS, "-Werror", f"-I{_fmi_headers()}", "-o",
                            str(tmp_path / "k.so"), str(SOURCE), "-lm"],

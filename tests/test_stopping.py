@@ -20,7 +20,7 @@ from fmpy.util import read_csv
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, module_command, started
 from fmus.plant.arm import MAX_SUBSTEPS, ArmModel, ArmParameters
-from orchestration.stopping import MAX_STEPS, DeferredInterrupt, check_step_count
+from orchestration.master.interrupts import MAX_STEPS, DeferredInterrupt, check_step_count
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -149,7 +149,7 @@ def result_figures(*args, **kwargs):
 
 
 figures.result_figures = result_figures
-from orchestration.cli import main
+from orchestration.cli.main import main
 
 code = main(sys.argv[1:])
 sys.stdout.flush(); sys.stderr.flush()
@@ -175,7 +175,7 @@ def test_ctrl_c_while_figures_are_drawn_exits_130_without_traceback(fmu_dir, tmp
 
 _CLOSING_INTERRUPTED = """
 import os, signal, sys
-import orchestration.master as master
+import orchestration.master.simulation as master
 
 closed = master.close_run
 
@@ -187,7 +187,7 @@ def close_run(*args, **kwargs):  # the signal arrives while the run's blocks are
 
 
 master.close_run = close_run
-from orchestration.cli import main
+from orchestration.cli.main import main
 
 code = main(sys.argv[1:])
 sys.stdout.flush(); sys.stderr.flush()
@@ -217,7 +217,7 @@ def test_signal_while_the_run_closes_its_blocks_stops_the_command(fmu_dir, tmp_p
 
 _EXIT_INTERRUPTED = """
 import os, signal, sys
-import orchestration.ssp as ssp
+import orchestration.system.ssp as ssp
 
 removed = ssp.remove_extractions
 
@@ -229,7 +229,7 @@ def remove_extractions():  # the signal arrives while the command cleans up befo
 
 
 ssp.remove_extractions = remove_extractions
-from orchestration.cli import entry_point
+from orchestration.cli.main import entry_point
 
 entry_point()
 """
@@ -346,7 +346,7 @@ def test_sweep_workers_exit_when_their_parent_is_killed(fmu_dir, tmp_path):
 _ORPHANED = """
 import subprocess, sys, time
 watcher = ("import os, threading, time\\n"
-           "from orchestration.stopping import _watch_parent\\n"
+           "from orchestration.master.interrupts import _watch_parent\\n"
            "threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()\\n"
            "time.sleep(30)\\n")
 child = subprocess.Popen([sys.executable, "-c", watcher])

@@ -183,7 +183,7 @@ def test_bad_specs_are_reported(tmp_path, text, message):
 
 
 def test_cli_has_the_sweep_subcommand(tmp_path, capsys, fmu_dir):
-    from orchestration.cli import main, make_parser
+    from orchestration.cli.main import main, make_parser
 
     args = make_parser().parse_args(["sweep", "s.toml", "--workers", "3",
                                      "--scheduler", "tcp://h:8786"])
@@ -447,8 +447,8 @@ def test_a_sweep_over_an_ssp_leaves_nothing_in_tmpdir(fmu_dir, tmp_path, monkeyp
     $TMPDIR goes with them (one extraction per worker once stayed after every sweep)."""
     import tempfile
 
-    from orchestration.ssp import write_ssp
-    from orchestration.systems import builtin_system
+    from orchestration.system.ssp import write_ssp
+    from orchestration.system.builtin import builtin_system
 
     write_ssp(builtin_system("paper", fmu_dir, 0.05), tmp_path / "paper.ssp")
     spec = _write(tmp_path, 'system = "paper.ssp"\nstop_time = 0.05\n[parameters]\n'
@@ -469,7 +469,7 @@ def test_a_spec_that_sets_only_its_step_runs_on_the_nearest_whole_steps(fmu_dir,
     recording interval runs 3333 steps (9.999 s, nearer than 10.002 s) and records every 3rd
     (9 ms, nearer than 12 ms), with one note; a recording interval the SPEC gives stays an
     error."""
-    from orchestration.cli import main
+    from orchestration.cli.main import main
     from orchestration.sweep.checks import check_spec
 
     spec = parse_spec({"system": "paper", "step": 0.003,

@@ -1,4 +1,4 @@
-"""The built-in systems as data (orchestration/systems.py) against the block registry
+"""The built-in systems as data (orchestration/system/builtin.py) against the block registry
 (fmus/blocks.py) and the published interface (fmus/interface.py): every FMU a system names is a
 registry block in its role, the channel names the orchestration keeps are the FMUs' own, and the
 connections made name to name along the chain are the loop's, exactly as the systems were
@@ -14,9 +14,11 @@ import pytest
 from fmus.blocks import BLOCKS
 from fmus.interface import CHANNELS as INTERFACE_CHANNELS, COMMANDS, MEASUREMENT_NAMES
 from model_xml import fmu_variables
-from orchestration import systems
-from orchestration.ssp import Component, Connection, SystemDescription, SystemDescriptionError, to_xml
-from orchestration.systems import BUILTIN, SYSTEMS, BuiltinSystem, builtin_system
+from orchestration.system import builtin as systems
+from orchestration.system.description import (Component, Connection, SystemDescription,
+                                              SystemDescriptionError)
+from orchestration.system.ssp import to_xml
+from orchestration.system.builtin import BUILTIN, SYSTEMS, BuiltinSystem, builtin_system
 
 CHANNEL_NAMES = tuple(name for name, _, _ in INTERFACE_CHANNELS)
 

@@ -1,5 +1,5 @@
 """The built-in systems state the paper's scenario twice: as explicit parameter bindings
-(orchestration/systems.py, so that each .ssd holds the whole scenario) and as the FMUs' start
+(orchestration/system/builtin.py, so that each .ssd holds the whole scenario) and as the FMUs' start
 values (declared from the physics cores' defaults). Every binding of the built-in systems is
 the paper's value, so it must equal the built FMU's start value: a value changed on one side
 only fails here."""
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from model_xml import fmu_variables
-from orchestration.systems import BUILTIN, builtin_system
+from orchestration.system.builtin import BUILTIN, builtin_system
 
 
 def drift(system: str, fmu_dir: Path) -> list[str]:
@@ -45,7 +45,7 @@ def test_the_bindings_of_the_builtin_systems_are_the_fmus_start_values(system, f
 
 def test_a_binding_that_drifts_from_the_fmu_fails(fmu_dir, monkeypatch):
     """The check sees a changed gain, a changed initial angle in its 15th digit and a flag."""
-    from orchestration import systems
+    from orchestration.system import builtin as systems
 
     monkeypatch.setitem(systems.PAPER_ADAPTIVE, "k1", 56.0)
     monkeypatch.setitem(systems.PAPER_PLANT, "theta_initial", math.pi / 3 + 0.1 + 1e-14)

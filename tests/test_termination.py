@@ -15,8 +15,8 @@ import pytest
 import fmi2_types as T
 from orchestration import simulate
 from orchestration.api import simulate_system
-from orchestration.master import SimulationError
-from orchestration.ssp import write_ssd
+from orchestration.master.simulation import SimulationError
+from orchestration.system.ssp import write_ssd
 
 STEPPINGS = T.STEPPINGS
 pytestmark = T.needs_gcc

@@ -1,4 +1,4 @@
-"""The one rule that a time is a whole number of communication steps (orchestration/timegrid.py),
+"""The one rule that a time is a whole number of communication steps (orchestration/master/timegrid.py),
 on the edge cases of binary floating point and through the master, which refuses a run off the
 grid before anything loads.
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 import pytest
 
 from orchestration import simulate
-from orchestration.ssp import Component, SystemDescription
-from orchestration.timegrid import (MULTIPLE_RTOL, divides, nearest_whole_steps, step_count,
+from orchestration.system.description import Component, SystemDescription
+from orchestration.master.timegrid import (MULTIPLE_RTOL, divides, nearest_whole_steps, step_count,
                                     steps_dividing, whole_steps_around)
 
 
@@ -62,10 +62,10 @@ def test_the_master_refuses_times_off_the_grid_before_loading(options, named):
 
 
 def test_the_profile_interval_is_refused_off_the_grid_where_there_are_profiles(fmu_dir):
-    """Only a system with the arm records profiles (orchestration.arm): its model descriptions
+    """Only a system with the arm records profiles (orchestration.system.arm): its model descriptions
     say so, and the interval is refused before any FMU is loaded (tests/test_foreign_system.py:
     a system without profiles does not use it)."""
-    from orchestration.systems import builtin_system
+    from orchestration.system.builtin import builtin_system
 
     with pytest.raises(ValueError, match="^profile_interval = .* multiple of the communication"):
         simulate(builtin_system("free", fmu_dir), stop_time=0.01, step=1e-3,

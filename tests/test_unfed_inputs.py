@@ -14,7 +14,7 @@ import pytest
 import fmi2_types as T
 from orchestration import SystemDescriptionError, simulate
 from orchestration.api import simulate_system
-from orchestration.ssp import write_ssd
+from orchestration.system.ssp import write_ssd
 
 pytestmark = T.needs_gcc
 #: the inputs of TypesAll and their start values, in model order (TypesAll.c defaults)

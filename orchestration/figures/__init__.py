@@ -1,7 +1,7 @@
 """Figures of a run, in the style of the paper's Figs. 4-8 (Section 4), and run comparisons.
 
 Every function takes plain structured arrays, as recorded by the master
-(:class:`~orchestration.master.SimulationResult`) or read back from ``signals.csv`` /
+(:class:`~orchestration.master.simulation.SimulationResult`) or read back from ``signals.csv`` /
 ``profiles.csv`` with ``fmpy.util.read_csv``:
 
 * ``signals``: a column ``time`` and one column ``component.variable`` per recorded output;
@@ -18,14 +18,14 @@ Figures are built as :class:`matplotlib.figure.Figure` objects on the Agg canvas
 ``pyplot``: nothing is shown, nothing stays registered with pyplot, and a figure is freed as
 soon as it is no longer referenced. ``*_figure`` functions return the Figure (for inspection);
 :func:`write_run_figures`, :func:`comparison_figure` and :func:`write_sweep_figures` write files
-in one of :data:`~orchestration.runfiles.FIGURE_FORMATS` (PNG at :data:`DPI` dots per inch,
+in one of :data:`~orchestration.results.files.FIGURE_FORMATS` (PNG at :data:`DPI` dots per inch,
 PDF, SVG: ``--figure-format``). Log axes span whole decades with one label per decade
 (:func:`decade_log_axis`); legends sit beside or above the axes, off the curves.
 
 The package: :mod:`~.common` (columns, new figures, saving, log axes), :mod:`~.surfaces` and
 :mod:`~.signals` (one run's figures), :mod:`~.runs` (which figures a run makes, written into a
 folder), :mod:`~.recorded` (a run read back from its folder), :mod:`~.comparison` and
-:mod:`~.command` (``timoshenko-cosim figures FOLDER... [--compare]``, also
+:mod:`orchestration.cli.figures` (``timoshenko-cosim figures FOLDER... [--compare]``, also
 ``python -m orchestration.figures``). A sweep's figures are :mod:`orchestration.sweep.figures`
 (this package serves their names too: ``sweep_figure``, ``write_sweep_figures``, ...).
 """
@@ -35,8 +35,8 @@ import importlib
 #: public name -> the module that defines it (imported on first use: matplotlib is loaded only
 #: when a figure is drawn, not by the command line's parser, which takes .command)
 _SOURCES = {
-    "find_column": "..metrics", "FIGURE_FORMATS": "..runfiles",
-    "add_figure_format_option": "..runfiles", "main": ".command",
+    "find_column": "..results.metrics", "FIGURE_FORMATS": "..results.files",
+    "add_figure_format_option": "..results.files", "main": "..cli.figures",
     **dict.fromkeys(("CHANNELS", "DPI", "decade_log_axis", "has_channels", "late_start"),
                     ".common"),
     **dict.fromkeys(("build_comparison_figure", "comparison_figure", "moving_rms"),

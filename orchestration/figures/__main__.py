@@ -2,6 +2,6 @@
 
 import sys
 
-from .command import main
+from ..cli.figures import main
 
 sys.exit(main())

@@ -12,10 +12,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from ..atomic import atomic_path
-from ..metrics import find_column
-from ..runfiles import FIGURE_FORMATS
-from ..systems import CHANNELS as SYSTEM_CHANNELS
+from ..files.atomic import atomic_path
+from ..results.metrics import find_column
+from ..results.files import FIGURE_FORMATS
+from ..system.builtin import CHANNELS as SYSTEM_CHANNELS
 
 #: resolution of the PNG figures [dots per inch] (PDF and SVG are vector graphics; their 3-D
 #: surfaces are embedded as images at this resolution)

@@ -1,4 +1,4 @@
-"""The generic figure of a system without the arm (``orchestration.arm``): every recorded
+"""The generic figure of a system without the arm (``orchestration.system.arm``): every recorded
 output over time, one panel per component, each axis labelled with the units it shows."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..runfiles import _OLD_SYSTEM_FILE, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE
+from ..results.files import _OLD_SYSTEM_FILE, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE
 
 #: an element of an output array, ``gamma[3]`` (as the recorder groups them into profiles)
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
@@ -40,7 +40,7 @@ class RecordedRun:
     #: column -> (unit, factor, offset, problem) of the columns the figures label with a unit,
     #: from the recorded blocks' declared units (``metrics.documented_units``)
     units: dict = field(default_factory=dict)
-    #: whether the recorded system has the arm (``orchestration.arm``); None: no recorded
+    #: whether the recorded system has the arm (``orchestration.system.arm``); None: no recorded
     #: system (the figures its columns can make)
     arm: bool | None = None
 
@@ -60,7 +60,7 @@ def _read_csv(path: Path) -> np.ndarray:
     or, where a String output's column is in it (its value quoted), by :func:`_read_text_csv`."""
     from fmpy.util import read_csv
 
-    from ..atomic import describe_os_error
+    from ..files.atomic import describe_os_error
 
     try:
         with open(path, newline="") as file:
@@ -120,13 +120,14 @@ def _run_record(run_dir: Path) -> dict:
 
 def _recorded_system(run_dir: Path, renames: dict, columns) -> tuple[dict, dict, dict, bool | None]:
     """(parameters under the system's names, profile column -> element indices, the units of
-    the signal ``columns`` as :func:`~orchestration.metrics.documented_units` gives them,
+    the signal ``columns`` as :func:`~orchestration.results.metrics.documented_units` gives them,
     whether it has the arm) of the folder's recorded system; ({}, {}, {}, None) without one."""
-    from ..arm import system_has_arm
-    from ..checks import load_model_descriptions
-    from ..metrics import documented_units
-    from ..overrides import parse_map
-    from ..ssp import SystemDescriptionError, opened_system
+    from ..system.arm import system_has_arm
+    from ..system.checks import load_model_descriptions
+    from ..results.metrics import documented_units
+    from ..system.overrides import parse_map
+    from ..system.description import SystemDescriptionError
+    from ..system.ssp import opened_system
 
     path = next((run_dir / name for name in (SYSTEM_FILE, _OLD_SYSTEM_FILE)
                  if (run_dir / name).is_file()), None)

@@ -1,5 +1,5 @@
 """The figures of one run: those its data can make, written into a folder; from a
-:class:`~orchestration.master.SimulationResult` or a run read back from its folder
+:class:`~orchestration.master.simulation.SimulationResult` or a run read back from its folder
 (:class:`~orchestration.figures.recorded.RecordedRun`)."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from ..defaults import THETA_D
-from ..metrics import find_column, parameter_value
-from ..runfiles import FIGURE_FORMATS, FIGURE_NAMES, GENERIC_FIGURE
+from ..system.defaults import THETA_D
+from ..results.metrics import find_column, parameter_value
+from ..results.files import FIGURE_FORMATS, FIGURE_NAMES, GENERIC_FIGURE
 from .common import _check_format, _save, has_channels
 from .signals import angle_figure, channels_figure, energy_figure, estimates_figure, has_estimates
 from .surfaces import surface_figure
@@ -22,9 +22,9 @@ def run_figures(signals, profiles, theta_d: float = THETA_D, title_prefix: str =
                 max_rows: int = 200, units: dict | None = None,
                 arm: bool | None = None) -> dict:
     """The figures the data of one run can make: key (of
-    :data:`~orchestration.runfiles.FIGURE_NAMES`) -> a function that builds that Figure.
+    :data:`~orchestration.results.files.FIGURE_NAMES`) -> a function that builds that Figure.
 
-    A run of a system without the arm (``arm`` False: ``orchestration.arm``; None, not known:
+    A run of a system without the arm (``arm`` False: ``orchestration.system.arm``; None, not known:
     when its columns make none of the arm's figures) makes the generic figure only: outputs
     (every recorded output over time, one panel per component, ``units``: column -> (unit,
     ...) on the axes). A run of the arm makes:

@@ -10,7 +10,7 @@ from matplotlib import colors, ticker
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from ..metrics import find_column
+from ..results.metrics import find_column
 from .common import _names, _new_figure, _time, _title, late_start
 
 #: profile base -> (symbol, unit)

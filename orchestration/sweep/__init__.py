@@ -44,7 +44,7 @@ Every point is run for every system, each a full co-simulation through the FMUs
 (:func:`orchestration.api.simulate_system`); a row of the results table (``results.csv`` in the
 output folder) holds the point's id, its index, the system, the parameter values, the status
 (``ok`` / ``failed`` / ``diverged``), the error of a failed or diverged run and the orchestration's metrics summary
-(:func:`orchestration.metrics.compute_metrics`). Rows are appended (and flushed) as runs finish;
+(:func:`orchestration.results.metrics.compute_metrics`). Rows are appended (and flushed) as runs finish;
 a point's id hashes the system, the base settings, the fixed overrides and the point's values, so
 rerunning the same SPEC into the same folder skips every point already in the table: an
 interrupted sweep resumes. When every point is done the table is rewritten in point order.

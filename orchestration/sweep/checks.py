@@ -11,7 +11,7 @@ metrics the runs compute, and all of them are reported in one
 * every value (each value of a list or grid, ``low`` and ``high`` of a sampled range) has the
   variable's type and lies in its declared min/max;
 * the stop time is a whole number of steps and the output interval too
-  (:func:`orchestration.master.step_counts`, the rules the master applies);
+  (:func:`orchestration.master.simulation.step_counts`, the rules the master applies);
 * every metric of ``[figure]`` / ``--metric`` is one the runs of some system compute.
 
 The measured step stability limits (``envelope.STEP_LIMITS``) are not applied: they hold for the
@@ -24,17 +24,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..api import output_interval_for
-from ..blockset import with_blocks
-from ..checks import binding_problem, check_system, load_model_descriptions
-from ..defaults import STOP_TIME
-from ..loading import loaded_system
-from ..master import default_step, default_stop_time, step_counts
-from ..metrics import compute_metrics
-from ..overrides import parse_map, split_assignments
-from ..replacement import rename_parameters, replace_components
-from ..ssp import SystemDescription, SystemDescriptionError
-from ..suggest import listing, suggestion, unknown
-from ..systems import BUILTIN
+from ..system.block_sets import with_blocks
+from ..system.checks import binding_problem, check_system, load_model_descriptions
+from ..system.defaults import STOP_TIME
+from ..system.loading import loaded_system
+from ..master.simulation import default_step, default_stop_time, step_counts
+from ..results.metrics import compute_metrics
+from ..system.overrides import parse_map, split_assignments
+from ..system.replacement import rename_parameters, replace_components
+from ..system.description import SystemDescription, SystemDescriptionError
+from ..system.suggest import listing, suggestion, unknown
+from ..system.builtin import BUILTIN
 from .errors import SweepSpecError
 from .points import _system_key
 from .runners import PROFILE_INTERVAL

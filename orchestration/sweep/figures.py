@@ -17,10 +17,10 @@ from matplotlib import colors
 from matplotlib.figure import Figure
 
 from ..figures.common import _check_format, _new_figure, _save, decade_log_axis
-from ..runfiles import FIGURE_FORMATS
+from ..results.files import FIGURE_FORMATS
 
 _SYSTEM_LABELS = {"paper": "proposed (paper)", "baseline": "baseline"}
-#: the unit of a metric is the last word of its name (orchestration.metrics.compute_metrics)
+#: the unit of a metric is the last word of its name (orchestration.results.metrics.compute_metrics)
 _METRIC_UNITS = {"rad": "rad", "m": "m", "s": "s"}
 
 
@@ -50,10 +50,10 @@ def sweep_labels(spec, fmu_dir=None) -> dict[str, str]:
 
     from fmpy import read_model_description
 
-    from ..checks import load_model_descriptions
-    from ..defaults import FMU_DIR as DEFAULT_FMU_DIR, STOP_TIME
-    from ..loading import loaded_system
-    from ..systems import BUILTIN, builtin_system
+    from ..system.checks import load_model_descriptions
+    from ..system.defaults import FMU_DIR as DEFAULT_FMU_DIR, STOP_TIME
+    from ..system.loading import loaded_system
+    from ..system.builtin import BUILTIN, builtin_system
 
     first = spec.systems[0]
     try:
@@ -232,7 +232,7 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
     """One figure per metric of the SPEC (or ``metrics``): ``<metric>.<figure_format>`` in
     ``out_dir``; axes labelled from the model descriptions (:func:`sweep_labels`, the FMUs in
     ``fmu_dir``)."""
-    from ..stopping import DeferredInterrupt
+    from ..master.interrupts import DeferredInterrupt
     from .spec import figure_metrics
     from .table import read_table
 
@@ -259,7 +259,7 @@ def write_sweep_figures(spec, table: Path | str, out_dir: Path | str,
 
 def _check_table_metrics(spec, table: Path) -> None:
     """Every metric to draw is a metric column of the table (else SweepSpecError)."""
-    from ..suggest import unknown
+    from ..system.suggest import unknown
     from .errors import SweepSpecError
     from .spec import figure_metrics
     from .table import ResultsTable, metric_columns
@@ -277,7 +277,7 @@ def redraw_sweep_figures(spec, table: Path | str, out_dir: Path | str, *, fmu_di
     """:func:`write_sweep_figures` of a written table (``sweep --figures-only``, ``figures
     SWEEP_DIR``): the metrics checked against its columns first (SweepSpecError), ``out_dir``
     held while they are written (OutputFolderError when another process writes there)."""
-    from ..outlock import hold_folder
+    from ..files.lock import hold_folder
 
     _check_table_metrics(spec, Path(table))
     with hold_folder(out_dir, task=f"figures of sweep {spec.name}", wait=wait_for_lock):

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import defaults
-from ..systems import BUILTIN, unknown_system
+from ..system import defaults
+from ..system.builtin import BUILTIN, unknown_system
 from .errors import SweepSpecError
 from .spec import SweepSpec, output_interval_of, run_times
 
@@ -104,7 +104,7 @@ class Task:
     step: float | None               # communication step [s] (None: the system file's own)
     output_interval: float | None    # signal recording interval [s]
     ordering: str                    # "gauss-seidel" or "jacobi"
-    blocks: str = DEFAULT_BLOCKS     # "python" or "native" (orchestration.blockset)
+    blocks: str = DEFAULT_BLOCKS     # "python" or "native" (orchestration.system.block_sets)
 
 def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[Task]:
     """Every run of the sweep (each point for each system), a :class:`Task` each; duplicate

@@ -12,8 +12,8 @@ from collections import deque
 
 import numpy as np
 
-from ..stopping import exit_with_parent
-from ..systems import BUILTIN
+from ..master.interrupts import exit_with_parent
+from ..system.builtin import BUILTIN
 from .errors import SweepRunnerError
 from .points import Task
 
@@ -47,8 +47,8 @@ def run_point(task: Task) -> dict:
     """Run one point (in a worker process) and return its row; never raises for a failed run."""
     import warnings
 
-    from ..master import SimulationDiverged, SimulationError, SimulationInterrupted
-    from ..replacement import ReplacementWarning
+    from ..master.simulation import SimulationDiverged, SimulationError, SimulationInterrupted
+    from ..system.replacement import ReplacementWarning
 
     with _RUN_LOCK, warnings.catch_warnings(), np.errstate(all="ignore"):
         # a diverging loop overflows inside the FMUs (same interpreter); the row records it
@@ -77,7 +77,7 @@ def _prepared(task: Task):
     system share it, so each FMU is loaded once per worker process, not once per point (a native
     10 s point steps in ~9 ms; loading its three FMUs costs ~2-3 ms more). The last few stay."""
     from ..api import prepare_system
-    from ..systems import builtin_system
+    from ..system.builtin import builtin_system
 
     key = (task.reference, task.fmu_dir, task.stop_time, task.blocks, repr(task.replace),
            repr(task.map), repr(sorted(task.reading.items())))
@@ -123,8 +123,8 @@ def _worker_init(parent_pid: int) -> None:
 
 
 def _end_worker(signum, frame) -> None:
-    from ..cache import remove_held
-    from ..ssp import remove_extractions
+    from ..fmi.cache import remove_held
+    from ..system.ssp import remove_extractions
 
     try:
         remove_held()

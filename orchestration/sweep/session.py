@@ -11,9 +11,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..atomic import write_atomic
-from ..outlock import hold_folder
-from ..systems import BUILTIN
+from ..files.atomic import write_atomic
+from ..files.lock import hold_folder
+from ..system.builtin import BUILTIN
 from .points import DEFAULT_FMU_DIR, make_tasks
 from .progress import _Progress
 from .runners import SCHEDULER_TIMEOUT, _run_dask, _run_local, connect_scheduler
@@ -59,7 +59,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: Path | str | None = None, *
     retry_failed  run the points recorded as failed or diverged again
     max_runs      run at most this many of the missing runs, then stop (as an interruption)
     figures       write the figure(s) of the SPEC's metric(s) when the sweep is complete
-    figure_format their file format: png, pdf or svg (orchestration.runfiles.FIGURE_FORMATS)
+    figure_format their file format: png, pdf or svg (orchestration.results.files.FIGURE_FORMATS)
     wait_for_lock wait while another process writes into out_dir (else OutputFolderBusy)
     scheduler_timeout  how long to wait for the scheduler to answer [s] (else SweepRunnerError)
     Before anything runs, the SPEC is checked against its systems (SweepSpecError lists every
@@ -142,7 +142,7 @@ def check_against_systems(spec: SweepSpec, fmu_dir: Path) -> None:
     against its systems (orchestration.sweep_checks): SweepSpecError before any point runs.
     A replacement's ReplacementWarning is shown here once, not by every run."""
     if any(s in BUILTIN for s in spec.systems):
-        from ..loading import ensure_fmus
+        from ..system.loading import ensure_fmus
 
         ensure_fmus(fmu_dir)
     from .checks import check_spec

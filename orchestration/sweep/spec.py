@@ -8,7 +8,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import algorithm, defaults
+from ..master import algorithms as algorithm
+from ..system import defaults
 from .errors import SweepSpecError
 from .parameters import _RANGE_KEYS, Parameter, _check_name, _parameter, _scalar
 
@@ -34,11 +35,11 @@ class SweepSpec:
     output_interval: float | None = defaults.OUTPUT_INTERVAL
     output_interval_given: bool = True            # False: the default, fitted to the step
     ordering: str = defaults.ORDERING
-    blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.blockset)
+    blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.system.block_sets)
     fixed: dict = field(default_factory=dict)
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
-    envelope: dict | str | None = None            # orchestration.envelope setting (None: defaults)
+    envelope: dict | str | None = None            # orchestration.master.envelope setting (None: defaults)
     reading: dict = field(default_factory=dict)   # allow_external_fmus, ssp_size_limit [bytes]
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
     metrics_given: bool = True                    # False: the default, figure_metrics
@@ -223,7 +224,7 @@ def _figure(data: dict, parameters: list[Parameter]) -> tuple[list[str], dict]:
 
 
 def _ordering(data: dict) -> str:
-    """The master algorithm (``orchestration.algorithm``; default: defaults.ORDERING)."""
+    """The master algorithm (``orchestration.master.algorithms``; default: defaults.ORDERING)."""
     ordering = data.get("ordering", defaults.ORDERING)
     if ordering not in algorithm.names():
         raise SweepSpecError(f"SPEC: ordering must be {' or '.join(map(repr, algorithm.names()))}, "
@@ -232,7 +233,7 @@ def _ordering(data: dict) -> str:
 
 
 def _blocks(data: dict) -> str:
-    """The block set (``orchestration.blockset``; default: defaults.BLOCKS)."""
+    """The block set (``orchestration.system.block_sets``; default: defaults.BLOCKS)."""
     blocks = data.get("blocks", defaults.BLOCKS)
     if blocks not in defaults.BLOCK_SETS:
         raise SweepSpecError(f"SPEC: blocks must be {' or '.join(map(repr, defaults.BLOCK_SETS))}, "
@@ -254,8 +255,8 @@ def run_times(spec: SweepSpec, system: str) -> tuple[float | None, float | None]
     built-in systems' defaults (10 s, 1 ms; the 10 s at a SPEC's step that does not divide it
     the whole number of steps nearest it, as ``run --step`` has it); None for a system file's:
     its own default experiment's then (``api.simulate_system``)."""
-    from ..systems import BUILTIN
-    from ..timegrid import divides, nearest_whole_steps
+    from ..system.builtin import BUILTIN
+    from ..master.timegrid import divides, nearest_whole_steps
 
     builtin = system in BUILTIN
     step = spec.step if spec.step is not None else defaults.STEP if builtin else None
@@ -271,8 +272,8 @@ def output_interval_of(spec: SweepSpec, system: str) -> float | None:
     default 10 ms, for a built-in system at a SPEC step that does not divide it the whole
     number of steps nearest it (a system file's runs record every step then:
     ``api.output_interval_for``)."""
-    from ..systems import BUILTIN
-    from ..timegrid import divides, nearest_whole_steps
+    from ..system.builtin import BUILTIN
+    from ..master.timegrid import divides, nearest_whole_steps
 
     interval = spec.output_interval
     if spec.output_interval_given or system not in BUILTIN or interval is None:
@@ -284,7 +285,7 @@ def output_interval_of(spec: SweepSpec, system: str) -> float | None:
 def fitted_to_step(spec: SweepSpec) -> list[str]:
     """What a SPEC that sets only its step had moved to whole steps (``run_times``,
     :func:`output_interval_of`), one entry per built-in system, for a note; empty if nothing."""
-    from ..systems import BUILTIN
+    from ..system.builtin import BUILTIN
 
     notes = []
     for system in spec.systems:
@@ -314,7 +315,7 @@ def _positive(data: dict, key: str, default, allow_none: bool = False) -> float 
 def _reading(data: dict) -> dict:
     """How the SPEC's system files are read: allow_external_fmus = true, ssp_size_limit [MB]
     (README 'Security'); not part of the point id (they only refuse or allow a run)."""
-    from ..sandbox import size_limit_bytes
+    from ..files.sandbox import size_limit_bytes
 
     allow = data.get("allow_external_fmus", False)
     limit = data.get("ssp_size_limit")
@@ -329,7 +330,7 @@ def _reading(data: dict) -> dict:
 def _envelope(data: dict) -> dict | str | None:
     """The SPEC's envelope: absent (the default bounds), "off", or a [envelope] table of
     "component.variable" = bound, checked as the master will read it."""
-    from ..envelope import Envelope
+    from ..master.envelope import Envelope
 
     setting = data.get("envelope")
     if setting is None:

@@ -9,7 +9,7 @@ import io
 import os
 from pathlib import Path
 
-from ..atomic import atomic_path
+from ..files.atomic import atomic_path
 
 RESULTS_FILE = "results.csv"
 #: columns of every row before the parameter values and after them (then the metrics)
@@ -17,7 +17,7 @@ ID_COLUMNS = ("point_id", "index", "system")
 STATUS_COLUMNS = ("status", "error", "error_block", "error_time_s")
 #: the statuses of a finished run's row (a run that did not finish gets no row); a failed or
 #: diverged point counts as done (--retry-failed reruns both), a diverged one left the envelope
-#: (orchestration.envelope)
+#: (orchestration.master.envelope)
 STATUSES = ("ok", "failed", "diverged")
 #: the statuses whose rows carry the run's metrics
 STATUSES_WITH_METRICS = ("ok",)
