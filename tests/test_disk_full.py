@@ -179,7 +179,7 @@ def test_a_full_disk_while_drawing_leaves_no_torn_figure(fmu_dir, tmp_path, monk
 def test_a_full_disk_while_writing_the_report_keeps_the_previous_one(tmp_path, monkeypatch):
     from types import SimpleNamespace
 
-    from orchestration import reproduce
+    from orchestration.cli import reproduce
 
     report = tmp_path / "report.md"
     report.write_text("the previous report\n")

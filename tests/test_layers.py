@@ -32,8 +32,8 @@ FLOORS = {
     "master": ["orchestration.master", "orchestration.master.*"],
     # the figures of a run or of a comparison (drawn with matplotlib)
     "figures": ["orchestration.figures.*"],
-    # a run as a script asks for it, and a run folder run again
-    "api": ["orchestration.api", "orchestration.reproduce"],
+    # a run as a script asks for it
+    "api": ["orchestration.api"],
     # what runs a system elsewhere: other masters and hosts, the container FMU
     "export": ["orchestration.export", "orchestration.export.*"],
     # many runs: the SPEC, its points, the pool, the results table, the sweep's figures

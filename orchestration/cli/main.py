@@ -498,7 +498,7 @@ def _add_figures_parser(sub) -> None:
 
 def _add_reproduce_parser(sub) -> None:
     """``reproduce``: the paper's Figs 4-8, the comparison and report.md."""
-    from .. import reproduce as _reproduce
+    from . import reproduce as _reproduce
 
     _reproduce.add_arguments(sub.add_parser("reproduce", help=_reproduce.HELP,
                                             description=_reproduce.DESCRIPTION))

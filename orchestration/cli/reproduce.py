@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .files.atomic import write_atomic
-from .results.metrics import find_column, parameter_value, theta_desired
-from .results.files import FIGURE_FORMATS, add_figure_format_option
-from .system.builtin import CHANNELS
+from ..files.atomic import write_atomic
+from ..results.metrics import find_column, parameter_value, theta_desired
+from ..results.files import FIGURE_FORMATS, add_figure_format_option
+from ..system.builtin import CHANNELS
 
 HELP = "run free, paper and baseline (10 s) and write the paper's Figs 4-8, the comparison and report.md"
 DESCRIPTION = (HELP + ". Figures are named by the paper's figure (fig4_free_gamma.png, ...); "
@@ -100,10 +100,10 @@ def reproduce(out_dir: Path | str = DEFAULT_OUT, *, fmu_dir=None, stop_time: flo
     paper's figures, the comparison and ``report.md`` into ``out_dir`` (see the module doc).
     ``overwrite``, ``wait_for_lock``: as for :func:`orchestration.api.simulate_system`, for
     ``out_dir`` (report.md and the figures) and the run folders in it."""
-    from .api import DEFAULT_FMU_DIR, simulate_system
-    from .figures import comparison_figure, result_run_figures, save_figure
-    from .results.files import run_folder
-    from .master.interrupts import DeferredInterrupt
+    from ..api import DEFAULT_FMU_DIR, simulate_system
+    from ..figures import comparison_figure, result_run_figures, save_figure
+    from ..results.files import run_folder
+    from ..master.interrupts import DeferredInterrupt
 
     if figure_format not in FIGURE_FORMATS:
         raise ValueError(f"figure format {figure_format!r}: expected one of "
@@ -235,12 +235,12 @@ def write_report(reproduction: Reproduction, path: Path) -> Path:
 # ----------------------------------------------------------------------------------- command line
 
 def add_arguments(parser) -> None:
-    from .files.lock import add_wait_option
+    from ..files.lock import add_wait_option
 
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
-    from .system.defaults import FMU_DIR
-    from .system.fmu_dir import FMU_DIR_HELP
+    from ..system.defaults import FMU_DIR
+    from ..system.fmu_dir import FMU_DIR_HELP
 
     parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     parser.add_argument("--quiet", action="store_true",
@@ -258,9 +258,9 @@ def add_arguments(parser) -> None:
 
 def command(args) -> int:
     """The ``reproduce`` subcommand."""
-    from .master.simulation import SimulationError
-    from .files.lock import OutputFolderError
-    from .system.description import SystemDescriptionError
+    from ..master.simulation import SimulationError
+    from ..files.lock import OutputFolderError
+    from ..system.description import SystemDescriptionError
 
     if not (math.isfinite(args.stop_time) and args.stop_time > 0):
         print(f"error: reproduce: --stop-time {args.stop_time!r}: must be a finite time > 0 s",
