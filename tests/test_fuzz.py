@@ -2,8 +2,8 @@
 
 Three generators (hypothesis):
 
-- argument lists for ``timoshenko-cosim`` (run, compare, ssp, sweep, build, host-env,
-  container) with valid and invalid options and values (0, -1, nan, inf, 1e-300, 1e300, huge
+- argument lists for every ``timoshenko-cosim`` subcommand (the registry's,
+  ``orchestration.cli.subcommands``) with valid and invalid options and values (0, -1, nan, inf, 1e-300, 1e300, huge
   integers, empty strings, unknown names, well- and ill-formed ``--set``/``--replace``/
   ``--map``/``--envelope`` entries and sweep SPECs, paths that do not exist or are files or
   folders);
@@ -261,60 +261,115 @@ def run_options(draw, command: str):
     return options
 
 
+def _run_arguments(draw) -> list:
+    return [draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k)))),
+            *draw(run_options("run"))]
+
+
+def _ssp_arguments(draw) -> list:
+    parts = draw(st.lists(st.sampled_from(NAMES), max_size=2))
+    if draw(st.booleans()):
+        parts += ["--stop-time", draw(_value())]
+    return parts
+
+
+def _sweep_arguments(draw) -> list:
+    parts = [("spec", draw(sweep_spec()))]
+    parts += draw(st.lists(st.sampled_from(
+        [["--dry-run"], ["--dry-run"], ["--workers", "1"], ["--workers", "0"],
+         ["--workers", "-1"], ["--workers", "x"], ["--figures-only"], ["--retry-failed"],
+         ["--metric", "nope"], ["--metric", "rms_error_rad"], ["--scheduler", "tcp://127.0.0.1:9"]]),
+        max_size=2).map(lambda lists: sum(lists, [])))
+    return parts + ["--no-figures", "--quiet"]
+
+
+def _params_arguments(draw) -> list:
+    parts = draw(st.lists(st.one_of(
+        st.sampled_from([*NAMES, "plant", "actuator", "paper.", ".plant", "baseline.controller",
+                         "free.ghost", "x.fmu", "x.ssp"]),
+        _path_choice("").map(lambda k: ("path", k))), max_size=2))
+    return parts + draw(st.sampled_from([[], ["--json"], ["--markdown"], ["--json", "--markdown"]]))
+
+
+def _figures_arguments(draw) -> list:
+    parts = draw(st.lists(_path_choice("").map(lambda k: ("path", k)), max_size=2))
+    return parts + draw(st.sampled_from([[], ["--compare"], ["--figure-format", "svg"],
+                                         ["--figure-format", "gif"]]))
+
+
+def _container_arguments(draw) -> list:
+    parts = [draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k))))]
+    if draw(st.booleans()):
+        parts += ["--step", draw(st.one_of(_value(), st.sampled_from(["1e-3", "0.002"])))]
+    for _ in range(draw(st.integers(0, 2))):
+        parts += ["--set", draw(_assignment(PARAMETERS))]
+    if draw(st.integers(0, 2)) == 0:
+        parts += ["--replace", ("assign", draw(st.sampled_from(
+            ["actuator", "controller", "nope"])), draw(_path_choice("")))]
+    return parts
+
+
+def _new_arguments(draw) -> list:
+    return [draw(st.sampled_from(["controller", "actuator", "plant", "observer", ""])),
+            draw(st.sampled_from(["MyLaw", "my-law", "1st", "", "TimoshenkoArm", "x" * 300]))]
+
+
+def _reproduce_arguments(draw) -> list:
+    # its hidden --stop-time keeps the three runs short
+    return ["--stop-time", draw(st.sampled_from(["0.01", "0", "nan"])), "--quiet"]
+
+
+#: per subcommand of the registry, a strategy of its arguments (the test below checks that
+#: every subcommand has one); --out and --fmu-dir are added to those whose parser has them
+SUBCOMMAND_ARGUMENTS = {
+    "run": _run_arguments,
+    "compare": lambda draw: draw(run_options("compare")),
+    "ssp": _ssp_arguments,
+    "sweep": _sweep_arguments,
+    "build": lambda draw: draw(st.lists(st.sampled_from(["Nonexistent", "", "../x", "FaultyActuatorC"]),
+                                        min_size=1, max_size=2)),
+    "params": _params_arguments,
+    "figures": _figures_arguments,
+    "container": _container_arguments,
+    "host-env": lambda draw: draw(st.sampled_from([[], ["--"], ["true"], ["false"]])),
+    "new": _new_arguments,
+    "reproduce": _reproduce_arguments,
+}
+
+
+def _subcommand_options() -> dict[str, set[str]]:
+    """{subcommand: its option strings}, read from the command line's parser."""
+    from orchestration.cli.main import make_parser
+
+    choices = next(action for action in make_parser()._actions
+                   if isinstance(action, __import__("argparse")._SubParsersAction)).choices
+    return {name: set(parser._option_string_actions) for name, parser in choices.items()}
+
+
+SUBCOMMAND_OPTIONS = _subcommand_options()
+
+
+def test_every_subcommand_has_a_generator():
+    from orchestration.cli.subcommands import names
+
+    assert sorted(SUBCOMMAND_ARGUMENTS) == sorted(names())
+
+
 @st.composite
 def cli_example(draw):
     """A function run -> argv: one generated timoshenko-cosim command line."""
-    command = draw(st.sampled_from(["run", "run", "run", "compare", "ssp", "sweep", "build",
-                                    "params", "figures", "host-env", "container", "nonsense", ""]))
+    command = draw(st.sampled_from(["run", "run", *SUBCOMMAND_ARGUMENTS, "nonsense", ""]))
     out = draw(st.sampled_from(["out", "out", "out/sub", "file", "inputs-file"] +
                                ["loop.fmu", "loop.fmu", "bad-name.fmu"] * (command == "container")))
     parts: list = [command]
-    if command == "run":
-        parts.append(draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k)))))
-        parts += draw(run_options("run"))
-    elif command == "compare":
-        parts += draw(run_options("compare"))
-    elif command == "ssp":
-        parts += draw(st.lists(st.sampled_from(NAMES), max_size=2))
-        if draw(st.booleans()):
-            parts += ["--stop-time", draw(_value())]
-    elif command == "sweep":
-        parts += [("spec", draw(sweep_spec()))]
-        parts += draw(st.lists(st.sampled_from(
-            [["--dry-run"], ["--dry-run"], ["--workers", "1"], ["--workers", "0"],
-             ["--workers", "-1"], ["--workers", "x"], ["--figures-only"], ["--retry-failed"],
-             ["--metric", "nope"], ["--metric", "rms_error_rad"], ["--scheduler", "tcp://127.0.0.1:9"]]),
-            max_size=2).map(lambda lists: sum(lists, [])))
-        parts += ["--no-figures", "--quiet"]
-    elif command == "build":
-        parts += draw(st.lists(st.sampled_from(["Nonexistent", "", "../x", "FaultyActuatorC"]),
-                               min_size=1, max_size=2))
-    elif command == "params":
-        parts += draw(st.lists(st.one_of(
-            st.sampled_from([*NAMES, "plant", "actuator", "paper.", ".plant", "baseline.controller",
-                             "free.ghost", "x.fmu", "x.ssp"]),
-            _path_choice("").map(lambda k: ("path", k))), max_size=2))
-        parts += draw(st.sampled_from([[], ["--json"], ["--markdown"], ["--json", "--markdown"]]))
-    elif command == "figures":
-        parts += draw(st.lists(_path_choice("").map(lambda k: ("path", k)), max_size=2))
-        parts += draw(st.sampled_from([[], ["--compare"], ["--figure-format", "svg"],
-                                       ["--figure-format", "gif"]]))
-    elif command == "container":
-        parts.append(draw(st.one_of(st.sampled_from(NAMES), _path_choice("").map(lambda k: ("path", k)))))
-        if draw(st.booleans()):
-            parts += ["--step", draw(st.one_of(_value(), st.sampled_from(["1e-3", "0.002"])))]
-        for _ in range(draw(st.integers(0, 2))):
-            parts += ["--set", draw(_assignment(PARAMETERS))]
-        if draw(st.integers(0, 2)) == 0:
-            parts += ["--replace", ("assign", draw(st.sampled_from(
-                ["actuator", "controller", "nope"])), draw(_path_choice("")))]
-    elif command == "host-env":
-        parts += draw(st.sampled_from([[], ["--"], ["true"], ["false"]]))
+    if command in SUBCOMMAND_ARGUMENTS:
+        parts += SUBCOMMAND_ARGUMENTS[command](draw)
     elif command == "nonsense":
         parts += draw(st.lists(_value(), max_size=2))
-    if command in ("run", "compare", "ssp", "sweep", "build", "figures", "container"):
+    options = SUBCOMMAND_OPTIONS.get(command, set())
+    if "--out" in options:
         parts += ["--out", ("out", out)]
-    if command in ("run", "compare", "ssp", "sweep", "params", "figures", "container"):
+    if "--fmu-dir" in options:
         parts += ["--fmu-dir", ("fmu-dir",)]
     return parts
 

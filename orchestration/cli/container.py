@@ -6,7 +6,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..system.defaults import BLOCK_SETS, BLOCKS, FMU_DIR, STEP
+from ..system.defaults import BLOCK_SETS, BLOCKS, STEP
+from .options import add_fmu_dir_option, add_sandbox_options
+from .run_lengths import refused_lengths
+
+NAME = "container"
 
 HELP = "build a system (the closed loop) as one FMI 2.0 co-simulation FMU for other tools"
 DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simulation FMU "
@@ -38,15 +42,15 @@ def add_arguments(parser) -> None:
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")
-    from ..system.fmu_dir import FMU_DIR_HELP
-
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
-    from ..files.sandbox import add_sandbox_options
-
+    add_fmu_dir_option(parser)
     add_sandbox_options(parser)
 
 
-def command(args) -> int:
+def run(args) -> int:
+    """The ``container`` subcommand."""
+    refused = refused_lengths(args)
+    if refused is not None:
+        return refused
     import subprocess
 
     from ..export.container import ORDERING, make_container

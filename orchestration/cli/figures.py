@@ -17,12 +17,14 @@ import os
 import sys
 from pathlib import Path
 
-from ..system import defaults
-from ..files.lock import OutputFolderError, add_wait_option, hold_folder
-from ..results.files import FIGURE_FORMATS, SIGNALS_FILE, add_figure_format_option
+from ..files.lock import OutputFolderError, hold_folder
+from ..results.files import FIGURE_FORMATS, SIGNALS_FILE
 from ..master.interrupts import DeferredInterrupt
+from .options import add_figure_format_option, add_fmu_dir_option, add_wait_option
 
+NAME = "figures"
 HELP = "redraw the figures of run or sweep folders, or compare runs (--compare)"
+DESCRIPTION = __doc__.split("\n\n")[0]
 #: the files that make a sweep folder
 SWEEP_FILES = ("results.csv", "spec.toml")
 
@@ -41,14 +43,12 @@ def add_arguments(parser) -> None:
                         help="write here instead of into each folder (several: a subfolder "
                              "each, by name); with --compare the folder of comparison.FORMAT "
                              "(default: the runs' common parent folder) or a .png/.pdf/.svg file")
-    parser.add_argument("--fmu-dir", type=Path, default=defaults.FMU_DIR,
-                        help="the project's FMUs, for a sweep figure's axis labels")
+    add_fmu_dir_option(parser, help="the project's FMUs, for a sweep figure's axis labels")
     add_wait_option(parser)
     add_figure_format_option(parser)
-    parser.set_defaults(func=command)
 
 
-def command(args) -> int:
+def run(args) -> int:
     """The ``figures`` subcommand: 0 drawn, 2 a folder it cannot draw from, 1 writing failed."""
     from ..files.atomic import describe_os_error
     from ..system.description import SystemDescriptionError
@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m orchestration.figures", description=HELP)
     add_arguments(parser)
     args = parser.parse_args(argv)
-    return command(args)
+    return run(args)
 
 
-__all__ = ["FolderError", "HELP", "add_arguments", "command", "main"]
+__all__ = ["DESCRIPTION", "FolderError", "HELP", "NAME", "add_arguments", "main", "run"]

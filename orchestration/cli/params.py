@@ -22,15 +22,20 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..system.defaults import FMU_DIR
 from ..system.model_parameters import ABOVE_ZERO, declared_range, declared_unit, start_value
 from ..system.suggest import suggestion
 from ..system.builtin import BUILTIN
+from .options import add_fmu_dir_option
 
 #: the default target: the paper's closed loop
 DEFAULT_TARGET = "paper"
 _FILE_SUFFIXES = (".fmu", ".ssd", ".ssp")
 _COLUMNS = ("name", "value", "unit", "range", "kind", "from", "description")
+
+NAME = "params"
+HELP = ("list the parameters of a system, a component or an FMU: value, unit, range, "
+        "description")
+DESCRIPTION = None
 
 
 class ParamsError(ValueError):
@@ -272,12 +277,11 @@ def add_arguments(parser) -> None:
     output = parser.add_mutually_exclusive_group()
     output.add_argument("--json", action="store_true", help="a JSON list of objects")
     output.add_argument("--markdown", action="store_true", help="Markdown tables")
-    from ..system.fmu_dir import FMU_DIR_HELP
-
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
+    add_fmu_dir_option(parser)
 
 
-def command(args) -> int:
+def run(args) -> int:
+    """The ``params`` subcommand."""
     import subprocess
 
     rows = []

@@ -33,9 +33,10 @@ import numpy as np
 
 from ..files.atomic import write_atomic
 from ..results.metrics import find_column, parameter_value, theta_desired
-from ..results.files import FIGURE_FORMATS, add_figure_format_option
+from ..results.files import FIGURE_FORMATS
 from ..system.builtin import CHANNELS
 
+NAME = "reproduce"
 HELP = "run free, paper and baseline (10 s) and write the paper's Figs 4-8, the comparison and report.md"
 DESCRIPTION = (HELP + ". Figures are named by the paper's figure (fig4_free_gamma.png, ...); "
                "each run's signals, metrics and system are in OUT/free, OUT/paper, OUT/baseline.")
@@ -235,17 +236,12 @@ def write_report(reproduction: Reproduction, path: Path) -> Path:
 # ----------------------------------------------------------------------------------- command line
 
 def add_arguments(parser) -> None:
-    from ..files.lock import add_wait_option
+    from .options import add_figure_format_option, add_fmu_dir_option, add_quiet_option, add_wait_option
 
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
-    from ..system.defaults import FMU_DIR
-    from ..system.fmu_dir import FMU_DIR_HELP
-
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
-    parser.add_argument("--quiet", action="store_true",
-                        help="nothing but errors, warnings and the output folder (no progress, "
-                             "metrics or notes)")
+    add_fmu_dir_option(parser)
+    add_quiet_option(parser)
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files of the names reproduce writes (report.md, the "
                              "figures; the run files in the run folders) that no run of this "
@@ -253,11 +249,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stop-time", type=float, default=10.0, help=argparse.SUPPRESS)  # tests: short runs
     add_figure_format_option(parser)
     add_wait_option(parser)
-    parser.set_defaults(func=command)
 
 
-def command(args) -> int:
+def run(args) -> int:
     """The ``reproduce`` subcommand."""
+    from .run_lengths import refused_lengths
+
+    refused = refused_lengths(args)  # its hidden --stop-time too
+    if refused is not None:
+        return refused
     from ..master.simulation import SimulationError
     from ..files.lock import OutputFolderError
     from ..system.description import SystemDescriptionError
@@ -287,4 +287,4 @@ def command(args) -> int:
 
 __all__ = ["PAPER_FIGURES", "EXTRA_FIGURES", "REPORT_FILE", "Reproduction", "reproduce",
            "reproduction_files",
-           "figure_file_names", "report_rows", "write_report", "add_arguments", "command"]
+           "figure_file_names", "report_rows", "write_report", "add_arguments", "run"]

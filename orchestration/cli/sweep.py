@@ -5,14 +5,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..files.lock import OutputFolderError, add_wait_option
-from ..results.files import add_figure_format_option
+from ..files.lock import OutputFolderError
 from ..sweep.errors import SweepRunnerError, SweepSpecError
-from ..sweep.points import DEFAULT_FMU_DIR, make_tasks
+from ..sweep.points import make_tasks
 from ..sweep.runners import SCHEDULER_TIMEOUT
 from ..sweep.session import check_against_systems, format_summary, run_sweep
 from ..sweep.spec import fitted_to_step, parse_spec
 from ..sweep.table import ID_COLUMNS, RESULTS_FILE, ResultsTable
+from .options import add_figure_format_option, add_fmu_dir_option, add_quiet_option, add_wait_option
+
+NAME = "sweep"
+HELP = ("parameter sweep / Monte Carlo from a TOML SPEC, locally or on a Dask cluster; "
+        "resumable results table")
+DESCRIPTION = None
 
 
 def add_arguments(parser) -> None:
@@ -27,9 +32,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scheduler-timeout", type=float, default=SCHEDULER_TIMEOUT,
                         metavar="SECONDS", help="how long to wait for the scheduler to answer "
                                                 f"(default {SCHEDULER_TIMEOUT:g} s)")
-    from ..system.fmu_dir import FMU_DIR_HELP
-
-    parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, help=FMU_DIR_HELP)
+    add_fmu_dir_option(parser)
     parser.add_argument("--retry-failed", action="store_true",
                         help="run failed and diverged points again")
     parser.add_argument("--metric", action="append", default=None,
@@ -39,9 +42,7 @@ def add_arguments(parser) -> None:
                         help="only redraw the figure(s) from the existing table")
     parser.add_argument("--dry-run", action="store_true",
                         help="list the points and how many are already done; run nothing")
-    parser.add_argument("--quiet", action="store_true",
-                        help="nothing but errors, warnings and the output folder (no progress, "
-                             "metrics or notes)")
+    add_quiet_option(parser)
     add_wait_option(parser)
     add_figure_format_option(parser)
 
@@ -60,7 +61,7 @@ def _dry_run(spec, out: Path, args) -> int:
     return 0
 
 
-def command(args) -> int:
+def run(args) -> int:
     """The ``sweep`` subcommand."""
     try:
         spec = parse_spec(args.spec)

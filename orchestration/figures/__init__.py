@@ -36,7 +36,7 @@ import importlib
 #: when a figure is drawn, not by the command line's parser, which takes .command)
 _SOURCES = {
     "find_column": "..results.metrics", "FIGURE_FORMATS": "..results.files",
-    "add_figure_format_option": "..results.files", "main": "..cli.figures",
+    "add_figure_format_option": "..cli.options", "main": "..cli.figures",
     **dict.fromkeys(("CHANNELS", "DPI", "decade_log_axis", "has_channels", "late_start"),
                     ".common"),
     **dict.fromkeys(("build_comparison_figure", "comparison_figure", "moving_rms"),

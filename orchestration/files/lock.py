@@ -156,12 +156,5 @@ def hold_folder(folder: Path | str, task: str = "", wait: bool = False):
         os.close(fd)  # releases the lock
 
 
-def add_wait_option(parser) -> None:
-    """``--wait-for-lock``, of every command that writes into an output folder."""
-    parser.add_argument("--wait-for-lock", action="store_true",
-                        help="if another process is writing into the output folder, wait until "
-                             "it ends (default: exit 2, naming it)")
-
-
-__all__ = ["LOCK_FILE", "add_wait_option", "file_in_the_way", "OutputFolderBusy", "OutputFolderError", "describe_holder",
+__all__ = ["LOCK_FILE", "file_in_the_way", "OutputFolderBusy", "OutputFolderError", "describe_holder",
            "hold_folder", "read_holder"]

@@ -161,13 +161,3 @@ def size_limit_bytes(megabytes: float | None) -> int:
         raise ValueError(f"{SIZE_LIMIT_FLAG} {megabytes}: must be a positive number of MB "
                          "(below 1e12)")
     return int(megabytes * 10**6)
-
-
-def add_sandbox_options(parser) -> None:
-    """--allow-external-fmus and --ssp-size-limit (README 'Security') on the argparse ``parser``
-    of a subcommand that reads system files (run, container)."""
-    parser.add_argument(ALLOW_EXTERNAL_FLAG, action="store_true",
-                        help="run FMUs that a system file names outside its folder or archive "
-                             "(absolute or '..' sources; refused by default: an FMU is code)")
-    parser.add_argument(SIZE_LIMIT_FLAG, type=float, default=None, metavar="MB",
-                        help="at most this many MB extracted from an .ssp (default 300)")

@@ -169,13 +169,6 @@ def _settle(folder: Path, names: tuple) -> None:
     shutil.rmtree(previous)
 
 
-def add_figure_format_option(parser) -> None:
-    """--figure-format, the one definition for run, compare, sweep and reproduce."""
-    parser.add_argument("--figure-format", choices=FIGURE_FORMATS, default=FIGURE_FORMATS[0],
-                        help=f"file format of the figures (default {FIGURE_FORMATS[0]}; "
-                             "PNG at 200 dpi, PDF and SVG as vector graphics)")
-
-
-__all__ = ["ARM_FIGURES", "GENERIC_FIGURE", "FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "add_figure_format_option", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
+__all__ = ["ARM_FIGURES", "GENERIC_FIGURE", "FIGURE_FILES", "FIGURE_FORMATS", "FIGURE_NAMES", "MANIFEST_FILE", "METRICS_FILE", "PROFILES_FILE", "RUN_FILES",
            "SIGNALS_FILE", "SYSTEM_FILE", "PREVIOUS_FOLDER", "UserFilesInTheWay", "read_manifest", "record_files",
            "run_folder", "user_files"]
