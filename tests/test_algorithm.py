@@ -1,5 +1,5 @@
 """The master algorithms (orchestration/algorithm.py): the registry that --ordering, the sweep
-SPEC and the README take their choices from, and a third static-schedule algorithm added as
+SPEC and docs/numerics.md take their choices from, and a third static-schedule algorithm added as
 one class in this file, run through both executors.
 
 Independent expectation: a three-block loop whose delay through each schedule is known by
@@ -136,9 +136,9 @@ def test_an_unregistered_name_is_refused_with_the_choices():
         algorithm.register(type("Other", (Jacobi,), {"name": "jacobi"}))
 
 
-def test_the_readme_lists_the_registered_algorithms():
-    text = (ROOT / "README.md").read_text()
-    section = text.split("### Master algorithms", 1)[1].split("\n#", 1)[0]
+def test_the_docs_list_the_registered_algorithms():
+    text = (ROOT / "docs" / "numerics.md").read_text()
+    section = text.split("\n## Master algorithms\n", 1)[1].split("\n#", 1)[0]
     listed = re.findall(r"^\| `([a-z][a-z-]*)` \|", section, flags=re.MULTILINE)
     assert listed == list(algorithm.names())
     for name, cls in algorithm.ALGORITHMS.items():

@@ -1,6 +1,7 @@
 """The documentation says what the FMUs are: docs/model.md's parameter tables agree with the
 built FMUs' model descriptions, the block READMEs name parameters as the FMUs do, every
-`component.variable` in the docs exists, and nothing refers to files outside the repository."""
+`component.variable` in the README and the docs/ pages exists, their links resolve, and nothing
+refers to files outside the repository."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ from orchestration.params import format_markdown, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"
+#: the README and the site's pages (docs/*.md)
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: the FMUs of each component name of the built-in systems
 COMPONENT_FMUS = {role: identifiers(role) for role in ("plant", "actuator", "controller")}
 BLOCK_READMES = {"plant": ROOT / "fmus/plant/README.md",
@@ -223,12 +226,11 @@ def test_model_md_names_exist(variables):
 
 # ---------------------------------------------------------------------------- the repository
 def _documents() -> list[Path]:
-    return [ROOT / "README.md", MODEL_MD, *BLOCK_READMES.values(),
-            *sorted((ROOT / "examples").rglob("*.toml"))]
+    return [*PAGES, *BLOCK_READMES.values(), *sorted((ROOT / "examples").rglob("*.toml"))]
 
 
 def test_every_component_variable_in_the_docs_exists(variables):
-    reference = re.compile(r"(?<![\w/])(plant|controller|actuator)\.([A-Za-z_]\w*(?:\[\d+\])?)")
+    reference = re.compile(r"(?<![\w/-])(plant|controller|actuator)\.([A-Za-z_]\w*(?:\[\d+\])?)")
     unknown, found = [], 0
     for document in _documents():
         for component, name in reference.findall(document.read_text()):
@@ -265,8 +267,7 @@ def test_nothing_refers_to_files_outside_the_repository():
 
 def test_document_links_resolve_inside_the_repository():
     broken = []
-    for document in [ROOT / "README.md", MODEL_MD, *BLOCK_READMES.values(),
-                     ROOT / "benchmarks" / "README.md"]:
+    for document in [*PAGES, *BLOCK_READMES.values(), ROOT / "benchmarks" / "README.md"]:
         for link in re.findall(r"\]\(([^)\s#]+)", document.read_text()):
             if re.match(r"[a-z]+:", link):
                 continue
@@ -276,25 +277,49 @@ def test_document_links_resolve_inside_the_repository():
     assert not broken, broken
 
 
-def _layout_section() -> str:
-    text = (ROOT / "README.md").read_text()
+def _layout_section(document: Path) -> str:
+    text = document.read_text()
     start = text.index("\n## Layout\n")
     end = text.find("\n## ", start + 1)
     return text[start:end if end > 0 else None]
 
 
-def test_the_readme_layout_names_every_folder_and_module():
+def _tracked_paths() -> list[Path]:
+    return [Path(p) for p in {str(f.relative_to(ROOT)) for f in _tracked_text_files()}]
+
+
+def _top_level_folders(tracked: list[Path]) -> set[str]:
+    return {f"{p.parts[0]}/" for p in tracked if len(p.parts) > 1}
+
+
+def _named(name: str, text: str) -> bool:
+    return re.search(rf"(?<![\w.]){re.escape(name)}", text) is not None
+
+
+def test_the_readme_layout_names_every_folder_and_package():
+    """README "Layout", in about ten lines, names every top-level folder and every package of
+    orchestration/ (``figures/``, ``sweep/``, ...), as ``name/``; the modules are listed in
+    docs/development.md."""
+    tracked = _tracked_paths()
+    packages = {f"{p.parts[1]}/" for p in tracked if p.parts[0] == "orchestration" and len(p.parts) > 2}
+    layout = _layout_section(ROOT / "README.md")
+    missing = sorted(name for name in _top_level_folders(tracked) | packages
+                     if not _named(name, layout))
+    assert "figures/" in packages and not missing, missing
+    assert len(layout.strip().splitlines()) <= 14, "the README's layout is a ten-line overview"
+
+
+def test_the_development_layout_names_every_folder_and_module():
     """Every top-level folder, every module of orchestration/ and every module and package of
-    fmus/ appears in README "Layout", as ``name/`` or ``name.py``."""
-    tracked = [Path(p) for p in {str(f.relative_to(ROOT)) for f in _tracked_text_files()}]
-    folders = {f"{p.parts[0]}/" for p in tracked if len(p.parts) > 1}
+    fmus/ appears in docs/development.md "Layout", as ``name/`` or ``name.py``."""
+    tracked = _tracked_paths()
+    folders = _top_level_folders(tracked)
     entries = {f"{p.parts[1]}/" if len(p.parts) > 2 else p.name
                for p in tracked if p.parts[0] in ("orchestration", "fmus")
                and p.suffix in (".py", ".c", "") and p.name != "__init__.py"
                or len(p.parts) > 2 and p.parts[0] in ("orchestration", "fmus")}
-    layout = _layout_section()
-    missing = sorted(name for name in folders | entries
-                     if not re.search(rf"(?<![\w.]){re.escape(name)}", layout))
+    layout = _layout_section(ROOT / "docs" / "development.md")
+    missing = sorted(name for name in folders | entries if not _named(name, layout))
     assert len(entries) > 30 and not missing, missing
 
 

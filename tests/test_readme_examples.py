@@ -1,11 +1,13 @@
-"""The README's examples run as written, from a checkout, and write only below results/.
+"""The examples of the README and of the docs/ pages run as written, from a checkout, and
+write only below results/.
 
-The shell lines of README.md's code blocks (indented, or fenced as sh or without a language)
+The shell lines of README.md's and docs/*.md's code blocks (indented, or fenced as sh or without a language)
 that run the simulation itself, `timoshenko-cosim run ...`, `fmpy simulate ...` and the
 `timoshenko-cosim container ...` they simulate (and the `mkdir` before them), run one after the
 other in a scratch checkout: `examples/` of this
 repository, `build/fmus` with the session's FMUs (and the native ones where gcc is found), the
-commands found on PATH as after `. .venv/bin/activate`. The Python API example runs too. The
+commands found on PATH as after `. .venv/bin/activate`. The Python API examples
+(docs/python-api.md) run too. The
 other examples (builds, sweeps, third-party masters, benchmarks) are long or need extras: they
 are run by hand (see the issue's report), and their code is tested elsewhere.
 """
@@ -26,6 +28,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+#: the README, then the site's pages: each page's `mkdir` comes before the lines that need it
+DOCUMENTS = [README, *sorted((ROOT / "docs").glob("*.md"))]
+PYTHON_API = ROOT / "docs" / "python-api.md"
 # files the README says stand for the reader's own: a line naming one is not run
 PLACEHOLDERS = ("MyBaseline.fmu", "build/foreign_msd/")  # the latter: built by a python line
 SHELL_OPERATORS = {"&&", "||", "|", ";", ">", ">>", "<", "&"}
@@ -142,8 +147,8 @@ def _problems(argv: list[str], done: subprocess.CompletedProcess, folder: Path,
 
 
 @pytest.mark.slow
-def test_readme_simulation_commands_run_as_written(checkout):
-    commands = simulation_commands(README.read_text())
+def test_documented_simulation_commands_run_as_written(checkout):
+    commands = [argv for document in DOCUMENTS for argv in simulation_commands(document.read_text())]
     programs = {tuple(argv[:2]) for argv in commands}
     assert {("timoshenko-cosim", "run"), ("fmpy", "simulate")} <= programs, commands
     failures = []
@@ -158,13 +163,13 @@ def test_readme_simulation_commands_run_as_written(checkout):
         if problems:
             failures.append(f"{shlex.join(argv)}\n  {'; '.join(problems)}\n"
                             f"  stderr: {done.stderr[-600:]}")
-    assert not failures, "README examples that do not run as written:\n" + "\n".join(failures)
+    assert not failures, "documented examples that do not run as written:\n" + "\n".join(failures)
 
 
 @pytest.mark.slow
-def test_readme_python_api_example_runs(checkout):
-    """The ```python block of "## Python API" (a 10 s run into results/faulty)."""
-    section = README.read_text().split("\n## Python API", 1)[1]
+def test_python_api_example_runs(checkout):
+    """The first ```python block of docs/python-api.md (a 10 s run into results/faulty)."""
+    section = PYTHON_API.read_text()
     example = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     top_before = set(os.listdir(checkout))
     done = subprocess.run([sys.executable, "-c", example], cwd=checkout, env=_environment(),
@@ -178,12 +183,12 @@ def test_readme_python_api_example_runs(checkout):
 
 
 @pytest.mark.slow
-def test_readme_prepared_system_example_runs(checkout):
-    """The second ```python block of "## Python API": three runs of a prepared native paper
+def test_prepared_system_example_runs(checkout):
+    """The second ```python block of docs/python-api.md: three runs of a prepared native paper
     system, each printing its fault level and its metric; the fault levels take effect."""
     if not shutil.which("gcc"):
         pytest.skip("the example runs the native blocks, which need gcc")
-    section = README.read_text().split("\n## Python API", 1)[1].split("\n## ", 1)[0]
+    section = PYTHON_API.read_text()
     example = re.findall(r"```python\n(.*?)```", section, re.S)[1]
     assert "prepare_system" in example
     done = subprocess.run([sys.executable, "-c", example], cwd=checkout, env=_environment(),

@@ -180,16 +180,17 @@ def test_a_common_set_of_a_one_sided_parameter_is_refused_before_anything_runs(f
     assert not out.exists()
 
 
-def readme_compare_commands() -> list[str]:
-    """Every ``timoshenko-cosim compare`` command the README gives (not the synopsis line)."""
-    text = (ROOT / "README.md").read_text()
+def documented_compare_commands() -> list[str]:
+    """Every ``timoshenko-cosim compare`` command the README and the docs/ pages give (not the
+    synopsis line)."""
+    text = "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
     return [c.strip() for c in re.findall(r"timoshenko-cosim compare[^`\n]*", text)
             if " [" not in c]
 
 
 @pytest.mark.slow
-def test_the_readmes_what_if_compare_commands_run(fmu_dir, tmp_path):
-    commands = [c for c in readme_compare_commands() if "--set" in c]
+def test_the_documented_what_if_compare_commands_run(fmu_dir, tmp_path):
+    commands = [c for c in documented_compare_commands() if "--set" in c]
     assert any("--set-proposed" in c and "qhat_initial[3]=3.333" in c for c in commands), commands
     for number, command in enumerate(commands):
         arguments = shlex.split(command)[2:]  # after "timoshenko-cosim compare"
@@ -245,14 +246,14 @@ def test_the_paper_runs_hub_peak_is_not_the_jump_at_t0(fmu_dir):
     assert report.metrics["peak_abs_hub_torque_command"] < 0.2 * jump
 
 
-def readme_metric_names() -> set[str]:
-    text = (ROOT / "README.md").read_text()
-    section = text.split("### Metrics", 1)[1].split("\n#", 1)[0]
+def documented_metric_names() -> set[str]:
+    text = (ROOT / "docs" / "results-and-figures.md").read_text()
+    section = text.split("\n## Metrics\n", 1)[1].split("\n#", 1)[0]
     rows = [line for line in section.splitlines() if line.startswith("| `")]
     return {name for row in rows for name in re.findall(r"`([a-z0-9_]+)`", row.split(" | ")[0])}
 
 
-def test_the_readme_metrics_table_lists_exactly_the_metrics():
+def test_the_docs_metrics_table_lists_exactly_the_metrics():
     t = np.arange(0, 201) * 0.01
     returned = set(compute_metrics(synthetic_signals(t), math.pi / 3, wall_time=0.5))
-    assert readme_metric_names() == returned
+    assert documented_metric_names() == returned
