@@ -1,6 +1,8 @@
 site_name: timoshenko-cosim
 site_description: Co-simulation of boundary adaptive fault-tolerant control of a flexible Timoshenko arm as FMI co-simulation FMUs
 docs_dir: docs
+# the built site, with the project's other build output (ignored by git)
+site_dir: build/site
 # every warning fails the build: a link to a missing page or anchor, a page not in the nav
 strict: true
 validation:
