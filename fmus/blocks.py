@@ -1,4 +1,4 @@
-"""The block registry: every FMU the project builds, by model identifier (README "How to add a
+"""The block registry: every FMU the project builds, by model identifier (docs/extending.md "A
 block").
 
 One line per block: the package that holds its physics core and FMI adapter, the adapter class

@@ -258,8 +258,8 @@ class PreparedSystem:
 def output_interval_for(system, output_interval: float | None, step: float) -> float | None:
     """The recording interval of a run: as given, but the default OUTPUT_INTERVAL (the arm's
     10 ms) for a system file whose step it is not a whole number of is every step (None):
-    the default is not an option a foreign system's user must set (README "Running other
-    FMUs"). The built-in systems keep their rule (the interval must be whole steps)."""
+    the default is not an option a foreign system's user must set (docs/other-fmus.md
+    "Running other FMUs"). The built-in systems keep their rule (the interval must be whole steps)."""
     if output_interval != OUTPUT_INTERVAL or _system_name(system) in BUILTIN:
         return output_interval
     try:

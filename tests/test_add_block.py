@@ -1,4 +1,4 @@
-"""README "How to add a block", followed once: a sensor that passes the plant's measurements on
+"""docs/extending.md "A block", followed once: a sensor that passes the plant's measurements on
 unchanged (its package tests/data/sensor, a registry line, a system entry with the sensor between
 plant and controller). A pass-through changes nothing, so the paper's loop with it runs bit for
 bit as without it, and the sensor's outputs are the plant's measurements."""

@@ -1,5 +1,5 @@
 """The master algorithms (orchestration/master/algorithms.py): the registry that --ordering, the sweep
-SPEC and the README take their choices from, and a third static-schedule algorithm added as
+SPEC and docs/numerics.md take their choices from, and a third static-schedule algorithm added as
 one class in this file, run through both executors.
 
 Independent expectation: a three-block loop whose delay through each schedule is known by
@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from orchestration import SimulationError
-from orchestration.master import algorithms as algorithm
-from orchestration.master.algorithms import GaussSeidel, Jacobi, exchange_schedule
+from orchestration.master.simulation import algorithms as algorithm
+from orchestration.master.simulation.algorithms import GaussSeidel, Jacobi, exchange_schedule
 from orchestration.api import simulate_system
 from orchestration.system.checks import checked_model_descriptions
-from orchestration.master.simulation import plan_of
+from orchestration.master.simulation.simulation import plan_of
 from orchestration.system.description import Component, Connection, SystemDescription
-from orchestration.master.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
+from orchestration.master.simulation.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
                                     load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
 from test_stepping import ScriptedBlock
@@ -115,7 +115,7 @@ def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, e
 
 
 def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
-    from orchestration.cli.main import make_parser
+    from orchestration.cli.main.main import make_parser
 
     run = make_parser()._subparsers._group_actions[0].choices["run"]
     ordering = next(a for a in run._actions if "--ordering" in a.option_strings)
@@ -137,9 +137,9 @@ def test_an_unregistered_name_is_refused_with_the_choices():
         algorithm.register(type("Other", (Jacobi,), {"name": "jacobi"}))
 
 
-def test_the_readme_lists_the_registered_algorithms():
-    text = (ROOT / "README.md").read_text()
-    section = text.split("### Master algorithms", 1)[1].split("\n#", 1)[0]
+def test_the_docs_list_the_registered_algorithms():
+    text = (ROOT / "docs" / "numerics.md").read_text()
+    section = text.split("\n## Master algorithms\n", 1)[1].split("\n#", 1)[0]
     listed = re.findall(r"^\| `([a-z][a-z-]*)` \|", section, flags=re.MULTILINE)
     assert listed == list(algorithm.names())
     for name, cls in algorithm.ALGORITHMS.items():

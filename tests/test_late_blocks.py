@@ -159,7 +159,7 @@ def test_a_foreign_c_controller_computing_in_do_step_is_warned_about(tmp_path):
 def test_the_check_changes_no_value(fmu_dir, monkeypatch):
     """The probe moves the inputs and sets them back before the first exchange: the run is the
     run without it, bit for bit (the executors, --blocks native and the paper's 10 s run:
-    README "Your own controller")."""
+    docs/your-own-controller.md "Your own controller")."""
     from orchestration.master import latency
 
     probed = simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.02, figures=False)

@@ -1,4 +1,4 @@
-"""README "Your own controller": `timoshenko-cosim new ROLE NAME` writes a package outside the
+"""docs/your-own-controller.md "Your own controller": `timoshenko-cosim new ROLE NAME` writes a package outside the
 repository that builds into an FMU with its one command, drops in with `compare --replace` and
 passes its own test there; and `compare --replace` parses and refuses as `run --replace` does."""
 

@@ -16,8 +16,8 @@ HELP = "build a system (the closed loop) as one FMI 2.0 co-simulation FMU for ot
 DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simulation FMU "
                "(an fmu-manipulation-toolbox container, the blocks stepped one after the "
                "other): every parameter exposed as COMPONENT.PARAMETER with the system's "
-               "value as its start, every block output as COMPONENT.OUTPUT. README 'One FMU "
-               "for other tools'.")
+               "value as its start, every block output as COMPONENT.OUTPUT. docs/other-masters.md "
+               "'One FMU for other tools'.")
 
 
 def add_arguments(parser) -> None:

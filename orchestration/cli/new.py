@@ -8,8 +8,8 @@ from pathlib import Path
 NAME = "new"
 HELP = ("write a package for your own controller, actuator or plant: the law to "
                     "edit, the project's adapter, a test, the command that builds its FMU")
-DESCRIPTION = ("Write a small package for a block of your own (README 'Your own "
-                    "controller'): NAME/law.py to edit, the FMI adapter with the role's "
+DESCRIPTION = ("Write a small package for a block of your own (docs/your-own-"
+                    "controller.md): NAME/law.py to edit, the FMI adapter with the role's "
                     "interface, test_block.py (its FMU in the paper's loop) and make_fmu.py "
                     "(python make_fmu.py builds build/NAME.fmu, for run/compare --replace).")
 

@@ -39,7 +39,7 @@ def add_figure_format_option(parser) -> None:
 
 
 def add_sandbox_options(parser) -> None:
-    """``--allow-external-fmus`` and ``--ssp-size-limit`` (README 'Security'), of every command
+    """``--allow-external-fmus`` and ``--ssp-size-limit`` (docs/troubleshooting.md 'Security'), of every command
     that reads system files (run, container)."""
     parser.add_argument(ALLOW_EXTERNAL_FLAG, action="store_true",
                         help="run FMUs that a system file names outside its folder or archive "
@@ -60,7 +60,7 @@ def add_run_options(parser, with_system=True) -> None:
                              f"else {STOP_TIME:g} s after its start)")
     parser.add_argument("--step", type=float, default=None,
                         help=f"communication step [s] (default: the system file's default "
-                             f"experiment, else {STEP:g}, see the README's step study)")
+                             f"experiment, else {STEP:g}, see docs/numerics.md)")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
@@ -69,12 +69,12 @@ def add_run_options(parser, with_system=True) -> None:
     parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
-                             "--native), before any --replace (README 'Native edition')")
+                             "--native), before any --replace (docs/native-and-fmi3.md 'Native edition')")
     parser.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
                         help="when a run counts as diverged: COMPONENT.VARIABLE (fnmatch "
                              "pattern) within |value - centre| <= LIMIT instead of its default "
                              "bound (inf or off: none), repeatable; --envelope off: no check "
-                             "(README 'When a run diverges')")
+                             "(docs/troubleshooting.md 'When a run diverges')")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files of a run's names in the output folder that no run of "
                              "this project wrote (by default the run refuses them)")

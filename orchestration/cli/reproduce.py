@@ -11,7 +11,7 @@ writes into ``OUT``:
   ``fig5_paper_theta``, ``fig6_paper_channels``, ``fig7_baseline_*``, ``fig8_baseline_channels``;
   besides them (not in the paper) ``paper_estimates`` (qhat, Qhat), ``<system>_energy`` and
   ``comparison`` (proposed against baseline), each ``.png`` (200 dpi), ``.pdf`` or ``.svg``;
-* ``report.md``: the paper's claims (as the README's "What the paper's run shows" states them)
+* ``report.md``: the paper's claims (as the docs/results-and-figures.md "What the paper's run shows" states them)
   against this run's numbers, all computed from the recorded signals
   (:func:`orchestration.results.metrics.compute_metrics` and the ratios tau/v, qhat at the end).
 
@@ -53,8 +53,8 @@ PAPER_FIGURES = (("fig4", "free", ("gamma", "alpha", "theta")),
 EXTRA_FIGURES = (("paper", ("estimates", "energy")), ("free", ("energy",)),
                  ("baseline", ("energy",)))
 REPORT_FILE = "report.md"
-#: the paper's closed-loop bounds over the last half of the run (README "What the paper's run
-#: shows"): metric -> (bound, unit, what)
+#: the paper's closed-loop bounds over the last half of the run (docs/results-and-figures.md
+#: "What the paper's run shows"): metric -> (bound, unit, what)
 CLOSED_LOOP_BOUNDS = {
     "max_abs_error_last_half_rad": (0.01, "rad", "max |theta - theta_d|"),
     "max_abs_gamma_tip_last_half_m": (0.02, "m", "max |gamma(s)| (tip deflection)"),
@@ -220,8 +220,8 @@ def write_report(reproduction: Reproduction, path: Path) -> Path:
     rows = report_rows(reproduction)
     stop = {s: float(r.result.signals["time"][-1]) for s, r in reproduction.reports.items()}
     lines = ["# The paper's claims against this run", "",
-             "Zhao, Liu, He, Hong, Li, Automatica 2021, Section 4, as the README's \"What the "
-             "paper's run shows\" states it; this run: "
+             "Zhao, Liu, He, Hong, Li, Automatica 2021, Section 4, as "
+             "docs/results-and-figures.md's \"What the paper's run shows\" states it; this run: "
              + ", ".join(f"`{s}` {t:g} s" for s, t in stop.items())
              + " (`timoshenko-cosim reproduce`). Every number in the last column is computed "
                "from the recorded signals (each run's `signals.csv`, `metrics.json`).", "",

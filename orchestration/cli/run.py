@@ -27,7 +27,7 @@ def add_arguments(parser) -> None:
     from ..master import algorithms as algorithm
 
     parser.add_argument("--ordering", choices=algorithm.names(), default=ORDERING,
-                        help="the master algorithm (README 'Master algorithms'): " + "; ".join(
+                        help="the master algorithm (docs/numerics.md 'Master algorithms'): " + "; ".join(
                             f"{name}: {cls.description}" + (" (default)" if name == ORDERING else "")
                             for name, cls in algorithm.ALGORITHMS.items()))
     parser.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",

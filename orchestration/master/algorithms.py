@@ -18,7 +18,7 @@ point's (one step of delay).
 
 A new static-schedule algorithm is one :class:`MasterAlgorithm` subclass with a ``name``, a
 ``description`` and an :meth:`~MasterAlgorithm.exchange`, registered with :func:`register`;
-``--ordering``, the sweep SPEC's ``ordering`` and the README's list take their choices from
+``--ordering``, the sweep SPEC's ``ordering`` and docs/numerics.md's table take their choices from
 :data:`ALGORITHMS`. A loop of another shape (blocks stepped one after the other with an
 exchange between them, iterated steps, step rejection) is a new executor in
 ``orchestration.master.stepping`` (and ``stepping.c``), not an algorithm; its schedule names it by
@@ -90,7 +90,7 @@ class MasterAlgorithm(ABC):
 
     #: the name ``--ordering`` and the API's ``ordering=`` take
     name: ClassVar[str]
-    #: one line for the help text and the README
+    #: one line for the help text and docs/numerics.md
     description: ClassVar[str]
 
     def schedule(self, system: SystemDescription, descriptions: dict) -> Schedule:

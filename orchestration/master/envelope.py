@@ -60,7 +60,7 @@ class StepLimit:
 
 #: Measured with the paper's gains, faults and disturbances: 10 s runs of the built-in "paper"
 #: (proposed law) and "baseline" loops, stable = |gamma(s)| below 0.53 m and theta settled
-#: (README "When a run diverges"). The one place for these numbers.
+#: (docs/troubleshooting.md "When a run diverges"). The one place for these numbers.
 STEP_LIMITS = {
     "gauss-seidel": StepLimit(2.4e-3, "the proposed loop is stable up to H = 3.2 ms and "
                                       "diverges at 3.3 ms, the baseline loop is stable up to "

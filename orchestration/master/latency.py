@@ -177,5 +177,5 @@ def _message(block, outputs: list[str]) -> str:
             "fmi2DoStep and every block that reads them gets the previous step's values "
             "(at the start time its start values). Fix: compute the outputs from the inputs "
             "when they are read (the project's adapter does: `timoshenko-cosim new ROLE NAME`, "
-            "README 'Your own controller'); if they do not depend on the inputs, declare "
+            "docs/your-own-controller.md 'Your own controller'); if they do not depend on the inputs, declare "
             "dependencies=\"\" for them in <ModelStructure><Outputs>")

@@ -130,7 +130,7 @@ class SimulationResult:
     stepping   the executor that ran the steps: "compiled" or "python"
     call_times with ``time_calls``: (component, call, seconds) of each FMI call of the steps
                (e.g. ("plant", "fmi2GetReal[11]", 0.08)), and ("master", "recording", s)
-    metrics    the metrics (README "Metrics", ``orchestration.results.metrics``) over every
+    metrics    the metrics (docs/results-and-figures.md "Metrics", ``orchestration.results.metrics``) over every
                communication point that ran, not only the recorded rows; ``metrics_notes``
                what they could not take as it is (a unit that cannot be converted, an early stop)
     units      column -> (unit, factor, offset, problem) of the columns in a documented unit
@@ -175,7 +175,7 @@ class SimulationResult:
         return self.error is None
 
     def run_notes(self) -> dict:
-        """What metrics.json says of the run beyond its metrics (README "Running other FMUs"):
+        """What metrics.json says of the run beyond its metrics (docs/other-fmus.md "Running other FMUs"):
         ``unfed_inputs`` ("component.input = start" of the inputs that ran at their start
         value) and ``terminated`` ({"component", "time"}: the block that asked to end the run,
         and when), each only where there is one."""

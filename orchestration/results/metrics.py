@@ -6,7 +6,7 @@ metrics' signals to an :class:`Observation`, which accumulates the peaks, the wi
 and the RMS integrals as the run goes (in the compiled kernel, ``stepping.c``, the same
 arithmetic in C), so the metrics do not depend on ``--output-interval`` and need no row kept in
 memory. Each value is converted from the unit its block declares into the metric's unit
-(README "Metrics", :data:`SIGNAL_UNITS`), as the connections convert (``units.to_si``); a
+(docs/results-and-figures.md "Metrics", :data:`SIGNAL_UNITS`), as the connections convert (``units.to_si``); a
 signal whose unit cannot be converted gives its metrics as None with a note, never a number in
 another unit.
 
@@ -36,10 +36,10 @@ from ..system.units import declared_unit, to_si
 #: the start transient [s]: the loop's response to the initial error and deflection (in the
 #: paper's run a jump at t = 0 to |u_3| = (k_2 + k_3) |e(0)| / omega = 30 N m that falls below
 #: the later peaks within 0.03 s); the peak metrics leave it out, the start_peak metrics cover
-#: only it (README "Metrics")
+#: only it (docs/results-and-figures.md "Metrics")
 START_TRANSIENT_S = 0.1
 
-#: the unit of each metric's signal (README "Metrics"), by variable name: e = theta - theta_d,
+#: the unit of each metric's signal (docs/results-and-figures.md "Metrics"), by variable name: e = theta - theta_d,
 #: the tip's deflection and rotation, per channel the command u_i and the actuator output tau_i
 SIGNAL_UNITS = {"theta": "rad", "gamma_tip": "m", "alpha_tip": "rad",
                 **{name: unit for channel, unit in zip(CHANNELS, ("N", "N.m", "N.m"))
@@ -51,7 +51,7 @@ SIGNAL_UNITS = {"theta": "rad", "gamma_tip": "m", "alpha_tip": "rad",
 #: metrics); stepping.c's COSIM_ACCUMULATORS is their number
 ACCUMULATORS = ("max_abs_start", "max_abs_after_start", "max_abs_start_last_half",
                 "max_abs_last_half", "integral_of_square", "last", "last_square", "min", "max")
-#: the generic metrics of each signal, in this order (README "Metrics")
+#: the generic metrics of each signal, in this order (docs/results-and-figures.md "Metrics")
 GENERIC_METRICS = ("final", "min", "max", "rms")
 _N_ACC = len(ACCUMULATORS)
 
@@ -279,7 +279,7 @@ class Observation:
         return self.pending
 
     def metrics(self, wall_time: float | None = None) -> tuple[dict, list[str]]:
-        """(the metrics of the points observed, the notes): README "Metrics". A metric whose
+        """(the metrics of the points observed, the notes): docs/results-and-figures.md "Metrics". A metric whose
         signal's unit cannot be converted is None (a note says why); a window no point fell
         into gives NaN. A run that stopped early has its metrics over what ran (t_0 to its
         last point), the windows as planned (a note says so)."""
@@ -394,7 +394,7 @@ class Accumulator:
 
 def compute_metrics(signals: np.ndarray, theta_d: float = THETA_D,
                     wall_time: float | None = None) -> dict[str, float]:
-    """The metrics (README "Metrics") of a recorded array's rows, the columns taken in the
+    """The metrics (docs/results-and-figures.md "Metrics") of a recorded array's rows, the columns taken in the
     metrics' units as they are, the windows from its first and last time: what a run's
     :class:`Observation` computes over every communication point, over these rows only."""
     t = np.asarray(signals["time"], dtype=float)

@@ -244,7 +244,7 @@ def _blocks(data: dict) -> str:
 def figure_metrics(spec: SweepSpec, available) -> list[str]:
     """The metrics the sweep's figures show: the SPEC's ([figure] metric, ``--metric``); by
     default the arm's DEFAULT_METRIC where the runs compute it (among ``available``), none for
-    systems without the arm (their generic metrics: README "Metrics")."""
+    systems without the arm (their generic metrics: docs/results-and-figures.md "Metrics")."""
     if spec.metrics_given:
         return list(spec.metrics)
     return [metric for metric in spec.metrics if metric in set(available)]
@@ -314,7 +314,7 @@ def _positive(data: dict, key: str, default, allow_none: bool = False) -> float 
 
 def _reading(data: dict) -> dict:
     """How the SPEC's system files are read: allow_external_fmus = true, ssp_size_limit [MB]
-    (README 'Security'); not part of the point id (they only refuse or allow a run)."""
+    (docs/troubleshooting.md 'Security'); not part of the point id (they only refuse or allow a run)."""
     from ..files.sandbox import size_limit_bytes
 
     allow = data.get("allow_external_fmus", False)

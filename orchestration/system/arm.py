@@ -4,7 +4,7 @@ The profiles and their interval, the arm's envelope bounds (``gamma_tip <= arm_l
 hub error), the arm's metrics and figures apply to a system that has the arm's signals: a
 component with the outputs :data:`ARM_SIGNALS` (the plant's hub angle ``theta`` and tip
 deflection ``gamma_tip``, fmus/interface.py). Any other system gets the generic envelope, the
-generic metrics and the generic figure (README "Running other FMUs").
+generic metrics and the generic figure (docs/other-fmus.md "Running other FMUs").
 """
 
 from __future__ import annotations

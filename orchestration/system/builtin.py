@@ -1,7 +1,7 @@
 """The built-in systems as data: the paper's closed loop, the baseline loop and the free arm.
 
 Each entry of :data:`SYSTEMS` names its components' FMUs by model identifier (``<identifier>.fmu``
-in the FMU folder, as ``timoshenko-cosim build`` writes them: README "How to add a block"), the
+in the FMU folder, as ``timoshenko-cosim build`` writes them: docs/extending.md "A block"), the
 chain its signals take, and the paper's Section 4 values as parameter bindings, so that the
 ``.ssd`` states the whole scenario. :func:`builtin_system` makes the
 :class:`~orchestration.system.ssp.SystemDescription`; its connections are read off the FMUs' model

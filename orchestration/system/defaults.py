@@ -13,7 +13,7 @@ from pathlib import Path
 #: end of a run [s]: the paper's 10 s scenario (Section 4); a system file's own stop time wins
 STOP_TIME: float = 10.0
 
-#: communication step H [s], from the step-convergence study (README "Numerical choices")
+#: communication step H [s], from the step-convergence study (docs/numerics.md "Numerical choices")
 STEP: float = 1e-3
 
 #: signal recording interval [s] of ``run``, the API and a sweep (the master's own default: H)

@@ -149,7 +149,7 @@ def _si(**exponents: int) -> tuple[int, ...]:
     return tuple(exponents.get(b, 0) for b in BASE_UNITS)
 
 
-#: the SI units the orchestration reports in (the metrics' units, README "Metrics"; the same
+#: the SI units the orchestration reports in (the metrics' units, docs/results-and-figures.md "Metrics"; the same
 #: definitions as the project's FMUs declare, fmus/_fmi/units.py), by name
 SI_UNITS: dict[str, Unit] = {
     "s": Unit("s", _si(s=1)),
