@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from orchestration import SimulationError
-from orchestration.master.simulation import algorithms as algorithm
-from orchestration.master.simulation.algorithms import GaussSeidel, Jacobi, exchange_schedule
+from orchestration.master import algorithms as algorithm
+from orchestration.master.algorithms import GaussSeidel, Jacobi, exchange_schedule
 from orchestration.api import simulate_system
 from orchestration.system.checks import checked_model_descriptions
-from orchestration.master.simulation.simulation import plan_of
+from orchestration.master.simulation import plan_of
 from orchestration.system.description import Component, Connection, SystemDescription
-from orchestration.master.simulation.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
+from orchestration.master.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
                                     load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
 from test_stepping import ScriptedBlock
@@ -115,7 +115,7 @@ def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, e
 
 
 def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
-    from orchestration.cli.main.main import make_parser
+    from orchestration.cli.main import make_parser
 
     run = make_parser()._subparsers._group_actions[0].choices["run"]
     ordering = next(a for a in run._actions if "--ordering" in a.option_strings)

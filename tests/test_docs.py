@@ -20,7 +20,7 @@ from fmus.controller.laws import AdaptiveFTCLaw, BaselineLaw, ControllerGains, D
 from fmus.interface import CHANNEL_NAMES
 from fmus.plant.arm import ArmInitialState, ArmParameters
 from model_xml import fmu_variables, ssd_system, write_builtin_systems
-from orchestration.cli.main.params import format_markdown, target_rows
+from orchestration.cli.params import format_markdown, target_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_MD = ROOT / "docs" / "model.md"

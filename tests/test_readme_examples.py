@@ -106,7 +106,7 @@ def checkout(fmu_dir, tmp_path_factory) -> Path:
     if shutil.which("gcc"):  # the native twins (their Python twins are the session's)
         from fmus.native import NATIVE_BLOCKS
 
-        subprocess.run([sys.executable, "-m", "orchestration.cli.main", "build", "--out", str(fmus),
+        subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(fmus),
                         *NATIVE_BLOCKS], cwd=ROOT, check=True, capture_output=True)
     return folder
 

@@ -170,7 +170,7 @@ def test_a_common_set_of_a_one_sided_parameter_is_refused_before_anything_runs(f
         compare_systems(out, fmu_dir=fmu_dir, stop_time=0.1,
                         set={"controller.qhat_initial[3]": 3.333})
     assert not out.exists()
-    done = subprocess.run(module_command("orchestration.cli.main", "compare", "--fmu-dir", fmu_dir,
+    done = subprocess.run(module_command("orchestration.cli", "compare", "--fmu-dir", fmu_dir,
                                          "--out", out, "--stop-time", "0.1", "--quiet",
                                          "--set", "controller.qhat_initial[3]=3.333"),
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -195,7 +195,7 @@ def test_the_documented_what_if_compare_commands_run(fmu_dir, tmp_path):
     for number, command in enumerate(commands):
         arguments = shlex.split(command)[2:]  # after "timoshenko-cosim compare"
         done = subprocess.run(
-            module_command("orchestration.cli.main", "compare", *arguments, "--stop-time", "0.2",
+            module_command("orchestration.cli", "compare", *arguments, "--stop-time", "0.2",
                            "--fmu-dir", fmu_dir, "--out", tmp_path / str(number), "--quiet"),
             cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, f"{command}:\n{done.stderr}"
