@@ -2,7 +2,7 @@
  * One C model exported both as an FMI 2.0 and as an FMI 3.0 co-simulation FMU, for
  * benchmarks/fmi3_exchange.py (the cost per exchanged value of FMI 3.0 vs FMI 2.0 in the
  * compiled step loop): compiled with -DEXCHANGE_FMI=2 or 3, -DEXCHANGE_N=<values>,
- * -DEXCHANGE_TOKEN=\"{...}\"; the functions not defined here are tests/fmi3_harness.py's stubs.
+ * -DEXCHANGE_TOKEN=\"{...}\"; the functions not defined here are tests/support/fmi3_harness.py's stubs.
  *
  *   u_i  Float64 (Real) inputs, value references 0 .. N-1
  *   y_i  Float64 (Real) outputs, value references N .. 2N-1: the state, no direct feedthrough

@@ -83,7 +83,7 @@ def model_description(version: int, n: int) -> str:
 
 def build(folder: Path, version: int, n: int) -> Path:
     """The FMU of the export ``version`` of N = ``n`` values in ``folder``."""
-    from tests.fmi3_harness import build_library
+    from tests.support.fmi3_harness import build_library
 
     out = folder / f"fmi{version}_{n}"
     out.mkdir(parents=True, exist_ok=True)

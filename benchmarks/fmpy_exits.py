@@ -12,7 +12,7 @@ end of stderr of any other exit::
 
 The plant runs the README's free-arm command (10 s at 1 ms output), the actuator the README's
 hysteresis command; the others run 1 s at their defaults. Status 1 on the last line when any
-run did not exit 0. tests/test_fmpy_exits.py runs the same commands a few times.
+run did not exit 0. tests/fmus/test_fmpy_exits.py runs the same commands a few times.
 """
 
 from __future__ import annotations

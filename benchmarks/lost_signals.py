@@ -1,6 +1,6 @@
 """Exit statuses of runs sent SIGINT or SIGTERM at a random moment, with the CPUs kept busy.
 
-tests/test_fuzz.py::test_signals_at_any_moment_stop_cleanly sends a signal 0-2.5 s after the
+tests/cli/test_fuzz.py::test_signals_at_any_moment_stop_cleanly sends a signal 0-2.5 s after the
 output folder of `timoshenko-cosim run paper --stop-time 1000 --no-figures --quiet` appeared and
 expects 130 (SIGINT) or 143 (SIGTERM). This starts the same command ``--runs`` times, with
 ``--burners`` busy processes beside it, sends the signal at a random delay in ``--delays`` after
@@ -44,7 +44,7 @@ from .fmpy_exits import burning_cpus
 
 #: the run of the fuzz test's "long run": minutes of stepping after the signal
 COMMAND = ["run", "paper", "--stop-time", "1000", "--no-figures", "--quiet"]
-#: what each signal's interruption exits with (tests/test_fuzz.py SIGNAL_STATUS)
+#: what each signal's interruption exits with (tests/cli/test_fuzz.py SIGNAL_STATUS)
 EXPECTED = {"SIGINT": 130, "SIGTERM": 143}
 
 #: the child with --trace: the CLI, with the phases of master.simulate and the interruption's

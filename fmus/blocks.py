@@ -6,7 +6,7 @@ and the block's role. :mod:`fmus.build` builds what is listed here, and the test
 from here. The orchestration does not read this module (it knows a block only by its FMU's model
 description): a built-in system (orchestration/system/builtin.py) names its components' model
 identifiers, the FMU files ``<identifier>.fmu`` that ``timoshenko-cosim build`` writes, and
-tests/test_systems.py checks that each one is a block listed here, in its role. Plain data.
+tests/system/test_systems.py checks that each one is a block listed here, in its role. Plain data.
 """
 
 from __future__ import annotations

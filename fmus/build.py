@@ -14,7 +14,7 @@ holds the block's package and :data:`SHARED`: the published interface tables
 (``_fmi``); the FMU runs where only numpy and scipy are installed
 (pythonfmu embeds itself). That is also the import rule of a block (:func:`allowed_imports`):
 its modules import only its own package and :data:`SHARED`, so that what it imports is in its
-FMU (tests/test_block_imports.py checks every block's imports).
+FMU (tests/fmus/test_block_imports.py checks every block's imports).
 """
 
 from __future__ import annotations

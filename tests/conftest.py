@@ -57,7 +57,7 @@ def ecospy():
 
 
 # pythonfmu 0.7's library writes into a freed block at exit, and glibc then aborts now and then
-# (see fmi_harness.module_command; the project's FMUs prevent it, tests/test_fmpy_exits.py, but
+# (see fmi_harness.module_command; the project's FMUs prevent it, tests/fmus/test_fmpy_exits.py, but
 # the tests also load pythonfmu FMUs without the status layer). The test session therefore ends
 # without interpreter teardown, with pytest's own exit status.
 _session_status: list[int] = []

@@ -35,7 +35,7 @@
 
 #include <stddef.h>
 
-/* the Python core's constants (tests/test_native_plant.py checks them against fmus/plant) */
+/* the Python core's constants (tests/native/test_native_plant.py checks them against fmus/plant) */
 #define ARM_DEFAULT_CELLS 40            /* default number of cells N */
 #define ARM_MAX_CELLS 4000              /* largest N (n_cells in [2, ARM_MAX_CELLS]) */
 #define ARM_STABILITY_SAFETY 0.9        /* stable step = 0.9 * 2 / omega_bound */

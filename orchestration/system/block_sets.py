@@ -4,7 +4,7 @@ Every pythonfmu block of the project has a native twin: the same block in C99 (`
 its model identifier the Python block's plus ``"C"`` (``TimoshenkoArm`` -> ``TimoshenkoArmC``),
 its interface identical (names, value references, units, start values), as
 ``timoshenko-cosim build --native`` writes them beside the Python FMUs. The orchestration knows
-the twins by that rule only (:func:`native_twin`; tests/test_native_loop.py checks it against
+the twins by that rule only (:func:`native_twin`; tests/native/test_native_loop.py checks it against
 the build's registry of native blocks).
 
 ``--blocks native`` (API ``blocks="native"``, SPEC ``blocks = "native"``) runs every component

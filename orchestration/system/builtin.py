@@ -18,7 +18,7 @@ from .description import Component, Connection, SystemDescription, SystemDescrip
 from .suggest import listing, suggestion
 
 #: the boundary actuation channels i = 1, 2, 3, the names of the actuator's outputs tau_i and of
-#: the plant's inputs (fmus/interface.py; tests/test_systems.py checks them against the FMUs)
+#: the plant's inputs (fmus/interface.py; tests/system/test_systems.py checks them against the FMUs)
 CHANNELS = ("tip_force", "tip_moment", "hub_torque")
 DISTURBANCE_INPUTS = tuple(f"{c}_disturbance" for c in CHANNELS)
 

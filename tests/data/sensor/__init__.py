@@ -1,2 +1,0 @@
-"""SensorPassThrough: a sensor that measures the plant's boundary signals exactly (the block of
-tests/test_add_block.py, which follows docs/extending.md "A block" with it)."""
