@@ -29,7 +29,7 @@ from fmi_harness import (STATUS_DISCARD, FMICallException, entered,
                          model_description, module_command, started)
 
 ROOT = Path(__file__).resolve().parents[2]
-TESTS = Path(__file__).resolve().parents[1] / "support"  # the helpers a subprocess imports
+TESTS = Path(__file__).resolve().parent
 
 # ------------------------------------------------------------------ the published interface
 INPUTS = {
@@ -448,7 +448,7 @@ def solo(fmu, kind, n, h):
 
 def solo_in_subprocess(fmu, kind, n, h, out):
     """Start ``solo`` in a fresh Python process (the block alone in its process)."""
-    code = ("import os, sys, numpy as np; sys.path.insert(0, sys.argv[1]); import test_plant_fmu as t; "
+    code = ("import os, sys, numpy as np; sys.path[:0] = [sys.argv[1], os.path.join(sys.argv[1], os.pardir, \"support\")]; import test_plant_fmu as t; "
             "np.save(sys.argv[6], t.solo(sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5]))); "
             "os._exit(0)")  # no interpreter teardown: see fmi_harness.module_command
     return subprocess.Popen([sys.executable, "-c", code, str(TESTS), str(fmu), kind, str(n), repr(h),
