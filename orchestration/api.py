@@ -19,24 +19,24 @@ from .system.block_sets import blocks_that_ran, with_blocks
 from .system.defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
                               PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
 # ensure_fmus, load_system, loaded_system: re-exported (api's names)
-from .system.loading import ensure_fmus, load_system, loaded_system  # noqa: F401
+from .files.lock import hold_folder
 from .master.simulation import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
                                 default_stop_time, simulate)
 from .results.metrics import format_metrics, theta_desired, write_metrics
-from .files.lock import hold_folder
+from .system.loading import ensure_fmus, load_system, loaded_system  # noqa: F401
 # parse_value, split_assignments, parse_replacements, parse_map: re-exported (api's names)
 from .system.overrides import (parse_map, parse_replacements, parse_value, split_assignments)  # noqa: F401
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
-from .system.replacement import rename_parameters, replace_components
+from .files.sandbox import DEFAULT_SIZE_LIMIT
+from .master.interrupts import DeferredInterrupt
+from .master.timegrid import step_count
 from .results.files import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
                             run_folder)
 from .results.label import RunLabel, assignment_texts, comparison_title, run_label
-from .files.sandbox import DEFAULT_SIZE_LIMIT
-from .system.description import SystemDescription, SystemDescriptionError
-from .system.ssp import read_system, write_ssp
-from .master.interrupts import DeferredInterrupt
 from .system.builtin import BUILTIN, builtin_system
-from .master.timegrid import step_count
+from .system.description import SystemDescription, SystemDescriptionError
+from .system.replacement import rename_parameters, replace_components
+from .system.ssp import read_system, write_ssp
 
 
 @dataclass

@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 
 from ..files.lock import OutputFolderError, hold_folder
-from ..results.files import FIGURE_FORMATS, SIGNALS_FILE
 from ..master.interrupts import DeferredInterrupt
+from ..results.files import FIGURE_FORMATS, SIGNALS_FILE
 from .options import add_figure_format_option, add_fmu_dir_option, add_wait_option
 
 NAME = "figures"

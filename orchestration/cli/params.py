@@ -22,9 +22,9 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..system.builtin import BUILTIN
 from ..system.model_parameters import ABOVE_ZERO, declared_range, declared_unit, start_value
 from ..system.suggest import suggestion
-from ..system.builtin import BUILTIN
 from .options import add_fmu_dir_option
 
 #: the default target: the paper's closed loop

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..files.atomic import write_atomic
-from ..results.metrics import find_column, parameter_value, theta_desired
 from ..results.files import FIGURE_FORMATS
+from ..results.metrics import find_column, parameter_value, theta_desired
 from ..system.builtin import CHANNELS
 
 NAME = "reproduce"

@@ -41,10 +41,10 @@ from pathlib import Path
 
 from lxml import etree
 
-from ..system.defaults import BLOCKS, FMU_DIR, STEP, STOP_TIME
 from ..files.lock import file_in_the_way
-from ..results.label import value_literal  # the builder reads start values as --set has them
 from ..files.sandbox import DEFAULT_SIZE_LIMIT
+from ..results.label import value_literal  # the builder reads start values as --set has them
+from ..system.defaults import BLOCKS, FMU_DIR, STEP, STOP_TIME
 from ..system.description import SystemDescription, SystemDescriptionError
 
 #: the container's schedule (``orchestration.master.algorithms``): what the project's master runs to

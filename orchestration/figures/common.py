@@ -13,8 +13,8 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from ..files.atomic import atomic_path
-from ..results.metrics import find_column
 from ..results.files import FIGURE_FORMATS
+from ..results.metrics import find_column
 from ..system.builtin import CHANNELS as SYSTEM_CHANNELS
 
 #: resolution of the PNG figures [dots per inch] (PDF and SVG are vector graphics; their 3-D

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..system.defaults import THETA_D
 from ..results.metrics import START_TRANSIENT_S
+from ..system.defaults import THETA_D
 from .common import CHANNELS, _channel_columns, _new_figure, _save, _signal, _time, decade_log_axis
 from .common import has_channels
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from ..system.defaults import THETA_D
-from ..results.metrics import find_column, parameter_value
 from ..results.files import FIGURE_FORMATS, FIGURE_NAMES, GENERIC_FIGURE
+from ..results.metrics import find_column, parameter_value
+from ..system.defaults import THETA_D
 from .common import _check_format, _save, has_channels
 from .signals import angle_figure, channels_figure, energy_figure, estimates_figure, has_estimates
 from .surfaces import surface_figure

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..system.defaults import THETA_D
 from ..results.metrics import find_column
+from ..system.defaults import THETA_D
 from .common import (CHANNELS, _channel_columns, _clip_start_peaks, _failure_time, _new_figure,
                      _signal, _time, _title, decade_log_axis)
 

@@ -21,9 +21,9 @@ from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYP
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Terminated)
 
 from .cache import extracted_fmu, held, hold
-from .slave import FMU2FastSlave
 from .python_modules import claim_python_modules
 from .sharedlib import DamagedLibrary, check_libraries  # noqa: F401  (DamagedLibrary re-exported)
+from .slave import FMU2FastSlave
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: how a value is given to fmi2Set<Type> (any other type: fmi2SetString of its str)

@@ -34,9 +34,9 @@ import warnings
 import zipfile
 from pathlib import Path
 
-from . import manifest
 from ..files.sandbox import remove_orphans
 from ..system.description import SystemDescriptionError
+from . import manifest
 
 
 def cache_dir() -> Path:

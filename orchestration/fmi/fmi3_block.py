@@ -26,9 +26,9 @@ from fmpy.fmi3 import FMU3Slave
 
 from ..system import fmi3_description
 from ..system.fmi3_description import INTEGER_RANGES
-from .sharedlib import check_libraries
 from .cache import extracted_fmu, held, hold
 from .python_modules import claim_python_modules
+from .sharedlib import check_libraries
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal"]
 #: FMI 3.0 type -> the C type of its value arrays

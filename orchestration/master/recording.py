@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from ..system.fmi3_description import is_fmi3
 from ..results.files import PROFILES_FILE, SIGNALS_FILE
+from ..system.fmi3_description import is_fmi3
 from .stepping import VALUE_KINDS, raw_function, value_kind
 
 _ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")

@@ -43,23 +43,23 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from . import algorithms as algorithm, kernel_recording, latency
-from ..system.arm import system_has_arm
 from ..fmi.block import Block, LoadedBlocks
+from ..results.metrics import Observation, documented_units, observed_signals, theta_desired
+from ..system.arm import system_has_arm
 from ..system.checks import (binding_problem, checked_model_descriptions, component_description,
                              unfed_inputs)
 from ..system.defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME
-from ..system.fmi3_description import element_connections, is_fmi3
-from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
-from ..results.metrics import Observation, documented_units, observed_signals, theta_desired
-from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from ..system.description import SystemDescription, SystemDescriptionError
-from .interrupts import DeferredInterrupt, check_step_count
+from ..system.fmi3_description import element_connections, is_fmi3
 from ..system.suggest import listing, suggestion
+from ..system.units import connection_maps
+from . import algorithms as algorithm, kernel_recording, latency
+from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
+from .interrupts import DeferredInterrupt, check_step_count
+from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallFailure,
                        StepFailure, SteppingUnavailable, executor, value_kind)
 from .timegrid import step_count
-from ..system.units import connection_maps
 
 #: the status of a termination request's do-step (fmi2Discard; an FMI 3.0 block's too)
 _DISCARD = 2

@@ -44,9 +44,9 @@ from pathlib import Path
 import numpy as np
 
 from ..fmi import manifest
-from .algorithms import output_dependencies
 from ..fmi.cache import cache_dir
 from ..system.defaults import STEPPINGS
+from .algorithms import output_dependencies
 
 SOURCE = Path(__file__).with_name("stepping.c")
 # no -Werror: a newer gcc's new warning must not turn the fallback on for everyone

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from ..system.arm import has_arm, system_has_arm
-from ..system.defaults import THETA_D
 from ..system.builtin import CHANNELS
+from ..system.defaults import THETA_D
 from ..system.units import declared_unit, to_si
 
 #: the start transient [s]: the loop's response to the initial error and deflection (in the

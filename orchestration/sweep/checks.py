@@ -24,17 +24,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..api import output_interval_for
-from ..system.block_sets import with_blocks
-from ..system.checks import binding_problem, check_system, load_model_descriptions
-from ..system.defaults import STOP_TIME
-from ..system.loading import loaded_system
 from ..master.simulation import default_step, default_stop_time, step_counts
 from ..results.metrics import compute_metrics
+from ..system.block_sets import with_blocks
+from ..system.builtin import BUILTIN
+from ..system.checks import binding_problem, check_system, load_model_descriptions
+from ..system.defaults import STOP_TIME
+from ..system.description import SystemDescription, SystemDescriptionError
+from ..system.loading import loaded_system
 from ..system.overrides import parse_map, split_assignments
 from ..system.replacement import rename_parameters, replace_components
-from ..system.description import SystemDescription, SystemDescriptionError
 from ..system.suggest import listing, suggestion, unknown
-from ..system.builtin import BUILTIN
 from .errors import SweepSpecError
 from .points import _system_key
 from .runners import PROFILE_INTERVAL

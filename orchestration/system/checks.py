@@ -18,10 +18,10 @@ from fmpy import platform, platform_tuple, sharedLibraryExtension
 from fmpy.model_description import ModelDescription
 
 from . import fmi3_description
+from .description import SystemDescription, SystemDescriptionError
 from .model_description import (SLAVE_MODULE_FILE, component_description,  # noqa: F401  (re-exported)
                                 read_description)
 from .model_parameters import declared_range, model_parameters, range_text, start_value
-from .description import SystemDescription, SystemDescriptionError
 from .suggest import listing, suggestion
 from .units import connection_maps
 

@@ -12,10 +12,10 @@ import contextlib
 from pathlib import Path
 
 from . import fmu_dir as fmudir
+from .builtin import BUILTIN, builtin_system, fmu_system, unknown_system
 from .defaults import FMU_DIR as DEFAULT_FMU_DIR, STOP_TIME
 from .description import SystemDescription, SystemDescriptionError
 from .ssp import opened_system, read_system
-from .builtin import BUILTIN, builtin_system, fmu_system, unknown_system
 
 
 def ensure_fmus(fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Path:

@@ -28,8 +28,8 @@ from pathlib import Path
 from .checks import check_system, load_model_descriptions
 from .model_parameters import start_value
 # the options' parsing (re-exported: replacement.parse_map, ... keep working)
-from .overrides import parse_map, parse_replacements, split_sides  # noqa: F401
 from .description import Connection, SystemDescription, SystemDescriptionError
+from .overrides import parse_map, parse_replacements, split_sides  # noqa: F401
 from .suggest import listing as _names, suggestion as _suggest
 
 

@@ -56,11 +56,11 @@ from pathlib import Path, PurePosixPath
 from lxml import etree
 
 from ..files.atomic import atomic_path, write_atomic
-from .description import (Component, Connection, LinearTransformation, SystemDescription,
-                          SystemDescriptionError)
 from ..files.sandbox import (ALLOW_EXTERNAL_FLAG, DEFAULT_SIZE_LIMIT, ArchiveTooLarge, Budget,
                              SourceRefused, archive_members, check_declared, contained_member,
                              contained_path, extract_members, extraction_folder, read_member)
+from .description import (Component, Connection, LinearTransformation, SystemDescription,
+                          SystemDescriptionError)
 from .units import BASE_UNITS, Unit, conversion, definition_problem, fmu_units
 
 NS = {

@@ -12,10 +12,10 @@ import pytest
 
 from orchestration.api import prepare_system, simulate_system
 from orchestration.fmi.block import LoadedBlocks
-from orchestration.system.checks import read_description
 from orchestration.master.simulation import SimulationDiverged, simulate
-from orchestration.system.description import SystemDescriptionError
 from orchestration.system.builtin import builtin_system
+from orchestration.system.checks import read_description
+from orchestration.system.description import SystemDescriptionError
 
 STOP = 0.3
 WEAK = {"actuator.tip_force_effectiveness": 0.1, "controller.k1": 40.0}

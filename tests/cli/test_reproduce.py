@@ -17,8 +17,8 @@ from fmpy.util import read_csv
 from fmus.interface import CHANNEL_NAMES
 from orchestration import simulate_system
 from orchestration.cli.main import main
-from orchestration.results.metrics import compute_metrics
 from orchestration.results.files import ARM_FIGURES, FIGURE_NAMES
+from orchestration.results.metrics import compute_metrics
 
 STOP = 1.5  # past the actuator failure at 1 s, short enough for a test
 

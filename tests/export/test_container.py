@@ -21,15 +21,15 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from orchestration.master import algorithms as algorithm
 from orchestration.cli.main import main
 from orchestration.export.container import make_container
+from orchestration.master import algorithms as algorithm
 from orchestration.master.simulation import plan_of, simulate
+from orchestration.master.stepping import SequentialExecutor, SteppingUnavailable, executor
+from orchestration.system.builtin import builtin_system
 from orchestration.system.description import (Component, Connection, LinearTransformation,
                                               SystemDescription)
 from orchestration.system.ssp import write_ssd
-from orchestration.master.stepping import SequentialExecutor, SteppingUnavailable, executor
-from orchestration.system.builtin import builtin_system
 from scripted_blocks import EchoBlock, echo_loop
 
 pytest.importorskip("fmu_manipulation_toolbox", reason="pip install -e '.[interop]'")

@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from orchestration.api import parse_value, simulate_system
-from orchestration.system.checks import read_description
-from orchestration.master.simulation import SimulationError, simulate
 from orchestration.cli.params import fmu_rows
+from orchestration.master.simulation import SimulationError, simulate
+from orchestration.master.stepping import SteppingUnavailable
+from orchestration.system.checks import read_description
 from orchestration.system.description import (Component, Connection, SystemDescription,
                                               SystemDescriptionError)
 from orchestration.system.ssp import read_system, write_ssd
-from orchestration.master.stepping import SteppingUnavailable
 from fmi3_harness import DATA, ROOT, build_library, package
 
 IDENTIFIER = "Fmi3Types"

@@ -11,14 +11,8 @@ import re
 import numpy as np
 import pytest
 
-from fmus.actuator import (
-    CHANNEL_NAMES,
-    PAPER_CHANNELS,
-    ChannelParameters,
-    FaultyActuatorModel,
-    effectiveness_at,
-    play_operator,
-)
+from fmus.actuator import (CHANNEL_NAMES, PAPER_CHANNELS, ChannelParameters, FaultyActuatorModel,
+                           effectiveness_at, play_operator)
 
 OMEGA = 1.5
 A_R = (0.5, 0.1, 0.3)

@@ -13,15 +13,8 @@ import re
 import numpy as np
 import pytest
 
-from fmus.controller import (
-    MEASUREMENT_NAMES,
-    POSITION_NAMES,
-    AdaptiveFTCLaw,
-    BackwardDifferenceEstimator,
-    BaselineLaw,
-    ControllerGains,
-    DesignModel,
-)
+from fmus.controller import (MEASUREMENT_NAMES, POSITION_NAMES, AdaptiveFTCLaw,
+                             BackwardDifferenceEstimator, BaselineLaw, ControllerGains, DesignModel)
 
 PAPER_GAINS = dict(k=30.0, k1=55.0, k2=150.0, k3=300.0, k4=1.0)
 PAPER_DESIGN = dict(omega=1.5, K=2.0, M=2.0, EI=10.0, J=0.1, I_h=1.0, arm_length=1.0)

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.system.description import Component
-from orchestration.system.ssp import write_ssd
 from orchestration.sweep import read_table, run_sweep
 from orchestration.system.builtin import builtin_system
+from orchestration.system.description import Component
+from orchestration.system.ssp import write_ssd
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP_TIME, STEP = 0.05, 1e-3

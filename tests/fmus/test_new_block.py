@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmus.roles import ROLES
 from fmus.new import NewBlockError, new_block
+from fmus.roles import ROLES
 from orchestration.cli.main import main
 from orchestration.system.replacement import split_sides
 

@@ -16,18 +16,9 @@ import scipy.linalg as sl
 import scipy.optimize as so
 from scipy.integrate import solve_ivp
 
-from fmus.plant import (
-    DEFAULT_CELLS,
-    ENERGY_BALANCE_LIMIT,
-    MAX_CELLS,
-    MEASUREMENT_NAMES,
-    ArmDivergedError,
-    ArmInitialState,
-    ArmModel,
-    ArmParameters,
-    PlantCore,
-    paper_disturbances,
-)
+from fmus.plant import (DEFAULT_CELLS, ENERGY_BALANCE_LIMIT, MAX_CELLS, MEASUREMENT_NAMES,
+                        ArmDivergedError, ArmInitialState, ArmModel, ArmParameters, PlantCore,
+                        paper_disturbances)
 
 PARAMS = ArmParameters()
 

@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 
 from orchestration import SimulationError
+from orchestration.api import simulate_system
 from orchestration.master import algorithms as algorithm
 from orchestration.master.algorithms import GaussSeidel, Jacobi, exchange_schedule
-from orchestration.api import simulate_system
-from orchestration.system.checks import checked_model_descriptions
 from orchestration.master.simulation import plan_of
 from orchestration.master.stepping import (CompiledExecutor, PythonExecutor, SteppingUnavailable,
-                                    load_kernel)
+                                           load_kernel)
 from orchestration.sweep import SweepSpecError, parse_spec
+from orchestration.system.checks import checked_model_descriptions
 from scripted_blocks import EchoBlock, echo_loop
 from orchestration.system.builtin import builtin_system
 

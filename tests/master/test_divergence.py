@@ -20,9 +20,9 @@ import pytest
 from fmi_harness import model_description, module_command
 
 from orchestration import SimulationDiverged, SimulationError, simulate_system
-from orchestration.master.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
-                                    default_bounds, likely_cause)
 from orchestration.figures import sweep_figure
+from orchestration.master.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
+                                           default_bounds, likely_cause)
 from orchestration.sweep import read_table, run_sweep
 from orchestration.system.builtin import PAPER_ADAPTIVE
 

@@ -16,8 +16,8 @@ import pytest
 
 from fmus.interface import COMMANDS
 from orchestration.api import simulate_system
-from orchestration.system.replacement import ReplacementWarning
 from orchestration.sweep import make_tasks, parse_spec, run_point
+from orchestration.system.replacement import ReplacementWarning
 from fmi3_harness import DATA, build_library, package
 from foreign_baseline import FULL_MAP, VARIABLES
 

@@ -10,8 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from orchestration.master import kernel_recording
 from orchestration.api import simulate_system
+from orchestration.master import kernel_recording
 from orchestration.master.simulation import SimulationDiverged
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the kernel needs gcc")

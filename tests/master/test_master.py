@@ -11,8 +11,8 @@ import pytest
 
 from fmus.oracle import run_closed_loop
 from orchestration import SimulationError, SystemDescriptionError, simulate, simulate_system
-from orchestration.system.description import Connection
 from orchestration.system.builtin import builtin_system
+from orchestration.system.description import Connection
 
 
 def test_cosimulation_equals_the_oracle_at_the_same_step(fmu_dir):

@@ -11,9 +11,9 @@ from __future__ import annotations
 import pytest
 
 from orchestration import simulate
-from orchestration.system.description import Component, SystemDescription
 from orchestration.master.timegrid import (MULTIPLE_RTOL, divides, nearest_whole_steps, step_count,
-                                    steps_dividing, whole_steps_around)
+                                           steps_dividing, whole_steps_around)
+from orchestration.system.description import Component, SystemDescription
 
 
 @pytest.mark.parametrize("end, step, start, steps", [

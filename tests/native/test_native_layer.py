@@ -11,8 +11,8 @@ import pytest
 from fmpy import read_model_description
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, FMUInstance
-from fmus.native import NATIVE_BLOCKS
 from fmus._fmi.state_format import decode
+from fmus.native import NATIVE_BLOCKS
 from native_fmus import NATIVE
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native FMUs need gcc")

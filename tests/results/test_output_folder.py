@@ -18,8 +18,8 @@ from fmpy.util import read_csv
 from orchestration.api import simulate_system
 from orchestration.files.lock import LOCK_FILE, OutputFolderBusy, hold_folder, read_holder
 from orchestration.results.files import (ARM_FIGURES, FIGURE_FILES, MANIFEST_FILE, PREVIOUS_FOLDER, UserFilesInTheWay, run_folder)
-from orchestration.system.description import SystemDescriptionError
 from orchestration.sweep import read_table, run_sweep
+from orchestration.system.description import SystemDescriptionError
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "orchestration.cli"]

@@ -18,8 +18,8 @@ from xml.sax.saxutils import quoteattr
 import pytest
 
 from fmus.native import fmi_headers
-from orchestration.system.description import Component, Connection, SystemDescription
 from orchestration.master.stepping import SteppingUnavailable, load_kernel
+from orchestration.system.description import Component, Connection, SystemDescription
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "tests" / "support" / "data" / "fmi2_types" / "TypesAll.c"

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestration.figures import sweep_figure
 from orchestration.sweep import (TIMING_COLUMNS, ResultsTable, SweepSpecError, generate_points,
                                  make_tasks, parse_spec, read_table, run_sweep)
-from orchestration.figures import sweep_figure
 
 ROOT = Path(__file__).resolve().parents[2]
 

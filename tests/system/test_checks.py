@@ -7,8 +7,8 @@ import pytest
 from fmpy import read_model_description
 
 from orchestration import SystemDescriptionError, simulate
-from orchestration.system.description import Connection
 from orchestration.system.builtin import builtin_system
+from orchestration.system.description import Connection
 
 
 def test_missing_fmu_and_bad_connections_are_all_listed(fmu_dir, tmp_path):

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.system import fmu_dir as fmudir
 from orchestration.api import ensure_fmus
+from orchestration.system import fmu_dir as fmudir
 from orchestration.system.builtin import model_identifiers
 
 ROOT = Path(__file__).resolve().parents[2]

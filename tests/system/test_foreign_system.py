@@ -21,8 +21,8 @@ from fmpy.util import read_csv
 from foreign_msd import K, R, build_fmu, build_system, description_of, needs_gcc
 from orchestration.api import simulate_system
 from orchestration.cli.main import main
-from orchestration.master.envelope import default_bounds
 from orchestration.figures import read_run
+from orchestration.master.envelope import default_bounds
 
 pytestmark = needs_gcc
 

@@ -28,10 +28,10 @@ from fmus.controller.laws import BaselineLaw, ControllerGains, DesignModel, MEAS
 from fmus.interface import COMMANDS
 from fmus.native import fmi_headers
 from orchestration.api import simulate_system
-from orchestration.system.replacement import ReplacementWarning
-from orchestration.system.description import SystemDescriptionError
 from orchestration.sweep import SweepSpecError, make_tasks, parse_spec, run_point, run_sweep
 from orchestration.system.builtin import builtin_system
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.replacement import ReplacementWarning
 from foreign_baseline import FULL_MAP, PARAMETER_MAP, VARIABLES
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from orchestration import SystemDescriptionError, simulate
-from orchestration.system.ssp import read_system, write_ssd, write_ssp
 from orchestration.system.builtin import builtin_system
+from orchestration.system.ssp import read_system, write_ssd, write_ssp
 
 
 def test_ssp_round_trip_runs_the_same(fmu_dir, tmp_path):

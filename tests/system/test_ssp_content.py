@@ -24,14 +24,14 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from orchestration.export import masters as interop
 from orchestration.api import simulate_system, split_assignments
+from orchestration.export import masters as interop
 from orchestration.master.simulation import simulate
-from orchestration.system.ssp import NS, parse_ssd, read_system, to_xml, write_ssd, write_ssp
-from orchestration.system.description import (Connection, LinearTransformation,
-                                              SystemDescriptionError)
 from orchestration.master.stepping import Plan, PythonExecutor
 from orchestration.system.builtin import CHANNELS, DISTURBANCE_INPUTS, builtin_system
+from orchestration.system.description import (Connection, LinearTransformation,
+                                              SystemDescriptionError)
+from orchestration.system.ssp import NS, parse_ssd, read_system, to_xml, write_ssd, write_ssp
 
 SSD, SSC, SSV = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
 OVERRIDES = ["plant.M=4", "controller.M=3"]          # integer-looking values of Real parameters

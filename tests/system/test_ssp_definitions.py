@@ -20,9 +20,9 @@ from lxml import etree
 
 from orchestration.cli.main import main
 from orchestration.master.simulation import simulate
-from orchestration.system.ssp import NS, read_system, to_xml
-from orchestration.system.description import SystemDescriptionError
 from orchestration.system.builtin import builtin_system
+from orchestration.system.description import SystemDescriptionError
+from orchestration.system.ssp import NS, read_system, to_xml
 
 SSD, SSC, SSV = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv"))
 SUBNORMAL = 5e-324

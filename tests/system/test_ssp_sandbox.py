@@ -26,9 +26,9 @@ import pytest
 from lxml import etree
 
 from orchestration.api import simulate_system
+from orchestration.system.builtin import builtin_system
 from orchestration.system.description import SystemDescriptionError
 from orchestration.system.ssp import read_system, to_xml, write_ssp
-from orchestration.system.builtin import builtin_system
 
 ROOT = Path(__file__).resolve().parents[2]
 SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"

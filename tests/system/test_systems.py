@@ -15,10 +15,10 @@ from fmus.blocks import BLOCKS
 from fmus.interface import CHANNELS as INTERFACE_CHANNELS, COMMANDS, MEASUREMENT_NAMES
 from model_xml import fmu_variables
 from orchestration.system import builtin as systems
+from orchestration.system.builtin import BUILTIN, SYSTEMS, BuiltinSystem, builtin_system
 from orchestration.system.description import (Component, Connection, SystemDescription,
                                               SystemDescriptionError)
 from orchestration.system.ssp import to_xml
-from orchestration.system.builtin import BUILTIN, SYSTEMS, BuiltinSystem, builtin_system
 
 CHANNEL_NAMES = tuple(name for name, _, _ in INTERFACE_CHANNELS)
 

@@ -6,8 +6,8 @@ the same values as ``<name>_measured`` (direct feedthrough, declared); no state,
 
 from __future__ import annotations
 
-from ..interface import MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
+from ..interface import MEASUREMENTS
 
 
 class SensorPassThroughSlave(CoSimulationSlave):
