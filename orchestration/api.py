@@ -10,17 +10,19 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .files.atomic import describe_os_error, write_atomic
 from .fmi.block import LoadedBlocks
 from .system.block_sets import blocks_that_ran, with_blocks
-from .system.defaults import (BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING, OUTPUT_INTERVAL,
-                              PROFILE_INTERVAL, STEP as DEFAULT_STEP, STEPPING, STOP_TIME)
+from .system.defaults import (BLOCK_SET, FMU_DIR as DEFAULT_FMU_DIR, OUTPUT_INTERVAL,
+                              STOP_TIME)
 # ensure_fmus, load_system, loaded_system: re-exported (api's names)
 from .system.loading import ensure_fmus, load_system, loaded_system  # noqa: F401
-from .master.simulation import (KEEP_IN_MEMORY, SimulationError, SimulationResult, default_step,
+from .master.options import OutputOptions, RunOptions, refuse_unknown, split_options
+from .master.simulation import (SimulationError, SimulationResult, default_step,
                                 default_stop_time, simulate)
 from .results.metrics import format_metrics, theta_desired, write_metrics
 from .files.lock import hold_folder
@@ -28,7 +30,7 @@ from .files.lock import hold_folder
 from .system.overrides import (parse_map, parse_replacements, parse_value, split_assignments)  # noqa: F401
 # replace_components: swap component FMUs, adapting the system to them (also for interop)
 from .system.replacement import rename_parameters, replace_components
-from .results.files import (FIGURE_FORMATS, METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
+from .results.files import (METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE,
                             run_folder)
 from .results.label import RunLabel, assignment_texts, comparison_title, run_label
 from .files.sandbox import DEFAULT_SIZE_LIMIT
@@ -53,20 +55,19 @@ class RunReport:
 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
-                    fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
-                    step: float | None = None, output_interval: float | None = OUTPUT_INTERVAL,
-                    profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
-                    set: dict | list | None = None, replace: dict | list | None = None,
-                    map: dict | list | None = None,
-                    record: list[str] | None = None, out_dir: Path | str | None = None,
-                    figures: bool = True, progress: bool = False,
-                    stepping: str = STEPPING, time_calls: bool = False, overwrite: bool = False,
-                    wait_for_lock: bool = False, envelope=None,
-                    allow_external_fmus: bool = False,
-                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                    figure_format: str = "png", blocks: str = BLOCKS,
-                    keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
+                    fmu_dir: Path | str = DEFAULT_FMU_DIR, set: dict | list | None = None,
+                    replace: dict | list | None = None, map: dict | list | None = None,
+                    allow_external_fmus: bool = False, ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
+                    options: RunOptions | None = None, output: OutputOptions | None = None,
+                    **keywords) -> RunReport:
     """Run a system and summarise it.
+
+    ``options``: the run's :class:`~orchestration.master.options.RunOptions` (times,
+    recording, algorithm, stepping, envelope, blocks, ...), ``output``: its
+    :class:`~orchestration.master.options.OutputOptions` (out_dir, figures, figure_format,
+    overwrite, wait_for_lock); or any of their fields as flat keywords (``ordering=``: the
+    former name of ``algorithm``), which build them - a field given both ways is a TypeError.
+    The arguments that say what the system is stay arguments:
 
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, a lone .fmu, or
                       a SystemDescription
@@ -77,8 +78,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     output_interval   signal recording interval [s] (a multiple of step; the default 10 ms is
                       every step for a system file whose step does not divide it)
     profile_interval  profile recording interval [s]
-    ordering          the master algorithm: "gauss-seidel" (default) or "jacobi"
-                      (``orchestration.master.algorithms``)
+    algorithm         the master algorithm, a name of the registry
+                      ``orchestration.master.algorithms.ALGORITHMS`` (default gauss-seidel;
+                      ``ordering=`` is accepted too)
     set               parameter overrides {"component.parameter": value}
     replace           component FMU replacements {"component": "path.fmu"}; connections into
                       inputs and bindings of parameters a replacement lacks are dropped (one
@@ -116,23 +118,13 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     result files only (a previous run's are removed first) and the user's other files. A run
     that leaves the envelope raises the subclass SimulationDiverged.
     """
-    _check_figure_format(figure_format)
+    options, output, unknown = split_options("simulate_system", keywords, options, output)
+    refuse_unknown("simulate_system", unknown)
     overrides = _overrides(set, parse_map(map))  # a malformed --set before the system is read
-    with prepare_system(system, fmu_dir=fmu_dir, stop_time=stop_time, replace=replace, map=map,
-                        allow_external_fmus=allow_external_fmus, ssp_size_limit=ssp_size_limit,
-                        blocks=blocks) as prepared:
-        return prepared._run(
-            overrides, set=set, stop_time=stop_time, step=step, output_interval=output_interval,
-            profile_interval=profile_interval, ordering=ordering, record=record, out_dir=out_dir,
-            figures=figures, progress=progress, stepping=stepping, time_calls=time_calls,
-            overwrite=overwrite, wait_for_lock=wait_for_lock, envelope=envelope,
-            figure_format=figure_format, keep_in_memory=keep_in_memory)
-
-
-def _check_figure_format(figure_format: str) -> None:
-    """ValueError for a figure format not in FIGURE_FORMATS (before the run, not after it)."""
-    if figure_format not in FIGURE_FORMATS:
-        raise ValueError(f"figure_format {figure_format!r}: expected one of {', '.join(FIGURE_FORMATS)}")
+    with prepare_system(system, fmu_dir=fmu_dir, stop_time=options.stop_time, replace=replace,
+                        map=map, allow_external_fmus=allow_external_fmus,
+                        ssp_size_limit=ssp_size_limit, blocks=options.blocks) as prepared:
+        return prepared._run(overrides, set, options, output)
 
 
 def _overrides(set: dict | list | None, renames: dict[str, dict[str, str]]) -> dict[str, dict]:
@@ -144,10 +136,10 @@ def prepare_system(system: str | Path | SystemDescription = "paper", *,
                    fmu_dir: Path | str = DEFAULT_FMU_DIR, stop_time: float | None = None,
                    replace: dict | list | None = None, map: dict | list | None = None,
                    allow_external_fmus: bool = False, ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                   blocks: str = BLOCKS) -> "PreparedSystem":
+                   blocks: str = BLOCK_SET) -> "PreparedSystem":
     """A system read and its blocks chosen once, for many runs in this process: its
     :meth:`PreparedSystem.simulate` takes the options of :func:`simulate_system` that a run can
-    vary (``set``, times, recording, ordering, envelope, output folder, ...) and gives the same
+    vary (``set``, the RunOptions but ``blocks``, the OutputOptions) and gives the same
     RunReport, while the FMUs stay loaded and the system's checks done from one run to the next
     (``orchestration.fmi.block``). Every run instantiates its blocks afresh: runs do not share state.
 
@@ -187,54 +179,43 @@ class PreparedSystem:
             self._stack.close()
             raise
 
-    def simulate(self, *, set: dict | list | None = None, stop_time: float | None = None,
-                 step: float | None = None, output_interval: float | None = OUTPUT_INTERVAL,
-                 profile_interval: float | None = PROFILE_INTERVAL, ordering: str = ORDERING,
-                 record: list[str] | None = None, out_dir: Path | str | None = None,
-                 figures: bool = True, progress: bool = False, stepping: str = STEPPING,
-                 time_calls: bool = False, overwrite: bool = False,
-                 wait_for_lock: bool = False, envelope=None,
-                 figure_format: str = "png",
-                 keep_in_memory: int | None = KEEP_IN_MEMORY) -> RunReport:
+    def simulate(self, *, set: dict | list | None = None, options: RunOptions | None = None,
+                 output: OutputOptions | None = None, **keywords) -> RunReport:
         """One run, as :func:`simulate_system` with the same options does it
-        (PreparedSystemClosed after :meth:`close`)."""
+        (PreparedSystemClosed after :meth:`close`; ValueError for ``blocks`` other than those
+        the system was prepared with)."""
         self._check_open()
-        _check_figure_format(figure_format)
-        return self._run(_overrides(set, self._renames), set=set, stop_time=stop_time,
-                         step=step, output_interval=output_interval,
-                         profile_interval=profile_interval, ordering=ordering, record=record,
-                         out_dir=out_dir, figures=figures, progress=progress, stepping=stepping,
-                         time_calls=time_calls, overwrite=overwrite,
-                         wait_for_lock=wait_for_lock, envelope=envelope,
-                         figure_format=figure_format, keep_in_memory=keep_in_memory)
+        options, output, unknown = split_options(
+            "simulate", keywords, options, output, base=RunOptions(blocks=self._blocks_choice))
+        refuse_unknown("simulate", unknown)
+        if options.blocks != self._blocks_choice:
+            raise ValueError(f"blocks = {options.blocks!r}: the system was prepared with "
+                             f"blocks {self._blocks_choice!r} (prepare_system(..., "
+                             f"blocks={options.blocks!r}) for those)")
+        return self._run(_overrides(set, self._renames), set, options, output)
 
-    def _run(self, overrides: dict[str, dict], *, set, stop_time, step, output_interval,
-             profile_interval, ordering, record, out_dir, figures, progress, stepping,
-             time_calls, overwrite, wait_for_lock, envelope, figure_format,
-             keep_in_memory=KEEP_IN_MEMORY) -> RunReport:
+    def _run(self, overrides: dict[str, dict], set, options: RunOptions,
+             output: OutputOptions) -> RunReport:
         self._check_open()
         loaded, renames = self._loaded, self._renames
         description = replace_components(loaded, self._replace, self._map, overrides)
-        step = default_step(loaded) if step is None else step  # the command line's wins
-        output_interval = output_interval_for(self._system, output_interval, step)
-        label = _label(self._system, loaded, set=set, replace=self._replace, map=self._map,
-                       stop_time=stop_time, step=step, ordering=ordering,
-                       blocks=self._blocks_choice, components=blocks_that_ran(description))
-        out = Path(out_dir) if out_dir is not None else None
-        with run_folder(out, overwrite=overwrite, wait=wait_for_lock,
+        step = default_step(loaded) if options.step is None else options.step  # the given wins
+        options = options.replaced(
+            step=step, output_interval=output_interval_for(self._system, options.output_interval,
+                                                           step))
+        label = _label(self._system, loaded, options, set=set, replace=self._replace,
+                       map=self._map, components=blocks_that_ran(description))
+        out = Path(output.out_dir) if output.out_dir is not None else None
+        with run_folder(out, overwrite=output.overwrite, wait=output.wait_for_lock,
                         task=f"run of {description.name}"):
             # theta_d of the metrics, under the system's names (a replacement's --map undone)
             named = _in_system_names({c.name: {**c.parameters, **overrides.get(c.name, {})}
                                       for c in description.components}, renames, loaded)
             result = _simulate_keeping_failure(
-                description, loaded, renames, label, out, stop_time=stop_time, step=step,
-                output_interval=output_interval, profile_interval=profile_interval,
-                ordering=ordering, record=record, parameters=overrides, progress=progress,
-                stepping=stepping, time_calls=time_calls, envelope=envelope,
-                loaded=self._blocks, theta_d=theta_desired(named),
-                keep_in_memory=keep_in_memory)
-            return _summarise(result, loaded, renames, label, out, figures, description,
-                              figure_format)
+                description, loaded, renames, label, out, options, parameters=overrides,
+                loaded=self._blocks, theta_d=theta_desired(named))
+            return _summarise(result, loaded, renames, label, out, output.figures, description,
+                              output.figure_format)
 
     def _check_open(self) -> None:
         if self._closed:  # its FMUs are unloaded, an .ssp's extraction removed: never reloaded
@@ -270,21 +251,21 @@ def output_interval_for(system, output_interval: float | None, step: float) -> f
 
 
 def _label(system: str | Path | SystemDescription, loaded: SystemDescription,
-           **options) -> RunLabel:
-    """The label of a run of ``system`` (``loaded``: as read) with these ``simulate_system``
-    options (``orchestration.results.label``)."""
-    return run_label(_system_name(system), default_step=default_step(loaded),
+           options: RunOptions, **overrides) -> RunLabel:
+    """The label of a run of ``system`` (``loaded``: as read) with these options (its step
+    the one that runs) and overrides (``orchestration.results.label``)."""
+    return run_label(_system_name(system), options, default_step=default_step(loaded),
                      system_stop_time=STOP_TIME if str(system) in BUILTIN else default_stop_time(loaded),
-                     **options)
+                     **overrides)
 
 
 def _simulate_keeping_failure(description: SystemDescription, as_read: SystemDescription,
                               renames: dict[str, dict[str, str]], label: RunLabel,
-                              out: Path | None, **options) -> SimulationResult:
+                              out: Path | None, options: RunOptions, **inputs) -> SimulationResult:
     """``simulate`` the system into ``out``; a failed run's partial result is written there
     (without figures) before its SimulationError goes on."""
     try:
-        return simulate(description, out_dir=out, **options)
+        return simulate(description, options, out_dir=out, **inputs)
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
             named = _in_system_names(error.result.parameters, renames, as_read)
@@ -397,21 +378,18 @@ COMPARED = {"proposed": "paper", "baseline": "baseline"}
 
 
 def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = DEFAULT_FMU_DIR,
-                    stop_time: float = STOP_TIME, step: float | None = None,
-                    output_interval: float | None = OUTPUT_INTERVAL,
-                    profile_interval: float | None = PROFILE_INTERVAL,
                     set: dict | list | None = None, set_proposed: dict | list | None = None,
-                    set_baseline: dict | list | None = None, progress: bool = False,
-                    overwrite: bool = False, wait_for_lock: bool = False,
-                    envelope=None, figure_format: str = "png",
-                    blocks: str = BLOCKS, replace: list | None = None,
+                    set_baseline: dict | list | None = None, replace: list | None = None,
                     replace_proposed: dict | list | None = None,
                     replace_baseline: dict | list | None = None, map: list | None = None,
                     map_proposed: dict | list | None = None,
-                    map_baseline: dict | list | None = None) -> dict[str, RunReport]:
+                    map_baseline: dict | list | None = None,
+                    options: RunOptions | None = None, output: OutputOptions | None = None,
+                    **keywords) -> dict[str, RunReport]:
     """The proposed (paper) and baseline loops under the same conditions; with ``out_dir``,
     each run's files in a subfolder plus comparison.<figure_format> (png, pdf, svg) and
-    comparison.json; ``step``, ``output_interval`` and ``profile_interval`` as in
+    comparison.json; ``options`` (RunOptions: default stop time 10 s) and ``output``
+    (OutputOptions but ``out_dir``) or their fields as flat keywords, as in
     :func:`simulate_system`, for both sides. ``set`` applies
     to both sides and must name parameters both have (else ValueError); ``set_proposed`` and
     ``set_baseline`` to one side, after ``set``. ``out_dir`` and the subfolders are held as in
@@ -431,6 +409,13 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
 
     from .system.overrides import split_sides
 
+    options, output, unknown = split_options("compare_systems", keywords, options, output,
+                                             base=RunOptions(stop_time=STOP_TIME))
+    refuse_unknown("compare_systems", unknown)
+    if output.out_dir is not None:
+        raise ValueError(f"output.out_dir = {output.out_dir!r}: compare_systems takes its "
+                         "folder as out_dir (each side's files go into a subfolder)")
+    stop_time, blocks = options.stop_time or STOP_TIME, options.blocks
     common = assignment_texts(set)
     _refuse_one_sided(common, fmu_dir, stop_time)
     per_side = {"proposed": assignment_texts(set_proposed),
@@ -443,19 +428,14 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
         _check_side(label, name, fmu_dir, stop_time, blocks, replaced[label], mapped[label],
                     common + per_side[label])
     reports = {}
-    with (hold_folder(out_dir, "comparison", wait_for_lock) if out_dir is not None
+    with (hold_folder(out_dir, "comparison", output.wait_for_lock) if out_dir is not None
           else contextlib.nullcontext()):
         for label, name in COMPARED.items():
             sub = Path(out_dir) / label if out_dir is not None else None
-            reports[label] = simulate_system(name, fmu_dir=fmu_dir, stop_time=stop_time,
-                                             step=step, output_interval=output_interval,
-                                             profile_interval=profile_interval,
-                                             set=common + per_side[label],
-                                             out_dir=sub, progress=progress,
-                                             overwrite=overwrite, wait_for_lock=wait_for_lock,
-                                             envelope=envelope, figure_format=figure_format,
-                                             blocks=blocks, replace=replaced[label] or None,
-                                             map=mapped[label] or None)
+            reports[label] = simulate_system(name, fmu_dir=fmu_dir, set=common + per_side[label],
+                                             replace=replaced[label] or None,
+                                             map=mapped[label] or None, options=options,
+                                             output=dataclasses.replace(output, out_dir=sub))
         if out_dir is not None:
             from .figures import comparison_figure
             from .figures.runs import in_documented_units
@@ -464,7 +444,7 @@ def compare_systems(out_dir: Path | str | None = None, *, fmu_dir: Path | str = 
             with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after the figure
                 comparison_figure({label: in_documented_units(r.result.signals, r.result.units)
                                    for label, r in reports.items()},
-                                  out / f"comparison.{figure_format}",
+                                  out / f"comparison.{output.figure_format}",
                                   theta_d=theta_desired(reports["proposed"].result.parameters),
                                   title=comparison_title({k: r.label for k, r in reports.items()}))
             # each side as in its metrics.json: the metrics and what ran
@@ -528,4 +508,4 @@ def _refuse_one_sided(common: list[str], fmu_dir, stop_time: float) -> None:
                 f"(API: set_{having[0]}=)")
 
 
-__all__ = ["PreparedSystem", "PreparedSystemClosed", "RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]
+__all__ = ["OutputOptions", "PreparedSystem", "PreparedSystemClosed", "RunOptions", "RunReport", "simulate_system", "compare_systems", "ensure_fmus", "format_metrics"]

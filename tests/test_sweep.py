@@ -161,8 +161,7 @@ def test_a_task_is_frozen_and_pickles(fmu_dir, tmp_path):
         task.stop_time = 1.0
     assert {f.name for f in dataclasses.fields(task)} == {
         "point_id", "index", "system", "reference", "values", "fixed", "fmu_dir", "replace",
-        "map", "envelope", "reading", "stop_time", "step", "output_interval", "ordering",
-        "blocks"}
+        "map", "reading", "options"}
 
 
 @pytest.mark.parametrize("text, message", [

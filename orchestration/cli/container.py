@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..system.defaults import BLOCK_SETS, BLOCKS, FMU_DIR, STEP
+from ..system.defaults import BLOCK_SET, BLOCK_SETS, FMU_DIR, STEP
 
 HELP = "build a system (the closed loop) as one FMI 2.0 co-simulation FMU for other tools"
 DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simulation FMU "
@@ -34,7 +34,7 @@ def add_arguments(parser) -> None:
                         help="put another FMU in for a block (repeatable), as for run")
     parser.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                         help="names of a replaced block, as for run")
-    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
+    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCK_SET,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")

@@ -8,11 +8,11 @@ import math
 import sys
 from pathlib import Path
 
-from ..system.defaults import (BLOCK_SETS, BLOCKS, FMU_DIR as DEFAULT_FMU_DIR, ORDERING,
-                               OUTPUT_INTERVAL, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS,
-                               STOP_TIME)
+from ..system.defaults import (FMU_DIR as DEFAULT_FMU_DIR, OUTPUT_INTERVAL, PROFILE_INTERVAL,
+                               STEP, STOP_TIME)
 from ..system.fmu_dir import FMU_DIR_HELP
 from ..files.sandbox import (add_sandbox_options)  # noqa: F401  (re-exported: cli.add_sandbox_options)
+from .run_options import add_run_arguments, output_options, run_options
 
 
 def _cmd_build(args) -> int:
@@ -180,17 +180,10 @@ def _cmd_run(args) -> int:
     out = args.out or Path("results") / Path(str(args.system)).stem
     try:
         report = simulate_system(
-            args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
-            output_interval=(OUTPUT_INTERVAL if args.output_interval is None
-                             else args.output_interval),
-            profile_interval=(PROFILE_INTERVAL if args.profile_interval is None
-                              else args.profile_interval),
-            ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
-            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
-            overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-            envelope=args.envelope or None, allow_external_fmus=args.allow_external_fmus,
-            ssp_size_limit=size_limit_bytes(args.ssp_size_limit), figure_format=args.figure_format,
-            blocks=args.blocks)
+            args.system, fmu_dir=args.fmu_dir, set=args.set, replace=args.replace, map=args.map,
+            allow_external_fmus=args.allow_external_fmus,
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit),
+            options=run_options(args), output=output_options(args, out))
     except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -239,17 +232,11 @@ def _cmd_compare(args) -> int:
 
     out = args.out or Path("results") / "compare"
     try:
-        reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step,
-                                  output_interval=getattr(args, "output_interval", None)
-                                  or OUTPUT_INTERVAL,
-                                  profile_interval=getattr(args, "profile_interval", None)
-                                  or PROFILE_INTERVAL,
+        reports = compare_systems(out, fmu_dir=args.fmu_dir,
                                   set=args.set, set_proposed=args.set_proposed,
-                                  set_baseline=args.set_baseline, progress=not args.quiet,
-                                  overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-                                  envelope=args.envelope or None,
-                                  figure_format=args.figure_format, blocks=args.blocks,
+                                  set_baseline=args.set_baseline,
+                                  options=run_options(args),
+                                  output=output_options(args, None),
                                   replace=args.replace, replace_proposed=args.replace_proposed,
                                   replace_baseline=args.replace_baseline, map=args.map,
                                   map_proposed=args.map_proposed, map_baseline=args.map_baseline)
@@ -271,12 +258,7 @@ def _add_run_options(parser, with_system=True):
         parser.add_argument("system", nargs="?", default="paper",
                             help="built-in system (paper, baseline, free), an .ssd/.ssp file or "
                                  "a lone .fmu (default: paper)")
-    parser.add_argument("--stop-time", type=float, default=None,
-                        help=f"end time [s] (default: the system file's default experiment, "
-                             f"else {STOP_TIME:g} s after its start)")
-    parser.add_argument("--step", type=float, default=None,
-                        help=f"communication step [s] (default: the system file's default "
-                             f"experiment, else {STEP:g}, see the README's step study)")
+    add_run_arguments(parser, "stop_time", "step")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
@@ -284,18 +266,7 @@ def _add_run_options(parser, with_system=True):
     parser.add_argument("--quiet", action="store_true",
                         help="nothing but errors, warnings and the output folder (no progress, "
                              "metrics or notes)")
-    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
-                        help="python (default): the FMUs the system names; native: each "
-                             "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
-                             "--native), before any --replace (README 'Native edition')")
-    parser.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
-                        help="when a run counts as diverged: COMPONENT.VARIABLE (fnmatch "
-                             "pattern) within |value - centre| <= LIMIT instead of its default "
-                             "bound (inf or off: none), repeatable; --envelope off: no check "
-                             "(README 'When a run diverges')")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace files of a run's names in the output folder that no run of "
-                             "this project wrote (by default the run refuses them)")
+    add_run_arguments(parser, "blocks", "envelope", "overwrite")
     from ..files.lock import add_wait_option
     from ..results.files import add_figure_format_option
 
@@ -412,18 +383,7 @@ def _add_run_parser(sub) -> None:
     """``run``: one system through the FMUs."""
     run = sub.add_parser("run", help="run a system through the FMUs; write results, figures, metrics")
     _add_run_options(run)
-    run.add_argument("--output-interval", type=float, default=None,
-                     help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g}; for a "
-                          "system file whose step does not divide it, every step)")
-    run.add_argument("--profile-interval", type=float, default=None,
-                     help=f"interval of the gamma/alpha profile recording [s] (default "
-                          f"{PROFILE_INTERVAL:g}; only systems with the arm have profiles)")
-    from ..master import algorithms as algorithm
-
-    run.add_argument("--ordering", choices=algorithm.names(), default=ORDERING,
-                     help="the master algorithm (README 'Master algorithms'): " + "; ".join(
-                         f"{name}: {cls.description}" + (" (default)" if name == ORDERING else "")
-                         for name, cls in algorithm.ALGORITHMS.items()))
+    add_run_arguments(run, "output_interval", "profile_interval", "algorithm")
     run.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
                      help="swap a block for another FMU (repeatable); connections into inputs "
                           "and bindings of parameters it does not have are dropped (a warning "
@@ -431,11 +391,9 @@ def _add_run_parser(sub) -> None:
     run.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                      help="the system's connector or parameter NAME of a replaced COMPONENT is "
                           "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
-    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_run_arguments(run, "figures")
     add_sandbox_options(run)
-    run.add_argument("--stepping", choices=STEPPINGS, default=STEPPING,
-                     help="the master's step loop: compiled C (built with gcc on first use), "
-                          "Python, or auto (compiled where it builds); same results")
+    add_run_arguments(run)  # the others: --stepping, and any new one at the end
     run.set_defaults(func=_cmd_run)
 
 

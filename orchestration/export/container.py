@@ -41,7 +41,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from ..system.defaults import BLOCKS, FMU_DIR, STEP, STOP_TIME
+from ..system.defaults import BLOCK_SET, FMU_DIR, STEP, STOP_TIME
 from ..files.lock import file_in_the_way
 from ..results.label import value_literal  # the builder reads start values as --set has them
 from ..files.sandbox import DEFAULT_SIZE_LIMIT
@@ -92,7 +92,7 @@ class ContainerReport:
 
 def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU_DIR,
                    step: float = STEP, stop_time: float | None = None, set=None, replace=None,
-                   map=None, blocks: str = BLOCKS, allow_external_fmus: bool = False,
+                   map=None, blocks: str = BLOCK_SET, allow_external_fmus: bool = False,
                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT) -> ContainerReport:
     """Build ``system`` (a built-in name, an .ssd/.ssp path or a SystemDescription) as one FMU
     at ``out`` (default ``build/container/<system>.fmu``), with ``set``, ``replace`` and

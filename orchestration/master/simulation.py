@@ -3,7 +3,7 @@
 The master knows the blocks only through their model descriptions and the system description.
 At every communication point t_k = t_0 + k*H it exchanges the connected values, records, then
 calls ``fmi2DoStep`` on every block. The order of the exchange is the master algorithm's
-(``orchestration.master.algorithms``, chosen by ``ordering``):
+(``orchestration.master.algorithms``, chosen by the option ``algorithm``; two of them):
 
 * ``gauss-seidel`` (default): in the dependency order read from the model descriptions, so
   direct-feedthrough blocks (controller, actuator) see the current values: measurements ->
@@ -48,13 +48,14 @@ from ..system.arm import system_has_arm
 from ..fmi.block import Block, LoadedBlocks
 from ..system.checks import (binding_problem, checked_model_descriptions, component_description,
                              unfed_inputs)
-from ..system.defaults import ORDERING, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS, STOP_TIME
+from ..system.defaults import PROFILE_INTERVAL, STEP, STOP_TIME
 from ..system.fmi3_description import element_connections, is_fmi3
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
 from ..results.metrics import Observation, documented_units, observed_signals, theta_desired
 from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from ..system.description import SystemDescription, SystemDescriptionError
 from .interrupts import DeferredInterrupt, check_step_count
+from .options import KEEP_IN_MEMORY, RunOptions, refuse_unknown, split_options
 from ..system.suggest import listing, suggestion
 from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallFailure,
                        StepFailure, SteppingUnavailable, executor, value_kind)
@@ -67,10 +68,9 @@ _DISCARD = 2
 PROFILE_MIN_ELEMENTS = 4
 #: most steps run between two looks at Ctrl-C and the progress bar
 _MAX_STRETCH = 100
-#: bytes of recorded rows a result keeps in memory by default, per table (simulate's
-#: ``keep_in_memory``): 4 MiB, every row of 10 s of the paper's 34 signals at every 1 ms
-#: step (2.8 MB), so a run of any length needs ~10 MB for its rows
-KEEP_IN_MEMORY = 4 * 2 ** 20
+#: the options of a run of :func:`simulate` given as flat keywords: the RunOptions defaults,
+#: but the master records every step and about every PROFILE_INTERVAL unless told otherwise
+MASTER_OPTIONS = RunOptions(output_interval=None, profile_interval=None)
 
 
 class SimulationError(RuntimeError):
@@ -222,27 +222,23 @@ def default_stop_time(system: SystemDescription) -> float:
     return system.start_time + STOP_TIME if system.stop_time is None else system.stop_time
 
 
-def run_settings(system: SystemDescription, stop_time: float | None, step: float | None,
-                 output_interval: float | None, profile_interval: float | None, ordering: str,
-                 initial_exchange: str | None, stepping: str,
+def run_settings(system: SystemDescription, options: RunOptions, initial_exchange: str | None,
                  profiles: bool = True) -> RunSettings:
-    """The settings of :func:`simulate` checked, the intervals as step counts; ValueError
-    naming the first setting that is out of range, its value and what is allowed.
-    ``profiles``: whether the run records profiles (else ``profile_interval`` is not used)."""
+    """The settings of :func:`simulate` (``options`` checked as they were made) on the
+    system's time grid, the intervals as step counts; ValueError naming the first setting that
+    is out of range, its value and what is allowed. ``profiles``: whether the run records
+    profiles (else ``profile_interval`` is not used)."""
     if initial_exchange not in (None, "none", *algorithm.names()):
         raise ValueError(f"initial_exchange = {initial_exchange!r}; allowed: None, 'none', "
                          f"{', '.join(repr(o) for o in algorithm.names())}")
-    if stepping not in STEPPINGS:
-        raise ValueError(f"stepping = {stepping!r}; allowed: {', '.join(STEPPINGS)}")
-    algorithm.named(ordering)  # ValueError naming the choices
     start_time = system.start_time
-    stop_time = default_stop_time(system) if stop_time is None else stop_time
-    step = default_step(system) if step is None else step
+    stop_time = default_stop_time(system) if options.stop_time is None else options.stop_time
+    step = default_step(system) if options.step is None else options.step
     n_steps, output_every, profile_every = step_counts(start_time, stop_time, step,
-                                                       output_interval, profile_interval,
-                                                       profiles)
+                                                       options.output_interval,
+                                                       options.profile_interval, profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
-                       ordering, initial_exchange, stepping)
+                       options.algorithm, initial_exchange, options.stepping)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
@@ -705,15 +701,16 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         terminated=run.terminated, arm=run.arm)
 
 
-def simulate(system: SystemDescription, stop_time: float | None = None, step: float | None = None,
-             output_interval: float | None = None, profile_interval: float | None = None,
-             ordering: str = ORDERING, record: list[str] | None = None,
+def simulate(system: SystemDescription, options: RunOptions | None = None, *,
              parameters: dict[str, dict] | None = None, out_dir: Path | str | None = None,
-             progress: bool = False, initial_exchange: str | None = None,
-             stepping: str = STEPPING, time_calls: bool = False,
-             envelope=None, loaded: LoadedBlocks | None = None, theta_d: float | None = None,
-             keep_in_memory: int | None = KEEP_IN_MEMORY) -> SimulationResult:
+             initial_exchange: str | None = None, loaded: LoadedBlocks | None = None,
+             theta_d: float | None = None, **run_options) -> SimulationResult:
     """Run ``system`` from its start time to ``stop_time`` with communication step ``step``.
+
+    ``options``: the run's :class:`~orchestration.master.options.RunOptions`; or its fields
+    as flat keywords (``ordering=``: ``algorithm``), over :data:`MASTER_OPTIONS` (every step
+    recorded by default), not both for one field (TypeError). ``blocks`` is not the master's:
+    the system names the FMUs that run (``orchestration.system.block_sets``).
 
     stop_time         end of the run [s] (default: the system's, ``default_stop_time``)
     step              fixed communication step H [s] (default: the system's, ``default_step``)
@@ -721,13 +718,13 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
     profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H);
                       only a system with the arm has profiles (``orchestration.system.arm``): for any
                       other it is not used
-    ordering          the master algorithm (``orchestration.master.algorithms.ALGORITHMS``):
-                      "gauss-seidel" (default) or "jacobi"
+    algorithm         the master algorithm, a name of the registry
+                      ``orchestration.master.algorithms.ALGORITHMS`` (default gauss-seidel)
     record            fnmatch patterns of "component.variable" outputs to record (default: all)
     parameters        component -> {variable: value}, applied after the system's own bindings
     out_dir           folder where signals.csv / profiles.csv are written as the run goes
     progress          show a progress bar (it appears only for runs longer than a second)
-    initial_exchange  the exchange at the start time only: None (default) as ``ordering``;
+    initial_exchange  the exchange at the start time only: None (default) as ``algorithm``;
                       "gauss-seidel": in dependency order, so every input starts consistent
                       (what libcosim and ecos reach by iterating their exchange while
                       initializing); "none": no exchange, every input keeps its start value for
@@ -753,23 +750,25 @@ def simulate(system: SystemDescription, stop_time: float | None = None, step: fl
                       row and the last (``result.signals_every``, a RuntimeWarning says so);
                       the files in ``out_dir`` and the metrics have every row
     """
+    options, _, unknown = split_options("simulate", run_options, options, base=MASTER_OPTIONS,
+                                        takes_output=False)
+    refuse_unknown("simulate", unknown)
+    record, progress, time_calls = options.record, options.progress, options.time_calls
     with contextlib.ExitStack() as stack:
         if loaded is None:
             loaded = stack.enter_context(LoadedBlocks())  # for this run only
         stack.enter_context(loaded.one_run())
-        settings = run_settings(system, stop_time, step, output_interval, profile_interval,
-                                ordering, initial_exchange, stepping, profiles=False)
+        settings = run_settings(system, options, initial_exchange, profiles=False)
         effective, applied = effective_system(system, settings.stop_time, parameters)
-        setup = checked_setup(effective, applied, settings, envelope)
+        setup = checked_setup(effective, applied, settings, options.envelope)
         if setup.arm and records_profiles(setup.descriptions, record, PROFILE_MIN_ELEMENTS):
-            settings = run_settings(system, stop_time, step, output_interval, profile_interval,
-                                    ordering, initial_exchange, stepping)  # and its profiles
+            settings = run_settings(system, options, initial_exchange)  # and its profiles
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
         run.arm = setup.arm
         interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,
-                               loaded, keep_in_memory, setup.arm)
+                               loaded, options.keep_in_memory, setup.arm)
             latency.warn_late_blocks(run.blocks, effective.connections)  # a lag: warned once
             run.observation = observation_of(
                 run, effective, setup.descriptions,

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..system.defaults import BLOCKS as DEFAULT_BLOCKS, ORDERING as DEFAULT_ORDERING
+from ..system.defaults import ALGORITHM as DEFAULT_ALGORITHM, BLOCK_SET as DEFAULT_BLOCK_SET
 from ..system.overrides import parse_value
 
 
@@ -83,22 +83,34 @@ class RunLabel:
         return f"{self.text}: {description}" if description else self.text
 
 
-def run_label(system: str, *, set=None, replace=None, map=None, stop_time: float | None = None,
-              system_stop_time: float | None = None, step: float, default_step: float,
-              ordering: str = DEFAULT_ORDERING, blocks: str = DEFAULT_BLOCKS,
-              components: dict | None = None) -> RunLabel:
+def run_label(system: str, run_options=None, *, set=None, replace=None, map=None,
+              stop_time: float | None = None, system_stop_time: float | None = None,
+              step: float | None = None, default_step: float,
+              algorithm: str = DEFAULT_ALGORITHM, blocks: str = DEFAULT_BLOCK_SET,
+              components: dict | None = None, ordering: str | None = None) -> RunLabel:
     """The label of a run of ``system`` (its name as given) with these arguments of
-    ``simulate_system``; ``system_stop_time``: the system's own stop time [s]; ``components``:
-    component -> model identifier of what ran."""
-    options = [("--blocks", blocks)] if blocks != DEFAULT_BLOCKS else []
+    ``simulate_system``: ``run_options`` (the run's ``orchestration.master.options.RunOptions``,
+    its step the one that ran) gives stop_time, step, algorithm and blocks, else the keywords
+    do (``ordering``: ``algorithm``'s former name); ``system_stop_time``: the system's own stop
+    time [s]; ``components``: component -> model identifier of what ran. The label keeps the
+    option's command-line name ``--ordering`` and the setting ``ordering`` (what readers of
+    metrics.json find)."""
+    if run_options is not None:
+        stop_time, step = run_options.stop_time, run_options.step
+        algorithm, blocks = run_options.algorithm, run_options.blocks
+    elif ordering is not None:
+        algorithm = ordering
+    if step is None:
+        raise TypeError("run_label() needs the step that ran (step= or run_options.step)")
+    options = [("--blocks", blocks)] if blocks != DEFAULT_BLOCK_SET else []
     if stop_time is not None and stop_time != system_stop_time:
         options.append(("--stop-time", float(stop_time)))
     if step != default_step:
         options.append(("--step", float(step)))
-    if ordering != DEFAULT_ORDERING:
-        options.append(("--ordering", ordering))
+    if algorithm != DEFAULT_ALGORITHM:
+        options.append(("--ordering", algorithm))
     settings = {"stop_time_s": system_stop_time if stop_time is None else float(stop_time),
-                "step_s": float(step), "ordering": ordering, "blocks": blocks}
+                "step_s": float(step), "ordering": algorithm, "blocks": blocks}
     return RunLabel(str(system), tuple(assignment_texts(set)), tuple(assignment_texts(replace)),
                     tuple(assignment_texts(map)), settings, tuple(options), dict(components or {}))
 

@@ -7,7 +7,7 @@ import hashlib
 import itertools
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +15,13 @@ import numpy as np
 from ..system import defaults
 from ..system.builtin import BUILTIN, unknown_system
 from .errors import SweepSpecError
-from .spec import SweepSpec, output_interval_of, run_times
+from ..master.options import RunOptions
+from .spec import RUN_KEYS, SweepSpec, output_interval_of, run_times
 
 DEFAULT_FMU_DIR = defaults.FMU_DIR
-DEFAULT_BLOCKS = defaults.BLOCKS
+#: the run options a point's id has always named in its own way (:func:`point_id`); any other
+#: SPEC run option is in the id where it is not the default
+_NAMED_IN_THE_ID = ("stop_time", "step", "output_interval", "algorithm", "envelope", "blocks")
 
 
 def _unit_sample(method: str, size: int, dimension: int, seed: int) -> np.ndarray:
@@ -60,15 +63,20 @@ def point_id(system_key: str, spec: SweepSpec, values: dict) -> str:
     """A stable id of one run: the system, the base settings, the fixed overrides and the point."""
     stop_time, step = run_times(spec, system_key)  # a file's key is its content's digest
     identity = {"system": system_key, "stop_time": stop_time, "step": step,
-                "output_interval": output_interval_of(spec, system_key), "ordering": spec.ordering,
+                "output_interval": output_interval_of(spec, system_key),
+                "ordering": spec.options.algorithm,  # the id's name: the ids stay as they were
                 "set": spec.fixed, "point": values}
     if spec.replace or spec.map:  # only then: the ids of sweeps without them stay as they were
         identity["replace"] = {name: _file_digest(path) for name, path in spec.replace.items()}
         identity["map"] = spec.map
     if spec.envelope is not None:  # likewise: a row's status depends on the envelope
         identity["envelope"] = spec.envelope
-    if spec.blocks != DEFAULT_BLOCKS:  # likewise: the C plant agrees to round-off, not bit for bit
+    if spec.blocks != defaults.BLOCK_SET:  # likewise: the C plant agrees to round-off only
         identity["blocks"] = spec.blocks
+    default = RunOptions()
+    for key in RUN_KEYS:
+        if key not in _NAMED_IN_THE_ID and getattr(spec.options, key) != getattr(default, key):
+            identity[key] = getattr(spec.options, key)
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -98,13 +106,14 @@ class Task:
     fmu_dir: str                     # the project's FMUs (absolute path)
     replace: dict                    # [replace]: component -> absolute FMU path
     map: dict                        # [map]: "component.name" -> the replacement's name
-    envelope: dict | str | None      # [envelope] (None: the default bounds)
     reading: dict                    # allow_external_fmus, ssp_size_limit [bytes]
-    stop_time: float | None          # [s] (None: the system file's own)
-    step: float | None               # communication step [s] (None: the system file's own)
-    output_interval: float | None    # signal recording interval [s]
-    ordering: str                    # "gauss-seidel" or "jacobi"
-    blocks: str = DEFAULT_BLOCKS     # "python" or "native" (orchestration.system.block_sets)
+    #: the run's options: the SPEC's, with this system's stop time, step and output interval
+    #: (stop_time, step None: the system file's own)
+    options: RunOptions
+
+    stop_time = property(lambda self: self.options.stop_time)  # [s]
+    step = property(lambda self: self.options.step)  # [s]
+    output_interval = property(lambda self: self.options.output_interval)  # [s]
 
 def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[Task]:
     """Every run of the sweep (each point for each system), a :class:`Task` each; duplicate
@@ -121,9 +130,9 @@ def make_tasks(spec: SweepSpec, fmu_dir: Path | str = DEFAULT_FMU_DIR) -> list[T
             tasks.append(Task(
                 point_id=pid, index=index, system=label, reference=reference, values=values,
                 fixed=dict(spec.fixed), fmu_dir=fmu_dir, replace=dict(spec.replace),
-                map=dict(spec.map), envelope=spec.envelope, reading=dict(spec.reading),
-                **dict(zip(("stop_time", "step"), run_times(spec, label))),
-                output_interval=output_interval_of(spec, label),
-                ordering=spec.ordering, blocks=spec.blocks))
+                map=dict(spec.map), reading=dict(spec.reading),
+                options=spec.options.replaced(
+                    **dict(zip(("stop_time", "step"), run_times(spec, label))),
+                    output_interval=output_interval_of(spec, label))))
     return tasks
 

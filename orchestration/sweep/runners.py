@@ -13,6 +13,7 @@ from collections import deque
 import numpy as np
 
 from ..master.interrupts import exit_with_parent
+from ..master.options import OutputOptions
 from ..system.builtin import BUILTIN
 from .errors import SweepRunnerError
 from .points import Task
@@ -56,10 +57,9 @@ def run_point(task: Task) -> dict:
         warnings.simplefilter("ignore", ReplacementWarning)  # shown once, by run_sweep
         try:
             report = _prepared(task).simulate(
-                stop_time=task.stop_time, step=task.step, output_interval=task.output_interval,
-                profile_interval=PROFILE_INTERVAL, ordering=task.ordering,
-                set={**task.fixed, **task.values}, envelope=task.envelope, figures=False,
-                out_dir=None, progress=False)
+                set={**task.fixed, **task.values},
+                options=task.options.replaced(profile_interval=PROFILE_INTERVAL),
+                output=OutputOptions(out_dir=None, figures=False))
         except SimulationInterrupted as error:
             return {**_row_start(task), "status": "interrupted", "error": str(error)}
         except SimulationDiverged as error:
@@ -79,7 +79,7 @@ def _prepared(task: Task):
     from ..api import prepare_system
     from ..system.builtin import builtin_system
 
-    key = (task.reference, task.fmu_dir, task.stop_time, task.blocks, repr(task.replace),
+    key = (task.reference, task.fmu_dir, task.stop_time, task.options.blocks, repr(task.replace),
            repr(task.map), repr(sorted(task.reading.items())))
     prepared = _PREPARED.pop(key, None)
     if prepared is None:
@@ -88,7 +88,7 @@ def _prepared(task: Task):
         system = (builtin_system(task.reference, task.fmu_dir, task.stop_time)
                   if task.reference in BUILTIN else task.reference)
         prepared = prepare_system(system, fmu_dir=task.fmu_dir, stop_time=task.stop_time,
-                                  replace=task.replace, map=task.map, blocks=task.blocks,
+                                  replace=task.replace, map=task.map, blocks=task.options.blocks,
                                   **task.reading)
     _PREPARED[key] = prepared  # the most recently used last
     while len(_PREPARED) > _PREPARED_KEPT:

@@ -4,20 +4,24 @@ the systems' model descriptions: :mod:`orchestration.sweep.checks`."""
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..master import algorithms as algorithm
+from ..master.options import ALIASES, RunOptions
 from ..system import defaults
 from .errors import SweepSpecError
 from .parameters import _RANGE_KEYS, Parameter, _check_name, _parameter, _scalar
 
 DEFAULT_METRIC = "max_abs_error_last_half_rad"
 METHODS = ("grid", "random", "latin-hypercube")
-_TOP_KEYS = {"name", "system", "systems", "stop_time", "step", "output_interval", "ordering",
-             "method", "size", "seed", "set", "parameters", "figure", "sweep", "description",
-             "replace", "map", "envelope", "allow_external_fmus", "ssp_size_limit", "blocks"}
+#: the SPEC's keys that are run options: the RunOptions fields marked for the sweep
+RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunOptions) if f.metadata["sweep"])
+_TOP_KEYS = {"name", "system", "systems", "method", "size", "seed", "set", "parameters",
+             "figure", "sweep", "description", "replace", "map", "allow_external_fmus",
+             "ssp_size_limit", *RUN_KEYS, *(old for old, new in ALIASES.items() if new in RUN_KEYS)}
 
 
 @dataclass
@@ -30,16 +34,12 @@ class SweepSpec:
     method: str = "grid"
     size: int | None = None
     seed: int | None = None
-    stop_time: float | None = None                # None: the system's (run_times)
-    step: float | None = None                     # None: the system's (run_times)
-    output_interval: float | None = defaults.OUTPUT_INTERVAL
+    #: the runs' options (RUN_KEYS): stop_time and step None: the system's (run_times)
+    options: RunOptions = field(default_factory=RunOptions)
     output_interval_given: bool = True            # False: the default, fitted to the step
-    ordering: str = defaults.ORDERING
-    blocks: str = defaults.BLOCKS                 # "python" or "native" (orchestration.system.block_sets)
     fixed: dict = field(default_factory=dict)
     replace: dict = field(default_factory=dict)   # component -> absolute FMU path
     map: dict = field(default_factory=dict)       # "component.name" -> the replacement's name
-    envelope: dict | str | None = None            # orchestration.master.envelope setting (None: defaults)
     reading: dict = field(default_factory=dict)   # allow_external_fmus, ssp_size_limit [bytes]
     metrics: list[str] = field(default_factory=lambda: [DEFAULT_METRIC])
     metrics_given: bool = True                    # False: the default, figure_metrics
@@ -52,6 +52,15 @@ class SweepSpec:
     @property
     def parameter_names(self) -> list[str]:
         return [p.name for p in self.parameters]
+
+    # the run options as the SPEC names them (read-only: they are ``options``'s)
+    stop_time = property(lambda self: self.options.stop_time)
+    step = property(lambda self: self.options.step)
+    output_interval = property(lambda self: self.options.output_interval)
+    algorithm = property(lambda self: self.options.algorithm)
+    ordering = algorithm  # the SPEC key's former name
+    blocks = property(lambda self: self.options.blocks)
+    envelope = property(lambda self: self.options.envelope)
 
 
 def _flatten(table: dict, section: str) -> dict:
@@ -94,16 +103,11 @@ def parse_spec(source: str | Path | dict, base_dir: Path | str | None = None) ->
     replace, renames = _replacements(data, base)
     size, seed = _sample_size(data, method, parameters)
     metrics, figure = _figure(data, parameters)
-    ordering = _ordering(data)
     return SweepSpec(
         name=str(data.get("name", name)), systems=systems, parameters=parameters, method=method,
-        size=size, seed=seed, stop_time=_positive(data, "stop_time", None, allow_none=True),
-        step=_positive(data, "step", None, allow_none=True),
-        output_interval=_positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
-                                  allow_none=True),
+        size=size, seed=seed, options=_run_options(data),
         output_interval_given="output_interval" in data,
-        ordering=ordering, blocks=_blocks(data),
-        fixed=fixed, replace=replace, map=renames, envelope=_envelope(data),
+        fixed=fixed, replace=replace, map=renames,
         reading=_reading(data),
         metrics=metrics, metrics_given="metric" in figure, figure_x=figure.get("x"),
         figure_y=figure.get("y"), description=str(data.get("description", "")), base_dir=base.resolve(), text=text)
@@ -223,18 +227,36 @@ def _figure(data: dict, parameters: list[Parameter]) -> tuple[list[str], dict]:
     return metrics, figure
 
 
-def _ordering(data: dict) -> str:
-    """The master algorithm (``orchestration.master.algorithms``; default: defaults.ORDERING)."""
-    ordering = data.get("ordering", defaults.ORDERING)
-    if ordering not in algorithm.names():
-        raise SweepSpecError(f"SPEC: ordering must be {' or '.join(map(repr, algorithm.names()))}, "
-                             f"got {ordering!r}")
-    return ordering
+def _run_options(data: dict) -> RunOptions:
+    """The SPEC's run options (:data:`RUN_KEYS`): each key read by its reader of
+    :data:`_READERS` (the SPEC's own message), any other as the TOML gives it; all checked by
+    RunOptions (SweepSpecError with its message). Absent: RunOptions' default, but stop_time
+    and step None (the system's: :func:`run_times`)."""
+    values = {key: _READERS[key](data) if key in _READERS else data[key]
+              for key in RUN_KEYS if key in _READERS or key in data}
+    try:
+        return RunOptions(**values)
+    except ValueError as error:
+        raise SweepSpecError(f"SPEC: {error}") from None
+
+
+def _algorithm(data: dict) -> str:
+    """The master algorithm, ``algorithm`` (or its former name ``ordering``), a name of
+    ``orchestration.master.algorithms.ALGORITHMS`` (default: defaults.ALGORITHM)."""
+    given = [key for key in ("algorithm", "ordering") if key in data]
+    if len(given) > 1:
+        raise SweepSpecError("SPEC: give 'algorithm' or its former name 'ordering', not both")
+    key = given[0] if given else "algorithm"
+    value = data.get(key, defaults.ALGORITHM)
+    if value not in algorithm.names():
+        raise SweepSpecError(f"SPEC: {key} must be {' or '.join(map(repr, algorithm.names()))}, "
+                             f"got {value!r}")
+    return value
 
 
 def _blocks(data: dict) -> str:
-    """The block set (``orchestration.system.block_sets``; default: defaults.BLOCKS)."""
-    blocks = data.get("blocks", defaults.BLOCKS)
+    """The block set (``orchestration.system.block_sets``; default: defaults.BLOCK_SET)."""
+    blocks = data.get("blocks", defaults.BLOCK_SET)
     if blocks not in defaults.BLOCK_SETS:
         raise SweepSpecError(f"SPEC: blocks must be {' or '.join(map(repr, defaults.BLOCK_SETS))}, "
                              f"got {blocks!r}")
@@ -362,3 +384,12 @@ def _replacements(data: dict, base: Path) -> tuple[dict, dict]:
             raise SweepSpecError(f"SPEC: [map] {key} = {value!r}: expected the replacement's "
                                  "variable name (a string)")
     return {name: str(path) for name, path in paths.items()}, renames
+
+
+#: the SPEC's own readers of run options (their messages name the SPEC key)
+_READERS = {
+    "stop_time": lambda data: _positive(data, "stop_time", None, allow_none=True),
+    "step": lambda data: _positive(data, "step", None, allow_none=True),
+    "output_interval": lambda data: _positive(data, "output_interval", defaults.OUTPUT_INTERVAL,
+                                              allow_none=True),
+    "algorithm": _algorithm, "blocks": _blocks, "envelope": _envelope}

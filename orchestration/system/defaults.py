@@ -1,7 +1,7 @@
 """The orchestration's defaults and choices, in one place.
 
 The command line, the Python API, the sweep SPEC and the master take their defaults from here;
-the choices of ``--ordering`` come from the registry of master algorithms
+the choices of ``--algorithm`` (``--ordering``) come from the registry of master algorithms
 (``orchestration.master.algorithms.ALGORITHMS``), those of ``--stepping`` are :data:`STEPPINGS`.
 """
 
@@ -22,8 +22,9 @@ OUTPUT_INTERVAL: float = 0.01
 #: profile recording interval [s] (gamma, alpha along the arm); the master's default too
 PROFILE_INTERVAL: float = 0.05
 
-#: the master algorithm a run uses unless told otherwise (``orchestration.master.algorithms``)
-ORDERING: str = "gauss-seidel"
+#: the master algorithm a run uses unless told otherwise (a name of the registry
+#: ``orchestration.master.algorithms.ALGORITHMS``)
+ALGORITHM: str = "gauss-seidel"
 
 #: the executors of the steps (``orchestration.master.stepping``) and the default among them
 STEPPINGS: tuple[str, ...] = ("auto", "compiled", "python")
@@ -32,7 +33,7 @@ STEPPING: str = "auto"
 #: the block sets (``orchestration.system.block_sets``): the FMUs the system names ("python"), or their
 #: native C twins ("native"); and the default among them
 BLOCK_SETS: tuple[str, ...] = ("python", "native")
-BLOCKS: str = "python"
+BLOCK_SET: str = "python"
 
 #: the desired hub angle theta_d [rad] of the paper's controllers (Section 4), bound in the
 #: built-in systems; the metrics measure the hub error from it when no component states its own

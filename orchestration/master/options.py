@@ -1,0 +1,261 @@
+"""The options of one run, written once: :class:`RunOptions` (what the master does) and
+:class:`OutputOptions` (what is written of it, and where).
+
+Each field carries, next to it, its default (from ``orchestration.system.defaults``), its
+check (a ValueError naming the option, its value and what is allowed), a one-line doc with
+its unit and, where the command line offers it, its flag and help text
+(``orchestration.cli.run_options`` makes the arguments from them). The API
+(``simulate_system``, ``prepare_system(...).simulate``, ``compare_systems``), the master
+(``simulate``), the run label and the sweep SPEC take these objects; their flat keywords
+build them (:func:`split_options`).
+
+What the system is - ``system``, ``fmu_dir``, ``set``/``replace``/``map``,
+``allow_external_fmus``, ``ssp_size_limit`` - stays arguments of the calls: they are read
+before a run (``prepare_system`` reads them once for many runs) and ``compare_systems`` has
+one of each per side, which one object would not say.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import algorithms as algorithm
+from ..results.files import FIGURE_FORMATS
+from ..system.block_sets import check_block_set
+from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, OUTPUT_INTERVAL, PROFILE_INTERVAL,
+                               STEP, STEPPING, STEPPINGS, STOP_TIME)
+
+#: bytes of recorded rows a result keeps in memory by default, per table (``keep_in_memory``):
+#: 4 MiB, every row of 10 s of the paper's 34 signals at every 1 ms step (2.8 MB), so a run
+#: of any length needs ~10 MB for its rows
+KEEP_IN_MEMORY = 4 * 2 ** 20
+
+
+def _time(name: str, value, *, none: bool = True) -> None:
+    """A time [s]: None (where ``none``) or a finite number > 0."""
+    if value is None and none:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} = {value!r} s is out of range: must be a finite number > 0"
+                         + (" or None" if none else ""))
+
+
+def _stop_time(name: str, value) -> None:
+    # any finite number: the master checks it against the system's start time
+    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                              or not math.isfinite(value)):
+        raise ValueError(f"{name} = {value!r} s is out of range: must be a finite number or None")
+
+
+def _choice(choices):
+    def check(name: str, value) -> None:
+        allowed = choices() if callable(choices) else choices
+        if value not in allowed:
+            raise ValueError(f"{name} = {value!r}; allowed: {', '.join(allowed)}")
+    return check
+
+
+def _block_set(name: str, value) -> None:
+    check_block_set(value)  # its ValueError names the block sets
+
+
+def _figure_format(name: str, value) -> None:
+    if value not in FIGURE_FORMATS:
+        raise ValueError(f"{name} {value!r}: expected one of {', '.join(FIGURE_FORMATS)}")
+
+
+def _flag(name: str, value) -> None:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} = {value!r}: must be True or False")
+
+
+def _patterns(name: str, value) -> None:
+    if value is not None and (isinstance(value, (str, bytes))
+                              or not all(isinstance(p, str) for p in value)):
+        raise ValueError(f"{name} = {value!r}: must be None or a list of fnmatch patterns "
+                         "of \"component.variable\" (strings)")
+
+
+def _envelope(name: str, value) -> None:
+    from .envelope import Envelope
+
+    Envelope.from_setting(value)  # its ValueError names the entry and what is allowed
+
+
+def _byte_count(name: str, value) -> None:
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+        raise ValueError(f"{name} = {value!r}: must be None (every row) or a whole number of "
+                         "bytes >= 0")
+
+
+def _folder(name: str, value) -> None:
+    if value is not None and not isinstance(value, (str, Path)):
+        raise ValueError(f"{name} = {value!r}: must be None or a folder path")
+
+
+def option(default, doc: str, check, cli: dict | None = None, sweep: bool = False, **kwargs):
+    """A field of an options class: ``default``, its one-line ``doc`` (with its unit),
+    ``check(name, value)`` raising ValueError, and ``cli``: the command line's argument
+    (``flag``, ``help`` (a template: ``{default}``), ``aliases``, ``type``, ``choices``,
+    ``action``, ``metavar``, ``given``: the argparse default that means "not given", the
+    field's default then; ``invert``: a store_true flag that sets the field False);
+    ``sweep``: a key of the sweep SPEC (``orchestration.sweep.spec``)."""
+    metadata = {"doc": doc, "check": check, "cli": cli, "sweep": sweep}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: type(default)(default), metadata=metadata, **kwargs)
+    return field(default=default, metadata=metadata, **kwargs)
+
+
+def _algorithm_help() -> str:
+    return "the master algorithm (README 'Master algorithms'): " + "; ".join(
+        f"{name}: {cls.description}" + (" (default)" if name == ALGORITHM else "")
+        for name, cls in algorithm.ALGORITHMS.items())
+
+
+class _Checked:
+    """Every field checked at construction (``option``'s ``check``)."""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            f.metadata["check"](f.name, getattr(self, f.name))
+        if getattr(self, "record", None) is not None:  # a list given: held as a tuple
+            object.__setattr__(self, "record", tuple(self.record))
+
+
+@dataclass(frozen=True)
+class RunOptions(_Checked):
+    """The options of one run (the module docstring); the field's doc says each."""
+
+    stop_time: float | None = option(
+        None, "end time [s] (None: the system's, 10 s for the built-in ones)", _stop_time,
+        {"flag": "--stop-time", "type": float, "given": None,
+         "help": f"end time [s] (default: the system file's default experiment, else "
+                 f"{STOP_TIME:g} s after its start)"}, sweep=True)
+    step: float | None = option(
+        None, "communication step H [s] (None: the system's default experiment's, else 1 ms)",
+        _time,
+        {"flag": "--step", "type": float, "given": None,
+         "help": f"communication step [s] (default: the system file's default experiment, else "
+                 f"{STEP:g}, see the README's step study)"}, sweep=True)
+    output_interval: float | None = option(
+        OUTPUT_INTERVAL, "signal recording interval [s], a multiple of the step (None: every "
+        "step; the default is every step for a system file whose step does not divide it)",
+        _time,
+        {"flag": "--output-interval", "type": float, "given": None,
+         "help": "signal recording interval [s] (default {default:g}; for a system file whose "
+                 "step does not divide it, every step)"}, sweep=True)
+    profile_interval: float | None = option(
+        PROFILE_INTERVAL, "profile recording interval [s] (gamma, alpha along the arm; None: "
+        "about every 0.05 s)", _time,
+        {"flag": "--profile-interval", "type": float, "given": None,
+         "help": "interval of the gamma/alpha profile recording [s] (default {default:g}; only "
+                 "systems with the arm have profiles)"})
+    algorithm: str = option(
+        ALGORITHM, "the master algorithm, a name in orchestration.master.algorithms.ALGORITHMS",
+        _choice(algorithm.names),
+        {"flag": "--algorithm", "aliases": ("--ordering",), "choices": algorithm.names,
+         "help": _algorithm_help}, sweep=True)
+    stepping: str = option(
+        STEPPING, "the executor of the steps: auto (compiled where it builds), compiled or "
+        "python (orchestration.master.stepping; bit-identical results)", _choice(STEPPINGS),
+        {"flag": "--stepping", "choices": STEPPINGS,
+         "help": "the master's step loop: compiled C (built with gcc on first use), Python, or "
+                 "auto (compiled where it builds); same results"})
+    blocks: str = option(
+        BLOCK_SET, "the block set: python (the FMUs the system names) or native (their C "
+        "twins, orchestration.system.block_sets)", _block_set,
+        {"flag": "--blocks", "choices": BLOCK_SETS,
+         "help": "python (default): the FMUs the system names; native: each pythonfmu block on "
+                 "its C twin in --fmu-dir (timoshenko-cosim build --native), before any "
+                 "--replace (README 'Native edition')"}, sweep=True)
+    envelope: object = option(
+        None, "when the run counts as diverged: None (the default bounds), 'off', "
+        "{'plant.theta': 0.5} or ['plant.theta=0.5'] (orchestration.master.envelope)",
+        _envelope,
+        {"flag": "--envelope", "action": "append", "given": [], "metavar": "NAME=LIMIT",
+         "help": "when a run counts as diverged: COMPONENT.VARIABLE (fnmatch pattern) within "
+                 "|value - centre| <= LIMIT instead of its default bound (inf or off: none), "
+                 "repeatable; --envelope off: no check (README 'When a run diverges')"}, sweep=True)
+    record: tuple[str, ...] | None = option(
+        None, "fnmatch patterns of the outputs to record (None: all)", _patterns)
+    time_calls: bool = option(
+        False, "time every FMI call of the steps: result.call_times [s]", _flag)
+    progress: bool = option(False, "show a progress bar (runs longer than a second)", _flag)
+    keep_in_memory: int | None = option(
+        KEEP_IN_MEMORY, "bytes of recorded rows the result holds at most per table (None: "
+        "every row; the files and metrics have every row)", _byte_count)
+
+    def replaced(self, **changes) -> "RunOptions":
+        """A copy with ``changes`` (checked as at construction)."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class OutputOptions(_Checked):
+    """What a run writes, and where (the fields' docs say each)."""
+
+    out_dir: Path | str | None = option(
+        None, "folder for signals.csv, profiles.csv, metrics.json, figures and system.ssp "
+        "(None: nothing written)", _folder)
+    figures: bool = option(
+        True, "write the figures into out_dir", _flag,
+        {"flag": "--no-figures", "invert": True, "help": "skip the figures"})
+    figure_format: str = option(
+        FIGURE_FORMATS[0], "the figures' file format: png (200 dpi), pdf or svg",
+        _figure_format)
+    overwrite: bool = option(
+        False, "replace files of a run's names in out_dir that this project did not write",
+        _flag,
+        {"flag": "--overwrite",
+         "help": "replace files of a run's names in the output folder that no run of this "
+                 "project wrote (by default the run refuses them)"})
+    wait_for_lock: bool = option(
+        False, "wait while another process writes into out_dir (else OutputFolderBusy)", _flag)
+
+
+#: the flat keyword that names a field by its former name: keyword -> field
+ALIASES = {"ordering": "algorithm"}
+
+
+def split_options(function: str, keywords: dict, options: RunOptions | None = None,
+                  output: OutputOptions | None = None, *, base: RunOptions | None = None,
+                  takes_output: bool = True) -> tuple[RunOptions, OutputOptions | None, dict]:
+    """(RunOptions, OutputOptions, the other keywords) of a call of ``function`` with flat
+    ``keywords``: each run option over ``options`` (else over ``base``, else the defaults),
+    each output option over ``output``. TypeError for a keyword given with ``options=`` /
+    ``output=`` too, or under both of its names (``ordering`` and ``algorithm``)."""
+    keywords = dict(keywords)
+    for old, new in ALIASES.items():
+        if old in keywords:
+            if new in keywords:
+                raise TypeError(f"{function}() got both {old}= and {new}= (the same option: "
+                                f"give {new}=)")
+            keywords[new] = keywords.pop(old)
+    run_names = {f.name for f in dataclasses.fields(RunOptions)}
+    output_names = {f.name for f in dataclasses.fields(OutputOptions)} if takes_output else set()
+    run = {k: keywords.pop(k) for k in list(keywords) if k in run_names}
+    out = {k: keywords.pop(k) for k in list(keywords) if k in output_names}
+    for given, values, what in ((options, run, "options"), (output, out, "output")):
+        if given is not None and values:
+            raise TypeError(f"{function}() got {', '.join(f'{k}=' for k in sorted(values))} "
+                            f"and {what}= (give each option once: in {what}= or as a keyword)")
+    run_options = options if options is not None else (base or RunOptions()).replaced(**run)
+    output_options = None
+    if takes_output:
+        output_options = output if output is not None else OutputOptions(**out)
+    return run_options, output_options, keywords
+
+
+def refuse_unknown(function: str, keywords: dict) -> None:
+    """TypeError for keywords ``function`` does not take (as Python says it)."""
+    if keywords:
+        name = next(iter(keywords))
+        raise TypeError(f"{function}() got an unexpected keyword argument {name!r}")
+
+
+__all__ = ["ALIASES", "KEEP_IN_MEMORY", "OutputOptions", "RunOptions",
+           "option", "refuse_unknown", "split_options"]
