@@ -46,8 +46,8 @@ def test_the_default_stop_time_follows_the_step_too_and_quiet_says_nothing(fmu_d
 
     seen = {}
 
-    def fake_simulate_system(system, **options):
-        seen.update(options)
+    def fake_simulate_system(system, *, options, **arguments):
+        seen.update(vars(options))  # the RunOptions the command line made
         raise ValueError("stop here")
 
     monkeypatch.setattr(api, "simulate_system", fake_simulate_system)
