@@ -18,7 +18,8 @@ point's (one step of delay).
 
 A new static-schedule algorithm is one :class:`MasterAlgorithm` subclass with a ``name``, a
 ``description`` and an :meth:`~MasterAlgorithm.exchange`, registered with :func:`register`;
-``--ordering``, the sweep SPEC's ``ordering`` and the README's list take their choices from
+``--algorithm`` (alias ``--ordering``), the API's ``algorithm=``, the sweep SPEC's ``algorithm``
+(``ordering``) and the README's list take their choices from
 :data:`ALGORITHMS`. A loop of another shape (blocks stepped one after the other with an
 exchange between them, iterated steps, step rejection) is a new executor in
 ``orchestration.master.stepping`` (and ``stepping.c``), not an algorithm; its schedule names it by
@@ -88,7 +89,7 @@ class MasterAlgorithm(ABC):
     """A static schedule for a system: built once from the system and the blocks' model
     descriptions, the same at every communication point."""
 
-    #: the name ``--ordering`` and the API's ``ordering=`` take
+    #: the name ``--algorithm`` and the API's ``algorithm=`` (``RunOptions.algorithm``) take
     name: ClassVar[str]
     #: one line for the help text and the README
     description: ClassVar[str]
@@ -125,7 +126,7 @@ def register(cls: type[MasterAlgorithm]) -> type[MasterAlgorithm]:
 
 
 def names() -> tuple[str, ...]:
-    """The registered algorithms' names: the choices of ``ordering``."""
+    """The registered algorithms' names: the choices of ``RunOptions.algorithm``."""
     return tuple(ALGORITHMS)
 
 

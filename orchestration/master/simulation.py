@@ -3,14 +3,11 @@
 The master knows the blocks only through their model descriptions and the system description.
 At every communication point t_k = t_0 + k*H it exchanges the connected values, records, then
 calls ``fmi2DoStep`` on every block. The order of the exchange is the master algorithm's
-(``orchestration.master.algorithms``, chosen by the option ``algorithm``; two of them):
-
-* ``gauss-seidel`` (default): in the dependency order read from the model descriptions, so
-  direct-feedthrough blocks (controller, actuator) see the current values: measurements ->
-  controller -> actuator -> plant within one step; an algebraic loop is reported before
-  anything runs.
-* ``jacobi``: every connected output is read first, then every input set: each direct
-  feedthrough adds one step of delay, as in masters that step all blocks in parallel.
+(the option ``algorithm``: a name of the registry ``orchestration.master.algorithms.ALGORITHMS``,
+where each says what it does). The default, Gauss-Seidel, exchanges in the dependency order read
+from the model descriptions, so direct-feedthrough blocks (controller, actuator) see the current
+values within one step, and reports an algebraic loop before anything runs; Jacobi reads every
+output first, so each direct feedthrough adds one step of delay.
 
 :func:`simulate` goes through named steps: the settings (:func:`run_settings`), the effective
 system (:func:`effective_system`), its checks and schedule (:func:`checked_setup`), the
