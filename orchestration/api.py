@@ -21,7 +21,7 @@ from .system.defaults import (BLOCK_SET, FMU_DIR as DEFAULT_FMU_DIR, OUTPUT_INTE
                               STOP_TIME)
 # ensure_fmus, load_system, loaded_system: re-exported (api's names)
 from .system.loading import ensure_fmus, load_system, loaded_system  # noqa: F401
-from .master.options import OutputOptions, RunOptions, refuse_unknown, split_options
+from .master.options import OutputOptions, RunOptions, describe, refuse_unknown, split_options
 from .master.simulation import (SimulationError, SimulationResult, default_step,
                                 default_stop_time, simulate)
 from .results.metrics import format_metrics, theta_desired, write_metrics
@@ -62,25 +62,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                     **keywords) -> RunReport:
     """Run a system and summarise it.
 
-    ``options``: the run's :class:`~orchestration.master.options.RunOptions` (times,
-    recording, algorithm, stepping, envelope, blocks, ...), ``output``: its
-    :class:`~orchestration.master.options.OutputOptions` (out_dir, figures, figure_format,
-    overwrite, wait_for_lock); or any of their fields as flat keywords (``ordering=``: the
-    former name of ``algorithm``), which build them - a field given both ways is a TypeError.
-    The arguments that say what the system is stay arguments:
-
     system            "paper" (default), "baseline", "free", an .ssd/.ssp path, a lone .fmu, or
                       a SystemDescription
     fmu_dir           where the built-in systems find the project's FMUs (built if missing)
-    stop_time         end time [s] (default: the system's, 10 s for the built-in ones)
-    step              communication step [s] (default: the system's default experiment's, an
-                      .ssd's OSP annotation or a lone FMU's stepSize, else 1 ms)
-    output_interval   signal recording interval [s] (a multiple of step; the default 10 ms is
-                      every step for a system file whose step does not divide it)
-    profile_interval  profile recording interval [s]
-    algorithm         the master algorithm, a name of the registry
-                      ``orchestration.master.algorithms.ALGORITHMS`` (default gauss-seidel;
-                      ``ordering=`` is accepted too)
     set               parameter overrides {"component.parameter": value}
     replace           component FMU replacements {"component": "path.fmu"}; connections into
                       inputs and bindings of parameters a replacement lacks are dropped (one
@@ -88,31 +72,15 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
     map               names of replaced components: {"controller.theta": "y_meas"} (the
                       system's connector or parameter theta is the replacement's y_meas; also
                       applies to ``set``)
-    record            fnmatch patterns of outputs to record (default all)
-    out_dir           folder for signals.csv, profiles.csv, metrics.json, figures and
-                      system.ssp (the system that ran, its FMUs inside: runnable wherever
-                      the folder is copied)
-    figures           write the figures into out_dir
-    figure_format     their file format: "png" (200 dpi), "pdf" or "svg"
-    stepping          "auto" (default), "compiled" or "python": the master's step executor
-                      (``orchestration.master.simulation.simulate``; same results, the compiled one faster)
-    time_calls        time every FMI call: ``report.result.call_times``
-    overwrite         replace files of a run's names in out_dir that this project did not write
-                      (else OutputFolderError; see ``orchestration.results.files``)
-    wait_for_lock     wait while another process writes into out_dir (else OutputFolderBusy)
-    envelope          when the run counts as diverged: None (the default bounds), "off",
-                      {"plant.theta": 0.5} or ["plant.theta=0.5"] (``orchestration.master.envelope``)
     allow_external_fmus  run FMUs a system file names outside its folder / archive (absolute
                       or '..' sources; else SystemDescriptionError, ``orchestration.files.sandbox``)
     ssp_size_limit    at most this many bytes extracted from an .ssp (declared and actual)
-    blocks            "python" (default): the FMUs the system names; "native": each pythonfmu
-                      component on its C twin <fmu_dir>/<identifier>C.fmu (``timoshenko-cosim
-                      build --native``; SystemDescriptionError naming a twin not built), before
-                      ``replace`` (``orchestration.system.block_sets``)
-    keep_in_memory    bytes of recorded rows the result holds at most per table (default
-                      4 MiB; None: every row): past it every 2nd, 4th, ... row and the last
-                      (``result.signals_every``, with a RuntimeWarning); the files in out_dir
-                      and the metrics (over every communication step) have all of them
+    options           the run's :class:`~orchestration.master.options.RunOptions`
+    output            what it writes, and where: :class:`~orchestration.master.options.OutputOptions`
+
+    Or the fields of ``options`` and ``output`` as flat keywords, which build them (a field
+    given both ways is a TypeError; ``ordering=`` is ``algorithm``'s former name); the fields
+    are listed at the end.
     On a block failure, raises SimulationError (its ``result`` and the files keep what was
     recorded; metrics.json then describes the partial run). out_dir ends up holding this run's
     result files only (a previous run's are removed first) and the user's other files. A run
@@ -125,6 +93,9 @@ def simulate_system(system: str | Path | SystemDescription = "paper", *,
                         map=map, allow_external_fmus=allow_external_fmus,
                         ssp_size_limit=ssp_size_limit, blocks=options.blocks) as prepared:
         return prepared._run(overrides, set, options, output)
+
+
+simulate_system.__doc__ = (simulate_system.__doc__ or "") + describe(RunOptions, OutputOptions)
 
 
 def _overrides(set: dict | list | None, renames: dict[str, dict[str, str]]) -> dict[str, dict]:

@@ -166,8 +166,9 @@ class RunOptions(_Checked):
          "help": "the master's step loop: compiled C (built with gcc on first use), Python, or "
                  "auto (compiled where it builds); same results"})
     blocks: str = option(
-        BLOCK_SET, "the block set: python (the FMUs the system names) or native (their C "
-        "twins, orchestration.system.block_sets)", _block_set,
+        BLOCK_SET, "the block set: python (the FMUs the system names) or native (each "
+        "pythonfmu component on its C twin <fmu_dir>/<identifier>C.fmu, before replace; "
+        "orchestration.system.block_sets)", _block_set,
         {"flag": "--blocks", "choices": BLOCK_SETS,
          "help": "python (default): the FMUs the system names; native: each pythonfmu block on "
                  "its C twin in --fmu-dir (timoshenko-cosim build --native), before any "
@@ -187,7 +188,8 @@ class RunOptions(_Checked):
     progress: bool = option(False, "show a progress bar (runs longer than a second)", _flag)
     keep_in_memory: int | None = option(
         KEEP_IN_MEMORY, "bytes of recorded rows the result holds at most per table (None: "
-        "every row; the files and metrics have every row)", _byte_count)
+        "every row; past it every 2nd, 4th, ... row; the files and metrics have every row)",
+        _byte_count)
 
     def replaced(self, **changes) -> "RunOptions":
         """A copy with ``changes`` (checked as at construction)."""
@@ -250,6 +252,21 @@ def split_options(function: str, keywords: dict, options: RunOptions | None = No
     return run_options, output_options, keywords
 
 
+def describe(*classes) -> str:
+    """The fields of ``classes`` for a docstring: name, doc and default, one entry each."""
+    import textwrap
+
+    lines = []
+    for cls in classes:
+        lines.append(f"\n    {cls.__name__}:")
+        for f in dataclasses.fields(cls):
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            text = f"{f.metadata['doc']} (default {default!r})"
+            lines += textwrap.wrap(text, 96, initial_indent=f"    {f.name:<18}",
+                                   subsequent_indent=" " * 22)
+    return "\n".join(lines) + "\n"
+
+
 def refuse_unknown(function: str, keywords: dict) -> None:
     """TypeError for keywords ``function`` does not take (as Python says it)."""
     if keywords:
@@ -257,5 +274,5 @@ def refuse_unknown(function: str, keywords: dict) -> None:
         raise TypeError(f"{function}() got an unexpected keyword argument {name!r}")
 
 
-__all__ = ["ALIASES", "KEEP_IN_MEMORY", "OutputOptions", "RunOptions",
+__all__ = ["ALIASES", "KEEP_IN_MEMORY", "OutputOptions", "RunOptions", "describe",
            "option", "refuse_unknown", "split_options"]

@@ -52,7 +52,7 @@ from ..results.metrics import Observation, documented_units, observed_signals, t
 from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
 from ..system.description import SystemDescription, SystemDescriptionError
 from .interrupts import DeferredInterrupt, check_step_count
-from .options import KEEP_IN_MEMORY, RunOptions, refuse_unknown, split_options
+from .options import RunOptions, describe, refuse_unknown, split_options
 from ..system.suggest import listing, suggestion
 from .stepping import (VALUE_KINDS, Batch, NonFiniteOutput, Plan, RecordingCallFailure,
                        StepFailure, SteppingUnavailable, executor, value_kind)
@@ -709,43 +709,29 @@ def simulate(system: SystemDescription, options: RunOptions | None = None, *,
     recorded by default), not both for one field (TypeError). ``blocks`` is not the master's:
     the system names the FMUs that run (``orchestration.system.block_sets``).
 
-    stop_time         end of the run [s] (default: the system's, ``default_stop_time``)
-    step              fixed communication step H [s] (default: the system's, ``default_step``)
-    output_interval   recording interval of the signals [s], a multiple of H (default H)
-    profile_interval  recording interval of the profiles [s], a multiple of H (default 0.05 s or H);
-                      only a system with the arm has profiles (``orchestration.system.arm``): for any
-                      other it is not used
-    algorithm         the master algorithm, a name of the registry
-                      ``orchestration.master.algorithms.ALGORITHMS`` (default gauss-seidel)
-    record            fnmatch patterns of "component.variable" outputs to record (default: all)
+    The master's own arguments:
+
     parameters        component -> {variable: value}, applied after the system's own bindings
     out_dir           folder where signals.csv / profiles.csv are written as the run goes
-    progress          show a progress bar (it appears only for runs longer than a second)
     initial_exchange  the exchange at the start time only: None (default) as ``algorithm``;
                       "gauss-seidel": in dependency order, so every input starts consistent
                       (what libcosim and ecos reach by iterating their exchange while
                       initializing); "none": no exchange, every input keeps its start value for
                       the first step (fmpy.ssp). Used to compare with those masters.
-    stepping          the executor of the steps between recording points (orchestration.master.stepping):
-                      "compiled" (a C loop, built with gcc on first use), "python", or "auto"
-                      (default: compiled where it builds, else Python); the results are
-                      bit-identical, the compiled loop is faster (``result.stepping`` says which ran)
-    time_calls        time every FMI call of the steps and the recording: ``result.call_times``
-                      (a clock read around each call, ~50 ns each in the compiled loop)
-    envelope          when the run counts as diverged (``orchestration.master.envelope.Envelope``):
-                      None (default bounds), "off", {"plant.theta": 0.5, ...} or
-                      ["plant.theta=0.5", ...]; a diverged run raises SimulationDiverged
     loaded            :class:`~orchestration.fmi.block.LoadedBlocks` that keep the FMUs loaded
                       for the next run of this process (None: loaded for this run only); one
                       run at a time. (The system's checks are remembered for every run of the
                       process: :func:`checked_setup`.)
     theta_d           the hub angle's set point of the metrics [rad] (``result.metrics``;
                       None: the run's ``theta_d`` parameter, else pi/3)
-    keep_in_memory    bytes of the recorded rows ``result.signals`` and ``result.profiles``
-                      hold at most, each (None: every row; default 4 MiB, 10 s of all the
-                      paper's signals at every step): beyond it they hold every 2nd, 4th, ...
-                      row and the last (``result.signals_every``, a RuntimeWarning says so);
-                      the files in ``out_dir`` and the metrics have every row
+
+    What the options do here: ``profile_interval`` is used only by a system with the arm
+    (``orchestration.system.arm``); ``stepping``'s executors give bit-identical results
+    (``result.stepping`` says which ran); ``time_calls`` reads a clock around each call (~50 ns
+    each in the compiled loop); ``keep_in_memory``: past it ``result.signals`` and
+    ``.profiles`` hold every 2nd, 4th, ... row and the last (``result.signals_every``, a
+    RuntimeWarning says so), the files in ``out_dir`` and the metrics every row; a run that
+    leaves the ``envelope`` raises SimulationDiverged.
     """
     options, _, unknown = split_options("simulate", run_options, options, base=MASTER_OPTIONS,
                                         takes_output=False)
@@ -795,6 +781,9 @@ def simulate(system: SystemDescription, options: RunOptions | None = None, *,
         failure.result = result
         raise failure
     return result
+
+
+simulate.__doc__ = (simulate.__doc__ or "") + describe(RunOptions)  # None under python -OO
 
 
 def _check_log(block: Block, t: float) -> None:
