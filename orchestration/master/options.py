@@ -201,8 +201,9 @@ class OutputOptions(_Checked):
     """What a run writes, and where (the fields' docs say each)."""
 
     out_dir: Path | str | None = option(
-        None, "folder for signals.csv, profiles.csv, metrics.json, figures and system.ssp "
-        "(None: nothing written)", _folder)
+        None, "folder for signals.csv, profiles.csv, metrics.json, figures and system.ssp (the "
+        "system that ran, runnable wherever the folder is copied; None: nothing written)",
+        _folder)
     figures: bool = option(
         True, "write the figures into out_dir", _flag,
         {"flag": "--no-figures", "invert": True, "help": "skip the figures"})
@@ -210,8 +211,8 @@ class OutputOptions(_Checked):
         FIGURE_FORMATS[0], "the figures' file format: png (200 dpi), pdf or svg",
         _figure_format)
     overwrite: bool = option(
-        False, "replace files of a run's names in out_dir that this project did not write",
-        _flag,
+        False, "replace files of a run's names in out_dir that this project did not write "
+        "(else OutputFolderError, orchestration.results.files)", _flag,
         {"flag": "--overwrite",
          "help": "replace files of a run's names in the output folder that no run of this "
                  "project wrote (by default the run refuses them)"})
