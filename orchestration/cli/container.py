@@ -49,7 +49,7 @@ def add_arguments(parser) -> None:
 def command(args) -> int:
     import subprocess
 
-    from ..export.container import ORDERING, make_container
+    from ..export.container import ALGORITHM, make_container
     from ..master.envelope import STEP_LIMITS
     from ..files.sandbox import size_limit_bytes
     from ..system.description import SystemDescriptionError
@@ -77,13 +77,13 @@ def command(args) -> int:
         return 1
     for note in report.notes:
         print(f"note: container builder: {note}", file=sys.stderr)
-    content, limit = report.content, STEP_LIMITS[ORDERING]
+    content, limit = report.content, STEP_LIMITS[ALGORITHM]
     print(f"wrote {report.path}: {len(content.fmu_names)} blocks, {len(content.links)} links, "
           f"{len(content.inputs)} parameters and inputs, {len(content.outputs)} outputs, "
           f"{len(content.starts)} start values; DefaultExperiment {report.system.start_time:g} "
           f"to {report.stop_time:g} s, step {report.step:g} s")
     print(f"schedule: the blocks one after the other ({', '.join(content.fmu_names)}), each "
-          f"on the outputs just produced; `timoshenko-cosim run --ordering {ORDERING}` is the "
+          f"on the outputs just produced; `timoshenko-cosim run --algorithm {ALGORITHM}` is the "
           f"same run")
     if not content.links:  # no loop: no step limit of the coupling
         return 0

@@ -49,7 +49,7 @@ from ..system.description import SystemDescription, SystemDescriptionError
 
 #: the container's schedule (``orchestration.master.algorithms``): what the project's master runs to
 #: reproduce it
-ORDERING = "sequential"
+ALGORITHM = "sequential"
 
 
 @dataclass

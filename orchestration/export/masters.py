@@ -590,7 +590,7 @@ def project_reference(ssp: Path | str, step: float, stop_time: float, variables:
     options = {} if initial_exchange is None else {"initial_exchange": initial_exchange}
     with opened_system(ssp) as read:  # its extraction removed after the run
         result = simulate(replace_components(read, replace), stop_time=stop_time, step=step,
-                          ordering=ordering, output_interval=step, parameters=parameters,
+                          algorithm=ordering, output_interval=step, parameters=parameters,
                           record=[glob.escape(v) for v in variables], **options)
     signals = result.signals[1:]
     return _table(signals["time"], {name: signals[name] for name in variables})
