@@ -4,7 +4,9 @@ A sweep is described by a TOML file (the SPEC)::
 
     name = "effectiveness_grid"        # optional (default: the file's stem)
     systems = ["paper", "baseline"]    # or  system = "paper"; .ssd/.ssp paths are relative to the SPEC
-    stop_time = 10.0                   # [s]; also step (1e-3), output_interval (0.01), ordering
+    stop_time = 10.0                   # [s]; also step (1e-3), output_interval (0.01), algorithm
+                                       # (or its former name ordering; RunOptions' fields
+                                       # marked for the sweep: orchestration.master.options)
                                        # (stop_time, step: a system file's own without them)
     # blocks = "native"                # the C twins of the blocks (as --blocks; default "python")
     method = "grid"                    # "grid", "random" or "latin-hypercube"
