@@ -6,9 +6,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..system.defaults import OUTPUT_INTERVAL, PROFILE_INTERVAL, STOP_TIME
+from ..system.defaults import STOP_TIME
 from .common import report_failure
 from .options import add_run_options
+from .run_options import output_options, run_options
 from .run_lengths import refused_lengths
 
 NAME = "compare"
@@ -57,17 +58,11 @@ def run(args) -> int:
 
     out = args.out or Path("results") / "compare"
     try:
-        reports = compare_systems(out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
-                                  step=args.step,
-                                  output_interval=getattr(args, "output_interval", None)
-                                  or OUTPUT_INTERVAL,
-                                  profile_interval=getattr(args, "profile_interval", None)
-                                  or PROFILE_INTERVAL,
+        reports = compare_systems(out, fmu_dir=args.fmu_dir,
                                   set=args.set, set_proposed=args.set_proposed,
-                                  set_baseline=args.set_baseline, progress=not args.quiet,
-                                  overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-                                  envelope=args.envelope or None,
-                                  figure_format=args.figure_format, blocks=args.blocks,
+                                  set_baseline=args.set_baseline,
+                                  options=run_options(args),
+                                  output=output_options(args, None),
                                   replace=args.replace, replace_proposed=args.replace_proposed,
                                   replace_baseline=args.replace_baseline, map=args.map,
                                   map_proposed=args.map_proposed, map_baseline=args.map_baseline)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..system.defaults import BLOCK_SETS, BLOCKS, STEP
+from ..system.defaults import BLOCK_SET, BLOCK_SETS, STEP
 from .options import add_fmu_dir_option, add_sandbox_options
 from .run_lengths import refused_lengths
 
@@ -38,7 +38,7 @@ def add_arguments(parser) -> None:
                         help="put another FMU in for a block (repeatable), as for run")
     parser.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                         help="names of a replaced block, as for run")
-    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
+    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCK_SET,
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")
@@ -53,7 +53,7 @@ def run(args) -> int:
         return refused
     import subprocess
 
-    from ..export.container import ORDERING, make_container
+    from ..export.container import ALGORITHM, make_container
     from ..master.envelope import STEP_LIMITS
     from ..files.sandbox import size_limit_bytes
     from ..system.description import SystemDescriptionError
@@ -81,13 +81,13 @@ def run(args) -> int:
         return 1
     for note in report.notes:
         print(f"note: container builder: {note}", file=sys.stderr)
-    content, limit = report.content, STEP_LIMITS[ORDERING]
+    content, limit = report.content, STEP_LIMITS[ALGORITHM]
     print(f"wrote {report.path}: {len(content.fmu_names)} blocks, {len(content.links)} links, "
           f"{len(content.inputs)} parameters and inputs, {len(content.outputs)} outputs, "
           f"{len(content.starts)} start values; DefaultExperiment {report.system.start_time:g} "
           f"to {report.stop_time:g} s, step {report.step:g} s")
     print(f"schedule: the blocks one after the other ({', '.join(content.fmu_names)}), each "
-          f"on the outputs just produced; `timoshenko-cosim run --ordering {ORDERING}` is the "
+          f"on the outputs just produced; `timoshenko-cosim run --algorithm {ALGORITHM}` is the "
           f"same run")
     if not content.links:  # no loop: no step limit of the coupling
         return 0

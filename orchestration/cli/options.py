@@ -7,8 +7,9 @@ from pathlib import Path
 
 from ..files.sandbox import ALLOW_EXTERNAL_FLAG, SIZE_LIMIT_FLAG
 from ..results.files import FIGURE_FORMATS
-from ..system.defaults import BLOCK_SETS, BLOCKS, FMU_DIR, STEP, STOP_TIME
+from ..system.defaults import FMU_DIR
 from ..system.fmu_dir import FMU_DIR_HELP
+from .run_options import add_run_arguments
 
 
 def add_fmu_dir_option(parser, help: str = FMU_DIR_HELP) -> None:
@@ -55,28 +56,12 @@ def add_run_options(parser, with_system=True) -> None:
         parser.add_argument("system", nargs="?", default="paper",
                             help="built-in system (paper, baseline, free), an .ssd/.ssp file or "
                                  "a lone .fmu (default: paper)")
-    parser.add_argument("--stop-time", type=float, default=None,
-                        help=f"end time [s] (default: the system file's default experiment, "
-                             f"else {STOP_TIME:g} s after its start)")
-    parser.add_argument("--step", type=float, default=None,
-                        help=f"communication step [s] (default: the system file's default "
-                             f"experiment, else {STEP:g}, see docs/numerics.md)")
+    add_run_arguments(parser, "stop_time", "step")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                         help="override a parameter (repeatable), e.g. --set actuator.tip_force_effectiveness=0.1")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default results/<system>)")
     add_fmu_dir_option(parser)
     add_quiet_option(parser)
-    parser.add_argument("--blocks", choices=BLOCK_SETS, default=BLOCKS,
-                        help="python (default): the FMUs the system names; native: each "
-                             "pythonfmu block on its C twin in --fmu-dir (timoshenko-cosim build "
-                             "--native), before any --replace (docs/native-and-fmi3.md 'Native edition')")
-    parser.add_argument("--envelope", action="append", default=[], metavar="NAME=LIMIT",
-                        help="when a run counts as diverged: COMPONENT.VARIABLE (fnmatch "
-                             "pattern) within |value - centre| <= LIMIT instead of its default "
-                             "bound (inf or off: none), repeatable; --envelope off: no check "
-                             "(docs/troubleshooting.md 'When a run diverges')")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace files of a run's names in the output folder that no run of "
-                             "this project wrote (by default the run refuses them)")
+    add_run_arguments(parser, "blocks", "envelope", "overwrite")
     add_wait_option(parser)
     add_figure_format_option(parser)

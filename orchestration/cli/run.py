@@ -6,9 +6,9 @@ import errno
 import sys
 from pathlib import Path
 
-from ..system.defaults import ORDERING, OUTPUT_INTERVAL, PROFILE_INTERVAL, STEPPING, STEPPINGS
 from .common import report_failure
 from .options import add_run_options, add_sandbox_options
+from .run_options import add_run_arguments, output_options, run_options
 from .run_lengths import refused_lengths
 
 NAME = "run"
@@ -18,18 +18,7 @@ DESCRIPTION = None
 
 def add_arguments(parser) -> None:
     add_run_options(parser)
-    parser.add_argument("--output-interval", type=float, default=None,
-                        help=f"signal recording interval [s] (default {OUTPUT_INTERVAL:g}; for a "
-                             "system file whose step does not divide it, every step)")
-    parser.add_argument("--profile-interval", type=float, default=None,
-                        help=f"interval of the gamma/alpha profile recording [s] (default "
-                             f"{PROFILE_INTERVAL:g}; only systems with the arm have profiles)")
-    from ..master import algorithms as algorithm
-
-    parser.add_argument("--ordering", choices=algorithm.names(), default=ORDERING,
-                        help="the master algorithm (docs/numerics.md 'Master algorithms'): " + "; ".join(
-                            f"{name}: {cls.description}" + (" (default)" if name == ORDERING else "")
-                            for name, cls in algorithm.ALGORITHMS.items()))
+    add_run_arguments(parser, "output_interval", "profile_interval", "algorithm")
     parser.add_argument("--replace", action="append", default=[], metavar="COMPONENT=PATH.fmu",
                         help="swap a block for another FMU (repeatable); connections into inputs "
                              "and bindings of parameters it does not have are dropped (a warning "
@@ -37,11 +26,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--map", action="append", default=[], metavar="COMPONENT.NAME=VARIABLE",
                         help="the system's connector or parameter NAME of a replaced COMPONENT is "
                              "the replacement's VARIABLE (repeatable), e.g. controller.theta=y_meas")
-    parser.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_run_arguments(parser, "figures")
     add_sandbox_options(parser)
-    parser.add_argument("--stepping", choices=STEPPINGS, default=STEPPING,
-                        help="the master's step loop: compiled C (built with gcc on first use), "
-                             "Python, or auto (compiled where it builds); same results")
+    add_run_arguments(parser)  # the others: --stepping, and any new one at the end
 
 
 def run(args) -> int:
@@ -60,17 +47,10 @@ def run(args) -> int:
     out = args.out or Path("results") / Path(str(args.system)).stem
     try:
         report = simulate_system(
-            args.system, fmu_dir=args.fmu_dir, stop_time=args.stop_time, step=args.step,
-            output_interval=(OUTPUT_INTERVAL if args.output_interval is None
-                             else args.output_interval),
-            profile_interval=(PROFILE_INTERVAL if args.profile_interval is None
-                              else args.profile_interval),
-            ordering=args.ordering, set=args.set, replace=args.replace, map=args.map, out_dir=out,
-            figures=not args.no_figures, progress=not args.quiet, stepping=args.stepping,
-            overwrite=args.overwrite, wait_for_lock=args.wait_for_lock,
-            envelope=args.envelope or None, allow_external_fmus=args.allow_external_fmus,
-            ssp_size_limit=size_limit_bytes(args.ssp_size_limit), figure_format=args.figure_format,
-            blocks=args.blocks)
+            args.system, fmu_dir=args.fmu_dir, set=args.set, replace=args.replace, map=args.map,
+            allow_external_fmus=args.allow_external_fmus,
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit),
+            options=run_options(args), output=output_options(args, out))
     except (SystemDescriptionError, SteppingUnavailable, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
