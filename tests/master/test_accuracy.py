@@ -1,0 +1,60 @@
+"""The coupling error of today's Gauss-Seidel master against a converged reference (issue 27):
+first order in the communication step H, in the paper's start transient (0.2 s, native blocks).
+
+This is the baseline that issue 27's second-order algorithms are measured against: their tests
+assert an order of ~2 with the same reference. ``python -m benchmarks.accuracy`` measures the
+same over the 10 s run, for both orderings and both controllers."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from convergence import common_grid, error_against, observed_orders, richardson
+from orchestration import simulate_system
+
+STOP = 0.2                                        # covers the start transient (largest at ~0.04 s)
+STEPS = (2e-3, 1e-3, 5e-4, 2.5e-4)                # [s] the steps whose order is measured
+REFERENCE_STEPS = tuple(2.5e-4 / 2 ** k for k in range(1, 5))   # 125 ... 15.6 us
+GRID = STEPS[0]                                   # the common recording grid [s]
+
+
+@pytest.fixture(scope="module")
+def native_fmu_dir(fmu_dir, native_dir, tmp_path_factory):
+    """The project's FMUs with their native twins beside them (what ``blocks="native"`` needs)."""
+    out = tmp_path_factory.mktemp("accuracy_fmus")
+    for folder in (fmu_dir, native_dir):
+        for fmu in folder.glob("*.fmu"):
+            shutil.copy2(fmu, out / fmu.name)
+    return out
+
+
+def _theta(fmu_dir, step, ordering="gauss-seidel"):
+    run = simulate_system("paper", fmu_dir=fmu_dir, blocks="native", figures=False, step=step,
+                          stop_time=STOP, ordering=ordering, output_interval=GRID)
+    return run.result.signals["time"], run.result.signals["plant.theta"]
+
+
+def _reference(fmu_dir, ordering):
+    runs = [_theta(fmu_dir, h, ordering) for h in REFERENCE_STEPS]
+    return common_grid([t for t, _ in runs]), richardson([y for _, y in runs], REFERENCE_STEPS)
+
+
+def test_gauss_seidel_is_first_order_in_the_step(native_fmu_dir):
+    times, reference = _reference(native_fmu_dir, "gauss-seidel")
+    errors = []
+    for h in STEPS:
+        t, theta = _theta(native_fmu_dir, h)
+        common_grid([times, t])
+        errors.append(error_against(theta, reference.values, times).max_abs)
+    # the reference is far more accurate than the runs measured against it
+    assert reference.error_estimate < 1e-2 * errors[-1]
+    # Jacobi's runs converge to the same limit: a reference made independently of the first
+    jacobi_times, jacobi = _reference(native_fmu_dir, "jacobi")
+    common_grid([times, jacobi_times])
+    apart = float(np.max(np.abs(jacobi.values - reference.values)))
+    assert apart < 1e-2 * errors[-1]
+    orders = observed_orders(STEPS, errors)
+    assert all(0.8 < p < 1.2 for p in orders), f"orders {orders} for errors {errors} rad"
