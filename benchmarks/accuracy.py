@@ -1,6 +1,6 @@
-"""The coupling error of today's master algorithms against a converged reference (issue 27).
+"""The coupling error of today's master algorithms against a converged reference.
 
-    python -m benchmarks.accuracy                         # paper and baseline, 10 s, ~30 s
+    python -m benchmarks.accuracy                         # paper and baseline, 10 s, ~20 s
     python -m benchmarks.accuracy --systems paper --stop-time 1 --repeat 1
 
 For each system (native blocks: fine steps are cheap), in this one process:
@@ -15,7 +15,11 @@ For each system (native blocks: fine steps are cheap), in this one process:
 * the table: for gauss-seidel and jacobi at H = 2, 1, 0.5, 0.25 ms, max |theta - theta_ref|
   [rad] and max |gamma_tip - ref| [m] (the plant's tip deflection gamma(s)), where each is
   largest, the observed order between neighbouring steps, and the wall time of the
-  ``simulate_system`` call (median of ``--repeat``, the orderings alternated).
+  ``simulate_system`` call (median of ``--repeat``, the orderings alternated); then how well
+  each signal's reference is known (the larger of its estimate and the distance to Jacobi's)
+  against the smallest error it measures.
+* the sign changes per step of the sliding variables controller.varpi[1..3], whose sgn the
+  baseline law samples at the communication points (``sign_switches``).
 
 Saved as JSON (``benchmarks/results/accuracy.json`` or ``--json PATH``).
 """
@@ -39,6 +43,8 @@ TABLE_STEPS = (2e-3, 1e-3, 5e-4, 2.5e-4)
 ORDERINGS = ("gauss-seidel", "jacobi")
 #: the signals compared: the hub angle [rad] and the tip deflection gamma(s) [m]
 SIGNALS = ("plant.theta", "plant.gamma_tip")
+#: the steps [s] at which sign_switches counts the sliding variables' sign changes
+CHATTER_STEPS = (1e-3, 2.5e-4, 6.25e-5)
 #: the error terms the reference's Richardson levels remove: H (the zero-order hold), H^2
 REFERENCE_ORDERS = (1, 2)
 
@@ -115,6 +121,33 @@ def table(fmu_dir: Path, system: str, ref: dict, stop_time: float, grid_step: fl
     return out
 
 
+def sign_switches(fmu_dir: Path, system: str, stop_time: float) -> dict:
+    """How often each controller.varpi[i] (the sliding variable whose sgn the baseline law
+    samples) changes sign, per communication step after the first second, at CHATTER_STEPS:
+    a share that does not fall with H is chattering at the step rate (a discrete sliding mode),
+    whose error has no smooth expansion in H for Richardson to remove."""
+    from orchestration import simulate_system
+
+    out = {}
+    for h in CHATTER_STEPS:
+        signals = simulate_system(system, fmu_dir=fmu_dir, blocks="native", figures=False,
+                                  step=h, stop_time=stop_time, output_interval=h,
+                                  record=["controller.varpi*"], keep_in_memory=None).result.signals
+        late = signals["time"] > min(1.0, stop_time / 2)  # after the start transient
+        shares = []
+        for name in signals.dtype.names[1:]:
+            sign = np.sign(signals[name][late])
+            shares.append(float(np.count_nonzero(sign[1:] != sign[:-1]) / max(sign.size - 1, 1)))
+        out[h] = shares
+    return out
+
+
+def print_switches(system: str, switches: dict) -> None:
+    print(f"\n{system}: sign changes of controller.varpi[1..3] per step after the start transient")
+    for h, shares in switches.items():
+        print(f"  H = {h * 1e6:7g} us: " + " ".join(f"{share:.3f}" for share in shares))
+
+
 def print_reference(system: str, refs: dict) -> None:
     gs, jacobi = refs["gauss-seidel"], refs["jacobi"]
     print(f"\n{system}: reference from runs at H = "
@@ -129,6 +162,25 @@ def print_reference(system: str, refs: dict) -> None:
         for level, differences in enumerate(gs[name].level_differences):
             print(f"    level {level}: neighbours differ by "
                   + " ".join(f"{d:.2e}" for d in differences))
+
+
+def reference_bound(refs: dict, name: str) -> float:
+    """How well the Gauss-Seidel reference of ``name`` is known: the larger of its own error
+    estimate and its distance to the reference made from Jacobi runs."""
+    gs, jacobi = refs["gauss-seidel"][name], refs["jacobi"][name]
+    return max(gs.error_estimate, float(np.max(np.abs(gs.values - jacobi.values))))
+
+
+def print_bounds(rows: dict, bounds: dict) -> None:
+    """Each signal's reference bound against the smallest error of the table measured with it:
+    above 10 % of it, the table's errors and orders of that signal are not measured."""
+    for name, bound in bounds.items():
+        smallest = min(r[name]["max_abs"] for entries in rows.values() for r in entries
+                       if "diverged" not in r)
+        verdict = ("the reference is not converged enough to measure these errors"
+                   if bound > 0.1 * smallest else "the errors are measured to within this")
+        print(f"  {name}: reference good to {bound:.1e}, {100 * bound / smallest:.2g} % of the "
+              f"smallest error: {verdict}")
 
 
 def print_table(system: str, rows: dict) -> None:
@@ -179,15 +231,18 @@ def main(argv=None) -> int:
         print_reference(system, refs)
         rows = table(fmu_dir, system, refs["gauss-seidel"], args.stop_time, grid_step, args.repeat)
         print_table(system, rows)
+        bounds = {name: reference_bound(refs, name) for name in SIGNALS}
+        print_bounds(rows, bounds)
+        switches = sign_switches(fmu_dir, system, args.stop_time)
+        print_switches(system, switches)
         saved["systems"][system] = {
             "reference": {o: {"steps_s": r["steps"], **{
                 name: {"error_estimate": r[name].error_estimate,
                        "level_differences": r[name].level_differences} for name in SIGNALS}}
                 for o, r in refs.items()},
-            "references_apart": {name: float(np.max(np.abs(refs["gauss-seidel"][name].values
-                                                            - refs["jacobi"][name].values)))
-                                 for name in SIGNALS},
-            "table": rows}
+            "reference_bound": bounds,
+            "table": rows,
+            "sign_changes_per_step": {str(h): shares for h, shares in switches.items()}}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(saved, indent=1))
     print(f"\nsaved {args.json}")

@@ -1,7 +1,7 @@
-"""The coupling error of today's Gauss-Seidel master against a converged reference (issue 27):
+"""The coupling error of today's Gauss-Seidel master against a converged reference:
 first order in the communication step H, in the paper's start transient (0.2 s, native blocks).
 
-This is the baseline that issue 27's second-order algorithms are measured against: their tests
+This is the baseline that second-order coupling algorithms are measured against: their tests
 assert an order of ~2 with the same reference. ``python -m benchmarks.accuracy`` measures the
 same over the 10 s run, for both orderings and both controllers."""
 

@@ -2,7 +2,7 @@
 Richardson extrapolation of runs at H, H/r, H/r^2 ... on their common recording grid, the error
 of a run against it, and the observed order between neighbouring steps.
 
-Used by ``python -m benchmarks.accuracy`` and ``tests/master/test_accuracy.py`` (issue 27).
+Used by ``python -m benchmarks.accuracy`` and ``tests/master/test_accuracy.py``.
 
 Richardson's assumption: a signal y_H(t) of a run at step H is y(t) + c_p(t) H^p + c_{p+1}(t)
 H^(p+1) + ... with coefficients that do not depend on H. Each level of the tableau removes one
