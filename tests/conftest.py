@@ -43,6 +43,19 @@ def native_dir(fmu_dir, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def twin_fmu_dir(fmu_dir, native_dir, tmp_path_factory) -> Path:
+    """The project's FMUs with their native twins beside them: the --fmu-dir of a run with
+    ``blocks="native"`` (not native_dir itself: the run would build the missing Python FMUs
+    into the session's folder)."""
+    import shutil
+
+    out = tmp_path_factory.mktemp("twin_fmus")
+    for fmu in [*fmu_dir.glob("*.fmu"), *native_dir.glob("*.fmu")]:
+        shutil.copy2(fmu, out / fmu.name)
+    return out
+
+
 @pytest.fixture
 def ecospy():
     """The ecospy module, loaded as the project loads it (interop.import_ecospy: the tbb wheel's

@@ -22,16 +22,6 @@ WEAK = {"actuator.tip_force_effectiveness": 0.1, "controller.k1": 40.0}
 NOMINAL = {}
 
 
-@pytest.fixture(scope="module")
-def native_fmu_dir(fmu_dir, native_dir, tmp_path_factory):
-    """The project's FMUs with their native twins beside them (what ``blocks="native"`` needs)."""
-    out = tmp_path_factory.mktemp("prepared_fmus")
-    for folder in (fmu_dir, native_dir):
-        for fmu in folder.glob("*.fmu"):
-            shutil.copy2(fmu, out / fmu.name)
-    return out
-
-
 def _assert_same_run(a, b) -> None:
     assert a.result.signals.dtype.names == b.result.signals.dtype.names
     for name in a.result.signals.dtype.names:
@@ -43,11 +33,11 @@ def _assert_same_run(a, b) -> None:
 
 
 @pytest.mark.parametrize("blocks", ["native", "python"])
-def test_each_run_of_a_prepared_system_equals_the_same_run_alone(fmu_dir, native_fmu_dir, blocks):
+def test_each_run_of_a_prepared_system_equals_the_same_run_alone(fmu_dir, twin_fmu_dir, blocks):
     """Runs with other parameters in between give what a run in a fresh process state gives:
     every run instantiates its blocks afresh (a reused instance would start the third run
     where the second ended, with the second's parameters)."""
-    folder = native_fmu_dir if blocks == "native" else fmu_dir
+    folder = twin_fmu_dir if blocks == "native" else fmu_dir
     alone = {name: simulate_system("paper", fmu_dir=folder, blocks=blocks, stop_time=STOP,
                                    set=values, figures=False)
              for name, values in (("nominal", NOMINAL), ("weak", WEAK))}
@@ -62,12 +52,12 @@ def test_each_run_of_a_prepared_system_equals_the_same_run_alone(fmu_dir, native
                               alone["weak"].result.signals["actuator.tip_force"])
 
 
-def test_a_failed_run_does_not_spoil_the_next(native_fmu_dir):
+def test_a_failed_run_does_not_spoil_the_next(twin_fmu_dir):
     """A run that diverges (a step above the loop's stability limit) is reported as such; the
     next run of the same prepared system equals the run alone."""
-    alone = simulate_system("paper", fmu_dir=native_fmu_dir, blocks="native", stop_time=STOP,
+    alone = simulate_system("paper", fmu_dir=twin_fmu_dir, blocks="native", stop_time=STOP,
                             figures=False)
-    with prepare_system("paper", fmu_dir=native_fmu_dir, blocks="native") as paper:
+    with prepare_system("paper", fmu_dir=twin_fmu_dir, blocks="native") as paper:
         with pytest.raises(SimulationDiverged):
             paper.simulate(stop_time=2.0, step=0.01, figures=False)
         _assert_same_run(paper.simulate(stop_time=STOP, figures=False), alone)
