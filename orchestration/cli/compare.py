@@ -9,8 +9,8 @@ from pathlib import Path
 from ..system.defaults import STOP_TIME
 from .common import report_failure
 from .options import add_run_options
-from .run_options import output_options, run_options
 from .run_lengths import refused_lengths
+from .run_options import output_options, run_options
 
 NAME = "compare"
 HELP = "proposed vs baseline control under the same conditions"

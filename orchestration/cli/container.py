@@ -6,6 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..system.builtin import BUILTIN
 from ..system.defaults import BLOCK_SET, BLOCK_SETS, STEP
 from .options import add_fmu_dir_option, add_sandbox_options
 from .run_lengths import refused_lengths
@@ -22,7 +23,7 @@ DESCRIPTION = ("Build a system's blocks and connections into one FMI 2.0 co-simu
 
 def add_arguments(parser) -> None:
     parser.add_argument("system", nargs="?", default="paper",
-                        help="built-in system (paper, baseline, free) or an .ssd/.ssp file "
+                        help=f"built-in system ({', '.join(BUILTIN)}) or an .ssd/.ssp file "
                              "(default: paper)")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE.fmu",
                         help="the container (default build/container/<system>.fmu); its stem "

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..files.sandbox import ALLOW_EXTERNAL_FLAG, SIZE_LIMIT_FLAG
 from ..results.files import FIGURE_FORMATS
+from ..system.builtin import BUILTIN
 from ..system.defaults import FMU_DIR
 from ..system.fmu_dir import FMU_DIR_HELP
 from .run_options import add_run_arguments
@@ -54,7 +55,7 @@ def add_run_options(parser, with_system=True) -> None:
     ``system`` argument)."""
     if with_system:
         parser.add_argument("system", nargs="?", default="paper",
-                            help="built-in system (paper, baseline, free), an .ssd/.ssp file or "
+                            help=f"built-in system ({', '.join(BUILTIN)}), an .ssd/.ssp file or "
                                  "a lone .fmu (default: paper)")
     add_run_arguments(parser, "stop_time", "step")
     parser.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from .common import report_failure
 from .options import add_run_options, add_sandbox_options
-from .run_options import add_run_arguments, output_options, run_options
 from .run_lengths import refused_lengths
+from .run_options import add_run_arguments, output_options, run_options
 
 NAME = "run"
 HELP = "run a system through the FMUs; write results, figures, metrics"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..system.builtin import BUILTIN
 from ..system.defaults import STOP_TIME
 from .common import is_folder_or_new
 from .options import add_fmu_dir_option
@@ -17,7 +18,7 @@ DESCRIPTION = None
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("system", nargs="*", help="paper, baseline, free (default: all)")
+    parser.add_argument("system", nargs="*", help=f"{', '.join(BUILTIN)} (default: all)")
     parser.add_argument("--out", type=Path, default=Path("build/ssp"), help="folder (default build/ssp)")
     add_fmu_dir_option(parser)
     parser.add_argument("--stop-time", type=float, default=STOP_TIME)
@@ -30,7 +31,7 @@ def run(args) -> int:
         return refused
     from ..system.loading import ensure_fmus
     from ..system.ssp import write_ssd, write_ssp
-    from ..system.builtin import BUILTIN, builtin_system
+    from ..system.builtin import builtin_system
 
     unknown = [name for name in args.system if name not in BUILTIN]
     if unknown:
