@@ -54,7 +54,8 @@ static double run(long n_steps, double step, long n_cells, FtcKind kind,
     ArmParameters params = arm_paper_parameters();
     ArmInitialState initial = arm_paper_initial_state();
     ArmModel *plant = NULL;
-    if (arm_create(&params, n_cells, &plant, message, sizeof message) != ARM_OK)
+    if (arm_create(&params, n_cells, ARM_DEFAULT_MIN_SUBSTEPS, &plant, message, sizeof message) !=
+        ARM_OK)
         fail("arm_create", message);
     if (arm_set_paper_initial_state(plant, &initial, message, sizeof message) != ARM_OK)
         fail("arm_set_paper_initial_state", message);

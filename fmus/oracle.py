@@ -15,7 +15,8 @@ from .actuator.backlash import PAPER_CHANNELS, FaultyActuatorModel
 from .controller.laws import (THETA_D_DEFAULT, AdaptiveFTCLaw, BaselineLaw, ControllerGains,
                               DesignModel)
 from .interface import PAPER_EXPERIMENT
-from .plant.arm import DEFAULT_CELLS, ArmModel, ArmParameters, paper_disturbances
+from .plant.arm import (DEFAULT_CELLS, DEFAULT_MIN_SUBSTEPS, ArmModel, ArmParameters,
+                        paper_disturbances)
 
 #: recorded columns, named as the co-simulation's (component.variable)
 COLUMNS = ("plant.theta", "plant.gamma_tip", "plant.alpha_tip",
@@ -30,17 +31,19 @@ def run_closed_loop(stop_time: float = PAPER_EXPERIMENT["stop_time"],
                     n_cells: int = DEFAULT_CELLS, arm: ArmParameters | None = None,
                     channels=PAPER_CHANNELS, gains: ControllerGains | None = None,
                     design: DesignModel | None = None, theta_d: float = THETA_D_DEFAULT,
-                    disturbances: bool = True, record_every: int = 1) -> np.ndarray:
+                    disturbances: bool = True, record_every: int = 1,
+                    min_substeps: int = DEFAULT_MIN_SUBSTEPS) -> np.ndarray:
     """Simulate the closed loop (defaults: the paper's scenario) and return a structured array
     with ``time`` and :data:`COLUMNS`, sampled every ``record_every`` steps and at the end.
 
     controller  "adaptive" (eqs 28-35), "baseline" (eqs 67-69) or "none" (free arm, tau = 0)
-    step        coupling step H [s]; the arm sub-steps inside it as the FMU does
+    step        coupling step H [s]; the arm sub-steps inside it as the FMU does, at least
+                ``min_substeps`` times (the FMU's parameter of that name)
     """
     n_steps = round(stop_time / step)
     if abs(n_steps * step - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"stop_time = {stop_time!r} s must be an integer multiple of step = {step!r} s")
-    plant = ArmModel(arm or ArmParameters(), n_cells)
+    plant = ArmModel(arm or ArmParameters(), n_cells, min_substeps)
     plant.set_paper_initial_state()
     actuator = FaultyActuatorModel(channels)
     if controller == "adaptive":

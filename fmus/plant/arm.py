@@ -28,8 +28,8 @@ from .. import _checks
 from .discretisation import MEASUREMENT_NAMES, ArmDiscretisation
 from .parameters import (DEFAULT_CELLS, INITIAL_TABLE, MAX_CELLS, PARAMETER_TABLE,
                          ArmInitialState, ArmParameters, paper_disturbances, validate_cells)
-from .stepper import (ENERGY_BALANCE_LIMIT, MAX_SUBSTEPS, STABILITY_SAFETY, ArmDivergedError,
-                      VerletStepper)
+from .stepper import (DEFAULT_MIN_SUBSTEPS, ENERGY_BALANCE_LIMIT, MAX_SUBSTEPS, STABILITY_SAFETY,
+                      ArmDivergedError, VerletStepper, validate_min_substeps)
 
 __all__ = [
     "ArmParameters",
@@ -46,6 +46,7 @@ __all__ = [
     "STABILITY_SAFETY",
     "ENERGY_BALANCE_LIMIT",
     "MAX_SUBSTEPS",
+    "DEFAULT_MIN_SUBSTEPS",
 ]
 
 #: forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised boundary forces tau + d
@@ -78,20 +79,26 @@ class PlantCore(Protocol):
 class ArmModel:
     """Semi-discrete Timoshenko arm with a velocity-Verlet time stepper.
 
-    params   the physical parameters (validated here)
-    n_cells  the number of cells N of the uniform grid, 2 <= N <= MAX_CELLS
+    params        the physical parameters (validated here)
+    n_cells       the number of cells N of the uniform grid, 2 <= N <= MAX_CELLS
+    min_substeps  the fewest Verlet substeps per communication step, 1 <= n <= MAX_SUBSTEPS
+                  (advance takes more when the stability rule needs them)
 
     Attributes: ``nodes`` (node positions p_j = j*s/N [m], shape (N+1,)), ``n_cells`` N,
-    ``n_dof`` 2N+1, ``discretisation`` and ``stepper`` (the two parts).
+    ``n_dof`` 2N+1, ``min_substeps``, ``discretisation`` and ``stepper`` (the two parts).
     """
 
-    def __init__(self, params: ArmParameters, n_cells: int = DEFAULT_CELLS):
+    def __init__(self, params: ArmParameters, n_cells: int = DEFAULT_CELLS,
+                 min_substeps: int = DEFAULT_MIN_SUBSTEPS):
         if not isinstance(params, ArmParameters):
             raise ValueError(f"params = {params!r} is out of range: must be an ArmParameters")
         params.validate()
-        self.discretisation = grid = ArmDiscretisation(params, validate_cells(n_cells))
-        self.stepper = stepper = VerletStepper(grid)
+        n_cells = validate_cells(n_cells)
+        min_substeps = validate_min_substeps(min_substeps)   # before the costly grid
+        self.discretisation = grid = ArmDiscretisation(params, n_cells)
+        self.stepper = stepper = VerletStepper(grid, min_substeps)
         self.params = params
+        self.min_substeps = stepper.min_substeps
         self.n_cells = grid.n_cells
         self.n_dof = grid.n_dof
         self.nodes = grid.nodes

@@ -20,8 +20,9 @@ from pythonfmu import Boolean, Integer
 
 from ..interface import ABOVE_ZERO, CHANNELS, MEASUREMENTS
 from .._fmi.slave import CoSimulationSlave
-from .arm import (DEFAULT_CELLS, INITIAL_TABLE, MAX_CELLS, PARAMETER_TABLE, ArmInitialState,
-                  ArmModel, ArmParameters, PlantCore, paper_disturbances)
+from .arm import (DEFAULT_CELLS, DEFAULT_MIN_SUBSTEPS, INITIAL_TABLE, MAX_CELLS, MAX_SUBSTEPS,
+                  PARAMETER_TABLE, ArmInitialState, ArmModel, ArmParameters, PlantCore,
+                  paper_disturbances)
 
 #: the number P of intervals of the recorded profiles (P + 1 points gamma[0..P], alpha[0..P]):
 #: part of the interface, chosen equal to the default grid so that the paper's run records
@@ -52,6 +53,11 @@ class TimoshenkoArmSlave(CoSimulationSlave):
                            "number N of finite-difference cells (structural: changes accuracy "
                            "and cost, not the interface)", minimum=2, maximum=MAX_CELLS,
                            kind=Integer)
+        self.add_parameter("min_substeps", DEFAULT_MIN_SUBSTEPS, None,
+                           "fewest Verlet substeps per communication step H (more when the "
+                           "stability limit needs them): the arm's time step is at most "
+                           "H/min_substeps",
+                           minimum=1, maximum=MAX_SUBSTEPS, kind=Integer)
         self.add_parameter("paper_disturbances", True, None,
                            "apply the paper's disturbances d1 = d2 = (sin(10 pi t)+cos(3 pi t))/4 "
                            "[N, N.m], d3 = cos(3 pi t) [N.m]", kind=Boolean)
@@ -80,7 +86,7 @@ class TimoshenkoArmSlave(CoSimulationSlave):
     # ------------------------------------------------------------------ core hooks
     def build_core(self, values):
         params = ArmParameters(**{name: values[name] for name in PARAMETER_TABLE})
-        model = ArmModel(params, int(values["n_cells"]))
+        model = ArmModel(params, int(values["n_cells"]), int(values["min_substeps"]))
         model.set_paper_initial_state(
             ArmInitialState(**{name: values[name] for name in INITIAL_TABLE}))
         self._model = model

@@ -1,10 +1,11 @@
 """The arm's time stepper: velocity (Stormer-) Verlet with a stability rule and a blow-up detector.
 
 Explicit because the mass is diagonal, symplectic, second order. :meth:`VerletStepper.advance`
-subdivides a communication step into ``ceil(H / stable_step())`` equal substeps; the stable
-step is ``0.9 * 2 / omega_bound`` where ``omega_bound**2`` is the Gershgorin bound of
-``M^-1/2 K_stiff M^-1/2`` (a rigorous upper bound of the largest squared natural frequency of
-the discretisation, :class:`~.discretisation.ArmDiscretisation`).
+subdivides a communication step into ``max(min_substeps, ceil(H / stable_step()))`` equal
+substeps. ``min_substeps`` (1 by default) bounds the plant's own time error: the substep is at
+most H / min_substeps. The stable step is ``0.9 * 2 / omega_bound`` where ``omega_bound**2`` is
+the Gershgorin bound of ``M^-1/2 K_stiff M^-1/2`` (a rigorous upper bound of the largest squared
+natural frequency of the discretisation, :class:`~.discretisation.ArmDiscretisation`).
 
 The stepper owns the state vector ``y = [q, qdot]``, n_dof = 2N+1::
 
@@ -47,9 +48,29 @@ ENERGY_BALANCE_LIMIT: float = 10.0
 #: MAX_CELLS; the paper's 1 ms step needs one substep at N = 40, 15 at MAX_CELLS.
 MAX_SUBSTEPS: int = 100_000
 
+#: The fewest Verlet substeps advance() takes per communication step by default: 1, only the
+#: stability rule subdivides (at N = 40 and H = 1 ms one substep, the plant's time error at its
+#: largest).
+DEFAULT_MIN_SUBSTEPS: int = 1
+
 #: the energy balance is checked every this many substeps (computing E costs ~2 us at N = 40;
 #: the work W is accumulated at every kick)
 _BALANCE_CHECK_SUBSTEPS = 32
+
+
+def validate_min_substeps(min_substeps) -> int:
+    """``min_substeps`` as an int in [1, MAX_SUBSTEPS]; ValueError naming it otherwise."""
+    message = (f"min_substeps = {min_substeps!r} is out of range: must be an integer in "
+               f"[1, {MAX_SUBSTEPS}] (fewest Verlet substeps per communication step)")
+    if isinstance(min_substeps, bool):
+        raise ValueError(message)
+    try:
+        n = int(min_substeps)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(message) from None
+    if n != min_substeps or not (1 <= n <= MAX_SUBSTEPS):
+        raise ValueError(message)
+    return n
 
 
 class ArmDivergedError(RuntimeError):
@@ -59,9 +80,12 @@ class ArmDivergedError(RuntimeError):
 
 
 class VerletStepper:
-    """Velocity-Verlet time stepping of the state of ``discretisation`` (initially zero)."""
+    """Velocity-Verlet time stepping of the state of ``discretisation`` (initially zero), with
+    at least ``min_substeps`` substeps per :meth:`advance` (1 to MAX_SUBSTEPS)."""
 
-    def __init__(self, discretisation: ArmDiscretisation):
+    def __init__(self, discretisation: ArmDiscretisation,
+                 min_substeps: int = DEFAULT_MIN_SUBSTEPS):
+        self.min_substeps = validate_min_substeps(min_substeps)
         self.discretisation = grid = discretisation
         nd = grid.n_dof
         self.stable_step = STABILITY_SAFETY * 2.0 / math.sqrt(grid.omega2_bound)
@@ -105,8 +129,8 @@ class VerletStepper:
         return mismatch, self._energy_reference + self._work_moved
 
     def advance(self, t0: float, H: float, forces) -> None:
-        """Advance the state from t0 to t0 + H [s] with ceil(H / stable_step) equal velocity-
-        Verlet substeps.  forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised
+        """Advance the state from t0 to t0 + H [s] with max(min_substeps, ceil(H / stable_step))
+        equal velocity-Verlet substeps.  forces(t) -> (F1 [N], F2 [N.m], F3 [N.m]), the total generalised
         boundary forces tau + d, is evaluated at every kick time (t0, the substep ends).
         Raises ValueError (nothing advanced) if that needs more than :data:`MAX_SUBSTEPS`
         substeps, ArmDivergedError if the state becomes non-finite or the energy leaves its
@@ -125,7 +149,8 @@ class VerletStepper:
                              f"the stable step {self.stable_step!r} s, more than the "
                              f"{MAX_SUBSTEPS} allowed per step (MAX_SUBSTEPS); use a "
                              f"communication step <= {MAX_SUBSTEPS * self.stable_step:.6g} s")
-        self.advance_substeps(t0, H, math.ceil(ratio), forces)
+        # at least one substep: a subnormal H makes ratio 0
+        self.advance_substeps(t0, H, max(self.min_substeps, math.ceil(ratio)), forces)
 
     def advance_substeps(self, t0: float, H: float, n_substeps: int, forces) -> None:
         """Advance from t0 to t0 + H with exactly n_substeps equal Verlet substeps, without the

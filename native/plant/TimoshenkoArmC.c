@@ -16,7 +16,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "86094c3e6bff"
+#define MIRRORS_CODE_DIGEST "6b1595495b85"
 
 #include <stdio.h>
 
@@ -94,6 +94,7 @@ static BlockStatus check_parameters(const double *values, BlockMessage message)
     const ArmInitialState initial = initial_state_of(values);
     if (arm_validate_parameters(&params, text, sizeof text) != ARM_OK ||
         arm_validate_cells((long)values[VR_n_cells], text, sizeof text) != ARM_OK ||
+        arm_validate_min_substeps((long)values[VR_min_substeps], text, sizeof text) != ARM_OK ||
         arm_validate_initial_state(&initial, text, sizeof text) != ARM_OK)
         return report(BLOCK_ERROR, message, "invalid parameter: ", text);
     return BLOCK_OK;
@@ -105,7 +106,8 @@ static void *create(const double *values, BlockMessage message)
     const ArmParameters params = parameters_of(values);
     const ArmInitialState initial = initial_state_of(values);
     ArmModel *arm;
-    if (arm_create(&params, (long)values[VR_n_cells], &arm, text, sizeof text) != ARM_OK) {
+    if (arm_create(&params, (long)values[VR_n_cells], (long)values[VR_min_substeps], &arm, text,
+                   sizeof text) != ARM_OK) {
         report(BLOCK_ERROR, message, "invalid parameter: ", text);
         return NULL;
     }

@@ -38,6 +38,7 @@ typedef struct {
 struct ArmModel {
     ArmParameters params;
     int n;                 /* N, cells */
+    long min_substeps;     /* the fewest substeps per arm_advance */
     size_t n_dof;          /* 2N+1 */
     double length, h, inv_h; /* s [m], h = s/N [m], 1/h [1/m] */
     double inv_I_h, inv_m_xN, inv_m_aN; /* inverse masses of theta, x_N, alpha_N */
@@ -219,6 +220,16 @@ ArmStatus arm_validate_cells(long n_cells, char *message, size_t message_size)
         return say(ARM_INVALID, message, message_size,
                    "n_cells = %ld is out of range: must be an integer in [2, %d] (number of "
                    "cells of the spatial grid)", n_cells, ARM_MAX_CELLS);
+    return ARM_OK;
+}
+
+/* stepper.py validate_min_substeps */
+ArmStatus arm_validate_min_substeps(long min_substeps, char *message, size_t message_size)
+{
+    if (min_substeps < 1 || min_substeps > ARM_MAX_SUBSTEPS)
+        return say(ARM_INVALID, message, message_size,
+                   "min_substeps = %ld is out of range: must be an integer in [1, %d] (fewest "
+                   "Verlet substeps per communication step)", min_substeps, ARM_MAX_SUBSTEPS);
     return ARM_OK;
 }
 
@@ -641,8 +652,8 @@ static void block_sizes(ArmModel *m)
     m->block_size = (size_t)m->n + 1 + 6 * m->n_dof + m->columns_size + m->n_dof + rows;
 }
 
-ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
-                     size_t message_size)
+ArmStatus arm_create(const ArmParameters *params, long n_cells, long min_substeps,
+                     ArmModel **model, char *message, size_t message_size)
 {
     ArmModel *m;
     ArmStatus status;
@@ -650,11 +661,13 @@ ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model
     *model = NULL;
     status = arm_validate_parameters(params, message, message_size);
     if (status == ARM_OK) status = arm_validate_cells(n_cells, message, message_size);
+    if (status == ARM_OK) status = arm_validate_min_substeps(min_substeps, message, message_size);
     if (status != ARM_OK) return status;
     m = (ArmModel *)calloc(1, sizeof *m);
     if (m == NULL) return say(ARM_NO_MEMORY, message, message_size, "out of memory (arm model)");
     m->params = *params;
     m->n = (int)n_cells;
+    m->min_substeps = min_substeps;
     m->n_dof = 2 * (size_t)n_cells + 1;
     block_sizes(m);
     m->block = (double *)calloc(m->block_size, sizeof(double));
@@ -707,6 +720,7 @@ void arm_destroy(ArmModel *model)
 }
 
 int arm_n_cells(const ArmModel *model) { return model->n; }
+long arm_min_substeps(const ArmModel *model) { return model->min_substeps; }
 size_t arm_n_dof(const ArmModel *model) { return model->n_dof; }
 const double *arm_nodes(const ArmModel *model) { return model->nodes; }
 const double *arm_mass_diagonal(const ArmModel *model) { return model->mass; }
@@ -1023,6 +1037,7 @@ ArmStatus arm_advance(ArmModel *m, double t0, double H, ArmForces forces, void *
 {
     char text[40], stable_text[40];
     double ratio;
+    long substeps;
     if (!isfinite(t0))
         return say(ARM_INVALID, message, message_size,
                    "t0 = %s is out of range: must be finite (start time, s)", python_repr(t0, text));
@@ -1039,8 +1054,9 @@ ArmStatus arm_advance(ArmModel *m, double t0, double H, ArmForces forces, void *
                    "<= %.6g s", python_repr(H, text), ceil(ratio),
                    python_repr(m->stable_step, stable_text), ARM_MAX_SUBSTEPS,
                    (double)ARM_MAX_SUBSTEPS * m->stable_step);
-    return arm_advance_substeps(m, t0, H, (long)ceil(ratio), forces, context, message,
-                                message_size);
+    substeps = (long)ceil(ratio);
+    if (substeps < m->min_substeps) substeps = m->min_substeps; /* also for a subnormal H */
+    return arm_advance_substeps(m, t0, H, substeps, forces, context, message, message_size);
 }
 
 void arm_rhs(const ArmModel *m, double t, const double *y, ArmForces forces, void *context,

@@ -11,8 +11,10 @@
  *                                   arm_measurement_vector, arm_profiles, the energies,
  *                                   arm_boundary_power, arm_set_state
  *     fmus/plant/stepper.py         arm_stable_step, arm_advance, arm_advance_substeps,
- *                                   arm_energy_balance, arm_refresh (the blow-up detector's reset)
- *     fmus/plant/arm.py             arm_set_paper_initial_state, arm_get/set_state_vector, arm_rhs
+ *                                   arm_energy_balance, arm_refresh (the blow-up detector's reset),
+ *                                   arm_validate_min_substeps
+ *     fmus/plant/arm.py             arm_create (ArmModel(params, n_cells, min_substeps)),
+ *                                   arm_set_paper_initial_state, arm_get/set_state_vector, arm_rhs
  *
  * Generalised coordinates q = [theta, x_1..x_N, alpha_1..alpha_N] (n_dof = 2N+1, x_j =
  * p_j*theta + gamma_j, clamp eliminated), the state y = [q, qdot] (2*n_dof doubles), the same
@@ -41,6 +43,7 @@
 #define ARM_STABILITY_SAFETY 0.9        /* stable step = 0.9 * 2 / omega_bound */
 #define ARM_ENERGY_BALANCE_LIMIT 10.0   /* blow-up: |E - E0 - W| > 10 x (E0 + sum |dW|) */
 #define ARM_MAX_SUBSTEPS 100000         /* most Verlet substeps per arm_advance */
+#define ARM_DEFAULT_MIN_SUBSTEPS 1      /* fewest substeps per arm_advance, by default */
 #define ARM_BALANCE_CHECK_SUBSTEPS 32   /* the energy balance is checked every 32 substeps */
 #define ARM_N_MEASUREMENTS 11           /* the boundary measurements (fmus/interface.py) */
 #define ARM_BAND_MAX_DOF 241            /* the banded force up to this n_dof, the stencil beyond */
@@ -103,17 +106,22 @@ ArmStatus arm_validate_initial_state(const ArmInitialState *initial, char *messa
                                      size_t message_size);
 /* ARM_OK if 2 <= n_cells <= ARM_MAX_CELLS, else ARM_INVALID */
 ArmStatus arm_validate_cells(long n_cells, char *message, size_t message_size);
+/* ARM_OK if 1 <= min_substeps <= ARM_MAX_SUBSTEPS, else ARM_INVALID (stepper.py) */
+ArmStatus arm_validate_min_substeps(long min_substeps, char *message, size_t message_size);
 
 /* ------------------------------------------------------------------ the model */
-/* a new arm of params on n_cells cells (both validated), in the paper's initial state (as
- * ArmModel(params, n_cells)); *model = NULL unless ARM_OK. Free with arm_destroy. */
-ArmStatus arm_create(const ArmParameters *params, long n_cells, ArmModel **model, char *message,
-                     size_t message_size);
+/* a new arm of params on n_cells cells, stepping at least min_substeps substeps per
+ * arm_advance (all three validated, in this order), in the paper's initial state (as
+ * ArmModel(params, n_cells, min_substeps)); *model = NULL unless ARM_OK. Free with
+ * arm_destroy. */
+ArmStatus arm_create(const ArmParameters *params, long n_cells, long min_substeps,
+                     ArmModel **model, char *message, size_t message_size);
 /* a deep copy (NULL when out of memory): continues bit-identically to the original */
 ArmModel *arm_clone(const ArmModel *model);
 void arm_destroy(ArmModel *model);  /* NULL is allowed */
 
 int arm_n_cells(const ArmModel *model);           /* N */
+long arm_min_substeps(const ArmModel *model);     /* the fewest substeps per arm_advance */
 size_t arm_n_dof(const ArmModel *model);          /* 2N+1 */
 const double *arm_nodes(const ArmModel *model);   /* N+1 node positions p_j = j*s/N [m] */
 /* the diagonal mass in the coordinates q (n_dof) [kg.m2 for theta and alpha, kg for x] */
@@ -185,11 +193,11 @@ double *arm_stepper_data(ArmModel *model);
 ArmStatus arm_check_caches(const ArmModel *model, char *message, size_t message_size);
 
 /* ------------------------------------------------------------------ dynamics (stepper.py) */
-/* advance from t0 to t0 + H [s] with ceil(H / stable step) equal velocity-Verlet substeps,
- * forces evaluated at every kick time. ARM_INVALID (nothing advanced) for a non-finite t0, an
- * H that is not finite and >= 0, or more than ARM_MAX_SUBSTEPS substeps; ARM_DIVERGED if the
- * state becomes non-finite or the energy leaves its balance with the boundary work. H = 0 does
- * nothing. */
+/* advance from t0 to t0 + H [s] with max(min_substeps, ceil(H / stable step)) equal
+ * velocity-Verlet substeps, forces evaluated at every kick time. ARM_INVALID (nothing
+ * advanced) for a non-finite t0, an H that is not finite and >= 0, or more than
+ * ARM_MAX_SUBSTEPS substeps of the stable step; ARM_DIVERGED if the state becomes non-finite
+ * or the energy leaves its balance with the boundary work. H = 0 does nothing. */
 ArmStatus arm_advance(ArmModel *model, double t0, double H, ArmForces forces, void *context,
                       char *message, size_t message_size);
 /* the same with exactly n_substeps substeps (ARM_INVALID if < 1), no stability rule

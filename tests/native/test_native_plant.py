@@ -23,9 +23,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from fmus.oracle import run_closed_loop
-from fmus.plant import (DEFAULT_CELLS, ENERGY_BALANCE_LIMIT, MAX_CELLS, MAX_SUBSTEPS,
-                        MEASUREMENT_NAMES, STABILITY_SAFETY, ArmDivergedError, ArmInitialState,
-                        ArmModel, ArmParameters, paper_disturbances)
+from fmus.plant import (DEFAULT_CELLS, DEFAULT_MIN_SUBSTEPS, ENERGY_BALANCE_LIMIT, MAX_CELLS,
+                        MAX_SUBSTEPS, MEASUREMENT_NAMES, STABILITY_SAFETY, ArmDivergedError,
+                        ArmInitialState, ArmModel, ArmParameters, paper_disturbances)
 from fmus.plant import discretisation as python_discretisation
 from fmus.plant import stepper as python_stepper
 from native_arm_core import HEADER, CArm, compile_core
@@ -106,7 +106,7 @@ def test_constants_and_paper_values_are_the_python_cores(lib):
             if k not in ("ARM_MESSAGE_SIZE", "ARM_STEPPER_SCALARS")} == {
         "ARM_DEFAULT_CELLS": DEFAULT_CELLS, "ARM_MAX_CELLS": MAX_CELLS,
         "ARM_STABILITY_SAFETY": STABILITY_SAFETY, "ARM_ENERGY_BALANCE_LIMIT": ENERGY_BALANCE_LIMIT,
-        "ARM_MAX_SUBSTEPS": MAX_SUBSTEPS,
+        "ARM_MAX_SUBSTEPS": MAX_SUBSTEPS, "ARM_DEFAULT_MIN_SUBSTEPS": DEFAULT_MIN_SUBSTEPS,
         "ARM_BALANCE_CHECK_SUBSTEPS": python_stepper._BALANCE_CHECK_SUBSTEPS,
         "ARM_N_MEASUREMENTS": len(MEASUREMENT_NAMES),
         "ARM_BAND_MAX_DOF": python_discretisation._BAND_MAX_DOF}

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.native import CFLAGS
-from fmus.plant import ArmDivergedError, ArmInitialState, ArmParameters
+from fmus.plant import DEFAULT_MIN_SUBSTEPS, ArmDivergedError, ArmInitialState, ArmParameters
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "native" / "plant" / "arm_core.c"
@@ -63,11 +63,13 @@ def compile_core(out_dir: Path, extra_flags=()) -> ctypes.CDLL:
         "arm_validate_parameters": (c_int, [ctypes.POINTER(_Parameters), ctypes.c_char_p, c_size]),
         "arm_validate_initial_state": (c_int, [ctypes.POINTER(_Initial), ctypes.c_char_p, c_size]),
         "arm_validate_cells": (c_int, [ctypes.c_long, ctypes.c_char_p, c_size]),
-        "arm_create": (c_int, [ctypes.POINTER(_Parameters), ctypes.c_long, ctypes.POINTER(p),
-                               ctypes.c_char_p, c_size]),
+        "arm_validate_min_substeps": (c_int, [ctypes.c_long, ctypes.c_char_p, c_size]),
+        "arm_create": (c_int, [ctypes.POINTER(_Parameters), ctypes.c_long, ctypes.c_long,
+                               ctypes.POINTER(p), ctypes.c_char_p, c_size]),
         "arm_clone": (p, [p]),
         "arm_destroy": (None, [p]),
         "arm_n_cells": (c_int, [p]),
+        "arm_min_substeps": (ctypes.c_long, [p]),
         "arm_n_dof": (c_size, [p]),
         "arm_nodes": (_double_p, [p]),
         "arm_mass_diagonal": (_double_p, [p]),
@@ -134,14 +136,16 @@ def initial_state(initial: ArmInitialState) -> _Initial:
 class CArm:
     """One C arm model, with ArmModel's methods (the ones the tests compare)."""
 
-    def __init__(self, lib: ctypes.CDLL, params: ArmParameters, n_cells: int):
+    def __init__(self, lib: ctypes.CDLL, params: ArmParameters, n_cells: int,
+                 min_substeps: int = DEFAULT_MIN_SUBSTEPS):
         self.lib = lib
         handle = ctypes.c_void_p()
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
-        check(lib.arm_create(ctypes.byref(parameters(params)), n_cells, ctypes.byref(handle),
-                             message, MESSAGE_SIZE), message)
+        check(lib.arm_create(ctypes.byref(parameters(params)), n_cells, min_substeps,
+                             ctypes.byref(handle), message, MESSAGE_SIZE), message)
         self.handle = handle
         self.n_cells = lib.arm_n_cells(handle)
+        self.min_substeps = lib.arm_min_substeps(handle)
         self.n_dof = lib.arm_n_dof(handle)
         self.nodes = np.ctypeslib.as_array(lib.arm_nodes(handle), (self.n_cells + 1,)).copy()
         self._message = message
