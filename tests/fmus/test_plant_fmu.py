@@ -137,6 +137,11 @@ def test_model_description_interface_units_and_structure(fmu):
     assert cells.type == "Integer" and cells.causality == "parameter"
     assert int(cells.start) == PROFILE_POINTS - 1
     assert int(cells.min) == 2 and cells.max is not None and int(cells.max) >= 80
+    # min_substeps: at least one substep per step (the stability rule alone), as many as the
+    # plant takes at most
+    substeps = by_name["min_substeps"]
+    assert substeps.type == "Integer" and substeps.causality == "parameter"
+    assert int(substeps.start) == 1 and int(substeps.min) == 1 and int(substeps.max) == 100_000
     assert by_name["paper_disturbances"].type == "Boolean"
     assert by_name["paper_disturbances"].start in ("true", True)
 
@@ -313,6 +318,9 @@ BAD_PARAMETERS = [
     pytest.param({"EI": math.nan}, "EI", r"finite", id="EI=nan"),
     pytest.param({"n_cells": 1}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=1"),
     pytest.param({"n_cells": -5}, "n_cells", r"(\[2,|>=\s*2\b)", id="n_cells=-5"),
+    pytest.param({"min_substeps": 0}, "min_substeps", r"\[1, 100000\]", id="min_substeps=0"),
+    pytest.param({"min_substeps": 100_001}, "min_substeps", r"\[1, 100000\]",
+                 id="min_substeps=100001"),
 ]
 
 
@@ -536,3 +544,26 @@ def test_other_grids_interpolated_profiles_and_convergence(fmu):
     d_coarse, d_fine = abs(theta[20] - theta[40]), abs(theta[40] - theta[80])
     assert d_coarse < 1e-4
     assert 3.0 < d_coarse / d_fine < 5.0, (d_coarse, d_fine)
+
+
+# ------------------------------------------------------------------ 9. the arm's own time step
+def free_tip_run(fmu, parameters, n_steps=250, h=1e-3):
+    """theta and gamma(s) after n_steps of h, free arm (no disturbances, no inputs)."""
+    with started(fmu, {"paper_disturbances": False, **parameters}) as instance:
+        rows = run_steps(instance, n_steps, h, ["theta", "gamma_tip"])
+        assert instance.errors() == []
+    return rows
+
+
+def test_min_substeps_converges_at_second_order_in_the_substep(fmu):
+    """At a fixed H = 1 ms, min_substeps = 1, 2, 4, 8 halve the arm's Verlet substep (the
+    stability rule alone takes one at N = 40): the differences between successive runs of
+    theta and gamma(s) at t = 0.25 s shrink 4x (second order in the substep); nothing set is
+    min_substeps = 1."""
+    runs = {m: free_tip_run(fmu, {"min_substeps": m}) for m in (1, 2, 4, 8)}
+    np.testing.assert_array_equal(free_tip_run(fmu, {}), runs[1])
+    final = np.array([runs[m][-1] for m in (1, 2, 4, 8)])
+    differences = np.abs(np.diff(final, axis=0))
+    assert np.all(differences > 1e-11)                         # the parameter changed the run
+    ratios = differences[:-1] / differences[1:]
+    assert np.all((ratios > 3.6) & (ratios < 4.4)), ratios

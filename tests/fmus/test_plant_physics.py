@@ -16,9 +16,9 @@ import scipy.linalg as sl
 import scipy.optimize as so
 from scipy.integrate import solve_ivp
 
-from fmus.plant import (DEFAULT_CELLS, ENERGY_BALANCE_LIMIT, MAX_CELLS, MEASUREMENT_NAMES,
-                        ArmDivergedError, ArmInitialState, ArmModel, ArmParameters, PlantCore,
-                        paper_disturbances)
+from fmus.plant import (DEFAULT_CELLS, ENERGY_BALANCE_LIMIT, MAX_CELLS, MAX_SUBSTEPS,
+                        MEASUREMENT_NAMES, ArmDivergedError, ArmInitialState, ArmModel,
+                        ArmParameters, PlantCore, paper_disturbances)
 
 PARAMS = ArmParameters()
 
@@ -369,6 +369,62 @@ def test_time_convergence_second_order():
     assert errors[2, 0] < 1e-6
 
 
+def test_min_substeps_converges_at_second_order_in_the_substep():
+    """At a fixed communication step (1 ms, N = 40: one substep by the stability rule alone),
+    min_substeps = 1, 2, 4, 8 halve the Verlet substep: theta, gamma(s) and the whole state
+    after 0.25 s converge at order 2 to the exact semi-discrete solution."""
+    model = paper_model(DEFAULT_CELLS)
+    y0 = model.get_state_vector()
+    exact = exact_free_solution(model, y0, 0.25)
+    n = DEFAULT_CELLS
+    assert math.ceil(1e-3 / model.stable_step()) == 1
+    errors = []
+    for min_substeps in (1, 2, 4, 8):
+        model = ArmModel(PARAMS, n, min_substeps)
+        model.set_state_vector(y0)
+        for k in range(250):
+            model.advance(k * 1e-3, 1e-3, no_forces)
+        y = model.get_state_vector()
+        errors.append([abs(y[0] - exact[0]),                         # theta
+                       abs((y[n] - y[0]) - (exact[n] - exact[0])),    # gamma(s) = x_N - s*theta
+                       np.abs(y - exact).max()])
+    errors = np.array(errors)
+    for k in range(3):
+        orders = observed_order(errors[:, k])
+        assert np.all((orders > 1.9) & (orders < 2.1)), (k, orders)
+
+
+def _paper_forces(t):
+    return paper_disturbances(t)
+
+
+@pytest.mark.parametrize("H, min_substeps, substeps", [
+    (1e-3, 1, 1), (1e-3, 4, 4), (0.1, 1, 15), (0.1, 4, 15), (0.1, 20, 20)])
+def test_advance_takes_min_substeps_unless_stability_needs_more(H, min_substeps, substeps):
+    """advance(H) is advance_substeps(H, max(min_substeps, ceil(H / stable step))), bit for
+    bit (N = 40: the stable step is 7.1 ms, so H = 0.1 s needs 15); the default is the
+    stability rule alone."""
+    model, reference = ArmModel(PARAMS, 40, min_substeps), paper_model(40)
+    model.set_paper_initial_state()
+    assert math.ceil(H / model.stable_step()) == (15 if H == 0.1 else 1)   # the stability rule
+    for k in range(3):
+        model.advance(k * H, H, _paper_forces)
+        reference.advance_substeps(k * H, H, substeps, _paper_forces)
+    assert model.get_state_vector().tobytes() == reference.get_state_vector().tobytes()
+    assert ArmModel(PARAMS, 40).min_substeps == 1
+
+
+def test_a_subnormal_step_takes_one_substep():
+    """A step so short that H / stable step rounds to 0 (a soft arm: stable step 478 s) still
+    takes one substep (it divided by zero)."""
+    soft = ArmParameters(EI=1e-6, K=1e-6)
+    model, reference = ArmModel(soft, 2), ArmModel(soft, 2)
+    assert 5e-324 / model.stable_step() == 0.0
+    model.advance(0.0, 5e-324, _paper_forces)
+    reference.advance_substeps(0.0, 5e-324, 1, _paper_forces)
+    assert model.get_state_vector().tobytes() == reference.get_state_vector().tobytes()
+
+
 # --------------------------------------------------------------------------- 3. analytic
 def test_continuum_frequencies_match_model_md(continuum):
     assert continuum.shape == MODEL_MD_FREQUENCIES.shape
@@ -456,6 +512,14 @@ def test_default_parameters_valid():
 def test_invalid_cell_count_rejected(bad):
     with pytest.raises(ValueError, match=r"n_cells = .* is out of range: must be an integer in \[2, "):
         ArmModel(PARAMS, bad)
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, float("nan"), float("inf"), MAX_SUBSTEPS + 1, "4",
+                                 True, None])
+def test_invalid_min_substeps_rejected(bad):
+    with pytest.raises(ValueError, match=r"min_substeps = .* is out of range: must be an integer "
+                                         rf"in \[1, {MAX_SUBSTEPS}\] \(fewest Verlet substeps"):
+        ArmModel(PARAMS, 10, bad)
 
 
 def test_invalid_state_rejected():

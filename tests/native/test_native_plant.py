@@ -179,6 +179,18 @@ def test_paper_and_free_run_inputs(lib, run, stop_time):
     assert_bit_identical(*replay([python, c], held, STEP))
 
 
+@pytest.mark.parametrize("n_cells, min_substeps", [(40, 2), (40, 3), (40, 8), (400, 3)])
+def test_min_substeps_bit_identical(lib, n_cells, min_substeps):
+    """The paper's inputs with at least min_substeps substeps per 1 ms step (at N = 400 the
+    stability rule alone takes 2)."""
+    held = _run_inputs("adaptive", 0.1)
+    params = ArmParameters()
+    python = ArmModel(params, n_cells, min_substeps)
+    c = CArm(lib, params, n_cells, min_substeps)
+    assert c.min_substeps == python.min_substeps == min_substeps
+    assert_bit_identical(*replay([python, c], held, STEP))
+
+
 # ------------------------------------------------------------------ property-based
 def _factor():
     return st.floats(0.05, 20.0)
@@ -196,15 +208,17 @@ def cases(draw):
     forces = draw(st.lists(st.tuples(*(st.floats(-50.0, 50.0) for _ in range(3))),
                            min_size=n_steps, max_size=n_steps))
     substeps = draw(st.floats(0.01, 3.0))   # communication step in stable steps
-    return params, n_cells, initial, forces, substeps, draw(st.booleans()), draw(st.floats(-5.0, 5.0))
+    min_substeps = draw(st.integers(1, 5))
+    return (params, n_cells, min_substeps, initial, forces, substeps, draw(st.booleans()),
+            draw(st.floats(-5.0, 5.0)))
 
 
 @settings(max_examples=80, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(cases())
 def test_random_parameters_states_forces_and_steps(lib, case):
-    params, n_cells, initial, forces, substeps, disturbances, start = case
-    models = [ArmModel(params, n_cells), CArm(lib, params, n_cells)]
+    params, n_cells, min_substeps, initial, forces, substeps, disturbances, start = case
+    models = [ArmModel(params, n_cells, min_substeps), CArm(lib, params, n_cells, min_substeps)]
     if isinstance(initial, int):
         rng = np.random.default_rng(initial)
         theta, theta_dot = rng.uniform(-2.0, 2.0, 2)
@@ -301,6 +315,12 @@ def test_bad_cells(lib, n_cells):
                       lambda: CArm(lib, ArmParameters(), n_cells))
 
 
+@pytest.mark.parametrize("min_substeps", [0, -3, MAX_SUBSTEPS + 1, 10 ** 6])
+def test_bad_min_substeps(lib, min_substeps):
+    assert_same_error(lambda: ArmModel(ArmParameters(), 40, min_substeps),
+                      lambda: CArm(lib, ArmParameters(), 40, min_substeps))
+
+
 @pytest.fixture
 def pair(lib):
     return ArmModel(ArmParameters(), 40), CArm(lib, ArmParameters(), 40)
@@ -346,6 +366,17 @@ def test_bad_steps(pair, t0, H):
     python, c = pair
     assert_same_error(lambda: python.advance(t0, H, held_forces((0, 0, 0), True)),
                       lambda: c.advance(t0, H, ((0.0, 0.0, 0.0), True)))
+
+
+def test_a_subnormal_step_takes_one_substep_alike(lib):
+    """H / stable step rounds to 0 (a soft arm): both cores take one substep (the Python core
+    divided by zero, the C core refused n_substeps = 0)."""
+    soft = ArmParameters(EI=1e-6, K=1e-6)
+    python, c = ArmModel(soft, 2), CArm(lib, soft, 2)
+    assert 5e-324 / python.stable_step() == 0.0
+    python.advance(0.0, 5e-324, held_forces((0.3, 0.0, 0.0), True))
+    c.advance(0.0, 5e-324, ((0.3, 0.0, 0.0), True))
+    assert_bit_identical(outputs(python), outputs(c))
 
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")

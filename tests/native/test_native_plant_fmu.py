@@ -74,12 +74,13 @@ def test_valid_with_the_python_plants_interface(fmus):
     assert variables(c) == variables(python)
 
 
-@pytest.mark.parametrize("n_cells", [160, 40, 25])
-def test_stepped_beside_the_python_fmu(fmus, n_cells):
+@pytest.mark.parametrize("n_cells, min_substeps", [(160, 1), (40, 1), (25, 1), (40, 3), (160, 2)])
+def test_stepped_beside_the_python_fmu(fmus, n_cells, min_substeps):
     """Same parameters, initial state and inputs, paper disturbances on: every output bit for
     bit (160: the stencil force, 40 and 25: the banded one; 25: the profiles interpolated onto
-    the 41 points, as numpy.interp)."""
-    parameters = {"n_cells": n_cells, "EI": 7.0, "K": 3.0, "M": 1.2, "theta_initial": 0.3,
+    the 41 points, as numpy.interp; min_substeps > 1: more substeps than the stability rule's
+    one)."""
+    parameters = {"n_cells": n_cells, "min_substeps": min_substeps, "EI": 7.0, "K": 3.0, "M": 1.2, "theta_initial": 0.3,
                   "gamma_tip_initial": -0.2, "alpha_tip_initial": 0.4}
     inputs = random_inputs(150, n_cells)
     records = []
@@ -212,6 +213,8 @@ def test_tampered_state_is_refused(arm, field, index, says):
     ("theta_initial", math.nan, "theta_initial"),
     ("n_cells", 1, "n_cells = 1"),
     ("n_cells", 4001, "n_cells = 4001"),
+    ("min_substeps", 0, "min_substeps = 0 is out of range: must be in [1, 100000]"),
+    ("min_substeps", 100_001, "min_substeps = 100001"),
 ])
 def test_bad_parameter_is_an_error_naming_it(fmus, name, value, says):
     with FMUInstance(fmus["c"]) as instance:
