@@ -1,0 +1,114 @@
+"""The plant's own time step in the paper's run: accuracy and cost of min_substeps.
+
+    python -m benchmarks.plant_time_step [--min-substeps 1 2 4 8] [--step 1e-3] [--repeat 7]
+                                         [--blocks native|python]
+
+The arm (TimoshenkoArm / TimoshenkoArmC) takes max(min_substeps, ceil(H / stable step)) Verlet
+substeps per communication step H; at N = 40 and H = 1 ms the stability rule alone takes one.
+The accuracy runs on the native blocks (``blocks="native"``, built with ``timoshenko-cosim build
+--native``), which give the pythonfmu blocks' numbers bit for bit; the cost on ``--blocks``
+(default native). Each through one prepared system.
+
+* accuracy: the paper's 10 s run at H with each min_substeps, recorded every 1 ms, against a
+  converged reference: the same system at H = 0.0625 ms with min_substeps = 16 (3.9 us
+  substeps). Printed: max over time of |gamma_tip - ref| [m] and |theta - ref| [rad], and the
+  reference's own error estimate (its distance to the run at twice its step, and to the one at
+  half its substeps count).
+* cost: the wall time of each min_substeps's run at H (the master's ``wall_time``, recording
+  every 10 ms as the paper's run does), ``--repeat`` rounds in which every value runs once in a
+  rotating order (a slow phase of the machine hits them all); medians, min-max, and the ratio
+  to min_substeps = 1 (the default), all measured in this one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import DEFAULT_FMU_DIR, median
+from benchmarks.native import native_fmus
+
+STOP_TIME = 10.0
+REFERENCE_STEP = 6.25e-5
+REFERENCE_MIN_SUBSTEPS = 16
+#: the common recording grid of the accuracy runs and the reference [s]
+GRID = 1e-3
+SIGNALS = ("plant.gamma_tip", "plant.theta")
+
+
+def recorded(paper, step: float, min_substeps: int) -> dict[str, np.ndarray]:
+    """gamma_tip and theta of the paper's run at ``step`` [s], every GRID s."""
+    report = paper.simulate(step=step, output_interval=GRID, figures=False, record=list(SIGNALS),
+                            set={"plant.min_substeps": min_substeps})
+    signals = report.result.signals
+    return {name: np.asarray(signals[name]) for name in ("time", *SIGNALS)}
+
+
+def max_errors(run: dict, reference: dict) -> dict[str, float]:
+    assert np.array_equal(run["time"], reference["time"]), "the recording grids differ"
+    return {name: float(np.max(np.abs(run[name] - reference[name]))) for name in SIGNALS}
+
+
+def timed(paper, step: float, min_substeps: int) -> float:
+    """The master's wall time [s] of one paper run (recording as the paper's run does)."""
+    report = paper.simulate(step=step, figures=False, set={"plant.min_substeps": min_substeps})
+    return report.result.wall_time
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--min-substeps", type=int, nargs="+", default=[1, 2, 4, 8])
+    parser.add_argument("--step", type=float, default=1e-3, help="communication step H [s]")
+    parser.add_argument("--repeat", type=int, default=7, help="timing rounds")
+    parser.add_argument("--blocks", choices=("native", "python"), default="native",
+                        help="the blocks of the cost section")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
+    args = parser.parse_args(argv)
+    from orchestration.api import prepare_system
+
+    fmu_dir = native_fmus(Path(args.fmu_dir))
+    values = args.min_substeps
+    with prepare_system("paper", fmu_dir=fmu_dir, blocks="native", stop_time=STOP_TIME) as paper:
+        started = time.perf_counter()
+        reference = recorded(paper, REFERENCE_STEP, REFERENCE_MIN_SUBSTEPS)
+        coarser = recorded(paper, 2 * REFERENCE_STEP, REFERENCE_MIN_SUBSTEPS)
+        fewer = recorded(paper, REFERENCE_STEP, REFERENCE_MIN_SUBSTEPS // 2)
+        print(f"reference: paper, native blocks, H = {REFERENCE_STEP * 1e3:g} ms, min_substeps = "
+              f"{REFERENCE_MIN_SUBSTEPS} (substep {REFERENCE_STEP / REFERENCE_MIN_SUBSTEPS * 1e6:.2g}"
+              f" us), {time.perf_counter() - started:.1f} s for it and its two checks")
+        for label, other in ((f"H = {2 * REFERENCE_STEP * 1e3:g} ms", coarser),
+                             (f"min_substeps = {REFERENCE_MIN_SUBSTEPS // 2}", fewer)):
+            errors = max_errors(other, reference)
+            print(f"  its distance to {label}: gamma_tip {errors['plant.gamma_tip']:.2e} m, "
+                  f"theta {errors['plant.theta']:.2e} rad")
+        print(f"\nH = {args.step * 1e3:g} ms, max over the {STOP_TIME:g} s run against the reference:")
+        print(f"{'min_substeps':>12} {'substep ms':>10} {'gamma_tip m':>12} {'theta rad':>10}")
+        for m in values:
+            errors = max_errors(recorded(paper, args.step, m), reference)
+            print(f"{m:>12} {args.step / m * 1e3:>10.4g} {errors['plant.gamma_tip']:>12.3e} "
+                  f"{errors['plant.theta']:>10.3e}")
+
+    times = {m: [] for m in values}
+    with prepare_system("paper", fmu_dir=fmu_dir, blocks=args.blocks, stop_time=STOP_TIME) as paper:
+        timed(paper, args.step, values[0])   # a warm-up run, not counted
+        for round_index in range(args.repeat):
+            shift = round_index % len(values)
+            for m in values[shift:] + values[:shift]:
+                times[m].append(timed(paper, args.step, m))
+    base = median(times[values[0]])
+    print(f"\ncost: the master's wall time of the {STOP_TIME:g} s run at H = {args.step * 1e3:g} ms, "
+          f"{args.blocks} blocks, {args.repeat} alternated rounds")
+    print(f"{'min_substeps':>12} {'median ms':>10} {'min-max ms':>15} {'ratio':>7}")
+    for m in values:
+        runs = times[m]
+        print(f"{m:>12} {median(runs) * 1e3:>10.2f} {min(runs) * 1e3:>7.2f}-{max(runs) * 1e3:<7.2f} "
+              f"{median(runs) / base:>7.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
