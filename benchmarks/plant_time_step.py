@@ -11,7 +11,8 @@ The accuracy runs on the native blocks (``blocks="native"``, built with ``timosh
 
 * accuracy: the paper's 10 s run at H with each min_substeps, recorded every 1 ms, against a
   converged reference: the same system at H = 0.0625 ms with min_substeps = 16 (3.9 us
-  substeps). Printed: max over time of |gamma_tip - ref| [m] and |theta - ref| [rad], and the
+  substeps). Printed: max over time of |gamma_tip - ref| [m] and |theta - ref| [rad], over
+  the run and over its last half (where the arm's phase error has grown), and the
   reference's own error estimate (its distance to the run at twice its step, and to the one at
   half its substeps count).
 * cost: the wall time of each min_substeps's run at H (the master's ``wall_time``, recording
@@ -48,9 +49,11 @@ def recorded(paper, step: float, min_substeps: int) -> dict[str, np.ndarray]:
     return {name: np.asarray(signals[name]) for name in ("time", *SIGNALS)}
 
 
-def max_errors(run: dict, reference: dict) -> dict[str, float]:
+def max_errors(run: dict, reference: dict, after: float = 0.0) -> dict[str, float]:
+    """max |run - reference| of each signal from ``after`` [s] on."""
     assert np.array_equal(run["time"], reference["time"]), "the recording grids differ"
-    return {name: float(np.max(np.abs(run[name] - reference[name]))) for name in SIGNALS}
+    window = run["time"] >= after
+    return {name: float(np.max(np.abs(run[name] - reference[name])[window])) for name in SIGNALS}
 
 
 def timed(paper, step: float, min_substeps: int) -> float:
@@ -86,11 +89,14 @@ def main(argv=None) -> int:
             print(f"  its distance to {label}: gamma_tip {errors['plant.gamma_tip']:.2e} m, "
                   f"theta {errors['plant.theta']:.2e} rad")
         print(f"\nH = {args.step * 1e3:g} ms, max over the {STOP_TIME:g} s run against the reference:")
-        print(f"{'min_substeps':>12} {'substep ms':>10} {'gamma_tip m':>12} {'theta rad':>10}")
+        print(f"{'min_substeps':>12} {'substep ms':>10} {'gamma_tip m':>12} {'theta rad':>10} "
+              f"{'last half: gamma_tip':>21} {'theta':>10}")
         for m in values:
-            errors = max_errors(recorded(paper, args.step, m), reference)
-            print(f"{m:>12} {args.step / m * 1e3:>10.4g} {errors['plant.gamma_tip']:>12.3e} "
-                  f"{errors['plant.theta']:>10.3e}")
+            run = recorded(paper, args.step, m)
+            whole, late = max_errors(run, reference), max_errors(run, reference, STOP_TIME / 2)
+            print(f"{m:>12} {args.step / m * 1e3:>10.4g} {whole['plant.gamma_tip']:>12.3e} "
+                  f"{whole['plant.theta']:>10.3e} {late['plant.gamma_tip']:>21.3e} "
+                  f"{late['plant.theta']:>10.3e}")
 
     times = {m: [] for m in values}
     with prepare_system("paper", fmu_dir=fmu_dir, blocks=args.blocks, stop_time=STOP_TIME) as paper:
