@@ -169,6 +169,29 @@ def test_serialized_state_continues_in_a_new_instance(fmus, arm):
         assert stepped(other, inputs[30:], start=0.03).tobytes() == expected.tobytes()
 
 
+@pytest.mark.parametrize("key", ["python", "c"])
+def test_a_restored_state_keeps_its_min_substeps(fmus, key):
+    """A state saved with min_substeps = 3 and restored into an instance of the default 1
+    brings its parameter along: the continuation is the saved instance's, not a 1-substep one."""
+    inputs = random_inputs(40, 4)
+    with FMUInstance(fmus[key]) as saved:
+        saved.initialize(0.0, {"min_substeps": 3})
+        stepped(saved, inputs[:20])
+        state = saved.get_state()
+        data = saved.serialize(state)
+        saved.free_state(state)
+        expected = stepped(saved, inputs[20:], start=0.02)
+    with FMUInstance(fmus[key]) as other:
+        other.initialize(0.0, {})
+        default_run = stepped(other, inputs)
+        restored = other.deserialize(data)
+        other.set_state(restored)
+        other.free_state(restored)
+        assert other.get(["min_substeps"]) == [3]
+        assert stepped(other, inputs[20:], start=0.02).tobytes() == expected.tobytes()
+    assert not np.array_equal(default_run[20:], expected)   # the parameter mattered
+
+
 @pytest.mark.parametrize("n_cells", [40, 160])
 def test_serialized_core_is_the_python_fmus(fmus, n_cells):
     """The state vector y = [q, v] of both FMUs after the same steps is the same, field "core"
