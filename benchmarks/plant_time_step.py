@@ -1,7 +1,7 @@
 """The plant's own time step in the paper's run: accuracy and cost of min_substeps.
 
     python -m benchmarks.plant_time_step [--min-substeps 1 2 4 8] [--step 1e-3] [--repeat 7]
-                                         [--blocks native|python]
+                                         [--blocks native|python] [--against OLD_CHECKOUT]
 
 The arm (TimoshenkoArm / TimoshenkoArmC) takes max(min_substeps, ceil(H / stable step)) Verlet
 substeps per communication step H; at N = 40 and H = 1 ms the stability rule alone takes one.
@@ -19,18 +19,24 @@ The accuracy runs on the native blocks (``blocks="native"``, built with ``timosh
   every 10 ms as the paper's run does), ``--repeat`` rounds in which every value runs once in a
   rotating order (a slow phase of the machine hits them all); medians, min-max, and the ratio
   to min_substeps = 1 (the default), all measured in this one run.
+* ``--against OLD_CHECKOUT`` (a checkout or ``git archive`` of another version, its ``fmus/``
+  is enough): the default's cost in the core, ``ArmModel.advance`` of one 1 ms step at N = 40
+  with the paper's disturbances (best of 7 x 2000 calls), in fresh processes of this checkout
+  and of OLD_CHECKOUT, alternated ``--repeat`` times; medians and their ratio new/old.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import DEFAULT_FMU_DIR, median
+from benchmarks.common import DEFAULT_FMU_DIR, ROOT, median
 from benchmarks.native import native_fmus
 
 STOP_TIME = 10.0
@@ -62,6 +68,28 @@ def timed(paper, step: float, min_substeps: int) -> float:
     return report.result.wall_time
 
 
+#: one process's timing of the core's default step [us] (run with PYTHONPATH = a checkout)
+_CORE_STEP = """
+import timeit
+from fmus.plant import ArmModel, ArmParameters, paper_disturbances
+model = ArmModel(ArmParameters(), 40)
+model.set_paper_initial_state()
+clock = [0.0]
+def step():
+    model.advance(clock[0], 1e-3, paper_disturbances)
+    clock[0] += 1e-3
+print(min(timeit.repeat(step, number=2000, repeat=7)) / 2000 * 1e6)
+"""
+
+
+def core_step_us(checkout: Path) -> float:
+    """The core's default 1 ms step [us] with the fmus/ of ``checkout``, in a fresh process."""
+    environment = {**os.environ, "PYTHONPATH": str(checkout)}
+    done = subprocess.run([sys.executable, "-c", _CORE_STEP], env=environment, check=True,
+                          capture_output=True, text=True, cwd=checkout)
+    return float(done.stdout)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--min-substeps", type=int, nargs="+", default=[1, 2, 4, 8])
@@ -70,6 +98,8 @@ def main(argv=None) -> int:
     parser.add_argument("--blocks", choices=("native", "python"), default="native",
                         help="the blocks of the cost section")
     parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
+    parser.add_argument("--against", type=Path, metavar="OLD_CHECKOUT",
+                        help="also time the core's default step against this checkout's")
     args = parser.parse_args(argv)
     from orchestration.api import prepare_system
 
@@ -113,6 +143,16 @@ def main(argv=None) -> int:
         runs = times[m]
         print(f"{m:>12} {median(runs) * 1e3:>10.2f} {min(runs) * 1e3:>7.2f}-{max(runs) * 1e3:<7.2f} "
               f"{median(runs) / base:>7.2f}")
+    if args.against is not None:
+        old_checkout = args.against.resolve()
+        steps = {"new": [], "old": []}
+        for _ in range(args.repeat):
+            steps["old"].append(core_step_us(old_checkout))
+            steps["new"].append(core_step_us(ROOT))
+        print(f"\nthe core's default 1 ms step (N = 40), {args.repeat} alternated processes: "
+              f"new {median(steps['new']):.2f} us ({min(steps['new']):.2f}-{max(steps['new']):.2f}), "
+              f"old {median(steps['old']):.2f} us ({min(steps['old']):.2f}-{max(steps['old']):.2f}), "
+              f"ratio new/old {median(steps['new']) / median(steps['old']):.3f}")
     return 0
 
 
