@@ -93,6 +93,8 @@ class MasterAlgorithm(ABC):
     name: ClassVar[str]
     #: one line for the help text and docs/numerics.md
     description: ClassVar[str]
+    #: whether its loop can extrapolate the inputs (``RunOptions.extrapolation``)
+    extrapolates: ClassVar[bool] = True
 
     def schedule(self, system: SystemDescription, descriptions: dict) -> Schedule:
         """The schedule of ``system`` (``descriptions``: component -> fmpy model description)."""
@@ -195,6 +197,7 @@ class Sequential(MasterAlgorithm):
     name = "sequential"
     description = ("the blocks one after the other, each stepped on the outputs just produced "
                    "(the schedule of the one-FMU container; Python stepping only)")
+    extrapolates = False  # its executor, like the container, holds the values
 
     def schedule(self, system, descriptions):
         slots = Slots.of(system)
@@ -213,6 +216,26 @@ def exchange_schedule(system: SystemDescription, descriptions: dict, ordering: s
     """(exchange, slot of each connected output) of the registered algorithm ``ordering``."""
     schedule = named(ordering).schedule(system, descriptions)
     return schedule.exchange, schedule.slots.of_output
+
+
+def inputs_read_later(exchange: list[Exchange], descriptions: dict) -> set[tuple[str, str]]:
+    """The (component, input)s of ``exchange`` that an output read after their set in the same
+    exchange depends on directly (the model descriptions' output dependencies, all inputs where
+    undeclared): the direct feedthroughs that pass this point's values on (Gauss-Seidel's
+    measurements -> controller -> actuator -> plant). Every other input's set can move to the
+    end of the exchange without changing a value read in it."""
+    dependencies = {name: output_dependencies(md) for name, md in descriptions.items()}
+    read_later = set()
+    for i, (component, kind, items) in enumerate(exchange):
+        if kind != "set":
+            continue
+        later = set()
+        for other, other_kind, other_items in exchange[i + 1:]:
+            if other == component and other_kind == "get":
+                for output, _ in other_items:
+                    later |= dependencies[component].get(output, set())
+        read_later |= {(component, variable) for variable, _ in items if variable in later}
+    return read_later
 
 
 def output_dependencies(md) -> dict[str, set[str]]:

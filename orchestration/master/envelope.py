@@ -21,8 +21,9 @@ for the hub angle, else 0; ``inf`` or ``off`` drops their bounds) or ``off`` for
 the store of exchanged values after a stretch of steps that ended elsewhere, a few numpy calls
 each, nothing per step; after a block failure it tells whether the run had left the envelope.
 
-``STEP_LIMITS`` holds the measured stability limits of the communication step, per ordering, so
-that a diverged run can name its likely cause.
+``STEP_LIMITS`` holds the measured stability limits of the communication step, per ordering,
+and ``EXTRAPOLATED_STEP_LIMITS`` those with input extrapolation (``RunOptions.extrapolation`` =
+1), so that a diverged run can name its likely cause (:func:`step_limit`).
 """
 
 from __future__ import annotations
@@ -75,18 +76,40 @@ STEP_LIMITS = {
 }
 
 
-def likely_cause(ordering: str, step: float) -> str:
-    """What to suspect when a run with ``ordering`` and communication step ``step`` [s]
-    diverges: the step when it is above the measured limit of the ordering."""
-    limit = STEP_LIMITS.get(ordering)
+#: The same as :data:`STEP_LIMITS` with input extrapolation 1 (linear, to the step's midpoint:
+#: second order, and a smaller stable step), measured the same way on steps 10 s / n (which
+#: divide the run; recorded every step). The sequential schedule does not extrapolate.
+EXTRAPOLATED_STEP_LIMITS = {
+    "gauss-seidel": StepLimit(1.2e-3, "the proposed loop is stable up to H = 1.72 ms and "
+                                      "diverges at 1.75 ms, the baseline loop is stable up to "
+                                      "1.22 ms and diverges at 1.23 ms"),
+    "jacobi": StepLimit(0.27e-3, "the proposed loop is stable up to H = 0.45 ms and diverges "
+                                 "at 0.5 ms, the baseline loop is stable up to 0.28 ms and "
+                                 "diverges at 0.31 ms"),
+}
+
+
+def step_limit(ordering: str, extrapolation: int = 0) -> StepLimit | None:
+    """The measured step limit of ``ordering`` with ``extrapolation`` (None: not measured)."""
+    return (EXTRAPOLATED_STEP_LIMITS if extrapolation else STEP_LIMITS).get(ordering)
+
+
+def likely_cause(ordering: str, step: float, extrapolation: int = 0) -> str:
+    """What to suspect when a run with ``ordering``, communication step ``step`` [s] and input
+    ``extrapolation`` diverges: the step when it is above the measured limit of the two."""
+    limit = step_limit(ordering, extrapolation)
+    exchange = f"{ordering} exchange" + (" with extrapolation 1" if extrapolation else "")
     if limit is None:
-        return "no measured step limit for this ordering"
+        return f"no measured step limit for the {exchange}"
     if step > limit.stable:
+        hold = STEP_LIMITS.get(ordering) if extrapolation else None
+        also = (f", or --extrapolation 0 (stable up to H = {hold.stable:g} s)"
+                if hold is not None and hold.stable >= step else "")
         return (f"the communication step H = {step:g} s is above the stability limit of the "
-                f"{ordering} exchange, H <= {limit.stable:g} s, measured with the paper's gains "
+                f"{exchange}, H <= {limit.stable:g} s, measured with the paper's gains "
                 f"({limit.measured}): the coupling itself is unstable; use --step "
-                f"{limit.stable:g} or smaller")
-    return (f"H = {step:g} s is within the stability limit of the {ordering} exchange measured "
+                f"{limit.stable:g} or smaller{also}")
+    return (f"H = {step:g} s is within the stability limit of the {exchange} measured "
             f"with the paper's gains (H <= {limit.stable:g} s): suspect the parameters or a "
             f"replaced block")
 

@@ -25,8 +25,9 @@ from pathlib import Path
 from . import algorithms as algorithm
 from ..results.files import FIGURE_FORMATS
 from ..system.block_sets import check_block_set
-from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, OUTPUT_INTERVAL, PROFILE_INTERVAL,
-                               STEP, STEPPING, STEPPINGS, STOP_TIME)
+from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, EXTRAPOLATION, EXTRAPOLATIONS,
+                               OUTPUT_INTERVAL, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS,
+                               STOP_TIME)
 
 #: bytes of recorded rows a result keeps in memory by default, per table (``keep_in_memory``):
 #: 4 MiB, every row of 10 s of the paper's 34 signals at every 1 ms step (2.8 MB), so a run
@@ -57,6 +58,14 @@ def _choice(choices):
         if value not in allowed:
             raise ValueError(f"{name} = {value!r}; allowed: {', '.join(allowed)}")
     return check
+
+
+def _extrapolation(name: str, value) -> None:
+    # an int, not a bool or 1.0: the SPEC and the API must say which one they mean
+    if isinstance(value, bool) or not isinstance(value, int) or value not in EXTRAPOLATIONS:
+        raise ValueError(f"{name} = {value!r}; allowed: "
+                         f"{', '.join(str(e) for e in EXTRAPOLATIONS)} (0: hold each exchanged "
+                         "value over the step, 1: extrapolate each Real input linearly)")
 
 
 def _block_set(name: str, value) -> None:
@@ -165,6 +174,16 @@ class RunOptions(_Checked):
         {"flag": "--stepping", "choices": STEPPINGS,
          "help": "the master's step loop: compiled C (built with gcc on first use), Python, or "
                  "auto (compiled where it builds); same results"})
+    extrapolation: int = option(
+        EXTRAPOLATION, "what the master sets an input to over a step [t_k, t_k + H]: 0 the "
+        "value exchanged at t_k (hold), 1 each Real value extrapolated linearly from t_(k-1) "
+        "and t_k to the step's midpoint (second order; not with the sequential algorithm, "
+        "nor FMI 3.0 blocks; docs/numerics.md 'Input extrapolation')", _extrapolation,
+        {"flag": "--extrapolation", "type": int, "choices": EXTRAPOLATIONS,
+         "help": "the inputs over a step: 0 (default) the values exchanged at its start, held; "
+                 "1 each Real value extrapolated linearly to the step's midpoint from the last "
+                 "two communication points (second order in H, a smaller stable step: "
+                 "docs/numerics.md 'Input extrapolation')"}, sweep=True)
     blocks: str = option(
         BLOCK_SET, "the block set: python (the FMUs the system names) or native (each "
         "pythonfmu component on its C twin <fmu_dir>/<identifier>C.fmu, before replace; "
@@ -190,6 +209,15 @@ class RunOptions(_Checked):
         KEEP_IN_MEMORY, "bytes of recorded rows the result holds at most per table (None: "
         "every row; past it every 2nd, 4th, ... row; the files and metrics have every row)",
         _byte_count)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.extrapolation and algorithm.ALGORITHMS[self.algorithm].extrapolates is False:
+            raise ValueError(
+                f"extrapolation = {self.extrapolation!r} with algorithm = {self.algorithm!r}: "
+                f"that schedule holds its values (extrapolation runs in the exchange-then-step "
+                f"loop only); allowed with extrapolation = 1: "
+                f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.extrapolates)}")
 
     def replaced(self, **changes) -> "RunOptions":
         """A copy with ``changes`` (checked as at construction)."""

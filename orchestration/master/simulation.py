@@ -107,8 +107,8 @@ _GENERIC_CAUSE = ("no step limit is measured for this system (the master's are t
 
 
 def _diverged(violation: OutsideEnvelope, ordering: str, step: float,
-              failure: str = "", arm: bool = True) -> SimulationDiverged:
-    cause = likely_cause(ordering, step) if arm else _GENERIC_CAUSE
+              failure: str = "", arm: bool = True, extrapolation: int = 0) -> SimulationDiverged:
+    cause = likely_cause(ordering, step, extrapolation) if arm else _GENERIC_CAUSE
     block = violation.signal.split(".", 1)[0]
     return SimulationDiverged(f"diverged: {violation}\nlikely cause: {cause}{failure}",
                               violation.signal, violation.value, violation.bound, cause,
@@ -193,6 +193,7 @@ class RunSettings:
     output_every, profile_every   steps between two recorded signal rows / profiles
     ordering                      the master algorithm (``orchestration.master.algorithms``)
     initial_exchange, stepping    as given to :func:`simulate`
+    extrapolation                 the input extrapolation (``RunOptions.extrapolation``)
     """
 
     start_time: float
@@ -204,6 +205,7 @@ class RunSettings:
     ordering: str
     initial_exchange: str | None
     stepping: str
+    extrapolation: int = 0
 
 
 def default_step(system: SystemDescription) -> float:
@@ -235,7 +237,8 @@ def run_settings(system: SystemDescription, options: RunOptions, initial_exchang
                                                        options.output_interval,
                                                        options.profile_interval, profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
-                       options.algorithm, initial_exchange, options.stepping)
+                       options.algorithm, initial_exchange, options.stepping,
+                       options.extrapolation)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
@@ -329,6 +332,14 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     checked for the same system before in this process is not checked again
     (:func:`_checked_structure`)."""
     descriptions, maps, schedules = _checked_structure(effective)
+    if settings.extrapolation:
+        fmi3 = [name for name, md in descriptions.items()
+                if str(md.fmiVersion).startswith("3.")]
+        if fmi3:
+            raise SystemDescriptionError(
+                [f"component {name!r} is an FMI 3.0 FMU: its inputs are not extrapolated; run "
+                 f"it with extrapolation = 0 (the default)" for name in fmi3],
+                what=f"extrapolation = {settings.extrapolation} in system {effective.name!r}")
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = _schedule(schedules, settings.ordering, effective, descriptions)
     initial = schedule.exchange  # the same slots: they follow the connections
@@ -449,28 +460,58 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 
 
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
-            t0: float, step: float, observation: Observation | None = None) -> Plan:
+            t0: float, step: float, observation: Observation | None = None,
+            extrapolation: int = 0) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
     Block): its exchange and ``initial`` (the exchange at t0) as fmi2Get/Set<Kind> batches
     (an entry's variables in one call per value kind, Real first, each kind in the entry's
     order), ``maps`` ((component, input) -> (factor, offset)) on the set batches, the step
-    order."""
-    def batches(spec):
+    order.
+
+    ``extrapolation`` 1: the plan's ``extrapolate`` batches set every Real input its
+    extrapolated value before the doSteps from t_k, k >= 1 (``stepping``); the exchange at
+    t_k still sets the values of t_k where an output read later in it depends on them (so
+    what it passes on, records and observes is the values of t_k, as without extrapolation),
+    and leaves the other Real sets to the extrapolation: no input is set twice there."""
+    if extrapolation and schedule.shape != "exchange-then-step":
+        raise ValueError(f"extrapolation = {extrapolation}: the {schedule.shape} loop holds its "
+                         f"values (only the exchange-then-step loop extrapolates)")
+
+    def batches(spec, leave=frozenset(), extrapolated=False, kinds=None):
+        """The batches of ``spec`` without the Real sets of the (component, input)s
+        ``leave``; ``kinds``: only these value kinds."""
         made = []
         for comp, kind, items in spec:
             variables = blocks[comp].variables
             for value_kind, group in _by_value_kind(items, variables,
                                                     getattr(blocks[comp], "call_type", None)):
-                made.append(Batch(blocks[comp], kind, [v for v, _ in group],
-                                  [s for _, s in group],
-                                  [maps.get((comp, v)) for v, _ in group] if kind == "set"
-                                  else None, value_kind))
+                if kinds is not None and value_kind not in kinds:
+                    continue
+                if kind == "set" and value_kind == "Real":
+                    group = [item for item in group if (comp, item[0]) not in leave]
+                if group:
+                    made.append(Batch(blocks[comp], kind, [v for v, _ in group],
+                                      [s for _, s in group],
+                                      [maps.get((comp, v)) for v, _ in group] if kind == "set"
+                                      else None, value_kind, extrapolated))
         return made
 
-    exchange = batches(schedule.exchange)
-    initial_batches = exchange if initial is schedule.exchange else batches(initial)
+    leave, extrapolate = frozenset(), []
+    if extrapolation:
+        sets = [entry for entry in schedule.exchange if entry[1] == "set"]
+        read_later = algorithm.inputs_read_later(
+            schedule.exchange, {name: block.md for name, block in blocks.items()})
+        leave = frozenset((comp, v) for comp, _, items in sets for v, _ in items
+                          if (comp, v) not in read_later)
+        extrapolate = batches(sets, extrapolated=True, kinds=("Real",))
+    exchange = batches(schedule.exchange, leave)
+    if initial is schedule.exchange:  # at t0 every input is set its value: one point only
+        initial_batches = exchange if not leave else batches(initial)
+    else:
+        initial_batches = batches(initial)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
-                len(schedule.slots.of_output), t0, step, schedule.shape, observation)
+                len(schedule.slots.of_output), t0, step, schedule.shape, observation,
+                extrapolate)
 
 
 def _by_value_kind(items: list, variables: dict, call_type=None) -> list:
@@ -511,7 +552,7 @@ def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
     and the run's envelope monitor over its value store."""
     settings = run.settings
     plan = plan_of(setup.schedule, setup.initial, run.blocks, setup.maps, settings.start_time,
-                   settings.step, run.observation)
+                   settings.step, run.observation, settings.extrapolation)
     loop = executor(plan, settings.stepping, timed=time_calls)
     run.stepping = loop.name
     slot_of = setup.schedule.slots.of_output
@@ -603,7 +644,8 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
     if isinstance(error, KeyboardInterrupt):
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
-        return _diverged(error, settings.ordering, settings.step, arm=run.arm)
+        return _diverged(error, settings.ordering, settings.step, arm=run.arm,
+                         extrapolation=settings.extrapolation)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
         failure = FMICallException(function=error.function, status=error.status)
@@ -653,7 +695,7 @@ def _block_failure(error, run: _Run) -> SimulationError:
         getattr(error, "value", None), run.time) if run.monitor is not None else None
     if violation is not None:
         return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}",
-                         arm=run.arm)
+                         arm=run.arm, extrapolation=settings.extrapolation)
     return failure
 
 

@@ -10,6 +10,7 @@
  *
  *   for k in [k_begin, k_end):
  *       t_k = t0 + k*H;  h_k = (t0 + (k+1)*H) - t_k       (no drift of the time grid)
+ *       k >= 1 with input extrapolation: the extrapolated sets (`extrapolate`, below)
  *       fmi2DoStep(block, t_k, h_k, fmi2True) for every block
  *       the exchange at t_{k+1}: each batch in schedule order
  *           get: fmi2GetReal into the batch's values, each checked finite, copied to slots
@@ -21,6 +22,12 @@
  *           numbers converted to and from the double store, Strings copied into their own
  *           a batch of an FMI 3.0 block: one fmi3Get/Set<Type> (whole arrays), its values
  *           converted to and from the double store as orchestration/fmi/fmi3_block.py does
+ *
+ * An extrapolated set (input extrapolation, COSIM_SET_EXTRAPOLATED, only in `extrapolate`, the
+ * batches called before the doSteps from t_k, k >= 1): each slot's value u and its value at the
+ * previous point last[i] give u + ahead*(u - last[i]), the line through them at the step's
+ * midpoint, then last[i] = u, then the maps, then fmi2SetReal. With no such batches
+ * (n_extrapolate 0) a step does what it did before extrapolation existed, but one test.
  *       (an FMI 3.0 block's fmi3DoStep: terminateSimulation a discard, lastSuccessfulTime
  *       checked, as fmi3_block.Fmi3Block.do_step_function)
  *
@@ -80,6 +87,10 @@
 #define COSIM_GET_FMI3 4
 #define COSIM_SET_FMI3 5
 
+/* A Real set of extrapolated values (orchestration/master/stepping.py Batch.extrapolated): tested
+ * after the FMI 2.0 cases of the held values, so a run that holds costs what it did before. */
+#define COSIM_SET_EXTRAPOLATED 6
+
 #define COSIM_FMI3_FLOAT64 0
 #define COSIM_FMI3_FLOAT32 1
 #define COSIM_FMI3_INT8 2
@@ -109,6 +120,7 @@ typedef int cosim_fmi3_do_step(void *instance, double t, double h, bool no_set_p
 #define COSIM_PHASE_DO_STEP 2
 #define COSIM_PHASE_RECORD 3
 #define COSIM_PHASE_OBSERVE 4
+#define COSIM_PHASE_EXTRAPOLATE 5
 
 /* the accumulators of one observed signal (orchestration/results/metrics.py ACCUMULATORS) */
 #define COSIM_ACCUMULATORS 9
@@ -137,6 +149,10 @@ typedef struct {
                                           on the store) as a Real batch's */
     int *refused;                      /* FMI 3.0: the value the master refused (an integer
                                           beyond 2^53, or outside its type), else untouched */
+    double *last;                      /* extrapolated set: n values of the slots at the
+                                          previous point, updated by each call */
+    double ahead;                      /* extrapolated set: the fraction of the step past t_k
+                                          the line is taken at (EXTRAPOLATION_AHEAD, 0.5) */
 } cosim_batch;
 
 /* The fmi2DoStep of one block (fmi3: an fmi3DoStep). */
@@ -634,6 +650,19 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
         } else if (batch->kind <= COSIM_SET_TYPED) {
             status = batch->kind == COSIM_GET_TYPED ? typed_get(batch, store, slots)
                                                     : typed_set(batch, store);
+        } else if (batch->kind == COSIM_SET_EXTRAPOLATED) {
+            double *last = batch->last;
+            const double ahead = batch->ahead;
+            for (size_t i = 0; i < n; i++) {
+                const double value = store[slots[i]];
+                values[i] = value + ahead * (value - last[i]);
+                last[i] = value;
+            }
+            for (size_t j = 0; j < batch->n_transformed; j++) {
+                const int i = batch->transformed[j];
+                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+            }
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
         } else if (batch->places == NULL && b < 64 && (direct >> b & 1)) {
             /* FMI 3.0 Float64 scalars in consecutive slots: a get as a Real one, a set on the
              * store in place */
@@ -676,15 +705,24 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
                     call_ns);
 }
 
-/* cosim_advance, the batches in `direct` (direct_batches) on the store in place */
+/* cosim_advance, the batches in `direct` (direct_batches) on the store in place; call_ns: the
+ * batches', then the steppers', then the extrapolated sets' */
 static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
-                   const cosim_stepper *steppers, int n_steppers, double *store, double t0,
+                   const cosim_stepper *steppers, int n_steppers,
+                   const cosim_batch *extrapolate, int n_extrapolate, double *store, double t0,
                    double step, long long k_begin, long long k_end,
                    const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
+        if (n_extrapolate && k > 0) { /* the inputs for [t_k, t_k+1] (t_0: held, one point) */
+            if (exchange(extrapolate, n_extrapolate, 0, store, k, outcome,
+                         call_ns ? call_ns + n_batches + n_steppers : NULL)) {
+                outcome->phase = COSIM_PHASE_EXTRAPOLATE;
+                return 1;
+            }
+        }
         for (int s = 0; s < n_steppers; s++) {
             const long long started = call_ns ? now_ns() : 0;
             if (steppers[s].fmi3) { /* its own call: an FMI 2.0 step costs what it did */
@@ -713,12 +751,13 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
 }
 
 int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
-                  int n_steppers, double *store, double t0, double step, long long k_begin,
-                  long long k_end, const cosim_observer *observer, cosim_outcome *outcome,
-                  long long *call_ns)
+                  int n_steppers, const cosim_batch *extrapolate, int n_extrapolate,
+                  double *store, double t0, double step, long long k_begin, long long k_end,
+                  const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
 {
     return advance(batches, n_batches, direct_batches(batches, n_batches), steppers, n_steppers,
-                   store, t0, step, k_begin, k_end, observer, outcome, call_ns);
+                   extrapolate, n_extrapolate, store, t0, step, k_begin, k_end, observer,
+                   outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -833,7 +872,8 @@ static long long next_due(const cosim_recording *recordings, int n_recordings, l
  * as cosim_advance one step at a time with cosim_record after each (which records nothing at
  * a point not due), without the test at every point. */
 int cosim_advance_recording(const cosim_batch *batches, int n_batches,
-                            const cosim_stepper *steppers, int n_steppers, double *store,
+                            const cosim_stepper *steppers, int n_steppers,
+                            const cosim_batch *extrapolate, int n_extrapolate, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
                             const cosim_observer *observer, cosim_outcome *outcome)
@@ -844,8 +884,8 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
     while (k < k_end) {
         const long long due = next_due(recordings, n_recordings, k);
         const long long reached = due < k_end ? due : k_end;
-        if (advance(batches, n_batches, direct, steppers, n_steppers, store, t0, step, k, reached,
-                    observer, outcome, NULL))
+        if (advance(batches, n_batches, direct, steppers, n_steppers, extrapolate, n_extrapolate,
+                    store, t0, step, k, reached, observer, outcome, NULL))
             return 1;
         k = reached;
         if (k == due) {

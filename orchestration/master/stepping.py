@@ -7,7 +7,8 @@ a batch: :data:`VALUE_KINDS`; an FMI 3.0 block's ``fmi3Get/Set<Type>``, one type
 
 * ``exchange(k)``: make the exchange of the communication point t_k (the start's own schedule
   at k = 0), and
-* ``advance(k_begin, k_end)``: for k in [k_begin, k_end): ``fmi2DoStep`` every block from t_k by
+* ``advance(k_begin, k_end)``: for k in [k_begin, k_end): with input extrapolation and k >= 1
+  the extrapolated sets (``Plan.extrapolate``), ``fmi2DoStep`` every block from t_k by
   h_k = (t_0 + (k+1) H) - t_k, then the exchange at t_{k+1}.
 
 Two executors do exactly the same calls with the same arithmetic, so they give bit-identical runs:
@@ -20,6 +21,19 @@ Two executors do exactly the same calls with the same arithmetic, so they give b
 A plan of the other shape, "sequential" (``algorithm.Sequential``: per block its sets, its
 doStep, its gets, one block after the other), runs in :class:`SequentialExecutor`, in Python
 only.
+
+With input extrapolation (``RunOptions.extrapolation`` = 1, ``simulation.plan_of``) the
+exchange at t_k is made as without it, so every value it passes on through a direct
+feedthrough, records and observes is the value of t_k; then, before the doSteps from t_k, every
+Real input is set the line through its values u_(k-1) and u_k taken at the step's midpoint,
+u_k + (u_k - u_(k-1)) / 2 (:data:`EXTRAPOLATION_AHEAD`; the exchange leaves out the sets that
+nothing read after them depends on, so these are set once). A block holds its input constant
+over the step, and the midpoint value of a linear input is its mean over the step: the input's
+integral over the step is right to O(H^2) instead of O(H) (u_k is right only at the step's
+start), and the coupling becomes second order in H. At t_0 there is one point only: the first
+step holds; the slots' values after the exchange at t_0 are the first u_(k-1). Integer, Boolean
+and String values are held (a line through them means nothing). Both executors do it with the
+same operations, as every other set.
 
 A call that returns a status worse than ``fmi2Warning`` raises :class:`StepFailure`, a non-finite
 output :class:`NonFiniteOutput`; both say which block, which call and which step.
@@ -53,13 +67,17 @@ SOURCE = Path(__file__).with_name("stepping.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contract=off"]
 
 _GET_REAL, _SET_REAL, _GET_TYPED, _SET_TYPED, _GET_FMI3, _SET_FMI3 = 0, 1, 2, 3, 4, 5
+_SET_EXTRAPOLATED = 6  # a Real set of extrapolated values (stepping.c COSIM_SET_EXTRAPOLATED)
+#: where in the step [t_k, t_k + H] the extrapolated input is taken, as a fraction of H past
+#: t_k: the midpoint, where a linear input equals its mean over the step (the module docstring)
+EXTRAPOLATION_AHEAD = 0.5
 #: an FMI 3.0 call's type as the kernel names it (stepping.c COSIM_FMI3_*)
 FMI3_TYPE_CODES = {name: code for code, name in enumerate(
     ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
      "UInt64", "Boolean", "String"))}
 #: an FMI 3.0 do-step's outcome in the kernel (stepping.c COSIM_STEP_*)
 _STEP_TERMINATE = 1
-_PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE = 1, 2, 3, 4
+_PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE, _PHASE_EXTRAPOLATE = 1, 2, 3, 4, 5
 
 
 class SteppingUnavailable(RuntimeError):
@@ -164,6 +182,9 @@ class Batch:
                 input gets factor * slot + offset (a transformation or unit conversion, see
                 ``units.py``; Real values only)
     value_kind  the name of its :class:`ValueKind` (default "Real")
+    extrapolated  "set" of Real values only: at k >= 1 it sets each value extrapolated to the
+                step's midpoint from the slot's value at the previous point, ``last``, which
+                it then updates (``start_extrapolation`` fills it after the exchange at t_0)
 
     ``transformed`` lists (index, factor, offset) of the mapped variables, None when there is
     none: an unmapped value is copied without arithmetic, so a batch without maps does exactly
@@ -171,7 +192,7 @@ class Batch:
     """
 
     def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None,
-                 value_kind: str = "Real"):
+                 value_kind: str = "Real", extrapolated: bool = False):
         self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
         n = len(names)
         self.n = n
@@ -191,6 +212,16 @@ class Batch:
                             if m is not None] or None
         if self.transformed is not None and value_kind != "Real":
             raise ValueError(f"only Real values are mapped, not {value_kind}")
+        if extrapolated and (kind != "set" or value_kind != "Real" or access is not None):
+            raise ValueError(f"only an FMI 2.0 set of Real values is extrapolated, not a "
+                             f"{kind} of {value_kind} values of block {block.name!r}")
+        # the slots' values at the previous point (shared with the kernel's struct)
+        self.last = (ctypes.c_double * n)() if extrapolated else None
+
+    def start_extrapolation(self, store) -> None:
+        """The slots' values in ``store`` after the exchange at t_0 as the previous point's."""
+        for i, slot in enumerate(self.slots):
+            self.last[i] = store[slot]
 
     def call(self, store, k: int, strings=None) -> None:
         """The call at step k on ``store`` (indexable by slot; ``strings``: the String
@@ -210,8 +241,15 @@ class Batch:
             for slot, value in zip(self.slots, received):
                 store[slot] = value
         else:
-            for i, slot in enumerate(self.slots):
-                values[i] = store[slot]
+            last = self.last
+            if last is not None and k > 0:  # (t_0: one point only) as stepping.c: no FMA
+                for i, slot in enumerate(self.slots):
+                    value = store[slot]
+                    values[i] = value + EXTRAPOLATION_AHEAD * (value - last[i])
+                    last[i] = value
+            else:
+                for i, slot in enumerate(self.slots):
+                    values[i] = store[slot]
             if self.transformed is not None:  # the same operations as stepping.c: no FMA
                 for i, factor, offset in self.transformed:
                     values[i] = factor * values[i] + offset
@@ -260,14 +298,24 @@ class Plan:
     observation       None, or the metrics' ``metrics.Observation``: the executor adds the
                       values of its signals at every communication point t_k, k >= 0, after
                       the exchange there (:func:`observed_sources`)
+    extrapolate       the extrapolated set batches (``Batch.extrapolated``) called before the
+                      doSteps from t_k, k >= 1 (input extrapolation; empty: every value held)
     """
 
     def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float,
-                 shape: str = "exchange-then-step", observation=None):
+                 shape: str = "exchange-then-step", observation=None, extrapolate=()):
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
         self.shape = shape
         self.observation = observation
+        self.extrapolate = list(extrapolate)
+        if self.extrapolate and shape != "exchange-then-step":
+            raise ValueError(f"the {shape} loop does not extrapolate its inputs")
+
+    def start_extrapolation(self, store) -> None:
+        """After the exchange at t_0: its values are the extrapolation's first previous ones."""
+        for batch in self.extrapolate:
+            batch.start_extrapolation(store)
 
 
 class Sources:
@@ -370,25 +418,32 @@ class PythonExecutor:
         if missing:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
         self._steppers = [(block, do_step_function(block)) for block in plan.blocks]
-        self._call_ns = [0] * (len(plan.schedule) + len(plan.blocks)) if timed else None
+        n_calls = len(plan.schedule) + len(plan.blocks)
+        self._call_ns = [0] * (n_calls + len(plan.extrapolate)) if timed else None
         self._indexed_schedule = list(enumerate(plan.schedule))  # (index for the call times, batch)
+        self._indexed_extrapolate = list(enumerate(plan.extrapolate, n_calls))
         self._observer = (_PythonObserver(plan, gets_last=plan.shape == "sequential")
                           if plan.observation is not None else None)
 
     def exchange(self, k: int) -> None:
         for batch in (self.plan.initial_schedule if k == 0 else self.plan.schedule):
             batch.call(self.store, k, self.strings)
+        if k == 0:
+            self.plan.start_extrapolation(self.store)
         if self._observer is not None:
             self._observer.observe(k, self.store)
 
     def advance(self, k_begin: int, k_end: int) -> None:
         t0, step, n_blocks = self.plan.t0, self.plan.step, len(self._steppers)
         exchange, observer = self._indexed_schedule, self._observer
+        extrapolate = self._indexed_extrapolate
         for k in range(k_begin, k_end):
             time = t0 + k * step
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
+            if extrapolate and k > 0:  # the inputs for [t_k, t_k+1] (t_0: held, one point)
+                self._calls(extrapolate, k)
             for s in range(n_blocks):
                 self._do_step(s, k, time, step_size)
             self._calls(exchange, k + 1)
@@ -462,6 +517,7 @@ def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
         return []
     calls = [(b.block.name, f"{b.function_name}[{b.n}]") for b in plan.schedule]
     calls += [(block.name, do_step_name(block)) for block in plan.blocks]
+    calls += [(b.block.name, f"{b.function_name}[{b.n}] extrapolated") for b in plan.extrapolate]
     return [(name, call, call_ns[i] * 1e-9) for i, (name, call) in enumerate(calls)]
 
 
@@ -476,7 +532,8 @@ class _Batch(ctypes.Structure):
                 ("value_kind", ctypes.c_int), ("typed", ctypes.c_void_p),
                 ("strings", ctypes.c_void_p), ("n_vrs", ctypes.c_size_t),
                 ("n_values", ctypes.c_size_t), ("places", ctypes.POINTER(ctypes.c_int)),
-                ("refused", ctypes.POINTER(ctypes.c_int))]
+                ("refused", ctypes.POINTER(ctypes.c_int)),
+                ("last", ctypes.POINTER(ctypes.c_double)), ("ahead", ctypes.c_double)]
 
 
 def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=None,
@@ -547,13 +604,16 @@ def _fmi3_refusal(block, kind: str, names: list[str], served: dict) -> None:
 
 
 def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, factors=None,
-                  offsets=None, strings=None) -> "_Batch":
+                  offsets=None, strings=None, last=None) -> "_Batch":
     """The kernel's cosim_batch of ``batch`` (a :class:`Batch`, or a recording's reader with
     its ``value_kind``, ``vrs``, ``values``), a get or a set: ``function`` the address of its
     FMI function,
-    ``slots`` the slot (or column) array, the maps, ``strings`` the String store."""
+    ``slots`` the slot (or column) array, the maps, ``strings`` the String store, ``last``
+    an extrapolated set's values at the previous point (``Batch.last``; None: it holds)."""
     real = batch.value_kind.code == 0
     kind = (_GET_REAL if get else _SET_REAL) if real else (_GET_TYPED if get else _SET_TYPED)
+    if last is not None:
+        kind = _SET_EXTRAPOLATED
     return _Batch(kind, batch.block.fmu.component,
                   function, batch.n, ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
                   ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
@@ -562,7 +622,8 @@ def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, fac
                   _pointer(indices, ctypes.c_int), _pointer(factors, ctypes.c_double),
                   _pointer(offsets, ctypes.c_double), batch.value_kind.code,
                   None if real else ctypes.cast(batch.values, ctypes.c_void_p).value,
-                  None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value)
+                  None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value,
+                  0, 0, None, None, _pointer(last, ctypes.c_double), EXTRAPOLATION_AHEAD)
 
 
 class _Stepper(ctypes.Structure):
@@ -669,11 +730,12 @@ class CompiledExecutor:
         self._partial_sets: dict = {}  # (block, FMI 3.0 array) -> the names of its one set
         self._schedule, self._schedule_n = self._batches(plan.schedule)
         self._initial, self._initial_n = self._batches(plan.initial_schedule)
+        self._extrapolate, self._extrapolate_n = self._batches(plan.extrapolate)
         self._steppers = (_Stepper * len(plan.blocks))(
             *[_Stepper(block.fmu.component, _address(block, do_step_name(block)),
                        int(do_step_name(block) == "fmi3DoStep")) for block in plan.blocks])
         self._outcome = _Outcome()
-        n_calls = len(plan.schedule) + len(plan.blocks)
+        n_calls = len(plan.schedule) + len(plan.blocks) + len(plan.extrapolate)
         self._call_ns = (ctypes.c_longlong * n_calls)() if timed else None
         self._observe_c = library.cosim_observe
         self._observer, self._sources = self._observer_struct(plan)
@@ -715,6 +777,7 @@ class CompiledExecutor:
         return _call_times(self.plan, self._call_ns)
 
     def _batches(self, schedule):
+        """The kernel's cosim_batch array of ``schedule`` and its length."""
         keep = []  # the slot arrays must live as long as the structs that point to them
         structs = (_Batch * max(1, len(schedule)))()
         for i, batch in enumerate(schedule):
@@ -730,7 +793,7 @@ class CompiledExecutor:
             keep += [slots, indices, factors, offsets]
             structs[i] = _batch_struct(batch, batch.kind == "get",
                                        _address(batch.block, batch.function_name), slots, m,
-                                       indices, factors, offsets, self.strings)
+                                       indices, factors, offsets, self.strings, batch.last)
         structs._keep = keep
         return structs, len(schedule)
 
@@ -753,6 +816,8 @@ class CompiledExecutor:
         structs, n = (self._initial, self._initial_n) if k == 0 else (self._schedule, self._schedule_n)
         if self._exchange_c(structs, n, self.store, k, ctypes.byref(self._outcome), None):
             self._raise(self.plan.initial_schedule if k == 0 else self.plan.schedule)
+        if k == 0:
+            self.plan.start_extrapolation(self.store)
         if self._observer is not None and self._observe_c(
                 ctypes.byref(self._observer), self.store, k, ctypes.byref(self._outcome)):
             self._raise(())
@@ -760,7 +825,7 @@ class CompiledExecutor:
     def advance(self, k_begin: int, k_end: int) -> None:
         plan = self.plan
         if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
-                           self.store, plan.t0, plan.step, k_begin, k_end,
+                           self._extrapolate, self._extrapolate_n, self.store, plan.t0, plan.step, k_begin, k_end,
                            self._observer_pointer(), ctypes.byref(self._outcome), self._call_ns):
             self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
@@ -779,8 +844,8 @@ class CompiledExecutor:
         plan = self.plan
         structs = self._recording_structs(recordings)
         return self._recorded(self._advance_recording_c(
-            self._schedule, self._schedule_n, self._steppers, len(plan.blocks), self.store,
-            plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
+            self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
+            self._extrapolate, self._extrapolate_n, self.store, plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
             self._observer_pointer(), ctypes.byref(self._outcome)), recordings)
 
     def _recorded(self, returned: int, recordings) -> int | None:
@@ -817,7 +882,9 @@ class CompiledExecutor:
             raise RecordingCallFailure(reader.block, outcome.status, k,
                                        kept["function"] if isinstance(kept, dict)
                                        else reader.value_kind.get)
-        if outcome.phase == _PHASE_DO_STEP:
+        if outcome.phase == _PHASE_EXTRAPOLATE:
+            schedule = self.plan.extrapolate  # (a set: its failed status below)
+        elif outcome.phase == _PHASE_DO_STEP:
             block = self.plan.blocks[outcome.index]
             if outcome.element > 0 and hasattr(block, "kernel_step_outcome"):
                 plan = self.plan
@@ -985,6 +1052,7 @@ def load_kernel() -> ctypes.CDLL:
     library.cosim_exchange.restype = ctypes.c_int
     library.cosim_advance.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
                                       ctypes.POINTER(_Stepper), ctypes.c_int,
+                                      ctypes.POINTER(_Batch), ctypes.c_int,
                                       ctypes.POINTER(ctypes.c_double), ctypes.c_double,
                                       ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
                                       ctypes.POINTER(_Observer), ctypes.POINTER(_Outcome),
@@ -998,6 +1066,7 @@ def load_kernel() -> ctypes.CDLL:
     library.cosim_record.restype = ctypes.c_int
     library.cosim_advance_recording.argtypes = [
         ctypes.POINTER(_Batch), ctypes.c_int, ctypes.POINTER(_Stepper), ctypes.c_int,
+        ctypes.POINTER(_Batch), ctypes.c_int,
         ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Observer),
         ctypes.POINTER(_Outcome)]

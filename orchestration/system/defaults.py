@@ -30,6 +30,11 @@ ALGORITHM: str = "gauss-seidel"
 STEPPINGS: tuple[str, ...] = ("auto", "compiled", "python")
 STEPPING: str = "auto"
 
+#: the master's input extrapolation (``orchestration.master.stepping``): 0 holds each exchanged
+#: value over a step (zero-order hold), 1 extrapolates each Real input linearly; the default 0
+EXTRAPOLATIONS: tuple[int, ...] = (0, 1)
+EXTRAPOLATION: int = 0
+
 #: the block sets (``orchestration.system.block_sets``): the FMUs the system names ("python"), or their
 #: native C twins ("native"); and the default among them
 BLOCK_SETS: tuple[str, ...] = ("python", "native")
