@@ -9,6 +9,7 @@ from pathlib import Path
 from ..system.defaults import BLOCK_SET, BLOCK_SETS, STEP
 from .options import add_fmu_dir_option, add_sandbox_options
 from .run_lengths import refused_lengths
+from .run_options import add_run_arguments
 
 NAME = "container"
 
@@ -42,6 +43,7 @@ def add_arguments(parser) -> None:
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")
+    add_run_arguments(parser, "extrapolation")  # refused but 0: its message says why
     add_fmu_dir_option(parser)
     add_sandbox_options(parser)
 
@@ -63,7 +65,8 @@ def run(args) -> int:
             args.system, args.out, fmu_dir=args.fmu_dir, step=args.step,
             stop_time=args.stop_time, set=args.set, replace=args.replace, map=args.map, blocks=args.blocks,
             allow_external_fmus=args.allow_external_fmus,
-            ssp_size_limit=size_limit_bytes(args.ssp_size_limit))
+            ssp_size_limit=size_limit_bytes(args.ssp_size_limit),
+            extrapolation=args.extrapolation)
     except (SystemDescriptionError, ValueError) as error:
         print(f"error: container: {error}", file=sys.stderr)
         return 2
