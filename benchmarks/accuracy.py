@@ -12,10 +12,11 @@ For each system (native blocks: fine steps are cheap), in this one process:
   independently: the two must agree to within their estimates.
 * how the reference converges: per Richardson level, max |difference| of neighbouring entries
   (level 0: the runs themselves). A level that gains falls faster than the one below it.
-* the table: for gauss-seidel and jacobi at H = 2, 1, 0.5, 0.25 ms, max |theta - theta_ref|
+* the table: for gauss-seidel and jacobi, each holding the exchanged values and with input
+  extrapolation (``--extrapolation 1``), at H = 2, 1, 0.5, 0.25 ms, max |theta - theta_ref|
   [rad] and max |gamma_tip - ref| [m] (the plant's tip deflection gamma(s)), where each is
   largest, the observed order between neighbouring steps, and the wall time of the
-  ``simulate_system`` call (median of ``--repeat``, the algorithms alternated); then how well
+  ``simulate_system`` call (median of ``--repeat``, the variants alternated); then how well
   each signal's reference is known (the larger of its estimate and the distance to Jacobi's)
   against the smallest error it measures.
 * the sign changes per step of the sliding variables controller.varpi[1..3], whose sgn the
@@ -41,6 +42,9 @@ from tests.support.convergence import common_grid, error_against, observed_order
 #: the steps of the table [s], coarse first (each the previous / 2)
 TABLE_STEPS = (2e-3, 1e-3, 5e-4, 2.5e-4)
 ALGORITHM_NAMES = ("gauss-seidel", "jacobi")
+#: the rows of the table: (algorithm, input extrapolation), by their name in it
+VARIANTS = {**{name: (name, 0) for name in ALGORITHM_NAMES},
+            **{f"{name} --extrapolation 1": (name, 1) for name in ALGORITHM_NAMES}}
 #: the signals compared: the hub angle [rad] and the tip deflection gamma(s) [m]
 SIGNALS = ("plant.theta", "plant.gamma_tip")
 #: the steps [s] at which sign_switches counts the sliding variables' sign changes
@@ -50,7 +54,7 @@ REFERENCE_ORDERS = (1, 2)
 
 
 def run_signals(fmu_dir: Path, system: str, step: float, algorithm: str, stop_time: float,
-                output_interval: float) -> dict:
+                output_interval: float, extrapolation: int = 0) -> dict:
     """One native run: its recording times [s], the SIGNALS and the call's wall time [s]; or
     ``{"diverged": message}`` where the master stopped it."""
     from orchestration import SimulationError, simulate_system
@@ -59,7 +63,7 @@ def run_signals(fmu_dir: Path, system: str, step: float, algorithm: str, stop_ti
     try:
         report = simulate_system(system, fmu_dir=fmu_dir, blocks="native", figures=False,
                                  step=step, stop_time=stop_time, algorithm=algorithm,
-                                 output_interval=output_interval)
+                                 output_interval=output_interval, extrapolation=extrapolation)
     except SimulationError as error:
         return {"diverged": str(error).splitlines()[0]}
     wall = time.perf_counter() - started
@@ -85,18 +89,20 @@ def reference(fmu_dir: Path, system: str, algorithm: str, stop_time: float, grid
 
 def table(fmu_dir: Path, system: str, ref: dict, stop_time: float, grid_step: float,
           repeat: int) -> dict:
-    """Every algorithm at every TABLE_STEP against ``ref``: errors, orders, wall times."""
-    walls = {(o, h): [] for o in ALGORITHM_NAMES for h in TABLE_STEPS}
+    """Every variant (VARIANTS) at every TABLE_STEP against ``ref``: errors, orders, wall
+    times."""
+    walls = {(o, h): [] for o in VARIANTS for h in TABLE_STEPS}
     kept = {}
     for _ in range(repeat):
         for h in TABLE_STEPS:
-            for algorithm in ALGORITHM_NAMES:  # alternated, so that a slow phase hits both
-                run = run_signals(fmu_dir, system, h, algorithm, stop_time, grid_step)
-                kept[algorithm, h] = run
+            for variant, (algorithm, extrapolation) in VARIANTS.items():  # alternated, so
+                run = run_signals(fmu_dir, system, h, algorithm, stop_time,  # that a slow
+                                  grid_step, extrapolation)              # phase hits all
+                kept[variant, h] = run
                 if "wall_s" in run:
-                    walls[algorithm, h].append(run["wall_s"])
+                    walls[variant, h].append(run["wall_s"])
     out = {}
-    for algorithm in ALGORITHM_NAMES:
+    for algorithm in VARIANTS:
         rows = []
         for h in TABLE_STEPS:
             run = kept[algorithm, h]
@@ -185,11 +191,11 @@ def print_bounds(rows: dict, bounds: dict) -> None:
 
 def print_table(system: str, rows: dict) -> None:
     print(f"\n{system}: error against the gauss-seidel reference (max over the 2 ms grid)")
-    print(f"  {'algorithm':<13}{'H [ms]':>7}  {'theta [rad]':>11} {'at [s]':>7} {'order':>5}"
+    print(f"  {'algorithm':<30}{'H [ms]':>7}  {'theta [rad]':>11} {'at [s]':>7} {'order':>5}"
           f"  {'gamma_tip [m]':>13} {'at [s]':>7} {'order':>5}  {'wall [s]':>8}")
     for algorithm, entries in rows.items():
         for row in entries:
-            head = f"  {algorithm:<13}{row['step_s'] * 1e3:>7g}"
+            head = f"  {algorithm:<30}{row['step_s'] * 1e3:>7g}"
             if "diverged" in row:
                 print(f"{head}  {row['diverged']}")
                 continue
