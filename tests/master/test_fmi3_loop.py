@@ -150,3 +150,16 @@ def test_a_late_fmi3_controller_is_warned_about_and_a_prompt_one_is_not(fmu_dir,
     assert prompt["controller.hub_torque_command"][0] != 0.0
     assert late_signals["controller.hub_torque_command"][1] == \
         prompt["controller.hub_torque_command"][0]
+
+
+def test_extrapolation_is_refused_with_an_fmi3_block_by_name(fmu_dir, controller):
+    """Input extrapolation (docs/numerics.md 'Input extrapolation') is FMI 2.0 sets only: a
+    system with an FMI 3.0 block is refused before anything runs, naming the block."""
+    from orchestration.system.description import SystemDescriptionError
+
+    with pytest.raises(SystemDescriptionError) as error:
+        run(fmu_dir, replace={"controller": controller}, map=FULL_MAP, extrapolation=1,
+            stop_time=0.01)
+    assert "extrapolation = 1 in system" in str(error.value)
+    assert "component 'controller' is an FMI 3.0 FMU: its inputs are not extrapolated" in \
+        str(error.value)
