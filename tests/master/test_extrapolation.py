@@ -13,7 +13,7 @@ from orchestration.master import algorithms as algorithm
 from orchestration.master import envelope
 from orchestration.master.options import RunOptions
 from orchestration.master.simulation import SimulationDiverged, plan_of
-from orchestration.master.stepping import CompiledExecutor, PythonExecutor
+from orchestration.master.stepping import CompiledExecutor, PythonExecutor, StepFailure
 from scripted_blocks import HAVE_KERNEL, EchoBlock, echo_loop
 
 needs_kernel = pytest.mark.skipif(not HAVE_KERNEL, reason="the C kernel cannot be built here")
@@ -22,13 +22,29 @@ needs_kernel = pytest.mark.skipif(not HAVE_KERNEL, reason="the C kernel cannot b
 FACTOR, OFFSET = 2.0, 0.5
 
 
-def _echo_plan(log, extrapolation, t0=0.0, step=0.1):
+class _RefusingEcho(EchoBlock):
+    """An EchoBlock whose fmi2SetReal returns ``status`` at its ``refuse``-th call."""
+
+    def __init__(self, *args, refuse, status=3):
+        self.refuse, self.status_of_set, self.sets = refuse, status, 0
+        super().__init__(*args)
+
+    def _set(self, component, vrs, n, values):
+        super()._set(component, vrs, n, values)
+        self.sets += 1
+        return self.status_of_set if self.sets == self.refuse else 0
+
+
+def _echo_plan(log, extrapolation, t0=0.0, step=0.1, plant_refuses=None):
     """plant (y0 = its steps) -> controller (y0 = u0) -> actuator (y0 = u0) -> plant, in the
-    Gauss-Seidel schedule of the echo loop's model descriptions."""
+    Gauss-Seidel schedule of the echo loop's model descriptions (``plant_refuses``: the
+    plant's set that fails)."""
     system, descriptions = echo_loop()
     blocks = {}
     for handle, name in enumerate(("plant", "controller", "actuator"), start=1):
-        blocks[name] = EchoBlock(name, handle, log, counter=name == "plant")
+        counter = name == "plant"
+        blocks[name] = (_RefusingEcho(name, handle, log, counter, refuse=plant_refuses)
+                        if counter and plant_refuses else EchoBlock(name, handle, log, counter))
         blocks[name].md = descriptions[name]
     schedule = algorithm.named("gauss-seidel").schedule(system, descriptions)
     maps = {("plant", "u0"): (FACTOR, OFFSET)}
@@ -78,6 +94,26 @@ def test_both_executors_make_the_documented_calls(extrapolation):
         log, store = _run_echo(executor_class, extrapolation)
         assert log == expected, (executor_class.__name__, extrapolation)
         assert store == [6.0, 6.0, 6.0]  # the store keeps the values of t_k, not the lines
+
+
+@needs_kernel
+def test_both_executors_stop_at_a_refused_extrapolated_set_naming_it():
+    """The plant's 2nd set is its first extrapolated one, before the doSteps from t_1."""
+    runs = []
+    for executor_class in (PythonExecutor, CompiledExecutor):
+        log = []
+        loop = executor_class(_echo_plan(log, 1, plant_refuses=2))
+        loop.exchange(0)
+        with pytest.raises(StepFailure) as error:
+            loop.advance(0, 4)
+        failure = error.value
+        runs.append((log, failure.block.name, failure.function, failure.status, failure.k))
+    assert runs[0] == runs[1]
+    log, block, function, status, k = runs[0]
+    assert (block, function, status, k) == ("plant", "fmi2SetReal", 3, 1)
+    assert log == _expected_log(1, 1) + [("controller", "set", (1.5,)),
+                                         ("actuator", "set", (1.5,)),
+                                         ("plant", "set", (FACTOR * 1.5 + OFFSET,))]
 
 
 def test_the_exchange_keeps_the_values_that_a_later_read_depends_on():
