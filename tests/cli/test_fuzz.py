@@ -543,9 +543,9 @@ def _run_batch_with_inputs(ws: Workspace, examples, system_dir: Path) -> None:
 # ------------------------------------------------------------------ FMU-state bytes
 @pytest.fixture(scope="module")
 def real_states(workspace) -> dict[str, bytes]:
-    from test_state_format import _serialized
+    from state_bytes import serialized_state
 
-    return {name: _serialized(workspace.fmu_dir / f"{name}.fmu") for name in PYTHON_FMUS}
+    return {name: serialized_state(workspace.fmu_dir / f"{name}.fmu") for name in PYTHON_FMUS}
 
 
 class _MarkerPayload:
@@ -590,7 +590,7 @@ def state_bytes(draw, real: bytes, marker: str):
 @_fuzz_settings(8)
 @given(data=st.data())
 def test_state_bytes_never_crash_the_host(workspace, real_states, data):
-    from test_state_format import _HOSTILE_SCRIPT, _inputs
+    from state_bytes import HOSTILE_SCRIPT, real_inputs
 
     identifier = data.draw(st.sampled_from(PYTHON_FMUS))
     run = workspace.new_run()
@@ -601,8 +601,8 @@ def test_state_bytes_never_crash_the_host(workspace, real_states, data):
     cases = run / "out" / "cases.json"
     cases.write_text(json.dumps({f"case {i}": s.hex() for i, s in enumerate(states)}))
     before = workspace.snapshot()
-    done = subprocess.run([sys.executable, "-c", _HOSTILE_SCRIPT, str(TESTS), str(ROOT), str(fmu),
-                           str(cases), json.dumps(_inputs(fmu))], cwd=run / "cwd",
+    done = subprocess.run([sys.executable, "-c", HOSTILE_SCRIPT, str(TESTS), str(ROOT), str(fmu),
+                           str(cases), json.dumps(real_inputs(fmu))], cwd=run / "cwd",
                           env=workspace.env(run), capture_output=True, text=True,
                           timeout=RUN_TIMEOUT)
     _check([identifier, "states"], done, run, allowed={0})

@@ -31,6 +31,7 @@ from fmi_harness import FMUInstance, STATUS_DISCARD, STATUS_ERROR, model_descrip
 from fmus._fmi.state_format import StateFormatError, decode, encode
 from fmus.blocks import BLOCKS
 from fmus.native import NATIVE_BLOCKS
+from state_bytes import HOSTILE_SCRIPT, real_inputs, serialized_state
 
 ROOT = Path(__file__).resolve().parents[2]
 TESTS = Path(__file__).resolve().parents[1] / "support"  # the helpers a subprocess imports
@@ -117,9 +118,6 @@ def test_malformed_states_are_refused_saying_why(data, words):
 
 
 # ------------------------------------------------------------------ through fmpy
-def _inputs(fmu: Path) -> list[str]:
-    return [v.name for v in model_description(fmu).modelVariables
-            if v.causality == "input" and v.type == "Real"]
 
 
 def _outputs(fmu: Path) -> list[str]:
@@ -139,7 +137,7 @@ def _run(instance, inputs, outputs, first: int, last: int) -> list[list[float]]:
 @pytest.mark.parametrize("identifier", ALL_FMUS)
 def test_a_serialized_state_restores_a_fresh_instance_exactly(fmus, identifier):
     fmu = fmus[identifier]
-    inputs, outputs = _inputs(fmu), _outputs(fmu)
+    inputs, outputs = real_inputs(fmu), _outputs(fmu)
     with FMUInstance(fmu) as instance:
         instance.initialize(0.0)
         _run(instance, inputs, outputs, 0, 20)
@@ -161,47 +159,6 @@ def test_a_serialized_state_restores_a_fresh_instance_exactly(fmus, identifier):
     assert continued[0] != continued[-1]
 
 
-# The hostile cases, each on a fresh instance in one subprocess per FMU. For each case the
-# subprocess reports what the FMU did; a crash of the host shows as the subprocess's status.
-_HOSTILE_SCRIPT = r'''
-import json, os, sys
-sys.path[:0] = [sys.argv[1], sys.argv[2]]
-from fmi_harness import FMICallException, FMUInstance
-fmu, cases = sys.argv[3], json.loads(open(sys.argv[4]).read())
-inputs = json.loads(sys.argv[5])
-report = {}
-for case, hex_data in cases.items():
-    with FMUInstance(fmu) as instance:
-        instance.initialize(0.0)
-        instance.set({name: 0.05 for name in inputs})
-        instance.do_step(0.0, 1e-3)
-        outputs = [v.name for v in instance.md.modelVariables if v.causality == "output"]
-        before = instance.get(outputs)
-        result = {"deserialize": "ok", "set": "not called"}
-        try:
-            state = instance.deserialize(bytes.fromhex(hex_data))
-            try:
-                instance.set_state(state)
-                result["set"] = "ok"
-            except FMICallException as error:
-                result["set"] = error.status
-            instance.free_state(state)
-        except FMICallException as error:
-            result["deserialize"] = error.status
-        result["unchanged"] = instance.get(outputs) == before
-        try:
-            instance.do_step(1e-3, 1e-3)
-            result["next_step"] = "ok"
-        except FMICallException as error:
-            result["next_step"] = error.status
-        result["errors"] = instance.errors()
-    report[case] = result
-print(json.dumps(report))
-sys.stdout.flush()
-os._exit(0)
-'''
-
-
 class _MarkerPayload:
     """Unpickling this creates the file ``path``: what a crafted state would run."""
 
@@ -220,35 +177,26 @@ def _reencoded(data: bytes, **changes) -> bytes:
                   changes.get("guid", decoded.guid), fields)
 
 
-def _serialized(fmu: Path) -> bytes:
-    with FMUInstance(fmu) as instance:
-        instance.initialize(0.0)
-        state = instance.get_state()
-        data = instance.serialize(state)
-        instance.free_state(state)
-    return data
-
-
 def _other_fmu(identifier: str) -> str:
     return "FaultyActuator" if identifier != "FaultyActuator" else "TimoshenkoArm"
 
 
 def _hostile_bytes(fmus, identifier, marker: Path) -> dict[str, tuple[bytes, str]]:
     """case -> (bytes that are no state of this FMU, words the error message must contain)."""
-    own = _serialized(fmus[identifier])
+    own = serialized_state(fmus[identifier])
     other = _other_fmu(identifier)
     return {
         "random bytes": (os.urandom(len(own)), "magic"),
         "truncated": (own[:len(own) // 2], "truncated"),
         "crafted pickle": (pickle.dumps(_MarkerPayload(marker)), "magic"),
-        "another FMU": (_serialized(fmus[other]), "not " + identifier
+        "another FMU": (serialized_state(fmus[other]), "not " + identifier
                         if identifier in NATIVE_FMUS else f"state of {other}"),
     }
 
 
 def _forged_states(fmus, identifier) -> dict[str, tuple[bytes, str]]:
     """case -> (well-formed bytes of the format, with something wrong; the words expected)."""
-    own = _serialized(fmus[identifier])
+    own = serialized_state(fmus[identifier])
     head, tail = own[:16], own[16:]
     older = bytearray(head[:8] + struct.pack("<I", 0) + head[12:] + tail[:-4])
     older += struct.pack("<I", zlib.crc32(bytes(older)))
@@ -266,8 +214,8 @@ def _run_hostile(fmu: Path, cases: dict, tmp_path: Path) -> dict:
     """What the FMU did with each case, run in a subprocess (its status shows a crash)."""
     case_file = tmp_path / "cases.json"
     case_file.write_text(json.dumps({case: data.hex() for case, (data, _) in cases.items()}))
-    done = subprocess.run([sys.executable, "-c", _HOSTILE_SCRIPT, str(TESTS), str(ROOT), str(fmu),
-                           str(case_file), json.dumps(_inputs(fmu))],
+    done = subprocess.run([sys.executable, "-c", HOSTILE_SCRIPT, str(TESTS), str(ROOT), str(fmu),
+                           str(case_file), json.dumps(real_inputs(fmu))],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, f"the host process died ({done.returncode}):\n{done.stderr[-3000:]}"
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -342,7 +290,7 @@ def _mutations(data: bytes, count: int, seed: int) -> dict[str, tuple[bytes, str
 
 @pytest.mark.parametrize("identifier", ALL_FMUS)
 def test_mutated_states_with_valid_checksums_never_crash_the_host(fmus, identifier, tmp_path):
-    cases = _mutations(_serialized(fmus[identifier]), 120, seed=13)
+    cases = _mutations(serialized_state(fmus[identifier]), 120, seed=13)
     report = _run_hostile(fmus[identifier], cases, tmp_path)
     refusals = 0
     for case, result in report.items():   # a forgery may be applied (a changed value), or refused

@@ -150,9 +150,9 @@ def test_sigterm_stops_a_sweep_which_then_resumes(fmu_dir, tmp_path, whole_group
                  "--quiet", "--no-figures")
     process = _start(tmp_path, *arguments, new_session=True)
     _wait_for_rows(process, out / "results.csv", 1, timeout=120)
-    from test_stopping import _children, _is_worker
+    from processes import children, is_worker
 
-    workers = [pid for pid in _children(process.pid) if _is_worker(pid)]
+    workers = [pid for pid in children(process.pid) if is_worker(pid)]
     if whole_group:
         os.killpg(process.pid, signal.SIGTERM)
     else:

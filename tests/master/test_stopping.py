@@ -20,6 +20,7 @@ from fmpy.util import read_csv
 
 from fmi_harness import STATUS_DISCARD, STATUS_ERROR, FMICallException, module_command, started
 from fmus.plant.arm import MAX_SUBSTEPS, ArmModel, ArmParameters
+from processes import alive, children, is_worker, simulating
 from orchestration.master.interrupts import MAX_STEPS, DeferredInterrupt, check_step_count
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -108,7 +109,7 @@ def test_second_ctrl_c_ends_a_long_step_at_once_keeping_the_rows(fmu_dir, tmp_pa
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     signals_csv = out / "signals.csv"
     deadline = time.monotonic() + 15
-    while not (signals_csv.exists() and _simulating(process.pid)) and process.poll() is None \
+    while not (signals_csv.exists() and simulating(process.pid)) and process.poll() is None \
             and time.monotonic() < deadline:
         time.sleep(0.02)
     time.sleep(1.0)  # initialised (well under a second), inside the first doStep
@@ -275,44 +276,6 @@ def test_deferred_interrupt_acts_after_its_block_and_restores_the_handler():
 
 # ------------------------------------------------------------------------- sweep workers
 
-def _children(pid: int) -> list[int]:
-    """Pids whose parent is ``pid`` (from /proc/*/stat)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:
-                found.append(int(entry.name))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat[stat.rindex(")") + 2] != "Z"
-
-
-def _is_worker(pid: int) -> bool:
-    """A process pool worker (not multiprocessing's resource tracker)."""
-    try:
-        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return False
-
-
-def _simulating(pid: int) -> bool:
-    """The worker has loaded the plant FMU's library: it is inside a point."""
-    try:
-        return "TimoshenkoArm" in Path(f"/proc/{pid}/maps").read_text()
-    except OSError:
-        return False
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sweep_workers_exit_when_their_parent_is_killed(fmu_dir, tmp_path):
     spec = tmp_path / "slow.toml"
@@ -325,17 +288,17 @@ def test_sweep_workers_exit_when_their_parent_is_killed(fmu_dir, tmp_path):
         deadline = time.monotonic() + 15
         workers = []
         while time.monotonic() < deadline and parent.poll() is None:
-            workers = [p for p in _children(parent.pid) if _is_worker(p)]
-            if any(_simulating(p) for p in workers):
+            workers = [p for p in children(parent.pid) if is_worker(p)]
+            if any(simulating(p) for p in workers):
                 break
             time.sleep(0.05)
-        assert any(_simulating(p) for p in workers), "no worker started a point"
+        assert any(simulating(p) for p in workers), "no worker started a point"
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait(timeout=5)
         deadline = time.monotonic() + 4
-        while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        while time.monotonic() < deadline and any(alive(p) for p in workers):
             time.sleep(0.05)
-        left = [p for p in workers if _alive(p)]
+        left = [p for p in workers if alive(p)]
     finally:
         parent.kill()
     for pid in left:
@@ -365,9 +328,9 @@ def test_parent_watch_thread_alone_ends_an_orphan(tmp_path):
     pid, alive_with_parent = done.stdout.split()
     pid = int(pid)
     deadline = time.monotonic() + 3
-    while time.monotonic() < deadline and _alive(pid):
+    while time.monotonic() < deadline and alive(pid):
         time.sleep(0.05)
-    orphan_left = _alive(pid)
+    orphan_left = alive(pid)
     if orphan_left:
         os.kill(pid, signal.SIGKILL)
     assert alive_with_parent == "True" and not orphan_left
