@@ -182,8 +182,8 @@ class RunOptions(_Checked):
         {"flag": "--extrapolation", "type": int, "choices": EXTRAPOLATIONS,
          "help": "the inputs over a step: 0 (default) the values exchanged at its start, held; "
                  "1 each Real value extrapolated linearly to the step's midpoint from the last "
-                 "two communication points (second order in H, a smaller stable step: "
-                 "docs/numerics.md 'Input extrapolation')"}, sweep=True)
+                 "two communication points (second order in H where the inputs are smooth, "
+                 "a smaller stable step: docs/numerics.md 'Input extrapolation')"}, sweep=True)
     blocks: str = option(
         BLOCK_SET, "the block set: python (the FMUs the system names) or native (each "
         "pythonfmu component on its C twin <fmu_dir>/<identifier>C.fmu, before replace; "
