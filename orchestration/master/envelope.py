@@ -69,11 +69,10 @@ STEP_LIMITS = {
     "jacobi": StepLimit(0.7e-3, "the proposed loop is stable up to H = 0.9 ms and diverges at "
                                 "1 ms, the baseline loop is stable up to 0.7 ms and diverges "
                                 "at 0.8 ms"),
-    # the one-FMU container's schedule (orchestration.export.container)
-    "sequential": StepLimit(2.4e-3, "the proposed loop is stable up to H = 3.2 ms and "
-                                    "diverges at 3.3 ms, the baseline loop is stable up to "
-                                    "2.4 ms and diverges at 2.5 ms"),
 }
+# the one-FMU container's schedule (orchestration.export.container): measured the same as
+# Gauss-Seidel's, to the same steps
+STEP_LIMITS["sequential"] = STEP_LIMITS["gauss-seidel"]
 
 
 #: The same as :data:`STEP_LIMITS` with input extrapolation 1 (linear, to the step's midpoint:
