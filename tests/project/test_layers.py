@@ -97,6 +97,14 @@ def test_no_circle_of_imports(graph):
         "\n".join(" -> ".join(circle) for circle in circles)
 
 
+def test_no_two_rooms_import_each_other(graph):
+    # the rooms (orchestration's packages and top-level modules, fmus/ as one) form floors too:
+    # no package imports from one that imports from it, even through others
+    floors = graph.room_floors()
+    assert floors is not None, {room: sorted(targets) for room, targets in graph.room_edges.items()}
+    assert floors["orchestration.files"] == 1 and floors["orchestration.cli"] > floors["orchestration.api"]
+
+
 def test_every_module_is_on_a_floor(graph):
     assert all(floor_of(m) in FLOORS for m in graph.modules)
     assert floor_of("orchestration.figures.common") == "figures"

@@ -235,6 +235,53 @@ class ImportGraph:
 
         return list(max((chain(m) for m in self.modules), key=len))
 
+    # -- the rooms: orchestration's packages and top-level modules, fmus/ as one ----------
+
+    def room_of(self, module: str) -> str:
+        """The room of ``module``: ``fmus`` for the blocks, else the package (or top-level
+        module) of orchestration it belongs to; a lazy package's ``__init__`` (a face that
+        serves names of modules above it) and ``__main__`` modules (entry points) are rooms of
+        their own."""
+        parts = module.split(".")
+        if parts[0] == "fmus":
+            return "fmus"
+        if parts[-1] == "__main__":
+            return module
+        if self._is_lazy_package(module) and module != parts[0]:
+            return module + " (face)"
+        return ".".join(parts[:2])
+
+    @functools.cached_property
+    def room_edges(self) -> dict[str, set[str]]:
+        """room -> the rooms it imports from (module level or lazily)."""
+        edges = {self.room_of(m): set() for m in self.modules}
+        for found in self.imports:
+            source, target = self.room_of(found.source), self.room_of(found.target)
+            if source != target:
+                edges[source].add(target)
+        return edges
+
+    def room_floors(self) -> dict[str, int] | None:
+        """room -> its floor (1: imports no other room; else one above the highest room it
+        imports), or None where rooms import each other in a circle."""
+        floors: dict[str, int] = {}
+        visiting: set[str] = set()
+
+        def floor(room: str) -> int | None:
+            if room in floors:
+                return floors[room]
+            if room in visiting:
+                return None
+            visiting.add(room)
+            below = [floor(target) for target in self.room_edges[room]]
+            visiting.discard(room)
+            if any(f is None for f in below):
+                return None
+            floors[room] = 1 + max(below, default=0)
+            return floors[room]
+
+        return floors if all(floor(room) is not None for room in self.room_edges) else None
+
     def closure(self, start: str, eager_only: bool = True) -> set[str]:
         """The project modules that importing ``start`` loads (``eager_only``: its module-level
         imports and theirs), ``start`` included."""
@@ -257,6 +304,14 @@ def main(argv: list[str]) -> int:
         longest, eager = graph.longest_chain(), graph.longest_chain(eager_only=True)
         print(f"longest chain: {len(longest)} modules: " + " -> ".join(longest))
         print(f"longest chain of module-level imports: {len(eager)} modules: " + " -> ".join(eager))
+    floors = graph.room_floors()
+    if floors is None:
+        print(f"{len(graph.room_edges)} rooms, some importing each other in a circle")
+    else:
+        print(f"{len(floors)} rooms (orchestration's packages and top-level modules, fmus/ as "
+              f"one) on {max(floors.values())} floors:")
+        for level in range(1, max(floors.values()) + 1):
+            print(f"  floor {level}:", ", ".join(sorted(r for r, f in floors.items() if f == level)))
     return 0
 
 
