@@ -62,6 +62,14 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def subcommand_parsers(parser: argparse.ArgumentParser | None = None) -> dict:
+    """{name: parser} of the subcommands of ``parser`` (default: :func:`make_parser`'s), in the
+    order of the registry."""
+    parser = make_parser() if parser is None else parser
+    return next(action.choices for action in parser._actions
+                if isinstance(action, argparse._SubParsersAction))
+
+
 def _one_line_warnings() -> None:
     """The project's own warnings (what --replace dropped, a repaired cache entry, the Python
     stepping fallback) as one 'warning: ...' line each on stderr, without a source line."""

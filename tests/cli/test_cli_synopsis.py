@@ -4,11 +4,10 @@ subcommand is one of that subcommand's parser."""
 
 from __future__ import annotations
 
-import argparse
 import re
 from pathlib import Path
 
-from orchestration.cli.main import make_parser
+from orchestration.cli.main import subcommand_parsers
 from orchestration.cli.subcommands import SUBCOMMANDS, names
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,11 +31,6 @@ def _synopsis() -> dict[str, set[str]]:
     return shown
 
 
-def _parsers() -> dict[str, argparse.ArgumentParser]:
-    action = next(a for a in make_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return action.choices
-
-
 def test_the_synopsis_names_every_subcommand_and_no_other():
     shown = set(_synopsis())
     assert shown - {"--version"} == set(names()), (
@@ -44,13 +38,13 @@ def test_the_synopsis_names_every_subcommand_and_no_other():
 
 
 def test_every_option_of_the_synopsis_is_one_of_its_subcommand():
-    parsers = _parsers()
+    parsers = subcommand_parsers()
     unknown = {name: sorted(options - set(parsers[name]._option_string_actions))
                for name, options in _synopsis().items() if name in parsers}
     assert not any(unknown.values()), {k: v for k, v in unknown.items() if v}
 
 
 def test_the_parser_has_the_registry_s_subcommands_in_its_order():
-    assert list(_parsers()) == names() == [module.NAME for module in SUBCOMMANDS]
+    assert list(subcommand_parsers()) == names() == [module.NAME for module in SUBCOMMANDS]
     for module in SUBCOMMANDS:  # the shape every subcommand module has
         assert isinstance(module.HELP, str) and callable(module.add_arguments) and callable(module.run)

@@ -339,11 +339,10 @@ SUBCOMMAND_ARGUMENTS = {
 
 def _subcommand_options() -> dict[str, set[str]]:
     """{subcommand: its option strings}, read from the command line's parser."""
-    from orchestration.cli.main import make_parser
+    from orchestration.cli.main import subcommand_parsers
 
-    choices = next(action for action in make_parser()._actions
-                   if isinstance(action, __import__("argparse")._SubParsersAction)).choices
-    return {name: set(parser._option_string_actions) for name, parser in choices.items()}
+    return {name: set(parser._option_string_actions)
+            for name, parser in subcommand_parsers().items()}
 
 
 SUBCOMMAND_OPTIONS = _subcommand_options()

@@ -80,9 +80,9 @@ def test_each_schedule_delays_the_loop_by_its_feedthroughs(actuator_lag, name, e
 
 
 def test_the_registry_gives_the_cli_and_sweep_choices(actuator_lag):
-    from orchestration.cli.main import make_parser
+    from orchestration.cli.main import subcommand_parsers
 
-    run = make_parser()._subparsers._group_actions[0].choices["run"]
+    run = subcommand_parsers()["run"]
     ordering = next(a for a in run._actions if "--ordering" in a.option_strings)
     assert tuple(ordering.choices) == algorithm.names() == ("gauss-seidel", "jacobi", "sequential",
                                                             ActuatorLag.name)

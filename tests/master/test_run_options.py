@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from orchestration.api import compare_systems, prepare_system, simulate_system
-from orchestration.cli.main import main, make_parser
+from orchestration.cli.main import main, make_parser, subcommand_parsers
 from orchestration.cli.run_options import cli_fields, help_text, output_options, run_options
 from orchestration.master import algorithms
 from orchestration.master.options import KEEP_IN_MEMORY, OutputOptions, RunOptions
@@ -120,7 +120,7 @@ def test_an_option_given_twice_or_unknown_is_a_type_error_naming_it(fmu_dir):
 
 
 def _run_parser():
-    return make_parser()._subparsers._group_actions[0].choices["run"]
+    return subcommand_parsers()["run"]
 
 
 def test_ordering_and_algorithm_on_the_command_line_are_one_option(fmu_dir, tmp_path):
@@ -158,7 +158,7 @@ def test_a_spec_with_algorithm_or_ordering_gives_the_same_points(tmp_path):
 def test_the_command_lines_run_options_are_the_fields():
     """Every field the command line offers has its flag (its name, ``--no-`` for an inverted
     flag), default and help from the field; nothing given is RunOptions' defaults."""
-    commands = make_parser()._subparsers._group_actions[0].choices
+    commands = subcommand_parsers()
     run = {flag: a for a in commands["run"]._actions for flag in a.option_strings}
     offered = cli_fields()
     assert {f.name for f in offered} >= {"stop_time", "step", "output_interval",
