@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..master.options import OutputOptions, RunOptions
+from ..master.options import OutputOptions, RunOptions, field_default
 
 #: the options classes whose fields the command line offers, in the order searched
 CLASSES = (RunOptions, OutputOptions)
@@ -33,10 +33,6 @@ def _field(name: str) -> dataclasses.Field:
             return f
     raise ValueError(f"run option {name!r}: not one the command line offers; those it offers: "
                      f"{', '.join(f.name for f in cli_fields())}")
-
-
-def field_default(f: dataclasses.Field):
-    return f.default_factory() if f.default is dataclasses.MISSING else f.default
 
 
 def dest(f: dataclasses.Field) -> str:

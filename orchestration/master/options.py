@@ -119,6 +119,11 @@ def option(default, doc: str, check, cli: dict | None = None, sweep: bool = Fals
     return field(default=default, metadata=metadata, **kwargs)
 
 
+def field_default(f: dataclasses.Field):
+    """The default of the options field ``f`` (a fresh copy of a list's or dict's)."""
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
 def _algorithm_help() -> str:
     return "the master algorithm (docs/numerics.md 'Master algorithms'): " + "; ".join(
         f"{name}: {cls.description}" + (" (default)" if name == ALGORITHM else "")
@@ -289,8 +294,7 @@ def describe(*classes) -> str:
     for cls in classes:
         lines.append(f"\n    {cls.__name__}:")
         for f in dataclasses.fields(cls):
-            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            text = f"{f.metadata['doc']} (default {default!r})"
+            text = f"{f.metadata['doc']} (default {field_default(f)!r})"
             lines += textwrap.wrap(text, 96, initial_indent=f"    {f.name:<18}",
                                    subsequent_indent=" " * 22)
     return "\n".join(lines) + "\n"
@@ -304,4 +308,4 @@ def refuse_unknown(function: str, keywords: dict) -> None:
 
 
 __all__ = ["ALIASES", "KEEP_IN_MEMORY", "OutputOptions", "RunOptions", "describe",
-           "option", "refuse_unknown", "split_options"]
+           "field_default", "option", "refuse_unknown", "split_options"]
