@@ -38,6 +38,7 @@ import numpy as np
 
 from benchmarks.common import DEFAULT_FMU_DIR, ROOT, median
 from benchmarks.native import native_fmus
+from tests.support.convergence import common_grid, error_against
 
 STOP_TIME = 10.0
 REFERENCE_STEP = 6.25e-5
@@ -56,10 +57,11 @@ def recorded(paper, step: float, min_substeps: int) -> dict[str, np.ndarray]:
 
 
 def max_errors(run: dict, reference: dict, after: float = 0.0) -> dict[str, float]:
-    """max |run - reference| of each signal from ``after`` [s] on."""
-    assert np.array_equal(run["time"], reference["time"]), "the recording grids differ"
-    window = run["time"] >= after
-    return {name: float(np.max(np.abs(run[name] - reference[name])[window])) for name in SIGNALS}
+    """max |run - reference| of each signal from ``after`` [s] on (on their common grid)."""
+    times = common_grid([run["time"], reference["time"]])
+    window = times >= after
+    return {name: error_against(run[name][window], reference[name][window], times[window]).max_abs
+            for name in SIGNALS}
 
 
 def timed(paper, step: float, min_substeps: int) -> float:
