@@ -255,17 +255,13 @@ def run(args) -> int:
     """The ``reproduce`` subcommand."""
     from .run_lengths import refused_lengths
 
-    refused = refused_lengths(args)  # its hidden --stop-time too
+    refused = refused_lengths(args)  # its hidden --stop-time, as every command's times
     if refused is not None:
         return refused
     from ..master.simulation import SimulationError
     from ..files.lock import OutputFolderError
     from ..system.description import SystemDescriptionError
 
-    if not (math.isfinite(args.stop_time) and args.stop_time > 0):
-        print(f"error: reproduce: --stop-time {args.stop_time!r}: must be a finite time > 0 s",
-              file=sys.stderr)
-        return 2
     try:
         done = reproduce(args.out, fmu_dir=args.fmu_dir, stop_time=args.stop_time,
                          figure_format=args.figure_format, progress=not args.quiet,

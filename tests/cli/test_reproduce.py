@@ -161,3 +161,14 @@ def test_an_unknown_figure_format_is_refused_before_the_run(fmu_dir, tmp_path):
         simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, out_dir=tmp_path,
                         figure_format="jpeg")
     assert not (tmp_path / "signals.csv").exists()
+
+
+@pytest.mark.parametrize("stop_time", ["nan", "0", "-1", "inf"])
+def test_reproduce_refuses_a_stop_time_that_is_no_finite_time_before_running(fmu_dir, tmp_path,
+                                                                           capsys, stop_time):
+    out = tmp_path / "out"
+    code = main(["reproduce", "--stop-time", stop_time, "--out", str(out), "--fmu-dir",
+                 str(fmu_dir), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--stop-time" in err and "must be a finite time > 0 s" in err, err
+    assert "Traceback" not in err and not out.exists()
