@@ -84,6 +84,9 @@ def _say_run_notes(result) -> None:
     if "unfed_inputs" in notes:
         print("inputs fed by no connection and no value run at their start values: "
               + ", ".join(notes["unfed_inputs"]))
+    if "no_rollback" in notes:
+        print("blocks that cannot get and set their state kept the run to the prediction (no "
+              "corrections, --rollback-fallback): " + ", ".join(notes["no_rollback"]))
     if "terminated" in notes:
         ended = notes["terminated"]
         print(f"{ended['component']} asked to end the simulation: the run ended at "

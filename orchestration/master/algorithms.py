@@ -95,6 +95,8 @@ class MasterAlgorithm(ABC):
     description: ClassVar[str]
     #: whether its loop can extrapolate the inputs (``RunOptions.extrapolation``)
     extrapolates: ClassVar[bool] = True
+    #: whether its loop can roll the blocks back for corrector passes (``RunOptions.corrections``)
+    corrects: ClassVar[bool] = True
 
     def schedule(self, system: SystemDescription, descriptions: dict) -> Schedule:
         """The schedule of ``system`` (``descriptions``: component -> fmpy model description)."""
@@ -198,6 +200,7 @@ class Sequential(MasterAlgorithm):
     description = ("the blocks one after the other, each stepped on the outputs just produced "
                    "(the schedule of the one-FMU container; Python stepping only)")
     extrapolates = False  # its executor, like the container, holds the values
+    corrects = False  # and steps each block once
 
     def schedule(self, system, descriptions):
         slots = Slots.of(system)

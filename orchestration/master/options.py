@@ -25,7 +25,8 @@ from pathlib import Path
 from . import algorithms as algorithm
 from ..results.files import FIGURE_FORMATS
 from ..system.block_sets import check_block_set
-from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, EXTRAPOLATION, EXTRAPOLATIONS,
+from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, CORRECTIONS, EXTRAPOLATION,
+                               EXTRAPOLATIONS, MAX_CORRECTIONS,
                                OUTPUT_INTERVAL, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS,
                                STOP_TIME)
 
@@ -66,6 +67,13 @@ def _extrapolation(name: str, value) -> None:
         raise ValueError(f"{name} = {value!r}; allowed: "
                          f"{', '.join(str(e) for e in EXTRAPOLATIONS)} (0: hold each exchanged "
                          "value over the step, 1: extrapolate each Real input linearly)")
+
+
+def _corrections(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_CORRECTIONS:
+        raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{MAX_CORRECTIONS} (0: "
+                         "each block steps once per communication step; K: K corrector passes, "
+                         "the blocks rolled back and stepped again)")
 
 
 def _block_set(name: str, value) -> None:
@@ -189,6 +197,24 @@ class RunOptions(_Checked):
                  "1 each Real value extrapolated linearly to the step's midpoint from the last "
                  "two communication points (second order in H where the inputs are smooth, "
                  "a smaller stable step: docs/numerics.md 'Input extrapolation')"}, sweep=True)
+    corrections: int = option(
+        CORRECTIONS, "corrector passes per communication step: after the step from t_k every "
+        "block is rolled back to t_k (fmi2SetFMUstate) and stepped again on each Real input's "
+        "mean over the step, its values at t_k and t_k+1; 0: step once (not with the "
+        "sequential algorithm, nor FMI 3.0 blocks; docs/numerics.md 'Iterative coupling')",
+        _corrections,
+        {"flag": "--corrections", "type": int, "metavar": "K",
+         "help": "corrector passes per step (default {default}): roll every block back and step "
+                 "again on each Real input's mean over the step, K times; second order in H, "
+                 "~(K+1)x the doSteps (docs/numerics.md 'Iterative coupling')"}, sweep=True)
+    rollback_fallback: bool = option(
+        False, "with corrections and a block that cannot get and set its state "
+        "(canGetAndSetFMUstate false): run without the corrections (the prediction only) and "
+        "say so in the run's notes, instead of refusing the run", _flag,
+        {"flag": "--rollback-fallback",
+         "help": "with --corrections and a block that cannot roll back (canGetAndSetFMUstate "
+                 "false): run the prediction only and note it, instead of refusing"},
+        sweep=True)
     blocks: str = option(
         BLOCK_SET, "the block set: python (the FMUs the system names) or native (each "
         "pythonfmu component on its C twin <fmu_dir>/<identifier>C.fmu, before replace; "
@@ -223,6 +249,13 @@ class RunOptions(_Checked):
                 f"that schedule holds its values (extrapolation runs in the exchange-then-step "
                 f"loop only); allowed with extrapolation = 1: "
                 f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.extrapolates)}")
+
+        if self.corrections and algorithm.ALGORITHMS[self.algorithm].corrects is False:
+            raise ValueError(
+                f"corrections = {self.corrections!r} with algorithm = {self.algorithm!r}: "
+                f"that schedule's loop steps each block once (corrections run in the "
+                f"exchange-then-step loop only); allowed with corrections: "
+                f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.corrects)}")
 
     def replaced(self, **changes) -> "RunOptions":
         """A copy with ``changes`` (checked as at construction)."""

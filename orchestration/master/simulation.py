@@ -143,6 +143,8 @@ class SimulationResult:
                normally at t, its rows and metrics up to there
     arm        whether the system has the arm (``orchestration.system.arm``): the arm's metrics and
                figures, else the generic ones
+    no_rollback  the components that cannot get and set their state, where a run with
+               corrections fell back to the prediction only (``RunOptions.rollback_fallback``)
     """
 
     system: str
@@ -166,6 +168,7 @@ class SimulationResult:
     unfed_inputs: list = field(default_factory=list)
     terminated: dict | None = None
     arm: bool = True
+    no_rollback: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
@@ -174,11 +177,14 @@ class SimulationResult:
     def run_notes(self) -> dict:
         """What metrics.json says of the run beyond its metrics (docs/other-fmus.md "Running other FMUs"):
         ``unfed_inputs`` ("component.input = start" of the inputs that ran at their start
-        value) and ``terminated`` ({"component", "time"}: the block that asked to end the run,
-        and when), each only where there is one."""
+        value), ``terminated`` ({"component", "time"}: the block that asked to end the run,
+        and when) and ``no_rollback`` (the blocks that kept a run with corrections to its
+        prediction), each only where there is one."""
         notes = {}
         if self.unfed_inputs:
             notes["unfed_inputs"] = list(self.unfed_inputs)
+        if self.no_rollback:
+            notes["no_rollback"] = list(self.no_rollback)
         if self.terminated is not None:
             notes["terminated"] = dict(self.terminated)
         return notes
@@ -194,6 +200,9 @@ class RunSettings:
     ordering                      the master algorithm (``orchestration.master.algorithms``)
     initial_exchange, stepping    as given to :func:`simulate`
     extrapolation                 the input extrapolation (``RunOptions.extrapolation``)
+    corrections                   the corrector passes per step (``RunOptions.corrections``)
+    rollback_fallback             without corrections where a block cannot roll back
+                                  (``RunOptions.rollback_fallback``)
     """
 
     start_time: float
@@ -206,6 +215,8 @@ class RunSettings:
     initial_exchange: str | None
     stepping: str
     extrapolation: int = 0
+    corrections: int = 0
+    rollback_fallback: bool = False
 
 
 def default_step(system: SystemDescription) -> float:
@@ -238,7 +249,7 @@ def run_settings(system: SystemDescription, options: RunOptions, initial_exchang
                                                        options.profile_interval, profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
                        options.algorithm, initial_exchange, options.stepping,
-                       options.extrapolation)
+                       options.extrapolation, options.corrections, options.rollback_fallback)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
@@ -314,6 +325,9 @@ class RunSetup:
     unfed         the inputs that run at their start value (``checks.unfed_inputs``)
     arm           whether the system has the arm (``orchestration.system.arm``): its profiles, bounds,
                   metrics; else none of them, the generic ones
+    corrections   the corrector passes that run (``RunSettings.corrections``, or 0 where a
+                  block cannot roll back and the run falls back: ``no_rollback``)
+    no_rollback   the components that cannot get and set their state, where the run fell back
     """
 
     descriptions: dict
@@ -323,6 +337,8 @@ class RunSetup:
     initial: list
     unfed: list = field(default_factory=list)
     arm: bool = True
+    corrections: int = 0
+    no_rollback: list = field(default_factory=list)
 
 
 def checked_setup(effective: SystemDescription, applied: dict[str, dict],
@@ -332,14 +348,13 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     checked for the same system before in this process is not checked again
     (:func:`_checked_structure`)."""
     descriptions, maps, schedules = _checked_structure(effective)
-    if settings.extrapolation:
-        fmi3 = [name for name, md in descriptions.items()
-                if str(md.fmiVersion).startswith("3.")]
-        if fmi3:
-            raise SystemDescriptionError(
-                [f"component {name!r} is an FMI 3.0 FMU: its inputs are not extrapolated; run "
-                 f"it with extrapolation = 0 (the default)" for name in fmi3],
-                what=f"extrapolation = {settings.extrapolation} in system {effective.name!r}")
+    fmi3 = [name for name, md in descriptions.items() if str(md.fmiVersion).startswith("3.")]
+    if settings.extrapolation and fmi3:
+        raise SystemDescriptionError(
+            [f"component {name!r} is an FMI 3.0 FMU: its inputs are not extrapolated; run "
+             f"it with extrapolation = 0 (the default)" for name in fmi3],
+            what=f"extrapolation = {settings.extrapolation} in system {effective.name!r}")
+    corrections, no_rollback = rollback_check(effective, descriptions, settings, fmi3)
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = _schedule(schedules, settings.ordering, effective, descriptions)
     initial = schedule.exchange  # the same slots: they follow the connections
@@ -348,7 +363,32 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     elif settings.initial_exchange not in (None, settings.ordering):
         initial = _schedule(schedules, settings.initial_exchange, effective, descriptions).exchange
     return RunSetup(descriptions, maps, bounds, schedule, initial,
-                    unfed_inputs(effective, descriptions), system_has_arm(descriptions))
+                    unfed_inputs(effective, descriptions), system_has_arm(descriptions),
+                    corrections, no_rollback)
+
+
+def rollback_check(effective: SystemDescription, descriptions: dict, settings: RunSettings,
+                   fmi3: list[str]) -> tuple[int, list[str]]:
+    """(the corrector passes that run, the components that cannot roll back) of a run with
+    ``settings.corrections``: every block must get and set its FMU state (its model
+    description's canGetAndSetFMUstate) and be an FMI 2.0 one; SystemDescriptionError naming
+    each that is not, unless ``settings.rollback_fallback`` (then no corrections, and the
+    components that cannot roll back for the run's notes). FMI 3.0 blocks are always refused."""
+    if not settings.corrections:
+        return 0, []
+    what = f"corrections = {settings.corrections} in system {effective.name!r}"
+    if fmi3:
+        raise SystemDescriptionError(
+            [f"component {name!r} is an FMI 3.0 FMU: the master rolls back FMI 2.0 blocks "
+             f"only; run it with corrections = 0 (the default)" for name in fmi3], what=what)
+    unable = [name for name, md in descriptions.items()
+              if not getattr(md.coSimulation, "canGetAndSetFMUstate", False)]
+    if unable and not settings.rollback_fallback:
+        raise SystemDescriptionError(
+            [f"component {name!r} cannot roll back: its model description says "
+             f"canGetAndSetFMUstate=\"false\" (or nothing); run with corrections = 0, or with "
+             f"--rollback-fallback to run the prediction only" for name in unable], what=what)
+    return (0 if unable else settings.corrections), unable
 
 
 def _schedule(schedules: dict, ordering: str, effective: SystemDescription, descriptions: dict):
@@ -461,7 +501,7 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
             t0: float, step: float, observation: Observation | None = None,
-            extrapolation: int = 0) -> Plan:
+            extrapolation: int = 0, corrections: int = 0) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
     Block): its exchange and ``initial`` (the exchange at t0) as fmi2Get/Set<Kind> batches
     (an entry's variables in one call per value kind, Real first, each kind in the entry's
@@ -472,12 +512,18 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
     extrapolated value before the doSteps from t_k, k >= 1 (``stepping``); the exchange at
     t_k still sets the values of t_k where an output read later in it depends on them (so
     what it passes on, records and observes is the values of t_k, as without extrapolation),
-    and leaves the other Real sets to the extrapolation: no input is set twice there."""
+    and leaves the other Real sets to the extrapolation: no input is set twice there.
+
+    ``corrections`` K >= 1: the plan's ``correct`` batches set every connected Real input its
+    mean over the step in each of the K corrector passes (``stepping``)."""
     if extrapolation and schedule.shape != "exchange-then-step":
         raise ValueError(f"extrapolation = {extrapolation}: the {schedule.shape} loop holds its "
                          f"values (only the exchange-then-step loop extrapolates)")
+    if corrections and schedule.shape != "exchange-then-step":
+        raise ValueError(f"corrections = {corrections}: the {schedule.shape} loop steps each "
+                         f"block once (only the exchange-then-step loop corrects)")
 
-    def batches(spec, leave=frozenset(), extrapolated=False, kinds=None):
+    def batches(spec, leave=frozenset(), extrapolated=False, kinds=None, corrected=False):
         """The batches of ``spec`` without the Real sets of the (component, input)s
         ``leave``; ``kinds``: only these value kinds."""
         made = []
@@ -493,7 +539,7 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
                     made.append(Batch(blocks[comp], kind, [v for v, _ in group],
                                       [s for _, s in group],
                                       [maps.get((comp, v)) for v, _ in group] if kind == "set"
-                                      else None, value_kind, extrapolated))
+                                      else None, value_kind, extrapolated, corrected))
         return made
 
     leave, extrapolate = frozenset(), []
@@ -504,6 +550,10 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         leave = frozenset((comp, v) for comp, _, items in sets for v, _ in items
                           if (comp, v) not in read_later)
         extrapolate = batches(sets, extrapolated=True, kinds=("Real",))
+    correct = []
+    if corrections:
+        correct = batches([entry for entry in schedule.exchange if entry[1] == "set"],
+                          kinds=("Real",), corrected=True)
     exchange = batches(schedule.exchange, leave)
     if initial is schedule.exchange:  # at t0 every input is set its value: one point only
         initial_batches = exchange if not leave else batches(initial)
@@ -511,7 +561,7 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         initial_batches = batches(initial)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation,
-                extrapolate)
+                extrapolate, corrections, correct)
 
 
 def _by_value_kind(items: list, variables: dict, call_type=None) -> list:
@@ -552,7 +602,7 @@ def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
     and the run's envelope monitor over its value store."""
     settings = run.settings
     plan = plan_of(setup.schedule, setup.initial, run.blocks, setup.maps, settings.start_time,
-                   settings.step, run.observation, settings.extrapolation)
+                   settings.step, run.observation, settings.extrapolation, setup.corrections)
     loop = executor(plan, settings.stepping, timed=time_calls)
     run.stepping = loop.name
     slot_of = setup.schedule.slots.of_output
@@ -819,6 +869,7 @@ def simulate(system: SystemDescription, options: RunOptions | None = None, *,
             failure = failure_report(KeyboardInterrupt(), run, effective, setup.descriptions)
         result = run_result(system, run, applied, failure)
         result.unfed_inputs = list(setup.unfed)
+        result.no_rollback = list(setup.no_rollback)
     if failure is not None:
         failure.result = result
         raise failure

@@ -28,6 +28,14 @@
  * previous point last[i] give u + ahead*(u - last[i]), the line through them at the step's
  * midpoint, then last[i] = u, then the maps, then fmi2SetReal. With no such batches
  * (n_extrapolate 0) a step does what it did before extrapolation existed, but one test.
+ *
+ * Corrector passes (iterative coupling, a non-NULL `correction`, cosim_correction): the step
+ * from t_k first saves every block's state (fmi2GetFMUstate into a NULL state) and the value
+ * store (`start`), then makes the prediction (the extrapolated sets, the doSteps, the exchange
+ * at t_{k+1}), then `corrections` times: every block rolled back (fmi2SetFMUstate), every
+ * connected Real input set weight * (start + store) - its mean over the step, its values at
+ * t_k and t_{k+1} (COSIM_SET_CORRECTED, the `correction` batches) - the doSteps and the
+ * exchange at t_{k+1} again; then the states freed (fmi2FreeFMUstate), after a failure too.
  *       (an FMI 3.0 block's fmi3DoStep: terminateSimulation a discard, lastSuccessfulTime
  *       checked, as fmi3_block.Fmi3Block.do_step_function)
  *
@@ -91,6 +99,11 @@
  * after the FMI 2.0 cases of the held values, so a run that holds costs what it did before. */
 #define COSIM_SET_EXTRAPOLATED 6
 
+/* A Real set of the values' means over the step (orchestration/master/stepping.py
+ * Batch.corrected), only in a cosim_correction's batches: each slot's value at the step's
+ * start (`start`, by slot) and its end (the store) give ahead * (start + end), then the maps. */
+#define COSIM_SET_CORRECTED 7
+
 #define COSIM_FMI3_FLOAT64 0
 #define COSIM_FMI3_FLOAT32 1
 #define COSIM_FMI3_INT8 2
@@ -121,6 +134,8 @@ typedef int cosim_fmi3_do_step(void *instance, double t, double h, bool no_set_p
 #define COSIM_PHASE_RECORD 3
 #define COSIM_PHASE_OBSERVE 4
 #define COSIM_PHASE_EXTRAPOLATE 5
+#define COSIM_PHASE_STATE 6        /* a rollback's FMU-state call: element 0 get, 1 set, 2 free */
+#define COSIM_PHASE_CORRECT 7      /* a corrected set (index: its batch in the correction's) */
 
 /* the accumulators of one observed signal (orchestration/results/metrics.py ACCUMULATORS) */
 #define COSIM_ACCUMULATORS 9
@@ -152,15 +167,34 @@ typedef struct {
     double *last;                      /* extrapolated set: n values of the slots at the
                                           previous point, updated by each call */
     double ahead;                      /* extrapolated set: the fraction of the step past t_k
-                                          the line is taken at (EXTRAPOLATION_AHEAD, 0.5) */
+                                          the line is taken at (EXTRAPOLATION_AHEAD, 0.5);
+                                          corrected set: the weight of start + end
+                                          (CORRECTION_WEIGHT, 0.5) */
+    const double *start;               /* corrected set: the store's values at the step's
+                                          start, by slot */
 } cosim_batch;
 
-/* The fmi2DoStep of one block (fmi3: an fmi3DoStep). */
+/* The fmi2DoStep of one block (fmi3: an fmi3DoStep), and its FMU-state functions for the
+ * corrector passes' rollback (NULL where the run makes none). */
 typedef struct {
     fmi2Component component;
     fmi2DoStepTYPE *do_step;
     int fmi3;
+    fmi2GetFMUstateTYPE *get_state;
+    fmi2SetFMUstateTYPE *set_state;
+    fmi2FreeFMUstateTYPE *free_state;
 } cosim_stepper;
+
+/* The corrector passes of a step (the file's comment): `batches` the corrected sets, `start`
+ * the store's values at the step's start (n_slots), `states` one FMU state per stepper. */
+typedef struct {
+    const cosim_batch *batches;
+    int n_batches;
+    int corrections;
+    double *start;
+    size_t n_slots;
+    fmi2FMUstate *states;
+} cosim_correction;
 
 /* What an FMI 3.0 block's step said beyond its status (cosim_outcome's element for a failed
  * do-step): it asked to end the simulation, returned early, or reached another time. */
@@ -216,7 +250,7 @@ typedef struct {
     double value;        /* the non-finite value; an FMI 3.0 do-step: its lastSuccessfulTime */
 } cosim_outcome;
 
-/* sizeof of the structs, so the Python side can check its ctypes layout: 0, 1, 2, 3, 4. */
+/* sizeof of the structs, so the Python side can check its ctypes layout: 0, 1, 2, 3, 4, 5. */
 size_t cosim_struct_size(int which)
 {
     switch (which) {
@@ -225,6 +259,7 @@ size_t cosim_struct_size(int which)
     case 2: return sizeof(cosim_outcome);
     case 3: return sizeof(cosim_recording);
     case 4: return sizeof(cosim_observer);
+    case 5: return sizeof(cosim_correction);
     default: return 0;
     }
 }
@@ -663,6 +698,16 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                 values[i] = batch->factors[j] * values[i] + batch->offsets[j];
             }
             status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+        } else if (batch->kind == COSIM_SET_CORRECTED) {
+            const double *start = batch->start;
+            const double weight = batch->ahead;
+            for (size_t i = 0; i < n; i++)
+                values[i] = weight * (start[slots[i]] + store[slots[i]]);
+            for (size_t j = 0; j < batch->n_transformed; j++) {
+                const int i = batch->transformed[j];
+                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+            }
+            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
         } else if (batch->places == NULL && b < 64 && (direct >> b & 1)) {
             /* FMI 3.0 Float64 scalars in consecutive slots: a get as a Real one, a set on the
              * store in place */
@@ -705,45 +750,141 @@ int cosim_exchange(const cosim_batch *batches, int n_batches, double *store, lon
                     call_ns);
 }
 
+/* Every block's do-step from t_k = time by step_size; call_ns: per stepper (or NULL). */
+static int do_steps(const cosim_stepper *steppers, int n_steppers, double time, double step_size,
+                    long long k, cosim_outcome *outcome, long long *call_ns)
+{
+    for (int s = 0; s < n_steppers; s++) {
+        const long long started = call_ns ? now_ns() : 0;
+        if (steppers[s].fmi3) { /* its own call: an FMI 2.0 step costs what it did */
+            int why = -1;
+            double reached = 0.0;
+            const int status = fmi3_step(&steppers[s], time, step_size, &why, &reached);
+            if (call_ns)
+                call_ns[s] += now_ns() - started;
+            if (status > fmi2Warning)
+                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, status, why, reached);
+            continue;
+        }
+        const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
+                                                      fmi2True);
+        if (call_ns)
+            call_ns[s] += now_ns() - started;
+        if (status > fmi2Warning)
+            return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
+    }
+    return 0;
+}
+
+/* The s-th stepper's FMU-state call `which` (0 get into states[s], 1 set, 2 free), timed into
+ * call_ns[which * n_steppers + s]; a failed one stops the loop (phase COSIM_PHASE_STATE). */
+static int state_call(const cosim_stepper *steppers, int n_steppers, int s, int which,
+                      fmi2FMUstate *states, long long k, cosim_outcome *outcome,
+                      long long *call_ns)
+{
+    const cosim_stepper *stepper = &steppers[s];
+    const long long started = call_ns ? now_ns() : 0;
+    fmi2Status status;
+    if (which == 0)
+        status = stepper->get_state(stepper->component, &states[s]);
+    else if (which == 1)
+        status = stepper->set_state(stepper->component, states[s]);
+    else
+        status = stepper->free_state(stepper->component, &states[s]);
+    if (call_ns)
+        call_ns[which * n_steppers + s] += now_ns() - started;
+    if (status > fmi2Warning)
+        return stop(outcome, k, COSIM_PHASE_STATE, s, (int)status, which, 0.0);
+    return 0;
+}
+
+/* The step from t_k with corrector passes (the file's comment); call_ns as advance's. The
+ * states are freed whatever happens (a failed free after a failure is not reported over it). */
+static int corrected_step(const cosim_batch *batches, int n_batches, uint64_t direct,
+                          const cosim_stepper *steppers, int n_steppers,
+                          const cosim_batch *extrapolate, int n_extrapolate,
+                          const cosim_correction *correction, double *store, double time,
+                          double step_size, long long k, cosim_outcome *outcome,
+                          long long *call_ns)
+{
+    fmi2FMUstate *states = correction->states;
+    long long *stepper_ns = call_ns ? call_ns + n_batches : NULL;
+    long long *correct_ns = call_ns ? call_ns + n_batches + n_steppers + n_extrapolate : NULL;
+    long long *state_ns = call_ns ? correct_ns + correction->n_batches : NULL;
+    int failed = 0;
+    for (int s = 0; s < n_steppers; s++)
+        states[s] = NULL;
+    for (int s = 0; s < n_steppers && !failed; s++)
+        failed = state_call(steppers, n_steppers, s, 0, states, k, outcome, state_ns);
+    if (!failed) {
+        memcpy(correction->start, store, correction->n_slots * sizeof(double));
+        if (n_extrapolate && k > 0 &&
+            exchange(extrapolate, n_extrapolate, 0, store, k, outcome,
+                     call_ns ? stepper_ns + n_steppers : NULL)) {
+            outcome->phase = COSIM_PHASE_EXTRAPOLATE;
+            failed = 1;
+        }
+    }
+    if (!failed)
+        failed = do_steps(steppers, n_steppers, time, step_size, k, outcome, stepper_ns)
+                 || exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns);
+    for (int pass = 0; pass < correction->corrections && !failed; pass++) {
+        for (int s = 0; s < n_steppers && !failed; s++)
+            failed = state_call(steppers, n_steppers, s, 1, states, k, outcome, state_ns);
+        if (!failed && exchange(correction->batches, correction->n_batches, 0, store, k, outcome,
+                                correct_ns)) {
+            outcome->phase = COSIM_PHASE_CORRECT;
+            failed = 1;
+        }
+        if (!failed)
+            failed = do_steps(steppers, n_steppers, time, step_size, k, outcome, stepper_ns)
+                     || exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns);
+    }
+    for (int s = 0; s < n_steppers; s++) {
+        if (states[s] == NULL)
+            continue;
+        if (failed) { /* the failure's outcome stays the one reported */
+            steppers[s].free_state(steppers[s].component, &states[s]);
+            states[s] = NULL;
+        } else if (state_call(steppers, n_steppers, s, 2, states, k, outcome, state_ns)) {
+            failed = 1;
+        }
+    }
+    return failed;
+}
+
 /* cosim_advance, the batches in `direct` (direct_batches) on the store in place; call_ns: the
- * batches', then the steppers', then the extrapolated sets' */
+ * batches', then the steppers', then the extrapolated sets', then with corrections the
+ * corrected sets' and the steppers' FMU-state calls (all gets, all sets, all frees) */
 static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
                    const cosim_stepper *steppers, int n_steppers,
-                   const cosim_batch *extrapolate, int n_extrapolate, double *store, double t0,
+                   const cosim_batch *extrapolate, int n_extrapolate,
+                   const cosim_correction *correction, double *store, double t0,
                    double step, long long k_begin, long long k_end,
                    const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
-        if (n_extrapolate && k > 0) { /* the inputs for [t_k, t_k+1] (t_0: held, one point) */
-            if (exchange(extrapolate, n_extrapolate, 0, store, k, outcome,
-                         call_ns ? call_ns + n_batches + n_steppers : NULL)) {
-                outcome->phase = COSIM_PHASE_EXTRAPOLATE;
+        if (correction) {
+            if (corrected_step(batches, n_batches, direct, steppers, n_steppers, extrapolate,
+                               n_extrapolate, correction, store, time, step_size, k, outcome,
+                               call_ns))
                 return 1;
+        } else {
+            if (n_extrapolate && k > 0) { /* the inputs for [t_k, t_k+1] (t_0: held, one point) */
+                if (exchange(extrapolate, n_extrapolate, 0, store, k, outcome,
+                             call_ns ? call_ns + n_batches + n_steppers : NULL)) {
+                    outcome->phase = COSIM_PHASE_EXTRAPOLATE;
+                    return 1;
+                }
             }
+            if (do_steps(steppers, n_steppers, time, step_size, k, outcome,
+                         call_ns ? call_ns + n_batches : NULL))
+                return 1;
+            if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
+                return 1;
         }
-        for (int s = 0; s < n_steppers; s++) {
-            const long long started = call_ns ? now_ns() : 0;
-            if (steppers[s].fmi3) { /* its own call: an FMI 2.0 step costs what it did */
-                int why = -1;
-                double reached = 0.0;
-                const int status = fmi3_step(&steppers[s], time, step_size, &why, &reached);
-                if (call_ns)
-                    call_ns[n_batches + s] += now_ns() - started;
-                if (status > fmi2Warning)
-                    return stop(outcome, k, COSIM_PHASE_DO_STEP, s, status, why, reached);
-                continue;
-            }
-            const fmi2Status status = steppers[s].do_step(steppers[s].component, time, step_size,
-                                                          fmi2True);
-            if (call_ns)
-                call_ns[n_batches + s] += now_ns() - started;
-            if (status > fmi2Warning)
-                return stop(outcome, k, COSIM_PHASE_DO_STEP, s, (int)status, -1, 0.0);
-        }
-        if (exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns))
-            return 1;
         if (observer && observe(observer, &observer->at_steps, store, k + 1, outcome))
             return 1;
     }
@@ -752,12 +893,13 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
 
 int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
                   int n_steppers, const cosim_batch *extrapolate, int n_extrapolate,
-                  double *store, double t0, double step, long long k_begin, long long k_end,
-                  const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
+                  const cosim_correction *correction, double *store, double t0, double step,
+                  long long k_begin, long long k_end, const cosim_observer *observer,
+                  cosim_outcome *outcome, long long *call_ns)
 {
     return advance(batches, n_batches, direct_batches(batches, n_batches), steppers, n_steppers,
-                   extrapolate, n_extrapolate, store, t0, step, k_begin, k_end, observer,
-                   outcome, call_ns);
+                   extrapolate, n_extrapolate, correction, store, t0, step, k_begin, k_end,
+                   observer, outcome, call_ns);
 }
 
 /* Whether the values row[1..width-1] lie inside [low, high] (NaN does not). */
@@ -873,7 +1015,8 @@ static long long next_due(const cosim_recording *recordings, int n_recordings, l
  * a point not due), without the test at every point. */
 int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             const cosim_stepper *steppers, int n_steppers,
-                            const cosim_batch *extrapolate, int n_extrapolate, double *store,
+                            const cosim_batch *extrapolate, int n_extrapolate,
+                            const cosim_correction *correction, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
                             const cosim_observer *observer, cosim_outcome *outcome)
@@ -885,7 +1028,7 @@ int cosim_advance_recording(const cosim_batch *batches, int n_batches,
         const long long due = next_due(recordings, n_recordings, k);
         const long long reached = due < k_end ? due : k_end;
         if (advance(batches, n_batches, direct, steppers, n_steppers, extrapolate, n_extrapolate,
-                    store, t0, step, k, reached, observer, outcome, NULL))
+                    correction, store, t0, step, k, reached, observer, outcome, NULL))
             return 1;
         k = reached;
         if (k == due) {

@@ -68,6 +68,12 @@ CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-ffp-contr
 
 _GET_REAL, _SET_REAL, _GET_TYPED, _SET_TYPED, _GET_FMI3, _SET_FMI3 = 0, 1, 2, 3, 4, 5
 _SET_EXTRAPOLATED = 6  # a Real set of extrapolated values (stepping.c COSIM_SET_EXTRAPOLATED)
+_SET_CORRECTED = 7  # a Real set of the values' means over the step (stepping.c COSIM_SET_CORRECTED)
+#: where the corrector's held input lies between its values at the step's start and end: the
+#: middle, the trapezoid rule's mean of a linear input over the step (the module docstring)
+CORRECTION_WEIGHT = 0.5
+#: the FMU-state functions of a rollback, in the order of the call times (``_call_times``)
+STATE_FUNCTIONS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")
 #: where in the step [t_k, t_k + H] the extrapolated input is taken, as a fraction of H past
 #: t_k: the midpoint, where a linear input equals its mean over the step (the module docstring)
 EXTRAPOLATION_AHEAD = 0.5
@@ -78,6 +84,7 @@ FMI3_TYPE_CODES = {name: code for code, name in enumerate(
 #: an FMI 3.0 do-step's outcome in the kernel (stepping.c COSIM_STEP_*)
 _STEP_TERMINATE = 1
 _PHASE_EXCHANGE, _PHASE_DO_STEP, _PHASE_RECORD, _PHASE_OBSERVE, _PHASE_EXTRAPOLATE = 1, 2, 3, 4, 5
+_PHASE_STATE, _PHASE_CORRECT = 6, 7  # a rollback's FMU-state call; a corrected set
 
 
 class SteppingUnavailable(RuntimeError):
@@ -192,7 +199,7 @@ class Batch:
     """
 
     def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None,
-                 value_kind: str = "Real", extrapolated: bool = False):
+                 value_kind: str = "Real", extrapolated: bool = False, corrected: bool = False):
         self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
         n = len(names)
         self.n = n
@@ -215,21 +222,36 @@ class Batch:
         if extrapolated and (kind != "set" or value_kind != "Real" or access is not None):
             raise ValueError(f"only an FMI 2.0 set of Real values is extrapolated, not a "
                              f"{kind} of {value_kind} values of block {block.name!r}")
+        if corrected and (extrapolated or kind != "set" or value_kind != "Real"
+                          or access is not None):
+            raise ValueError(f"only an FMI 2.0 set of Real values is corrected, not a "
+                             f"{kind} of {value_kind} values of block {block.name!r}")
         # the slots' values at the previous point (shared with the kernel's struct)
         self.last = (ctypes.c_double * n)() if extrapolated else None
+        self.corrected = corrected
 
     def start_extrapolation(self, store) -> None:
         """The slots' values in ``store`` after the exchange at t_0 as the previous point's."""
         for i, slot in enumerate(self.slots):
             self.last[i] = store[slot]
 
-    def call(self, store, k: int, strings=None) -> None:
+    def call(self, store, k: int, strings=None, start=None) -> None:
         """The call at step k on ``store`` (indexable by slot; ``strings``: the String
-        values by slot, for a String batch)."""
+        values by slot, for a String batch; ``start``: a corrected set's slot values at the
+        step's start, the store's then being those at its end)."""
         if self.value_kind.code:
             return self._call_typed(store, k, strings)
         values, component = self.values, self.block.fmu.component
-        if self.kind == "get":
+        if self.corrected:  # the mean over the step, as stepping.c: no FMA
+            for i, slot in enumerate(self.slots):
+                values[i] = CORRECTION_WEIGHT * (start[slot] + store[slot])
+            if self.transformed is not None:
+                for i, factor, offset in self.transformed:
+                    values[i] = factor * values[i] + offset
+            status = self.function(component, self.vrs, self.n, values)
+            if status > 1:
+                raise StepFailure(self.block, self.function_name, status, k)
+        elif self.kind == "get":
             status = self.function(component, self.vrs, self.n, values)
             if status > 1:
                 raise StepFailure(self.block, self.function_name, status, k)
@@ -300,17 +322,23 @@ class Plan:
                       the exchange there (:func:`observed_sources`)
     extrapolate       the extrapolated set batches (``Batch.extrapolated``) called before the
                       doSteps from t_k, k >= 1 (input extrapolation; empty: every value held)
+    corrections       corrector passes per step (``RunOptions.corrections``; 0: none)
+    correct           the corrected set batches (``Batch.corrected``) of a corrector pass: every
+                      connected Real input, after the rollback to t_k
     """
 
     def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float,
-                 shape: str = "exchange-then-step", observation=None, extrapolate=()):
+                 shape: str = "exchange-then-step", observation=None, extrapolate=(),
+                 corrections: int = 0, correct=()):
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
         self.shape = shape
         self.observation = observation
         self.extrapolate = list(extrapolate)
-        if self.extrapolate and shape != "exchange-then-step":
-            raise ValueError(f"the {shape} loop does not extrapolate its inputs")
+        self.corrections, self.correct = int(corrections), list(correct)
+        if (self.extrapolate or self.corrections) and shape != "exchange-then-step":
+            raise ValueError(f"the {shape} loop neither extrapolates its inputs nor corrects "
+                             f"its steps")
 
     def start_extrapolation(self, store) -> None:
         """After the exchange at t_0: its values are the extrapolation's first previous ones."""
@@ -419,9 +447,15 @@ class PythonExecutor:
             raise SteppingUnavailable(f"block {missing[0].block.name!r} exposes no C functions")
         self._steppers = [(block, do_step_function(block)) for block in plan.blocks]
         n_calls = len(plan.schedule) + len(plan.blocks)
-        self._call_ns = [0] * (n_calls + len(plan.extrapolate)) if timed else None
+        self._call_ns = [0] * _call_count(plan) if timed else None
         self._indexed_schedule = list(enumerate(plan.schedule))  # (index for the call times, batch)
         self._indexed_extrapolate = list(enumerate(plan.extrapolate, n_calls))
+        n_calls += len(plan.extrapolate)
+        self._indexed_correct = list(enumerate(plan.correct, n_calls))
+        self._state_calls = n_calls + len(plan.correct)  # the first FMU-state call's time
+        self._start = [0.0] * plan.n_slots  # the slots' values at the step's start (corrector)
+        self._rollback = [_state_functions(block) for block in plan.blocks] \
+            if plan.corrections else []
         self._observer = (_PythonObserver(plan, gets_last=plan.shape == "sequential")
                           if plan.observation is not None else None)
 
@@ -437,25 +471,80 @@ class PythonExecutor:
         t0, step, n_blocks = self.plan.t0, self.plan.step, len(self._steppers)
         exchange, observer = self._indexed_schedule, self._observer
         extrapolate = self._indexed_extrapolate
+        corrections = self.plan.corrections
         for k in range(k_begin, k_end):
             time = t0 + k * step
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
-            if extrapolate and k > 0:  # the inputs for [t_k, t_k+1] (t_0: held, one point)
-                self._calls(extrapolate, k)
-            for s in range(n_blocks):
-                self._do_step(s, k, time, step_size)
-            self._calls(exchange, k + 1)
+            if corrections:
+                self._corrected_step(k, time, step_size)
+            else:
+                if extrapolate and k > 0:  # the inputs for [t_k, t_k+1] (t_0: held, one point)
+                    self._calls(extrapolate, k)
+                for s in range(n_blocks):
+                    self._do_step(s, k, time, step_size)
+                self._calls(exchange, k + 1)
             if observer is not None:
                 observer.observe(k + 1, self.store)
 
-    def _calls(self, batches, k: int) -> None:
-        """The (schedule index, batch) pairs ``batches`` at step k, timed if asked."""
+    def _corrected_step(self, k: int, time: float, step_size: float) -> None:
+        """The step from t_k with corrector passes (the module docstring): every block's state
+        saved, the prediction (held or extrapolated inputs) stepped and exchanged at t_k+1,
+        then per pass every block rolled back, its Real inputs set their means over the step,
+        stepped and exchanged again; the states freed after the last pass (or a failure)."""
+        states = [ctypes.c_void_p() for _ in self._rollback]
+        start, store = self._start, self.store
+        stepped = False
+        try:
+            for s, state in enumerate(states):
+                self._state_call(s, 0, k, ctypes.byref(state))
+            start[:] = store
+            if self._indexed_extrapolate and k > 0:
+                self._calls(self._indexed_extrapolate, k)
+            for s in range(len(self._steppers)):
+                self._do_step(s, k, time, step_size)
+            self._calls(self._indexed_schedule, k + 1)
+            for _ in range(self.plan.corrections):
+                for s, state in enumerate(states):
+                    self._state_call(s, 1, k, state)
+                self._calls(self._indexed_correct, k, start)
+                for s in range(len(self._steppers)):
+                    self._do_step(s, k, time, step_size)
+                self._calls(self._indexed_schedule, k + 1)
+            stepped = True
+        finally:  # as stepping.c: after a failure the frees report nothing over it
+            failure = None
+            for s, state in enumerate(states):
+                if state.value is not None:
+                    try:
+                        self._state_call(s, 2, k, ctypes.byref(state), raising=stepped)
+                    except StepFailure as error:
+                        failure, stepped = error, False
+            if failure is not None:
+                raise failure
+
+    def _state_call(self, s: int, which: int, k: int, argument, raising: bool = True) -> None:
+        """The s-th block's FMU-state call ``STATE_FUNCTIONS[which]`` (get, set, free) on
+        ``argument``, timed if asked; StepFailure for a status worse than fmi2Warning (a
+        free's only when ``raising``: freeing after a failure must not hide it)."""
+        call_ns = self._call_ns
+        started = wallclock_ns() if call_ns is not None else 0
+        block = self.plan.blocks[s]
+        status = self._rollback[s][which](block.fmu.component, argument)
+        if call_ns is not None:
+            call_ns[self._state_calls + which * len(self._steppers) + s] += \
+                wallclock_ns() - started
+        if status > 1 and raising:
+            raise StepFailure(block, STATE_FUNCTIONS[which], status, k)
+
+    def _calls(self, batches, k: int, start=None) -> None:
+        """The (schedule index, batch) pairs ``batches`` at step k, timed if asked (``start``:
+        the step's start values of a corrected set)."""
         call_ns = self._call_ns
         for b, batch in batches:
             started = wallclock_ns() if call_ns is not None else 0
-            batch.call(self.store, k, self.strings)
+            batch.call(self.store, k, self.strings, start)
             if call_ns is not None:
                 call_ns[b] += wallclock_ns() - started
 
@@ -510,6 +599,22 @@ class SequentialExecutor(PythonExecutor):
 
 
 
+def _state_functions(block) -> list:
+    """The block's raw fmi2GetFMUstate, fmi2SetFMUstate and fmi2FreeFMUstate
+    (:data:`STATE_FUNCTIONS`); SteppingUnavailable where it has none."""
+    functions = [raw_function(block.fmu, name) for name in STATE_FUNCTIONS]
+    if None in functions:
+        raise SteppingUnavailable(f"block {block.name!r} exposes no FMU-state functions")
+    return functions
+
+
+def _call_count(plan: Plan) -> int:
+    """The calls of the steps :func:`_call_times` lists."""
+    rollback = len(STATE_FUNCTIONS) * len(plan.blocks) if plan.corrections else 0
+    return (len(plan.schedule) + len(plan.blocks) + len(plan.extrapolate) + len(plan.correct)
+            + rollback)
+
+
 def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
     """(component, call, seconds) of every call of the steps so far, in loop order (empty when
     the executor was not timed); the exchange at t_0 is not included."""
@@ -518,6 +623,9 @@ def _call_times(plan: Plan, call_ns) -> list[tuple[str, str, float]]:
     calls = [(b.block.name, f"{b.function_name}[{b.n}]") for b in plan.schedule]
     calls += [(block.name, do_step_name(block)) for block in plan.blocks]
     calls += [(b.block.name, f"{b.function_name}[{b.n}] extrapolated") for b in plan.extrapolate]
+    calls += [(b.block.name, f"{b.function_name}[{b.n}] corrected") for b in plan.correct]
+    if plan.corrections:
+        calls += [(block.name, name) for name in STATE_FUNCTIONS for block in plan.blocks]
     return [(name, call, call_ns[i] * 1e-9) for i, (name, call) in enumerate(calls)]
 
 
@@ -533,7 +641,8 @@ class _Batch(ctypes.Structure):
                 ("strings", ctypes.c_void_p), ("n_vrs", ctypes.c_size_t),
                 ("n_values", ctypes.c_size_t), ("places", ctypes.POINTER(ctypes.c_int)),
                 ("refused", ctypes.POINTER(ctypes.c_int)),
-                ("last", ctypes.POINTER(ctypes.c_double)), ("ahead", ctypes.c_double)]
+                ("last", ctypes.POINTER(ctypes.c_double)), ("ahead", ctypes.c_double),
+                ("start", ctypes.POINTER(ctypes.c_double))]
 
 
 def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=None,
@@ -604,16 +713,19 @@ def _fmi3_refusal(block, kind: str, names: list[str], served: dict) -> None:
 
 
 def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, factors=None,
-                  offsets=None, strings=None, last=None) -> "_Batch":
+                  offsets=None, strings=None, last=None, start=None) -> "_Batch":
     """The kernel's cosim_batch of ``batch`` (a :class:`Batch`, or a recording's reader with
     its ``value_kind``, ``vrs``, ``values``), a get or a set: ``function`` the address of its
     FMI function,
     ``slots`` the slot (or column) array, the maps, ``strings`` the String store, ``last``
-    an extrapolated set's values at the previous point (``Batch.last``; None: it holds)."""
+    an extrapolated set's values at the previous point (``Batch.last``; None: it holds),
+    ``start`` a corrected set's store of the step's start values (``Batch.corrected``)."""
     real = batch.value_kind.code == 0
     kind = (_GET_REAL if get else _SET_REAL) if real else (_GET_TYPED if get else _SET_TYPED)
     if last is not None:
         kind = _SET_EXTRAPOLATED
+    if start is not None:
+        kind = _SET_CORRECTED
     return _Batch(kind, batch.block.fmu.component,
                   function, batch.n, ctypes.cast(batch.vrs, ctypes.POINTER(ctypes.c_uint)),
                   ctypes.cast(slots, ctypes.POINTER(ctypes.c_int)),
@@ -623,12 +735,21 @@ def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, fac
                   _pointer(offsets, ctypes.c_double), batch.value_kind.code,
                   None if real else ctypes.cast(batch.values, ctypes.c_void_p).value,
                   None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value,
-                  0, 0, None, None, _pointer(last, ctypes.c_double), EXTRAPOLATION_AHEAD)
+                  0, 0, None, None, _pointer(last, ctypes.c_double),
+                  CORRECTION_WEIGHT if start is not None else EXTRAPOLATION_AHEAD,
+                  _pointer(start, ctypes.c_double))
 
 
 class _Stepper(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
-                ("fmi3", ctypes.c_int)]
+                ("fmi3", ctypes.c_int), ("get_state", ctypes.c_void_p),
+                ("set_state", ctypes.c_void_p), ("free_state", ctypes.c_void_p)]
+
+
+class _Correction(ctypes.Structure):
+    _fields_ = [("batches", ctypes.POINTER(_Batch)), ("n_batches", ctypes.c_int),
+                ("corrections", ctypes.c_int), ("start", ctypes.POINTER(ctypes.c_double)),
+                ("n_slots", ctypes.c_size_t), ("states", ctypes.POINTER(ctypes.c_void_p))]
 
 
 class _Outcome(ctypes.Structure):
@@ -731,12 +852,15 @@ class CompiledExecutor:
         self._schedule, self._schedule_n = self._batches(plan.schedule)
         self._initial, self._initial_n = self._batches(plan.initial_schedule)
         self._extrapolate, self._extrapolate_n = self._batches(plan.extrapolate)
+        rollback = bool(plan.corrections)
         self._steppers = (_Stepper * len(plan.blocks))(
             *[_Stepper(block.fmu.component, _address(block, do_step_name(block)),
-                       int(do_step_name(block) == "fmi3DoStep")) for block in plan.blocks])
+                       int(do_step_name(block) == "fmi3DoStep"),
+                       *[_address(block, name) if rollback else None
+                         for name in STATE_FUNCTIONS]) for block in plan.blocks])
+        self._correction = self._correction_struct(plan) if rollback else None
         self._outcome = _Outcome()
-        n_calls = len(plan.schedule) + len(plan.blocks) + len(plan.extrapolate)
-        self._call_ns = (ctypes.c_longlong * n_calls)() if timed else None
+        self._call_ns = (ctypes.c_longlong * max(1, _call_count(plan)))() if timed else None
         self._observe_c = library.cosim_observe
         self._observer, self._sources = self._observer_struct(plan)
 
@@ -773,11 +897,28 @@ class CompiledExecutor:
     def _observer_pointer(self):
         return ctypes.byref(self._observer) if self._observer is not None else None
 
+    def _correction_struct(self, plan: Plan) -> "_Correction":
+        """The plan's corrector passes as a cosim_correction: its corrected sets on the start
+        store, a state per block (NULL between steps: each step frees its own)."""
+        self._start = (ctypes.c_double * max(1, plan.n_slots))()
+        structs, n = self._batches(plan.correct, start=self._start)
+        self._states = (ctypes.c_void_p * max(1, len(plan.blocks)))()
+        struct = _Correction(ctypes.cast(structs, ctypes.POINTER(_Batch)), n, plan.corrections,
+                             ctypes.cast(self._start, ctypes.POINTER(ctypes.c_double)),
+                             plan.n_slots, ctypes.cast(self._states,
+                                                       ctypes.POINTER(ctypes.c_void_p)))
+        struct._keep = structs
+        return struct
+
+    def _correction_pointer(self):
+        return ctypes.byref(self._correction) if self._correction is not None else None
+
     def call_times(self) -> list[tuple[str, str, float]]:
         return _call_times(self.plan, self._call_ns)
 
-    def _batches(self, schedule):
-        """The kernel's cosim_batch array of ``schedule`` and its length."""
+    def _batches(self, schedule, start=None):
+        """The kernel's cosim_batch array of ``schedule`` and its length (``start``: the
+        corrected sets' store of the step's start values)."""
         keep = []  # the slot arrays must live as long as the structs that point to them
         structs = (_Batch * max(1, len(schedule)))()
         for i, batch in enumerate(schedule):
@@ -793,7 +934,8 @@ class CompiledExecutor:
             keep += [slots, indices, factors, offsets]
             structs[i] = _batch_struct(batch, batch.kind == "get",
                                        _address(batch.block, batch.function_name), slots, m,
-                                       indices, factors, offsets, self.strings, batch.last)
+                                       indices, factors, offsets, self.strings, batch.last,
+                                       start if batch.corrected else None)
         structs._keep = keep
         return structs, len(schedule)
 
@@ -825,7 +967,8 @@ class CompiledExecutor:
     def advance(self, k_begin: int, k_end: int) -> None:
         plan = self.plan
         if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
-                           self._extrapolate, self._extrapolate_n, self.store, plan.t0, plan.step, k_begin, k_end,
+                           self._extrapolate, self._extrapolate_n, self._correction_pointer(),
+                           self.store, plan.t0, plan.step, k_begin, k_end,
                            self._observer_pointer(), ctypes.byref(self._outcome), self._call_ns):
             self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
@@ -845,7 +988,8 @@ class CompiledExecutor:
         structs = self._recording_structs(recordings)
         return self._recorded(self._advance_recording_c(
             self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
-            self._extrapolate, self._extrapolate_n, self.store, plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
+            self._extrapolate, self._extrapolate_n, self._correction_pointer(), self.store,
+            plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
             self._observer_pointer(), ctypes.byref(self._outcome)), recordings)
 
     def _recorded(self, returned: int, recordings) -> int | None:
@@ -882,8 +1026,13 @@ class CompiledExecutor:
             raise RecordingCallFailure(reader.block, outcome.status, k,
                                        kept["function"] if isinstance(kept, dict)
                                        else reader.value_kind.get)
+        if outcome.phase == _PHASE_STATE:
+            block = self.plan.blocks[outcome.index]
+            raise StepFailure(block, STATE_FUNCTIONS[outcome.element], outcome.status, k)
         if outcome.phase == _PHASE_EXTRAPOLATE:
             schedule = self.plan.extrapolate  # (a set: its failed status below)
+        elif outcome.phase == _PHASE_CORRECT:
+            schedule = self.plan.correct
         elif outcome.phase == _PHASE_DO_STEP:
             block = self.plan.blocks[outcome.index]
             if outcome.element > 0 and hasattr(block, "kernel_step_outcome"):
@@ -1039,7 +1188,8 @@ def load_kernel() -> ctypes.CDLL:
     except OSError as error:
         raise SteppingUnavailable(f"cannot load {path}: {error}") from None
     library.cosim_struct_size.argtypes, library.cosim_struct_size.restype = [ctypes.c_int], ctypes.c_size_t
-    for which, struct in enumerate((_Batch, _Stepper, _Outcome, _Recording, _Observer)):
+    for which, struct in enumerate((_Batch, _Stepper, _Outcome, _Recording, _Observer,
+                                    _Correction)):
         if library.cosim_struct_size(which) != ctypes.sizeof(struct):
             raise SteppingUnavailable(f"{path}: struct {struct.__name__} has "
                                       f"{library.cosim_struct_size(which)} bytes in C, "
@@ -1053,6 +1203,7 @@ def load_kernel() -> ctypes.CDLL:
     library.cosim_advance.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int,
                                       ctypes.POINTER(_Stepper), ctypes.c_int,
                                       ctypes.POINTER(_Batch), ctypes.c_int,
+                                      ctypes.POINTER(_Correction),
                                       ctypes.POINTER(ctypes.c_double), ctypes.c_double,
                                       ctypes.c_double, ctypes.c_longlong, ctypes.c_longlong,
                                       ctypes.POINTER(_Observer), ctypes.POINTER(_Outcome),
@@ -1066,7 +1217,7 @@ def load_kernel() -> ctypes.CDLL:
     library.cosim_record.restype = ctypes.c_int
     library.cosim_advance_recording.argtypes = [
         ctypes.POINTER(_Batch), ctypes.c_int, ctypes.POINTER(_Stepper), ctypes.c_int,
-        ctypes.POINTER(_Batch), ctypes.c_int,
+        ctypes.POINTER(_Batch), ctypes.c_int, ctypes.POINTER(_Correction),
         ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.POINTER(_Recording), ctypes.c_int, ctypes.POINTER(_Observer),
         ctypes.POINTER(_Outcome)]

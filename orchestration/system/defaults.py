@@ -35,6 +35,12 @@ STEPPING: str = "auto"
 EXTRAPOLATIONS: tuple[int, ...] = (0, 1)
 EXTRAPOLATION: int = 0
 
+#: the corrector passes of iterative coupling (``orchestration.master.stepping``): after the
+#: step from t_k, every block rolled back to t_k and stepped again on each Real input's mean over
+#: the step, this many times; 0 (the default) steps once. Up to MAX_CORRECTIONS.
+CORRECTIONS: int = 0
+MAX_CORRECTIONS: int = 10
+
 #: the block sets (``orchestration.system.block_sets``): the FMUs the system names ("python"), or their
 #: native C twins ("native"); and the default among them
 BLOCK_SETS: tuple[str, ...] = ("python", "native")
