@@ -10,7 +10,7 @@ from ..system.defaults import STOP_TIME
 from .common import report_failure
 from .options import add_run_options
 from .run_lengths import refused_lengths
-from .run_options import output_options, run_options
+from .run_options import add_run_arguments, output_options, run_options
 
 NAME = "compare"
 HELP = "proposed vs baseline control under the same conditions"
@@ -19,6 +19,7 @@ DESCRIPTION = None
 
 def add_arguments(parser) -> None:
     add_run_options(parser, with_system=False)
+    add_run_arguments(parser, "algorithm", "extrapolation", "corrections", "rollback_fallback")
     for side, system in (("proposed", "paper"), ("baseline", "baseline")):
         parser.add_argument(f"--set-{side}", action="append", default=[],
                             metavar="COMPONENT.PARAMETER=VALUE",

@@ -44,7 +44,8 @@ def add_arguments(parser) -> None:
                         help="python (default): the FMUs the system names; native: each "
                              "pythonfmu block on its C twin in --fmu-dir (a container with no "
                              "Python inside), before any --replace")
-    add_run_arguments(parser, "extrapolation")  # refused but 0: its message says why
+    add_run_arguments(parser, "extrapolation", "corrections")  # refused but 0: their
+    # messages say why
     add_fmu_dir_option(parser)
     add_sandbox_options(parser)
 
@@ -67,7 +68,7 @@ def run(args) -> int:
             stop_time=args.stop_time, set=args.set, replace=args.replace, map=args.map, blocks=args.blocks,
             allow_external_fmus=args.allow_external_fmus,
             ssp_size_limit=size_limit_bytes(args.ssp_size_limit),
-            extrapolation=args.extrapolation)
+            extrapolation=args.extrapolation, corrections=args.corrections)
     except (SystemDescriptionError, ValueError) as error:
         print(f"error: container: {error}", file=sys.stderr)
         return 2

@@ -44,7 +44,7 @@ from lxml import etree
 from ..files.lock import file_in_the_way
 from ..files.sandbox import DEFAULT_SIZE_LIMIT
 from ..results.label import value_literal  # the builder reads start values as --set has them
-from ..system.defaults import BLOCK_SET, EXTRAPOLATION, FMU_DIR, STEP, STOP_TIME
+from ..system.defaults import BLOCK_SET, CORRECTIONS, EXTRAPOLATION, FMU_DIR, STEP, STOP_TIME
 from ..system.description import SystemDescription, SystemDescriptionError
 
 #: the container's schedule (``orchestration.master.algorithms``): what the project's master runs to
@@ -94,19 +94,25 @@ def make_container(system="paper", out: Path | str | None = None, *, fmu_dir=FMU
                    step: float = STEP, stop_time: float | None = None, set=None, replace=None,
                    map=None, blocks: str = BLOCK_SET, allow_external_fmus: bool = False,
                    ssp_size_limit: int = DEFAULT_SIZE_LIMIT,
-                   extrapolation: int = EXTRAPOLATION) -> ContainerReport:
+                   extrapolation: int = EXTRAPOLATION,
+                   corrections: int = CORRECTIONS) -> ContainerReport:
     """Build ``system`` (a built-in name, an .ssd/.ssp path or a SystemDescription) as one FMU
     at ``out`` (default ``build/container/<system>.fmu``), with ``set``, ``replace`` and
     ``map`` as for ``simulate_system``, and ``blocks="native"`` for the blocks' C twins (a
     container with no Python inside). SystemDescriptionError or ValueError for what cannot
     be built (every check of a run, and the container's own); the builder's warnings are in
     the report's ``notes``. ``extrapolation``: only 0, the container holds each value over its
-    step (ValueError for another)."""
+    step (ValueError for another); ``corrections``: only 0, it steps each block once."""
     if extrapolation != EXTRAPOLATION:
         raise ValueError(f"extrapolation = {extrapolation!r}: the container (fmu-manipulation-"
                          f"toolbox's) holds each exchanged value over its step and cannot "
                          f"extrapolate; allowed: {EXTRAPOLATION} (timoshenko-cosim run "
                          f"--extrapolation 1 runs the loop extrapolated)")
+    if corrections != CORRECTIONS:
+        raise ValueError(f"corrections = {corrections!r}: the container (fmu-manipulation-"
+                         f"toolbox's) steps each block once per step and cannot roll them "
+                         f"back; allowed: {CORRECTIONS} (timoshenko-cosim run --corrections K "
+                         f"runs the loop with corrector passes)")
     from ..system.block_sets import with_blocks
     from ..system.checks import checked_model_descriptions
     from ..system.loading import loaded_system

@@ -5,8 +5,8 @@
 The label names the system (a built-in name, a system file as given, or a SystemDescription's
 name) and, in parentheses, the command-line options that change what ran: every ``--set``,
 ``--replace`` and ``--map`` entry in the order given, and ``--stop-time``, ``--step``,
-``--ordering`` and ``--extrapolation`` where they differ from the defaults (the system's own
-stop time, 1 ms, gauss-seidel, 0: hold), with ``--blocks`` first where not python
+``--ordering``, ``--extrapolation`` and ``--corrections`` where they differ from the defaults
+(the system's own stop time, 1 ms, gauss-seidel, 0: hold, 0: no corrector pass), with ``--blocks`` first where not python
 (``paper (--blocks native)``).
 Recording intervals, the stepping executor and the envelope are left out: they do not change
 the trajectory. It is the title prefix of a run's figures, the ``run`` field of
@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..system.defaults import (ALGORITHM as DEFAULT_ALGORITHM, BLOCK_SET as DEFAULT_BLOCK_SET,
+                               CORRECTIONS as DEFAULT_CORRECTIONS,
                                EXTRAPOLATION as DEFAULT_EXTRAPOLATION)
 from ..system.overrides import parse_value
 
@@ -90,10 +91,12 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
               step: float | None = None, default_step: float,
               algorithm: str = DEFAULT_ALGORITHM, blocks: str = DEFAULT_BLOCK_SET,
               components: dict | None = None, ordering: str | None = None,
-              extrapolation: int = DEFAULT_EXTRAPOLATION) -> RunLabel:
+              extrapolation: int = DEFAULT_EXTRAPOLATION,
+              corrections: int = DEFAULT_CORRECTIONS) -> RunLabel:
     """The label of a run of ``system`` (its name as given) with these arguments of
     ``simulate_system``: ``run_options`` (the run's ``orchestration.master.options.RunOptions``,
-    its step the one that ran) gives stop_time, step, algorithm, extrapolation and blocks, else
+    its step the one that ran) gives stop_time, step, algorithm, extrapolation, corrections and
+    blocks, else
     the keywords
     do (``ordering``: ``algorithm``'s former name); ``system_stop_time``: the system's own stop
     time [s]; ``components``: component -> model identifier of what ran. The label keeps the
@@ -103,6 +106,7 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
         stop_time, step = run_options.stop_time, run_options.step
         algorithm, blocks = run_options.algorithm, run_options.blocks
         extrapolation = run_options.extrapolation
+        corrections = run_options.corrections
     elif ordering is not None:
         algorithm = ordering
     if step is None:
@@ -116,10 +120,14 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
         options.append(("--ordering", algorithm))
     if extrapolation != DEFAULT_EXTRAPOLATION:  # it changes the trajectory
         options.append(("--extrapolation", extrapolation))
+    if corrections != DEFAULT_CORRECTIONS:
+        options.append(("--corrections", corrections))
     settings = {"stop_time_s": system_stop_time if stop_time is None else float(stop_time),
                 "step_s": float(step), "ordering": algorithm, "blocks": blocks}
     if extrapolation != DEFAULT_EXTRAPOLATION:  # metrics.json of a default run as it was
         settings["extrapolation"] = extrapolation
+    if corrections != DEFAULT_CORRECTIONS:
+        settings["corrections"] = corrections
     return RunLabel(str(system), tuple(assignment_texts(set)), tuple(assignment_texts(replace)),
                     tuple(assignment_texts(map)), settings, tuple(options), dict(components or {}))
 
