@@ -341,3 +341,19 @@ def test_the_container_refuses_corrections_without_a_traceback(capsys, tmp_path)
     assert message.startswith("error: container: corrections = 1: the container")
     assert "allowed: 0" in message and "Traceback" not in message
     assert not (tmp_path / "loop.fmu").exists()
+
+
+def test_a_spec_key_corrections_is_checked_and_names_its_points(tmp_path):
+    from orchestration.sweep.errors import SweepSpecError
+    from orchestration.sweep.points import make_tasks
+    from orchestration.sweep.spec import parse_spec
+
+    spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
+    corrected = make_tasks(parse_spec({**spec, "corrections": 2}), tmp_path)
+    default = make_tasks(parse_spec(spec), tmp_path)
+    assert {t.options.corrections for t in corrected} == {2}
+    assert not {t.point_id for t in corrected} & {t.point_id for t in default}
+    with pytest.raises(SweepSpecError, match=r"SPEC: corrections = 11; allowed: a whole number"):
+        parse_spec({**spec, "corrections": 11})
+    with pytest.raises(SweepSpecError, match="with algorithm = 'sequential'"):
+        parse_spec({**spec, "corrections": 1, "algorithm": "sequential"})
