@@ -87,6 +87,11 @@ def _say_run_notes(result) -> None:
     if "no_rollback" in notes:
         print("blocks that cannot get and set their state kept the run to the prediction (no "
               "corrections, --rollback-fallback): " + ", ".join(notes["no_rollback"]))
+    if "adaptive" in notes:
+        counts = notes["adaptive"]
+        print(f"error control: {counts['substeps']} sub-steps taken, {counts['rejected']} "
+              f"rejected, {counts['forced']} taken at the finest above the tolerance; the "
+              f"finest used H/2^{counts['finest_halvings']}")
     if "terminated" in notes:
         ended = notes["terminated"]
         print(f"{ended['component']} asked to end the simulation: the run ended at "

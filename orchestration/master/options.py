@@ -26,7 +26,7 @@ from . import algorithms as algorithm
 from ..results.files import FIGURE_FORMATS
 from ..system.block_sets import check_block_set
 from ..system.defaults import (ALGORITHM, BLOCK_SET, BLOCK_SETS, CORRECTIONS, EXTRAPOLATION,
-                               EXTRAPOLATIONS, MAX_CORRECTIONS,
+                               EXTRAPOLATIONS, HALVINGS, MAX_CORRECTIONS, MAX_HALVINGS,
                                OUTPUT_INTERVAL, PROFILE_INTERVAL, STEP, STEPPING, STEPPINGS,
                                STOP_TIME)
 
@@ -74,6 +74,18 @@ def _corrections(name: str, value) -> None:
         raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{MAX_CORRECTIONS} (0: "
                          "each block steps once per communication step; K: K corrector passes, "
                          "the blocks rolled back and stepped again)")
+
+
+def _tolerance(name: str, value) -> None:
+    from .error_control import Tolerance
+
+    Tolerance.from_setting(value)  # its ValueError names the entry and what is allowed
+
+
+def _halvings(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_HALVINGS:
+        raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{MAX_HALVINGS} (the "
+                         "finest sub-step is H / 2^max_halvings)")
 
 
 def _block_set(name: str, value) -> None:
@@ -146,6 +158,11 @@ class _Checked:
             f.metadata["check"](f.name, getattr(self, f.name))
         if getattr(self, "record", None) is not None:  # a list given: held as a tuple
             object.__setattr__(self, "record", tuple(self.record))
+        if getattr(self, "tolerance", None) is not None:  # held as the command line writes it
+            from .error_control import Tolerance
+
+            object.__setattr__(self, "tolerance",
+                               tuple(Tolerance.from_setting(self.tolerance).texts()))
 
 
 @dataclass(frozen=True)
@@ -215,6 +232,26 @@ class RunOptions(_Checked):
          "help": "with --corrections and a block that cannot roll back (canGetAndSetFMUstate "
                  "false): run the prediction only and note it, instead of refusing"},
         sweep=True)
+    tolerance: object = option(
+        None, "error control (held as its entries' texts, ('1e-06', 'plant.theta=1e-07')): "
+        "None (fixed steps), X (every exchanged Real output within "
+        "|y - y_pred| <= X (1 + |y|)), {'plant.theta': 1e-6} or ['plant.theta=1e-6'] (those "
+        "outputs within the limit, in their unit): each communication step crossed in "
+        "sub-steps H / 2^m, a sub-step whose corrected values differ from the predicted by "
+        "more rejected and halved (needs corrections >= 1 and extrapolation 0; "
+        "orchestration.master.error_control, docs/numerics.md 'Error control')", _tolerance,
+        {"flag": "--tolerance", "action": "append", "given": [], "metavar": "[NAME=]X",
+         "help": "error control, with --corrections K >= 1: sub-steps H/2^m within each step, "
+                 "halved while a controlled output's corrected and predicted values differ "
+                 "by more than X (NAME=X: that output, fnmatch pattern, in its unit; X alone: "
+                 "every exchanged output, relative above 1); repeatable; the recording stays "
+                 "on the step grid (docs/numerics.md 'Error control')"}, sweep=True)
+    max_halvings: int = option(
+        HALVINGS, "with a tolerance: the finest sub-step H / 2^max_halvings, taken whatever "
+        "its error ratio (counted as forced)", _halvings,
+        {"flag": "--max-halvings", "type": int, "metavar": "M",
+         "help": "with --tolerance: the finest sub-step is H / 2^M (default {default})"},
+        sweep=True)
     blocks: str = option(
         BLOCK_SET, "the block set: python (the FMUs the system names) or native (each "
         "pythonfmu component on its C twin <fmu_dir>/<identifier>C.fmu, before replace; "
@@ -256,6 +293,14 @@ class RunOptions(_Checked):
                 f"that schedule's loop steps each block once (corrections run in the "
                 f"exchange-then-step loop only); allowed with corrections: "
                 f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.corrects)}")
+
+        if self.tolerance is not None and (not self.corrections or self.extrapolation):
+            raise ValueError(
+                f"tolerance = {', '.join(self.tolerance)} with corrections = "
+                f"{self.corrections!r} and extrapolation = {self.extrapolation!r}: error "
+                f"control judges each sub-step by its corrector passes against a held "
+                f"prediction; allowed: corrections >= 1 with extrapolation = 0 (e.g. "
+                f"--corrections 1 --tolerance {' --tolerance '.join(self.tolerance)})")
 
     def replaced(self, **changes) -> "RunOptions":
         """A copy with ``changes`` (checked as at construction)."""

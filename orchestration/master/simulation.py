@@ -52,6 +52,7 @@ from ..system.suggest import listing, suggestion
 from ..system.units import connection_maps
 from . import algorithms as algorithm, kernel_recording, latency
 from .envelope import Envelope, Monitor, OutsideEnvelope, likely_cause
+from .error_control import Adaptive, Tolerance
 from .interrupts import DeferredInterrupt, check_step_count
 from .options import RunOptions, describe, refuse_unknown, split_options
 from .recording import Recorder, RecordingFailure, RecordingWriteError, records_profiles
@@ -145,6 +146,9 @@ class SimulationResult:
                figures, else the generic ones
     no_rollback  the components that cannot get and set their state, where a run with
                corrections fell back to the prediction only (``RunOptions.rollback_fallback``)
+    adaptive   with a tolerance: the error control's counts (``stepping.Adaptive.counts``):
+               sub-steps taken, rejected, forced (at the finest, above the tolerance), the
+               most halvings used
     """
 
     system: str
@@ -169,6 +173,7 @@ class SimulationResult:
     terminated: dict | None = None
     arm: bool = True
     no_rollback: list = field(default_factory=list)
+    adaptive: dict | None = None
 
     @property
     def completed(self) -> bool:
@@ -178,13 +183,16 @@ class SimulationResult:
         """What metrics.json says of the run beyond its metrics (docs/other-fmus.md "Running other FMUs"):
         ``unfed_inputs`` ("component.input = start" of the inputs that ran at their start
         value), ``terminated`` ({"component", "time"}: the block that asked to end the run,
-        and when) and ``no_rollback`` (the blocks that kept a run with corrections to its
-        prediction), each only where there is one."""
+        and when), ``no_rollback`` (the blocks that kept a run with corrections to its
+        prediction) and ``adaptive`` (the error control's counts), each only where there is
+        one."""
         notes = {}
         if self.unfed_inputs:
             notes["unfed_inputs"] = list(self.unfed_inputs)
         if self.no_rollback:
             notes["no_rollback"] = list(self.no_rollback)
+        if self.adaptive is not None:
+            notes["adaptive"] = dict(self.adaptive)
         if self.terminated is not None:
             notes["terminated"] = dict(self.terminated)
         return notes
@@ -203,6 +211,7 @@ class RunSettings:
     corrections                   the corrector passes per step (``RunOptions.corrections``)
     rollback_fallback             without corrections where a block cannot roll back
                                   (``RunOptions.rollback_fallback``)
+    tolerance, max_halvings       error-controlled sub-steps (``RunOptions.tolerance``)
     """
 
     start_time: float
@@ -217,6 +226,8 @@ class RunSettings:
     extrapolation: int = 0
     corrections: int = 0
     rollback_fallback: bool = False
+    tolerance: float | None = None
+    max_halvings: int = 0
 
 
 def default_step(system: SystemDescription) -> float:
@@ -249,7 +260,8 @@ def run_settings(system: SystemDescription, options: RunOptions, initial_exchang
                                                        options.profile_interval, profiles)
     return RunSettings(start_time, stop_time, step, n_steps, output_every, profile_every,
                        options.algorithm, initial_exchange, options.stepping,
-                       options.extrapolation, options.corrections, options.rollback_fallback)
+                       options.extrapolation, options.corrections, options.rollback_fallback,
+                       options.tolerance, options.max_halvings)
 
 
 def step_counts(start_time: float, stop_time: float | None, step: float,
@@ -357,6 +369,14 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     corrections, no_rollback = rollback_check(effective, descriptions, settings, fmi3)
     bounds = Envelope.from_setting(envelope).bounds(descriptions, applied)
     schedule = _schedule(schedules, settings.ordering, effective, descriptions)
+    if settings.tolerance is not None and corrections:
+        try:  # a pattern that matches no exchanged Real output: said before anything runs
+            Tolerance.from_setting(settings.tolerance).scales(
+                {slot: f"{comp}.{var}" for (comp, var), slot in schedule.slots.of_output.items()
+                 if value_kind(_variable(descriptions[comp], var)) == "Real"})
+        except ValueError as error:
+            raise SystemDescriptionError([str(error)], what=f"system {effective.name!r} "
+                                                            f"cannot run") from None
     initial = schedule.exchange  # the same slots: they follow the connections
     if settings.initial_exchange == "none":
         initial = []
@@ -365,6 +385,11 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     return RunSetup(descriptions, maps, bounds, schedule, initial,
                     unfed_inputs(effective, descriptions), system_has_arm(descriptions),
                     corrections, no_rollback)
+
+
+def _variable(md, name: str):
+    """The model description's variable ``name``."""
+    return next(v for v in md.modelVariables if v.name == name)
 
 
 def rollback_check(effective: SystemDescription, descriptions: dict, settings: RunSettings,
@@ -469,6 +494,7 @@ class _Run:
         self.arm = True  # the system has the arm (RunSetup.arm)
         self.call_times: list = []
         self.terminated: dict | None = None  # the termination request that ended the run
+        self.adaptive = None  # the plan's error-controlled sub-steps (stepping.Adaptive)
         self.started = wallclock.perf_counter()
 
 
@@ -501,7 +527,8 @@ def instantiate_blocks(run: _Run, effective: SystemDescription, descriptions: di
 
 def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dict,
             t0: float, step: float, observation: Observation | None = None,
-            extrapolation: int = 0, corrections: int = 0) -> Plan:
+            extrapolation: int = 0, corrections: int = 0,
+            tolerance: float | None = None, max_halvings: int = 0) -> Plan:
     """The executor's plan of a master algorithm's ``schedule`` on ``blocks`` (component ->
     Block): its exchange and ``initial`` (the exchange at t0) as fmi2Get/Set<Kind> batches
     (an entry's variables in one call per value kind, Real first, each kind in the entry's
@@ -515,7 +542,9 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
     and leaves the other Real sets to the extrapolation: no input is set twice there.
 
     ``corrections`` K >= 1: the plan's ``correct`` batches set every connected Real input its
-    mean over the step in each of the K corrector passes (``stepping``)."""
+    mean over the step in each of the K corrector passes (``stepping``); ``tolerance``: each
+    step in error-controlled sub-steps of at least H / 2^max_halvings (``stepping.Adaptive``,
+    judged over the Real outputs' slots)."""
     if extrapolation and schedule.shape != "exchange-then-step":
         raise ValueError(f"extrapolation = {extrapolation}: the {schedule.shape} loop holds its "
                          f"values (only the exchange-then-step loop extrapolates)")
@@ -559,9 +588,15 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         initial_batches = exchange if not leave else batches(initial)
     else:
         initial_batches = batches(initial)
+    adaptive = None
+    if tolerance is not None and corrections:
+        outputs = {slot: f"{batch.block.name}.{name}" for batch in exchange
+                   if batch.kind == "get" and batch.value_kind.name == "Real"
+                   for name, slot in zip(batch.names, batch.slots)}
+        adaptive = Adaptive(Tolerance.from_setting(tolerance).scales(outputs), max_halvings)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation,
-                extrapolate, corrections, correct)
+                extrapolate, corrections, correct, adaptive)
 
 
 def _by_value_kind(items: list, variables: dict, call_type=None) -> list:
@@ -602,9 +637,11 @@ def executor_for(run: _Run, setup: RunSetup, time_calls: bool):
     and the run's envelope monitor over its value store."""
     settings = run.settings
     plan = plan_of(setup.schedule, setup.initial, run.blocks, setup.maps, settings.start_time,
-                   settings.step, run.observation, settings.extrapolation, setup.corrections)
+                   settings.step, run.observation, settings.extrapolation, setup.corrections,
+                   settings.tolerance, settings.max_halvings)
     loop = executor(plan, settings.stepping, timed=time_calls)
     run.stepping = loop.name
+    run.adaptive = plan.adaptive
     slot_of = setup.schedule.slots.of_output
     slot_names = [None] * len(slot_of)
     for (comp, var), slot in slot_of.items():
@@ -787,7 +824,8 @@ def run_result(system: SystemDescription, run: _Run, applied: dict[str, dict],
         rows=recorder.rows if recorder is not None else 0,
         signals_every=recorder.signals_every if recorder is not None else 1,
         profiles_every=recorder.profiles_every if recorder is not None else 1,
-        terminated=run.terminated, arm=run.arm)
+        terminated=run.terminated, arm=run.arm,
+        adaptive=run.adaptive.counts() if run.adaptive is not None else None)
 
 
 def simulate(system: SystemDescription, options: RunOptions | None = None, *,

@@ -186,7 +186,11 @@ typedef struct {
 } cosim_stepper;
 
 /* The corrector passes of a step (the file's comment): `batches` the corrected sets, `start`
- * the store's values at the step's start (n_slots), `states` one FMU state per stepper. */
+ * the store's values at the step's start (n_slots), `states` one FMU state per stepper.
+ * Error control (n_scales > 0, orchestration/master/error_control.py): each step crossed in
+ * sub-steps H / 2^level, each judged by its error ratio max |y - y_pred| / (a + b |y|) over
+ * the controlled slots (`predicted` the store after the prediction), rejected above 1 while
+ * level < max_halvings, the next one doubled below grow_below where it stays on its grid. */
 typedef struct {
     const cosim_batch *batches;
     int n_batches;
@@ -194,6 +198,15 @@ typedef struct {
     double *start;
     size_t n_slots;
     fmi2FMUstate *states;
+    int n_scales;
+    const int *scale_slots;
+    const double *scale_a, *scale_b;
+    double *predicted;
+    int max_halvings;
+    int level;                         /* carried from step to step */
+    double grow_below;
+    long long substeps, rejected, forced;
+    int finest;
 } cosim_correction;
 
 /* What an FMI 3.0 block's step said beyond its status (cosim_outcome's element for a failed
@@ -798,14 +811,31 @@ static int state_call(const cosim_stepper *steppers, int n_steppers, int s, int 
     return 0;
 }
 
+/* The error ratio of a sub-step: max over the controlled slots of |y - y_pred| / (a + b |y|)
+ * (a NaN the largest of all), as error_control.Adaptive.ratio. */
+static double error_ratio(const cosim_correction *c, const double *store)
+{
+    double worst = 0.0;
+    for (int j = 0; j < c->n_scales; j++) {
+        const int slot = c->scale_slots[j];
+        const double value = store[slot];
+        const double r = fabs(value - c->predicted[slot]) / (c->scale_a[j] + c->scale_b[j] * fabs(value));
+        if (!(r <= worst))
+            worst = r;
+    }
+    return worst;
+}
+
 /* The step from t_k with corrector passes (the file's comment); call_ns as advance's. The
- * states are freed whatever happens (a failed free after a failure is not reported over it). */
+ * states are freed whatever happens (a failed free after a failure is not reported over it).
+ * With error control: *ratio the step's error ratio; where may_reject and it is above 1,
+ * *rejected = 1 and the blocks are rolled back and the store restored before the frees. */
 static int corrected_step(const cosim_batch *batches, int n_batches, uint64_t direct,
                           const cosim_stepper *steppers, int n_steppers,
                           const cosim_batch *extrapolate, int n_extrapolate,
                           const cosim_correction *correction, double *store, double time,
                           double step_size, long long k, cosim_outcome *outcome,
-                          long long *call_ns)
+                          long long *call_ns, int may_reject, double *ratio, int *rejected)
 {
     fmi2FMUstate *states = correction->states;
     long long *stepper_ns = call_ns ? call_ns + n_batches : NULL;
@@ -828,6 +858,8 @@ static int corrected_step(const cosim_batch *batches, int n_batches, uint64_t di
     if (!failed)
         failed = do_steps(steppers, n_steppers, time, step_size, k, outcome, stepper_ns)
                  || exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns);
+    if (!failed && correction->n_scales)
+        memcpy(correction->predicted, store, correction->n_slots * sizeof(double));
     for (int pass = 0; pass < correction->corrections && !failed; pass++) {
         for (int s = 0; s < n_steppers && !failed; s++)
             failed = state_call(steppers, n_steppers, s, 1, states, k, outcome, state_ns);
@@ -839,6 +871,15 @@ static int corrected_step(const cosim_batch *batches, int n_batches, uint64_t di
         if (!failed)
             failed = do_steps(steppers, n_steppers, time, step_size, k, outcome, stepper_ns)
                      || exchange(batches, n_batches, direct, store, k + 1, outcome, call_ns);
+    }
+    if (!failed && correction->n_scales) {
+        *ratio = error_ratio(correction, store);
+        if (may_reject && !(*ratio <= 1.0)) {
+            for (int s = 0; s < n_steppers && !failed; s++)
+                failed = state_call(steppers, n_steppers, s, 1, states, k, outcome, state_ns);
+            memcpy(store, correction->start, correction->n_slots * sizeof(double));
+            *rejected = 1;
+        }
     }
     for (int s = 0; s < n_steppers; s++) {
         if (states[s] == NULL)
@@ -853,23 +894,72 @@ static int corrected_step(const cosim_batch *batches, int n_batches, uint64_t di
     return failed;
 }
 
+/* The step from t_k = time to t_k+1 = next_time in error-controlled sub-steps (the
+ * cosim_correction's comment), as stepping.py PythonExecutor._adaptive_step. */
+static int adaptive_step(const cosim_batch *batches, int n_batches, uint64_t direct,
+                         const cosim_stepper *steppers, int n_steppers,
+                         cosim_correction *c, double *store, double time, double next_time,
+                         double step, long long k, cosim_outcome *outcome, long long *call_ns)
+{
+    const int most = c->max_halvings;
+    const long long end = 1LL << most;
+    long long position = 0;
+    int level = c->level;
+    while (position < end) {
+        const long long size = 1LL << (most - level);
+        const double begin = position == 0 ? time : time + ((double)position * step) / (double)end;
+        const double after = position + size == end
+                                 ? next_time
+                                 : time + ((double)(position + size) * step) / (double)end;
+        double ratio = 0.0;
+        int rejected = 0;
+        if (corrected_step(batches, n_batches, direct, steppers, n_steppers, NULL, 0, c, store,
+                           begin, after - begin, k, outcome, call_ns, level < most, &ratio,
+                           &rejected)) {
+            c->level = level;
+            return 1;
+        }
+        if (rejected) { /* halve it */
+            level++;
+            c->rejected++;
+            if (level > c->finest)
+                c->finest = level;
+            continue;
+        }
+        position += size;
+        c->substeps++;
+        if (!(ratio <= 1.0))
+            c->forced++;
+        else if (ratio < c->grow_below && level > 0 && position % (2 * size) == 0)
+            level--;
+    }
+    c->level = level;
+    return 0;
+}
+
 /* cosim_advance, the batches in `direct` (direct_batches) on the store in place; call_ns: the
  * batches', then the steppers', then the extrapolated sets', then with corrections the
  * corrected sets' and the steppers' FMU-state calls (all gets, all sets, all frees) */
 static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
                    const cosim_stepper *steppers, int n_steppers,
                    const cosim_batch *extrapolate, int n_extrapolate,
-                   const cosim_correction *correction, double *store, double t0,
+                   cosim_correction *correction, double *store, double t0,
                    double step, long long k_begin, long long k_end,
                    const cosim_observer *observer, cosim_outcome *outcome, long long *call_ns)
 {
     for (long long k = k_begin; k < k_end; k++) {
         const double time = t0 + (double)k * step;
         const double step_size = (t0 + (double)(k + 1) * step) - time;
-        if (correction) {
+        if (correction && correction->n_scales) {
+            if (adaptive_step(batches, n_batches, direct, steppers, n_steppers, correction, store,
+                              time, t0 + (double)(k + 1) * step, step, k, outcome, call_ns))
+                return 1;
+        } else if (correction) {
+            double ratio;
+            int rejected = 0;
             if (corrected_step(batches, n_batches, direct, steppers, n_steppers, extrapolate,
                                n_extrapolate, correction, store, time, step_size, k, outcome,
-                               call_ns))
+                               call_ns, 0, &ratio, &rejected))
                 return 1;
         } else {
             if (n_extrapolate && k > 0) { /* the inputs for [t_k, t_k+1] (t_0: held, one point) */
@@ -893,7 +983,7 @@ static int advance(const cosim_batch *batches, int n_batches, uint64_t direct,
 
 int cosim_advance(const cosim_batch *batches, int n_batches, const cosim_stepper *steppers,
                   int n_steppers, const cosim_batch *extrapolate, int n_extrapolate,
-                  const cosim_correction *correction, double *store, double t0, double step,
+                  cosim_correction *correction, double *store, double t0, double step,
                   long long k_begin, long long k_end, const cosim_observer *observer,
                   cosim_outcome *outcome, long long *call_ns)
 {
@@ -1016,7 +1106,7 @@ static long long next_due(const cosim_recording *recordings, int n_recordings, l
 int cosim_advance_recording(const cosim_batch *batches, int n_batches,
                             const cosim_stepper *steppers, int n_steppers,
                             const cosim_batch *extrapolate, int n_extrapolate,
-                            const cosim_correction *correction, double *store,
+                            cosim_correction *correction, double *store,
                             double t0, double step, long long k_begin, long long k_end,
                             cosim_recording *recordings, int n_recordings,
                             const cosim_observer *observer, cosim_outcome *outcome)

@@ -61,6 +61,7 @@ from ..fmi import manifest
 from ..fmi.cache import cache_dir
 from ..system.defaults import STEPPINGS
 from .algorithms import output_dependencies
+from .error_control import GROW_BELOW, Adaptive
 
 SOURCE = Path(__file__).with_name("stepping.c")
 # no -Werror: a newer gcc's new warning must not turn the fallback on for everyone
@@ -325,17 +326,23 @@ class Plan:
     corrections       corrector passes per step (``RunOptions.corrections``; 0: none)
     correct           the corrected set batches (``Batch.corrected``) of a corrector pass: every
                       connected Real input, after the rollback to t_k
+    adaptive          None, or the error control of each step (``error_control.Adaptive``:
+                      sub-steps, corrections >= 1, held predictions)
     """
 
     def __init__(self, schedule, initial_schedule, blocks, n_slots: int, t0: float, step: float,
                  shape: str = "exchange-then-step", observation=None, extrapolate=(),
-                 corrections: int = 0, correct=()):
+                 corrections: int = 0, correct=(), adaptive: Adaptive | None = None):
         self.schedule, self.initial_schedule = list(schedule), list(initial_schedule)
         self.blocks, self.n_slots, self.t0, self.step = list(blocks), n_slots, t0, step
         self.shape = shape
         self.observation = observation
         self.extrapolate = list(extrapolate)
         self.corrections, self.correct = int(corrections), list(correct)
+        self.adaptive = adaptive
+        if adaptive is not None and (not self.corrections or self.extrapolate):
+            raise ValueError("error-controlled sub-steps need corrector passes and held "
+                             "predictions (corrections >= 1, extrapolation 0)")
         if (self.extrapolate or self.corrections) and shape != "exchange-then-step":
             raise ValueError(f"the {shape} loop neither extrapolates its inputs nor corrects "
                              f"its steps")
@@ -477,7 +484,9 @@ class PythonExecutor:
             # t_{k+1} - t_k is exact, so an FMU's own clock (t_k + step) lands on t_{k+1}
             # exactly: no drift of the time grid, no off-by-one-ulp event (e.g. the failure time)
             step_size = (t0 + (k + 1) * step) - time
-            if corrections:
+            if self.plan.adaptive is not None:
+                self._adaptive_step(k, time, t0 + (k + 1) * step)
+            elif corrections:
                 self._corrected_step(k, time, step_size)
             else:
                 if extrapolate and k > 0:  # the inputs for [t_k, t_k+1] (t_0: held, one point)
@@ -488,13 +497,46 @@ class PythonExecutor:
             if observer is not None:
                 observer.observe(k + 1, self.store)
 
-    def _corrected_step(self, k: int, time: float, step_size: float) -> None:
+    def _adaptive_step(self, k: int, time: float, next_time: float) -> None:
+        """The step from t_k = ``time`` to t_k+1 = ``next_time`` in error-controlled sub-steps
+        (``error_control``), each a corrected step judged by its error ratio."""
+        adaptive, step = self.plan.adaptive, self.plan.step
+        most = adaptive.max_halvings
+        end, position, level = 1 << most, 0, adaptive.level
+        while position < end:
+            size = 1 << (most - level)
+            begin = time if position == 0 else time + (position * step) / end
+            after = next_time if position + size == end else time + ((position + size) * step) / end
+            try:
+                ratio = self._corrected_step(k, begin, after - begin, level < most)
+            except StepFailure:
+                adaptive.level = level  # as the kernel leaves it
+                raise
+            if ratio is None:  # rejected: halve it
+                level += 1
+                adaptive.rejected += 1
+                adaptive.finest = max(adaptive.finest, level)
+                continue
+            position += size
+            adaptive.substeps += 1
+            if not ratio <= 1.0:
+                adaptive.forced += 1
+            elif ratio < GROW_BELOW and level > 0 and position % (2 * size) == 0:
+                level -= 1
+        adaptive.level = level
+
+    def _corrected_step(self, k: int, time: float, step_size: float, may_reject: bool = False):
         """The step from t_k with corrector passes (the module docstring): every block's state
         saved, the prediction (held or extrapolated inputs) stepped and exchanged at t_k+1,
         then per pass every block rolled back, its Real inputs set their means over the step,
-        stepped and exchanged again; the states freed after the last pass (or a failure)."""
+        stepped and exchanged again; the states freed after the last pass (or a failure).
+        With error control (``Plan.adaptive``): the error ratio of the step, or None where
+        ``may_reject`` and it is above the tolerance (then the blocks are rolled back to t_k
+        and the values of t_k restored before the states are freed)."""
         states = [ctypes.c_void_p() for _ in self._rollback]
         start, store = self._start, self.store
+        adaptive = self.plan.adaptive
+        ratio = None
         stepped = False
         try:
             for s, state in enumerate(states):
@@ -505,6 +547,8 @@ class PythonExecutor:
             for s in range(len(self._steppers)):
                 self._do_step(s, k, time, step_size)
             self._calls(self._indexed_schedule, k + 1)
+            if adaptive is not None:
+                predicted = list(store)
             for _ in range(self.plan.corrections):
                 for s, state in enumerate(states):
                     self._state_call(s, 1, k, state)
@@ -512,6 +556,13 @@ class PythonExecutor:
                 for s in range(len(self._steppers)):
                     self._do_step(s, k, time, step_size)
                 self._calls(self._indexed_schedule, k + 1)
+            if adaptive is not None:
+                ratio = adaptive.ratio(store, predicted)
+                if may_reject and not ratio <= 1.0:
+                    for s, state in enumerate(states):
+                        self._state_call(s, 1, k, state)
+                    store[:] = start
+                    ratio = None
             stepped = True
         finally:  # as stepping.c: after a failure the frees report nothing over it
             failure = None
@@ -523,6 +574,7 @@ class PythonExecutor:
                         failure, stepped = error, False
             if failure is not None:
                 raise failure
+        return ratio
 
     def _state_call(self, s: int, which: int, k: int, argument, raising: bool = True) -> None:
         """The s-th block's FMU-state call ``STATE_FUNCTIONS[which]`` (get, set, free) on
@@ -749,7 +801,14 @@ class _Stepper(ctypes.Structure):
 class _Correction(ctypes.Structure):
     _fields_ = [("batches", ctypes.POINTER(_Batch)), ("n_batches", ctypes.c_int),
                 ("corrections", ctypes.c_int), ("start", ctypes.POINTER(ctypes.c_double)),
-                ("n_slots", ctypes.c_size_t), ("states", ctypes.POINTER(ctypes.c_void_p))]
+                ("n_slots", ctypes.c_size_t), ("states", ctypes.POINTER(ctypes.c_void_p)),
+                ("n_scales", ctypes.c_int), ("scale_slots", ctypes.POINTER(ctypes.c_int)),
+                ("scale_a", ctypes.POINTER(ctypes.c_double)),
+                ("scale_b", ctypes.POINTER(ctypes.c_double)),
+                ("predicted", ctypes.POINTER(ctypes.c_double)), ("max_halvings", ctypes.c_int),
+                ("level", ctypes.c_int), ("grow_below", ctypes.c_double),
+                ("substeps", ctypes.c_longlong), ("rejected", ctypes.c_longlong),
+                ("forced", ctypes.c_longlong), ("finest", ctypes.c_int)]
 
 
 class _Outcome(ctypes.Structure):
@@ -907,8 +966,32 @@ class CompiledExecutor:
                              ctypes.cast(self._start, ctypes.POINTER(ctypes.c_double)),
                              plan.n_slots, ctypes.cast(self._states,
                                                        ctypes.POINTER(ctypes.c_void_p)))
-        struct._keep = structs
+        keep = [structs]
+        adaptive = plan.adaptive
+        if adaptive is not None:  # the kernel runs the control; its counts come back here
+            m = max(1, len(adaptive.scales))
+            slots = (ctypes.c_int * m)(*[slot for slot, _, _ in adaptive.scales])
+            a = (ctypes.c_double * m)(*[x for _, x, _ in adaptive.scales])
+            b = (ctypes.c_double * m)(*[x for _, _, x in adaptive.scales])
+            predicted = (ctypes.c_double * max(1, plan.n_slots))()
+            keep += [slots, a, b, predicted]
+            struct.n_scales = len(adaptive.scales)
+            struct.scale_slots = ctypes.cast(slots, ctypes.POINTER(ctypes.c_int))
+            struct.scale_a = ctypes.cast(a, ctypes.POINTER(ctypes.c_double))
+            struct.scale_b = ctypes.cast(b, ctypes.POINTER(ctypes.c_double))
+            struct.predicted = ctypes.cast(predicted, ctypes.POINTER(ctypes.c_double))
+            struct.max_halvings, struct.level = adaptive.max_halvings, adaptive.level
+            struct.grow_below = GROW_BELOW
+        struct._keep = keep
         return struct
+
+    def _sync_adaptive(self) -> None:
+        """The kernel's counts and level of the error control into the plan's Adaptive."""
+        adaptive, struct = self.plan.adaptive, self._correction
+        if adaptive is not None and struct is not None:
+            adaptive.level = struct.level
+            adaptive.substeps, adaptive.rejected = int(struct.substeps), int(struct.rejected)
+            adaptive.forced, adaptive.finest = int(struct.forced), int(struct.finest)
 
     def _correction_pointer(self):
         return ctypes.byref(self._correction) if self._correction is not None else None
@@ -966,10 +1049,13 @@ class CompiledExecutor:
 
     def advance(self, k_begin: int, k_end: int) -> None:
         plan = self.plan
-        if self._advance_c(self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
-                           self._extrapolate, self._extrapolate_n, self._correction_pointer(),
-                           self.store, plan.t0, plan.step, k_begin, k_end,
-                           self._observer_pointer(), ctypes.byref(self._outcome), self._call_ns):
+        failed = self._advance_c(self._schedule, self._schedule_n, self._steppers,
+                                 len(plan.blocks), self._extrapolate, self._extrapolate_n,
+                                 self._correction_pointer(), self.store, plan.t0, plan.step,
+                                 k_begin, k_end, self._observer_pointer(),
+                                 ctypes.byref(self._outcome), self._call_ns)
+        self._sync_adaptive()
+        if failed:
             self._raise(plan.schedule)  # advance exchanges at t_{k+1}, k+1 >= 1
 
     def record(self, k: int, recordings: list[KernelRecording]) -> int | None:
@@ -986,11 +1072,13 @@ class CompiledExecutor:
         ran to k_end)."""
         plan = self.plan
         structs = self._recording_structs(recordings)
-        return self._recorded(self._advance_recording_c(
+        returned = self._advance_recording_c(
             self._schedule, self._schedule_n, self._steppers, len(plan.blocks),
             self._extrapolate, self._extrapolate_n, self._correction_pointer(), self.store,
             plan.t0, plan.step, k_begin, k_end, structs, len(recordings),
-            self._observer_pointer(), ctypes.byref(self._outcome)), recordings)
+            self._observer_pointer(), ctypes.byref(self._outcome))
+        self._sync_adaptive()
+        return self._recorded(returned, recordings)
 
     def _recorded(self, returned: int, recordings) -> int | None:
         if returned == 2:

@@ -5,8 +5,9 @@
 The label names the system (a built-in name, a system file as given, or a SystemDescription's
 name) and, in parentheses, the command-line options that change what ran: every ``--set``,
 ``--replace`` and ``--map`` entry in the order given, and ``--stop-time``, ``--step``,
-``--ordering``, ``--extrapolation`` and ``--corrections`` where they differ from the defaults
-(the system's own stop time, 1 ms, gauss-seidel, 0: hold, 0: no corrector pass), with ``--blocks`` first where not python
+``--ordering``, ``--extrapolation``, ``--corrections`` and ``--tolerance`` (with
+``--max-halvings``) where they differ from the defaults (the system's own stop time, 1 ms,
+gauss-seidel, 0: hold, 0: no corrector pass, fixed steps), with ``--blocks`` first where not python
 (``paper (--blocks native)``).
 Recording intervals, the stepping executor and the envelope are left out: they do not change
 the trajectory. It is the title prefix of a run's figures, the ``run`` field of
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 
 from ..system.defaults import (ALGORITHM as DEFAULT_ALGORITHM, BLOCK_SET as DEFAULT_BLOCK_SET,
                                CORRECTIONS as DEFAULT_CORRECTIONS,
+                               HALVINGS as DEFAULT_HALVINGS,
                                EXTRAPOLATION as DEFAULT_EXTRAPOLATION)
 from ..system.overrides import parse_value
 
@@ -92,7 +94,8 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
               algorithm: str = DEFAULT_ALGORITHM, blocks: str = DEFAULT_BLOCK_SET,
               components: dict | None = None, ordering: str | None = None,
               extrapolation: int = DEFAULT_EXTRAPOLATION,
-              corrections: int = DEFAULT_CORRECTIONS) -> RunLabel:
+              corrections: int = DEFAULT_CORRECTIONS, tolerance: tuple[str, ...] | None = None,
+              max_halvings: int = DEFAULT_HALVINGS) -> RunLabel:
     """The label of a run of ``system`` (its name as given) with these arguments of
     ``simulate_system``: ``run_options`` (the run's ``orchestration.master.options.RunOptions``,
     its step the one that ran) gives stop_time, step, algorithm, extrapolation, corrections and
@@ -107,6 +110,7 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
         algorithm, blocks = run_options.algorithm, run_options.blocks
         extrapolation = run_options.extrapolation
         corrections = run_options.corrections
+        tolerance, max_halvings = run_options.tolerance, run_options.max_halvings
     elif ordering is not None:
         algorithm = ordering
     if step is None:
@@ -122,12 +126,19 @@ def run_label(system: str, run_options=None, *, set=None, replace=None, map=None
         options.append(("--extrapolation", extrapolation))
     if corrections != DEFAULT_CORRECTIONS:
         options.append(("--corrections", corrections))
+    entries = list(tolerance or ())  # RunOptions holds them as the command line writes them
+    options += [("--tolerance", entry) for entry in entries]
+    if entries and max_halvings != DEFAULT_HALVINGS:
+        options.append(("--max-halvings", max_halvings))
     settings = {"stop_time_s": system_stop_time if stop_time is None else float(stop_time),
                 "step_s": float(step), "ordering": algorithm, "blocks": blocks}
     if extrapolation != DEFAULT_EXTRAPOLATION:  # metrics.json of a default run as it was
         settings["extrapolation"] = extrapolation
     if corrections != DEFAULT_CORRECTIONS:
         settings["corrections"] = corrections
+    if entries:
+        settings["tolerance"] = entries
+        settings["max_halvings"] = max_halvings
     return RunLabel(str(system), tuple(assignment_texts(set)), tuple(assignment_texts(replace)),
                     tuple(assignment_texts(map)), settings, tuple(options), dict(components or {}))
 

@@ -41,6 +41,12 @@ EXTRAPOLATION: int = 0
 CORRECTIONS: int = 0
 MAX_CORRECTIONS: int = 10
 
+#: error-controlled stepping (``RunOptions.tolerance``): each communication step H is crossed
+#: in sub-steps H / 2^m, m <= this many halvings by default (H / 256: 3.9 us at 1 ms), at most
+#: MAX_HALVINGS
+HALVINGS: int = 8
+MAX_HALVINGS: int = 20
+
 #: the block sets (``orchestration.system.block_sets``): the FMUs the system names ("python"), or their
 #: native C twins ("native"); and the default among them
 BLOCK_SETS: tuple[str, ...] = ("python", "native")

@@ -5,7 +5,6 @@ and frees every state; the refusals of what cannot roll back."""
 
 from __future__ import annotations
 
-import ctypes
 import shutil
 import zipfile
 
@@ -19,53 +18,12 @@ from orchestration.master.options import RunOptions
 from orchestration.master.simulation import plan_of
 from orchestration.master.stepping import CompiledExecutor, PythonExecutor, StepFailure
 from orchestration.system.description import SystemDescriptionError
-from scripted_blocks import HAVE_KERNEL, EchoBlock, echo_loop
+from scripted_blocks import HAVE_KERNEL, RollingEcho, echo_loop
 
 needs_kernel = pytest.mark.skipif(not HAVE_KERNEL, reason="the C kernel cannot be built here")
 
 #: the plant's input arrives through a connection with a factor and an offset
 FACTOR, OFFSET = 2.0, 0.5
-
-_GET_STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
-_SET_STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
-
-
-class _RollingEcho(EchoBlock):
-    """An EchoBlock that gets, sets and frees its state (steps taken and inputs) through
-    C-callable fmi2Get/Set/FreeFMUstate, logging each; its fmi2SetFMUstate returns
-    ``refuse_set`` (a status) at its first call where given."""
-
-    def __init__(self, *args, refuse_set=None):
-        super().__init__(*args)
-        self.saved, self.refuse_set = {}, refuse_set
-        self._callbacks = dict(fmi2GetFMUstate=_GET_STATE(self._get_state),
-                               fmi2SetFMUstate=_SET_STATE(self._set_state),
-                               fmi2FreeFMUstate=_GET_STATE(self._free_state))
-        self.fmu._functions.update(self._callbacks)
-        for name, function in self._callbacks.items():
-            setattr(self.fmu.dll, name, function)
-
-    def _get_state(self, component, state):
-        handle = len(self.saved) + 1 + 100 * len(self.log)  # a fresh non-NULL handle
-        self.saved[handle] = (self.steps, list(self.inputs))
-        state[0] = handle
-        self.log.append((self.name, "getState"))
-        return 0
-
-    def _set_state(self, component, state):
-        self.log.append((self.name, "setState"))
-        if self.refuse_set is not None:
-            return self.refuse_set
-        self.steps, inputs = self.saved[state]
-        self.inputs = list(inputs)
-        return 0
-
-    def _free_state(self, component, state):
-        del self.saved[state[0]]
-        state[0] = None
-        self.log.append((self.name, "freeState"))
-        return 0
-
 
 NAMES = ("plant", "controller", "actuator")
 
@@ -77,7 +35,7 @@ def _echo_plan(log, corrections, extrapolation=0, step=0.1, refuse_set=None):
     system, descriptions = echo_loop()
     blocks = {}
     for handle, name in enumerate(NAMES, start=1):
-        blocks[name] = _RollingEcho(name, handle, log, name == "plant",
+        blocks[name] = RollingEcho(name, handle, log, name == "plant",
                                     refuse_set=refuse_set if name == "controller" else None)
         blocks[name].md = descriptions[name]
     schedule = algorithm.named("gauss-seidel").schedule(system, descriptions)

@@ -83,6 +83,78 @@ class EchoBlock(ScriptedBlock):
         return 0
 
 
+_GET_STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
+_SET_STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
+
+
+class RollingEcho(EchoBlock):
+    """An EchoBlock that gets, sets and frees its state (steps taken and inputs) through
+    C-callable fmi2Get/Set/FreeFMUstate, logging each; its fmi2SetFMUstate returns
+    ``refuse_set`` (a status) at its first call where given."""
+
+    def __init__(self, *args, refuse_set=None):
+        super().__init__(*args)
+        self.saved, self.refuse_set = {}, refuse_set
+        self._callbacks = dict(fmi2GetFMUstate=_GET_STATE(self._get_state),
+                               fmi2SetFMUstate=_SET_STATE(self._set_state),
+                               fmi2FreeFMUstate=_GET_STATE(self._free_state))
+        self.fmu._functions.update(self._callbacks)
+        for name, function in self._callbacks.items():
+            setattr(self.fmu.dll, name, function)
+
+    def _get_state(self, component, state):
+        handle = len(self.saved) + 1 + 100 * len(self.log)  # a fresh non-NULL handle
+        self.saved[handle] = (self.steps, list(self.inputs))
+        state[0] = handle
+        self.log.append((self.name, "getState"))
+        return 0
+
+    def _set_state(self, component, state):
+        self.log.append((self.name, "setState"))
+        if self.refuse_set is not None:
+            return self.refuse_set
+        self.steps, inputs = self.saved[state]
+        self.inputs = list(inputs)
+        return 0
+
+    def _free_state(self, component, state):
+        del self.saved[state[0]]
+        state[0] = None
+        self.log.append((self.name, "freeState"))
+        return 0
+
+
+class IntegratingEcho(RollingEcho):
+    """A RollingEcho whose output y0 = x integrates its input over each step, x += h * u0
+    (the input held over the step, as an FMU's is): a predicted and a corrected step differ
+    where the input changes, as a plant's state does. Its state is (x, steps, inputs)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.x = 0.0
+
+    def _get(self, component, vrs, n, values):
+        values[0] = self.x
+        return 0
+
+    def _step(self, component, time, step_size, no_prior):
+        self.x += step_size * self.inputs[0]
+        return super()._step(component, time, step_size, no_prior)
+
+    def _get_state(self, component, state):
+        status = super()._get_state(component, state)
+        self.saved[state[0]] = (self.saved[state[0]], self.x)
+        return status
+
+    def _set_state(self, component, state):
+        if self.refuse_set is None:
+            saved, self.x = self.saved[state]
+            self.log.append((self.name, "setState"))
+            self.steps, self.inputs = saved[0], list(saved[1])
+            return 0
+        return super()._set_state(component, state)
+
+
 def _model_description(feedthrough: bool):
     """What the algorithms read of a model description: the variables' causalities and the
     outputs' direct dependencies."""
