@@ -25,6 +25,8 @@ from .master.simulation import (SimulationError, SimulationResult, default_step,
 from .master.timegrid import step_count
 from .results.files import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
 from .results.label import RunLabel, assignment_texts, comparison_title, run_label
+from .results.error_estimate import (CouplingErrorEstimate, estimate_coupling_error, first_line,
+                                    missing_estimate)
 from .results.metrics import format_metrics, theta_desired, write_metrics
 from .system.block_sets import blocks_that_ran, with_blocks
 from .system.builtin import BUILTIN, builtin_system
@@ -50,6 +52,9 @@ class RunReport:
     label: RunLabel | None = None
     #: what the metrics could not take as it is (``SimulationResult.metrics_notes``)
     notes: list[str] = field(default_factory=list)
+    #: with ``error_estimate``: the run's coupling error estimate, or why it has none
+    #: (``orchestration.results.error_estimate``); None without the option
+    error_estimate: CouplingErrorEstimate | None = None
 
 
 def simulate_system(system: str | Path | SystemDescription = "paper", *,
@@ -180,11 +185,13 @@ class PreparedSystem:
             # theta_d of the metrics, under the system's names (a replacement's --map undone)
             named = _in_system_names({c.name: {**c.parameters, **overrides.get(c.name, {})}
                                       for c in description.components}, renames, loaded)
-            result = _simulate_keeping_failure(
-                description, loaded, renames, label, out, options, parameters=overrides,
-                loaded=self._blocks, theta_d=theta_desired(named))
+            inputs = dict(parameters=overrides, loaded=self._blocks, theta_d=theta_desired(named))
+            result = _simulate_keeping_failure(description, loaded, renames, label, out,
+                                               options, **inputs)
+            estimate = (_error_estimate(description, options, result, inputs)
+                        if options.error_estimate else None)
             return _summarise(result, loaded, renames, label, out, output.figures, description,
-                              output.figure_format)
+                              output.figure_format, estimate)
 
     def _check_open(self) -> None:
         if self._closed:  # its FMUs are unloaded, an .ssp's extraction removed: never reloaded
@@ -238,23 +245,73 @@ def _simulate_keeping_failure(description: SystemDescription, as_read: SystemDes
     except SimulationError as error:
         if out is not None and error.result is not None and len(error.result.signals):
             named = _in_system_names(error.result.parameters, renames, as_read)
+            estimate = None
+            if options.error_estimate:  # metrics.json says why there is none
+                estimate = missing_estimate(error.result.step, "the run did not finish: "
+                                            + first_line(str(error)), error.result.arm)
             try:
-                _write_outputs(error.result, out, figures=False, named=named, label=label)
+                _write_outputs(error.result, out, figures=False, named=named, label=label,
+                               estimate=estimate)
             except OSError:  # e.g. the disk is full: the run's own error says what failed
                 pass
         raise
 
 
+def _error_estimate(description: SystemDescription, options: RunOptions,
+                    result: SimulationResult, inputs: dict) -> CouplingErrorEstimate:
+    """The coupling error estimate of the finished run ``result`` (``options.error_estimate``,
+    ``orchestration.results.error_estimate``): a companion run of ``description`` with the
+    same options and ``inputs`` at half the step, recorded on the run's grid, without files;
+    a companion that fails leaves the run as it is and the estimate says why it is missing."""
+    step = result.step
+    if result.terminated is not None:
+        ended = result.terminated
+        return missing_estimate(step, f"the run ended early: {ended['component']} asked to end "
+                                f"the simulation at t = {ended['time']:.6g} s", result.arm)
+    companion = options.replaced(
+        step=step / 2, error_estimate=False, time_calls=False,
+        # the run's recording grid: every step of the run where it records every step
+        output_interval=step if options.output_interval is None else options.output_interval)
+    try:
+        companion_result = simulate(description, companion, **inputs)
+    except SimulationError as error:  # the block, the time and why are its first line
+        return missing_estimate(step, f"the companion run at H/2 = {step / 2:g} s did not "
+                                f"finish: {first_line(str(error))}", result.arm)
+    except ValueError as error:  # a setting refused at the companion's step
+        return missing_estimate(step, f"the companion run at H/2 = {step / 2:g} s was refused: "
+                                f"{first_line(str(error))}", result.arm)
+    if companion_result.terminated is not None:
+        ended = companion_result.terminated
+        return missing_estimate(step, f"the companion run at H/2 = {step / 2:g} s ended early: "
+                                f"{ended['component']} asked to end the simulation at "
+                                f"t = {ended['time']:.6g} s", result.arm)
+    return estimate_coupling_error(result.signals, companion_result.signals, step,
+                                   _real_columns(description, result.signals), result.units,
+                                   result.arm, companion_result.wall_time)
+
+
+def _real_columns(description: SystemDescription, signals) -> list[str]:
+    """The columns of ``signals`` ("component.variable") that are Real outputs (FMI 3.0:
+    Float32, Float64) in the model descriptions of ``description``'s components."""
+    from .system.checks import load_model_descriptions
+
+    descriptions, _ = load_model_descriptions(description)
+    real = {f"{component}.{v.name}" for component, md in descriptions.items()
+            for v in md.modelVariables if v.type in ("Real", "Float32", "Float64")}
+    return [c for c in signals.dtype.names if c != "time" and c in real]
+
+
 def _summarise(result: SimulationResult, loaded: SystemDescription,
                renames: dict[str, dict[str, str]], label: RunLabel, out: Path | None,
-               figures: bool, description: SystemDescription, figure_format: str) -> RunReport:
+               figures: bool, description: SystemDescription, figure_format: str,
+               estimate: CouplingErrorEstimate | None = None) -> RunReport:
     """A finished run's metrics (from its parameters under the system's names) and its files
-    written into ``out`` (none without one)."""
+    written into ``out`` (none without one); ``estimate``: its coupling error estimate."""
     named = _in_system_names(result.parameters, renames, loaded)
     metrics = dict(result.metrics)  # over every communication point (master.simulate)
     files = [] if out is None else _write_outputs(result, out, figures, metrics, description,
-                                                  named, label, figure_format)
-    return RunReport(result, metrics, files, label, list(result.metrics_notes))
+                                                  named, label, figure_format, estimate)
+    return RunReport(result, metrics, files, label, list(result.metrics_notes), estimate)
 
 
 def _system_name(system: str | Path | SystemDescription) -> str:
@@ -279,13 +336,15 @@ def _in_system_names(applied: dict[str, dict], renames: dict[str, dict[str, str]
 def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=None,
                    description: SystemDescription | None = None,
                    named: dict[str, dict] | None = None,
-                   label: RunLabel | None = None, figure_format: str = "png") -> list[Path]:
+                   label: RunLabel | None = None, figure_format: str = "png",
+                   estimate: CouplingErrorEstimate | None = None) -> list[Path]:
     """Write the run's files, each whole or not at all (``orchestration.files.atomic``), metrics.json
     last: marked ``failed`` for a failed run (``metrics`` None: computed here from the partial
     result) and when writing system.ssp or a figure failed (that error then goes on).
     ``named``: the run's parameters under the system's names (default ``result.parameters``);
     ``label``: what ran (in metrics.json, the recorded system's description and the figure
-    titles; default: the system's name)."""
+    titles; default: the system's name); ``estimate``: the run's coupling error estimate
+    (metrics.json's section ``coupling_error_estimate``)."""
     label = label or RunLabel(result.system)
     named = result.parameters if named is None else named
     files = [out / SIGNALS_FILE]
@@ -296,6 +355,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
     if result.metrics_notes:
         metrics = {**metrics, "notes": list(result.metrics_notes)}
     metrics = {**metrics, **result.run_notes()}  # unfed inputs, a termination request
+    if estimate is not None:
+        metrics = {**metrics, "coupling_error_estimate": estimate.record()}
     stopped, writing = None, SYSTEM_FILE
     try:
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them

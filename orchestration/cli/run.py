@@ -73,6 +73,8 @@ def run(args) -> int:
                   "system has no profiles (the arm's deflection and rotation arrays)",
                   file=sys.stderr)
         print(format_metrics(report.metrics, f"{report.label}: metrics"))
+        if report.error_estimate is not None:
+            print("\n".join(report.error_estimate.lines()))
     print(f"results, figures and metrics in {out}/")
     return 0
 

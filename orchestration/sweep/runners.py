@@ -68,8 +68,9 @@ def run_point(task: Task) -> dict:
             return _failed_row(task, error, error.block, error.time)
         except Exception as error:  # bad parameter/system: SystemDescriptionError, ValueError
             return _failed_row(task, error)
+    estimate = report.error_estimate.columns() if report.error_estimate is not None else {}
     return {**_row_start(task), "status": "ok", "error": None, "error_block": None,
-            "error_time_s": None, **report.metrics}
+            "error_time_s": None, **report.metrics, **estimate}
 
 
 def _prepared(task: Task):
