@@ -144,6 +144,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     Instance *inst = (Instance *)c;
     (void)t; (void)noSetPrior;
     if (inst == NULL || !(h > 0.0)) return fmi2Error;
+#ifdef REFUSE_STEPS_BELOW  /* (defined [s]: a shorter doStep fails, as a block with a minimum step) */
+    if (h < REFUSE_STEPS_BELOW) {
+        log_error(inst, "fmi2DoStep: the step is shorter than REFUSE_STEPS_BELOW");
+        return fmi2Error;
+    }
+#endif
     model_step(inst->v, inst->s, h);
     model_outputs(inst->v, inst->s);
     return fmi2OK;
