@@ -9,8 +9,10 @@ For each system (native blocks), in this one process: the Gauss-Seidel reference
 for gauss-seidel and jacobi, held and with ``--extrapolation 1``, at H = 2, 1, 0.5, 0.25 ms,
 a run with ``error_estimate`` (recorded on the same 2 ms grid) and per signal (theta, the tip
 deflection): the estimate, the true error max |y_H - ref|, their ratio, and the ratio the
-estimate would have with p = 2 (F = 4/3 instead of 2). The companion's wall time against the
-run's, of the same call. Saved as JSON (``benchmarks/results/error_estimate.json`` or
+estimate would have with p = 2 (F = 4/3 instead of 2), and the companion's wall time against the
+run's. Then what the option costs: the paper's 10 s run at 1 ms through ``simulate_system``
+with and without ``error_estimate``, alternated ``--repeat`` times, pythonfmu blocks
+(``--cost-blocks``), the ratio of the medians. Saved as JSON (``benchmarks/results/error_estimate.json`` or
 ``--json PATH``).
 """
 
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.accuracy import SIGNALS, TABLE_STEPS, VARIANTS, reference
-from benchmarks.common import DEFAULT_FMU_DIR, RESULTS_DIR, environment
+from benchmarks.common import DEFAULT_FMU_DIR, RESULTS_DIR, environment, median
 from benchmarks.native import native_fmus
 from tests.support.convergence import common_grid, error_against
 
@@ -71,6 +73,24 @@ def measure(fmu_dir: Path, system: str, stop_time: float, grid_step: float, runs
     return out
 
 
+def cost(fmu_dir: Path, blocks: str, repeat: int, stop_time: float) -> dict:
+    """Wall times [s] of the paper's run with and without ``error_estimate``, alternated."""
+    import time
+
+    from orchestration import simulate_system
+
+    walls = {False: [], True: []}
+    for _ in range(repeat):
+        for on in (False, True):
+            started = time.perf_counter()
+            simulate_system("paper", fmu_dir=fmu_dir, blocks=blocks, figures=False,
+                            stop_time=stop_time, error_estimate=on)
+            walls[on].append(time.perf_counter() - started)
+    off, on = median(walls[False]), median(walls[True])
+    return {"blocks": blocks, "without_s": off, "with_s": on, "ratio": on / off,
+            "walls": {str(k): v for k, v in walls.items()}}
+
+
 def print_rows(system: str, measured: dict) -> None:
     refs = ", ".join(f"{n} {e:.1e}" for n, e in measured["reference_error"].items())
     print(f"\n{system}: estimate / true error (reference good to {refs})")
@@ -93,6 +113,8 @@ def main(argv=None) -> int:
     parser.add_argument("--grid", type=float, default=TABLE_STEPS[0],
                         help="the recording grid [s] (default the coarsest step, 2 ms)")
     parser.add_argument("--reference-runs", type=int, default=6)
+    parser.add_argument("--repeat", type=int, default=3, help="alternated rounds of the cost")
+    parser.add_argument("--cost-blocks", choices=("python", "native"), default="python")
     parser.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR)
     parser.add_argument("--json", type=Path, default=RESULTS_DIR / "error_estimate.json")
     args = parser.parse_args(argv)
@@ -101,6 +123,11 @@ def main(argv=None) -> int:
     for system in args.systems:
         results[system] = measure(fmu_dir, system, args.stop_time, args.grid, args.reference_runs)
         print_rows(system, results[system])
+    results["cost"] = cost(fmu_dir, args.cost_blocks, args.repeat, args.stop_time)
+    c = results["cost"]
+    print(f"\ncost ({args.cost_blocks} blocks, paper, {args.stop_time:g} s at 1 ms, medians of "
+          f"{args.repeat} alternated): {c['without_s']:.3f} s without, {c['with_s']:.3f} s with "
+          f"--error-estimate: {c['ratio']:.2f}x")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nsaved {args.json}")

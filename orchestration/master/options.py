@@ -207,12 +207,13 @@ class RunOptions(_Checked):
                  "repeatable; --envelope off: no check (docs/troubleshooting.md 'When a run diverges')"}, sweep=True)
     error_estimate: bool = option(
         False, "estimate the coupling error: after a run that finished, a companion run of "
-        "the same system and options at H/2 (about twice the run's cost), and per recorded "
+        "the same system and options at H/2 (twice the steps), and per recorded "
         "Real signal F * max |y_H - y_H/2| (F = 2: first order; docs/numerics.md 'Accuracy'): "
         "RunReport.error_estimate, metrics.json's coupling_error_estimate", _flag,
         {"flag": "--error-estimate",
          "help": "estimate the run's coupling error from a companion run at half the step "
-                 "(same system and options; it costs about twice the run): 2 x the largest "
+                 "(same system and options; twice the steps: the whole takes ~2.6x as long "
+                 "as the run alone): 2 x the largest "
                  "difference of each signal, measured 1.0-1.6x the true error in the paper's "
                  "run; printed for theta and the tip deflection, per signal in metrics.json "
                  "(docs/numerics.md 'Accuracy': how far to trust it, where it fails)"},
