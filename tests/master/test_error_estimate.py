@@ -201,3 +201,20 @@ def test_a_sweep_with_the_key_has_the_estimates_in_its_rows(twin_fmu_dir, tmp_pa
                                 error_estimate=True).error_estimate
         for name in SIGNALS:
             assert row[f"coupling_error_estimate.{name}"] == alone.signals[name].estimate
+
+
+@needs_gcc
+def test_a_run_that_a_block_ends_early_has_no_companion_and_says_so(tmp_path):
+    """The FMI 2.0 test FMU of every type asks to end the run at t = stop_at (fmi2_types.py):
+    the run ends normally there, and no companion runs (it would end at the same time, not at
+    the run's planned end)."""
+    import fmi2_types as T
+
+    fmu = T.built_fmu(tmp_path)
+    system = T.system(fmu, ("a",), parameters={"a": {**T.STARTS, "stop_at": 0.03}})
+    run = simulate_system(system, stop_time=0.1, step=0.01, output_interval=0.01,
+                          figures=False, error_estimate=True)
+    assert run.result.terminated == {"component": "a", "time": 0.03}
+    assert run.error_estimate.missing == ("the run ended early: a asked to end the simulation "
+                                          "at t = 0.03 s")
+    assert run.error_estimate.companion_wall_time is None and not run.error_estimate.signals
