@@ -20,6 +20,7 @@ from .files.sandbox import DEFAULT_SIZE_LIMIT
 from .fmi.block import LoadedBlocks
 from .master.interrupts import DeferredInterrupt
 from .master.options import OutputOptions, RunOptions, describe, refuse_unknown, split_options
+from .master.stepping import SteppingUnavailable
 from .master.simulation import (SimulationError, SimulationResult, default_step,
                                 default_stop_time, simulate)
 from .master.timegrid import step_count
@@ -277,7 +278,8 @@ def _error_estimate(description: SystemDescription, options: RunOptions,
     except SimulationError as error:  # the block, the time and why are its first line
         return missing_estimate(step, f"the companion run at H/2 = {step / 2:g} s did not "
                                 f"finish: {first_line(str(error))}", result.arm)
-    except ValueError as error:  # a setting refused at the companion's step
+    except (ValueError, SystemDescriptionError, SteppingUnavailable) as error:
+        # refused before it ran (a setting at the companion's step): the run's results stand
         return missing_estimate(step, f"the companion run at H/2 = {step / 2:g} s was refused: "
                                 f"{first_line(str(error))}", result.arm)
     if companion_result.terminated is not None:

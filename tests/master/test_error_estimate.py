@@ -218,3 +218,19 @@ def test_a_run_that_a_block_ends_early_has_no_companion_and_says_so(tmp_path):
     assert run.error_estimate.missing == ("the run ended early: a asked to end the simulation "
                                           "at t = 0.03 s")
     assert run.error_estimate.companion_wall_time is None and not run.error_estimate.signals
+
+
+def test_a_companion_refused_before_it_runs_keeps_the_run_and_says_why(twin_fmu_dir,
+                                                                      monkeypatch):
+    """A step limit that the run's 100 steps keep and the companion's 200 break: the run's
+    results stand, the estimate names the refusal."""
+    from orchestration.master import interrupts
+
+    monkeypatch.setattr(interrupts, "MAX_STEPS", 150)
+    run = simulate_system("paper", fmu_dir=twin_fmu_dir, blocks="native", figures=False,
+                          stop_time=0.1, error_estimate=True)
+    assert run.result.completed and run.result.steps == 100
+    missing = run.error_estimate.missing
+    assert missing.startswith("the companion run at H/2 = 0.0005 s was refused: step = 0.0005 s "
+                              "is out of range"), missing
+    assert "more than the limit of 2e+02" in missing, missing
