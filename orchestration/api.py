@@ -20,14 +20,14 @@ from .files.sandbox import DEFAULT_SIZE_LIMIT
 from .fmi.block import LoadedBlocks
 from .master.interrupts import DeferredInterrupt
 from .master.options import OutputOptions, RunOptions, describe, refuse_unknown, split_options
-from .master.stepping import SteppingUnavailable
 from .master.simulation import (SimulationError, SimulationResult, default_step,
                                 default_stop_time, simulate)
+from .master.stepping import SteppingUnavailable
 from .master.timegrid import step_count
+from .results.error_estimate import (CouplingErrorEstimate, estimate_coupling_error, first_line,
+                                     missing_estimate)
 from .results.files import METRICS_FILE, PROFILES_FILE, SIGNALS_FILE, SYSTEM_FILE, run_folder
 from .results.label import RunLabel, assignment_texts, comparison_title, run_label
-from .results.error_estimate import (CouplingErrorEstimate, estimate_coupling_error, first_line,
-                                    missing_estimate)
 from .results.metrics import format_metrics, theta_desired, write_metrics
 from .system.block_sets import blocks_that_ran, with_blocks
 from .system.builtin import BUILTIN, builtin_system

@@ -208,15 +208,17 @@ class RunOptions(_Checked):
     error_estimate: bool = option(
         False, "estimate the coupling error: after a run that finished, a companion run of "
         "the same system and options at H/2 (twice the steps), and per recorded "
-        "Real signal F * max |y_H - y_H/2| (F = 2: first order; docs/numerics.md 'Accuracy'): "
+        "Real signal F * max |y_H - y_H/2| (F = 2: first order; docs/numerics.md 'The run's own "
+        "error estimate'): "
         "RunReport.error_estimate, metrics.json's coupling_error_estimate", _flag,
         {"flag": "--error-estimate",
          "help": "estimate the run's coupling error from a companion run at half the step "
-                 "(same system and options; twice the steps: the whole takes ~2.6x as long "
-                 "as the run alone): 2 x the largest "
+                 "(same system and options; twice the steps: the paper's run takes 2.6x as long "
+                 "with it as without): 2 x the largest "
                  "difference of each signal, measured 1.0-1.6x the true error in the paper's "
                  "run; printed for theta and the tip deflection, per signal in metrics.json "
-                 "(docs/numerics.md 'Accuracy': how far to trust it, where it fails)"},
+                 "(docs/numerics.md 'The run's own error estimate': how far to trust it, "
+                 "where it fails)"},
         sweep=True)
     record: tuple[str, ...] | None = option(
         None, "fnmatch patterns of the outputs to record (None: all)", _patterns)

@@ -1,5 +1,6 @@
 """An estimate of a run's coupling error, from a companion run of the same system at half its
-step (``RunOptions.error_estimate``, ``--error-estimate``; docs/numerics.md "Accuracy").
+step (``RunOptions.error_estimate``, ``--error-estimate``; docs/numerics.md "The run's own
+error estimate").
 
 A signal of a run at step H is y_H(t) = y(t) + c(t) H^p + ...; the run at H/2 is
 y(t) + c(t) (H/2)^p + ..., so y_H - y_{H/2} = c H^p (1 - 2^-p) and the error of the run at H is
@@ -17,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 #: the error order p the estimate assumes: the zero-order hold's 1. Measured against a converged
-#: reference in the paper's 10 s run (benchmarks/error_estimate.py, docs/numerics.md
-#: "Accuracy"): with p = 1 the estimate is 0.98-1.61x the true error (theta and the tip
+#: reference in the paper's 10 s run (benchmarks/error_estimate.py, docs/numerics.md "The
+#: run's own error estimate"): with p = 1 the estimate is 0.98-1.61x the true error (theta and the tip
 #: deflection, Gauss-Seidel and Jacobi, held and extrapolated, 0.25-2 ms); p = 2 gives
 #: 0.65-1.08x, under the true error in most rows. An estimate is safer too large than too small
 ORDER = 1
@@ -36,8 +37,9 @@ _SAME_TIME = 1e-9
 @dataclass(frozen=True)
 class SignalEstimate:
     """One signal's estimate: ``estimate`` (F times the largest difference to the companion,
-    in ``unit``: the documented unit where the signal has one, else None: the unit its block
-    declares) and ``at_time`` [s], the recording time where the difference is largest."""
+    in ``unit``: the run's unit of the column, ``SimulationResult.units``, where it has one,
+    else None: as the block gives it) and ``at_time`` [s], the recording time where the
+    difference is largest."""
 
     estimate: float
     at_time: float
