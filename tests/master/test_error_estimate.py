@@ -48,19 +48,23 @@ def references(twin_fmu_dir):
 # the paper's loop: theta and the tip deflection; the baseline's: theta held (its sliding mode
 # chatters at the step rate, its tip deflection does not converge at these steps and its
 # extrapolated runs do not converge at all: docs/numerics.md "Accuracy")
-CASES = [("paper", "gauss-seidel", 0, 1e-3, SIGNALS),
-         ("paper", "jacobi", 0, 5e-4, SIGNALS),
-         ("paper", "gauss-seidel", 1, 1e-3, SIGNALS),
-         ("baseline", "gauss-seidel", 0, 1e-3, ("plant.theta",)),
-         ("baseline", "jacobi", 0, 5e-4, ("plant.theta",))]
+CASES = [("paper", "gauss-seidel", {}, 1e-3, SIGNALS),
+         ("paper", "jacobi", {}, 5e-4, SIGNALS),
+         ("paper", "gauss-seidel", {"extrapolation": 1}, 1e-3, SIGNALS),
+         ("paper", "gauss-seidel", {"corrections": 1}, 1e-3, SIGNALS),
+         ("paper", "gauss-seidel", {"corrections": 1, "extrapolation": 1}, 1e-3, SIGNALS),
+         ("paper", "gauss-seidel", {"corrections": 1, "tolerance": {"plant.theta": 1e-7}},
+          2e-3, ("plant.theta",)),
+         ("baseline", "gauss-seidel", {}, 1e-3, ("plant.theta",)),
+         ("baseline", "jacobi", {}, 5e-4, ("plant.theta",))]
 
 
-@pytest.mark.parametrize("system, algorithm, extrapolation, step, signals", CASES)
+@pytest.mark.parametrize("system, algorithm, options, step, signals", CASES)
 def test_the_estimate_is_within_a_factor_3_of_the_true_error(
-        twin_fmu_dir, references, system, algorithm, extrapolation, step, signals):
+        twin_fmu_dir, references, system, algorithm, options, step, signals):
     times, reference = references[system]
-    run = _run(twin_fmu_dir, system, step=step, algorithm=algorithm,
-               extrapolation=extrapolation, error_estimate=True)
+    run = _run(twin_fmu_dir, system, step=step, algorithm=algorithm, error_estimate=True,
+               **options)
     estimate = run.error_estimate
     assert estimate.available, estimate.missing
     assert (estimate.step, estimate.companion_step) == (step, step / 2)
