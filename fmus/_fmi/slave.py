@@ -553,6 +553,10 @@ class CoSimulationSlave(Fmi2Slave):
                          f"parameters or core state do not fit: {type(error).__name__}: {error}")
 
     def _apply_fmu_state(self, state) -> None:
+        # the same parameters on a live core: its state restored into it, not a core built
+        # anew (the arm's grid costs ~1 ms; a master rolling back every step sets it often)
+        keep_core = (not self._core_stale and state["core"] is not None
+                     and state["parameters"] == self._parameters)
         self._parameters = dict(state["parameters"])
         self._inputs = list(state["inputs"])
         self._time = state["time"]
@@ -560,7 +564,8 @@ class CoSimulationSlave(Fmi2Slave):
         self._core_stale = True
         self._fresh.clear()
         if state["core"] is not None:
-            self.build_core(self._parameters)    # raises on bad parameters: the caller restores
+            if not keep_core:
+                self.build_core(self._parameters)  # raises on bad parameters: the caller restores
             self._core_stale = False
             self.restore_core_state(state["core"])
 

@@ -14,7 +14,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "ff4b0ed88d38"
+#define MIRRORS_CODE_DIGEST "38b4ac175a8b"
 
 #include <stdio.h>
 #include <stdlib.h>

@@ -15,7 +15,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "46b6041ee95d"
+#define MIRRORS_CODE_DIGEST "ad5368470694"
 
 #include "AdaptiveFTCC_description.h"
 #include "ftc_block.h"

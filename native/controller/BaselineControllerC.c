@@ -16,7 +16,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "70babbefc22c"
+#define MIRRORS_CODE_DIGEST "f2bdb8ec2bbc"
 
 #include "BaselineControllerC_description.h"
 #include "ftc_block.h"

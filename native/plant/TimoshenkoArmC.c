@@ -16,7 +16,7 @@
  * script). fmus/native.py builds this twin only for that version and records it as the
  * FMU's version; after porting a change of the block, record its new digest here
  * (python -m fmus.native --record-mirrors). */
-#define MIRRORS_CODE_DIGEST "bcc53b5abe17"
+#define MIRRORS_CODE_DIGEST "eb7b78022b7b"
 
 #include <stdio.h>
 
