@@ -19,7 +19,8 @@ DESCRIPTION = None
 
 def add_arguments(parser) -> None:
     add_run_options(parser, with_system=False)
-    add_run_arguments(parser, "algorithm", "extrapolation", "corrections", "rollback_fallback")
+    add_run_arguments(parser, "algorithm", "extrapolation", "corrections", "rollback_fallback",
+                      "tolerance", "max_halvings", "error_estimate")
     for side, system in (("proposed", "paper"), ("baseline", "baseline")):
         parser.add_argument(f"--set-{side}", action="append", default=[],
                             metavar="COMPONENT.PARAMETER=VALUE",
