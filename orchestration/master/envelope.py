@@ -22,8 +22,9 @@ the store of exchanged values after a stretch of steps that ended elsewhere, a f
 each, nothing per step; after a block failure it tells whether the run had left the envelope.
 
 ``STEP_LIMITS`` holds the measured stability limits of the communication step, per ordering,
-and ``EXTRAPOLATED_STEP_LIMITS`` those with input extrapolation (``RunOptions.extrapolation`` =
-1), so that a diverged run can name its likely cause (:func:`step_limit`).
+``EXTRAPOLATED_STEP_LIMITS`` those with input extrapolation (``RunOptions.extrapolation`` = 1)
+and ``CORRECTED_STEP_LIMITS`` those with corrector passes (``RunOptions.corrections``), so that
+a diverged run can name its likely cause (:func:`step_limit`).
 """
 
 from __future__ import annotations
@@ -88,22 +89,82 @@ EXTRAPOLATED_STEP_LIMITS = {
 }
 
 
-def step_limit(ordering: str, extrapolation: int = 0) -> StepLimit | None:
-    """The measured step limit of ``ordering`` with ``extrapolation`` (None: not measured)."""
+#: The same as :data:`STEP_LIMITS` with corrector passes (``RunOptions.corrections`` K: each
+#: step's blocks rolled back and stepped again on their Real inputs' means over the step, K
+#: times), by (ordering, extrapolation, corrections); measured the same way on steps 10 s / n,
+#: bisected until the stable and the unstable step are neighbours (``python -m
+#: benchmarks.step_limits``: its results/step_limits.json). The sequential schedule does not
+#: correct; more passes are not measured.
+CORRECTED_STEP_LIMITS = {
+    ("gauss-seidel", 0, 1): StepLimit(2.3e-3, "the proposed loop is stable up to H = 3.4459 ms "
+                                              "and unstable at 3.4471 ms, the baseline loop is "
+                                              "stable up to 2.3518 ms and unstable at 2.3524 ms"),
+    ("gauss-seidel", 1, 1): StepLimit(2.3e-3, "the proposed loop is stable up to H = 3.4305 ms "
+                                              "and unstable at 3.4317 ms, the baseline loop is "
+                                              "stable up to 2.3485 ms and unstable at 2.3491 ms"),
+    ("gauss-seidel", 0, 2): StepLimit(2.4e-3, "the proposed loop is stable up to H = 3.2733 ms "
+                                              "and unstable at 3.2744 ms, the baseline loop is "
+                                              "stable up to 2.4166 ms and unstable at 2.4172 ms"),
+    ("gauss-seidel", 1, 2): StepLimit(1.7e-3, "the proposed loop is stable up to H = 2.5304 ms "
+                                              "and unstable at 2.531 ms, the baseline loop is "
+                                              "stable up to 1.7876 ms and unstable at 1.7879 ms"),
+    ("jacobi", 0, 1): StepLimit(1.3e-3, "the proposed loop is stable up to H = 1.7068 ms and "
+                                        "unstable at 1.7071 ms, the baseline loop is stable up "
+                                        "to 1.3734 ms and unstable at 1.3736 ms"),
+    ("jacobi", 1, 1): StepLimit(1.3e-3, "the proposed loop is stable up to H = 1.7734 ms and "
+                                        "unstable at 1.7737 ms, the baseline loop is stable up "
+                                        "to 1.3243 ms and unstable at 1.3245 ms"),
+    ("jacobi", 0, 2): StepLimit(2.2e-3, "the proposed loop is stable up to H = 2.7056 ms and "
+                                        "unstable at 2.7064 ms, the baseline loop is stable up "
+                                        "to 2.2722 ms and unstable at 2.2727 ms"),
+    ("jacobi", 1, 2): StepLimit(2.2e-3, "the proposed loop is stable up to H = 3.0395 ms and "
+                                        "unstable at 3.0404 ms, the baseline loop is stable up "
+                                        "to 2.2109 ms and unstable at 2.2114 ms"),
+}
+
+
+def step_limit(ordering: str, extrapolation: int = 0, corrections: int = 0) -> StepLimit | None:
+    """The measured step limit of ``ordering`` with ``extrapolation`` and ``corrections``
+    corrector passes (None: not measured)."""
+    if corrections:
+        return CORRECTED_STEP_LIMITS.get((ordering, extrapolation, corrections))
     return (EXTRAPOLATED_STEP_LIMITS if extrapolation else STEP_LIMITS).get(ordering)
 
 
-def likely_cause(ordering: str, step: float, extrapolation: int = 0) -> str:
-    """What to suspect when a run with ``ordering``, communication step ``step`` [s] and input
-    ``extrapolation`` diverges: the step when it is above the measured limit of the two."""
-    limit = step_limit(ordering, extrapolation)
-    exchange = f"{ordering} exchange" + (" with extrapolation 1" if extrapolation else "")
+def _exchange(ordering: str, extrapolation: int, corrections: int) -> str:
+    """The exchange as the messages name it: "jacobi exchange with extrapolation 1 and
+    corrections 2"."""
+    options = ([f"extrapolation {extrapolation}"] if extrapolation else []) + (
+        [f"corrections {corrections}"] if corrections else [])
+    return f"{ordering} exchange" + (" with " + " and ".join(options) if options else "")
+
+
+def _alternatives(ordering: str, step: float, extrapolation: int, corrections: int) -> list[str]:
+    """The settings one option away from (``extrapolation``, ``corrections``) whose measured
+    limit is at least ``step`` [s]: "--corrections 2 (stable up to H = 0.0022 s)"."""
+    measured = sorted({0} | {k for (o, _, k) in CORRECTED_STEP_LIMITS if o == ordering})
+    others = [("extrapolation", e, e, corrections) for e in (0, 1) if e != extrapolation]
+    others += [("corrections", k, extrapolation, k) for k in measured if k != corrections]
+    found = []
+    for option, value, e, k in others:
+        limit = step_limit(ordering, e, k)
+        if limit is not None and limit.stable >= step:
+            found.append(f"--{option} {value} (stable up to H = {limit.stable:g} s)")
+    return found
+
+
+def likely_cause(ordering: str, step: float, extrapolation: int = 0, corrections: int = 0) -> str:
+    """What to suspect when a run with ``ordering``, communication step ``step`` [s], input
+    ``extrapolation`` and ``corrections`` corrector passes diverges: the step when it is above
+    the measured limit of the two loops, then the settings one option away that are stable
+    at it."""
+    limit = step_limit(ordering, extrapolation, corrections)
+    exchange = _exchange(ordering, extrapolation, corrections)
     if limit is None:
         return f"no measured step limit for the {exchange}"
     if step > limit.stable:
-        hold = STEP_LIMITS.get(ordering) if extrapolation else None
-        also = (f", or --extrapolation 0 (stable up to H = {hold.stable:g} s)"
-                if hold is not None and hold.stable >= step else "")
+        also = "".join(f", or {alternative}" for alternative in
+                       _alternatives(ordering, step, extrapolation, corrections))
         return (f"the communication step H = {step:g} s is above the stability limit of the "
                 f"{exchange}, H <= {limit.stable:g} s, measured with the paper's gains "
                 f"({limit.measured}): the coupling itself is unstable; use --step "

@@ -106,9 +106,10 @@ _GENERIC_CAUSE = ("no step limit is measured for this system (the master's are t
                   "suspect the communication step, the parameters or a block")
 
 
-def _diverged(violation: OutsideEnvelope, ordering: str, step: float,
-              failure: str = "", arm: bool = True, extrapolation: int = 0) -> SimulationDiverged:
-    cause = likely_cause(ordering, step, extrapolation) if arm else _GENERIC_CAUSE
+def _diverged(violation: OutsideEnvelope, ordering: str, step: float, failure: str = "",
+              arm: bool = True, extrapolation: int = 0,
+              corrections: int = 0) -> SimulationDiverged:
+    cause = likely_cause(ordering, step, extrapolation, corrections) if arm else _GENERIC_CAUSE
     block = violation.signal.split(".", 1)[0]
     return SimulationDiverged(f"diverged: {violation}\nlikely cause: {cause}{failure}",
                               violation.signal, violation.value, violation.bound, cause,
@@ -695,7 +696,7 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
         return _diverged(error, settings.ordering, settings.step, arm=run.arm,
-                         extrapolation=settings.extrapolation)
+                         extrapolation=settings.extrapolation, corrections=settings.corrections)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
         failure = FMICallException(function=error.function, status=error.status)
@@ -745,7 +746,8 @@ def _block_failure(error, run: _Run) -> SimulationError:
         getattr(error, "value", None), run.time) if run.monitor is not None else None
     if violation is not None:
         return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}",
-                         arm=run.arm, extrapolation=settings.extrapolation)
+                         arm=run.arm, extrapolation=settings.extrapolation,
+                         corrections=settings.corrections)
     return failure
 
 

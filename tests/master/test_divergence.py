@@ -21,6 +21,7 @@ from fmi_harness import model_description, module_command
 
 from orchestration import SimulationDiverged, SimulationError, simulate_system
 from orchestration.figures import sweep_figure
+from orchestration.master import envelope
 from orchestration.master.envelope import (GENERIC_LIMIT, HUB_ERROR_LIMIT, STEP_LIMITS, Envelope,
                                            default_bounds, likely_cause)
 from orchestration.sweep import read_table, run_sweep
@@ -166,6 +167,102 @@ def test_likely_cause_compares_the_step_with_the_ordering_limit():
         assert "above the stability limit" in likely_cause(ordering, 1.01 * limit.stable)
         assert "within the stability limit" in likely_cause(ordering, limit.stable)
     assert STEP_LIMITS["jacobi"].stable < STEP_LIMITS["gauss-seidel"].stable
+
+
+def test_likely_cause_with_corrections_compares_the_step_with_the_corrector_limit():
+    """Each measured (ordering, extrapolation, corrections) is named with its own limit; a
+    count that was not measured has none (not the limit of the loop without corrections)."""
+    for (ordering, extrapolation, corrections), limit in envelope.CORRECTED_STEP_LIMITS.items():
+        options = " and ".join(([f"extrapolation {extrapolation}"] if extrapolation else [])
+                               + [f"corrections {corrections}"])
+        above = likely_cause(ordering, 1.01 * limit.stable, extrapolation, corrections)
+        assert (f"above the stability limit of the {ordering} exchange with {options}, "
+                f"H <= {limit.stable:g} s") in above
+        assert f"use --step {limit.stable:g} or smaller" in above and limit.measured in above
+        within = likely_cause(ordering, limit.stable, extrapolation, corrections)
+        assert f"within the stability limit of the {ordering} exchange with {options}" in within
+    step_limit = envelope.step_limit
+    assert step_limit("gauss-seidel", 0, 3) is None
+    assert likely_cause("gauss-seidel", 1e-3, 0, 3) == \
+        "no measured step limit for the gauss-seidel exchange with corrections 3"
+    assert step_limit("sequential", 0, 1) is None
+
+
+def test_likely_cause_names_the_settings_one_option_away_that_are_stable_at_the_step():
+    """Above its limit, a run is told which other extrapolation or corrections count is stable
+    at its step (by its measured limit), and not the ones that are not."""
+    step_limit = envelope.step_limit
+    held = STEP_LIMITS["jacobi"].stable
+    step = 1.01 * held
+    cause = likely_cause("jacobi", step)
+    for corrections in (1, 2):
+        limit = step_limit("jacobi", 0, corrections).stable
+        assert limit >= step  # the passes raise Jacobi's limit (measured: 0.74 -> 1.3, 2.2 ms)
+        assert f"or --corrections {corrections} (stable up to H = {limit:g} s)" in cause
+    assert "--extrapolation 1" not in cause  # extrapolated Jacobi is stable only below 0.31 ms
+    # gauss-seidel with both: one option away are no extrapolation (2.4 ms) and one pass
+    # (2.3 ms), not no passes (extrapolated, held: 1.2 ms)
+    step = 2e-3
+    cause = likely_cause("gauss-seidel", step, 1, 2)
+    assert "above the stability limit of the gauss-seidel exchange with extrapolation 1 and " \
+        "corrections 2" in cause
+    expected = {"--extrapolation 0": step_limit("gauss-seidel", 0, 2),
+                "--corrections 1": step_limit("gauss-seidel", 1, 1),
+                "--corrections 0": step_limit("gauss-seidel", 1, 0)}
+    for option, limit in expected.items():
+        named = f"or {option} (stable up to H = {limit.stable:g} s)" in cause
+        assert named == (limit.stable >= step), (option, cause)
+    assert expected["--corrections 0"].stable < step <= expected["--extrapolation 0"].stable
+
+
+def test_a_run_with_corrections_above_their_limit_names_the_corrector_limit(fmu_dir):
+    """Jacobi with one corrector pass at 2 ms (measured limit 1.3 ms) diverges: the cause is
+    the corrector's limit, not Jacobi's without corrections (0.7 ms)."""
+    with pytest.raises(SimulationDiverged) as info:
+        simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, step=2e-3, algorithm="jacobi",
+                        corrections=1, figures=False)
+    cause = info.value.cause
+    assert f"H <= {STEP_LIMITS['jacobi'].stable:g} s" not in cause
+    limit = envelope.CORRECTED_STEP_LIMITS["jacobi", 0, 1].stable
+    assert ("the communication step H = 0.002 s is above the stability limit of the jacobi "
+            f"exchange with corrections 1, H <= {limit:g} s") in cause
+    assert f"likely cause: {cause}" in str(info.value)
+
+
+def test_a_run_with_corrections_within_their_limit_blames_the_parameters(fmu_dir):
+    """Jacobi with one corrector pass at 1 ms is stable with the paper's gains (above Jacobi's
+    own limit): with k1 = 300 it diverges, and the gain is the suspect, not the step."""
+    with pytest.raises(SimulationDiverged) as info:
+        simulate_system("paper", fmu_dir=fmu_dir, stop_time=0.1, step=1e-3, algorithm="jacobi",
+                        corrections=1, figures=False, set={"controller.k1": 300})
+    assert "within the stability limit of the jacobi exchange with corrections 1" in \
+        info.value.cause
+    assert "suspect the parameters or a replaced block" in info.value.cause
+
+
+def test_the_corrected_jacobi_limit_holds_in_runs(twin_fmu_dir):
+    """What CORRECTED_STEP_LIMITS says for Jacobi with one pass, run (native blocks): at a step
+    just inside its limit both loops hold the hub near theta_d over 10 s, where Jacobi without
+    corrections diverges; at 1.5 ms (the baseline measured unstable from 1.3736 ms) the
+    baseline diverges."""
+    limit = envelope.CORRECTED_STEP_LIMITS["jacobi", 0, 1].stable
+    step = 10.0 / math.ceil(10.0 / limit)  # a step that divides the 10 s run
+
+    def run(system, step, stop_time=10.0, corrections=1):
+        return simulate_system(system, fmu_dir=twin_fmu_dir, blocks="native", step=step,
+                               stop_time=stop_time, algorithm="jacobi", corrections=corrections,
+                               figures=False, output_interval=step,
+                               record=["plant.theta", "plant.gamma_tip"])
+
+    for system in ("paper", "baseline"):
+        report = run(system, step)
+        assert report.metrics["max_abs_error_last_half_rad"] < 0.01
+        assert np.max(np.abs(report.result.signals["plant.gamma_tip"])) < 0.6
+    with pytest.raises(SimulationDiverged):
+        run("paper", step, stop_time=1000 * step, corrections=0)
+    assert "unstable at 1.3736 ms" in envelope.CORRECTED_STEP_LIMITS["jacobi", 0, 1].measured
+    with pytest.raises(SimulationDiverged):
+        run("baseline", 1.5e-3, stop_time=3.0)
 
 
 # ---------------------------------------------------------------------------------- sweeps
