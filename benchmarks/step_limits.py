@@ -138,7 +138,8 @@ def bisect(fmu_dir: Path, system: str, variant: tuple[str, int, int]) -> dict:
 def rounded_down(value: float, digits: int = 2) -> float:
     """``value`` rounded down to ``digits`` significant digits (a limit must not promise more)."""
     scale = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
-    return math.floor(value / scale + 1e-9) * scale
+    # through text: no 0.0024000000000000002
+    return float(f"{math.floor(value / scale + 1e-9) * scale:.{digits}g}")
 
 
 def describe(found: dict) -> str:
