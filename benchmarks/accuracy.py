@@ -28,8 +28,8 @@ the reference's too), in this one process:
   of the calls' CPU times (less sensitive to other processes on the machine); then
   how well each signal's reference is known (the larger of its estimate and the distance to
   Jacobi's) against the smallest error it measures.
-* issue 27's targets at H = TARGET_STEP: which variants meet the errors (TARGET_ERRORS) and the
-  cost (TARGET_WALL_RATIO x plain gauss-seidel's wall time).
+* the corrector passes' targets at H = TARGET_STEP: which variants meet the errors
+  (TARGET_ERRORS) and the cost (TARGET_WALL_RATIO x plain gauss-seidel's wall time).
 * the sign changes per step of the sliding variables controller.varpi[1..3], whose sgn the
   baseline law samples at the communication points (``sign_switches``).
 
@@ -93,7 +93,8 @@ SETUP_STOP = 0.01
 #: the window before the actuators fail ends this long [s] before the earliest failure time:
 #: five of the coarsest steps, so that no step whose inputs straddle the jump is in it
 PRE_FAULT_MARGIN = 5 * TABLE_STEPS[0]
-#: issue 27's targets at H = TARGET_STEP [s]: max error per signal (its unit), over the run
+#: the corrector passes' targets at H = TARGET_STEP [s]: max error per signal (its unit) over
+#: the run
 TARGET_STEP = 1e-3
 TARGET_ERRORS = {"plant.theta": 1e-5, "plant.gamma_tip": 5e-5}
 #: ... for at most this many times plain gauss-seidel's wall time (native, compiled stepping)
@@ -217,8 +218,9 @@ def table(fmu_dir: Path, system: str, ref: dict, stop_time: float, grid_step: fl
 
 
 def targets_met(rows: dict) -> dict:
-    """variant -> {"met": bool, "why": text}: issue 27's targets at TARGET_STEP (the errors
-    over the whole run, TARGET_ERRORS, and the wall-time ratio, TARGET_WALL_RATIO)."""
+    """variant -> {"met": bool, "why": text}: the corrector passes' targets at TARGET_STEP
+    (the errors over the whole run, TARGET_ERRORS, and the wall-time ratio,
+    TARGET_WALL_RATIO)."""
     out = {}
     for variant, entries in rows.items():
         row = next(r for r in entries if math.isclose(r["step_s"], TARGET_STEP))
@@ -237,7 +239,7 @@ def targets_met(rows: dict) -> dict:
 
 
 def print_targets(system: str, met: dict) -> None:
-    print(f"\n{system}: issue 27's targets at H = {TARGET_STEP * 1e3:g} ms ("
+    print(f"\n{system}: the corrector passes' targets at H = {TARGET_STEP * 1e3:g} ms ("
           + ", ".join(f"max |{n.split('.')[-1]} - ref| <= {v:g}" for n, v in TARGET_ERRORS.items())
           + f", wall <= {TARGET_WALL_RATIO:g} x {PLAIN.name}'s)")
     for variant, verdict in met.items():
