@@ -496,6 +496,7 @@ class _Run:
         self.call_times: list = []
         self.terminated: dict | None = None  # the termination request that ended the run
         self.adaptive = None  # the plan's error-controlled sub-steps (stepping.Adaptive)
+        self.corrections = settings.corrections  # those that run (none where it falls back)
         self.started = wallclock.perf_counter()
 
 
@@ -733,7 +734,7 @@ def failure_report(error: BaseException, run: _Run, effective: SystemDescription
         return SimulationInterrupted(f"interrupted at t = {run.time:.6g} s", time=run.time)
     if isinstance(error, OutsideEnvelope):
         return _diverged(error, settings.ordering, settings.step, arm=run.arm,
-                         extrapolation=settings.extrapolation, corrections=settings.corrections)
+                         extrapolation=settings.extrapolation, corrections=run.corrections)
     if isinstance(error, RecordingCallFailure):  # reading the metrics' values
         run.time = settings.start_time + error.k * settings.step
         failure = FMICallException(function=error.function, status=error.status)
@@ -784,7 +785,7 @@ def _block_failure(error, run: _Run) -> SimulationError:
     if violation is not None:
         return _diverged(violation, settings.ordering, settings.step, f"\nthen {failure}",
                          arm=run.arm, extrapolation=settings.extrapolation,
-                         corrections=settings.corrections)
+                         corrections=run.corrections)
     return failure
 
 
@@ -880,6 +881,7 @@ def simulate(system: SystemDescription, options: RunOptions | None = None, *,
             settings = run_settings(system, options, initial_exchange)  # and its profiles
         run, failure, interrupt = _Run(settings), None, DeferredInterrupt()
         run.arm = setup.arm
+        run.corrections = setup.corrections
         interrupt.install()  # from here, Ctrl-C/SIGTERM wait for a safe point (not in an FMU)
         try:
             instantiate_blocks(run, effective, setup.descriptions, applied, record, out_dir,

@@ -315,3 +315,18 @@ def test_a_spec_key_corrections_is_checked_and_names_its_points(tmp_path):
         parse_spec({**spec, "corrections": 11})
     with pytest.raises(SweepSpecError, match="with algorithm = 'sequential'"):
         parse_spec({**spec, "corrections": 1, "algorithm": "sequential"})
+
+
+def test_a_fallback_run_that_diverges_names_the_limit_of_what_ran(twin_fmu_dir, tmp_path):
+    """Jacobi at 1 ms: held it diverges (stable up to 0.7 ms), with one pass it would not
+    (1.3 ms); a run that fell back to no corrections is told the held limit."""
+    from orchestration.master import envelope
+    from orchestration.master.simulation import SimulationDiverged
+
+    folder = _folder_without_rollback(twin_fmu_dir, tmp_path)
+    with pytest.raises(SimulationDiverged) as error:
+        _run(folder, 1e-3, 1.0, algorithm="jacobi", corrections=1, rollback_fallback=True)
+    held = envelope.step_limit("jacobi", 0, 0).stable
+    assert f"H <= {held:g} s" in error.value.cause
+    assert "above the stability limit of the jacobi exchange" in error.value.cause
+    assert error.value.result.no_rollback == ["actuator"]
