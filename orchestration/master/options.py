@@ -295,19 +295,18 @@ class RunOptions(_Checked):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.extrapolation and algorithm.ALGORITHMS[self.algorithm].extrapolates is False:
-            raise ValueError(
-                f"extrapolation = {self.extrapolation!r} with algorithm = {self.algorithm!r}: "
-                f"that schedule holds its values (extrapolation runs in the exchange-then-step "
-                f"loop only); allowed with extrapolation = 1: "
-                f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.extrapolates)}")
-
-        if self.corrections and algorithm.ALGORITHMS[self.algorithm].corrects is False:
-            raise ValueError(
-                f"corrections = {self.corrections!r} with algorithm = {self.algorithm!r}: "
-                f"that schedule's loop steps each block once (corrections run in the "
-                f"exchange-then-step loop only); allowed with corrections: "
-                f"{', '.join(n for n, c in algorithm.ALGORITHMS.items() if c.corrects)}")
+        # what the loop of another shape (the sequential one) cannot do: (option, the
+        # algorithm's capability, why, the value the refusal names as allowed)
+        for name, capability, why, allowed in (
+                ("extrapolation", "extrapolates", "that schedule holds its values "
+                 "(extrapolation runs in the exchange-then-step loop only)", " = 1"),
+                ("corrections", "corrects", "that schedule's loop steps each block once "
+                 "(corrections run in the exchange-then-step loop only)", "")):
+            value = getattr(self, name)
+            if value and getattr(algorithm.ALGORITHMS[self.algorithm], capability) is False:
+                able = [n for n, c in algorithm.ALGORITHMS.items() if getattr(c, capability)]
+                raise ValueError(f"{name} = {value!r} with algorithm = {self.algorithm!r}: "
+                                 f"{why}; allowed with {name}{allowed}: {', '.join(able)}")
 
         if self.tolerance is not None and (not self.corrections or self.extrapolation):
             raise ValueError(

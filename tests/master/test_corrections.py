@@ -301,22 +301,6 @@ def test_the_container_refuses_corrections_without_a_traceback(capsys, tmp_path)
     assert not (tmp_path / "loop.fmu").exists()
 
 
-def test_a_spec_key_corrections_is_checked_and_names_its_points(tmp_path):
-    from orchestration.sweep.errors import SweepSpecError
-    from orchestration.sweep.points import make_tasks
-    from orchestration.sweep.spec import parse_spec
-
-    spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
-    corrected = make_tasks(parse_spec({**spec, "corrections": 2}), tmp_path)
-    default = make_tasks(parse_spec(spec), tmp_path)
-    assert {t.options.corrections for t in corrected} == {2}
-    assert not {t.point_id for t in corrected} & {t.point_id for t in default}
-    with pytest.raises(SweepSpecError, match=r"SPEC: corrections = 11; allowed: a whole number"):
-        parse_spec({**spec, "corrections": 11})
-    with pytest.raises(SweepSpecError, match="with algorithm = 'sequential'"):
-        parse_spec({**spec, "corrections": 1, "algorithm": "sequential"})
-
-
 def test_a_fallback_run_that_diverges_names_the_limit_of_what_ran(twin_fmu_dir, tmp_path):
     """Jacobi at 1 ms: held it diverges (stable up to 0.7 ms), with one pass it would not
     (1.3 ms); a run that fell back to no corrections is told the held limit."""

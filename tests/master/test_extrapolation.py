@@ -235,22 +235,6 @@ def test_a_run_above_the_extrapolated_limit_is_told_why(twin_fmu_dir):
     _theta(twin_fmu_dir, 2e-3, 0.1, 0)
 
 
-def test_a_spec_key_extrapolation_is_checked_and_names_its_points(tmp_path):
-    from orchestration.sweep.errors import SweepSpecError
-    from orchestration.sweep.points import make_tasks
-    from orchestration.sweep.spec import parse_spec
-
-    spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
-    extrapolated = make_tasks(parse_spec({**spec, "extrapolation": 1}), tmp_path)
-    default = make_tasks(parse_spec(spec), tmp_path)
-    assert {t.options.extrapolation for t in extrapolated} == {1}
-    assert not {t.point_id for t in extrapolated} & {t.point_id for t in default}
-    with pytest.raises(SweepSpecError, match=r"SPEC: extrapolation = 2; allowed: 0, 1"):
-        parse_spec({**spec, "extrapolation": 2})
-    with pytest.raises(SweepSpecError, match="with algorithm = 'sequential'"):
-        parse_spec({**spec, "extrapolation": 1, "algorithm": "sequential"})
-
-
 def test_the_command_line_refuses_what_cannot_extrapolate_without_a_traceback(capsys, tmp_path):
     from orchestration.cli.main import main
 

@@ -181,3 +181,21 @@ def test_the_command_lines_run_options_are_the_fields():
     assert run["--output-interval"].help.startswith(
         f"signal recording interval [s] (default {defaults.OUTPUT_INTERVAL:g};")
     assert "gauss-seidel: " in run["--ordering"].help and "(default)" in run["--ordering"].help
+
+
+@pytest.mark.parametrize("key, value, bad, refused", [
+    ("extrapolation", 1, 2, r"SPEC: extrapolation = 2; allowed: 0, 1"),
+    ("corrections", 2, 11, r"SPEC: corrections = 11; allowed: a whole number")])
+def test_a_spec_key_of_the_loop_is_checked_and_names_its_points(tmp_path, key, value, bad,
+                                                                refused):
+    """extrapolation and corrections: a SPEC key each, checked as RunOptions checks it,
+    refused with the sequential algorithm, and part of each point's identity."""
+    spec = {"system": "paper", "parameters": {"controller.k1": [50.0, 60.0]}}
+    changed = make_tasks(parse_spec({**spec, key: value}), tmp_path)
+    default = make_tasks(parse_spec(spec), tmp_path)
+    assert {getattr(t.options, key) for t in changed} == {value}
+    assert not {t.point_id for t in changed} & {t.point_id for t in default}
+    with pytest.raises(SweepSpecError, match=refused):
+        parse_spec({**spec, key: bad})
+    with pytest.raises(SweepSpecError, match="with algorithm = 'sequential'"):
+        parse_spec({**spec, key: value, "algorithm": "sequential"})
