@@ -54,8 +54,9 @@ SETTLED_LIMIT = 0.01
 #: the steps below the limit, as its fractions, that must be stable too
 BELOW_FACTORS = (0.95, 0.9, 0.75, 0.5)
 ALGORITHM_NAMES = ("gauss-seidel", "jacobi")
-#: (extrapolation, corrections) of the corrector variants (envelope.CORRECTED_STEP_LIMITS)
-CORRECTED = ((0, 1), (1, 1), (0, 2), (1, 2))
+#: (extrapolation, corrections) of the corrector variants and of extrapolation 2, with and
+#: without a pass (envelope.CORRECTED_STEP_LIMITS)
+CORRECTED = ((0, 1), (1, 1), (0, 2), (1, 2), (2, 0), (2, 1))
 #: (extrapolation, corrections) of the variants measured before (--with-plain)
 PLAIN = ((0, 0), (1, 0))
 

@@ -93,7 +93,8 @@ EXTRAPOLATED_STEP_LIMITS = {
 #: step's blocks rolled back and stepped again on their Real inputs' means over the step, K
 #: times), by (ordering, extrapolation, corrections); measured the same way on steps 10 s / n,
 #: bisected until the stable and the unstable step are neighbours (``python -m
-#: benchmarks.step_limits``: its results/step_limits.json). The sequential schedule does not
+#: benchmarks.step_limits``: its results/step_limits.json); and those of input extrapolation 2
+#: (the parabola's mean over the step), with 0 or 1 pass. The sequential schedule does not
 #: correct; more passes are not measured.
 CORRECTED_STEP_LIMITS = {
     ("gauss-seidel", 0, 1): StepLimit(2.3e-3, "the proposed loop is stable up to H = 3.4459 ms "
@@ -120,13 +121,29 @@ CORRECTED_STEP_LIMITS = {
     ("jacobi", 1, 2): StepLimit(2.2e-3, "the proposed loop is stable up to H = 3.0395 ms and "
                                         "unstable at 3.0404 ms, the baseline loop is stable up "
                                         "to 2.2109 ms and unstable at 2.2114 ms"),
+    # input extrapolation 2 (the parabola's mean), held and with one pass
+    ("gauss-seidel", 2, 0): StepLimit(0.68e-3, "the proposed loop is stable up to H = 1.064 ms "
+                                               "and unstable at the next step, the baseline "
+                                               "loop is stable up to 0.6859 ms and unstable "
+                                               "at the next step"),
+    ("gauss-seidel", 2, 1): StepLimit(1.9e-3, "the proposed loop is stable up to H = 2.756 ms "
+                                              "and unstable at the next step, the baseline loop "
+                                              "is stable up to 1.94 ms and unstable at the "
+                                              "next step"),
+    ("jacobi", 2, 0): StepLimit(0.05e-3, "the proposed loop is stable up to H = 0.07561 ms and "
+                                         "unstable at the next step, the baseline loop is "
+                                         "stable up to 0.05001 ms and unstable at the next "
+                                         "step"),
+    ("jacobi", 2, 1): StepLimit(0.89e-3, "the proposed loop is stable up to H = 1.277 ms and "
+                                         "unstable at 1.278 ms, the baseline loop is stable up "
+                                         "to 0.8909 ms and unstable at 0.891 ms"),
 }
 
 
 def step_limit(ordering: str, extrapolation: int = 0, corrections: int = 0) -> StepLimit | None:
     """The measured step limit of ``ordering`` with ``extrapolation`` and ``corrections``
     corrector passes (None: not measured)."""
-    if corrections:
+    if corrections or extrapolation > 1:
         return CORRECTED_STEP_LIMITS.get((ordering, extrapolation, corrections))
     return (EXTRAPOLATED_STEP_LIMITS if extrapolation else STEP_LIMITS).get(ordering)
 
@@ -143,7 +160,7 @@ def _alternatives(ordering: str, step: float, extrapolation: int, corrections: i
     """The settings one option away from (``extrapolation``, ``corrections``) whose measured
     limit is at least ``step`` [s]: "--corrections 2 (stable up to H = 0.0022 s)"."""
     measured = sorted({0} | {k for (o, _, k) in CORRECTED_STEP_LIMITS if o == ordering})
-    others = [("extrapolation", e, e, corrections) for e in (0, 1) if e != extrapolation]
+    others = [("extrapolation", e, e, corrections) for e in (0, 1, 2) if e != extrapolation]
     others += [("corrections", k, extrapolation, k) for k in measured if k != corrections]
     found = []
     for option, value, e, k in others:

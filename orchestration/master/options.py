@@ -66,7 +66,8 @@ def _extrapolation(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value not in EXTRAPOLATIONS:
         raise ValueError(f"{name} = {value!r}; allowed: "
                          f"{', '.join(str(e) for e in EXTRAPOLATIONS)} (0: hold each exchanged "
-                         "value over the step, 1: extrapolate each Real input linearly)")
+                         "value over the step, 1: extrapolate each Real input linearly, 2: by "
+                         "the parabola through its last three values)")
 
 
 def _corrections(name: str, value) -> None:
@@ -207,13 +208,15 @@ class RunOptions(_Checked):
     extrapolation: int = option(
         EXTRAPOLATION, "what the master sets an input to over a step [t_k, t_k + H]: 0 the "
         "value exchanged at t_k (hold), 1 each Real value extrapolated linearly from t_(k-1) "
-        "and t_k to the step's midpoint (second order; not with the sequential algorithm, "
-        "nor FMI 3.0 blocks; docs/numerics.md 'Input extrapolation')", _extrapolation,
+        "and t_k to the step's midpoint (second order), 2 the mean over the step of the "
+        "parabola through t_(k-2), t_(k-1), t_k (not with the sequential algorithm, nor FMI "
+        "3.0 blocks; docs/numerics.md 'Input extrapolation')", _extrapolation,
         {"flag": "--extrapolation", "type": int, "choices": EXTRAPOLATIONS,
          "help": "the inputs over a step: 0 (default) the values exchanged at its start, held; "
                  "1 each Real value extrapolated linearly to the step's midpoint from the last "
                  "two communication points (second order in H where the inputs are smooth, "
-                 "a smaller stable step: docs/numerics.md 'Input extrapolation')"}, sweep=True)
+                 "a smaller stable step); 2 the mean over the step of the parabola through the "
+                 "last three (docs/numerics.md 'Input extrapolation')"}, sweep=True)
     corrections: int = option(
         CORRECTIONS, "corrector passes per communication step: after the step from t_k every "
         "block is rolled back to t_k (fmi2SetFMUstate) and stepped again on each Real input's "

@@ -580,7 +580,7 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
             schedule.exchange, {name: block.md for name, block in blocks.items()})
         leave = frozenset((comp, v) for comp, _, items in sets for v, _ in items
                           if (comp, v) not in read_later)
-        extrapolate = batches(sets, extrapolated=True, kinds=("Real",))
+        extrapolate = batches(sets, extrapolated=extrapolation, kinds=("Real",))
     correct = []
     if corrections:
         correct = batches([entry for entry in schedule.exchange if entry[1] == "set"],

@@ -172,6 +172,10 @@ typedef struct {
                                           (CORRECTION_WEIGHT, 0.5) */
     const double *start;               /* corrected set: the store's values at the step's
                                           start, by slot */
+    const double *weights;             /* extrapolated set of order 2: w0..w3, the parabola's
+                                          mean (w0 u + w1 last[i] + w2 last[n + i]) / w3 at
+                                          k >= 2 (EXTRAPOLATION_MEAN_2), last holding 2n
+                                          values; NULL: order 1 */
 } cosim_batch;
 
 /* The fmi2DoStep of one block (fmi3: an fmi3DoStep), and its FMU-state functions for the
@@ -701,10 +705,22 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
         } else if (batch->kind == COSIM_SET_EXTRAPOLATED) {
             double *last = batch->last;
             const double ahead = batch->ahead;
-            for (size_t i = 0; i < n; i++) {
-                const double value = store[slots[i]];
-                values[i] = value + ahead * (value - last[i]);
-                last[i] = value;
+            const double *w = batch->weights;
+            if (w != NULL && k > 1) { /* order 2: the parabola's mean over the step */
+                for (size_t i = 0; i < n; i++) {
+                    const double value = store[slots[i]];
+                    values[i] = (w[0] * value + w[1] * last[i] + w[2] * last[n + i]) / w[3];
+                    last[n + i] = last[i];
+                    last[i] = value;
+                }
+            } else {
+                for (size_t i = 0; i < n; i++) {
+                    const double value = store[slots[i]];
+                    values[i] = value + ahead * (value - last[i]);
+                    if (w != NULL)
+                        last[n + i] = last[i];
+                    last[i] = value;
+                }
             }
             for (size_t j = 0; j < batch->n_transformed; j++) {
                 const int i = batch->transformed[j];

@@ -78,6 +78,10 @@ STATE_FUNCTIONS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")
 #: where in the step [t_k, t_k + H] the extrapolated input is taken, as a fraction of H past
 #: t_k: the midpoint, where a linear input equals its mean over the step (the module docstring)
 EXTRAPOLATION_AHEAD = 0.5
+#: input extrapolation 2: the mean over [t_k, t_k + H] of the parabola through u_(k-2),
+#: u_(k-1), u_k is (w0 u_k + w1 u_(k-1) + w2 u_(k-2)) / w3 (the integral of its Lagrange
+#: basis over the step: the Adams-Bashforth 3 weights); at k = 1 it takes the line's midpoint
+EXTRAPOLATION_MEAN_2 = (23.0, -16.0, 5.0, 12.0)
 #: an FMI 3.0 call's type as the kernel names it (stepping.c COSIM_FMI3_*)
 FMI3_TYPE_CODES = {name: code for code, name in enumerate(
     ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
@@ -190,9 +194,12 @@ class Batch:
                 input gets factor * slot + offset (a transformation or unit conversion, see
                 ``units.py``; Real values only)
     value_kind  the name of its :class:`ValueKind` (default "Real")
-    extrapolated  "set" of Real values only: at k >= 1 it sets each value extrapolated to the
-                step's midpoint from the slot's value at the previous point, ``last``, which
-                it then updates (``start_extrapolation`` fills it after the exchange at t_0)
+    extrapolated  "set" of Real values only, the extrapolation's order: 1, at k >= 1 it sets
+                each value extrapolated to the step's midpoint from the slot's value at the
+                previous point, ``last``, which it then updates (``start_extrapolation`` fills
+                it after the exchange at t_0); 2, at k >= 2 the parabola's mean over the step
+                (:data:`EXTRAPOLATION_MEAN_2`, ``last`` holding the two previous points, the
+                newer first), at k = 1 the line's midpoint
 
     ``transformed`` lists (index, factor, offset) of the mapped variables, None when there is
     none: an unmapped value is copied without arithmetic, so a batch without maps does exactly
@@ -200,7 +207,7 @@ class Batch:
     """
 
     def __init__(self, block, kind: str, names: list[str], slots: list[int], maps=None,
-                 value_kind: str = "Real", extrapolated: bool = False, corrected: bool = False):
+                 value_kind: str = "Real", extrapolated: int = 0, corrected: bool = False):
         self.block, self.kind, self.names, self.slots = block, kind, list(names), list(slots)
         n = len(names)
         self.n = n
@@ -227,14 +234,18 @@ class Batch:
                           or access is not None):
             raise ValueError(f"only an FMI 2.0 set of Real values is corrected, not a "
                              f"{kind} of {value_kind} values of block {block.name!r}")
-        # the slots' values at the previous point (shared with the kernel's struct)
-        self.last = (ctypes.c_double * n)() if extrapolated else None
+        # the slots' values at the previous point(s) (shared with the kernel's struct)
+        self.order = int(extrapolated)
+        if self.order not in (0, 1, 2):
+            raise ValueError(f"extrapolated = {extrapolated!r}: an order 0, 1 or 2")
+        self.last = (ctypes.c_double * (n * self.order))() if self.order else None
         self.corrected = corrected
 
     def start_extrapolation(self, store) -> None:
         """The slots' values in ``store`` after the exchange at t_0 as the previous point's."""
         for i, slot in enumerate(self.slots):
-            self.last[i] = store[slot]
+            for j in range(self.order):
+                self.last[j * self.n + i] = store[slot]
 
     def call(self, store, k: int, strings=None, start=None) -> None:
         """The call at step k on ``store`` (indexable by slot; ``strings``: the String
@@ -265,10 +276,21 @@ class Batch:
                 store[slot] = value
         else:
             last = self.last
-            if last is not None and k > 0:  # (t_0: one point only) as stepping.c: no FMA
+            if last is not None and self.order == 2 and k > 1:  # as stepping.c: no FMA
+                w0, w1, w2, w3 = EXTRAPOLATION_MEAN_2
+                n = self.n
+                for i, slot in enumerate(self.slots):
+                    value = store[slot]
+                    values[i] = (w0 * value + w1 * last[i] + w2 * last[n + i]) / w3
+                    last[n + i] = last[i]
+                    last[i] = value
+            elif last is not None and k > 0:  # (t_0: one point only) as stepping.c: no FMA
+                n, older = self.n, self.order == 2
                 for i, slot in enumerate(self.slots):
                     value = store[slot]
                     values[i] = value + EXTRAPOLATION_AHEAD * (value - last[i])
+                    if older:
+                        last[n + i] = last[i]
                     last[i] = value
             else:
                 for i, slot in enumerate(self.slots):
@@ -694,7 +716,11 @@ class _Batch(ctypes.Structure):
                 ("n_values", ctypes.c_size_t), ("places", ctypes.POINTER(ctypes.c_int)),
                 ("refused", ctypes.POINTER(ctypes.c_int)),
                 ("last", ctypes.POINTER(ctypes.c_double)), ("ahead", ctypes.c_double),
-                ("start", ctypes.POINTER(ctypes.c_double))]
+                ("start", ctypes.POINTER(ctypes.c_double)),
+                ("weights", ctypes.POINTER(ctypes.c_double))]
+
+#: EXTRAPOLATION_MEAN_2 for the kernel's extrapolated sets of order 2
+_MEAN_2 = (ctypes.c_double * 4)(*EXTRAPOLATION_MEAN_2)
 
 
 def _fmi3_structs(batch, get: bool, slots: list[int], transformed=None, strings=None,
@@ -765,13 +791,14 @@ def _fmi3_refusal(block, kind: str, names: list[str], served: dict) -> None:
 
 
 def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, factors=None,
-                  offsets=None, strings=None, last=None, start=None) -> "_Batch":
+                  offsets=None, strings=None, last=None, start=None, order=1) -> "_Batch":
     """The kernel's cosim_batch of ``batch`` (a :class:`Batch`, or a recording's reader with
     its ``value_kind``, ``vrs``, ``values``), a get or a set: ``function`` the address of its
     FMI function,
     ``slots`` the slot (or column) array, the maps, ``strings`` the String store, ``last``
     an extrapolated set's values at the previous point (``Batch.last``; None: it holds),
-    ``start`` a corrected set's store of the step's start values (``Batch.corrected``)."""
+    ``start`` a corrected set's store of the step's start values (``Batch.corrected``),
+    ``order`` an extrapolated set's (2: the parabola's weights, :data:`EXTRAPOLATION_MEAN_2`)."""
     real = batch.value_kind.code == 0
     kind = (_GET_REAL if get else _SET_REAL) if real else (_GET_TYPED if get else _SET_TYPED)
     if last is not None:
@@ -789,7 +816,8 @@ def _batch_struct(batch, get: bool, function: int, slots, m=0, indices=None, fac
                   None if strings is None else ctypes.cast(strings, ctypes.c_void_p).value,
                   0, 0, None, None, _pointer(last, ctypes.c_double),
                   CORRECTION_WEIGHT if start is not None else EXTRAPOLATION_AHEAD,
-                  _pointer(start, ctypes.c_double))
+                  _pointer(start, ctypes.c_double),
+                  _pointer(_MEAN_2 if last is not None and order == 2 else None, ctypes.c_double))
 
 
 class _Stepper(ctypes.Structure):
@@ -1018,7 +1046,8 @@ class CompiledExecutor:
             structs[i] = _batch_struct(batch, batch.kind == "get",
                                        _address(batch.block, batch.function_name), slots, m,
                                        indices, factors, offsets, self.strings, batch.last,
-                                       start if batch.corrected else None)
+                                       start if batch.corrected else None,
+                                       getattr(batch, "order", 1))
         structs._keep = keep
         return structs, len(schedule)
 

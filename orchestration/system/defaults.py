@@ -31,8 +31,9 @@ STEPPINGS: tuple[str, ...] = ("auto", "compiled", "python")
 STEPPING: str = "auto"
 
 #: the master's input extrapolation (``orchestration.master.stepping``): 0 holds each exchanged
-#: value over a step (zero-order hold), 1 extrapolates each Real input linearly; the default 0
-EXTRAPOLATIONS: tuple[int, ...] = (0, 1)
+#: value over a step (zero-order hold), 1 extrapolates each Real input linearly, 2 by the
+#: parabola through its last three values; the default 0
+EXTRAPOLATIONS: tuple[int, ...] = (0, 1, 2)
 EXTRAPOLATION: int = 0
 
 #: the corrector passes of iterative coupling (``orchestration.master.stepping``): after the

@@ -135,7 +135,8 @@ def test_corrections_0_is_the_run_without_them(twin_fmu_dir):
 
 @needs_kernel
 @pytest.mark.parametrize("options", [{"corrections": 1}, {"corrections": 2, "extrapolation": 1},
-                                     {"corrections": 1, "algorithm": "jacobi"}])
+                                     {"corrections": 1, "algorithm": "jacobi"},
+                                     {"corrections": 1, "extrapolation": 2}])
 def test_both_executors_are_bit_identical_on_the_paper_with_corrections(twin_fmu_dir, options):
     step = 5e-4 if options.get("algorithm") == "jacobi" else 1e-3  # held jacobi: <= 0.7 ms
     runs = [_run(twin_fmu_dir, step, 0.2, stepping=stepping, output_interval=None, **options)

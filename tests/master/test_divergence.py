@@ -170,11 +170,12 @@ def test_likely_cause_compares_the_step_with_the_ordering_limit():
 
 
 def test_likely_cause_with_corrections_compares_the_step_with_the_corrector_limit():
-    """Each measured (ordering, extrapolation, corrections) is named with its own limit; a
-    count that was not measured has none (not the limit of the loop without corrections)."""
+    """Each measured (ordering, extrapolation, corrections) - extrapolation 2 without passes
+    too - is named with its own limit; a count that was not measured has none (not the limit
+    of the loop without corrections)."""
     for (ordering, extrapolation, corrections), limit in envelope.CORRECTED_STEP_LIMITS.items():
         options = " and ".join(([f"extrapolation {extrapolation}"] if extrapolation else [])
-                               + [f"corrections {corrections}"])
+                               + ([f"corrections {corrections}"] if corrections else []))
         above = likely_cause(ordering, 1.01 * limit.stable, extrapolation, corrections)
         assert (f"above the stability limit of the {ordering} exchange with {options}, "
                 f"H <= {limit.stable:g} s") in above

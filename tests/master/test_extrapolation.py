@@ -13,7 +13,8 @@ from orchestration.master import algorithms as algorithm
 from orchestration.master import envelope
 from orchestration.master.options import RunOptions
 from orchestration.master.simulation import SimulationDiverged, plan_of
-from orchestration.master.stepping import CompiledExecutor, PythonExecutor, StepFailure
+from orchestration.master.stepping import (EXTRAPOLATION_MEAN_2, CompiledExecutor,
+                                           PythonExecutor, StepFailure)
 from scripted_blocks import HAVE_KERNEL, EchoBlock, echo_loop
 
 needs_kernel = pytest.mark.skipif(not HAVE_KERNEL, reason="the C kernel cannot be built here")
@@ -191,12 +192,12 @@ def test_extrapolation_1_is_second_order_in_the_hub_angle(twin_fmu_dir):
     assert errors[0] < error_against(y, reference.values, times).max_abs / 20
 
 
-@pytest.mark.parametrize("value", [2, -1, True, 1.0, "1", None])
+@pytest.mark.parametrize("value", [3, -1, True, 1.0, "1", None])
 def test_a_bad_extrapolation_is_refused_naming_it_and_what_is_allowed(value):
     with pytest.raises(ValueError) as error:
         RunOptions(extrapolation=value)
     assert f"extrapolation = {value!r}" in str(error.value)
-    assert "allowed: 0, 1" in str(error.value)
+    assert "allowed: 0, 1, 2" in str(error.value)
 
 
 def test_the_sequential_algorithm_refuses_extrapolation():
@@ -249,3 +250,68 @@ def test_the_command_line_refuses_what_cannot_extrapolate_without_a_traceback(ca
     assert message.startswith("error: container: extrapolation = 1: the container")
     assert "allowed: 0" in message and "Traceback" not in message
     assert not (tmp_path / "loop.fmu").exists()
+
+
+class _SquareEcho(EchoBlock):
+    """An EchoBlock whose y0 is the square of its steps: at t_k = k, y0 = k^2."""
+
+    def _get(self, component, vrs, n, values):
+        values[0] = float(self.steps) ** 2
+        return 0
+
+
+def _plant_sets_of_order_2(executor_class, n_steps=6):
+    """The plant's input sets of the echo loop with extrapolation 2, its plant's output k^2."""
+    log = []
+    system, descriptions = echo_loop()
+    blocks = {}
+    for handle, name in enumerate(("plant", "controller", "actuator"), start=1):
+        kind = _SquareEcho if name == "plant" else EchoBlock
+        blocks[name] = kind(name, handle, log, False)
+        blocks[name].md = descriptions[name]
+    schedule = algorithm.named("gauss-seidel").schedule(system, descriptions)
+    plan = plan_of(schedule, schedule.exchange, blocks, {("plant", "u0"): (1.0, 0.0)}, 0.0, 1.0,
+                   extrapolation=2)
+    loop = executor_class(plan)
+    loop.exchange(0)
+    loop.advance(0, 3)
+    loop.advance(3, n_steps)  # two stretches: both previous points carry over
+    return [values[0] for name, kind, *rest in log if (name, kind) == ("plant", "set")
+            for values in rest]
+
+
+@pytest.mark.parametrize("executor_class", [PythonExecutor, pytest.param(
+    CompiledExecutor, marks=needs_kernel)])
+def test_extrapolation_2_sets_the_parabola_s_mean_over_the_step(executor_class):
+    """The slots carry k^2 at t_k: from k = 2 the parabola through the last three points is
+    the square itself, whose mean over [k, k + 1] is k^2 + k + 1/3; at k = 1 the line's
+    midpoint, 1 + (1 - 0) / 2 (one previous point only); at t_0 the value, held."""
+    sets = _plant_sets_of_order_2(executor_class)
+    assert sets[:2] == [0.0, 1.5]
+    assert sets[2:] == pytest.approx([k * k + k + 1 / 3 for k in range(2, 6)], rel=1e-14)
+    w0, w1, w2, w3 = EXTRAPOLATION_MEAN_2  # and exactly the documented operations
+    assert sets[2:] == [(w0 * k * k + w1 * (k - 1) ** 2 + w2 * (k - 2) ** 2) / w3
+                        for k in range(2, 6)]
+
+
+@needs_kernel
+def test_both_executors_are_bit_identical_with_extrapolation_2(twin_fmu_dir):
+    runs = [_theta(twin_fmu_dir, 5e-4, 0.2, 2, stepping=stepping, output_interval=None)
+            for stepping in ("compiled", "python")]
+    a, b = (run.signals for run in runs)
+    assert all(np.array_equal(a[name], b[name]) for name in a.dtype.names)
+    line = _theta(twin_fmu_dir, 5e-4, 0.2, 1, output_interval=None).signals
+    assert not np.array_equal(line["plant.theta"], a["plant.theta"])  # not the line's
+
+
+def test_a_run_above_the_limit_of_extrapolation_2_is_told_why(twin_fmu_dir):
+    """The baseline at the default 1 ms: stable held and extrapolated linearly, diverged with
+    the parabola (stable up to 0.68 ms)."""
+    limit = envelope.step_limit("gauss-seidel", 2, 0)
+    assert limit is not None and limit.stable < 1e-3
+    with pytest.raises(SimulationDiverged) as error:
+        simulate_system("baseline", fmu_dir=twin_fmu_dir, blocks="native", figures=False,
+                        stop_time=2.0, extrapolation=2)
+    cause = error.value.cause
+    assert "above the stability limit of the gauss-seidel exchange with extrapolation 2" in cause
+    assert f"H <= {limit.stable:g} s" in cause and "--extrapolation 1" in cause

@@ -184,7 +184,7 @@ def test_the_command_lines_run_options_are_the_fields():
 
 
 @pytest.mark.parametrize("key, value, bad, refused", [
-    ("extrapolation", 1, 2, r"SPEC: extrapolation = 2; allowed: 0, 1"),
+    ("extrapolation", 1, 3, r"SPEC: extrapolation = 3; allowed: 0, 1, 2"),
     ("corrections", 2, 11, r"SPEC: corrections = 11; allowed: a whole number")])
 def test_a_spec_key_of_the_loop_is_checked_and_names_its_points(tmp_path, key, value, bad,
                                                                 refused):
