@@ -364,7 +364,8 @@ def _write_outputs(result: SimulationResult, out: Path, figures: bool, metrics=N
         with DeferredInterrupt():  # Ctrl-C: KeyboardInterrupt after these files, not in them
             if description is not None:
                 files.append(write_ssp(_system_that_ran(result, description, label),
-                                       out / SYSTEM_FILE, compress_fmus=False))
+                                       out / SYSTEM_FILE, compress_fmus=False,
+                                       master=label.settings))
             if figures:
                 from .figures import result_figures
 

@@ -447,6 +447,23 @@ def _parse_root(root, base_dir: Path, origin: str) -> SystemDescription:
         step=_osp_step(experiment, origin))
 
 
+#: the ``ssc:Annotation`` type of the settings of the master that ran a recorded system (its
+#: algorithm, step, extrapolation, corrections, tolerance: a run's system.ssp), and its
+#: namespace: one element ``tc:Master`` with one attribute per setting
+MASTER_ANNOTATION = "org.timoshenko-cosim.master"
+MASTER_NS = "https://github.com/timoshenko-cosim/master"
+
+
+def _setting_text(value) -> str:
+    """A master setting as an XML attribute: a float exactly (repr), a list as its entries
+    joined by spaces, anything else as text."""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return " ".join(map(_setting_text, value))
+    return str(value)
+
+
 #: the ``ssc:Annotation`` type of libcosim's (the Open Simulation Platform's) annotations, and
 #: the namespace of their elements
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -654,8 +671,12 @@ def _write_unit(parent, unit: Unit) -> None:
     etree.SubElement(xunit, _q("ssc", "BaseUnit"), attributes)
 
 
-def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> bytes:
-    """The ``.ssd`` XML of ``system``; ``sources`` overrides component sources by name.
+def to_xml(system: SystemDescription, sources: dict[str, str] | None = None,
+           master: dict | None = None) -> bytes:
+    """The ``.ssd`` XML of ``system``; ``sources`` overrides component sources by name;
+    ``master``: the settings of the master that ran it (name -> value, e.g. a run label's
+    ``settings``), written as an annotation of the default experiment (:data:`MASTER_ANNOTATION`)
+    that other readers skip.
 
     Connectors (kind, type, unit), the unit definitions and the type of every parameter value
     are read from the FMUs' model descriptions, so the file states the interface exactly as
@@ -731,12 +752,20 @@ def to_xml(system: SystemDescription, sources: dict[str, str] | None = None) -> 
                                   startTime=repr(float(system.start_time)))
     if system.stop_time is not None:
         experiment.set("stopTime", repr(float(system.stop_time)))
+    annotations = None
     if system.step is not None:  # as libcosim reads it (and this reader)
-        annotation = etree.SubElement(etree.SubElement(experiment, _q("ssd", "Annotations")),
-                                      _q("ssc", "Annotation"), type=OSP_ANNOTATION)
+        annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
+        annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type=OSP_ANNOTATION)
         algorithm = etree.SubElement(annotation, f"{{{OSP_NS}}}Algorithm", nsmap={"osp": OSP_NS})
         etree.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm",
                          baseStepSize=repr(float(system.step)))
+    if master:
+        if annotations is None:
+            annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
+        annotation = etree.SubElement(annotations, _q("ssc", "Annotation"),
+                                      type=MASTER_ANNOTATION)
+        etree.SubElement(annotation, f"{{{MASTER_NS}}}Master", nsmap={"tc": MASTER_NS},
+                         **{name: _setting_text(value) for name, value in master.items()})
     xml = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
     schema = _schema()
     if not schema.validate(etree.fromstring(xml)):  # our own output must be valid SSP 1.0
@@ -803,11 +832,12 @@ _URI_UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
 
 
 def write_ssp(system: SystemDescription, path: Path | str, *,
-              compress_fmus: bool = True) -> Path:
+              compress_fmus: bool = True, master: dict | None = None) -> Path:
     """Write ``system`` as a self-contained ``.ssp`` archive: ``SystemStructure.ssd`` plus the
     FMUs under ``resources/`` (two different files of one name get distinct entries);
     ``compress_fmus`` False stores them as they are (an FMU is a zip already: a run's
-    ``system.ssp`` is written in milliseconds instead of ~80 ms)."""
+    ``system.ssp`` is written in milliseconds instead of ~80 ms); ``master`` as for
+    :func:`to_xml`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     sources, entries = {}, {}  # component -> entry; entry -> FMU file
@@ -821,7 +851,7 @@ def write_ssp(system: SystemDescription, path: Path | str, *,
             number += 1
             entry = f"resources/{stem}_{number}.fmu"
         sources[component.name], entries[entry] = entry, fmu
-    xml = to_xml(system, sources)
+    xml = to_xml(system, sources, master)
     with atomic_path(path) as partial, \
             zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("SystemStructure.ssd", xml)

@@ -315,3 +315,24 @@ def test_a_fallback_run_that_diverges_names_the_limit_of_what_ran(twin_fmu_dir, 
     assert f"H <= {held:g} s" in error.value.cause
     assert "above the stability limit of the jacobi exchange" in error.value.cause
     assert error.value.result.no_rollback == ["actuator"]
+
+
+def test_the_run_s_system_ssp_says_how_the_master_ran_it(twin_fmu_dir, tmp_path):
+    """An annotation of the default experiment with the label's settings; the file stays
+    valid SSP 1.0 (write_ssp validates it) and runs again."""
+    from lxml import etree
+
+    from orchestration.system.ssp import MASTER_ANNOTATION, MASTER_NS
+
+    out = tmp_path / "run"
+    simulate_system("paper", fmu_dir=twin_fmu_dir, blocks="native", figures=False,
+                    stop_time=0.02, corrections=2, extrapolation=1, out_dir=out)
+    with zipfile.ZipFile(out / "system.ssp") as archive:
+        root = etree.fromstring(archive.read("SystemStructure.ssd"))
+    annotations = [a for a in root.iter("{*}Annotation") if a.get("type") == MASTER_ANNOTATION]
+    assert len(annotations) == 1
+    master = annotations[0].find(f"{{{MASTER_NS}}}Master")
+    assert (master.get("ordering"), master.get("extrapolation"), master.get("corrections"),
+            master.get("step_s")) == ("gauss-seidel", "1", "2", "0.001")
+    again = simulate_system(out / "system.ssp", figures=False, stop_time=0.01)
+    assert again.result.completed
