@@ -34,6 +34,7 @@ GROW_BELOW = 0.25
 
 
 def _positive(what: str, value) -> float:
+    """``value`` as a float, ValueError naming ``what`` unless finite and > 0."""
     if isinstance(value, bool):
         raise ValueError(f"{what} = {value!r}: must be a finite number > 0")
     try:
@@ -74,7 +75,10 @@ class Tolerance:
         elif isinstance(setting, (list, tuple)):
             entries = []
             for text in setting:
-                name, _, value = str(text).rpartition("=")
+                name, equals, value = str(text).rpartition("=")
+                if equals and not name.strip():
+                    raise ValueError(f"tolerance {text!r}: no name before '=' (expected X or "
+                                     "NAME=LIMIT, e.g. plant.theta=1e-7)")
                 entries.append((name.strip() or None, value.strip()))
         else:
             raise ValueError(f"tolerance = {setting!r}: expected None, a number X, a dict "

@@ -32,6 +32,7 @@ def applicable(run, loop, time_calls: bool, max_stretch: int) -> bool:
     """Whether :func:`step_through_in_kernel` gives exactly ``step_through``'s run here."""
     settings = run.settings
     return (isinstance(loop, CompiledExecutor) and not time_calls
+            and loop.plan.adaptive is None  # sub-steps: short stretches (``step_through``)
             and settings.output_every <= max_stretch
             and settings.profile_every % settings.output_every == 0
             and run.monitor.rows_are_enough()

@@ -299,17 +299,17 @@ class RunOptions(_Checked):
     def __post_init__(self):
         super().__post_init__()
         # what the loop of another shape (the sequential one) cannot do: (option, the
-        # algorithm's capability, why, the value the refusal names as allowed)
-        for name, capability, why, allowed in (
+        # algorithm's capability, why)
+        for name, capability, why in (
                 ("extrapolation", "extrapolates", "that schedule holds its values "
-                 "(extrapolation runs in the exchange-then-step loop only)", " = 1"),
+                 "(extrapolation runs in the exchange-then-step loop only)"),
                 ("corrections", "corrects", "that schedule's loop steps each block once "
-                 "(corrections run in the exchange-then-step loop only)", "")):
+                 "(corrections run in the exchange-then-step loop only)")):
             value = getattr(self, name)
             if value and getattr(algorithm.ALGORITHMS[self.algorithm], capability) is False:
                 able = [n for n, c in algorithm.ALGORITHMS.items() if getattr(c, capability)]
                 raise ValueError(f"{name} = {value!r} with algorithm = {self.algorithm!r}: "
-                                 f"{why}; allowed with {name}{allowed}: {', '.join(able)}")
+                                 f"{why}; allowed with {name} = {value!r}: {', '.join(able)}")
 
         if self.tolerance is not None and (not self.corrections or self.extrapolation):
             raise ValueError(

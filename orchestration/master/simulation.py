@@ -680,6 +680,10 @@ def _step_in_python(run: _Run, loop, bar, time_calls: bool, interrupt: DeferredI
     settings, recorder, monitor = run.settings, run.recorder, run.monitor
     t0, step, n_steps = settings.start_time, settings.step, settings.n_steps
     output_every, profile_every = settings.output_every, settings.profile_every
+    # error control: each step up to 2^max_halvings sub-steps, so fewer steps between two
+    # looks at Ctrl-C (a stretch of at most ~_MAX_STRETCH of the finest sub-steps, >= 1 step)
+    stretch = _MAX_STRETCH if run.adaptive is None else max(
+        1, _MAX_STRETCH >> run.adaptive.max_halvings)
     k = 0
     loop.exchange(0)
     while True:
@@ -697,7 +701,7 @@ def _step_in_python(run: _Run, loop, bar, time_calls: bool, interrupt: DeferredI
             break
         if interrupt.requested:
             raise KeyboardInterrupt
-        k_next = min(n_steps, k + _MAX_STRETCH, k + output_every - k % output_every,
+        k_next = min(n_steps, k + stretch, k + output_every - k % output_every,
                      k + profile_every - k % profile_every)
         loop.advance(k, k_next)
         if bar is not None:

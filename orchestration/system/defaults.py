@@ -44,9 +44,9 @@ MAX_CORRECTIONS: int = 10
 
 #: error-controlled stepping (``RunOptions.tolerance``): each communication step H is crossed
 #: in sub-steps H / 2^m, m <= this many halvings by default (H / 256: 3.9 us at 1 ms), at most
-#: MAX_HALVINGS
+#: MAX_HALVINGS (H / 4096; the master looks at Ctrl-C every ~100 of the finest sub-steps)
 HALVINGS: int = 8
-MAX_HALVINGS: int = 20
+MAX_HALVINGS: int = 12
 
 #: the block sets (``orchestration.system.block_sets``): the FMUs the system names ("python"), or their
 #: native C twins ("native"); and the default among them

@@ -197,7 +197,7 @@ def test_a_bad_corrections_is_refused_naming_it_and_what_is_allowed(value):
 
 def test_the_sequential_algorithm_refuses_corrections():
     with pytest.raises(ValueError, match="corrections = 1 with algorithm = 'sequential'.*"
-                                         "allowed with corrections: gauss-seidel, jacobi"):
+                                         "allowed with corrections = 1: gauss-seidel, jacobi"):
         RunOptions(corrections=1, algorithm="sequential")
 
 

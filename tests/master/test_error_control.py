@@ -140,7 +140,8 @@ def test_the_ratio_is_relative_above_one_and_absolute_below():
     ("plant.theta=-1", "tolerance plant.theta = '-1': must be a finite number > 0"),
     ({"plant.theta": float("nan")}, "tolerance plant.theta = nan"),
     (True, "tolerance = True"),
-    ([], "tolerance: no entry")])
+    ([], "tolerance: no entry"),
+    (["=1e-3"], "tolerance '=1e-3': no name before '='")])
 def test_a_bad_tolerance_is_refused_naming_it(setting, message):
     with pytest.raises(ValueError) as error:
         RunOptions(corrections=1, tolerance=setting)
@@ -230,3 +231,26 @@ def test_the_command_line_runs_a_tolerance_and_says_what_the_control_did(twin_fm
                  "--out", str(tmp_path / "refused")]) == 2
     message = capsys.readouterr().err
     assert "tolerance = 0.001 with corrections = 0" in message and "Traceback" not in message
+
+
+def test_a_run_with_sub_steps_looks_at_ctrl_c_between_short_stretches(twin_fmu_dir,
+                                                                      monkeypatch):
+    """Up to 2^max_halvings sub-steps a step: the loop hands the executor at most
+    max(1, 100 >> max_halvings) steps at a time (and not the kernel's recording chunks)."""
+    from orchestration.master import stepping
+
+    stretches = []
+    advance = stepping.CompiledExecutor.advance
+
+    def recorded(self, k_begin, k_end):
+        stretches.append(k_end - k_begin)
+        return advance(self, k_begin, k_end)
+
+    monkeypatch.setattr(stepping.CompiledExecutor, "advance", recorded)
+    _run(twin_fmu_dir, 1e-3, 0.05, corrections=1, tolerance=1e-3, max_halvings=4,
+         stepping="compiled")
+    assert stretches and max(stretches) == 100 >> 4
+    stretches.clear()
+    _run(twin_fmu_dir, 1e-3, 0.05, corrections=1, tolerance=1e-3, max_halvings=8,
+         stepping="compiled")
+    assert stretches and max(stretches) == 1
