@@ -11,11 +11,14 @@ description (the GUID, one ``VR_<name>`` per variable, the variable table with s
 and ranges): the C code uses names, never numbers.
 
     timoshenko-cosim build --native            # the Python FMUs and every native FMU
-    python -m fmus.native --out build/fmus     # the native FMUs only
+    python -m fmus.native --out build/fmus     # the native FMUs only (--win64 / --no-win64)
 
 Each archive is a source FMU: ``sources/`` holds every .c/.h it is compiled from (flat, with the
 generated header: compiling needs no -D defines), listed in ``<SourceFiles>``, beside the
-``binaries/linux64`` library compiled here. On another platform: ``fmpy compile X.fmu``, or
+``binaries/linux64`` library compiled here and, where the mingw-w64 cross compiler
+(``x86_64-w64-mingw32-gcc``, or $CC_WIN64) is found, the ``binaries/win64`` DLL from the same sources and
+flags (``--no-win64``: none; ``--win64``: an error without the compiler). On another platform:
+``fmpy compile X.fmu``, or
 ``cc -std=c99 -O2 -ffp-contract=off -shared -fPIC -I<FMI 2.0 headers> sources/*.c -lm``.
 
 A twin mirrors one version of its Python block: the code digest of the block's FMU
@@ -47,8 +50,9 @@ from pathlib import Path
 from lxml import etree
 
 from .build import DIGEST_LENGTH
-# the C build's basics (re-exported: fmus.native.fmi_headers, NativeBuildError)
-from .c_toolchain import NativeBuildError, fmi_headers
+# the C build's basics (re-exported: fmus.native.fmi_headers, NativeBuildError, the win64 compiler)
+from .c_toolchain import (WIN64_CC, NativeBuildError, add_win64_argument,
+                          fmi_headers, win64_compiler, win64_missing)
 
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE = ROOT / "native"
@@ -97,6 +101,12 @@ _MIRRORS = re.compile(r'^#define MIRRORS_CODE_DIGEST "([0-9a-f]{%d})"$' % DIGEST
 
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
           "-ffp-contract=off", "-fvisibility=hidden"]
+#: what the win64 build adds to CFLAGS: reproducible bytes (ld would write the link time and an
+#: image base hashed from the output path into the DLL); -s: no COFF symbol table (a host reads
+#: the export table only; 4x smaller)
+WIN64_LINK_FLAGS = ["-Wl,--no-insert-timestamp,--disable-auto-image-base", "-s"]
+#: the only DLLs a win64 binary may import: Windows' own (the C runtime is msvcrt.dll)
+WINDOWS_SYSTEM_DLLS = ("KERNEL32.dll", "msvcrt.dll")
 _TYPES = {"Real": "BLOCK_REAL", "Integer": "BLOCK_INTEGER", "Boolean": "BLOCK_BOOLEAN"}
 _CAUSALITIES = {"parameter": "BLOCK_PARAMETER", "input": "BLOCK_INPUT", "output": "BLOCK_OUTPUT"}
 
@@ -318,11 +328,15 @@ def compile_sources(sources: list[Path], library: Path, cc: str, extra_flags=())
 
 
 def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
-                 python_fmu: Path | str | None = None, cc: str | None = None) -> Path:
+                 python_fmu: Path | str | None = None, cc: str | None = None,
+                 win64: bool | None = None) -> Path:
     """Compile the native block ``model_identifier`` and package ``<out_dir>/<id>.fmu``.
 
     python_fmu  its Python twin's .fmu to take the interface from (default: build one)
     cc          the C compiler (default $CC or gcc)
+    win64       also binaries/win64/<id>.dll, cross-compiled from the same sources with the same
+                flags: None where :func:`win64_compiler` finds the compiler, True (an error
+                without it), False (linux only)
     """
     from orchestration.files.atomic import atomic_path
 
@@ -330,6 +344,11 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
     cc = cc or os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
         raise NativeBuildError(f"C compiler {cc!r} not found (install gcc, or set CC)")
+    win64_cc = win64_compiler() if win64 is not False else None
+    if win64 and win64_cc is None:
+        raise NativeBuildError(f"the win64 binaries need the mingw-w64 compiler "
+                               f"{os.environ.get('CC_WIN64') or WIN64_CC!r}, not found (Debian: "
+                               "apt install gcc-mingw-w64-x86-64, or set CC_WIN64)")
     missing = [str(path) for path in block.source_paths() if not path.is_file()]
     if missing or not block.source_paths():
         raise NativeBuildError(f"C sources {', '.join(missing)} are missing (the native build "
@@ -346,14 +365,21 @@ def build_native(model_identifier: str, out_dir: Path | str = "build/fmus",
         staging = Path(staging)
         library = staging / f"{block.model_identifier}.so"
         sources = staging / "sources"
-        compile_sources(stage_sources(block, xml, sources), library, cc)
+        c_files = stage_sources(block, xml, sources)
+        compile_sources(c_files, library, cc)
         _check_exports(library)
+        dll = staging / f"{block.model_identifier}.dll"
+        if win64_cc is not None:
+            compile_sources(c_files, dll, win64_cc, WIN64_LINK_FLAGS)
+            check_dll(dll)
         fmu = out_dir / f"{block.model_identifier}.fmu"
         # whole or not at all: no torn .fmu, no .partial left by a failed write
         with atomic_path(fmu) as partial, \
                 zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", xml)
             archive.write(library, f"binaries/{platform_folder}/{block.model_identifier}.so")
+            if win64_cc is not None:
+                archive.write(dll, f"binaries/win64/{block.model_identifier}.dll")
             for path in sorted(sources.iterdir()):
                 archive.write(path, f"sources/{path.name}")
     return fmu
@@ -387,6 +413,29 @@ def _check_exports(library: Path) -> None:
         raise NativeBuildError(f"{library.name} links libpython:\n{linked}")
 
 
+def check_dll(library: Path) -> None:
+    """A win64 binary is an x86-64 DLL that exports the FMI 2.0 functions and nothing else, and
+    imports only Windows' own DLLs (:data:`WINDOWS_SYSTEM_DLLS`): NativeBuildError otherwise."""
+    from .pe_image import PEFormatError, read_pe_image
+
+    try:
+        image = read_pe_image(library)
+    except PEFormatError as error:
+        raise NativeBuildError(str(error)) from None
+    if image.machine != "x86-64":
+        raise NativeBuildError(f"{library.name} is a {image.machine} image, not x86-64 (win64)")
+    missing = [name for name in FMI2_FUNCTIONS if name not in image.exports]
+    extra = sorted(set(image.exports) - set(FMI2_FUNCTIONS))
+    if missing or extra:
+        raise NativeBuildError(f"{library.name} must export the FMI 2.0 functions only; missing: "
+                               f"{', '.join(missing) or 'none'}; others: {', '.join(extra) or 'none'}")
+    allowed = {name.lower() for name in WINDOWS_SYSTEM_DLLS}
+    foreign = [name for name in image.imports if name.lower() not in allowed]
+    if foreign:
+        raise NativeBuildError(f"{library.name} imports {', '.join(foreign)}: a win64 binary may "
+                               f"import only {', '.join(WINDOWS_SYSTEM_DLLS)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -406,15 +455,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="record the Python blocks' versions now as the ones the C code "
                              "mirrors: only after porting their changes to native/ (or checking "
                              "that the C code needs none)")
+    add_win64_argument(parser)
     args = parser.parse_args(argv)
     if args.mirrors or args.record_mirrors:
         return _mirrors(args.blocks or list(NATIVE_BLOCKS), record=args.record_mirrors)
     twins = {path.stem: path for path in args.python_fmu}
     names = args.blocks or [name for name, block in NATIVE_BLOCKS.items()
                             if not twins or block.python_identifier in twins]
+    if args.win64 is None and win64_compiler() is None:
+        print(f"note: {win64_missing()}")
     try:
         for name in names:
-            fmu = build_native(name, args.out, twins.get(native_block(name).python_identifier))
+            fmu = build_native(name, args.out, twins.get(native_block(name).python_identifier),
+                               win64=args.win64)
             print(f"built {fmu}")
     except NativeBuildError as error:
         print(f"error: {error}")

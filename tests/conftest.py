@@ -26,7 +26,9 @@ def fmu_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def native_dir(fmu_dir, tmp_path_factory) -> Path:
     """A folder with every native FMU of fmus/native.py's registry, built from the Python twins
-    in fmu_dir (`python -m fmus.native`); skipped without gcc."""
+    in fmu_dir (`python -m fmus.native`); skipped without gcc. Linux binaries only (--no-win64:
+    the cross build would add ~4 s to every session; tests/native/test_native_win64.py builds
+    its own)."""
     import shutil
 
     from fmus.native import NATIVE_BLOCKS
@@ -36,7 +38,8 @@ def native_dir(fmu_dir, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("native_fmus")
     twins = [arg for block in NATIVE_BLOCKS.values()
              for arg in ("--python-fmu", str(fmu_dir / f"{block.python_identifier}.fmu"))]
-    done = subprocess.run([sys.executable, "-m", "fmus.native", "--out", str(out), *twins],
+    done = subprocess.run([sys.executable, "-m", "fmus.native", "--no-win64", "--out", str(out),
+                           *twins],
                           cwd=ROOT, capture_output=True, text=True)
     if done.returncode:
         pytest.fail(f"building the native FMUs failed:\n{done.stdout}\n{done.stderr}", pytrace=False)

@@ -20,13 +20,17 @@ def add_arguments(parser) -> None:
                         "pythonfmu FMUs; the native ones end in C, e.g. FaultyActuatorC)")
     parser.add_argument("--native", action="store_true",
                         help="also build the native FMUs, the blocks in C (gcc, no Python)")
+    from fmus.c_toolchain import add_win64_argument
+
+    add_win64_argument(parser)
 
 
 def run(args) -> int:
     """The ``build`` subcommand."""
     from fmus.blocks import BLOCKS
     from fmus.build import build_fmu
-    from fmus.native import NATIVE_BLOCKS, NativeBuildError, build_native
+    from fmus.native import (NATIVE_BLOCKS, NativeBuildError, build_native,
+                             win64_compiler, win64_missing)
 
     names = list(args.fmu or BLOCKS)
     if args.native:
@@ -44,12 +48,16 @@ def run(args) -> int:
     from ..files.atomic import describe_os_error
     from ..system.fmu_dir import record_builds
 
+    if (any(name in NATIVE_BLOCKS for name in names) and args.win64 is None
+            and win64_compiler() is None):
+        print(f"note: {win64_missing()}")
     built = {}
     for name in names:
         try:
             if name in NATIVE_BLOCKS:
                 twin = NATIVE_BLOCKS[name].python_identifier
-                built[name] = build_native(name, args.out, python_fmu=built.get(twin))
+                built[name] = build_native(name, args.out, python_fmu=built.get(twin),
+                                           win64=args.win64)
             else:
                 built[name] = build_fmu(name, args.out)
             record_builds(args.out, [built[name]])  # the project's own: a run may rebuild it

@@ -24,6 +24,7 @@ from fmpy.validation import validate_fmu
 
 from fmi_harness import FMICallException, FMUInstance
 from fmus.interface import CHANNEL_NAMES as CHANNELS, COMMANDS
+from fmus.native import win64_compiler
 
 ROOT = Path(__file__).resolve().parents[2]
 HYSTERESIS_CSV = ROOT / "examples" / "actuator_hysteresis.csv"
@@ -37,10 +38,11 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the native 
 
 @pytest.fixture(scope="module")
 def fmus(fmu_dir, tmp_path_factory) -> dict[str, Path]:
-    """The Python actuator and the C one, built by `timoshenko-cosim build --native`."""
+    """The Python actuator and the C one, built by `timoshenko-cosim build` (its default: with
+    the win64 DLL where the mingw-w64 compiler is found)."""
     out = tmp_path_factory.mktemp("native")
-    subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--native", "--out", str(out),
-                    "FaultyActuator"], check=True, cwd=ROOT, capture_output=True)
+    subprocess.run([sys.executable, "-m", "orchestration.cli", "build", "--out", str(out),
+                    "FaultyActuator", "FaultyActuatorC"], check=True, cwd=ROOT, capture_output=True)
     return {"python": fmu_dir / "FaultyActuator.fmu", "c": out / "FaultyActuatorC.fmu",
             "python_same_build": out / "FaultyActuator.fmu"}
 
@@ -56,8 +58,9 @@ def test_valid_and_native_only(fmus, tmp_path):
     assert validate_fmu(str(fmu)) == []
     with zipfile.ZipFile(fmu) as archive:
         names = archive.namelist()
+        windows = ["binaries/win64/FaultyActuatorC.dll"] if win64_compiler() else []
         assert [n for n in names if not n.startswith("sources/")] == [
-            "modelDescription.xml", "binaries/linux64/FaultyActuatorC.so"]   # no Python code bundled
+            "modelDescription.xml", "binaries/linux64/FaultyActuatorC.so", *windows]  # no Python code
         assert {n.rsplit(".", 1)[-1] for n in names if n.startswith("sources/")} == {"c", "h"}
         library = tmp_path / "FaultyActuatorC.so"
         library.write_bytes(archive.read("binaries/linux64/FaultyActuatorC.so"))

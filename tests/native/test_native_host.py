@@ -16,8 +16,8 @@ import pytest
 from fmi_harness import FMUInstance
 from fmus.native import NATIVE_BLOCKS
 from native_fmus import NATIVE
-from native_host import (SANITIZER_ENV, Block, Plan, build_host, run_host, sanitized_library,
-                         shipped_library)
+from native_host import (SANITIZER_ENV, Block, Plan, build_host, paper_plan, run_host,
+                         sanitized_library, shipped_library)
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="the host needs gcc")
 H = 1e-3
@@ -182,21 +182,8 @@ def _native_twin(python_identifier: str):
 
 
 def _paper_plan(blocks: dict, steps: int) -> Plan:
-    """The paper's closed loop (orchestration/system/builtin.py: components in doStep order, bindings,
-    the plant -> controller -> actuator -> plant chain) as a host plan; the plant's outputs recorded."""
-    from orchestration.system.builtin import SYSTEMS, chain_connections
-
-    entry = SYSTEMS["paper"]
-    plan = Plan()
-    for component, block in blocks.items():
-        block.load(plan, component)
-        plan.add("setup", component, 0.0).add("enter", component)
-        block.set(plan, component, entry.bindings.get(component, {}))
-    for component in blocks:
-        plan.add("exit", component)
-    for c in chain_connections(entry, {name: block.md for name, block in blocks.items()}):
-        plan.add("wire", c.start_element, blocks[c.start_element].variables[c.start_connector].valueReference,
-                 c.end_element, blocks[c.end_element].variables[c.end_connector].valueReference)
+    """The paper's closed loop (native_host.paper_plan) as a host plan; the plant's outputs recorded."""
+    plan = paper_plan(blocks)
     plan.add("record", "plant", *blocks["plant"].vrs(blocks["plant"].named("output")))
     return plan.add("loop", 0.0, H, steps)
 

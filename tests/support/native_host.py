@@ -7,6 +7,7 @@ host, the value references come from the model description here."""
 from __future__ import annotations
 
 import math
+import shutil
 import subprocess
 import zipfile
 from dataclasses import dataclass, field
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from fmus.native import fmi_headers
+from fmus.native import fmi_headers, win64_compiler
 
 HOST_SOURCE = Path(__file__).resolve().parent / "native_host" / "host.c"
 SANITIZE = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g", "-O1"]
@@ -34,13 +35,38 @@ def build_host(folder: Path, sanitize: bool = False) -> Path:
     return host
 
 
-def shipped_library(fmu: Path, folder: Path) -> Path:
-    """The FMU's linux64 binary, extracted into ``folder``."""
+def build_win64_host(folder: Path) -> Path:
+    """host.exe: the same host cross-compiled with mingw-w64 (LoadLibrary for dlopen)."""
+    host = folder / "host.exe"
+    subprocess.run([win64_compiler(), *_WARNINGS, "-O2", f"-I{fmi_headers()}", "-o", str(host),
+                    str(HOST_SOURCE)], check=True, capture_output=True, text=True)
+    return host
+
+
+#: platform folder -> the binary's file extension
+_EXTENSIONS = {"linux64": ".so", "win64": ".dll"}
+
+
+def shipped_library(fmu: Path, folder: Path, platform: str = "linux64") -> Path:
+    """The FMU's binary for ``platform`` (linux64, win64), extracted into ``folder``."""
     identifier = read_model_description(str(fmu)).coSimulation.modelIdentifier
-    library = folder / f"{identifier}.so"
+    library = folder / f"{identifier}{_EXTENSIONS[platform]}"
     with zipfile.ZipFile(fmu) as archive:
-        library.write_bytes(archive.read(f"binaries/linux64/{identifier}.so"))
+        library.write_bytes(archive.read(f"binaries/{platform}/{identifier}{_EXTENSIONS[platform]}"))
     return library
+
+
+def wine_command() -> str | None:
+    """wine64 (or wine) where it is installed: Debian's wine64 is /usr/lib/wine/wine64."""
+    for name in ("wine64", "wine"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return "/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file() else None
+
+
+def windows_path(path: Path) -> str:
+    """A local path as a program under wine names it: drive Z: is the root of the file system."""
+    return "Z:" + str(Path(path).resolve()).replace("/", "\\")
 
 
 def sanitized_library(fmu: Path, folder: Path) -> Path:
@@ -113,6 +139,26 @@ class Block:
         return [v.valueReference for v in variables]
 
 
+def paper_plan(blocks: dict) -> Plan:
+    """The paper's closed loop (orchestration/system/builtin.py: components in doStep order,
+    bindings, the plant -> controller -> actuator -> plant chain) loaded, initialized and wired
+    as a host plan: the loop and the records are the caller's."""
+    from orchestration.system.builtin import SYSTEMS, chain_connections
+
+    entry = SYSTEMS["paper"]
+    plan = Plan()
+    for component, block in blocks.items():
+        block.load(plan, component)
+        plan.add("setup", component, 0.0).add("enter", component)
+        block.set(plan, component, entry.bindings.get(component, {}))
+    for component in blocks:
+        plan.add("exit", component)
+    for c in chain_connections(entry, {name: block.md for name, block in blocks.items()}):
+        plan.add("wire", c.start_element, blocks[c.start_element].variables[c.start_connector].valueReference,
+                 c.end_element, blocks[c.end_element].variables[c.end_connector].valueReference)
+    return plan
+
+
 @dataclass
 class HostRun:
     returncode: int
@@ -129,9 +175,13 @@ class HostRun:
 
 
 def run_host(host: Path, plan: Path, env: dict | None = None, clean_env: bool = False,
-             timeout: float = 120.0) -> HostRun:
-    """``host plan``; ``clean_env``: under `env -i` (no environment variables at all)."""
-    command = ["env", "-i", str(host), str(plan)] if clean_env else [str(host), str(plan)]
+             timeout: float = 120.0, wine: str | None = None) -> HostRun:
+    """``host plan``; ``clean_env``: under `env -i` (no environment variables at all); ``wine``:
+    host.exe under that wine (the plan named by its Windows path)."""
+    if wine is not None:
+        command = [wine, str(host), windows_path(plan)]
+    else:
+        command = ["env", "-i", str(host), str(plan)] if clean_env else [str(host), str(plan)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
                           env=None if clean_env else env)
     return HostRun(done.returncode, done.stdout, done.stderr)

@@ -9,7 +9,9 @@
  * warning, discard, error, fatal, null for a load whose fmi2Instantiate must fail, or any for
  * ok or error - what a forged state may get; ok when absent). SLOT names an instance; VR a value reference:
  *
- *     load SLOT LIBRARY GUID NAME     dlopen the binary, fmi2Instantiate (co-simulation)
+ *     load SLOT LIBRARY GUID NAME     dlopen the binary (LoadLibrary on Windows: the host
+ *                                     cross-compiles with mingw-w64), fmi2Instantiate
+ *                                     (co-simulation)
  *     setup SLOT T0 | enter SLOT | exit SLOT | terminate SLOT | reset SLOT | free SLOT
  *     set_real SLOT VR X [VR X ...]   (X: a number, nan, inf, -inf)
  *     set_integer SLOT VR N [...] | set_boolean SLOT VR 0|1 [...]
@@ -33,7 +35,12 @@
  *
  * Log messages of the FMUs go to stderr as "log NAME STATUS: MESSAGE".
  */
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN /* no winsock: its connect() is not ours */
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -116,19 +123,31 @@ static int find_slot(Host *h, const char *name)
 /* the library's function `name`, or NULL (reported) */
 static void *function(Slot *s, const char *name)
 {
+#ifdef _WIN32
+    void *f = (void *)GetProcAddress((HMODULE)s->library, name);
+#else
     void *f = dlsym(s->library, name);
+#endif
     if (f == NULL) fprintf(stderr, "host: %s does not export %s\n", s->name, name);
     return f;
 }
 
-/* dlopen + every function the plans use; 0 when missing */
+/* dlopen (LoadLibrary on Windows) + every function the plans use; 0 when missing */
 static int open_library(Slot *s, const char *path)
 {
+#ifdef _WIN32
+    s->library = (void *)LoadLibraryA(path);
+    if (s->library == NULL) {
+        fprintf(stderr, "host: LoadLibrary %s: error %lu\n", path, (unsigned long)GetLastError());
+        return 0;
+    }
+#else
     s->library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (s->library == NULL) {
         fprintf(stderr, "host: dlopen %s: %s\n", path, dlerror());
         return 0;
     }
+#endif
 #define BIND(field, name) if ((*(void **)&s->field = function(s, name)) == NULL) return 0
     BIND(instantiate, "fmi2Instantiate"); BIND(free_instance, "fmi2FreeInstance");
     BIND(setup, "fmi2SetupExperiment"); BIND(enter, "fmi2EnterInitializationMode");
@@ -438,6 +457,10 @@ int main(int argc, char **argv)
     char line[LINE_SIZE], *tok[MAX_TOKENS];
     FILE *plan;
     int number = 0, bad = 0;
+#ifdef _WIN32
+    /* msvcrt writes a pipe unbuffered: under wine each printf would cost a server round trip */
+    setvbuf(stdout, NULL, _IOFBF, 1 << 16);
+#endif
     if (argc != 2 || (plan = fopen(argv[1], "r")) == NULL) {
         fprintf(stderr, "usage: host PLAN (a readable plan file)\n");
         return 2;
