@@ -22,7 +22,8 @@ from fmus.native import FMI2_FUNCTIONS, NATIVE_BLOCKS, NativeBuildError, build_n
 from fmus.native import win64_compiler
 from fmus.pe_image import read_pe_image
 from native_host import (Block, build_host, build_win64_host, paper_plan, run_host,
-                         shipped_library, windows_path, wine_command)
+                         shipped_library, windows_path, wine_command,
+                         wineserver_command)
 
 H = 1e-3
 STEPS = 3000            # the paper loop, 3 s at 1 ms: past the actuators' failure at 1 s
@@ -152,7 +153,7 @@ def wine():
     persistent and its services by a first run, all on /dev/null (a service that inherits a
     run's stdout pipe holds it open until the server exits: 2.7 s a run instead of 0.08 s),
     the server ended after the module."""
-    command, server = wine_command(), shutil.which("wineserver")
+    command, server = wine_command(), wineserver_command()
     if command is None or server is None:
         pytest.skip("no wine64")
     prefix = Path(tempfile.gettempdir()) / "timoshenko-cosim-wineprefix"

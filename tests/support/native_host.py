@@ -56,12 +56,20 @@ def shipped_library(fmu: Path, folder: Path, platform: str = "linux64") -> Path:
     return library
 
 
+def _installed(names: tuple[str, ...], debian: str) -> str | None:
+    found = next((shutil.which(name) for name in names if shutil.which(name)), None)
+    return found or (debian if Path(debian).is_file() else None)
+
+
 def wine_command() -> str | None:
-    """wine64 (or wine) where it is installed: Debian's wine64 is /usr/lib/wine/wine64."""
-    for name in ("wine64", "wine"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return "/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file() else None
+    """wine64 (or wine) where it is installed: Debian's wine64 package alone puts it in
+    /usr/lib/wine/ only."""
+    return _installed(("wine64", "wine"), "/usr/lib/wine/wine64")
+
+
+def wineserver_command() -> str | None:
+    """wineserver, as wine_command finds wine."""
+    return _installed(("wineserver",), "/usr/lib/wine/wineserver64")
 
 
 def windows_path(path: Path) -> str:
