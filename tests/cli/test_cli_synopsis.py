@@ -27,7 +27,7 @@ def _synopsis() -> dict[str, set[str]]:
             current = start.group(1)
             shown.setdefault(current, set())
         if current is not None:
-            shown[current] |= set(re.findall(r"(?<![\w-])--[a-z][a-z-]*", code))
+            shown[current] |= set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", code))
     return shown
 
 
