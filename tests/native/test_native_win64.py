@@ -162,6 +162,7 @@ def wine():
            "WINEDLLOVERRIDES": "mscoree,mshtml="}
     quiet = {"stdin": subprocess.DEVNULL, "stdout": subprocess.DEVNULL,
              "stderr": subprocess.DEVNULL, "env": env}
+    prefix.mkdir(exist_ok=True)        # the server starts only in an existing folder
     subprocess.run([server, "-p"], **quiet, check=True)
     subprocess.run([command, "cmd", "/c", "exit"], **quiet, timeout=120)
     yield command, env
