@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from convergence import common_grid, error_against, observed_orders, richardson
+from convergence import error_against, errors_against_held_reference, observed_orders
 from orchestration import simulate_system
 from orchestration.master import algorithms as algorithm
 from orchestration.master import envelope
@@ -176,14 +176,8 @@ def test_extrapolation_1_is_second_order_in_the_hub_angle(twin_fmu_dir):
         result = _theta(twin_fmu_dir, step, STOP, extrapolation, output_interval=GRID)
         return result.signals["time"], result.signals["plant.theta"]
 
-    held = [theta(h, 0) for h in REFERENCE_STEPS]
-    times = common_grid([t for t, _ in held])
-    reference = richardson([y for _, y in held], REFERENCE_STEPS)
-    errors = []
-    for h in STEPS:
-        t, y = theta(h, 1)
-        common_grid([times, t])
-        errors.append(error_against(y, reference.values, times).max_abs)
+    times, reference, errors = errors_against_held_reference(
+        lambda h, extrapolated: theta(h, 1 if extrapolated else 0), STEPS, REFERENCE_STEPS)
     assert reference.error_estimate < 1e-2 * errors[-1]
     orders = observed_orders(STEPS, errors)
     assert all(1.7 < p < 2.3 for p in orders), f"orders {orders} for errors {errors} rad"

@@ -149,3 +149,20 @@ def observed_orders(steps: Sequence[float], errors: Sequence[float]) -> list[flo
         raise ValueError(f"observed_orders: neighbouring steps {steps} must differ")
     return [math.log(e0 / e1) / math.log(h0 / h1)
             for h0, h1, e0, e1 in zip(steps, steps[1:], errors, errors[1:])]
+
+
+def errors_against_held_reference(run, steps: Sequence[float], reference_steps: Sequence[float]):
+    """(the reference's times, the Reference, max |error| at each of ``steps``) of a coupling
+    variant measured against the converged reference of the held runs: ``run(step, variant)``
+    -> (recording times, signal), variant False for the held runs at ``reference_steps`` (made
+    independently of the runs measured), True for the variant at ``steps``; every run on the
+    reference's grid (:func:`common_grid`)."""
+    held = [run(h, False) for h in reference_steps]
+    times = common_grid([t for t, _ in held])
+    reference = richardson([y for _, y in held], reference_steps)
+    errors = []
+    for h in steps:
+        t, y = run(h, True)
+        common_grid([times, t])
+        errors.append(error_against(y, reference.values, times).max_abs)
+    return times, reference, errors
