@@ -275,14 +275,25 @@ def test_the_label_names_corrections_where_they_are_not_the_default(twin_fmu_dir
     assert "corrections" not in held.label.settings  # metrics.json as before
 
 
-def test_compare_runs_both_sides_with_the_corrections(twin_fmu_dir, tmp_path, capsys):
-    from orchestration.cli.main import main
+def test_compare_runs_both_sides_with_the_corrections(twin_fmu_dir, tmp_path):
+    """compare's command line takes the loop's options into the RunOptions of both sides
+    (the figures, which compare always writes, left out here: they take seconds)."""
+    from orchestration.api import compare_systems
+    from orchestration.cli.main import subcommand_parsers
+    from orchestration.cli.run_options import run_options
+    from orchestration.master.options import OutputOptions
 
-    assert main(["compare", "--blocks", "native", "--fmu-dir", str(twin_fmu_dir),
-                 "--stop-time", "0.02", "--corrections", "1", "--out", str(tmp_path)]) == 0
-    said = capsys.readouterr().out
-    assert "proposed: paper (--blocks native --stop-time 0.02 --corrections 1)" in said
-    assert "baseline: baseline (--blocks native --stop-time 0.02 --corrections 1)" in said
+    args = subcommand_parsers()["compare"].parse_args(
+        ["--blocks", "native", "--stop-time", "0.02", "--corrections", "1", "--extrapolation",
+         "1", "--algorithm", "jacobi", "--step", "5e-4"])
+    options = run_options(args)
+    assert (options.corrections, options.extrapolation, options.algorithm) == (1, 1, "jacobi")
+    reports = compare_systems(tmp_path, fmu_dir=twin_fmu_dir, options=options,
+                              output=OutputOptions(figures=False))
+    for side, system in (("proposed", "paper"), ("baseline", "baseline")):
+        assert reports[side].label.text == (f"{system} (--blocks native --stop-time 0.02 --step "
+                                            f"0.0005 --ordering jacobi --extrapolation 1 "
+                                            f"--corrections 1)")
 
 
 def test_the_container_refuses_corrections_without_a_traceback(capsys, tmp_path):
