@@ -275,6 +275,7 @@ def test_the_label_names_corrections_where_they_are_not_the_default(twin_fmu_dir
     assert "corrections" not in held.label.settings  # metrics.json as before
 
 
+@pytest.mark.slow
 def test_compare_runs_both_sides_with_the_corrections(twin_fmu_dir, tmp_path):
     """compare's command line takes the loop's options into the RunOptions of both sides
     (the figures, which compare always writes, left out here: they take seconds)."""
