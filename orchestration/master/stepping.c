@@ -657,6 +657,18 @@ int cosim_observe(const cosim_observer *observer, const double *store, long long
                    outcome);
 }
 
+/* A Real set's tail: its mapped values (a connection's factor * value + offset, in place in
+ * `values`), then fmi2SetReal of them; a held, an extrapolated and a corrected set share it. */
+static fmi2Status mapped_set(const cosim_batch *batch)
+{
+    double *values = batch->values;
+    for (size_t j = 0; j < batch->n_transformed; j++) {
+        const int i = batch->transformed[j];
+        values[i] = batch->factors[j] * values[i] + batch->offsets[j];
+    }
+    return ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, batch->n, values);
+}
+
 /* cosim_exchange, the batches in `direct` (direct_batches) on the store in place. A get's
  * non-finite value stops the exchange with the store as it was. */
 static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, double *store,
@@ -692,12 +704,7 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
             } else {
                 for (size_t i = 0; i < n; i++)
                     values[i] = store[slots[i]];
-                for (size_t j = 0; j < batch->n_transformed; j++) {
-                    const int i = batch->transformed[j];
-                    values[i] = batch->factors[j] * values[i] + batch->offsets[j];
-                }
-                status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n,
-                                                              values);
+                status = mapped_set(batch);
             }
         } else if (batch->kind <= COSIM_SET_TYPED) {
             status = batch->kind == COSIM_GET_TYPED ? typed_get(batch, store, slots)
@@ -722,21 +729,13 @@ static int exchange(const cosim_batch *batches, int n_batches, uint64_t direct, 
                     last[i] = value;
                 }
             }
-            for (size_t j = 0; j < batch->n_transformed; j++) {
-                const int i = batch->transformed[j];
-                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
-            }
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+            status = mapped_set(batch);
         } else if (batch->kind == COSIM_SET_CORRECTED) {
             const double *start = batch->start;
             const double weight = batch->ahead;
             for (size_t i = 0; i < n; i++)
                 values[i] = weight * (start[slots[i]] + store[slots[i]]);
-            for (size_t j = 0; j < batch->n_transformed; j++) {
-                const int i = batch->transformed[j];
-                values[i] = batch->factors[j] * values[i] + batch->offsets[j];
-            }
-            status = ((fmi2SetRealTYPE *)batch->function)(batch->component, batch->vrs, n, values);
+            status = mapped_set(batch);
         } else if (batch->places == NULL && b < 64 && (direct >> b & 1)) {
             /* FMI 3.0 Float64 scalars in consecutive slots: a get as a Real one, a set on the
              * store in place */

@@ -254,16 +254,7 @@ class Batch:
         if self.value_kind.code:
             return self._call_typed(store, k, strings)
         values, component = self.values, self.block.fmu.component
-        if self.corrected:  # the mean over the step, as stepping.c: no FMA
-            for i, slot in enumerate(self.slots):
-                values[i] = CORRECTION_WEIGHT * (start[slot] + store[slot])
-            if self.transformed is not None:
-                for i, factor, offset in self.transformed:
-                    values[i] = factor * values[i] + offset
-            status = self.function(component, self.vrs, self.n, values)
-            if status > 1:
-                raise StepFailure(self.block, self.function_name, status, k)
-        elif self.kind == "get":
+        if self.kind == "get":
             status = self.function(component, self.vrs, self.n, values)
             if status > 1:
                 raise StepFailure(self.block, self.function_name, status, k)
@@ -276,7 +267,10 @@ class Batch:
                 store[slot] = value
         else:
             last = self.last
-            if last is not None and self.order == 2 and k > 1:  # as stepping.c: no FMA
+            if self.corrected:  # the mean over the step, as stepping.c: no FMA
+                for i, slot in enumerate(self.slots):
+                    values[i] = CORRECTION_WEIGHT * (start[slot] + store[slot])
+            elif last is not None and self.order == 2 and k > 1:  # as stepping.c: no FMA
                 w0, w1, w2, w3 = EXTRAPOLATION_MEAN_2
                 n = self.n
                 for i, slot in enumerate(self.slots):
@@ -1046,8 +1040,7 @@ class CompiledExecutor:
             structs[i] = _batch_struct(batch, batch.kind == "get",
                                        _address(batch.block, batch.function_name), slots, m,
                                        indices, factors, offsets, self.strings, batch.last,
-                                       start if batch.corrected else None,
-                                       getattr(batch, "order", 1))
+                                       start if batch.corrected else None, batch.order)
         structs._keep = keep
         return structs, len(schedule)
 
