@@ -70,23 +70,25 @@ def _extrapolation(name: str, value) -> None:
                          "the parabola through its last three values)")
 
 
-def _corrections(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_CORRECTIONS:
-        raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{MAX_CORRECTIONS} (0: "
-                         "each block steps once per communication step; K: K corrector passes, "
-                         "the blocks rolled back and stepped again)")
+def _whole_number(maximum: int, meaning: str):
+    """The check of an int option in 0..``maximum`` (not a bool, not a float); ``meaning``
+    says what its values do, in the message."""
+    def check(name: str, value) -> None:
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= maximum:
+            raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{maximum} "
+                             f"({meaning})")
+    return check
+
+
+_corrections = _whole_number(MAX_CORRECTIONS, "0: each block steps once per communication step; "
+                             "K: K corrector passes, the blocks rolled back and stepped again")
+_halvings = _whole_number(MAX_HALVINGS, "the finest sub-step is H / 2^max_halvings")
 
 
 def _tolerance(name: str, value) -> None:
     from .error_control import Tolerance
 
     Tolerance.from_setting(value)  # its ValueError names the entry and what is allowed
-
-
-def _halvings(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_HALVINGS:
-        raise ValueError(f"{name} = {value!r}; allowed: a whole number 0..{MAX_HALVINGS} (the "
-                         "finest sub-step is H / 2^max_halvings)")
 
 
 def _block_set(name: str, value) -> None:
