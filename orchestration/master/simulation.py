@@ -372,9 +372,9 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
     schedule = _schedule(schedules, settings.ordering, effective, descriptions)
     if settings.tolerance is not None and corrections:
         try:  # a pattern that matches no exchanged Real output: said before anything runs
-            Tolerance.from_setting(settings.tolerance).scales(
-                {slot: f"{comp}.{var}" for (comp, var), slot in schedule.slots.of_output.items()
-                 if value_kind(_variable(descriptions[comp], var)) == "Real"})
+            Tolerance.from_setting(settings.tolerance).scales(real_outputs(
+                schedule, {name: {v.name: v for v in md.modelVariables}
+                           for name, md in descriptions.items()}))
         except ValueError as error:
             raise SystemDescriptionError([str(error)], what=f"system {effective.name!r} "
                                                             f"cannot run") from None
@@ -388,9 +388,13 @@ def checked_setup(effective: SystemDescription, applied: dict[str, dict],
                     corrections, no_rollback)
 
 
-def _variable(md, name: str):
-    """The model description's variable ``name``."""
-    return next(v for v in md.modelVariables if v.name == name)
+def real_outputs(schedule: algorithm.Schedule, variables: dict[str, dict]) -> dict[int, str]:
+    """slot -> "component.variable" of every connected Real output of ``schedule`` (each read
+    into its slot by the exchange), what an error control's tolerance may name
+    (``variables``: component -> its variables by name)."""
+    return {slot: f"{component}.{name}"
+            for (component, name), slot in schedule.slots.of_output.items()
+            if value_kind(variables[component][name]) == "Real"}
 
 
 def rollback_check(effective: SystemDescription, descriptions: dict, settings: RunSettings,
@@ -592,9 +596,7 @@ def plan_of(schedule: algorithm.Schedule, initial: list, blocks: dict, maps: dic
         initial_batches = batches(initial)
     adaptive = None
     if tolerance is not None and corrections:
-        outputs = {slot: f"{batch.block.name}.{name}" for batch in exchange
-                   if batch.kind == "get" and batch.value_kind.name == "Real"
-                   for name, slot in zip(batch.names, batch.slots)}
+        outputs = real_outputs(schedule, {name: block.variables for name, block in blocks.items()})
         adaptive = Adaptive(Tolerance.from_setting(tolerance).scales(outputs), max_halvings)
     return Plan(exchange, initial_batches, [blocks[name] for name in schedule.step_order],
                 len(schedule.slots.of_output), t0, step, schedule.shape, observation,
